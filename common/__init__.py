@@ -1,0 +1,1 @@
+"""stereonav library: algorithms, messages, Zenoh helpers (imports nothing above it)."""

@@ -1,0 +1,1 @@
+"""stereonav services: one module per process, thin Zenoh shells around common/."""

@@ -1,0 +1,1 @@
+"""stereonav tools: the CLI dispatcher, benchmarks, evaluation, synthesis, recording, viewing."""
