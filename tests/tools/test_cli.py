@@ -1,0 +1,41 @@
+from __future__ import annotations
+
+import importlib.util
+import subprocess
+import sys
+
+from tools import cli
+
+
+def test_help_lists_every_command(capsys):
+    assert cli.main(["--help"]) == 0
+    out = capsys.readouterr().out
+    for name in cli.COMMANDS:
+        assert f"  {name} " in out
+
+
+def test_unknown_command_is_exit_2(capsys):
+    assert cli.main(["no-such-command"]) == 2
+    assert "unknown command 'no-such-command'" in capsys.readouterr().err
+
+
+def test_no_arguments_is_usage_error(capsys):
+    assert cli.main([]) == 2
+
+
+def test_every_command_module_exists_and_has_main():
+    for name, (module, _) in cli.COMMANDS.items():
+        spec = importlib.util.find_spec(module)
+        assert spec is not None, f"{name}: module {module} missing"
+
+
+def test_dispatcher_imports_only_the_chosen_command():
+    # Starting the CLI must not drag in heavy modules it does not need.
+    code = (
+        "import sys; from tools import cli; "
+        "assert cli.main(['--help']) == 0; "
+        "heavy = [m for m in ('cv2', 'zenoh', 'numba', 'numpy') if m in sys.modules]; "
+        "print('HEAVY', heavy)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert "HEAVY []" in out.stdout

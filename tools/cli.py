@@ -1,0 +1,73 @@
+"""The ``stereonav`` console script: one subcommand per service and tool.
+
+Each subcommand lives in its own module exposing ``main(argv: list[str] | None) -> int``.
+The dispatcher imports only the module of the subcommand being run, so starting one
+(``stereonav echo``, say) does not pay for OpenCV, numba or Zenoh it does not use.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+from collections.abc import Sequence
+
+#: subcommand -> (module, one-line description). Order is the order shown in ``--help``.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "demo": ("tools.demo", "run router + camera + disparity + decide on the bundled sample"),
+    "camera": ("services.camera", "publish stereo pairs from a folder, video, devices or MCAP"),
+    "disparity": ("services.disparity", "service: pairs in, disparity maps out"),
+    "decide": ("services.decide", "service: disparity maps in, directions out (fail-safe stop)"),
+    "router": ("services.router", "a Zenoh router started from Python"),
+    "echo": ("tools.echo", "print each direction as it arrives"),
+    "status": ("tools.status", "list live services and their counters"),
+    "disparity-image": ("tools.disparity_image", "disparity map and decision for one pair"),
+    "bench": ("tools.bench", "benchmark stereo vs OpenCV, or the whole pipeline"),
+    "eval": ("tools.evaluate", "Middlebury-style scores of a disparity map vs ground truth"),
+    "synth": ("tools.synth", "render synthetic stereo scenes with exact ground truth"),
+    "certs": ("tools.certs", "create a CA and one TLS certificate per service"),
+    "laptop": ("tools.laptop", "start the laptop side (disparity and/or decide) in one command"),
+    "record": ("tools.record", "record the bus into an MCAP file (Foxglove-ready)"),
+    "replay": ("tools.replay", "republish every recorded topic of an MCAP file"),
+    "view": ("tools.view", "render a run to video/PNGs, or serve a live view in the browser"),
+    "plot": ("tools.plot", "plot angle, indicator, action and latency of a run"),
+    "eval-run": ("tools.eval_run", "score a recorded run of the bundled sample against truth"),
+}
+
+
+def _usage() -> str:
+    width = max(len(name) for name in COMMANDS)
+    lines = [
+        "usage: stereonav COMMAND [options]",
+        "",
+        "Obstacle avoidance from one stereo camera, over Zenoh.",
+        "",
+        "commands:",
+    ]
+    lines += [f"  {name:<{width}}  {text}" for name, (_, text) in COMMANDS.items()]
+    lines += ["", "Run 'stereonav COMMAND --help' for a command's options."]
+    return "\n".join(lines)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = list(sys.argv[1:] if argv is None else argv)
+    if not args or args[0] in ("-h", "--help", "help"):
+        print(_usage())
+        return 0 if args else 2
+    if args[0] == "--version":
+        from importlib.metadata import version
+
+        print(f"stereonav {version('stereonav')}")
+        return 0
+    name, rest = args[0], args[1:]
+    if name not in COMMANDS:
+        print(f"stereonav: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
+        return 2
+    module = importlib.import_module(COMMANDS[name][0])
+    try:
+        return int(module.main(rest) or 0)
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
