@@ -1,0 +1,116 @@
+"""Zenoh key expressions of stereonav (the spec for other languages is docs/messages.md).
+
+Every key is ``stereonav/<robot>/<topic>[/<service>]``:
+
+- ``stereonav/<robot>/pair``                stereo pairs (camera or replay -> disparity)
+- ``stereonav/<robot>/disparity``           disparity maps (disparity -> decide)
+- ``stereonav/<robot>/direction``           decisions (decide -> the robot)
+- ``stereonav/<robot>/alive/<service>``     liveliness token of a running service
+- ``stereonav/<robot>/status/<service>``    queryable answering the service's JSON status
+
+A robot id (and a service name) is one key chunk: 1 to 64 characters of ``A-Z a-z 0-9 _ -``.
+Subscribers (and only they) may pass ``*`` as robot to match every robot.
+"""
+
+from __future__ import annotations
+
+import re
+
+PREFIX = "stereonav"
+WILDCARD = "*"
+MAX_ID_LENGTH = 64
+
+PAIR = "pair"
+DISPARITY = "disparity"
+DIRECTION = "direction"
+ALIVE = "alive"
+STATUS = "status"
+TOPICS = (PAIR, DISPARITY, DIRECTION)
+
+_ID = re.compile(rf"[A-Za-z0-9_-]{{1,{MAX_ID_LENGTH}}}")
+
+
+def validate_robot(robot: str, allow_wildcard: bool = False) -> str:
+    """Return ``robot`` if it is a valid robot id (or ``*`` when allowed), else raise ValueError."""
+    if allow_wildcard and robot == WILDCARD:
+        return robot
+    if not isinstance(robot, str) or not _ID.fullmatch(robot):
+        allowed = " (or '*' to match every robot)" if allow_wildcard else ""
+        raise ValueError(
+            f"bad robot id {robot!r}: use 1 to {MAX_ID_LENGTH} characters of "
+            f"A-Z a-z 0-9 _ -{allowed}"
+        )
+    return robot
+
+
+def validate_service(service: str, allow_wildcard: bool = False) -> str:
+    """Return ``service`` if it is a valid service name (one key chunk), else raise ValueError."""
+    if allow_wildcard and service == WILDCARD:
+        return service
+    if not isinstance(service, str) or not _ID.fullmatch(service):
+        raise ValueError(
+            f"bad service name {service!r}: use 1 to {MAX_ID_LENGTH} characters of "
+            "A-Z a-z 0-9 _ -"
+        )
+    return service
+
+
+def _topic_key(robot: str, topic: str) -> str:
+    return f"{PREFIX}/{validate_robot(robot, allow_wildcard=True)}/{topic}"
+
+
+def pair_key(robot: str) -> str:
+    """``stereonav/<robot>/pair``; ``robot`` may be ``*`` (subscribers)."""
+    return _topic_key(robot, PAIR)
+
+
+def disparity_key(robot: str) -> str:
+    """``stereonav/<robot>/disparity``; ``robot`` may be ``*`` (subscribers)."""
+    return _topic_key(robot, DISPARITY)
+
+
+def direction_key(robot: str) -> str:
+    """``stereonav/<robot>/direction``; ``robot`` may be ``*`` (subscribers)."""
+    return _topic_key(robot, DIRECTION)
+
+
+def alive_key(robot: str, service: str) -> str:
+    """``stereonav/<robot>/alive/<service>``; either may be ``*`` (liveliness subscribers)."""
+    return (f"{PREFIX}/{validate_robot(robot, allow_wildcard=True)}/{ALIVE}/"
+            f"{validate_service(service, allow_wildcard=True)}")
+
+
+def status_key(robot: str, service: str) -> str:
+    """``stereonav/<robot>/status/<service>``; either may be ``*`` (queriers)."""
+    return (f"{PREFIX}/{validate_robot(robot, allow_wildcard=True)}/{STATUS}/"
+            f"{validate_service(service, allow_wildcard=True)}")
+
+
+def _parts(key: str) -> list[str]:
+    parts = str(key).split("/")
+    ok = (
+        len(parts) >= 3 and parts[0] == PREFIX
+        and ((len(parts) == 3 and parts[2] in TOPICS)
+             or (len(parts) == 4 and parts[2] in (ALIVE, STATUS) and parts[3] != ""))
+    )
+    if not ok:
+        raise ValueError(f"not a stereonav key: {key!r} (expected {PREFIX}/<robot>/<topic>)")
+    return parts
+
+
+def robot_of(key: str) -> str:
+    """The ``<robot>`` chunk of any stereonav key (ValueError if ``key`` is not one)."""
+    return validate_robot(_parts(key)[1])
+
+
+def topic_of(key: str) -> str:
+    """``pair``, ``disparity``, ``direction``, ``alive`` or ``status`` (ValueError if not ours)."""
+    return _parts(key)[2]
+
+
+def service_of(key: str) -> str:
+    """The ``<service>`` chunk of an alive or status key (ValueError for other keys)."""
+    parts = _parts(key)
+    if len(parts) != 4:
+        raise ValueError(f"not an alive/status key: {key!r}")
+    return validate_service(parts[3])

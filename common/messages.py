@@ -1,0 +1,812 @@
+"""stereonav bus messages: Pair, Disparity, Direction as versioned msgpack maps.
+
+The wire format is specified for every language in docs/messages.md; this module is the
+Python implementation. Each message is one msgpack map with string keys, always carrying
+``v`` (format version), ``robot``, ``seq`` and ``stamp_ns`` (capture time, ns since the Unix
+epoch; ``seq`` and ``stamp_ns`` are carried unchanged from the pair to the decision). The
+Zenoh key says which type a message is; there is no type field.
+
+Payloads from the bus are untrusted: every ``decode_*`` validates fully and raises
+:class:`MessageError` whose ``.reason`` is a short, stable counter key (see ``REASONS``).
+Every ``encode_*`` runs the same validation, so we never publish what we would reject.
+Unknown extra fields are ignored (forward compatibility); an unknown ``v`` is rejected.
+"""
+
+from __future__ import annotations
+
+import math
+import operator
+import struct
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import msgpack
+import numpy as np
+
+from common import keys
+
+if TYPE_CHECKING:
+    import zenoh
+
+VERSION = 1
+ZENOH_ENCODING = "application/msgpack"
+
+PAIR = "pair"
+DISPARITY = "disparity"
+DIRECTION = "direction"
+KINDS = (PAIR, DISPARITY, DIRECTION)
+_SCHEMA_TYPES = {PAIR: "Pair", DISPARITY: "Disparity", DIRECTION: "Direction"}
+
+#: Pair encodings: raw 8-bit gray, raw 8-bit BGR (interleaved), or compressed file bytes.
+ENCODINGS = ("mono8", "bgr8", "png", "jpeg")
+RAW_CHANNELS = {"mono8": 1, "bgr8": 3}
+#: Direction actions; ``stop`` is the fail-safe (``stale``) or an explicit stop.
+ACTIONS = ("forward", "left", "right", "backward", "stop")
+
+MAX_WIDTH = 4096
+MAX_HEIGHT = 4096
+#: Largest integer accepted for seq / stamp_ns (fits both int64 and uint64).
+MAX_INT = 2**63 - 1
+MAX_DISPARITY_LIMIT = 256        # data is uint8: values 0..255
+MAX_REASON_LENGTH = 1024
+MAX_TIMINGS = 64
+MAX_NAME_LENGTH = 64             # timings_ms stage names
+PAYLOAD_SLACK = 64 * 1024        # room for the non-image fields of a payload
+DIRECTION_PAYLOAD_LIMIT = 64 * 1024
+
+#: Every ``MessageError.reason`` (stable: services count rejections under these keys).
+REASONS = (
+    "not_msgpack",         # payload is not exactly one msgpack value
+    "not_a_map",           # msgpack, but not a map
+    "bad_version",         # ``v`` is not an integer this receiver understands
+    "missing_field",       # a required field is absent (e.g. a Direction on the pair key)
+    "bad_field",           # a field has the wrong type or is out of range
+    "bad_encoding",        # Pair ``encoding`` unknown, or png/jpeg of an unsupported pixel type
+    "size_mismatch",       # width x height x channels does not match the bytes / the image
+    "pair_size_mismatch",  # left and right differ in size
+    "too_large",           # beyond a size limit (checked before decoding or allocating)
+    "decode_failed",       # png/jpeg bytes that cannot be decoded
+)
+
+
+class MessageError(ValueError):
+    """A message that cannot be encoded or decoded; ``reason`` is one of ``REASONS``.
+
+    ``str(err)`` is a one-line explanation for the log, ending with ``[reason]``.
+    """
+
+    def __init__(self, reason: str, detail: str) -> None:
+        super().__init__(f"{detail} [{reason}]")
+        self.reason = reason
+        self.detail = detail
+
+    def __reduce__(self) -> tuple[type[MessageError], tuple[str, str]]:
+        return (type(self), (self.reason, self.detail))
+
+
+@dataclass(frozen=True)
+class Camera:
+    """Calibration passed along with the images: focal length (pixels) and baseline (metres)."""
+
+    focal_px: float
+    baseline_m: float
+
+
+@dataclass(frozen=True)
+class Pair:
+    robot: str
+    seq: int
+    stamp_ns: int
+    width: int
+    height: int
+    encoding: str
+    left: bytes
+    right: bytes
+    camera: Camera | None = None
+    recorded_stamp_ns: int | None = None
+
+
+@dataclass(frozen=True)
+class Disparity:
+    robot: str
+    seq: int
+    stamp_ns: int
+    width: int
+    height: int
+    max_disparity: int
+    data: bytes
+    timings_ms: dict[str, float] = field(default_factory=dict)
+    camera: Camera | None = None
+
+
+@dataclass(frozen=True)
+class Direction:
+    robot: str
+    seq: int
+    stamp_ns: int
+    angle_deg: float
+    backward: float
+    action: str
+    left_pct: float
+    center_pct: float
+    right_pct: float
+    latency_ms: float
+    stale: bool = False
+    reason: str = ""
+
+
+Message = Pair | Disparity | Direction
+_CLASSES: dict[str, type] = {PAIR: Pair, DISPARITY: Disparity, DIRECTION: Direction}
+
+
+# --------------------------------------------------------------------------- names
+
+def _check_kind(kind: str) -> str:
+    if kind not in _SCHEMA_TYPES:
+        raise ValueError(f"unknown message kind {kind!r}: use one of {', '.join(KINDS)}")
+    return kind
+
+
+def schema_name(kind: str, version: int = VERSION) -> str:
+    """Schema name of a message kind, e.g. ``schema_name("pair") == "stereonav.Pair.v1"``."""
+    return f"{keys.PREFIX}.{_SCHEMA_TYPES[_check_kind(kind)]}.v{version}"
+
+
+def encoding_string(kind: str) -> str:
+    """The Zenoh encoding as a string, e.g. ``application/msgpack;stereonav.Pair.v1``."""
+    return f"{ZENOH_ENCODING};{schema_name(kind)}"
+
+
+def zenoh_encoding(kind: str) -> zenoh.Encoding:
+    """The ``zenoh.Encoding`` to publish ``kind`` with (``application/msgpack`` + schema).
+
+    zenoh-python 1.x has no predefined msgpack constant; ``Encoding("application/msgpack")
+    .with_schema(...)`` prints as ``application/msgpack;stereonav.Pair.v1``, like every
+    other zenoh binding does for that string. Receivers do not need it: the payload decides.
+    """
+    import zenoh  # lazy: this module must stay usable without Zenoh
+
+    return zenoh.Encoding(ZENOH_ENCODING).with_schema(schema_name(kind))
+
+
+def kind_of(msg: Message) -> str:
+    """``"pair"``, ``"disparity"`` or ``"direction"`` for a message object."""
+    for kind, cls in _CLASSES.items():
+        if isinstance(msg, cls):
+            return kind
+    raise TypeError(f"not a stereonav message: {type(msg).__name__}")
+
+
+# --------------------------------------------------------------------------- field checks
+
+def _fail(reason: str, detail: str) -> MessageError:
+    return MessageError(reason, detail)
+
+
+_MISSING = object()
+
+
+def _field(m: Mapping[Any, Any], name: str, required: bool) -> Any:
+    value = m.get(name, _MISSING)
+    if value is _MISSING or value is None:
+        if required:
+            raise _fail("missing_field", f"missing field {name!r}")
+        return _MISSING
+    return value
+
+
+def _int(m: Mapping[Any, Any], name: str, lo: int, hi: int, required: bool = True) -> int | None:
+    value = _field(m, name, required)
+    if value is _MISSING:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise _fail("bad_field", f"field {name!r} must be an integer, got {type(value).__name__}")
+    value = int(value)
+    if not lo <= value <= hi:
+        raise _fail("bad_field", f"field {name!r} = {value} is outside {lo}..{hi}")
+    return value
+
+
+def _float(m: Mapping[Any, Any], name: str, lo: float = -math.inf, hi: float = math.inf,
+           required: bool = True, lo_open: bool = False) -> float | None:
+    value = _field(m, name, required)
+    if value is _MISSING:
+        return None
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise _fail("bad_field", f"field {name!r} must be a number, got {type(value).__name__}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise _fail("bad_field", f"field {name!r} must be finite, got {value}")
+    if value < lo or value > hi or (lo_open and value == lo):
+        low = f"({lo}" if lo_open else f"[{lo}"
+        raise _fail("bad_field", f"field {name!r} = {value} is outside {low}, {hi}]")
+    return value
+
+
+def _str(m: Mapping[Any, Any], name: str, required: bool = True,
+         max_length: int = MAX_REASON_LENGTH) -> str | None:
+    value = _field(m, name, required)
+    if value is _MISSING:
+        return None
+    if not isinstance(value, str):
+        raise _fail("bad_field", f"field {name!r} must be a string, got {type(value).__name__}")
+    if len(value) > max_length:
+        raise _fail("bad_field", f"field {name!r} is longer than {max_length} characters")
+    return value
+
+
+def _bool(m: Mapping[Any, Any], name: str, required: bool = True) -> bool | None:
+    value = _field(m, name, required)
+    if value is _MISSING:
+        return None
+    if not isinstance(value, bool | np.bool_):
+        raise _fail("bad_field", f"field {name!r} must be a boolean, got {type(value).__name__}")
+    return bool(value)
+
+
+def _bytes(m: Mapping[Any, Any], name: str) -> bytes | bytearray | memoryview:
+    value = _field(m, name, True)
+    if not isinstance(value, bytes | bytearray | memoryview):
+        raise _fail("bad_field", f"field {name!r} must be binary (msgpack bin), "
+                                 f"got {type(value).__name__}")
+    return value
+
+
+def _map(m: Mapping[Any, Any], name: str, required: bool = True) -> Mapping[Any, Any] | None:
+    value = _field(m, name, required)
+    if value is _MISSING:
+        return None
+    if not isinstance(value, Mapping):
+        raise _fail("bad_field", f"field {name!r} must be a map, got {type(value).__name__}")
+    return value
+
+
+def _robot(m: Mapping[Any, Any]) -> str:
+    robot = _str(m, "robot", max_length=keys.MAX_ID_LENGTH)
+    try:
+        return keys.validate_robot(robot)  # type: ignore[arg-type]
+    except ValueError as exc:
+        raise _fail("bad_field", f"field 'robot': {exc}") from None
+
+
+def _header(m: Any, kind: str) -> tuple[str, int, int]:
+    if not isinstance(m, Mapping):
+        raise _fail("not_a_map", f"{kind} payload must be a msgpack map, got {type(m).__name__}")
+    if "v" not in m or m["v"] is None:
+        raise _fail("missing_field", "missing field 'v' (format version)")
+    v = m["v"]
+    if isinstance(v, bool) or not isinstance(v, int | np.integer) or int(v) != VERSION:
+        raise _fail("bad_version", f"{kind} version v={v!r}, this receiver understands "
+                                   f"v={VERSION} only")
+    robot = _robot(m)
+    seq = _int(m, "seq", 0, MAX_INT)
+    stamp_ns = _int(m, "stamp_ns", 0, MAX_INT)
+    return robot, seq, stamp_ns  # type: ignore[return-value]
+
+
+def _camera(m: Mapping[Any, Any]) -> Camera | None:
+    cam = _map(m, "camera", required=False)
+    if cam is None:
+        return None
+    try:
+        return Camera(
+            focal_px=_float(cam, "focal_px", 0.0, lo_open=True),  # type: ignore[arg-type]
+            baseline_m=_float(cam, "baseline_m", 0.0, lo_open=True),  # type: ignore[arg-type]
+        )
+    except MessageError as exc:
+        raise _fail(exc.reason, f"camera: {exc.detail}") from None
+
+
+def _size(m: Mapping[Any, Any], max_width: int, max_height: int) -> tuple[int, int]:
+    width = _int(m, "width", 1, MAX_INT)
+    height = _int(m, "height", 1, MAX_INT)
+    if width > max_width or height > max_height:  # type: ignore[operator]
+        raise _fail("too_large", f"{width}x{height} exceeds the limit {max_width}x{max_height}")
+    return width, height  # type: ignore[return-value]
+
+
+# --------------------------------------------------------------------------- image headers
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+# SOF markers that carry the frame size (not DHT C4, JPG C8, DAC CC).
+_JPEG_SOF = frozenset(range(0xC0, 0xD0)) - {0xC4, 0xC8, 0xCC}
+_JPEG_STANDALONE = frozenset([0x01, *range(0xD0, 0xD9)])
+
+
+def image_size(data: bytes | bytearray | memoryview, encoding: str) -> tuple[int, int] | None:
+    """(width, height) read from a png/jpeg header without decoding, or None if unreadable."""
+    buf = memoryview(data)
+    if encoding == "png":
+        if len(buf) < 24 or bytes(buf[:8]) != _PNG_SIGNATURE or bytes(buf[12:16]) != b"IHDR":
+            return None
+        width, height = struct.unpack(">II", buf[16:24])
+        return (width, height) if width and height else None
+    if encoding == "jpeg":
+        n = len(buf)
+        if n < 4 or buf[0] != 0xFF or buf[1] != 0xD8:
+            return None
+        pos = 2
+        while pos + 4 <= n:
+            if buf[pos] != 0xFF:
+                return None
+            marker = buf[pos + 1]
+            if marker == 0xFF:       # fill byte
+                pos += 1
+                continue
+            if marker in _JPEG_STANDALONE:
+                pos += 2
+                continue
+            if marker in (0xD9, 0xDA):   # end of image / start of scan before any frame header
+                return None
+            length = (buf[pos + 2] << 8) | buf[pos + 3]
+            if length < 2:
+                return None
+            if marker in _JPEG_SOF:
+                if pos + 9 > n or length < 7:
+                    return None
+                height = (buf[pos + 5] << 8) | buf[pos + 6]
+                width = (buf[pos + 7] << 8) | buf[pos + 8]
+                return (width, height) if width and height else None
+            pos += 2 + length
+        return None
+    raise ValueError(f"no header to read for encoding {encoding!r}")
+
+
+# --------------------------------------------------------------------------- payload
+
+def pair_payload_limit(max_width: int = MAX_WIDTH, max_height: int = MAX_HEIGHT) -> int:
+    """Largest Pair payload accepted: two bgr8 images of the maximum size, plus slack."""
+    return 2 * 3 * max_width * max_height + PAYLOAD_SLACK
+
+
+def disparity_payload_limit(max_width: int = MAX_WIDTH, max_height: int = MAX_HEIGHT) -> int:
+    """Largest Disparity payload accepted: one uint8 map of the maximum size, plus slack."""
+    return max_width * max_height + PAYLOAD_SLACK
+
+
+def _as_buffer(payload: Any) -> bytes | bytearray | memoryview:
+    if isinstance(payload, bytes | bytearray | memoryview):
+        return payload
+    to_bytes = getattr(payload, "to_bytes", None)   # zenoh.ZBytes
+    if callable(to_bytes):
+        return to_bytes()
+    raise TypeError(f"payload must be bytes-like or zenoh.ZBytes, got {type(payload).__name__}")
+
+
+def _unpack(payload: Any, kind: str, limit: int) -> Any:
+    buf = _as_buffer(payload)
+    size = buf.nbytes if isinstance(buf, memoryview) else len(buf)
+    if size > limit:
+        raise _fail("too_large", f"{kind} payload of {size} bytes exceeds the limit {limit}")
+    if size == 0:
+        raise _fail("not_msgpack", f"empty {kind} payload")
+    try:
+        return msgpack.unpackb(buf, raw=False, strict_map_key=False, timestamp=0)
+    except (ValueError, TypeError, msgpack.exceptions.UnpackException) as exc:
+        raise _fail("not_msgpack", f"{kind} payload is not one msgpack value: {exc}") from None
+
+
+def _pack(m: dict[str, Any]) -> bytes:
+    return msgpack.packb(m, use_bin_type=True)
+
+
+def _index(value: Any, name: str) -> int:
+    if isinstance(value, bool):
+        raise _fail("bad_field", f"field {name!r} must be an integer, got bool")
+    try:
+        return operator.index(value)
+    except TypeError:
+        raise _fail("bad_field", f"field {name!r} must be an integer, "
+                                 f"got {type(value).__name__}") from None
+
+
+def _number(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise _fail("bad_field", f"field {name!r} must be a number, got {type(value).__name__}")
+    return float(value)
+
+
+def _camera_map(camera: Camera | None) -> dict[str, float] | None:
+    if camera is None:
+        return None
+    if not isinstance(camera, Camera):
+        raise _fail("bad_field", f"camera must be a Camera, got {type(camera).__name__}")
+    return {"focal_px": _number(camera.focal_px, "focal_px"),
+            "baseline_m": _number(camera.baseline_m, "baseline_m")}
+
+
+# --------------------------------------------------------------------------- Pair
+
+def _check_pair_bytes(width: int, height: int, encoding: str,
+                      left: bytes | bytearray | memoryview,
+                      right: bytes | bytearray | memoryview) -> None:
+    n_left, n_right = memoryview(left).nbytes, memoryview(right).nbytes
+    if encoding in RAW_CHANNELS:
+        if n_left != n_right:
+            raise _fail("pair_size_mismatch", f"left has {n_left} bytes, right {n_right}")
+        expected = width * height * RAW_CHANNELS[encoding]
+        if n_left != expected:
+            raise _fail("size_mismatch", f"{encoding} {width}x{height} needs {expected} bytes "
+                                         f"per image, got {n_left}")
+        return
+    size_left = image_size(left, encoding)
+    size_right = image_size(right, encoding)
+    for side, size, n in (("left", size_left, n_left), ("right", size_right, n_right)):
+        if size is None:
+            raise _fail("decode_failed", f"{side} is not a readable {encoding} "
+                                         f"({n} bytes, bad header)")
+    if size_left != size_right:
+        raise _fail("pair_size_mismatch", f"left is {size_left[0]}x{size_left[1]}, "  # type: ignore[index]
+                                          f"right {size_right[0]}x{size_right[1]}")  # type: ignore[index]
+    if size_left != (width, height):
+        raise _fail("size_mismatch", f"{encoding} images are {size_left[0]}x{size_left[1]}, "  # type: ignore[index]
+                                     f"the message says {width}x{height}")
+
+
+def _parse_pair(m: Any, max_width: int, max_height: int) -> Pair:
+    robot, seq, stamp_ns = _header(m, PAIR)
+    width, height = _size(m, max_width, max_height)
+    encoding = _str(m, "encoding", max_length=16)
+    if encoding not in ENCODINGS:
+        raise _fail("bad_encoding", f"unknown pair encoding {encoding!r}: use one of "
+                                    f"{', '.join(ENCODINGS)}")
+    left = _bytes(m, "left")
+    right = _bytes(m, "right")
+    camera = _camera(m)
+    recorded = _int(m, "recorded_stamp_ns", 0, MAX_INT, required=False)
+    _check_pair_bytes(width, height, encoding, left, right)  # type: ignore[arg-type]
+    return Pair(robot=robot, seq=seq, stamp_ns=stamp_ns, width=width, height=height,
+                encoding=encoding, left=left, right=right, camera=camera,  # type: ignore[arg-type]
+                recorded_stamp_ns=recorded)
+
+
+def _pair_map(p: Pair) -> dict[str, Any]:
+    if not isinstance(p, Pair):
+        raise TypeError(f"encode_pair needs a Pair, got {type(p).__name__}")
+    m: dict[str, Any] = {
+        "v": VERSION, "robot": p.robot, "seq": _index(p.seq, "seq"),
+        "stamp_ns": _index(p.stamp_ns, "stamp_ns"),
+        "width": _index(p.width, "width"), "height": _index(p.height, "height"),
+        "encoding": p.encoding, "left": p.left, "right": p.right,
+    }
+    camera = _camera_map(p.camera)
+    if camera is not None:
+        m["camera"] = camera
+    if p.recorded_stamp_ns is not None:
+        m["recorded_stamp_ns"] = _index(p.recorded_stamp_ns, "recorded_stamp_ns")
+    return m
+
+
+def encode_pair(p: Pair) -> bytes:
+    """The msgpack payload of a Pair (validated like ``decode_pair`` with default limits)."""
+    m = _pair_map(p)
+    _parse_pair(m, MAX_WIDTH, MAX_HEIGHT)
+    return _pack(m)
+
+
+def decode_pair(payload: Any, *, max_width: int = MAX_WIDTH, max_height: int = MAX_HEIGHT,
+                max_payload: int | None = None) -> Pair:
+    """Validate and decode a Pair payload (bytes-like or zenoh.ZBytes); MessageError if bad.
+
+    png/jpeg sizes are checked from their headers here; the images are decoded (and checked
+    again) by :func:`pair_images`.
+    """
+    limit = pair_payload_limit(max_width, max_height) if max_payload is None else max_payload
+    return _parse_pair(_unpack(payload, PAIR, limit), max_width, max_height)
+
+
+def _as_uint8_image(img: Any, name: str) -> np.ndarray:
+    arr = np.asarray(img)
+    if arr.dtype != np.uint8:
+        raise _fail("bad_field", f"{name} image must be uint8, got {arr.dtype}")
+    if arr.ndim == 3 and arr.shape[2] == 1:
+        arr = arr[:, :, 0]
+    if arr.ndim not in (2, 3) or (arr.ndim == 3 and arr.shape[2] != 3):
+        raise _fail("bad_field", f"{name} image must be HxW (gray) or HxWx3 (BGR), "
+                                 f"got shape {arr.shape}")
+    return arr
+
+
+def pair_from_images(left: np.ndarray, right: np.ndarray, *, robot: str, seq: int,
+                     stamp_ns: int, encoding: str = "mono8", jpeg_quality: int = 90,
+                     camera: Camera | None = None,
+                     recorded_stamp_ns: int | None = None) -> Pair:
+    """Build a Pair from two uint8 images (gray HxW or BGR HxWx3, same shape).
+
+    ``mono8`` converts BGR input to gray and ``bgr8`` converts gray input to BGR; ``png`` and
+    ``jpeg`` keep the channels as given and compress with cv2.imencode (``jpeg_quality``
+    0..100). Raises MessageError (a ValueError) for bad input.
+    """
+    import cv2
+
+    if encoding not in ENCODINGS:
+        raise _fail("bad_encoding", f"unknown pair encoding {encoding!r}: use one of "
+                                    f"{', '.join(ENCODINGS)}")
+    left_img = _as_uint8_image(left, "left")
+    right_img = _as_uint8_image(right, "right")
+    if left_img.shape != right_img.shape:
+        raise _fail("pair_size_mismatch", f"left is {left_img.shape}, right {right_img.shape}")
+    height, width = left_img.shape[:2]
+    if encoding == "mono8" and left_img.ndim == 3:
+        left_img = cv2.cvtColor(left_img, cv2.COLOR_BGR2GRAY)
+        right_img = cv2.cvtColor(right_img, cv2.COLOR_BGR2GRAY)
+    elif encoding == "bgr8" and left_img.ndim == 2:
+        left_img = cv2.cvtColor(left_img, cv2.COLOR_GRAY2BGR)
+        right_img = cv2.cvtColor(right_img, cv2.COLOR_GRAY2BGR)
+    if encoding in RAW_CHANNELS:
+        left_bytes = np.ascontiguousarray(left_img).tobytes()
+        right_bytes = np.ascontiguousarray(right_img).tobytes()
+    else:
+        if encoding == "jpeg":
+            quality = _index(jpeg_quality, "jpeg_quality")
+            if not 0 <= quality <= 100:
+                raise _fail("bad_field", f"jpeg_quality = {quality} is outside 0..100")
+            ext, params = ".jpg", [cv2.IMWRITE_JPEG_QUALITY, quality]
+        else:
+            ext, params = ".png", [cv2.IMWRITE_PNG_COMPRESSION, 1]
+        images = []
+        for name, img in (("left", left_img), ("right", right_img)):
+            ok, buf = cv2.imencode(ext, img, params)
+            if not ok:
+                raise _fail("decode_failed", f"cv2.imencode could not write {name} as {encoding}")
+            images.append(buf.tobytes())
+        left_bytes, right_bytes = images
+    pair = Pair(robot=robot, seq=seq, stamp_ns=stamp_ns, width=int(width), height=int(height),
+                encoding=encoding, left=left_bytes, right=right_bytes, camera=camera,
+                recorded_stamp_ns=recorded_stamp_ns)
+    _parse_pair(_pair_map(pair), MAX_WIDTH, MAX_HEIGHT)
+    return pair
+
+
+def _decode_image(data: bytes | bytearray | memoryview, pair: Pair, side: str) -> np.ndarray:
+    import cv2
+
+    try:
+        img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+    except cv2.error as exc:
+        raise _fail("decode_failed", f"{side} {pair.encoding}: {exc}".splitlines()[0]) from None
+    if img is None:
+        raise _fail("decode_failed", f"{side} {pair.encoding} could not be decoded")
+    if img.dtype != np.uint8 or not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] == 3)):
+        channels = 1 if img.ndim == 2 else img.shape[2]
+        raise _fail("bad_encoding", f"{side} {pair.encoding} decodes to {img.dtype} with "
+                                    f"{channels} channels; only 8-bit gray or BGR are supported")
+    if img.shape[:2] != (pair.height, pair.width):
+        raise _fail("size_mismatch", f"{side} {pair.encoding} decodes to "
+                                     f"{img.shape[1]}x{img.shape[0]}, the message says "
+                                     f"{pair.width}x{pair.height}")
+    return img
+
+
+def pair_images(pair: Pair, max_size: tuple[int, int] = (MAX_WIDTH, MAX_HEIGHT)
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The two images of a Pair as uint8 arrays: HxW (mono8, gray png/jpeg) or HxWx3 (BGR).
+
+    Raw encodings are returned without copying, as read-only views of the message bytes.
+    ``max_size`` is (max_width, max_height), checked before anything is decoded.
+    Raises MessageError (decode_failed, bad_encoding, size_mismatch, pair_size_mismatch,
+    too_large).
+    """
+    max_width, max_height = max_size
+    if pair.width > max_width or pair.height > max_height:
+        raise _fail("too_large", f"{pair.width}x{pair.height} exceeds the limit "
+                                 f"{max_width}x{max_height}")
+    if pair.encoding not in ENCODINGS:
+        raise _fail("bad_encoding", f"unknown pair encoding {pair.encoding!r}")
+    _check_pair_bytes(pair.width, pair.height, pair.encoding, pair.left, pair.right)
+    if pair.encoding in RAW_CHANNELS:
+        shape: tuple[int, ...] = (pair.height, pair.width)
+        if RAW_CHANNELS[pair.encoding] == 3:
+            shape = (*shape, 3)
+        return (np.frombuffer(pair.left, np.uint8).reshape(shape),
+                np.frombuffer(pair.right, np.uint8).reshape(shape))
+    left = _decode_image(pair.left, pair, "left")
+    right = _decode_image(pair.right, pair, "right")
+    if left.shape != right.shape:
+        raise _fail("pair_size_mismatch", f"left decodes to shape {left.shape}, "
+                                          f"right to {right.shape}")
+    return left, right
+
+
+# --------------------------------------------------------------------------- Disparity
+
+def _parse_disparity(m: Any, max_width: int, max_height: int) -> Disparity:
+    robot, seq, stamp_ns = _header(m, DISPARITY)
+    width, height = _size(m, max_width, max_height)
+    max_disparity = _int(m, "max_disparity", 1, MAX_DISPARITY_LIMIT)
+    data = _bytes(m, "data")
+    raw = _map(m, "timings_ms", required=False) or {}
+    if len(raw) > MAX_TIMINGS:
+        raise _fail("bad_field", f"timings_ms has {len(raw)} entries, the limit is {MAX_TIMINGS}")
+    timings: dict[str, float] = {}
+    for name in raw:
+        if not isinstance(name, str) or not 0 < len(name) <= MAX_NAME_LENGTH:
+            raise _fail("bad_field", f"timings_ms key {name!r} must be a string of 1 to "
+                                     f"{MAX_NAME_LENGTH} characters")
+        timings[name] = _float(raw, name, 0.0)  # type: ignore[assignment]
+    camera = _camera(m)
+    n = memoryview(data).nbytes
+    if n != width * height:
+        raise _fail("size_mismatch", f"disparity {width}x{height} needs {width * height} bytes, "
+                                     f"got {n}")
+    if max_disparity < 256:  # type: ignore[operator]
+        top = int(np.frombuffer(data, np.uint8).max())
+        if top >= max_disparity:  # type: ignore[operator]
+            raise _fail("bad_field", f"disparity value {top} is not below "
+                                     f"max_disparity={max_disparity}")
+    return Disparity(robot=robot, seq=seq, stamp_ns=stamp_ns, width=width, height=height,
+                     max_disparity=max_disparity, data=data, timings_ms=timings,  # type: ignore[arg-type]
+                     camera=camera)
+
+
+def _disparity_map(d: Disparity) -> dict[str, Any]:
+    if not isinstance(d, Disparity):
+        raise TypeError(f"encode_disparity needs a Disparity, got {type(d).__name__}")
+    if not isinstance(d.timings_ms, Mapping):
+        raise _fail("bad_field", "timings_ms must be a map of stage name -> milliseconds")
+    m: dict[str, Any] = {
+        "v": VERSION, "robot": d.robot, "seq": _index(d.seq, "seq"),
+        "stamp_ns": _index(d.stamp_ns, "stamp_ns"),
+        "width": _index(d.width, "width"), "height": _index(d.height, "height"),
+        "max_disparity": _index(d.max_disparity, "max_disparity"), "data": d.data,
+        "timings_ms": {k: _number(v, f"timings_ms.{k}") for k, v in d.timings_ms.items()},
+    }
+    camera = _camera_map(d.camera)
+    if camera is not None:
+        m["camera"] = camera
+    return m
+
+
+def disparity_from_array(disp: np.ndarray, *, robot: str, seq: int, stamp_ns: int,
+                         max_disparity: int, timings_ms: Mapping[str, float] | None = None,
+                         camera: Camera | None = None) -> Disparity:
+    """Build a Disparity from a uint8 HxW array (values below ``max_disparity``)."""
+    arr = np.asarray(disp)
+    if arr.dtype != np.uint8 or arr.ndim != 2:
+        raise _fail("bad_field", f"disparity must be a uint8 HxW array, got {arr.dtype} "
+                                 f"{arr.shape}")
+    d = Disparity(robot=robot, seq=seq, stamp_ns=stamp_ns, width=int(arr.shape[1]),
+                  height=int(arr.shape[0]), max_disparity=max_disparity,
+                  data=np.ascontiguousarray(arr).tobytes(),
+                  timings_ms=dict(timings_ms or {}), camera=camera)
+    _parse_disparity(_disparity_map(d), MAX_WIDTH, MAX_HEIGHT)
+    return d
+
+
+def encode_disparity(d: Disparity) -> bytes:
+    """The msgpack payload of a Disparity (validated like ``decode_disparity``)."""
+    m = _disparity_map(d)
+    _parse_disparity(m, MAX_WIDTH, MAX_HEIGHT)
+    return _pack(m)
+
+
+def decode_disparity(payload: Any, *, max_width: int = MAX_WIDTH, max_height: int = MAX_HEIGHT,
+                     max_payload: int | None = None) -> Disparity:
+    """Validate and decode a Disparity payload; MessageError if bad."""
+    limit = (disparity_payload_limit(max_width, max_height) if max_payload is None
+             else max_payload)
+    return _parse_disparity(_unpack(payload, DISPARITY, limit), max_width, max_height)
+
+
+def disparity_array(d: Disparity) -> np.ndarray:
+    """The disparity map as a read-only uint8 HxW view of the message bytes (no copy)."""
+    n = memoryview(d.data).nbytes
+    if n != d.width * d.height:
+        raise _fail("size_mismatch", f"disparity {d.width}x{d.height} needs "
+                                     f"{d.width * d.height} bytes, got {n}")
+    return np.frombuffer(d.data, np.uint8).reshape(d.height, d.width)
+
+
+# --------------------------------------------------------------------------- Direction
+
+def _parse_direction(m: Any) -> Direction:
+    robot, seq, stamp_ns = _header(m, DIRECTION)
+    angle = _float(m, "angle_deg", -180.0, 180.0)
+    backward = _float(m, "backward", 0.0, 1.0)
+    action = _str(m, "action", max_length=16)
+    if action not in ACTIONS:
+        raise _fail("bad_field", f"unknown action {action!r}: use one of {', '.join(ACTIONS)}")
+    inputs = _map(m, "inputs")
+    try:
+        pcts = [_float(inputs, name, 0.0, 100.0)  # type: ignore[arg-type]
+                for name in ("left_pct", "center_pct", "right_pct")]
+    except MessageError as exc:
+        raise _fail(exc.reason, f"inputs: {exc.detail}") from None
+    latency = _float(m, "latency_ms")
+    stale = _bool(m, "stale", required=False) or False
+    reason = _str(m, "reason", required=False) or ""
+    if stale and action != "stop":
+        raise _fail("bad_field", f"stale is true only on 'stop' messages, got action {action!r}")
+    return Direction(robot=robot, seq=seq, stamp_ns=stamp_ns, angle_deg=angle,  # type: ignore[arg-type]
+                     backward=backward, action=action, left_pct=pcts[0],  # type: ignore[arg-type]
+                     center_pct=pcts[1], right_pct=pcts[2], latency_ms=latency,  # type: ignore[arg-type]
+                     stale=stale, reason=reason)
+
+
+def _direction_map(d: Direction) -> dict[str, Any]:
+    if not isinstance(d, Direction):
+        raise TypeError(f"encode_direction needs a Direction, got {type(d).__name__}")
+    return {
+        "v": VERSION, "robot": d.robot, "seq": _index(d.seq, "seq"),
+        "stamp_ns": _index(d.stamp_ns, "stamp_ns"),
+        "angle_deg": _number(d.angle_deg, "angle_deg"),
+        "backward": _number(d.backward, "backward"), "action": d.action,
+        "inputs": {"left_pct": _number(d.left_pct, "left_pct"),
+                   "center_pct": _number(d.center_pct, "center_pct"),
+                   "right_pct": _number(d.right_pct, "right_pct")},
+        "latency_ms": _number(d.latency_ms, "latency_ms"),
+        "stale": bool(d.stale), "reason": d.reason,
+    }
+
+
+def encode_direction(d: Direction) -> bytes:
+    """The msgpack payload of a Direction (validated like ``decode_direction``)."""
+    m = _direction_map(d)
+    _parse_direction(m)
+    return _pack(m)
+
+
+def decode_direction(payload: Any, *, max_payload: int = DIRECTION_PAYLOAD_LIMIT) -> Direction:
+    """Validate and decode a Direction payload; MessageError if bad."""
+    return _parse_direction(_unpack(payload, DIRECTION, max_payload))
+
+
+# --------------------------------------------------------------------------- generic
+
+def encode(msg: Message) -> bytes:
+    """Encode any message (dispatch on its type)."""
+    kind = kind_of(msg)
+    if kind == PAIR:
+        return encode_pair(msg)  # type: ignore[arg-type]
+    if kind == DISPARITY:
+        return encode_disparity(msg)  # type: ignore[arg-type]
+    return encode_direction(msg)  # type: ignore[arg-type]
+
+
+def decode(kind: str, payload: Any, *, max_width: int = MAX_WIDTH,
+           max_height: int = MAX_HEIGHT) -> Message:
+    """Decode a payload of the given kind (``pair``, ``disparity``, ``direction``)."""
+    _check_kind(kind)
+    if kind == PAIR:
+        return decode_pair(payload, max_width=max_width, max_height=max_height)
+    if kind == DISPARITY:
+        return decode_disparity(payload, max_width=max_width, max_height=max_height)
+    return decode_direction(payload)
+
+
+def decode_for_key(key: str, payload: Any, *, max_width: int = MAX_WIDTH,
+                   max_height: int = MAX_HEIGHT) -> Message:
+    """Decode a payload received on a stereonav key (the key's topic says the kind).
+
+    ValueError if the key is not a pair/disparity/direction key; MessageError if the payload
+    is bad.
+    """
+    topic = keys.topic_of(key)
+    if topic not in KINDS:
+        raise ValueError(f"{key!r} does not carry messages (it is a {topic} key)")
+    return decode(topic, payload, max_width=max_width, max_height=max_height)
+
+
+def to_jsonable(msg: Message) -> dict[str, Any]:
+    """The message as its wire map, ready for ``json.dumps``, with each bytes field replaced
+    by ``<field>_len`` (its length in bytes). Absent optional fields are omitted."""
+    kind = kind_of(msg)
+    if kind == PAIR:
+        m = _pair_map(msg)  # type: ignore[arg-type]
+        blobs = ("left", "right")
+    elif kind == DISPARITY:
+        m = _disparity_map(msg)  # type: ignore[arg-type]
+        blobs = ("data",)
+    else:
+        m = _direction_map(msg)  # type: ignore[arg-type]
+        blobs = ()
+    out: dict[str, Any] = {}
+    for name, value in m.items():
+        if name in blobs:
+            out[f"{name}_len"] = memoryview(value).nbytes
+        elif isinstance(value, dict):
+            out[name] = dict(value)
+        else:
+            out[name] = value
+    return out
