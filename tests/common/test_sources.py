@@ -1,0 +1,408 @@
+"""Frame sources over real files written to tmp_path: layouts, globs, options, video,
+rectification."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from common.sources import (
+    Frame,
+    FrameSource,
+    Rectifier,
+    SourceError,
+    open_source,
+    parse_spec,
+    split_side_by_side,
+)
+
+
+def _img(seed: int, shape: tuple[int, ...] = (48, 64)) -> np.ndarray:
+    return np.random.default_rng(seed).integers(0, 256, shape, dtype=np.uint8)
+
+
+def _write_pairs(root: Path, lname: str, rname: str, n: int, ext: str = ".png") -> list:
+    (root / lname).mkdir(parents=True)
+    (root / rname).mkdir(parents=True)
+    pairs = []
+    for i in range(n):
+        left, right = _img(2 * i), _img(2 * i + 1)
+        # names sort by text: 2 < 10 must not matter, the zero padding decides
+        cv2.imwrite(str(root / lname / f"{i:04d}{ext}"), left)
+        cv2.imwrite(str(root / rname / f"{i:04d}{ext}"), right)
+        pairs.append((left, right))
+    return pairs
+
+
+@pytest.mark.parametrize(
+    ("lname", "rname"),
+    [("left", "right"), ("image_2", "image_3"), ("image_0", "image_1"),
+     ("image_02/data", "image_03/data")],
+)
+def test_folder_layouts(tmp_path: Path, lname: str, rname: str) -> None:
+    pairs = _write_pairs(tmp_path, lname, rname, 4)
+    with open_source(tmp_path) as src:
+        assert isinstance(src, FrameSource)
+        assert src.count == 4 and len(src) == 4
+        frames = list(src)
+    assert [f.index for f in frames] == [0, 1, 2, 3]
+    for f, (left, right) in zip(frames, pairs, strict=True):
+        assert np.array_equal(f.left, left) and np.array_equal(f.right, right)
+        assert f.recorded_stamp_ns is None
+    # a frame unpacks as (left, right, recorded_stamp_ns), as design.md describes
+    left, right, stamp = frames[2]
+    assert np.array_equal(left, pairs[2][0]) and stamp is None
+
+
+def test_sorted_name_order(tmp_path: Path) -> None:
+    (tmp_path / "left").mkdir()
+    (tmp_path / "right").mkdir()
+    for name, seed in (("b.png", 1), ("a.png", 0), ("c.png", 2)):
+        cv2.imwrite(str(tmp_path / "left" / name), _img(seed))
+        cv2.imwrite(str(tmp_path / "right" / name), _img(seed + 10))
+    (tmp_path / "left" / "notes.txt").write_text("not an image")
+    frames = list(open_source(str(tmp_path)))
+    assert len(frames) == 3
+    assert np.array_equal(frames[0].left, _img(0)) and np.array_equal(frames[2].left, _img(2))
+
+
+@pytest.mark.parametrize(
+    ("lname", "rname"),
+    [("im2.png", "im6.png"), ("im2.ppm", "im6.ppm"), ("im0.png", "im1.png"),
+     ("scene1.row3.col3.ppm", "scene1.row3.col4.ppm")],
+)
+def test_middlebury_names(tmp_path: Path, lname: str, rname: str) -> None:
+    left, right = _img(1, (30, 40, 3)), _img(2, (30, 40, 3))
+    cv2.imwrite(str(tmp_path / lname), left)
+    cv2.imwrite(str(tmp_path / rname), right)
+    frames = list(open_source(tmp_path))
+    assert len(frames) == 1
+    assert frames[0].left.shape == (30, 40, 3)
+    assert np.array_equal(frames[0].left, left) and np.array_equal(frames[0].right, right)
+
+
+def test_gray_option_and_16bit(tmp_path: Path) -> None:
+    left, right = _img(1, (30, 40, 3)), _img(2, (30, 40, 3))
+    cv2.imwrite(str(tmp_path / "im2.png"), left)
+    cv2.imwrite(str(tmp_path / "im6.png"), (right.astype(np.uint16) * 257))
+    f = next(open_source(tmp_path, gray=True))
+    assert f.left.shape == (30, 40) and f.left.dtype == np.uint8
+    assert np.array_equal(f.left, cv2.cvtColor(left, cv2.COLOR_BGR2GRAY))
+    assert np.array_equal(f.right, cv2.cvtColor(right, cv2.COLOR_BGR2GRAY))
+
+
+def test_glob_flags(tmp_path: Path) -> None:
+    for i in range(3):
+        cv2.imwrite(str(tmp_path / f"frame{i}_L.png"), _img(i))
+        cv2.imwrite(str(tmp_path / f"frame{i}_R.png"), _img(i + 50))
+    with pytest.raises(SourceError, match="no stereo layout"):
+        open_source(tmp_path)
+    src = open_source(tmp_path, left_glob="*_L.png", right_glob="*_R.png")
+    frames = list(src)
+    assert len(frames) == 3
+    assert np.array_equal(frames[1].left, _img(1)) and np.array_equal(frames[1].right, _img(51))
+    with pytest.raises(SourceError, match="both"):
+        open_source(tmp_path, left_glob="*_L.png")
+    with pytest.raises(SourceError, match="matches left_glob"):
+        open_source(tmp_path, left_glob="*_X.png", right_glob="*_R.png")
+    with pytest.raises(SourceError, match="distinct"):
+        open_source(tmp_path, left_glob="*.png", right_glob="*_R.png")
+
+
+def test_start_count_loop(tmp_path: Path) -> None:
+    pairs = _write_pairs(tmp_path, "left", "right", 5)
+    src = open_source(tmp_path, start=2)
+    assert src.count == 3
+    assert [f.index for f in src] == [2, 3, 4]
+    src = open_source(tmp_path, start=1, count=2)
+    assert src.count == 2 and [f.index for f in src] == [1, 2]
+    src = open_source(tmp_path, count=99)
+    assert src.count == 5
+    with open_source(tmp_path, start=3, loop=True) as src:
+        got = [next(src) for _ in range(5)]
+    assert [f.index for f in got] == [3, 4, 3, 4, 3]
+    assert np.array_equal(got[2].left, pairs[3][0])
+    with open_source(tmp_path, start=1, count=2, loop=True) as src:
+        assert [next(src).index for _ in range(5)] == [1, 2, 1, 2, 1]
+    # closing stops the iteration
+    src = open_source(tmp_path, loop=True)
+    next(src)
+    src.close()
+    assert list(src) == []
+    with pytest.raises(SourceError, match="past the end"):
+        open_source(tmp_path, start=5)
+    for bad in ({"start": -1}, {"count": 0}, {"start": 1.5}, {"size": (0, 10)}):
+        with pytest.raises(SourceError):
+            open_source(tmp_path, **bad)
+    with pytest.raises(SourceError, match="unknown source option"):
+        open_source(tmp_path, colour=True)
+
+
+def test_mismatched_counts_and_sizes(tmp_path: Path) -> None:
+    _write_pairs(tmp_path, "left", "right", 3)
+    (tmp_path / "right" / "0002.png").unlink()
+    with pytest.raises(SourceError, match="3 left images but 2 right images"):
+        open_source(tmp_path)
+    other = tmp_path / "sizes"
+    _write_pairs(other, "left", "right", 2)
+    cv2.imwrite(str(other / "right" / "0001.png"), _img(9, (40, 64)))
+    src = open_source(other)
+    next(src)
+    with pytest.raises(SourceError, match="same size"):
+        next(src)
+    empty = tmp_path / "empty"
+    (empty / "left").mkdir(parents=True)
+    (empty / "right").mkdir()
+    with pytest.raises(SourceError, match="no images"):
+        open_source(empty)
+    (tmp_path / "broken").mkdir()
+    (tmp_path / "broken" / "im2.png").write_bytes(b"not a png")
+    (tmp_path / "broken" / "im6.png").write_bytes(b"not a png")
+    with pytest.raises(SourceError, match="cannot read image"):
+        next(open_source(tmp_path / "broken"))
+
+
+def test_resize_scales_camera(tmp_path: Path) -> None:
+    _write_pairs(tmp_path, "left", "right", 2)
+    (tmp_path / "manifest.json").write_text('{"camera": {"focal_px": 50.0, "baseline_m": 0.1}}')
+    src = open_source(tmp_path, size="32x24")
+    assert src.camera.focal_px == 50.0
+    f = next(src)
+    assert f.left.shape == (24, 32) and f.right.shape == (24, 32)
+    assert src.camera.focal_px == pytest.approx(25.0) and src.camera.baseline_m == 0.1
+    assert np.array_equal(f.left, cv2.resize(_img(0), (32, 24), interpolation=cv2.INTER_AREA))
+
+
+def test_bundled_sample_spec() -> None:
+    with open_source("sample", count=2) as src:
+        assert src.count == 2
+        frames = list(src)
+        assert src.camera is not None and src.camera.focal_px == pytest.approx(277.0)
+    assert frames[0].left.shape == (240, 320) and frames[0].left.dtype == np.uint8
+
+
+def _write_video(path: Path, frames: list[np.ndarray], fourcc: str) -> None:
+    h, w = frames[0].shape[:2]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), 10.0, (w, h), True)
+    if not writer.isOpened():
+        pytest.skip(f"this OpenCV build cannot write {fourcc} into {path.suffix}")
+    for f in frames:
+        writer.write(f)
+    writer.release()
+
+
+def test_side_by_side_video(tmp_path: Path) -> None:
+    lefts = [_img(i, (32, 40, 3)) for i in range(6)]
+    rights = [_img(100 + i, (32, 40, 3)) for i in range(6)]
+    path = tmp_path / "sbs.avi"
+    _write_video(path, [np.hstack([a, b]) for a, b in zip(lefts, rights, strict=True)], "FFV1")
+    with open_source(str(path)) as src:
+        assert src.kind == "video" and src.count == 6
+        frames = list(src)
+    assert [f.index for f in frames] == list(range(6))
+    for f, a, b in zip(frames, lefts, rights, strict=True):  # FFV1 is lossless
+        assert np.array_equal(f.left, a) and np.array_equal(f.right, b)
+    with open_source(path, start=4, loop=True) as src:
+        got = [next(src) for _ in range(4)]
+    assert [f.index for f in got] == [4, 5, 4, 5]
+    assert np.array_equal(got[2].left, lefts[4])
+    with open_source(path, start=1, count=2, gray=True) as src:
+        frames = list(src)
+    assert [f.index for f in frames] == [1, 2] and frames[0].left.ndim == 2
+
+
+def test_odd_width_video_and_bad_file(tmp_path: Path) -> None:
+    with pytest.raises(SourceError, match="even width"):
+        split_side_by_side(_img(0, (32, 41, 3)))
+    a, b = split_side_by_side(_img(0, (32, 40, 3)))
+    assert a.shape == b.shape == (32, 20, 3)
+    junk = tmp_path / "junk.mp4"
+    junk.write_bytes(b"\0" * 100)
+    with pytest.raises(SourceError, match="cannot open video"):
+        open_source(junk)
+
+
+def test_parse_spec() -> None:
+    assert parse_spec("device:0").devices == (0,)
+    assert parse_spec("device:/dev/video4").devices == ("/dev/video4",)
+    assert parse_spec("0,2").devices == (0, 2)
+    assert parse_spec("/dev/video0,/dev/video2").devices == ("/dev/video0", "/dev/video2")
+    assert parse_spec("/dev/video9").kind == "devices"
+    assert parse_spec("run.mcap").kind == "mcap"
+    assert parse_spec("sample").kind == "sample"
+    for bad, msg in (("", "empty"), ("device:cam", "bad camera device"), ("0,1,2", "LEFT,RIGHT"),
+                     ("nowhere/at/all", "no file or folder"), ("missing.avi", "no video file")):
+        with pytest.raises(SourceError, match=msg):
+            parse_spec(bad)
+
+
+def test_missing_device() -> None:
+    with pytest.raises(SourceError, match="cannot open camera device"):
+        open_source("device:/dev/video_stereonav_missing")
+
+
+def test_missing_recording(tmp_path: Path) -> None:
+    with pytest.raises(SourceError, match="no recording"):
+        open_source(tmp_path / "absent.mcap")
+
+
+def test_frame_is_frozen() -> None:
+    f = Frame(_img(0), _img(1), 3)
+    with pytest.raises(AttributeError):
+        f.index = 4  # type: ignore[misc]
+    assert f.width == 64 and f.height == 48 and f.recorded_stamp_ns is None
+
+
+# --------------------------------------------------------------------------- rectification
+
+K = np.array([[80.0, 0.0, 39.5], [0.0, 80.0, 29.5], [0.0, 0.0, 1.0]])
+
+
+def _write_calib(path: Path, **mats: np.ndarray | tuple[int, int]) -> Path:
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    for name, value in mats.items():
+        if name == "image_size":
+            fs.write(name, np.array(value, np.float64).reshape(1, 2))
+        else:
+            fs.write(name, np.asarray(value, np.float64))
+    fs.release()
+    return path
+
+
+def _rot_y(deg: float) -> np.ndarray:
+    r, _ = cv2.Rodrigues(np.array([0.0, np.deg2rad(deg), 0.0]))
+    return r
+
+
+def _textured(seed: int, shape: tuple[int, int] = (60, 80)) -> np.ndarray:
+    small = np.random.default_rng(seed).integers(0, 256, (shape[0] // 4, shape[1] // 4))
+    return cv2.resize(small.astype(np.uint8), (shape[1], shape[0]), interpolation=cv2.INTER_CUBIC)
+
+
+def test_identity_calibration_keeps_images(tmp_path: Path) -> None:
+    _write_pairs(tmp_path, "left", "right", 1)
+    left, right = _textured(1), _textured(2)
+    cv2.imwrite(str(tmp_path / "left" / "0000.png"), left)
+    cv2.imwrite(str(tmp_path / "right" / "0000.png"), right)
+    for ext in (".yml", ".xml"):
+        calib = _write_calib(
+            tmp_path / f"calib{ext}", K1=K, D1=np.zeros((1, 5)), K2=K, D2=np.zeros((1, 5)),
+            R=np.eye(3), T=np.array([[-0.12], [0.0], [0.0]]), image_size=(80, 60),
+        )
+        f = next(open_source(tmp_path, calibration=calib))
+        assert np.array_equal(f.left, left) and np.array_equal(f.right, right)
+
+
+def test_given_rectification_rotation(tmp_path: Path) -> None:
+    left, right = _textured(3), _textured(4)
+    cv2.imwrite(str(tmp_path / "im0.png"), left)
+    cv2.imwrite(str(tmp_path / "im1.png"), right)
+    r2 = _rot_y(4.0)
+    p1 = np.hstack([K, np.zeros((3, 1))])
+    p2 = np.hstack([K, np.array([[-80.0 * 0.12], [0.0], [0.0]])])
+    calib = _write_calib(tmp_path / "c.yml", M1=K, M2=K, R1=np.eye(3), R2=r2, P1=p1, P2=p2)
+    rect = Rectifier(calib)
+    f = next(open_source(tmp_path, calibration=rect))
+    assert np.array_equal(f.left, left)
+    # rectified(x) = raw(K R2^T K^-1 x): a homography warp by H = K R2 K^-1
+    expected = cv2.warpPerspective(right, K @ r2 @ np.linalg.inv(K), (80, 60))
+    inner = (slice(5, -5), slice(12, -12))
+    diff = np.abs(f.right[inner].astype(int) - expected[inner].astype(int))
+    assert diff.max() <= 2 and not np.array_equal(f.right, right)
+    assert rect.focal_px == 80.0 and rect.baseline_m == pytest.approx(0.12)
+
+
+def _blobs(shape: tuple[int, int], points: np.ndarray) -> np.ndarray:
+    ys, xs = np.mgrid[0 : shape[0], 0 : shape[1]].astype(np.float64)
+    img = np.zeros(shape)
+    for x, y in points:
+        img += 250.0 * np.exp(-((xs - x) ** 2 + (ys - y) ** 2) / (2 * 1.2**2))
+    return np.clip(img, 0, 255).astype(np.uint8)
+
+
+def _centroids(img: np.ndarray) -> np.ndarray:
+    n, labels = cv2.connectedComponents((img > 60).astype(np.uint8))
+    out = []
+    for k in range(1, n):
+        m = labels == k
+        w = img.astype(np.float64) * m
+        ys, xs = np.nonzero(m)
+        out.append(((w[ys, xs] * xs).sum() / w[ys, xs].sum(), (w[ys, xs] * ys).sum() / w.sum()))
+    return np.array(sorted(out, key=lambda p: p[1]))
+
+
+def test_stereo_rectify_aligns_rows(tmp_path: Path) -> None:
+    """Raw cameras with a known relative rotation: after rectification, each 3-D point lies
+    on the same row in both views, and to the right in the left view."""
+    size = (160, 120)
+    k = np.array([[150.0, 0.0, 79.5], [0.0, 150.0, 59.5], [0.0, 0.0, 1.0]])
+    r = _rot_y(3.0) @ cv2.Rodrigues(np.array([0.02, 0.0, 0.01]))[0]
+    t = np.array([-0.12, 0.0, 0.0])
+    pts = np.array([[-0.3, -0.25, 2.0], [0.2, -0.1, 1.5], [0.0, 0.05, 3.0], [-0.2, 0.2, 2.5],
+                    [0.3, 0.3, 2.2]])
+    raw_l = [(k @ p)[:2] / (k @ p)[2] for p in pts]
+    raw_r = [(k @ (r @ p + t))[:2] / (k @ (r @ p + t))[2] for p in pts]
+    cv2.imwrite(str(tmp_path / "im2.png"), _blobs(size[::-1], np.array(raw_l)))
+    cv2.imwrite(str(tmp_path / "im6.png"), _blobs(size[::-1], np.array(raw_r)))
+    raw = _centroids(_blobs(size[::-1], np.array(raw_r)))
+    calib = _write_calib(tmp_path / "stereo.yml", K1=k, D1=np.zeros(5), K2=k, D2=np.zeros(5),
+                         R=r, T=t.reshape(3, 1))
+    f = next(open_source(tmp_path, calibration=calib))
+    cl, cr = _centroids(f.left), _centroids(f.right)
+    assert len(cl) == len(cr) == len(pts)
+    assert np.abs(cl[:, 1] - cr[:, 1]).max() < 0.3  # same rows after rectification
+    assert (cl[:, 0] - cr[:, 0]).min() > 1.0  # positive disparities
+    raw_l_c = _centroids(_blobs(size[::-1], np.array(raw_l)))
+    assert np.abs(raw_l_c[:, 1] - raw[:, 1]).max() > 1.0  # they were not aligned before
+
+
+def test_calibration_errors(tmp_path: Path) -> None:
+    with pytest.raises(SourceError, match="no calibration file"):
+        Rectifier(tmp_path / "none.yml")
+    (tmp_path / "bad.yml").write_text("this: [is not\n")
+    with pytest.raises(SourceError, match="cannot read calibration"):
+        Rectifier(tmp_path / "bad.yml")
+    with pytest.raises(SourceError, match="K1 and K2"):
+        Rectifier(_write_calib(tmp_path / "nok.yml", R=np.eye(3)))
+    with pytest.raises(SourceError, match="R and T"):
+        Rectifier(_write_calib(tmp_path / "nor.yml", K1=K, K2=K))
+    _write_pairs(tmp_path / "pairs", "left", "right", 1)
+    calib = _write_calib(tmp_path / "c.yml", K1=K, K2=K, R=np.eye(3),
+                         T=np.array([-0.1, 0, 0]), image_size=(640, 480))
+    with pytest.raises(SourceError, match="640x480"):
+        next(open_source(tmp_path / "pairs", calibration=calib))
+
+
+def test_mcap_recording(tmp_path: Path) -> None:
+    """``.mcap`` goes to common.recording.McapPairSource; start/count/size still apply."""
+    from common import messages
+    from common.recording import Recorder
+
+    path = tmp_path / "run.mcap"
+    cam = messages.Camera(80.0, 0.12)
+    with Recorder(path, foxglove=False) as rec:
+        for i in range(4):
+            pair = messages.pair_from_images(
+                _img(i), _img(i + 10), robot="bot", seq=i, stamp_ns=1_000_000_000 + i * 10**8,
+                camera=cam,
+            )
+            rec.write_message(pair, log_time_ns=1_000_000_000 + i * 10**8)
+    with open_source(path) as src:
+        assert src.kind == "mcap" and src.count == 4
+        frames = list(src)
+    assert [f.recorded_stamp_ns for f in frames] == [1_000_000_000 + i * 10**8 for i in range(4)]
+    assert all(np.array_equal(f.left, _img(i)) for i, f in enumerate(frames))
+    assert all(np.array_equal(f.right, _img(i + 10)) for i, f in enumerate(frames))
+    with open_source(str(path), start=1, count=2, size=(32, 24)) as src:
+        frames = list(src)
+        assert src.camera is not None and src.camera.focal_px == pytest.approx(40.0)
+    assert len(frames) == 2 and frames[0].left.shape == (24, 32)
+    assert frames[0].recorded_stamp_ns == 1_100_000_000
+    with open_source(path, loop=True) as src:
+        stamps = [next(src).recorded_stamp_ns for _ in range(6)]
+    assert stamps[4] == stamps[0] and stamps[5] == stamps[1]
+    with pytest.raises(SourceError):
+        open_source(path, robot="other")
