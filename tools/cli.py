@@ -25,6 +25,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "eval": ("tools.evaluate", "Middlebury-style scores of a disparity map vs ground truth"),
     "synth": ("tools.synth", "render synthetic stereo scenes with exact ground truth"),
     "certs": ("tools.certs", "create a CA and one TLS certificate per service"),
+    "bandwidth": ("tools.bandwidth", "measure the link bandwidth each pair encoding needs"),
     "laptop": ("tools.laptop", "start the laptop side (disparity and/or decide) in one command"),
     "record": ("tools.record", "record the bus into an MCAP file (Foxglove-ready)"),
     "replay": ("tools.replay", "republish every recorded topic of an MCAP file"),

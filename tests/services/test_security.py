@@ -1,0 +1,228 @@
+"""TLS, mutual TLS and access control, with certificates made by ``stereonav certs``.
+
+A router session opened from the generated ``router.json5`` (its listen endpoint moved to a
+free loopback port) and client sessions opened from the generated ``<service>.json5``:
+who can connect, and who can publish where.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("cryptography", reason="stereonav certs needs 'cryptography' "
+                                           "(pip install -e '.[security]')")
+import zenoh
+
+from common.certs import PUBLISHERS
+from tests.conftest import free_port
+from tools import cli
+
+pytestmark = pytest.mark.slow
+
+IDENTITIES = ("camera", "disparity", "decide", "laptop")
+
+
+def _certs(out: Path, *extra: str) -> Path:
+    assert cli.main(["certs", str(out), "--hosts", "localhost,127.0.0.1", *extra]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def pki(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = _certs(tmp_path_factory.mktemp("pki") / "certs")
+    # an identity unknown to the router's access control, signed by the same CA
+    assert cli.main(["certs", str(out), "--services", "intruder", "--ca-dir", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def other_pki(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return _certs(tmp_path_factory.mktemp("other") / "certs")
+
+
+@pytest.fixture(scope="module")
+def router(pki: Path) -> Iterator[int]:
+    port = free_port()
+    conf = zenoh.Config.from_file(str(pki / "router.json5"))
+    conf.insert_json5("listen/endpoints", json.dumps([f"tls/127.0.0.1:{port}"]))
+    with zenoh.open(conf):
+        yield port
+
+
+def client_conf(pki: Path, name: str, port: int, *, wait: bool = False,
+                protocol: str = "tls") -> zenoh.Config:
+    """The generated config of ``name``, pointed at the test router. Without ``wait`` the
+    session fails at once if the router refuses it (instead of retrying forever)."""
+    conf = zenoh.Config.from_file(str(pki / f"{name}.json5"))
+    conf.insert_json5("connect/endpoints", json.dumps([f"{protocol}/127.0.0.1:{port}"]))
+    if not wait:
+        conf.insert_json5("connect/timeout_ms", "0")
+        conf.insert_json5("connect/exit_on_failure", "true")
+    return conf
+
+
+def assert_refused(conf: zenoh.Config) -> None:
+    start = time.monotonic()
+    with pytest.raises(zenoh.ZError, match="Unable to connect"):
+        with zenoh.open(conf):
+            pass
+    assert time.monotonic() - start < 5
+
+
+def test_the_generated_identities_connect(pki: Path, router: int) -> None:
+    for name in IDENTITIES:
+        with zenoh.open(client_conf(pki, name, router)) as session:
+            assert len(session.info.routers_zid()) == 1, name
+
+
+def test_client_without_the_ca_is_refused(pki: Path, router: int) -> None:
+    conf = client_conf(pki, "decide", router)
+    conf.insert_json5("transport/link/tls/root_ca_certificate", "null")
+    assert_refused(conf)
+
+
+def test_client_without_a_certificate_is_refused(pki: Path, router: int) -> None:
+    conf = client_conf(pki, "decide", router)
+    conf.insert_json5("transport/link/tls/enable_mtls", "false")
+    conf.insert_json5("transport/link/tls/connect_certificate", "null")
+    conf.insert_json5("transport/link/tls/connect_private_key", "null")
+    assert_refused(conf)
+
+
+def test_certificate_from_another_ca_is_refused(pki: Path, other_pki: Path,
+                                                router: int) -> None:
+    # it even trusts our router (our CA as root): only the router's check can refuse it
+    conf = client_conf(other_pki, "decide", router)
+    conf.insert_json5("transport/link/tls/root_ca_certificate",
+                      json.dumps(str(pki / "ca.pem")))
+    assert_refused(conf)
+    # and a router of another CA is not trusted by our client
+    assert_refused(client_conf(other_pki, "decide", router))
+
+
+def test_plain_tcp_to_the_tls_port_is_refused(router: int) -> None:
+    conf = zenoh.Config.from_json5(json.dumps({
+        "mode": "client",
+        "connect": {"endpoints": [f"tcp/127.0.0.1:{router}"], "timeout_ms": 0,
+                    "exit_on_failure": True},
+        "scouting": {"multicast": {"enabled": False}},
+    }))
+    assert_refused(conf)
+
+
+class Inbox:
+    def __init__(self) -> None:
+        self.payloads: list[bytes] = []
+        self.arrived = threading.Event()
+
+    def __call__(self, sample: zenoh.Sample) -> None:
+        data = sample.payload.to_bytes()
+        self.payloads.append(data)
+        if data.startswith(b"allowed"):
+            self.arrived.set()
+
+
+@pytest.mark.parametrize("topic", list(PUBLISHERS))
+def test_only_the_owner_publishes_on_its_topic(pki: Path, router: int, topic: str) -> None:
+    owner = PUBLISHERS[topic]
+    key = f"stereonav/r1/{topic}"
+    inbox = Inbox()
+    with zenoh.open(client_conf(pki, "laptop", router)) as reader:
+        sub = reader.declare_subscriber(f"stereonav/*/{topic}", inbox)
+        sessions = {name: zenoh.open(client_conf(pki, name, router))
+                    for name in (*IDENTITIES, "intruder")}
+        try:
+            time.sleep(0.3)  # the subscription reaches the router
+            for _ in range(3):
+                for name, session in sessions.items():
+                    if name != owner:
+                        session.put(key, f"denied from {name}".encode())
+            time.sleep(0.2)
+            sessions[owner].put(key, f"allowed from {owner}".encode())
+            assert inbox.arrived.wait(3), f"{owner}'s put on {topic} never arrived"
+            time.sleep(0.3)
+        finally:
+            for session in sessions.values():
+                session.close()
+        sub.undeclare()
+    assert inbox.payloads == [f"allowed from {owner}".encode()]
+
+
+def test_unknown_identity_receives_nothing(pki: Path, router: int) -> None:
+    inbox = Inbox()
+    with zenoh.open(client_conf(pki, "intruder", router)) as intruder, \
+            zenoh.open(client_conf(pki, "decide", router)) as decide:
+        intruder.declare_subscriber("stereonav/**", inbox)
+        control = Inbox()
+        with zenoh.open(client_conf(pki, "laptop", router)) as laptop:
+            laptop.declare_subscriber("stereonav/**", control)
+            time.sleep(0.3)
+            decide.put("stereonav/r1/direction", b"allowed")
+            assert control.arrived.wait(3)
+            time.sleep(0.3)
+    assert inbox.payloads == []
+
+
+def test_the_pipeline_runs_over_mutual_tls_with_one_flag_each(
+        pki: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Router, camera, disparity and decide as processes, each given its own generated
+    config (plus the test port): directions flow, and `stereonav status` (laptop identity)
+    lists the three services."""
+    from procs import Cluster
+
+    from common import messages
+
+    port = free_port()
+    endpoint = f"tls/127.0.0.1:{port}"
+    with Cluster(tmp_path, port) as c:
+        router = c.start("router", "--config", str(pki / "router.json5"), "--listen",
+                         endpoint, connect=False)
+        deadline = time.monotonic() + 20
+        while "listening on" not in router.log():
+            assert router.alive() and time.monotonic() < deadline, router.log()
+            time.sleep(0.02)
+        for name, extra in (("camera", ["--source", "sample", "--loop", "--fps", "10",
+                                        "--no-wait"]),
+                            ("disparity", []), ("decide", [])):
+            c.start(name, "--config", str(pki / f"{name}.json5"), "--connect", endpoint,
+                    *extra, connect=False)
+        got = threading.Event()
+
+        def on_direction(sample: zenoh.Sample) -> None:
+            if not messages.decode_direction(sample.payload.to_bytes()).stale:
+                got.set()
+
+        with zenoh.open(client_conf(pki, "laptop", port, wait=True)) as session:
+            sub = session.declare_subscriber("stereonav/*/direction", on_direction)
+            assert got.wait(90), c.logs()
+            sub.undeclare()
+        code = cli.main(["status", "--config", str(pki / "laptop.json5"), "--connect",
+                         endpoint, "--json", "--timeout", "5"])
+        assert code == 0
+        rows = json.loads(capsys.readouterr().out)
+        assert {r["service"] for r in rows if r["alive"] and r["answered"]} == {
+            "camera", "disparity", "decide"}
+
+
+def test_identities_made_later_with_the_same_ca_work(tmp_path: Path) -> None:
+    """The documented split: the robot's set first, the laptop's later with --ca-dir."""
+    robot = _certs(tmp_path / "robot", "--services", "router,camera,disparity")
+    laptop = tmp_path / "laptop"
+    assert cli.main(["certs", str(laptop), "--services", "decide,laptop", "--ca-dir",
+                     str(robot)]) == 0
+    port = free_port()
+    conf = zenoh.Config.from_file(str(robot / "router.json5"))
+    conf.insert_json5("listen/endpoints", json.dumps([f"tls/127.0.0.1:{port}"]))
+    inbox = Inbox()
+    with zenoh.open(conf), zenoh.open(client_conf(laptop, "laptop", port)) as reader, \
+            zenoh.open(client_conf(laptop, "decide", port)) as decide:
+        reader.declare_subscriber("stereonav/*/direction", inbox)
+        time.sleep(0.3)
+        decide.put("stereonav/r1/direction", b"allowed from decide")
+        assert inbox.arrived.wait(3)
