@@ -1,0 +1,279 @@
+"""Drawing the stereonav view of one frame (pure numpy/OpenCV, BGR uint8 images).
+
+The view is the left image (with the steering arrow) beside the disparity colour map (with
+the excluded 20 px frame dimmed, the three windows and their percentages), above a status
+bar that says the action in words, the angle, the move-backwards indicator and the latency.
+Used by ``stereonav view`` (video, PNGs, live page) and by the Foxglove channels of
+``stereonav record``.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import cv2
+import numpy as np
+
+from common import traversability
+
+log = logging.getLogger(__name__)
+
+COLORMAP = cv2.COLORMAP_JET       # blue = far (small disparity), red = near
+BACKWARD_THRESHOLD = 0.65         # the indicator above which the robot moves backwards
+FONT = cv2.FONT_HERSHEY_SIMPLEX
+
+_ACTION_WORDS = {
+    "forward": "FORWARD",
+    "left": "TURN LEFT",
+    "right": "TURN RIGHT",
+    "backward": "MOVE BACKWARDS",
+    "stop": "STOP",
+}
+_ACTION_COLOURS = {                # BGR
+    "forward": (80, 200, 80),
+    "left": (40, 200, 230),
+    "right": (40, 200, 230),
+    "backward": (60, 60, 235),
+    "stop": (40, 40, 220),
+}
+
+
+def action_words(action: str, *, stale: bool = False, reason: str = "") -> str:
+    """The action as the view writes it: ``TURN LEFT``, ``STOP (stale: no pairs)``..."""
+    words = _ACTION_WORDS.get(action, action.upper())
+    if stale:
+        words = f"{words} (stale{': ' + reason if reason else ''})"
+    return words
+
+
+def action_colour(action: str) -> tuple[int, int, int]:
+    return _ACTION_COLOURS.get(action, (200, 200, 200))
+
+
+def disparity_to_8bit(disp: np.ndarray, max_disparity: int) -> np.ndarray:
+    """The disparity map as the 8-bit image the thresholds apply to: d * 255 / (D - 1)."""
+    disp = np.asarray(disp)
+    if disp.ndim != 2:
+        raise ValueError(f"disparity must be a HxW array, got shape {disp.shape}")
+    if int(max_disparity) < 2:
+        raise ValueError(f"max_disparity must be >= 2, got {max_disparity}")
+    scaled = disp.astype(np.float32) * (255.0 / (int(max_disparity) - 1))
+    return np.clip(np.rint(scaled), 0, 255).astype(np.uint8)
+
+
+def disparity_colormap(disp: np.ndarray, max_disparity: int) -> np.ndarray:
+    """A BGR colour map of a disparity map (JET on the 8-bit scale: red = near)."""
+    return cv2.applyColorMap(disparity_to_8bit(disp, max_disparity), COLORMAP)
+
+
+def to_bgr(image: np.ndarray) -> np.ndarray:
+    """A contiguous BGR uint8 copy of a gray (HxW) or BGR (HxWx3) image."""
+    image = np.asarray(image)
+    if image.dtype != np.uint8:
+        raise ValueError(f"image must be uint8, got {image.dtype}")
+    if image.ndim == 2:
+        return cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+    if image.ndim == 3 and image.shape[2] == 3:
+        return np.ascontiguousarray(image).copy()
+    if image.ndim == 3 and image.shape[2] == 1:
+        return cv2.cvtColor(image[:, :, 0], cv2.COLOR_GRAY2BGR)
+    raise ValueError(f"image must be HxW or HxWx3, got shape {image.shape}")
+
+
+def _scale(width: int) -> float:
+    return max(0.35, min(1.2, width / 700.0))
+
+
+def put_text(img: np.ndarray, text: str, org: tuple[int, int], scale: float,
+             colour: tuple[int, int, int] = (255, 255, 255), *, thickness: int = 1,
+             background: tuple[int, int, int] | None = (0, 0, 0), anchor: str = "left") -> None:
+    """Text with an optional filled box behind it; ``anchor`` left|centre of ``org``."""
+    (tw, th), base = cv2.getTextSize(text, FONT, scale, thickness)
+    x, y = int(org[0]), int(org[1])
+    if anchor == "centre":
+        x -= tw // 2
+    if background is not None:
+        pad = max(1, round(3 * scale))
+        cv2.rectangle(img, (x - pad, y - th - pad), (x + tw + pad, y + base + pad - 1),
+                      background, cv2.FILLED)
+    cv2.putText(img, text, (x, y), FONT, scale, colour, thickness, cv2.LINE_AA)
+
+
+def _pct_colour(pct: float) -> tuple[int, int, int]:
+    """Green at <= 20 % (traversable), red at >= 80 %, through yellow (the fuzzy ramp)."""
+    t = min(1.0, max(0.0, (pct - 20.0) / 60.0))
+    if t < 0.5:
+        return (40, 220, round(80 + 2 * t * 175))
+    return (40, round(220 * (1.0 - (t - 0.5) * 2) + 40 * (t - 0.5) * 2), 255)
+
+
+def draw_windows(img: np.ndarray, pcts: Sequence[float] | None, *,
+                 border: int = traversability.DEFAULT_BORDER, zoom: int = 1) -> None:
+    """In place: dim the excluded frame, outline the three windows, write their percentages.
+
+    ``zoom``: the image is the disparity map enlarged ``zoom`` times (windows are computed
+    at the map's own size, then scaled)."""
+    h, w = img.shape[:2]
+    try:
+        wins = [tuple(v * zoom for v in win)
+                for win in traversability.windows(w // zoom, h // zoom, border)]
+    except ValueError:
+        log.debug("image %dx%d too small for windows with border %d", w, h, border)
+        return
+    b = border * zoom
+    if b > 0:
+        mask = np.ones((h, w), bool)
+        mask[b:h - b, b:w - b] = False
+        img[mask] = (img[mask] * 0.35).astype(np.uint8)
+    scale = _scale(w) * 1.1
+    thick = max(1, round(w / 400))
+    for i, (x0, y0, x1, y1) in enumerate(wins):
+        colour = (255, 255, 255) if pcts is None else _pct_colour(float(pcts[i]))
+        cv2.rectangle(img, (x0, y0), (x1 - 1, y1 - 1), colour, thick)
+        if pcts is not None:
+            label = f"{float(pcts[i]):.1f}%"
+            (_, th), _ = cv2.getTextSize(label, FONT, scale, 1)
+            put_text(img, label, ((x0 + x1) // 2, y0 + th + 2 * thick + 4), scale, colour,
+                     anchor="centre")
+
+
+def draw_arrow(img: np.ndarray, angle_deg: float, action: str) -> None:
+    """In place: the steering arrow from the bottom centre (0 = ahead, -30 = left)."""
+    h, w = img.shape[:2]
+    colour = action_colour(action)
+    thick = max(2, round(w / 120))
+    base = (w // 2, h - max(6, h // 20))
+    length = 0.4 * h
+    if action == "stop":
+        r = int(0.12 * min(w, h))
+        c = (w // 2, h // 2)
+        cv2.line(img, (c[0] - r, c[1] - r), (c[0] + r, c[1] + r), colour, thick, cv2.LINE_AA)
+        cv2.line(img, (c[0] - r, c[1] + r), (c[0] + r, c[1] - r), colour, thick, cv2.LINE_AA)
+        return
+    if action == "backward":
+        start = (w // 2, int(h * 0.45))
+        end = (w // 2, int(h * 0.45 + length * 0.8))
+    else:
+        theta = math.radians(float(angle_deg))
+        start = base
+        end = (round(base[0] + length * math.sin(theta)),
+               round(base[1] - length * math.cos(theta)))
+    cv2.arrowedLine(img, start, end, (0, 0, 0), thick + 2, cv2.LINE_AA, tipLength=0.25)
+    cv2.arrowedLine(img, start, end, colour, thick, cv2.LINE_AA, tipLength=0.25)
+
+
+def _placeholder(width: int, height: int, text: str) -> np.ndarray:
+    img = np.full((height, width, 3), 48, np.uint8)
+    put_text(img, text, (width // 2, height // 2), _scale(width), (200, 200, 200),
+             background=None, anchor="centre")
+    return img
+
+
+def _get(direction: Any, name: str, default: Any = None) -> Any:
+    if direction is None:
+        return default
+    if isinstance(direction, dict):
+        return direction.get(name, default)
+    return getattr(direction, name, default)
+
+
+def render_view(
+    left: np.ndarray | None,
+    disp: np.ndarray | None,
+    max_disparity: int,
+    direction: Any = None,
+    *,
+    border: int = traversability.DEFAULT_BORDER,
+    title: str = "",
+    size: tuple[int, int] | None = None,
+    min_width: int = 320,
+) -> np.ndarray:
+    """The whole view of one frame as one BGR image.
+
+    ``left``: gray or BGR image (or None); ``disp``: uint8 disparity map (or None);
+    ``direction``: a ``messages.Direction`` (or a dict with its fields, or None: no
+    decision known). ``size`` = (width, height) of each panel when neither image is given.
+    Panels take the disparity map's size (enlarged a whole number of times, pixels kept
+    square and sharp, up to ``min_width`` for readable text); the left image is resized to
+    it if needed.
+    """
+    if disp is not None:
+        height, width = np.asarray(disp).shape[:2]
+    elif left is not None:
+        height, width = np.asarray(left).shape[:2]
+    else:
+        width, height = size or (320, 240)
+    zoom = max(1, -(-int(min_width) // int(width)))
+    width, height = width * zoom, height * zoom
+
+    if left is not None:
+        left_panel = to_bgr(left)
+        if left_panel.shape[:2] != (height, width):
+            shrink = left_panel.shape[1] > width
+            left_panel = cv2.resize(left_panel, (width, height),
+                                    interpolation=cv2.INTER_AREA if shrink else cv2.INTER_NEAREST)
+    else:
+        left_panel = _placeholder(width, height, "no image")
+    if disp is not None:
+        disp_panel = disparity_colormap(disp, max_disparity)
+        if zoom > 1:
+            disp_panel = cv2.resize(disp_panel, (width, height), interpolation=cv2.INTER_NEAREST)
+    else:
+        disp_panel = _placeholder(width, height, "no disparity")
+
+    action = _get(direction, "action")
+    if direction is not None:
+        pcts = (_get(direction, "left_pct", 0.0), _get(direction, "center_pct", 0.0),
+                _get(direction, "right_pct", 0.0))
+        draw_arrow(left_panel, float(_get(direction, "angle_deg", 0.0)), str(action))
+    else:
+        pcts = None
+    if disp is not None:
+        draw_windows(disp_panel, pcts, border=border, zoom=zoom)
+
+    scale = _scale(width)
+    bar_h = max(44, round(cv2.getTextSize("Ag", FONT, scale * 1.3, 2)[0][1] * 3.4))
+    canvas = np.zeros((height + bar_h, 2 * width, 3), np.uint8)
+    canvas[:height, :width] = left_panel
+    canvas[:height, width:] = disp_panel
+    canvas[height:] = (32, 32, 32)
+    cv2.line(canvas, (width, 0), (width, height - 1), (0, 0, 0), 1)
+
+    if title:
+        put_text(canvas, title, (6, int(18 * scale) + 4), scale, (255, 255, 255))
+    line1 = height + int(bar_h * 0.45)
+    line2 = height + int(bar_h * 0.85)
+    if direction is None:
+        put_text(canvas, "no decision", (10, line1), scale * 1.3, (180, 180, 180),
+                 thickness=2, background=None)
+        return canvas
+    stale = bool(_get(direction, "stale", False))
+    words = action_words(str(action), stale=stale, reason=str(_get(direction, "reason", "")))
+    put_text(canvas, words, (10, line1), scale * 1.3, action_colour(str(action)),
+             thickness=2, background=None)
+    backward = float(_get(direction, "backward", 0.0))
+    details = (f"angle {float(_get(direction, 'angle_deg', 0.0)):+.1f} deg   "
+               f"backward {backward:.2f}   "
+               f"latency {float(_get(direction, 'latency_ms', 0.0)):.0f} ms   "
+               f"seq {_get(direction, 'seq', '?')}")
+    put_text(canvas, details, (10, line2), scale, (220, 220, 220), background=None)
+    # the move-backwards indicator as a bar, with the 0.65 threshold marked
+    bx0, bx1 = int(2 * width * 0.72), 2 * width - 12
+    by0, by1 = height + int(bar_h * 0.22), height + int(bar_h * 0.5)
+    cv2.rectangle(canvas, (bx0, by0), (bx1, by1), (90, 90, 90), 1)
+    fill = bx0 + round((bx1 - bx0) * min(1.0, max(0.0, backward)))
+    cv2.rectangle(canvas, (bx0, by0), (fill, by1),
+                  (60, 60, 235) if backward > BACKWARD_THRESHOLD else (160, 160, 160), cv2.FILLED)
+    tx = bx0 + round((bx1 - bx0) * BACKWARD_THRESHOLD)
+    cv2.line(canvas, (tx, by0 - 3), (tx, by1 + 3), (255, 255, 255), 1)
+    return canvas
+
+
+def encode_jpeg(image: np.ndarray, quality: int = 85) -> bytes:
+    ok, buf = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise ValueError("JPEG encoding failed")
+    return buf.tobytes()

@@ -1,0 +1,304 @@
+"""MCAP writing/reading, Foxglove channels, pacing and the recorded-pair source."""
+
+from __future__ import annotations
+
+import base64
+import json
+import threading
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from common import keys, messages, recording, render
+from common.recording import McapPairSource, Pacer, Recorder, Recording, RecordingError
+
+T0 = 1_700_000_000_000_000_000
+PERIOD = 100_000_000          # 10 fps
+
+
+def _images(i: int, w: int = 96, h: int = 72) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(i)
+    left = rng.integers(0, 256, (h, w), dtype=np.uint8)
+    return left, np.roll(left, -3, axis=1)
+
+
+def _disp(i: int, w: int = 96, h: int = 72) -> np.ndarray:
+    d = np.zeros((h, w), np.uint8)
+    d[:, w // 3: 2 * w // 3] = 10 + i % 20
+    return d
+
+
+def _direction(robot: str, i: int) -> messages.Direction:
+    return messages.Direction(robot=robot, seq=i, stamp_ns=T0 + i * PERIOD,
+                              angle_deg=-17.5 + i, backward=0.5,
+                              action="left" if i % 2 else "forward",
+                              left_pct=5.0, center_pct=80.0, right_pct=40.0 + i,
+                              latency_ms=30.0 + i)
+
+
+def body_seq(message: object) -> int:
+    return int((message.publish_time - T0) // PERIOD)  # type: ignore[attr-defined]
+
+
+def write_run(path: Path, n: int = 6, robots: tuple[str, ...] = ("r1",),
+              foxglove: bool = True, encoding: str = "mono8", chunk_size: int = 1 << 20) -> None:
+    """A synthetic run: per frame a pair, a disparity (+1 ms) and a direction (+2 ms)."""
+    with Recorder(path, foxglove=foxglove, chunk_size=chunk_size) as rec:
+        for i in range(n):
+            for robot in robots:
+                stamp = T0 + i * PERIOD
+                left, right = _images(i)
+                pair = messages.pair_from_images(left, right, robot=robot, seq=i,
+                                                 stamp_ns=stamp, encoding=encoding)
+                rec.write_message(pair, log_time_ns=stamp + 500_000)
+                disp = messages.disparity_from_array(_disp(i), robot=robot, seq=i,
+                                                     stamp_ns=stamp, max_disparity=64)
+                rec.write_message(disp, log_time_ns=stamp + 1_000_000)
+                rec.write_message(_direction(robot, i), log_time_ns=stamp + 2_000_000)
+
+
+def test_round_trip_keeps_payloads_times_and_channels(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    write_run(path, n=5)
+    with Recording(path) as run:
+        assert run.complete
+        infos = {c.topic: c for c in run.channels}
+        assert infos[keys.pair_key("r1")].schema_name == "stereonav.Pair.v1"
+        assert infos[keys.disparity_key("r1")].schema_name == "stereonav.Disparity.v1"
+        assert infos[keys.direction_key("r1")].schema_name == "stereonav.Direction.v1"
+        for kind in recording.KINDS:
+            info = infos[f"stereonav/r1/{kind}"]
+            assert (info.kind, info.robot, info.count) == (kind, "r1", 5)
+            assert info.message_encoding == "msgpack" and info.schema_encoding == ""
+        assert run.robots() == ["r1"]
+        assert run.count("pair") == 5
+        msgs = list(run.messages())
+        assert [m.kind for m in msgs[:3]] == ["pair", "disparity", "direction"]
+        assert len(msgs) == 15
+        logs = [m.log_time_ns for m in msgs]
+        assert logs == sorted(logs)
+        pairs = [m for m in msgs if m.kind == "pair"]
+        assert [p.publish_time_ns for p in pairs] == [T0 + i * PERIOD for i in range(5)]
+        assert pairs[2].log_time_ns == T0 + 2 * PERIOD + 500_000
+        left, _right = messages.pair_images(pairs[2].decode())
+        np.testing.assert_array_equal(left, _images(2)[0])
+        dirs = list(run.decoded(["direction"]))
+        assert dirs == [_direction("r1", i) for i in range(5)]
+
+
+def test_file_is_plain_mcap_readable_by_the_mcap_library(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    write_run(path, n=3)
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None and summary.statistics.message_count == 3 * 3 + 3 * 3
+        topics = sorted({ch.topic for ch in summary.channels.values()})
+        assert topics == ["foxglove/r1/direction", "foxglove/r1/disparity", "foxglove/r1/left",
+                          "stereonav/r1/direction", "stereonav/r1/disparity",
+                          "stereonav/r1/pair"]
+        encodings = {ch.topic: ch.message_encoding for ch in summary.channels.values()}
+        assert encodings["stereonav/r1/pair"] == "msgpack"
+        assert encodings["foxglove/r1/left"] == "json"
+
+
+def test_foxglove_channels_have_schemas_and_images_decode(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    write_run(path, n=3)
+    with open(path, "rb") as f:
+        seen: dict[str, int] = {}
+        for schema, channel, message in make_reader(f).iter_messages():
+            if not channel.topic.startswith("foxglove/"):
+                continue
+            seen[channel.topic] = seen.get(channel.topic, 0) + 1
+            assert channel.message_encoding == "json"
+            assert schema is not None and schema.encoding == "jsonschema"
+            spec = json.loads(schema.data)
+            body = json.loads(message.data)
+            for name in spec["required"]:
+                assert name in body, (channel.topic, name)
+            if channel.topic.endswith(("/left", "/disparity")):
+                assert schema.name == "foxglove.CompressedImage"
+                assert spec["properties"]["data"]["contentEncoding"] == "base64"
+                assert set(body["timestamp"]) == {"sec", "nsec"}
+                assert body["format"] in ("jpeg", "png")
+                image = cv2.imdecode(np.frombuffer(base64.b64decode(body["data"]), np.uint8),
+                                     cv2.IMREAD_COLOR)
+                assert image is not None and image.shape[:2] == (72, 96)
+                assert message.publish_time == body["timestamp"]["sec"] * 10**9 + \
+                    body["timestamp"]["nsec"]
+                if channel.topic.endswith("/disparity"):
+                    # lossless colour map of the recorded disparity; the 20 px frame dimmed
+                    expected = render.disparity_colormap(_disp(body_seq(message)), 64)
+                    np.testing.assert_array_equal(image[36, 44:54], expected[36, 44:54])
+                    assert image[5, 5].sum() < expected[5, 5].sum()
+            else:
+                assert schema.name == "stereonav.Direction.v1"
+                assert body["action"] in ("left", "forward")
+                assert body["angle_deg"] == pytest.approx(-17.5 + body["seq"])
+        assert seen == {"foxglove/r1/left": 3, "foxglove/r1/disparity": 3,
+                        "foxglove/r1/direction": 3}
+
+
+def test_no_foxglove_and_jpeg_pairs(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    write_run(path, n=2, foxglove=False, encoding="jpeg")
+    with Recording(path) as run:
+        assert sorted(c.topic for c in run.channels) == [
+            "stereonav/r1/direction", "stereonav/r1/disparity", "stereonav/r1/pair"]
+        assert run.count("pair") == 2
+
+
+def test_bad_payload_is_rejected_counted_and_not_written(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    with Recorder(path) as rec:
+        with pytest.raises(messages.MessageError):
+            rec.write(keys.pair_key("r1"), b"\xc1 not msgpack")
+        with pytest.raises(messages.MessageError):
+            rec.write(keys.direction_key("r1"), messages.encode_disparity(
+                messages.disparity_from_array(_disp(0), robot="r1", seq=0, stamp_ns=T0,
+                                              max_disparity=64)))
+        with pytest.raises(RecordingError):
+            rec.write("stereonav/r1/alive/camera", b"")
+        rec.write_message(_direction("r1", 0))
+        assert rec.stats.rejected == {"not_msgpack": 1, "missing_field": 1}
+        assert rec.stats.messages == 1
+    with Recording(path) as run:
+        assert [m.kind for m in run.messages()] == ["direction"]
+
+
+def test_robot_filter_and_wildcard(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    write_run(path, n=3, robots=("a", "b"))
+    with Recording(path) as run:
+        assert run.robots() == ["a", "b"]
+        assert {m.robot for m in run.messages(robot="b")} == {"b"}
+        assert len(list(run.messages(robot="*"))) == 18
+        assert len(list(run.messages(["direction"], robot="a"))) == 3
+    with pytest.raises(RecordingError, match="several robots"):
+        McapPairSource(path)
+    with McapPairSource(path, robot="b") as src:
+        assert len(src) == 3
+
+
+def test_incomplete_file_is_read_up_to_the_last_chunk(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    write_run(path, n=20, foxglove=False, chunk_size=20_000)
+    data = path.read_bytes()
+    cut = tmp_path / "cut.mcap"
+    # a writer killed before finish(): no summary, no footer
+    with Recording(path) as run:
+        full = len(list(run.messages()))
+    cut.write_bytes(data[: int(len(data) * 0.6)])
+    with Recording(cut) as run:
+        assert not run.complete
+        got = list(run.messages())
+        assert full * 0.4 < len(got) < full * 0.7
+        assert [m.kind for m in got[:3]] == ["pair", "disparity", "direction"]
+        assert run.count("pair") == len([m for m in got if m.kind == "pair"])
+
+
+def test_not_an_mcap_file(tmp_path: Path) -> None:
+    bad = tmp_path / "x.mcap"
+    bad.write_bytes(b"hello world, not mcap" * 10)
+    with pytest.raises(RecordingError, match="not an MCAP"):
+        Recording(bad)
+    with pytest.raises(RecordingError, match="no such recording"):
+        Recording(tmp_path / "missing.mcap")
+
+
+def test_pair_source_yields_recorded_frames_and_stamps(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    write_run(path, n=5)
+    with McapPairSource(path) as src:
+        assert len(src) == 5
+        frames = list(src)
+    assert [f.index for f in frames] == [0, 1, 2, 3, 4]
+    assert [f.recorded_stamp_ns for f in frames] == [T0 + i * PERIOD for i in range(5)]
+    np.testing.assert_array_equal(frames[3].left, _images(3)[0])
+    np.testing.assert_array_equal(frames[3].right, _images(3)[1])
+
+
+def test_pair_source_from_seconds_and_loop(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    write_run(path, n=10)
+    # messages start at T0 + 0.5 ms; --from 0.3 s skips the pairs logged before T0 + 300.5 ms
+    with McapPairSource(path, start_s=0.3) as src:
+        assert len(src) == 7
+        stamps = [f.recorded_stamp_ns for f in src]
+    assert stamps[0] == T0 + 3 * PERIOD and len(stamps) == 7
+    with McapPairSource(path, loop=True, start_s=0.75) as src:
+        frames = [next(src) for _ in range(5)]
+    assert [(f.recorded_stamp_ns - T0) // PERIOD for f in frames] == [8, 9, 8, 9, 8]
+    assert [f.index for f in frames] == [0, 1, 2, 3, 4]
+
+
+def test_pair_source_paces_at_the_recorded_rate(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    write_run(path, n=6, foxglove=False)      # 6 frames, 0.5 s from first to last
+    import time
+
+    for rate, expected in ((2.0, 0.25), (4.0, 0.125)):
+        with McapPairSource(path, rate=rate) as src:
+            t = time.monotonic()
+            assert len(list(src)) == 6
+            elapsed = time.monotonic() - t
+        assert expected * 0.9 < elapsed < expected + 0.25, (rate, elapsed)
+
+
+class FakeClock:
+    def __init__(self) -> None:
+        self.now = 0
+
+    def __call__(self) -> int:
+        return self.now
+
+
+def test_pacer_due_times_rate_loop_and_stall() -> None:
+    clock = FakeClock()
+    pacer = Pacer(2.0, clock=clock)
+    assert pacer.due_ns(1_000) == 0
+    assert pacer.due_ns(1_000 + 100_000_000) == 50_000_000      # 100 ms recorded at 2x
+    clock.now = 50_000_000
+    assert pacer.due_ns(1_000 + 300_000_000) == 150_000_000
+    # loop restart: the stamp goes back; the next frame comes one interval later
+    clock.now = 150_000_000
+    assert pacer.due_ns(1_000) == 150_000_000 + 100_000_000
+    # a stall of more than max_lag re-anchors instead of bursting
+    clock.now = 10_000_000_000
+    assert pacer.due_ns(1_000 + 100_000_000) == 10_000_000_000
+    assert pacer.due_ns(1_000 + 200_000_000) == 10_000_000_000 + 50_000_000
+
+
+def test_pacer_max_rate_never_waits_and_stop_interrupts() -> None:
+    assert Pacer(None).wait(123) is True
+    stop = threading.Event()
+    pacer = Pacer(1.0, stop=stop)
+    assert pacer.wait(0)
+    threading.Timer(0.05, stop.set).start()
+    import time
+
+    t = time.monotonic()
+    assert pacer.wait(5_000_000_000) is False
+    assert time.monotonic() - t < 1.0
+
+
+@pytest.mark.parametrize(("text", "value"), [("1", 1.0), ("0.5", 0.5), ("2", 2.0),
+                                             ("max", None), ("MAX", None), (None, None)])
+def test_parse_rate(text: str | None, value: float | None) -> None:
+    assert recording.parse_rate(text) == value
+
+
+@pytest.mark.parametrize("text", ["-1", "fast", "nan1"])
+def test_parse_rate_rejects(text: str) -> None:
+    with pytest.raises(ValueError, match="rate"):
+        recording.parse_rate(text)
+
+
+def test_format_progress() -> None:
+    assert recording.format_progress(5, 10, 1.0, width=10) == \
+        "[#####.....] 5/10  50%     1.0 s"
+    assert recording.format_progress(3, None, 2.5).startswith("3 sent")

@@ -1,0 +1,212 @@
+"""``stereonav replay RUN.mcap``: republish every recorded topic at its recorded pace.
+
+The payloads go out exactly as recorded (msgpack bytes untouched), on their recorded keys,
+in recorded order, paced by the recorded receive times (``--rate`` 0.5 / 1 / 2 / max).
+``--robot-as ID`` republishes under another robot id (the ``robot`` field of each message
+is rewritten to match its key). To run a fresh pipeline on recorded pairs instead, use
+``stereonav camera --source RUN.mcap`` (new seq and stamps, like a live camera).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import logging
+import sys
+import threading
+import time
+from collections.abc import Sequence
+from typing import Any
+
+from common import bus, keys, messages
+from common.recording import (
+    KINDS,
+    Pacer,
+    Recording,
+    format_progress,
+    parse_rate,
+)
+
+log = logging.getLogger(__name__)
+
+_KEY_OF = {"pair": keys.pair_key, "disparity": keys.disparity_key,
+           "direction": keys.direction_key}
+
+
+class ReplayError(ValueError):
+    """Bad input for ``stereonav replay``."""
+
+
+def parse_topics(text: str) -> list[str]:
+    topics = [t.strip() for t in text.split(",") if t.strip()]
+    if not topics or any(t not in KINDS for t in topics):
+        raise ReplayError(f"--topics takes a comma list of {', '.join(KINDS)}; got {text!r}")
+    return list(dict.fromkeys(topics))
+
+
+def retarget(kind: str, payload: bytes, robot: str) -> bytes:
+    """The payload with its ``robot`` field set to ``robot`` (MessageError if it is bad)."""
+    msg = {"pair": messages.decode_pair, "disparity": messages.decode_disparity,
+           "direction": messages.decode_direction}[kind](payload)
+    return messages.encode(dataclasses.replace(msg, robot=robot))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="stereonav replay",
+        description="Republish the recorded pairs, disparity maps and directions of an MCAP "
+                    "file on the bus, at the recorded pace.")
+    parser.add_argument("run", metavar="RUN.mcap")
+    parser.add_argument("--rate", default="1", metavar="X|max",
+                        help="speed: 1 = recorded pace (default), 0.5, 2, ... or max")
+    parser.add_argument("--loop", action="store_true", help="start over at the end, forever")
+    parser.add_argument("--from", dest="from_s", type=float, default=0.0, metavar="SECONDS",
+                        help="start SECONDS into the recording")
+    parser.add_argument("--topics", default=",".join(KINDS),
+                        help="comma list of pair,disparity,direction (default: all three)")
+    parser.add_argument("--robot-as", default=None, metavar="ID",
+                        help="republish under this robot id instead of the recorded one")
+    parser.add_argument("--progress", action="store_true",
+                        help="progress bar on stderr even when it is not a terminal")
+    parser.add_argument("--no-wait", action="store_true",
+                        help="do not wait for a subscriber before the first message")
+    parser.add_argument("--wait-timeout", type=float, default=None, metavar="S",
+                        help="start anyway after S seconds without a subscriber")
+    bus.add_zenoh_arguments(parser, allow_wildcard_robot=True)
+    parser.set_defaults(robot="*")
+    for action in parser._actions:          # the shared flag, with its meaning here
+        if action.dest == "robot":
+            action.help = "recorded robot to replay (default '*': every robot)"
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    bus.setup_logging(args.verbose)
+    try:
+        rate = parse_rate(args.rate)
+        topics = parse_topics(args.topics)
+        robot = bus.check_robot(args)
+        robot_as = keys.validate_robot(args.robot_as) if args.robot_as else None
+        if args.from_s < 0:
+            raise ReplayError("--from must be >= 0 seconds")
+        if args.wait_timeout is not None and args.wait_timeout < 0:
+            raise ReplayError("--wait-timeout must be >= 0")
+        conf = bus.zenoh_config(args)
+        run = Recording(args.run)
+    except (ValueError, bus.BusError) as exc:
+        print(f"stereonav replay: {exc}", file=sys.stderr)
+        return 2
+    with run:
+        channels = [c for c in run.channels if c.kind in topics
+                    and (robot == "*" or c.robot == robot)]
+        if not channels:
+            print(f"stereonav replay: {args.run} holds no {','.join(topics)} messages"
+                  + ("" if robot == "*" else f" of robot {robot}"), file=sys.stderr)
+            return 2
+        if robot_as and len({c.robot for c in channels}) > 1:
+            print("stereonav replay: --robot-as needs one recorded robot: choose it with "
+                  "--robot", file=sys.stderr)
+            return 2
+        stop = bus.install_stop_handlers()
+        try:
+            session = bus.open_session(conf, stop, what="replay")
+        except bus.BusError as exc:
+            print(f"stereonav replay: {exc}", file=sys.stderr)
+            return 1
+        if session is None:
+            return 0
+        with session:
+            return replay(session, run, channels, args, rate, robot, robot_as, topics, stop)
+
+
+def replay(session: Any, run: Recording, channels: list[Any], args: argparse.Namespace,
+           rate: float | None, robot: str, robot_as: str | None, topics: list[str],
+           stop: threading.Event) -> int:
+    import zenoh
+
+    publishers: dict[str, Any] = {}
+
+    def publisher(kind: str, key: str) -> Any:
+        if key not in publishers:
+            publishers[key] = session.declare_publisher(   # BLOCK: a replay loses nothing
+                key, encoding=messages.zenoh_encoding(kind), express=True,
+                congestion_control=zenoh.CongestionControl.BLOCK)
+        return publishers[key]
+
+    for c in channels:                      # declared up front: subscribers can match them
+        publisher(c.kind, _KEY_OF[c.kind](robot_as) if robot_as else c.topic)
+    if not args.no_wait and not _wait_subscriber(list(publishers.values()), stop,
+                                                 args.wait_timeout):
+        if stop.is_set():
+            return 0
+        log.warning("no subscriber after %g s: replaying anyway", args.wait_timeout)
+
+    origin = run.start_ns
+    if origin is None:
+        first = next(run.messages(topics, robot=robot), None)
+        origin = first.log_time_ns if first else 0
+    start_ns = origin + int(args.from_s * 1e9) if args.from_s else None
+    total = sum(c.count or 0 for c in channels) if (run.complete and not args.from_s) else None
+    show = args.progress or sys.stderr.isatty()
+    pacer = Pacer(rate, stop=stop)
+    started = time.monotonic()
+    sent = rejected = 0
+    last_shown = 0.0
+    try:
+        while not stop.is_set():
+            produced = 0
+            for rec in run.messages(topics, robot=robot, start_ns=start_ns):
+                if not pacer.wait(rec.log_time_ns):
+                    break
+                key, payload = rec.topic, rec.data
+                if robot_as:
+                    key = _KEY_OF[rec.kind](robot_as)
+                    try:
+                        payload = retarget(rec.kind, payload, robot_as)
+                    except messages.MessageError as exc:
+                        rejected += 1
+                        log.warning("skipping bad recorded %s: %s", rec.kind, exc)
+                        continue
+                publisher(rec.kind, key).put(payload)
+                sent += 1
+                produced += 1
+                now = time.monotonic()
+                if show and now - last_shown >= 0.1:
+                    last_shown = now
+                    sys.stderr.write("\r" + format_progress(sent, None if args.loop else total,
+                                                            now - started))
+                    sys.stderr.flush()
+            if not args.loop or produced == 0:
+                break
+        if show:
+            sys.stderr.write("\r" + format_progress(sent, None if args.loop else total,
+                                                    time.monotonic() - started) + "\n")
+        if not stop.is_set():
+            time.sleep(0.2)                 # let the last messages leave
+    finally:
+        for pub in publishers.values():
+            pub.undeclare()
+    print(f"replayed {sent} messages from {args.run}"
+          + (f" ({rejected} bad ones skipped)" if rejected else ""), file=sys.stderr)
+    return 0
+
+
+def _wait_subscriber(publishers: list[Any], stop: threading.Event,
+                     timeout: float | None) -> bool:
+    deadline = None if timeout is None else time.monotonic() + timeout
+    told = False
+    started = time.monotonic()
+    while not any(p.matching_status.matching for p in publishers):
+        if stop.wait(0.01):
+            return False
+        if deadline is not None and time.monotonic() >= deadline:
+            return False
+        if not told and time.monotonic() - started > 1.0:
+            log.info("waiting for a subscriber")
+            told = True
+    return True
+
+
+if __name__ == "__main__":
+    sys.exit(main())
