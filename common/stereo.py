@@ -1,0 +1,325 @@
+"""Dense disparity from a rectified stereo pair (METHOD.md section 1).
+
+LoG enhancement (zero crossings superimposed as 255), truncated absolute difference,
+separable Gaussian aggregation over a ``window x window`` square, winner takes all.
+The left image is the reference: left pixel (x, y) matches right pixel (x - d, y).
+
+The work runs in numba kernels (``common/_stereo_kernels.py``): float32, parallel over
+row bands (``NUMBA_NUM_THREADS`` threads, default one per core), one band's cost rows for
+one disparity at a time (never a cost volume), the running min/argmin updated in place.
+It equals the float64 reference of METHOD.md except at floating-point near-ties. The
+first call in a process compiles the kernels (~15-20 s) or loads them from numba's
+cache (well under 1 s); services call ``warm_up`` before subscribing. Without numba an
+OpenCV per-disparity loop gives the same maps, several times slower.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import sys
+import threading
+from dataclasses import dataclass
+from functools import lru_cache
+
+import cv2
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+#: largest ``max_disparity`` accepted (the output is uint8)
+MAX_DISPARITY_LIMIT = 256
+
+
+@dataclass(frozen=True)
+class StereoParams:
+    """Parameters of the stereo algorithm (defaults: the paper's).
+
+    max_disparity: number of disparity levels D; the output holds 0 .. D-1.
+    window: side of the square aggregation window (odd); Gaussian sigma = (window // 2) / 3.
+    truncation: absolute differences are capped at ``truncation * 255``.
+    log_sigma: sigma of the Laplacian of Gaussian used for the edge enhancement.
+    enhance: superimpose the LoG zero crossings (as 255) before matching.
+    """
+
+    max_disparity: int = 64
+    window: int = 19
+    truncation: float = 0.04
+    log_sigma: float = 2.0
+    enhance: bool = True
+
+    def __post_init__(self) -> None:
+        validate_params(self)
+
+
+def validate_params(params: StereoParams) -> None:
+    """Raise ``ValueError`` naming the field to change when ``params`` is unusable."""
+    d = params.max_disparity
+    if isinstance(d, bool) or not isinstance(d, int | np.integer):
+        raise ValueError(f"max_disparity must be an integer, got {d!r}")
+    if not 1 <= d <= MAX_DISPARITY_LIMIT:
+        raise ValueError(
+            f"max_disparity must be between 1 and {MAX_DISPARITY_LIMIT}, got {d}"
+        )
+    w = params.window
+    if isinstance(w, bool) or not isinstance(w, int | np.integer) or w < 3 or w % 2 == 0:
+        raise ValueError(f"window must be an odd integer >= 3, got {w!r}")
+    t = params.truncation
+    if not isinstance(t, int | float | np.floating) or not 0.0 < float(t) <= 1.0:
+        raise ValueError(f"truncation must be in (0, 1] (a share of 255), got {t!r}")
+    s = params.log_sigma
+    if not isinstance(s, int | float | np.floating) or not float(s) > 0.0 or s != s:
+        raise ValueError(f"log_sigma must be > 0, got {s!r}")
+
+
+# --------------------------------------------------------------------------- kernels
+
+
+@lru_cache(maxsize=16)
+def log_kernels(sigma: float) -> tuple[np.ndarray, np.ndarray]:
+    """The 1-D Gaussian ``g`` and its second derivative ``g2`` (radius round(4 sigma)).
+
+    Same sampling as ``scipy.ndimage.gaussian_laplace(img, sigma, truncate=4)``.
+    """
+    radius = int(4.0 * float(sigma) + 0.5)
+    x = np.arange(-radius, radius + 1, dtype=np.float64)
+    g = np.exp(-0.5 * x * x / (sigma * sigma))
+    g /= g.sum()
+    g2 = g * (x * x - sigma * sigma) / sigma**4
+    g.flags.writeable = False
+    g2.flags.writeable = False
+    return g, g2
+
+
+@lru_cache(maxsize=16)
+def aggregation_weights(window: int) -> np.ndarray:
+    """1-D weights exp(-k^2 / (2 sigma^2)), k = -r..r, sigma = r / 3, normalised to sum 1."""
+    r = window // 2
+    sigma = r / 3.0
+    k = np.arange(-r, r + 1, dtype=np.float64)
+    w = np.exp(-(k * k) / (2.0 * sigma * sigma))
+    w /= w.sum()
+    w.flags.writeable = False
+    return w
+
+
+# --------------------------------------------------------------------------- input
+
+
+def to_gray(image: np.ndarray, name: str = "image") -> np.ndarray:
+    """A contiguous uint8 H x W view/copy of a uint8 grayscale or BGR image."""
+    if not isinstance(image, np.ndarray):
+        raise ValueError(f"{name} must be a numpy array, got {type(image).__name__}")
+    if image.dtype != np.uint8:
+        raise ValueError(
+            f"{name} must be uint8 (0..255), got {image.dtype}; convert it first, "
+            "e.g. np.clip(img, 0, 255).astype(np.uint8)"
+        )
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[:, :, 0]
+    if image.ndim == 2:
+        return np.ascontiguousarray(image)
+    if image.ndim == 3 and image.shape[2] == 3:
+        return cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_BGR2GRAY)
+    raise ValueError(
+        f"{name} must be grayscale (H x W) or BGR (H x W x 3), got shape {image.shape}"
+    )
+
+
+def _check_pair(left: np.ndarray, right: np.ndarray, params: StereoParams) -> None:
+    if not isinstance(params, StereoParams):
+        raise ValueError(f"params must be a StereoParams, got {type(params).__name__}")
+    for name, img in (("left", left), ("right", right)):
+        if not isinstance(img, np.ndarray):
+            raise ValueError(f"{name} must be a numpy array, got {type(img).__name__}")
+    if left.shape != right.shape:
+        raise ValueError(
+            f"left and right must have the same shape, got {left.shape} and {right.shape}"
+        )
+    if left.ndim < 2:
+        raise ValueError(f"images must be 2-D (H x W) or H x W x 3, got shape {left.shape}")
+    h, w = left.shape[:2]
+    need = params.max_disparity + params.window
+    if w < need:
+        raise ValueError(
+            f"image is {w} px wide, narrower than max_disparity + window = {need}; "
+            "use a smaller max_disparity or window, or a wider image"
+        )
+    if h < 1:
+        raise ValueError("images are empty (0 rows)")
+
+
+# --------------------------------------------------------------------------- algorithm
+
+_KERNELS: object | None = None
+_KERNELS_TRIED = False
+#: serialises the first import and the kernel calls (numba's "workqueue" threading layer,
+#: used when neither OpenMP nor TBB is available, must not be entered by two threads)
+_LOCK = threading.RLock()
+
+
+def _kernels():  # -> module | None
+    """The numba kernels, imported (compiled or loaded from cache) on first use.
+
+    None without numba: the slower OpenCV path runs instead. numba caches the compiled
+    code beside the kernels module, else in the user cache dir (~/.cache/numba); when
+    neither is writable, in a per-user temporary directory.
+    """
+    global _KERNELS, _KERNELS_TRIED
+    if _KERNELS_TRIED:
+        return _KERNELS
+    with _LOCK:
+        if not _KERNELS_TRIED:
+            _KERNELS = _import_kernels()
+            _KERNELS_TRIED = True
+    return _KERNELS
+
+
+def _import_kernels():  # -> module | None
+    try:
+        import numba  # noqa: F401  (fails fast when numba is missing)
+    except ImportError as exc:
+        log.warning("numba unavailable (%s): using the slower OpenCV stereo path", exc)
+        return None
+    try:
+        from common import _stereo_kernels
+    except RuntimeError as exc:  # "cannot cache function ...: no locator available"
+        if "cache" not in str(exc):
+            raise
+        _use_temporary_numba_cache()
+        sys.modules.pop("common._stereo_kernels", None)
+        from common import _stereo_kernels
+    return _stereo_kernels
+
+
+def _use_temporary_numba_cache() -> None:
+    import tempfile
+
+    from numba.core import config
+
+    path = os.path.join(tempfile.gettempdir(), f"stereonav-numba-{os.getuid()}")
+    os.makedirs(path, mode=0o700, exist_ok=True)
+    config.CACHE_DIR = path
+    log.info("numba cache: package and user cache dirs not writable, using %s", path)
+
+
+def _bands(height: int) -> int:
+    """Row bands for the parallel kernels: a multiple of the thread count, ~64 rows each."""
+    import numba
+
+    threads = max(1, numba.get_num_threads())
+    per_thread = max(1, round(height / (threads * BAND_ROWS)))
+    return max(1, min(height, threads * per_thread))
+
+
+#: target rows per band in the matching kernel (per-band buffers stay in L2)
+BAND_ROWS = 64
+
+
+def enhance(gray: np.ndarray, sigma: float = 2.0) -> np.ndarray:
+    """LoG zero crossings (sign change to the right or below) set to 255 on ``gray``."""
+    if not isinstance(gray, np.ndarray) or gray.ndim != 2 or gray.dtype != np.uint8:
+        raise ValueError("enhance expects a uint8 H x W numpy array")
+    if not float(sigma) > 0.0:
+        raise ValueError(f"sigma must be > 0, got {sigma!r}")
+    g, g2 = log_kernels(float(sigma))
+    kernels = _kernels()
+    gray = np.ascontiguousarray(gray)
+    if kernels is not None:
+        out = np.empty_like(gray)
+        g32, g2_32 = g.astype(np.float32), g2.astype(np.float32)
+        with _LOCK:
+            kernels.log_enhance(gray, g32, g2_32, _bands(gray.shape[0]), out)
+        return out
+    return _enhance_opencv(gray, g, g2)
+
+
+def _enhance_opencv(gray: np.ndarray, g: np.ndarray, g2: np.ndarray) -> np.ndarray:
+    src = gray.astype(np.float32)
+    g, g2 = g.astype(np.float32), g2.astype(np.float32)
+    resp = cv2.sepFilter2D(src, cv2.CV_32F, g2, g, borderType=cv2.BORDER_REFLECT)
+    resp += cv2.sepFilter2D(src, cv2.CV_32F, g, g2, borderType=cv2.BORDER_REFLECT)
+    pos = resp > 0
+    edge = np.zeros_like(pos)
+    edge[:, :-1] = pos[:, :-1] != pos[:, 1:]
+    edge[:-1, :] |= pos[:-1, :] != pos[1:, :]
+    out = gray.copy()
+    out[edge] = 255
+    return out
+
+
+def _disparity_opencv(left: np.ndarray, right: np.ndarray, params: StereoParams) -> np.ndarray:
+    """Per-disparity loop with OpenCV (the fallback without numba; O(H W) memory)."""
+    h, w = left.shape
+    trunc = np.float32(params.truncation * 255.0)
+    k = aggregation_weights(params.window).astype(np.float32)
+    lf = left.astype(np.float32)
+    rf = right.astype(np.float32)
+    best = np.full((h, w), np.inf, np.float32)
+    arg = np.zeros((h, w), np.uint8)
+    cost = np.empty((h, w), np.float32)
+    for d in range(params.max_disparity):
+        cost[:, :d] = trunc
+        cv2.absdiff(lf[:, d:], rf[:, : w - d], dst=cost[:, d:])
+        np.minimum(cost, trunc, out=cost)
+        agg = cv2.sepFilter2D(cost, cv2.CV_32F, k, k, borderType=cv2.BORDER_REFLECT)
+        better = agg < best
+        best[better] = agg[better]
+        arg[better] = d
+    return arg
+
+
+def _disparity_numba(
+    kernels, left: np.ndarray, right: np.ndarray, params: StereoParams
+) -> np.ndarray:
+    out = np.empty(left.shape, np.uint8)
+    trunc = np.float32(params.truncation * 255.0)
+    weights = aggregation_weights(params.window).astype(np.float32)
+    r = params.window // 2
+    bands = _bands(left.shape[0])
+    if r <= kernels.UNROLLED_RADIUS:  # zero-padded to the unrolled kernel's 19 taps
+        padded = np.zeros(2 * kernels.UNROLLED_RADIUS + 1, np.float32)
+        off = kernels.UNROLLED_RADIUS - r
+        padded[off : off + weights.size] = weights
+        with _LOCK:
+            kernels.wta_unrolled(left, right, params.max_disparity, padded, trunc, bands, out)
+    else:
+        with _LOCK:
+            kernels.wta_generic(left, right, params.max_disparity, weights, trunc, bands, out)
+    return out
+
+
+def compute_disparity(
+    left: np.ndarray, right: np.ndarray, params: StereoParams = StereoParams()
+) -> np.ndarray:
+    """Disparity map (uint8 H x W, whole pixels 0 .. D-1) of a rectified pair.
+
+    ``left`` and ``right``: uint8 grayscale (H x W) or BGR (H x W x 3), same shape; any
+    strides. Raises ``ValueError`` for unusable input, saying what to change.
+    """
+    _check_pair(left, right, params)
+    lg = to_gray(left, "left")
+    rg = to_gray(right, "right")
+    kernels = _kernels()
+    if kernels is None:
+        if params.enhance:
+            g, g2 = log_kernels(float(params.log_sigma))
+            lg, rg = _enhance_opencv(lg, g, g2), _enhance_opencv(rg, g, g2)
+        return _disparity_opencv(lg, rg, params)
+    if params.enhance:
+        g, g2 = log_kernels(float(params.log_sigma))
+        el, er = np.empty_like(lg), np.empty_like(rg)
+        with _LOCK:
+            kernels.log_enhance_pair(lg, rg, g.astype(np.float32), g2.astype(np.float32),
+                                     _bands(lg.shape[0]), el, er)
+        lg, rg = el, er
+    return _disparity_numba(kernels, lg, rg, params)
+
+
+def warm_up(params: StereoParams = StereoParams()) -> None:
+    """Compile (or load from numba's cache) and run once, so the first real frame is fast."""
+    w = params.max_disparity + params.window + 8
+    h = params.window + 8
+    rng = np.random.default_rng(0)
+    img = rng.integers(0, 256, (h, w), dtype=np.uint8)
+    compute_disparity(img, img, params)

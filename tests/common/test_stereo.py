@@ -1,0 +1,387 @@
+"""common.stereo against the float64 reference (tests/common/stereo_reference.py)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import stereo_reference as ref  # tests/common/, on sys.path under pytest
+
+from common import stereo
+from common.evaluation import decode_ground_truth, evaluate
+from common.stereo import StereoParams, compute_disparity, enhance, warm_up
+
+ROOT = Path(__file__).resolve().parents[2]
+MIDDLEBURY = ROOT / "tests" / "data" / "middlebury"
+
+#: minimum share of pixels where the fast implementation equals the reference
+AGREEMENT = 0.999
+
+
+def textured_pair(h: int, w: int, seed: int, channels: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """A random blocky texture seen at two depths: disparity 3 (left half), 9 (right half)."""
+    rng = np.random.default_rng(seed)
+    small = rng.integers(0, 256, (h // 2 + 2, (w + 20) // 2 + 2), dtype=np.uint8)
+    tex = cv2.resize(small, (small.shape[1] * 2, small.shape[0] * 2),
+                     interpolation=cv2.INTER_LINEAR)[:h, : w + 20].astype(int)
+    tex = np.clip(tex + rng.integers(-6, 7, tex.shape), 0, 255).astype(np.uint8)
+    left = tex[:, 8 : 8 + w].copy()
+    right = np.empty_like(left)
+    half = w // 2
+    # left x matches right x - d: right[x] = tex[8 + x + d]
+    right[:, :half] = tex[:, 8 + 3 : 8 + 3 + half]
+    right[:, half:] = tex[:, 8 + 9 + half : 8 + 9 + w]
+    if channels == 3:
+        tint = rng.integers(0, 40, 3)
+        left = np.clip(left[..., None].astype(int) + tint, 0, 255).astype(np.uint8)
+        right = np.clip(right[..., None].astype(int) + tint, 0, 255).astype(np.uint8)
+    return left, right
+
+
+def agreement(a: np.ndarray, b: np.ndarray) -> float:
+    assert a.shape == b.shape
+    return float((a == b).mean())
+
+
+def load_pair(name: str):
+    files = {
+        "tsukuba": ("scene1.row3.col3.ppm", "scene1.row3.col4.ppm", "truedisp.row3.col3.pgm", 16),
+        "venus": ("im2.ppm", "im6.ppm", "disp2.pgm", 8),
+        "teddy": ("im2.png", "im6.png", "disp2.pgm", 4),
+    }[name]
+    folder = MIDDLEBURY / name
+    left = cv2.imread(str(folder / files[0]), cv2.IMREAD_COLOR)
+    right = cv2.imread(str(folder / files[1]), cv2.IMREAD_COLOR)
+    gt = decode_ground_truth(cv2.imread(str(folder / files[2]), cv2.IMREAD_GRAYSCALE), files[3])
+    nonocc = cv2.imread(str(folder / "masks" / "nonocc.png"), cv2.IMREAD_GRAYSCALE)
+    allm = cv2.imread(str(folder / "masks" / "all.png"), cv2.IMREAD_GRAYSCALE)
+    assert left is not None and right is not None
+    return left, right, gt, nonocc, allm
+
+
+# --------------------------------------------------------------------------- parameters
+
+
+def test_default_params_are_the_papers():
+    p = StereoParams()
+    assert (p.max_disparity, p.window, p.truncation, p.log_sigma, p.enhance) == (
+        64, 19, 0.04, 2.0, True)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        p.window = 5  # type: ignore[misc]
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "words"),
+    [
+        ("max_disparity", 0, "max_disparity"),
+        ("max_disparity", 257, "between 1 and 256"),
+        ("max_disparity", 2.5, "integer"),
+        ("window", 4, "odd"),
+        ("window", 1, ">= 3"),
+        ("truncation", 0.0, "(0, 1]"),
+        ("truncation", 1.5, "truncation"),
+        ("log_sigma", 0.0, "log_sigma"),
+        ("log_sigma", -1.0, "> 0"),
+    ],
+)
+def test_bad_params_raise_value_error_naming_the_field(field, value, words):
+    with pytest.raises(ValueError, match=None) as info:
+        StereoParams(**{field: value})
+    assert words in str(info.value)
+
+
+def test_aggregation_weights_are_the_gaussian_of_the_method():
+    w = stereo.aggregation_weights(19)
+    k = np.arange(-9, 10)
+    expected = np.exp(-(k**2) / 18.0)
+    np.testing.assert_allclose(w, expected / expected.sum(), rtol=1e-12)
+    assert w.sum() == pytest.approx(1.0)
+    # window 7: radius 3, sigma 1
+    w7 = stereo.aggregation_weights(7)
+    np.testing.assert_allclose(w7[3:5] / w7[3], [1.0, np.exp(-0.5)])
+
+
+def test_log_kernels_match_scipy_sampling():
+    g, g2 = stereo.log_kernels(2.0)
+    assert len(g) == 17  # radius round(4 sigma) = 8
+    assert g.sum() == pytest.approx(1.0)
+    x = np.arange(-8, 9)
+    np.testing.assert_allclose(g2, g * (x**2 - 4) / 16)
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize(
+    ("left", "right", "words"),
+    [
+        (np.zeros((40, 100), np.uint8), np.zeros((40, 101), np.uint8), "same shape"),
+        (np.zeros((40, 100), np.float32), np.zeros((40, 100), np.float32), "uint8"),
+        (np.zeros((40, 100), np.uint16), np.zeros((40, 100), np.uint16), "uint8"),
+        (np.zeros((40, 100, 4), np.uint8), np.zeros((40, 100, 4), np.uint8), "BGR"),
+        (np.zeros(100, np.uint8), np.zeros(100, np.uint8), "2-D"),
+        (np.zeros((40, 82), np.uint8), np.zeros((40, 82), np.uint8),
+         "narrower than max_disparity + window = 83"),
+        ([[1, 2]], [[1, 2]], "numpy array"),
+    ],
+)
+def test_bad_input_raises_value_error_saying_what_to_change(left, right, words):
+    with pytest.raises(ValueError) as info:
+        compute_disparity(left, right)
+    assert words in str(info.value)
+
+
+def test_params_must_be_stereo_params():
+    img = np.zeros((30, 100), np.uint8)
+    with pytest.raises(ValueError, match="StereoParams"):
+        compute_disparity(img, img, {"max_disparity": 16})  # type: ignore[arg-type]
+
+
+def test_narrowest_accepted_image_works():
+    p = StereoParams(max_disparity=8, window=5)
+    left, right = textured_pair(12, 13, seed=1)
+    out = compute_disparity(left, right, p)
+    assert out.shape == (12, 13)
+    assert agreement(out, ref.disparity(left, right, 8, window=5)) >= 0.99
+
+
+# --------------------------------------------------------------------------- output
+
+
+def test_output_is_uint8_in_range_and_recovers_the_shift():
+    left, right = textured_pair(60, 160, seed=2)
+    out = compute_disparity(left, right, StereoParams(max_disparity=16))
+    assert out.dtype == np.uint8 and out.shape == (60, 160)
+    assert out.max() <= 15
+    inner = out[12:-12]
+    assert (inner[:, 30:70] == 3).mean() > 0.95
+    assert (inner[:, 90:150] == 9).mean() > 0.95
+
+
+def test_max_disparity_256_fits_uint8():
+    left, right = textured_pair(24, 300, seed=3)
+    out = compute_disparity(left, right, StereoParams(max_disparity=256, window=5))
+    assert out.dtype == np.uint8
+    assert int(out.max()) <= 255
+
+
+# --------------------------------------------------------------------------- vs reference
+
+
+@pytest.mark.parametrize(
+    ("h", "w", "d", "window", "enh", "seed"),
+    [
+        (48, 120, 16, 19, True, 10),
+        (37, 101, 24, 19, False, 11),
+        (64, 96, 8, 7, True, 12),
+        (30, 90, 32, 5, False, 13),
+        (41, 150, 20, 21, True, 14),  # radius 10: the generic (not unrolled) kernel
+        (25, 80, 1, 3, True, 15),
+        (70, 140, 64, 19, True, 16),
+    ],
+)
+def test_equals_float64_reference_on_random_pairs(h, w, d, window, enh, seed):
+    left, right = textured_pair(h, w, seed)
+    params = StereoParams(max_disparity=d, window=window, enhance=enh)
+    expected = ref.disparity(left, right, d, window=window, enhance_images=enh)
+    assert agreement(compute_disparity(left, right, params), expected) >= AGREEMENT
+
+
+def test_equals_reference_on_pure_noise():
+    rng = np.random.default_rng(20)
+    left = rng.integers(0, 256, (50, 110), dtype=np.uint8)
+    right = rng.integers(0, 256, (50, 110), dtype=np.uint8)
+    expected = ref.disparity(left, right, 32)
+    assert agreement(compute_disparity(left, right, StereoParams(max_disparity=32)),
+                     expected) >= AGREEMENT
+
+
+def test_non_contiguous_views_and_bgr_input():
+    big_l, big_r = textured_pair(90, 260, seed=21, channels=3)
+    # strided views: every other row, a column window, one channel order flip
+    left = big_l[::2, 10:230]
+    right = big_r[::2, 10:230]
+    assert not left.flags.c_contiguous
+    params = StereoParams(max_disparity=16)
+    expected = ref.disparity(np.ascontiguousarray(left), np.ascontiguousarray(right), 16)
+    assert agreement(compute_disparity(left, right, params), expected) >= AGREEMENT
+    gray_l = cv2.cvtColor(np.ascontiguousarray(left), cv2.COLOR_BGR2GRAY)
+    gray_r = cv2.cvtColor(np.ascontiguousarray(right), cv2.COLOR_BGR2GRAY)
+    np.testing.assert_array_equal(compute_disparity(left, right, params),
+                                  compute_disparity(gray_l, gray_r, params))
+    # a single-channel H x W x 1 array and a transposed (Fortran-order) gray view
+    np.testing.assert_array_equal(compute_disparity(gray_l[..., None], gray_r[..., None], params),
+                                  compute_disparity(gray_l, gray_r, params))
+    gl_t = np.asfortranarray(gray_l)
+    np.testing.assert_array_equal(compute_disparity(gl_t, gray_r, params),
+                                  compute_disparity(gray_l, gray_r, params))
+
+
+def test_inputs_are_not_modified():
+    left, right = textured_pair(40, 120, seed=22)
+    l0, r0 = left.copy(), right.copy()
+    compute_disparity(left, right, StereoParams(max_disparity=16))
+    np.testing.assert_array_equal(left, l0)
+    np.testing.assert_array_equal(right, r0)
+
+
+def test_opencv_fallback_equals_reference():
+    left, right = textured_pair(40, 120, seed=23)
+    params = StereoParams(max_disparity=16)
+    lg, rg = stereo._enhance_opencv(left, *stereo.log_kernels(2.0)), stereo._enhance_opencv(
+        right, *stereo.log_kernels(2.0))
+    np.testing.assert_array_equal(lg, ref.enhance(left))
+    out = stereo._disparity_opencv(lg, rg, params)
+    assert agreement(out, ref.disparity(left, right, 16)) >= AGREEMENT
+
+
+# --------------------------------------------------------------------------- enhancement
+
+
+@pytest.mark.parametrize("name", ["tsukuba", "venus", "teddy"])
+def test_enhancement_equals_reference_on_real_images(name):
+    left = cv2.cvtColor(load_pair(name)[0], cv2.COLOR_BGR2GRAY)
+    expected_edges = ref.edges(left)
+    out = enhance(left)
+    got_edges = out == 255
+    # float32 vs float64: a sign can differ only where the response is ~0
+    assert (got_edges == (expected_edges | (left == 255))).mean() >= 0.9999
+    np.testing.assert_array_equal(out[~got_edges], left[~got_edges])
+    share = float(expected_edges.mean())
+    assert 0.15 < share < 0.25, share  # "about a fifth of the pixels become edges"
+
+
+def test_enhancement_rule_on_a_step():
+    img = np.full((20, 40), 50, np.uint8)
+    img[:, 20:] = 200
+    out = enhance(img)
+    edge_cols = np.flatnonzero((out == 255).all(axis=0))
+    assert list(edge_cols) == list(np.flatnonzero(ref.edges(img).all(axis=0)))
+    # the step (between columns 19 and 20) is marked on its left pixel; with the zero
+    # threshold the end of the LoG's positive lobe on the dark side (column 11) is too,
+    # since a flat area responds slightly below 0 (the truncated kernel sums to < 0)
+    assert list(edge_cols) == [11, 19]
+    assert (out[:, :11] == 50).all() and (out[:, 20:] == 200).all()
+    assert not (out[:, 12:19] == 255).any()
+
+
+def test_enhance_rejects_bad_input():
+    with pytest.raises(ValueError, match="uint8"):
+        enhance(np.zeros((10, 10), np.float32))
+
+
+# --------------------------------------------------------------------------- Middlebury
+
+
+@pytest.mark.parametrize(
+    ("name", "d", "floor"),
+    [("tsukuba", 16, 7.0), ("venus", 32, 9.5), ("teddy", 64, 15.0)],
+)
+def test_middlebury_bad1_floors(name, d, floor):
+    left, right, gt, nonocc, allm = load_pair(name)
+    disp = compute_disparity(left, right, StereoParams(max_disparity=d))
+    scores = evaluate(disp, gt, nonocc, allm)
+    assert scores.nonocc.bad[1.0] <= floor
+    assert scores.nonocc.density == 100.0
+    assert scores.all.bad[1.0] >= scores.nonocc.bad[1.0]
+
+
+@pytest.mark.parametrize(
+    ("name", "d", "crop"),
+    [
+        ("tsukuba", 16, (slice(None), slice(None))),
+        ("venus", 32, (slice(100, 260), slice(None))),
+        ("teddy", 64, (slice(120, 240), slice(None))),
+    ],
+)
+def test_middlebury_equals_reference(name, d, crop):
+    left, right = (img[crop] for img in load_pair(name)[:2])
+    expected = ref.disparity(left, right, d)
+    assert agreement(compute_disparity(left, right, StereoParams(max_disparity=d)),
+                     expected) >= AGREEMENT
+
+
+# --------------------------------------------------------------------------- process
+
+
+def test_warm_up_runs_for_several_params():
+    warm_up()
+    warm_up(StereoParams(max_disparity=16, window=5, enhance=False))
+
+
+@pytest.mark.slow
+def test_peak_memory_of_one_640x480_pair_at_d128_in_a_fresh_process():
+    code = textwrap.dedent(
+        """
+        import json, resource, sys
+        import numpy as np
+        from common.stereo import StereoParams, compute_disparity
+        rng = np.random.default_rng(0)
+        left = rng.integers(0, 256, (480, 640), dtype=np.uint8)
+        right = np.roll(left, -7, axis=1)
+        out = compute_disparity(left, right, StereoParams(max_disparity=128))
+        hwm = 0
+        for line in open("/proc/self/status"):
+            if line.startswith("VmHWM:"):
+                hwm = int(line.split()[1])
+        mode = int(np.bincount(out[20:-20, 150:-20].ravel()).argmax())
+        print(json.dumps({"vmhwm_kb": hwm, "mode": mode}))
+        """
+    )
+    proc = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True,
+                          text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    result = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert result["mode"] == 7
+    assert 0 < result["vmhwm_kb"] < 250 * 1024, result
+
+
+def test_concurrent_calls_from_threads_give_the_same_map():
+    from concurrent.futures import ThreadPoolExecutor
+
+    left, right = textured_pair(60, 160, seed=30)
+    params = StereoParams(max_disparity=16)
+    expected = compute_disparity(left, right, params)
+    with ThreadPoolExecutor(4) as pool:
+        results = list(pool.map(lambda _: compute_disparity(left, right, params), range(8)))
+    for out in results:
+        np.testing.assert_array_equal(out, expected)
+
+
+def test_without_numba_the_opencv_path_gives_the_same_map(monkeypatch):
+    left, right = textured_pair(40, 120, seed=31)
+    params = StereoParams(max_disparity=16)
+    fast = compute_disparity(left, right, params)
+    monkeypatch.setattr(stereo, "_KERNELS", None)
+    monkeypatch.setattr(stereo, "_KERNELS_TRIED", True)
+    slow = compute_disparity(left, right, params)
+    assert agreement(slow, fast) >= AGREEMENT
+    assert agreement(slow, ref.disparity(left, right, 16)) >= AGREEMENT
+
+
+def test_differences_from_the_reference_are_only_near_ties():
+    # window 3 on noise: the 3 x 3 weights make exact ties in the reals common, which
+    # float64 and float32 break differently; everywhere else the maps agree
+    rng = np.random.default_rng(5)
+    differing = 0
+    for _ in range(6):
+        left = rng.integers(0, 256, (16, 60), dtype=np.uint8)
+        right = rng.integers(0, 256, (16, 60), dtype=np.uint8)
+        params = StereoParams(max_disparity=10, window=3)
+        got = compute_disparity(left, right, params)
+        expected = ref.disparity(left, right, 10, window=3)
+        ys, xs = np.nonzero(got != expected)
+        differing += len(ys)
+        if len(ys):
+            vol = np.stack([agg for _, agg in ref.aggregated_costs(
+                ref.enhance(left), ref.enhance(right), 10, 3)])
+            ours, theirs = vol[got[ys, xs], ys, xs], vol[expected[ys, xs], ys, xs]
+            np.testing.assert_allclose(ours, theirs, rtol=1e-6)
+    assert differing < 0.01 * 6 * 16 * 60
