@@ -26,3 +26,13 @@ def port() -> int:
 @pytest.fixture(scope="session")
 def data_dir() -> Path:
     return DATA
+
+
+@pytest.fixture
+def cluster(tmp_path: Path):
+    """A router on a free loopback port + the processes a test starts against it
+    (tests/procs.py); everything is stopped at the end of the test."""
+    from procs import Cluster
+
+    with Cluster(tmp_path) as c:
+        yield c

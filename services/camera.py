@@ -1,0 +1,244 @@
+"""``stereonav camera``: publish stereo pairs from a folder, video, devices, an MCAP file or
+the bundled sample (``--source sample``) on ``stereonav/<robot>/pair``.
+
+``seq`` counts the pairs published from 0 (a looped replay keeps counting); ``stamp_ns`` is
+the capture time (when the frame was taken from the source). A replay (a finite source)
+first waits until the pair key has a subscriber, so no frame is lost at start
+(``--no-wait``), shows a progress bar on a terminal, and exits 0 after its last frame.
+Liveliness token ``stereonav/<robot>/alive/camera``; status queryable
+``stereonav/<robot>/status/camera``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import threading
+import time
+from typing import Any, TextIO
+
+import zenoh
+
+from common import bus, keys, messages, pipeline
+from common.messages import Camera, MessageError
+
+log = logging.getLogger(__name__)
+
+SERVICE = "camera"
+#: seconds the session stays open after the last frame, so it leaves the machine
+LINGER_S = 0.2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="stereonav camera",
+        description="Publish stereo pairs on stereonav/<robot>/pair from a folder, a "
+                    "side-by-side video, camera devices, an MCAP recording or 'sample'.")
+    parser.add_argument("--source", required=True, metavar="SOURCE",
+                        help="folder, video, device:N, N,M, RUN.mcap, or 'sample' (the "
+                             "bundled sequence)")
+    parser.add_argument("--fps", type=float, default=30.0,
+                        help="publishing rate (default 30; 0 = as fast as possible)")
+    parser.add_argument("--loop", action="store_true", help="replay the source forever")
+    parser.add_argument("--start", type=int, default=0, metavar="FRAME",
+                        help="first frame of the source (default 0)")
+    parser.add_argument("--count", type=int, metavar="N", help="frames per pass")
+    parser.add_argument("--calibration", metavar="FILE",
+                        help="OpenCV stereo calibration to rectify with")
+    parser.add_argument("--size", metavar="WxH", help="resize frames to WxH")
+    parser.add_argument("--encoding", choices=messages.ENCODINGS, default="mono8",
+                        help="pair encoding (default mono8: raw gray, lossless)")
+    parser.add_argument("--jpeg-quality", type=int, default=90, metavar="Q",
+                        help="JPEG quality 0..100 with --encoding jpeg (default 90)")
+    parser.add_argument("--focal-px", type=float, metavar="F",
+                        help="focal length (pixels) for the camera block of the messages "
+                             "(default: from the source, e.g. the sample's manifest)")
+    parser.add_argument("--baseline-m", type=float, metavar="B",
+                        help="stereo baseline (metres) for the camera block")
+    parser.add_argument("--progress", action="store_true",
+                        help="progress bar on stderr even when it is not a terminal")
+    parser.add_argument("--no-wait", action="store_true",
+                        help="replays: do not wait for a subscriber before the first frame")
+    parser.add_argument("--wait-timeout", type=float, metavar="S",
+                        help="give up waiting for a subscriber after S seconds and start "
+                             "anyway (default: wait as long as it takes)")
+    parser.add_argument("--rate", default=None, metavar="X|max",
+                        help="RUN.mcap sources: replay speed, paced by the recorded stamps "
+                             "(1 = recorded pace, the default; 0.5, 2, or max); --fps is "
+                             "ignored for them")
+    parser.add_argument("--from", dest="from_s", type=float, default=0.0, metavar="SECONDS",
+                        help="RUN.mcap sources: start SECONDS into the recording")
+    bus.add_zenoh_arguments(parser)
+    return parser
+
+
+class ProgressBar:
+    """``\\r[#####.....]  12/60  10.0 fps`` on a stream; no dependency."""
+
+    def __init__(self, total: int, stream: TextIO, width: int = 30) -> None:
+        self.total, self.stream, self.width = max(1, total), stream, width
+        self.started: float | None = None   # the first frame, not the wait before it
+        self._last = 0.0
+
+    def update(self, done: int, force: bool = False) -> None:
+        now = time.monotonic()
+        if self.started is None:
+            self.started = now
+        if not force and now - self._last < 0.1 and done < self.total:
+            return
+        self._last = now
+        frac = min(1.0, done / self.total)
+        filled = round(frac * self.width)
+        elapsed = now - self.started
+        fps = (done - 1) / elapsed if done > 1 and elapsed > 0 else 0.0
+        self.stream.write(f"\r[{'#' * filled}{'.' * (self.width - filled)}] "
+                          f"{done:>5}/{self.total} {fps:5.1f} fps")
+        self.stream.flush()
+
+    def finish(self, done: int) -> None:
+        self.update(done, force=True)
+        self.stream.write("\n")
+        self.stream.flush()
+
+
+def wait_for_subscriber(publisher: zenoh.Publisher, stop: threading.Event,
+                        timeout: float | None) -> bool:
+    """Wait until the publisher has a matching subscriber. False on timeout or stop."""
+    deadline = None if timeout is None else time.monotonic() + timeout
+    told = False
+    started = time.monotonic()
+    while not publisher.matching_status.matching:
+        if stop.wait(0.01):
+            return False
+        if deadline is not None and time.monotonic() >= deadline:
+            return False
+        if not told and time.monotonic() - started > 1.0:
+            log.info("waiting for a subscriber on %s", publisher.key_expr)
+            told = True
+    return True
+
+
+def source_camera(source: Any, args: argparse.Namespace) -> Camera | None:
+    if args.focal_px is not None:
+        return Camera(args.focal_px, args.baseline_m)
+    return getattr(source, "camera", None)
+
+
+def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: Any,
+        stop: threading.Event, stderr: TextIO = sys.stderr) -> int:
+    counters = bus.Counters(SERVICE, robot)
+    params = {"source": args.source, "fps": args.fps, "loop": args.loop,
+              "start": args.start, "count": args.count, "encoding": args.encoding,
+              "size": args.size}
+    status = bus.declare_status(session, keys.status_key(robot, SERVICE), counters, params)
+    publisher = session.declare_publisher(keys.pair_key(robot),
+                                          encoding=messages.zenoh_encoding(messages.PAIR),
+                                          express=True)
+    token = bus.declare_alive(session, robot, SERVICE)
+    total = None if source.count is None or args.loop else int(source.count)
+    bar = (ProgressBar(total, stderr) if total is not None and (args.progress or stderr.isatty())
+           else None)
+    pacer = pipeline.Pacer(args.fps)
+    seq = 0
+    try:
+        if total is not None and not args.no_wait:
+            if not wait_for_subscriber(publisher, stop, args.wait_timeout):
+                if stop.is_set():
+                    return 0
+                log.warning("no subscriber on %s after %g s: starting anyway",
+                            keys.pair_key(robot), args.wait_timeout)
+        log.info("camera publishing %s on %s at %s", source, keys.pair_key(robot),
+                 f"{args.fps:g} fps" if args.fps > 0 else "full speed")
+        camera = None
+        frames = iter(source)
+        while pacer.wait(stop):   # tick first, then take the frame: stamps are fresh
+            frame = next(frames, None)
+            if frame is None:
+                break
+            stamp_ns = time.time_ns()
+            counters.on_received(robot)
+            if camera is None:
+                camera = source_camera(source, args)
+            try:
+                pair = messages.pair_from_images(
+                    frame.left, frame.right, robot=robot, seq=seq, stamp_ns=stamp_ns,
+                    encoding=args.encoding, jpeg_quality=args.jpeg_quality, camera=camera,
+                    recorded_stamp_ns=frame.recorded_stamp_ns)
+                payload = messages.encode_pair(pair)
+            except MessageError as exc:
+                counters.on_rejected(exc.reason, str(exc))
+                log.warning("frame %d not published: %s", frame.index, exc)
+                continue
+            publisher.put(payload)
+            seq += 1
+            counters.on_processed()
+            counters.on_published()
+            if bar is not None:
+                bar.update(seq)
+            if stop.is_set():
+                break
+        if bar is not None:
+            bar.finish(seq)
+        if not stop.is_set():
+            time.sleep(LINGER_S)
+        log.info("camera done: %d pairs published", seq)
+    finally:
+        bus.undeclare_all(token, publisher, status)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    bus.setup_logging(args.verbose)
+    from common import sources  # OpenCV: only when actually running a camera
+
+    try:
+        robot = bus.check_robot(args)
+        if (args.focal_px is None) != (args.baseline_m is None):
+            raise ValueError("give --focal-px and --baseline-m together")
+        for name in ("focal_px", "baseline_m"):
+            value = getattr(args, name)
+            if value is not None and not value > 0:
+                raise ValueError(f"--{name.replace('_', '-')} must be > 0, got {value:g}")
+        if not 0 <= args.jpeg_quality <= 100:
+            raise ValueError(f"--jpeg-quality must be in 0..100, got {args.jpeg_quality}")
+        if args.wait_timeout is not None and args.wait_timeout < 0:
+            raise ValueError(f"--wait-timeout must be >= 0, got {args.wait_timeout:g}")
+        pipeline.Pacer(args.fps)  # validates --fps
+        size = pipeline.parse_size(args.size) if args.size else None
+        conf = bus.zenoh_config(args)
+        options = {"start": args.start, "count": args.count, "loop": args.loop,
+                   "calibration": args.calibration, "size": size}
+        stop = threading.Event()
+        if str(args.source).lower().endswith(".mcap"):   # recorded pace: common.recording
+            from common.recording import parse_rate
+
+            options.update(rate=parse_rate(args.rate or "1"), start_s=args.from_s, stop=stop)
+            args.fps = 0.0
+        elif args.rate is not None or args.from_s:
+            raise ValueError("--rate and --from apply to RUN.mcap sources only")
+        source = sources.open_source(args.source,
+                                     **{k: v for k, v in options.items() if v is not None})
+    except (bus.BusError, ValueError) as exc:
+        print(f"stereonav camera: {exc}", file=sys.stderr)
+        return 2
+    stop = bus.install_stop_handlers(stop)
+    try:
+        with source:
+            try:
+                session = bus.open_session(conf, stop, what=SERVICE)
+            except bus.BusError as exc:
+                print(f"stereonav camera: {exc}", file=sys.stderr)
+                return 1
+            if session is None:
+                return 0
+            with session:
+                return run(session, args, robot, source, stop)
+    except sources.SourceError as exc:
+        print(f"stereonav camera: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,230 @@
+"""``stereonav decide``: disparity maps in, directions out, with a fail-safe stop.
+
+Input ``stereonav/<robot>/disparity`` (freshest map per robot); output
+``stereonav/<robot>/direction``: the fuzzy decision on the map's three-window
+traversability, with the pair's seq and stamp_ns and ``latency_ms`` = now - stamp_ns.
+
+Fail-safe: when no disparity has arrived for ``--stale-ms`` (default 500) the robot gets
+``action: stop, stale: true`` with a ``reason``, 20 times a second, until input resumes;
+and at once when the liveliness token of the disparity service serving it
+(``stereonav/<robot>/alive/disparity``, or the ``*`` token of a many-robot service)
+disappears. With a fixed ``--robot`` the stop starts ``--stale-ms`` after startup if
+nothing ever arrives; with ``--robot '*'`` every robot seen is watched on its own.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import threading
+import time
+from collections.abc import Callable
+
+import numpy as np
+import zenoh
+
+from common import bus, keys, messages, pipeline
+from common.messages import MessageError
+
+log = logging.getLogger(__name__)
+
+SERVICE = "decide"
+UPSTREAM = "disparity"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="stereonav decide",
+        description="Service: disparity maps in (stereonav/<robot>/disparity), directions "
+                    "out (stereonav/<robot>/direction), stop when the input goes stale.")
+    group = parser.add_argument_group("traversability and fuzzy decision")
+    group.add_argument("--threshold", type=float, metavar="T",
+                       help="near threshold on the 8-bit disparity image (default 120)")
+    group.add_argument("--threshold-px", type=float, metavar="PX",
+                       help="near threshold in disparity pixels instead")
+    group.add_argument("--near-m", type=float, metavar="M",
+                       help="near = closer than M metres (needs the camera block of the "
+                            "messages, or --focal-px and --baseline-m)")
+    group.add_argument("--focal-px", type=float, metavar="F",
+                       help="focal length in pixels, when the messages carry no camera")
+    group.add_argument("--baseline-m", type=float, metavar="B",
+                       help="stereo baseline in metres, when the messages carry no camera")
+    group.add_argument("--border", type=int, default=20, metavar="PX",
+                       help="frame excluded on every side of the map (default 20)")
+    group.add_argument("--backward-threshold", type=float, default=0.65, metavar="X",
+                       help="move backwards when the indicator exceeds X (default 0.65)")
+    group = parser.add_argument_group("fail-safe")
+    group.add_argument("--stale-ms", type=float, default=pipeline.DEFAULT_STALE_MS,
+                       metavar="MS", help="say stop when no disparity arrived for MS "
+                                          "(default %(default)g)")
+    parser.add_argument("--max-size", default=f"{messages.MAX_WIDTH}x{messages.MAX_HEIGHT}",
+                        metavar="WxH", help="reject larger maps (default %(default)s)")
+    bus.add_zenoh_arguments(parser, allow_wildcard_robot=True)
+    return parser
+
+
+class UpstreamWatch:
+    """Tracks the liveliness tokens of disparity services and tells the fail-safe which
+    robots lost theirs. A ``*`` token covers every robot."""
+
+    def __init__(self, failsafe: pipeline.FailSafe, on_change: Callable[[], None]) -> None:
+        self.failsafe = failsafe
+        self.on_change = on_change
+        self.alive: set[str] = set()
+        self._lock = threading.Lock()
+
+    def _covers(self, robot: str) -> bool:
+        return robot in self.alive or keys.WILDCARD in self.alive
+
+    def on_sample(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        parts = key.split("/")
+        if len(parts) != 4:
+            return
+        robot = parts[1]
+        with self._lock:
+            if sample.kind == zenoh.SampleKind.PUT:
+                self.alive.add(robot)
+                self.failsafe.regained(None if robot == keys.WILDCARD else [robot])
+                log.info("disparity service up: %s", key)
+                return
+            self.alive.discard(robot)
+            if robot == keys.WILDCARD:
+                lost = [r for r in self.failsafe.robots() if not self._covers(r)]
+            else:
+                lost = [robot] if not self._covers(robot) else []
+        if lost:
+            affected = self.failsafe.lost(lost, "disparity service lost (liveliness)")
+            log.warning("disparity service gone (%s): stop for %s", key,
+                        ", ".join(affected) or "no robot yet")
+            self.on_change()
+
+
+def warm_up(params: pipeline.DecideParams) -> None:
+    """Run one decision on a blank map, so the first real one is full speed."""
+    disp = messages.disparity_from_array(np.zeros((240, 320), np.uint8), robot="warmup",
+                                         seq=0, stamp_ns=0, max_disparity=64)
+    try:
+        pipeline.decide_from_disparity(disp, params)
+    except MessageError as exc:  # e.g. --near-m without a camera: real maps may carry one
+        log.debug("warm-up decision skipped: %s", exc)
+
+
+class DecideService:
+    """The Zenoh shell around :func:`common.pipeline.decide_from_disparity`."""
+
+    def __init__(self, session: zenoh.Session, robot: str, params: pipeline.DecideParams,
+                 stale_ms: float, max_size: tuple[int, int], stop: threading.Event) -> None:
+        self.session = session
+        self.robot = robot
+        self.params = params
+        self.system = params.system()
+        self.max_size = max_size
+        self.stop = stop
+        self.counters = bus.Counters(SERVICE, robot)
+        self.failsafe = pipeline.FailSafe(stale_ms)
+        if robot != keys.WILDCARD:
+            self.failsafe.watch(robot)
+        self.compute_ms = pipeline.RecentTimes()
+        self.rejects = pipeline.RateLimitedLog(log)
+        self.stops_sent = 0
+        self.status_params = {**params.as_dict(), "stale_ms": stale_ms,
+                              "max_size": list(max_size)}
+
+    def _extra(self) -> dict[str, object]:
+        return {"compute_ms": self.compute_ms.summary(), "stale": self.failsafe.stale_robots(),
+                "stops_sent": self.stops_sent}
+
+    def run(self) -> None:
+        session = self.session
+        # decisions (and stops) are small and urgent: ahead of the image traffic
+        pubs = bus.Publishers(session, messages.zenoh_encoding(messages.DIRECTION),
+                              priority=zenoh.Priority.INTERACTIVE_HIGH)
+        status = bus.declare_status(session, keys.status_key(self.robot, SERVICE),
+                                    self.counters, self.status_params, extra=self._extra)
+        sub = bus.FreshestSubscriber(session, keys.disparity_key(self.robot), self.counters)
+        watch = UpstreamWatch(self.failsafe, sub.slots.wake)
+        alive_sub = session.liveliness().declare_subscriber(
+            keys.alive_key(self.robot, UPSTREAM), watch.on_sample, history=True)
+        if self.robot != keys.WILDCARD:
+            pubs.declare(keys.direction_key(self.robot))   # matched before the first frame
+        token = bus.declare_alive(session, self.robot, SERVICE)
+        log.info("decide ready: %s -> %s (stale after %g ms)", keys.disparity_key(self.robot),
+                 keys.direction_key(self.robot), self.failsafe.stale_s * 1e3)
+        try:
+            while not self.stop.is_set():
+                for robot, reason, seq, stamp_ns in self.failsafe.due():
+                    self.publish_stop(pubs, robot, reason, seq, stamp_ns)
+                got = sub.take(timeout=min(0.1, self.failsafe.next_due_in()))
+                if got is not None:
+                    robot, (payload, _recv_ns) = got
+                    self.handle(pubs, robot, payload)
+        finally:
+            bus.undeclare_all(token, alive_sub, sub, status)
+            pubs.close()
+
+    def publish_stop(self, pubs: bus.Publishers, robot: str, reason: str, seq: int,
+                     stamp_ns: int | None) -> None:
+        msg = pipeline.stop_direction(robot, reason, seq=seq, stamp_ns=stamp_ns)
+        pubs.put(keys.direction_key(robot), messages.encode_direction(msg))
+        if self.stops_sent % 20 == 0:
+            log.warning("stop for %s: %s", robot, reason)
+        self.stops_sent += 1
+        self.counters.on_published()
+
+    def handle(self, pubs: bus.Publishers, robot: str, payload: bytes) -> None:
+        t0 = time.perf_counter()
+        try:
+            disp = messages.decode_disparity(payload, max_width=self.max_size[0],
+                                             max_height=self.max_size[1])
+            if disp.robot != robot:
+                raise MessageError("bad_field", f"disparity of robot {disp.robot!r} published "
+                                                f"on robot {robot!r}'s key")
+            direction = pipeline.decide_from_disparity(disp, self.params, system=self.system)
+            out = messages.encode_direction(direction)
+        except MessageError as exc:
+            self.counters.on_rejected(exc.reason, str(exc))
+            self.rejects.warning(exc.reason, "rejected disparity on %s: %s",
+                                 keys.disparity_key(robot), exc)
+            return
+        pubs.put(keys.direction_key(robot), out)
+        self.compute_ms.add((time.perf_counter() - t0) * 1e3)
+        if self.failsafe.seen(robot, disp.seq, disp.stamp_ns):
+            log.info("input for %s resumed (seq %d)", robot, disp.seq)
+        self.counters.on_processed()
+        self.counters.on_published()
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    bus.setup_logging(args.verbose)
+    try:
+        robot = bus.check_robot(args)
+        params = pipeline.DecideParams(
+            threshold=args.threshold, threshold_px=args.threshold_px, near_m=args.near_m,
+            border=args.border, backward_threshold=args.backward_threshold,
+            focal_px=args.focal_px, baseline_m=args.baseline_m)
+        if not args.stale_ms > 0:
+            raise pipeline.PipelineError(f"--stale-ms must be > 0, got {args.stale_ms:g}")
+        max_size = pipeline.parse_size(args.max_size)
+        conf = bus.zenoh_config(args)
+    except (bus.BusError, ValueError) as exc:
+        print(f"stereonav decide: {exc}", file=sys.stderr)
+        return 2
+    stop = bus.install_stop_handlers()
+    warm_up(params)
+    try:
+        session = bus.open_session(conf, stop, what=SERVICE)
+    except bus.BusError as exc:
+        print(f"stereonav decide: {exc}", file=sys.stderr)
+        return 1
+    if session is None:
+        return 0
+    with session:
+        DecideService(session, robot, params, args.stale_ms, max_size, stop).run()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,156 @@
+"""``stereonav disparity``: stereo pairs in, disparity maps out.
+
+Input ``stereonav/<robot>/pair`` (freshest pair per robot only: a pair that arrives while
+the previous one of that robot is still waiting replaces it and counts as ``dropped``);
+output ``stereonav/<robot>/disparity`` with the pair's seq, stamp_ns and camera, and
+``timings_ms`` {transit, wait, decode, stereo, total}. ``--robot '*'`` serves every robot, each on
+its own keys. Bad payloads are rejected, logged and counted by reason; the service carries
+on. Liveliness token ``stereonav/<robot>/alive/disparity``; status queryable
+``stereonav/<robot>/status/disparity``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import threading
+import time
+from dataclasses import asdict, replace
+
+import numpy as np
+import zenoh
+
+from common import bus, keys, messages, pipeline, stereo
+from common.messages import MessageError
+
+log = logging.getLogger(__name__)
+
+SERVICE = "disparity"
+#: sizes a first frame is likely to have: warmed up before the service declares itself
+WARM_SIZES = ((320, 240),)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="stereonav disparity",
+        description="Service: stereo pairs in (stereonav/<robot>/pair), disparity maps out "
+                    "(stereonav/<robot>/disparity).")
+    d = stereo.StereoParams()
+    group = parser.add_argument_group("stereo")
+    group.add_argument("--max-disparity", type=int, default=d.max_disparity, metavar="D",
+                       help=f"disparity levels, output 0..D-1 (default {d.max_disparity})")
+    group.add_argument("--window", type=int, default=d.window, metavar="N",
+                       help=f"aggregation window side, odd (default {d.window})")
+    group.add_argument("--truncation", type=float, default=d.truncation, metavar="T",
+                       help=f"cost truncation as a share of 255 (default {d.truncation})")
+    group.add_argument("--log-sigma", type=float, default=d.log_sigma, metavar="S",
+                       help=f"sigma of the LoG enhancement (default {d.log_sigma})")
+    group.add_argument("--no-enhance", action="store_true",
+                       help="skip the LoG edge enhancement")
+    parser.add_argument("--max-size", default=f"{messages.MAX_WIDTH}x{messages.MAX_HEIGHT}",
+                        metavar="WxH", help="reject larger pairs (default %(default)s)")
+    bus.add_zenoh_arguments(parser, allow_wildcard_robot=True)
+    return parser
+
+
+def warm_up(params: stereo.StereoParams) -> None:
+    """Compile and allocate before declaring ourselves, so the first pair is full speed."""
+    stereo.warm_up(params)
+    rng = np.random.default_rng(1)
+    for w, h in WARM_SIZES:
+        if w > params.max_disparity + params.window:
+            img = rng.integers(0, 256, (h, w), dtype=np.uint8)
+            stereo.compute_disparity(img, img, params)
+
+
+class DisparityService:
+    """The Zenoh shell around :func:`common.pipeline.process_pair`."""
+
+    def __init__(self, session: zenoh.Session, robot: str, params: stereo.StereoParams,
+                 max_size: tuple[int, int], stop: threading.Event) -> None:
+        self.session = session
+        self.robot = robot
+        self.params = params
+        self.max_size = max_size
+        self.stop = stop
+        self.counters = bus.Counters(SERVICE, robot)
+        self.compute_ms = pipeline.RecentTimes()
+        self.rejects = pipeline.RateLimitedLog(log)
+        self.status_params = {**asdict(params), "max_size": list(max_size)}
+
+    def run(self) -> None:
+        session = self.session
+        pubs = bus.Publishers(session, messages.zenoh_encoding(messages.DISPARITY))
+        status = bus.declare_status(session, keys.status_key(self.robot, SERVICE),
+                                    self.counters, self.status_params,
+                                    extra=lambda: {"compute_ms": self.compute_ms.summary()})
+        sub = bus.FreshestSubscriber(session, keys.pair_key(self.robot), self.counters)
+        if self.robot != keys.WILDCARD:
+            pubs.declare(keys.disparity_key(self.robot))   # matched before the first frame
+        token = bus.declare_alive(session, self.robot, SERVICE)
+        log.info("disparity ready: %s -> %s (D=%d, window %d)", keys.pair_key(self.robot),
+                 keys.disparity_key(self.robot), self.params.max_disparity, self.params.window)
+        try:
+            while not self.stop.is_set():
+                got = sub.take(timeout=0.1)
+                if got is not None:
+                    robot, (payload, recv_ns) = got
+                    self.handle(pubs, robot, payload, recv_ns)
+        finally:
+            bus.undeclare_all(token, sub, status)
+            pubs.close()
+
+    def handle(self, pubs: bus.Publishers, robot: str, payload: bytes, recv_ns: int) -> None:
+        start_ns = time.time_ns()
+        try:
+            pair = messages.decode_pair(payload, max_width=self.max_size[0],
+                                        max_height=self.max_size[1])
+            if pair.robot != robot:
+                raise MessageError("bad_field", f"pair of robot {pair.robot!r} published on "
+                                                f"robot {robot!r}'s key")
+            disp = pipeline.process_pair(pair, self.params, max_size=self.max_size)
+            # transit: capture stamp -> received here (meaningful with synchronised clocks)
+            timings = {"transit": max(0.0, (recv_ns - pair.stamp_ns) / 1e6),
+                       "wait": (start_ns - recv_ns) / 1e6, **disp.timings_ms}
+            out = messages.encode_disparity(replace(disp, timings_ms=timings))
+        except MessageError as exc:
+            self.counters.on_rejected(exc.reason, str(exc))
+            self.rejects.warning(exc.reason, "rejected pair on %s: %s",
+                                 keys.pair_key(robot), exc)
+            return
+        pubs.put(keys.disparity_key(robot), out)
+        self.compute_ms.add(disp.timings_ms["total"])
+        self.counters.on_processed()
+        self.counters.on_published()
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    bus.setup_logging(args.verbose)
+    try:
+        robot = bus.check_robot(args)
+        params = stereo.StereoParams(max_disparity=args.max_disparity, window=args.window,
+                                     truncation=args.truncation, log_sigma=args.log_sigma,
+                                     enhance=not args.no_enhance)
+        max_size = pipeline.parse_size(args.max_size)
+        conf = bus.zenoh_config(args)
+    except (bus.BusError, ValueError) as exc:
+        print(f"stereonav disparity: {exc}", file=sys.stderr)
+        return 2
+    stop = bus.install_stop_handlers()
+    warm_up(params)
+    try:
+        session = bus.open_session(conf, stop, what=SERVICE)
+    except bus.BusError as exc:
+        print(f"stereonav disparity: {exc}", file=sys.stderr)
+        return 1
+    if session is None:
+        return 0
+    with session:
+        DisparityService(session, robot, params, max_size, stop).run()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

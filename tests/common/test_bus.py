@@ -1,0 +1,219 @@
+"""Zenoh helpers (common/bus.py): flags -> config, counters, status, freshest subscription."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import threading
+import time
+
+import pytest
+import zenoh
+from conftest import free_port
+
+from common import bus, keys
+
+
+def _args(*argv: str, wildcard: bool = False) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    bus.add_zenoh_arguments(parser, allow_wildcard_robot=wildcard)
+    return parser.parse_args(list(argv))
+
+
+def _get(conf: zenoh.Config, key: str):
+    return json.loads(conf.get_json(key))
+
+
+# --------------------------------------------------------------------------- config
+
+def test_connect_means_client_without_multicast_and_fast_retry():
+    conf = bus.zenoh_config(_args("--connect", "tcp/127.0.0.1:7447"))
+    assert _get(conf, "mode") == "client"
+    assert _get(conf, "connect/endpoints") == ["tcp/127.0.0.1:7447"]
+    assert _get(conf, "scouting/multicast/enabled") is False
+    assert _get(conf, "connect/timeout_ms") == -1
+    assert _get(conf, "connect/exit_on_failure") is False
+    retry = _get(conf, "connect/retry")
+    assert retry["period_max_ms"] <= 250 and retry["period_init_ms"] <= 100
+
+
+def test_no_connect_is_a_peer_with_zenoh_discovery():
+    conf = bus.zenoh_config(_args())
+    assert _get(conf, "mode") == "peer"
+    assert _get(conf, "scouting/multicast/enabled") is None  # zenoh's default (on)
+
+
+def test_peer_on_loopback_listens_on_loopback_only():
+    conf = bus.zenoh_config(_args("--mode", "peer", "--connect", "tcp/127.0.0.1:7447"))
+    assert _get(conf, "mode") == "peer"
+    assert _get(conf, "listen/endpoints") == ["tcp/127.0.0.1:0"]
+    conf = bus.zenoh_config(_args("--mode", "peer", "--connect", "tcp/127.0.0.1:7447",
+                                  "--listen", "tcp/127.0.0.1:9000"))
+    assert _get(conf, "listen/endpoints") == ["tcp/127.0.0.1:9000"]
+
+
+def test_router_mode_is_forced_by_the_caller():
+    conf = bus.zenoh_config(_args("--listen", "tcp/127.0.0.1:7447"), mode="router")
+    assert _get(conf, "mode") == "router"
+    assert _get(conf, "listen/endpoints") == ["tcp/127.0.0.1:7447"]
+
+
+def test_config_file_is_read_and_the_flags_override_it(tmp_path):
+    path = tmp_path / "z.json5"
+    path.write_text("""{
+      // a JSON5 comment
+      mode: "peer",
+      connect: { endpoints: ["tcp/127.0.0.1:1111"], retry: { period_init_ms: 1000,
+                 period_max_ms: 4000, period_increase_factor: 2 } },
+      scouting: { multicast: { enabled: true } },
+    }""")
+    conf = bus.zenoh_config(_args("--config", str(path)))
+    assert _get(conf, "mode") == "peer"                         # the file's mode stands
+    assert _get(conf, "connect/retry")["period_max_ms"] == 4000  # the file's choice stands
+    assert _get(conf, "scouting/multicast/enabled") is True
+    conf = bus.zenoh_config(_args("--config", str(path), "--mode", "client",
+                                  "--connect", "tcp/127.0.0.1:2222"))
+    assert _get(conf, "mode") == "client"
+    assert _get(conf, "connect/endpoints") == ["tcp/127.0.0.1:2222"]
+
+
+def test_bad_config_and_endpoints_are_clear_errors(tmp_path):
+    with pytest.raises(bus.BusError, match="no such file"):
+        bus.zenoh_config(_args("--config", str(tmp_path / "missing.json5")))
+    bad = tmp_path / "bad.json5"
+    bad.write_text("{ mode: ")
+    with pytest.raises(bus.BusError, match="not a usable zenoh config"):
+        bus.zenoh_config(_args("--config", str(bad)))
+    with pytest.raises(bus.BusError, match="Endpoints must be of the form") as err:
+        bus.zenoh_config(_args("--connect", "nonsense"))
+    assert " at /" not in str(err.value)          # no Rust source location
+
+
+def test_robot_flag_is_validated():
+    assert bus.check_robot(_args("--robot", "r-1")) == "r-1"
+    assert bus.check_robot(_args()) == "robot"
+    with pytest.raises(bus.BusError, match="bad robot id"):
+        bus.check_robot(_args("--robot", "*"))
+    assert bus.check_robot(_args("--robot", "*", wildcard=True)) == "*"
+    with pytest.raises(bus.BusError):
+        bus.check_robot(_args("--robot", "a/b", wildcard=True))
+
+
+# --------------------------------------------------------------------------- counters
+
+def test_counters_status_fields():
+    c = bus.Counters("disparity", "r1")
+    c.on_received("r1")
+    c.on_received("r2")
+    c.on_dropped()
+    c.on_rejected("not_msgpack", "payload is not msgpack")
+    c.on_rejected("not_msgpack", "payload is not msgpack again")
+    for _ in range(3):
+        c.on_processed()
+        time.sleep(0.01)
+    s = c.status({"max_disparity": 64}, {"extra": 1})
+    assert s["service"] == "disparity" and s["robot"] == "r1" and s["pid"] == os.getpid()
+    assert (s["received"], s["processed"], s["dropped"]) == (2, 3, 1)
+    assert s["rejected"] == {"not_msgpack": 2}
+    assert s["last_error"] == "payload is not msgpack again"
+    assert s["robots"] == ["r1", "r2"] and s["params"] == {"max_disparity": 64}
+    assert s["fps"] > 10 and s["uptime_s"] >= 0 and s["extra"] == 1
+    json.dumps(s)
+
+
+def test_stop_handlers_set_the_event_on_sigterm():
+    old = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    try:
+        stop = bus.install_stop_handlers()
+        os.kill(os.getpid(), signal.SIGTERM)
+        assert stop.wait(1)
+    finally:
+        signal.signal(signal.SIGTERM, old[0])
+        signal.signal(signal.SIGINT, old[1])
+
+
+def test_open_session_gives_up_after_timeout_without_a_router():
+    conf = bus.zenoh_config(_args("--connect", f"tcp/127.0.0.1:{free_port()}"))
+    t0 = time.monotonic()
+    assert bus.open_session(conf, threading.Event(), timeout=0.3) is None
+    assert time.monotonic() - t0 < 2
+
+
+# --------------------------------------------------------------------------- live sessions
+
+@pytest.fixture
+def two_peers():
+    port = free_port()
+    a = zenoh.Config()
+    a.insert_json5("mode", '"peer"')
+    a.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+    a.insert_json5("scouting/multicast/enabled", "false")
+    b = bus.zenoh_config(_args("--mode", "peer", "--connect", f"tcp/127.0.0.1:{port}"))
+    with zenoh.open(a) as sa, zenoh.open(b) as sb:
+        time.sleep(0.3)
+        yield sa, sb
+
+
+@pytest.mark.slow
+def test_freshest_subscriber_keeps_only_the_newest_per_robot(two_peers):
+    sa, sb = two_peers
+    counters = bus.Counters("t", "*")
+    sub = bus.FreshestSubscriber(sa, keys.pair_key("*"), counters)
+    try:
+        time.sleep(0.3)
+        for i in range(20):
+            sb.put(keys.pair_key("r1"), f"r1-{i}".encode())
+        sb.put(keys.pair_key("r2"), b"r2-0")
+        deadline = time.monotonic() + 3
+        while counters.received < 21 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert counters.received == 21
+        assert counters.dropped == 19
+        got = [sub.take(0.5) for _ in range(2)]
+        assert [(r, p) for r, (p, _) in got] == [("r1", b"r1-19"), ("r2", b"r2-0")]
+        assert sub.take(0.05) is None
+        assert counters.status()["robots"] == ["r1", "r2"]
+    finally:
+        sub.close()
+
+
+@pytest.mark.slow
+def test_status_queryable_and_liveliness(two_peers):
+    sa, sb = two_peers
+    counters = bus.Counters("decide", "r1")
+    counters.on_rejected("bad_version", "v=2")
+    q = bus.declare_status(sa, keys.status_key("r1", "decide"), counters, {"stale_ms": 500},
+                           extra=lambda: {"stale": ["r1"]})
+    token = bus.declare_alive(sa, "r1", "decide")
+    try:
+        time.sleep(0.3)
+        (status,) = bus.query_status(sb, "*", "*")
+        assert status["service"] == "decide" and status["rejected"] == {"bad_version": 1}
+        assert status["params"] == {"stale_ms": 500} and status["stale"] == ["r1"]
+        assert bus.wait_alive(sb, [keys.alive_key("r1", "decide")], timeout=3) == set()
+        assert bus.wait_alive(sb, [keys.alive_key("r1", "camera")], timeout=0.2) == {
+            keys.alive_key("r1", "camera")}
+    finally:
+        bus.undeclare_all(token, q)
+
+
+@pytest.mark.slow
+def test_publishers_declare_one_per_key(two_peers):
+    sa, sb = two_peers
+    got: list[str] = []
+    sub = sa.declare_subscriber("stereonav/*/direction", lambda s: got.append(str(s.key_expr)))
+    pubs = bus.Publishers(sb, zenoh.Encoding("application/msgpack"), limit=2)
+    try:
+        time.sleep(0.3)
+        for robot in ("a", "b", "c", "a"):
+            pubs.put(keys.direction_key(robot), b"x")
+        deadline = time.monotonic() + 2
+        while len(got) < 4 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert got == [keys.direction_key(r) for r in ("a", "b", "c", "a")]
+        assert len(pubs._pubs) == 2
+    finally:
+        pubs.close()
+        sub.undeclare()

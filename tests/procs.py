@@ -1,0 +1,242 @@
+"""Start stereonav routers, services and tools as real processes for tests.
+
+``Cluster`` (also the ``cluster`` fixture of tests/conftest.py) owns a router on a free
+127.0.0.1 port, the processes started against it (``python -m tools.cli NAME
+--connect tcp/127.0.0.1:PORT ...``, output in ``tmp_path/NAME-N.log``) and one Zenoh
+client session for the test itself; everything is stopped (SIGTERM, then SIGKILL) and
+closed at exit, whatever happened.
+
+    with Cluster(tmp_path) as c:
+        c.start_router()
+        c.start_service("disparity")          # waits for stereonav/robot/alive/disparity
+        got = c.collect(keys.direction_key("robot"))
+        ...
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import zenoh
+from conftest import free_port
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+class Proc:
+    """One child process with its log file."""
+
+    def __init__(self, name: str, argv: Sequence[str], log_path: Path,
+                 env: dict[str, str] | None = None) -> None:
+        self.name = name
+        self.argv = list(argv)
+        self.log_path = log_path
+        self._log = open(log_path, "wb")
+        self.popen = subprocess.Popen(self.argv, stdout=self._log, stderr=subprocess.STDOUT,
+                                      cwd=ROOT, env=env)
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def log(self) -> str:
+        self._log.flush()
+        try:
+            return self.log_path.read_bytes().decode(errors="replace")  # keeps \r
+        except OSError:
+            return ""
+
+    def wait(self, timeout: float) -> int:
+        return self.popen.wait(timeout)
+
+    def stop(self, timeout: float = 3.0) -> int:
+        """SIGTERM, wait ``timeout``, then SIGKILL. Returns the exit code."""
+        if self.popen.poll() is None:
+            self.popen.send_signal(signal.SIGTERM)
+            try:
+                self.popen.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                self.popen.wait(5)
+        self._log.close()
+        return self.popen.returncode
+
+    def kill9(self) -> None:
+        if self.popen.poll() is None:
+            self.popen.send_signal(signal.SIGKILL)
+            self.popen.wait(5)
+
+
+class Collector:
+    """Every sample on a key, decoded by ``decode`` (None: raw bytes), with receive times."""
+
+    def __init__(self, session: zenoh.Session, key: str,
+                 decode: Callable[[bytes], Any] | None) -> None:
+        self.items: list[tuple[float, str, Any]] = []
+        self._decode = decode
+        self._cond = threading.Condition()
+        self._sub = session.declare_subscriber(key, self._on_sample)
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        now = time.monotonic()
+        payload = sample.payload.to_bytes()
+        value = self._decode(payload) if self._decode else payload
+        with self._cond:
+            self.items.append((now, str(sample.key_expr), value))
+            self._cond.notify_all()
+
+    def values(self) -> list[Any]:
+        with self._cond:
+            return [v for _, _, v in self.items]
+
+    def wait_for(self, predicate: Callable[[list[Any]], bool], timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while not predicate([v for _, _, v in self.items]):
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return False
+                self._cond.wait(remaining)
+            return True
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+
+class Cluster:
+    """A router, processes and a test session on loopback; a context manager."""
+
+    def __init__(self, tmp_path: Path, port: int | None = None) -> None:
+        self.tmp_path = Path(tmp_path)
+        self.port = port or free_port()
+        self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        self.procs: list[Proc] = []
+        self._session: zenoh.Session | None = None
+        self._collectors: list[Collector] = []
+        self._counter = 0
+
+    # processes
+    def start(self, name: str, *args: str, connect: bool = True,
+              env: dict[str, str] | None = None) -> Proc:
+        """``python -m tools.cli NAME [--connect ENDPOINT] ARGS`` (no waiting)."""
+        self._counter += 1
+        argv = [sys.executable, "-m", "tools.cli", name]
+        if connect:
+            argv += ["--connect", self.endpoint]
+        argv += list(args)
+        full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+        proc = Proc(name, argv, self.tmp_path / f"{name}-{self._counter}.log", full_env)
+        self.procs.append(proc)
+        return proc
+
+    def start_router(self) -> Proc:
+        proc = self.start("router", "--listen", self.endpoint, connect=False)
+        deadline = time.monotonic() + 20
+        while "listening on" not in proc.log():
+            if not proc.alive() or time.monotonic() > deadline:
+                raise AssertionError(f"router did not start:\n{proc.log()}")
+            time.sleep(0.02)
+        return proc
+
+    def start_service(self, name: str, *args: str, robot: str = "robot",
+                      timeout: float = 30.0) -> Proc:
+        """Start a service and wait for its liveliness token."""
+        proc = self.start(name, "--robot", robot, *args)
+        self.wait_alive(robot, name, timeout, proc)
+        return proc
+
+    # the test's own session
+    @property
+    def session(self) -> zenoh.Session:
+        if self._session is None:
+            conf = zenoh.Config()
+            conf.insert_json5("mode", '"client"')
+            conf.insert_json5("connect/endpoints", json.dumps([self.endpoint]))
+            conf.insert_json5("connect/timeout_ms", "-1")
+            conf.insert_json5("connect/retry", '{"period_init_ms": 50, "period_max_ms": 250}')
+            conf.insert_json5("scouting/multicast/enabled", "false")
+            self._session = zenoh.open(conf)
+        return self._session
+
+    def alive(self, robot: str = "*", service: str = "*") -> set[str]:
+        replies = self.session.liveliness().get(f"stereonav/{robot}/alive/{service}",
+                                                timeout=2.0)
+        return {str(r.ok.key_expr) for r in replies if r.ok is not None}
+
+    def wait_alive(self, robot: str, service: str, timeout: float = 30.0,
+                   proc: Proc | None = None) -> None:
+        deadline = time.monotonic() + timeout
+        while True:
+            found = self.alive(robot, service) | self.alive("*", service)
+            if f"stereonav/{robot}/alive/{service}" in found or (
+                    f"stereonav/*/alive/{service}" in found):
+                return
+            if proc is not None and not proc.alive():
+                raise AssertionError(f"{service} exited ({proc.popen.returncode}):\n"
+                                     f"{proc.log()}")
+            if time.monotonic() > deadline:
+                raise AssertionError(f"{service} not alive after {timeout} s"
+                                     + (f":\n{proc.log()}" if proc else ""))
+            time.sleep(0.05)
+
+    def wait_gone(self, robot: str, service: str, timeout: float = 10.0) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if f"stereonav/{robot}/alive/{service}" not in self.alive(robot, service):
+                return True
+            time.sleep(0.05)
+        return False
+
+    def status(self, robot: str, service: str, timeout: float = 3.0) -> dict[str, Any]:
+        """The JSON status of one service (AssertionError if it does not answer)."""
+        for reply in self.session.get(f"stereonav/{robot}/status/{service}", timeout=timeout):
+            if reply.ok is not None:
+                return json.loads(reply.ok.payload.to_bytes())
+        raise AssertionError(f"no status from {robot}/{service}")
+
+    def collect(self, key: str, decode: Callable[[bytes], Any] | None = None) -> Collector:
+        collector = Collector(self.session, key, decode)
+        self._collectors.append(collector)
+        return collector
+
+    def put(self, key: str, payload: bytes, block: bool = True) -> None:
+        """Publish from the test (no Zenoh encoding set); ``block``: never dropped on
+        congestion (a burst of big payloads arrives whole)."""
+        cc = zenoh.CongestionControl.BLOCK if block else zenoh.CongestionControl.DROP
+        self.session.put(key, payload, congestion_control=cc)
+
+    def logs(self) -> str:
+        return "\n".join(f"----- {p.name} {p.argv[3:]}\n{p.log()}" for p in self.procs)
+
+    # teardown
+    def close(self) -> None:
+        for collector in self._collectors:
+            try:
+                collector.close()
+            except zenoh.ZError:
+                pass
+        self._collectors.clear()
+        # services first, the router last
+        for proc in sorted(self.procs, key=lambda p: p.name == "router"):
+            proc.stop()
+        if self._session is not None:
+            self._session.close()
+            self._session = None
+
+    def __enter__(self) -> Cluster:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,0 +1,215 @@
+"""``stereonav decide`` as a real process: decisions, fail-safe stop, robots, bad input."""
+
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import msgpack
+import numpy as np
+import pytest
+
+from common import keys, messages
+from services import decide
+
+ROBOT = "robot"
+
+
+def _disp_payload(robot: str = ROBOT, seq: int = 0, value: int = 0, region=None,
+                  camera: messages.Camera | None = None, w: int = 320, h: int = 240,
+                  **fields) -> bytes:
+    arr = np.zeros((h, w), np.uint8)
+    if region is None:
+        arr[:] = value
+    else:
+        arr[:, region[0]:region[1]] = value
+    d = messages.disparity_from_array(arr, robot=robot, seq=seq, stamp_ns=time.time_ns(),
+                                      max_disparity=64, camera=camera)
+    m = msgpack.unpackb(messages.encode_disparity(d))
+    for k, v in fields.items():
+        if v is None:
+            m.pop(k, None)
+        else:
+            m[k] = v
+    return msgpack.packb(m)
+
+
+class Feeder:
+    """Publishes a disparity map per robot at ``hz`` from a thread until stopped."""
+
+    def __init__(self, cluster, robots: list[str], hz: float = 20.0) -> None:
+        self.cluster, self.robots, self.period = cluster, list(robots), 1.0 / hz
+        self.seq = 0
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.period):
+            for robot in list(self.robots):
+                self.cluster.put(keys.disparity_key(robot), _disp_payload(robot, self.seq))
+            self.seq += 1
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._thread.join(2)
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--threshold", "100", "--near-m", "1"], "only one"),
+    (["--focal-px", "300"], "together"),
+    (["--stale-ms", "0"], "--stale-ms must be > 0"),
+    (["--backward-threshold", "3"], "0..1"),
+])
+def test_bad_flags_are_exit_2(argv, words):
+    out = subprocess.run([sys.executable, "-m", "tools.cli", "decide", *argv],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and words in out.stderr and "Traceback" not in out.stderr
+
+
+def test_parser_defaults():
+    args = decide.build_parser().parse_args([])
+    assert args.stale_ms == 500 and args.border == 20 and args.backward_threshold == 0.65
+
+
+@pytest.mark.slow
+def test_decisions_carry_seq_stamp_and_latency(cluster):
+    cluster.start_router()
+    cluster.start_service("decide")
+    out = cluster.collect(keys.direction_key(ROBOT), messages.decode_direction)
+    payloads = [_disp_payload(seq=5), _disp_payload(seq=6, value=50, region=(0, 180)),
+                _disp_payload(seq=7, value=50)]
+    for p in payloads:
+        cluster.put(keys.disparity_key(ROBOT), p)
+        time.sleep(0.1)
+    assert out.wait_for(lambda v: len([d for d in v if not d.stale]) >= 3, 10), cluster.logs()
+    got = [d for d in out.values() if not d.stale]
+    assert [(d.seq, d.action) for d in got] == [(5, "forward"), (6, "right"), (7, "backward")]
+    sent = [msgpack.unpackb(p)["stamp_ns"] for p in payloads]
+    assert [d.stamp_ns for d in got] == sent
+    assert all(0 < d.latency_ms < 1000 for d in got)
+    assert got[1].left_pct == 100.0 and got[1].right_pct == 0.0
+
+
+@pytest.mark.slow
+def test_stale_input_means_stop_ten_times_a_second_until_it_resumes(cluster):
+    cluster.start_router()
+    cluster.start_service("decide", "--stale-ms", "300")
+    out = cluster.collect(keys.direction_key(ROBOT), messages.decode_direction)
+    feeder = Feeder(cluster, [ROBOT])
+    assert out.wait_for(lambda v: len(v) >= 5 and not v[-1].stale, 10), cluster.logs()
+    feeder.stop()
+    stopped_at = time.monotonic()
+    assert out.wait_for(lambda v: v[-1].stale, 3)
+    first = next(t for t, _, d in out.items if d.stale and t >= stopped_at)
+    assert first - stopped_at < (300 + 200) / 1e3
+    time.sleep(1.2)
+    stops = [(t, d) for t, _, d in out.items if d.stale and first <= t < first + 1.0]
+    assert len(stops) >= 10
+    d = stops[-1][1]
+    assert d.action == "stop" and d.reason.startswith("no disparity for ")
+    assert d.seq == feeder.seq - 1, "the stop names the last input"
+    status = cluster.status(ROBOT, "decide")
+    assert status["stale"] == [ROBOT] and status["stops_sent"] >= 10
+    resumed = time.monotonic()
+    cluster.put(keys.disparity_key(ROBOT), _disp_payload(seq=100))
+    assert out.wait_for(lambda v: any(not d.stale and d.seq == 100 for d in v), 5)
+    time.sleep(0.2)
+    late = [t for t, _, d in out.items if d.stale and t > resumed + 0.1]
+    assert not late, "no stop right after input resumed"
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("token_robot", [ROBOT, "*"])   # its own or a many-robot service
+def test_disparity_liveliness_loss_means_stop_at_once(cluster, token_robot):
+    cluster.start_router()
+    cluster.start_service("decide", "--stale-ms", "5000")
+    out = cluster.collect(keys.direction_key(ROBOT), messages.decode_direction)
+    token = cluster.session.liveliness().declare_token(
+        keys.alive_key(token_robot, "disparity"))
+    feeder = Feeder(cluster, [ROBOT])
+    try:
+        assert out.wait_for(lambda v: len(v) >= 3, 10), cluster.logs()
+        feeder.stop()
+        lost_at = time.monotonic()
+        token.undeclare()
+        assert out.wait_for(lambda v: v[-1].stale, 3), cluster.logs()
+        first = next(t for t, _, d in out.items if d.stale)
+        assert first - lost_at < 0.2, "long before --stale-ms"
+        assert out.values()[-1].reason == "disparity service lost (liveliness)"
+    finally:
+        feeder.stop()
+
+
+@pytest.mark.slow
+def test_many_robots_each_have_their_own_decisions_and_fail_safe(cluster):
+    cluster.start_router()
+    proc = cluster.start("decide", "--robot", "*", "--stale-ms", "300")
+    cluster.wait_alive("*", "decide", proc=proc)
+    out = cluster.collect(keys.direction_key("*"), messages.decode_direction)
+    feeder = Feeder(cluster, ["r1", "r2"])
+    try:
+        assert out.wait_for(lambda v: {d.robot for d in v if not d.stale} == {"r1", "r2"}, 10)
+        feeder.robots.remove("r2")                 # r2 goes silent, r1 carries on
+        silent_at = time.monotonic()
+        assert out.wait_for(lambda v: any(d.stale and d.robot == "r2" for d in v), 3)
+        time.sleep(0.6)
+        after = [(key, d) for t, key, d in out.items if t > silent_at + 0.5]
+        assert after
+        for key, d in after:
+            assert keys.robot_of(key) == d.robot, "each robot on its own key"
+        assert all(d.stale for _, d in after if d.robot == "r2")
+        assert all(not d.stale for _, d in after if d.robot == "r1")
+        assert any(d.robot == "r1" for _, d in after)
+        status = cluster.status("r1", "decide")
+        assert status["stale"] == ["r2"] and status["robots"] == ["r1", "r2"]
+    finally:
+        feeder.stop()
+
+
+@pytest.mark.slow
+def test_each_bad_payload_is_rejected_counted_and_the_next_good_one_served(cluster):
+    cluster.start_router()
+    proc = cluster.start_service("decide", "--max-size", "320x240", "--near-m", "1.0")
+    out = cluster.collect(keys.direction_key(ROBOT), messages.decode_direction)
+    bad = {
+        "not_msgpack": b"\x92\xc1",
+        "not_a_map": msgpack.packb("hello"),
+        "bad_version": _disp_payload(v=99),
+        "missing_field": _disp_payload(),             # no camera: --near-m cannot work
+        "bad_field": _disp_payload(max_disparity="64"),
+        "size_mismatch": _disp_payload(height=100),
+        "too_large": _disp_payload(w=400, h=300),
+    }
+    for payload in bad.values():
+        cluster.put(keys.disparity_key(ROBOT), payload)
+        time.sleep(0.05)
+    good = _disp_payload(seq=3, value=60, camera=messages.Camera(277.0, 0.12))
+    cluster.put(keys.disparity_key(ROBOT), good)
+    assert out.wait_for(lambda v: any(not d.stale for d in v), 10), cluster.logs()
+    (d,) = [d for d in out.values() if not d.stale]
+    assert d.seq == 3 and d.action == "backward"    # 60 px at f B = 33.2 is 0.55 m: near
+    status = cluster.status(ROBOT, "decide")
+    assert status["rejected"] == {reason: 1 for reason in bad}
+    assert status["processed"] == 1 and proc.alive()
+    assert status["params"]["near_m"] == 1.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
+def test_signals_exit_cleanly_within_2_s_even_while_waiting_for_the_router(cluster, sig):
+    waiting = cluster.start("decide")            # no router yet: it waits inside zenoh.open
+    time.sleep(1.5)
+    t0 = time.monotonic()
+    waiting.popen.send_signal(sig)
+    assert waiting.wait(5) == 0
+    assert time.monotonic() - t0 < 2.0
+    cluster.start_router()
+    running = cluster.start_service("decide")
+    t0 = time.monotonic()
+    running.popen.send_signal(sig)
+    assert running.wait(5) == 0, running.log()
+    assert time.monotonic() - t0 < 2.0

@@ -1,0 +1,331 @@
+"""``stereonav bench --pipeline``: capture-to-decision latency through a router.
+
+Starts a router and the disparity and decide services (child processes on loopback),
+publishes the bundled sample's pairs resized to each ``--sizes`` entry, and measures for
+each size:
+
+1. at ``--rate`` (30 Hz): latency from the pair's ``stamp_ns`` (set when published) to the
+   decision's arrival back here, p50/p99; the compute in it (the disparity service's
+   decode + stereo ``timings_ms`` of that very frame, plus the decide service's median
+   compute time from its status) and the overhead beyond compute (latency - compute:
+   serialisation, three hops through the router, waiting);
+2. at twice the rate the pipeline can sustain (1000 / compute p50 ms): p99 latency against
+   three compute times (freshest-frame input keeps it bounded), and the frames dropped
+   (from the services' status queryables);
+
+and the resident memory of each service (VmRSS, and its peak VmHWM, from /proc).
+A table, or ``--json``. Timings are noisy on a shared machine: compare within one run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import zenoh
+
+from common import bus, keys, messages, pipeline, scenes
+from tools.demo import Child, free_port
+
+log = logging.getLogger(__name__)
+
+ROBOT = "bench"
+SERVICES = ("disparity", "decide")
+DEFAULT_SIZES = "320x240,640x480"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="stereonav bench --pipeline",
+        description="Capture-to-decision latency of router + disparity + decide.")
+    parser.add_argument("--seconds", type=float, default=5.0,
+                        help="duration of each measurement (default 5)")
+    parser.add_argument("--sizes", default=DEFAULT_SIZES, metavar="WxH,...",
+                        help=f"frame sizes (default {DEFAULT_SIZES})")
+    parser.add_argument("--rate", type=float, default=30.0, metavar="HZ",
+                        help="camera rate of the first measurement (default 30)")
+    parser.add_argument("--max-disparity", type=int, default=64, metavar="D",
+                        help="disparity levels of the disparity service (default 64)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("-v", "--verbose", action="count", default=0)
+    return parser
+
+
+@dataclass
+class Inbox:
+    """Decisions and disparity timings by seq, filled by Zenoh callbacks."""
+
+    arrivals: dict[int, tuple[int, int]] = field(default_factory=dict)  # seq -> (recv, stamp)
+    timings: dict[int, dict[str, float]] = field(default_factory=dict)
+    lock: threading.Lock = field(default_factory=threading.Lock)
+
+    def on_direction(self, sample: zenoh.Sample) -> None:
+        now = time.time_ns()
+        try:
+            d = messages.decode_direction(sample.payload.to_bytes())
+        except messages.MessageError:
+            return
+        if not d.stale:
+            with self.lock:
+                self.arrivals.setdefault(d.seq, (now, d.stamp_ns))
+
+    def on_disparity(self, sample: zenoh.Sample) -> None:
+        now = time.time_ns()
+        try:
+            d = messages.decode_disparity(sample.payload.to_bytes())
+        except messages.MessageError:
+            return
+        with self.lock:
+            self.timings[d.seq] = {**d.timings_ms, "_arrival_ms": (now - d.stamp_ns) / 1e6}
+
+
+def sample_frames(size: tuple[int, int]) -> list[tuple[np.ndarray, np.ndarray]]:
+    folder = scenes.sample_dir()
+    out = []
+    for frame in scenes.load_manifest()["frames"]:
+        pair = []
+        for side in ("left", "right"):
+            img = cv2.imread(str(folder / frame[side]), cv2.IMREAD_GRAYSCALE)
+            if img is None:
+                raise scenes.SceneError(f"cannot read {folder / frame[side]}")
+            interp = cv2.INTER_AREA if size[0] < img.shape[1] else cv2.INTER_LINEAR
+            pair.append(cv2.resize(img, size, interpolation=interp))
+        out.append((pair[0], pair[1]))
+    return out
+
+
+def memory_kb(pid: int) -> dict[str, int]:
+    """VmRSS and VmHWM (kB) of a process, from /proc/<pid>/status."""
+    out: dict[str, int] = {}
+    try:
+        text = Path(f"/proc/{pid}/status").read_text()
+    except OSError:
+        return out
+    for line in text.splitlines():
+        name, _, value = line.partition(":")
+        if name in ("VmRSS", "VmHWM"):
+            out[name.lower() + "_kb"] = int(value.split()[0])
+    return out
+
+
+class Bench:
+    def __init__(self, session: zenoh.Session, args: argparse.Namespace) -> None:
+        self.session = session
+        self.args = args
+        self.inbox = Inbox()
+        self.seq = 0
+        self.publisher = session.declare_publisher(
+            keys.pair_key(ROBOT), encoding=messages.zenoh_encoding(messages.PAIR), express=True)
+
+    def status(self, service: str) -> dict[str, Any]:
+        found = bus.query_status(self.session, ROBOT, service, timeout=3.0)
+        return found[0] if found else {}
+
+    def publish(self, frames: list[tuple[np.ndarray, np.ndarray]], rate: float,
+                seconds: float) -> range:
+        pacer = pipeline.Pacer(rate)
+        first = self.seq
+        end = time.monotonic() + seconds
+        i = 0
+        while time.monotonic() < end:
+            pacer.wait()
+            left, right = frames[i % len(frames)]
+            pair = messages.pair_from_images(left, right, robot=ROBOT, seq=self.seq,
+                                             stamp_ns=time.time_ns())
+            self.publisher.put(messages.encode_pair(pair))
+            self.seq += 1
+            i += 1
+        return range(first, self.seq)
+
+    def measure(self, frames: list[tuple[np.ndarray, np.ndarray]], rate: float,
+                seconds: float, settle: float) -> dict[str, Any]:
+        before = {s: self.status(s) for s in SERVICES}
+        seqs = self.publish(frames, rate, seconds)
+        time.sleep(settle)
+        after = {s: self.status(s) for s in SERVICES}
+        decide_ms = (after["decide"].get("compute_ms") or {}).get("p50") or 0.0
+        with self.inbox.lock:
+            arrivals = {s: self.inbox.arrivals[s] for s in seqs if s in self.inbox.arrivals}
+            timings = {s: self.inbox.timings[s] for s in seqs if s in self.inbox.timings}
+        latency, compute, overhead, wait, leg1, leg2 = [], [], [], [], [], []
+        transit: list[float] = []
+        for seq, (recv_ns, stamp_ns) in arrivals.items():
+            lat = (recv_ns - stamp_ns) / 1e6
+            latency.append(lat)
+            t = timings.get(seq)
+            if t is not None:
+                c = t.get("total", 0.0) + decide_ms
+                compute.append(c)
+                overhead.append(lat - c)
+                wait.append(t.get("wait", 0.0))
+                # overhead up to the disparity map's arrival here, and after it
+                leg1.append(t["_arrival_ms"] - t.get("total", 0.0))
+                transit.append(t.get("transit", 0.0))
+                leg2.append(lat - t["_arrival_ms"] - decide_ms)
+
+        def delta(service: str, name: str) -> int:
+            return int(after[service].get(name, 0)) - int(before[service].get(name, 0))
+
+        return {
+            "rate_hz": round(rate, 2), "seconds": seconds, "sent": len(seqs),
+            "decided": len(arrivals),
+            "dropped": {s: delta(s, "dropped") for s in SERVICES},
+            "latency_ms": _rounded(pipeline.percentiles(latency)),
+            "compute_ms": _rounded(pipeline.percentiles(compute)),
+            "overhead_ms": _rounded(pipeline.percentiles(overhead)),
+            "wait_ms": _rounded(pipeline.percentiles(wait)),
+            "pair_transit_ms": _rounded(pipeline.percentiles(transit)),
+            "overhead_to_disparity_ms": _rounded(pipeline.percentiles(leg1)),
+            "overhead_after_disparity_ms": _rounded(pipeline.percentiles(leg2)),
+            "decide_compute_ms": round(decide_ms, 3),
+        }
+
+    def run_size(self, size: tuple[int, int]) -> dict[str, Any]:
+        frames = sample_frames(size)
+        self.measure(frames, 5.0, 1.0, 0.5)           # warm-up: allocations at this size
+        nominal = self.measure(frames, self.args.rate, self.args.seconds, 1.0)
+        compute = nominal["compute_ms"]["p50"]
+        sustain = 1000.0 / compute if compute and compute > 0 else self.args.rate
+        overload = self.measure(frames, 2.0 * sustain, self.args.seconds,
+                                max(1.0, 3 * compute / 1e3))
+        # against the compute measured in the same phase (under overload the machine is
+        # busier, so each frame's compute is slower too)
+        p99 = overload["latency_ms"]["p99"]
+        busy = overload["compute_ms"]["p50"] or compute
+        overload["p99_under_3x_compute"] = bool(p99 is not None and busy
+                                                and p99 < 3.0 * busy)
+        return {"size": f"{size[0]}x{size[1]}", "width": size[0], "height": size[1],
+                "sustainable_hz": round(sustain, 1), "nominal": nominal,
+                "overload": overload}
+
+
+def _rounded(d: dict[str, float]) -> dict[str, float | None]:
+    return {k: (None if v != v else round(v, 3)) for k, v in d.items()}
+
+
+def _fmt(v: float | None, spec: str = ".1f") -> str:
+    return "-" if v is None else format(v, spec)
+
+
+def table(result: dict[str, Any]) -> str:
+    head = (f"{'size':<8} {'phase':<9} {'rate':>7} {'sent':>5} {'decided':>7} "
+            f"{'dropped':>7} {'lat p50':>8} {'lat p99':>8} {'compute':>8} "
+            f"{'overhead':>9} {'wait':>6}")
+    lines = ["capture -> decision through the router (ms; compute = decode + stereo + decide, "
+             "overhead = latency - compute)", head, "-" * len(head)]
+    for run in result["runs"]:
+        for phase in ("nominal", "overload"):
+            m = run[phase]
+            label = "rate" if phase == "nominal" else "2x sust."
+            dropped = sum(m["dropped"].values())
+            lines.append(
+                f"{run['size']:<8} {label:<9} {m['rate_hz']:>5.1f}Hz {m['sent']:>5} "
+                f"{m['decided']:>7} {dropped:>7} {_fmt(m['latency_ms']['p50']):>8} "
+                f"{_fmt(m['latency_ms']['p99']):>8} {_fmt(m['compute_ms']['p50']):>8} "
+                f"{_fmt(m['overhead_ms']['p50']):>9} {_fmt(m['wait_ms']['p50']):>6}")
+        o = run["overload"]
+        verdict = "yes" if o["p99_under_3x_compute"] else "NO"
+        lines.append(f"{'':<8} sustainable about {run['sustainable_hz']:.1f} Hz; at 2x: p99 "
+                     f"{_fmt(o['latency_ms']['p99'])} ms < 3 x compute "
+                     f"{_fmt(3 * (o['compute_ms']['p50'] or 0))} ms: {verdict}")
+    lines.append("resident memory (MB): " + ", ".join(
+        f"{name} {m.get('vmrss_kb', 0) / 1024:.0f} (peak {m.get('vmhwm_kb', 0) / 1024:.0f})"
+        for name, m in result["memory"].items()))
+    lines.append(f"machine: {result['machine']['cpus']} CPUs, load average "
+                 f"{result['machine']['load_1min']:.2f} at the end (shared: numbers are noisy)")
+    return "\n".join(lines)
+
+
+def run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path) -> int:
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    stop = bus.install_stop_handlers()
+    children = [Child("router", ["--listen", endpoint], log_dir)]
+    children += [Child(name, ["--connect", endpoint, "--robot", ROBOT,
+                              *(["--max-disparity", str(args.max_disparity)]
+                                if name == "disparity" else [])], log_dir)
+                 for name in SERVICES]
+    conf = bus.zenoh_config(argparse.Namespace(connect=[endpoint], listen=[], config=None,
+                                               mode="client"))
+    session = None
+    subs: list[Any] = []
+    try:
+        session = bus.open_session(conf, stop, what="bench", timeout=30)
+        if session is None:
+            print("stereonav bench: the router did not come up", file=sys.stderr)
+            return 1
+        missing = bus.wait_alive(session, [keys.alive_key(ROBOT, s) for s in SERVICES],
+                                 timeout=60, stop=stop)
+        if missing:
+            print(f"stereonav bench: services not up: {', '.join(sorted(missing))}",
+                  file=sys.stderr)
+            return 1
+        bench = Bench(session, args)
+        subs = [session.declare_subscriber(keys.direction_key(ROBOT), bench.inbox.on_direction),
+                session.declare_subscriber(keys.disparity_key(ROBOT), bench.inbox.on_disparity),
+                bench.publisher]
+        time.sleep(0.3)
+        runs = []
+        for size in sizes:
+            if stop.is_set():
+                return 130
+            log.info("measuring %dx%d", *size)
+            runs.append(bench.run_size(size))
+        names = ("router", *SERVICES)
+        result = {
+            "runs": runs,
+            "memory": {name: memory_kb(child.popen.pid)
+                       for name, child in zip(names, children, strict=True)},
+            "machine": {"cpus": os.cpu_count(), "load_1min": os.getloadavg()[0]},
+            "max_disparity": args.max_disparity,
+        }
+        print(json.dumps(result, indent=2) if args.json else table(result), flush=True)
+        return 0
+    finally:
+        bus.undeclare_all(*subs)
+        for child in children:
+            child.terminate()
+        for child in reversed(children):
+            child.stop()
+        if session is not None:
+            session.close()
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    bus.setup_logging(args.verbose, default=logging.WARNING)
+    try:
+        sizes = [pipeline.parse_size(s) for s in args.sizes.split(",") if s.strip()]
+        if not sizes:
+            raise ValueError("--sizes needs at least one WxH")
+        if not args.seconds > 0:
+            raise ValueError(f"--seconds must be > 0, got {args.seconds:g}")
+        if not args.rate > 0:
+            raise ValueError(f"--rate must be > 0, got {args.rate:g}")
+        for w, _ in sizes:
+            if w <= args.max_disparity + 40:
+                raise ValueError(f"width {w} is too small for --max-disparity "
+                                 f"{args.max_disparity}")
+    except ValueError as exc:
+        print(f"stereonav bench: {exc}", file=sys.stderr)
+        return 2
+    try:
+        with tempfile.TemporaryDirectory(prefix="stereonav-bench-") as tmp:
+            return run(args, sizes, Path(tmp))
+    except BrokenPipeError:    # the reader went away (| head)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

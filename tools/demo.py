@@ -1,0 +1,297 @@
+"""``stereonav demo``: the whole pipeline on this machine, on the bundled sample.
+
+Starts a Zenoh router and the disparity and decide services as child processes on
+loopback (a free port), waits for their liveliness tokens, replays the bundled sample once
+through the camera service, prints each decision as it arrives next to the sample's
+expected action, then a summary (frames decided vs sent, action agreement, latency
+p50/p99/max) and stops everything. Exit 0 when every frame got its expected decision,
+1 otherwise (the services' logs are printed then).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import queue
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TextIO
+
+from common import bus, keys, messages, pipeline, scenes
+from common.messages import Direction, MessageError
+
+log = logging.getLogger(__name__)
+
+ROBOT = "demo"
+SERVICES = ("disparity", "decide")
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="stereonav demo",
+        description="Run router + camera + disparity + decide on the bundled sample and "
+                    "check every decision against the sample's expected actions.")
+    parser.add_argument("--fps", type=float, default=10.0,
+                        help="replay rate of the sample (default 10)")
+    parser.add_argument("--port", type=int, default=0,
+                        help="router port on 127.0.0.1 (default: a free one)")
+    parser.add_argument("--timeout", type=float, default=60.0, metavar="S",
+                        help="give up after S seconds in all (default 60)")
+    parser.add_argument("--quiet", action="store_true", help="print the summary only")
+    parser.add_argument("--log-dir", metavar="DIR",
+                        help="keep the children's logs in DIR (default: a temporary folder, "
+                             "shown when something fails)")
+    parser.add_argument("-v", "--verbose", action="count", default=0,
+                        help="more log output from the demo itself")
+    return parser
+
+
+class Child:
+    """A ``python -m tools.cli NAME ...`` child with its log file."""
+
+    def __init__(self, name: str, args: list[str], log_dir: Path) -> None:
+        self.name = name
+        self.log_path = log_dir / f"{name}.log"
+        self._log = open(self.log_path, "wb")  # closed in stop()
+        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        self.popen = subprocess.Popen([sys.executable, "-m", "tools.cli", name, *args],
+                                      stdout=self._log, stderr=subprocess.STDOUT, env=env,
+                                      stdin=subprocess.DEVNULL)
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def text(self) -> str:
+        self._log.flush()
+        try:
+            return self.log_path.read_text(errors="replace")
+        except OSError:
+            return ""
+
+    def terminate(self) -> None:
+        if self.popen.poll() is None:
+            self.popen.send_signal(signal.SIGTERM)
+
+    def stop(self, timeout: float = 3.0) -> int:
+        self.terminate()
+        try:
+            self.popen.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.popen.kill()
+            self.popen.wait(5)
+        self._log.close()
+        return self.popen.returncode
+
+
+@dataclass
+class Tally:
+    expected: list[str]
+    decisions: dict[int, Direction] = field(default_factory=dict)
+    stale: int = 0
+    bad: int = 0
+    lock: threading.Lock = field(default_factory=threading.Lock)
+    event: threading.Event = field(default_factory=threading.Event)
+
+    def add(self, d: Direction) -> Direction | None:
+        with self.lock:
+            if d.stale:
+                self.stale += 1
+                return None
+            if d.seq in self.decisions:
+                return None
+            self.decisions[d.seq] = d
+            if len(self.decisions) >= len(self.expected):
+                self.event.set()
+            return d
+
+
+def format_decision(d: Direction, expected: str | None) -> str:
+    mark = "ok" if d.action == expected else f"WRONG (expected {expected})"
+    return (f"  {d.seq:>4}  {d.action:<8} {d.angle_deg:+6.1f} deg  back {d.backward:4.2f}  "
+            f"T {d.left_pct:5.1f} {d.center_pct:5.1f} {d.right_pct:5.1f} %  "
+            f"{d.latency_ms:6.1f} ms  {mark}")
+
+
+def summary(tally: Tally, sent: int) -> tuple[list[str], bool]:
+    n = len(tally.expected)
+    got = tally.decisions
+    agree = sum(1 for seq, d in got.items()
+                if seq < n and d.action == tally.expected[seq])
+    lat = pipeline.percentiles([d.latency_ms for d in got.values()])
+    lines = [
+        f"frames sent {sent}, decided {len(got)} of {n}; actions agree with the sample's "
+        f"expected actions: {agree}/{n}",
+    ]
+    if got:
+        lines.append(f"latency capture -> decision (ms): p50 {lat['p50']:.1f}  "
+                     f"p99 {lat['p99']:.1f}  max {lat['max']:.1f}")
+    ok = sent == n and len(got) == n and agree == n
+    return lines, ok
+
+
+def run(args: argparse.Namespace, log_dir: Path, out: TextIO, stop: threading.Event) -> int:
+    expected = scenes.expected_actions()
+    port = args.port or free_port()
+    endpoint = f"tcp/127.0.0.1:{port}"
+    children: list[Child] = []
+    tally = Tally(expected)
+    printed: queue.SimpleQueue[Direction] = queue.SimpleQueue()
+    started = time.monotonic()
+
+    def remaining() -> float:
+        return args.timeout - (time.monotonic() - started)
+
+    def fail(message: str) -> int:
+        print(f"stereonav demo: {message}", file=sys.stderr)
+        for child in children:
+            print(f"----- {child.name} ({child.log_path})\n{child.text()[-4000:]}",
+                  file=sys.stderr)
+        return 1
+
+    conf = bus.zenoh_config(argparse.Namespace(connect=[endpoint], listen=[], config=None,
+                                               mode="client"))
+    session = None
+    sub = None
+    try:
+        router = Child("router", ["--listen", endpoint], log_dir)
+        children.append(router)
+        for name in SERVICES:
+            children.append(Child(name, ["--connect", endpoint, "--robot", ROBOT], log_dir))
+        session = bus.open_session(conf, stop, what="demo", timeout=remaining())
+        if session is None:
+            return 130 if stop.is_set() else fail(f"router did not come up on {endpoint}")
+
+        def on_direction(sample: object) -> None:
+            try:
+                d = messages.decode_direction(sample.payload.to_bytes())  # type: ignore[attr-defined]
+            except MessageError as exc:
+                tally.bad += 1
+                log.warning("bad direction: %s", exc)
+                return
+            new = tally.add(d)
+            if new is not None and not args.quiet:
+                printed.put(new)      # printed by the main thread (a callback must not block)
+
+        sub = session.declare_subscriber(keys.direction_key(ROBOT), on_direction)
+        tokens = [keys.alive_key(ROBOT, name) for name in SERVICES]
+        missing = bus.wait_alive(session, tokens, timeout=5.0, stop=stop)
+        if missing and not stop.is_set():
+            print("waiting for the services (a first start compiles the stereo kernels, "
+                  "which can take a while)...", file=out, flush=True)
+            missing = bus.wait_alive(session, tokens, timeout=max(1.0, remaining()),
+                                     stop=stop)
+        if stop.is_set():
+            return 130
+        if missing:
+            return fail(f"services not up in time: {', '.join(sorted(missing))}")
+        for child in children:
+            if not child.alive():
+                return fail(f"{child.name} exited early")
+        if not args.quiet:
+            print(f"router {endpoint}; disparity and decide up after "
+                  f"{time.monotonic() - started:.1f} s; replaying {len(expected)} frames at "
+                  f"{args.fps:g} fps", file=out, flush=True)
+            print(f"  {'seq':>4}  {'action':<8} {'angle':>10}  {'indicator':<9}  "
+                  f"{'T_L   T_C   T_R':>19}    {'latency':>7}  check", file=out, flush=True)
+        camera = Child("camera", ["--connect", endpoint, "--robot", ROBOT, "--source",
+                                  "sample", "--fps", f"{args.fps:g}"], log_dir)
+        children.append(camera)
+        def drain(wait: float) -> None:
+            try:
+                d = printed.get(timeout=wait)
+            except queue.Empty:
+                return
+            while True:
+                exp = expected[d.seq] if d.seq < len(expected) else None
+                print(format_decision(d, exp), file=out, flush=True)
+                try:
+                    d = printed.get_nowait()
+                except queue.Empty:
+                    return
+
+        while camera.alive() and not stop.is_set() and remaining() > 0:
+            drain(0.05)
+        if stop.is_set():
+            return 130
+        if camera.alive():
+            return fail(f"timed out after {args.timeout:g} s (replay not finished)")
+        if camera.popen.returncode != 0:
+            return fail(f"camera failed (exit {camera.popen.returncode})")
+        # the last decisions are a frame time behind the camera
+        tally.event.wait(min(5.0, max(0.5, remaining())))
+        drain(0.01)
+        sent = _sent(camera)
+        with tally.lock:
+            lines, ok = summary(tally, sent if sent is not None else len(expected))
+        for line in lines:
+            print(line, file=out, flush=True)
+        if not ok:
+            return fail("some decisions are missing or wrong")
+        print("demo ok", file=out, flush=True)
+        return 0
+    finally:
+        if sub is not None:
+            bus.undeclare_all(sub)
+        for child in children:
+            child.terminate()
+        for child in reversed(children):
+            child.stop()
+        if session is not None:
+            session.close()
+
+
+def _sent(camera: Child) -> int | None:
+    """Pairs published, from the camera's last log line."""
+    for line in reversed(camera.text().splitlines()):
+        if "pairs published" in line:
+            try:
+                return int(line.rsplit(":", 1)[1].split()[0])
+            except (IndexError, ValueError):
+                return None
+    return None
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    bus.setup_logging(args.verbose, default=logging.WARNING)
+    if not args.fps > 0:
+        print("stereonav demo: --fps must be > 0", file=sys.stderr)
+        return 2
+    if not 0 <= args.port <= 65535:
+        print(f"stereonav demo: --port must be 0..65535, got {args.port}", file=sys.stderr)
+        return 2
+    try:
+        scenes.sample_dir()
+    except scenes.SceneError as exc:
+        print(f"stereonav demo: {exc}", file=sys.stderr)
+        return 1
+    stop = bus.install_stop_handlers()
+    try:
+        if args.log_dir:
+            log_dir = Path(args.log_dir)
+            log_dir.mkdir(parents=True, exist_ok=True)
+            return run(args, log_dir, sys.stdout, stop)
+        with tempfile.TemporaryDirectory(prefix="stereonav-demo-") as tmp:
+            return run(args, Path(tmp), sys.stdout, stop)
+    except BrokenPipeError:    # e.g. `stereonav demo | head`: everything was stopped
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

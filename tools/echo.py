@@ -1,0 +1,121 @@
+"""``stereonav echo``: print each decision (Direction) as it arrives, one line each.
+
+``robot seq action angle indicator latency`` (stale stops add their reason), or with
+``--json`` one JSON object per line (the message's wire map). ``--count N`` exits after N
+decisions, ``--timeout S`` after S seconds (exit 1 if nothing arrived by then).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import queue
+import sys
+import threading
+import time
+from typing import TextIO
+
+import zenoh
+
+from common import bus, keys, messages
+from common.messages import Direction, MessageError
+
+log = logging.getLogger(__name__)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="stereonav echo",
+        description="Print each direction (stereonav/<robot>/direction) as it arrives.")
+    parser.add_argument("--json", action="store_true", help="one JSON object per line")
+    parser.add_argument("--count", type=int, metavar="N", help="exit after N decisions")
+    parser.add_argument("--timeout", type=float, metavar="S", help="exit after S seconds")
+    parser.add_argument("--no-stale", action="store_true",
+                        help="leave out the fail-safe stop messages")
+    bus.add_zenoh_arguments(parser, allow_wildcard_robot=True)
+    return parser
+
+
+def format_line(d: Direction) -> str:
+    """``robot seq action angle indicator latency`` (+ ``STALE reason``)."""
+    line = (f"{d.robot:<12} {d.seq:>6} {d.action:<8} {d.angle_deg:+6.1f} deg "
+            f"back {d.backward:4.2f} {d.latency_ms:7.1f} ms")
+    if d.stale:
+        line += f"  STALE {d.reason}"
+    return line
+
+
+def format_json(d: Direction) -> str:
+    return json.dumps(messages.to_jsonable(d), separators=(",", ":"))
+
+
+def run(session: zenoh.Session, robot: str, args: argparse.Namespace,
+        stop: threading.Event, out: TextIO = sys.stdout) -> int:
+    inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+    sub = session.declare_subscriber(
+        keys.direction_key(robot), lambda s: inbox.put((str(s.key_expr), s.payload.to_bytes())))
+    deadline = None if args.timeout is None else time.monotonic() + args.timeout
+    seen = 0
+    try:
+        while not stop.is_set():
+            if args.count is not None and seen >= args.count:
+                break
+            wait = 0.1 if deadline is None else min(0.1, deadline - time.monotonic())
+            if wait <= 0:
+                break
+            try:
+                key, payload = inbox.get(timeout=wait)
+            except queue.Empty:
+                continue
+            try:
+                d = messages.decode_direction(payload)
+            except MessageError as exc:
+                log.warning("bad direction on %s: %s", key, exc)
+                continue
+            if args.no_stale and d.stale:
+                continue
+            seen += 1
+            print(format_json(d) if args.json else format_line(d), file=out, flush=True)
+    except BrokenPipeError:    # the reader went away (| head)
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+    finally:
+        bus.undeclare_all(sub)
+    if args.timeout is not None and seen == 0 and not stop.is_set():
+        print(f"stereonav echo: no decision within {args.timeout:g} s", file=sys.stderr)
+        return 1
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    bus.setup_logging(args.verbose, default=logging.WARNING)
+    try:
+        robot = bus.check_robot(args)
+        if args.count is not None and args.count < 1:
+            raise ValueError(f"--count must be >= 1, got {args.count}")
+        if args.timeout is not None and not args.timeout > 0:
+            raise ValueError(f"--timeout must be > 0, got {args.timeout:g}")
+        conf = bus.zenoh_config(args)
+    except (bus.BusError, ValueError) as exc:
+        print(f"stereonav echo: {exc}", file=sys.stderr)
+        return 2
+    stop = bus.install_stop_handlers()
+    try:
+        session = bus.open_session(conf, stop, what="echo", timeout=args.timeout)
+    except bus.BusError as exc:
+        print(f"stereonav echo: {exc}", file=sys.stderr)
+        return 1
+    if session is None:
+        if stop.is_set():
+            return 0
+        print(f"stereonav echo: no router reachable within {args.timeout:g} s", file=sys.stderr)
+        return 1
+    with session:
+        return run(session, robot, args, stop)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
