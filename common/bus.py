@@ -4,14 +4,18 @@
   ``--mode``, ``--connect``, ``--listen``, ``--config``, ``-v``) and a config tuned for
   fast (re)connection: a service started before its router waits for it and connects
   within a retry period (250 ms at most) of the router listening, and reconnects after a
-  router restart.
+  router restart; and a 1 s lease, so a hung or unplugged process loses its liveliness
+  token within about 1 s.
 - :func:`open_session`: ``zenoh.open`` that a signal can interrupt (a client waits for
-  its router inside ``zenoh.open``).
+  its router inside ``zenoh.open``); :func:`run_session`: signals + session + body, the
+  tail of every ``main``, as an exit code.
 - :func:`setup_logging`, :func:`install_stop_handlers` (SIGINT/SIGTERM -> an Event).
 - :class:`Counters` + :func:`declare_status`: the JSON status queryable of a service.
 - :class:`FreshestSubscriber`: a subscriber that keeps only the newest sample per robot
   (a slow consumer never builds a queue; overwritten samples count as ``dropped``).
 - :func:`declare_alive`: the liveliness token ``stereonav/<robot>/alive/<service>``.
+- :class:`ServiceShell`: status + freshest subscriber + publishers + token + loop, the
+  Zenoh part of a pipeline service.
 
 Mode default: ``client`` when ``--connect`` is given (every message goes through the
 router, multicast scouting off, nothing but the given endpoints is contacted), else
@@ -37,7 +41,8 @@ from typing import Any
 import zenoh
 
 from common import keys
-from common.pipeline import LatestSlots
+from common.messages import MessageError
+from common.pipeline import LatestSlots, RateLimitedLog
 
 log = logging.getLogger(__name__)
 
@@ -47,6 +52,11 @@ DEFAULT_ROBOT = "robot"
 CONNECT_RETRY = {"period_init_ms": 50, "period_max_ms": 250, "period_increase_factor": 1.5}
 #: how long one connection attempt (TCP + zenoh handshake) may take before the next retry
 OPEN_TIMEOUT_MS = 2000
+#: a session silent for this long is dropped by the other side (its liveliness tokens
+#: disappear): a hung or unplugged service is noticed within ~1 s (zenoh's default: 10 s)
+LEASE_MS = 1000
+#: keep-alives per lease period when there is no data (every 1000/4 = 250 ms)
+KEEP_ALIVE = 4
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
 
 
@@ -118,9 +128,11 @@ def _unset(conf: zenoh.Config, key: str, default: zenoh.Config) -> bool:
 def zenoh_config(args: argparse.Namespace, *, mode: str | None = None) -> zenoh.Config:
     """A ``zenoh.Config`` from the shared flags (``--config`` file first, flags over it).
 
-    Tuned defaults (each only where the file leaves the key unset): connect retry every
-    <= 250 ms forever (``connect/timeout_ms: -1``, ``exit_on_failure: false``), 2 s per
-    attempt, and multicast scouting off when there is something to connect to.
+    Tuned defaults (each only where the file leaves the key unset, i.e. at Zenoh's
+    built-in value): connect retry every <= 250 ms forever (``connect/timeout_ms: -1``,
+    ``exit_on_failure: false``), 2 s per attempt, lease 1000 ms with 4 keep-alives per
+    lease (``transport/link/tx/lease``, ``.../keep_alive``), and multicast scouting off
+    when there is something to connect to.
     ``mode`` forces a mode (the router passes ``"router"``). Raises BusError.
     """
     default = zenoh.Config()
@@ -166,6 +178,10 @@ def zenoh_config(args: argparse.Namespace, *, mode: str | None = None) -> zenoh.
         put("connect/retry", CONNECT_RETRY)
     if _unset(conf, "transport/unicast/open_timeout", default):
         put("transport/unicast/open_timeout", OPEN_TIMEOUT_MS)
+    if _unset(conf, "transport/link/tx/lease", default):
+        put("transport/link/tx/lease", LEASE_MS)
+    if _unset(conf, "transport/link/tx/keep_alive", default):
+        put("transport/link/tx/keep_alive", KEEP_ALIVE)
     if has_connect and _unset(conf, "scouting/multicast/enabled", default):
         put("scouting/multicast/enabled", False)
     effective = json.loads(conf.get_json("mode") or "null")
@@ -266,6 +282,30 @@ def open_session(conf: zenoh.Config, stop: threading.Event | None = None, *,
     return session
 
 
+def run_session(conf: zenoh.Config, body: Callable[[zenoh.Session, threading.Event], int | None],
+                *, what: str, stop: threading.Event | None = None,
+                before_open: Callable[[], Any] | None = None,
+                timeout: float | None = None) -> int:
+    """The tail of every ``main`` that opens a session, as an exit code.
+
+    Installs the SIGINT/SIGTERM handlers (on ``stop``), runs ``before_open()`` (e.g. a
+    warm-up), opens the session (interruptible while waiting for the router, see
+    :func:`open_session`) and runs ``body(session, stop)`` inside ``with session``:
+    returns its exit code (None: 0); 0 when stopped before the session was open (or after
+    ``timeout``). Raises BusError when the session cannot be opened: the CLI prints it
+    as its one-line error and exits 1.
+    """
+    stop = install_stop_handlers(stop)
+    if before_open is not None:
+        before_open()
+    session = open_session(conf, stop, what=what, timeout=timeout)
+    if session is None:
+        return 0
+    with session:
+        code = body(session, stop)
+    return 0 if code is None else int(code)
+
+
 # --------------------------------------------------------------------------- counters
 
 class Counters:
@@ -303,6 +343,12 @@ class Counters:
         with self._lock:
             self.rejected[reason] = self.rejected.get(reason, 0) + 1
             self.last_error = detail
+
+    def reject(self, exc: MessageError, what: str, key: str, limiter: RateLimitedLog) -> None:
+        """Count a rejected payload under its reason and log one line about it (at most
+        one a second per reason, through ``limiter``)."""
+        self.on_rejected(exc.reason, str(exc))
+        limiter.warning(exc.reason, "rejected %s on %s: %s", what, key, exc)
 
     def on_error(self, detail: str) -> None:
         with self._lock:
@@ -485,6 +531,71 @@ class Publishers:
             with suppress(zenoh.ZError):
                 pub.undeclare()
         self._pubs.clear()
+
+
+class ServiceShell:
+    """The Zenoh entities every pipeline service (disparity, decide) declares, in order.
+
+    On construction: the status queryable ``stereonav/<robot>/status/<service>``, a
+    :class:`FreshestSubscriber` on ``in_key(robot)`` and per-robot :class:`Publishers`
+    (``out_key(robot)`` declared at once for a fixed robot, so it is matched before the
+    first frame). :meth:`own` adds entities of the service's own to undeclare at the end;
+    :meth:`ready` declares the liveliness token last (alive means ready); :meth:`loop`
+    serves the freshest samples until ``stop``. A context manager: everything is
+    undeclared on exit.
+    """
+
+    def __init__(self, session: zenoh.Session, service: str, robot: str, *,
+                 in_key: Callable[[str], str], out_key: Callable[[str], str],
+                 encoding: zenoh.Encoding, counters: Counters,
+                 params: dict[str, Any] | None = None,
+                 extra: Callable[[], dict[str, Any]] | None = None,
+                 priority: zenoh.Priority | None = None) -> None:
+        self.session, self.service, self.robot = session, service, robot
+        self.out_key = out_key
+        self.pubs = Publishers(session, encoding, priority=priority)
+        self._owned: list[Any] = [declare_status(session, keys.status_key(robot, service),
+                                                 counters, params, extra=extra)]
+        self.sub = FreshestSubscriber(session, in_key(robot), counters)
+        self._owned.append(self.sub)
+        if robot != keys.WILDCARD:
+            self.pubs.declare(out_key(robot))
+
+    def own(self, entity: Any) -> Any:
+        """Undeclare ``entity`` with the rest at exit; returns it."""
+        self._owned.append(entity)
+        return entity
+
+    def ready(self) -> None:
+        """Declare the liveliness token ``stereonav/<robot>/alive/<service>``."""
+        self._owned.append(declare_alive(self.session, self.robot, self.service))
+
+    def publish(self, robot: str, payload: bytes) -> None:
+        self.pubs.put(self.out_key(robot), payload)
+
+    def loop(self, stop: threading.Event, handle: Callable[[str, bytes, int], Any], *,
+             tick: Callable[[], Any] | None = None,
+             timeout: Callable[[], float] | float = 0.1) -> None:
+        """Until ``stop``: ``tick()``, then wait up to ``timeout`` (seconds, or a function
+        giving them) for the freshest sample and ``handle(robot, payload, receive_ns)``."""
+        while not stop.is_set():
+            if tick is not None:
+                tick()
+            got = self.sub.take(timeout=timeout() if callable(timeout) else timeout)
+            if got is not None:
+                robot, (payload, recv_ns) = got
+                handle(robot, payload, recv_ns)
+
+    def close(self) -> None:
+        undeclare_all(*reversed(self._owned))
+        self._owned.clear()
+        self.pubs.close()
+
+    def __enter__(self) -> ServiceShell:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
 
 
 def undeclare_all(*entities: Any) -> None:

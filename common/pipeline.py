@@ -38,6 +38,13 @@ class PipelineError(ValueError):
 DEFAULT_STEREO = stereo.StereoParams()
 
 
+def check_key_robot(kind: str, msg_robot: str, key_robot: str) -> None:
+    """A message must name the robot whose key it came on (else ``bad_field``)."""
+    if msg_robot != key_robot:
+        raise MessageError("bad_field", f"{kind} of robot {msg_robot!r} published on robot "
+                                        f"{key_robot!r}'s key")
+
+
 def process_pair(pair: Pair, params: stereo.StereoParams = DEFAULT_STEREO, *,
                  max_size: tuple[int, int] = (messages.MAX_WIDTH, messages.MAX_HEIGHT),
                  ) -> Disparity:

@@ -29,6 +29,7 @@ import dataclasses
 import json
 import logging
 import os
+import struct
 import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
@@ -65,7 +66,29 @@ _ENCODERS: dict[type, tuple[str, Callable[[Any], bytes]]] = {
 
 
 class RecordingError(ValueError):
-    """A recording cannot be written or read (missing, not MCAP, no stereonav channels...)."""
+    """A recording cannot be written or read (missing, not MCAP, corrupt or truncated, no
+    stereonav channels...)."""
+
+
+def _decompression_errors() -> tuple[type[BaseException], ...]:
+    try:
+        import zstandard
+    except ImportError:  # pragma: no cover - mcap's zstd support is optional
+        return ()
+    return (zstandard.ZstdError,)
+
+
+#: what the mcap library (and its decompressors) raise on damaged bytes: a bad record
+#: length or opcode, a short read, a CRC mismatch, a chunk that does not decompress
+#: (lz4 raises RuntimeError), an index naming a channel that is not there
+_CORRUPT: tuple[type[BaseException], ...] = (
+    McapError, ValueError, EOFError, struct.error, KeyError, IndexError, OverflowError,
+    RuntimeError, *_decompression_errors())
+
+
+def _corrupt(path: Path, exc: BaseException) -> RecordingError:
+    detail = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
+    return RecordingError(f"{path} is corrupt or truncated: {detail}")
 
 
 # --------------------------------------------------------------------------- Foxglove schemas
@@ -424,7 +447,7 @@ class Recording:
         try:
             self._reader = SeekingReader(self._stream)
             self._summary = self._reader.get_summary()
-        except (McapError, ValueError, EOFError, OSError) as exc:
+        except (*_CORRUPT, OSError) as exc:
             # McapError covers a bad magic: first check the file is MCAP at all.
             self._stream.seek(0)
             if self._stream.read(8) != b"\x89MCAP0\r\n":
@@ -499,10 +522,15 @@ class Recording:
     ) -> Iterator[tuple[Schema | None, Channel, Message]]:
         if self.complete:
             self._stream.seek(0)
-            yield from SeekingReader(self._stream).iter_messages(
-                topics=topics, starting_at=start_ns, ending_before=end_ns,
-                log_time_order=ordered,
-            )
+            try:
+                yield from SeekingReader(self._stream).iter_messages(
+                    topics=topics, starting_at=start_ns, ending_before=end_ns,
+                    log_time_order=ordered,
+                )
+            except RecordingError:
+                raise
+            except _CORRUPT as exc:
+                raise _corrupt(self.path, exc) from exc
             return
         self._stream.seek(0)
         reader = NonSeekingReader(self._stream)
@@ -511,7 +539,10 @@ class Recording:
                 topics=topics, starting_at=start_ns, ending_before=end_ns,
                 log_time_order=False,
             )
-        except (McapError, ValueError, EOFError) as exc:
+        except RecordingError:
+            raise
+        except _CORRUPT as exc:
+            # an unfinished file ends in a partial record: everything before it is read
             log.debug("end of incomplete recording %s: %s", self.path, exc)
 
     def messages(
@@ -707,7 +738,11 @@ class McapPairSource:
         self.pacer = Pacer(self.rate, stop=stop) if self.rate is not None else None
         self.camera: messages.Camera | None = None
         self._total = self.recording.count("pair", robot) if self.recording.complete else None
-        self._skipped = self._count_skipped() if self.start_s > 0 else 0
+        try:
+            self._skipped = self._count_skipped() if self.start_s > 0 else 0
+        except RecordingError:
+            self.recording.close()
+            raise
         self._iter: Iterator[Any] | None = None
         self.index = 0
 

@@ -654,11 +654,16 @@ class _WrappedSource(FrameSource):
             produced += 1
 
     def _pairs(self, start: int) -> Iterator[tuple[np.ndarray, np.ndarray, int, int | None]]:
-        for i, frame in enumerate(self.inner):
-            if i < start:
-                continue
-            self.camera = getattr(self.inner, "camera", None) or self.camera
-            yield frame.left, frame.right, frame.index, frame.recorded_stamp_ns
+        from common.recording import RecordingError
+
+        try:
+            for i, frame in enumerate(self.inner):
+                if i < start:
+                    continue
+                self.camera = getattr(self.inner, "camera", None) or self.camera
+                yield frame.left, frame.right, frame.index, frame.recorded_stamp_ns
+        except RecordingError as exc:   # e.g. a damaged chunk further into the file
+            raise SourceError(str(exc)) from None
 
     def _release(self) -> None:
         self.inner.close()
@@ -717,6 +722,8 @@ def open_source(spec: str | os.PathLike[str], **options: Any) -> FrameSource:
     parsed = parse_spec(str(spec))
     common = {k: options.pop(k) for k in _COMMON if k in options and options[k] is not None}
     globs = {k: options.pop(k) for k in ("left_glob", "right_glob") if k in options}
+    if parsed.kind != "folder" and any(v is not None for v in globs.values()):
+        raise SourceError("left_glob/right_glob apply to a folder source only")
     capture = options.pop("capture_size", None)
     if parsed.kind == "mcap":
         assert parsed.path is not None
@@ -743,8 +750,6 @@ def open_source(spec: str | os.PathLike[str], **options: Any) -> FrameSource:
     if parsed.kind == "folder":
         assert parsed.path is not None
         return folder_source(parsed.path, **globs, **common)
-    if any(v is not None for v in globs.values()):
-        raise SourceError("left_glob/right_glob apply to a folder source only")
     if parsed.kind == "video":
         assert parsed.path is not None
         return VideoSource(parsed.path, **common)

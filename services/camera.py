@@ -4,7 +4,9 @@ the bundled sample (``--source sample``) on ``stereonav/<robot>/pair``.
 ``seq`` counts the pairs published from 0 (a looped replay keeps counting); ``stamp_ns`` is
 the capture time (when the frame was taken from the source). A replay (a finite source)
 first waits until the pair key has a subscriber, so no frame is lost at start
-(``--no-wait``), shows a progress bar on a terminal, and exits 0 after its last frame.
+(``--no-wait``), shows a progress bar on a terminal, and exits 0 after its last frame; its
+pairs are published with congestion control BLOCK (lossless when paced), a live device's
+with DROP (freshest frame).
 Liveliness token ``stereonav/<robot>/alive/camera``; status queryable
 ``stereonav/<robot>/status/camera``.
 """
@@ -44,6 +46,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--start", type=int, default=0, metavar="FRAME",
                         help="first frame of the source (default 0)")
     parser.add_argument("--count", type=int, metavar="N", help="frames per pass")
+    parser.add_argument("--left-glob", metavar="PATTERN",
+                        help="folder sources with other file names: the left images, e.g. "
+                             "'*_L.png' (relative to the folder; with --right-glob)")
+    parser.add_argument("--right-glob", metavar="PATTERN",
+                        help="the right images, e.g. '*_R.png' (with --left-glob)")
     parser.add_argument("--calibration", metavar="FILE",
                         help="OpenCV stereo calibration to rectify with")
     parser.add_argument("--size", metavar="WxH", help="resize frames to WxH")
@@ -119,6 +126,15 @@ def wait_for_subscriber(publisher: zenoh.Publisher, stop: threading.Event,
     return True
 
 
+def congestion_control(source: Any) -> zenoh.CongestionControl:
+    """BLOCK for finite sources (folders, videos, recordings: a paced replay is lossless,
+    the publisher waits rather than drop a pair on a full link); DROP for live devices
+    (the freshest frame matters, an old one is worth nothing)."""
+    if getattr(source, "kind", None) == "device":
+        return zenoh.CongestionControl.DROP
+    return zenoh.CongestionControl.BLOCK
+
+
 def source_camera(source: Any, args: argparse.Namespace) -> Camera | None:
     if args.focal_px is not None:
         return Camera(args.focal_px, args.baseline_m)
@@ -128,13 +144,16 @@ def source_camera(source: Any, args: argparse.Namespace) -> Camera | None:
 def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: Any,
         stop: threading.Event, stderr: TextIO = sys.stderr) -> int:
     counters = bus.Counters(SERVICE, robot)
+    congestion = congestion_control(source)
     params = {"source": args.source, "fps": args.fps, "loop": args.loop,
               "start": args.start, "count": args.count, "encoding": args.encoding,
-              "size": args.size}
+              "size": args.size,
+              "congestion_control": ("drop" if congestion == zenoh.CongestionControl.DROP
+                                     else "block")}
     status = bus.declare_status(session, keys.status_key(robot, SERVICE), counters, params)
     publisher = session.declare_publisher(keys.pair_key(robot),
                                           encoding=messages.zenoh_encoding(messages.PAIR),
-                                          express=True)
+                                          express=True, congestion_control=congestion)
     token = bus.declare_alive(session, robot, SERVICE)
     total = None if source.count is None or args.loop else int(source.count)
     bar = (ProgressBar(total, stderr) if total is not None and (args.progress or stderr.isatty())
@@ -208,8 +227,11 @@ def main(argv: list[str] | None = None) -> int:
         pipeline.Pacer(args.fps)  # validates --fps
         size = pipeline.parse_size(args.size) if args.size else None
         conf = bus.zenoh_config(args)
+        if (args.left_glob is None) != (args.right_glob is None):
+            raise ValueError("give --left-glob and --right-glob together")
         options = {"start": args.start, "count": args.count, "loop": args.loop,
-                   "calibration": args.calibration, "size": size}
+                   "calibration": args.calibration, "size": size,
+                   "left_glob": args.left_glob, "right_glob": args.right_glob}
         stop = threading.Event()
         if str(args.source).lower().endswith(".mcap"):   # recorded pace: common.recording
             from common.recording import parse_rate
@@ -223,19 +245,12 @@ def main(argv: list[str] | None = None) -> int:
     except (bus.BusError, ValueError) as exc:
         print(f"stereonav camera: {exc}", file=sys.stderr)
         return 2
-    stop = bus.install_stop_handlers(stop)
     try:
         with source:
-            try:
-                session = bus.open_session(conf, stop, what=SERVICE)
-            except bus.BusError as exc:
-                print(f"stereonav camera: {exc}", file=sys.stderr)
-                return 1
-            if session is None:
-                return 0
-            with session:
-                return run(session, args, robot, source, stop)
-    except sources.SourceError as exc:
+            return bus.run_session(conf, lambda session, stop: run(session, args, robot,
+                                                                   source, stop),
+                                   what=SERVICE, stop=stop)
+    except (bus.BusError, sources.SourceError) as exc:
         print(f"stereonav camera: {exc}", file=sys.stderr)
         return 1
 

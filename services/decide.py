@@ -129,6 +129,8 @@ class DecideService:
         self.compute_ms = pipeline.RecentTimes()
         self.rejects = pipeline.RateLimitedLog(log)
         self.stops_sent = 0
+        #: robot -> stops sent in its current stale episode (the first one is logged)
+        self.episodes: dict[str, int] = {}
         self.status_params = {**params.as_dict(), "stale_ms": stale_ms,
                               "max_size": list(max_size)}
 
@@ -137,39 +139,40 @@ class DecideService:
                 "stops_sent": self.stops_sent}
 
     def run(self) -> None:
-        session = self.session
         # decisions (and stops) are small and urgent: ahead of the image traffic
-        pubs = bus.Publishers(session, messages.zenoh_encoding(messages.DIRECTION),
-                              priority=zenoh.Priority.INTERACTIVE_HIGH)
-        status = bus.declare_status(session, keys.status_key(self.robot, SERVICE),
-                                    self.counters, self.status_params, extra=self._extra)
-        sub = bus.FreshestSubscriber(session, keys.disparity_key(self.robot), self.counters)
-        watch = UpstreamWatch(self.failsafe, sub.slots.wake)
-        alive_sub = session.liveliness().declare_subscriber(
-            keys.alive_key(self.robot, UPSTREAM), watch.on_sample, history=True)
-        if self.robot != keys.WILDCARD:
-            pubs.declare(keys.direction_key(self.robot))   # matched before the first frame
-        token = bus.declare_alive(session, self.robot, SERVICE)
-        log.info("decide ready: %s -> %s (stale after %g ms)", keys.disparity_key(self.robot),
-                 keys.direction_key(self.robot), self.failsafe.stale_s * 1e3)
-        try:
-            while not self.stop.is_set():
+        with bus.ServiceShell(self.session, SERVICE, self.robot, in_key=keys.disparity_key,
+                              out_key=keys.direction_key,
+                              encoding=messages.zenoh_encoding(messages.DIRECTION),
+                              counters=self.counters, params=self.status_params,
+                              extra=self._extra, priority=zenoh.Priority.INTERACTIVE_HIGH,
+                              ) as shell:
+            watch = UpstreamWatch(self.failsafe, shell.sub.slots.wake)
+            shell.own(self.session.liveliness().declare_subscriber(
+                keys.alive_key(self.robot, UPSTREAM), watch.on_sample, history=True))
+            shell.ready()
+            log.info("decide ready: %s -> %s (stale after %g ms)",
+                     keys.disparity_key(self.robot), keys.direction_key(self.robot),
+                     self.failsafe.stale_s * 1e3)
+
+            def tick() -> None:
                 for robot, reason, seq, stamp_ns in self.failsafe.due():
-                    self.publish_stop(pubs, robot, reason, seq, stamp_ns)
-                got = sub.take(timeout=min(0.1, self.failsafe.next_due_in()))
-                if got is not None:
-                    robot, (payload, _recv_ns) = got
-                    self.handle(pubs, robot, payload)
-        finally:
-            bus.undeclare_all(token, alive_sub, sub, status)
-            pubs.close()
+                    self.publish_stop(shell.pubs, robot, reason, seq, stamp_ns)
+
+            shell.loop(self.stop, lambda robot, payload, _recv_ns: self.handle(
+                shell.pubs, robot, payload), tick=tick,
+                timeout=lambda: min(0.1, self.failsafe.next_due_in()))
 
     def publish_stop(self, pubs: bus.Publishers, robot: str, reason: str, seq: int,
                      stamp_ns: int | None) -> None:
         msg = pipeline.stop_direction(robot, reason, seq=seq, stamp_ns=stamp_ns)
         pubs.put(keys.direction_key(robot), messages.encode_direction(msg))
-        if self.stops_sent % 20 == 0:
-            log.warning("stop for %s: %s", robot, reason)
+        sent = self.episodes.get(robot, 0)
+        if sent == 0:
+            log.warning("stop for %s: %s (repeated every %.0f ms until input resumes)",
+                        robot, reason, self.failsafe.period_s * 1e3)
+        else:
+            log.debug("stop for %s: %s", robot, reason)
+        self.episodes[robot] = sent + 1
         self.stops_sent += 1
         self.counters.on_published()
 
@@ -178,20 +181,18 @@ class DecideService:
         try:
             disp = messages.decode_disparity(payload, max_width=self.max_size[0],
                                              max_height=self.max_size[1])
-            if disp.robot != robot:
-                raise MessageError("bad_field", f"disparity of robot {disp.robot!r} published "
-                                                f"on robot {robot!r}'s key")
+            pipeline.check_key_robot("disparity", disp.robot, robot)
             direction = pipeline.decide_from_disparity(disp, self.params, system=self.system)
             out = messages.encode_direction(direction)
         except MessageError as exc:
-            self.counters.on_rejected(exc.reason, str(exc))
-            self.rejects.warning(exc.reason, "rejected disparity on %s: %s",
-                                 keys.disparity_key(robot), exc)
+            self.counters.reject(exc, "disparity", keys.disparity_key(robot), self.rejects)
             return
         pubs.put(keys.direction_key(robot), out)
         self.compute_ms.add((time.perf_counter() - t0) * 1e3)
-        if self.failsafe.seen(robot, disp.seq, disp.stamp_ns):
-            log.info("input for %s resumed (seq %d)", robot, disp.seq)
+        self.failsafe.seen(robot, disp.seq, disp.stamp_ns)
+        stops = self.episodes.pop(robot, 0)
+        if stops:
+            log.info("input for %s resumed (seq %d) after %d stops", robot, disp.seq, stops)
         self.counters.on_processed()
         self.counters.on_published()
 
@@ -212,18 +213,14 @@ def main(argv: list[str] | None = None) -> int:
     except (bus.BusError, ValueError) as exc:
         print(f"stereonav decide: {exc}", file=sys.stderr)
         return 2
-    stop = bus.install_stop_handlers()
-    warm_up(params)
     try:
-        session = bus.open_session(conf, stop, what=SERVICE)
+        return bus.run_session(
+            conf, lambda session, stop: DecideService(session, robot, params, args.stale_ms,
+                                                      max_size, stop).run(),
+            what=SERVICE, before_open=lambda: warm_up(params))
     except bus.BusError as exc:
         print(f"stereonav decide: {exc}", file=sys.stderr)
         return 1
-    if session is None:
-        return 0
-    with session:
-        DecideService(session, robot, params, args.stale_ms, max_size, stop).run()
-    return 0
 
 
 if __name__ == "__main__":

@@ -80,44 +80,32 @@ class DisparityService:
         self.status_params = {**asdict(params), "max_size": list(max_size)}
 
     def run(self) -> None:
-        session = self.session
-        pubs = bus.Publishers(session, messages.zenoh_encoding(messages.DISPARITY))
-        status = bus.declare_status(session, keys.status_key(self.robot, SERVICE),
-                                    self.counters, self.status_params,
-                                    extra=lambda: {"compute_ms": self.compute_ms.summary()})
-        sub = bus.FreshestSubscriber(session, keys.pair_key(self.robot), self.counters)
-        if self.robot != keys.WILDCARD:
-            pubs.declare(keys.disparity_key(self.robot))   # matched before the first frame
-        token = bus.declare_alive(session, self.robot, SERVICE)
-        log.info("disparity ready: %s -> %s (D=%d, window %d)", keys.pair_key(self.robot),
-                 keys.disparity_key(self.robot), self.params.max_disparity, self.params.window)
-        try:
-            while not self.stop.is_set():
-                got = sub.take(timeout=0.1)
-                if got is not None:
-                    robot, (payload, recv_ns) = got
-                    self.handle(pubs, robot, payload, recv_ns)
-        finally:
-            bus.undeclare_all(token, sub, status)
-            pubs.close()
+        with bus.ServiceShell(self.session, SERVICE, self.robot, in_key=keys.pair_key,
+                              out_key=keys.disparity_key,
+                              encoding=messages.zenoh_encoding(messages.DISPARITY),
+                              counters=self.counters, params=self.status_params,
+                              extra=lambda: {"compute_ms": self.compute_ms.summary()},
+                              ) as shell:
+            shell.ready()
+            log.info("disparity ready: %s -> %s (D=%d, window %d)",
+                     keys.pair_key(self.robot), keys.disparity_key(self.robot),
+                     self.params.max_disparity, self.params.window)
+            shell.loop(self.stop, lambda robot, payload, recv_ns: self.handle(
+                shell.pubs, robot, payload, recv_ns))
 
     def handle(self, pubs: bus.Publishers, robot: str, payload: bytes, recv_ns: int) -> None:
         start_ns = time.time_ns()
         try:
             pair = messages.decode_pair(payload, max_width=self.max_size[0],
                                         max_height=self.max_size[1])
-            if pair.robot != robot:
-                raise MessageError("bad_field", f"pair of robot {pair.robot!r} published on "
-                                                f"robot {robot!r}'s key")
+            pipeline.check_key_robot("pair", pair.robot, robot)
             disp = pipeline.process_pair(pair, self.params, max_size=self.max_size)
             # transit: capture stamp -> received here (meaningful with synchronised clocks)
             timings = {"transit": max(0.0, (recv_ns - pair.stamp_ns) / 1e6),
                        "wait": (start_ns - recv_ns) / 1e6, **disp.timings_ms}
             out = messages.encode_disparity(replace(disp, timings_ms=timings))
         except MessageError as exc:
-            self.counters.on_rejected(exc.reason, str(exc))
-            self.rejects.warning(exc.reason, "rejected pair on %s: %s",
-                                 keys.pair_key(robot), exc)
+            self.counters.reject(exc, "pair", keys.pair_key(robot), self.rejects)
             return
         pubs.put(keys.disparity_key(robot), out)
         self.compute_ms.add(disp.timings_ms["total"])
@@ -138,18 +126,14 @@ def main(argv: list[str] | None = None) -> int:
     except (bus.BusError, ValueError) as exc:
         print(f"stereonav disparity: {exc}", file=sys.stderr)
         return 2
-    stop = bus.install_stop_handlers()
-    warm_up(params)
     try:
-        session = bus.open_session(conf, stop, what=SERVICE)
+        return bus.run_session(
+            conf, lambda session, stop: DisparityService(session, robot, params, max_size,
+                                                         stop).run(),
+            what=SERVICE, before_open=lambda: warm_up(params))
     except bus.BusError as exc:
         print(f"stereonav disparity: {exc}", file=sys.stderr)
         return 1
-    if session is None:
-        return 0
-    with session:
-        DisparityService(session, robot, params, max_size, stop).run()
-    return 0
 
 
 if __name__ == "__main__":

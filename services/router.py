@@ -1,8 +1,10 @@
 """``stereonav router``: a Zenoh router started from Python (no separate zenohd needed).
 
 Services and tools connect to it with ``--connect tcp/HOST:7447``. It prints the endpoints
-it listens on (one ``listening on ENDPOINT`` line each, on stdout) and runs until
-SIGINT/SIGTERM.
+it listens on (one ``listening on ENDPOINT`` line each, on stdout: the actual locators
+when the config enables the admin space, else the configured ``listen/endpoints``, from
+``--listen`` or the ``--config`` file) and runs until SIGINT/SIGTERM. ``scouting/delay``
+is 0 unless the config file sets it: the router is up at once, not after Zenoh's 500 ms.
 """
 
 from __future__ import annotations
@@ -11,12 +13,17 @@ import argparse
 import json
 import logging
 import sys
+import threading
+
+import zenoh
 
 from common import bus
 
 log = logging.getLogger(__name__)
 
 DEFAULT_LISTEN = "tcp/0.0.0.0:7447"
+#: Zenoh waits this long (ms) in ``zenoh.open`` to gather routing information (default 500)
+SCOUTING_DELAY_MS = 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -27,11 +34,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def listening_endpoints(session: object) -> list[str]:
-    """The locators the router listens on, from its admin space (best effort)."""
-    import zenoh
+def router_config(args: argparse.Namespace) -> zenoh.Config:
+    """``bus.zenoh_config`` in router mode, plus ``scouting/delay: 0`` when unset."""
+    conf = bus.zenoh_config(args, mode="router")
+    if conf.get_json("scouting/delay") == zenoh.Config().get_json("scouting/delay"):
+        conf.insert_json5("scouting/delay", json.dumps(SCOUTING_DELAY_MS))
+    return conf
 
-    assert isinstance(session, zenoh.Session)
+
+def configured_endpoints(conf: zenoh.Config) -> list[str]:
+    """``listen/endpoints`` of a router config (a list, or a per-mode map)."""
+    value = json.loads(conf.get_json("listen/endpoints") or "[]")
+    if isinstance(value, dict):
+        value = value.get("router", [])
+    return [str(e) for e in value] if isinstance(value, list) else []
+
+
+def listening_endpoints(session: zenoh.Session) -> list[str]:
+    """The locators the router listens on, from its admin space (empty unless the config
+    enables ``adminspace``)."""
     zid = str(session.zid())
     for reply in session.get(f"@/{zid}/router", timeout=2.0):
         if reply.ok is None:
@@ -53,25 +74,22 @@ def main(argv: list[str] | None = None) -> int:
     if not args.listen and not args.config:
         args.listen = [DEFAULT_LISTEN]
     try:
-        conf = bus.zenoh_config(args, mode="router")
+        conf = router_config(args)
     except bus.BusError as exc:
         print(f"stereonav router: {exc}", file=sys.stderr)
         return 2
-    stop = bus.install_stop_handlers()
-    try:
-        session = bus.open_session(conf, stop, what="router")
-    except bus.BusError as exc:
-        print(f"stereonav router: {exc}", file=sys.stderr)
-        return 1
-    if session is None:
-        return 0
-    with session:
-        endpoints = listening_endpoints(session) or list(args.listen)
-        for endpoint in endpoints:
+
+    def serve(session: zenoh.Session, stop: threading.Event) -> None:
+        for endpoint in listening_endpoints(session) or configured_endpoints(conf):
             print(f"listening on {endpoint}", flush=True)
         log.info("router %s up", session.zid())
         bus.run_until_signal(stop)
-    return 0
+
+    try:
+        return bus.run_session(conf, serve, what="router")
+    except bus.BusError as exc:
+        print(f"stereonav router: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

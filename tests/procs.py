@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
-import subprocess
 import sys
 import threading
 import time
@@ -29,54 +27,20 @@ from typing import Any
 import zenoh
 from conftest import free_port
 
+from tools.demo import Child
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
-class Proc:
-    """One child process with its log file."""
+class Proc(Child):
+    """One child process (any ``argv``, run from the repository root) with its log file."""
 
     def __init__(self, name: str, argv: Sequence[str], log_path: Path,
                  env: dict[str, str] | None = None) -> None:
-        self.name = name
-        self.argv = list(argv)
-        self.log_path = log_path
-        self._log = open(log_path, "wb")
-        self.popen = subprocess.Popen(self.argv, stdout=self._log, stderr=subprocess.STDOUT,
-                                      cwd=ROOT, env=env)
-
-    @property
-    def pid(self) -> int:
-        return self.popen.pid
-
-    def alive(self) -> bool:
-        return self.popen.poll() is None
+        super().__init__(name, (), argv=argv, log_path=log_path, env=env, cwd=ROOT)
 
     def log(self) -> str:
-        self._log.flush()
-        try:
-            return self.log_path.read_bytes().decode(errors="replace")  # keeps \r
-        except OSError:
-            return ""
-
-    def wait(self, timeout: float) -> int:
-        return self.popen.wait(timeout)
-
-    def stop(self, timeout: float = 3.0) -> int:
-        """SIGTERM, wait ``timeout``, then SIGKILL. Returns the exit code."""
-        if self.popen.poll() is None:
-            self.popen.send_signal(signal.SIGTERM)
-            try:
-                self.popen.wait(timeout)
-            except subprocess.TimeoutExpired:
-                self.popen.kill()
-                self.popen.wait(5)
-        self._log.close()
-        return self.popen.returncode
-
-    def kill9(self) -> None:
-        if self.popen.poll() is None:
-            self.popen.send_signal(signal.SIGKILL)
-            self.popen.wait(5)
+        return self.text()
 
 
 class Collector:

@@ -36,7 +36,7 @@ import numpy as np
 import zenoh
 
 from common import bus, keys, messages, pipeline, scenes
-from tools.demo import Child, free_port
+from tools.demo import Child, free_port, stop_all
 
 log = logging.getLogger(__name__)
 
@@ -293,10 +293,7 @@ def run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path) -
         return 0
     finally:
         bus.undeclare_all(*subs)
-        for child in children:
-            child.terminate()
-        for child in reversed(children):
-            child.stop()
+        stop_all(children)
         if session is not None:
             session.close()
 

@@ -21,6 +21,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
@@ -61,32 +62,53 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 class Child:
-    """A ``python -m tools.cli NAME ...`` child with its log file."""
+    """A child process with its output (stdout + stderr) in a log file.
 
-    def __init__(self, name: str, args: list[str], log_dir: Path) -> None:
+    By default ``python -m tools.cli NAME ARGS`` logging to ``log_dir/NAME.log``; ``argv``
+    and ``log_path`` give any other command and file (the tests' process helpers use it).
+    """
+
+    def __init__(self, name: str, args: Sequence[str], log_dir: Path | None = None, *,
+                 argv: Sequence[str] | None = None, log_path: Path | None = None,
+                 env: dict[str, str] | None = None, cwd: Path | None = None) -> None:
         self.name = name
-        self.log_path = log_dir / f"{name}.log"
+        self.argv = (list(argv) if argv is not None
+                     else [sys.executable, "-m", "tools.cli", name, *args])
+        if log_path is None:
+            if log_dir is None:
+                raise ValueError("give log_dir or log_path")
+            log_path = log_dir / f"{name}.log"
+        self.log_path = log_path
         self._log = open(self.log_path, "wb")  # closed in stop()
-        env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-        self.popen = subprocess.Popen([sys.executable, "-m", "tools.cli", name, *args],
-                                      stdout=self._log, stderr=subprocess.STDOUT, env=env,
-                                      stdin=subprocess.DEVNULL)
+        if env is None:
+            env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        self.popen = subprocess.Popen(self.argv, stdout=self._log, stderr=subprocess.STDOUT,
+                                      env=env, cwd=cwd, stdin=subprocess.DEVNULL)
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
 
     def alive(self) -> bool:
         return self.popen.poll() is None
 
     def text(self) -> str:
+        """The output so far (``\r`` kept, e.g. of a progress bar)."""
         self._log.flush()
         try:
-            return self.log_path.read_text(errors="replace")
+            return self.log_path.read_bytes().decode(errors="replace")
         except OSError:
             return ""
+
+    def wait(self, timeout: float) -> int:
+        return self.popen.wait(timeout)
 
     def terminate(self) -> None:
         if self.popen.poll() is None:
             self.popen.send_signal(signal.SIGTERM)
 
     def stop(self, timeout: float = 3.0) -> int:
+        """SIGTERM, wait ``timeout``, then SIGKILL. Returns the exit code."""
         self.terminate()
         try:
             self.popen.wait(timeout)
@@ -95,6 +117,19 @@ class Child:
             self.popen.wait(5)
         self._log.close()
         return self.popen.returncode
+
+    def kill9(self) -> None:
+        if self.popen.poll() is None:
+            self.popen.send_signal(signal.SIGKILL)
+            self.popen.wait(5)
+
+
+def stop_all(children: Sequence[Child]) -> None:
+    """SIGTERM to every child at once, then wait for each (the last started first)."""
+    for child in children:
+        child.terminate()
+    for child in reversed(children):
+        child.stop()
 
 
 @dataclass
@@ -246,10 +281,7 @@ def run(args: argparse.Namespace, log_dir: Path, out: TextIO, stop: threading.Ev
     finally:
         if sub is not None:
             bus.undeclare_all(sub)
-        for child in children:
-            child.terminate()
-        for child in reversed(children):
-            child.stop()
+        stop_all(children)
         if session is not None:
             session.close()
 

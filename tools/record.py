@@ -120,15 +120,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, bus.BusError) as exc:
         print(f"stereonav record: {exc}", file=sys.stderr)
         return 2
-    stop = bus.install_stop_handlers()
-    try:
-        session = bus.open_session(conf, stop, what="record")
-    except bus.BusError as exc:
-        print(f"stereonav record: {exc}", file=sys.stderr)
-        return 1
-    if session is None:
-        return 0
-    with session:
+
+    def body(session: Any, stop: threading.Event) -> int:
         try:
             recorder = Recorder(out, foxglove=args.foxglove,
                                 metadata={"robot": robot, "topics": ",".join(topics)})
@@ -142,6 +135,12 @@ def main(argv: Sequence[str] | None = None) -> int:
                 recorder.close()
             except OSError as exc:
                 log.error("cannot finish %s: %s", out, exc)
+
+    try:
+        return bus.run_session(conf, body, what="record")
+    except bus.BusError as exc:
+        print(f"stereonav record: {exc}", file=sys.stderr)
+        return 1
 
 
 def record(session: Any, recorder: Recorder, robot: str, topics: list[str],

@@ -108,16 +108,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             print("stereonav replay: --robot-as needs one recorded robot: choose it with "
                   "--robot", file=sys.stderr)
             return 2
-        stop = bus.install_stop_handlers()
         try:
-            session = bus.open_session(conf, stop, what="replay")
+            return bus.run_session(conf, lambda session, stop: replay(
+                session, run, channels, args, rate, robot, robot_as, topics, stop),
+                what="replay")
         except bus.BusError as exc:
             print(f"stereonav replay: {exc}", file=sys.stderr)
             return 1
-        if session is None:
-            return 0
-        with session:
-            return replay(session, run, channels, args, rate, robot, robot_as, topics, stop)
 
 
 def replay(session: Any, run: Recording, channels: list[Any], args: argparse.Namespace,

@@ -518,35 +518,34 @@ def serve_live(args: argparse.Namespace, host: str, port: int) -> int:
     server = make_server(state, host, port)
     if host not in ("127.0.0.1", "::1", "localhost"):
         log.warning("serving on %s: anyone who can reach it sees the camera (no password)", host)
-    stop = bus.install_stop_handlers(state.stop)
     threads = [threading.Thread(target=state.render_loop, name="render", daemon=True),
                threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.2},
                                 name="http", daemon=True)]
+
+    def body(session: Any, stop: threading.Event) -> None:
+        subs = [
+            session.declare_subscriber(keys.pair_key(robot),
+                                       lambda s: state.on_pair(s.payload.to_bytes())),
+            session.declare_subscriber(keys.disparity_key(robot),
+                                       lambda s: state.on_disparity(s.payload.to_bytes())),
+            session.declare_subscriber(keys.direction_key(robot),
+                                       lambda s: state.on_direction(s.payload.to_bytes())),
+        ]
+        for t in threads:
+            t.start()
+        bound = server.server_address
+        print(f"live view of robot {robot}: http://{_url_host(host)}:{bound[1]}/",
+              file=sys.stderr, flush=True)
+        bus.run_until_signal(stop, period=0.2)
+        for sub in subs:
+            sub.undeclare()
+
     try:
         try:
-            session = bus.open_session(conf, stop, what="view")
+            return bus.run_session(conf, body, what="view", stop=state.stop)
         except bus.BusError as exc:
             print(f"stereonav view: {exc}", file=sys.stderr)
             return 1
-        if session is None:
-            return 0
-        with session:
-            subs = [
-                session.declare_subscriber(keys.pair_key(robot),
-                                           lambda s: state.on_pair(s.payload.to_bytes())),
-                session.declare_subscriber(keys.disparity_key(robot),
-                                           lambda s: state.on_disparity(s.payload.to_bytes())),
-                session.declare_subscriber(keys.direction_key(robot),
-                                           lambda s: state.on_direction(s.payload.to_bytes())),
-            ]
-            for t in threads:
-                t.start()
-            bound = server.server_address
-            print(f"live view of robot {robot}: http://{_url_host(host)}:{bound[1]}/",
-                  file=sys.stderr, flush=True)
-            bus.run_until_signal(stop, period=0.2)
-            for sub in subs:
-                sub.undeclare()
     finally:
         state.stop.set()
         with state.cond:
@@ -554,7 +553,6 @@ def serve_live(args: argparse.Namespace, host: str, port: int) -> int:
         if threads[1].is_alive():
             server.shutdown()
         server.server_close()
-    return 0
 
 
 def _url_host(host: str) -> str:

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import logging
 import os
 import signal
+import socket
 import threading
 import time
 
@@ -37,6 +39,21 @@ def test_connect_means_client_without_multicast_and_fast_retry():
     assert _get(conf, "connect/exit_on_failure") is False
     retry = _get(conf, "connect/retry")
     assert retry["period_max_ms"] <= 250 and retry["period_init_ms"] <= 100
+
+
+def test_lease_defaults_to_one_second_unless_the_file_sets_it(tmp_path):
+    for argv in ((), ("--connect", "tcp/127.0.0.1:7447")):
+        conf = bus.zenoh_config(_args(*argv))
+        assert _get(conf, "transport/link/tx/lease") == 1000
+        assert _get(conf, "transport/link/tx/keep_alive") == 4
+    assert _get(bus.zenoh_config(_args("--listen", "tcp/127.0.0.1:7447"), mode="router"),
+                "transport/link/tx/lease") == 1000
+    assert _get(zenoh.Config(), "transport/link/tx/lease") == 10000   # zenoh's own default
+    path = tmp_path / "z.json5"
+    path.write_text("{ transport: { link: { tx: { lease: 3000, keep_alive: 3 } } } }")
+    conf = bus.zenoh_config(_args("--config", str(path)))
+    assert _get(conf, "transport/link/tx/lease") == 3000
+    assert _get(conf, "transport/link/tx/keep_alive") == 3
 
 
 def test_no_connect_is_a_peer_with_zenoh_discovery():
@@ -217,3 +234,97 @@ def test_publishers_declare_one_per_key(two_peers):
     finally:
         pubs.close()
         sub.undeclare()
+
+
+@pytest.mark.slow
+def test_service_shell_serves_the_freshest_and_is_alive_only_while_ready(two_peers):
+    sa, sb = two_peers
+    counters = bus.Counters("disparity", "r1")
+    got: list[tuple[str, bytes]] = []
+    out = sb.declare_subscriber("stereonav/*/disparity",
+                                lambda s: got.append((str(s.key_expr), s.payload.to_bytes())))
+    stop = threading.Event()
+    ticks: list[int] = []
+    shell = bus.ServiceShell(sa, "disparity", "r1", in_key=keys.pair_key,
+                             out_key=keys.disparity_key,
+                             encoding=zenoh.Encoding("application/msgpack"),
+                             counters=counters, params={"p": 1})
+    try:
+        assert bus.wait_alive(sb, [keys.alive_key("r1", "disparity")], timeout=0.3)
+        shell.ready()
+        assert bus.wait_alive(sb, [keys.alive_key("r1", "disparity")], timeout=3) == set()
+
+        def handle(robot: str, payload: bytes, recv_ns: int) -> None:
+            assert recv_ns > 0
+            shell.publish(robot, b"out:" + payload)
+
+        loop = threading.Thread(target=shell.loop, args=(stop, handle),
+                                kwargs={"tick": lambda: ticks.append(1), "timeout": 0.02})
+        loop.start()
+        sb.put(keys.pair_key("r1"), b"p0")
+        deadline = time.monotonic() + 3
+        while not got and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert got == [(keys.disparity_key("r1"), b"out:p0")]
+        (status,) = bus.query_status(sb, "r1", "disparity")
+        assert status["received"] == 1 and status["params"] == {"p": 1}
+        stop.set()
+        loop.join(2)
+        assert not loop.is_alive() and len(ticks) >= 2
+    finally:
+        stop.set()
+        shell.close()
+        out.undeclare()
+    assert bus.wait_alive(sb, [keys.alive_key("r1", "disparity")], timeout=0.3)
+    assert bus.query_status(sb, "r1", "disparity", timeout=0.3) == []
+
+
+def test_run_session_runs_the_body_and_returns_its_code():
+    old = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{free_port()}"]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    calls: list[str] = []
+    try:
+        def body(session: zenoh.Session, stop: threading.Event) -> int:
+            calls.append(f"body {type(session).__name__} {stop.is_set()}")
+            return 3
+
+        assert bus.run_session(conf, body, what="t",
+                               before_open=lambda: calls.append("before")) == 3
+        assert calls == ["before", "body Session False"]
+        assert bus.run_session(conf, lambda s, e: None, what="t") == 0
+        stopped = threading.Event()
+        stopped.set()                               # a signal came before the session
+        assert bus.run_session(conf, body, what="t", stop=stopped) == 0
+        assert len(calls) == 2
+        busy = bus.zenoh_config(_args("--connect", f"tcp/127.0.0.1:{free_port()}"))
+        assert bus.run_session(busy, body, what="t", timeout=0.3) == 0   # no router
+        with socket.socket() as taken:                # a port already in use
+            taken.bind(("127.0.0.1", 0))
+            taken.listen()
+            port = taken.getsockname()[1]
+            bad = bus.zenoh_config(_args("--listen", f"tcp/127.0.0.1:{port}"), mode="router")
+            bad.insert_json5("scouting/multicast/enabled", "false")
+            with pytest.raises(bus.BusError, match="cannot open a zenoh session"):
+                bus.run_session(bad, body, what="t")
+        assert len(calls) == 2
+    finally:
+        signal.signal(signal.SIGTERM, old[0])
+        signal.signal(signal.SIGINT, old[1])
+
+
+def test_reject_counts_by_reason_and_logs_one_line_a_second(caplog):
+    from common import pipeline
+    from common.messages import MessageError
+
+    counters = bus.Counters("decide", "r1")
+    limiter = pipeline.RateLimitedLog(logging.getLogger("t.reject"), period_s=60)
+    caplog.set_level(logging.WARNING, logger="t.reject")
+    for _ in range(3):
+        counters.reject(MessageError("bad_version", "v=2"), "disparity",
+                        keys.disparity_key("r1"), limiter)
+    assert counters.rejected == {"bad_version": 3} and counters.last_error == "v=2 [bad_version]"
+    assert [r.getMessage() for r in caplog.records] == [
+        "rejected disparity on stereonav/r1/disparity: v=2 [bad_version]"]

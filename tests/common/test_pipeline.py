@@ -299,3 +299,10 @@ def test_percentiles_and_recent_times():
         rt.add(v)
     s = rt.summary()
     assert s["n"] == 3 and s["last"] == 100 and s["p50"] == 3
+
+
+def test_check_key_robot_names_both_robots():
+    pipeline.check_key_robot("pair", "r1", "r1")
+    with pytest.raises(MessageError, match="pair of robot 'r2' published on robot 'r1'") as err:
+        pipeline.check_key_robot("pair", "r2", "r1")
+    assert err.value.reason == "bad_field"

@@ -210,6 +210,57 @@ def test_not_an_mcap_file(tmp_path: Path) -> None:
         Recording(tmp_path / "missing.mcap")
 
 
+def damage_a_chunk(src: Path, dst: Path) -> None:
+    """Zero 64 bytes of the second zstd frame (a chunk's compressed data) of ``src``."""
+    data = bytearray(src.read_bytes())
+    first = data.index(ZSTD_MAGIC)
+    second = data.index(ZSTD_MAGIC, first + 1)
+    data[second + 4: second + 68] = bytes(64)
+    dst.write_bytes(bytes(data))
+
+
+ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
+
+
+def test_a_damaged_chunk_is_a_recording_error(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    write_run(path, n=8, chunk_size=20_000)
+    bad = tmp_path / "bad.mcap"
+    damage_a_chunk(path, bad)
+    with Recording(bad) as run:                 # the summary is intact: it opens
+        assert run.complete
+        with pytest.raises(RecordingError, match="corrupt or truncated"):
+            list(run.messages())
+    with McapPairSource(bad) as src, pytest.raises(RecordingError, match=r"bad\.mcap"):
+        list(src)
+
+
+def test_damaged_or_cut_files_raise_only_recording_errors(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    write_run(path, n=6, chunk_size=20_000)
+    data = path.read_bytes()
+    rng = np.random.default_rng(7)
+    blobs = [b"", data[:8], data[:8] + b"\xff" * 300]
+    blobs += [data[: int(len(data) * f)] for f in (0.05, 0.3, 0.5, 0.77, 0.95, 0.999)]
+    for _ in range(20):
+        b = bytearray(data)
+        at = int(rng.integers(8, len(b) - 100))
+        b[at: at + 60] = rng.integers(0, 256, 60, dtype=np.uint8).tobytes()
+        blobs.append(bytes(b))
+    outcomes = {"ok": 0, "error": 0}
+    for i, blob in enumerate(blobs):
+        f = tmp_path / f"x{i}.mcap"
+        f.write_bytes(blob)
+        try:
+            with McapPairSource(f) as src:
+                n = sum(1 for _ in src)
+            assert 0 <= n <= 6
+            outcomes["ok"] += 1
+        except RecordingError:                  # never struct.error, KeyError, ZstdError...
+            outcomes["error"] += 1
+    assert outcomes["error"] >= 3 and outcomes["ok"] >= 3, outcomes
+
+
 def test_pair_source_yields_recorded_frames_and_stamps(tmp_path: Path) -> None:
     path = tmp_path / "run.mcap"
     write_run(path, n=5)

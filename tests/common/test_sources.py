@@ -110,6 +110,10 @@ def test_glob_flags(tmp_path: Path) -> None:
         open_source(tmp_path, left_glob="*_X.png", right_glob="*_R.png")
     with pytest.raises(SourceError, match="distinct"):
         open_source(tmp_path, left_glob="*.png", right_glob="*_R.png")
+    for spec in ("sample", str(tmp_path / "run.mcap")):
+        with pytest.raises(SourceError, match="folder source only"):
+            open_source(spec, left_glob="*_L.png", right_glob="*_R.png")
+    assert len(open_source("sample", left_glob=None, right_glob=None)) == 60
 
 
 def test_start_count_loop(tmp_path: Path) -> None:
@@ -406,3 +410,27 @@ def test_mcap_recording(tmp_path: Path) -> None:
     assert stamps[4] == stamps[0] and stamps[5] == stamps[1]
     with pytest.raises(SourceError):
         open_source(path, robot="other")
+
+
+def test_a_junk_or_damaged_mcap_is_a_source_error(tmp_path: Path) -> None:
+    from common import messages
+    from common.recording import Recorder
+
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"definitely not a recording\n" * 20)
+    with pytest.raises(SourceError, match=r"junk\.mcap is not an MCAP file"):
+        open_source(junk)
+    path = tmp_path / "run.mcap"
+    with Recorder(path, foxglove=False, chunk_size=4000) as rec:
+        for i in range(12):
+            pair = messages.pair_from_images(_img(i), _img(i + 10), robot="bot", seq=i,
+                                             stamp_ns=10**9 + i * 10**8)
+            rec.write_message(pair, log_time_ns=10**9 + i * 10**8)
+    data = bytearray(path.read_bytes())
+    zstd = b"\x28\xb5\x2f\xfd"
+    second = data.index(zstd, data.index(zstd) + 1)
+    data[second + 4: second + 68] = bytes(64)
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    with open_source(bad) as src, pytest.raises(SourceError, match="corrupt or truncated"):
+        list(src)

@@ -6,10 +6,12 @@ import io
 import subprocess
 import sys
 import time
+import types
 
 import cv2
 import numpy as np
 import pytest
+import zenoh
 
 from common import keys, messages, scenes
 from services import camera
@@ -30,6 +32,9 @@ def _run(*argv: str) -> subprocess.CompletedProcess[str]:
     (["--source", "sample", "--size", "big"], "WIDTHxHEIGHT"),
     (["--source", "sample", "--robot", "a/b"], "bad robot id"),
     (["--source", "sample", "--start", "999"], "past the end"),
+    (["--source", ".", "--left-glob", "*_L.png"], "--left-glob and --right-glob together"),
+    (["--source", "sample", "--left-glob", "*_L.png", "--right-glob", "*_R.png"],
+     "apply to a folder source only"),
 ])
 def test_bad_input_is_exit_2_with_one_clear_line(argv, words):
     out = _run(*argv)
@@ -45,6 +50,19 @@ def test_progress_bar_text():
     text = buf.getvalue()
     assert text.startswith("\r[####....]     2/4")
     assert "\r[########]     4/4" in text and text.endswith("\n")
+
+
+def test_finite_sources_block_on_congestion_and_live_devices_drop():
+    from common import sources
+
+    with sources.open_source("sample", count=2) as src:
+        assert camera.congestion_control(src) == zenoh.CongestionControl.BLOCK
+    for kind, want in (("folder", zenoh.CongestionControl.BLOCK),
+                       ("video", zenoh.CongestionControl.BLOCK),
+                       ("mcap", zenoh.CongestionControl.BLOCK),
+                       ("device", zenoh.CongestionControl.DROP)):
+        assert camera.congestion_control(types.SimpleNamespace(kind=kind)) == want, kind
+    assert sources.DeviceSource.kind == "device"
 
 
 @pytest.mark.slow
@@ -86,6 +104,7 @@ def test_loop_keeps_counting_and_sigterm_is_a_clean_exit(cluster):
     assert pairs.wait_for(lambda v: len(v) >= 8, 30), cluster.logs()
     status = cluster.status(ROBOT, "camera")
     assert status["processed"] >= 8 and status["params"]["encoding"] == "jpeg"
+    assert status["params"]["congestion_control"] == "block"     # a finite source
     t0 = time.monotonic()
     assert cam.stop() == 0
     assert time.monotonic() - t0 < 2.0
@@ -124,3 +143,74 @@ def test_wait_timeout_starts_anyway(cluster):
                         "--wait-timeout", "0.5")
     assert cam.wait(30) == 0
     assert "starting anyway" in cam.log()
+
+
+@pytest.mark.slow
+def test_left_and_right_globs_name_the_files_of_a_folder(cluster, tmp_path):
+    manifest = scenes.load_manifest()
+    want = []
+    for i in (3, 4):
+        frame = manifest["frames"][i]
+        left = cv2.imread(str(scenes.sample_dir() / frame["left"]), cv2.IMREAD_GRAYSCALE)
+        right = cv2.imread(str(scenes.sample_dir() / frame["right"]), cv2.IMREAD_GRAYSCALE)
+        cv2.imwrite(str(tmp_path / f"shot{i}_L.png"), left)
+        cv2.imwrite(str(tmp_path / f"shot{i}_R.png"), right)
+        want.append((left, right))
+    out = _run("--source", str(tmp_path), "--no-wait", "--fps", "0")
+    assert out.returncode == 2 and "--left-glob" in out.stderr      # no layout recognised
+    cluster.start_router()
+    pairs = cluster.collect(keys.pair_key(ROBOT), messages.decode_pair)
+    cam = cluster.start("camera", "--source", str(tmp_path), "--left-glob", "*_L.png",
+                        "--right-glob", "*_R.png", "--fps", "0", "--robot", ROBOT)
+    assert cam.wait(30) == 0, cluster.logs()
+    assert pairs.wait_for(lambda v: len(v) >= 2, 5)
+    got = [messages.pair_images(p) for p in pairs.values()]
+    assert len(got) == 2
+    for (gl, gr), (wl, wr) in zip(got, want, strict=True):
+        assert np.array_equal(gl, wl) and np.array_equal(gr, wr)
+
+
+def _recording(path, n: int = 12, chunk_size: int = 4000) -> None:
+    from common.recording import Recorder
+
+    rng = np.random.default_rng(0)
+    with Recorder(path, foxglove=False, chunk_size=chunk_size) as rec:
+        for i in range(n):
+            left = rng.integers(0, 256, (48, 128), dtype=np.uint8)
+            pair = messages.pair_from_images(left, np.roll(left, -2, axis=1), robot=ROBOT,
+                                             seq=i, stamp_ns=10**9 + i * 10**8)
+            rec.write_message(pair, log_time_ns=10**9 + i * 10**8)
+
+
+def test_a_junk_or_truncated_recording_is_exit_2_with_one_clear_line(tmp_path):
+    junk = tmp_path / "junk.mcap"
+    junk.write_bytes(b"not a recording at all\n" * 10)
+    out = _run("--source", str(junk))
+    assert out.returncode == 2
+    assert out.stderr.strip() == f"stereonav camera: {junk} is not an MCAP file"
+    good = tmp_path / "good.mcap"
+    _recording(good)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(good.read_bytes()[:40])        # the header only: no pair left
+    out = _run("--source", str(cut))
+    assert out.returncode == 2 and "holds no recorded pairs" in out.stderr
+    assert "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) <= 2
+
+
+@pytest.mark.slow
+def test_a_damaged_chunk_mid_replay_is_a_clear_failure(cluster, tmp_path):
+    good = tmp_path / "good.mcap"
+    _recording(good)
+    data = bytearray(good.read_bytes())
+    zstd = b"\x28\xb5\x2f\xfd"
+    second = data.index(zstd, data.index(zstd) + 1)
+    data[second + 4: second + 68] = bytes(64)
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    cluster.start_router()
+    cam = cluster.start("camera", "--source", str(bad), "--rate", "max", "--no-wait",
+                        "--robot", ROBOT)
+    assert cam.wait(30) == 1
+    log = cam.log()
+    assert f"stereonav camera: {bad} is corrupt or truncated" in log
+    assert "Traceback" not in log

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import signal
 import subprocess
 import sys
@@ -12,7 +13,7 @@ import msgpack
 import numpy as np
 import pytest
 
-from common import keys, messages
+from common import keys, messages, pipeline
 from services import decide
 
 ROBOT = "robot"
@@ -73,6 +74,41 @@ def test_bad_flags_are_exit_2(argv, words):
 def test_parser_defaults():
     args = decide.build_parser().parse_args([])
     assert args.stale_ms == 500 and args.border == 20 and args.backward_threshold == 0.65
+
+
+class _Pubs:
+    """Stands in for bus.Publishers: records what would be published."""
+
+    def __init__(self) -> None:
+        self.sent: list[tuple[str, bytes]] = []
+
+    def put(self, key: str, payload: bytes) -> None:
+        self.sent.append((key, payload))
+
+
+def test_the_first_stop_of_each_stale_episode_is_logged_and_the_resumption(caplog):
+    svc = decide.DecideService(None, ROBOT, pipeline.DecideParams(), 300, (4096, 4096),
+                               threading.Event())
+    pubs = _Pubs()
+    caplog.set_level(logging.INFO, logger=decide.log.name)
+
+    def lines(level: int, text: str) -> list[str]:
+        return [r.getMessage() for r in caplog.records
+                if r.levelno == level and text in r.getMessage()]
+
+    for i in range(25):
+        svc.publish_stop(pubs, ROBOT, f"no disparity for {300 + 50 * i} ms", 0, None)
+    assert len(pubs.sent) == 25 and svc.stops_sent == 25
+    warned = lines(logging.WARNING, "stop for robot")
+    assert warned == ["stop for robot: no disparity for 300 ms (repeated every 50 ms until "
+                      "input resumes)"]
+    svc.handle(pubs, ROBOT, _disp_payload(seq=7))
+    assert lines(logging.INFO, "resumed") == ["input for robot resumed (seq 7) after 25 stops"]
+    svc.handle(pubs, ROBOT, _disp_payload(seq=8))            # not stale: nothing more
+    assert len(lines(logging.INFO, "resumed")) == 1
+    svc.publish_stop(pubs, ROBOT, "disparity service lost (liveliness)", 8, None)
+    svc.publish_stop(pubs, ROBOT, "disparity service lost (liveliness)", 8, None)
+    assert len(lines(logging.WARNING, "stop for robot")) == 2    # a new episode
 
 
 @pytest.mark.slow

@@ -3,7 +3,8 @@ comes back (two network namespaces), a hung service (SIGSTOP), a publisher at 3x
 sustainable rate for 60 s.
 
 Every process runs with the shipped configs (deploy/zenoh/): lease 1 s, keep-alive every
-250 ms, connect retry <= 250 ms. Timings are asserted with margins for a loaded 2-core
+250 ms, connect retry <= 250 ms; one test checks that common/bus.py's own defaults (no
+--config) give the same lease. Timings are asserted with margins for a loaded 2-core
 machine; the numbers are printed (pytest -s) for docs/deploy.md.
 """
 
@@ -252,6 +253,29 @@ def test_a_hung_service_is_noticed_and_decide_stops(cluster: Cluster, service: s
         os.kill(proc.pid, signal.SIGCONT)
         events.close()
         directions.close()
+
+
+def test_without_config_files_a_hung_service_loses_its_token_within_the_lease(
+        cluster: Cluster) -> None:
+    """common/bus.py's own defaults (no --config anywhere) give the same 1 s lease."""
+    c = cluster
+    c.start_router()
+    proc = c.start_service("decide", robot=ROBOT)
+    events = AliveEvents(c.session)
+    try:
+        assert events.wait("decide", "put", 0, 5) is not None, c.logs()
+        t0 = time.monotonic()
+        os.kill(proc.pid, signal.SIGSTOP)
+        gone = events.wait("decide", "delete", t0, 5)
+        assert gone is not None, c.logs()
+        print(f"\nSIGSTOP decide, no --config: token gone after {gone - t0:.2f} s")
+        assert LEASE_S * 0.5 < gone - t0 < LEASE_S + 0.75
+        t1 = time.monotonic()
+        os.kill(proc.pid, signal.SIGCONT)
+        assert events.wait("decide", "put", t1, 10) is not None, c.logs()
+        assert proc.alive()
+    finally:
+        events.close()
 
 
 # --------------------------------------------------------------------------- overload

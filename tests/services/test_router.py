@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import json
 import socket
 import subprocess
 import sys
 import time
 
 import pytest
+import zenoh
+from conftest import free_port
 
 from services import router
 
@@ -82,3 +85,49 @@ def test_parser_defaults():
     args = router.build_parser().parse_args([])
     assert args.listen == [] and args.connect == []
     assert router.DEFAULT_LISTEN == "tcp/0.0.0.0:7447"
+
+
+def _router_args(*argv: str):
+    return router.build_parser().parse_args(list(argv))
+
+
+def test_scouting_delay_is_zero_unless_the_config_sets_it(tmp_path):
+    conf = router.router_config(_router_args("--listen", "tcp/127.0.0.1:7447"))
+    assert json.loads(conf.get_json("scouting/delay")) == 0
+    path = tmp_path / "r.json5"
+    path.write_text('{ mode: "router", scouting: { delay: 300 } }')
+    conf = router.router_config(_router_args("--config", str(path)))
+    assert json.loads(conf.get_json("scouting/delay")) == 300
+
+
+def test_router_session_opens_without_the_500_ms_scouting_wait():
+    conf = router.router_config(_router_args("--listen", f"tcp/127.0.0.1:{free_port()}"))
+    t0 = time.monotonic()
+    with zenoh.open(conf):
+        opened = time.monotonic() - t0
+    # zenoh's default scouting/delay makes zenoh.open of a router take >= 0.5 s
+    assert opened < 0.45
+
+
+def test_configured_endpoints_list_or_per_mode_map():
+    conf = zenoh.Config()
+    assert router.configured_endpoints(conf) == ["tcp/[::]:7447"]      # zenoh's default
+    conf.insert_json5("listen/endpoints", '["tcp/127.0.0.1:1", "udp/127.0.0.1:2"]')
+    assert router.configured_endpoints(conf) == ["tcp/127.0.0.1:1", "udp/127.0.0.1:2"]
+
+
+def test_router_with_a_config_file_prints_the_files_endpoints(tmp_path, cluster):
+    path = tmp_path / "router.json5"
+    path.write_text('{ mode: "router", listen: { endpoints: [' + json.dumps(cluster.endpoint)
+                    + '] }, scouting: { multicast: { enabled: false } } }')
+    proc = cluster.start("router", "--config", str(path), connect=False)
+    deadline = time.monotonic() + 20
+    while "listening on" not in proc.log():
+        assert proc.alive() and time.monotonic() < deadline, proc.log()
+        time.sleep(0.02)
+    time.sleep(0.1)
+    assert [line for line in proc.log().splitlines() if line.startswith("listening on")] == [
+        f"listening on {cluster.endpoint}"]
+    # and it is a working router: the test session connects through it
+    assert cluster.alive() == set()
+    assert proc.stop() == 0
