@@ -1,9 +1,12 @@
 """numba kernels behind ``common.stereo`` (imported lazily: importing numba takes ~0.3 s).
 
-All kernels run in parallel over horizontal bands of rows (``prange``), keep per-band
-buffers small (one band's cost rows for one disparity at a time, never a cost volume),
-and use float32 with the inner loops over x so that LLVM vectorises them. Borders are
-reflected with the edge pixel repeated (abc|cba), as ``cv2.BORDER_REFLECT``.
+Every kernel is serial and ``nogil``: it processes tasks ``t0 .. t1 - 1`` (horizontal
+bands of rows) of a frame, and ``common.stereo`` spreads the tasks over its own threads
+(numba's ``parallel=True`` would add ~2.5 s of compile time per kernel). Per-band buffers
+stay small (one band's cost rows for one disparity at a time, never a cost volume);
+float32, taps unrolled with mirror taps summed first, inner loops over x so that LLVM
+vectorises them. Borders are reflected with the edge pixel repeated (abc|cba), as
+``cv2.BORDER_REFLECT``.
 
 ``cache=True``: the compiled code is stored beside this file (``__pycache__``), or, when
 that directory is not writable (a read-only site-packages), in numba's user-wide cache
@@ -14,10 +17,18 @@ falls back to a per-user temporary directory when nothing else is writable.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 #: the unrolled matching kernel handles windows up to this radius (window 19)
 UNROLLED_RADIUS = 9
+#: row stride (floats) of the unrolled kernel's cost buffer: a compile-time constant, so
+#: that the vertical pass addresses its 20 rows as one pointer plus constant offsets (20
+#: row pointers do not fit in the registers); not a multiple of 4 KiB (cache sets)
+COST_STRIDE = 4096 + 16
+#: widest image the unrolled kernels take (a padded row must fit in one stride)
+UNROLLED_MAX_WIDTH = COST_STRIDE - 2 * UNROLLED_RADIUS
+#: the unrolled enhancement kernel takes LoG kernels up to this radius (sigma <= 2.1)
+ENHANCE_RADIUS = 8
 
 
 @njit(cache=True, nogil=True, inline="always")
@@ -47,9 +58,111 @@ def _pad_indices(r: int, n: int):
 def _enhance_band(gray, g, g2, y0, y1, out):
     """Rows y0..y1 of: gray with the zero crossings of LoG(gray) set to 255.
 
-    LoG = (g2 along x, g along y) + (g along x, g2 along y). A pixel is an edge when the
-    sign (> 0 or not) of its response differs from its right or its lower neighbour.
+    LoG = (g2 along x, g along y) + (g along x, g2 along y), with g, g2 (symmetric)
+    zero-padded to radius 8, width <= ``UNROLLED_MAX_WIDTH``; taps unrolled, mirror taps
+    summed first. A pixel is an edge when the sign (> 0 or not) of its response differs
+    from its right or its lower neighbour.
     """
+    h, w = gray.shape
+    rk = 8
+    s = COST_STRIDE
+    g0 = g[8]
+    g1 = g[9]
+    g2_ = g[10]
+    g3 = g[11]
+    g4 = g[12]
+    g5 = g[13]
+    g6 = g[14]
+    g7 = g[15]
+    g8 = g[16]
+    e0 = g2[8]
+    e1 = g2[9]
+    e2 = g2[10]
+    e3 = g2[11]
+    e4 = g2[12]
+    e5 = g2[13]
+    e6 = g2[14]
+    e7 = g2[15]
+    e8 = g2[16]
+    nr = y1 - y0 + 1  # one more row for the lower neighbour
+    ext = nr + 2 * rk
+    row = np.empty(w + 2 * rk, np.float32)
+    lpad, rpad = _pad_indices(rk, w)
+    a = np.empty(ext * s, np.float32)  # g2 along x, row i at a[i * s]
+    c = np.empty(ext * s, np.float32)  # g along x
+    for i in range(ext):
+        ys = _reflect(y0 - rk + i, h)
+        src = gray[ys]
+        for x in range(w):
+            row[rk + x] = np.float32(src[x])
+        for j in range(rk):
+            row[rk - 1 - j] = row[rk + lpad[j]]
+            row[rk + w + j] = row[rk + rpad[j]]
+        ai = a[i * s : i * s + w]
+        ci = c[i * s : i * s + w]
+        for x in range(w):
+            p0 = row[x + 8]
+            p1 = row[x + 7] + row[x + 9]
+            p2 = row[x + 6] + row[x + 10]
+            p3 = row[x + 5] + row[x + 11]
+            p4 = row[x + 4] + row[x + 12]
+            p5 = row[x + 3] + row[x + 13]
+            p6 = row[x + 2] + row[x + 14]
+            p7 = row[x + 1] + row[x + 15]
+            p8 = row[x] + row[x + 16]
+            ai[x] = (e0 * p0 + e1 * p1 + e2 * p2 + e3 * p3 + e4 * p4) + (
+                e5 * p5 + e6 * p6 + e7 * p7 + e8 * p8)
+            ci[x] = (g0 * p0 + g1 * p1 + g2_ * p2 + g3 * p3 + g4 * p4) + (
+                g5 * p5 + g6 * p6 + g7 * p7 + g8 * p8)
+    pos = np.empty((nr, w), np.bool_)
+    for yy in range(nr):
+        av = a[yy * s :]  # rows yy .. yy + 16 at av[x + k * s]
+        cv = c[yy * s :]
+        p = pos[yy]
+        for x in range(w):
+            ra = g0 * av[x + 8 * s] + g1 * (av[x + 7 * s] + av[x + 9 * s])
+            ra += g2_ * (av[x + 6 * s] + av[x + 10 * s])
+            ra += g3 * (av[x + 5 * s] + av[x + 11 * s])
+            ra += g4 * (av[x + 4 * s] + av[x + 12 * s])
+            ra += g5 * (av[x + 3 * s] + av[x + 13 * s])
+            ra += g6 * (av[x + 2 * s] + av[x + 14 * s])
+            ra += g7 * (av[x + 1 * s] + av[x + 15 * s])
+            ra += g8 * (av[x] + av[x + 16 * s])
+            rc = e0 * cv[x + 8 * s] + e1 * (cv[x + 7 * s] + cv[x + 9 * s])
+            rc += e2 * (cv[x + 6 * s] + cv[x + 10 * s])
+            rc += e3 * (cv[x + 5 * s] + cv[x + 11 * s])
+            rc += e4 * (cv[x + 4 * s] + cv[x + 12 * s])
+            rc += e5 * (cv[x + 3 * s] + cv[x + 13 * s])
+            rc += e6 * (cv[x + 2 * s] + cv[x + 14 * s])
+            rc += e7 * (cv[x + 1 * s] + cv[x + 15 * s])
+            rc += e8 * (cv[x] + cv[x + 16 * s])
+            p[x] = ra + rc > 0.0
+    _mark_edges(gray, pos, y0, y1, out)
+
+
+@njit(cache=True, nogil=True)
+def _mark_edges(gray, pos, y0, y1, out):
+    """out rows y0..y1-1: 255 where pos differs from its right or lower neighbour."""
+    h, w = gray.shape
+    for yy in range(y1 - y0):
+        y = y0 + yy
+        p = pos[yy]
+        src = gray[y]
+        dst = out[y]
+        lower = y + 1 < h
+        q = pos[yy + 1]
+        for x in range(w):
+            e = False
+            if x + 1 < w:
+                e = p[x] != p[x + 1]
+            if lower:
+                e = e or (p[x] != q[x])
+            dst[x] = 255 if e else src[x]
+
+
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def _enhance_band_generic(gray, g, g2, y0, y1, out):
+    """``_enhance_band`` for any kernel radius and width (tap loops not unrolled)."""
     h, w = gray.shape
     rk = g.shape[0] // 2
     nk = 2 * rk + 1
@@ -90,40 +203,17 @@ def _enhance_band(gray, g, g2, y0, y1, out):
         p = pos[yy]
         for x in range(w):
             p[x] = resp[x] > 0.0
-    for yy in range(y1 - y0):
-        y = y0 + yy
-        p = pos[yy]
-        src = gray[y]
-        dst = out[y]
-        lower = y + 1 < h
-        q = pos[yy + 1]
-        for x in range(w):
-            e = False
-            if x + 1 < w:
-                e = p[x] != p[x + 1]
-            if lower:
-                e = e or (p[x] != q[x])
-            dst[x] = 255 if e else src[x]
+    _mark_edges(gray, pos, y0, y1, out)
 
 
-@njit(cache=True, parallel=True, nogil=True)
-def log_enhance(gray, g, g2, nbands, out):
-    """out = gray with its LoG zero crossings set to 255 (see ``_enhance_band``)."""
-    h = gray.shape[0]
-    band = (h + nbands - 1) // nbands
-    for b in prange(nbands):
-        y0 = b * band
-        y1 = min(h, y0 + band)
-        if y1 > y0:
-            _enhance_band(gray, g, g2, y0, y1, out)
-
-
-@njit(cache=True, parallel=True, nogil=True)
-def log_enhance_pair(left, right, g, g2, nbands, out_left, out_right):
-    """``log_enhance`` of both images of a pair in one parallel region."""
+@njit(cache=True, nogil=True)
+def log_enhance_tasks(left, right, g, g2, nbands, out_left, out_right, t0, t1):
+    """Tasks t0..t1-1 of enhancing a pair: task t < nbands is band t of ``left``, task
+    nbands + b is band b of ``right`` (``_enhance_band``: g, g2 of radius 8). One image:
+    pass it as both and run tasks 0..nbands-1 only."""
     h = left.shape[0]
     band = (h + nbands - 1) // nbands
-    for t in prange(2 * nbands):
+    for t in range(t0, t1):
         b = t % nbands
         y0 = b * band
         y1 = min(h, y0 + band)
@@ -134,39 +224,39 @@ def log_enhance_pair(left, right, g, g2, nbands, out_left, out_right):
                 _enhance_band(right, g, g2, y0, y1, out_right)
 
 
+@njit(cache=True, nogil=True)
+def log_enhance_generic_tasks(left, right, g, g2, nbands, out_left, out_right, t0, t1):
+    """``log_enhance_tasks`` for any radius and width (``_enhance_band_generic``)."""
+    h = left.shape[0]
+    band = (h + nbands - 1) // nbands
+    for t in range(t0, t1):
+        b = t % nbands
+        y0 = b * band
+        y1 = min(h, y0 + band)
+        if y1 > y0:
+            if t < nbands:
+                _enhance_band_generic(left, g, g2, y0, y1, out_left)
+            else:
+                _enhance_band_generic(right, g, g2, y0, y1, out_right)
+
+
 # --------------------------------------------------------------------------- matching
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _cost_rows(left, right, d, trunc, y0, r, cost, nrows):
-    """cost[i] = min(|L - R(x - d)|, trunc) of image row reflect(y0 - r + i); trunc where x < d."""
-    h, w = left.shape
-    n = w - d
-    for i in range(nrows):
-        ys = _reflect(y0 - r + i, h)
-        c = cost[i]
-        for x in range(d):
-            c[x] = trunc
-        cd = c[d:]
-        ld = left[ys, d:]
-        rd = right[ys, :n]
-        for x in range(n):
-            v = abs(np.float32(ld[x]) - np.float32(rd[x]))
-            cd[x] = min(v, trunc)
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def _wta_band(left, right, ndisp, wts, trunc, y0, y1, out):
+    """Rows y0..y1-1 of the WTA disparity, window radius <= 9 (weights zero-padded to 19).
 
-
-@njit(cache=True, parallel=True, nogil=True, fastmath={"contract"})
-def wta_unrolled(left, right, ndisp, wts, trunc, nbands, out):
-    """WTA over Gaussian-aggregated truncated AD, window radius <= 9 (weights zero-padded to 19).
-
-    ``wts``: 19 symmetric float32 weights (only wts[9:] are read).
-
-    Per band and disparity: cost rows of the band plus 9 margin rows, then per output row
-    a 19-tap vertical pass into a reflected-padded row, a 19-tap horizontal pass fused with
-    the running min/argmin (strict <: ties keep the smaller d).
+    ``wts``: 19 symmetric float32 weights (only wts[9:] are read). Per disparity: the cost
+    rows of the band plus 9 margin rows on each side (one more below when the band has an
+    odd row count), then per pair of output rows a 19-tap vertical pass computing both rows
+    from 20 loads, and per row a 19-tap horizontal pass on the reflected-padded row fused
+    with the running min/argmin (strict <: ties keep the smaller d), the argmin kept in
+    ``out`` itself (uint8: D <= 256).
     """
     h, w = left.shape
     r = 9
+    s = COST_STRIDE
     w0 = wts[9]
     w1 = wts[10]
     w2 = wts[11]
@@ -177,154 +267,152 @@ def wta_unrolled(left, right, ndisp, wts, trunc, nbands, out):
     w7 = wts[16]
     w8 = wts[17]
     w9 = wts[18]
-    band = (h + nbands - 1) // nbands
-    for b in prange(nbands):
-        y0 = b * band
-        y1 = min(h, y0 + band)
-        bh = y1 - y0
-        if bh <= 0:
-            continue
-        ext = bh + 2 * r
-        cost = np.empty((ext, w), np.float32)
-        vrow = np.empty(w + 2 * r, np.float32)
-        vo = vrow[r : r + w]
-        lpad, rpad = _pad_indices(r, w)
-        best = np.empty((bh, w), np.float32)
-        arg = np.zeros((bh, w), np.int32)
-        best[:] = np.inf
-        for d in range(ndisp):
-            dd = np.int32(d)
-            _cost_rows(left, right, d, trunc, y0, r, cost, ext)
-            for yy in range(bh):
-                c0 = cost[yy]
-                c1 = cost[yy + 1]
-                c2 = cost[yy + 2]
-                c3 = cost[yy + 3]
-                c4 = cost[yy + 4]
-                c5 = cost[yy + 5]
-                c6 = cost[yy + 6]
-                c7 = cost[yy + 7]
-                c8 = cost[yy + 8]
-                c9 = cost[yy + 9]
-                c10 = cost[yy + 10]
-                c11 = cost[yy + 11]
-                c12 = cost[yy + 12]
-                c13 = cost[yy + 13]
-                c14 = cost[yy + 14]
-                c15 = cost[yy + 15]
-                c16 = cost[yy + 16]
-                c17 = cost[yy + 17]
-                c18 = cost[yy + 18]
-                for x in range(w):
-                    sa = w0 * c9[x] + w2 * (c7[x] + c11[x])
-                    sb = w1 * (c8[x] + c10[x]) + w3 * (c6[x] + c12[x])
-                    sa += w4 * (c5[x] + c13[x])
-                    sb += w5 * (c4[x] + c14[x])
-                    sa += w6 * (c3[x] + c15[x])
-                    sb += w7 * (c2[x] + c16[x])
-                    sa += w8 * (c1[x] + c17[x])
-                    sb += w9 * (c0[x] + c18[x])
-                    vo[x] = sa + sb
+    bh = y1 - y0
+    npairs = (bh + 1) // 2
+    ext = 2 * npairs + 2 * r
+    cost = np.empty(ext * s, np.float32)
+    vrow = np.empty(2 * s, np.float32)
+    lpad, rpad = _pad_indices(r, w)
+    best = np.empty((bh, w), np.float32)
+    arg = out[y0:y1]  # the running argmin, in place
+    arg[:] = 0
+    best[:] = np.inf
+    for d in range(ndisp):
+        dd = np.uint8(d)
+        n = w - d
+        for i in range(ext):
+            ys = _reflect(y0 - r + i, h)
+            c = cost[i * s : i * s + w]
+            for x in range(d):
+                c[x] = trunc
+            cd = c[d:]
+            ld = left[ys, d:]
+            rd = right[ys, :n]
+            for x in range(n):
+                v = abs(np.float32(ld[x]) - np.float32(rd[x]))
+                cd[x] = min(v, trunc)
+        for p in range(npairs):
+            yy = 2 * p
+            c = cost[yy * s :]  # rows yy .. yy + 19 at c[x + k * s]
+            va = vrow[r:]
+            vb = vrow[s + r :]
+            for x in range(w):
+                q = c[x + 10 * s]
+                sa = w0 * c[x + 9 * s] + w2 * (c[x + 7 * s] + c[x + 11 * s])
+                sb = w1 * (c[x + 8 * s] + q) + w3 * (c[x + 6 * s] + c[x + 12 * s])
+                sa += w4 * (c[x + 5 * s] + c[x + 13 * s])
+                sb += w5 * (c[x + 4 * s] + c[x + 14 * s])
+                sa += w6 * (c[x + 3 * s] + c[x + 15 * s])
+                sb += w7 * (c[x + 2 * s] + c[x + 16 * s])
+                sa += w8 * (c[x + 1 * s] + c[x + 17 * s])
+                sb += w9 * (c[x] + c[x + 18 * s])
+                va[x] = sa + sb
+                ta = w0 * q + w2 * (c[x + 8 * s] + c[x + 12 * s])
+                tb = w1 * (c[x + 9 * s] + c[x + 11 * s]) + w3 * (c[x + 7 * s] + c[x + 13 * s])
+                ta += w4 * (c[x + 6 * s] + c[x + 14 * s])
+                tb += w5 * (c[x + 5 * s] + c[x + 15 * s])
+                ta += w6 * (c[x + 4 * s] + c[x + 16 * s])
+                tb += w7 * (c[x + 3 * s] + c[x + 17 * s])
+                ta += w8 * (c[x + 2 * s] + c[x + 18 * s])
+                tb += w9 * (c[x + 1 * s] + c[x + 19 * s])
+                vb[x] = ta + tb
+            for k in range(min(2, bh - yy)):
+                v = vrow[k * s :]
                 for j in range(r):
-                    vrow[r - 1 - j] = vrow[r + lpad[j]]
-                    vrow[r + w + j] = vrow[r + rpad[j]]
-                h0 = vrow[0:w]
-                h1 = vrow[1 : 1 + w]
-                h2 = vrow[2 : 2 + w]
-                h3 = vrow[3 : 3 + w]
-                h4 = vrow[4 : 4 + w]
-                h5 = vrow[5 : 5 + w]
-                h6 = vrow[6 : 6 + w]
-                h7 = vrow[7 : 7 + w]
-                h8 = vrow[8 : 8 + w]
-                h9 = vrow[9 : 9 + w]
-                h10 = vrow[10 : 10 + w]
-                h11 = vrow[11 : 11 + w]
-                h12 = vrow[12 : 12 + w]
-                h13 = vrow[13 : 13 + w]
-                h14 = vrow[14 : 14 + w]
-                h15 = vrow[15 : 15 + w]
-                h16 = vrow[16 : 16 + w]
-                h17 = vrow[17 : 17 + w]
-                h18 = vrow[18 : 18 + w]
-                bst = best[yy]
-                ag = arg[yy]
+                    v[r - 1 - j] = v[r + lpad[j]]
+                    v[r + w + j] = v[r + rpad[j]]
+                bst = best[yy + k]
+                ag = arg[yy + k]
                 for x in range(w):
-                    sa = w0 * h9[x] + w2 * (h7[x] + h11[x])
-                    sb = w1 * (h8[x] + h10[x]) + w3 * (h6[x] + h12[x])
-                    sa += w4 * (h5[x] + h13[x])
-                    sb += w5 * (h4[x] + h14[x])
-                    sa += w6 * (h3[x] + h15[x])
-                    sb += w7 * (h2[x] + h16[x])
-                    sa += w8 * (h1[x] + h17[x])
-                    sb += w9 * (h0[x] + h18[x])
+                    sa = w0 * v[x + 9] + w2 * (v[x + 7] + v[x + 11])
+                    sb = w1 * (v[x + 8] + v[x + 10]) + w3 * (v[x + 6] + v[x + 12])
+                    sa += w4 * (v[x + 5] + v[x + 13])
+                    sb += w5 * (v[x + 4] + v[x + 14])
+                    sa += w6 * (v[x + 3] + v[x + 15])
+                    sb += w7 * (v[x + 2] + v[x + 16])
+                    sa += w8 * (v[x + 1] + v[x + 17])
+                    sb += w9 * (v[x] + v[x + 18])
                     a = sa + sb
                     lt = a < bst[x]
                     bst[x] = a if lt else bst[x]
                     ag[x] = dd if lt else ag[x]
-        for yy in range(bh):
-            src = arg[yy]
-            dst = out[y0 + yy]
-            for x in range(w):
-                dst[x] = np.uint8(src[x])
 
 
-@njit(cache=True, parallel=True, nogil=True, fastmath={"contract"})
-def wta_generic(left, right, ndisp, wts, trunc, nbands, out):
-    """Same as ``wta_unrolled`` for any window (tap loops not unrolled: slower)."""
+@njit(cache=True, nogil=True)
+def wta_tasks(left, right, ndisp, wts, trunc, nbands, out, t0, t1):
+    """Bands t0..t1-1 (of nbands) of the WTA disparity map, radius <= 9, width <=
+    ``UNROLLED_MAX_WIDTH`` (``_wta_band``)."""
+    h = left.shape[0]
+    band = (h + nbands - 1) // nbands
+    for b in range(t0, t1):
+        y0 = b * band
+        y1 = min(h, y0 + band)
+        if y1 > y0:
+            _wta_band(left, right, ndisp, wts, trunc, y0, y1, out)
+
+
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def _wta_generic_band(left, right, ndisp, wts, trunc, y0, y1, out):
+    """Same as ``_wta_band`` for any window and width (tap loops not unrolled: slower)."""
     h, w = left.shape
     r = wts.shape[0] // 2
     nk = 2 * r + 1
+    bh = y1 - y0
+    ext = bh + 2 * r
+    cost = np.empty((ext, w), np.float32)
+    vrow = np.empty(w + 2 * r, np.float32)
+    vo = vrow[r : r + w]
+    lpad, rpad = _pad_indices(r, w)
+    hrow = np.empty(w, np.float32)
+    best = np.empty((bh, w), np.float32)
+    arg = np.zeros((bh, w), np.int32)
+    best[:] = np.inf
+    for d in range(ndisp):
+        for i in range(ext):
+            ys = _reflect(y0 - r + i, h)
+            c = cost[i]
+            for x in range(d):
+                c[x] = trunc
+            for x in range(d, w):
+                v = np.float32(abs(np.int32(left[ys, x]) - np.int32(right[ys, x - d])))
+                c[x] = min(v, trunc)
+        for yy in range(bh):
+            vo[:] = 0.0
+            for k in range(nk):
+                wk = wts[k]
+                ck = cost[yy + k]
+                for x in range(w):
+                    vo[x] += wk * ck[x]
+            for j in range(r):
+                vrow[r - 1 - j] = vrow[r + lpad[j]]
+                vrow[r + w + j] = vrow[r + rpad[j]]
+            hrow[:] = 0.0
+            for k in range(nk):
+                wk = wts[k]
+                hk = vrow[k : k + w]
+                for x in range(w):
+                    hrow[x] += wk * hk[x]
+            bst = best[yy]
+            ag = arg[yy]
+            for x in range(w):
+                a = hrow[x]
+                lt = a < bst[x]
+                bst[x] = a if lt else bst[x]
+                ag[x] = d if lt else ag[x]
+    for yy in range(bh):
+        src = arg[yy]
+        dst = out[y0 + yy]
+        for x in range(w):
+            dst[x] = np.uint8(src[x])
+
+
+@njit(cache=True, nogil=True)
+def wta_generic_tasks(left, right, ndisp, wts, trunc, nbands, out, t0, t1):
+    """Bands t0..t1-1 of ``_wta_generic_band``."""
+    h = left.shape[0]
     band = (h + nbands - 1) // nbands
-    for b in prange(nbands):
+    for b in range(t0, t1):
         y0 = b * band
         y1 = min(h, y0 + band)
-        bh = y1 - y0
-        if bh <= 0:
-            continue
-        ext = bh + 2 * r
-        cost = np.empty((ext, w), np.float32)
-        vrow = np.empty(w + 2 * r, np.float32)
-        vo = vrow[r : r + w]
-        lpad, rpad = _pad_indices(r, w)
-        hrow = np.empty(w, np.float32)
-        best = np.empty((bh, w), np.float32)
-        arg = np.zeros((bh, w), np.int32)
-        best[:] = np.inf
-        for d in range(ndisp):
-            for i in range(ext):
-                ys = _reflect(y0 - r + i, h)
-                c = cost[i]
-                for x in range(d):
-                    c[x] = trunc
-                for x in range(d, w):
-                    v = np.float32(abs(np.int32(left[ys, x]) - np.int32(right[ys, x - d])))
-                    c[x] = min(v, trunc)
-            for yy in range(bh):
-                vo[:] = 0.0
-                for k in range(nk):
-                    wk = wts[k]
-                    ck = cost[yy + k]
-                    for x in range(w):
-                        vo[x] += wk * ck[x]
-                for j in range(r):
-                    vrow[r - 1 - j] = vrow[r + lpad[j]]
-                    vrow[r + w + j] = vrow[r + rpad[j]]
-                hrow[:] = 0.0
-                for k in range(nk):
-                    wk = wts[k]
-                    hk = vrow[k : k + w]
-                    for x in range(w):
-                        hrow[x] += wk * hk[x]
-                bst = best[yy]
-                ag = arg[yy]
-                for x in range(w):
-                    a = hrow[x]
-                    lt = a < bst[x]
-                    bst[x] = a if lt else bst[x]
-                    ag[x] = d if lt else ag[x]
-        for yy in range(bh):
-            src = arg[yy]
-            dst = out[y0 + yy]
-            for x in range(w):
-                dst[x] = np.uint8(src[x])
+        if y1 > y0:
+            _wta_generic_band(left, right, ndisp, wts, trunc, y0, y1, out)

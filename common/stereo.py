@@ -4,12 +4,13 @@ LoG enhancement (zero crossings superimposed as 255), truncated absolute differe
 separable Gaussian aggregation over a ``window x window`` square, winner takes all.
 The left image is the reference: left pixel (x, y) matches right pixel (x - d, y).
 
-The work runs in numba kernels (``common/_stereo_kernels.py``): float32, parallel over
-row bands (``NUMBA_NUM_THREADS`` threads, default one per core), one band's cost rows for
-one disparity at a time (never a cost volume), the running min/argmin updated in place.
+The work runs in numba kernels (``common/_stereo_kernels.py``): float32, row bands
+spread over ``NUMBA_NUM_THREADS`` threads (default one per core; the kernels release the
+GIL), one band's cost rows for one disparity at a time (never a cost volume), the running
+min/argmin updated in place.
 It equals the float64 reference of METHOD.md except at floating-point near-ties. The
-first call in a process compiles the kernels (~15-20 s) or loads them from numba's
-cache (well under 1 s); services call ``warm_up`` before subscribing. Without numba an
+first call in a process compiles the kernels (~7 s on two cores) or loads them from
+numba's cache (well under 1 s); services call ``warm_up`` before subscribing. Without numba an
 OpenCV per-disparity loop gives the same maps, several times slower.
 """
 
@@ -19,6 +20,8 @@ import logging
 import os
 import sys
 import threading
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -118,7 +121,11 @@ def to_gray(image: np.ndarray, name: str = "image") -> np.ndarray:
     if image.ndim == 3 and image.shape[2] == 1:
         image = image[:, :, 0]
     if image.ndim == 2:
-        return np.ascontiguousarray(image)
+        gray = np.ascontiguousarray(image)
+        # numba compiles one specialisation per array type, and a read-only array (such as
+        # a np.frombuffer view of a bus payload) is another type: copy it, so every caller
+        # runs the kernels that warm_up compiled or loaded, never a fresh compile.
+        return gray if gray.flags.writeable else gray.copy()
     if image.ndim == 3 and image.shape[2] == 3:
         return cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_BGR2GRAY)
     raise ValueError(
@@ -153,9 +160,19 @@ def _check_pair(left: np.ndarray, right: np.ndarray, params: StereoParams) -> No
 
 _KERNELS: object | None = None
 _KERNELS_TRIED = False
-#: serialises the first import and the kernel calls (numba's "workqueue" threading layer,
-#: used when neither OpenMP nor TBB is available, must not be entered by two threads)
+#: serialises the first import and the frames (one frame at a time uses every thread)
 _LOCK = threading.RLock()
+_POOL: ThreadPoolExecutor | None = None
+_POOL_SIZE = 0
+
+
+def _forget_pool() -> None:  # a forked child has the pool object but not its threads
+    global _POOL, _POOL_SIZE
+    _POOL, _POOL_SIZE = None, 0
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_forget_pool)
 
 
 def _kernels():  # -> module | None
@@ -203,13 +220,54 @@ def _use_temporary_numba_cache() -> None:
     log.info("numba cache: package and user cache dirs not writable, using %s", path)
 
 
-def _bands(height: int) -> int:
-    """Row bands for the parallel kernels: a multiple of the thread count, ~64 rows each."""
-    import numba
+def _threads() -> int:
+    """Threads for the kernels: ``NUMBA_NUM_THREADS`` (numba's default: one per core)."""
+    from numba.core import config
 
-    threads = max(1, numba.get_num_threads())
+    return max(1, int(config.NUMBA_NUM_THREADS))
+
+
+def _bands(height: int) -> int:
+    """Row bands for the kernels: a multiple of the thread count, ~64 rows each."""
+    threads = _threads()
     per_thread = max(1, round(height / (threads * BAND_ROWS)))
     return max(1, min(height, threads * per_thread))
+
+
+def _run_tasks(kernel: Callable[..., None], ntasks: int, *args: object) -> None:
+    """``kernel(*args, t, t + 1)`` for every task t in 0..ntasks-1, on ``_threads()`` threads.
+
+    The calling thread and pool threads take the next task until none is left (a thread
+    slowed by other load on the machine takes fewer; the kernels are ``nogil``). Returns
+    when all are done; re-raises the first error. Call with ``_LOCK`` held.
+    """
+    global _POOL, _POOL_SIZE
+    threads = min(_threads(), ntasks)
+    if threads <= 1:
+        kernel(*args, 0, ntasks)
+        return
+    if _POOL is None or _POOL_SIZE < threads - 1:
+        if _POOL is not None:
+            _POOL.shutdown(wait=False)
+        _POOL = ThreadPoolExecutor(threads - 1, thread_name_prefix="stereonav-stereo")
+        _POOL_SIZE = threads - 1
+    tasks = iter(range(ntasks))
+    take = threading.Lock()
+
+    def work() -> None:
+        while True:
+            with take:
+                t = next(tasks, -1)
+            if t < 0:
+                return
+            kernel(*args, t, t + 1)
+
+    futures: list[Future[None]] = [_POOL.submit(work) for _ in range(threads - 1)]
+    try:
+        work()
+    finally:
+        for future in futures:
+            future.result()
 
 
 #: target rows per band in the matching kernel (per-band buffers stay in L2)
@@ -227,11 +285,29 @@ def enhance(gray: np.ndarray, sigma: float = 2.0) -> np.ndarray:
     gray = np.ascontiguousarray(gray)
     if kernels is not None:
         out = np.empty_like(gray)
-        g32, g2_32 = g.astype(np.float32), g2.astype(np.float32)
-        with _LOCK:
-            kernels.log_enhance(gray, g32, g2_32, _bands(gray.shape[0]), out)
+        _enhance_numba(kernels, gray, gray, float(sigma), out, out, 1)
         return out
     return _enhance_opencv(gray, g, g2)
+
+
+def _enhance_numba(kernels, left: np.ndarray, right: np.ndarray, sigma: float,
+                   out_left: np.ndarray, out_right: np.ndarray, images: int) -> None:
+    """Enhance ``left`` (images=1) or ``left`` and ``right`` (images=2) into the outs."""
+    g, g2 = log_kernels(sigma)
+    radius = g.size // 2
+    bands = _bands(left.shape[0])
+    if radius <= kernels.ENHANCE_RADIUS and left.shape[1] <= kernels.UNROLLED_MAX_WIDTH:
+        off = kernels.ENHANCE_RADIUS - radius  # zero-padded to the unrolled 17 taps
+        g32 = np.zeros(2 * kernels.ENHANCE_RADIUS + 1, np.float32)
+        g2_32 = np.zeros_like(g32)
+        g32[off : off + g.size] = g
+        g2_32[off : off + g.size] = g2
+        kernel = kernels.log_enhance_tasks
+    else:
+        g32, g2_32 = g.astype(np.float32), g2.astype(np.float32)
+        kernel = kernels.log_enhance_generic_tasks
+    with _LOCK:
+        _run_tasks(kernel, images * bands, left, right, g32, g2_32, bands, out_left, out_right)
 
 
 def _enhance_opencv(gray: np.ndarray, g: np.ndarray, g2: np.ndarray) -> np.ndarray:
@@ -277,15 +353,16 @@ def _disparity_numba(
     weights = aggregation_weights(params.window).astype(np.float32)
     r = params.window // 2
     bands = _bands(left.shape[0])
-    if r <= kernels.UNROLLED_RADIUS:  # zero-padded to the unrolled kernel's 19 taps
+    if r <= kernels.UNROLLED_RADIUS and left.shape[1] <= kernels.UNROLLED_MAX_WIDTH:
+        # zero-padded to the unrolled kernel's 19 taps
         padded = np.zeros(2 * kernels.UNROLLED_RADIUS + 1, np.float32)
         off = kernels.UNROLLED_RADIUS - r
         padded[off : off + weights.size] = weights
-        with _LOCK:
-            kernels.wta_unrolled(left, right, params.max_disparity, padded, trunc, bands, out)
+        kernel, weights = kernels.wta_tasks, padded
     else:
-        with _LOCK:
-            kernels.wta_generic(left, right, params.max_disparity, weights, trunc, bands, out)
+        kernel = kernels.wta_generic_tasks
+    with _LOCK:
+        _run_tasks(kernel, bands, left, right, params.max_disparity, weights, trunc, bands, out)
     return out
 
 
@@ -307,11 +384,8 @@ def compute_disparity(
             lg, rg = _enhance_opencv(lg, g, g2), _enhance_opencv(rg, g, g2)
         return _disparity_opencv(lg, rg, params)
     if params.enhance:
-        g, g2 = log_kernels(float(params.log_sigma))
         el, er = np.empty_like(lg), np.empty_like(rg)
-        with _LOCK:
-            kernels.log_enhance_pair(lg, rg, g.astype(np.float32), g2.astype(np.float32),
-                                     _bands(lg.shape[0]), el, er)
+        _enhance_numba(kernels, lg, rg, float(params.log_sigma), el, er, 2)
         lg, rg = el, er
     return _disparity_numba(kernels, lg, rg, params)
 

@@ -385,3 +385,89 @@ def test_differences_from_the_reference_are_only_near_ties():
             ours, theirs = vol[got[ys, xs], ys, xs], vol[expected[ys, xs], ys, xs]
             np.testing.assert_allclose(ours, theirs, rtol=1e-6)
     assert differing < 0.01 * 6 * 16 * 60
+
+
+@pytest.mark.parametrize("h", [1, 2, 3, 5, 20, 21])
+def test_short_images_and_odd_band_heights_equal_the_reference(h):
+    # the unrolled kernel pairs output rows: bands of 1 or an odd number of rows end on a
+    # single row
+    left, right = textured_pair(h, 90, seed=40 + h)
+    expected = ref.disparity(left, right, 12)
+    assert agreement(compute_disparity(left, right, StereoParams(max_disparity=12)),
+                     expected) >= AGREEMENT
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3, 7])
+def test_any_thread_count_gives_the_same_map(monkeypatch, threads):
+    left, right = textured_pair(70, 130, seed=41)
+    params = StereoParams(max_disparity=16)
+    expected = compute_disparity(left, right, params)
+    expected_enhanced = enhance(left)
+    monkeypatch.setattr(stereo, "_threads", lambda: threads)
+    np.testing.assert_array_equal(compute_disparity(left, right, params), expected)
+    np.testing.assert_array_equal(enhance(left), expected_enhanced)
+
+
+def test_images_wider_than_the_unrolled_kernel_use_the_generic_one(monkeypatch):
+    kernels = stereo._kernels()
+    assert kernels is not None
+    left, right = textured_pair(30, 150, seed=42)
+    params = StereoParams(max_disparity=16)
+    unrolled = compute_disparity(left, right, params)
+    calls = []
+    generic = kernels.wta_generic_tasks
+    monkeypatch.setattr(kernels, "wta_generic_tasks",
+                        lambda *a: calls.append(1) or generic(*a))
+    monkeypatch.setattr(kernels, "UNROLLED_MAX_WIDTH", 149)
+    wide = compute_disparity(left, right, params)
+    assert calls
+    assert agreement(wide, unrolled) >= AGREEMENT
+    assert agreement(wide, ref.disparity(left, right, 16)) >= AGREEMENT
+
+
+@pytest.mark.parametrize("sigma", [1.0, 1.5, 2.0, 3.0])  # radius 4, 6: zero-padded; 12: generic
+def test_enhancement_equals_reference_for_other_sigmas(sigma):
+    gray = cv2.cvtColor(load_pair("venus")[0], cv2.COLOR_BGR2GRAY)
+    expected_edges = ref.edges(gray, sigma)
+    out = enhance(gray, sigma)
+    assert ((out == 255) == (expected_edges | (gray == 255))).mean() >= 0.9999
+    left, right = textured_pair(40, 120, seed=43)
+    params = StereoParams(max_disparity=16, log_sigma=sigma)
+    assert agreement(compute_disparity(left, right, params),
+                     ref.disparity(left, right, 16, log_sigma=sigma)) >= AGREEMENT
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not hasattr(__import__("os"), "fork"), reason="needs os.fork")
+def test_a_forked_child_computes_the_same_map():
+    # the parent's thread pool does not survive fork(): the child must build its own
+    import multiprocessing
+
+    left, right = textured_pair(60, 160, seed=44)
+    params = StereoParams(max_disparity=16)
+    expected = compute_disparity(left, right, params)  # the pool exists from here on
+    ctx = multiprocessing.get_context("fork")
+    with ctx.Pool(1) as pool:
+        got = pool.apply_async(compute_disparity, (left, right, params)).get(timeout=60)
+    np.testing.assert_array_equal(got, expected)
+
+
+def test_read_only_input_reuses_the_warmed_up_kernels():
+    # Services decode pairs as read-only np.frombuffer views; numba would compile a second
+    # specialisation for them (seconds, on the first frame) unless they are normalised.
+    from common import _stereo_kernels as kernels
+
+    params = StereoParams(max_disparity=16)
+    warm_up(params)
+    dispatchers = [getattr(kernels, name) for name in dir(kernels)
+                   if hasattr(getattr(kernels, name), "signatures")]
+    before = {d.__name__: len(d.signatures) for d in dispatchers}
+    rng = np.random.default_rng(5)
+    img = rng.integers(0, 256, (40, 80), dtype=np.uint8)
+    left = np.frombuffer(img.tobytes(), np.uint8).reshape(img.shape)
+    right = np.frombuffer(np.roll(img, -3, axis=1).tobytes(), np.uint8).reshape(img.shape)
+    assert not left.flags.writeable
+    disp = compute_disparity(left, right, params)
+    after = {d.__name__: len(d.signatures) for d in dispatchers}
+    assert after == before
+    assert np.array_equal(disp, compute_disparity(left.copy(), right.copy(), params))
