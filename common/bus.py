@@ -9,7 +9,8 @@
 - :func:`open_session`: ``zenoh.open`` that a signal can interrupt (a client waits for
   its router inside ``zenoh.open``); :func:`run_session`: signals + session + body, the
   tail of every ``main``, as an exit code.
-- :func:`setup_logging`, :func:`install_stop_handlers` (SIGINT/SIGTERM -> an Event).
+- :func:`setup_logging`, :func:`install_stop_handlers` (SIGINT/SIGTERM -> an Event),
+  :func:`run_until_signal`: from :mod:`common.process` (no Zenoh), here for convenience.
 - :class:`Counters` + :func:`declare_status`: the JSON status queryable of a service.
 - :class:`FreshestSubscriber`: a subscriber that keeps only the newest sample per robot
   (a slow consumer never builds a queue; overwritten samples count as ``dropped``).
@@ -30,7 +31,6 @@ import json
 import logging
 import math
 import os
-import signal
 import threading
 import time
 from collections import deque
@@ -43,11 +43,14 @@ import zenoh
 from common import keys
 from common.messages import MessageError
 from common.pipeline import LatestSlots, RateLimitedLog
+from common.process import install_stop_handlers
+from common.process import run_until_signal as run_until_signal
+from common.process import setup_logging as setup_logging
 
 log = logging.getLogger(__name__)
 
 MODES = ("peer", "client")
-DEFAULT_ROBOT = "robot"
+DEFAULT_ROBOT = keys.DEFAULT_ROBOT
 #: connect retry: first retry after 50 ms, then x1.5, capped at 250 ms
 CONNECT_RETRY = {"period_init_ms": 50, "period_max_ms": 250, "period_increase_factor": 1.5}
 #: how long one connection attempt (TCP + zenoh handshake) may take before the next retry
@@ -57,7 +60,6 @@ OPEN_TIMEOUT_MS = 2000
 LEASE_MS = 1000
 #: keep-alives per lease period when there is no data (every 1000/4 = 250 ms)
 KEEP_ALIVE = 4
-LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
 
 
 class BusError(RuntimeError):
@@ -203,48 +205,7 @@ def describe(conf: zenoh.Config) -> str:
     return f"mode={mode} connect={connect or '(scouting)'}"
 
 
-# --------------------------------------------------------------------------- process
-
-def setup_logging(verbose: int = 0, *, default: int = logging.INFO) -> None:
-    """Configure logging once (stderr); ``verbose`` 1 = info, 2 = debug over ``default``."""
-    level = default
-    if verbose >= 2:
-        level = logging.DEBUG
-    elif verbose == 1:
-        level = min(default, logging.INFO)
-    logging.basicConfig(level=level, format=LOG_FORMAT)
-    zenoh.init_log_from_env_or("error")
-
-
-def install_stop_handlers(stop: threading.Event | None = None,
-                          signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM),
-                          ) -> threading.Event:
-    """SIGINT/SIGTERM set the returned Event (a second one exits at once, code 130).
-
-    Only from the main thread (Python's rule); elsewhere the Event is returned unhooked.
-    """
-    stop = stop or threading.Event()
-    if threading.current_thread() is not threading.main_thread():
-        return stop
-
-    def handler(signum: int, _frame: Any) -> None:
-        if stop.is_set():
-            os._exit(130)
-        log.info("%s: stopping", signal.Signals(signum).name)
-        stop.set()
-
-    for sig in signals:
-        signal.signal(sig, handler)
-    return stop
-
-
-def run_until_signal(stop: threading.Event, tick: Callable[[], Any] | None = None,
-                     period: float = 0.1) -> None:
-    """Wait (calling ``tick`` every ``period`` s) until ``stop`` is set."""
-    while not stop.wait(period):
-        if tick is not None:
-            tick()
-
+# --------------------------------------------------------------------------- session
 
 def open_session(conf: zenoh.Config, stop: threading.Event | None = None, *,
                  what: str = "zenoh", timeout: float | None = None) -> zenoh.Session | None:
@@ -304,6 +265,25 @@ def run_session(conf: zenoh.Config, body: Callable[[zenoh.Session, threading.Eve
     with session:
         code = body(session, stop)
     return 0 if code is None else int(code)
+
+
+def wait_for_subscriber(publishers: Sequence[zenoh.Publisher], stop: threading.Event,
+                        timeout: float | None = None) -> bool:
+    """Wait until one of ``publishers`` has a matching subscriber (a replay then loses no
+    message at start). False on ``timeout`` seconds or when ``stop`` is set."""
+    deadline = None if timeout is None else time.monotonic() + timeout
+    told = False
+    started = time.monotonic()
+    while not any(p.matching_status.matching for p in publishers):
+        if stop.wait(0.01):
+            return False
+        if deadline is not None and time.monotonic() >= deadline:
+            return False
+        if not told and time.monotonic() - started > 1.0:
+            log.info("waiting for a subscriber on %s",
+                     ", ".join(str(p.key_expr) for p in publishers))
+            told = True
+    return True
 
 
 # --------------------------------------------------------------------------- counters

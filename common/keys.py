@@ -18,6 +18,8 @@ import re
 
 PREFIX = "stereonav"
 WILDCARD = "*"
+#: the robot id every command uses when no ``--robot`` is given
+DEFAULT_ROBOT = "robot"
 MAX_ID_LENGTH = 64
 
 PAIR = "pair"

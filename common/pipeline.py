@@ -1,5 +1,5 @@
 """The services' logic without Zenoh: one pair -> disparity, one disparity -> direction,
-freshest-frame mailboxes, the fail-safe state machine and a frame pacer.
+freshest-frame mailboxes and the fail-safe state machine (pacing: common/pacing.py).
 
 ``services/`` wraps these in thin Zenoh shells; everything here is testable in-process.
 """
@@ -249,6 +249,7 @@ class _RobotState:
     seq: int = 0
     stamp_ns: int | None = None
     lost_reason: str = ""        # non-empty: its disparity service's token went away
+    lost_wall_ns: int = 0        # when it went away (wall clock, as receive times)
     last_stop: float = -math.inf
 
 
@@ -265,12 +266,14 @@ class FailSafe:
     """
 
     def __init__(self, stale_ms: float = DEFAULT_STALE_MS, period_s: float = STOP_PERIOD_S,
-                 clock: Callable[[], float] = time.monotonic) -> None:
+                 clock: Callable[[], float] = time.monotonic,
+                 wall: Callable[[], int] = time.time_ns) -> None:
         if not stale_ms > 0:
             raise PipelineError(f"--stale-ms must be > 0, got {stale_ms}")
         self.stale_s = stale_ms / 1e3
         self.period_s = period_s
         self._clock = clock
+        self._wall = wall
         self._robots: dict[str, _RobotState] = {}
         self._lock = threading.Lock()
 
@@ -278,8 +281,13 @@ class FailSafe:
         with self._lock:
             self._robots.setdefault(robot, _RobotState(self._clock(), False))
 
-    def seen(self, robot: str, seq: int = 0, stamp_ns: int | None = None) -> bool:
-        """A disparity for ``robot`` arrived. True when this ended a stale period."""
+    def seen(self, robot: str, seq: int = 0, stamp_ns: int | None = None,
+             received_ns: int | None = None) -> bool:
+        """A disparity for ``robot`` arrived. True when this ended a stale period.
+
+        A map received (``received_ns``, wall clock) before its service's token went away
+        does not end a liveliness loss: only input that arrived after the loss does.
+        """
         now = self._clock()
         with self._lock:
             state = self._robots.get(robot)
@@ -289,6 +297,9 @@ class FailSafe:
             was_stale = self._stale(state, now)
             state.last_input, state.ever_input = now, True
             state.seq, state.stamp_ns = seq, stamp_ns
+            if (state.lost_reason and received_ns is not None
+                    and received_ns <= state.lost_wall_ns):
+                return False
             state.lost_reason = ""
             state.last_stop = -math.inf
             return was_stale
@@ -299,8 +310,10 @@ class FailSafe:
         with self._lock:
             names = list(self._robots) if robots is None else [r for r in robots
                                                                if r in self._robots]
+            wall = self._wall()
             for name in names:
                 self._robots[name].lost_reason = reason
+                self._robots[name].lost_wall_ns = wall
                 self._robots[name].last_stop = -math.inf
             return names
 
@@ -362,41 +375,6 @@ class FailSafe:
                     wait = state.last_input + self.stale_s - now + 1e-3
                 best = min(best, wait)
         return self.period_s if best == math.inf else max(0.0, best)
-
-
-# --------------------------------------------------------------------------- pacing
-
-class Pacer:
-    """Ticks at ``fps`` on an absolute schedule (no drift); ``fps <= 0``: no waiting.
-
-    When a tick is more than one period late (a slow source), the schedule restarts from
-    now rather than bursting to catch up.
-    """
-
-    def __init__(self, fps: float, clock: Callable[[], float] = time.monotonic,
-                 sleep: Callable[[float], Any] = time.sleep) -> None:
-        if fps < 0 or not math.isfinite(fps):
-            raise PipelineError(f"--fps must be >= 0 (0 = as fast as possible), got {fps}")
-        self.period = 1.0 / fps if fps > 0 else 0.0
-        self._clock, self._sleep = clock, sleep
-        self._next: float | None = None
-
-    def wait(self, stop: threading.Event | None = None) -> bool:
-        """Block until the next tick. False when ``stop`` was set while waiting."""
-        if self.period == 0.0:
-            return not (stop is not None and stop.is_set())
-        now = self._clock()
-        if self._next is None or now - self._next > self.period:
-            self._next = now
-        delay = self._next - now
-        if delay > 0:
-            if stop is not None:
-                if stop.wait(delay):
-                    return False
-            else:
-                self._sleep(delay)
-        self._next += self.period
-        return not (stop is not None and stop.is_set())
 
 
 # --------------------------------------------------------------------------- flags

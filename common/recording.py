@@ -1,4 +1,4 @@
-"""MCAP recordings of the stereonav bus: writing, reading, pacing, and a pair source.
+"""MCAP recordings of the stereonav bus: writing, reading, and a pair source.
 
 File layout (what other tools and languages can rely on):
 
@@ -11,20 +11,15 @@ File layout (what other tools and languages can rely on):
 * Log time = the time the recorder received the message (ns since the epoch); publish
   time = the message's own ``stamp_ns``.
 * Optional Foxglove channels (``foxglove=True``), so a recording opens in Foxglove as it is:
-  ``foxglove/<robot>/left`` and ``foxglove/<robot>/disparity`` carry ``foxglove.CompressedImage``
-  (JSON encoding, JSON-schema, ``data`` base64 as Foxglove's JSON encoding expects; the left
-  image as JPEG, the disparity map as a PNG colour map with the excluded frame and the three
-  windows drawn), and ``foxglove/<robot>/direction`` carries the direction as JSON
-  (schema ``stereonav.Direction.v1``, JSON-schema), plottable field by field.
+  ``foxglove/<robot>/left``, ``.../disparity`` (``foxglove.CompressedImage``) and
+  ``.../direction`` (JSON), made by :mod:`common.foxglove`.
 
 Replay: :class:`McapPairSource` yields the recorded pairs as frames (for
-``stereonav camera --source RUN.mcap``) and :class:`Pacer` reproduces recorded timing at a
-rate.
+``stereonav camera --source RUN.mcap``), paced by :class:`common.pacing.StampPacer`.
 """
 
 from __future__ import annotations
 
-import base64
 import dataclasses
 import json
 import logging
@@ -37,20 +32,18 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
-import cv2
-import numpy as np
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.records import Channel, Message, Schema
 from mcap.writer import CompressionType, Writer
 
-from common import keys, messages
+from common import foxglove, keys, messages
+from common.pacing import StampPacer, parse_rate
 
 log = logging.getLogger(__name__)
 
 KINDS: tuple[str, ...] = ("pair", "disparity", "direction")
 MESSAGE_ENCODING = "msgpack"
-FOXGLOVE_PREFIX = "foxglove"
 LIBRARY = "stereonav"
 
 _DECODERS: dict[str, Callable[[bytes], Any]] = {
@@ -89,91 +82,6 @@ _CORRUPT: tuple[type[BaseException], ...] = (
 def _corrupt(path: Path, exc: BaseException) -> RecordingError:
     detail = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
     return RecordingError(f"{path} is corrupt or truncated: {detail}")
-
-
-# --------------------------------------------------------------------------- Foxglove schemas
-
-_TIME_SCHEMA: dict[str, Any] = {
-    "type": "object",
-    "title": "time",
-    "properties": {
-        "sec": {"type": "integer", "minimum": 0},
-        "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
-    },
-}
-
-#: JSON schema of foxglove.CompressedImage (the fields Foxglove reads).
-FOXGLOVE_COMPRESSED_IMAGE_SCHEMA: dict[str, Any] = {
-    "title": "foxglove.CompressedImage",
-    "description": "A compressed image",
-    "type": "object",
-    "properties": {
-        "timestamp": {**_TIME_SCHEMA, "description": "Timestamp of image"},
-        "frame_id": {"type": "string", "description": "Frame of reference for the image"},
-        "data": {
-            "type": "string",
-            "contentEncoding": "base64",
-            "description": "Compressed image data",
-        },
-        "format": {"type": "string", "description": "Image format: jpeg, png, webp, avif"},
-    },
-    "required": ["timestamp", "frame_id", "data", "format"],
-}
-
-#: JSON schema of the direction as written for Foxglove (stereonav.Direction.v1 as JSON).
-DIRECTION_JSON_SCHEMA: dict[str, Any] = {
-    "title": "stereonav.Direction.v1",
-    "description": "Steering decision of the decide service for one frame",
-    "type": "object",
-    "properties": {
-        "timestamp": {**_TIME_SCHEMA, "description": "stamp_ns of the decided frame"},
-        "robot": {"type": "string"},
-        "seq": {"type": "integer", "minimum": 0},
-        "stamp_ns": {"type": "integer"},
-        "angle_deg": {"type": "number", "description": "-30 (left) .. +30 (right)"},
-        "backward": {"type": "number", "description": "move-backwards indicator 0..1"},
-        "action": {"type": "string", "enum": list(messages.ACTIONS)},
-        "left_pct": {"type": "number"},
-        "center_pct": {"type": "number"},
-        "right_pct": {"type": "number"},
-        "latency_ms": {"type": "number"},
-        "stale": {"type": "boolean", "description": "fail-safe stop (no fresh input)"},
-        "reason": {"type": "string"},
-    },
-    "required": [
-        "timestamp", "robot", "seq", "stamp_ns", "angle_deg", "backward", "action",
-        "left_pct", "center_pct", "right_pct", "latency_ms", "stale",
-    ],
-}
-
-
-def foxglove_topic(robot: str, what: str) -> str:
-    """``foxglove/<robot>/<what>`` with what in left, disparity, direction."""
-    return f"{FOXGLOVE_PREFIX}/{robot}/{what}"
-
-
-def _foxglove_time(stamp_ns: int) -> dict[str, int]:
-    stamp_ns = max(0, int(stamp_ns))
-    return {"sec": stamp_ns // 1_000_000_000, "nsec": stamp_ns % 1_000_000_000}
-
-
-def compressed_image_json(image: bytes, fmt: str, stamp_ns: int, frame_id: str) -> bytes:
-    """A foxglove.CompressedImage message in Foxglove's JSON encoding (data in base64)."""
-    return json.dumps(
-        {
-            "timestamp": _foxglove_time(stamp_ns),
-            "frame_id": frame_id,
-            "data": base64.b64encode(image).decode("ascii"),
-            "format": fmt,
-        },
-        separators=(",", ":"),
-    ).encode()
-
-
-def direction_json(direction: messages.Direction) -> bytes:
-    """The direction as flat JSON (``DIRECTION_JSON_SCHEMA``), for Foxglove's plot panels."""
-    body = {"timestamp": _foxglove_time(direction.stamp_ns), **dataclasses.asdict(direction)}
-    return json.dumps(body, separators=(",", ":")).encode()
 
 
 # --------------------------------------------------------------------------------- writing
@@ -283,7 +191,7 @@ class Recorder:
             with self._lock:
                 self.stats.rejected[exc.reason] = self.stats.rejected.get(exc.reason, 0) + 1
             raise
-        extras = self._foxglove_messages(kind, msg) if self.foxglove else []
+        extras = foxglove.companions(kind, msg, self.jpeg_quality) if self.foxglove else []
         with self._lock:
             if self._closed:
                 raise RecordingError("recorder is closed")
@@ -316,33 +224,6 @@ class Recorder:
                    "direction": keys.direction_key}[kind](msg.robot)
         self.write(key, encode(msg), log_time_ns=log_time_ns)
 
-    def _foxglove_messages(self, kind: str, msg: Any) -> list[tuple[str, dict[str, Any], bytes]]:
-        """The Foxglove-readable companions of one message (may be empty)."""
-        try:
-            if kind == "pair":
-                data, fmt = _left_image_bytes(msg, self.jpeg_quality)
-                return [(foxglove_topic(msg.robot, "left"), FOXGLOVE_COMPRESSED_IMAGE_SCHEMA,
-                         compressed_image_json(data, fmt, msg.stamp_ns, f"{msg.robot}/left"))]
-            if kind == "disparity":
-                from common import render
-
-                colour = render.disparity_colormap(messages.disparity_array(msg),
-                                                   msg.max_disparity)
-                render.draw_windows(colour, None)
-                ok, png = cv2.imencode(".png", colour)
-                if not ok:
-                    return []
-                return [(foxglove_topic(msg.robot, "disparity"),
-                         FOXGLOVE_COMPRESSED_IMAGE_SCHEMA,
-                         compressed_image_json(png.tobytes(), "png", msg.stamp_ns,
-                                               f"{msg.robot}/left"))]
-            if kind == "direction":
-                return [(foxglove_topic(msg.robot, "direction"), DIRECTION_JSON_SCHEMA,
-                         direction_json(msg))]
-        except (messages.MessageError, ValueError, cv2.error) as exc:
-            log.warning("no Foxglove image for %s seq %s: %s", kind, msg.seq, exc)
-        return []
-
     def close(self) -> None:
         """Finish the file (last chunk, summary, indexes) and close it. Idempotent."""
         with self._lock:
@@ -359,19 +240,6 @@ class Recorder:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
-
-
-def _left_image_bytes(pair: messages.Pair, jpeg_quality: int) -> tuple[bytes, str]:
-    """The left image as JPEG (or PNG) bytes, without re-encoding when already compressed."""
-    if pair.encoding in ("jpeg", "jpg"):
-        return bytes(pair.left), "jpeg"
-    if pair.encoding == "png":
-        return bytes(pair.left), "png"
-    left, _ = messages.pair_images(pair)
-    ok, buf = cv2.imencode(".jpg", left, [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality])
-    if not ok:
-        raise ValueError("JPEG encoding of the left image failed")
-    return buf.tobytes(), "jpeg"
 
 
 # --------------------------------------------------------------------------------- reading
@@ -502,8 +370,25 @@ class Recording:
             if c.kind == kind and (robot in (None, "*") or c.robot == robot)
         )
 
-    def robots(self) -> list[str]:
-        return sorted({c.robot for c in self.channels if c.kind is not None})
+    def robots(self, kind: str | None = None) -> list[str]:
+        """The robots of the stereonav channels (of ``kind`` only, when given), sorted."""
+        return sorted({c.robot for c in self.channels
+                       if c.kind is not None and kind in (None, c.kind)})
+
+    def choose_robot(self, robot: str | None, kind: str | None = None) -> str:
+        """The robot to read (``--robot``): ``robot`` when it was recorded (with ``kind``
+        channels, when given), else the only recorded one when ``robot`` is unset (None,
+        ``*`` or the default id); RecordingError otherwise, saying what to choose."""
+        what = f"recorded {kind}s" if kind else "stereonav messages"
+        robots = self.robots(kind)
+        if not robots:
+            raise RecordingError(f"{self.path} holds no {what}")
+        if robot in robots:
+            return robot  # type: ignore[return-value]
+        if len(robots) == 1 and robot in (None, keys.WILDCARD, keys.DEFAULT_ROBOT):
+            return robots[0]
+        raise RecordingError(f"{self.path} holds {what} of robots {robots}: choose one with "
+                             "--robot")
 
     @property
     def start_ns(self) -> int | None:
@@ -604,90 +489,6 @@ def open_recording(path: str | os.PathLike[str]) -> Recording:
     return Recording(path)
 
 
-# ---------------------------------------------------------------------------------- pacing
-
-
-def parse_rate(text: str | float | None) -> float | None:
-    """``"max"`` (or None) -> None (as fast as possible); else a positive speed factor."""
-    if text is None:
-        return None
-    if isinstance(text, str):
-        if text.strip().lower() in ("max", "inf", "0"):
-            return None
-        try:
-            value = float(text)
-        except ValueError:
-            raise ValueError(f"rate must be a number > 0 or 'max', not {text!r}") from None
-    else:
-        value = float(text)
-    if not np.isfinite(value):
-        return None
-    if value <= 0:
-        raise ValueError(f"rate must be > 0 or 'max', not {text!r}")
-    return value
-
-
-class Pacer:
-    """Reproduces recorded timing: :meth:`wait` sleeps until a recorded stamp is due.
-
-    Frame k is due at ``t0 + (stamp_k - stamp_0) / rate`` (no drift: a late frame is sent at
-    once and the next ones catch up). A stamp earlier than the previous one (a loop restart)
-    or more than ``max_lag_s`` of lateness re-anchors the clock. ``rate=None``: no waiting.
-    """
-
-    def __init__(
-        self,
-        rate: float | None = 1.0,
-        *,
-        stop: threading.Event | None = None,
-        max_lag_s: float = 1.0,
-        clock: Callable[[], int] = time.monotonic_ns,
-    ) -> None:
-        self.rate = rate
-        self.stop = stop or threading.Event()
-        self.max_lag_ns = int(max_lag_s * 1e9)
-        self._clock = clock
-        self._anchor: tuple[int, int] | None = None     # (stamp, wall)
-        self._last_stamp: int | None = None
-        self._last_delta = 0
-
-    def due_ns(self, stamp_ns: int) -> int:
-        """Wall-clock time (of ``clock``) when ``stamp_ns`` is due; anchors when needed."""
-        now = self._clock()
-        if self._anchor is None or self._last_stamp is None or stamp_ns < self._last_stamp:
-            gap = self._last_delta if self._anchor is not None else 0
-            self._anchor = (stamp_ns, now + int(gap / (self.rate or 1.0)))
-        else:
-            self._last_delta = stamp_ns - self._last_stamp
-        self._last_stamp = stamp_ns
-        anchor_stamp, anchor_wall = self._anchor
-        due = anchor_wall + int((stamp_ns - anchor_stamp) / (self.rate or 1.0))
-        if now - due > self.max_lag_ns:             # stalled: do not burst to catch up
-            self._anchor = (stamp_ns, now)
-            due = now
-        return due
-
-    def wait(self, stamp_ns: int | None) -> bool:
-        """Sleep until ``stamp_ns`` is due. False if ``stop`` was set meanwhile."""
-        if self.rate is None or stamp_ns is None:
-            return not self.stop.is_set()
-        due = self.due_ns(int(stamp_ns))
-        delay = (due - self._clock()) / 1e9
-        if delay > 0:
-            return not self.stop.wait(delay)
-        return not self.stop.is_set()
-
-
-def format_progress(done: int, total: int | None, elapsed_s: float, width: int = 30) -> str:
-    """One-line progress bar: ``[#####.....]  120/300  40%  12.0 s``."""
-    if total:
-        frac = min(1.0, done / total)
-        filled = round(frac * width)
-        return (f"[{'#' * filled}{'.' * (width - filled)}] {done}/{total} "
-                f"{100 * frac:3.0f}%  {elapsed_s:6.1f} s")
-    return f"{done} sent  {elapsed_s:6.1f} s"
-
-
 # ------------------------------------------------------------------------------ pair source
 
 
@@ -697,9 +498,10 @@ class McapPairSource:
     Iterating yields ``common.sources.Frame(left, right, index, recorded_stamp_ns)`` in
     recorded order; ``index`` counts from 0 over the pairs yielded. With ``rate`` set
     (1.0 = recorded pace, 2.0 = twice as fast, None = as fast as possible) the iterator
-    itself sleeps so that frames come out at their recorded pace (see :class:`Pacer`);
-    callers then must not add their own frame-rate throttle. ``start_s`` skips the first
-    seconds of the recording (measured from its first pair); ``loop`` starts over at the end.
+    itself sleeps so that frames come out at their recorded pace (see
+    :class:`common.pacing.StampPacer`); callers then must not add their own frame-rate
+    throttle. ``start_s`` skips the first seconds of the recording (measured from its first
+    pair); ``loop`` starts over at the end.
     """
 
     def __init__(
@@ -735,7 +537,7 @@ class McapPairSource:
         self.start_s = float(start_s)
         self.rate = parse_rate(rate) if isinstance(rate, str) else rate
         self._own_stop = stop is None
-        self.pacer = Pacer(self.rate, stop=stop) if self.rate is not None else None
+        self.pacer = StampPacer(self.rate, stop=stop) if self.rate is not None else None
         self.camera: messages.Camera | None = None
         self._total = self.recording.count("pair", robot) if self.recording.complete else None
         try:

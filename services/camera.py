@@ -24,6 +24,7 @@ import zenoh
 
 from common import bus, keys, messages, pipeline
 from common.messages import Camera, MessageError
+from common.pacing import ProgressBar, RatePacer, parse_rate
 
 log = logging.getLogger(__name__)
 
@@ -80,52 +81,6 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-class ProgressBar:
-    """``\\r[#####.....]  12/60  10.0 fps`` on a stream; no dependency."""
-
-    def __init__(self, total: int, stream: TextIO, width: int = 30) -> None:
-        self.total, self.stream, self.width = max(1, total), stream, width
-        self.started: float | None = None   # the first frame, not the wait before it
-        self._last = 0.0
-
-    def update(self, done: int, force: bool = False) -> None:
-        now = time.monotonic()
-        if self.started is None:
-            self.started = now
-        if not force and now - self._last < 0.1 and done < self.total:
-            return
-        self._last = now
-        frac = min(1.0, done / self.total)
-        filled = round(frac * self.width)
-        elapsed = now - self.started
-        fps = (done - 1) / elapsed if done > 1 and elapsed > 0 else 0.0
-        self.stream.write(f"\r[{'#' * filled}{'.' * (self.width - filled)}] "
-                          f"{done:>5}/{self.total} {fps:5.1f} fps")
-        self.stream.flush()
-
-    def finish(self, done: int) -> None:
-        self.update(done, force=True)
-        self.stream.write("\n")
-        self.stream.flush()
-
-
-def wait_for_subscriber(publisher: zenoh.Publisher, stop: threading.Event,
-                        timeout: float | None) -> bool:
-    """Wait until the publisher has a matching subscriber. False on timeout or stop."""
-    deadline = None if timeout is None else time.monotonic() + timeout
-    told = False
-    started = time.monotonic()
-    while not publisher.matching_status.matching:
-        if stop.wait(0.01):
-            return False
-        if deadline is not None and time.monotonic() >= deadline:
-            return False
-        if not told and time.monotonic() - started > 1.0:
-            log.info("waiting for a subscriber on %s", publisher.key_expr)
-            told = True
-    return True
-
-
 def congestion_control(source: Any) -> zenoh.CongestionControl:
     """BLOCK for finite sources (folders, videos, recordings: a paced replay is lossless,
     the publisher waits rather than drop a pair on a full link); DROP for live devices
@@ -156,13 +111,13 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
                                           express=True, congestion_control=congestion)
     token = bus.declare_alive(session, robot, SERVICE)
     total = None if source.count is None or args.loop else int(source.count)
-    bar = (ProgressBar(total, stderr) if total is not None and (args.progress or stderr.isatty())
-           else None)
-    pacer = pipeline.Pacer(args.fps)
+    bar = (ProgressBar(total, stderr, unit="fps")
+           if total is not None and (args.progress or stderr.isatty()) else None)
+    pacer = RatePacer(args.fps)
     seq = 0
     try:
         if total is not None and not args.no_wait:
-            if not wait_for_subscriber(publisher, stop, args.wait_timeout):
+            if not bus.wait_for_subscriber([publisher], stop, args.wait_timeout):
                 if stop.is_set():
                     return 0
                 log.warning("no subscriber on %s after %g s: starting anyway",
@@ -224,7 +179,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--jpeg-quality must be in 0..100, got {args.jpeg_quality}")
         if args.wait_timeout is not None and args.wait_timeout < 0:
             raise ValueError(f"--wait-timeout must be >= 0, got {args.wait_timeout:g}")
-        pipeline.Pacer(args.fps)  # validates --fps
+        RatePacer(args.fps)  # validates --fps
         size = pipeline.parse_size(args.size) if args.size else None
         conf = bus.zenoh_config(args)
         if (args.left_glob is None) != (args.right_glob is None):
@@ -234,8 +189,6 @@ def main(argv: list[str] | None = None) -> int:
                    "left_glob": args.left_glob, "right_glob": args.right_glob}
         stop = threading.Event()
         if str(args.source).lower().endswith(".mcap"):   # recorded pace: common.recording
-            from common.recording import parse_rate
-
             options.update(rate=parse_rate(args.rate or "1"), start_s=args.from_s, stop=stop)
             args.fps = 0.0
         elif args.rate is not None or args.from_s:

@@ -158,8 +158,8 @@ class DecideService:
                 for robot, reason, seq, stamp_ns in self.failsafe.due():
                     self.publish_stop(shell.pubs, robot, reason, seq, stamp_ns)
 
-            shell.loop(self.stop, lambda robot, payload, _recv_ns: self.handle(
-                shell.pubs, robot, payload), tick=tick,
+            shell.loop(self.stop, lambda robot, payload, recv_ns: self.handle(
+                shell.pubs, robot, payload, recv_ns), tick=tick,
                 timeout=lambda: min(0.1, self.failsafe.next_due_in()))
 
     def publish_stop(self, pubs: bus.Publishers, robot: str, reason: str, seq: int,
@@ -176,7 +176,8 @@ class DecideService:
         self.stops_sent += 1
         self.counters.on_published()
 
-    def handle(self, pubs: bus.Publishers, robot: str, payload: bytes) -> None:
+    def handle(self, pubs: bus.Publishers, robot: str, payload: bytes,
+               received_ns: int | None = None) -> None:
         t0 = time.perf_counter()
         try:
             disp = messages.decode_disparity(payload, max_width=self.max_size[0],
@@ -189,12 +190,14 @@ class DecideService:
             return
         pubs.put(keys.direction_key(robot), out)
         self.compute_ms.add((time.perf_counter() - t0) * 1e3)
-        self.failsafe.seen(robot, disp.seq, disp.stamp_ns)
+        self.failsafe.seen(robot, disp.seq, disp.stamp_ns, received_ns)
+        self.counters.on_processed()
+        self.counters.on_published()
+        if self.failsafe.is_stale(robot):
+            return  # a map received before its service's token went away: the loss stands
         stops = self.episodes.pop(robot, 0)
         if stops:
             log.info("input for %s resumed (seq %d) after %d stops", robot, disp.seq, stops)
-        self.counters.on_processed()
-        self.counters.on_published()
 
 
 def main(argv: list[str] | None = None) -> int:

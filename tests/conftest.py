@@ -1,4 +1,5 @@
-"""Shared test fixtures: free loopback ports, paths to bundled data."""
+"""Shared test fixtures: free loopback ports, paths to bundled data, a hand-moved clock, a
+damaged recording."""
 
 from __future__ import annotations
 
@@ -16,6 +17,26 @@ def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
         sock.bind(("127.0.0.1", 0))
         return int(sock.getsockname()[1])
+
+
+class FakeClock:
+    """A clock a test moves by hand (``clock.t += 0.5``); calling it returns ``t``."""
+
+    def __init__(self, t: float = 100.0) -> None:
+        self.t = t
+
+    def __call__(self) -> float:
+        return self.t
+
+
+def damage_a_chunk(src: Path, dst: Path) -> None:
+    """Zero 64 bytes of the second zstd frame (a chunk's compressed data) of the MCAP file
+    ``src`` into ``dst``: readable up to there, then corrupt."""
+    zstd_magic = b"\x28\xb5\x2f\xfd"
+    data = bytearray(src.read_bytes())
+    second = data.index(zstd_magic, data.index(zstd_magic) + 1)
+    data[second + 4: second + 68] = bytes(64)
+    dst.write_bytes(bytes(data))
 
 
 @pytest.fixture

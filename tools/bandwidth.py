@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from common import messages
+from common import messages, process
 
 log = logging.getLogger(__name__)
 
@@ -149,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="synthetic frames per size (median taken; default 5)")
     parser.add_argument("--json", action="store_true", help="one JSON list instead of a table")
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.WARNING)
+    process.setup_logging(0, default=logging.WARNING)
     if args.frames < 1:
         print("python -m tools.bandwidth: --frames must be >= 1", file=sys.stderr)
         return 2

@@ -23,7 +23,7 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
-from common import bus, stereo
+from common import process, stereo
 
 log = logging.getLogger(__name__)
 
@@ -209,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
         return bench_pipeline.main([a for a in args_in if a != "--pipeline"])
     parser = build_parser()
     args = parser.parse_args(args_in)
-    bus.setup_logging(args.verbose, default=logging.WARNING)
+    process.setup_logging(args.verbose, default=logging.WARNING)
     sizes = args.sizes or [parse_size(s) for s in DEFAULT_SIZES]
     disparities = args.disparities or list(DEFAULT_DISPARITIES)
     try:

@@ -36,6 +36,7 @@ import numpy as np
 import zenoh
 
 from common import bus, keys, messages, pipeline, scenes
+from common.pacing import RatePacer
 from tools.demo import Child, free_port, stop_all
 
 log = logging.getLogger(__name__)
@@ -134,7 +135,7 @@ class Bench:
 
     def publish(self, frames: list[tuple[np.ndarray, np.ndarray]], rate: float,
                 seconds: float) -> range:
-        pacer = pipeline.Pacer(rate)
+        pacer = RatePacer(rate)
         first = self.seq
         end = time.monotonic() + seconds
         i = 0

@@ -16,6 +16,7 @@ import argparse
 import logging
 import sys
 
+from common import process
 from common.certs import (
     DEFAULT_DAYS,
     DEFAULT_HOSTS,
@@ -72,9 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.verbose > 1 else
-                        logging.INFO if args.verbose else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
+    process.setup_logging(args.verbose, default=logging.WARNING)
     try:
         pki = create_pki(
             args.out_dir,

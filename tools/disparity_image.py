@@ -26,7 +26,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from common import bus, fuzzy, stereo, traversability
+from common import fuzzy, process, stereo, traversability
 
 log = logging.getLogger(__name__)
 
@@ -208,7 +208,7 @@ def format_text(r: dict[str, Any]) -> str:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    bus.setup_logging(args.verbose, default=logging.WARNING)
+    process.setup_logging(args.verbose, default=logging.WARNING)
     try:
         result = run(args)
     except (UsageError, ValueError) as exc:

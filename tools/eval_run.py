@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from common import bus, messages, scenes
+from common import messages, process, scenes
 from common.recording import Recording, RecordingError
 
 log = logging.getLogger(__name__)
@@ -121,17 +121,9 @@ def evaluate(path: str, manifest: str | None, robot: str | None,
     except scenes.SceneError as exc:
         raise EvalRunError(str(exc)) from None
     with Recording(path) as run:
-        robots = sorted({c.robot for c in run.channels if c.kind == "direction"})
-        if not robots:
-            raise EvalRunError(f"{path} holds no recorded directions")
-        if robot not in robots:
-            if len(robots) == 1 and robot in (None, "*", bus.DEFAULT_ROBOT):
-                robot = robots[0]
-            else:
-                raise EvalRunError(f"{path} holds directions of {robots}: choose with --robot")
-        directions = list(run.decoded(["direction"], robot=robot))
-    return score_directions(directions, expected, robot,  # type: ignore[arg-type]
-                            include_stale)
+        chosen = run.choose_robot(robot, "direction")
+        directions = list(run.decoded(["direction"], robot=chosen))
+    return score_directions(directions, expected, chosen, include_stale)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -154,7 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    bus.setup_logging(args.verbose, default=logging.WARNING)
+    process.setup_logging(args.verbose, default=logging.WARNING)
     try:
         if args.min_accuracy is not None and not 0 <= args.min_accuracy <= 1:
             raise EvalRunError("--min-accuracy must be between 0 and 1")

@@ -17,7 +17,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from common import bus, evaluation, stereo
+from common import evaluation, process, stereo
 
 log = logging.getLogger(__name__)
 
@@ -148,7 +148,7 @@ def evaluate_files(args: argparse.Namespace) -> dict:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    bus.setup_logging(args.verbose, default=logging.WARNING)
+    process.setup_logging(args.verbose, default=logging.WARNING)
     try:
         result = evaluate_files(args)
     except UsageError as exc:

@@ -20,7 +20,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from common import bus, messages, render
+from common import messages, process, render
 from common.recording import Recording, RecordingError
 
 log = logging.getLogger(__name__)
@@ -53,14 +53,7 @@ class Series:
 
 
 def load_series(run: Recording, robot: str | None) -> Series:
-    robots = sorted({c.robot for c in run.channels if c.kind == "direction"})
-    if not robots:
-        raise PlotError(f"{run.path} holds no recorded directions")
-    if robot not in robots:
-        if len(robots) == 1 and robot in (None, "*", bus.DEFAULT_ROBOT):
-            robot = robots[0]
-        else:
-            raise PlotError(f"{run.path} holds directions of {robots}: choose one with --robot")
+    robot = run.choose_robot(robot, "direction")
     rows: list[tuple[int, messages.Direction]] = []
     for rec in run.messages(["direction"], robot=robot):
         try:
@@ -71,7 +64,7 @@ def load_series(run: Recording, robot: str | None) -> Series:
         raise PlotError(f"{run.path} holds no readable directions of {robot}")
     t0 = rows[0][0]
     return Series(
-        robot=robot,  # type: ignore[arg-type]
+        robot=robot,
         t=np.array([(t - t0) / 1e9 for t, _ in rows]),
         angle=np.array([d.angle_deg for _, d in rows]),
         backward=np.array([d.backward for _, d in rows]),
@@ -249,7 +242,7 @@ def parse_size(text: str) -> tuple[int, int]:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    bus.setup_logging(args.verbose, default=logging.WARNING)
+    process.setup_logging(args.verbose, default=logging.WARNING)
     try:
         width, height = parse_size(args.size)
         out = Path(args.output)

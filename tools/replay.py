@@ -19,13 +19,8 @@ from collections.abc import Sequence
 from typing import Any
 
 from common import bus, keys, messages
-from common.recording import (
-    KINDS,
-    Pacer,
-    Recording,
-    format_progress,
-    parse_rate,
-)
+from common.pacing import ProgressBar, StampPacer, parse_rate
+from common.recording import KINDS, Recording
 
 log = logging.getLogger(__name__)
 
@@ -133,8 +128,8 @@ def replay(session: Any, run: Recording, channels: list[Any], args: argparse.Nam
 
     for c in channels:                      # declared up front: subscribers can match them
         publisher(c.kind, _KEY_OF[c.kind](robot_as) if robot_as else c.topic)
-    if not args.no_wait and not _wait_subscriber(list(publishers.values()), stop,
-                                                 args.wait_timeout):
+    if not args.no_wait and not bus.wait_for_subscriber(list(publishers.values()), stop,
+                                                        args.wait_timeout):
         if stop.is_set():
             return 0
         log.warning("no subscriber after %g s: replaying anyway", args.wait_timeout)
@@ -145,11 +140,10 @@ def replay(session: Any, run: Recording, channels: list[Any], args: argparse.Nam
         origin = first.log_time_ns if first else 0
     start_ns = origin + int(args.from_s * 1e9) if args.from_s else None
     total = sum(c.count or 0 for c in channels) if (run.complete and not args.from_s) else None
-    show = args.progress or sys.stderr.isatty()
-    pacer = Pacer(rate, stop=stop)
-    started = time.monotonic()
+    bar = (ProgressBar(None if args.loop else total, sys.stderr, unit="msg/s")
+           if args.progress or sys.stderr.isatty() else None)
+    pacer = StampPacer(rate, stop=stop)
     sent = rejected = 0
-    last_shown = 0.0
     try:
         while not stop.is_set():
             produced = 0
@@ -168,17 +162,12 @@ def replay(session: Any, run: Recording, channels: list[Any], args: argparse.Nam
                 publisher(rec.kind, key).put(payload)
                 sent += 1
                 produced += 1
-                now = time.monotonic()
-                if show and now - last_shown >= 0.1:
-                    last_shown = now
-                    sys.stderr.write("\r" + format_progress(sent, None if args.loop else total,
-                                                            now - started))
-                    sys.stderr.flush()
+                if bar is not None:
+                    bar.update(sent)
             if not args.loop or produced == 0:
                 break
-        if show:
-            sys.stderr.write("\r" + format_progress(sent, None if args.loop else total,
-                                                    time.monotonic() - started) + "\n")
+        if bar is not None:
+            bar.finish(sent)
         if not stop.is_set():
             time.sleep(0.2)                 # let the last messages leave
     finally:
@@ -187,22 +176,6 @@ def replay(session: Any, run: Recording, channels: list[Any], args: argparse.Nam
     print(f"replayed {sent} messages from {args.run}"
           + (f" ({rejected} bad ones skipped)" if rejected else ""), file=sys.stderr)
     return 0
-
-
-def _wait_subscriber(publishers: list[Any], stop: threading.Event,
-                     timeout: float | None) -> bool:
-    deadline = None if timeout is None else time.monotonic() + timeout
-    told = False
-    started = time.monotonic()
-    while not any(p.matching_status.matching for p in publishers):
-        if stop.wait(0.01):
-            return False
-        if deadline is not None and time.monotonic() >= deadline:
-            return False
-        if not told and time.monotonic() - started > 1.0:
-            log.info("waiting for a subscriber")
-            told = True
-    return True
 
 
 if __name__ == "__main__":

@@ -18,7 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from common import scenes
+from common import process, scenes
 
 log = logging.getLogger(__name__)
 
@@ -174,9 +174,7 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # --help (0) or a usage error (2), already printed
         return int(exc.code or 0)
-    from common.bus import setup_logging
-
-    setup_logging(args.verbose, default=logging.WARNING)
+    process.setup_logging(args.verbose, default=logging.WARNING)
     prog = parser.prog
     try:
         if not 1 <= args.frames <= 100000:

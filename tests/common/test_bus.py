@@ -140,15 +140,25 @@ def test_counters_status_fields():
     json.dumps(s)
 
 
-def test_stop_handlers_set_the_event_on_sigterm():
-    old = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
-    try:
-        stop = bus.install_stop_handlers()
-        os.kill(os.getpid(), signal.SIGTERM)
-        assert stop.wait(1)
-    finally:
-        signal.signal(signal.SIGTERM, old[0])
-        signal.signal(signal.SIGINT, old[1])
+class FakePublisher:
+    def __init__(self, key: str) -> None:
+        self.key_expr = key
+        self.matching_status = type("Status", (), {"matching": False})()
+
+
+def test_wait_for_subscriber_until_one_matches_or_timeout_or_stop():
+    pubs = [FakePublisher("stereonav/r/pair"), FakePublisher("stereonav/r/direction")]
+    stop = threading.Event()
+    t = time.monotonic()
+    assert bus.wait_for_subscriber(pubs, stop, timeout=0.1) is False
+    assert 0.1 <= time.monotonic() - t < 1.0
+    threading.Timer(0.05, lambda: setattr(pubs[1].matching_status, "matching", True)).start()
+    assert bus.wait_for_subscriber(pubs, stop, timeout=5) is True
+    pubs[1].matching_status.matching = False
+    threading.Timer(0.05, stop.set).start()
+    t = time.monotonic()
+    assert bus.wait_for_subscriber(pubs, stop) is False    # no timeout: until stopped
+    assert time.monotonic() - t < 1.0
 
 
 def test_open_session_gives_up_after_timeout_without_a_router():

@@ -7,10 +7,11 @@ import time
 
 import numpy as np
 import pytest
+from conftest import FakeClock
 
 from common import messages, pipeline, stereo, traversability
 from common.messages import Camera, MessageError
-from common.pipeline import DecideParams, FailSafe, LatestSlots, Pacer
+from common.pipeline import DecideParams, FailSafe, LatestSlots
 
 
 def _pair(w: int = 160, h: int = 120, shift: int = 8, seq: int = 3, **kw) -> messages.Pair:
@@ -32,14 +33,6 @@ def _disp(value: int, w: int = 200, h: int = 100, d: int = 64, region=None,
         arr[:, x0:x1] = value
     return messages.disparity_from_array(arr, robot="r1", seq=7, stamp_ns=1_000_000_000,
                                          max_disparity=d, camera=camera)
-
-
-class FakeClock:
-    def __init__(self) -> None:
-        self.t = 100.0
-
-    def __call__(self) -> float:
-        return self.t
 
 
 # --------------------------------------------------------------------------- process_pair
@@ -224,45 +217,24 @@ def test_failsafe_liveliness_loss_is_immediate_and_per_robot():
     assert fs.lost(None, "gone") == ["r1", "r2"]
 
 
+def test_failsafe_a_map_received_before_the_loss_does_not_end_it():
+    clock = FakeClock()
+    wall = [1_000_000_000]
+    fs = FailSafe(stale_ms=500, clock=clock, wall=lambda: wall[0])
+    fs.seen("r1", received_ns=wall[0])
+    in_flight = wall[0] + 10                  # received, not yet handled...
+    wall[0] += 20
+    fs.lost(["r1"], "disparity service lost (liveliness)")   # ...when the token went away
+    assert fs.seen("r1", seq=7, received_ns=in_flight) is False
+    assert fs.is_stale("r1")
+    assert [why for _, why, _, _ in fs.due()] == ["disparity service lost (liveliness)"]
+    assert fs.seen("r1", seq=8, received_ns=wall[0] + 5) is True   # input after the loss
+    assert not fs.is_stale("r1")
+
+
 def test_failsafe_rejects_nonpositive_stale_ms():
     with pytest.raises(pipeline.PipelineError, match="stale-ms"):
         FailSafe(0)
-
-
-# --------------------------------------------------------------------------- Pacer
-
-def test_pacer_ticks_on_an_absolute_schedule():
-    clock = FakeClock()
-    sleeps = []
-
-    def sleep(s):
-        sleeps.append(s)
-        clock.t += s
-
-    pacer = Pacer(10, clock=clock, sleep=sleep)
-    for _ in range(5):
-        pacer.wait()
-        clock.t += 0.03                     # work between ticks
-    assert sleeps == pytest.approx([0.07] * 4)
-
-
-def test_pacer_resyncs_after_a_long_stall_and_zero_means_no_wait():
-    clock = FakeClock()
-    sleeps = []
-    pacer = Pacer(10, clock=clock, sleep=lambda s: (sleeps.append(s), setattr(clock, "t",
-                                                                               clock.t + s)))
-    pacer.wait()
-    clock.t += 1.0                          # ten periods late: no burst of catch-up ticks
-    pacer.wait()
-    pacer.wait()
-    assert sleeps == pytest.approx([0.1])
-    free = Pacer(0, clock=clock, sleep=lambda s: pytest.fail("slept"))
-    assert all(free.wait() for _ in range(3))
-    stop = threading.Event()
-    stop.set()
-    assert Pacer(10).wait(stop) is False
-    with pytest.raises(pipeline.PipelineError):
-        Pacer(-1)
 
 
 # --------------------------------------------------------------------------- helpers

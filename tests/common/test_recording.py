@@ -1,19 +1,19 @@
-"""MCAP writing/reading, Foxglove channels, pacing and the recorded-pair source."""
+"""MCAP writing/reading, Foxglove channels and the recorded-pair source."""
 
 from __future__ import annotations
 
 import base64
 import json
-import threading
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+from conftest import damage_a_chunk
 from mcap.reader import make_reader
 
 from common import keys, messages, recording, render
-from common.recording import McapPairSource, Pacer, Recorder, Recording, RecordingError
+from common.recording import McapPairSource, Recorder, Recording, RecordingError
 
 T0 = 1_700_000_000_000_000_000
 PERIOD = 100_000_000          # 10 fps
@@ -184,6 +184,28 @@ def test_robot_filter_and_wildcard(tmp_path: Path) -> None:
         assert len(src) == 3
 
 
+def test_choose_robot(tmp_path: Path) -> None:
+    two, one = tmp_path / "two.mcap", tmp_path / "one.mcap"
+    write_run(two, n=1, robots=("a", "b"))
+    with Recorder(one) as rec:
+        rec.write_message(_direction("solo", 0), log_time_ns=T0)
+    with Recording(two) as run:
+        assert run.choose_robot("b") == "b" and run.choose_robot("a", "direction") == "a"
+        for unset in (None, "*", "robot"):
+            with pytest.raises(RecordingError,
+                               match=r"stereonav messages of robots \['a', 'b'\]: choose one"):
+                run.choose_robot(unset)
+        with pytest.raises(RecordingError, match="recorded directions of robots"):
+            run.choose_robot("c", "direction")
+    with Recording(one) as run:
+        assert run.robots() == ["solo"] and run.robots("pair") == []
+        assert [run.choose_robot(r, "direction") for r in (None, "*", "robot")] == ["solo"] * 3
+        with pytest.raises(RecordingError, match="holds recorded directions of robots"):
+            run.choose_robot("other", "direction")     # a robot named but not recorded
+        with pytest.raises(RecordingError, match="holds no recorded pairs"):
+            run.choose_robot(None, "pair")
+
+
 def test_incomplete_file_is_read_up_to_the_last_chunk(tmp_path: Path) -> None:
     path = tmp_path / "run.mcap"
     write_run(path, n=20, foxglove=False, chunk_size=20_000)
@@ -208,18 +230,6 @@ def test_not_an_mcap_file(tmp_path: Path) -> None:
         Recording(bad)
     with pytest.raises(RecordingError, match="no such recording"):
         Recording(tmp_path / "missing.mcap")
-
-
-def damage_a_chunk(src: Path, dst: Path) -> None:
-    """Zero 64 bytes of the second zstd frame (a chunk's compressed data) of ``src``."""
-    data = bytearray(src.read_bytes())
-    first = data.index(ZSTD_MAGIC)
-    second = data.index(ZSTD_MAGIC, first + 1)
-    data[second + 4: second + 68] = bytes(64)
-    dst.write_bytes(bytes(data))
-
-
-ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
 
 
 def test_a_damaged_chunk_is_a_recording_error(tmp_path: Path) -> None:
@@ -298,58 +308,3 @@ def test_pair_source_paces_at_the_recorded_rate(tmp_path: Path) -> None:
             assert len(list(src)) == 6
             elapsed = time.monotonic() - t
         assert expected * 0.9 < elapsed < expected + 0.25, (rate, elapsed)
-
-
-class FakeClock:
-    def __init__(self) -> None:
-        self.now = 0
-
-    def __call__(self) -> int:
-        return self.now
-
-
-def test_pacer_due_times_rate_loop_and_stall() -> None:
-    clock = FakeClock()
-    pacer = Pacer(2.0, clock=clock)
-    assert pacer.due_ns(1_000) == 0
-    assert pacer.due_ns(1_000 + 100_000_000) == 50_000_000      # 100 ms recorded at 2x
-    clock.now = 50_000_000
-    assert pacer.due_ns(1_000 + 300_000_000) == 150_000_000
-    # loop restart: the stamp goes back; the next frame comes one interval later
-    clock.now = 150_000_000
-    assert pacer.due_ns(1_000) == 150_000_000 + 100_000_000
-    # a stall of more than max_lag re-anchors instead of bursting
-    clock.now = 10_000_000_000
-    assert pacer.due_ns(1_000 + 100_000_000) == 10_000_000_000
-    assert pacer.due_ns(1_000 + 200_000_000) == 10_000_000_000 + 50_000_000
-
-
-def test_pacer_max_rate_never_waits_and_stop_interrupts() -> None:
-    assert Pacer(None).wait(123) is True
-    stop = threading.Event()
-    pacer = Pacer(1.0, stop=stop)
-    assert pacer.wait(0)
-    threading.Timer(0.05, stop.set).start()
-    import time
-
-    t = time.monotonic()
-    assert pacer.wait(5_000_000_000) is False
-    assert time.monotonic() - t < 1.0
-
-
-@pytest.mark.parametrize(("text", "value"), [("1", 1.0), ("0.5", 0.5), ("2", 2.0),
-                                             ("max", None), ("MAX", None), (None, None)])
-def test_parse_rate(text: str | None, value: float | None) -> None:
-    assert recording.parse_rate(text) == value
-
-
-@pytest.mark.parametrize("text", ["-1", "fast", "nan1"])
-def test_parse_rate_rejects(text: str) -> None:
-    with pytest.raises(ValueError, match="rate"):
-        recording.parse_rate(text)
-
-
-def test_format_progress() -> None:
-    assert recording.format_progress(5, 10, 1.0, width=10) == \
-        "[#####.....] 5/10  50%     1.0 s"
-    assert recording.format_progress(3, None, 2.5).startswith("3 sent")

@@ -8,6 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
+from conftest import damage_a_chunk
 
 from common.sources import (
     Frame,
@@ -426,11 +427,7 @@ def test_a_junk_or_damaged_mcap_is_a_source_error(tmp_path: Path) -> None:
             pair = messages.pair_from_images(_img(i), _img(i + 10), robot="bot", seq=i,
                                              stamp_ns=10**9 + i * 10**8)
             rec.write_message(pair, log_time_ns=10**9 + i * 10**8)
-    data = bytearray(path.read_bytes())
-    zstd = b"\x28\xb5\x2f\xfd"
-    second = data.index(zstd, data.index(zstd) + 1)
-    data[second + 4: second + 68] = bytes(64)
     bad = tmp_path / "bad.mcap"
-    bad.write_bytes(bytes(data))
+    damage_a_chunk(path, bad)
     with open_source(bad) as src, pytest.raises(SourceError, match="corrupt or truncated"):
         list(src)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import io
 import subprocess
 import sys
 import time
@@ -12,6 +11,7 @@ import cv2
 import numpy as np
 import pytest
 import zenoh
+from conftest import damage_a_chunk
 
 from common import keys, messages, scenes
 from services import camera
@@ -40,16 +40,6 @@ def test_bad_input_is_exit_2_with_one_clear_line(argv, words):
     out = _run(*argv)
     assert out.returncode == 2, out.stderr
     assert words in out.stderr and "Traceback" not in out.stderr
-
-
-def test_progress_bar_text():
-    buf = io.StringIO()
-    bar = camera.ProgressBar(4, buf, width=8)
-    bar.update(2, force=True)
-    bar.finish(4)
-    text = buf.getvalue()
-    assert text.startswith("\r[####....]     2/4")
-    assert "\r[########]     4/4" in text and text.endswith("\n")
 
 
 def test_finite_sources_block_on_congestion_and_live_devices_drop():
@@ -201,12 +191,8 @@ def test_a_junk_or_truncated_recording_is_exit_2_with_one_clear_line(tmp_path):
 def test_a_damaged_chunk_mid_replay_is_a_clear_failure(cluster, tmp_path):
     good = tmp_path / "good.mcap"
     _recording(good)
-    data = bytearray(good.read_bytes())
-    zstd = b"\x28\xb5\x2f\xfd"
-    second = data.index(zstd, data.index(zstd) + 1)
-    data[second + 4: second + 68] = bytes(64)
     bad = tmp_path / "bad.mcap"
-    bad.write_bytes(bytes(data))
+    damage_a_chunk(good, bad)
     cluster.start_router()
     cam = cluster.start("camera", "--source", str(bad), "--rate", "max", "--no-wait",
                         "--robot", ROBOT)

@@ -170,6 +170,10 @@ def test_disparity_liveliness_loss_means_stop_at_once(cluster, token_robot):
     try:
         assert out.wait_for(lambda v: len(v) >= 3, 10), cluster.logs()
         feeder.stop()
+        # the last map decided (and counted as input) first: a map handled after the
+        # token's loss is fresh input, rightly answered with a decision, not a stop
+        assert out.wait_for(lambda v: v[-1].seq == feeder.seq - 1, 3), cluster.logs()
+        time.sleep(0.1)
         lost_at = time.monotonic()
         token.undeclare()
         assert out.wait_for(lambda v: v[-1].stale, 3), cluster.logs()

@@ -127,9 +127,10 @@ def test_replay_republishes_every_topic_as_recorded(cluster, tmp_path: Path) -> 
     write_run(run)
     cluster.start_router()
     got = cluster.collect("stereonav/*/*")
-    proc = cluster.start("replay", str(run), "--rate", "1")
+    proc = cluster.start("replay", str(run), "--rate", "1", "--progress")
     assert proc.wait(30) == 0, proc.log()
     assert "replayed 30 messages" in proc.log()
+    assert "\r[" in proc.log() and "   30/30 100%" in proc.log()    # the progress line
     assert got.wait_for(lambda v: len(v) >= 30, 5), [
         (k, messages.decode_for_key(k, v).seq) for _, k, v in got.items]
     time.sleep(0.1)
@@ -168,10 +169,12 @@ def test_replay_loop_until_sigint(cluster, tmp_path: Path) -> None:
     write_run(run, n=5)
     cluster.start_router()
     got = cluster.collect(keys.direction_key("r1"), messages.decode_direction)
-    proc = cluster.start("replay", str(run), "--rate", "4", "--loop", "--topics", "direction")
+    proc = cluster.start("replay", str(run), "--rate", "4", "--loop", "--topics", "direction",
+                         "--progress")
     assert got.wait_for(lambda v: len(v) >= 12, 20), proc.log()
     proc.popen.send_signal(signal.SIGINT)
     assert proc.wait(5) == 0
+    assert "\r    1 sent" in proc.log() and "msg/s" in proc.log()   # looping: no total
     seqs = [d.seq for d in got.values()]
     assert seqs[:12] == [0, 1, 2, 3, 4, 0, 1, 2, 3, 4, 0, 1]
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -15,6 +17,7 @@ from tools import view
 
 T0 = 1_700_000_000_000_000_000
 PERIOD = 50_000_000          # 20 fps
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _left(i: int) -> np.ndarray:
@@ -131,8 +134,9 @@ def test_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert "HOST:PORT" in capsys.readouterr().err
 
 
-def test_parse_address() -> None:
-    assert view.parse_address("127.0.0.1:8080") == ("127.0.0.1", 8080)
-    assert view.parse_address("[::1]:0") == ("::1", 0)
-    with pytest.raises(view.ViewError):
-        view.parse_address("127.0.0.1:http")
+def test_rendering_does_not_load_the_live_server() -> None:
+    code = ("import sys; from tools import view; "
+            "print(sorted(m for m in ('tools.live_view', 'http.server') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         cwd=ROOT, timeout=60)
+    assert out.returncode == 0 and out.stdout.strip() == "[]", out.stderr

@@ -1,5 +1,6 @@
-"""``stereonav view --live``: the HTTP endpoints in-process, then the page in headless Chromium
-fed by synthetic messages published by the test on a loopback Zenoh router."""
+"""``stereonav view --live`` (tools/live_view.py): the HTTP endpoints in-process, then the page
+in headless Chromium fed by synthetic messages published by the test on a loopback Zenoh
+router."""
 
 from __future__ import annotations
 
@@ -24,7 +25,7 @@ import zenoh
 
 from common import messages
 from tests.conftest import free_port
-from tools import view
+from tools import live_view
 
 ROOT = Path(__file__).resolve().parents[2]
 W, H = 160, 120
@@ -51,9 +52,9 @@ def frame_payloads(i: int, robot: str = "robot") -> tuple[bytes, bytes, bytes]:
 
 
 @pytest.fixture
-def live() -> Iterator[tuple[view.LiveState, str]]:
-    state = view.LiveState("robot", decision_wait_s=0.05)
-    server = view.make_server(state, "127.0.0.1", 0)
+def live() -> Iterator[tuple[live_view.LiveState, str]]:
+    state = live_view.LiveState("robot", decision_wait_s=0.05)
+    server = live_view.make_server(state, "127.0.0.1", 0)
     threads = [threading.Thread(target=state.render_loop, daemon=True),
                threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.05},
                                 daemon=True)]
@@ -69,14 +70,14 @@ def live() -> Iterator[tuple[view.LiveState, str]]:
             t.join(5)
 
 
-def feed(state: view.LiveState, i: int) -> None:
+def feed(state: live_view.LiveState, i: int) -> None:
     pair, disp, direction = frame_payloads(i)
     state.on_pair(pair)
     state.on_disparity(disp)
     state.on_direction(direction)
 
 
-def test_frame_long_poll_state_and_static_files(live: tuple[view.LiveState, str]) -> None:
+def test_frame_long_poll_state_and_static_files(live: tuple[live_view.LiveState, str]) -> None:
     state, base = live
     assert state.frame_id == 0
     with urllib.request.urlopen(f"{base}/frame.jpg?after=0&timeout=0.2") as r:
@@ -109,7 +110,7 @@ def test_frame_long_poll_state_and_static_files(live: tuple[view.LiveState, str]
     assert err.value.code == 404
 
 
-def test_events_and_mjpeg_streams(live: tuple[view.LiveState, str]) -> None:
+def test_events_and_mjpeg_streams(live: tuple[live_view.LiveState, str]) -> None:
     state, base = live
     feed(state, 0)
     events = urllib.request.urlopen(f"{base}/events", timeout=5)
@@ -133,7 +134,7 @@ def test_events_and_mjpeg_streams(live: tuple[view.LiveState, str]) -> None:
     mjpeg.close()
 
 
-def test_bad_payloads_are_counted_not_fatal(live: tuple[view.LiveState, str]) -> None:
+def test_bad_payloads_are_counted_not_fatal(live: tuple[live_view.LiveState, str]) -> None:
     state, base = live
     state.on_pair(b"\xc1")
     state.on_direction(b"\x91\x01")                        # [1]: not a map
@@ -144,7 +145,7 @@ def test_bad_payloads_are_counted_not_fatal(live: tuple[view.LiveState, str]) ->
 
 
 def test_pairs_alone_are_shown_without_a_disparity_service(
-        live: tuple[view.LiveState, str]) -> None:
+        live: tuple[live_view.LiveState, str]) -> None:
     state, base = live
     state.last_disparity_at = time.monotonic() - 5
     state.on_pair(frame_payloads(9)[0])
@@ -153,16 +154,25 @@ def test_pairs_alone_are_shown_without_a_disparity_service(
 
 
 def test_server_binds_only_the_address_given() -> None:
-    state = view.LiveState("robot")
-    server = view.make_server(state, "127.0.0.1", 0)
+    state = live_view.LiveState("robot")
+    server = live_view.make_server(state, "127.0.0.1", 0)
     try:
         assert server.server_address[0] == "127.0.0.1"
     finally:
         server.server_close()
     busy = free_port()
     with __import__("socket").create_server(("127.0.0.1", busy)), \
-            pytest.raises(view.ViewError, match="cannot serve"):
-        view.make_server(state, "127.0.0.1", busy)
+            pytest.raises(live_view.ViewError, match="cannot serve"):
+        live_view.make_server(state, "127.0.0.1", busy)
+
+
+def test_parse_address() -> None:
+    assert live_view.parse_address("127.0.0.1:8080") == ("127.0.0.1", 8080)
+    assert live_view.parse_address("[::1]:0") == ("::1", 0)
+    for bad, words in (("127.0.0.1:http", "bad port"), ("localhost", "HOST:PORT"),
+                       (":80", "HOST:PORT"), ("127.0.0.1:70000", "out of range")):
+        with pytest.raises(live_view.ViewError, match=words):
+            live_view.parse_address(bad)
 
 
 # ------------------------------------------------------------------------ the real page
@@ -330,7 +340,8 @@ def test_page_in_headless_chromium_shows_live_frames(tmp_path: Path) -> None:
             first = state["frames"]
             deadline = time.monotonic() + 10              # it keeps updating (~10 fps when
             later = page()                                # the machine is not loaded)
-            while later["frames"] < first + 5 and time.monotonic() < deadline:
+            while ((later["frames"] < first + 5 or later.get("directions", 0) < 10)
+                   and time.monotonic() < deadline):
                 time.sleep(0.2)
                 later = page()
         finally:

@@ -1,0 +1,182 @@
+"""Pacing publication, and the progress line shown meanwhile.
+
+Two pacers, one per way of knowing when the next message is due:
+
+* :class:`RatePacer` ticks at a fixed frame rate (``stereonav camera --fps``, the pipeline
+  bench): an absolute schedule, restarted rather than bursting after a stall.
+* :class:`StampPacer` reproduces recorded timing from the messages' own stamps at a speed
+  factor (``stereonav replay --rate``, ``stereonav camera --source RUN.mcap``): re-anchored
+  on a loop restart or a stall.
+
+:class:`ProgressBar` is the ``\\r``-rewritten line both replays show on a terminal.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable
+from typing import Any, TextIO
+
+
+class PacingError(ValueError):
+    """A bad frame rate or replay speed (the message says what to change)."""
+
+
+def parse_rate(text: str | float | None) -> float | None:
+    """``"max"`` (or None) -> None (as fast as possible); else a positive speed factor."""
+    if text is None:
+        return None
+    if isinstance(text, str):
+        if text.strip().lower() in ("max", "inf", "0"):
+            return None
+        try:
+            value = float(text)
+        except ValueError:
+            raise PacingError(f"rate must be a number > 0 or 'max', not {text!r}") from None
+    else:
+        value = float(text)
+    if not math.isfinite(value):
+        return None
+    if value <= 0:
+        raise PacingError(f"rate must be > 0 or 'max', not {text!r}")
+    return value
+
+
+class RatePacer:
+    """Ticks at ``fps`` on an absolute schedule (no drift); ``fps <= 0``: no waiting.
+
+    When a tick is more than one period late (a slow source), the schedule restarts from
+    now rather than bursting to catch up.
+    """
+
+    def __init__(self, fps: float, clock: Callable[[], float] = time.monotonic,
+                 sleep: Callable[[float], Any] = time.sleep) -> None:
+        if fps < 0 or not math.isfinite(fps):
+            raise PacingError(f"--fps must be >= 0 (0 = as fast as possible), got {fps}")
+        self.period = 1.0 / fps if fps > 0 else 0.0
+        self._clock, self._sleep = clock, sleep
+        self._next: float | None = None
+
+    def wait(self, stop: threading.Event | None = None) -> bool:
+        """Block until the next tick. False when ``stop`` was set while waiting."""
+        if self.period == 0.0:
+            return not (stop is not None and stop.is_set())
+        now = self._clock()
+        if self._next is None or now - self._next > self.period:
+            self._next = now
+        delay = self._next - now
+        if delay > 0:
+            if stop is not None:
+                if stop.wait(delay):
+                    return False
+            else:
+                self._sleep(delay)
+        self._next += self.period
+        return not (stop is not None and stop.is_set())
+
+
+class StampPacer:
+    """Reproduces recorded timing: :meth:`wait` sleeps until a recorded stamp is due.
+
+    Frame k is due at ``t0 + (stamp_k - stamp_0) / rate`` (no drift: a late frame is sent at
+    once and the next ones catch up). A stamp earlier than the previous one (a loop restart)
+    or more than ``max_lag_s`` of lateness re-anchors the clock. ``rate=None``: no waiting.
+    ``stop`` (set from another thread) interrupts a wait.
+    """
+
+    def __init__(
+        self,
+        rate: float | None = 1.0,
+        *,
+        stop: threading.Event | None = None,
+        max_lag_s: float = 1.0,
+        clock: Callable[[], int] = time.monotonic_ns,
+    ) -> None:
+        self.rate = rate
+        self.stop = stop or threading.Event()
+        self.max_lag_ns = int(max_lag_s * 1e9)
+        self._clock = clock
+        self._anchor: tuple[int, int] | None = None     # (stamp, wall)
+        self._last_stamp: int | None = None
+        self._last_delta = 0
+
+    def due_ns(self, stamp_ns: int) -> int:
+        """Wall-clock time (of ``clock``) when ``stamp_ns`` is due; anchors when needed."""
+        now = self._clock()
+        if self._anchor is None or self._last_stamp is None or stamp_ns < self._last_stamp:
+            gap = self._last_delta if self._anchor is not None else 0
+            self._anchor = (stamp_ns, now + int(gap / (self.rate or 1.0)))
+        else:
+            self._last_delta = stamp_ns - self._last_stamp
+        self._last_stamp = stamp_ns
+        anchor_stamp, anchor_wall = self._anchor
+        due = anchor_wall + int((stamp_ns - anchor_stamp) / (self.rate or 1.0))
+        if now - due > self.max_lag_ns:             # stalled: do not burst to catch up
+            self._anchor = (stamp_ns, now)
+            due = now
+        return due
+
+    def wait(self, stamp_ns: int | None) -> bool:
+        """Sleep until ``stamp_ns`` is due. False if ``stop`` was set meanwhile."""
+        if self.rate is None or stamp_ns is None:
+            return not self.stop.is_set()
+        due = self.due_ns(int(stamp_ns))
+        delay = (due - self._clock()) / 1e9
+        if delay > 0:
+            return not self.stop.wait(delay)
+        return not self.stop.is_set()
+
+
+# ------------------------------------------------------------------------------ progress
+
+
+def format_progress(done: int, total: int | None, elapsed_s: float, *, unit: str = "/s",
+                    width: int = 30) -> str:
+    """One progress line: ``[#####.....]   120/300  40%   10.0 fps   12.0 s``.
+
+    ``elapsed_s`` counts from the first item, so the rate is ``(done - 1) / elapsed_s``.
+    Without a ``total`` (a loop, an incomplete recording): ``  120 sent   10.0 fps ...``.
+    """
+    rate = (done - 1) / elapsed_s if done > 1 and elapsed_s > 0 else 0.0
+    tail = f"{rate:6.1f} {unit} {elapsed_s:6.1f} s"
+    if total is not None and total > 0:
+        frac = min(1.0, done / total)
+        filled = round(frac * width)
+        return (f"[{'#' * filled}{'.' * (width - filled)}] {done:>5}/{total} "
+                f"{100 * frac:3.0f}% {tail}")
+    return f"{done:>5} sent {tail}"
+
+
+class ProgressBar:
+    """:func:`format_progress` rewritten in place (``\\r``) on ``stream``, at most every
+    ``period_s`` (and always for the last item); the clock starts at the first update, not
+    during a wait for a subscriber before it."""
+
+    def __init__(self, total: int | None, stream: TextIO, *, unit: str = "/s",
+                 width: int = 30, period_s: float = 0.1,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        self.total, self.stream, self.unit, self.width = total, stream, unit, width
+        self.period_s, self._clock = period_s, clock
+        self.started: float | None = None
+        self._last: float | None = None
+
+    def update(self, done: int, force: bool = False) -> None:
+        now = self._clock()
+        if self.started is None:
+            self.started = now
+        last_item = self.total is not None and done >= self.total
+        if (not force and not last_item and self._last is not None
+                and now - self._last < self.period_s):
+            return
+        self._last = now
+        self.stream.write("\r" + format_progress(done, self.total, now - self.started,
+                                                 unit=self.unit, width=self.width))
+        self.stream.flush()
+
+    def finish(self, done: int) -> None:
+        """The final line, then a newline."""
+        self.update(done, force=True)
+        self.stream.write("\n")
+        self.stream.flush()

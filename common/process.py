@@ -1,0 +1,74 @@
+"""Process setup every command shares, Zenoh or not: logging once, stop on SIGINT/SIGTERM.
+
+Importing this module does not import Zenoh (about 0.25 s): the commands that never open a
+session (``stereonav disparity-image``, ``eval``, ``synth``, ``bench``, ``plot``,
+``eval-run``) set up their logging from here; the Zenoh ones get the same functions from
+:mod:`common.bus`.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import sys
+import threading
+from collections.abc import Callable, Sequence
+from typing import Any
+
+log = logging.getLogger(__name__)
+
+LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
+
+
+def setup_logging(verbose: int = 0, *, default: int = logging.INFO,
+                  zenoh_log: bool | None = None) -> None:
+    """Configure logging once (stderr); ``verbose`` 1 = info, 2 = debug over ``default``.
+
+    ``zenoh_log``: also route Zenoh's own log (``RUST_LOG``, else errors only) through
+    ``zenoh.init_log_from_env_or("error")``; by default only when the command has imported
+    Zenoh already (every command using :mod:`common.bus` has), so a command without Zenoh
+    does not load it just for its logging.
+    """
+    level = default
+    if verbose >= 2:
+        level = logging.DEBUG
+    elif verbose == 1:
+        level = min(default, logging.INFO)
+    logging.basicConfig(level=level, format=LOG_FORMAT)
+    if zenoh_log is None:
+        zenoh_log = "zenoh" in sys.modules
+    if zenoh_log:
+        import zenoh
+
+        zenoh.init_log_from_env_or("error")
+
+
+def install_stop_handlers(stop: threading.Event | None = None,
+                          signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM),
+                          ) -> threading.Event:
+    """SIGINT/SIGTERM set the returned Event (a second one exits at once, code 130).
+
+    Only from the main thread (Python's rule); elsewhere the Event is returned unhooked.
+    """
+    stop = stop or threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        return stop
+
+    def handler(signum: int, _frame: Any) -> None:
+        if stop.is_set():
+            os._exit(130)
+        log.info("%s: stopping", signal.Signals(signum).name)
+        stop.set()
+
+    for sig in signals:
+        signal.signal(sig, handler)
+    return stop
+
+
+def run_until_signal(stop: threading.Event, tick: Callable[[], Any] | None = None,
+                     period: float = 0.1) -> None:
+    """Wait (calling ``tick`` every ``period`` s) until ``stop`` is set."""
+    while not stop.wait(period):
+        if tick is not None:
+            tick()

@@ -1,0 +1,100 @@
+"""Process setup without Zenoh (common/process.py): logging, and Zenoh's log only when used."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import types
+from pathlib import Path
+
+import pytest
+
+from common import bus, process
+
+ROOT = Path(__file__).resolve().parents[2]
+
+#: commands that never open a session, each with arguments that get past its logging setup
+#: and stop at once with a usage error (exit 2)
+NO_ZENOH = {
+    "disparity-image": ["/no/left.png", "/no/right.png"],
+    "eval": ["/no/left.png", "/no/right.png", "/no/gt.pfm"],
+    "synth": ["/no/such/folder", "--frames", "0"],
+    "bench": ["--runs", "0"],
+    "plot": ["/no/run.mcap", "-o", "/no/such/plot.gif"],
+    "eval-run": ["/no/run.mcap"],
+    "certs": ["/no/such/certs", "--days", "0"],
+    "bandwidth": ["--frames", "0"],
+}
+
+_PROBE = """
+import json, logging, sys
+from tools import cli
+code = cli.main(json.loads(sys.argv[1]))
+print(json.dumps([code, "zenoh" in sys.modules, bool(logging.getLogger().handlers)]))
+"""
+
+
+def _probe(*argv: str) -> list:
+    """[exit code, Zenoh imported?, logging set up?] of ``stereonav ARGV`` in a fresh
+    interpreter."""
+    out = subprocess.run([sys.executable, "-c", _PROBE, json.dumps(argv)], cwd=ROOT,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("name", sorted(NO_ZENOH))
+def test_commands_without_zenoh_do_not_import_it(name: str) -> None:
+    assert _probe(name, *NO_ZENOH[name]) == [2, False, True]
+
+
+def test_a_zenoh_command_loads_zenoh_and_its_log() -> None:
+    assert _probe("echo", "--robot", "a/b") == [2, True, True]
+
+
+def test_zenoh_log_only_when_asked_or_already_imported(monkeypatch: pytest.MonkeyPatch) -> None:
+    calls: list[str] = []
+    fake = types.SimpleNamespace(init_log_from_env_or=calls.append)
+    monkeypatch.setitem(sys.modules, "zenoh", fake)
+    process.setup_logging(0, zenoh_log=False)
+    assert calls == []
+    process.setup_logging(0)                  # zenoh imported: its log is set up too
+    process.setup_logging(0, zenoh_log=True)
+    assert calls == ["error", "error"]
+    monkeypatch.delitem(sys.modules, "zenoh")
+    process.setup_logging(0)                  # not imported: left alone, not loaded
+    assert calls == ["error", "error"] and "zenoh" not in sys.modules
+
+
+def test_stop_handlers_set_the_event_on_sigterm() -> None:
+    old = signal.getsignal(signal.SIGTERM), signal.getsignal(signal.SIGINT)
+    try:
+        stop = process.install_stop_handlers()
+        os.kill(os.getpid(), signal.SIGTERM)
+        assert stop.wait(1)
+    finally:
+        signal.signal(signal.SIGTERM, old[0])
+        signal.signal(signal.SIGINT, old[1])
+
+
+def test_run_until_signal_ticks_until_stopped() -> None:
+    stop = threading.Event()
+    ticks: list[int] = []
+
+    def tick() -> None:
+        ticks.append(1)
+        if len(ticks) == 3:
+            stop.set()
+
+    process.run_until_signal(stop, tick, period=0.01)
+    assert len(ticks) == 3
+
+
+def test_bus_reexports_the_same_functions() -> None:
+    assert bus.setup_logging is process.setup_logging
+    assert bus.install_stop_handlers is process.install_stop_handlers
+    assert bus.run_until_signal is process.run_until_signal
