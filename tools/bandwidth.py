@@ -1,8 +1,8 @@
 """Link bandwidth of the ``pair`` topic per encoding: what topology C puts on the Wi-Fi.
 
-    python -m tools.bandwidth                     # synthetic scenes, 320x240 and 640x480
-    python -m tools.bandwidth --pair L.png R.png  # a real pair, resized to each size
-    python -m tools.bandwidth --json
+    stereonav bandwidth                     # synthetic scenes, 320x240 and 640x480
+    stereonav bandwidth --pair L.png R.png  # a real pair, resized to each size
+    stereonav bandwidth --json
 
 Encodes each frame with ``common.messages.pair_from_images`` + ``encode_pair`` (the exact
 bytes the camera publishes) as mono8, png, jpeg q=90 and jpeg q=75, and reports the median
@@ -139,7 +139,7 @@ def table(rows: Sequence[dict[str, object]], rate_hz: float) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tools.bandwidth",
+    parser = argparse.ArgumentParser(prog="stereonav bandwidth",
                                      description="bytes and Mbit/s of the pair topic per "
                                                  "encoding and image size")
     parser.add_argument("--pair", nargs=2, metavar=("LEFT", "RIGHT"),
@@ -151,13 +151,13 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     process.setup_logging(0, default=logging.WARNING)
     if args.frames < 1:
-        print("python -m tools.bandwidth: --frames must be >= 1", file=sys.stderr)
+        print("stereonav bandwidth: --frames must be >= 1", file=sys.stderr)
         return 2
     try:
         rows = measure(rate_hz=args.rate, pair_files=tuple(args.pair) if args.pair else None,
                        frames_per_size=args.frames)
     except (BandwidthError, messages.MessageError) as exc:
-        print(f"python -m tools.bandwidth: {exc}", file=sys.stderr)
+        print(f"stereonav bandwidth: {exc}", file=sys.stderr)
         return 2
     print(json.dumps(rows, indent=1) if args.json else table(rows, args.rate))
     return 0

@@ -48,6 +48,18 @@ def parse_size(text: str) -> tuple[int, int]:
     return w, h
 
 
+def parse_sizes(text: str) -> list[tuple[int, int]]:
+    """One or more sizes: ``640x480`` or ``640x480,320x240`` (as ``bench --pipeline``)."""
+    return [parse_size(part) for part in text.split(",") if part]
+
+
+def parse_ints(text: str) -> list[int]:
+    try:
+        return [int(part) for part in text.split(",") if part]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected whole numbers, got {text!r}") from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="stereonav bench",
@@ -59,9 +71,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--pipeline", action="store_true",
                    help="benchmark the whole pipeline instead (other options: see "
                         "'stereonav bench --pipeline --help')")
-    p.add_argument("--sizes", nargs="+", type=parse_size, default=None, metavar="WxH",
-                   help=f"image sizes (default {' '.join(DEFAULT_SIZES)})")
-    p.add_argument("--disparities", nargs="+", type=int, default=None, metavar="D",
+    p.add_argument("--sizes", nargs="+", type=parse_sizes, default=None, metavar="WxH",
+                   help=f"image sizes, by spaces or commas (default {' '.join(DEFAULT_SIZES)})")
+    p.add_argument("--disparities", nargs="+", type=parse_ints, default=None, metavar="D",
                    help="disparity counts, multiples of 16 for OpenCV "
                         f"(default {' '.join(map(str, DEFAULT_DISPARITIES))})")
     p.add_argument("--runs", type=int, default=20, metavar="N",
@@ -210,8 +222,10 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(args_in)
     process.setup_logging(args.verbose, default=logging.WARNING)
-    sizes = args.sizes or [parse_size(s) for s in DEFAULT_SIZES]
-    disparities = args.disparities or list(DEFAULT_DISPARITIES)
+    sizes = ([size for group in args.sizes for size in group] if args.sizes
+             else [parse_size(s) for s in DEFAULT_SIZES])
+    disparities = ([d for group in args.disparities for d in group] if args.disparities
+                   else list(DEFAULT_DISPARITIES))
     try:
         if args.runs < 1:
             raise UsageError(f"--runs must be >= 1, got {args.runs}")

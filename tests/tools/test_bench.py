@@ -89,3 +89,11 @@ def test_textured_pair_is_a_shifted_texture():
     d = round(0.15 * 64)  # background: left x matches right x - d
     diff = np.abs(left[:10, 100:190].astype(int) - right[:10, 100 - d : 190 - d].astype(int))
     assert diff.mean() < 6
+
+
+def test_sizes_and_disparities_by_commas_as_for_the_pipeline(capsys):
+    assert bench.main(["--sizes", "96x40,112x32", "--disparities", "16,32", "--runs", "1",
+                       "--methods", "stereonav", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)["results"]
+    assert {(r["width"], r["height"], r["max_disparity"]) for r in rows} == {
+        (96, 40, 16), (96, 40, 32), (112, 32, 16), (112, 32, 32)}
