@@ -122,8 +122,12 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
                     return 0
                 log.warning("no subscriber on %s after %g s: starting anyway",
                             keys.pair_key(robot), args.wait_timeout)
-        log.info("camera publishing %s on %s at %s", source, keys.pair_key(robot),
-                 f"{args.fps:g} fps" if args.fps > 0 else "full speed")
+        if str(args.source).lower().endswith(".mcap"):
+            pace = f"the recorded pace x {args.rate}" if args.rate not in (None, "max") \
+                else ("full speed" if args.rate == "max" else "the recorded pace")
+        else:
+            pace = f"{args.fps:g} fps" if args.fps > 0 else "full speed"
+        log.info("camera publishing %s on %s at %s", source, keys.pair_key(robot), pace)
         camera = None
         frames = iter(source)
         while pacer.wait(stop):   # tick first, then take the frame: stamps are fresh
