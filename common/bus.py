@@ -31,6 +31,7 @@ import json
 import logging
 import math
 import os
+import re
 import threading
 import time
 from collections import deque
@@ -115,7 +116,57 @@ def short_error(exc: BaseException) -> str:
     text = str(exc).split(" at /", 1)[0]
     if 'msg: "' in text:
         text = text.split('msg: "', 1)[1].split('", location', 1)[0]
-    return text.strip()
+    # cutting the location off can leave the "[" of a nested error open: drop such brackets
+    kept: list[str] = []
+    opened: list[int] = []
+    for ch in text:
+        if ch == "[":
+            opened.append(len(kept))
+        elif ch == "]" and opened:
+            opened.pop()
+        kept.append(ch)
+    for at in reversed(opened):
+        del kept[at]
+    return "".join(kept).strip()
+
+
+#: zenoh's link protocols (``proto/address``)
+ENDPOINT_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws", "unixsock-stream", "unixpipe",
+                      "serial", "vsock")
+#: the protocols whose address is ``host:port``
+_HOST_PORT_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+_HOST = re.compile(r"\[[0-9A-Fa-f:.%A-Za-z]+\]|[A-Za-z0-9_.\-]+")
+
+
+def check_endpoint(endpoint: str) -> str:
+    """``endpoint`` when it is a zenoh endpoint ``proto/address[?metadata][#config]``
+    (``host:port`` with port 0..65535 for tcp/udp/tls/quic/ws; IPv6 as ``[::1]:7447``),
+    else BusError saying what is wrong (zenoh itself would retry a bad one forever)."""
+    def bad(why: str) -> BusError:
+        return BusError(f"bad endpoint {endpoint!r}: {why}")
+
+    proto, sep, rest = endpoint.partition("/")
+    if not sep or not proto:
+        raise bad("expected PROTO/ADDRESS, e.g. tcp/127.0.0.1:7447")
+    if proto not in ENDPOINT_PROTOCOLS:
+        raise bad(f"unknown protocol {proto!r} (one of {', '.join(ENDPOINT_PROTOCOLS)})")
+    address = re.split(r"[?#]", rest, maxsplit=1)[0]
+    if not address:
+        raise bad("no address after the protocol")
+    if proto in _HOST_PORT_PROTOCOLS:
+        host, colon, port = address.rpartition(":")
+        if not colon or not host:
+            raise bad("expected HOST:PORT after the protocol, e.g. tcp/127.0.0.1:7447")
+        if not _HOST.fullmatch(host):
+            raise bad(f"bad host {host!r} (IPv6 addresses go in brackets: [::1]:7447)")
+        if host.startswith("["):
+            try:
+                ipaddress.IPv6Address(host[1:-1].split("%", 1)[0])
+            except ValueError:
+                raise bad(f"bad IPv6 address {host!r}") from None
+        if not (port.isascii() and port.isdigit()) or int(port) > 65535:
+            raise bad("port must be a number 0..65535")
+    return endpoint
 
 
 def _json(value: Any) -> str:
@@ -135,7 +186,8 @@ def zenoh_config(args: argparse.Namespace, *, mode: str | None = None) -> zenoh.
     ``exit_on_failure: false``), 2 s per attempt, lease 1000 ms with 4 keep-alives per
     lease (``transport/link/tx/lease``, ``.../keep_alive``), and multicast scouting off
     when there is something to connect to.
-    ``mode`` forces a mode (the router passes ``"router"``). Raises BusError.
+    ``mode`` forces a mode (the router passes ``"router"``). Raises BusError, also for a
+    ``--connect`` / ``--listen`` endpoint that is not well formed (:func:`check_endpoint`).
     """
     default = zenoh.Config()
     path = getattr(args, "config", None)
@@ -156,8 +208,8 @@ def zenoh_config(args: argparse.Namespace, *, mode: str | None = None) -> zenoh.
         except zenoh.ZError as exc:
             raise BusError(f"bad zenoh setting {key} = {value!r}: {short_error(exc)}") from None
 
-    connect = list(getattr(args, "connect", None) or [])
-    listen = list(getattr(args, "listen", None) or [])
+    connect = [check_endpoint(e) for e in getattr(args, "connect", None) or []]
+    listen = [check_endpoint(e) for e in getattr(args, "listen", None) or []]
     if connect:
         put("connect/endpoints", connect)
     if listen:

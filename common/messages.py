@@ -384,7 +384,16 @@ def _unpack(payload: Any, kind: str, limit: int) -> Any:
     try:
         return msgpack.unpackb(buf, raw=False, strict_map_key=False, timestamp=0)
     except (ValueError, TypeError, msgpack.exceptions.UnpackException) as exc:
-        raise _fail("not_msgpack", f"{kind} payload is not one msgpack value: {exc}") from None
+        # msgpack's FormatError / StackError carry no text: name what they mean
+        detail = str(exc).strip() or _MSGPACK_ERRORS.get(type(exc).__name__,
+                                                         type(exc).__name__)
+        raise _fail("not_msgpack", f"{kind} payload is not one msgpack value: {detail}") from None
+
+
+_MSGPACK_ERRORS = {
+    "FormatError": "invalid msgpack type byte",
+    "StackError": "nested too deeply",
+}
 
 
 def _pack(m: dict[str, Any]) -> bytes:

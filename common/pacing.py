@@ -25,23 +25,24 @@ class PacingError(ValueError):
 
 
 def parse_rate(text: str | float | None) -> float | None:
-    """``"max"`` (or None) -> None (as fast as possible); else a positive speed factor."""
+    """``"max"`` (or None, or infinity) -> None (as fast as possible); else a speed factor
+    > 0 (1 = recorded pace). 0, negatives and NaN are a PacingError."""
     if text is None:
         return None
     if isinstance(text, str):
-        if text.strip().lower() in ("max", "inf", "0"):
+        if text.strip().lower() in ("max", "inf"):
             return None
         try:
             value = float(text)
         except ValueError:
-            raise PacingError(f"rate must be a number > 0 or 'max', not {text!r}") from None
+            raise PacingError(f"--rate must be a number > 0 (1 = recorded pace) or 'max', "
+                              f"not {text!r}") from None
     else:
         value = float(text)
-    if not math.isfinite(value):
-        return None
-    if value <= 0:
-        raise PacingError(f"rate must be > 0 or 'max', not {text!r}")
-    return value
+    if math.isnan(value) or value <= 0:
+        raise PacingError(f"--rate must be > 0 (1 = recorded pace) or 'max' (as fast as "
+                          f"possible), not {text!r}")
+    return None if math.isinf(value) else value
 
 
 class RatePacer:

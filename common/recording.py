@@ -35,6 +35,7 @@ from typing import IO, Any
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, SeekingReader
 from mcap.records import Channel, Message, Schema
+from mcap.stream_reader import CRCValidationError
 from mcap.writer import CompressionType, Writer
 
 from common import foxglove, keys, messages
@@ -63,6 +64,12 @@ class RecordingError(ValueError):
     stereonav channels...)."""
 
 
+class CorruptRecordingError(RecordingError):
+    """A recording whose bytes are damaged past its header (a chunk whose CRC does not match
+    or that does not decompress): found while reading, a failure (exit 1) rather than bad
+    input."""
+
+
 def _decompression_errors() -> tuple[type[BaseException], ...]:
     try:
         import zstandard
@@ -79,9 +86,9 @@ _CORRUPT: tuple[type[BaseException], ...] = (
     RuntimeError, *_decompression_errors())
 
 
-def _corrupt(path: Path, exc: BaseException) -> RecordingError:
+def _corrupt(path: Path, exc: BaseException) -> CorruptRecordingError:
     detail = str(exc).splitlines()[0][:200] if str(exc) else type(exc).__name__
-    return RecordingError(f"{path} is corrupt or truncated: {detail}")
+    return CorruptRecordingError(f"{path} is corrupt or truncated: {detail}")
 
 
 # --------------------------------------------------------------------------------- writing
@@ -378,15 +385,20 @@ class Recording:
     def choose_robot(self, robot: str | None, kind: str | None = None) -> str:
         """The robot to read (``--robot``): ``robot`` when it was recorded (with ``kind``
         channels, when given), else the only recorded one when ``robot`` is unset (None,
-        ``*`` or the default id); RecordingError otherwise, saying what to choose."""
+        ``*`` or the default id); RecordingError otherwise, saying what to choose (a named
+        robot that is not in the file: which robots it has)."""
         what = f"recorded {kind}s" if kind else "stereonav messages"
         robots = self.robots(kind)
         if not robots:
             raise RecordingError(f"{self.path} holds no {what}")
         if robot in robots:
             return robot  # type: ignore[return-value]
-        if len(robots) == 1 and robot in (None, keys.WILDCARD, keys.DEFAULT_ROBOT):
+        unset = robot in (None, keys.WILDCARD, keys.DEFAULT_ROBOT)
+        if unset and len(robots) == 1:
             return robots[0]
+        if not unset:
+            raise RecordingError(f"{self.path} has no {what} of robot {robot!r} "
+                                 f"(it has: {', '.join(robots)})")
         raise RecordingError(f"{self.path} holds {what} of robots {robots}: choose one with "
                              "--robot")
 
@@ -408,7 +420,8 @@ class Recording:
         if self.complete:
             self._stream.seek(0)
             try:
-                yield from SeekingReader(self._stream).iter_messages(
+                reader = SeekingReader(self._stream, validate_crcs=True)
+                yield from reader.iter_messages(
                     topics=topics, starting_at=start_ns, ending_before=end_ns,
                     log_time_order=ordered,
                 )
@@ -418,14 +431,18 @@ class Recording:
                 raise _corrupt(self.path, exc) from exc
             return
         self._stream.seek(0)
-        reader = NonSeekingReader(self._stream)
+        # validate_crcs checks each complete chunk; a partial last record still ends the read
+        stream = NonSeekingReader(self._stream, validate_crcs=True)
         try:
-            yield from reader.iter_messages(
+            yield from stream.iter_messages(
                 topics=topics, starting_at=start_ns, ending_before=end_ns,
                 log_time_order=False,
             )
         except RecordingError:
             raise
+        except (CRCValidationError, *_decompression_errors()) as exc:
+            # a whole chunk whose bytes changed: damage, not the end of an unfinished file
+            raise _corrupt(self.path, exc) from exc
         except _CORRUPT as exc:
             # an unfinished file ends in a partial record: everything before it is read
             log.debug("end of incomplete recording %s: %s", self.path, exc)
@@ -559,11 +576,23 @@ class McapPairSource:
         return origin + int(self.start_s * 1e9)
 
     def _count_skipped(self) -> int:
+        """Pairs logged before ``start_s``; RecordingError when that is all of them."""
         start = self._start_ns()
         if start is None:
             return 0
-        return sum(1 for m in self.recording.messages(["pair"], robot=self.robot)
-                   if m.log_time_ns < start)
+        skipped = seen = 0
+        first = last = None
+        for m in self.recording.messages(["pair"], robot=self.robot):
+            seen += 1
+            skipped += m.log_time_ns < start
+            first = m.log_time_ns if first is None else min(first, m.log_time_ns)
+            last = m.log_time_ns if last is None else max(last, m.log_time_ns)
+        if seen and skipped == seen and first is not None and last is not None:
+            origin = start - int(self.start_s * 1e9)
+            raise RecordingError(
+                f"{self.recording.path}: no pairs at or after {self.start_s:g} s (its pairs "
+                f"span {(first - origin) / 1e9:.1f}-{(last - origin) / 1e9:.1f} s)")
+        return skipped
 
     def __len__(self) -> int:
         """Pairs one pass yields (after ``start_s``); 0 if unknown (incomplete file)."""

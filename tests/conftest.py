@@ -39,6 +39,33 @@ def damage_a_chunk(src: Path, dst: Path) -> None:
     dst.write_bytes(bytes(data))
 
 
+def chunk_spans(data: bytes) -> list[tuple[int, int]]:
+    """(start, end) of each Chunk record's compressed data in an MCAP file."""
+    spans: list[tuple[int, int]] = []
+    at = 8
+    while at + 9 <= len(data):
+        opcode, length = data[at], int.from_bytes(data[at + 1: at + 9], "little")
+        body = at + 9
+        if opcode == 0x06:                              # Chunk
+            comp_len = int.from_bytes(data[body + 28: body + 32], "little")
+            records = body + 32 + comp_len + 8           # after the records' u64 length
+            spans.append((records, body + length))
+        if opcode == 0x02:                              # Footer
+            break
+        at = body + length
+    return spans
+
+
+def flip_middle_of_a_chunk(src: Path, dst: Path, which: int = 1) -> None:
+    """Invert 64 bytes in the middle of chunk ``which``'s compressed data (the frame header
+    stays intact, so zstd itself may decode garbage without noticing)."""
+    data = bytearray(src.read_bytes())
+    start, end = chunk_spans(bytes(data))[which]
+    mid = (start + end) // 2
+    data[mid - 32: mid + 32] = bytes(b ^ 0xFF for b in data[mid - 32: mid + 32])
+    dst.write_bytes(bytes(data))
+
+
 @pytest.fixture
 def port() -> int:
     return free_port()

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from common import messages, process, scenes
-from common.recording import Recording, RecordingError
+from common.recording import CorruptRecordingError, Recording, RecordingError
 
 log = logging.getLogger(__name__)
 
@@ -151,6 +151,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.min_accuracy is not None and not 0 <= args.min_accuracy <= 1:
             raise EvalRunError("--min-accuracy must be between 0 and 1")
         score = evaluate(args.run, args.manifest, args.robot, args.include_stale)
+    except CorruptRecordingError as exc:       # damage found partway: a failure, not usage
+        print(f"stereonav eval-run: {exc}", file=sys.stderr)
+        return 1
     except (EvalRunError, RecordingError) as exc:
         print(f"stereonav eval-run: {exc}", file=sys.stderr)
         return 2

@@ -21,7 +21,7 @@ import cv2
 import numpy as np
 
 from common import messages, process, render
-from common.recording import Recording, RecordingError
+from common.recording import CorruptRecordingError, Recording, RecordingError
 
 log = logging.getLogger(__name__)
 
@@ -255,6 +255,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         image = plot_series(series, width, height)
         if not cv2.imwrite(str(out), image):
             raise PlotError(f"cannot write {out}")
+    except CorruptRecordingError as exc:       # damage found partway: a failure, not usage
+        print(f"stereonav plot: {exc}", file=sys.stderr)
+        return 1
     except (PlotError, RecordingError) as exc:
         print(f"stereonav plot: {exc}", file=sys.stderr)
         return 2

@@ -20,7 +20,7 @@ from typing import Any
 
 from common import bus, keys, messages
 from common.pacing import ProgressBar, StampPacer, parse_rate
-from common.recording import KINDS, Recording
+from common.recording import KINDS, Recording, RecordingError
 
 log = logging.getLogger(__name__)
 
@@ -107,7 +107,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             return bus.run_session(conf, lambda session, stop: replay(
                 session, run, channels, args, rate, robot, robot_as, topics, stop),
                 what="replay")
-        except bus.BusError as exc:
+        except (bus.BusError, RecordingError) as exc:   # e.g. a damaged chunk partway
             print(f"stereonav replay: {exc}", file=sys.stderr)
             return 1
 

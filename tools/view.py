@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from common import bus, fuzzy, messages, render, traversability
-from common.recording import Recording, RecordingError
+from common.recording import CorruptRecordingError, Recording, RecordingError
 
 log = logging.getLogger(__name__)
 
@@ -205,6 +205,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ViewError("--fps must be in (0, 240]")
         n = render_run(args.run, args.output, robot=args.robot, fps=args.fps,
                        border=args.border, limit=args.limit)
+    except CorruptRecordingError as exc:       # damage found partway: a failure, not usage
+        print(f"stereonav view: {exc}", file=sys.stderr)
+        return 1
     except (ViewError, RecordingError, ValueError, bus.BusError) as exc:
         print(f"stereonav view: {exc}", file=sys.stderr)
         return 2

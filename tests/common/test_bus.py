@@ -6,6 +6,7 @@ import argparse
 import json
 import logging
 import os
+import re
 import signal
 import socket
 import threading
@@ -103,7 +104,8 @@ def test_bad_config_and_endpoints_are_clear_errors(tmp_path):
     bad.write_text("{ mode: ")
     with pytest.raises(bus.BusError, match="not a usable zenoh config"):
         bus.zenoh_config(_args("--config", str(bad)))
-    with pytest.raises(bus.BusError, match="Endpoints must be of the form") as err:
+    with pytest.raises(bus.BusError,
+                       match="bad endpoint 'nonsense': expected PROTO/ADDRESS") as err:
         bus.zenoh_config(_args("--connect", "nonsense"))
     assert " at /" not in str(err.value)          # no Rust source location
 
@@ -317,8 +319,10 @@ def test_run_session_runs_the_body_and_returns_its_code():
             port = taken.getsockname()[1]
             bad = bus.zenoh_config(_args("--listen", f"tcp/127.0.0.1:{port}"), mode="router")
             bad.insert_json5("scouting/multicast/enabled", "false")
-            with pytest.raises(bus.BusError, match="cannot open a zenoh session"):
+            with pytest.raises(bus.BusError, match="cannot open a zenoh session") as err:
                 bus.run_session(bad, body, what="t")
+            assert "Address already in use" in str(err.value)
+            assert str(err.value).count("[") == str(err.value).count("]")
         assert len(calls) == 2
     finally:
         signal.signal(signal.SIGTERM, old[0])
@@ -338,3 +342,45 @@ def test_reject_counts_by_reason_and_logs_one_line_a_second(caplog):
     assert counters.rejected == {"bad_version": 3} and counters.last_error == "v=2 [bad_version]"
     assert [r.getMessage() for r in caplog.records] == [
         "rejected disparity on stereonav/r1/disparity: v=2 [bad_version]"]
+
+
+@pytest.mark.parametrize("endpoint", [
+    "tcp/127.0.0.1:7447", "tcp/0.0.0.0:0", "udp/localhost:65535", "tcp/[::1]:7447",
+    "tls/robot.local:7447#iface=eth0", "tcp/127.0.0.1:7447?prio=1-7", "quic/[fe80::1%eth0]:1",
+    "unixsock-stream//tmp/zenoh.sock", "ws/127.0.0.1:8080",
+])
+def test_good_endpoints_pass(endpoint: str) -> None:
+    assert bus.check_endpoint(endpoint) == endpoint
+    conf = bus.zenoh_config(_args("--connect", endpoint))
+    assert _get(conf, "connect/endpoints") == [endpoint]
+
+
+@pytest.mark.parametrize("endpoint, why", [
+    ("tcp/127.0.0.1:notaport", "port must be a number 0..65535"),
+    ("tcp/127.0.0.1:65536", "port must be a number 0..65535"),
+    ("tcp/127.0.0.1:-1", "port must be a number 0..65535"),
+    ("tcp/127.0.0.1", "expected HOST:PORT"),
+    ("tcp/:7447", "expected HOST:PORT"),
+    ("tcp/::1:7447", "IPv6 addresses go in brackets"),
+    ("tcp/[::g]:7447", "bad IPv6 address"),
+    ("127.0.0.1:7447", "expected PROTO/ADDRESS"),
+    ("tpc/127.0.0.1:7447", "unknown protocol 'tpc'"),
+    ("tcp/", "no address"),
+])
+def test_bad_endpoints_are_bus_errors(endpoint: str, why: str) -> None:
+    with pytest.raises(bus.BusError, match=f"^bad endpoint '{re.escape(endpoint)}': "
+                                           f".*{re.escape(why)}"):
+        bus.check_endpoint(endpoint)
+    for flag in ("--connect", "--listen"):
+        with pytest.raises(bus.BusError, match=re.escape(why)):
+            bus.zenoh_config(_args(flag, "tcp/127.0.0.1:7447", flag, endpoint))
+
+
+def test_short_error_drops_locations_and_leaves_brackets_balanced() -> None:
+    raw = ("Can not create a new TCP listener bound to tcp/127.0.0.1:45163: [127.0.0.1:45163:"
+           " Address already in use (os error 98) at /root/.cargo/git/zenoh-link-commons/src/"
+           "tcp.rs:61.] at /root/.cargo/git/zenoh-link-tcp/src/unicast.rs:338.")
+    assert bus.short_error(RuntimeError(raw)) == (
+        "Can not create a new TCP listener bound to tcp/127.0.0.1:45163: 127.0.0.1:45163:"
+        " Address already in use (os error 98)")
+    assert bus.short_error(RuntimeError("a [b] c at /x.rs:1")) == "a [b] c"

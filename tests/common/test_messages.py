@@ -258,6 +258,19 @@ def test_memoryview_payload():
 def test_not_msgpack(payload):
     assert reason_of(M.decode_pair, payload) == "not_msgpack"
     assert reason_of(M.decode_direction, payload) == "not_msgpack"
+    with pytest.raises(M.MessageError) as err:
+        M.decode_pair(payload)
+    text = str(err.value)
+    assert not text.rstrip().endswith(":") and ":  " not in text   # a detail after the colon
+
+
+def test_not_msgpack_says_why() -> None:
+    with pytest.raises(M.MessageError) as err:
+        M.decode_pair(b"\xc1\xc1 not msgpack")
+    assert str(err.value) == ("pair payload is not one msgpack value: invalid msgpack type "
+                              "byte [not_msgpack]")
+    with pytest.raises(M.MessageError, match=r"not one msgpack value: .*extra data"):
+        M.decode_pair(pack(pair_map()) + b"\x00")
 
 
 @pytest.mark.parametrize("value", [[1, 2], 1, "pair", None, b"\x00"])

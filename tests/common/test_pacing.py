@@ -88,9 +88,10 @@ def test_parse_rate(text: str | float | None, value: float | None) -> None:
     assert pacing.parse_rate(text) == value
 
 
-@pytest.mark.parametrize("text", ["-1", "fast", "nan1", -2.0])
+@pytest.mark.parametrize("text", ["-1", "fast", "nan1", -2.0, "0", "0.0", 0, "-0", "nan",
+                                  float("nan"), "-inf"])
 def test_parse_rate_rejects(text: str | float) -> None:
-    with pytest.raises(PacingError, match="rate"):
+    with pytest.raises(PacingError, match=r"--rate must be .*> 0.* or 'max'"):
         pacing.parse_rate(text)
 
 

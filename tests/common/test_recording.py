@@ -4,15 +4,16 @@ from __future__ import annotations
 
 import base64
 import json
+import re
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
-from conftest import damage_a_chunk
+from conftest import chunk_spans, damage_a_chunk, flip_middle_of_a_chunk
 from mcap.reader import make_reader
 
-from common import keys, messages, recording, render
+from common import keys, messages, recording, render, sources
 from common.recording import McapPairSource, Recorder, Recording, RecordingError
 
 T0 = 1_700_000_000_000_000_000
@@ -195,13 +196,17 @@ def test_choose_robot(tmp_path: Path) -> None:
             with pytest.raises(RecordingError,
                                match=r"stereonav messages of robots \['a', 'b'\]: choose one"):
                 run.choose_robot(unset)
-        with pytest.raises(RecordingError, match="recorded directions of robots"):
+        with pytest.raises(RecordingError, match=re.escape(
+                f"{two} has no recorded directions of robot 'c' (it has: a, b)")):
             run.choose_robot("c", "direction")
+        with pytest.raises(RecordingError, match=r"no stereonav messages of robot 'c' \(it has"):
+            run.choose_robot("c")
     with Recording(one) as run:
         assert run.robots() == ["solo"] and run.robots("pair") == []
         assert [run.choose_robot(r, "direction") for r in (None, "*", "robot")] == ["solo"] * 3
-        with pytest.raises(RecordingError, match="holds recorded directions of robots"):
-            run.choose_robot("other", "direction")     # a robot named but not recorded
+        with pytest.raises(RecordingError, match=re.escape(      # named but not recorded
+                f"{one} has no recorded directions of robot 'other' (it has: solo)")):
+            run.choose_robot("other", "direction")
         with pytest.raises(RecordingError, match="holds no recorded pairs"):
             run.choose_robot(None, "pair")
 
@@ -243,6 +248,40 @@ def test_a_damaged_chunk_is_a_recording_error(tmp_path: Path) -> None:
             list(run.messages())
     with McapPairSource(bad) as src, pytest.raises(RecordingError, match=r"bad\.mcap"):
         list(src)
+
+
+def test_chunk_crcs_are_checked(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    write_run(path, n=12, foxglove=False, chunk_size=20_000)
+    assert len(chunk_spans(path.read_bytes())) >= 4
+    with McapPairSource(path) as src:                   # the undamaged file reads whole
+        assert len(list(src)) == 12
+    bad = tmp_path / "bad.mcap"
+    flip_middle_of_a_chunk(path, bad, 1)
+    with Recording(bad) as run:
+        assert run.complete
+        with pytest.raises(RecordingError, match=r"bad\.mcap is corrupt or truncated"):
+            list(run.messages())
+    with McapPairSource(bad) as src, pytest.raises(RecordingError, match="corrupt or truncated"):
+        list(src)
+    # without a summary (a writer killed mid-run) a damaged whole chunk is still an error...
+    data = bad.read_bytes()
+    cut_bad = tmp_path / "cut_bad.mcap"
+    cut_bad.write_bytes(data[: chunk_spans(data)[-1][0] + 10])
+    with Recording(cut_bad) as run:
+        assert not run.complete
+        with pytest.raises(RecordingError, match="corrupt or truncated"):
+            list(run.messages())
+    # ...while a cut-off last chunk is the end of the recording, as before
+    data = path.read_bytes()
+    spans = chunk_spans(data)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[: (spans[2][0] + spans[2][1]) // 2])
+    with McapPairSource(cut) as src:
+        n = len(list(src))
+    with Recording(path) as run:
+        whole = [m for m in run.messages(["pair"])]
+    assert 0 < n < len(whole)
 
 
 def test_damaged_or_cut_files_raise_only_recording_errors(tmp_path: Path) -> None:
@@ -296,6 +335,24 @@ def test_pair_source_from_seconds_and_loop(tmp_path: Path) -> None:
     assert [(f.recorded_stamp_ns - T0) // PERIOD for f in frames] == [8, 9, 8, 9, 8]
     assert [f.index for f in frames] == [0, 1, 2, 3, 4]
 
+
+def test_pair_source_from_past_the_last_pair_says_where_the_pairs_are(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    with Recorder(path, foxglove=False) as rec:
+        rec.write_message(_direction("r1", 0), log_time_ns=T0)     # the recording starts here
+        for i in range(11):                                         # pairs at 1.4 .. 3.4 s
+            left, right = _images(i)
+            stamp = T0 + 1_400_000_000 + i * 200_000_000
+            rec.write_message(messages.pair_from_images(left, right, robot="r1", seq=i,
+                                                        stamp_ns=stamp), log_time_ns=stamp)
+    with McapPairSource(path, start_s=3.4) as src:                  # the last pair is kept
+        assert len(src) == 1
+    for start in (3.5, 10):
+        with pytest.raises(RecordingError, match=re.escape(
+                f"{path}: no pairs at or after {start:g} s (its pairs span 1.4-3.4 s)")):
+            McapPairSource(path, start_s=start)
+    with pytest.raises(sources.SourceError, match=r"no pairs at or after 10 s"):
+        sources.open_source(str(path), start_s=10.0)
 
 def test_pair_source_paces_at_the_recorded_rate(tmp_path: Path) -> None:
     path = tmp_path / "run.mcap"

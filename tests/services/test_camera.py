@@ -187,6 +187,15 @@ def test_a_junk_or_truncated_recording_is_exit_2_with_one_clear_line(tmp_path):
     assert "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) <= 2
 
 
+def test_from_past_the_last_pair_is_exit_2_saying_where_the_pairs_are(tmp_path):
+    run = tmp_path / "run.mcap"
+    _recording(run)                                 # pairs 0.0 .. 1.1 s into the recording
+    out = _run("--source", str(run), "--from", "10")
+    assert out.returncode == 2, out.stderr
+    assert out.stderr.strip() == (f"stereonav camera: {run}: no pairs at or after 10 s "
+                                  "(its pairs span 0.0-1.1 s)")
+
+
 @pytest.mark.slow
 def test_a_damaged_chunk_mid_replay_is_a_clear_failure(cluster, tmp_path):
     good = tmp_path / "good.mcap"

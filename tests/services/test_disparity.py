@@ -47,6 +47,8 @@ def test_parser_flags_reach_the_stereo_parameters():
     (["--max-disparity", "0"], "max_disparity must be between"),
     (["--max-size", "huge"], "WIDTHxHEIGHT"),
     (["--robot", "bad robot"], "bad robot id"),
+    (["--connect", "tcp/127.0.0.1:notaport"],      # zenoh would wait for it forever
+     "bad endpoint 'tcp/127.0.0.1:notaport': port must be a number 0..65535"),
 ])
 def test_bad_flags_are_exit_2(argv, words):
     out = subprocess.run([sys.executable, "-m", "tools.cli", "disparity", *argv],

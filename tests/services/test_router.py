@@ -29,7 +29,8 @@ def test_bad_listen_endpoint_is_a_usage_error():
     out = subprocess.run([sys.executable, "-m", "tools.cli", "router", "--listen", "bogus"],
                          capture_output=True, text=True, timeout=30)
     assert out.returncode == 2
-    assert "Endpoints must be of the form" in out.stderr and "Traceback" not in out.stderr
+    assert "bad endpoint 'bogus': expected PROTO/ADDRESS" in out.stderr
+    assert "Traceback" not in out.stderr
 
 
 def test_port_in_use_is_a_clear_failure(cluster):
@@ -38,6 +39,8 @@ def test_port_in_use_is_a_clear_failure(cluster):
                           cluster.endpoint], capture_output=True, text=True, timeout=30)
     assert out.returncode == 1
     assert "cannot open a zenoh session" in out.stderr and "Traceback" not in out.stderr
+    assert "Address already in use" in out.stderr
+    assert out.stderr.count("[") == out.stderr.count("]")    # no bracket left open
 
 
 def _listening_at(port: int, timeout: float = 20.0) -> float:

@@ -86,3 +86,4 @@ def test_min_accuracy_and_bad_input(tmp_path: Path, capsys: pytest.CaptureFixtur
     assert eval_run.main([str(run), "--manifest", str(tmp_path)]) == 2
     assert "no manifest" in capsys.readouterr().err
     assert eval_run.main([str(run), "--robot", "other"]) == 2
+    assert "has no recorded directions of robot 'other' (it has: " in capsys.readouterr().err

@@ -83,7 +83,9 @@ def test_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert plot.main([str(run), "-o", str(tmp_path / "x.svg")]) == 2
     assert ".png" in capsys.readouterr().err
     assert plot.main([str(run), "-o", str(tmp_path / "x.png"), "--robot", "zz"]) == 2
-    assert "choose one with --robot" in capsys.readouterr().err
+    err = capsys.readouterr().err       # --robot was given: say which robots there are
+    assert f"{run} has no recorded directions of robot 'zz' (it has: r)" in err
+    assert "choose one" not in err
     assert plot.main([str(run), "-o", str(tmp_path / "x.png"), "--size", "big"]) == 2
     empty = tmp_path / "empty.mcap"
     Recorder(empty).close()

@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import chunk_spans, flip_middle_of_a_chunk
 
 from common import keys, messages
 from common.recording import Recorder, Recording
@@ -184,6 +185,11 @@ def test_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     write_run(run, n=2)
     assert replay.main([str(run), "--rate", "fast"]) == 2
     assert "rate" in capsys.readouterr().err
+    for rate in ("0", "-1"):                        # not "as fast as possible": an error
+        assert replay.main([str(run), "--rate", rate]) == 2
+        assert capsys.readouterr().err.strip() == (
+            f"stereonav replay: --rate must be > 0 (1 = recorded pace) or 'max' (as fast as "
+            f"possible), not '{rate}'")
     assert replay.main([str(run), "--topics", "images"]) == 2
     assert replay.main([str(tmp_path / "none.mcap")]) == 2
     assert "no such recording" in capsys.readouterr().err
@@ -212,5 +218,52 @@ def test_camera_rate_and_from_are_for_recordings_only(
     write_run(run, n=2)
     assert camera.main(["--source", str(run), "--rate", "fast"]) == 2
     assert "rate must be" in capsys.readouterr().err
+    assert camera.main(["--source", str(run), "--rate", "0"]) == 2
+    assert "--rate must be > 0" in capsys.readouterr().err
     assert camera.main(["--source", str(run), "--from", "-2"]) == 2
     assert "start must be >= 0" in capsys.readouterr().err
+
+
+def _noisy_run(path: Path, n: int = 12) -> None:
+    """n noisy pairs + disparities + directions of robot r1 in small chunks (several)."""
+    rng = np.random.default_rng(3)
+    with Recorder(path, foxglove=False, chunk_size=8000) as rec:
+        for i in range(n):
+            stamp = T0 + i * 100_000_000
+            img = rng.integers(0, 256, (40, 60), dtype=np.uint8)
+            rec.write_message(messages.pair_from_images(img, img, robot="r1", seq=i,
+                                                        stamp_ns=stamp), log_time_ns=stamp)
+            rec.write_message(messages.disparity_from_array(img // 4, robot="r1", seq=i,
+                                                            stamp_ns=stamp, max_disparity=64),
+                              log_time_ns=stamp + 1_000_000)
+            rec.write_message(messages.Direction(
+                robot="r1", seq=i, stamp_ns=stamp, angle_deg=float(i), backward=0.5,
+                action="forward", left_pct=1.0, center_pct=2.0, right_pct=3.0,
+                latency_ms=4.0), log_time_ns=stamp + 2_000_000)
+
+
+def test_view_of_a_chunk_with_flipped_bytes_is_exit_1(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    good, bad = tmp_path / "good.mcap", tmp_path / "bad.mcap"
+    _noisy_run(good)
+    assert len(chunk_spans(good.read_bytes())) >= 4
+    flip_middle_of_a_chunk(good, bad, 2)
+    assert view.main([str(good), "-o", str(tmp_path / "good")]) == 0
+    capsys.readouterr()
+    assert view.main([str(bad), "-o", str(tmp_path / "bad")]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"stereonav view: {bad} is corrupt or truncated: crc validation")
+    assert len(err.splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_replay_of_a_chunk_with_flipped_bytes_is_exit_1(cluster, tmp_path: Path) -> None:
+    good, bad = tmp_path / "good.mcap", tmp_path / "bad.mcap"
+    _noisy_run(good)
+    flip_middle_of_a_chunk(good, bad, 2)
+    cluster.start_router()
+    proc = cluster.start("replay", str(bad), "--rate", "max", "--no-wait")
+    assert proc.wait(30) == 1, proc.log()
+    log = proc.log()
+    assert f"stereonav replay: {bad} is corrupt or truncated" in log
+    assert "Traceback" not in log

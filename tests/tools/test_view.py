@@ -129,7 +129,9 @@ def test_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert view.main([str(run)]) == 2
     assert "give RUN.mcap and -o" in capsys.readouterr().err
     assert view.main([str(run), "-o", str(tmp_path / "x.mp4"), "--robot", "other"]) == 2
-    assert "choose one with --robot" in capsys.readouterr().err
+    err = capsys.readouterr().err       # --robot was given: say which robots there are
+    assert f"{run} has no stereonav messages of robot 'other' (it has: bot)" in err
+    assert "choose one" not in err
     assert view.main(["--live", "--serve", "localhost"]) == 2
     assert "HOST:PORT" in capsys.readouterr().err
 
