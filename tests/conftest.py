@@ -12,6 +12,20 @@ TESTS = Path(__file__).resolve().parent
 DATA = TESTS / "data"
 
 
+def repack(payload: bytes, **fields: object) -> bytes:
+    """A msgpack map with ``fields`` set (a value of None removes the field): the tests'
+    way to make a payload wrong in exactly one respect."""
+    import msgpack
+
+    m = msgpack.unpackb(payload)
+    for key, value in fields.items():
+        if value is None:
+            m.pop(key, None)
+        else:
+            m[key] = value
+    return msgpack.packb(m)
+
+
 def free_port() -> int:
     """A TCP port on 127.0.0.1 that was free a moment ago (the OS picks it)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:

@@ -23,7 +23,7 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
-from common import process, stereo
+from common import pipeline, process, stereo
 
 log = logging.getLogger(__name__)
 
@@ -40,12 +40,9 @@ class UsageError(Exception):
 
 def parse_size(text: str) -> tuple[int, int]:
     try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"size must look like 640x480, got {text!r}") from None
-    if w < 1 or h < 1:
-        raise argparse.ArgumentTypeError(f"size must be positive, got {text!r}")
-    return w, h
+        return pipeline.parse_size(text)
+    except pipeline.PipelineError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def parse_sizes(text: str) -> list[tuple[int, int]]:

@@ -12,6 +12,7 @@ import time
 import msgpack
 import numpy as np
 import pytest
+from conftest import repack
 
 from common import keys, messages, pipeline
 from services import decide
@@ -29,13 +30,7 @@ def _disp_payload(robot: str = ROBOT, seq: int = 0, value: int = 0, region=None,
         arr[:, region[0]:region[1]] = value
     d = messages.disparity_from_array(arr, robot=robot, seq=seq, stamp_ns=time.time_ns(),
                                       max_disparity=64, camera=camera)
-    m = msgpack.unpackb(messages.encode_disparity(d))
-    for k, v in fields.items():
-        if v is None:
-            m.pop(k, None)
-        else:
-            m[k] = v
-    return msgpack.packb(m)
+    return repack(messages.encode_disparity(d), **fields)
 
 
 class Feeder:

@@ -9,6 +9,7 @@ import time
 import msgpack
 import numpy as np
 import pytest
+from conftest import repack
 
 from common import keys, messages
 from services import disparity
@@ -27,13 +28,7 @@ def _pair_payload(robot: str = ROBOT, seq: int = 0, w: int = 320, h: int = 240,
     left, right = _images(w, h, seed=seq)
     pair = messages.pair_from_images(left, right, robot=robot, seq=seq,
                                      stamp_ns=time.time_ns())
-    m = msgpack.unpackb(messages.encode_pair(pair))
-    for k, v in fields.items():
-        if v is None:
-            m.pop(k, None)
-        else:
-            m[k] = v
-    return msgpack.packb(m)
+    return repack(messages.encode_pair(pair), **fields)
 
 
 def test_parser_flags_reach_the_stereo_parameters():

@@ -105,15 +105,24 @@ def test_recorded_run_replayed_into_a_fresh_pipeline_decides_the_same(cluster,
 T0 = 1_700_000_000_000_000_000
 
 
-def write_run(path: Path, n: int = 10, period_ns: int = 100_000_000) -> None:
-    """n frames 0.1 s apart, robot r1: pair, disparity and direction each."""
-    with Recorder(path, foxglove=False) as rec:
+def write_run(path: Path, n: int = 10, period_ns: int = 100_000_000, *,
+              noise_seed: int | None = None, chunk_size: int | None = None) -> None:
+    """n frames ``period_ns`` apart, robot r1: pair, disparity and direction each. Flat
+    images whose value is the frame number, or noisy ones from ``noise_seed``; a small
+    ``chunk_size`` spreads the frames over several chunks."""
+    rng = None if noise_seed is None else np.random.default_rng(noise_seed)
+    options = {} if chunk_size is None else {"chunk_size": chunk_size}
+    with Recorder(path, foxglove=False, **options) as rec:
         for i in range(n):
             stamp = T0 + i * period_ns
-            img = np.full((40, 60), i, np.uint8)
+            if rng is None:
+                img = disp = np.full((40, 60), i, np.uint8)
+            else:
+                img = rng.integers(0, 256, (40, 60), dtype=np.uint8)
+                disp = img // 4
             rec.write_message(messages.pair_from_images(img, img, robot="r1", seq=i,
                                                         stamp_ns=stamp), log_time_ns=stamp)
-            rec.write_message(messages.disparity_from_array(img, robot="r1", seq=i,
+            rec.write_message(messages.disparity_from_array(disp, robot="r1", seq=i,
                                                             stamp_ns=stamp, max_disparity=64),
                               log_time_ns=stamp + 1_000_000)
             rec.write_message(messages.Direction(
@@ -226,20 +235,7 @@ def test_camera_rate_and_from_are_for_recordings_only(
 
 def _noisy_run(path: Path, n: int = 12) -> None:
     """n noisy pairs + disparities + directions of robot r1 in small chunks (several)."""
-    rng = np.random.default_rng(3)
-    with Recorder(path, foxglove=False, chunk_size=8000) as rec:
-        for i in range(n):
-            stamp = T0 + i * 100_000_000
-            img = rng.integers(0, 256, (40, 60), dtype=np.uint8)
-            rec.write_message(messages.pair_from_images(img, img, robot="r1", seq=i,
-                                                        stamp_ns=stamp), log_time_ns=stamp)
-            rec.write_message(messages.disparity_from_array(img // 4, robot="r1", seq=i,
-                                                            stamp_ns=stamp, max_disparity=64),
-                              log_time_ns=stamp + 1_000_000)
-            rec.write_message(messages.Direction(
-                robot="r1", seq=i, stamp_ns=stamp, angle_deg=float(i), backward=0.5,
-                action="forward", left_pct=1.0, center_pct=2.0, right_pct=3.0,
-                latency_ms=4.0), log_time_ns=stamp + 2_000_000)
+    write_run(path, n, noise_seed=3, chunk_size=8000)
 
 
 def test_view_of_a_chunk_with_flipped_bytes_is_exit_1(
