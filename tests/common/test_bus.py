@@ -287,7 +287,13 @@ def test_service_shell_serves_the_freshest_and_is_alive_only_while_ready(two_pee
         stop.set()
         shell.close()
         out.undeclare()
-    assert bus.wait_alive(sb, [keys.alive_key("r1", "disparity")], timeout=0.3)
+    # The undeclarations reach the other peer asynchronously: wait for them to land.
+    deadline = time.monotonic() + 5
+    while time.monotonic() < deadline and not (
+            bus.wait_alive(sb, [keys.alive_key("r1", "disparity")], timeout=0)
+            and bus.query_status(sb, "r1", "disparity", timeout=0.3) == []):
+        time.sleep(0.05)
+    assert bus.wait_alive(sb, [keys.alive_key("r1", "disparity")], timeout=0)
     assert bus.query_status(sb, "r1", "disparity", timeout=0.3) == []
 
 
