@@ -7,7 +7,8 @@ service is one flag: ``--config OUT_DIR/<service>.json5``.
 
 Zenoh's TLS is rustls: it checks the router's certificate by its subjectAltName (never by
 its common name), wants X.509 v3 with ``basicConstraints`` and accepts PKCS#8 keys, which is
-what is written here. Needs the ``cryptography`` package (``pip install 'stereonav[security]'``).
+what is written here. Needs the ``cryptography`` package (``pip install '.[security]'`` from
+the clone).
 """
 
 from __future__ import annotations
@@ -87,7 +88,7 @@ def _require_cryptography() -> Any:
     except ImportError as exc:
         raise CertError(
             "creating certificates needs the 'cryptography' package: "
-            "pip install 'stereonav[security]' (or: pip install cryptography)"
+            "pip install cryptography (or, from the stereonav clone: pip install '.[security]')"
         ) from exc
     return x509
 

@@ -170,6 +170,17 @@ class Cluster:
                 return json.loads(reply.ok.payload.to_bytes())
         raise AssertionError(f"no status from {robot}/{service}")
 
+    def wait_status(self, robot: str, service: str,
+                    predicate: Callable[[dict[str, Any]], bool],
+                    timeout: float = 10.0) -> dict[str, Any]:
+        """Poll the status until ``predicate`` holds; the last status if it never does."""
+        deadline = time.monotonic() + timeout
+        while True:
+            status = self.status(robot, service)
+            if predicate(status) or time.monotonic() > deadline:
+                return status
+            time.sleep(0.02)
+
     def collect(self, key: str, decode: Callable[[bytes], Any] | None = None) -> Collector:
         collector = Collector(self.session, key, decode)
         self._collectors.append(collector)

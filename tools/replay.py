@@ -99,6 +99,12 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"stereonav replay: {args.run} holds no {','.join(topics)} messages"
                   + ("" if robot == "*" else f" of robot {robot}"), file=sys.stderr)
             return 2
+        span_ns = (run.end_ns - run.start_ns) if run.complete and run.start_ns is not None \
+            and run.end_ns is not None else None
+        if args.from_s and span_ns is not None and args.from_s * 1e9 > span_ns:
+            print(f"stereonav replay: --from {args.from_s:g} s is past the end of {args.run} "
+                  f"(it spans {span_ns / 1e9:.1f} s)", file=sys.stderr)
+            return 2
         if robot_as and len({c.robot for c in channels}) > 1:
             print("stereonav replay: --robot-as needs one recorded robot: choose it with "
                   "--robot", file=sys.stderr)
@@ -175,6 +181,10 @@ def replay(session: Any, run: Recording, channels: list[Any], args: argparse.Nam
             pub.undeclare()
     print(f"replayed {sent} messages from {args.run}"
           + (f" ({rejected} bad ones skipped)" if rejected else ""), file=sys.stderr)
+    if sent == 0 and start_ns is not None and not stop.is_set():
+        print(f"stereonav replay: no {','.join(topics)} messages at or after --from "
+              f"{args.from_s:g} s", file=sys.stderr)
+        return 2
     return 0
 
 

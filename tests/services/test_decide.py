@@ -219,9 +219,9 @@ def test_each_bad_payload_is_rejected_counted_and_the_next_good_one_served(clust
         "size_mismatch": _disp_payload(height=100),
         "too_large": _disp_payload(w=400, h=300),
     }
-    for payload in bad.values():
+    for i, payload in enumerate(bad.values()):       # one at a time: none overwritten
         cluster.put(keys.disparity_key(ROBOT), payload)
-        time.sleep(0.05)
+        cluster.wait_status(ROBOT, "decide", lambda s, n=i: sum(s["rejected"].values()) > n)
     good = _disp_payload(seq=3, value=60, camera=messages.Camera(277.0, 0.12))
     cluster.put(keys.disparity_key(ROBOT), good)
     assert out.wait_for(lambda v: any(not d.stale for d in v), 10), cluster.logs()

@@ -68,9 +68,9 @@ def test_each_bad_payload_is_rejected_counted_and_the_next_good_one_served(clust
         "pair_size_mismatch": _pair_payload(right=right[:200].tobytes()),
         "bad_encoding": _pair_payload(encoding="yuv422"),
     }
-    for payload in bad.values():
+    for i, payload in enumerate(bad.values()):       # one at a time: none overwritten
         cluster.put(keys.pair_key(ROBOT), payload)   # no zenoh encoding set, on purpose
-        time.sleep(0.05)
+        cluster.wait_status(ROBOT, "disparity", lambda s, n=i: sum(s["rejected"].values()) > n)
     cluster.put(keys.pair_key(ROBOT), _pair_payload(seq=42))
     assert out.wait_for(lambda v: len(v) >= 1, 10), cluster.logs()
     (d,) = out.values()

@@ -206,6 +206,22 @@ def test_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     assert "of robot r2" in capsys.readouterr().err
     assert replay.main([str(run), "--robot-as", "a/b"]) == 2
     assert replay.main([str(run), "--from", "-1"]) == 2
+    capsys.readouterr()
+    assert replay.main([str(run), "--from", "5"]) == 2            # it spans 0.102 s
+    assert capsys.readouterr().err.strip() == (
+        f"stereonav replay: --from 5 s is past the end of {run} (it spans 0.1 s)")
+
+
+@pytest.mark.slow
+def test_replay_from_after_the_last_message_of_its_topics_is_exit_2(
+        cluster, tmp_path: Path) -> None:
+    run = tmp_path / "run.mcap"
+    write_run(run, n=2)                   # pairs at 0 and 0.1 s, the last direction at 0.102
+    cluster.start_router()
+    proc = cluster.start("replay", str(run), "--from", "0.101", "--topics", "pair",
+                         "--no-wait")
+    assert proc.wait(30) == 2, proc.log()
+    assert "no pair messages at or after --from 0.101 s" in proc.log()
 
 
 def test_retarget_rewrites_the_robot_field() -> None:
