@@ -32,6 +32,7 @@ import logging
 import math
 import os
 import re
+import socket
 import threading
 import time
 from collections import deque
@@ -49,6 +50,7 @@ from common.process import run_until_signal as run_until_signal
 from common.process import setup_logging as setup_logging
 
 log = logging.getLogger(__name__)
+_HOSTNAME = socket.gethostname()
 
 MODES = ("peer", "client")
 DEFAULT_ROBOT = keys.DEFAULT_ROBOT
@@ -413,7 +415,8 @@ class Counters:
         fps = self.fps()
         with self._lock:
             out: dict[str, Any] = {
-                "service": self.service, "robot": self.robot, "pid": os.getpid(),
+                "service": self.service, "robot": self.robot, "host": _HOSTNAME,
+                "pid": os.getpid(),
                 "uptime_s": round(time.monotonic() - self.started, 3),
                 "received": self.received, "processed": self.processed,
                 "dropped": self.dropped, "published": self.published,

@@ -5,7 +5,8 @@
 
 Services are found by their liveliness tokens (``stereonav/<robot>/alive/<service>``) and
 asked for their counters through their status queryables
-(``stereonav/<robot>/status/<service>``). One row per service: received, processed,
+(``stereonav/<robot>/status/<service>``). One row per service process (two processes
+serving the same robot and service are told apart as ``service@host:pid``): received, processed,
 dropped (overwritten before being processed: the freshest-frame policy), rejected (bad
 payloads; total and the most frequent reason), fps and the last error.
 
@@ -46,6 +47,8 @@ class Row:
 
     robot: str
     service: str
+    host: str = ""
+    pid: int | None = None
     alive: bool = False
     answered: bool = False
     received: int | None = None
@@ -76,15 +79,11 @@ def rows_from(alive_keys: list[str], statuses: list[tuple[str, Any]]) -> list[Ro
     Pure: the part of ``stereonav status`` that tests feed directly. Malformed statuses
     are shown as answered with empty counters and a note in ``last_error``.
     """
-    rows: dict[tuple[str, str], Row] = {}
+    rows: dict[tuple[str, str, str, int | None], Row] = {}
 
-    def row(robot: str, service: str) -> Row:
-        return rows.setdefault((robot, service), Row(robot, service))
+    def row(robot: str, service: str, host: str = "", pid: int | None = None) -> Row:
+        return rows.setdefault((robot, service, host, pid), Row(robot, service, host, pid))
 
-    for key in alive_keys:
-        parsed = _split(key, keys.ALIVE)
-        if parsed:
-            row(*parsed).alive = True
     for key, body in statuses:
         parsed = _split(key, keys.STATUS)
         if isinstance(body, dict):
@@ -94,7 +93,10 @@ def rows_from(alive_keys: list[str], statuses: list[tuple[str, Any]]) -> list[Ro
                 robot, service = robot or parsed[0], service or parsed[1]
             if not robot or not service:
                 continue
-            r = row(robot, service)
+            # two processes serving the same robot and service are two rows, told apart by
+            # host and pid
+            host = body.get("host") if isinstance(body.get("host"), str) else ""
+            r = row(robot, service, host, _int(body.get("pid")))
             r.answered = True
             r.status = body
             r.received = _int(body.get("received"))
@@ -117,7 +119,22 @@ def rows_from(alive_keys: list[str], statuses: list[tuple[str, Any]]) -> list[Ro
             r = row(*parsed)
             r.answered = True
             r.last_error = "(status reply is not a JSON object)"
-    return sorted(rows.values(), key=lambda r: (r.robot, r.service))
+    for key in alive_keys:
+        parsed = _split(key, keys.ALIVE)
+        if parsed:
+            matching = [r for r in rows.values() if (r.robot, r.service) == parsed]
+            for r in matching or [row(*parsed)]:
+                r.alive = True
+    return sorted(rows.values(), key=lambda r: (r.robot, r.service, r.host, r.pid or 0))
+
+
+def _label(row: Row, rows: list[Row]) -> str:
+    """The service's name, with ``@host:pid`` when another row has the same robot and
+    service (two processes serving one robot)."""
+    twins = sum((r.robot, r.service) == (row.robot, row.service) for r in rows)
+    if twins < 2 or row.pid is None:
+        return row.service
+    return f"{row.service}@{row.host or '?'}:{row.pid}"
 
 
 def _cell(value: Any) -> str:
@@ -138,7 +155,7 @@ def format_table(rows: list[Row]) -> str:
             error = error[:LAST_ERROR_WIDTH - 3] + "..."
         if not r.answered:
             error = error or "(no status reply)"
-        body.append([r.robot, r.service, "yes" if r.alive else "no", _cell(r.received),
+        body.append([r.robot, _label(r, rows), "yes" if r.alive else "no", _cell(r.received),
                      _cell(r.processed), _cell(r.dropped), _cell(r.rejected),
                      r.top_reason or "-", _cell(r.fps), error or "-"])
     widths = [max(len(h), *(len(line[i]) for line in body)) if body else len(h)

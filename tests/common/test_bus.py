@@ -134,6 +134,7 @@ def test_counters_status_fields():
         time.sleep(0.01)
     s = c.status({"max_disparity": 64}, {"extra": 1})
     assert s["service"] == "disparity" and s["robot"] == "r1" and s["pid"] == os.getpid()
+    assert s["host"] == socket.gethostname()
     assert (s["received"], s["processed"], s["dropped"]) == (2, 3, 1)
     assert s["rejected"] == {"not_msgpack": 2}
     assert s["last_error"] == "payload is not msgpack again"

@@ -41,6 +41,25 @@ def test_rows_merge_tokens_and_statuses() -> None:
     assert "(no status reply)" in table[2]
 
 
+def test_two_processes_serving_one_robot_are_two_rows() -> None:
+    def decide(host: str, pid: int, processed: int) -> tuple[str, dict[str, object]]:
+        return ("stereonav/r1/status/decide", {"service": "decide", "robot": "r1",
+                                               "host": host, "pid": pid,
+                                               "processed": processed, "rejected": {}})
+
+    rows = status.rows_from(
+        ["stereonav/r1/alive/decide", "stereonav/r1/alive/camera"],
+        [decide("laptop", 4242, 7), decide("robot", 17, 90),
+         ("stereonav/r1/status/camera", {"service": "camera", "robot": "r1", "host": "robot",
+                                         "pid": 12, "processed": 100})])
+    assert [(r.service, r.host, r.pid, r.processed, r.alive) for r in rows] == [
+        ("camera", "robot", 12, 100, True), ("decide", "laptop", 4242, 7, True),
+        ("decide", "robot", 17, 90, True)]
+    table = status.format_table(rows).splitlines()
+    assert [line.split()[1] for line in table[1:]] == [
+        "camera", "decide@laptop:4242", "decide@robot:17"]
+
+
 def test_bad_options_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert status.main(["--robot", "bad/robot"]) == 2
     assert "--robot" in capsys.readouterr().err
