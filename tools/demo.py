@@ -41,6 +41,17 @@ def free_port() -> int:
         return int(sock.getsockname()[1])
 
 
+def port_is_free(port: int) -> bool:
+    """Nothing listens on 127.0.0.1:``port`` (a port left in TIME_WAIT counts as free)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="stereonav demo",
@@ -305,6 +316,11 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if not 0 <= args.port <= 65535:
         print(f"stereonav demo: --port must be 0..65535, got {args.port}", file=sys.stderr)
+        return 2
+    if args.port and not port_is_free(args.port):
+        # checked before any child starts: they would otherwise reach whatever listens there
+        print(f"stereonav demo: port {args.port} on 127.0.0.1 is in use; choose another "
+              "--port, or leave it out for a free one", file=sys.stderr)
         return 2
     try:
         scenes.sample_dir()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import socket
 import subprocess
 import sys
 
@@ -26,8 +27,21 @@ def test_summary_counts_agreement_and_latency():
     assert tally.stale == 1
 
 
-def test_bad_flags_are_exit_2():
+def test_bad_flags_are_exit_2(capsys):
     assert demo.main(["--fps", "0"]) == 2
+    assert demo.main(["--port", "70000"]) == 2
+    assert "--port must be 0..65535" in capsys.readouterr().err
+
+
+def test_a_port_in_use_is_exit_2_before_anything_starts(capsys):
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        assert not demo.port_is_free(port)
+        assert demo.main(["--port", str(port)]) == 2
+    assert f"port {port} on 127.0.0.1 is in use" in capsys.readouterr().err
+    assert demo.port_is_free(port)
 
 
 @pytest.mark.slow
