@@ -15,6 +15,7 @@ from __future__ import annotations
 import argparse
 import logging
 import sys
+from pathlib import Path
 
 from common import process
 from common.certs import (
@@ -98,12 +99,17 @@ def main(argv: list[str] | None = None) -> int:
     width = max(len(name) for name in pki.certs)
     for name, (cert, key) in pki.certs.items():
         print(f"  {name:<{width}}  {cert.name}  {key.name}  {pki.configs[name].name}")
-    print("Start each service with its config, e.g.:")
-    if "router" in pki.configs:
-        print(f"  stereonav router --config {pki.configs['router']}")
-    for name in ("camera", "disparity", "decide"):
+    if args.install_dir:
+        # the configs name files under --install-dir: they work once copied there
+        print(f"Copy {args.out_dir}/ to {args.install_dir}/ on the target machine, then start "
+              "each service with its config, e.g.:")
+    else:
+        print("Start each service with its config, e.g.:")
+    for name in ("router", "camera", "disparity", "decide"):
         if name in pki.configs:
-            print(f"  stereonav {name} --config {pki.configs[name]}")
+            config = pki.configs[name]
+            shown = Path(args.install_dir) / config.name if args.install_dir else config
+            print(f"  stereonav {name} --config {shown}")
     return 0
 
 

@@ -108,9 +108,14 @@ def test_router_acl_knows_every_standard_identity(tmp_path: Path) -> None:
         "camera", "disparity", "decide", "laptop", "extra"}
 
 
-def test_install_dir_is_where_the_configs_point(tmp_path: Path) -> None:
+def test_install_dir_is_where_the_configs_point(tmp_path: Path,
+                                                 capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "pki"
     assert cli.main(["certs", str(out), "--install-dir", "/etc/stereonav/certs"]) == 0
+    printed = capsys.readouterr().out
+    assert f"Copy {out}/ to /etc/stereonav/certs/ on the target machine" in printed
+    assert "stereonav router --config /etc/stereonav/certs/router.json5" in printed
+    assert "stereonav decide --config /etc/stereonav/certs/decide.json5" in printed
     # the same files as the shipped deploy/tls/ ones, apart from the connect endpoint
     for name in certs.DEFAULT_SERVICES:
         text = (out / f"{name}.json5").read_text()
