@@ -3,10 +3,12 @@ damaged recording."""
 
 from __future__ import annotations
 
-import socket
 from pathlib import Path
 
 import pytest
+
+# A TCP port on 127.0.0.1 that was free a moment ago: the demo's own helper serves the tests.
+from tools.demo import free_port as free_port
 
 TESTS = Path(__file__).resolve().parent
 DATA = TESTS / "data"
@@ -24,13 +26,6 @@ def repack(payload: bytes, **fields: object) -> bytes:
         else:
             m[key] = value
     return msgpack.packb(m)
-
-
-def free_port() -> int:
-    """A TCP port on 127.0.0.1 that was free a moment ago (the OS picks it)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 class FakeClock:

@@ -99,8 +99,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"stereonav replay: {args.run} holds no {','.join(topics)} messages"
                   + ("" if robot == "*" else f" of robot {robot}"), file=sys.stderr)
             return 2
-        span_ns = (run.end_ns - run.start_ns) if run.complete and run.start_ns is not None \
-            and run.end_ns is not None else None
+        # start and end come from the summary: known for a complete file only
+        span_ns = None if run.start_ns is None or run.end_ns is None \
+            else run.end_ns - run.start_ns
         if args.from_s and span_ns is not None and args.from_s * 1e9 > span_ns:
             print(f"stereonav replay: --from {args.from_s:g} s is past the end of {args.run} "
                   f"(it spans {span_ns / 1e9:.1f} s)", file=sys.stderr)

@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
@@ -74,7 +75,10 @@ def _wait(predicate, timeout: float) -> bool:  # type: ignore[no-untyped-def]
     return False
 
 
-def _start(port: int) -> tuple[subprocess.Popen[str], dict[str, int]]:
+@contextmanager
+def _laptop(port: int) -> Iterator[tuple[subprocess.Popen[str], dict[str, int]]]:
+    """``stereonav laptop --with-disparity`` and its children's pids; whatever happens,
+    the laptop process and every child are gone afterwards."""
     proc = subprocess.Popen(
         [sys.executable, "-m", "tools.cli", "laptop", "--connect", f"tcp/127.0.0.1:{port}",
          "--with-disparity"],
@@ -82,16 +86,24 @@ def _start(port: int) -> tuple[subprocess.Popen[str], dict[str, int]]:
         env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert proc.stdout is not None
     pids: dict[str, int] = {}
-    deadline = time.monotonic() + 30
-    while len(pids) < 2 and time.monotonic() < deadline:
-        line = proc.stdout.readline()
-        if not line:
-            break
-        match = re.match(r"started (\w+) pid=(\d+)", line)
-        if match:
-            pids[match[1]] = int(match[2])
-    assert set(pids) == {"decide", "disparity"}, pids
-    return proc, pids
+    try:
+        deadline = time.monotonic() + 30
+        while len(pids) < 2 and time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            if not line:
+                break
+            match = re.match(r"started (\w+) pid=(\d+)", line)
+            if match:
+                pids[match[1]] = int(match[2])
+        assert set(pids) == {"decide", "disparity"}, pids
+        yield proc, pids
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        for pid in pids.values():
+            if not _gone(pid):
+                os.kill(pid, signal.SIGKILL)
 
 
 def _gone(pid: int) -> bool:
@@ -107,35 +119,19 @@ def _gone(pid: int) -> bool:
 @pytest.mark.slow
 def test_ctrl_c_stops_every_child(router: tuple[int, zenoh.Session]) -> None:
     port, session = router
-    proc, pids = _start(port)
-    try:
+    with _laptop(port) as (proc, pids):
         assert _wait(lambda: {"decide", "disparity"} <= _alive(session), 30)
         proc.send_signal(signal.SIGINT)
         assert proc.wait(10) == 0
         assert all(_gone(pid) for pid in pids.values())
         assert _wait(lambda: not _alive(session), 5)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        for pid in pids.values():
-            if not _gone(pid):
-                os.kill(pid, signal.SIGKILL)
 
 
 @pytest.mark.slow
 def test_a_child_that_dies_stops_the_others(router: tuple[int, zenoh.Session]) -> None:
     port, session = router
-    proc, pids = _start(port)
-    try:
+    with _laptop(port) as (proc, pids):
         assert _wait(lambda: {"decide", "disparity"} <= _alive(session), 30)
         os.kill(pids["decide"], signal.SIGKILL)
         assert proc.wait(10) == 1
         assert _gone(pids["disparity"])
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        for pid in pids.values():
-            if not _gone(pid):
-                os.kill(pid, signal.SIGKILL)
