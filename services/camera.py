@@ -22,9 +22,20 @@ from typing import Any, TextIO
 
 import zenoh
 
-from common import bus, keys, messages, pipeline
-from common.messages import Camera, MessageError
-from common.pacing import ProgressBar, RatePacer, parse_rate
+from stereonav.common.bus.config import (
+    BusError,
+    add_zenoh_arguments,
+    check_robot,
+    zenoh_config,
+    zenoh_encoding,
+)
+from stereonav.common.bus.session import run_session, undeclare_all, wait_for_subscriber
+from stereonav.common.bus.status import declare_alive, declare_status
+from stereonav.common.logic.counters import Counters
+from stereonav.common.logic.pacing import ProgressBar, RatePacer, parse_rate
+from stereonav.common.logic.process import parse_size, setup_logging
+from stereonav.common.wire import keys, messages
+from stereonav.common.wire.messages import Camera, MessageError
 
 log = logging.getLogger(__name__)
 
@@ -77,7 +88,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "ignored for them")
     parser.add_argument("--from", dest="from_s", type=float, default=0.0, metavar="SECONDS",
                         help="RUN.mcap sources: start SECONDS into the recording")
-    bus.add_zenoh_arguments(parser)
+    add_zenoh_arguments(parser)
     return parser
 
 
@@ -98,18 +109,18 @@ def source_camera(source: Any, args: argparse.Namespace) -> Camera | None:
 
 def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: Any,
         stop: threading.Event, stderr: TextIO = sys.stderr) -> int:
-    counters = bus.Counters(SERVICE, robot)
+    counters = Counters(SERVICE, robot)
     congestion = congestion_control(source)
     params = {"source": args.source, "fps": args.fps, "loop": args.loop,
               "start": args.start, "count": args.count, "encoding": args.encoding,
               "size": args.size,
               "congestion_control": ("drop" if congestion == zenoh.CongestionControl.DROP
                                      else "block")}
-    status = bus.declare_status(session, keys.status_key(robot, SERVICE), counters, params)
+    status = declare_status(session, keys.status_key(robot, SERVICE), counters, params)
     publisher = session.declare_publisher(keys.pair_key(robot),
-                                          encoding=messages.zenoh_encoding(messages.PAIR),
+                                          encoding=zenoh_encoding(messages.PAIR),
                                           express=True, congestion_control=congestion)
-    token = bus.declare_alive(session, robot, SERVICE)
+    token = declare_alive(session, robot, SERVICE)
     total = None if source.count is None or args.loop else int(source.count)
     bar = (ProgressBar(total, stderr, unit="fps")
            if total is not None and (args.progress or stderr.isatty()) else None)
@@ -117,7 +128,7 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
     seq = 0
     try:
         if total is not None and not args.no_wait:
-            if not bus.wait_for_subscriber([publisher], stop, args.wait_timeout):
+            if not wait_for_subscriber([publisher], stop, args.wait_timeout):
                 if stop.is_set():
                     return 0
                 log.warning("no subscriber on %s after %g s: starting anyway",
@@ -162,17 +173,17 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
             time.sleep(LINGER_S)
         log.info("camera done: %d pairs published", seq)
     finally:
-        bus.undeclare_all(token, publisher, status)
+        undeclare_all(token, publisher, status)
     return 0
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    bus.setup_logging(args.verbose)
-    from common import sources  # OpenCV: only when actually running a camera
+    setup_logging(args.verbose)
+    from stereonav.common.media import sources  # OpenCV: only when actually running a camera
 
     try:
-        robot = bus.check_robot(args)
+        robot = check_robot(args)
         if (args.focal_px is None) != (args.baseline_m is None):
             raise ValueError("give --focal-px and --baseline-m together")
         for name in ("focal_px", "baseline_m"):
@@ -184,30 +195,30 @@ def main(argv: list[str] | None = None) -> int:
         if args.wait_timeout is not None and args.wait_timeout < 0:
             raise ValueError(f"--wait-timeout must be >= 0, got {args.wait_timeout:g}")
         RatePacer(args.fps)  # validates --fps
-        size = pipeline.parse_size(args.size) if args.size else None
-        conf = bus.zenoh_config(args)
+        size = parse_size(args.size) if args.size else None
+        conf = zenoh_config(args)
         if (args.left_glob is None) != (args.right_glob is None):
             raise ValueError("give --left-glob and --right-glob together")
         options = {"start": args.start, "count": args.count, "loop": args.loop,
                    "calibration": args.calibration, "size": size,
                    "left_glob": args.left_glob, "right_glob": args.right_glob}
         stop = threading.Event()
-        if str(args.source).lower().endswith(".mcap"):   # recorded pace: common.recording
+        if str(args.source).lower().endswith(".mcap"):   # recorded pace
             options.update(rate=parse_rate(args.rate or "1"), start_s=args.from_s, stop=stop)
             args.fps = 0.0
         elif args.rate is not None or args.from_s:
             raise ValueError("--rate and --from apply to RUN.mcap sources only")
         source = sources.open_source(args.source,
                                      **{k: v for k, v in options.items() if v is not None})
-    except (bus.BusError, ValueError) as exc:
+    except (BusError, ValueError) as exc:
         print(f"stereonav camera: {exc}", file=sys.stderr)
         return 2
     try:
         with source:
-            return bus.run_session(conf, lambda session, stop: run(session, args, robot,
+            return run_session(conf, lambda session, stop: run(session, args, robot,
                                                                    source, stop),
                                    what=SERVICE, stop=stop)
-    except (bus.BusError, sources.SourceError) as exc:
+    except (BusError, sources.SourceError) as exc:
         print(f"stereonav camera: {exc}", file=sys.stderr)
         return 1
 

@@ -24,8 +24,24 @@ from collections.abc import Callable
 import numpy as np
 import zenoh
 
-from common import bus, keys, messages, pipeline
-from common.messages import MessageError
+from stereonav.common.bus.config import (
+    BusError,
+    add_zenoh_arguments,
+    check_robot,
+    zenoh_config,
+    zenoh_encoding,
+)
+from stereonav.common.bus.session import run_session
+from stereonav.common.bus.shell import Publishers, ServiceShell
+from stereonav.common.logic.counters import Counters
+from stereonav.common.logic.decide import DecideParams, decide_from_disparity, stop_direction
+from stereonav.common.logic.disparity import check_key_robot
+from stereonav.common.logic.errors import PipelineError
+from stereonav.common.logic.failsafe import DEFAULT_STALE_MS, FailSafe
+from stereonav.common.logic.process import parse_size, setup_logging
+from stereonav.common.logic.stats import RateLimitedLog, RecentTimes
+from stereonav.common.wire import keys, messages
+from stereonav.common.wire.messages import MessageError
 
 log = logging.getLogger(__name__)
 
@@ -55,12 +71,12 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--backward-threshold", type=float, default=0.65, metavar="X",
                        help="move backwards when the indicator exceeds X (default 0.65)")
     group = parser.add_argument_group("fail-safe")
-    group.add_argument("--stale-ms", type=float, default=pipeline.DEFAULT_STALE_MS,
+    group.add_argument("--stale-ms", type=float, default=DEFAULT_STALE_MS,
                        metavar="MS", help="say stop when no disparity arrived for MS "
                                           "(default %(default)g)")
     parser.add_argument("--max-size", default=f"{messages.MAX_WIDTH}x{messages.MAX_HEIGHT}",
                         metavar="WxH", help="reject larger maps (default %(default)s)")
-    bus.add_zenoh_arguments(parser, allow_wildcard_robot=True)
+    add_zenoh_arguments(parser, allow_wildcard_robot=True)
     return parser
 
 
@@ -68,7 +84,7 @@ class UpstreamWatch:
     """Tracks the liveliness tokens of disparity services and tells the fail-safe which
     robots lost theirs. A ``*`` token covers every robot."""
 
-    def __init__(self, failsafe: pipeline.FailSafe, on_change: Callable[[], None]) -> None:
+    def __init__(self, failsafe: FailSafe, on_change: Callable[[], None]) -> None:
         self.failsafe = failsafe
         self.on_change = on_change
         self.alive: set[str] = set()
@@ -101,20 +117,20 @@ class UpstreamWatch:
             self.on_change()
 
 
-def warm_up(params: pipeline.DecideParams) -> None:
+def warm_up(params: DecideParams) -> None:
     """Run one decision on a blank map, so the first real one is full speed."""
     disp = messages.disparity_from_array(np.zeros((240, 320), np.uint8), robot="warmup",
                                          seq=0, stamp_ns=0, max_disparity=64)
     try:
-        pipeline.decide_from_disparity(disp, params)
+        decide_from_disparity(disp, params)
     except MessageError as exc:  # e.g. --near-m without a camera: real maps may carry one
         log.debug("warm-up decision skipped: %s", exc)
 
 
 class DecideService:
-    """The Zenoh shell around :func:`common.pipeline.decide_from_disparity`."""
+    """The Zenoh shell around :func:`stereonav.common.logic.decide.decide_from_disparity`."""
 
-    def __init__(self, session: zenoh.Session, robot: str, params: pipeline.DecideParams,
+    def __init__(self, session: zenoh.Session, robot: str, params: DecideParams,
                  stale_ms: float, max_size: tuple[int, int], stop: threading.Event) -> None:
         self.session = session
         self.robot = robot
@@ -122,12 +138,12 @@ class DecideService:
         self.system = params.system()
         self.max_size = max_size
         self.stop = stop
-        self.counters = bus.Counters(SERVICE, robot)
-        self.failsafe = pipeline.FailSafe(stale_ms)
+        self.counters = Counters(SERVICE, robot)
+        self.failsafe = FailSafe(stale_ms)
         if robot != keys.WILDCARD:
             self.failsafe.watch(robot)
-        self.compute_ms = pipeline.RecentTimes()
-        self.rejects = pipeline.RateLimitedLog(log)
+        self.compute_ms = RecentTimes()
+        self.rejects = RateLimitedLog(log)
         self.stops_sent = 0
         #: robot -> stops sent in its current stale episode (the first one is logged)
         self.episodes: dict[str, int] = {}
@@ -140,9 +156,9 @@ class DecideService:
 
     def run(self) -> None:
         # decisions (and stops) are small and urgent: ahead of the image traffic
-        with bus.ServiceShell(self.session, SERVICE, self.robot, in_key=keys.disparity_key,
+        with ServiceShell(self.session, SERVICE, self.robot, in_key=keys.disparity_key,
                               out_key=keys.direction_key,
-                              encoding=messages.zenoh_encoding(messages.DIRECTION),
+                              encoding=zenoh_encoding(messages.DIRECTION),
                               counters=self.counters, params=self.status_params,
                               extra=self._extra, priority=zenoh.Priority.INTERACTIVE_HIGH,
                               ) as shell:
@@ -162,9 +178,9 @@ class DecideService:
                 shell.pubs, robot, payload, recv_ns), tick=tick,
                 timeout=lambda: min(0.1, self.failsafe.next_due_in()))
 
-    def publish_stop(self, pubs: bus.Publishers, robot: str, reason: str, seq: int,
+    def publish_stop(self, pubs: Publishers, robot: str, reason: str, seq: int,
                      stamp_ns: int | None) -> None:
-        msg = pipeline.stop_direction(robot, reason, seq=seq, stamp_ns=stamp_ns)
+        msg = stop_direction(robot, reason, seq=seq, stamp_ns=stamp_ns)
         pubs.put(keys.direction_key(robot), messages.encode_direction(msg))
         sent = self.episodes.get(robot, 0)
         if sent == 0:
@@ -176,14 +192,14 @@ class DecideService:
         self.stops_sent += 1
         self.counters.on_published()
 
-    def handle(self, pubs: bus.Publishers, robot: str, payload: bytes,
+    def handle(self, pubs: Publishers, robot: str, payload: bytes,
                received_ns: int | None = None) -> None:
         t0 = time.perf_counter()
         try:
             disp = messages.decode_disparity(payload, max_width=self.max_size[0],
                                              max_height=self.max_size[1])
-            pipeline.check_key_robot("disparity", disp.robot, robot)
-            direction = pipeline.decide_from_disparity(disp, self.params, system=self.system)
+            check_key_robot("disparity", disp.robot, robot)
+            direction = decide_from_disparity(disp, self.params, system=self.system)
             out = messages.encode_direction(direction)
         except MessageError as exc:
             self.counters.reject(exc, "disparity", keys.disparity_key(robot), self.rejects)
@@ -202,26 +218,26 @@ class DecideService:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    bus.setup_logging(args.verbose)
+    setup_logging(args.verbose)
     try:
-        robot = bus.check_robot(args)
-        params = pipeline.DecideParams(
+        robot = check_robot(args)
+        params = DecideParams(
             threshold=args.threshold, threshold_px=args.threshold_px, near_m=args.near_m,
             border=args.border, backward_threshold=args.backward_threshold,
             focal_px=args.focal_px, baseline_m=args.baseline_m)
         if not args.stale_ms > 0:
-            raise pipeline.PipelineError(f"--stale-ms must be > 0, got {args.stale_ms:g}")
-        max_size = pipeline.parse_size(args.max_size)
-        conf = bus.zenoh_config(args)
-    except (bus.BusError, ValueError) as exc:
+            raise PipelineError(f"--stale-ms must be > 0, got {args.stale_ms:g}")
+        max_size = parse_size(args.max_size)
+        conf = zenoh_config(args)
+    except (BusError, ValueError) as exc:
         print(f"stereonav decide: {exc}", file=sys.stderr)
         return 2
     try:
-        return bus.run_session(
+        return run_session(
             conf, lambda session, stop: DecideService(session, robot, params, args.stale_ms,
                                                       max_size, stop).run(),
             what=SERVICE, before_open=lambda: warm_up(params))
-    except bus.BusError as exc:
+    except BusError as exc:
         print(f"stereonav decide: {exc}", file=sys.stderr)
         return 1
 

@@ -21,8 +21,22 @@ from dataclasses import asdict, replace
 import numpy as np
 import zenoh
 
-from common import bus, keys, messages, pipeline, stereo
-from common.messages import MessageError
+from stereonav.common.bus.config import (
+    BusError,
+    add_zenoh_arguments,
+    check_robot,
+    zenoh_config,
+    zenoh_encoding,
+)
+from stereonav.common.bus.session import run_session
+from stereonav.common.bus.shell import Publishers, ServiceShell
+from stereonav.common.logic.counters import Counters
+from stereonav.common.logic.disparity import check_key_robot, process_pair
+from stereonav.common.logic.process import parse_size, setup_logging
+from stereonav.common.logic.stats import RateLimitedLog, RecentTimes
+from stereonav.common.method import stereo
+from stereonav.common.wire import keys, messages
+from stereonav.common.wire.messages import MessageError
 
 log = logging.getLogger(__name__)
 
@@ -50,7 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="skip the LoG edge enhancement")
     parser.add_argument("--max-size", default=f"{messages.MAX_WIDTH}x{messages.MAX_HEIGHT}",
                         metavar="WxH", help="reject larger pairs (default %(default)s)")
-    bus.add_zenoh_arguments(parser, allow_wildcard_robot=True)
+    add_zenoh_arguments(parser, allow_wildcard_robot=True)
     return parser
 
 
@@ -65,7 +79,7 @@ def warm_up(params: stereo.StereoParams) -> None:
 
 
 class DisparityService:
-    """The Zenoh shell around :func:`common.pipeline.process_pair`."""
+    """The Zenoh shell around :func:`stereonav.common.logic.disparity.process_pair`."""
 
     def __init__(self, session: zenoh.Session, robot: str, params: stereo.StereoParams,
                  max_size: tuple[int, int], stop: threading.Event) -> None:
@@ -74,15 +88,15 @@ class DisparityService:
         self.params = params
         self.max_size = max_size
         self.stop = stop
-        self.counters = bus.Counters(SERVICE, robot)
-        self.compute_ms = pipeline.RecentTimes()
-        self.rejects = pipeline.RateLimitedLog(log)
+        self.counters = Counters(SERVICE, robot)
+        self.compute_ms = RecentTimes()
+        self.rejects = RateLimitedLog(log)
         self.status_params = {**asdict(params), "max_size": list(max_size)}
 
     def run(self) -> None:
-        with bus.ServiceShell(self.session, SERVICE, self.robot, in_key=keys.pair_key,
+        with ServiceShell(self.session, SERVICE, self.robot, in_key=keys.pair_key,
                               out_key=keys.disparity_key,
-                              encoding=messages.zenoh_encoding(messages.DISPARITY),
+                              encoding=zenoh_encoding(messages.DISPARITY),
                               counters=self.counters, params=self.status_params,
                               extra=lambda: {"compute_ms": self.compute_ms.summary()},
                               ) as shell:
@@ -93,13 +107,13 @@ class DisparityService:
             shell.loop(self.stop, lambda robot, payload, recv_ns: self.handle(
                 shell.pubs, robot, payload, recv_ns))
 
-    def handle(self, pubs: bus.Publishers, robot: str, payload: bytes, recv_ns: int) -> None:
+    def handle(self, pubs: Publishers, robot: str, payload: bytes, recv_ns: int) -> None:
         start_ns = time.time_ns()
         try:
             pair = messages.decode_pair(payload, max_width=self.max_size[0],
                                         max_height=self.max_size[1])
-            pipeline.check_key_robot("pair", pair.robot, robot)
-            disp = pipeline.process_pair(pair, self.params, max_size=self.max_size)
+            check_key_robot("pair", pair.robot, robot)
+            disp = process_pair(pair, self.params, max_size=self.max_size)
             # transit: capture stamp -> received here (meaningful with synchronised clocks)
             timings = {"transit": max(0.0, (recv_ns - pair.stamp_ns) / 1e6),
                        "wait": (start_ns - recv_ns) / 1e6, **disp.timings_ms}
@@ -115,23 +129,23 @@ class DisparityService:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    bus.setup_logging(args.verbose)
+    setup_logging(args.verbose)
     try:
-        robot = bus.check_robot(args)
+        robot = check_robot(args)
         params = stereo.StereoParams(max_disparity=args.max_disparity, window=args.window,
                                      truncation=args.truncation, log_sigma=args.log_sigma,
                                      enhance=not args.no_enhance)
-        max_size = pipeline.parse_size(args.max_size)
-        conf = bus.zenoh_config(args)
-    except (bus.BusError, ValueError) as exc:
+        max_size = parse_size(args.max_size)
+        conf = zenoh_config(args)
+    except (BusError, ValueError) as exc:
         print(f"stereonav disparity: {exc}", file=sys.stderr)
         return 2
     try:
-        return bus.run_session(
+        return run_session(
             conf, lambda session, stop: DisparityService(session, robot, params, max_size,
                                                          stop).run(),
             what=SERVICE, before_open=lambda: warm_up(params))
-    except bus.BusError as exc:
+    except BusError as exc:
         print(f"stereonav disparity: {exc}", file=sys.stderr)
         return 1
 

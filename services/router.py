@@ -17,7 +17,9 @@ import threading
 
 import zenoh
 
-from common import bus
+from stereonav.common.bus.config import BusError, add_zenoh_arguments, zenoh_config
+from stereonav.common.bus.session import run_session
+from stereonav.common.logic.process import run_until_signal, setup_logging
 
 log = logging.getLogger(__name__)
 
@@ -30,13 +32,13 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="stereonav router",
         description="A Zenoh router for the stereonav services (runs until Ctrl-C).")
-    bus.add_zenoh_arguments(parser, robot=False, mode=False)
+    add_zenoh_arguments(parser, robot=False, mode=False)
     return parser
 
 
 def router_config(args: argparse.Namespace) -> zenoh.Config:
-    """``bus.zenoh_config`` in router mode, plus ``scouting/delay: 0`` when unset."""
-    conf = bus.zenoh_config(args, mode="router")
+    """``zenoh_config`` in router mode, plus ``scouting/delay: 0`` when unset."""
+    conf = zenoh_config(args, mode="router")
     if conf.get_json("scouting/delay") == zenoh.Config().get_json("scouting/delay"):
         conf.insert_json5("scouting/delay", json.dumps(SCOUTING_DELAY_MS))
     return conf
@@ -70,12 +72,12 @@ def listening_endpoints(session: zenoh.Session) -> list[str]:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    bus.setup_logging(args.verbose)
+    setup_logging(args.verbose)
     if not args.listen and not args.config:
         args.listen = [DEFAULT_LISTEN]
     try:
         conf = router_config(args)
-    except bus.BusError as exc:
+    except BusError as exc:
         print(f"stereonav router: {exc}", file=sys.stderr)
         return 2
 
@@ -83,11 +85,11 @@ def main(argv: list[str] | None = None) -> int:
         for endpoint in listening_endpoints(session) or configured_endpoints(conf):
             print(f"listening on {endpoint}", flush=True)
         log.info("router %s up", session.zid())
-        bus.run_until_signal(stop)
+        run_until_signal(stop)
 
     try:
-        return bus.run_session(conf, serve, what="router")
-    except bus.BusError as exc:
+        return run_session(conf, serve, what="router")
+    except BusError as exc:
         print(f"stereonav router: {exc}", file=sys.stderr)
         return 1
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 # A TCP port on 127.0.0.1 that was free a moment ago: the demo's own helper serves the tests.
-from tools.demo import free_port as free_port
+from stereonav.tools.demo import free_port as free_port
 
 TESTS = Path(__file__).resolve().parent
 DATA = TESTS / "data"

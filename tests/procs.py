@@ -1,7 +1,7 @@
 """Start stereonav routers, services and tools as real processes for tests.
 
 ``Cluster`` (also the ``cluster`` fixture of tests/conftest.py) owns a router on a free
-127.0.0.1 port, the processes started against it (``python -m tools.cli NAME
+127.0.0.1 port, the processes started against it (``python -m stereonav.tools.cli NAME
 --connect tcp/127.0.0.1:PORT ...``, output in ``tmp_path/NAME-N.log``) and one Zenoh
 client session for the test itself; everything is stopped (SIGTERM, then SIGKILL) and
 closed at exit, whatever happened.
@@ -27,7 +27,7 @@ from typing import Any
 import zenoh
 from conftest import free_port
 
-from tools.demo import Child
+from stereonav.tools.demo import Child
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -94,9 +94,9 @@ class Cluster:
     # processes
     def start(self, name: str, *args: str, connect: bool = True,
               env: dict[str, str] | None = None) -> Proc:
-        """``python -m tools.cli NAME [--connect ENDPOINT] ARGS`` (no waiting)."""
+        """``python -m stereonav.tools.cli NAME [--connect ENDPOINT] ARGS`` (no waiting)."""
         self._counter += 1
-        argv = [sys.executable, "-m", "tools.cli", name]
+        argv = [sys.executable, "-m", "stereonav.tools.cli", name]
         if connect:
             argv += ["--connect", self.endpoint]
         argv += list(args)

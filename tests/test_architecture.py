@@ -1,57 +1,181 @@
-"""The three floors: common/ <- services/ <- tools/, imports only downward.
+"""The house rules, checked on the source: floors, areas, packaging, no import circles.
 
-common/ imports nothing of ours above it; a service imports only common/ (never another
-service); tools/ import common/ (they start services as processes, not as modules).
+Floors: ``stereonav.common`` <- ``stereonav.services`` <- ``stereonav.tools``; a service
+imports only the library (never another service); the tools reach services only through
+the CLI's registry (module paths as strings), never by importing them.
+Areas of the library (docs/design.md): only ``common/bus`` imports zenoh; the method
+imports only numpy, OpenCV, numba, the standard library and itself.
 """
 
 from __future__ import annotations
 
 import ast
+import sys
+import tomllib
+from collections.abc import Iterable
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-OURS = ("common", "services", "tools")
+FOLDERS = {"common": "stereonav.common", "services": "stereonav.services",
+           "tools": "stereonav.tools"}
+#: the areas of the library and what each may import of the library besides itself
+AREAS = ("method", "wire", "bus", "logic", "media", "datasets", "ros2", "sim")
+METHOD_MAY_IMPORT = {"numpy", "cv2", "numba"}
 
 
-def _our_imports(path: Path) -> set[str]:
+def module_name(path: Path) -> str:
+    rel = path.relative_to(ROOT).with_suffix("")
+    parts = list(rel.parts)
+    parts[0] = FOLDERS[parts[0]]
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def imports(path: Path, *, top_level_only: bool = False) -> set[str]:
+    """Absolute names a module imports (``from a import b`` gives ``a`` and ``a.b``)."""
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    nodes: Iterable[ast.AST] = tree.body if top_level_only else ast.walk(tree)
     found: set[str] = set()
-    for node in ast.walk(tree):
+    for node in nodes:
         if isinstance(node, ast.Import):
-            names = [alias.name for alias in node.names]
+            found.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            names = [node.module] + [f"{node.module}.{alias.name}" for alias in node.names]
-        else:
+            found.add(node.module)
+            found.update(f"{node.module}.{alias.name}" for alias in node.names)
+        elif isinstance(node, ast.If) and top_level_only:   # `if TYPE_CHECKING:` is not run
             continue
-        found.update(name for name in names if name.split(".")[0] in OURS)
     return found
 
 
-def _modules(package: str) -> list[Path]:
-    return sorted((ROOT / package).rglob("*.py"))
+def ours(names: Iterable[str]) -> set[str]:
+    return {n for n in names if n.split(".")[0] == "stereonav"}
 
 
-@pytest.mark.parametrize("path", _modules("common"), ids=lambda p: p.name)
+def sources(folder: str) -> list[Path]:
+    return sorted((ROOT / folder).rglob("*.py"))
+
+
+ALL = [p for folder in FOLDERS for p in sources(folder)]
+
+
+def _id(p: Path) -> str:
+    return str(p.relative_to(ROOT))
+
+
+@pytest.mark.parametrize("path", sources("common"), ids=_id)
 def test_common_imports_nothing_above_it(path: Path) -> None:
-    above = {name for name in _our_imports(path) if not name.startswith("common")}
-    assert not above, f"{path.relative_to(ROOT)} imports {sorted(above)}"
+    above = {n for n in ours(imports(path)) if not n.startswith("stereonav.common")}
+    assert not above, f"{_id(path)} imports {sorted(above)}"
 
 
-@pytest.mark.parametrize("path", _modules("services"), ids=lambda p: p.name)
-def test_services_import_only_common(path: Path) -> None:
-    bad = {name for name in _our_imports(path) if not name.startswith("common")}
-    assert not bad, f"{path.relative_to(ROOT)} imports {sorted(bad)}"
+@pytest.mark.parametrize("path", sources("services"), ids=_id)
+def test_services_import_only_the_library(path: Path) -> None:
+    bad = {n for n in ours(imports(path)) if not n.startswith("stereonav.common")}
+    assert not bad, f"{_id(path)} imports {sorted(bad)}"
 
 
-@pytest.mark.parametrize("path", _modules("tools"), ids=lambda p: p.name)
-def test_tools_do_not_import_services(path: Path) -> None:
-    bad = {name for name in _our_imports(path) if name.startswith("services")}
-    assert not bad, f"{path.relative_to(ROOT)} imports {sorted(bad)}"
+@pytest.mark.parametrize("path", sources("tools"), ids=_id)
+def test_tools_reach_services_only_through_the_cli_registry(path: Path) -> None:
+    bad = {n for n in ours(imports(path)) if n.startswith("stereonav.services")}
+    assert not bad, f"{_id(path)} imports {sorted(bad)}"
+
+
+@pytest.mark.parametrize("path", sources("common"), ids=_id)
+def test_only_the_bus_imports_zenoh(path: Path) -> None:
+    uses = {n for n in imports(path) if n.split(".")[0] == "zenoh"}
+    if path.relative_to(ROOT).parts[1] != "bus":
+        assert not uses, f"{_id(path)} imports zenoh: only common/bus/ may"
+
+
+@pytest.mark.parametrize("path", sources("common/method"), ids=_id)
+def test_the_method_imports_only_numpy_opencv_numba_and_itself(path: Path) -> None:
+    bad = set()
+    for name in imports(path):
+        top = name.split(".")[0]
+        if top == "stereonav":
+            if not (name.startswith("stereonav.common.method")
+                    or name.startswith("stereonav.common.errors")):
+                bad.add(name)
+        elif top not in METHOD_MAY_IMPORT and top not in sys.stdlib_module_names \
+                and top != "__future__":
+            bad.add(name)
+    assert not bad, f"{_id(path)} imports {sorted(bad)}"
+
+
+def test_common_is_made_of_named_areas() -> None:
+    folders = {p.name for p in (ROOT / "common").iterdir()
+               if p.is_dir() and (p / "__init__.py").exists()}
+    assert folders <= set(AREAS), f"unknown areas {sorted(folders - set(AREAS))}"
+    loose = {p.name for p in (ROOT / "common").glob("*.py")}
+    assert loose == {"__init__.py", "errors.py"}, f"modules outside an area: {sorted(loose)}"
+    for area in folders:
+        doc = ast.get_docstring(ast.parse((ROOT / "common" / area / "__init__.py").read_text()))
+        assert doc, f"common/{area}/__init__.py says nothing of what the area holds"
+
+
+def test_every_package_is_installed() -> None:
+    """pyproject's explicit package list names every folder with an ``__init__.py``."""
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]
+                 ["packages"])
+    found = {module_name(p) for p in ALL if p.name == "__init__.py"}
+    assert found == listed, (f"missing from pyproject: {sorted(found - listed)}; "
+                             f"listed but absent: {sorted(listed - found)}")
+
+
+def test_no_import_circles() -> None:
+    """Module-level imports among our modules form no cycle (a lazy import inside a
+    function does not count: it runs after both modules exist)."""
+    names = {module_name(p): p for p in ALL}
+    graph: dict[str, set[str]] = {}
+    for name, path in names.items():
+        deps = set()
+        for imported in ours(imports(path, top_level_only=True)):
+            while imported and imported not in names:
+                imported = imported.rpartition(".")[0]
+            if imported and imported != name:
+                deps.add(imported)
+        graph[name] = deps
+    # packages import their parents implicitly: a package's own __init__ is not a cycle
+    for name in graph:
+        graph[name] = {d for d in graph[name] if not name.startswith(d + ".")}
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(n: str) -> None:
+        state[n] = 1
+        stack.append(n)
+        for d in sorted(graph[n]):
+            if state.get(d) == 1:
+                cycle = [*stack[stack.index(d):], d]
+                raise AssertionError("import circle: " + " -> ".join(cycle))
+            if d not in state:
+                visit(d)
+        stack.pop()
+        state[n] = 2
+
+    for n in sorted(graph):
+        if n not in state:
+            visit(n)
+
+
+def test_no_test_imports_the_checkout_folders() -> None:
+    """Tests import ``stereonav.*`` (the installed package), never ``common``/``tools``."""
+    bad = []
+    for path in sorted((ROOT / "tests").rglob("*.py")):
+        tops = {n.split(".")[0] for n in imports(path)}
+        if tops & set(FOLDERS):
+            bad.append(_id(path))
+    assert not bad, f"these tests import the checkout's folders: {bad}"
 
 
 def test_the_checker_sees_imports(tmp_path: Path) -> None:
     sample = tmp_path / "x.py"
-    sample.write_text("import os\nfrom services.camera import main\nimport tools.cli as c\n")
-    assert _our_imports(sample) == {"services.camera", "services.camera.main", "tools.cli"}
+    sample.write_text("import os\nfrom stereonav.services.camera import main\n"
+                      "def f():\n    import stereonav.tools.cli as c\n")
+    assert ours(imports(sample)) == {"stereonav.services.camera",
+                                     "stereonav.services.camera.main", "stereonav.tools.cli"}
+    assert ours(imports(sample, top_level_only=True)) == {"stereonav.services.camera",
+                                                          "stereonav.services.camera.main"}

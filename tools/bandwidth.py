@@ -4,7 +4,7 @@
     stereonav bandwidth --pair L.png R.png  # a real pair, resized to each size
     stereonav bandwidth --json
 
-Encodes each frame with ``common.messages.pair_from_images`` + ``encode_pair`` (the exact
+Encodes each frame with ``pair_from_images`` + ``encode_pair`` (common/wire; the exact
 bytes the camera publishes) as mono8, png, jpeg q=90 and jpeg q=75, and reports the median
 message size and that size x rate in Mbit/s (payload only: add ~2-5 % for Zenoh, TCP/IP
 and TLS framing). The ``disparity`` topic (mono8 HxW + a few fields) and ``direction``
@@ -24,7 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from common import messages, process
+from stereonav.common.logic import process
+from stereonav.common.wire import messages
 
 log = logging.getLogger(__name__)
 
@@ -42,7 +43,7 @@ class BandwidthError(ValueError):
 def synthetic_frames(width: int, height: int, count: int = 5
                      ) -> list[tuple[np.ndarray, np.ndarray]]:
     """Frames of the bundled sample's scenarios rendered natively at ``width`` x ``height``."""
-    from common import scenes
+    from stereonav.common.datasets import scenes
 
     camera = scenes.SceneCamera(width=width, height=height,
                                 focal_px=scenes.default_focal(width))

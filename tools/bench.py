@@ -1,6 +1,6 @@
 """``stereonav bench``: stereonav's stereo vs OpenCV StereoBM and StereoSGBM.
 
-Times ``common.stereo.compute_disparity`` (LoG enhancement included) against
+Times ``stereonav.common.method.stereo.compute_disparity`` (LoG enhancement included) against
 ``cv2.StereoBM`` (block 19, the stereonav window) and ``cv2.StereoSGBM`` (block 5) on a
 synthetic textured pair, per image size and disparity count, in one process: the methods
 run in turn inside each round so that machine noise hits them alike; the table shows the
@@ -23,7 +23,10 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
-from common import pipeline, process, stereo
+from stereonav.common.errors import UsageError
+from stereonav.common.logic import process
+from stereonav.common.logic.process import parse_size
+from stereonav.common.method import stereo
 
 log = logging.getLogger(__name__)
 
@@ -34,20 +37,12 @@ SGBM_BLOCK = 5
 METHODS = ("stereonav", "bm", "sgbm")
 
 
-class UsageError(Exception):
-    """Bad input from the command line: one line on stderr, exit code 2."""
-
-
-def parse_size(text: str) -> tuple[int, int]:
-    try:
-        return pipeline.parse_size(text)
-    except pipeline.PipelineError as exc:
-        raise argparse.ArgumentTypeError(str(exc)) from None
-
-
 def parse_sizes(text: str) -> list[tuple[int, int]]:
     """One or more sizes: ``640x480`` or ``640x480,320x240`` (as ``bench --pipeline``)."""
-    return [parse_size(part) for part in text.split(",") if part]
+    try:
+        return [parse_size(part) for part in text.split(",") if part]
+    except UsageError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def parse_ints(text: str) -> list[int]:
@@ -208,9 +203,9 @@ def main(argv: list[str] | None = None) -> int:
     args_in = list(sys.argv[1:] if argv is None else argv)
     if "--pipeline" in args_in:
         try:  # lazy: the pipeline benchmark pulls in Zenoh and starts the services
-            from tools import bench_pipeline
+            from stereonav.tools import bench_pipeline
         except ModuleNotFoundError as exc:
-            if exc.name != "tools.bench_pipeline":
+            if exc.name != "stereonav.tools.bench_pipeline":
                 raise
             print("stereonav bench: error: the pipeline benchmark (tools/bench_pipeline.py) "
                   "is not installed", file=sys.stderr)

@@ -35,9 +35,15 @@ import cv2
 import numpy as np
 import zenoh
 
-from common import bus, keys, messages, pipeline, scenes
-from common.pacing import RatePacer
-from tools.demo import Child, free_port, stop_all
+from stereonav.common.bus.config import zenoh_config, zenoh_encoding
+from stereonav.common.bus.session import open_session, undeclare_all
+from stereonav.common.bus.status import query_status, wait_alive
+from stereonav.common.datasets import scenes
+from stereonav.common.logic.pacing import RatePacer
+from stereonav.common.logic.process import install_stop_handlers, parse_size, setup_logging
+from stereonav.common.logic.stats import percentiles
+from stereonav.common.wire import keys, messages
+from stereonav.tools.demo import Child, free_port, stop_all
 
 log = logging.getLogger(__name__)
 
@@ -127,10 +133,10 @@ class Bench:
         self.inbox = Inbox()
         self.seq = 0
         self.publisher = session.declare_publisher(
-            keys.pair_key(ROBOT), encoding=messages.zenoh_encoding(messages.PAIR), express=True)
+            keys.pair_key(ROBOT), encoding=zenoh_encoding(messages.PAIR), express=True)
 
     def status(self, service: str) -> dict[str, Any]:
-        found = bus.query_status(self.session, ROBOT, service, timeout=3.0)
+        found = query_status(self.session, ROBOT, service, timeout=3.0)
         return found[0] if found else {}
 
     def publish(self, frames: list[tuple[np.ndarray, np.ndarray]], rate: float,
@@ -182,13 +188,13 @@ class Bench:
             "rate_hz": round(rate, 2), "seconds": seconds, "sent": len(seqs),
             "decided": len(arrivals),
             "dropped": {s: delta(s, "dropped") for s in SERVICES},
-            "latency_ms": _rounded(pipeline.percentiles(latency)),
-            "compute_ms": _rounded(pipeline.percentiles(compute)),
-            "overhead_ms": _rounded(pipeline.percentiles(overhead)),
-            "wait_ms": _rounded(pipeline.percentiles(wait)),
-            "pair_transit_ms": _rounded(pipeline.percentiles(transit)),
-            "overhead_to_disparity_ms": _rounded(pipeline.percentiles(leg1)),
-            "overhead_after_disparity_ms": _rounded(pipeline.percentiles(leg2)),
+            "latency_ms": _rounded(percentiles(latency)),
+            "compute_ms": _rounded(percentiles(compute)),
+            "overhead_ms": _rounded(percentiles(overhead)),
+            "wait_ms": _rounded(percentiles(wait)),
+            "pair_transit_ms": _rounded(percentiles(transit)),
+            "overhead_to_disparity_ms": _rounded(percentiles(leg1)),
+            "overhead_after_disparity_ms": _rounded(percentiles(leg2)),
             "decide_compute_ms": round(decide_ms, 3),
         }
 
@@ -250,22 +256,22 @@ def table(result: dict[str, Any]) -> str:
 
 def run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path) -> int:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    stop = bus.install_stop_handlers()
+    stop = install_stop_handlers()
     children = [Child("router", ["--listen", endpoint], log_dir)]
     children += [Child(name, ["--connect", endpoint, "--robot", ROBOT,
                               *(["--max-disparity", str(args.max_disparity)]
                                 if name == "disparity" else [])], log_dir)
                  for name in SERVICES]
-    conf = bus.zenoh_config(argparse.Namespace(connect=[endpoint], listen=[], config=None,
+    conf = zenoh_config(argparse.Namespace(connect=[endpoint], listen=[], config=None,
                                                mode="client"))
     session = None
     subs: list[Any] = []
     try:
-        session = bus.open_session(conf, stop, what="bench", timeout=30)
+        session = open_session(conf, stop, what="bench", timeout=30)
         if session is None:
             print("stereonav bench: the router did not come up", file=sys.stderr)
             return 1
-        missing = bus.wait_alive(session, [keys.alive_key(ROBOT, s) for s in SERVICES],
+        missing = wait_alive(session, [keys.alive_key(ROBOT, s) for s in SERVICES],
                                  timeout=60, stop=stop)
         if missing:
             print(f"stereonav bench: services not up: {', '.join(sorted(missing))}",
@@ -293,7 +299,7 @@ def run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path) -
         print(json.dumps(result, indent=2) if args.json else table(result), flush=True)
         return 0
     finally:
-        bus.undeclare_all(*subs)
+        undeclare_all(*subs)
         stop_all(children)
         if session is not None:
             session.close()
@@ -301,9 +307,9 @@ def run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path) -
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    bus.setup_logging(args.verbose, default=logging.WARNING)
+    setup_logging(args.verbose, default=logging.WARNING)
     try:
-        sizes = [pipeline.parse_size(s) for s in args.sizes.split(",") if s.strip()]
+        sizes = [parse_size(s) for s in args.sizes.split(",") if s.strip()]
         if not sizes:
             raise ValueError("--sizes needs at least one WxH")
         if not args.seconds > 0:

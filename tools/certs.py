@@ -17,8 +17,7 @@ import logging
 import sys
 from pathlib import Path
 
-from common import process
-from common.certs import (
+from stereonav.common.bus.certs import (
     DEFAULT_DAYS,
     DEFAULT_HOSTS,
     DEFAULT_ROUTER_LISTEN,
@@ -26,6 +25,7 @@ from common.certs import (
     CertError,
     create_pki,
 )
+from stereonav.common.logic import process
 
 log = logging.getLogger(__name__)
 

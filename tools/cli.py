@@ -11,7 +11,8 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-#: subcommand -> (module, one-line description). Order is the order shown in ``--help``.
+#: subcommand -> (module under ``stereonav.``, one-line description), in ``--help`` order.
+#: This registry is the only way the tools reach the services.
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("tools.demo", "run router + camera + disparity + decide on the bundled sample"),
     "camera": ("services.camera", "publish stereo pairs from a folder, video, devices or MCAP"),
@@ -63,7 +64,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if name not in COMMANDS:
         print(f"stereonav: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
         return 2
-    module = importlib.import_module(COMMANDS[name][0])
+    module = importlib.import_module(f"stereonav.{COMMANDS[name][0]}")
     try:
         return int(module.main(rest) or 0)
     except KeyboardInterrupt:

@@ -26,8 +26,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
 
-from common import bus, keys, messages, pipeline, scenes
-from common.messages import Direction, MessageError
+from stereonav.common.bus.config import zenoh_config
+from stereonav.common.bus.session import open_session, undeclare_all
+from stereonav.common.bus.status import wait_alive
+from stereonav.common.datasets import scenes
+from stereonav.common.logic.process import install_stop_handlers, setup_logging
+from stereonav.common.logic.stats import percentiles
+from stereonav.common.wire import keys, messages
+from stereonav.common.wire.messages import Direction, MessageError
 
 log = logging.getLogger(__name__)
 
@@ -75,7 +81,7 @@ def build_parser() -> argparse.ArgumentParser:
 class Child:
     """A child process with its output (stdout + stderr) in a log file.
 
-    By default ``python -m tools.cli NAME ARGS`` logging to ``log_dir/NAME.log``; ``argv``
+    By default ``python -m stereonav.tools.cli NAME ARGS`` logging to ``log_dir/NAME.log``; ``argv``
     and ``log_path`` give any other command and file (the tests' process helpers use it).
     """
 
@@ -84,7 +90,7 @@ class Child:
                  env: dict[str, str] | None = None, cwd: Path | None = None) -> None:
         self.name = name
         self.argv = (list(argv) if argv is not None
-                     else [sys.executable, "-m", "tools.cli", name, *args])
+                     else [sys.executable, "-m", "stereonav.tools.cli", name, *args])
         if log_path is None:
             if log_dir is None:
                 raise ValueError("give log_dir or log_path")
@@ -177,7 +183,7 @@ def summary(tally: Tally, sent: int) -> tuple[list[str], bool]:
     got = tally.decisions
     agree = sum(1 for seq, d in got.items()
                 if seq < n and d.action == tally.expected[seq])
-    lat = pipeline.percentiles([d.latency_ms for d in got.values()])
+    lat = percentiles([d.latency_ms for d in got.values()])
     lines = [
         f"frames sent {sent}, decided {len(got)} of {n}; actions agree with the sample's "
         f"expected actions: {agree}/{n}",
@@ -208,7 +214,7 @@ def run(args: argparse.Namespace, log_dir: Path, out: TextIO, stop: threading.Ev
                   file=sys.stderr)
         return 1
 
-    conf = bus.zenoh_config(argparse.Namespace(connect=[endpoint], listen=[], config=None,
+    conf = zenoh_config(argparse.Namespace(connect=[endpoint], listen=[], config=None,
                                                mode="client"))
     session = None
     sub = None
@@ -217,7 +223,7 @@ def run(args: argparse.Namespace, log_dir: Path, out: TextIO, stop: threading.Ev
         children.append(router)
         for name in SERVICES:
             children.append(Child(name, ["--connect", endpoint, "--robot", ROBOT], log_dir))
-        session = bus.open_session(conf, stop, what="demo", timeout=remaining())
+        session = open_session(conf, stop, what="demo", timeout=remaining())
         if session is None:
             return 130 if stop.is_set() else fail(f"router did not come up on {endpoint}")
 
@@ -234,11 +240,11 @@ def run(args: argparse.Namespace, log_dir: Path, out: TextIO, stop: threading.Ev
 
         sub = session.declare_subscriber(keys.direction_key(ROBOT), on_direction)
         tokens = [keys.alive_key(ROBOT, name) for name in SERVICES]
-        missing = bus.wait_alive(session, tokens, timeout=5.0, stop=stop)
+        missing = wait_alive(session, tokens, timeout=5.0, stop=stop)
         if missing and not stop.is_set():
             print("waiting for the services (a first start compiles the stereo kernels, "
                   "which can take a while)...", file=out, flush=True)
-            missing = bus.wait_alive(session, tokens, timeout=max(1.0, remaining()),
+            missing = wait_alive(session, tokens, timeout=max(1.0, remaining()),
                                      stop=stop)
         if stop.is_set():
             return 130
@@ -291,7 +297,7 @@ def run(args: argparse.Namespace, log_dir: Path, out: TextIO, stop: threading.Ev
         return 0
     finally:
         if sub is not None:
-            bus.undeclare_all(sub)
+            undeclare_all(sub)
         stop_all(children)
         if session is not None:
             session.close()
@@ -310,7 +316,7 @@ def _sent(camera: Child) -> int | None:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    bus.setup_logging(args.verbose, default=logging.WARNING)
+    setup_logging(args.verbose, default=logging.WARNING)
     if not args.fps > 0:
         print("stereonav demo: --fps must be > 0", file=sys.stderr)
         return 2
@@ -327,7 +333,7 @@ def main(argv: list[str] | None = None) -> int:
     except scenes.SceneError as exc:
         print(f"stereonav demo: {exc}", file=sys.stderr)
         return 1
-    stop = bus.install_stop_handlers()
+    stop = install_stop_handlers()
     try:
         if args.log_dir:
             log_dir = Path(args.log_dir)

@@ -1,7 +1,7 @@
 """``stereonav disparity-image``: the disparity map and the decision for one stereo pair.
 
 Reads a rectified LEFT and RIGHT image, computes the disparity map
-(``common.stereo.compute_disparity``), the traversability of the three windows and the
+(``compute_disparity``), the traversability of the three windows and the
 fuzzy decision, prints them, and optionally writes the map as an 8-bit image
 (``d * 255 / (D - 1)``) or a colour map.
 
@@ -26,7 +26,9 @@ from typing import Any
 import cv2
 import numpy as np
 
-from common import fuzzy, process, stereo, traversability
+from stereonav.common.errors import UsageError
+from stereonav.common.logic import process
+from stereonav.common.method import fuzzy, stereo, traversability
 
 log = logging.getLogger(__name__)
 
@@ -34,10 +36,6 @@ COLORMAPS: dict[str, int] = {
     name[len("COLORMAP_"):].lower(): getattr(cv2, name)
     for name in dir(cv2) if name.startswith("COLORMAP_")
 }
-
-
-class UsageError(Exception):
-    """Bad input from the command line: one line on stderr, exit code 2."""
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -19,8 +19,11 @@ from typing import TextIO
 
 import zenoh
 
-from common import bus, keys, messages
-from common.messages import Direction, MessageError
+from stereonav.common.bus.config import BusError, add_zenoh_arguments, check_robot, zenoh_config
+from stereonav.common.bus.session import open_session, undeclare_all
+from stereonav.common.logic.process import install_stop_handlers, setup_logging
+from stereonav.common.wire import keys, messages
+from stereonav.common.wire.messages import Direction, MessageError
 
 log = logging.getLogger(__name__)
 
@@ -34,7 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--timeout", type=float, metavar="S", help="exit after S seconds")
     parser.add_argument("--no-stale", action="store_true",
                         help="leave out the fail-safe stop messages")
-    bus.add_zenoh_arguments(parser, allow_wildcard_robot=True)
+    add_zenoh_arguments(parser, allow_wildcard_robot=True)
     return parser
 
 
@@ -82,7 +85,7 @@ def run(session: zenoh.Session, robot: str, args: argparse.Namespace,
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     finally:
-        bus.undeclare_all(sub)
+        undeclare_all(sub)
     if args.timeout is not None and seen == 0 and not stop.is_set():
         print(f"stereonav echo: no decision within {args.timeout:g} s", file=sys.stderr)
         return 1
@@ -91,21 +94,21 @@ def run(session: zenoh.Session, robot: str, args: argparse.Namespace,
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    bus.setup_logging(args.verbose, default=logging.WARNING)
+    setup_logging(args.verbose, default=logging.WARNING)
     try:
-        robot = bus.check_robot(args)
+        robot = check_robot(args)
         if args.count is not None and args.count < 1:
             raise ValueError(f"--count must be >= 1, got {args.count}")
         if args.timeout is not None and not args.timeout > 0:
             raise ValueError(f"--timeout must be > 0, got {args.timeout:g}")
-        conf = bus.zenoh_config(args)
-    except (bus.BusError, ValueError) as exc:
+        conf = zenoh_config(args)
+    except (BusError, ValueError) as exc:
         print(f"stereonav echo: {exc}", file=sys.stderr)
         return 2
-    stop = bus.install_stop_handlers()
+    stop = install_stop_handlers()
     try:
-        session = bus.open_session(conf, stop, what="echo", timeout=args.timeout)
-    except bus.BusError as exc:
+        session = open_session(conf, stop, what="echo", timeout=args.timeout)
+    except BusError as exc:
         print(f"stereonav echo: {exc}", file=sys.stderr)
         return 1
     if session is None:

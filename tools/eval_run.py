@@ -18,8 +18,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from common import messages, process, scenes
-from common.recording import CorruptRecordingError, Recording, RecordingError
+from stereonav.common.datasets import scenes
+from stereonav.common.logic import process
+from stereonav.common.media.recording import CorruptRecordingError, Recording, RecordingError
+from stereonav.common.wire import messages
 
 log = logging.getLogger(__name__)
 

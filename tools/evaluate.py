@@ -17,17 +17,16 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from common import evaluation, process, stereo
+from stereonav.common.datasets import evaluation
+from stereonav.common.errors import UsageError
+from stereonav.common.logic import process
+from stereonav.common.method import stereo
 
 log = logging.getLogger(__name__)
 
 METHODS = ("stereonav", "bm", "sgbm")
 #: StereoSGBM block size used here (StereoBM uses the stereonav window, 19 by default)
 SGBM_BLOCK = 5
-
-
-class UsageError(Exception):
-    """Bad input from the command line: one line on stderr, exit code 2."""
 
 
 def build_parser() -> argparse.ArgumentParser:

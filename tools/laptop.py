@@ -25,8 +25,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from common import keys
-from common.bus import install_stop_handlers, setup_logging
+from stereonav.common.logic.process import install_stop_handlers, setup_logging
+from stereonav.common.wire import keys
 
 log = logging.getLogger(__name__)
 
@@ -84,7 +84,7 @@ def plan(args: argparse.Namespace) -> list[Child]:
     services = ["decide"] + (["disparity"] if args.with_disparity else [])
     children = []
     for service in services:
-        argv = [sys.executable, "-m", "tools.cli", service, "--robot", args.robot]
+        argv = [sys.executable, "-m", "stereonav.tools.cli", service, "--robot", args.robot]
         for endpoint in args.connect:
             argv += ["--connect", endpoint]
         if args.config:

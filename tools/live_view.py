@@ -8,7 +8,7 @@ frame rate, and a plot of the recent angle and move-backwards indicator. Endpoin
 ``/events`` (server-sent events: one ``direction`` event per decision), ``/state.json``
 (latest decision, recent history, counters). The server binds only to the address given.
 
-Imported by :func:`tools.view.main` only for ``--live``.
+Imported by :func:`stereonav.tools.view.main` only for ``--live``.
 """
 
 from __future__ import annotations
@@ -30,8 +30,13 @@ from urllib.parse import parse_qs, urlsplit
 
 import cv2
 
-from common import bus, keys, messages, render, traversability
-from tools.view import ViewError
+from stereonav.common.bus.config import BusError, check_robot, zenoh_config
+from stereonav.common.bus.session import run_session
+from stereonav.common.logic.process import run_until_signal
+from stereonav.common.media import render
+from stereonav.common.method import traversability
+from stereonav.common.wire import keys, messages
+from stereonav.tools.view import ViewError
 
 log = logging.getLogger(__name__)
 
@@ -214,7 +219,7 @@ class LiveState:
 
 
 def _web_file(name: str) -> bytes:
-    return (resources.files("tools") / "web" / name).read_bytes()
+    return (resources.files("stereonav.tools") / "web" / name).read_bytes()
 
 
 _STATIC = {
@@ -360,8 +365,8 @@ def make_server(state: LiveState, host: str, port: int) -> ThreadingHTTPServer:
 
 def serve_live(args: argparse.Namespace, host: str, port: int) -> int:
     """Serve the live page until SIGINT/SIGTERM."""
-    robot = bus.check_robot(args)
-    conf = bus.zenoh_config(args)
+    robot = check_robot(args)
+    conf = zenoh_config(args)
     state = LiveState(robot, border=args.border)
     server = make_server(state, host, port)
     if host not in ("127.0.0.1", "::1", "localhost"):
@@ -384,14 +389,14 @@ def serve_live(args: argparse.Namespace, host: str, port: int) -> int:
         bound = server.server_address
         print(f"live view of robot {robot}: http://{_url_host(host)}:{bound[1]}/",
               file=sys.stderr, flush=True)
-        bus.run_until_signal(stop, period=0.2)
+        run_until_signal(stop, period=0.2)
         for sub in subs:
             sub.undeclare()
 
     try:
         try:
-            return bus.run_session(conf, body, what="view", stop=state.stop)
-        except bus.BusError as exc:
+            return run_session(conf, body, what="view", stop=state.stop)
+        except BusError as exc:
             print(f"stereonav view: {exc}", file=sys.stderr)
             return 1
     finally:

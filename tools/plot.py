@@ -20,8 +20,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from common import messages, process, render
-from common.recording import CorruptRecordingError, Recording, RecordingError
+from stereonav.common.logic import process
+from stereonav.common.media import render
+from stereonav.common.media.recording import CorruptRecordingError, Recording, RecordingError
+from stereonav.common.wire import messages
 
 log = logging.getLogger(__name__)
 

@@ -20,8 +20,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
-from common import bus, keys, messages
-from common.recording import KINDS, Recorder, RecordingError
+from stereonav.common.bus.config import BusError, add_zenoh_arguments, check_robot, zenoh_config
+from stereonav.common.bus.session import run_session
+from stereonav.common.logic.process import setup_logging
+from stereonav.common.media.recording import KINDS, Recorder, RecordingError
+from stereonav.common.wire import keys, messages
 
 log = logging.getLogger(__name__)
 
@@ -98,17 +101,17 @@ def build_parser() -> argparse.ArgumentParser:
                         help="stop by itself after S seconds")
     parser.add_argument("-f", "--force", action="store_true", help="overwrite OUT if it exists")
     parser.add_argument("-q", "--quiet", action="store_true", help="no live count on stderr")
-    bus.add_zenoh_arguments(parser, allow_wildcard_robot=True)
+    add_zenoh_arguments(parser, allow_wildcard_robot=True)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    bus.setup_logging(args.verbose)
+    setup_logging(args.verbose)
     try:
         topics = parse_topics(args.topics)
-        robot = bus.check_robot(args)
+        robot = check_robot(args)
         out = Path(args.out)
         if out.exists() and not args.force:
             raise ValueError(f"{out} exists (use --force to overwrite)")
@@ -116,8 +119,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError(f"no folder {out.parent} for {out.name}")
         if args.duration is not None and args.duration <= 0:
             raise ValueError("--duration must be > 0 seconds")
-        conf = bus.zenoh_config(args)
-    except (ValueError, bus.BusError) as exc:
+        conf = zenoh_config(args)
+    except (ValueError, BusError) as exc:
         print(f"stereonav record: {exc}", file=sys.stderr)
         return 2
 
@@ -137,8 +140,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                 log.error("cannot finish %s: %s", out, exc)
 
     try:
-        return bus.run_session(conf, body, what="record")
-    except bus.BusError as exc:
+        return run_session(conf, body, what="record")
+    except BusError as exc:
         print(f"stereonav record: {exc}", file=sys.stderr)
         return 1
 

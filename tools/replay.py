@@ -18,9 +18,18 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from common import bus, keys, messages
-from common.pacing import ProgressBar, StampPacer, parse_rate
-from common.recording import KINDS, Recording, RecordingError
+from stereonav.common.bus.config import (
+    BusError,
+    add_zenoh_arguments,
+    check_robot,
+    zenoh_config,
+    zenoh_encoding,
+)
+from stereonav.common.bus.session import run_session, wait_for_subscriber
+from stereonav.common.logic.pacing import ProgressBar, StampPacer, parse_rate
+from stereonav.common.logic.process import setup_logging
+from stereonav.common.media.recording import KINDS, Recording, RecordingError
+from stereonav.common.wire import keys, messages
 
 log = logging.getLogger(__name__)
 
@@ -67,7 +76,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="do not wait for a subscriber before the first message")
     parser.add_argument("--wait-timeout", type=float, default=None, metavar="S",
                         help="start anyway after S seconds without a subscriber")
-    bus.add_zenoh_arguments(parser, allow_wildcard_robot=True)
+    add_zenoh_arguments(parser, allow_wildcard_robot=True)
     parser.set_defaults(robot="*")
     for action in parser._actions:          # the shared flag, with its meaning here
         if action.dest == "robot":
@@ -77,19 +86,19 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    bus.setup_logging(args.verbose)
+    setup_logging(args.verbose)
     try:
         rate = parse_rate(args.rate)
         topics = parse_topics(args.topics)
-        robot = bus.check_robot(args)
+        robot = check_robot(args)
         robot_as = keys.validate_robot(args.robot_as) if args.robot_as else None
         if args.from_s < 0:
             raise ReplayError("--from must be >= 0 seconds")
         if args.wait_timeout is not None and args.wait_timeout < 0:
             raise ReplayError("--wait-timeout must be >= 0")
-        conf = bus.zenoh_config(args)
+        conf = zenoh_config(args)
         run = Recording(args.run)
-    except (ValueError, bus.BusError) as exc:
+    except (ValueError, BusError) as exc:
         print(f"stereonav replay: {exc}", file=sys.stderr)
         return 2
     with run:
@@ -111,10 +120,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                   "--robot", file=sys.stderr)
             return 2
         try:
-            return bus.run_session(conf, lambda session, stop: replay(
+            return run_session(conf, lambda session, stop: replay(
                 session, run, channels, args, rate, robot, robot_as, topics, stop),
                 what="replay")
-        except (bus.BusError, RecordingError) as exc:   # e.g. a damaged chunk partway
+        except (BusError, RecordingError) as exc:   # e.g. a damaged chunk partway
             print(f"stereonav replay: {exc}", file=sys.stderr)
             return 1
 
@@ -129,13 +138,13 @@ def replay(session: Any, run: Recording, channels: list[Any], args: argparse.Nam
     def publisher(kind: str, key: str) -> Any:
         if key not in publishers:
             publishers[key] = session.declare_publisher(   # BLOCK: a replay loses nothing
-                key, encoding=messages.zenoh_encoding(kind), express=True,
+                key, encoding=zenoh_encoding(kind), express=True,
                 congestion_control=zenoh.CongestionControl.BLOCK)
         return publishers[key]
 
     for c in channels:                      # declared up front: subscribers can match them
         publisher(c.kind, _KEY_OF[c.kind](robot_as) if robot_as else c.topic)
-    if not args.no_wait and not bus.wait_for_subscriber(list(publishers.values()), stop,
+    if not args.no_wait and not wait_for_subscriber(list(publishers.values()), stop,
                                                         args.wait_timeout):
         if stop.is_set():
             return 0

@@ -24,17 +24,16 @@ import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from common import keys
-from common.bus import (
+from stereonav.common.bus.config import (
     BusError,
     add_zenoh_arguments,
     check_robot,
     describe,
-    install_stop_handlers,
-    open_session,
-    setup_logging,
     zenoh_config,
 )
+from stereonav.common.bus.session import open_session
+from stereonav.common.logic.process import install_stop_handlers, setup_logging
+from stereonav.common.wire import keys
 
 log = logging.getLogger(__name__)
 

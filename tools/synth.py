@@ -18,7 +18,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from common import process, scenes
+from stereonav.common.datasets import scenes
+from stereonav.common.logic import process
 
 log = logging.getLogger(__name__)
 

@@ -23,8 +23,12 @@ from typing import Any
 import cv2
 import numpy as np
 
-from common import bus, fuzzy, messages, render, traversability
-from common.recording import CorruptRecordingError, Recording, RecordingError
+from stereonav.common.bus.config import BusError, add_zenoh_arguments
+from stereonav.common.logic.process import setup_logging
+from stereonav.common.media import render
+from stereonav.common.media.recording import CorruptRecordingError, Recording, RecordingError
+from stereonav.common.method import fuzzy, traversability
+from stereonav.common.wire import messages
 
 log = logging.getLogger(__name__)
 
@@ -183,19 +187,19 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--serve", default="127.0.0.1:8080", metavar="HOST:PORT",
                         help="address of the live page (default 127.0.0.1:8080; binds only "
                              "there)")
-    bus.add_zenoh_arguments(parser)
+    add_zenoh_arguments(parser)
     return parser
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    bus.setup_logging(args.verbose)
+    setup_logging(args.verbose)
     try:
         if args.live:
             if args.run or args.output:
                 raise ViewError("--live takes no RUN.mcap or -o")
-            from tools import live_view
+            from stereonav.tools import live_view
 
             host, port = live_view.parse_address(args.serve)
             return live_view.serve_live(args, host, port)
@@ -208,7 +212,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     except CorruptRecordingError as exc:       # damage found partway: a failure, not usage
         print(f"stereonav view: {exc}", file=sys.stderr)
         return 1
-    except (ViewError, RecordingError, ValueError, bus.BusError) as exc:
+    except (ViewError, RecordingError, ValueError, BusError) as exc:
         print(f"stereonav view: {exc}", file=sys.stderr)
         return 2
     if n == 0:

@@ -1,7 +1,7 @@
 """A deliberately plain re-implementation of METHOD.md section 3, for cross-checking.
 
 Written from the METHOD text alone, with Python loops and floats, sharing nothing with
-``common.fuzzy`` (no import of it). Slow on purpose: clarity over speed.
+``stereonav.common.method.fuzzy`` (no import of it). Slow on purpose: clarity over speed.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Zenoh helpers (common/bus.py): flags -> config, counters, status, freshest subscription."""
+"""Zenoh helpers (common/bus/): flags -> config, counters, status, freshest subscription."""
 
 from __future__ import annotations
 
@@ -16,12 +16,30 @@ import pytest
 import zenoh
 from conftest import free_port
 
-from common import bus, keys
+from stereonav.common.bus.config import (
+    BusError,
+    add_zenoh_arguments,
+    check_endpoint,
+    check_robot,
+    short_error,
+    zenoh_config,
+)
+from stereonav.common.bus.session import (
+    open_session,
+    run_session,
+    undeclare_all,
+    wait_for_subscriber,
+)
+from stereonav.common.bus.shell import FreshestSubscriber, Publishers, ServiceShell
+from stereonav.common.bus.status import declare_alive, declare_status, query_status, wait_alive
+from stereonav.common.logic.counters import Counters
+from stereonav.common.logic.stats import RateLimitedLog
+from stereonav.common.wire import keys
 
 
 def _args(*argv: str, wildcard: bool = False) -> argparse.Namespace:
     parser = argparse.ArgumentParser()
-    bus.add_zenoh_arguments(parser, allow_wildcard_robot=wildcard)
+    add_zenoh_arguments(parser, allow_wildcard_robot=wildcard)
     return parser.parse_args(list(argv))
 
 
@@ -32,7 +50,7 @@ def _get(conf: zenoh.Config, key: str):
 # --------------------------------------------------------------------------- config
 
 def test_connect_means_client_without_multicast_and_fast_retry():
-    conf = bus.zenoh_config(_args("--connect", "tcp/127.0.0.1:7447"))
+    conf = zenoh_config(_args("--connect", "tcp/127.0.0.1:7447"))
     assert _get(conf, "mode") == "client"
     assert _get(conf, "connect/endpoints") == ["tcp/127.0.0.1:7447"]
     assert _get(conf, "scouting/multicast/enabled") is False
@@ -44,36 +62,36 @@ def test_connect_means_client_without_multicast_and_fast_retry():
 
 def test_lease_defaults_to_one_second_unless_the_file_sets_it(tmp_path):
     for argv in ((), ("--connect", "tcp/127.0.0.1:7447")):
-        conf = bus.zenoh_config(_args(*argv))
+        conf = zenoh_config(_args(*argv))
         assert _get(conf, "transport/link/tx/lease") == 1000
         assert _get(conf, "transport/link/tx/keep_alive") == 4
-    assert _get(bus.zenoh_config(_args("--listen", "tcp/127.0.0.1:7447"), mode="router"),
+    assert _get(zenoh_config(_args("--listen", "tcp/127.0.0.1:7447"), mode="router"),
                 "transport/link/tx/lease") == 1000
     assert _get(zenoh.Config(), "transport/link/tx/lease") == 10000   # zenoh's own default
     path = tmp_path / "z.json5"
     path.write_text("{ transport: { link: { tx: { lease: 3000, keep_alive: 3 } } } }")
-    conf = bus.zenoh_config(_args("--config", str(path)))
+    conf = zenoh_config(_args("--config", str(path)))
     assert _get(conf, "transport/link/tx/lease") == 3000
     assert _get(conf, "transport/link/tx/keep_alive") == 3
 
 
 def test_no_connect_is_a_peer_with_zenoh_discovery():
-    conf = bus.zenoh_config(_args())
+    conf = zenoh_config(_args())
     assert _get(conf, "mode") == "peer"
     assert _get(conf, "scouting/multicast/enabled") is None  # zenoh's default (on)
 
 
 def test_peer_on_loopback_listens_on_loopback_only():
-    conf = bus.zenoh_config(_args("--mode", "peer", "--connect", "tcp/127.0.0.1:7447"))
+    conf = zenoh_config(_args("--mode", "peer", "--connect", "tcp/127.0.0.1:7447"))
     assert _get(conf, "mode") == "peer"
     assert _get(conf, "listen/endpoints") == ["tcp/127.0.0.1:0"]
-    conf = bus.zenoh_config(_args("--mode", "peer", "--connect", "tcp/127.0.0.1:7447",
+    conf = zenoh_config(_args("--mode", "peer", "--connect", "tcp/127.0.0.1:7447",
                                   "--listen", "tcp/127.0.0.1:9000"))
     assert _get(conf, "listen/endpoints") == ["tcp/127.0.0.1:9000"]
 
 
 def test_router_mode_is_forced_by_the_caller():
-    conf = bus.zenoh_config(_args("--listen", "tcp/127.0.0.1:7447"), mode="router")
+    conf = zenoh_config(_args("--listen", "tcp/127.0.0.1:7447"), mode="router")
     assert _get(conf, "mode") == "router"
     assert _get(conf, "listen/endpoints") == ["tcp/127.0.0.1:7447"]
 
@@ -87,43 +105,43 @@ def test_config_file_is_read_and_the_flags_override_it(tmp_path):
                  period_max_ms: 4000, period_increase_factor: 2 } },
       scouting: { multicast: { enabled: true } },
     }""")
-    conf = bus.zenoh_config(_args("--config", str(path)))
+    conf = zenoh_config(_args("--config", str(path)))
     assert _get(conf, "mode") == "peer"                         # the file's mode stands
     assert _get(conf, "connect/retry")["period_max_ms"] == 4000  # the file's choice stands
     assert _get(conf, "scouting/multicast/enabled") is True
-    conf = bus.zenoh_config(_args("--config", str(path), "--mode", "client",
+    conf = zenoh_config(_args("--config", str(path), "--mode", "client",
                                   "--connect", "tcp/127.0.0.1:2222"))
     assert _get(conf, "mode") == "client"
     assert _get(conf, "connect/endpoints") == ["tcp/127.0.0.1:2222"]
 
 
 def test_bad_config_and_endpoints_are_clear_errors(tmp_path):
-    with pytest.raises(bus.BusError, match="no such file"):
-        bus.zenoh_config(_args("--config", str(tmp_path / "missing.json5")))
+    with pytest.raises(BusError, match="no such file"):
+        zenoh_config(_args("--config", str(tmp_path / "missing.json5")))
     bad = tmp_path / "bad.json5"
     bad.write_text("{ mode: ")
-    with pytest.raises(bus.BusError, match="not a usable zenoh config"):
-        bus.zenoh_config(_args("--config", str(bad)))
-    with pytest.raises(bus.BusError,
+    with pytest.raises(BusError, match="not a usable zenoh config"):
+        zenoh_config(_args("--config", str(bad)))
+    with pytest.raises(BusError,
                        match="bad endpoint 'nonsense': expected PROTO/ADDRESS") as err:
-        bus.zenoh_config(_args("--connect", "nonsense"))
+        zenoh_config(_args("--connect", "nonsense"))
     assert " at /" not in str(err.value)          # no Rust source location
 
 
 def test_robot_flag_is_validated():
-    assert bus.check_robot(_args("--robot", "r-1")) == "r-1"
-    assert bus.check_robot(_args()) == "robot"
-    with pytest.raises(bus.BusError, match="bad robot id"):
-        bus.check_robot(_args("--robot", "*"))
-    assert bus.check_robot(_args("--robot", "*", wildcard=True)) == "*"
-    with pytest.raises(bus.BusError):
-        bus.check_robot(_args("--robot", "a/b", wildcard=True))
+    assert check_robot(_args("--robot", "r-1")) == "r-1"
+    assert check_robot(_args()) == "robot"
+    with pytest.raises(BusError, match="bad robot id"):
+        check_robot(_args("--robot", "*"))
+    assert check_robot(_args("--robot", "*", wildcard=True)) == "*"
+    with pytest.raises(BusError):
+        check_robot(_args("--robot", "a/b", wildcard=True))
 
 
 # --------------------------------------------------------------------------- counters
 
 def test_counters_status_fields():
-    c = bus.Counters("disparity", "r1")
+    c = Counters("disparity", "r1")
     c.on_received("r1")
     c.on_received("r2")
     c.on_dropped()
@@ -153,21 +171,21 @@ def test_wait_for_subscriber_until_one_matches_or_timeout_or_stop():
     pubs = [FakePublisher("stereonav/r/pair"), FakePublisher("stereonav/r/direction")]
     stop = threading.Event()
     t = time.monotonic()
-    assert bus.wait_for_subscriber(pubs, stop, timeout=0.1) is False
+    assert wait_for_subscriber(pubs, stop, timeout=0.1) is False
     assert 0.1 <= time.monotonic() - t < 1.0
     threading.Timer(0.05, lambda: setattr(pubs[1].matching_status, "matching", True)).start()
-    assert bus.wait_for_subscriber(pubs, stop, timeout=5) is True
+    assert wait_for_subscriber(pubs, stop, timeout=5) is True
     pubs[1].matching_status.matching = False
     threading.Timer(0.05, stop.set).start()
     t = time.monotonic()
-    assert bus.wait_for_subscriber(pubs, stop) is False    # no timeout: until stopped
+    assert wait_for_subscriber(pubs, stop) is False    # no timeout: until stopped
     assert time.monotonic() - t < 1.0
 
 
 def test_open_session_gives_up_after_timeout_without_a_router():
-    conf = bus.zenoh_config(_args("--connect", f"tcp/127.0.0.1:{free_port()}"))
+    conf = zenoh_config(_args("--connect", f"tcp/127.0.0.1:{free_port()}"))
     t0 = time.monotonic()
-    assert bus.open_session(conf, threading.Event(), timeout=0.3) is None
+    assert open_session(conf, threading.Event(), timeout=0.3) is None
     assert time.monotonic() - t0 < 2
 
 
@@ -180,7 +198,7 @@ def two_peers():
     a.insert_json5("mode", '"peer"')
     a.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
     a.insert_json5("scouting/multicast/enabled", "false")
-    b = bus.zenoh_config(_args("--mode", "peer", "--connect", f"tcp/127.0.0.1:{port}"))
+    b = zenoh_config(_args("--mode", "peer", "--connect", f"tcp/127.0.0.1:{port}"))
     with zenoh.open(a) as sa, zenoh.open(b) as sb:
         time.sleep(0.3)
         yield sa, sb
@@ -189,8 +207,8 @@ def two_peers():
 @pytest.mark.slow
 def test_freshest_subscriber_keeps_only_the_newest_per_robot(two_peers):
     sa, sb = two_peers
-    counters = bus.Counters("t", "*")
-    sub = bus.FreshestSubscriber(sa, keys.pair_key("*"), counters)
+    counters = Counters("t", "*")
+    sub = FreshestSubscriber(sa, keys.pair_key("*"), counters)
     try:
         time.sleep(0.3)
         for i in range(20):
@@ -212,21 +230,21 @@ def test_freshest_subscriber_keeps_only_the_newest_per_robot(two_peers):
 @pytest.mark.slow
 def test_status_queryable_and_liveliness(two_peers):
     sa, sb = two_peers
-    counters = bus.Counters("decide", "r1")
+    counters = Counters("decide", "r1")
     counters.on_rejected("bad_version", "v=2")
-    q = bus.declare_status(sa, keys.status_key("r1", "decide"), counters, {"stale_ms": 500},
+    q = declare_status(sa, keys.status_key("r1", "decide"), counters, {"stale_ms": 500},
                            extra=lambda: {"stale": ["r1"]})
-    token = bus.declare_alive(sa, "r1", "decide")
+    token = declare_alive(sa, "r1", "decide")
     try:
         time.sleep(0.3)
-        (status,) = bus.query_status(sb, "*", "*")
+        (status,) = query_status(sb, "*", "*")
         assert status["service"] == "decide" and status["rejected"] == {"bad_version": 1}
         assert status["params"] == {"stale_ms": 500} and status["stale"] == ["r1"]
-        assert bus.wait_alive(sb, [keys.alive_key("r1", "decide")], timeout=3) == set()
-        assert bus.wait_alive(sb, [keys.alive_key("r1", "camera")], timeout=0.2) == {
+        assert wait_alive(sb, [keys.alive_key("r1", "decide")], timeout=3) == set()
+        assert wait_alive(sb, [keys.alive_key("r1", "camera")], timeout=0.2) == {
             keys.alive_key("r1", "camera")}
     finally:
-        bus.undeclare_all(token, q)
+        undeclare_all(token, q)
 
 
 @pytest.mark.slow
@@ -234,7 +252,7 @@ def test_publishers_declare_one_per_key(two_peers):
     sa, sb = two_peers
     got: list[str] = []
     sub = sa.declare_subscriber("stereonav/*/direction", lambda s: got.append(str(s.key_expr)))
-    pubs = bus.Publishers(sb, zenoh.Encoding("application/msgpack"), limit=2)
+    pubs = Publishers(sb, zenoh.Encoding("application/msgpack"), limit=2)
     try:
         time.sleep(0.3)
         for robot in ("a", "b", "c", "a"):
@@ -252,20 +270,20 @@ def test_publishers_declare_one_per_key(two_peers):
 @pytest.mark.slow
 def test_service_shell_serves_the_freshest_and_is_alive_only_while_ready(two_peers):
     sa, sb = two_peers
-    counters = bus.Counters("disparity", "r1")
+    counters = Counters("disparity", "r1")
     got: list[tuple[str, bytes]] = []
     out = sb.declare_subscriber("stereonav/*/disparity",
                                 lambda s: got.append((str(s.key_expr), s.payload.to_bytes())))
     stop = threading.Event()
     ticks: list[int] = []
-    shell = bus.ServiceShell(sa, "disparity", "r1", in_key=keys.pair_key,
+    shell = ServiceShell(sa, "disparity", "r1", in_key=keys.pair_key,
                              out_key=keys.disparity_key,
                              encoding=zenoh.Encoding("application/msgpack"),
                              counters=counters, params={"p": 1})
     try:
-        assert bus.wait_alive(sb, [keys.alive_key("r1", "disparity")], timeout=0.3)
+        assert wait_alive(sb, [keys.alive_key("r1", "disparity")], timeout=0.3)
         shell.ready()
-        assert bus.wait_alive(sb, [keys.alive_key("r1", "disparity")], timeout=3) == set()
+        assert wait_alive(sb, [keys.alive_key("r1", "disparity")], timeout=3) == set()
 
         def handle(robot: str, payload: bytes, recv_ns: int) -> None:
             assert recv_ns > 0
@@ -279,7 +297,7 @@ def test_service_shell_serves_the_freshest_and_is_alive_only_while_ready(two_pee
         while not got and time.monotonic() < deadline:
             time.sleep(0.01)
         assert got == [(keys.disparity_key("r1"), b"out:p0")]
-        (status,) = bus.query_status(sb, "r1", "disparity")
+        (status,) = query_status(sb, "r1", "disparity")
         assert status["received"] == 1 and status["params"] == {"p": 1}
         stop.set()
         loop.join(2)
@@ -291,11 +309,11 @@ def test_service_shell_serves_the_freshest_and_is_alive_only_while_ready(two_pee
     # The undeclarations reach the other peer asynchronously: wait for them to land.
     deadline = time.monotonic() + 5
     while time.monotonic() < deadline and not (
-            bus.wait_alive(sb, [keys.alive_key("r1", "disparity")], timeout=0)
-            and bus.query_status(sb, "r1", "disparity", timeout=0.3) == []):
+            wait_alive(sb, [keys.alive_key("r1", "disparity")], timeout=0)
+            and query_status(sb, "r1", "disparity", timeout=0.3) == []):
         time.sleep(0.05)
-    assert bus.wait_alive(sb, [keys.alive_key("r1", "disparity")], timeout=0)
-    assert bus.query_status(sb, "r1", "disparity", timeout=0.3) == []
+    assert wait_alive(sb, [keys.alive_key("r1", "disparity")], timeout=0)
+    assert query_status(sb, "r1", "disparity", timeout=0.3) == []
 
 
 def test_run_session_runs_the_body_and_returns_its_code():
@@ -310,24 +328,24 @@ def test_run_session_runs_the_body_and_returns_its_code():
             calls.append(f"body {type(session).__name__} {stop.is_set()}")
             return 3
 
-        assert bus.run_session(conf, body, what="t",
+        assert run_session(conf, body, what="t",
                                before_open=lambda: calls.append("before")) == 3
         assert calls == ["before", "body Session False"]
-        assert bus.run_session(conf, lambda s, e: None, what="t") == 0
+        assert run_session(conf, lambda s, e: None, what="t") == 0
         stopped = threading.Event()
         stopped.set()                               # a signal came before the session
-        assert bus.run_session(conf, body, what="t", stop=stopped) == 0
+        assert run_session(conf, body, what="t", stop=stopped) == 0
         assert len(calls) == 2
-        busy = bus.zenoh_config(_args("--connect", f"tcp/127.0.0.1:{free_port()}"))
-        assert bus.run_session(busy, body, what="t", timeout=0.3) == 0   # no router
+        busy = zenoh_config(_args("--connect", f"tcp/127.0.0.1:{free_port()}"))
+        assert run_session(busy, body, what="t", timeout=0.3) == 0   # no router
         with socket.socket() as taken:                # a port already in use
             taken.bind(("127.0.0.1", 0))
             taken.listen()
             port = taken.getsockname()[1]
-            bad = bus.zenoh_config(_args("--listen", f"tcp/127.0.0.1:{port}"), mode="router")
+            bad = zenoh_config(_args("--listen", f"tcp/127.0.0.1:{port}"), mode="router")
             bad.insert_json5("scouting/multicast/enabled", "false")
-            with pytest.raises(bus.BusError, match="cannot open a zenoh session") as err:
-                bus.run_session(bad, body, what="t")
+            with pytest.raises(BusError, match="cannot open a zenoh session") as err:
+                run_session(bad, body, what="t")
             assert "Address already in use" in str(err.value)
             assert str(err.value).count("[") == str(err.value).count("]")
         assert len(calls) == 2
@@ -337,11 +355,10 @@ def test_run_session_runs_the_body_and_returns_its_code():
 
 
 def test_reject_counts_by_reason_and_logs_one_line_a_second(caplog):
-    from common import pipeline
-    from common.messages import MessageError
+    from stereonav.common.wire.messages import MessageError
 
-    counters = bus.Counters("decide", "r1")
-    limiter = pipeline.RateLimitedLog(logging.getLogger("t.reject"), period_s=60)
+    counters = Counters("decide", "r1")
+    limiter = RateLimitedLog(logging.getLogger("t.reject"), period_s=60)
     caplog.set_level(logging.WARNING, logger="t.reject")
     for _ in range(3):
         counters.reject(MessageError("bad_version", "v=2"), "disparity",
@@ -357,8 +374,8 @@ def test_reject_counts_by_reason_and_logs_one_line_a_second(caplog):
     "unixsock-stream//tmp/zenoh.sock", "ws/127.0.0.1:8080",
 ])
 def test_good_endpoints_pass(endpoint: str) -> None:
-    assert bus.check_endpoint(endpoint) == endpoint
-    conf = bus.zenoh_config(_args("--connect", endpoint))
+    assert check_endpoint(endpoint) == endpoint
+    conf = zenoh_config(_args("--connect", endpoint))
     assert _get(conf, "connect/endpoints") == [endpoint]
 
 
@@ -375,19 +392,19 @@ def test_good_endpoints_pass(endpoint: str) -> None:
     ("tcp/", "no address"),
 ])
 def test_bad_endpoints_are_bus_errors(endpoint: str, why: str) -> None:
-    with pytest.raises(bus.BusError, match=f"^bad endpoint '{re.escape(endpoint)}': "
+    with pytest.raises(BusError, match=f"^bad endpoint '{re.escape(endpoint)}': "
                                            f".*{re.escape(why)}"):
-        bus.check_endpoint(endpoint)
+        check_endpoint(endpoint)
     for flag in ("--connect", "--listen"):
-        with pytest.raises(bus.BusError, match=re.escape(why)):
-            bus.zenoh_config(_args(flag, "tcp/127.0.0.1:7447", flag, endpoint))
+        with pytest.raises(BusError, match=re.escape(why)):
+            zenoh_config(_args(flag, "tcp/127.0.0.1:7447", flag, endpoint))
 
 
 def test_short_error_drops_locations_and_leaves_brackets_balanced() -> None:
     raw = ("Can not create a new TCP listener bound to tcp/127.0.0.1:45163: [127.0.0.1:45163:"
            " Address already in use (os error 98) at /root/.cargo/git/zenoh-link-commons/src/"
            "tcp.rs:61.] at /root/.cargo/git/zenoh-link-tcp/src/unicast.rs:338.")
-    assert bus.short_error(RuntimeError(raw)) == (
+    assert short_error(RuntimeError(raw)) == (
         "Can not create a new TCP listener bound to tcp/127.0.0.1:45163: 127.0.0.1:45163:"
         " Address already in use (os error 98)")
-    assert bus.short_error(RuntimeError("a [b] c at /x.rs:1")) == "a [b] c"
+    assert short_error(RuntimeError("a [b] c at /x.rs:1")) == "a [b] c"

@@ -1,11 +1,11 @@
-"""common.evaluation: Middlebury-style scores on hand-made maps with known answers."""
+"""datasets/evaluation.py: Middlebury-style scores on hand-made maps with known answers."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from common.evaluation import (
+from stereonav.common.datasets.evaluation import (
     EvaluationError,
     decode_ground_truth,
     evaluate,

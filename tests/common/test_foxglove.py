@@ -1,4 +1,4 @@
-"""Foxglove companions of stereonav messages (common/foxglove.py); their channels in a real
+"""Foxglove companions of stereonav messages (common/media/foxglove.py); their channels in a real
 recording: tests/common/test_recording.py."""
 
 from __future__ import annotations
@@ -11,7 +11,8 @@ import cv2
 import numpy as np
 import pytest
 
-from common import foxglove, messages, render
+from stereonav.common.media import foxglove, render
+from stereonav.common.wire import messages
 
 STAMP = 1_700_000_000_123_456_789
 
@@ -73,7 +74,7 @@ def test_direction_companion_is_flat_json_with_every_required_field() -> None:
 def test_a_bad_pair_gives_no_companion_and_one_warning(caplog: pytest.LogCaptureFixture) -> None:
     bad = messages.Pair(robot="r1", seq=9, stamp_ns=STAMP, width=4, height=4,
                         encoding="mono8", left=b"\0" * 3, right=b"\0" * 3)
-    with caplog.at_level(logging.WARNING, logger="common.foxglove"):
+    with caplog.at_level(logging.WARNING, logger="stereonav.common.media.foxglove"):
         assert foxglove.companions("pair", bad) == []
     assert len(caplog.records) == 1 and "seq 9" in caplog.text
     assert foxglove.companions("other", bad) == []

@@ -10,8 +10,8 @@ import pytest
 # tests/common is on sys.path (pytest's default rootdir-less 'prepend' import mode)
 from fuzzy_reference import reference_decide
 
-from common import fuzzy
-from common.fuzzy import (
+from stereonav.common.method import fuzzy
+from stereonav.common.method.fuzzy import (
     ACTIONS,
     DEFAULT_SYSTEM,
     Decision,

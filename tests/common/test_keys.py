@@ -2,7 +2,7 @@ from __future__ import annotations
 
 import pytest
 
-from common import keys
+from stereonav.common.wire import keys
 
 
 def test_topic_keys():

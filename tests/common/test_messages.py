@@ -11,7 +11,8 @@ import msgpack
 import numpy as np
 import pytest
 
-from common import messages as M
+from stereonav.common.bus.config import zenoh_encoding
+from stereonav.common.wire import messages as M
 
 ROOT = Path(__file__).resolve().parents[2]
 BIG_STAMP = 2**62 + 123_456_789          # > 2^53: must survive exactly
@@ -89,7 +90,7 @@ def test_schema_and_encoding_strings():
 
 def test_zenoh_encoding_has_schema():
     zenoh = pytest.importorskip("zenoh")
-    enc = M.zenoh_encoding("direction")
+    enc = zenoh_encoding("direction")
     assert isinstance(enc, zenoh.Encoding)
     assert str(enc) == "application/msgpack;stereonav.Direction.v1"
     assert enc == zenoh.Encoding("application/msgpack;stereonav.Direction.v1")
@@ -98,7 +99,7 @@ def test_zenoh_encoding_has_schema():
 def test_importable_and_usable_without_zenoh():
     code = (
         "import sys; sys.modules['zenoh'] = None\n"
-        "from common import messages as M\n"
+        "from stereonav.common.wire import messages as M\n"
         "d = M.Direction('r', 0, 1, 0.0, 0.5, 'forward', 1.0, 2.0, 3.0, 4.0)\n"
         "assert M.decode_direction(M.encode_direction(d)) == d\n"
         "print(M.encoding_string('pair'))\n"
@@ -529,7 +530,7 @@ def test_published_over_zenoh_with_its_schema(port):
         sub = session.declare_subscriber("stereonav/*/direction", zenoh.handlers.FifoChannel(4))
         try:
             session.put("stereonav/r1/direction", M.encode_direction(d),
-                        encoding=M.zenoh_encoding("direction"))
+                        encoding=zenoh_encoding("direction"))
             session.put("stereonav/r1/direction", M.encode_direction(d))
             first = sub.recv()
             second = sub.recv()

@@ -1,4 +1,4 @@
-"""Pacing publication (fixed rate, recorded stamps) and the progress line (common/pacing.py)."""
+"""Pacing publication (fixed rate, recorded stamps) and the progress line."""
 
 from __future__ import annotations
 
@@ -9,8 +9,14 @@ import time
 import pytest
 from conftest import FakeClock
 
-from common import pacing
-from common.pacing import PacingError, ProgressBar, RatePacer, StampPacer, format_progress
+from stereonav.common.logic import pacing
+from stereonav.common.logic.pacing import (
+    PacingError,
+    ProgressBar,
+    RatePacer,
+    StampPacer,
+    format_progress,
+)
 
 # --------------------------------------------------------------------------- RatePacer
 

@@ -1,4 +1,4 @@
-"""The services' logic without Zenoh (common/pipeline.py)."""
+"""The services' logic without Zenoh (common/logic/pipeline.py)."""
 
 from __future__ import annotations
 
@@ -9,9 +9,22 @@ import numpy as np
 import pytest
 from conftest import FakeClock
 
-from common import messages, pipeline, stereo, traversability
-from common.messages import Camera, MessageError
-from common.pipeline import DecideParams, FailSafe, LatestSlots
+from stereonav.common.errors import UsageError
+from stereonav.common.logic.decide import (
+    DecideParams,
+    decide_from_disparity,
+    stop_direction,
+    threshold_for,
+)
+from stereonav.common.logic.disparity import check_key_robot, process_pair
+from stereonav.common.logic.errors import PipelineError
+from stereonav.common.logic.failsafe import FailSafe
+from stereonav.common.logic.process import parse_size
+from stereonav.common.logic.slots import LatestSlots
+from stereonav.common.logic.stats import RateLimitedLog, RecentTimes, percentiles
+from stereonav.common.method import stereo, traversability
+from stereonav.common.wire import messages
+from stereonav.common.wire.messages import Camera, MessageError
 
 
 def _pair(w: int = 160, h: int = 120, shift: int = 8, seq: int = 3, **kw) -> messages.Pair:
@@ -41,7 +54,7 @@ def test_process_pair_keeps_identity_and_measures_the_shift():
     cam = Camera(277.0, 0.12)
     pair = _pair(camera=cam)
     params = stereo.StereoParams(max_disparity=16)
-    disp = pipeline.process_pair(pair, params)
+    disp = process_pair(pair, params)
     assert (disp.robot, disp.seq, disp.stamp_ns, disp.camera) == ("r1", 3, 123_456, cam)
     assert (disp.width, disp.height, disp.max_disparity) == (160, 120, 16)
     arr = messages.disparity_array(disp)
@@ -54,20 +67,20 @@ def test_process_pair_keeps_identity_and_measures_the_shift():
 def test_process_pair_rejects_images_too_small_for_the_parameters():
     pair = _pair(w=40, h=30)
     with pytest.raises(MessageError) as err:
-        pipeline.process_pair(pair, stereo.StereoParams(max_disparity=64))
+        process_pair(pair, stereo.StereoParams(max_disparity=64))
     assert err.value.reason == "bad_field"
 
 
 def test_process_pair_rejects_beyond_max_size():
     with pytest.raises(MessageError) as err:
-        pipeline.process_pair(_pair(), max_size=(100, 100))
+        process_pair(_pair(), max_size=(100, 100))
     assert err.value.reason == "too_large"
 
 
 # --------------------------------------------------------------------------- decide
 
 def test_decide_open_scene_is_forward_with_latency_from_the_stamp():
-    d = pipeline.decide_from_disparity(_disp(0), now_ns=1_025_000_000)
+    d = decide_from_disparity(_disp(0), now_ns=1_025_000_000)
     assert (d.robot, d.seq, d.stamp_ns) == ("r1", 7, 1_000_000_000)
     assert d.action == "forward" and d.angle_deg == 0.0 and d.backward == pytest.approx(0.5)
     assert d.latency_ms == pytest.approx(25.0)
@@ -76,43 +89,43 @@ def test_decide_open_scene_is_forward_with_latency_from_the_stamp():
 
 def test_decide_obstacle_left_and_centre_turns_right():
     # inner area x in [20, 180): windows 53 px wide from 20: left [20, 73), centre [73, 126)
-    d = pipeline.decide_from_disparity(_disp(50, region=(0, 126)))
+    d = decide_from_disparity(_disp(50, region=(0, 126)))
     assert (d.left_pct, d.center_pct, d.right_pct) == (100.0, 100.0, 0.0)
     assert d.action == "right" and d.angle_deg > 15
 
 
 def test_everything_near_means_backward_and_the_threshold_flag_matters():
     disp = _disp(50)
-    assert pipeline.decide_from_disparity(disp).action == "backward"
+    assert decide_from_disparity(disp).action == "backward"
     # 50 px at D=64 is 202 in 8 bits: a threshold above that sees nothing near
-    assert pipeline.decide_from_disparity(disp, DecideParams(threshold=210)).action == "forward"
-    assert pipeline.decide_from_disparity(disp, DecideParams(threshold_px=50)).action == \
+    assert decide_from_disparity(disp, DecideParams(threshold=210)).action == "forward"
+    assert decide_from_disparity(disp, DecideParams(threshold_px=50)).action == \
         "forward"
-    assert pipeline.decide_from_disparity(disp, DecideParams(threshold_px=49)).action == \
+    assert decide_from_disparity(disp, DecideParams(threshold_px=49)).action == \
         "backward"
 
 
 def test_backward_threshold_changes_the_action():
     disp = _disp(50)
     high = DecideParams(backward_threshold=0.99)
-    assert pipeline.decide_from_disparity(disp, high).action != "backward"
+    assert decide_from_disparity(disp, high).action != "backward"
 
 
 def test_near_m_uses_the_camera_of_the_message_or_the_flags():
     cam = Camera(277.0, 0.12)            # d = 50 px is 0.66 m away
     disp = _disp(50, camera=cam)
-    assert pipeline.decide_from_disparity(disp, DecideParams(near_m=0.6)).action == "forward"
+    assert decide_from_disparity(disp, DecideParams(near_m=0.6)).action == "forward"
     with pytest.raises(MessageError, match="closer than the nearest"):
-        pipeline.decide_from_disparity(disp, DecideParams(near_m=0.3))
-    assert pipeline.decide_from_disparity(disp, DecideParams(near_m=1.0)).action == "backward"
+        decide_from_disparity(disp, DecideParams(near_m=0.3))
+    assert decide_from_disparity(disp, DecideParams(near_m=1.0)).action == "backward"
     bare = _disp(50)
     with pytest.raises(MessageError) as err:
-        pipeline.decide_from_disparity(bare, DecideParams(near_m=1.0))
+        decide_from_disparity(bare, DecideParams(near_m=1.0))
     assert err.value.reason == "missing_field"
     flags = DecideParams(near_m=1.0, focal_px=277.0, baseline_m=0.12)
-    assert pipeline.decide_from_disparity(bare, flags).action == "backward"
+    assert decide_from_disparity(bare, flags).action == "backward"
     expect = traversability.threshold_from_distance(1.0, 277.0, 0.12, 64)
-    assert pipeline.threshold_for(bare, flags) == pytest.approx(expect)
+    assert threshold_for(bare, flags) == pytest.approx(expect)
 
 
 @pytest.mark.parametrize("kwargs, words", [
@@ -124,12 +137,12 @@ def test_near_m_uses_the_camera_of_the_message_or_the_flags():
     ({"border": -1}, ">= 0"),
 ])
 def test_bad_decide_parameters_say_what_to_change(kwargs, words):
-    with pytest.raises(pipeline.PipelineError, match=words):
+    with pytest.raises(PipelineError, match=words):
         DecideParams(**kwargs)
 
 
 def test_stop_direction_carries_the_last_input():
-    d = pipeline.stop_direction("r1", "no disparity for 600 ms", seq=9, stamp_ns=10**9,
+    d = stop_direction("r1", "no disparity for 600 ms", seq=9, stamp_ns=10**9,
                                 now_ns=10**9 + 600_000_000)
     assert d.action == "stop" and d.stale and d.reason.startswith("no disparity")
     assert (d.seq, d.stamp_ns, d.latency_ms) == (9, 10**9, pytest.approx(600.0))
@@ -233,25 +246,25 @@ def test_failsafe_a_map_received_before_the_loss_does_not_end_it():
 
 
 def test_failsafe_rejects_nonpositive_stale_ms():
-    with pytest.raises(pipeline.PipelineError, match="stale-ms"):
+    with pytest.raises(PipelineError, match="stale-ms"):
         FailSafe(0)
 
 
 # --------------------------------------------------------------------------- helpers
 
 def test_parse_size():
-    assert pipeline.parse_size("640x480") == (640, 480)
-    assert pipeline.parse_size("64X48") == (64, 48)
+    assert parse_size("640x480") == (640, 480)
+    assert parse_size("64X48") == (64, 48)
     for bad in ("640", "ax4", "0x5", "1x2x3"):
-        with pytest.raises(pipeline.PipelineError):
-            pipeline.parse_size(bad)
+        with pytest.raises(UsageError):
+            parse_size(bad)
 
 
 def test_rate_limited_log_holds_back_a_flood(caplog):
     import logging
 
     clock = FakeClock()
-    limited = pipeline.RateLimitedLog(logging.getLogger("t"), period_s=1.0, clock=clock)
+    limited = RateLimitedLog(logging.getLogger("t"), period_s=1.0, clock=clock)
     with caplog.at_level(logging.WARNING, "t"):
         assert limited.warning("a", "bad %d", 1)
         assert not limited.warning("a", "bad %d", 2)
@@ -263,9 +276,9 @@ def test_rate_limited_log_holds_back_a_flood(caplog):
 
 
 def test_percentiles_and_recent_times():
-    p = pipeline.percentiles(range(1, 101))
+    p = percentiles(range(1, 101))
     assert p["p50"] == pytest.approx(50.5) and p["max"] == 100
-    rt = pipeline.RecentTimes(n=3)
+    rt = RecentTimes(n=3)
     assert rt.summary()["p50"] is None
     for v in (1, 2, 3, 100):
         rt.add(v)
@@ -274,7 +287,7 @@ def test_percentiles_and_recent_times():
 
 
 def test_check_key_robot_names_both_robots():
-    pipeline.check_key_robot("pair", "r1", "r1")
+    check_key_robot("pair", "r1", "r1")
     with pytest.raises(MessageError, match="pair of robot 'r2' published on robot 'r1'") as err:
-        pipeline.check_key_robot("pair", "r2", "r1")
+        check_key_robot("pair", "r2", "r1")
     assert err.value.reason == "bad_field"

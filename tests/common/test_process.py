@@ -1,4 +1,4 @@
-"""Process setup without Zenoh (common/process.py): logging, and Zenoh's log only when used."""
+"""Process setup without Zenoh (common/logic/process.py): logging, signals, sizes."""
 
 from __future__ import annotations
 
@@ -8,12 +8,11 @@ import signal
 import subprocess
 import sys
 import threading
-import types
 from pathlib import Path
 
 import pytest
 
-from common import bus, process
+from stereonav.common.logic import process
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -32,7 +31,8 @@ NO_ZENOH = {
 
 _PROBE = """
 import json, logging, sys
-from tools import cli
+from stereonav.tools import cli
+from stereonav.common.logic.process import install_stop_handlers, run_until_signal, setup_logging
 code = cli.main(json.loads(sys.argv[1]))
 print(json.dumps([code, "zenoh" in sys.modules, bool(logging.getLogger().handlers)]))
 """
@@ -54,20 +54,6 @@ def test_commands_without_zenoh_do_not_import_it(name: str) -> None:
 
 def test_a_zenoh_command_loads_zenoh_and_its_log() -> None:
     assert _probe("echo", "--robot", "a/b") == [2, True, True]
-
-
-def test_zenoh_log_only_when_asked_or_already_imported(monkeypatch: pytest.MonkeyPatch) -> None:
-    calls: list[str] = []
-    fake = types.SimpleNamespace(init_log_from_env_or=calls.append)
-    monkeypatch.setitem(sys.modules, "zenoh", fake)
-    process.setup_logging(0, zenoh_log=False)
-    assert calls == []
-    process.setup_logging(0)                  # zenoh imported: its log is set up too
-    process.setup_logging(0, zenoh_log=True)
-    assert calls == ["error", "error"]
-    monkeypatch.delitem(sys.modules, "zenoh")
-    process.setup_logging(0)                  # not imported: left alone, not loaded
-    assert calls == ["error", "error"] and "zenoh" not in sys.modules
 
 
 def test_stop_handlers_set_the_event_on_sigterm() -> None:
@@ -92,9 +78,3 @@ def test_run_until_signal_ticks_until_stopped() -> None:
 
     process.run_until_signal(stop, tick, period=0.01)
     assert len(ticks) == 3
-
-
-def test_bus_reexports_the_same_functions() -> None:
-    assert bus.setup_logging is process.setup_logging
-    assert bus.install_stop_handlers is process.install_stop_handlers
-    assert bus.run_until_signal is process.run_until_signal

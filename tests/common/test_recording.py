@@ -13,8 +13,9 @@ import pytest
 from conftest import chunk_spans, damage_a_chunk, flip_middle_of_a_chunk
 from mcap.reader import make_reader
 
-from common import keys, messages, recording, render, sources
-from common.recording import McapPairSource, Recorder, Recording, RecordingError
+from stereonav.common.media import recording, render, sources
+from stereonav.common.media.recording import McapPairSource, Recorder, Recording, RecordingError
+from stereonav.common.wire import keys, messages
 
 T0 = 1_700_000_000_000_000_000
 PERIOD = 100_000_000          # 10 fps

@@ -5,7 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from common import messages, render, traversability
+from stereonav.common.media import render
+from stereonav.common.method import traversability
+from stereonav.common.wire import messages
 
 W, H = 200, 120
 

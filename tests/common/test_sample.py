@@ -1,6 +1,6 @@
 """The bundled sample: the contract the end-to-end tests rely on.
 
-Every frame of ``common/sample`` must give its manifest's expected action when run through
+Every frame of ``common/datasets/sample`` must give its manifest's expected action when run through
 stereo (D = 64) + traversability + fuzzy, and the generator must reproduce it.
 """
 
@@ -12,10 +12,10 @@ import cv2
 import numpy as np
 import pytest
 
-from common import scenes
-from common.fuzzy import decide
-from common.stereo import StereoParams, compute_disparity
-from common.traversability import traversability
+from stereonav.common.datasets import scenes
+from stereonav.common.method.fuzzy import decide
+from stereonav.common.method.stereo import StereoParams, compute_disparity
+from stereonav.common.method.traversability import traversability
 
 ACTIONS = ["forward"] * 12 + ["right"] * 12 + ["left"] * 12 + ["forward"] * 12 + ["backward"] * 12
 

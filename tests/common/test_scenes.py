@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from common import scenes
-from common.scenes import Box, Scene, SceneCamera, SceneError
+from stereonav.common.datasets import scenes
+from stereonav.common.datasets.scenes import Box, Scene, SceneCamera, SceneError
 
 CAM = SceneCamera()
 

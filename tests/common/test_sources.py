@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from conftest import damage_a_chunk
 
-from common.sources import (
+from stereonav.common.media.sources import (
     Frame,
     FrameSource,
     Rectifier,
@@ -382,9 +382,9 @@ def test_calibration_errors(tmp_path: Path) -> None:
 
 
 def test_mcap_recording(tmp_path: Path) -> None:
-    """``.mcap`` goes to common.recording.McapPairSource; start/count/size still apply."""
-    from common import messages
-    from common.recording import Recorder
+    """``.mcap`` goes to the MCAP pair source; start/count/size still apply."""
+    from stereonav.common.media.recording import Recorder
+    from stereonav.common.wire import messages
 
     path = tmp_path / "run.mcap"
     cam = messages.Camera(80.0, 0.12)
@@ -414,8 +414,8 @@ def test_mcap_recording(tmp_path: Path) -> None:
 
 
 def test_a_junk_or_damaged_mcap_is_a_source_error(tmp_path: Path) -> None:
-    from common import messages
-    from common.recording import Recorder
+    from stereonav.common.media.recording import Recorder
+    from stereonav.common.wire import messages
 
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"definitely not a recording\n" * 20)

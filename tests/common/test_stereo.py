@@ -1,4 +1,4 @@
-"""common.stereo against the float64 reference (tests/common/stereo_reference.py)."""
+"""method/stereo.py against the float64 reference (tests/common/stereo_reference.py)."""
 
 from __future__ import annotations
 
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 import stereo_reference as ref  # tests/common/, on sys.path under pytest
 
-from common import stereo
-from common.evaluation import decode_ground_truth, evaluate
-from common.stereo import StereoParams, compute_disparity, enhance, warm_up
+from stereonav.common.datasets.evaluation import decode_ground_truth, evaluate
+from stereonav.common.method import stereo
+from stereonav.common.method.stereo import StereoParams, compute_disparity, enhance, warm_up
 
 ROOT = Path(__file__).resolve().parents[2]
 MIDDLEBURY = ROOT / "tests" / "data" / "middlebury"
@@ -322,7 +322,7 @@ def test_peak_memory_of_one_640x480_pair_at_d128_in_a_fresh_process():
         """
         import json, resource, sys
         import numpy as np
-        from common.stereo import StereoParams, compute_disparity
+        from stereonav.common.method.stereo import StereoParams, compute_disparity
         rng = np.random.default_rng(0)
         left = rng.integers(0, 256, (480, 640), dtype=np.uint8)
         right = np.roll(left, -7, axis=1)
@@ -455,7 +455,7 @@ def test_a_forked_child_computes_the_same_map():
 def test_read_only_input_reuses_the_warmed_up_kernels():
     # Services decode pairs as read-only np.frombuffer views; numba would compile a second
     # specialisation for them (seconds, on the first frame) unless they are normalised.
-    from common import _stereo_kernels as kernels
+    from stereonav.common.method import _kernels as kernels
 
     params = StereoParams(max_disparity=16)
     warm_up(params)

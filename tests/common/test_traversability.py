@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from common.traversability import (
+from stereonav.common.method.traversability import (
     Traversability,
     TraversabilityError,
     disparity_from_threshold,

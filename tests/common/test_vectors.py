@@ -16,7 +16,7 @@ import msgpack
 import numpy as np
 import pytest
 
-from common import keys, messages
+from stereonav.common.wire import keys, messages
 
 VECTORS = Path(__file__).resolve().parents[1] / "vectors"
 REQUIRED = {"pair_mono8_camera", "pair_png_replayed", "disparity", "direction_forward",

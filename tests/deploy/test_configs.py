@@ -81,20 +81,21 @@ def test_plain_router_and_clients_work_together(router: str) -> None:
 
 
 def test_shipped_tls_configs_are_what_certs_writes() -> None:
-    pytest.importorskip("cryptography", reason="common.certs needs 'cryptography'")
-    from common.certs import shipped_configs
+    pytest.importorskip("cryptography", reason="stereonav.common.bus.certs needs 'cryptography'")
+    from stereonav.common.bus.certs import shipped_configs
 
     for name, text in shipped_configs().items():
         shipped = (DEPLOY / "tls" / f"{name}.json5").read_text()
         assert shipped == text, (
-            f"deploy/tls/{name}.json5 is out of date: python -c \"from common.certs import "
+            f"deploy/tls/{name}.json5 is out of date: python -c \"from stereonav.common.bus.certs "
+            f"import "
             f"write_shipped_configs; write_shipped_configs('deploy/tls')\"")
 
 
 @pytest.mark.slow
 def test_shipped_tls_configs_work_with_generated_certificates(tmp_path: Path) -> None:
     pytest.importorskip("cryptography", reason="stereonav certs needs 'cryptography'")
-    from tools import cli
+    from stereonav.tools import cli
 
     certs = tmp_path / "certs"
     assert cli.main(["certs", str(certs)]) == 0

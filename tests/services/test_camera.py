@@ -13,14 +13,15 @@ import pytest
 import zenoh
 from conftest import damage_a_chunk
 
-from common import keys, messages, scenes
-from services import camera
+from stereonav.common.datasets import scenes
+from stereonav.common.wire import keys, messages
+from stereonav.services import camera
 
 ROBOT = "robot"
 
 
 def _run(*argv: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "tools.cli", "camera", *argv],
+    return subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "camera", *argv],
                           capture_output=True, text=True, timeout=60)
 
 
@@ -43,7 +44,7 @@ def test_bad_input_is_exit_2_with_one_clear_line(argv, words):
 
 
 def test_finite_sources_block_on_congestion_and_live_devices_drop():
-    from common import sources
+    from stereonav.common.media import sources
 
     with sources.open_source("sample", count=2) as src:
         assert camera.congestion_control(src) == zenoh.CongestionControl.BLOCK
@@ -161,7 +162,7 @@ def test_left_and_right_globs_name_the_files_of_a_folder(cluster, tmp_path):
 
 
 def _recording(path, n: int = 12, chunk_size: int = 4000) -> None:
-    from common.recording import Recorder
+    from stereonav.common.media.recording import Recorder
 
     rng = np.random.default_rng(0)
     with Recorder(path, foxglove=False, chunk_size=chunk_size) as rec:

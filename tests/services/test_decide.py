@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 from conftest import repack
 
-from common import keys, messages, pipeline
-from services import decide
+from stereonav.common.logic.decide import DecideParams
+from stereonav.common.wire import keys, messages
+from stereonav.services import decide
 
 ROBOT = "robot"
 
@@ -61,7 +62,7 @@ class Feeder:
     (["--backward-threshold", "3"], "0..1"),
 ])
 def test_bad_flags_are_exit_2(argv, words):
-    out = subprocess.run([sys.executable, "-m", "tools.cli", "decide", *argv],
+    out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "decide", *argv],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and words in out.stderr and "Traceback" not in out.stderr
 
@@ -72,7 +73,7 @@ def test_parser_defaults():
 
 
 class _Pubs:
-    """Stands in for bus.Publishers: records what would be published."""
+    """Stands in for Publishers: records what would be published."""
 
     def __init__(self) -> None:
         self.sent: list[tuple[str, bytes]] = []
@@ -82,7 +83,7 @@ class _Pubs:
 
 
 def test_the_first_stop_of_each_stale_episode_is_logged_and_the_resumption(caplog):
-    svc = decide.DecideService(None, ROBOT, pipeline.DecideParams(), 300, (4096, 4096),
+    svc = decide.DecideService(None, ROBOT, DecideParams(), 300, (4096, 4096),
                                threading.Event())
     pubs = _Pubs()
     caplog.set_level(logging.INFO, logger=decide.log.name)

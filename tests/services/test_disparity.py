@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from conftest import repack
 
-from common import keys, messages
-from services import disparity
+from stereonav.common.wire import keys, messages
+from stereonav.services import disparity
 
 ROBOT = "robot"
 
@@ -46,7 +46,7 @@ def test_parser_flags_reach_the_stereo_parameters():
      "bad endpoint 'tcp/127.0.0.1:notaport': port must be a number 0..65535"),
 ])
 def test_bad_flags_are_exit_2(argv, words):
-    out = subprocess.run([sys.executable, "-m", "tools.cli", "disparity", *argv],
+    out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "disparity", *argv],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and words in out.stderr and "Traceback" not in out.stderr
 

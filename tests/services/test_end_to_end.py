@@ -6,7 +6,8 @@ import time
 
 import pytest
 
-from common import keys, messages, scenes
+from stereonav.common.datasets import scenes
+from stereonav.common.wire import keys, messages
 
 pytestmark = pytest.mark.slow
 

@@ -3,7 +3,7 @@ comes back (two network namespaces), a hung service (SIGSTOP), a publisher at 3x
 sustainable rate for 60 s.
 
 Every process runs with the shipped configs (deploy/zenoh/): lease 1 s, keep-alive every
-250 ms, connect retry <= 250 ms; one test checks that common/bus.py's own defaults (no
+250 ms, connect retry <= 250 ms; one test checks that common/bus/'s own defaults (no
 --config) give the same lease. Timings are asserted with margins for a loaded 2-core
 machine; the numbers are printed (pytest -s) for docs/deploy.md.
 """
@@ -28,8 +28,9 @@ import pytest
 import zenoh
 from procs import Cluster, Proc
 
-from common import keys, messages
-from common.messages import Direction
+from stereonav.common.bus.config import zenoh_encoding
+from stereonav.common.wire import keys, messages
+from stereonav.common.wire.messages import Direction
 
 pytestmark = pytest.mark.slow
 
@@ -257,7 +258,7 @@ def test_a_hung_service_is_noticed_and_decide_stops(cluster: Cluster, service: s
 
 def test_without_config_files_a_hung_service_loses_its_token_within_the_lease(
         cluster: Cluster) -> None:
-    """common/bus.py's own defaults (no --config anywhere) give the same 1 s lease."""
+    """common/bus/'s own defaults (no --config anywhere) give the same 1 s lease."""
     c = cluster
     c.start_router()
     proc = c.start_service("decide", robot=ROBOT)
@@ -281,7 +282,7 @@ def test_without_config_files_a_hung_service_loses_its_token_within_the_lease(
 # --------------------------------------------------------------------------- overload
 
 def _sample_frames(count: int = 12) -> list[tuple[np.ndarray, np.ndarray]]:
-    from common.sources import open_source
+    from stereonav.common.media.sources import open_source
 
     source = open_source("sample")
     try:
@@ -302,7 +303,7 @@ class Publisher(threading.Thread):
                  rate: float) -> None:
         super().__init__(daemon=True)
         self.pub = session.declare_publisher(keys.pair_key(ROBOT),
-                                             encoding=messages.zenoh_encoding(messages.PAIR))
+                                             encoding=zenoh_encoding(messages.PAIR))
         self.frames = frames
         self.rate = rate
         self.sent = 0
@@ -471,7 +472,7 @@ class NsProcs:
         self.procs: list[Proc] = []
 
     def start(self, ns: str, name: str, *args: str, code: str | None = None) -> Proc:
-        run = ["-c", code] if code else ["-m", "tools.cli", name]
+        run = ["-c", code] if code else ["-m", "stereonav.tools.cli", name]
         argv = ["ip", "netns", "exec", ns, sys.executable, *run, *args]
         env = {**os.environ, "PYTHONUNBUFFERED": "1", "PYTHONPATH": str(ROOT)}
         proc = Proc(name, argv, self.tmp_path / f"{ns}-{name}-{len(self.procs)}.log", env)
@@ -491,7 +492,7 @@ class NsProcs:
 #: the laptop side could receive it over Zenoh: decide is a client of the robot's router.
 DECIDE_PROBE = """
 import sys, time
-import services.decide as decide
+import stereonav.services.decide as decide
 publish_stop = decide.DecideService.publish_stop
 def probe(self, *args, **kwargs):
     print(f"STOP {time.monotonic():.6f}", flush=True)

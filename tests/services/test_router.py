@@ -1,4 +1,4 @@
-"""``stereonav router``, and how fast services find it (common/bus.py defaults)."""
+"""``stereonav router``, and how fast services find it (common/bus/ defaults)."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pytest
 import zenoh
 from conftest import free_port
 
-from services import router
+from stereonav.services import router
 
 pytestmark = pytest.mark.slow
 
@@ -26,7 +26,8 @@ def test_router_prints_its_endpoint_and_stops_on_sigterm(cluster):
 
 
 def test_bad_listen_endpoint_is_a_usage_error():
-    out = subprocess.run([sys.executable, "-m", "tools.cli", "router", "--listen", "bogus"],
+    out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "router", "--listen",
+                          "bogus"],
                          capture_output=True, text=True, timeout=30)
     assert out.returncode == 2
     assert "bad endpoint 'bogus': expected PROTO/ADDRESS" in out.stderr
@@ -35,7 +36,7 @@ def test_bad_listen_endpoint_is_a_usage_error():
 
 def test_port_in_use_is_a_clear_failure(cluster):
     cluster.start_router()
-    out = subprocess.run([sys.executable, "-m", "tools.cli", "router", "--listen",
+    out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "router", "--listen",
                           cluster.endpoint], capture_output=True, text=True, timeout=30)
     assert out.returncode == 1
     assert "cannot open a zenoh session" in out.stderr and "Traceback" not in out.stderr

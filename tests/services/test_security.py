@@ -19,9 +19,9 @@ pytest.importorskip("cryptography", reason="stereonav certs needs 'cryptography'
                                            "(pip install -e '.[security]')")
 import zenoh
 
-from common.certs import PUBLISHERS
+from stereonav.common.bus.certs import PUBLISHERS
+from stereonav.tools import cli
 from tests.conftest import free_port
-from tools import cli
 
 pytestmark = pytest.mark.slow
 
@@ -176,7 +176,7 @@ def test_the_pipeline_runs_over_mutual_tls_with_one_flag_each(
     lists the three services."""
     from procs import Cluster
 
-    from common import messages
+    from stereonav.common.wire import messages
 
     port = free_port()
     endpoint = f"tls/127.0.0.1:{port}"

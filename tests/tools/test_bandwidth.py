@@ -1,4 +1,4 @@
-"""``python -m tools.bandwidth``: message sizes per encoding and the Mbit/s they need."""
+"""``python -m stereonav.tools.bandwidth``: message sizes per encoding and the Mbit/s they need."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tools import bandwidth
+from stereonav.tools import bandwidth
 
 
 def test_sizes_follow_the_encodings() -> None:

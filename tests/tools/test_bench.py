@@ -9,7 +9,7 @@ import types
 import numpy as np
 import pytest
 
-from tools import bench
+from stereonav.tools import bench
 
 TINY = ["--sizes", "96x40", "112x32", "--disparities", "16", "32", "--runs", "1"]
 
@@ -72,10 +72,10 @@ def test_bad_size_syntax_is_a_usage_error(capsys):
 
 def test_pipeline_flag_dispatches_to_bench_pipeline(monkeypatch):
     calls: list[list[str]] = []
-    fake = types.ModuleType("tools.bench_pipeline")
+    fake = types.ModuleType("stereonav.tools.bench_pipeline")
     fake.main = lambda argv=None: calls.append(list(argv)) or 7  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "tools.bench_pipeline", fake)
-    import tools
+    monkeypatch.setitem(sys.modules, "stereonav.tools.bench_pipeline", fake)
+    from stereonav import tools
 
     monkeypatch.setattr(tools, "bench_pipeline", fake, raising=False)
     assert bench.main(["--pipeline", "--seconds", "3"]) == 7

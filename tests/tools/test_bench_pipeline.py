@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from tools import bench_pipeline
+from stereonav.tools import bench_pipeline
 
 
 def test_memory_of_this_process():
@@ -29,7 +29,7 @@ def test_bad_flags_are_exit_2(argv, words, capsys):
 
 @pytest.mark.slow
 def test_smoke_run_prints_json_with_every_field():
-    out = subprocess.run([sys.executable, "-m", "tools.cli", "bench", "--pipeline",
+    out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "bench", "--pipeline",
                           "--seconds", "0.5", "--sizes", "160x120", "--json"],
                          capture_output=True, text=True, timeout=180)
     assert out.returncode == 0, out.stdout + out.stderr

@@ -17,8 +17,8 @@ from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
-from common import certs
-from tools import cli
+from stereonav.common.bus import certs
+from stereonav.tools import cli
 
 
 def _load(path: Path) -> x509.Certificate:

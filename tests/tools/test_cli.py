@@ -4,7 +4,7 @@ import importlib.util
 import subprocess
 import sys
 
-from tools import cli
+from stereonav.tools import cli
 
 
 def test_help_lists_every_command(capsys):
@@ -32,7 +32,7 @@ def test_every_command_module_exists_and_has_main():
 def test_dispatcher_imports_only_the_chosen_command():
     # Starting the CLI must not drag in heavy modules it does not need.
     code = (
-        "import sys; from tools import cli; "
+        "import sys; from stereonav.tools import cli; "
         "assert cli.main(['--help']) == 0; "
         "heavy = [m for m in ('cv2', 'zenoh', 'numba', 'numpy') if m in sys.modules]; "
         "print('HEAVY', heavy)"

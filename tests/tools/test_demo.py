@@ -8,8 +8,8 @@ import sys
 
 import pytest
 
-from common import messages
-from tools import demo
+from stereonav.common.wire import messages
+from stereonav.tools import demo
 
 
 def test_summary_counts_agreement_and_latency():
@@ -46,7 +46,7 @@ def test_a_port_in_use_is_exit_2_before_anything_starts(capsys):
 
 @pytest.mark.slow
 def test_demo_runs_from_another_folder_and_every_decision_agrees(tmp_path):
-    out = subprocess.run([sys.executable, "-m", "tools.cli", "demo"], capture_output=True,
+    out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "demo"], capture_output=True,
                          text=True, timeout=120, cwd=tmp_path)
     assert out.returncode == 0, out.stdout + out.stderr
     lines = out.stdout.splitlines()

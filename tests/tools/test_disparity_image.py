@@ -7,8 +7,8 @@ import cv2
 import numpy as np
 import pytest
 
-from common import fuzzy, stereo, traversability
-from tools import cli, disparity_image
+from stereonav.common.method import fuzzy, stereo, traversability
+from stereonav.tools import cli, disparity_image
 
 H, W = 240, 320
 BACK_D, PATCH_D = 5, 40          # background far, patch near (>= 30 at D = 64)

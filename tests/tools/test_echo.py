@@ -9,8 +9,8 @@ import time
 
 import pytest
 
-from common import keys, messages
-from tools import echo
+from stereonav.common.wire import keys, messages
+from stereonav.tools import echo
 
 
 def _direction(seq: int, stale: bool = False) -> messages.Direction:
@@ -33,7 +33,7 @@ def test_json_format_is_the_wire_map():
 
 
 def test_bad_flags_are_exit_2():
-    out = subprocess.run([sys.executable, "-m", "tools.cli", "echo", "--count", "0"],
+    out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "echo", "--count", "0"],
                          capture_output=True, text=True, timeout=60)
     assert out.returncode == 2 and "--count must be >= 1" in out.stderr
 

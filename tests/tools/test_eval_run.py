@@ -7,9 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from common import messages, scenes
-from common.recording import Recorder
-from tools import eval_run
+from stereonav.common.datasets import scenes
+from stereonav.common.media.recording import Recorder
+from stereonav.common.wire import messages
+from stereonav.tools import eval_run
 
 EXPECTED = scenes.expected_actions()
 N = len(EXPECTED)

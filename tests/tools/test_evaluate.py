@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tools import evaluate
+from stereonav.tools import evaluate
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "middlebury"
 TSUKUBA = DATA / "tsukuba"

@@ -16,8 +16,8 @@ from pathlib import Path
 import pytest
 import zenoh
 
+from stereonav.tools import laptop
 from tests.conftest import free_port
-from tools import laptop
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -28,7 +28,8 @@ def test_plan_builds_each_child_command(tmp_path: Path) -> None:
          "--decide-args", "--stale-ms 300", "-v"])
     children = laptop.plan(args)
     assert [c.service for c in children] == ["decide", "disparity"]
-    assert children[0].argv[1:] == ["-m", "tools.cli", "decide", "--robot", "r1", "--connect",
+    assert children[0].argv[1:] == ["-m", "stereonav.tools.cli", "decide", "--robot", "r1",
+                                    "--connect",
                                     "tcp/10.0.0.2:7447", "-v", "--stale-ms", "300"]
     assert children[1].argv[3:] == ["disparity", "--robot", "r1", "--connect",
                                     "tcp/10.0.0.2:7447", "-v"]
@@ -80,7 +81,8 @@ def _laptop(port: int) -> Iterator[tuple[subprocess.Popen[str], dict[str, int]]]
     """``stereonav laptop --with-disparity`` and its children's pids; whatever happens,
     the laptop process and every child are gone afterwards."""
     proc = subprocess.Popen(
-        [sys.executable, "-m", "tools.cli", "laptop", "--connect", f"tcp/127.0.0.1:{port}",
+        [sys.executable, "-m", "stereonav.tools.cli", "laptop", "--connect",
+         f"tcp/127.0.0.1:{port}",
          "--with-disparity"],
         cwd=ROOT, stdout=subprocess.PIPE, text=True,
         env={**os.environ, "PYTHONPATH": str(ROOT)})

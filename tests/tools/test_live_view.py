@@ -23,9 +23,9 @@ import numpy as np
 import pytest
 import zenoh
 
-from common import messages
+from stereonav.common.wire import messages
+from stereonav.tools import live_view
 from tests.conftest import free_port
-from tools import live_view
 
 ROOT = Path(__file__).resolve().parents[2]
 W, H = 160, 120
@@ -291,7 +291,7 @@ def test_page_in_headless_chromium_shows_live_frames(tmp_path: Path) -> None:
     stop = threading.Event()
     with zenoh.open(conf) as session:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "tools.cli", "view", "--live", "--serve",
+            [sys.executable, "-m", "stereonav.tools.cli", "view", "--live", "--serve",
              f"127.0.0.1:{hport}", "--connect", f"tcp/127.0.0.1:{zport}"],
             cwd=ROOT, env={**os.environ, "PYTHONUNBUFFERED": "1"},
             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)

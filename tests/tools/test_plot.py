@@ -8,9 +8,9 @@ import cv2
 import numpy as np
 import pytest
 
-from common import messages
-from common.recording import Recorder, Recording
-from tools import plot
+from stereonav.common.media.recording import Recorder, Recording
+from stereonav.common.wire import messages
+from stereonav.tools import plot
 
 T0 = 1_700_000_000_000_000_000
 

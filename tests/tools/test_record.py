@@ -18,10 +18,11 @@ import pytest
 import zenoh
 from mcap.reader import make_reader
 
-from common import keys, messages
-from common.recording import Recording
+from stereonav.common.bus.config import zenoh_encoding
+from stereonav.common.media.recording import Recording
+from stereonav.common.wire import keys, messages
+from stereonav.tools import record
 from tests.conftest import free_port
-from tools import record
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -43,7 +44,7 @@ def router() -> Iterator[tuple[zenoh.Session, int]]:
 
 def start_cli(*args: str) -> subprocess.Popen[str]:
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    return subprocess.Popen([sys.executable, "-m", "tools.cli", *args], cwd=ROOT, env=env,
+    return subprocess.Popen([sys.executable, "-m", "stereonav.tools.cli", *args], cwd=ROOT, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 
@@ -74,7 +75,7 @@ def frame_messages(robot: str, i: int, stamp: int) -> dict[str, bytes]:
 def publish_run(session: zenoh.Session, robots: tuple[str, ...], n: int, period: float,
                 kinds: tuple[str, ...] = ("pair", "disparity", "direction")) -> list[int]:
     pubs = {(r, k): session.declare_publisher(f"stereonav/{r}/{k}",
-                                              encoding=messages.zenoh_encoding(k))
+                                              encoding=zenoh_encoding(k))
             for r in robots for k in kinds}
     for pub in pubs.values():
         wait_matching(pub)
@@ -196,7 +197,7 @@ def test_record_stops_after_duration(router: tuple[zenoh.Session, int], tmp_path
     _, port = router
     out = tmp_path / "empty.mcap"
     t = time.monotonic()
-    proc = subprocess.run([sys.executable, "-m", "tools.cli", "record", str(out),
+    proc = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "record", str(out),
                            "--duration", "0.5", "--connect", f"tcp/127.0.0.1:{port}"],
                           cwd=ROOT, capture_output=True, text=True, timeout=30)
     assert proc.returncode == 0, proc.stderr

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 from conftest import chunk_spans, flip_middle_of_a_chunk
 
-from common import keys, messages
-from common.recording import Recorder, Recording
-from tools import eval_run, plot, replay, view
+from stereonav.common.media.recording import Recorder, Recording
+from stereonav.common.wire import keys, messages
+from stereonav.tools import eval_run, plot, replay, view
 
 ROBOT = "robot"
 N = 30                 # sample frames recorded (of 60): forward, right, left
@@ -235,7 +235,7 @@ def test_retarget_rewrites_the_robot_field() -> None:
 
 def test_camera_rate_and_from_are_for_recordings_only(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    from services import camera
+    from stereonav.services import camera
 
     assert camera.main(["--source", "sample", "--rate", "2"]) == 2
     assert "--rate and --from apply to RUN.mcap sources only" in capsys.readouterr().err

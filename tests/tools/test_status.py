@@ -8,9 +8,11 @@ from collections.abc import Iterator
 import pytest
 import zenoh
 
-from common import bus, keys
+from stereonav.common.bus.status import declare_alive, declare_status
+from stereonav.common.logic.counters import Counters
+from stereonav.common.wire import keys
+from stereonav.tools import status
 from tests.conftest import free_port
-from tools import status
 
 
 def test_rows_merge_tokens_and_statuses() -> None:
@@ -90,7 +92,7 @@ def test_status_lists_live_services_and_counters(router: int,
         entities = []
         for robot, service, processed in (("r1", "camera", 30), ("r1", "disparity", 20),
                                           ("r2", "camera", 7)):
-            counters = bus.Counters(service, robot)
+            counters = Counters(service, robot)
             for _ in range(processed):
                 counters.on_received(robot)
                 counters.on_processed()
@@ -98,9 +100,9 @@ def test_status_lists_live_services_and_counters(router: int,
             counters.on_rejected("bad_version", "v=9 is not supported")
             counters.on_rejected("bad_version", "v=9 is not supported")
             counters.on_rejected("not_msgpack", "garbage")
-            entities.append(bus.declare_status(session, keys.status_key(robot, service),
+            entities.append(declare_status(session, keys.status_key(robot, service),
                                                counters, {"max_disparity": 64}))
-            entities.append(bus.declare_alive(session, robot, service))
+            entities.append(declare_alive(session, robot, service))
         # a token without a status queryable (a service still starting, or a foreign one)
         entities.append(session.liveliness().declare_token("stereonav/r1/alive/decide"))
 

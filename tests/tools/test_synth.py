@@ -9,8 +9,8 @@ import cv2
 import numpy as np
 import pytest
 
-from common import scenes
-from tools import synth
+from stereonav.common.datasets import scenes
+from stereonav.tools import synth
 
 
 def test_writes_sequence(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -97,7 +97,7 @@ def test_refuses_foreign_folder(tmp_path: Path, capsys: pytest.CaptureFixture[st
 
 
 def test_cli_dispatch(tmp_path: Path) -> None:
-    from tools.cli import main
+    from stereonav.tools.cli import main
 
     assert main(["synth", str(tmp_path / "c"), "--frames", "1", "--scenario", "everywhere"]) == 0
     assert scenes.expected_actions(scenes.load_manifest(tmp_path / "c")) == ["backward"]

@@ -11,9 +11,11 @@ import cv2
 import numpy as np
 import pytest
 
-from common import fuzzy, messages, render
-from common.recording import Recorder
-from tools import view
+from stereonav.common.media import render
+from stereonav.common.media.recording import Recorder
+from stereonav.common.method import fuzzy
+from stereonav.common.wire import messages
+from stereonav.tools import view
 
 T0 = 1_700_000_000_000_000_000
 PERIOD = 50_000_000          # 20 fps
@@ -101,7 +103,7 @@ def test_recorded_direction_is_matched_by_seq_else_computed(
         return real(left, disp, max_d, direction, **kw)
 
     monkeypatch.setattr(render, "render_view", spy)
-    from common.recording import Recording
+    from stereonav.common.media.recording import Recording
 
     with Recording(run) as rec:
         seqs = [seq for seq, _, _ in view.iter_views(rec, "bot")]
@@ -137,8 +139,9 @@ def test_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
 
 
 def test_rendering_does_not_load_the_live_server() -> None:
-    code = ("import sys; from tools import view; "
-            "print(sorted(m for m in ('tools.live_view', 'http.server') if m in sys.modules))")
+    code = ("import sys; from stereonav.tools import view; "
+            "print(sorted(m for m in ('stereonav.tools.live_view', 'http.server') "
+            "if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=ROOT, timeout=60)
     assert out.returncode == 0 and out.stdout.strip() == "[]", out.stderr

@@ -25,7 +25,7 @@ from typing import Any
 
 import msgpack
 
-from common import keys, messages
+from stereonav.common.wire import keys, messages
 
 HERE = Path(__file__).resolve().parent
 

@@ -475,7 +475,8 @@ SHIPPED_CERT_DIR = "/etc/stereonav/certs"
 def shipped_configs() -> dict[str, str]:
     """The text of deploy/tls/<name>.json5 (tests check the shipped files equal it).
 
-    Regenerate the folder with ``python -c "from common.certs import write_shipped_configs;
+    Regenerate the folder with ``python -c "from stereonav.common.bus.certs import
+    write_shipped_configs;
     write_shipped_configs('deploy/tls')"``.
     """
     return render_configs(SHIPPED_CERT_DIR, DEFAULT_SERVICES, connect=(DEFAULT_CONNECT,))

@@ -5,7 +5,7 @@
 image as JPEG, the disparity map as a PNG colour map with the excluded frame and the three
 windows drawn); ``foxglove/<robot>/direction`` carries the direction as flat JSON (schema
 ``stereonav.Direction.v1``, JSON-schema), plottable field by field. Used by
-:class:`common.recording.Recorder` (``foxglove=True``).
+:class:`stereonav.common.media.recording.Recorder` (``foxglove=True``).
 """
 
 from __future__ import annotations
@@ -18,7 +18,8 @@ from typing import Any
 
 import cv2
 
-from common import messages, render
+from stereonav.common.media import render
+from stereonav.common.wire import messages
 
 log = logging.getLogger(__name__)
 

@@ -12,10 +12,10 @@ File layout (what other tools and languages can rely on):
   time = the message's own ``stamp_ns``.
 * Optional Foxglove channels (``foxglove=True``), so a recording opens in Foxglove as it is:
   ``foxglove/<robot>/left``, ``.../disparity`` (``foxglove.CompressedImage``) and
-  ``.../direction`` (JSON), made by :mod:`common.foxglove`.
+  ``.../direction`` (JSON), made by :mod:`stereonav.common.media.foxglove`.
 
 Replay: :class:`McapPairSource` yields the recorded pairs as frames (for
-``stereonav camera --source RUN.mcap``), paced by :class:`common.pacing.StampPacer`.
+``stereonav camera --source RUN.mcap``), paced by :class:`stereonav.common.logic.pacing.StampPacer`.
 """
 
 from __future__ import annotations
@@ -38,8 +38,9 @@ from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import CRCValidationError
 from mcap.writer import CompressionType, Writer
 
-from common import foxglove, keys, messages
-from common.pacing import StampPacer, parse_rate
+from stereonav.common.logic.pacing import StampPacer, parse_rate
+from stereonav.common.media import foxglove
+from stereonav.common.wire import keys, messages
 
 log = logging.getLogger(__name__)
 
@@ -512,11 +513,12 @@ def open_recording(path: str | os.PathLike[str]) -> Recording:
 class McapPairSource:
     """Recorded stereo pairs as frames, for ``stereonav camera --source RUN.mcap``.
 
-    Iterating yields ``common.sources.Frame(left, right, index, recorded_stamp_ns)`` in
+    Iterating yields ``Frame(left, right, index, recorded_stamp_ns)`` (media/sources.py) in
     recorded order; ``index`` counts from 0 over the pairs yielded. With ``rate`` set
     (1.0 = recorded pace, 2.0 = twice as fast, None = as fast as possible) the iterator
     itself sleeps so that frames come out at their recorded pace (see
-    :class:`common.pacing.StampPacer`); callers then must not add their own frame-rate
+    :class:`~stereonav.common.logic.pacing.StampPacer`); callers then must not add their own
+    frame-rate
     throttle. ``start_s`` skips the first seconds of the recording (measured from its first
     pair); ``loop`` starts over at the end.
     """
@@ -603,7 +605,7 @@ class McapPairSource:
         return None if self._total is None else len(self)
 
     def _frames(self) -> Iterator[Any]:
-        from common.sources import Frame
+        from stereonav.common.media.sources import Frame
 
         while True:
             start = self._start_ns() if self.start_s > 0 else None

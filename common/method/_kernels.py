@@ -1,7 +1,7 @@
-"""numba kernels behind ``common.stereo`` (imported lazily: importing numba takes ~0.3 s).
+"""numba kernels behind :mod:`.stereo` (imported lazily: importing numba takes ~0.3 s).
 
 Every kernel is serial and ``nogil``: it processes tasks ``t0 .. t1 - 1`` (horizontal
-bands of rows) of a frame, and ``common.stereo`` spreads the tasks over its own threads
+bands of rows) of a frame, and :mod:`.stereo` spreads the tasks over its own threads
 (numba's ``parallel=True`` would add ~2.5 s of compile time per kernel). Per-band buffers
 stay small (one band's cost rows for one disparity at a time, never a cost volume);
 float32, taps unrolled with mirror taps summed first, inner loops over x so that LLVM
@@ -10,7 +10,7 @@ vectorises them. Borders are reflected with the edge pixel repeated (abc|cba), a
 
 ``cache=True``: the compiled code is stored beside this file (``__pycache__``), or, when
 that directory is not writable (a read-only site-packages), in numba's user-wide cache
-directory (~/.cache/numba); ``NUMBA_CACHE_DIR`` overrides both, and ``common.stereo``
+directory (~/.cache/numba); ``NUMBA_CACHE_DIR`` overrides both, and :mod:`.stereo`
 falls back to a per-user temporary directory when nothing else is writable.
 """
 

@@ -17,7 +17,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from common import traversability
+from stereonav.common.method import traversability
 
 log = logging.getLogger(__name__)
 

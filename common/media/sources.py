@@ -7,7 +7,7 @@ Spec syntax (the first that applies wins):
 
 =====================================  =====================================================
 ``sample``                             the bundled sample (when no such path exists)
-``RUN.mcap``                           a recording (``common.recording.McapPairSource``)
+``RUN.mcap``                           a recording (``McapPairSource``, media/recording.py)
 a folder                               pairs of images, layout recognised by itself:
                                        ``left/`` + ``right/``; KITTI ``image_2/`` +
                                        ``image_3/`` (also ``image_0/``+``image_1/``,
@@ -323,7 +323,7 @@ class FrameSource:
         cam = self._camera
         if cam is None or self._scale is None or self._scale == 1.0:
             return cam
-        from common.messages import Camera
+        from stereonav.common.wire.messages import Camera
 
         return Camera(cam.focal_px * self._scale, cam.baseline_m)
 
@@ -515,7 +515,7 @@ def _manifest_camera(folder: Path) -> Any:
         return None
     import json
 
-    from common.messages import Camera
+    from stereonav.common.wire.messages import Camera
 
     try:
         cam = json.loads(path.read_text(encoding="utf-8")).get("camera", {})
@@ -654,7 +654,7 @@ class _WrappedSource(FrameSource):
             produced += 1
 
     def _pairs(self, start: int) -> Iterator[tuple[np.ndarray, np.ndarray, int, int | None]]:
-        from common.recording import RecordingError
+        from stereonav.common.media.recording import RecordingError
 
         try:
             for i, frame in enumerate(self.inner):
@@ -729,7 +729,7 @@ def open_source(spec: str | os.PathLike[str], **options: Any) -> FrameSource:
         assert parsed.path is not None
         if not parsed.path.is_file():
             raise SourceError(f"no recording {parsed.path}")
-        from common.recording import McapPairSource, RecordingError
+        from stereonav.common.media.recording import McapPairSource, RecordingError
 
         try:
             loop = bool(common.pop("loop", False))
@@ -744,7 +744,7 @@ def open_source(spec: str | os.PathLike[str], **options: Any) -> FrameSource:
     if options:
         raise SourceError(f"unknown source option(s): {', '.join(sorted(options))}")
     if parsed.kind == "sample":
-        from common.scenes import sample_dir
+        from stereonav.common.datasets.scenes import sample_dir
 
         return folder_source(sample_dir(), **common)
     if parsed.kind == "folder":

@@ -4,7 +4,7 @@ LoG enhancement (zero crossings superimposed as 255), truncated absolute differe
 separable Gaussian aggregation over a ``window x window`` square, winner takes all.
 The left image is the reference: left pixel (x, y) matches right pixel (x - d, y).
 
-The work runs in numba kernels (``common/_stereo_kernels.py``): float32, row bands
+The work runs in numba kernels (``common/method/_kernels.py``): float32, row bands
 spread over ``NUMBA_NUM_THREADS`` threads (default one per core; the kernels release the
 GIL), one band's cost rows for one disparity at a time (never a cost volume), the running
 min/argmin updated in place.
@@ -199,14 +199,14 @@ def _import_kernels():  # -> module | None
         log.warning("numba unavailable (%s): using the slower OpenCV stereo path", exc)
         return None
     try:
-        from common import _stereo_kernels
+        from stereonav.common.method import _kernels
     except RuntimeError as exc:  # "cannot cache function ...: no locator available"
         if "cache" not in str(exc):
             raise
         _use_temporary_numba_cache()
-        sys.modules.pop("common._stereo_kernels", None)
-        from common import _stereo_kernels
-    return _stereo_kernels
+        sys.modules.pop("stereonav.common.method._kernels", None)
+        from stereonav.common.method import _kernels
+    return _kernels
 
 
 def _use_temporary_numba_cache() -> None:

@@ -17,7 +17,7 @@ Rendering uses only IEEE-exact arithmetic (+, -, *, /, floor) on float64, so the
 gives the same pixels on every machine; PNG bytes may still differ between zlib versions.
 
 The bundled sample (``sample_dir()``, ``load_manifest()``) was written by
-``stereonav synth common/sample --scenario sequence --frames 60 --seed 7 --disparity none``
+``stereonav synth common/datasets/sample --scenario sequence --frames 60 --seed 7 --disparity none``
 (sensor noise 1.5 gray levels, the default).
 """
 
@@ -472,11 +472,11 @@ def truth_of(disparity: np.ndarray, max_disparity: int = 64) -> Truth:
     """Traversability + fuzzy decision of an exact (float) disparity map.
 
     A pixel is near when ``d * 255 / (D-1) > threshold`` for its float ``d`` (no rounding);
-    the windows, border and fuzzy system are those of ``common.traversability`` and
-    ``common.fuzzy`` with their defaults.
+    the windows, border and fuzzy system are those of ``stereonav.common.method.traversability`` and
+    ``stereonav.common.method.fuzzy`` with their defaults.
     """
-    from common.fuzzy import decide
-    from common.traversability import traversability
+    from stereonav.common.method.fuzzy import decide
+    from stereonav.common.method.traversability import traversability
 
     thr = threshold_px(max_disparity)
     d = np.asarray(disparity, np.float64)
@@ -499,7 +499,7 @@ def truth_of(disparity: np.ndarray, max_disparity: int = 64) -> Truth:
 
 def sample_dir() -> Path:
     """The folder of the bundled sample sequence (``left/``, ``right/``, ``manifest.json``)."""
-    path = Path(str(resources.files("common") / "sample"))
+    path = Path(str(resources.files(__package__) / "sample"))
     if not (path / "manifest.json").is_file():
         raise SceneError(f"the bundled sample is missing: no manifest.json in {path}")
     return path

@@ -19,15 +19,12 @@ import operator
 import struct
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import msgpack
 import numpy as np
 
-from common import keys
-
-if TYPE_CHECKING:
-    import zenoh
+from stereonav.common.wire import keys
 
 VERSION = 1
 ZENOH_ENCODING = "application/msgpack"
@@ -156,18 +153,6 @@ def schema_name(kind: str, version: int = VERSION) -> str:
 def encoding_string(kind: str) -> str:
     """The Zenoh encoding as a string, e.g. ``application/msgpack;stereonav.Pair.v1``."""
     return f"{ZENOH_ENCODING};{schema_name(kind)}"
-
-
-def zenoh_encoding(kind: str) -> zenoh.Encoding:
-    """The ``zenoh.Encoding`` to publish ``kind`` with (``application/msgpack`` + schema).
-
-    zenoh-python 1.x has no predefined msgpack constant; ``Encoding("application/msgpack")
-    .with_schema(...)`` prints as ``application/msgpack;stereonav.Pair.v1``, like every
-    other zenoh binding does for that string. Receivers do not need it: the payload decides.
-    """
-    import zenoh  # lazy: this module must stay usable without Zenoh
-
-    return zenoh.Encoding(ZENOH_ENCODING).with_schema(schema_name(kind))
 
 
 def kind_of(msg: Message) -> str:

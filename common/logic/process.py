@@ -3,7 +3,7 @@
 Importing this module does not import Zenoh (about 0.25 s): the commands that never open a
 session (``stereonav disparity-image``, ``eval``, ``synth``, ``bench``, ``plot``,
 ``eval-run``) set up their logging from here; the Zenoh ones get the same functions from
-:mod:`common.bus`.
+:mod:`stereonav.common.bus`.
 """
 
 from __future__ import annotations
@@ -11,24 +11,22 @@ from __future__ import annotations
 import logging
 import os
 import signal
-import sys
 import threading
 from collections.abc import Callable, Sequence
 from typing import Any
+
+from stereonav.common.errors import UsageError
 
 log = logging.getLogger(__name__)
 
 LOG_FORMAT = "%(asctime)s %(levelname)s %(name)s: %(message)s"
 
 
-def setup_logging(verbose: int = 0, *, default: int = logging.INFO,
-                  zenoh_log: bool | None = None) -> None:
+def setup_logging(verbose: int = 0, *, default: int = logging.INFO) -> None:
     """Configure logging once (stderr); ``verbose`` 1 = info, 2 = debug over ``default``.
 
-    ``zenoh_log``: also route Zenoh's own log (``RUST_LOG``, else errors only) through
-    ``zenoh.init_log_from_env_or("error")``; by default only when the command has imported
-    Zenoh already (every command using :mod:`common.bus` has), so a command without Zenoh
-    does not load it just for its logging.
+    Zenoh's own log joins it when a session is opened
+    (:func:`stereonav.common.bus.config.route_zenoh_log`).
     """
     level = default
     if verbose >= 2:
@@ -36,12 +34,6 @@ def setup_logging(verbose: int = 0, *, default: int = logging.INFO,
     elif verbose == 1:
         level = min(default, logging.INFO)
     logging.basicConfig(level=level, format=LOG_FORMAT)
-    if zenoh_log is None:
-        zenoh_log = "zenoh" in sys.modules
-    if zenoh_log:
-        import zenoh
-
-        zenoh.init_log_from_env_or("error")
 
 
 def install_stop_handlers(stop: threading.Event | None = None,
@@ -72,3 +64,14 @@ def run_until_signal(stop: threading.Event, tick: Callable[[], Any] | None = Non
     while not stop.wait(period):
         if tick is not None:
             tick()
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """``"640x480"`` -> ``(640, 480)``; UsageError for anything else."""
+    try:
+        w, h = (int(v) for v in str(text).lower().split("x"))
+    except ValueError:
+        raise UsageError(f"size must be WIDTHxHEIGHT, e.g. 640x480, got {text!r}") from None
+    if w < 1 or h < 1:
+        raise UsageError(f"size must be positive, got {text!r}")
+    return w, h

@@ -1,0 +1,249 @@
+"""The shared Zenoh flags and the config they make (tuned for fast reconnection)."""
+
+
+from __future__ import annotations
+
+import argparse
+import ipaddress
+import json
+import logging
+import os
+import re
+from typing import Any
+
+import zenoh
+
+from stereonav.common.logic.process import run_until_signal as run_until_signal
+from stereonav.common.logic.process import setup_logging as setup_logging
+from stereonav.common.wire import keys, messages
+
+log = logging.getLogger(__name__)
+
+MODES = ("peer", "client")
+DEFAULT_ROBOT = keys.DEFAULT_ROBOT
+#: connect retry: first retry after 50 ms, then x1.5, capped at 250 ms
+CONNECT_RETRY = {"period_init_ms": 50, "period_max_ms": 250, "period_increase_factor": 1.5}
+#: how long one connection attempt (TCP + zenoh handshake) may take before the next retry
+OPEN_TIMEOUT_MS = 2000
+#: a session silent for this long is dropped by the other side (its liveliness tokens
+#: disappear): a hung or unplugged service is noticed within ~1 s (zenoh's default: 10 s)
+LEASE_MS = 1000
+#: keep-alives per lease period when there is no data (every 1000/4 = 250 ms)
+KEEP_ALIVE = 4
+
+
+class BusError(RuntimeError):
+    """A Zenoh configuration or session that cannot be used (message says what to change)."""
+
+
+# --------------------------------------------------------------------------- flags
+
+def add_zenoh_arguments(parser: argparse.ArgumentParser, *, allow_wildcard_robot: bool = False,
+                        robot: bool = True, mode: bool = True) -> None:
+    """The shared Zenoh flags. ``robot=False`` / ``mode=False`` leave those out (router)."""
+    group = parser.add_argument_group("zenoh")
+    if robot:
+        extra = " ('*' = every robot)" if allow_wildcard_robot else ""
+        group.add_argument("--robot", default=DEFAULT_ROBOT, metavar="ID",
+                           help=f"robot id, the <robot> chunk of every key{extra} "
+                                f"(default: {DEFAULT_ROBOT})")
+    if mode:
+        group.add_argument("--mode", choices=MODES, default=None,
+                           help="zenoh mode (default: client when --connect is given, "
+                                "else peer)")
+    group.add_argument("--connect", action="append", default=[], metavar="ENDPOINT",
+                       help="endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    group.add_argument("--listen", action="append", default=[], metavar="ENDPOINT",
+                       help="endpoint to listen on, e.g. tcp/0.0.0.0:7448 (repeatable)")
+    group.add_argument("--config", metavar="FILE.json5",
+                       help="zenoh config file (JSON5); the flags above override it")
+    parser.add_argument("-v", "--verbose", action="count", default=0,
+                        help="more log output (-v info, -vv debug)")
+    parser.set_defaults(_allow_wildcard_robot=allow_wildcard_robot)
+
+
+def check_robot(args: argparse.Namespace) -> str:
+    """The validated ``--robot`` (BusError with a clear message if bad)."""
+    try:
+        return keys.validate_robot(args.robot, allow_wildcard=getattr(
+            args, "_allow_wildcard_robot", False))
+    except ValueError as exc:
+        raise BusError(f"--robot: {exc}") from None
+
+
+def _is_loopback_endpoint(endpoint: str) -> bool:
+    try:
+        _, rest = endpoint.split("/", 1)
+        host = rest.split("#", 1)[0].split("?", 1)[0].rsplit(":", 1)[0].strip("[]")
+        return host == "localhost" or ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def short_error(exc: BaseException) -> str:
+    """A zenoh error without its Rust source location and JSON5 wrapping."""
+    text = str(exc).split(" at /", 1)[0]
+    if 'msg: "' in text:
+        text = text.split('msg: "', 1)[1].split('", location', 1)[0]
+    # cutting the location off can leave the "[" of a nested error open: drop such brackets
+    kept: list[str] = []
+    opened: list[int] = []
+    for ch in text:
+        if ch == "[":
+            opened.append(len(kept))
+        elif ch == "]" and opened:
+            opened.pop()
+        kept.append(ch)
+    for at in reversed(opened):
+        del kept[at]
+    return "".join(kept).strip()
+
+
+#: zenoh's link protocols (``proto/address``)
+ENDPOINT_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws", "unixsock-stream", "unixpipe",
+                      "serial", "vsock")
+#: the protocols whose address is ``host:port``
+_HOST_PORT_PROTOCOLS = ("tcp", "udp", "tls", "quic", "ws")
+_HOST = re.compile(r"\[[0-9A-Fa-f:.%A-Za-z]+\]|[A-Za-z0-9_.\-]+")
+
+
+def check_endpoint(endpoint: str) -> str:
+    """``endpoint`` when it is a zenoh endpoint ``proto/address[?metadata][#config]``
+    (``host:port`` with port 0..65535 for tcp/udp/tls/quic/ws; IPv6 as ``[::1]:7447``),
+    else BusError saying what is wrong (zenoh itself would retry a bad one forever)."""
+    def bad(why: str) -> BusError:
+        return BusError(f"bad endpoint {endpoint!r}: {why}")
+
+    proto, sep, rest = endpoint.partition("/")
+    if not sep or not proto:
+        raise bad("expected PROTO/ADDRESS, e.g. tcp/127.0.0.1:7447")
+    if proto not in ENDPOINT_PROTOCOLS:
+        raise bad(f"unknown protocol {proto!r} (one of {', '.join(ENDPOINT_PROTOCOLS)})")
+    address = re.split(r"[?#]", rest, maxsplit=1)[0]
+    if not address:
+        raise bad("no address after the protocol")
+    if proto in _HOST_PORT_PROTOCOLS:
+        host, colon, port = address.rpartition(":")
+        if not colon or not host:
+            raise bad("expected HOST:PORT after the protocol, e.g. tcp/127.0.0.1:7447")
+        if not _HOST.fullmatch(host):
+            raise bad(f"bad host {host!r} (IPv6 addresses go in brackets: [::1]:7447)")
+        if host.startswith("["):
+            try:
+                ipaddress.IPv6Address(host[1:-1].split("%", 1)[0])
+            except ValueError:
+                raise bad(f"bad IPv6 address {host!r}") from None
+        if not (port.isascii() and port.isdigit()) or int(port) > 65535:
+            raise bad("port must be a number 0..65535")
+    return endpoint
+
+
+def _json(value: Any) -> str:
+    return json.dumps(value)
+
+
+def _unset(conf: zenoh.Config, key: str, default: zenoh.Config) -> bool:
+    """True when ``key`` still has the built-in value (the config file did not set it)."""
+    return conf.get_json(key) == default.get_json(key)
+
+
+def zenoh_config(args: argparse.Namespace, *, mode: str | None = None) -> zenoh.Config:
+    """A ``zenoh.Config`` from the shared flags (``--config`` file first, flags over it).
+
+    Tuned defaults (each only where the file leaves the key unset, i.e. at Zenoh's
+    built-in value): connect retry every <= 250 ms forever (``connect/timeout_ms: -1``,
+    ``exit_on_failure: false``), 2 s per attempt, lease 1000 ms with 4 keep-alives per
+    lease (``transport/link/tx/lease``, ``.../keep_alive``), and multicast scouting off
+    when there is something to connect to.
+    ``mode`` forces a mode (the router passes ``"router"``). Raises BusError, also for a
+    ``--connect`` / ``--listen`` endpoint that is not well formed (:func:`check_endpoint`).
+    """
+    default = zenoh.Config()
+    path = getattr(args, "config", None)
+    if path:
+        if not os.path.isfile(path):
+            raise BusError(f"--config {path}: no such file")
+        try:
+            conf = zenoh.Config.from_file(path)
+        except zenoh.ZError as exc:
+            raise BusError(f"--config {path}: not a usable zenoh config: "
+                           f"{short_error(exc)}") from None
+    else:
+        conf = zenoh.Config()
+
+    def put(key: str, value: Any) -> None:
+        try:
+            conf.insert_json5(key, _json(value))
+        except zenoh.ZError as exc:
+            raise BusError(f"bad zenoh setting {key} = {value!r}: {short_error(exc)}") from None
+
+    connect = [check_endpoint(e) for e in getattr(args, "connect", None) or []]
+    listen = [check_endpoint(e) for e in getattr(args, "listen", None) or []]
+    if connect:
+        put("connect/endpoints", connect)
+    if listen:
+        put("listen/endpoints", listen)
+    file_connect = conf.get_json("connect/endpoints")
+    endpoints = json.loads(file_connect) if file_connect else []
+    has_connect = bool(endpoints)
+
+    chosen = mode or getattr(args, "mode", None)
+    if chosen is None and json.loads(conf.get_json("mode") or "null") is None:
+        chosen = "client" if has_connect else "peer"   # else the file's mode stands
+    if chosen is not None:
+        put("mode", chosen)
+
+    if _unset(conf, "connect/timeout_ms", default):
+        put("connect/timeout_ms", -1)
+    if _unset(conf, "connect/exit_on_failure", default):
+        put("connect/exit_on_failure", False)
+    if _unset(conf, "connect/retry", default):
+        put("connect/retry", CONNECT_RETRY)
+    if _unset(conf, "transport/unicast/open_timeout", default):
+        put("transport/unicast/open_timeout", OPEN_TIMEOUT_MS)
+    if _unset(conf, "transport/link/tx/lease", default):
+        put("transport/link/tx/lease", LEASE_MS)
+    if _unset(conf, "transport/link/tx/keep_alive", default):
+        put("transport/link/tx/keep_alive", KEEP_ALIVE)
+    if has_connect and _unset(conf, "scouting/multicast/enabled", default):
+        put("scouting/multicast/enabled", False)
+    effective = json.loads(conf.get_json("mode") or "null")
+    if (effective == "peer" and has_connect and not listen
+            and _unset(conf, "listen/endpoints", default)
+            and all(_is_loopback_endpoint(e) for e in endpoints if isinstance(e, str))):
+        # a peer on loopback stays on loopback (zenoh's default listens on every interface)
+        put("listen/endpoints", ["tcp/127.0.0.1:0"])
+    return conf
+
+
+def describe(conf: zenoh.Config) -> str:
+    """``mode=client connect=[...]`` for the startup log line."""
+    mode = json.loads(conf.get_json("mode") or "null") or "peer"
+    if mode == "router":
+        listen = json.loads(conf.get_json("listen/endpoints") or "[]")
+        return f"mode=router listen={listen}"
+    connect = json.loads(conf.get_json("connect/endpoints") or "[]")
+    return f"mode={mode} connect={connect or '(scouting)'}"
+
+
+def zenoh_encoding(kind: str) -> zenoh.Encoding:
+    """The ``zenoh.Encoding`` to publish message ``kind`` with (``application/msgpack`` +
+    schema), e.g. ``application/msgpack;stereonav.Pair.v1``.
+
+    zenoh-python 1.x has no predefined msgpack constant; ``Encoding("application/msgpack")
+    .with_schema(...)`` prints like every other zenoh binding does for that string.
+    Receivers do not need it: the payload decides.
+    """
+    return zenoh.Encoding(messages.ZENOH_ENCODING).with_schema(messages.schema_name(kind))
+
+
+_zenoh_log_routed = False
+
+
+def route_zenoh_log() -> None:
+    """Route Zenoh's own log (``RUST_LOG``, else errors only) through Python's logging,
+    once per process (every command that opens a session does it before opening)."""
+    global _zenoh_log_routed
+    if not _zenoh_log_routed:
+        zenoh.init_log_from_env_or("error")
+        _zenoh_log_routed = True

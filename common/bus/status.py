@@ -1,0 +1,92 @@
+"""A service's status queryable and liveliness token, and asking for both."""
+
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import threading
+import time
+from collections.abc import Callable, Iterable
+from typing import Any
+
+import zenoh
+
+from stereonav.common.logic.counters import Counters
+from stereonav.common.logic.process import run_until_signal as run_until_signal
+from stereonav.common.logic.process import setup_logging as setup_logging
+from stereonav.common.wire import keys
+
+log = logging.getLogger(__name__)
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_jsonable(v) for v in value]
+    return value
+
+
+def declare_status(session: zenoh.Session, key: str, counters: Counters,
+                   params: dict[str, Any] | None = None,
+                   extra: Callable[[], dict[str, Any]] | None = None) -> zenoh.Queryable:
+    """The status queryable: answers every query on ``key`` with ``counters.status()`` as
+    JSON (``application/json``), replying on ``key`` itself."""
+
+    def on_query(query: zenoh.Query) -> None:
+        try:
+            body = counters.status(params, extra() if extra else None)
+            query.reply(key, json.dumps(_jsonable(body)).encode(),
+                        encoding=zenoh.Encoding.APPLICATION_JSON)
+        except (zenoh.ZError, TypeError, ValueError) as exc:
+            log.warning("status query on %s failed: %s", key, exc)
+
+    return session.declare_queryable(key, on_query)
+
+
+def declare_alive(session: zenoh.Session, robot: str, service: str) -> zenoh.LivelinessToken:
+    """The liveliness token ``stereonav/<robot>/alive/<service>`` (``robot`` may be ``*``)."""
+    return session.liveliness().declare_token(keys.alive_key(robot, service))
+
+
+def query_status(session: zenoh.Session, robot: str = "*", service: str = "*",
+                 timeout: float = 2.0) -> list[dict[str, Any]]:
+    """Every status answering ``stereonav/<robot>/status/<service>`` (JSON objects)."""
+    out = []
+    for reply in session.get(keys.status_key(robot, service), timeout=timeout):
+        if reply.ok is None:
+            continue
+        try:
+            out.append(json.loads(reply.ok.payload.to_bytes()))
+        except ValueError as exc:
+            log.warning("bad status reply on %s: %s", reply.ok.key_expr, exc)
+    return out
+
+
+def wait_alive(session: zenoh.Session, tokens: Iterable[str], timeout: float = 10.0,
+               stop: threading.Event | None = None) -> set[str]:
+    """Wait until every liveliness key in ``tokens`` is alive; returns those still missing
+    after ``timeout`` (empty set: all up). A token with ``*`` for robot counts for any."""
+    wanted = set(tokens)
+    deadline = time.monotonic() + timeout
+    while True:
+        alive = {str(r.ok.key_expr) for r in session.liveliness().get(
+            f"{keys.PREFIX}/*/{keys.ALIVE}/*", timeout=1.0) if r.ok is not None}
+        missing = {t for t in wanted if t not in alive and not _covered(t, alive)}
+        if not missing or time.monotonic() >= deadline:
+            return missing
+        if stop is not None and stop.wait(0.05):
+            return missing
+        if stop is None:
+            time.sleep(0.05)
+
+
+def _covered(token: str, alive: set[str]) -> bool:
+    parts = token.split("/")
+    return len(parts) == 4 and f"{parts[0]}/*/{parts[2]}/{parts[3]}" in alive
+
+

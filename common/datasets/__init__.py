@@ -1,0 +1,1 @@
+"""Data with ground truth: synthetic scenes, the bundled sample, Middlebury-style scores."""

@@ -1,0 +1,1 @@
+"""What the services do between receiving and publishing, without Zenoh."""

@@ -1,0 +1,49 @@
+"""One stereo pair message -> one disparity message (the disparity service's logic)."""
+
+from __future__ import annotations
+
+import logging
+import time
+
+from stereonav.common.method import stereo
+from stereonav.common.wire import messages
+from stereonav.common.wire.messages import Disparity, MessageError, Pair
+
+log = logging.getLogger(__name__)
+
+
+# --------------------------------------------------------------------------- disparity
+
+DEFAULT_STEREO = stereo.StereoParams()
+
+
+def check_key_robot(kind: str, msg_robot: str, key_robot: str) -> None:
+    """A message must name the robot whose key it came on (else ``bad_field``)."""
+    if msg_robot != key_robot:
+        raise MessageError("bad_field", f"{kind} of robot {msg_robot!r} published on robot "
+                                        f"{key_robot!r}'s key")
+
+
+def process_pair(pair: Pair, params: stereo.StereoParams = DEFAULT_STEREO, *,
+                 max_size: tuple[int, int] = (messages.MAX_WIDTH, messages.MAX_HEIGHT),
+                 ) -> Disparity:
+    """Disparity message of one pair (same robot, seq, stamp_ns and camera).
+
+    ``timings_ms`` holds ``decode`` (payload images -> arrays), ``stereo`` (the disparity
+    computation) and ``total``. Raises :class:`MessageError` when the pair's images cannot
+    be used (sizes, encoding, too large, too small for the parameters: ``bad_field``).
+    """
+    t0 = time.perf_counter()
+    left, right = messages.pair_images(pair, max_size=max_size)
+    t1 = time.perf_counter()
+    try:
+        disp = stereo.compute_disparity(left, right, params)
+    except ValueError as exc:  # e.g. an image narrower than max_disparity
+        raise MessageError("bad_field", f"pair unusable for stereo: {exc}") from None
+    t2 = time.perf_counter()
+    timings = {"decode": (t1 - t0) * 1e3, "stereo": (t2 - t1) * 1e3, "total": (t2 - t0) * 1e3}
+    return messages.disparity_from_array(
+        disp, robot=pair.robot, seq=pair.seq, stamp_ns=pair.stamp_ns,
+        max_disparity=params.max_disparity, timings_ms=timings, camera=pair.camera)
+
+

@@ -1,0 +1,1 @@
+"""Frames and files: frame sources, MCAP recordings, the rendered view, Foxglove companions."""

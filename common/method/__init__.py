@@ -1,0 +1,1 @@
+"""The published method (docs/method.md): stereo, three-window traversability, fuzzy decision."""

@@ -1,0 +1,1 @@
+"""What travels on the bus: key expressions, versioned msgpack messages, image payloads."""
