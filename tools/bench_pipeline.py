@@ -39,11 +39,11 @@ from stereonav.common.bus.config import zenoh_config, zenoh_encoding
 from stereonav.common.bus.session import open_session, undeclare_all
 from stereonav.common.bus.status import query_status, wait_alive
 from stereonav.common.datasets import scenes
+from stereonav.common.logic.children import Child, free_port, stop_all
 from stereonav.common.logic.pacing import RatePacer
 from stereonav.common.logic.process import install_stop_handlers, parse_size, setup_logging
 from stereonav.common.logic.stats import percentiles
 from stereonav.common.wire import keys, messages
-from stereonav.tools.demo import Child, free_port, stop_all
 
 log = logging.getLogger(__name__)
 

@@ -14,14 +14,10 @@ import argparse
 import logging
 import os
 import queue
-import signal
-import socket
-import subprocess
 import sys
 import tempfile
 import threading
 import time
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TextIO
@@ -30,6 +26,7 @@ from stereonav.common.bus.config import zenoh_config
 from stereonav.common.bus.session import open_session, undeclare_all
 from stereonav.common.bus.status import wait_alive
 from stereonav.common.datasets import scenes
+from stereonav.common.logic.children import Child, free_port, port_is_free, stop_all
 from stereonav.common.logic.process import install_stop_handlers, setup_logging
 from stereonav.common.logic.stats import percentiles
 from stereonav.common.wire import keys, messages
@@ -39,23 +36,6 @@ log = logging.getLogger(__name__)
 
 ROBOT = "demo"
 SERVICES = ("disparity", "decide")
-
-
-def free_port() -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
-def port_is_free(port: int) -> bool:
-    """Nothing listens on 127.0.0.1:``port`` (a port left in TIME_WAIT counts as free)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
-        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            sock.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -76,77 +56,6 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("-v", "--verbose", action="count", default=0,
                         help="more log output from the demo itself")
     return parser
-
-
-class Child:
-    """A child process with its output (stdout + stderr) in a log file.
-
-    By default ``python -m stereonav.tools.cli NAME ARGS`` logging to ``log_dir/NAME.log``; ``argv``
-    and ``log_path`` give any other command and file (the tests' process helpers use it).
-    """
-
-    def __init__(self, name: str, args: Sequence[str], log_dir: Path | None = None, *,
-                 argv: Sequence[str] | None = None, log_path: Path | None = None,
-                 env: dict[str, str] | None = None, cwd: Path | None = None) -> None:
-        self.name = name
-        self.argv = (list(argv) if argv is not None
-                     else [sys.executable, "-m", "stereonav.tools.cli", name, *args])
-        if log_path is None:
-            if log_dir is None:
-                raise ValueError("give log_dir or log_path")
-            log_path = log_dir / f"{name}.log"
-        self.log_path = log_path
-        self._log = open(self.log_path, "wb")  # closed in stop()
-        if env is None:
-            env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-        self.popen = subprocess.Popen(self.argv, stdout=self._log, stderr=subprocess.STDOUT,
-                                      env=env, cwd=cwd, stdin=subprocess.DEVNULL)
-
-    @property
-    def pid(self) -> int:
-        return self.popen.pid
-
-    def alive(self) -> bool:
-        return self.popen.poll() is None
-
-    def text(self) -> str:
-        """The output so far (``\r`` kept, e.g. of a progress bar)."""
-        self._log.flush()
-        try:
-            return self.log_path.read_bytes().decode(errors="replace")
-        except OSError:
-            return ""
-
-    def wait(self, timeout: float) -> int:
-        return self.popen.wait(timeout)
-
-    def terminate(self) -> None:
-        if self.popen.poll() is None:
-            self.popen.send_signal(signal.SIGTERM)
-
-    def stop(self, timeout: float = 3.0) -> int:
-        """SIGTERM, wait ``timeout``, then SIGKILL. Returns the exit code."""
-        self.terminate()
-        try:
-            self.popen.wait(timeout)
-        except subprocess.TimeoutExpired:
-            self.popen.kill()
-            self.popen.wait(5)
-        self._log.close()
-        return self.popen.returncode
-
-    def kill9(self) -> None:
-        if self.popen.poll() is None:
-            self.popen.send_signal(signal.SIGKILL)
-            self.popen.wait(5)
-
-
-def stop_all(children: Sequence[Child]) -> None:
-    """SIGTERM to every child at once, then wait for each (the last started first)."""
-    for child in children:
-        child.terminate()
-    for child in reversed(children):
-        child.stop()
 
 
 @dataclass

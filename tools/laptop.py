@@ -15,16 +15,13 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 import shlex
-import signal
-import subprocess
 import sys
 import threading
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from stereonav.common.logic.children import Child, stop_all
 from stereonav.common.logic.process import install_stop_handlers, setup_logging
 from stereonav.common.wire import keys
 
@@ -39,10 +36,11 @@ class LaptopError(ValueError):
 
 
 @dataclass
-class Child:
+class Planned:
+    """One child to start: its service and full command line."""
+
     service: str
     argv: list[str]
-    proc: subprocess.Popen[bytes] | None = None
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -72,7 +70,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def plan(args: argparse.Namespace) -> list[Child]:
+def plan(args: argparse.Namespace) -> list[Planned]:
     """The children to start, with their full command lines (LaptopError if bad)."""
     if not (args.connect or args.config or args.certs):
         raise LaptopError("say where the robot's router is: --connect tcp/ROBOT:7447 "
@@ -105,52 +103,30 @@ def plan(args: argparse.Namespace) -> list[Child]:
             argv += shlex.split(extra)
         except ValueError as exc:
             raise LaptopError(f"--{service}-args: {exc}") from None
-        children.append(Child(service, argv))
+        children.append(Planned(service, argv))
     return children
 
 
-def _stop(children: list[Child], grace: float = STOP_GRACE_S) -> None:
-    """SIGTERM every running child, then SIGKILL those still running after ``grace``."""
-    for child in children:
-        if child.proc is not None and child.proc.poll() is None:
-            child.proc.send_signal(signal.SIGTERM)
-    deadline = time.monotonic() + grace
-    for child in children:
-        if child.proc is None:
-            continue
-        try:
-            child.proc.wait(max(0.0, deadline - time.monotonic()))
-        except subprocess.TimeoutExpired:
-            log.warning("%s (pid %d) did not stop in %.0f s: killing it", child.service,
-                        child.proc.pid, grace)
-            child.proc.kill()
-            child.proc.wait()
-
-
-def run(children: list[Child], stop: threading.Event) -> int:
+def run(planned: list[Planned], stop: threading.Event) -> int:
     """Start the children, wait for ``stop`` or for one of them to exit; stop them all."""
-    root = str(Path(__file__).resolve().parents[1])
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (root, env.get("PYTHONPATH")) if p)
     code = 0
+    children: list[Child] = []
     try:
-        for child in children:
-            # own process group: a terminal's Ctrl-C reaches only us, and each child then
-            # gets exactly one SIGTERM (a second signal would make it exit at once)
-            child.proc = subprocess.Popen(child.argv, env=env, process_group=0)
-            print(f"started {child.service} pid={child.proc.pid}", flush=True)
+        for item in planned:
+            child = Child(item.service, argv=item.argv, new_group=True)
+            children.append(child)
+            print(f"started {child.name} pid={child.pid}", flush=True)
         while not stop.wait(0.1):
             for child in children:
-                assert child.proc is not None
-                status = child.proc.poll()
+                status = child.popen.poll()
                 if status is not None:
-                    print(f"stereonav laptop: {child.service} exited with code {status}; "
+                    print(f"stereonav laptop: {child.name} exited with code {status}; "
                           f"stopping the others", file=sys.stderr)
                     code = 1
                     stop.set()
                     break
     finally:
-        _stop(children)
+        stop_all(children, STOP_GRACE_S)
     return code
 
 

@@ -11,11 +11,11 @@ import cv2
 import numpy as np
 import pytest
 import zenoh
-from conftest import damage_a_chunk
 
 from stereonav.common.datasets import scenes
 from stereonav.common.wire import keys, messages
 from stereonav.services import camera
+from tests.support import damage_a_chunk
 
 ROBOT = "robot"
 

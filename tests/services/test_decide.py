@@ -12,11 +12,11 @@ import time
 import msgpack
 import numpy as np
 import pytest
-from conftest import repack
 
 from stereonav.common.logic.decide import DecideParams
 from stereonav.common.wire import keys, messages
 from stereonav.services import decide
+from tests.support import repack
 
 ROBOT = "robot"
 

@@ -9,10 +9,10 @@ import time
 import msgpack
 import numpy as np
 import pytest
-from conftest import repack
 
 from stereonav.common.wire import keys, messages
 from stereonav.services import disparity
+from tests.support import repack
 
 ROBOT = "robot"
 

@@ -26,11 +26,11 @@ from typing import Any
 import numpy as np
 import pytest
 import zenoh
-from procs import Cluster, Proc
 
 from stereonav.common.bus.config import zenoh_encoding
 from stereonav.common.wire import keys, messages
 from stereonav.common.wire.messages import Direction
+from tests.support.procs import Cluster, Proc
 
 pytestmark = pytest.mark.slow
 

@@ -10,9 +10,9 @@ import time
 
 import pytest
 import zenoh
-from conftest import free_port
 
 from stereonav.services import router
+from tests.support import free_port
 
 pytestmark = pytest.mark.slow
 

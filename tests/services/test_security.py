@@ -174,9 +174,8 @@ def test_the_pipeline_runs_over_mutual_tls_with_one_flag_each(
     """Router, camera, disparity and decide as processes, each given its own generated
     config (plus the test port): directions flow, and `stereonav status` (laptop identity)
     lists the three services."""
-    from procs import Cluster
-
     from stereonav.common.wire import messages
+    from tests.support.procs import Cluster
 
     port = free_port()
     endpoint = f"tls/127.0.0.1:{port}"

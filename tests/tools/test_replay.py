@@ -8,11 +8,11 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import chunk_spans, flip_middle_of_a_chunk
 
 from stereonav.common.media.recording import Recorder, Recording
 from stereonav.common.wire import keys, messages
 from stereonav.tools import eval_run, plot, replay, view
+from tests.support import chunk_spans, flip_middle_of_a_chunk
 
 ROBOT = "robot"
 N = 30                 # sample frames recorded (of 60): forward, right, left

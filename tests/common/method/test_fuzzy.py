@@ -7,9 +7,6 @@ import re
 import numpy as np
 import pytest
 
-# tests/common is on sys.path (pytest's default rootdir-less 'prepend' import mode)
-from fuzzy_reference import reference_decide
-
 from stereonav.common.method import fuzzy
 from stereonav.common.method.fuzzy import (
     ACTIONS,
@@ -22,6 +19,9 @@ from stereonav.common.method.fuzzy import (
     decide,
     decide_batch,
 )
+
+# tests/common is on sys.path (pytest's default rootdir-less 'prepend' import mode)
+from tests.common.method.fuzzy_reference import reference_decide
 
 # METHOD.md section 3: (scene, T_L, T_C, T_R, angle, move backwards, action)
 PAPER_ROWS = [

@@ -7,7 +7,6 @@ import time
 
 import numpy as np
 import pytest
-from conftest import FakeClock
 
 from stereonav.common.errors import UsageError
 from stereonav.common.logic.decide import (
@@ -25,6 +24,7 @@ from stereonav.common.logic.stats import RateLimitedLog, RecentTimes, percentile
 from stereonav.common.method import stereo, traversability
 from stereonav.common.wire import messages
 from stereonav.common.wire.messages import Camera, MessageError
+from tests.support import FakeClock
 
 
 def _pair(w: int = 160, h: int = 120, shift: int = 8, seq: int = 3, **kw) -> messages.Pair:

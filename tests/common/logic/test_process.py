@@ -14,7 +14,7 @@ import pytest
 
 from stereonav.common.logic import process
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 
 #: commands that never open a session, each with arguments that get past its logging setup
 #: and stop at once with a usage error (exit 2)

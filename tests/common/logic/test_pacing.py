@@ -7,7 +7,6 @@ import threading
 import time
 
 import pytest
-from conftest import FakeClock
 
 from stereonav.common.logic import pacing
 from stereonav.common.logic.pacing import (
@@ -17,6 +16,7 @@ from stereonav.common.logic.pacing import (
     StampPacer,
     format_progress,
 )
+from tests.support import FakeClock
 
 # --------------------------------------------------------------------------- RatePacer
 

@@ -12,13 +12,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-import stereo_reference as ref  # tests/common/, on sys.path under pytest
 
 from stereonav.common.datasets.evaluation import decode_ground_truth, evaluate
 from stereonav.common.method import stereo
 from stereonav.common.method.stereo import StereoParams, compute_disparity, enhance, warm_up
+from tests.common.method import stereo_reference as ref
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 MIDDLEBURY = ROOT / "tests" / "data" / "middlebury"
 
 #: minimum share of pixels where the fast implementation equals the reference

@@ -14,7 +14,7 @@ import pytest
 from stereonav.common.bus.config import zenoh_encoding
 from stereonav.common.wire import messages as M
 
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[3]
 BIG_STAMP = 2**62 + 123_456_789          # > 2^53: must survive exactly
 MAX_SEQ = 2**63 - 1
 CAM = M.Camera(focal_px=277.13, baseline_m=0.12)

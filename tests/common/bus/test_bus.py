@@ -14,7 +14,6 @@ import time
 
 import pytest
 import zenoh
-from conftest import free_port
 
 from stereonav.common.bus.config import (
     BusError,
@@ -35,6 +34,7 @@ from stereonav.common.bus.status import declare_alive, declare_status, query_sta
 from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.stats import RateLimitedLog
 from stereonav.common.wire import keys
+from tests.support import free_port
 
 
 def _args(*argv: str, wildcard: bool = False) -> argparse.Namespace:

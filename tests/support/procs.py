@@ -25,11 +25,10 @@ from pathlib import Path
 from typing import Any
 
 import zenoh
-from conftest import free_port
 
-from stereonav.tools.demo import Child
+from stereonav.common.logic.children import Child, free_port
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 class Proc(Child):

@@ -8,7 +8,6 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from conftest import damage_a_chunk
 
 from stereonav.common.media.sources import (
     Frame,
@@ -19,6 +18,7 @@ from stereonav.common.media.sources import (
     parse_spec,
     split_side_by_side,
 )
+from tests.support import damage_a_chunk
 
 
 def _img(seed: int, shape: tuple[int, ...] = (48, 64)) -> np.ndarray:

@@ -10,12 +10,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 import pytest
-from conftest import chunk_spans, damage_a_chunk, flip_middle_of_a_chunk
 from mcap.reader import make_reader
 
 from stereonav.common.media import recording, render, sources
 from stereonav.common.media.recording import McapPairSource, Recorder, Recording, RecordingError
 from stereonav.common.wire import keys, messages
+from tests.support import chunk_spans, damage_a_chunk, flip_middle_of_a_chunk
 
 T0 = 1_700_000_000_000_000_000
 PERIOD = 100_000_000          # 10 fps

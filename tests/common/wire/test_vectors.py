@@ -18,7 +18,7 @@ import pytest
 
 from stereonav.common.wire import keys, messages
 
-VECTORS = Path(__file__).resolve().parents[1] / "vectors"
+VECTORS = Path(__file__).resolve().parents[2] / "vectors"
 REQUIRED = {"pair_mono8_camera", "pair_png_replayed", "disparity", "direction_forward",
             "direction_stale_stop", "direction_unknown_fields"}
 

@@ -1,0 +1,120 @@
+"""Child processes of a command (demo, laptop, benchmarks, tests): start, log, stop.
+
+A :class:`Child` runs with its output in a log file; :func:`stop_all` stops a group,
+SIGTERM first and SIGKILL after a grace period. :func:`free_port` finds a free loopback
+port for a router.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import socket
+import subprocess
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+__all__ = ["Child", "free_port", "port_is_free", "stop_all"]
+
+log = logging.getLogger(__name__)
+
+
+def free_port() -> int:
+    """A TCP port on 127.0.0.1 that was free a moment ago."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return int(sock.getsockname()[1])
+
+
+def port_is_free(port: int) -> bool:
+    """Nothing listens on 127.0.0.1:``port`` (a port left in TIME_WAIT counts as free)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            sock.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+class Child:
+    """A child process, started at once.
+
+    By default ``python -m stereonav.tools.cli NAME ARGS``; ``argv`` gives any other
+    command. Its output (stdout + stderr) goes to ``log_path``, or ``log_dir/NAME.log``, or,
+    with neither, to this process's own stdout and stderr. ``new_group``: the child gets a
+    process group of its own, so a terminal's Ctrl-C reaches only the parent, which then
+    stops each child exactly once.
+    """
+
+    def __init__(self, name: str, args: Sequence[str] = (), log_dir: Path | None = None, *,
+                 argv: Sequence[str] | None = None, log_path: Path | None = None,
+                 env: dict[str, str] | None = None, cwd: Path | None = None,
+                 new_group: bool = False) -> None:
+        self.name = name
+        self.argv = (list(argv) if argv is not None
+                     else [sys.executable, "-m", "stereonav.tools.cli", name, *args])
+        if log_path is None and log_dir is not None:
+            log_path = log_dir / f"{name}.log"
+        self.log_path = log_path
+        self._log = open(log_path, "wb") if log_path is not None else None  # closed in stop()
+        if env is None:
+            env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        self.popen = subprocess.Popen(
+            self.argv, stdout=self._log, stderr=subprocess.STDOUT if self._log else None,
+            env=env, cwd=cwd, stdin=subprocess.DEVNULL, process_group=0 if new_group else None)
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def text(self) -> str:
+        """The output so far (``\r`` kept, e.g. of a progress bar); empty when the child
+        writes to our own output."""
+        if self._log is None or self.log_path is None:
+            return ""
+        self._log.flush()
+        try:
+            return self.log_path.read_bytes().decode(errors="replace")
+        except OSError:
+            return ""
+
+    def wait(self, timeout: float) -> int:
+        return self.popen.wait(timeout)
+
+    def terminate(self) -> None:
+        if self.popen.poll() is None:
+            self.popen.send_signal(signal.SIGTERM)
+
+    def stop(self, timeout: float = 3.0) -> int:
+        """SIGTERM, wait ``timeout``, then SIGKILL. Returns the exit code."""
+        self.terminate()
+        try:
+            self.popen.wait(timeout)
+        except subprocess.TimeoutExpired:
+            log.warning("%s (pid %d) did not stop in %.0f s: killing it", self.name, self.pid,
+                        timeout)
+            self.popen.kill()
+            self.popen.wait(5)
+        if self._log is not None:
+            self._log.close()
+        return self.popen.returncode
+
+    def kill9(self) -> None:
+        if self.popen.poll() is None:
+            self.popen.send_signal(signal.SIGKILL)
+            self.popen.wait(5)
+
+
+def stop_all(children: Sequence[Child], grace: float = 3.0) -> None:
+    """SIGTERM to every child at once, then wait for each (the last started first) and
+    SIGKILL those still running after ``grace`` seconds."""
+    for child in children:
+        child.terminate()
+    for child in reversed(children):
+        child.stop(grace)
