@@ -4,7 +4,8 @@ Every key is ``stereonav/<robot>/<topic>[/<service>]``:
 
 - ``stereonav/<robot>/pair``                stereo pairs (camera or replay -> disparity)
 - ``stereonav/<robot>/disparity``           disparity maps (disparity -> decide)
-- ``stereonav/<robot>/direction``           decisions (decide -> the robot)
+- ``stereonav/<robot>/direction``           decisions (decide -> drive, or the robot)
+- ``stereonav/<robot>/cmd_vel``             velocity commands (drive -> the robot's base)
 - ``stereonav/<robot>/alive/<service>``     liveliness token of a running service
 - ``stereonav/<robot>/status/<service>``    queryable answering the service's JSON status
 
@@ -25,9 +26,10 @@ MAX_ID_LENGTH = 64
 PAIR = "pair"
 DISPARITY = "disparity"
 DIRECTION = "direction"
+CMD_VEL = "cmd_vel"
 ALIVE = "alive"
 STATUS = "status"
-TOPICS = (PAIR, DISPARITY, DIRECTION)
+TOPICS = (PAIR, DISPARITY, DIRECTION, CMD_VEL)
 
 _ID = re.compile(rf"[A-Za-z0-9_-]{{1,{MAX_ID_LENGTH}}}")
 
@@ -76,6 +78,11 @@ def direction_key(robot: str) -> str:
     return _topic_key(robot, DIRECTION)
 
 
+def cmd_vel_key(robot: str) -> str:
+    """``stereonav/<robot>/cmd_vel``; ``robot`` may be ``*`` (subscribers)."""
+    return _topic_key(robot, CMD_VEL)
+
+
 def alive_key(robot: str, service: str) -> str:
     """``stereonav/<robot>/alive/<service>``; either may be ``*`` (liveliness subscribers)."""
     return (f"{PREFIX}/{validate_robot(robot, allow_wildcard=True)}/{ALIVE}/"
@@ -106,7 +113,8 @@ def robot_of(key: str) -> str:
 
 
 def topic_of(key: str) -> str:
-    """``pair``, ``disparity``, ``direction``, ``alive`` or ``status`` (ValueError if not ours)."""
+    """``pair``, ``disparity``, ``direction``, ``cmd_vel``, ``alive`` or ``status``
+    (ValueError if not ours)."""
     return _parts(key)[2]
 
 

@@ -1,4 +1,4 @@
-"""stereonav bus messages: Pair, Disparity, Direction as versioned msgpack maps.
+"""stereonav bus messages: Pair, Disparity, Direction, CmdVel as versioned msgpack maps.
 
 The wire format is specified for every language in docs/messages.md; this module is the
 Python implementation. Each message is one msgpack map with string keys, always carrying
@@ -32,8 +32,10 @@ ZENOH_ENCODING = "application/msgpack"
 PAIR = "pair"
 DISPARITY = "disparity"
 DIRECTION = "direction"
-KINDS = (PAIR, DISPARITY, DIRECTION)
-_SCHEMA_TYPES = {PAIR: "Pair", DISPARITY: "Disparity", DIRECTION: "Direction"}
+CMD_VEL = "cmd_vel"
+KINDS = (PAIR, DISPARITY, DIRECTION, CMD_VEL)
+_SCHEMA_TYPES = {PAIR: "Pair", DISPARITY: "Disparity", DIRECTION: "Direction",
+                 CMD_VEL: "CmdVel"}
 
 #: Pair encodings: raw 8-bit gray, raw 8-bit BGR (interleaved), or compressed file bytes.
 ENCODINGS = ("mono8", "bgr8", "png", "jpeg")
@@ -51,6 +53,10 @@ MAX_TIMINGS = 64
 MAX_NAME_LENGTH = 64             # timings_ms stage names
 PAYLOAD_SLACK = 64 * 1024        # room for the non-image fields of a payload
 DIRECTION_PAYLOAD_LIMIT = 64 * 1024
+CMD_VEL_PAYLOAD_LIMIT = 64 * 1024
+#: largest |linear_x_mps| / |angular_z_radps| a CmdVel may carry (a sanity bound, not a limit
+#: of any robot: the drive service's own limits are far below)
+MAX_CMD_VEL = 100.0
 
 #: Every ``MessageError.reason`` (stable: services count rejections under these keys).
 REASONS = (
@@ -133,8 +139,25 @@ class Direction:
     reason: str = ""
 
 
-Message = Pair | Disparity | Direction
-_CLASSES: dict[str, type] = {PAIR: Pair, DISPARITY: Disparity, DIRECTION: Direction}
+@dataclass(frozen=True)
+class CmdVel:
+    """A velocity command for a differential-drive base (ROS REP 103: x forward, positive
+    yaw turns left). ``seq`` counts the drive service's commands from 0, ``stamp_ns`` is
+    when it was sent; ``stale`` marks a fail-safe zero (stale or missing decisions, or the
+    service exiting), with its ``reason``."""
+
+    robot: str
+    seq: int
+    stamp_ns: int
+    linear_x_mps: float
+    angular_z_radps: float
+    stale: bool = False
+    reason: str = ""
+
+
+Message = Pair | Disparity | Direction | CmdVel
+_CLASSES: dict[str, type] = {PAIR: Pair, DISPARITY: Disparity, DIRECTION: Direction,
+                             CMD_VEL: CmdVel}
 
 
 # --------------------------------------------------------------------------- names
@@ -156,7 +179,7 @@ def encoding_string(kind: str) -> str:
 
 
 def kind_of(msg: Message) -> str:
-    """``"pair"``, ``"disparity"`` or ``"direction"`` for a message object."""
+    """``"pair"``, ``"disparity"``, ``"direction"`` or ``"cmd_vel"`` for a message object."""
     for kind, cls in _CLASSES.items():
         if isinstance(msg, cls):
             return kind
@@ -746,6 +769,45 @@ def decode_direction(payload: Any, *, max_payload: int = DIRECTION_PAYLOAD_LIMIT
     return _parse_direction(_unpack(payload, DIRECTION, max_payload))
 
 
+# --------------------------------------------------------------------------- CmdVel
+
+def _parse_cmd_vel(m: Any) -> CmdVel:
+    robot, seq, stamp_ns = _header(m, CMD_VEL)
+    linear = _float(m, "linear_x_mps", -MAX_CMD_VEL, MAX_CMD_VEL)
+    angular = _float(m, "angular_z_radps", -MAX_CMD_VEL, MAX_CMD_VEL)
+    stale = _bool(m, "stale", required=False) or False
+    reason = _str(m, "reason", required=False) or ""
+    if stale and (linear != 0.0 or angular != 0.0):
+        raise _fail("bad_field", f"stale is true only on zero commands, got linear_x_mps="
+                                 f"{linear} angular_z_radps={angular}")
+    return CmdVel(robot=robot, seq=seq, stamp_ns=stamp_ns, linear_x_mps=linear,  # type: ignore[arg-type]
+                  angular_z_radps=angular, stale=stale, reason=reason)  # type: ignore[arg-type]
+
+
+def _cmd_vel_map(c: CmdVel) -> dict[str, Any]:
+    if not isinstance(c, CmdVel):
+        raise TypeError(f"encode_cmd_vel needs a CmdVel, got {type(c).__name__}")
+    return {
+        "v": VERSION, "robot": c.robot, "seq": _index(c.seq, "seq"),
+        "stamp_ns": _index(c.stamp_ns, "stamp_ns"),
+        "linear_x_mps": _number(c.linear_x_mps, "linear_x_mps"),
+        "angular_z_radps": _number(c.angular_z_radps, "angular_z_radps"),
+        "stale": bool(c.stale), "reason": c.reason,
+    }
+
+
+def encode_cmd_vel(c: CmdVel) -> bytes:
+    """The msgpack payload of a CmdVel (validated like ``decode_cmd_vel``)."""
+    m = _cmd_vel_map(c)
+    _parse_cmd_vel(m)
+    return _pack(m)
+
+
+def decode_cmd_vel(payload: Any, *, max_payload: int = CMD_VEL_PAYLOAD_LIMIT) -> CmdVel:
+    """Validate and decode a CmdVel payload; MessageError if bad."""
+    return _parse_cmd_vel(_unpack(payload, CMD_VEL, max_payload))
+
+
 # --------------------------------------------------------------------------- generic
 
 def encode(msg: Message) -> bytes:
@@ -755,17 +817,22 @@ def encode(msg: Message) -> bytes:
         return encode_pair(msg)  # type: ignore[arg-type]
     if kind == DISPARITY:
         return encode_disparity(msg)  # type: ignore[arg-type]
+    if kind == CMD_VEL:
+        return encode_cmd_vel(msg)  # type: ignore[arg-type]
     return encode_direction(msg)  # type: ignore[arg-type]
 
 
 def decode(kind: str, payload: Any, *, max_width: int = MAX_WIDTH,
            max_height: int = MAX_HEIGHT) -> Message:
-    """Decode a payload of the given kind (``pair``, ``disparity``, ``direction``)."""
+    """Decode a payload of the given kind (``pair``, ``disparity``, ``direction``,
+    ``cmd_vel``)."""
     _check_kind(kind)
     if kind == PAIR:
         return decode_pair(payload, max_width=max_width, max_height=max_height)
     if kind == DISPARITY:
         return decode_disparity(payload, max_width=max_width, max_height=max_height)
+    if kind == CMD_VEL:
+        return decode_cmd_vel(payload)
     return decode_direction(payload)
 
 
@@ -773,7 +840,7 @@ def decode_for_key(key: str, payload: Any, *, max_width: int = MAX_WIDTH,
                    max_height: int = MAX_HEIGHT) -> Message:
     """Decode a payload received on a stereonav key (the key's topic says the kind).
 
-    ValueError if the key is not a pair/disparity/direction key; MessageError if the payload
+    ValueError if the key is not a pair/disparity/direction/cmd_vel key; MessageError if the payload
     is bad.
     """
     topic = keys.topic_of(key)
@@ -792,6 +859,9 @@ def to_jsonable(msg: Message) -> dict[str, Any]:
     elif kind == DISPARITY:
         m = _disparity_map(msg)  # type: ignore[arg-type]
         blobs = ("data",)
+    elif kind == CMD_VEL:
+        m = _cmd_vel_map(msg)  # type: ignore[arg-type]
+        blobs = ()
     else:
         m = _direction_map(msg)  # type: ignore[arg-type]
         blobs = ()

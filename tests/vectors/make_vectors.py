@@ -117,6 +117,26 @@ def vectors() -> list[dict[str, Any]]:
                            backward=0.5, action="left", left_pct=8.75, center_pct=89.62,
                            right_pct=44.53, latency_ms=41.0))
 
+    add("cmd_vel_left", "cmd_vel",
+        "a velocity command turning left (REP 103: angular_z > 0) while driving forward",
+        {"v": 1, "robot": "robot1", "seq": 41, "stamp_ns": STAMP, "linear_x_mps": 0.25,
+         "angular_z_radps": 0.625, "stale": False, "reason": ""},
+        messages.CmdVel(robot="robot1", seq=41, stamp_ns=STAMP, linear_x_mps=0.25,
+                        angular_z_radps=0.625))
+
+    add("cmd_vel_stale_zero", "cmd_vel",
+        "the fail-safe zero: the decisions went stale, stale true, a reason for the log",
+        {"v": 1, "robot": "robot1", "seq": 42, "stamp_ns": STAMP, "linear_x_mps": 0.0,
+         "angular_z_radps": 0.0, "stale": True, "reason": "no direction for 1 s"},
+        messages.CmdVel(robot="robot1", seq=42, stamp_ns=STAMP, linear_x_mps=0.0,
+                        angular_z_radps=0.0, stale=True, reason="no direction for 1 s"))
+
+    add("reject_stale_moving", "cmd_vel",
+        "stale true on a non-zero command: rejected (reason bad_field)",
+        {"v": 1, "robot": "robot1", "seq": 43, "stamp_ns": STAMP, "linear_x_mps": 0.5,
+         "angular_z_radps": 0.0, "stale": True, "reason": "no direction for 1 s"},
+        reject="bad_field")
+
     add("reject_bad_version", "direction",
         "v = 2: a v1 receiver rejects it (reason bad_version)",
         {"v": 2, "robot": "robot1", "seq": 1, "stamp_ns": STAMP, "angle_deg": 0.0,

@@ -587,3 +587,46 @@ def test_message_error_survives_pickling():
     err = pickle.loads(pickle.dumps(M.MessageError("too_large", "5000x10 exceeds the limit")))
     assert (err.reason, err.detail) == ("too_large", "5000x10 exceeds the limit")
     assert str(err) == "5000x10 exceeds the limit [too_large]"
+
+
+# ------------------------------------------------------------------ CmdVel
+
+def cmd_vel_map(**over: object) -> dict:
+    m = {"v": 1, "robot": "r1", "seq": 7, "stamp_ns": BIG_STAMP, "linear_x_mps": 0.25,
+         "angular_z_radps": -0.5, "stale": False, "reason": ""}
+    m.update(over)
+    return m
+
+
+def test_cmd_vel_round_trip_and_generic() -> None:
+    c = M.CmdVel(robot="r1", seq=7, stamp_ns=BIG_STAMP, linear_x_mps=0.25,
+                 angular_z_radps=-0.5)
+    payload = M.encode_cmd_vel(c)
+    assert msgpack.unpackb(payload) == cmd_vel_map()
+    assert M.decode_cmd_vel(payload) == c
+    assert M.decode_for_key("stereonav/r1/cmd_vel", payload) == c
+    assert M.kind_of(c) == "cmd_vel" and M.schema_name("cmd_vel") == "stereonav.CmdVel.v1"
+    assert M.to_jsonable(c)["angular_z_radps"] == -0.5
+
+
+@pytest.mark.parametrize("over, reason", [
+    ({"linear_x_mps": math.inf}, "bad_field"),
+    ({"angular_z_radps": 101.0}, "bad_field"),
+    ({"linear_x_mps": "fast"}, "bad_field"),
+    ({"stale": True}, "bad_field"),                  # stale only on a zero command
+    ({"linear_x_mps": None}, "missing_field"),
+    ({"v": 2}, "bad_version"),
+])
+def test_cmd_vel_rejects(over: dict, reason: str) -> None:
+    with pytest.raises(M.MessageError) as info:
+        M.decode_cmd_vel(pack(cmd_vel_map(**over)))
+    assert info.value.reason == reason
+
+
+def test_cmd_vel_stale_zero_is_accepted_and_oversize_rejected() -> None:
+    zero = M.decode_cmd_vel(pack(cmd_vel_map(linear_x_mps=0.0, angular_z_radps=0.0,
+                                             stale=True, reason="no direction")))
+    assert zero.stale and zero.reason == "no direction"
+    with pytest.raises(M.MessageError) as info:
+        M.decode_cmd_vel(pack(cmd_vel_map(reason="x" * 70_000)))
+    assert info.value.reason == "too_large"
