@@ -23,7 +23,6 @@ from typing import Any, TextIO
 import zenoh
 
 from stereonav.common.bus.config import (
-    BusError,
     add_zenoh_arguments,
     check_robot,
     zenoh_config,
@@ -31,9 +30,10 @@ from stereonav.common.bus.config import (
 )
 from stereonav.common.bus.session import run_session, undeclare_all, wait_for_subscriber
 from stereonav.common.bus.status import declare_alive, declare_status
+from stereonav.common.errors import UsageError
 from stereonav.common.logic.counters import Counters
-from stereonav.common.logic.pacing import ProgressBar, RatePacer, parse_rate
-from stereonav.common.logic.process import parse_size, setup_logging
+from stereonav.common.logic.pacing import ProgressBar, RatePacer, StampPacer, parse_rate
+from stereonav.common.logic.process import parse_size, run_main, setup_logging
 from stereonav.common.wire import keys, messages
 from stereonav.common.wire.messages import Camera, MessageError
 
@@ -124,7 +124,10 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
     total = None if source.count is None or args.loop else int(source.count)
     bar = (ProgressBar(total, stderr, unit="fps")
            if total is not None and (args.progress or stderr.isatty()) else None)
-    pacer = RatePacer(args.fps)
+    recorded_pace = source.kind == "mcap"
+    rate = parse_rate(args.rate or "1") if recorded_pace else None
+    pacer = RatePacer(0.0 if recorded_pace else args.fps)
+    stamp_pacer = StampPacer(rate, stop=stop) if recorded_pace else None
     seq = 0
     try:
         if total is not None and not args.no_wait:
@@ -133,17 +136,22 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
                     return 0
                 log.warning("no subscriber on %s after %g s: starting anyway",
                             keys.pair_key(robot), args.wait_timeout)
-        if str(args.source).lower().endswith(".mcap"):
-            pace = f"the recorded pace x {args.rate}" if args.rate not in (None, "max") \
-                else ("full speed" if args.rate == "max" else "the recorded pace")
+        if recorded_pace:
+            pace = ("full speed" if rate is None else "the recorded pace" if rate == 1.0
+                    else f"the recorded pace x {rate:g}")
         else:
             pace = f"{args.fps:g} fps" if args.fps > 0 else "full speed"
-        log.info("camera publishing %s on %s at %s", source, keys.pair_key(robot), pace)
+        log.info("camera publishing %s on %s at %s", source.description, keys.pair_key(robot),
+                 pace)
         camera = None
         frames = iter(source)
-        while pacer.wait(stop):   # tick first, then take the frame: stamps are fresh
+        # a fixed rate ticks first, then takes the frame (stamps are fresh); recorded stamps
+        # are known only once the frame is read
+        while pacer.wait(stop):
             frame = next(frames, None)
             if frame is None:
+                break
+            if stamp_pacer is not None and not stamp_pacer.wait(frame.recorded_stamp_ns):
                 break
             stamp_ns = time.time_ns()
             counters.on_received(robot)
@@ -180,47 +188,45 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose)
+    return run_main(SERVICE, lambda: _main(args))
+
+
+def _check_flags(args: argparse.Namespace) -> None:
+    if (args.focal_px is None) != (args.baseline_m is None):
+        raise UsageError("give --focal-px and --baseline-m together")
+    for name in ("focal_px", "baseline_m"):
+        value = getattr(args, name)
+        if value is not None and not value > 0:
+            raise UsageError(f"--{name.replace('_', '-')} must be > 0, got {value:g}")
+    if not 0 <= args.jpeg_quality <= 100:
+        raise UsageError(f"--jpeg-quality must be in 0..100, got {args.jpeg_quality}")
+    if args.wait_timeout is not None and args.wait_timeout < 0:
+        raise UsageError(f"--wait-timeout must be >= 0, got {args.wait_timeout:g}")
+    RatePacer(args.fps)  # validates --fps
+    if (args.left_glob is None) != (args.right_glob is None):
+        raise UsageError("give --left-glob and --right-glob together")
+
+
+def _main(args: argparse.Namespace) -> int:
     from stereonav.common.media import sources  # OpenCV: only when actually running a camera
 
-    try:
-        robot = check_robot(args)
-        if (args.focal_px is None) != (args.baseline_m is None):
-            raise ValueError("give --focal-px and --baseline-m together")
-        for name in ("focal_px", "baseline_m"):
-            value = getattr(args, name)
-            if value is not None and not value > 0:
-                raise ValueError(f"--{name.replace('_', '-')} must be > 0, got {value:g}")
-        if not 0 <= args.jpeg_quality <= 100:
-            raise ValueError(f"--jpeg-quality must be in 0..100, got {args.jpeg_quality}")
-        if args.wait_timeout is not None and args.wait_timeout < 0:
-            raise ValueError(f"--wait-timeout must be >= 0, got {args.wait_timeout:g}")
-        RatePacer(args.fps)  # validates --fps
-        size = parse_size(args.size) if args.size else None
-        conf = zenoh_config(args)
-        if (args.left_glob is None) != (args.right_glob is None):
-            raise ValueError("give --left-glob and --right-glob together")
-        options = {"start": args.start, "count": args.count, "loop": args.loop,
-                   "calibration": args.calibration, "size": size,
-                   "left_glob": args.left_glob, "right_glob": args.right_glob}
-        stop = threading.Event()
-        if str(args.source).lower().endswith(".mcap"):   # recorded pace
-            options.update(rate=parse_rate(args.rate or "1"), start_s=args.from_s, stop=stop)
-            args.fps = 0.0
-        elif args.rate is not None or args.from_s:
-            raise ValueError("--rate and --from apply to RUN.mcap sources only")
-        source = sources.open_source(args.source,
-                                     **{k: v for k, v in options.items() if v is not None})
-    except (BusError, ValueError) as exc:
-        print(f"stereonav camera: {exc}", file=sys.stderr)
-        return 2
-    try:
-        with source:
-            return run_session(conf, lambda session, stop: run(session, args, robot,
-                                                                   source, stop),
-                                   what=SERVICE, stop=stop)
-    except (BusError, sources.SourceError) as exc:
-        print(f"stereonav camera: {exc}", file=sys.stderr)
-        return 1
+    robot = check_robot(args.robot)
+    _check_flags(args)
+    size = parse_size(args.size) if args.size else None
+    conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
+    options: dict[str, Any] = {"start": args.start, "count": args.count, "loop": args.loop,
+                               "calibration": args.calibration, "size": size,
+                               "left_glob": args.left_glob, "right_glob": args.right_glob}
+    if sources.parse_spec(args.source).kind == "mcap":
+        parse_rate(args.rate or "1")  # validates --rate
+        options["start_s"] = args.from_s
+    elif args.rate is not None or args.from_s:
+        raise UsageError("--rate and --from apply to RUN.mcap sources only")
+    source = sources.open_source(args.source,
+                                 **{k: v for k, v in options.items() if v is not None})
+    with source:
+        return run_session(conf, lambda session, stop: run(session, args, robot, source, stop),
+                           what=SERVICE)
 
 
 if __name__ == "__main__":

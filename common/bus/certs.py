@@ -24,6 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from stereonav.common.bus.errors import CertError
+
 log = logging.getLogger(__name__)
 
 #: the services of one robot, the router, and "laptop" (read-only tools: status, echo, view)
@@ -39,10 +41,6 @@ PUBLISHERS: dict[str, str] = {"pair": "camera", "disparity": "disparity", "direc
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,62}$")
 _HOST_RE = re.compile(r"^(?=.{1,253}$)[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?"
                       r"(\.[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?)*$")
-
-
-class CertError(ValueError):
-    """Bad input for certificate creation (names, hosts, days, output folder)."""
 
 
 @dataclass(frozen=True)

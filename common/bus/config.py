@@ -9,12 +9,12 @@ import json
 import logging
 import os
 import re
+from collections.abc import Sequence
 from typing import Any
 
 import zenoh
 
-from stereonav.common.logic.process import run_until_signal as run_until_signal
-from stereonav.common.logic.process import setup_logging as setup_logging
+from stereonav.common.bus.errors import BusConfigError
 from stereonav.common.wire import keys, messages
 
 log = logging.getLogger(__name__)
@@ -30,10 +30,6 @@ OPEN_TIMEOUT_MS = 2000
 LEASE_MS = 1000
 #: keep-alives per lease period when there is no data (every 1000/4 = 250 ms)
 KEEP_ALIVE = 4
-
-
-class BusError(RuntimeError):
-    """A Zenoh configuration or session that cannot be used (message says what to change)."""
 
 
 # --------------------------------------------------------------------------- flags
@@ -59,16 +55,14 @@ def add_zenoh_arguments(parser: argparse.ArgumentParser, *, allow_wildcard_robot
                        help="zenoh config file (JSON5); the flags above override it")
     parser.add_argument("-v", "--verbose", action="count", default=0,
                         help="more log output (-v info, -vv debug)")
-    parser.set_defaults(_allow_wildcard_robot=allow_wildcard_robot)
 
 
-def check_robot(args: argparse.Namespace) -> str:
-    """The validated ``--robot`` (BusError with a clear message if bad)."""
+def check_robot(robot: str, *, allow_wildcard: bool = False) -> str:
+    """The validated ``--robot`` value (BusConfigError with a clear message if bad)."""
     try:
-        return keys.validate_robot(args.robot, allow_wildcard=getattr(
-            args, "_allow_wildcard_robot", False))
+        return keys.validate_robot(robot, allow_wildcard=allow_wildcard)
     except ValueError as exc:
-        raise BusError(f"--robot: {exc}") from None
+        raise BusConfigError(f"--robot: {exc}") from None
 
 
 def _is_loopback_endpoint(endpoint: str) -> bool:
@@ -111,8 +105,8 @@ def check_endpoint(endpoint: str) -> str:
     """``endpoint`` when it is a zenoh endpoint ``proto/address[?metadata][#config]``
     (``host:port`` with port 0..65535 for tcp/udp/tls/quic/ws; IPv6 as ``[::1]:7447``),
     else BusError saying what is wrong (zenoh itself would retry a bad one forever)."""
-    def bad(why: str) -> BusError:
-        return BusError(f"bad endpoint {endpoint!r}: {why}")
+    def bad(why: str) -> BusConfigError:
+        return BusConfigError(f"bad endpoint {endpoint!r}: {why}")
 
     proto, sep, rest = endpoint.partition("/")
     if not sep or not proto:
@@ -147,26 +141,28 @@ def _unset(conf: zenoh.Config, key: str, default: zenoh.Config) -> bool:
     return conf.get_json(key) == default.get_json(key)
 
 
-def zenoh_config(args: argparse.Namespace, *, mode: str | None = None) -> zenoh.Config:
-    """A ``zenoh.Config`` from the shared flags (``--config`` file first, flags over it).
+def zenoh_config(mode: str | None = None, connect: Sequence[str] = (),
+                 listen: Sequence[str] = (), config_file: str | None = None) -> zenoh.Config:
+    """A ``zenoh.Config`` from the shared flags' values (``--mode``, ``--connect``,
+    ``--listen``, ``--config``): the config file first, the flags over it.
 
     Tuned defaults (each only where the file leaves the key unset, i.e. at Zenoh's
     built-in value): connect retry every <= 250 ms forever (``connect/timeout_ms: -1``,
     ``exit_on_failure: false``), 2 s per attempt, lease 1000 ms with 4 keep-alives per
     lease (``transport/link/tx/lease``, ``.../keep_alive``), and multicast scouting off
     when there is something to connect to.
-    ``mode`` forces a mode (the router passes ``"router"``). Raises BusError, also for a
+    ``mode`` forces a mode (the router passes ``"router"``). Raises BusConfigError, also for a
     ``--connect`` / ``--listen`` endpoint that is not well formed (:func:`check_endpoint`).
     """
     default = zenoh.Config()
-    path = getattr(args, "config", None)
+    path = config_file
     if path:
         if not os.path.isfile(path):
-            raise BusError(f"--config {path}: no such file")
+            raise BusConfigError(f"--config {path}: no such file")
         try:
             conf = zenoh.Config.from_file(path)
         except zenoh.ZError as exc:
-            raise BusError(f"--config {path}: not a usable zenoh config: "
+            raise BusConfigError(f"--config {path}: not a usable zenoh config: "
                            f"{short_error(exc)}") from None
     else:
         conf = zenoh.Config()
@@ -175,10 +171,11 @@ def zenoh_config(args: argparse.Namespace, *, mode: str | None = None) -> zenoh.
         try:
             conf.insert_json5(key, _json(value))
         except zenoh.ZError as exc:
-            raise BusError(f"bad zenoh setting {key} = {value!r}: {short_error(exc)}") from None
+            raise BusConfigError(f"bad zenoh setting {key} = {value!r}: "
+                                 f"{short_error(exc)}") from None
 
-    connect = [check_endpoint(e) for e in getattr(args, "connect", None) or []]
-    listen = [check_endpoint(e) for e in getattr(args, "listen", None) or []]
+    connect = [check_endpoint(e) for e in connect]
+    listen = [check_endpoint(e) for e in listen]
     if connect:
         put("connect/endpoints", connect)
     if listen:
@@ -187,7 +184,7 @@ def zenoh_config(args: argparse.Namespace, *, mode: str | None = None) -> zenoh.
     endpoints = json.loads(file_connect) if file_connect else []
     has_connect = bool(endpoints)
 
-    chosen = mode or getattr(args, "mode", None)
+    chosen = mode
     if chosen is None and json.loads(conf.get_json("mode") or "null") is None:
         chosen = "client" if has_connect else "peer"   # else the file's mode stands
     if chosen is not None:

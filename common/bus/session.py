@@ -12,10 +12,9 @@ from typing import Any
 
 import zenoh
 
-from stereonav.common.bus.config import BusError, describe, route_zenoh_log, short_error
+from stereonav.common.bus.config import describe, route_zenoh_log, short_error
+from stereonav.common.bus.errors import BusError
 from stereonav.common.logic.process import install_stop_handlers
-from stereonav.common.logic.process import run_until_signal as run_until_signal
-from stereonav.common.logic.process import setup_logging as setup_logging
 
 log = logging.getLogger(__name__)
 

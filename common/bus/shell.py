@@ -15,8 +15,6 @@ import zenoh
 from stereonav.common.bus.session import undeclare_all
 from stereonav.common.bus.status import declare_alive, declare_status
 from stereonav.common.logic.counters import Counters
-from stereonav.common.logic.process import run_until_signal as run_until_signal
-from stereonav.common.logic.process import setup_logging as setup_logging
 from stereonav.common.logic.slots import LatestSlots
 from stereonav.common.wire import keys
 

@@ -14,8 +14,6 @@ from typing import Any
 import zenoh
 
 from stereonav.common.logic.counters import Counters
-from stereonav.common.logic.process import run_until_signal as run_until_signal
-from stereonav.common.logic.process import setup_logging as setup_logging
 from stereonav.common.wire import keys
 
 log = logging.getLogger(__name__)

@@ -1,9 +1,7 @@
-"""Process setup every command shares, Zenoh or not: logging once, stop on SIGINT/SIGTERM.
+"""Process setup every command shares, Zenoh or not: logging once, stop on SIGINT/SIGTERM,
+errors to exit codes (:func:`run_main`), and the ``WIDTHxHEIGHT`` values of many flags.
 
-Importing this module does not import Zenoh (about 0.25 s): the commands that never open a
-session (``stereonav disparity-image``, ``eval``, ``synth``, ``bench``, ``plot``,
-``eval-run``) set up their logging from here; the Zenoh ones get the same functions from
-:mod:`stereonav.common.bus`.
+Importing this module does not import Zenoh (about 0.25 s).
 """
 
 from __future__ import annotations
@@ -11,11 +9,12 @@ from __future__ import annotations
 import logging
 import os
 import signal
+import sys
 import threading
 from collections.abc import Callable, Sequence
 from typing import Any
 
-from stereonav.common.errors import UsageError
+from stereonav.common.errors import StereonavError, UsageError
 
 log = logging.getLogger(__name__)
 
@@ -75,3 +74,23 @@ def parse_size(text: str) -> tuple[int, int]:
     if w < 1 or h < 1:
         raise UsageError(f"size must be positive, got {text!r}")
     return w, h
+
+
+def run_main(prog: str, body: Callable[[], int | None]) -> int:
+    """Run a command's ``body`` and return its exit code (None: 0).
+
+    This is the one place where stereonav's errors become what a person at the terminal
+    sees: a :class:`~stereonav.common.errors.StereonavError` is one line on stderr,
+    ``stereonav PROG: MESSAGE``, and the error's ``exit_code`` (2 for bad input, 1 for a
+    failure); Ctrl-C is 130. Any other exception is a bug and propagates with its
+    traceback.
+    """
+    try:
+        code = body()
+    except StereonavError as exc:
+        sys.stderr.write(f"stereonav {prog}: {exc}\n")
+        sys.stderr.flush()
+        return exc.exit_code
+    except KeyboardInterrupt:
+        return 130
+    return 0 if code is None else int(code)

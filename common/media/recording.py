@@ -1,4 +1,5 @@
-"""MCAP recordings of the stereonav bus: writing, reading, and a pair source.
+"""MCAP recordings of the stereonav bus: the writer (:class:`Recorder`) and the reader
+(:class:`Recording`).
 
 File layout (what other tools and languages can rely on):
 
@@ -14,8 +15,8 @@ File layout (what other tools and languages can rely on):
   ``foxglove/<robot>/left``, ``.../disparity`` (``foxglove.CompressedImage``) and
   ``.../direction`` (JSON), made by :mod:`stereonav.common.media.foxglove`.
 
-Replay: :class:`McapPairSource` yields the recorded pairs as frames (for
-``stereonav camera --source RUN.mcap``), paced by :class:`stereonav.common.logic.pacing.StampPacer`.
+Replay: ``stereonav replay`` republishes a recording; ``camera --source RUN.mcap`` reads its
+pairs as frames through :mod:`stereonav.common.media.mcap_source`.
 """
 
 from __future__ import annotations
@@ -38,8 +39,8 @@ from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import CRCValidationError
 from mcap.writer import CompressionType, Writer
 
-from stereonav.common.logic.pacing import StampPacer, parse_rate
 from stereonav.common.media import foxglove
+from stereonav.common.media.errors import CorruptRecordingError, RecordingError
 from stereonav.common.wire import keys, messages
 
 log = logging.getLogger(__name__)
@@ -58,17 +59,6 @@ _ENCODERS: dict[type, tuple[str, Callable[[Any], bytes]]] = {
     messages.Disparity: ("disparity", messages.encode_disparity),
     messages.Direction: ("direction", messages.encode_direction),
 }
-
-
-class RecordingError(ValueError):
-    """A recording cannot be written or read (missing, not MCAP, corrupt or truncated, no
-    stereonav channels...)."""
-
-
-class CorruptRecordingError(RecordingError):
-    """A recording whose bytes are damaged past its header (a chunk whose CRC does not match
-    or that does not decompress): found while reading, a failure (exit 1) rather than bad
-    input."""
 
 
 def _decompression_errors() -> tuple[type[BaseException], ...]:
@@ -505,143 +495,3 @@ class Recording:
 
 def open_recording(path: str | os.PathLike[str]) -> Recording:
     return Recording(path)
-
-
-# ------------------------------------------------------------------------------ pair source
-
-
-class McapPairSource:
-    """Recorded stereo pairs as frames, for ``stereonav camera --source RUN.mcap``.
-
-    Iterating yields ``Frame(left, right, index, recorded_stamp_ns)`` (media/sources.py) in
-    recorded order; ``index`` counts from 0 over the pairs yielded. With ``rate`` set
-    (1.0 = recorded pace, 2.0 = twice as fast, None = as fast as possible) the iterator
-    itself sleeps so that frames come out at their recorded pace (see
-    :class:`~stereonav.common.logic.pacing.StampPacer`); callers then must not add their own
-    frame-rate
-    throttle. ``start_s`` skips the first seconds of the recording (measured from its first
-    pair); ``loop`` starts over at the end.
-    """
-
-    def __init__(
-        self,
-        path: str | os.PathLike[str],
-        *,
-        robot: str | None = None,
-        loop: bool = False,
-        start_s: float = 0.0,
-        rate: float | str | None = None,
-        stop: threading.Event | None = None,
-        **_ignored: Any,
-    ) -> None:
-        self.recording = Recording(path)
-        robots = [c.robot for c in self.recording.channels if c.kind == "pair"]
-        if not robots:
-            self.recording.close()
-            raise RecordingError(f"{path} holds no recorded pairs")
-        if robot in (None, "*"):
-            if len(set(robots)) > 1:
-                self.recording.close()
-                raise RecordingError(
-                    f"{path} holds pairs of several robots {sorted(set(robots))}: choose one"
-                )
-            robot = robots[0]
-        elif robot not in robots:
-            self.recording.close()
-            raise RecordingError(f"{path} holds no pairs of robot {robot!r} (has {robots})")
-        if start_s < 0:
-            raise RecordingError("start must be >= 0 seconds")
-        self.robot = robot
-        self.loop = bool(loop)
-        self.start_s = float(start_s)
-        self.rate = parse_rate(rate) if isinstance(rate, str) else rate
-        self._own_stop = stop is None
-        self.pacer = StampPacer(self.rate, stop=stop) if self.rate is not None else None
-        self.camera: messages.Camera | None = None
-        self._total = self.recording.count("pair", robot) if self.recording.complete else None
-        try:
-            self._skipped = self._count_skipped() if self.start_s > 0 else 0
-        except RecordingError:
-            self.recording.close()
-            raise
-        self._iter: Iterator[Any] | None = None
-        self.index = 0
-
-    def _start_ns(self) -> int | None:
-        """Log time ``start_s`` after the first recorded message."""
-        origin = self.recording.start_ns
-        if origin is None:
-            first = next(self.recording.messages(), None)
-            if first is None:
-                return None
-            origin = first.log_time_ns
-        return origin + int(self.start_s * 1e9)
-
-    def _count_skipped(self) -> int:
-        """Pairs logged before ``start_s``; RecordingError when that is all of them."""
-        start = self._start_ns()
-        if start is None:
-            return 0
-        skipped = seen = 0
-        first = last = None
-        for m in self.recording.messages(["pair"], robot=self.robot):
-            seen += 1
-            skipped += m.log_time_ns < start
-            first = m.log_time_ns if first is None else min(first, m.log_time_ns)
-            last = m.log_time_ns if last is None else max(last, m.log_time_ns)
-        if seen and skipped == seen and first is not None and last is not None:
-            origin = start - int(self.start_s * 1e9)
-            raise RecordingError(
-                f"{self.recording.path}: no pairs at or after {self.start_s:g} s (its pairs "
-                f"span {(first - origin) / 1e9:.1f}-{(last - origin) / 1e9:.1f} s)")
-        return skipped
-
-    def __len__(self) -> int:
-        """Pairs one pass yields (after ``start_s``); 0 if unknown (incomplete file)."""
-        return max(0, (self._total or 0) - self._skipped)
-
-    @property
-    def total(self) -> int | None:
-        return None if self._total is None else len(self)
-
-    def _frames(self) -> Iterator[Any]:
-        from stereonav.common.media.sources import Frame
-
-        while True:
-            start = self._start_ns() if self.start_s > 0 else None
-            produced = 0
-            for rec in self.recording.messages(["pair"], robot=self.robot, start_ns=start):
-                try:
-                    pair = rec.decode()
-                    left, right = messages.pair_images(pair)
-                except messages.MessageError as exc:
-                    log.warning("skipping recorded pair: %s", exc)
-                    continue
-                self.camera = pair.camera or self.camera
-                if self.pacer is not None and not self.pacer.wait(pair.stamp_ns):
-                    return
-                yield Frame(left, right, self.index, pair.stamp_ns)
-                self.index += 1
-                produced += 1
-            if not self.loop or produced == 0:
-                return
-
-    def __iter__(self) -> Iterator[Any]:
-        return self
-
-    def __next__(self) -> Any:
-        if self._iter is None:
-            self._iter = self._frames()
-        return next(self._iter)
-
-    def close(self) -> None:
-        if self.pacer is not None and self._own_stop:
-            self.pacer.stop.set()           # wakes a pacing sleep in another thread
-        self.recording.close()
-
-    def __enter__(self) -> McapPairSource:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-

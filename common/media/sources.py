@@ -7,7 +7,7 @@ Spec syntax (the first that applies wins):
 
 =====================================  =====================================================
 ``sample``                             the bundled sample (when no such path exists)
-``RUN.mcap``                           a recording (``McapPairSource``, media/recording.py)
+``RUN.mcap``                           a recording's pairs (media/mcap_source.py)
 a folder                               pairs of images, layout recognised by itself:
                                        ``left/`` + ``right/``; KITTI ``image_2/`` +
                                        ``image_3/`` (also ``image_0/``+``image_1/``,
@@ -43,6 +43,8 @@ from typing import Any
 import cv2
 import numpy as np
 
+from stereonav.common.media.errors import RecordingError, SourceError, SourceReadError
+
 log = logging.getLogger(__name__)
 
 IMAGE_EXTENSIONS = (".png", ".ppm", ".pgm", ".pnm", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
@@ -60,10 +62,6 @@ PAIR_FILES: tuple[tuple[str, str], ...] = (
     ("im0", "im1"),
     ("scene1.row3.col3", "scene1.row3.col4"),
 )
-
-
-class SourceError(ValueError):
-    """A source that cannot be opened or read (the message says what to change)."""
 
 
 @dataclass(frozen=True)
@@ -372,11 +370,18 @@ class FrameSource:
         return self
 
     def __next__(self) -> Frame:
+        """The next frame; SourceReadError (a failure, exit 1) when reading fails after the
+        source opened fine (an unreadable image, a damaged chunk of a recording)."""
         if self._closed:
             raise StopIteration
         if self._iter is None:
             self._iter = self._frames()
-        return next(self._iter)
+        try:
+            return next(self._iter)
+        except SourceReadError:
+            raise
+        except (SourceError, RecordingError) as exc:
+            raise SourceReadError(str(exc)) from exc
 
     def __len__(self) -> int:
         if self.count is None:
@@ -632,43 +637,6 @@ class DeviceSource(FrameSource):
         self._caps = []
 
 
-class _WrappedSource(FrameSource):
-    """Frames of another iterator (an MCAP recording) through start/count/size/rectify."""
-
-    kind = "mcap"
-
-    def __init__(self, inner: Any, description: str, *, loop: bool = False,
-                 **options: Any) -> None:
-        self.inner = inner
-        total = getattr(inner, "total", None)
-        super().__init__(description, total, **options)
-        self.loop = bool(loop)  # the recording reader loops by itself
-        self.camera = getattr(inner, "camera", None)
-
-    def _frames(self) -> Iterator[Frame]:
-        produced = 0
-        for left, right, index, stamp in self._pairs(self.start):
-            if self._closed or (self.limit is not None and produced >= self.limit):
-                return
-            yield self._finish(left, right, index, stamp)
-            produced += 1
-
-    def _pairs(self, start: int) -> Iterator[tuple[np.ndarray, np.ndarray, int, int | None]]:
-        from stereonav.common.media.recording import RecordingError
-
-        try:
-            for i, frame in enumerate(self.inner):
-                if i < start:
-                    continue
-                self.camera = getattr(self.inner, "camera", None) or self.camera
-                yield frame.left, frame.right, frame.index, frame.recorded_stamp_ns
-        except RecordingError as exc:   # e.g. a damaged chunk further into the file
-            raise SourceError(str(exc)) from None
-
-    def _release(self) -> None:
-        self.inner.close()
-
-
 # --------------------------------------------------------------------------- entry point
 
 _DEVICE_PREFIX = "device:"
@@ -716,8 +684,8 @@ def parse_spec(spec: str) -> ParsedSpec:
 def open_source(spec: str | os.PathLike[str], **options: Any) -> FrameSource:
     """Open the frame source named by ``spec`` (syntax and options: module docstring).
 
-    Unknown options are passed on to the MCAP reader for ``.mcap`` files (e.g. ``robot``,
-    ``rate``, ``start_s``) and refused for the other sources.
+    ``.mcap`` files also take ``robot`` and ``start_s`` (see
+    :class:`~stereonav.common.media.mcap_source.McapSource`); unknown options are refused.
     """
     parsed = parse_spec(str(spec))
     common = {k: options.pop(k) for k in _COMMON if k in options and options[k] is not None}
@@ -729,18 +697,15 @@ def open_source(spec: str | os.PathLike[str], **options: Any) -> FrameSource:
         assert parsed.path is not None
         if not parsed.path.is_file():
             raise SourceError(f"no recording {parsed.path}")
-        from stereonav.common.media.recording import McapPairSource, RecordingError
+        from stereonav.common.media.mcap_source import McapSource
 
+        extra = {k: options.pop(k) for k in ("robot", "start_s") if k in options}
+        if options:
+            raise SourceError(f"unknown source option(s): {', '.join(sorted(options))}")
         try:
-            loop = bool(common.pop("loop", False))
-            inner = McapPairSource(parsed.path, loop=loop, **options)
+            return McapSource(parsed.path, **extra, **common)
         except RecordingError as exc:
             raise SourceError(str(exc)) from None
-        try:
-            return _WrappedSource(inner, f"recording {parsed.path}", loop=loop, **common)
-        except SourceError:
-            inner.close()
-            raise
     if options:
         raise SourceError(f"unknown source option(s): {', '.join(sorted(options))}")
     if parsed.kind == "sample":

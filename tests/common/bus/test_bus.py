@@ -16,13 +16,13 @@ import pytest
 import zenoh
 
 from stereonav.common.bus.config import (
-    BusError,
     add_zenoh_arguments,
     check_endpoint,
     check_robot,
     short_error,
     zenoh_config,
 )
+from stereonav.common.bus.errors import BusError
 from stereonav.common.bus.session import (
     open_session,
     run_session,
@@ -43,6 +43,12 @@ def _args(*argv: str, wildcard: bool = False) -> argparse.Namespace:
     return parser.parse_args(list(argv))
 
 
+def _conf(*argv: str, mode: str | None = None) -> zenoh.Config:
+    """The config the shared flags ``argv`` make (as every main does)."""
+    a = _args(*argv)
+    return zenoh_config(mode or a.mode, a.connect, a.listen, a.config)
+
+
 def _get(conf: zenoh.Config, key: str):
     return json.loads(conf.get_json(key))
 
@@ -50,7 +56,7 @@ def _get(conf: zenoh.Config, key: str):
 # --------------------------------------------------------------------------- config
 
 def test_connect_means_client_without_multicast_and_fast_retry():
-    conf = zenoh_config(_args("--connect", "tcp/127.0.0.1:7447"))
+    conf = _conf("--connect", "tcp/127.0.0.1:7447")
     assert _get(conf, "mode") == "client"
     assert _get(conf, "connect/endpoints") == ["tcp/127.0.0.1:7447"]
     assert _get(conf, "scouting/multicast/enabled") is False
@@ -62,36 +68,36 @@ def test_connect_means_client_without_multicast_and_fast_retry():
 
 def test_lease_defaults_to_one_second_unless_the_file_sets_it(tmp_path):
     for argv in ((), ("--connect", "tcp/127.0.0.1:7447")):
-        conf = zenoh_config(_args(*argv))
+        conf = _conf(*argv)
         assert _get(conf, "transport/link/tx/lease") == 1000
         assert _get(conf, "transport/link/tx/keep_alive") == 4
-    assert _get(zenoh_config(_args("--listen", "tcp/127.0.0.1:7447"), mode="router"),
+    assert _get(_conf("--listen", "tcp/127.0.0.1:7447", mode="router"),
                 "transport/link/tx/lease") == 1000
     assert _get(zenoh.Config(), "transport/link/tx/lease") == 10000   # zenoh's own default
     path = tmp_path / "z.json5"
     path.write_text("{ transport: { link: { tx: { lease: 3000, keep_alive: 3 } } } }")
-    conf = zenoh_config(_args("--config", str(path)))
+    conf = _conf("--config", str(path))
     assert _get(conf, "transport/link/tx/lease") == 3000
     assert _get(conf, "transport/link/tx/keep_alive") == 3
 
 
 def test_no_connect_is_a_peer_with_zenoh_discovery():
-    conf = zenoh_config(_args())
+    conf = _conf()
     assert _get(conf, "mode") == "peer"
     assert _get(conf, "scouting/multicast/enabled") is None  # zenoh's default (on)
 
 
 def test_peer_on_loopback_listens_on_loopback_only():
-    conf = zenoh_config(_args("--mode", "peer", "--connect", "tcp/127.0.0.1:7447"))
+    conf = _conf("--mode", "peer", "--connect", "tcp/127.0.0.1:7447")
     assert _get(conf, "mode") == "peer"
     assert _get(conf, "listen/endpoints") == ["tcp/127.0.0.1:0"]
-    conf = zenoh_config(_args("--mode", "peer", "--connect", "tcp/127.0.0.1:7447",
-                                  "--listen", "tcp/127.0.0.1:9000"))
+    conf = _conf("--mode", "peer", "--connect", "tcp/127.0.0.1:7447",
+                                  "--listen", "tcp/127.0.0.1:9000")
     assert _get(conf, "listen/endpoints") == ["tcp/127.0.0.1:9000"]
 
 
 def test_router_mode_is_forced_by_the_caller():
-    conf = zenoh_config(_args("--listen", "tcp/127.0.0.1:7447"), mode="router")
+    conf = _conf("--listen", "tcp/127.0.0.1:7447", mode="router")
     assert _get(conf, "mode") == "router"
     assert _get(conf, "listen/endpoints") == ["tcp/127.0.0.1:7447"]
 
@@ -105,37 +111,37 @@ def test_config_file_is_read_and_the_flags_override_it(tmp_path):
                  period_max_ms: 4000, period_increase_factor: 2 } },
       scouting: { multicast: { enabled: true } },
     }""")
-    conf = zenoh_config(_args("--config", str(path)))
+    conf = _conf("--config", str(path))
     assert _get(conf, "mode") == "peer"                         # the file's mode stands
     assert _get(conf, "connect/retry")["period_max_ms"] == 4000  # the file's choice stands
     assert _get(conf, "scouting/multicast/enabled") is True
-    conf = zenoh_config(_args("--config", str(path), "--mode", "client",
-                                  "--connect", "tcp/127.0.0.1:2222"))
+    conf = _conf("--config", str(path), "--mode", "client",
+                                  "--connect", "tcp/127.0.0.1:2222")
     assert _get(conf, "mode") == "client"
     assert _get(conf, "connect/endpoints") == ["tcp/127.0.0.1:2222"]
 
 
 def test_bad_config_and_endpoints_are_clear_errors(tmp_path):
     with pytest.raises(BusError, match="no such file"):
-        zenoh_config(_args("--config", str(tmp_path / "missing.json5")))
+        _conf("--config", str(tmp_path / "missing.json5"))
     bad = tmp_path / "bad.json5"
     bad.write_text("{ mode: ")
     with pytest.raises(BusError, match="not a usable zenoh config"):
-        zenoh_config(_args("--config", str(bad)))
+        _conf("--config", str(bad))
     with pytest.raises(BusError,
                        match="bad endpoint 'nonsense': expected PROTO/ADDRESS") as err:
-        zenoh_config(_args("--connect", "nonsense"))
+        _conf("--connect", "nonsense")
     assert " at /" not in str(err.value)          # no Rust source location
 
 
 def test_robot_flag_is_validated():
-    assert check_robot(_args("--robot", "r-1")) == "r-1"
-    assert check_robot(_args()) == "robot"
+    assert check_robot("r-1") == "r-1"
+    assert check_robot("robot") == "robot"
     with pytest.raises(BusError, match="bad robot id"):
-        check_robot(_args("--robot", "*"))
-    assert check_robot(_args("--robot", "*", wildcard=True)) == "*"
+        check_robot("*")
+    assert check_robot("*", allow_wildcard=True) == "*"
     with pytest.raises(BusError):
-        check_robot(_args("--robot", "a/b", wildcard=True))
+        check_robot("a/b", allow_wildcard=True)
 
 
 # --------------------------------------------------------------------------- counters
@@ -183,7 +189,7 @@ def test_wait_for_subscriber_until_one_matches_or_timeout_or_stop():
 
 
 def test_open_session_gives_up_after_timeout_without_a_router():
-    conf = zenoh_config(_args("--connect", f"tcp/127.0.0.1:{free_port()}"))
+    conf = _conf("--connect", f"tcp/127.0.0.1:{free_port()}")
     t0 = time.monotonic()
     assert open_session(conf, threading.Event(), timeout=0.3) is None
     assert time.monotonic() - t0 < 2
@@ -198,7 +204,7 @@ def two_peers():
     a.insert_json5("mode", '"peer"')
     a.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
     a.insert_json5("scouting/multicast/enabled", "false")
-    b = zenoh_config(_args("--mode", "peer", "--connect", f"tcp/127.0.0.1:{port}"))
+    b = _conf("--mode", "peer", "--connect", f"tcp/127.0.0.1:{port}")
     with zenoh.open(a) as sa, zenoh.open(b) as sb:
         time.sleep(0.3)
         yield sa, sb
@@ -336,13 +342,13 @@ def test_run_session_runs_the_body_and_returns_its_code():
         stopped.set()                               # a signal came before the session
         assert run_session(conf, body, what="t", stop=stopped) == 0
         assert len(calls) == 2
-        busy = zenoh_config(_args("--connect", f"tcp/127.0.0.1:{free_port()}"))
+        busy = _conf("--connect", f"tcp/127.0.0.1:{free_port()}")
         assert run_session(busy, body, what="t", timeout=0.3) == 0   # no router
         with socket.socket() as taken:                # a port already in use
             taken.bind(("127.0.0.1", 0))
             taken.listen()
             port = taken.getsockname()[1]
-            bad = zenoh_config(_args("--listen", f"tcp/127.0.0.1:{port}"), mode="router")
+            bad = _conf("--listen", f"tcp/127.0.0.1:{port}", mode="router")
             bad.insert_json5("scouting/multicast/enabled", "false")
             with pytest.raises(BusError, match="cannot open a zenoh session") as err:
                 run_session(bad, body, what="t")
@@ -375,7 +381,7 @@ def test_reject_counts_by_reason_and_logs_one_line_a_second(caplog):
 ])
 def test_good_endpoints_pass(endpoint: str) -> None:
     assert check_endpoint(endpoint) == endpoint
-    conf = zenoh_config(_args("--connect", endpoint))
+    conf = _conf("--connect", endpoint)
     assert _get(conf, "connect/endpoints") == [endpoint]
 
 
@@ -397,7 +403,7 @@ def test_bad_endpoints_are_bus_errors(endpoint: str, why: str) -> None:
         check_endpoint(endpoint)
     for flag in ("--connect", "--listen"):
         with pytest.raises(BusError, match=re.escape(why)):
-            zenoh_config(_args(flag, "tcp/127.0.0.1:7447", flag, endpoint))
+            _conf(flag, "tcp/127.0.0.1:7447", flag, endpoint)
 
 
 def test_short_error_drops_locations_and_leaves_brackets_balanced() -> None:

@@ -13,7 +13,9 @@ import pytest
 from mcap.reader import make_reader
 
 from stereonav.common.media import recording, render, sources
-from stereonav.common.media.recording import McapPairSource, Recorder, Recording, RecordingError
+from stereonav.common.media.errors import SourceError, SourceReadError
+from stereonav.common.media.mcap_source import McapSource
+from stereonav.common.media.recording import Recorder, Recording, RecordingError
 from stereonav.common.wire import keys, messages
 from tests.support import chunk_spans, damage_a_chunk, flip_middle_of_a_chunk
 
@@ -181,8 +183,8 @@ def test_robot_filter_and_wildcard(tmp_path: Path) -> None:
         assert len(list(run.messages(robot="*"))) == 18
         assert len(list(run.messages(["direction"], robot="a"))) == 3
     with pytest.raises(RecordingError, match="several robots"):
-        McapPairSource(path)
-    with McapPairSource(path, robot="b") as src:
+        McapSource(path)
+    with McapSource(path, robot="b") as src:
         assert len(src) == 3
 
 
@@ -247,7 +249,7 @@ def test_a_damaged_chunk_is_a_recording_error(tmp_path: Path) -> None:
         assert run.complete
         with pytest.raises(RecordingError, match="corrupt or truncated"):
             list(run.messages())
-    with McapPairSource(bad) as src, pytest.raises(RecordingError, match=r"bad\.mcap"):
+    with McapSource(bad) as src, pytest.raises(SourceReadError, match=r"bad\.mcap"):
         list(src)
 
 
@@ -255,7 +257,7 @@ def test_chunk_crcs_are_checked(tmp_path: Path) -> None:
     path = tmp_path / "run.mcap"
     write_run(path, n=12, foxglove=False, chunk_size=20_000)
     assert len(chunk_spans(path.read_bytes())) >= 4
-    with McapPairSource(path) as src:                   # the undamaged file reads whole
+    with McapSource(path) as src:                   # the undamaged file reads whole
         assert len(list(src)) == 12
     bad = tmp_path / "bad.mcap"
     flip_middle_of_a_chunk(path, bad, 1)
@@ -263,7 +265,7 @@ def test_chunk_crcs_are_checked(tmp_path: Path) -> None:
         assert run.complete
         with pytest.raises(RecordingError, match=r"bad\.mcap is corrupt or truncated"):
             list(run.messages())
-    with McapPairSource(bad) as src, pytest.raises(RecordingError, match="corrupt or truncated"):
+    with McapSource(bad) as src, pytest.raises(SourceReadError, match="corrupt or truncated"):
         list(src)
     # without a summary (a writer killed mid-run) a damaged whole chunk is still an error...
     data = bad.read_bytes()
@@ -278,7 +280,7 @@ def test_chunk_crcs_are_checked(tmp_path: Path) -> None:
     spans = chunk_spans(data)
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(data[: (spans[2][0] + spans[2][1]) // 2])
-    with McapPairSource(cut) as src:
+    with McapSource(cut) as src:
         n = len(list(src))
     with Recording(path) as run:
         whole = [m for m in run.messages(["pair"])]
@@ -302,11 +304,11 @@ def test_damaged_or_cut_files_raise_only_recording_errors(tmp_path: Path) -> Non
         f = tmp_path / f"x{i}.mcap"
         f.write_bytes(blob)
         try:
-            with McapPairSource(f) as src:
+            with McapSource(f) as src:
                 n = sum(1 for _ in src)
             assert 0 <= n <= 6
             outcomes["ok"] += 1
-        except RecordingError:                  # never struct.error, KeyError, ZstdError...
+        except (RecordingError, SourceError):   # never struct.error, KeyError, ZstdError...
             outcomes["error"] += 1
     assert outcomes["error"] >= 3 and outcomes["ok"] >= 3, outcomes
 
@@ -314,7 +316,7 @@ def test_damaged_or_cut_files_raise_only_recording_errors(tmp_path: Path) -> Non
 def test_pair_source_yields_recorded_frames_and_stamps(tmp_path: Path) -> None:
     path = tmp_path / "run.mcap"
     write_run(path, n=5)
-    with McapPairSource(path) as src:
+    with McapSource(path) as src:
         assert len(src) == 5
         frames = list(src)
     assert [f.index for f in frames] == [0, 1, 2, 3, 4]
@@ -327,14 +329,15 @@ def test_pair_source_from_seconds_and_loop(tmp_path: Path) -> None:
     path = tmp_path / "run.mcap"
     write_run(path, n=10)
     # messages start at T0 + 0.5 ms; --from 0.3 s skips the pairs logged before T0 + 300.5 ms
-    with McapPairSource(path, start_s=0.3) as src:
+    with McapSource(path, start_s=0.3) as src:
         assert len(src) == 7
         stamps = [f.recorded_stamp_ns for f in src]
     assert stamps[0] == T0 + 3 * PERIOD and len(stamps) == 7
-    with McapPairSource(path, loop=True, start_s=0.75) as src:
+    with McapSource(path, loop=True, start_s=0.75) as src:
         frames = [next(src) for _ in range(5)]
     assert [(f.recorded_stamp_ns - T0) // PERIOD for f in frames] == [8, 9, 8, 9, 8]
-    assert [f.index for f in frames] == [0, 1, 2, 3, 4]
+    # as for every source, a loop starts over: the index is the position after --from
+    assert [f.index for f in frames] == [0, 1, 0, 1, 0]
 
 
 def test_pair_source_from_past_the_last_pair_says_where_the_pairs_are(tmp_path: Path) -> None:
@@ -346,23 +349,32 @@ def test_pair_source_from_past_the_last_pair_says_where_the_pairs_are(tmp_path: 
             stamp = T0 + 1_400_000_000 + i * 200_000_000
             rec.write_message(messages.pair_from_images(left, right, robot="r1", seq=i,
                                                         stamp_ns=stamp), log_time_ns=stamp)
-    with McapPairSource(path, start_s=3.4) as src:                  # the last pair is kept
+    with McapSource(path, start_s=3.4) as src:                  # the last pair is kept
         assert len(src) == 1
     for start in (3.5, 10):
         with pytest.raises(RecordingError, match=re.escape(
                 f"{path}: no pairs at or after {start:g} s (its pairs span 1.4-3.4 s)")):
-            McapPairSource(path, start_s=start)
+            McapSource(path, start_s=start)
     with pytest.raises(sources.SourceError, match=r"no pairs at or after 10 s"):
         sources.open_source(str(path), start_s=10.0)
 
-def test_pair_source_paces_at_the_recorded_rate(tmp_path: Path) -> None:
+def test_pair_source_reads_unpaced_and_its_stamps_pace_the_camera(tmp_path: Path) -> None:
+    """The source reads as fast as it is iterated; its recorded stamps, through the
+    camera's StampPacer, give the recorded pace times the rate."""
     path = tmp_path / "run.mcap"
     write_run(path, n=6, foxglove=False)      # 6 frames, 0.5 s from first to last
     import time
 
+    from stereonav.common.logic.pacing import StampPacer
+
+    with McapSource(path) as src:
+        t = time.monotonic()
+        frames = list(src)
+        assert len(frames) == 6 and time.monotonic() - t < 0.2
     for rate, expected in ((2.0, 0.25), (4.0, 0.125)):
-        with McapPairSource(path, rate=rate) as src:
-            t = time.monotonic()
-            assert len(list(src)) == 6
-            elapsed = time.monotonic() - t
+        pacer = StampPacer(rate)
+        t = time.monotonic()
+        for frame in frames:
+            assert pacer.wait(frame.recorded_stamp_ns)
+        elapsed = time.monotonic() - t
         assert expected * 0.9 < elapsed < expected + 0.25, (rate, elapsed)

@@ -1,0 +1,20 @@
+"""Errors of the bus: Zenoh configuration, sessions, certificates."""
+
+from __future__ import annotations
+
+from stereonav.common.errors import StereonavError, UsageError
+
+__all__ = ["BusConfigError", "BusError", "CertError"]
+
+
+class BusError(StereonavError, RuntimeError):
+    """A Zenoh configuration or session that cannot be used (message says what to change)."""
+
+
+class CertError(UsageError):
+    """Bad input for certificate creation (names, hosts, days, output folder)."""
+
+
+class BusConfigError(BusError, UsageError):
+    """Zenoh flags or a config file that cannot be used (bad endpoint, robot id, file):
+    bad input, exit 2."""
