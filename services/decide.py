@@ -25,12 +25,12 @@ import numpy as np
 import zenoh
 
 from stereonav.common.bus.config import (
-    BusError,
     add_zenoh_arguments,
     check_robot,
     zenoh_config,
     zenoh_encoding,
 )
+from stereonav.common.bus.errors import BusError
 from stereonav.common.bus.session import run_session
 from stereonav.common.bus.shell import Publishers, ServiceShell
 from stereonav.common.logic.counters import Counters
@@ -220,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose)
     try:
-        robot = check_robot(args)
+        robot = check_robot(args.robot, allow_wildcard=True)
         params = DecideParams(
             threshold=args.threshold, threshold_px=args.threshold_px, near_m=args.near_m,
             border=args.border, backward_threshold=args.backward_threshold,
@@ -228,7 +228,7 @@ def main(argv: list[str] | None = None) -> int:
         if not args.stale_ms > 0:
             raise PipelineError(f"--stale-ms must be > 0, got {args.stale_ms:g}")
         max_size = parse_size(args.max_size)
-        conf = zenoh_config(args)
+        conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
     except (BusError, ValueError) as exc:
         print(f"stereonav decide: {exc}", file=sys.stderr)
         return 2

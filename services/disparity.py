@@ -22,12 +22,12 @@ import numpy as np
 import zenoh
 
 from stereonav.common.bus.config import (
-    BusError,
     add_zenoh_arguments,
     check_robot,
     zenoh_config,
     zenoh_encoding,
 )
+from stereonav.common.bus.errors import BusError
 from stereonav.common.bus.session import run_session
 from stereonav.common.bus.shell import Publishers, ServiceShell
 from stereonav.common.logic.counters import Counters
@@ -131,12 +131,12 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose)
     try:
-        robot = check_robot(args)
+        robot = check_robot(args.robot, allow_wildcard=True)
         params = stereo.StereoParams(max_disparity=args.max_disparity, window=args.window,
                                      truncation=args.truncation, log_sigma=args.log_sigma,
                                      enhance=not args.no_enhance)
         max_size = parse_size(args.max_size)
-        conf = zenoh_config(args)
+        conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
     except (BusError, ValueError) as exc:
         print(f"stereonav disparity: {exc}", file=sys.stderr)
         return 2

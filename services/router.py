@@ -17,7 +17,8 @@ import threading
 
 import zenoh
 
-from stereonav.common.bus.config import BusError, add_zenoh_arguments, zenoh_config
+from stereonav.common.bus.config import add_zenoh_arguments, zenoh_config
+from stereonav.common.bus.errors import BusError
 from stereonav.common.bus.session import run_session
 from stereonav.common.logic.process import run_until_signal, setup_logging
 
@@ -38,7 +39,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def router_config(args: argparse.Namespace) -> zenoh.Config:
     """``zenoh_config`` in router mode, plus ``scouting/delay: 0`` when unset."""
-    conf = zenoh_config(args, mode="router")
+    conf = zenoh_config("router", args.connect, args.listen, args.config)
     if conf.get_json("scouting/delay") == zenoh.Config().get_json("scouting/delay"):
         conf.insert_json5("scouting/delay", json.dumps(SCOUTING_DELAY_MS))
     return conf

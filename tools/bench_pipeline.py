@@ -262,8 +262,7 @@ def run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path) -
                               *(["--max-disparity", str(args.max_disparity)]
                                 if name == "disparity" else [])], log_dir)
                  for name in SERVICES]
-    conf = zenoh_config(argparse.Namespace(connect=[endpoint], listen=[], config=None,
-                                               mode="client"))
+    conf = zenoh_config("client", [endpoint])
     session = None
     subs: list[Any] = []
     try:

@@ -123,8 +123,7 @@ def run(args: argparse.Namespace, log_dir: Path, out: TextIO, stop: threading.Ev
                   file=sys.stderr)
         return 1
 
-    conf = zenoh_config(argparse.Namespace(connect=[endpoint], listen=[], config=None,
-                                               mode="client"))
+    conf = zenoh_config("client", [endpoint])
     session = None
     sub = None
     try:

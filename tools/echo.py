@@ -19,7 +19,8 @@ from typing import TextIO
 
 import zenoh
 
-from stereonav.common.bus.config import BusError, add_zenoh_arguments, check_robot, zenoh_config
+from stereonav.common.bus.config import add_zenoh_arguments, check_robot, zenoh_config
+from stereonav.common.bus.errors import BusError
 from stereonav.common.bus.session import open_session, undeclare_all
 from stereonav.common.logic.process import install_stop_handlers, setup_logging
 from stereonav.common.wire import keys, messages
@@ -96,12 +97,12 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose, default=logging.WARNING)
     try:
-        robot = check_robot(args)
+        robot = check_robot(args.robot, allow_wildcard=True)
         if args.count is not None and args.count < 1:
             raise ValueError(f"--count must be >= 1, got {args.count}")
         if args.timeout is not None and not args.timeout > 0:
             raise ValueError(f"--timeout must be > 0, got {args.timeout:g}")
-        conf = zenoh_config(args)
+        conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
     except (BusError, ValueError) as exc:
         print(f"stereonav echo: {exc}", file=sys.stderr)
         return 2

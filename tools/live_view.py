@@ -30,7 +30,8 @@ from urllib.parse import parse_qs, urlsplit
 
 import cv2
 
-from stereonav.common.bus.config import BusError, check_robot, zenoh_config
+from stereonav.common.bus.config import check_robot, zenoh_config
+from stereonav.common.bus.errors import BusError
 from stereonav.common.bus.session import run_session
 from stereonav.common.logic.process import run_until_signal
 from stereonav.common.media import render
@@ -365,8 +366,8 @@ def make_server(state: LiveState, host: str, port: int) -> ThreadingHTTPServer:
 
 def serve_live(args: argparse.Namespace, host: str, port: int) -> int:
     """Serve the live page until SIGINT/SIGTERM."""
-    robot = check_robot(args)
-    conf = zenoh_config(args)
+    robot = check_robot(args.robot)
+    conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
     state = LiveState(robot, border=args.border)
     server = make_server(state, host, port)
     if host not in ("127.0.0.1", "::1", "localhost"):

@@ -20,7 +20,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
-from stereonav.common.bus.config import BusError, add_zenoh_arguments, check_robot, zenoh_config
+from stereonav.common.bus.config import add_zenoh_arguments, check_robot, zenoh_config
+from stereonav.common.bus.errors import BusError
 from stereonav.common.bus.session import run_session
 from stereonav.common.logic.process import setup_logging
 from stereonav.common.media.recording import KINDS, Recorder, RecordingError
@@ -111,7 +112,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     setup_logging(args.verbose)
     try:
         topics = parse_topics(args.topics)
-        robot = check_robot(args)
+        robot = check_robot(args.robot, allow_wildcard=True)
         out = Path(args.out)
         if out.exists() and not args.force:
             raise ValueError(f"{out} exists (use --force to overwrite)")
@@ -119,7 +120,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError(f"no folder {out.parent} for {out.name}")
         if args.duration is not None and args.duration <= 0:
             raise ValueError("--duration must be > 0 seconds")
-        conf = zenoh_config(args)
+        conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
     except (ValueError, BusError) as exc:
         print(f"stereonav record: {exc}", file=sys.stderr)
         return 2

@@ -19,12 +19,12 @@ from collections.abc import Sequence
 from typing import Any
 
 from stereonav.common.bus.config import (
-    BusError,
     add_zenoh_arguments,
     check_robot,
     zenoh_config,
     zenoh_encoding,
 )
+from stereonav.common.bus.errors import BusError
 from stereonav.common.bus.session import run_session, wait_for_subscriber
 from stereonav.common.logic.pacing import ProgressBar, StampPacer, parse_rate
 from stereonav.common.logic.process import setup_logging
@@ -90,13 +90,13 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         rate = parse_rate(args.rate)
         topics = parse_topics(args.topics)
-        robot = check_robot(args)
+        robot = check_robot(args.robot, allow_wildcard=True)
         robot_as = keys.validate_robot(args.robot_as) if args.robot_as else None
         if args.from_s < 0:
             raise ReplayError("--from must be >= 0 seconds")
         if args.wait_timeout is not None and args.wait_timeout < 0:
             raise ReplayError("--wait-timeout must be >= 0")
-        conf = zenoh_config(args)
+        conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
         run = Recording(args.run)
     except (ValueError, BusError) as exc:
         print(f"stereonav replay: {exc}", file=sys.stderr)

@@ -24,13 +24,8 @@ import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from stereonav.common.bus.config import (
-    BusError,
-    add_zenoh_arguments,
-    check_robot,
-    describe,
-    zenoh_config,
-)
+from stereonav.common.bus.config import add_zenoh_arguments, check_robot, describe, zenoh_config
+from stereonav.common.bus.errors import BusError
 from stereonav.common.bus.session import open_session
 from stereonav.common.logic.process import install_stop_handlers, setup_logging
 from stereonav.common.wire import keys
@@ -209,8 +204,8 @@ def main(argv: list[str] | None = None) -> int:
               file=sys.stderr)
         return 2
     try:
-        robot = check_robot(args)
-        conf = zenoh_config(args)
+        robot = check_robot(args.robot, allow_wildcard=True)
+        conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
         # a status query must not wait forever for a router that is not there
         conf.insert_json5("connect/timeout_ms", str(int(args.timeout * 1000)))
         conf.insert_json5("connect/exit_on_failure", "true")

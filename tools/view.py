@@ -23,7 +23,8 @@ from typing import Any
 import cv2
 import numpy as np
 
-from stereonav.common.bus.config import BusError, add_zenoh_arguments
+from stereonav.common.bus.config import add_zenoh_arguments
+from stereonav.common.bus.errors import BusError
 from stereonav.common.logic.process import setup_logging
 from stereonav.common.media import render
 from stereonav.common.media.recording import CorruptRecordingError, Recording, RecordingError

@@ -16,14 +16,12 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from stereonav.common.datasets.errors import EvaluationError
+
 log = logging.getLogger(__name__)
 
 #: the usual Middlebury error thresholds, in pixels
 THRESHOLDS = (1.0, 2.0)
-
-
-class EvaluationError(ValueError):
-    """Inputs that cannot be scored (shapes differ, empty region, bad scale...)."""
 
 
 @dataclass(frozen=True)

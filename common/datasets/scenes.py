@@ -35,6 +35,8 @@ from typing import Any
 
 import numpy as np
 
+from stereonav.common.datasets.errors import SceneError
+
 log = logging.getLogger(__name__)
 
 #: scenarios, in the order of the ``sequence`` scenario
@@ -48,10 +50,6 @@ BORDER = 20
 
 MANIFEST_FORMAT = "stereonav-synth"
 MANIFEST_VERSION = 1
-
-
-class SceneError(ValueError):
-    """A scene, camera or manifest that cannot be used (the message says what to change)."""
 
 
 # --------------------------------------------------------------------------- camera

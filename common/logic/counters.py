@@ -10,8 +10,6 @@ import time
 from collections import deque
 from typing import Any
 
-from stereonav.common.logic.process import run_until_signal as run_until_signal
-from stereonav.common.logic.process import setup_logging as setup_logging
 from stereonav.common.logic.stats import RateLimitedLog
 from stereonav.common.wire.messages import MessageError
 

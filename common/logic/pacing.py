@@ -19,9 +19,7 @@ import time
 from collections.abc import Callable
 from typing import Any, TextIO
 
-
-class PacingError(ValueError):
-    """A bad frame rate or replay speed (the message says what to change)."""
+from stereonav.common.logic.errors import PacingError
 
 
 def parse_rate(text: str | float | None) -> float | None:

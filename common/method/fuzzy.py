@@ -48,6 +48,8 @@ from typing import Any
 
 import numpy as np
 
+from stereonav.common.method.errors import FuzzyError
+
 log = logging.getLogger(__name__)
 
 #: action names; ``decide_batch`` returns indices into this tuple (``ACTIONS[code]``).
@@ -64,10 +66,6 @@ CONDITIONS: tuple[str, ...] = ("large", "not large", "any")
 
 def _is_real(value: object) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
-
-
-class FuzzyError(ValueError):
-    """Bad input to the fuzzy decision, or an inconsistent :class:`FuzzySystem`."""
 
 
 @dataclass(frozen=True)

@@ -27,16 +27,14 @@ from fractions import Fraction
 
 import numpy as np
 
+from stereonav.common.method.errors import TraversabilityError
+
 log = logging.getLogger(__name__)
 
 DEFAULT_THRESHOLD = 120.0
 DEFAULT_BORDER = 20
 
 Window = tuple[int, int, int, int]
-
-
-class TraversabilityError(ValueError):
-    """Unusable disparity map, threshold or window geometry."""
 
 
 @dataclass(frozen=True)

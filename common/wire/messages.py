@@ -25,6 +25,7 @@ import msgpack
 import numpy as np
 
 from stereonav.common.wire import keys
+from stereonav.common.wire.errors import MessageError
 
 VERSION = 1
 ZENOH_ENCODING = "application/msgpack"
@@ -71,21 +72,6 @@ REASONS = (
     "too_large",           # beyond a size limit (checked before decoding or allocating)
     "decode_failed",       # png/jpeg bytes that cannot be decoded
 )
-
-
-class MessageError(ValueError):
-    """A message that cannot be encoded or decoded; ``reason`` is one of ``REASONS``.
-
-    ``str(err)`` is a one-line explanation for the log, ending with ``[reason]``.
-    """
-
-    def __init__(self, reason: str, detail: str) -> None:
-        super().__init__(f"{detail} [{reason}]")
-        self.reason = reason
-        self.detail = detail
-
-    def __reduce__(self) -> tuple[type[MessageError], tuple[str, str]]:
-        return (type(self), (self.reason, self.detail))
 
 
 @dataclass(frozen=True)
