@@ -151,7 +151,7 @@ def view_params(corners: np.ndarray, board: BoardSpec, image_size: tuple[int, in
 
 
 #: what "near", "far" and "tilted" mean for the coverage line
-NEAR_SIZE, FAR_SIZE, TILTED = 0.42, 0.28, 0.3
+NEAR_SIZE, FAR_SIZE, TILTED = 0.34, 0.2, 0.3
 #: a corner of the image is covered when a board corner lies in this share of each side
 CORNER_SHARE = 0.22
 IMAGE_CORNERS = ("top-left", "top-right", "bottom-left", "bottom-right")

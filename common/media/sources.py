@@ -135,11 +135,11 @@ def _read_mat(fs: cv2.FileStorage, *names: str) -> np.ndarray | None:
             continue
         if node.isSeq():
             return np.array([node.at(i).real() for i in range(node.size())], np.float64)
+        if node.isReal() or node.isInt():  # before mat(): OpenCV 5 asserts on a scalar
+            return np.array([node.real()], np.float64)
         mat = node.mat()
         if mat is not None:
             return np.asarray(mat, np.float64)
-        if node.isReal() or node.isInt():
-            return np.array([node.real()], np.float64)
     return None
 
 

@@ -1,0 +1,153 @@
+"""Is a stereo pair still rectified? The vertical disparity of matched features.
+
+In a rectified pair a scene point lies on the same row in both images. :func:`check_pair`
+matches features between left and right (SIFT, Lowe's ratio test, then a RANSAC
+fundamental matrix that keeps only geometrically consistent matches, whatever the
+rectification), refines each match to sub-pixel accuracy by normalised cross-correlation
+of a patch around it, and reports ``|y_left - y_right|``: median and 95th percentile in
+pixels, with a verdict: ``good`` when the 95th percentile is under 0.5 px, ``poor`` above
+1 px (recalibrate), ``fair`` between, ``unknown`` when too few features match (a blank
+wall, a dark room).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import cv2
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+GOOD_PX = 0.5
+POOR_PX = 1.0
+#: fewest consistent matches for a verdict
+MIN_MATCHES = 20
+#: half size of the patch refined by correlation, and how far it may move (px)
+PATCH = 7
+SEARCH = 3
+
+
+@dataclass(frozen=True)
+class RectificationCheck:
+    """The vertical disparity of one pair (or of several, pooled)."""
+
+    matches: int
+    median_px: float
+    p95_px: float
+    verdict: str          # good | fair | poor | unknown
+
+    def line(self) -> str:
+        if self.verdict == "unknown":
+            return (f"rectification: unknown ({self.matches} consistent matches, need "
+                    f"{MIN_MATCHES}: point the camera at a textured scene)")
+        advice = {"good": "", "fair": " (watch it)",
+                  "poor": ": recalibrate (stereonav calibrate)"}[self.verdict]
+        return (f"rectification: {self.verdict}{advice}: vertical disparity median "
+                f"{self.median_px:.2f} px, p95 {self.p95_px:.2f} px over {self.matches} "
+                "matches")
+
+    def as_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+def verdict(p95_px: float, matches: int) -> str:
+    if matches < MIN_MATCHES:
+        return "unknown"
+    if p95_px < GOOD_PX:
+        return "good"
+    return "poor" if p95_px > POOR_PX else "fair"
+
+
+def summarise(dy: np.ndarray) -> RectificationCheck:
+    """The check of a set of |y_left - y_right| values (px)."""
+    dy = np.abs(np.asarray(dy, np.float64).reshape(-1))
+    n = int(dy.size)
+    if n == 0:
+        return RectificationCheck(0, float("nan"), float("nan"), "unknown")
+    med, p95 = float(np.median(dy)), float(np.percentile(dy, 95))
+    return RectificationCheck(n, med, p95, verdict(p95, n))
+
+
+def _gray(image: np.ndarray) -> np.ndarray:
+    image = np.asarray(image)
+    if image.dtype != np.uint8:
+        raise ValueError(f"images must be uint8, got {image.dtype}")
+    if image.ndim == 3:
+        return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+    if image.ndim != 2:
+        raise ValueError(f"images must be HxW or HxWx3, got shape {image.shape}")
+    return image
+
+
+def _subpixel(scores: np.ndarray, i: int, j: int) -> tuple[float, float]:
+    """Parabola fit of the correlation peak at (row i, column j): (dx, dy) offsets."""
+    def fit(a: float, b: float, c: float) -> float:
+        den = a - 2 * b + c
+        return 0.0 if abs(den) < 1e-12 else float(np.clip(0.5 * (a - c) / den, -0.5, 0.5))
+
+    h, w = scores.shape
+    dx = fit(scores[i, j - 1], scores[i, j], scores[i, j + 1]) if 0 < j < w - 1 else 0.0
+    dy = fit(scores[i - 1, j], scores[i, j], scores[i + 1, j]) if 0 < i < h - 1 else 0.0
+    return dx, dy
+
+
+def refine(left: np.ndarray, right: np.ndarray, pl: np.ndarray, pr: np.ndarray
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Sub-pixel right positions of the matches ``pl`` -> ``pr`` (N x 2 each) by normalised
+    cross-correlation of the left patch over +-SEARCH px; returns (right points, kept mask)."""
+    h, w = left.shape
+    out = np.array(pr, np.float64)
+    keep = np.zeros(len(pl), bool)
+    r = PATCH + SEARCH
+    for k, ((xl, yl), (xr, yr)) in enumerate(zip(pl, pr, strict=True)):
+        xl_i, yl_i, xr_i, yr_i = (round(xl), round(yl), round(xr), round(yr))
+        if not (PATCH <= xl_i < w - PATCH and PATCH <= yl_i < h - PATCH
+                and r <= xr_i < w - r and r <= yr_i < h - r):
+            continue
+        patch = left[yl_i - PATCH:yl_i + PATCH + 1, xl_i - PATCH:xl_i + PATCH + 1]
+        if float(patch.std()) < 4.0:      # flat: correlation is meaningless
+            continue
+        area = right[yr_i - r:yr_i + r + 1, xr_i - r:xr_i + r + 1]
+        scores = cv2.matchTemplate(area, patch, cv2.TM_CCOEFF_NORMED)
+        _, best, _, (j, i) = cv2.minMaxLoc(scores)
+        if best < 0.8:
+            continue
+        dx, dy = _subpixel(scores, i, j)
+        # the left patch's centre is at (xl_i, yl_i); keep the keypoint's own sub-pixel offset
+        out[k] = (xr_i - SEARCH + j + dx + (xl - xl_i), yr_i - SEARCH + i + dy + (yl - yl_i))
+        keep[k] = True
+    return out, keep
+
+
+def vertical_disparities(left: np.ndarray, right: np.ndarray,
+                         max_features: int = 2000) -> np.ndarray:
+    """|y_left - y_right| (px) of the consistent, refined feature matches of one pair."""
+    gl, gr = _gray(left), _gray(right)
+    if gl.shape != gr.shape:
+        raise ValueError(f"left and right differ in size ({gl.shape} vs {gr.shape})")
+    sift = cv2.SIFT_create(nfeatures=max_features)
+    kl, dl = sift.detectAndCompute(gl, None)
+    kr, dr = sift.detectAndCompute(gr, None)
+    if dl is None or dr is None or len(kl) < 8 or len(kr) < 8:
+        return np.zeros(0)
+    pairs = cv2.BFMatcher(cv2.NORM_L2).knnMatch(dl, dr, k=2)
+    good = [m[0] for m in pairs if len(m) == 2 and m[0].distance < 0.75 * m[1].distance]
+    if len(good) < 8:
+        return np.zeros(0)
+    pl = np.array([kl[m.queryIdx].pt for m in good], np.float64)
+    pr = np.array([kr[m.trainIdx].pt for m in good], np.float64)
+    _, mask = cv2.findFundamentalMat(pl, pr, cv2.FM_RANSAC, 1.5, 0.999)
+    if mask is None:
+        return np.zeros(0)
+    inl = mask.reshape(-1).astype(bool)
+    pl, pr = pl[inl], pr[inl]
+    pr, keep = refine(gl, gr, pl, pr)
+    return np.abs(pl[keep, 1] - pr[keep, 1])
+
+
+def check_pair(left: np.ndarray, right: np.ndarray) -> RectificationCheck:
+    """The rectification check of one pair (ValueError for images it cannot use)."""
+    return summarise(vertical_disparities(left, right))

@@ -1,0 +1,86 @@
+"""The rectification check (common/media/rectification.py): vertical disparity of matched
+features on rectified pairs (the sample, Middlebury) and on pairs made worse on purpose."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from stereonav.common.media import rectification as rc
+from stereonav.common.media.sources import open_source
+
+
+@pytest.fixture(scope="module")
+def frame() -> tuple[np.ndarray, np.ndarray]:
+    with open_source("sample", start=12, count=1) as src:
+        f = next(iter(src))
+    return f.left, f.right
+
+
+def _warp(image: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    h, w = image.shape[:2]
+    return cv2.warpAffine(image, matrix, (w, h), flags=cv2.INTER_LINEAR,
+                          borderMode=cv2.BORDER_REFLECT)
+
+
+def test_rectified_sample_is_good(frame: tuple[np.ndarray, np.ndarray]) -> None:
+    check = rc.check_pair(*frame)
+    assert check.verdict == "good"
+    assert check.matches > 200
+    assert check.median_px < 0.1 and check.p95_px < 0.3
+    assert check.line().startswith("rectification: good: vertical disparity median 0.")
+
+
+def test_middlebury_pair_is_good(data_dir: Path) -> None:
+    d = data_dir / "middlebury" / "teddy"
+    check = rc.check_pair(cv2.imread(str(d / "im2.png")), cv2.imread(str(d / "im6.png")))
+    assert check.verdict == "good" and check.p95_px < 0.5
+
+
+@pytest.mark.parametrize("shift, verdict", [(1.5, "poor"), (0.7, "fair")])
+def test_vertical_shift_is_measured(frame: tuple[np.ndarray, np.ndarray], shift: float,
+                                    verdict: str) -> None:
+    left, right = frame
+    check = rc.check_pair(left, _warp(right, np.float32([[1, 0, 0], [0, 1, shift]])))
+    assert check.median_px == pytest.approx(shift, abs=0.1)
+    assert check.verdict == verdict
+    if verdict == "poor":
+        assert "recalibrate" in check.line()
+
+
+def test_small_rotation_is_poor(frame: tuple[np.ndarray, np.ndarray]) -> None:
+    """Half a degree of roll: rows still agree in the middle, not at the sides."""
+    left, right = frame
+    h, w = right.shape
+    check = rc.check_pair(left, _warp(right, cv2.getRotationMatrix2D((w / 2, h / 2), 0.5, 1)))
+    assert check.p95_px > 1.0 and check.verdict == "poor"
+
+
+def test_textureless_pair_is_unknown() -> None:
+    flat = np.full((240, 320), 90, np.uint8)
+    check = rc.check_pair(flat, flat)
+    assert check.verdict == "unknown" and check.matches == 0
+    assert "textured scene" in check.line()
+
+
+def test_verdict_thresholds() -> None:
+    many = rc.MIN_MATCHES
+    assert rc.summarise(np.full(many, 0.49)).verdict == "good"
+    assert rc.summarise(np.full(many, 0.5)).verdict == "fair"
+    assert rc.summarise(np.full(many, 1.01)).verdict == "poor"
+    assert rc.summarise(np.full(many - 1, 0.1)).verdict == "unknown"
+    s = rc.summarise(np.r_[np.zeros(96), np.full(4, -3.0)])   # 4 % outliers
+    assert s.median_px == 0.0 and s.p95_px == 0.0 and s.matches == 100
+    assert s.as_dict() == {"matches": 100, "median_px": 0.0, "p95_px": s.p95_px,
+                           "verdict": "good"}
+
+
+def test_unusable_images_are_refused(frame: tuple[np.ndarray, np.ndarray]) -> None:
+    left, right = frame
+    with pytest.raises(ValueError, match="differ in size"):
+        rc.check_pair(left, right[:, :-2])
+    with pytest.raises(ValueError, match="uint8"):
+        rc.check_pair(left.astype(np.float32), right)
