@@ -1,0 +1,1 @@
+"""A simulated robot for closed-loop tests: JSON worlds, stereo rendering, unicycle motion."""

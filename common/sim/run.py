@@ -1,0 +1,370 @@
+"""The closed loop without Zenoh: render, ask for a direction, smooth, drive, check.
+
+:func:`run` owns simulated time. The velocity smoother
+(:class:`stereonav.common.logic.velocity.VelocitySmoother`) steps at its ``rate_hz`` (20 Hz:
+one *tick*); the camera renders a frame every ``1 / fps`` seconds of simulated time; each
+tick the robot drives the smoother's command for one tick, its disc checked against walls
+and obstacles on the way. Directions come from a :class:`Link` (the real services over
+Zenoh in ``stereonav sim``; :class:`InProcessLink` for tests and quick looks).
+
+- ``lockstep``: frame k is sent, the loop waits for the direction with seq k (up to
+  ``frame_timeout_s`` wall seconds; none = a missed frame, the smoother keeps its last
+  target until its timeout) and hands it to the smoother at the frame's own time. Time
+  advances by ticks, not by the wall clock, so a run repeats bit for bit on any machine.
+- ``realtime``: simulated time is wall time. Ticks are paced by the clock; a frame is
+  rendered and sent when due (late frames are skipped, as a camera drops them); every
+  direction that has arrived is given to the smoother at the tick it is seen, so latency,
+  dropped frames and fail-safe stops count as on a robot.
+
+The :class:`Summary` says what happened; :func:`plot_run` draws it from above.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import logging
+import math
+import struct
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+from stereonav.common.logic.velocity import VelocityParams, VelocitySmoother
+from stereonav.common.sim.errors import WorldError
+from stereonav.common.sim.render import StereoFrame, StereoRenderer
+from stereonav.common.sim.robot import move
+from stereonav.common.sim.world import Box, Pose, World
+from stereonav.common.wire.messages import Direction
+
+__all__ = ["MODES", "FrameRecord", "InProcessLink", "Link", "RunResult", "SimParams",
+           "Summary", "plot_run", "run"]
+
+log = logging.getLogger(__name__)
+
+MODES = ("lockstep", "realtime")
+#: actions that end forward motion: a run of frames with one of these is one stop
+_HALTS = ("backward", "stop", None)
+
+
+class Link(Protocol):
+    """How the loop reaches a decision maker: ``send`` a frame as pair ``seq``;
+    ``wait`` for the decision on ``seq`` (lockstep; None after ``timeout_s``); ``poll``
+    every decision that has arrived since the last call (realtime)."""
+
+    def send(self, seq: int, frame: StereoFrame, stamp_ns: int) -> None: ...
+
+    def wait(self, seq: int, timeout_s: float) -> Direction | None: ...
+
+    def poll(self) -> list[Direction]: ...
+
+
+@dataclass(frozen=True)
+class SimParams:
+    duration_s: float = 30.0
+    fps: float = 10.0
+    mode: str = "lockstep"
+    frame_timeout_s: float = 5.0
+    velocity: VelocityParams = field(default_factory=VelocityParams)
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.duration_s) and self.duration_s > 0):
+            raise WorldError(f"--duration must be > 0 seconds, got {self.duration_s:g}")
+        if not (math.isfinite(self.fps) and 0 < self.fps <= self.velocity.rate_hz):
+            raise WorldError(f"--fps must be in (0, {self.velocity.rate_hz:g}] (the velocity "
+                             f"smoother's rate), got {self.fps:g}")
+        if self.mode not in MODES:
+            raise WorldError(f"mode must be one of {', '.join(MODES)}, got {self.mode!r}")
+        if not self.frame_timeout_s > 0:
+            raise WorldError(f"--frame-timeout must be > 0, got {self.frame_timeout_s:g}")
+
+
+@dataclass(frozen=True)
+class FrameRecord:
+    """One camera frame: when (simulated s), where, and the decision it got (if any)."""
+
+    seq: int
+    t_s: float
+    pose: Pose
+    action: str | None
+    angle_deg: float | None
+    inputs: tuple[float, float, float] | None
+
+
+@dataclass(frozen=True)
+class Summary:
+    """What a run did. Everything but ``fps`` and ``wall_s`` repeats exactly in lockstep.
+
+    ``distance_m``: path length driven (backwards too); ``stops``: episodes of frames whose
+    decision stopped forward motion (backward, stop, or no decision in time);
+    ``angle_change_*``: |angle| change between consecutive decided frames."""
+
+    collided: bool
+    collision_time_s: float | None
+    collision_with: str | None
+    distance_m: float
+    displacement_m: float
+    min_clearance_m: float
+    frames: int
+    decided: int
+    missed_frames: int
+    stops: int
+    backward_frames: int
+    mean_abs_angle_change_deg: float
+    max_abs_angle_change_deg: float
+    sim_time_s: float
+    end_pose: dict[str, float]
+    mode: str
+    path_digest: str
+    fps: float
+    wall_s: float
+
+    def to_json(self) -> dict[str, Any]:
+        return asdict(self)
+
+
+@dataclass
+class RunResult:
+    summary: Summary
+    frames: list[FrameRecord]
+    #: per tick: x, y, the action being driven (None before the first decision)
+    path: list[tuple[float, float, str | None]]
+    collision_point: tuple[float, float] | None
+
+
+class InProcessLink:
+    """The disparity and decide logic called directly (no bus): for tests and quick runs.
+    ``decide(frame) -> Direction`` does the work; ``wait`` returns its answer."""
+
+    def __init__(self, decide: Callable[[int, StereoFrame, int], Direction]) -> None:
+        self._decide = decide
+        self._pending: list[Direction] = []
+        self._answers: dict[int, Direction] = {}
+
+    def send(self, seq: int, frame: StereoFrame, stamp_ns: int) -> None:
+        d = self._decide(seq, frame, stamp_ns)
+        self._answers[seq] = d
+        self._pending.append(d)
+
+    def wait(self, seq: int, timeout_s: float) -> Direction | None:
+        self._pending.clear()
+        return self._answers.pop(seq, None)
+
+    def poll(self) -> list[Direction]:
+        out, self._pending = self._pending, []
+        self._answers.clear()
+        return out
+
+
+def run(world: World, link: Link, params: SimParams = SimParams(), *,
+        renderer: StereoRenderer | None = None,
+        on_frame: Callable[[FrameRecord], None] | None = None,
+        should_stop: Callable[[], bool] | None = None) -> RunResult:
+    """Drive the robot through ``world`` for ``params.duration_s`` or until it collides."""
+    renderer = renderer or StereoRenderer(world)
+    vel = params.velocity
+    smoother = VelocitySmoother(vel)
+    dt = vel.period_s
+    ticks = max(1, round(params.duration_s * vel.rate_hz))
+    pose = world.robot.pose
+    start = pose
+    clearance, _ = world.clearance(pose.x, pose.y, world.robot.radius)
+    min_clear = clearance
+    frames: list[FrameRecord] = []
+    path: list[tuple[float, float, str | None]] = [(pose.x, pose.y, None)]
+    digest = hashlib.sha256()
+    distance = 0.0
+    collided, hit, collision_t = False, None, None
+    next_frame = 0          # index of the next due frame on the fps grid
+    sent = 0                # pairs published (the seq of the next one)
+    realtime = params.mode == "realtime"
+    wall0 = time.monotonic()
+    pending: dict[int, FrameRecord] = {}
+    tick = 0
+    for tick in range(ticks):
+        if should_stop is not None and should_stop():
+            break
+        t = tick * dt
+        if realtime:
+            delay = wall0 + t - time.monotonic()
+            if delay > 0:
+                time.sleep(delay)
+            for d in link.poll():
+                smoother.update(d, t)
+                rec = pending.pop(d.seq, None)
+                if rec is not None and not d.stale:
+                    frames[rec.seq] = _decided(rec, d)
+        due = 0
+        while next_frame * vel.rate_hz <= tick * params.fps + 1e-9:
+            next_frame += 1
+            due += 1
+        if due:
+            if realtime and due > 1:
+                log.debug("%d frame(s) skipped: the loop is behind", due - 1)
+            frame = renderer.render(pose, sent)
+            link.send(sent, frame, time.time_ns())
+            rec = FrameRecord(sent, t, pose, None, None, None)
+            frames.append(rec)
+            if realtime:
+                pending[sent] = rec
+            else:
+                d = link.wait(sent, params.frame_timeout_s)
+                if d is not None and d.seq == sent and not d.stale:
+                    smoother.update(d, t)
+                    frames[-1] = _decided(rec, d)
+            if on_frame is not None and not realtime:
+                on_frame(frames[-1])
+            sent += 1
+        linear, angular = smoother.step(t)
+        motion = move(world, pose, linear, angular, dt)
+        distance += abs(linear) * dt if not motion.collided else math.hypot(
+            motion.pose.x - pose.x, motion.pose.y - pose.y)
+        pose = motion.pose
+        min_clear = min(min_clear, motion.min_clearance_m)
+        last = smoother.last_direction
+        path.append((pose.x, pose.y, None if last is None else last.action))
+        digest.update(struct.pack("<3d", pose.x, pose.y, pose.yaw_deg))
+        if motion.collided:
+            collided, hit, collision_t = True, motion.hit, t + dt
+            break
+    if realtime:       # decisions still in flight get a short grace period
+        deadline = time.monotonic() + 0.3
+        while pending and time.monotonic() < deadline:
+            for d in link.poll():
+                rec = pending.pop(d.seq, None)
+                if rec is not None and not d.stale:
+                    frames[rec.seq] = _decided(rec, d)
+            time.sleep(0.01)
+    wall = time.monotonic() - wall0
+    summary = _summarise(frames, distance, start, pose, min_clear, collided, hit, collision_t,
+                         (tick + 1) * dt, params.mode, digest.hexdigest()[:16], wall)
+    return RunResult(summary, frames, path, (pose.x, pose.y) if collided else None)
+
+
+def _decided(rec: FrameRecord, d: Direction) -> FrameRecord:
+    return FrameRecord(rec.seq, rec.t_s, rec.pose, d.action, float(d.angle_deg),
+                       (float(d.left_pct), float(d.center_pct), float(d.right_pct)))
+
+
+def _summarise(frames: list[FrameRecord], distance: float, start: Pose, end: Pose,
+               min_clear: float, collided: bool, hit: int | None, collision_t: float | None,
+               sim_time: float, mode: str, digest: str, wall: float) -> Summary:
+    decided = [f for f in frames if f.action is not None]
+    changes = [abs(b.angle_deg - a.angle_deg)  # type: ignore[operator]
+               for a, b in itertools.pairwise(decided)]
+    stops, halted = 0, False
+    for f in frames:
+        now = f.action in _HALTS
+        if now and not halted:
+            stops += 1
+        halted = now
+    return Summary(
+        collided=collided,
+        collision_time_s=None if collision_t is None else round(collision_t, 6),
+        collision_with=None if not collided else ("wall" if hit is None
+                                                  else f"obstacles[{hit}]"),
+        distance_m=round(distance, 6),
+        displacement_m=round(math.hypot(end.x - start.x, end.y - start.y), 6),
+        min_clearance_m=round(min_clear, 6),
+        frames=len(frames), decided=len(decided), missed_frames=len(frames) - len(decided),
+        stops=stops, backward_frames=sum(1 for f in frames if f.action == "backward"),
+        mean_abs_angle_change_deg=round(float(np.mean(changes)), 6) if changes else 0.0,
+        max_abs_angle_change_deg=round(max(changes), 6) if changes else 0.0,
+        sim_time_s=round(sim_time, 6),
+        end_pose={"x": round(end.x, 6), "y": round(end.y, 6), "yaw_deg": round(end.yaw_deg, 6)},
+        mode=mode, path_digest=digest,
+        fps=round(len(frames) / wall, 2) if wall > 0 else 0.0, wall_s=round(wall, 3))
+
+
+# --------------------------------------------------------------------------- the plot
+
+#: BGR colours of the path by the action being driven
+ACTION_COLOURS: dict[str | None, tuple[int, int, int]] = {
+    "forward": (60, 170, 60), "left": (200, 110, 20), "right": (0, 140, 255),
+    "backward": (40, 40, 220), "stop": (120, 120, 120), None: (160, 160, 160)}
+
+
+def plot_run(world: World, result: RunResult, *, max_side_px: int = 800) -> np.ndarray:
+    """A top-down BGR picture: arena, obstacles, the path coloured by action, start, end,
+    the collision point (a red cross) and the summary's headline."""
+    import cv2
+
+    xs = [p[0] for p in result.path]
+    ys = [p[1] for p in result.path]
+    a = world.arena
+    if a.walls:
+        x0, x1, y0, y1 = a.x_min, a.x_max, a.y_min, a.y_max
+    else:
+        pts_x = xs + [o.x for o in world.obstacles]
+        pts_y = ys + [o.y for o in world.obstacles]
+        x0, x1 = min(pts_x) - 1.0, max(pts_x) + 1.0
+        y0, y1 = min(pts_y) - 1.0, max(pts_y) + 1.0
+    margin = 20
+    scale = (max_side_px - 2 * margin) / max(x1 - x0, y1 - y0)
+    width = math.ceil((x1 - x0) * scale) + 2 * margin
+    height = math.ceil((y1 - y0) * scale) + 2 * margin + 24
+    img = np.full((height, width, 3), 255, np.uint8)
+
+    def px(x: float, y: float) -> tuple[int, int]:   # x to the right, y up
+        return (round(margin + (x - x0) * scale), round(margin + (y1 - y) * scale))
+
+    if a.walls:
+        cv2.rectangle(img, px(a.x_min, a.y_max), px(a.x_max, a.y_min), (0, 0, 0), 2)
+    for i, ob in enumerate(world.obstacles):
+        if isinstance(ob, Box):
+            poly = np.array([px(x, y) for x, y in ob.corners()], np.int32)
+            cv2.fillPoly(img, [poly], (150, 150, 150))
+        else:
+            cv2.circle(img, px(ob.x, ob.y), max(1, round(ob.radius * scale)),
+                       (150, 150, 150), -1, cv2.LINE_AA)
+        cv2.putText(img, str(i), px(ob.x, ob.y), cv2.FONT_HERSHEY_SIMPLEX, 0.35, (0, 0, 0), 1,
+                    cv2.LINE_AA)
+    for (xa, ya, _), (xb, yb, act) in zip(result.path, result.path[1:], strict=False):
+        cv2.line(img, px(xa, ya), px(xb, yb), ACTION_COLOURS.get(act, (0, 0, 0)), 2,
+                 cv2.LINE_AA)
+    r = max(2, round(world.robot.radius * scale))
+    cv2.circle(img, px(xs[0], ys[0]), r, (0, 160, 0), 1, cv2.LINE_AA)
+    cv2.circle(img, px(xs[-1], ys[-1]), r, (0, 0, 0), 1, cv2.LINE_AA)
+    if result.collision_point is not None:
+        cx, cy = px(*result.collision_point)
+        s = max(6, r)
+        cv2.line(img, (cx - s, cy - s), (cx + s, cy + s), (0, 0, 255), 2, cv2.LINE_AA)
+        cv2.line(img, (cx - s, cy + s), (cx + s, cy - s), (0, 0, 255), 2, cv2.LINE_AA)
+    s = result.summary
+    head = (f"COLLIDED at {s.collision_time_s:.1f} s" if s.collided else "no collision")
+    text = (f"{head}  {s.distance_m:.1f} m  clearance {s.min_clearance_m:.2f} m  stops {s.stops}")
+    cv2.putText(img, text, (margin, height - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1,
+                cv2.LINE_AA)
+    x = width - margin - 5 * 72
+    for name in ("forward", "left", "right", "backward", "stop"):
+        cv2.line(img, (x, 10), (x + 14, 10), ACTION_COLOURS[name], 3)
+        cv2.putText(img, name, (x + 17, 14), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (0, 0, 0), 1,
+                    cv2.LINE_AA)
+        x += 72
+    return img
+
+
+def local_decider(robot: str = "sim", *, stereo_params: Any = None, decide_params: Any = None,
+                  world: World | None = None) -> Callable[[int, StereoFrame, int], Direction]:
+    """The disparity and decide services' logic in this process, message by message (the
+    same functions the services call): for :class:`InProcessLink`."""
+    from stereonav.common.logic.decide import DecideParams, decide_from_disparity
+    from stereonav.common.logic.disparity import DEFAULT_STEREO, process_pair
+    from stereonav.common.wire import messages
+
+    sp = stereo_params or DEFAULT_STEREO
+    dp = decide_params or DecideParams()
+    system = dp.system()
+    camera = None if world is None else messages.Camera(world.camera.focal_px,
+                                                        world.camera.baseline_m)
+
+    def decide(seq: int, frame: StereoFrame, stamp_ns: int) -> Direction:
+        pair = messages.pair_from_images(frame.left, frame.right, robot=robot, seq=seq,
+                                         stamp_ns=stamp_ns, camera=camera)
+        disp = process_pair(messages.decode_pair(messages.encode_pair(pair)), sp)
+        return decide_from_disparity(disp, dp, system=system)
+
+    return decide

@@ -1,0 +1,96 @@
+"""The renderer against analytic disparity, and its determinism."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from stereonav.common.sim.render import GROUND, StereoRenderer, render
+from stereonav.common.sim.world import Arena, Box, CameraRig, Pose, World
+
+CAM = CameraRig(width=160, height=120, focal_px=138.5, baseline_m=0.12, height_m=0.6)
+
+
+def _world(**kw: object) -> World:
+    arena = kw.pop("arena", Arena(-50, 50, -50, 50, walls=False))
+    return World(arena, kw.pop("obstacles", ()), camera=kw.pop("camera", CAM),  # type: ignore[arg-type]
+                 **kw)  # type: ignore[arg-type]
+
+
+def test_ground_disparity_of_a_level_camera_is_b_times_v_minus_cy_over_h() -> None:
+    f = render(_world())
+    v = np.arange(CAM.height, dtype=np.float64)[:, None]
+    expected = np.broadcast_to(CAM.baseline_m * (v - CAM.cy) / CAM.height_m, f.disparity.shape)
+    below = v[:, 0] > CAM.cy
+    np.testing.assert_allclose(f.disparity[below], expected[below], rtol=1e-6)
+    assert np.all(f.disparity[~below] == 0.0)          # the horizon and above: sky, d = 0
+    np.testing.assert_allclose(f.right_disparity[below], expected[below], rtol=1e-6)
+
+
+def test_ground_disparity_of_a_pitched_camera() -> None:
+    pitch = 10.0
+    cam = CameraRig(width=160, height=120, focal_px=138.5, height_m=0.6, pitch_deg=pitch)
+    f = render(_world(camera=cam))
+    p = math.radians(pitch)
+    v = np.arange(cam.height, dtype=np.float64)
+    d_row = cam.baseline_m * ((v - cam.cy) * math.cos(p) + cam.focal_px * math.sin(p)) \
+        / cam.height_m
+    seen = d_row > 0
+    np.testing.assert_allclose(f.disparity[seen], np.repeat(d_row[seen, None], cam.width, 1),
+                               rtol=1e-6)
+
+
+@pytest.mark.parametrize(("yaw_deg", "arena"), [
+    (0.0, Arena(-10, 4.0, -10, 10, wall_height=10.0)),
+    (90.0, Arena(-10, 10, -10, 4.0, wall_height=10.0)),
+    (-135.0, Arena(-4.0 / math.sqrt(2) * 2, 10, -10, 10, wall_height=10.0)),
+])
+def test_a_wall_at_depth_z_has_disparity_f_b_over_z(yaw_deg: float, arena: Arena) -> None:
+    f = StereoRenderer(_world(arena=arena)).render(Pose(0.0, 0.0, yaw_deg))
+    upper = f.disparity[: int(CAM.cy)]                    # above the horizon: all wall
+    if yaw_deg in (0.0, 90.0):
+        np.testing.assert_allclose(upper, CAM.focal_px * CAM.baseline_m / 4.0, rtol=1e-6)
+    else:   # the x_min wall seen at 45 degrees: depth varies across, constant along columns
+        assert np.all(upper > 0) and np.ptp(upper, axis=0).max() < 1e-4
+
+
+def test_a_fronto_parallel_box_face_and_the_right_view_agree() -> None:
+    # near face at x = 2.7 m: d = f B / 2.7 in the middle of the image
+    box = Box(3.0, 0.0, 0.6, 1.2, 1.0)
+    f = render(_world(obstacles=(box,), seed=3))
+    d_face = CAM.focal_px * CAM.baseline_m / 2.7
+    assert f.disparity[50, 80] == pytest.approx(d_face, rel=1e-6)
+    # every left pixel on the face sees the same world point as right pixel x - d
+    rows, cols = np.nonzero(np.abs(f.disparity - d_face) < 1e-4)
+    assert rows.size > 500
+    xr = np.round(cols - f.disparity[rows, cols]).astype(int)
+    # the sub-pixel disparity, so compare with the right image interpolated at x - d
+    frac = (cols - f.disparity[rows, cols]) - np.floor(cols - f.disparity[rows, cols])
+    x0 = np.floor(cols - f.disparity[rows, cols]).astype(int)
+    right = f.right.astype(float)
+    interp = right[rows, x0] * (1 - frac) + right[rows, x0 + 1] * frac
+    assert np.median(np.abs(interp - f.left[rows, cols])) < 8.0
+    np.testing.assert_allclose(f.right_disparity[rows, xr], d_face, rtol=1e-5)
+
+
+def test_textures_are_world_anchored_and_frames_reproducible() -> None:
+    cam = CameraRig(width=160, height=120, focal_px=138.5, noise_std=2.0)
+    world = _world(camera=cam, obstacles=(Box(3.0, 0.0, 0.6, 1.2, 1.0),), seed=5)
+    r = StereoRenderer(world)
+    a, b = r.render(Pose(0, 0, 0), frame=4), r.render(Pose(0, 0, 0), frame=4)
+    assert np.array_equal(a.left, b.left) and np.array_equal(a.right, b.right)
+    c = r.render(Pose(0, 0, 0), frame=5)
+    assert not np.array_equal(a.left, c.left)             # fresh noise each frame
+    assert np.abs(a.left.astype(int) - c.left).mean() < 4   # ... and nothing else changed
+    other = StereoRenderer(World(world.arena, world.obstacles, camera=cam, seed=6))
+    assert np.abs(other.render(Pose(0, 0, 0), 4).left.astype(int) - a.left).mean() > 10
+
+
+def test_surface_ids_see_the_ground_below_the_horizon() -> None:
+    r = StereoRenderer(_world())
+    left, _ = r.centres(Pose(0, 0, 0))
+    depth, sid = r.cast(left, r.rays(Pose(0, 0, 0)))
+    assert np.all(sid[int(CAM.cy) + 1:] == GROUND)
+    assert np.all(np.isinf(depth[: int(CAM.cy) + 1]))

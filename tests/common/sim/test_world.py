@@ -1,0 +1,111 @@
+"""World files: strict validation naming the field, round trip, random worlds."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from stereonav.common.errors import UsageError
+from stereonav.common.sim.world import (
+    Box,
+    Cylinder,
+    WorldError,
+    load_world,
+    parse_world,
+    random_world,
+    save_world,
+)
+
+EXAMPLE = {
+    "arena": {"x_min": -10, "x_max": 10, "y_min": -10, "y_max": 10, "walls": True},
+    "obstacles": [{"type": "box", "x": 3.0, "y": 0.0, "size_x": 0.6, "size_y": 1.2,
+                   "height": 1.0, "yaw_deg": 0},
+                  {"type": "cylinder", "x": 5.0, "y": -1.0, "radius": 0.3, "height": 1.0}],
+    "robot": {"x": 0, "y": 0, "yaw_deg": 0, "radius": 0.25},
+    "camera": {"width": 320, "height": 240, "focal_px": 277, "baseline_m": 0.12,
+               "height_m": 0.6, "pitch_deg": 0},
+    "seed": 7,
+}
+
+
+def _with(path: str, value: object) -> dict:
+    world = json.loads(json.dumps(EXAMPLE))
+    *parents, last = path.split(".")
+    node = world
+    for part in parents:
+        node = node[int(part)] if isinstance(node, list) else node[part]
+    if value is KeyError:
+        del node[last]
+    else:
+        node[last] = value
+    return world
+
+
+def test_the_issue_example_parses() -> None:
+    world = parse_world(EXAMPLE)
+    assert world.obstacles == (Box(3.0, 0.0, 0.6, 1.2, 1.0, 0.0), Cylinder(5.0, -1.0, 0.3, 1.0))
+    assert world.seed == 7 and world.camera.focal_px == 277.0 and world.robot.radius == 0.25
+    # the box's near face is 2.7 m ahead, the disc's edge 0.25 m in front of the centre
+    assert world.clearance(0.0, 0.0, 0.25) == (pytest.approx(2.45), 0)
+
+
+@pytest.mark.parametrize(("path", "value", "message"), [
+    ("obstacles.1.radius", -0.3, "obstacles[1].radius: must be > 0, got -0.3"),
+    ("obstacles.0.size_y", "wide", "obstacles[0].size_y: must be a finite number"),
+    ("obstacles.0.type", "cone", "obstacles[0].type: must be one of box, cylinder"),
+    ("obstacles.1.colour", "red", "obstacles[1].colour: unknown field"),
+    ("obstacles.1.height", KeyError, "obstacles[1].height: missing"),
+    ("arena.x_max", -20, "arena.x_max: must be > -10"),
+    ("arena.walls", 1, "arena.walls: must be true or false"),
+    ("camera.width", 320.5, "camera.width: must be an integer"),
+    ("camera.pitch_deg", 80, "camera.pitch_deg: must be <= 45"),
+    ("robot.radius", 0, "robot.radius: must be > 0"),
+    ("seed", -1, "seed: must be in 0..4294967295"),
+    ("speed", 3, "speed: unknown field"),
+    ("obstacles.0.x", 0.2, "obstacles[0]: overlaps the robot's start"),
+    ("robot.x", 9.9, "robot: the start (9.9, 0)"),
+])
+def test_a_malformed_world_names_the_field(path: str, value: object, message: str) -> None:
+    with pytest.raises(WorldError) as err:
+        parse_world(_with(path, value))
+    assert message in str(err.value)
+    assert isinstance(err.value, UsageError)
+
+
+def test_load_names_the_file_and_round_trips(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps(_with("obstacles.1.radius", -0.3)))
+    with pytest.raises(WorldError, match=r"bad\.json: obstacles\[1\]\.radius: must be > 0"):
+        load_world(bad)
+    (tmp_path / "broken.json").write_text("{")
+    with pytest.raises(WorldError, match="not JSON"):
+        load_world(tmp_path / "broken.json")
+    with pytest.raises(WorldError, match="cannot read"):
+        load_world(tmp_path / "missing.json")
+    world = parse_world(EXAMPLE)
+    save_world(world, tmp_path / "w.json")
+    assert load_world(tmp_path / "w.json") == world
+
+
+def test_random_worlds_repeat_and_keep_the_start_clear() -> None:
+    a, b = random_world(3, 10), random_world(3, 10)
+    assert a == b and a != random_world(4, 10)
+    assert len(a.obstacles) == 10
+    for seed in range(20):
+        w = random_world(seed, 8)
+        assert parse_world(w.to_json()) == w          # valid by the file's own rules
+        gap, _ = w.clearance(w.robot.x, w.robot.y, w.robot.radius)
+        near_obstacle = min(o.distance(w.robot.x, w.robot.y) for o in w.obstacles)
+        assert gap > 0 and near_obstacle >= 1.0 + w.robot.radius
+    with pytest.raises(WorldError, match="obstacles: must be an integer"):
+        random_world(1, -2)
+
+
+def test_box_distance_is_to_the_rotated_footprint() -> None:
+    box = Box(0.0, 0.0, 2.0, 1.0, 1.0, yaw_deg=90.0)     # now 1 m along x, 2 m along y
+    assert box.distance(1.5, 0.0) == pytest.approx(1.0)
+    assert box.distance(0.0, 2.0) == pytest.approx(1.0)
+    assert box.distance(0.0, 0.0) == pytest.approx(-0.5)
+    assert box.distance(1.5, 2.0) == pytest.approx(2.0 ** 0.5)
