@@ -30,7 +30,6 @@ from stereonav.common.bus.config import (
     zenoh_config,
     zenoh_encoding,
 )
-from stereonav.common.bus.errors import BusError
 from stereonav.common.bus.session import run_session
 from stereonav.common.bus.shell import Publishers, ServiceShell
 from stereonav.common.logic.counters import Counters
@@ -38,7 +37,7 @@ from stereonav.common.logic.decide import DecideParams, decide_from_disparity, s
 from stereonav.common.logic.disparity import check_key_robot
 from stereonav.common.logic.errors import PipelineError
 from stereonav.common.logic.failsafe import DEFAULT_STALE_MS, FailSafe
-from stereonav.common.logic.process import parse_size, setup_logging
+from stereonav.common.logic.process import parse_size, run_main, setup_logging
 from stereonav.common.logic.stats import RateLimitedLog, RecentTimes
 from stereonav.common.wire import keys, messages
 from stereonav.common.wire.messages import MessageError
@@ -219,27 +218,23 @@ class DecideService:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose)
-    try:
-        robot = check_robot(args.robot, allow_wildcard=True)
-        params = DecideParams(
-            threshold=args.threshold, threshold_px=args.threshold_px, near_m=args.near_m,
-            border=args.border, backward_threshold=args.backward_threshold,
-            focal_px=args.focal_px, baseline_m=args.baseline_m)
-        if not args.stale_ms > 0:
-            raise PipelineError(f"--stale-ms must be > 0, got {args.stale_ms:g}")
-        max_size = parse_size(args.max_size)
-        conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
-    except (BusError, ValueError) as exc:
-        print(f"stereonav decide: {exc}", file=sys.stderr)
-        return 2
-    try:
-        return run_session(
-            conf, lambda session, stop: DecideService(session, robot, params, args.stale_ms,
-                                                      max_size, stop).run(),
-            what=SERVICE, before_open=lambda: warm_up(params))
-    except BusError as exc:
-        print(f"stereonav decide: {exc}", file=sys.stderr)
-        return 1
+    return run_main(SERVICE, lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    robot = check_robot(args.robot, allow_wildcard=True)
+    params = DecideParams(
+        threshold=args.threshold, threshold_px=args.threshold_px, near_m=args.near_m,
+        border=args.border, backward_threshold=args.backward_threshold,
+        focal_px=args.focal_px, baseline_m=args.baseline_m)
+    if not args.stale_ms > 0:
+        raise PipelineError(f"--stale-ms must be > 0, got {args.stale_ms:g}")
+    max_size = parse_size(args.max_size)
+    conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
+    return run_session(
+        conf, lambda session, stop: DecideService(session, robot, params, args.stale_ms,
+                                                  max_size, stop).run(),
+        what=SERVICE, before_open=lambda: warm_up(params))
 
 
 if __name__ == "__main__":

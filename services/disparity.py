@@ -27,12 +27,11 @@ from stereonav.common.bus.config import (
     zenoh_config,
     zenoh_encoding,
 )
-from stereonav.common.bus.errors import BusError
 from stereonav.common.bus.session import run_session
 from stereonav.common.bus.shell import Publishers, ServiceShell
 from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.disparity import check_key_robot, process_pair
-from stereonav.common.logic.process import parse_size, setup_logging
+from stereonav.common.logic.process import parse_size, run_main, setup_logging
 from stereonav.common.logic.stats import RateLimitedLog, RecentTimes
 from stereonav.common.method import stereo
 from stereonav.common.wire import keys, messages
@@ -130,24 +129,20 @@ class DisparityService:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose)
-    try:
-        robot = check_robot(args.robot, allow_wildcard=True)
-        params = stereo.StereoParams(max_disparity=args.max_disparity, window=args.window,
-                                     truncation=args.truncation, log_sigma=args.log_sigma,
-                                     enhance=not args.no_enhance)
-        max_size = parse_size(args.max_size)
-        conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
-    except (BusError, ValueError) as exc:
-        print(f"stereonav disparity: {exc}", file=sys.stderr)
-        return 2
-    try:
-        return run_session(
-            conf, lambda session, stop: DisparityService(session, robot, params, max_size,
-                                                         stop).run(),
-            what=SERVICE, before_open=lambda: warm_up(params))
-    except BusError as exc:
-        print(f"stereonav disparity: {exc}", file=sys.stderr)
-        return 1
+    return run_main(SERVICE, lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    robot = check_robot(args.robot, allow_wildcard=True)
+    params = stereo.StereoParams(max_disparity=args.max_disparity, window=args.window,
+                                 truncation=args.truncation, log_sigma=args.log_sigma,
+                                 enhance=not args.no_enhance)
+    max_size = parse_size(args.max_size)
+    conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
+    return run_session(
+        conf, lambda session, stop: DisparityService(session, robot, params, max_size,
+                                                     stop).run(),
+        what=SERVICE, before_open=lambda: warm_up(params))
 
 
 if __name__ == "__main__":

@@ -18,9 +18,8 @@ import threading
 import zenoh
 
 from stereonav.common.bus.config import add_zenoh_arguments, zenoh_config
-from stereonav.common.bus.errors import BusError
 from stereonav.common.bus.session import run_session
-from stereonav.common.logic.process import run_until_signal, setup_logging
+from stereonav.common.logic.process import run_main, run_until_signal, setup_logging
 
 log = logging.getLogger(__name__)
 
@@ -76,11 +75,11 @@ def main(argv: list[str] | None = None) -> int:
     setup_logging(args.verbose)
     if not args.listen and not args.config:
         args.listen = [DEFAULT_LISTEN]
-    try:
-        conf = router_config(args)
-    except BusError as exc:
-        print(f"stereonav router: {exc}", file=sys.stderr)
-        return 2
+    return run_main("router", lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    conf = router_config(args)
 
     def serve(session: zenoh.Session, stop: threading.Event) -> None:
         for endpoint in listening_endpoints(session) or configured_endpoints(conf):
@@ -88,11 +87,7 @@ def main(argv: list[str] | None = None) -> int:
         log.info("router %s up", session.zid())
         run_until_signal(stop)
 
-    try:
-        return run_session(conf, serve, what="router")
-    except BusError as exc:
-        print(f"stereonav router: {exc}", file=sys.stderr)
-        return 1
+    return run_session(conf, serve, what="router")
 
 
 if __name__ == "__main__":

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from stereonav.common.errors import UsageError
 from stereonav.common.logic import process
 from stereonav.common.wire import messages
 
@@ -36,7 +37,7 @@ ENCODINGS: tuple[tuple[str, str, int], ...] = (
 )
 
 
-class BandwidthError(ValueError):
+class BandwidthError(UsageError):
     """Bad input for the measurement (unreadable images, bad sizes or rate)."""
 
 
@@ -151,15 +152,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--json", action="store_true", help="one JSON list instead of a table")
     args = parser.parse_args(argv)
     process.setup_logging(0, default=logging.WARNING)
+    return process.run_main("bandwidth", lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
     if args.frames < 1:
-        print("stereonav bandwidth: --frames must be >= 1", file=sys.stderr)
-        return 2
-    try:
-        rows = measure(rate_hz=args.rate, pair_files=tuple(args.pair) if args.pair else None,
-                       frames_per_size=args.frames)
-    except (BandwidthError, messages.MessageError) as exc:
-        print(f"stereonav bandwidth: {exc}", file=sys.stderr)
-        return 2
+        raise BandwidthError("--frames must be >= 1")
+    rows = measure(rate_hz=args.rate, pair_files=tuple(args.pair) if args.pair else None,
+                   frames_per_size=args.frames)
     print(json.dumps(rows, indent=1) if args.json else table(rows, args.rate))
     return 0
 

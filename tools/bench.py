@@ -214,27 +214,27 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(args_in)
     process.setup_logging(args.verbose, default=logging.WARNING)
+    return process.run_main("bench", lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
     sizes = ([size for group in args.sizes for size in group] if args.sizes
              else [parse_size(s) for s in DEFAULT_SIZES])
     disparities = ([d for group in args.disparities for d in group] if args.disparities
                    else list(DEFAULT_DISPARITIES))
-    try:
-        if args.runs < 1:
-            raise UsageError(f"--runs must be >= 1, got {args.runs}")
+    if args.runs < 1:
+        raise UsageError(f"--runs must be >= 1, got {args.runs}")
+    for d in disparities:
+        if d < 16 or d % 16 or d > stereo.MAX_DISPARITY_LIMIT:
+            raise UsageError(f"--disparities: {d} is not a multiple of 16 in 16..256 "
+                             "(OpenCV needs multiples of 16)")
+    for w, h in sizes:
         for d in disparities:
-            if d < 16 or d % 16 or d > stereo.MAX_DISPARITY_LIMIT:
-                raise UsageError(f"--disparities: {d} is not a multiple of 16 in 16..256 "
-                                 "(OpenCV needs multiples of 16)")
-        for w, h in sizes:
-            for d in disparities:
-                if w < d + max(BM_BLOCK, stereo.StereoParams().window):
-                    raise UsageError(f"--sizes: {w}x{h} is too narrow for D = {d} "
-                                     f"(needs width >= {d + BM_BLOCK})")
-                if h < BM_BLOCK:
-                    raise UsageError(f"--sizes: {w}x{h} is lower than the {BM_BLOCK} px block")
-    except UsageError as exc:
-        print(f"stereonav bench: error: {exc}", file=sys.stderr)
-        return 2
+            if w < d + max(BM_BLOCK, stereo.StereoParams().window):
+                raise UsageError(f"--sizes: {w}x{h} is too narrow for D = {d} "
+                                 f"(needs width >= {d + BM_BLOCK})")
+            if h < BM_BLOCK:
+                raise UsageError(f"--sizes: {w}x{h} is lower than the {BM_BLOCK} px block")
     report = run(sizes, disparities, args.runs, args.methods, enhance=not args.no_enhance)
     if args.json:
         print(json.dumps(report, indent=2))

@@ -39,9 +39,15 @@ from stereonav.common.bus.config import zenoh_config, zenoh_encoding
 from stereonav.common.bus.session import open_session, undeclare_all
 from stereonav.common.bus.status import query_status, wait_alive
 from stereonav.common.datasets import scenes
+from stereonav.common.errors import UsageError
 from stereonav.common.logic.children import Child, free_port, stop_all
 from stereonav.common.logic.pacing import RatePacer
-from stereonav.common.logic.process import install_stop_handlers, parse_size, setup_logging
+from stereonav.common.logic.process import (
+    install_stop_handlers,
+    parse_size,
+    run_main,
+    setup_logging,
+)
 from stereonav.common.logic.stats import percentiles
 from stereonav.common.wire import keys, messages
 
@@ -307,21 +313,21 @@ def run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path) -
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose, default=logging.WARNING)
-    try:
-        sizes = [parse_size(s) for s in args.sizes.split(",") if s.strip()]
-        if not sizes:
-            raise ValueError("--sizes needs at least one WxH")
-        if not args.seconds > 0:
-            raise ValueError(f"--seconds must be > 0, got {args.seconds:g}")
-        if not args.rate > 0:
-            raise ValueError(f"--rate must be > 0, got {args.rate:g}")
-        for w, _ in sizes:
-            if w <= args.max_disparity + 40:
-                raise ValueError(f"width {w} is too small for --max-disparity "
-                                 f"{args.max_disparity}")
-    except ValueError as exc:
-        print(f"stereonav bench: {exc}", file=sys.stderr)
-        return 2
+    return run_main("bench", lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    sizes = [parse_size(s) for s in args.sizes.split(",") if s.strip()]
+    if not sizes:
+        raise UsageError("--sizes needs at least one WxH")
+    if not args.seconds > 0:
+        raise UsageError(f"--seconds must be > 0, got {args.seconds:g}")
+    if not args.rate > 0:
+        raise UsageError(f"--rate must be > 0, got {args.rate:g}")
+    for w, _ in sizes:
+        if w <= args.max_disparity + 40:
+            raise UsageError(f"width {w} is too small for --max-disparity "
+                             f"{args.max_disparity}")
     try:
         with tempfile.TemporaryDirectory(prefix="stereonav-bench-") as tmp:
             return run(args, sizes, Path(tmp))

@@ -22,7 +22,6 @@ from stereonav.common.bus.certs import (
     DEFAULT_HOSTS,
     DEFAULT_ROUTER_LISTEN,
     DEFAULT_SERVICES,
-    CertError,
     create_pki,
 )
 from stereonav.common.logic import process
@@ -75,25 +74,21 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     process.setup_logging(args.verbose, default=logging.WARNING)
-    try:
-        pki = create_pki(
-            args.out_dir,
-            services=args.services,
-            hosts=args.hosts,
-            days=args.days,
-            connect=args.connect or (),
-            listen=args.listen or [DEFAULT_ROUTER_LISTEN],
-            ca_dir=args.ca_dir,
-            install_dir=args.install_dir,
-            force=args.force,
-        )
-    except CertError as exc:
-        print(f"stereonav certs: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:
-        print(f"stereonav certs: cannot write {exc.filename or args.out_dir}: "
-              f"{exc.strerror}", file=sys.stderr)
-        return 1
+    return process.run_main("certs", lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    pki = create_pki(
+        args.out_dir,
+        services=args.services,
+        hosts=args.hosts,
+        days=args.days,
+        connect=args.connect or (),
+        listen=args.listen or [DEFAULT_ROUTER_LISTEN],
+        ca_dir=args.ca_dir,
+        install_dir=args.install_dir,
+        force=args.force,
+    )
     print(f"CA: {pki.ca_cert}" + (f" (private key: {pki.ca_key}, keep it off the robot)"
                                   if args.ca_dir is None else ""))
     width = max(len(name) for name in pki.certs)

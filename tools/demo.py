@@ -26,8 +26,9 @@ from stereonav.common.bus.config import zenoh_config
 from stereonav.common.bus.session import open_session, undeclare_all
 from stereonav.common.bus.status import wait_alive
 from stereonav.common.datasets import scenes
+from stereonav.common.errors import StereonavError, UsageError
 from stereonav.common.logic.children import Child, free_port, port_is_free, stop_all
-from stereonav.common.logic.process import install_stop_handlers, setup_logging
+from stereonav.common.logic.process import install_stop_handlers, run_main, setup_logging
 from stereonav.common.logic.stats import percentiles
 from stereonav.common.wire import keys, messages
 from stereonav.common.wire.messages import Direction, MessageError
@@ -225,22 +226,22 @@ def _sent(camera: Child) -> int | None:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose, default=logging.WARNING)
+    return run_main("demo", lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
     if not args.fps > 0:
-        print("stereonav demo: --fps must be > 0", file=sys.stderr)
-        return 2
+        raise UsageError("--fps must be > 0")
     if not 0 <= args.port <= 65535:
-        print(f"stereonav demo: --port must be 0..65535, got {args.port}", file=sys.stderr)
-        return 2
+        raise UsageError(f"--port must be 0..65535, got {args.port}")
     if args.port and not port_is_free(args.port):
         # checked before any child starts: they would otherwise reach whatever listens there
-        print(f"stereonav demo: port {args.port} on 127.0.0.1 is in use; choose another "
-              "--port, or leave it out for a free one", file=sys.stderr)
-        return 2
+        raise UsageError(f"port {args.port} on 127.0.0.1 is in use; choose another --port, "
+                         "or leave it out for a free one")
     try:
         scenes.sample_dir()
-    except scenes.SceneError as exc:
-        print(f"stereonav demo: {exc}", file=sys.stderr)
-        return 1
+    except scenes.SceneError as exc:     # a broken install, not the user's input
+        raise StereonavError(str(exc)) from None
     stop = install_stop_handlers()
     try:
         if args.log_dir:

@@ -207,14 +207,11 @@ def format_text(r: dict[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     process.setup_logging(args.verbose, default=logging.WARNING)
-    try:
-        result = run(args)
-    except (UsageError, ValueError) as exc:
-        print(f"stereonav disparity-image: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:
-        print(f"stereonav disparity-image: {exc}", file=sys.stderr)
-        return 1
+    return process.run_main("disparity-image", lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    result = run(args)
     print(json.dumps(result) if args.json else format_text(result))
     return 0
 

@@ -22,7 +22,8 @@ import zenoh
 from stereonav.common.bus.config import add_zenoh_arguments, check_robot, zenoh_config
 from stereonav.common.bus.errors import BusError
 from stereonav.common.bus.session import open_session, undeclare_all
-from stereonav.common.logic.process import install_stop_handlers, setup_logging
+from stereonav.common.errors import UsageError
+from stereonav.common.logic.process import install_stop_handlers, run_main, setup_logging
 from stereonav.common.wire import keys, messages
 from stereonav.common.wire.messages import Direction, MessageError
 
@@ -96,27 +97,22 @@ def run(session: zenoh.Session, robot: str, args: argparse.Namespace,
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose, default=logging.WARNING)
-    try:
-        robot = check_robot(args.robot, allow_wildcard=True)
-        if args.count is not None and args.count < 1:
-            raise ValueError(f"--count must be >= 1, got {args.count}")
-        if args.timeout is not None and not args.timeout > 0:
-            raise ValueError(f"--timeout must be > 0, got {args.timeout:g}")
-        conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
-    except (BusError, ValueError) as exc:
-        print(f"stereonav echo: {exc}", file=sys.stderr)
-        return 2
+    return run_main("echo", lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    robot = check_robot(args.robot, allow_wildcard=True)
+    if args.count is not None and args.count < 1:
+        raise UsageError(f"--count must be >= 1, got {args.count}")
+    if args.timeout is not None and not args.timeout > 0:
+        raise UsageError(f"--timeout must be > 0, got {args.timeout:g}")
+    conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
     stop = install_stop_handlers()
-    try:
-        session = open_session(conf, stop, what="echo", timeout=args.timeout)
-    except BusError as exc:
-        print(f"stereonav echo: {exc}", file=sys.stderr)
-        return 1
+    session = open_session(conf, stop, what="echo", timeout=args.timeout)
     if session is None:
         if stop.is_set():
             return 0
-        print(f"stereonav echo: no router reachable within {args.timeout:g} s", file=sys.stderr)
-        return 1
+        raise BusError(f"no router reachable within {args.timeout:g} s")
     with session:
         return run(session, robot, args, stop)
 

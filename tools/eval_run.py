@@ -19,8 +19,9 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from stereonav.common.datasets import scenes
+from stereonav.common.errors import StereonavError, UsageError
 from stereonav.common.logic import process
-from stereonav.common.media.recording import CorruptRecordingError, Recording, RecordingError
+from stereonav.common.media.recording import Recording
 from stereonav.common.wire import messages
 
 log = logging.getLogger(__name__)
@@ -29,7 +30,7 @@ EXPECTED = ("forward", "left", "right", "backward")
 DECIDED = ("forward", "left", "right", "backward", "stop")
 
 
-class EvalRunError(ValueError):
+class EvalRunError(UsageError):
     """Bad input for ``stereonav eval-run``."""
 
 
@@ -149,24 +150,19 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     process.setup_logging(args.verbose, default=logging.WARNING)
-    try:
-        if args.min_accuracy is not None and not 0 <= args.min_accuracy <= 1:
-            raise EvalRunError("--min-accuracy must be between 0 and 1")
-        score = evaluate(args.run, args.manifest, args.robot, args.include_stale)
-    except CorruptRecordingError as exc:       # damage found partway: a failure, not usage
-        print(f"stereonav eval-run: {exc}", file=sys.stderr)
-        return 1
-    except (EvalRunError, RecordingError) as exc:
-        print(f"stereonav eval-run: {exc}", file=sys.stderr)
-        return 2
+    return process.run_main("eval-run", lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    if args.min_accuracy is not None and not 0 <= args.min_accuracy <= 1:
+        raise EvalRunError("--min-accuracy must be between 0 and 1")
+    score = evaluate(args.run, args.manifest, args.robot, args.include_stale)
     if args.json:
         print(json.dumps(score.to_json(), indent=2))
     else:
         print(format_table(score))
     if args.min_accuracy is not None and score.accuracy < args.min_accuracy:
-        print(f"stereonav eval-run: accuracy {score.accuracy:.3f} is below "
-              f"{args.min_accuracy}", file=sys.stderr)
-        return 1
+        raise StereonavError(f"accuracy {score.accuracy:.3f} is below {args.min_accuracy}")
     return 0
 
 

@@ -148,11 +148,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     process.setup_logging(args.verbose, default=logging.WARNING)
-    try:
-        result = evaluate_files(args)
-    except UsageError as exc:
-        print(f"stereonav eval: error: {exc}", file=sys.stderr)
-        return 2
+    return process.run_main("eval", lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    result = evaluate_files(args)
     if args.json:
         print(json.dumps(result, indent=2))
     else:

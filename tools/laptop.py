@@ -21,8 +21,9 @@ import threading
 from dataclasses import dataclass
 from pathlib import Path
 
+from stereonav.common.errors import UsageError
 from stereonav.common.logic.children import Child, stop_all
-from stereonav.common.logic.process import install_stop_handlers, setup_logging
+from stereonav.common.logic.process import install_stop_handlers, run_main, setup_logging
 from stereonav.common.wire import keys
 
 log = logging.getLogger(__name__)
@@ -31,7 +32,7 @@ log = logging.getLogger(__name__)
 STOP_GRACE_S = 5.0
 
 
-class LaptopError(ValueError):
+class LaptopError(UsageError):
     """Bad options for ``stereonav laptop``."""
 
 
@@ -134,11 +135,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     setup_logging(args.verbose, default=logging.WARNING)
-    try:
-        children = plan(args)
-    except LaptopError as exc:
-        print(f"stereonav laptop: {exc}", file=sys.stderr)
-        return 2
+    return run_main("laptop", lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    children = plan(args)
     stop = install_stop_handlers()
     names = " and ".join(c.service for c in children)
     print(f"stereonav laptop: starting {names} (Ctrl-C stops them)", flush=True)

@@ -13,7 +13,6 @@ Imported by :func:`stereonav.tools.view.main` only for ``--live``.
 
 from __future__ import annotations
 
-import argparse
 import json
 import logging
 import socket
@@ -21,6 +20,7 @@ import sys
 import threading
 import time
 from collections import OrderedDict, deque
+from collections.abc import Sequence
 from dataclasses import asdict
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
@@ -30,16 +30,19 @@ from urllib.parse import parse_qs, urlsplit
 
 import cv2
 
-from stereonav.common.bus.config import check_robot, zenoh_config
-from stereonav.common.bus.errors import BusError
+from stereonav.common.bus.config import zenoh_config
 from stereonav.common.bus.session import run_session
+from stereonav.common.errors import UsageError
 from stereonav.common.logic.process import run_until_signal
 from stereonav.common.media import render
 from stereonav.common.method import traversability
 from stereonav.common.wire import keys, messages
-from stereonav.tools.view import ViewError
 
 log = logging.getLogger(__name__)
+
+
+class LiveViewError(UsageError):
+    """A ``--serve`` address that cannot be used."""
 
 HISTORY = 600                       # directions kept for the live plot
 
@@ -334,22 +337,22 @@ class ViewHandler(BaseHTTPRequestHandler):
 
 
 def parse_address(text: str) -> tuple[str, int]:
-    """``HOST:PORT`` (``[::1]:8080`` for IPv6) -> (host, port); ViewError if malformed."""
+    """``HOST:PORT`` (``[::1]:8080`` for IPv6) -> (host, port); LiveViewError if malformed."""
     host, sep, port_text = text.rpartition(":")
     if not sep or not host:
-        raise ViewError(f"--serve takes HOST:PORT (e.g. 127.0.0.1:8080), not {text!r}")
+        raise LiveViewError(f"--serve takes HOST:PORT (e.g. 127.0.0.1:8080), not {text!r}")
     host = host.strip("[]")
     try:
         port = int(port_text)
     except ValueError:
-        raise ViewError(f"bad port in --serve {text!r}") from None
+        raise LiveViewError(f"bad port in --serve {text!r}") from None
     if not 0 <= port <= 65535:
-        raise ViewError(f"port {port} out of range 0..65535")
+        raise LiveViewError(f"port {port} out of range 0..65535")
     return host, port
 
 
 def make_server(state: LiveState, host: str, port: int) -> ThreadingHTTPServer:
-    """An HTTP server for ``state`` bound to (host, port) only (ViewError if it cannot)."""
+    """An HTTP server for ``state`` bound to (host, port) only (LiveViewError if it cannot)."""
     handler = type("BoundViewHandler", (ViewHandler,), {"state": state})
     family = socket.AF_INET6 if ":" in host else socket.AF_INET
 
@@ -361,14 +364,16 @@ def make_server(state: LiveState, host: str, port: int) -> ThreadingHTTPServer:
     try:
         return Server((host, port), handler)
     except OSError as exc:
-        raise ViewError(f"cannot serve on {host}:{port}: {exc.strerror or exc}") from None
+        raise LiveViewError(f"cannot serve on {host}:{port}: {exc.strerror or exc}") from None
 
 
-def serve_live(args: argparse.Namespace, host: str, port: int) -> int:
-    """Serve the live page until SIGINT/SIGTERM."""
-    robot = check_robot(args.robot)
-    conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
-    state = LiveState(robot, border=args.border)
+def serve_live(robot: str, host: str, port: int, *, border: int,
+               mode: str | None = None, connect: Sequence[str] = (),
+               listen: Sequence[str] = (), config_file: str | None = None) -> int:
+    """Serve the live page of ``robot`` on ``host:port`` until SIGINT/SIGTERM (the Zenoh
+    values are those of the shared flags)."""
+    conf = zenoh_config(mode, connect, listen, config_file)
+    state = LiveState(robot, border=border)
     server = make_server(state, host, port)
     if host not in ("127.0.0.1", "::1", "localhost"):
         log.warning("serving on %s: anyone who can reach it sees the camera (no password)", host)
@@ -395,11 +400,7 @@ def serve_live(args: argparse.Namespace, host: str, port: int) -> int:
             sub.undeclare()
 
     try:
-        try:
-            return run_session(conf, body, what="view", stop=state.stop)
-        except BusError as exc:
-            print(f"stereonav view: {exc}", file=sys.stderr)
-            return 1
+        return run_session(conf, body, what="view", stop=state.stop)
     finally:
         state.stop.set()
         with state.cond:

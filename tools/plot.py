@@ -20,9 +20,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from stereonav.common.errors import UsageError
 from stereonav.common.logic import process
 from stereonav.common.media import render
-from stereonav.common.media.recording import CorruptRecordingError, Recording, RecordingError
+from stereonav.common.media.recording import Recording
 from stereonav.common.wire import messages
 
 log = logging.getLogger(__name__)
@@ -37,7 +38,7 @@ FONT = cv2.FONT_HERSHEY_SIMPLEX
 ACTIONS = ("forward", "left", "right", "backward", "stop")
 
 
-class PlotError(ValueError):
+class PlotError(UsageError):
     """Bad input for ``stereonav plot``."""
 
 
@@ -232,10 +233,11 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def parse_size(text: str) -> tuple[int, int]:
+def plot_size(text: str) -> tuple[int, int]:
+    """``--size`` of the plot: ``WIDTHxHEIGHT`` within 400x300..8000x8000."""
     try:
-        w, h = (int(v) for v in text.lower().split("x"))
-    except ValueError:
+        w, h = process.parse_size(text)
+    except UsageError:
         raise PlotError(f"--size must look like 1200x900, not {text!r}") from None
     if not (400 <= w <= 8000 and 300 <= h <= 8000):
         raise PlotError("--size must be between 400x300 and 8000x8000")
@@ -245,24 +247,21 @@ def parse_size(text: str) -> tuple[int, int]:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     process.setup_logging(args.verbose, default=logging.WARNING)
-    try:
-        width, height = parse_size(args.size)
-        out = Path(args.output)
-        if out.suffix.lower() not in (".png", ".jpg", ".jpeg"):
-            raise PlotError(f"-o must end in .png or .jpg, not {out.name!r}")
-        if not out.parent.is_dir():
-            raise PlotError(f"no folder {out.parent} for {out.name}")
-        with Recording(args.run) as run:
-            series = load_series(run, args.robot)
-        image = plot_series(series, width, height)
-        if not cv2.imwrite(str(out), image):
-            raise PlotError(f"cannot write {out}")
-    except CorruptRecordingError as exc:       # damage found partway: a failure, not usage
-        print(f"stereonav plot: {exc}", file=sys.stderr)
-        return 1
-    except (PlotError, RecordingError) as exc:
-        print(f"stereonav plot: {exc}", file=sys.stderr)
-        return 2
+    return process.run_main("plot", lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    width, height = plot_size(args.size)
+    out = Path(args.output)
+    if out.suffix.lower() not in (".png", ".jpg", ".jpeg"):
+        raise PlotError(f"-o must end in .png or .jpg, not {out.name!r}")
+    if not out.parent.is_dir():
+        raise PlotError(f"no folder {out.parent} for {out.name}")
+    with Recording(args.run) as run:
+        series = load_series(run, args.robot)
+    image = plot_series(series, width, height)
+    if not cv2.imwrite(str(out), image):
+        raise PlotError(f"cannot write {out}")
     print(f"wrote {out}: {len(series.action)} decisions of robot {series.robot} over "
           f"{series.t[-1]:.1f} s", file=sys.stderr)
     return 0

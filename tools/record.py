@@ -21,9 +21,9 @@ from pathlib import Path
 from typing import Any, TextIO
 
 from stereonav.common.bus.config import add_zenoh_arguments, check_robot, zenoh_config
-from stereonav.common.bus.errors import BusError
 from stereonav.common.bus.session import run_session
-from stereonav.common.logic.process import setup_logging
+from stereonav.common.errors import UsageError
+from stereonav.common.logic.process import run_main, setup_logging
 from stereonav.common.media.recording import KINDS, Recorder, RecordingError
 from stereonav.common.wire import keys, messages
 
@@ -33,11 +33,11 @@ QUEUE_LIMIT = 2048          # messages waiting for the writer before new ones ar
 
 
 def parse_topics(text: str) -> list[str]:
-    """``"pair,direction"`` -> ``["pair", "direction"]`` (ValueError for unknown names)."""
+    """``"pair,direction"`` -> ``["pair", "direction"]`` (UsageError for unknown names)."""
     topics = [t.strip() for t in text.split(",") if t.strip()]
     unknown = [t for t in topics if t not in KINDS]
     if unknown or not topics:
-        raise ValueError(f"--topics takes a comma list of {', '.join(KINDS)}; got {text!r}")
+        raise UsageError(f"--topics takes a comma list of {', '.join(KINDS)}; got {text!r}")
     return list(dict.fromkeys(topics))
 
 
@@ -110,28 +110,24 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     setup_logging(args.verbose)
-    try:
-        topics = parse_topics(args.topics)
-        robot = check_robot(args.robot, allow_wildcard=True)
-        out = Path(args.out)
-        if out.exists() and not args.force:
-            raise ValueError(f"{out} exists (use --force to overwrite)")
-        if not out.parent.is_dir():
-            raise ValueError(f"no folder {out.parent} for {out.name}")
-        if args.duration is not None and args.duration <= 0:
-            raise ValueError("--duration must be > 0 seconds")
-        conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
-    except (ValueError, BusError) as exc:
-        print(f"stereonav record: {exc}", file=sys.stderr)
-        return 2
+    return run_main("record", lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    topics = parse_topics(args.topics)
+    robot = check_robot(args.robot, allow_wildcard=True)
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise UsageError(f"{out} exists (use --force to overwrite)")
+    if not out.parent.is_dir():
+        raise UsageError(f"no folder {out.parent} for {out.name}")
+    if args.duration is not None and args.duration <= 0:
+        raise UsageError("--duration must be > 0 seconds")
+    conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
 
     def body(session: Any, stop: threading.Event) -> int:
-        try:
-            recorder = Recorder(out, foxglove=args.foxglove,
-                                metadata={"robot": robot, "topics": ",".join(topics)})
-        except RecordingError as exc:
-            print(f"stereonav record: {exc}", file=sys.stderr)
-            return 2
+        recorder = Recorder(out, foxglove=args.foxglove,
+                            metadata={"robot": robot, "topics": ",".join(topics)})
         try:
             return record(session, recorder, robot, topics, args, stop)
         finally:
@@ -140,11 +136,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             except OSError as exc:
                 log.error("cannot finish %s: %s", out, exc)
 
-    try:
-        return run_session(conf, body, what="record")
-    except BusError as exc:
-        print(f"stereonav record: {exc}", file=sys.stderr)
-        return 1
+    return run_session(conf, body, what="record")
 
 
 def record(session: Any, recorder: Recorder, robot: str, topics: list[str],

@@ -24,10 +24,10 @@ from stereonav.common.bus.config import (
     zenoh_config,
     zenoh_encoding,
 )
-from stereonav.common.bus.errors import BusError
 from stereonav.common.bus.session import run_session, wait_for_subscriber
+from stereonav.common.errors import StereonavError, UsageError
 from stereonav.common.logic.pacing import ProgressBar, StampPacer, parse_rate
-from stereonav.common.logic.process import setup_logging
+from stereonav.common.logic.process import run_main, setup_logging
 from stereonav.common.media.recording import KINDS, Recording, RecordingError
 from stereonav.common.wire import keys, messages
 
@@ -37,7 +37,7 @@ _KEY_OF = {"pair": keys.pair_key, "disparity": keys.disparity_key,
            "direction": keys.direction_key}
 
 
-class ReplayError(ValueError):
+class ReplayError(UsageError):
     """Bad input for ``stereonav replay``."""
 
 
@@ -87,45 +87,39 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose)
-    try:
-        rate = parse_rate(args.rate)
-        topics = parse_topics(args.topics)
-        robot = check_robot(args.robot, allow_wildcard=True)
-        robot_as = keys.validate_robot(args.robot_as) if args.robot_as else None
-        if args.from_s < 0:
-            raise ReplayError("--from must be >= 0 seconds")
-        if args.wait_timeout is not None and args.wait_timeout < 0:
-            raise ReplayError("--wait-timeout must be >= 0")
-        conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
-        run = Recording(args.run)
-    except (ValueError, BusError) as exc:
-        print(f"stereonav replay: {exc}", file=sys.stderr)
-        return 2
-    with run:
+    return run_main("replay", lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    rate = parse_rate(args.rate)
+    topics = parse_topics(args.topics)
+    robot = check_robot(args.robot, allow_wildcard=True)
+    robot_as = check_robot(args.robot_as) if args.robot_as else None
+    if args.from_s < 0:
+        raise ReplayError("--from must be >= 0 seconds")
+    if args.wait_timeout is not None and args.wait_timeout < 0:
+        raise ReplayError("--wait-timeout must be >= 0")
+    conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
+    with Recording(args.run) as run:
         channels = [c for c in run.channels if c.kind in topics
                     and (robot == "*" or c.robot == robot)]
         if not channels:
-            print(f"stereonav replay: {args.run} holds no {','.join(topics)} messages"
-                  + ("" if robot == "*" else f" of robot {robot}"), file=sys.stderr)
-            return 2
+            raise ReplayError(f"{args.run} holds no {','.join(topics)} messages"
+                              + ("" if robot == "*" else f" of robot {robot}"))
         # start and end come from the summary: known for a complete file only
         span_ns = None if run.start_ns is None or run.end_ns is None \
             else run.end_ns - run.start_ns
         if args.from_s and span_ns is not None and args.from_s * 1e9 > span_ns:
-            print(f"stereonav replay: --from {args.from_s:g} s is past the end of {args.run} "
-                  f"(it spans {span_ns / 1e9:.1f} s)", file=sys.stderr)
-            return 2
+            raise ReplayError(f"--from {args.from_s:g} s is past the end of {args.run} "
+                              f"(it spans {span_ns / 1e9:.1f} s)")
         if robot_as and len({c.robot for c in channels}) > 1:
-            print("stereonav replay: --robot-as needs one recorded robot: choose it with "
-                  "--robot", file=sys.stderr)
-            return 2
+            raise ReplayError("--robot-as needs one recorded robot: choose it with --robot")
         try:
             return run_session(conf, lambda session, stop: replay(
                 session, run, channels, args, rate, robot, robot_as, topics, stop),
                 what="replay")
-        except (BusError, RecordingError) as exc:   # e.g. a damaged chunk partway
-            print(f"stereonav replay: {exc}", file=sys.stderr)
-            return 1
+        except RecordingError as exc:   # e.g. a damaged chunk partway: a failure
+            raise StereonavError(str(exc)) from exc
 
 
 def replay(session: Any, run: Recording, channels: list[Any], args: argparse.Namespace,

@@ -25,9 +25,9 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 from stereonav.common.bus.config import add_zenoh_arguments, check_robot, describe, zenoh_config
-from stereonav.common.bus.errors import BusError
 from stereonav.common.bus.session import open_session
-from stereonav.common.logic.process import install_stop_handlers, setup_logging
+from stereonav.common.errors import StereonavError, UsageError
+from stereonav.common.logic.process import install_stop_handlers, run_main, setup_logging
 from stereonav.common.wire import keys
 
 log = logging.getLogger(__name__)
@@ -199,25 +199,19 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     setup_logging(args.verbose, default=logging.WARNING)
+    return run_main("status", lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
     if not 0 < args.timeout <= 600:
-        print(f"stereonav status: --timeout must be in (0, 600] seconds, got {args.timeout}",
-              file=sys.stderr)
-        return 2
-    try:
-        robot = check_robot(args.robot, allow_wildcard=True)
-        conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
-        # a status query must not wait forever for a router that is not there
-        conf.insert_json5("connect/timeout_ms", str(int(args.timeout * 1000)))
-        conf.insert_json5("connect/exit_on_failure", "true")
-    except BusError as exc:
-        print(f"stereonav status: {exc}", file=sys.stderr)
-        return 2
+        raise UsageError(f"--timeout must be in (0, 600] seconds, got {args.timeout}")
+    robot = check_robot(args.robot, allow_wildcard=True)
+    conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
+    # a status query must not wait forever for a router that is not there
+    conf.insert_json5("connect/timeout_ms", str(int(args.timeout * 1000)))
+    conf.insert_json5("connect/exit_on_failure", "true")
     stop = install_stop_handlers()
-    try:
-        session = open_session(conf, stop, what="stereonav status")
-    except BusError as exc:
-        print(f"stereonav status: {exc}", file=sys.stderr)
-        return 1
+    session = open_session(conf, stop, what="stereonav status")
     if session is None:
         return 130
     started = time.monotonic()
@@ -230,9 +224,8 @@ def main(argv: list[str] | None = None) -> int:
     elif rows:
         print(format_table(rows))
     if not rows:
-        print(f"stereonav status: no stereonav service answered for robot {robot!r} "
-              f"({describe(conf)})", file=sys.stderr)
-        return 1
+        raise StereonavError(f"no stereonav service answered for robot {robot!r} "
+                             f"({describe(conf)})")
     return 0
 
 

@@ -176,52 +176,48 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # --help (0) or a usage error (2), already printed
         return int(exc.code or 0)
     process.setup_logging(args.verbose, default=logging.WARNING)
-    prog = parser.prog
-    try:
-        if not 1 <= args.frames <= 100000:
-            raise scenes.SceneError(f"--frames must be from 1 to 100000, got {args.frames}")
-        if not 2 <= args.max_disparity <= 256:
-            raise scenes.SceneError(
-                f"--max-disparity must be from 2 to 256, got {args.max_disparity}"
-            )
-        if not 0.0 <= args.noise <= 50.0:
-            raise scenes.SceneError(f"--noise must be from 0 to 50, got {args.noise}")
-        if not 0 <= args.seed < 2**32:
-            raise scenes.SceneError(f"--seed must be from 0 to 2**32-1, got {args.seed}")
-        if args.baseline_m <= 0 or args.baseline_m != args.baseline_m:
-            raise scenes.SceneError(f"--baseline-m must be > 0, got {args.baseline_m}")
-        if not 64 <= args.width <= 4096 or not 64 <= args.height <= 4096:
-            raise scenes.SceneError(
-                f"--width and --height must be from 64 to 4096, got {args.width}x{args.height}"
-            )
-        if args.width < 2 * scenes.BORDER + 3 + args.max_disparity:
-            raise scenes.SceneError(
-                f"--width {args.width} is too narrow for --max-disparity {args.max_disparity}"
-            )
-        focal = args.focal_px if args.focal_px is not None else scenes.default_focal(args.width)
-        height_m = args.camera_height_m
-        if height_m is None:
-            height_m = scenes.auto_camera_height(
-                args.width, args.height, args.baseline_m, args.max_disparity
-            )
-        camera = scenes.SceneCamera(args.width, args.height, focal, args.baseline_m, height_m)
-        fmt = None if args.disparity == "none" else args.disparity
-        manifest = synthesize(
-            Path(args.out_dir),
-            camera,
-            scenario=args.scenario,
-            frames=args.frames,
-            seed=args.seed,
-            max_disparity=args.max_disparity,
-            noise_std=args.noise,
-            disparity_format=fmt,
+    return process.run_main("synth", lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    if not 1 <= args.frames <= 100000:
+        raise scenes.SceneError(f"--frames must be from 1 to 100000, got {args.frames}")
+    if not 2 <= args.max_disparity <= 256:
+        raise scenes.SceneError(
+            f"--max-disparity must be from 2 to 256, got {args.max_disparity}"
         )
-    except scenes.SceneError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 1
+    if not 0.0 <= args.noise <= 50.0:
+        raise scenes.SceneError(f"--noise must be from 0 to 50, got {args.noise}")
+    if not 0 <= args.seed < 2**32:
+        raise scenes.SceneError(f"--seed must be from 0 to 2**32-1, got {args.seed}")
+    if args.baseline_m <= 0 or args.baseline_m != args.baseline_m:
+        raise scenes.SceneError(f"--baseline-m must be > 0, got {args.baseline_m}")
+    if not 64 <= args.width <= 4096 or not 64 <= args.height <= 4096:
+        raise scenes.SceneError(
+            f"--width and --height must be from 64 to 4096, got {args.width}x{args.height}"
+        )
+    if args.width < 2 * scenes.BORDER + 3 + args.max_disparity:
+        raise scenes.SceneError(
+            f"--width {args.width} is too narrow for --max-disparity {args.max_disparity}"
+        )
+    focal = args.focal_px if args.focal_px is not None else scenes.default_focal(args.width)
+    height_m = args.camera_height_m
+    if height_m is None:
+        height_m = scenes.auto_camera_height(
+            args.width, args.height, args.baseline_m, args.max_disparity
+        )
+    camera = scenes.SceneCamera(args.width, args.height, focal, args.baseline_m, height_m)
+    fmt = None if args.disparity == "none" else args.disparity
+    manifest = synthesize(
+        Path(args.out_dir),
+        camera,
+        scenario=args.scenario,
+        frames=args.frames,
+        seed=args.seed,
+        max_disparity=args.max_disparity,
+        noise_std=args.noise,
+        disparity_format=fmt,
+    )
     counts: dict[str, int] = {}
     for fr in manifest["frames"]:
         counts[fr["expected_action"]] = counts.get(fr["expected_action"], 0) + 1

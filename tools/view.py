@@ -23,11 +23,11 @@ from typing import Any
 import cv2
 import numpy as np
 
-from stereonav.common.bus.config import add_zenoh_arguments
-from stereonav.common.bus.errors import BusError
-from stereonav.common.logic.process import setup_logging
+from stereonav.common.bus.config import add_zenoh_arguments, check_robot
+from stereonav.common.errors import StereonavError, UsageError
+from stereonav.common.logic.process import run_main, setup_logging
 from stereonav.common.media import render
-from stereonav.common.media.recording import CorruptRecordingError, Recording, RecordingError
+from stereonav.common.media.recording import Recording
 from stereonav.common.method import fuzzy, traversability
 from stereonav.common.wire import messages
 
@@ -36,7 +36,7 @@ log = logging.getLogger(__name__)
 VIDEO_SUFFIXES = {".mp4": "mp4v", ".avi": "MJPG", ".mkv": "mp4v"}
 
 
-class ViewError(ValueError):
+class ViewError(UsageError):
     """Bad input for ``stereonav view`` (file, output, address)."""
 
 
@@ -193,32 +193,29 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    args = build_parser().parse_args(argv)
     setup_logging(args.verbose)
-    try:
-        if args.live:
-            if args.run or args.output:
-                raise ViewError("--live takes no RUN.mcap or -o")
-            from stereonav.tools import live_view
+    return run_main("view", lambda: _main(args))
 
-            host, port = live_view.parse_address(args.serve)
-            return live_view.serve_live(args, host, port)
-        if not args.run or not args.output:
-            raise ViewError("give RUN.mcap and -o OUT.mp4 (or -o DIR/), or --live")
-        if args.fps is not None and not 0 < args.fps <= 240:
-            raise ViewError("--fps must be in (0, 240]")
-        n = render_run(args.run, args.output, robot=args.robot, fps=args.fps,
-                       border=args.border, limit=args.limit)
-    except CorruptRecordingError as exc:       # damage found partway: a failure, not usage
-        print(f"stereonav view: {exc}", file=sys.stderr)
-        return 1
-    except (ViewError, RecordingError, ValueError, BusError) as exc:
-        print(f"stereonav view: {exc}", file=sys.stderr)
-        return 2
+
+def _main(args: argparse.Namespace) -> int:
+    if args.live:
+        if args.run or args.output:
+            raise ViewError("--live takes no RUN.mcap or -o")
+        from stereonav.tools import live_view
+
+        host, port = live_view.parse_address(args.serve)
+        return live_view.serve_live(check_robot(args.robot), host, port, border=args.border,
+                                    mode=args.mode, connect=args.connect, listen=args.listen,
+                                    config_file=args.config)
+    if not args.run or not args.output:
+        raise ViewError("give RUN.mcap and -o OUT.mp4 (or -o DIR/), or --live")
+    if args.fps is not None and not 0 < args.fps <= 240:
+        raise ViewError("--fps must be in (0, 240]")
+    n = render_run(args.run, args.output, robot=args.robot, fps=args.fps,
+                   border=args.border, limit=args.limit)
     if n == 0:
-        print(f"stereonav view: {args.run} holds no frames to render", file=sys.stderr)
-        return 1
+        raise StereonavError(f"{args.run} holds no frames to render")
     print(f"wrote {args.output}: {n} frames", file=sys.stderr)
     return 0
 

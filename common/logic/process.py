@@ -82,15 +82,23 @@ def run_main(prog: str, body: Callable[[], int | None]) -> int:
     This is the one place where stereonav's errors become what a person at the terminal
     sees: a :class:`~stereonav.common.errors.StereonavError` is one line on stderr,
     ``stereonav PROG: MESSAGE``, and the error's ``exit_code`` (2 for bad input, 1 for a
-    failure); Ctrl-C is 130. Any other exception is a bug and propagates with its
-    traceback.
+    failure); an OSError (a file that cannot be read or written, a full disk) is one line
+    and 1; Ctrl-C is 130. Any other exception is a bug and propagates with its traceback.
     """
     try:
         code = body()
     except StereonavError as exc:
-        sys.stderr.write(f"stereonav {prog}: {exc}\n")
-        sys.stderr.flush()
+        _say(prog, str(exc))
         return exc.exit_code
+    except OSError as exc:
+        where = f" {exc.filename}" if exc.filename else ""
+        _say(prog, f"cannot use{where}: {exc.strerror or exc}")
+        return 1
     except KeyboardInterrupt:
         return 130
     return 0 if code is None else int(code)
+
+
+def _say(prog: str, message: str) -> None:
+    sys.stderr.write(f"stereonav {prog}: {message}\n")
+    sys.stderr.flush()

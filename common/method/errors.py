@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from stereonav.common.errors import UsageError
 
-__all__ = ["FuzzyError", "TraversabilityError"]
+__all__ = ["FuzzyError", "StereoError", "TraversabilityError"]
 
 
 class FuzzyError(UsageError):
@@ -13,3 +13,7 @@ class FuzzyError(UsageError):
 
 class TraversabilityError(UsageError):
     """Unusable disparity map, threshold or window geometry."""
+
+
+class StereoError(UsageError):
+    """Unusable stereo parameters or images (sizes, types, a map too narrow for max_disparity)."""

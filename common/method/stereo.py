@@ -28,6 +28,8 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from stereonav.common.method.errors import StereoError
+
 log = logging.getLogger(__name__)
 
 #: largest ``max_disparity`` accepted (the output is uint8)
@@ -59,20 +61,20 @@ def validate_params(params: StereoParams) -> None:
     """Raise ``ValueError`` naming the field to change when ``params`` is unusable."""
     d = params.max_disparity
     if isinstance(d, bool) or not isinstance(d, int | np.integer):
-        raise ValueError(f"max_disparity must be an integer, got {d!r}")
+        raise StereoError(f"max_disparity must be an integer, got {d!r}")
     if not 1 <= d <= MAX_DISPARITY_LIMIT:
-        raise ValueError(
+        raise StereoError(
             f"max_disparity must be between 1 and {MAX_DISPARITY_LIMIT}, got {d}"
         )
     w = params.window
     if isinstance(w, bool) or not isinstance(w, int | np.integer) or w < 3 or w % 2 == 0:
-        raise ValueError(f"window must be an odd integer >= 3, got {w!r}")
+        raise StereoError(f"window must be an odd integer >= 3, got {w!r}")
     t = params.truncation
     if not isinstance(t, int | float | np.floating) or not 0.0 < float(t) <= 1.0:
-        raise ValueError(f"truncation must be in (0, 1] (a share of 255), got {t!r}")
+        raise StereoError(f"truncation must be in (0, 1] (a share of 255), got {t!r}")
     s = params.log_sigma
     if not isinstance(s, int | float | np.floating) or not float(s) > 0.0 or s != s:
-        raise ValueError(f"log_sigma must be > 0, got {s!r}")
+        raise StereoError(f"log_sigma must be > 0, got {s!r}")
 
 
 # --------------------------------------------------------------------------- kernels
@@ -112,9 +114,9 @@ def aggregation_weights(window: int) -> np.ndarray:
 def to_gray(image: np.ndarray, name: str = "image") -> np.ndarray:
     """A contiguous uint8 H x W view/copy of a uint8 grayscale or BGR image."""
     if not isinstance(image, np.ndarray):
-        raise ValueError(f"{name} must be a numpy array, got {type(image).__name__}")
+        raise StereoError(f"{name} must be a numpy array, got {type(image).__name__}")
     if image.dtype != np.uint8:
-        raise ValueError(
+        raise StereoError(
             f"{name} must be uint8 (0..255), got {image.dtype}; convert it first, "
             "e.g. np.clip(img, 0, 255).astype(np.uint8)"
         )
@@ -128,32 +130,32 @@ def to_gray(image: np.ndarray, name: str = "image") -> np.ndarray:
         return gray if gray.flags.writeable else gray.copy()
     if image.ndim == 3 and image.shape[2] == 3:
         return cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_BGR2GRAY)
-    raise ValueError(
+    raise StereoError(
         f"{name} must be grayscale (H x W) or BGR (H x W x 3), got shape {image.shape}"
     )
 
 
 def _check_pair(left: np.ndarray, right: np.ndarray, params: StereoParams) -> None:
     if not isinstance(params, StereoParams):
-        raise ValueError(f"params must be a StereoParams, got {type(params).__name__}")
+        raise StereoError(f"params must be a StereoParams, got {type(params).__name__}")
     for name, img in (("left", left), ("right", right)):
         if not isinstance(img, np.ndarray):
-            raise ValueError(f"{name} must be a numpy array, got {type(img).__name__}")
+            raise StereoError(f"{name} must be a numpy array, got {type(img).__name__}")
     if left.shape != right.shape:
-        raise ValueError(
+        raise StereoError(
             f"left and right must have the same shape, got {left.shape} and {right.shape}"
         )
     if left.ndim < 2:
-        raise ValueError(f"images must be 2-D (H x W) or H x W x 3, got shape {left.shape}")
+        raise StereoError(f"images must be 2-D (H x W) or H x W x 3, got shape {left.shape}")
     h, w = left.shape[:2]
     need = params.max_disparity + params.window
     if w < need:
-        raise ValueError(
+        raise StereoError(
             f"image is {w} px wide, narrower than max_disparity + window = {need}; "
             "use a smaller max_disparity or window, or a wider image"
         )
     if h < 1:
-        raise ValueError("images are empty (0 rows)")
+        raise StereoError("images are empty (0 rows)")
 
 
 # --------------------------------------------------------------------------- algorithm
@@ -277,9 +279,9 @@ BAND_ROWS = 64
 def enhance(gray: np.ndarray, sigma: float = 2.0) -> np.ndarray:
     """LoG zero crossings (sign change to the right or below) set to 255 on ``gray``."""
     if not isinstance(gray, np.ndarray) or gray.ndim != 2 or gray.dtype != np.uint8:
-        raise ValueError("enhance expects a uint8 H x W numpy array")
+        raise StereoError("enhance expects a uint8 H x W numpy array")
     if not float(sigma) > 0.0:
-        raise ValueError(f"sigma must be > 0, got {sigma!r}")
+        raise StereoError(f"sigma must be > 0, got {sigma!r}")
     g, g2 = log_kernels(float(sigma))
     kernels = _kernels()
     gray = np.ascontiguousarray(gray)

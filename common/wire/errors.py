@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-from stereonav.common.errors import StereonavError
+from stereonav.common.errors import StereonavError, UsageError
 
-__all__ = ["MessageError"]
+__all__ = ["KeyExprError", "MessageError"]
 
 
 class MessageError(StereonavError, ValueError):
@@ -25,3 +25,7 @@ class MessageError(StereonavError, ValueError):
 
     def __reduce__(self) -> tuple[type[MessageError], tuple[str, str]]:
         return (type(self), (self.reason, self.detail))
+
+
+class KeyExprError(UsageError):
+    """A robot id, service name or key expression that is not one of stereonav's."""

@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import re
 
+from stereonav.common.wire.errors import KeyExprError
+
 PREFIX = "stereonav"
 WILDCARD = "*"
 #: the robot id every command uses when no ``--robot`` is given
@@ -35,12 +37,12 @@ _ID = re.compile(rf"[A-Za-z0-9_-]{{1,{MAX_ID_LENGTH}}}")
 
 
 def validate_robot(robot: str, allow_wildcard: bool = False) -> str:
-    """Return ``robot`` if it is a valid robot id (or ``*`` when allowed), else raise ValueError."""
+    """``robot`` if it is a valid robot id (or ``*`` when allowed), else KeyExprError."""
     if allow_wildcard and robot == WILDCARD:
         return robot
     if not isinstance(robot, str) or not _ID.fullmatch(robot):
         allowed = " (or '*' to match every robot)" if allow_wildcard else ""
-        raise ValueError(
+        raise KeyExprError(
             f"bad robot id {robot!r}: use 1 to {MAX_ID_LENGTH} characters of "
             f"A-Z a-z 0-9 _ -{allowed}"
         )
@@ -48,11 +50,11 @@ def validate_robot(robot: str, allow_wildcard: bool = False) -> str:
 
 
 def validate_service(service: str, allow_wildcard: bool = False) -> str:
-    """Return ``service`` if it is a valid service name (one key chunk), else raise ValueError."""
+    """Return ``service`` if it is a valid service name (one key chunk), else raise KeyExprError."""
     if allow_wildcard and service == WILDCARD:
         return service
     if not isinstance(service, str) or not _ID.fullmatch(service):
-        raise ValueError(
+        raise KeyExprError(
             f"bad service name {service!r}: use 1 to {MAX_ID_LENGTH} characters of "
             "A-Z a-z 0-9 _ -"
         )
@@ -103,7 +105,7 @@ def _parts(key: str) -> list[str]:
              or (len(parts) == 4 and parts[2] in (ALIVE, STATUS) and parts[3] != ""))
     )
     if not ok:
-        raise ValueError(f"not a stereonav key: {key!r} (expected {PREFIX}/<robot>/<topic>)")
+        raise KeyExprError(f"not a stereonav key: {key!r} (expected {PREFIX}/<robot>/<topic>)")
     return parts
 
 
@@ -122,5 +124,5 @@ def service_of(key: str) -> str:
     """The ``<service>`` chunk of an alive or status key (ValueError for other keys)."""
     parts = _parts(key)
     if len(parts) != 4:
-        raise ValueError(f"not an alive/status key: {key!r}")
+        raise KeyExprError(f"not an alive/status key: {key!r}")
     return validate_service(parts[3])

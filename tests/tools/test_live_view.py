@@ -162,7 +162,7 @@ def test_server_binds_only_the_address_given() -> None:
         server.server_close()
     busy = free_port()
     with __import__("socket").create_server(("127.0.0.1", busy)), \
-            pytest.raises(live_view.ViewError, match="cannot serve"):
+            pytest.raises(live_view.LiveViewError, match="cannot serve"):
         live_view.make_server(state, "127.0.0.1", busy)
 
 
@@ -171,7 +171,7 @@ def test_parse_address() -> None:
     assert live_view.parse_address("[::1]:0") == ("::1", 0)
     for bad, words in (("127.0.0.1:http", "bad port"), ("localhost", "HOST:PORT"),
                        (":80", "HOST:PORT"), ("127.0.0.1:70000", "out of range")):
-        with pytest.raises(live_view.ViewError, match=words):
+        with pytest.raises(live_view.LiveViewError, match=words):
             live_view.parse_address(bad)
 
 

@@ -246,7 +246,7 @@ def test_camera_rate_and_from_are_for_recordings_only(
     assert camera.main(["--source", str(run), "--rate", "0"]) == 2
     assert "--rate must be > 0" in capsys.readouterr().err
     assert camera.main(["--source", str(run), "--from", "-2"]) == 2
-    assert "start must be >= 0" in capsys.readouterr().err
+    assert "--from must be >= 0" in capsys.readouterr().err
 
 
 def _noisy_run(path: Path, n: int = 12) -> None:
