@@ -1,4 +1,4 @@
-"""Traversability of three windows of a disparity map (METHOD.md section 2).
+"""Traversability of three windows of a disparity map (docs/method.md section 2).
 
 A frame of ``border`` pixels (20 by default) is excluded on every side; the inner area,
 ``W' = W - 2 border`` columns wide, is split into three side-by-side windows of
@@ -170,9 +170,20 @@ def to_8bit(disp: np.ndarray, max_disparity: int) -> np.ndarray:
     return lut[disp]
 
 
+#: what :func:`traversability` does with pixels marked unknown
+UNKNOWN_AS = ("near", "ignore")
+
+
 def traversability(disp: np.ndarray, max_disparity: int, threshold: float = DEFAULT_THRESHOLD,
-                   border: int = DEFAULT_BORDER) -> Traversability:
+                   border: int = DEFAULT_BORDER, *, unknown: np.ndarray | None = None,
+                   unknown_as: str = "near") -> Traversability:
     """T_L, T_C, T_R (percent) of a uint8 disparity map holding ``0 .. max_disparity - 1``.
+
+    ``unknown`` (beyond the paper; see :mod:`stereonav.common.method.confidence`): a boolean
+    map of the pixels the stereo could not match. ``unknown_as="near"`` counts them as
+    near; ``"ignore"`` leaves them out: each share is over the window's known pixels (a
+    window with none is 100 % near: unknown is not free). Without ``unknown`` the result
+    is the paper's.
 
     Raises :class:`TraversabilityError` (a ``ValueError``) for a map that is not 2-D
     uint8, values above ``max_disparity - 1`` inside the windows, a threshold outside
@@ -192,6 +203,9 @@ def traversability(disp: np.ndarray, max_disparity: int, threshold: float = DEFA
             f"disparity map holds {top}, above max_disparity - 1 = {max_disparity - 1}; "
             f"pass the max_disparity the map was computed with")
     w = x1 - x0
+    if unknown is not None:
+        return _with_unknown(inner, cutoff, w, unknown, unknown_as, disp.shape,
+                             (y0, y1, x0, x3))
     if cutoff > top:
         counts = [0, 0, 0]
     else:
@@ -200,3 +214,30 @@ def traversability(disp: np.ndarray, max_disparity: int, threshold: float = DEFA
     total = float(w * (y1 - y0))
     left, center, right = (100.0 * float(c) / total for c in counts)
     return Traversability(left, center, right)
+
+
+def _with_unknown(inner: np.ndarray, cutoff: int, w: int, unknown: np.ndarray,
+                  unknown_as: str, shape: tuple[int, ...],
+                  box: tuple[int, int, int, int]) -> Traversability:
+    if unknown_as not in UNKNOWN_AS:
+        raise TraversabilityError(f"unknown_as must be one of {', '.join(UNKNOWN_AS)}, "
+                                  f"got {unknown_as!r}")
+    if not isinstance(unknown, np.ndarray) or unknown.dtype != np.bool_ \
+            or unknown.shape != shape:
+        raise TraversabilityError(f"unknown must be a boolean array of the map's shape "
+                                  f"{shape}")
+    y0, y1, x0, x3 = box
+    mask = unknown[y0:y1, x0:x3]
+    near = inner >= cutoff
+    shares = []
+    for i in range(3):
+        cols = slice(i * w, (i + 1) * w)
+        n_near = np.count_nonzero(near[:, cols] & ~mask[:, cols])
+        n_unknown = np.count_nonzero(mask[:, cols])
+        total = near[:, cols].size
+        if unknown_as == "near":
+            shares.append(100.0 * float(n_near + n_unknown) / float(total))
+        else:
+            known = total - n_unknown
+            shares.append(100.0 * float(n_near) / float(known) if known else 100.0)
+    return Traversability(*shares)
