@@ -39,8 +39,9 @@ from stereonav.common.logic.errors import PipelineError
 from stereonav.common.logic.failsafe import DEFAULT_STALE_MS, FailSafe
 from stereonav.common.logic.process import parse_size, run_main, setup_logging
 from stereonav.common.logic.stats import RateLimitedLog, RecentTimes
+from stereonav.common.method import fuzzy, traversability
 from stereonav.common.wire import keys, messages
-from stereonav.common.wire.messages import MessageError
+from stereonav.common.wire.errors import KeyExprError, MessageError
 
 log = logging.getLogger(__name__)
 
@@ -65,10 +66,16 @@ def build_parser() -> argparse.ArgumentParser:
                        help="focal length in pixels, when the messages carry no camera")
     group.add_argument("--baseline-m", type=float, metavar="B",
                        help="stereo baseline in metres, when the messages carry no camera")
-    group.add_argument("--border", type=int, default=20, metavar="PX",
-                       help="frame excluded on every side of the map (default 20)")
-    group.add_argument("--backward-threshold", type=float, default=0.65, metavar="X",
-                       help="move backwards when the indicator exceeds X (default 0.65)")
+    group.add_argument("--border", type=int, default=traversability.DEFAULT_BORDER,
+                       metavar="PX",
+                       help="frame excluded on every side of the map (default %(default)s)")
+    group.add_argument("--backward-threshold", type=float,
+                       default=fuzzy.DEFAULT_SYSTEM.backward_threshold, metavar="X",
+                       help="move backwards when the indicator exceeds X (default "
+                            "%(default)s)")
+    group.add_argument("--rules", choices=("paper", "safer"), default="paper",
+                       help="rule base: the paper's four rules, or those plus a rule "
+                            "steering left when only the centre is blocked (default paper)")
     group = parser.add_argument_group("fail-safe")
     group.add_argument("--stale-ms", type=float, default=DEFAULT_STALE_MS,
                        metavar="MS", help="say stop when no disparity arrived for MS "
@@ -94,10 +101,11 @@ class UpstreamWatch:
 
     def on_sample(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
-        parts = key.split("/")
-        if len(parts) != 4:
+        try:
+            robot = keys.robot_of(key, allow_wildcard=True)
+            keys.service_of(key)
+        except KeyExprError:
             return
-        robot = parts[1]
         with self._lock:
             if sample.kind == zenoh.SampleKind.PUT:
                 self.alive.add(robot)
@@ -226,7 +234,7 @@ def _main(args: argparse.Namespace) -> int:
     params = DecideParams(
         threshold=args.threshold, threshold_px=args.threshold_px, near_m=args.near_m,
         border=args.border, backward_threshold=args.backward_threshold,
-        focal_px=args.focal_px, baseline_m=args.baseline_m)
+        focal_px=args.focal_px, baseline_m=args.baseline_m, rules=args.rules)
     if not args.stale_ms > 0:
         raise PipelineError(f"--stale-ms must be > 0, got {args.stale_ms:g}")
     max_size = parse_size(args.max_size)

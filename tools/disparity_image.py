@@ -29,6 +29,7 @@ import numpy as np
 from stereonav.common.errors import UsageError
 from stereonav.common.logic import process
 from stereonav.common.method import fuzzy, stereo, traversability
+from stereonav.common.method.decision import decide_from_map
 
 log = logging.getLogger(__name__)
 
@@ -157,8 +158,7 @@ def run(args: argparse.Namespace) -> dict[str, Any]:
     warmup_ms = (t1 - t0) * 1e3
     t0 = t1
     disp = stereo.compute_disparity(left, right, params)
-    trav = traversability.traversability(disp, args.max_disparity, threshold, args.border)
-    decision = fuzzy.decide(trav.left_pct, trav.center_pct, trav.right_pct, system)
+    trav, decision = decide_from_map(disp, args.max_disparity, threshold, args.border, system)
     ms = (time.perf_counter() - t0) * 1e3
     log.info("%s + %s: %d x %d, D=%d in %.1f ms (warm-up %.1f ms)", args.left, args.right,
              width, height, args.max_disparity, ms, warmup_ms)

@@ -25,10 +25,11 @@ import numpy as np
 
 from stereonav.common.bus.config import add_zenoh_arguments, check_robot
 from stereonav.common.errors import StereonavError, UsageError
-from stereonav.common.logic.process import run_main, setup_logging
+from stereonav.common.logic.process import run_main
 from stereonav.common.media import render
 from stereonav.common.media.recording import Recording
-from stereonav.common.method import fuzzy, traversability
+from stereonav.common.method import traversability
+from stereonav.common.method.decision import decide_from_map, setup_logging
 from stereonav.common.wire import messages
 
 log = logging.getLogger(__name__)
@@ -46,8 +47,7 @@ class ViewError(UsageError):
 def computed_direction(disp: np.ndarray, max_disparity: int, seq: int,
                        border: int = traversability.DEFAULT_BORDER) -> dict[str, Any]:
     """A decision computed from a disparity map (when none was recorded)."""
-    t = traversability.traversability(disp, max_disparity, border=border)
-    d = fuzzy.decide(t.left_pct, t.center_pct, t.right_pct)
+    t, d = decide_from_map(disp, max_disparity, border=border)
     return {"seq": seq, "angle_deg": d.angle_deg, "backward": d.backward, "action": d.action,
             "left_pct": t.left_pct, "center_pct": t.center_pct, "right_pct": t.right_pct,
             "latency_ms": 0.0, "stale": False, "reason": ""}

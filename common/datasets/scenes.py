@@ -470,18 +470,15 @@ def truth_of(disparity: np.ndarray, max_disparity: int = 64) -> Truth:
     """Traversability + fuzzy decision of an exact (float) disparity map.
 
     A pixel is near when ``d * 255 / (D-1) > threshold`` for its float ``d`` (no rounding);
-    the windows, border and fuzzy system are those of ``stereonav.common.method.traversability`` and
-    ``stereonav.common.method.fuzzy`` with their defaults.
+    the windows, border and fuzzy system are the method's defaults.
     """
-    from stereonav.common.method.fuzzy import decide
-    from stereonav.common.method.traversability import traversability
+    from stereonav.common.method.decision import decide_from_map
 
     thr = threshold_px(max_disparity)
     d = np.asarray(disparity, np.float64)
     # a uint8 map with the same near pixels as the float one: near -> D-1, else 0
     near = np.where(d > thr, max_disparity - 1, 0).astype(np.uint8)
-    t = traversability(near, max_disparity)
-    dec = decide(t.left_pct, t.center_pct, t.right_pct)
+    t, dec = decide_from_map(near, max_disparity)
     return Truth(
         float(t.left_pct),
         float(t.center_pct),

@@ -9,6 +9,7 @@ from typing import Any
 
 from stereonav.common.logic.errors import PipelineError
 from stereonav.common.method import fuzzy, traversability
+from stereonav.common.method.decision import decide_from_map
 from stereonav.common.wire import messages
 from stereonav.common.wire.messages import Camera, Direction, Disparity, MessageError
 
@@ -16,6 +17,15 @@ log = logging.getLogger(__name__)
 
 
 # --------------------------------------------------------------------------- decide
+
+#: the rule bases ``--rules`` chooses: the paper's four rules, or those plus the rule for
+#: "only the centre is blocked" (IF T_L large AND T_C not large AND T_R large THEN left),
+#: which the paper's rules leave to the default "forward" (README, "Know the rule base")
+RULE_BASES: dict[str, tuple[fuzzy.Rule, ...]] = {
+    "paper": fuzzy.DEFAULT_RULES,
+    "safer": (*fuzzy.DEFAULT_RULES, fuzzy.Rule("large", "not large", "large", "angle", "left")),
+}
+
 
 @dataclass(frozen=True)
 class DecideParams:
@@ -30,11 +40,15 @@ class DecideParams:
     threshold_px: float | None = None
     near_m: float | None = None
     border: int = traversability.DEFAULT_BORDER
-    backward_threshold: float = 0.65
+    backward_threshold: float = fuzzy.DEFAULT_SYSTEM.backward_threshold
     focal_px: float | None = None
     baseline_m: float | None = None
+    rules: str = "paper"
 
     def __post_init__(self) -> None:
+        if self.rules not in RULE_BASES:
+            raise PipelineError(f"--rules must be one of {', '.join(RULE_BASES)}, got "
+                                f"{self.rules!r}")
         given = [n for n in ("threshold", "threshold_px", "near_m") if getattr(self, n) is not None]
         if len(given) > 1:
             raise PipelineError(f"give only one of --threshold, --threshold-px, --near-m "
@@ -67,7 +81,8 @@ class DecideParams:
     def system(self) -> fuzzy.FuzzySystem:
         from dataclasses import replace
 
-        return replace(fuzzy.DEFAULT_SYSTEM, backward_threshold=self.backward_threshold)
+        return replace(fuzzy.DEFAULT_SYSTEM, backward_threshold=self.backward_threshold,
+                       rules=RULE_BASES[self.rules])
 
     def as_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -106,11 +121,10 @@ def decide_from_disparity(disp: Disparity, params: DecideParams = DecideParams()
     arr = messages.disparity_array(disp)
     threshold = threshold_for(disp, params)
     try:
-        t = traversability.traversability(arr, disp.max_disparity, threshold, params.border)
+        t, decision = decide_from_map(arr, disp.max_disparity, threshold, params.border,
+                                      system if system is not None else params.system())
     except ValueError as exc:
         raise MessageError("bad_field", f"disparity map unusable: {exc}") from None
-    decision = fuzzy.decide(t.left_pct, t.center_pct, t.right_pct,
-                            system if system is not None else params.system())
     now = time.time_ns() if now_ns is None else now_ns
     return Direction(robot=disp.robot, seq=disp.seq, stamp_ns=disp.stamp_ns,
                      angle_deg=decision.angle_deg, backward=decision.backward,

@@ -1,6 +1,6 @@
 """The fuzzy decision of stereonav: traversability of three windows in, a direction out.
 
-A Mamdani fuzzy inference system (METHOD.md section 3).
+A Mamdani fuzzy inference system (docs/method.md section 3).
 
 Inputs: ``T_L``, ``T_C``, ``T_R``, the percentage of "near" pixels in the left, centre and
 right window of the disparity map (0..100; smaller = more traversable). All three have one
@@ -173,7 +173,7 @@ class _Compiled:
 
 @dataclass(frozen=True)
 class FuzzySystem:
-    """The whole fuzzy decision as data. Defaults are METHOD.md section 3.
+    """The whole fuzzy decision as data. Defaults are docs/method.md section 3.
 
     ``large``: the input term "Large" (traversable), the same for T_L, T_C, T_R (in %).
     ``angle_terms`` / ``backward_terms``: output terms by name (a dict is accepted and

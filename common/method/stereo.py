@@ -1,4 +1,4 @@
-"""Dense disparity from a rectified stereo pair (METHOD.md section 1).
+"""Dense disparity from a rectified stereo pair (docs/method.md section 1).
 
 LoG enhancement (zero crossings superimposed as 255), truncated absolute difference,
 separable Gaussian aggregation over a ``window x window`` square, winner takes all.
@@ -8,7 +8,7 @@ The work runs in numba kernels (``common/method/_kernels.py``): float32, row ban
 spread over ``NUMBA_NUM_THREADS`` threads (default one per core; the kernels release the
 GIL), one band's cost rows for one disparity at a time (never a cost volume), the running
 min/argmin updated in place.
-It equals the float64 reference of METHOD.md except at floating-point near-ties. The
+It equals the float64 reference of docs/method.md except at floating-point near-ties. The
 first call in a process compiles the kernels (~7 s on two cores) or loads them from
 numba's cache (well under 1 s); services call ``warm_up`` before subscribing. Without numba an
 OpenCV per-disparity loop gives the same maps, several times slower.

@@ -1,1 +1,77 @@
-"""What travels on the bus: key expressions, versioned msgpack messages, image payloads."""
+"""What travels on the bus: key expressions, versioned msgpack messages, image payloads.
+
+The codec's face, for Python users of the wire format (the spec for every language is
+docs/messages.md)::
+
+    from stereonav.common.wire import Direction, decode_direction, MessageError
+
+    try:
+        d = decode_direction(payload)          # bounded, validated decoding
+    except MessageError as exc:                # exc.reason: one of REASONS
+        ...
+
+Key expressions are in :mod:`stereonav.common.wire.keys` (``direction_key(robot)`` ...).
+"""
+
+from __future__ import annotations
+
+from stereonav.common.wire.errors import KeyExprError, MessageError
+from stereonav.common.wire.messages import (
+    ACTIONS,
+    ENCODINGS,
+    KINDS,
+    REASONS,
+    VERSION,
+    Camera,
+    CmdVel,
+    Direction,
+    Disparity,
+    Pair,
+    decode,
+    decode_cmd_vel,
+    decode_direction,
+    decode_disparity,
+    decode_for_key,
+    decode_pair,
+    disparity_array,
+    disparity_from_array,
+    encode,
+    encode_cmd_vel,
+    encode_direction,
+    encode_disparity,
+    encode_pair,
+    pair_from_images,
+    pair_images,
+    to_jsonable,
+)
+
+__all__ = [
+    "ACTIONS",
+    "ENCODINGS",
+    "KINDS",
+    "REASONS",
+    "VERSION",
+    "Camera",
+    "CmdVel",
+    "Direction",
+    "Disparity",
+    "KeyExprError",
+    "MessageError",
+    "Pair",
+    "decode",
+    "decode_cmd_vel",
+    "decode_direction",
+    "decode_disparity",
+    "decode_for_key",
+    "decode_pair",
+    "disparity_array",
+    "disparity_from_array",
+    "encode",
+    "encode_cmd_vel",
+    "encode_direction",
+    "encode_disparity",
+    "encode_pair",
+    "pair_from_images",
+    "pair_images",
+    "to_jsonable",
+]

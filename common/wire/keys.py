@@ -109,9 +109,10 @@ def _parts(key: str) -> list[str]:
     return parts
 
 
-def robot_of(key: str) -> str:
-    """The ``<robot>`` chunk of any stereonav key (ValueError if ``key`` is not one)."""
-    return validate_robot(_parts(key)[1])
+def robot_of(key: str, allow_wildcard: bool = False) -> str:
+    """The ``<robot>`` chunk of any stereonav key (KeyExprError if ``key`` is not one; ``*``
+    only with ``allow_wildcard``, as a liveliness token of a many-robot service has it)."""
+    return validate_robot(_parts(key)[1], allow_wildcard)
 
 
 def topic_of(key: str) -> str:

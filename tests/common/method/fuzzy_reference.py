@@ -1,4 +1,4 @@
-"""A deliberately plain re-implementation of METHOD.md section 3, for cross-checking.
+"""A deliberately plain re-implementation of docs/method.md section 3, for cross-checking.
 
 Written from the METHOD text alone, with Python loops and floats, sharing nothing with
 ``stereonav.common.method.fuzzy`` (no import of it). Slow on purpose: clarity over speed.

@@ -23,7 +23,7 @@ from stereonav.common.method.fuzzy import (
 # tests/common is on sys.path (pytest's default rootdir-less 'prepend' import mode)
 from tests.common.method.fuzzy_reference import reference_decide
 
-# METHOD.md section 3: (scene, T_L, T_C, T_R, angle, move backwards, action)
+# docs/method.md section 3: (scene, T_L, T_C, T_R, angle, move backwards, action)
 PAPER_ROWS = [
     ("5(a)", 0.03, 1.68, 1.14, 0.0, 0.50, "forward"),
     ("5(b)", 0.03, 0.02, 0.80, 0.0, 0.50, "forward"),
