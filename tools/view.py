@@ -25,11 +25,11 @@ import numpy as np
 
 from stereonav.common.bus.config import add_zenoh_arguments, check_robot
 from stereonav.common.errors import StereonavError, UsageError
-from stereonav.common.logic.process import run_main
+from stereonav.common.logic.process import run_main, setup_logging
 from stereonav.common.media import render
 from stereonav.common.media.recording import Recording
 from stereonav.common.method import traversability
-from stereonav.common.method.decision import decide_from_map, setup_logging
+from stereonav.common.method.decision import decide_from_map
 from stereonav.common.wire import messages
 
 log = logging.getLogger(__name__)
