@@ -30,7 +30,7 @@ from stereonav.common.bus.config import (
 from stereonav.common.bus.session import run_session
 from stereonav.common.bus.shell import Publishers, ServiceShell
 from stereonav.common.logic.counters import Counters
-from stereonav.common.logic.disparity import check_key_robot, process_pair
+from stereonav.common.logic.disparity import UNKNOWN, check_key_robot, process_pair
 from stereonav.common.logic.process import parse_size, run_main, setup_logging
 from stereonav.common.logic.stats import RateLimitedLog, RecentTimes
 from stereonav.common.method import stereo
@@ -61,6 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
                        help=f"sigma of the LoG enhancement (default {d.log_sigma})")
     group.add_argument("--no-enhance", action="store_true",
                        help="skip the LoG edge enhancement")
+    group.add_argument("--unknown", choices=UNKNOWN, default="paper",
+                       help="pixels the stereo cannot match (left-right check, the left "
+                            "band x < d): 'paper' keeps the method's value, 'near' publishes "
+                            "them as D-1 so decide counts them as obstacles (twice the "
+                            "stereo work; default paper)")
     parser.add_argument("--max-size", default=f"{messages.MAX_WIDTH}x{messages.MAX_HEIGHT}",
                         metavar="WxH", help="reject larger pairs (default %(default)s)")
     add_zenoh_arguments(parser, allow_wildcard_robot=True)
@@ -81,8 +86,10 @@ class DisparityService:
     """The Zenoh shell around :func:`stereonav.common.logic.disparity.process_pair`."""
 
     def __init__(self, session: zenoh.Session, robot: str, params: stereo.StereoParams,
-                 max_size: tuple[int, int], stop: threading.Event) -> None:
+                 max_size: tuple[int, int], stop: threading.Event, *,
+                 unknown: str = "paper") -> None:
         self.session = session
+        self.unknown = unknown
         self.robot = robot
         self.params = params
         self.max_size = max_size
@@ -90,7 +97,7 @@ class DisparityService:
         self.counters = Counters(SERVICE, robot)
         self.compute_ms = RecentTimes()
         self.rejects = RateLimitedLog(log)
-        self.status_params = {**asdict(params), "max_size": list(max_size)}
+        self.status_params = {**asdict(params), "max_size": list(max_size), "unknown": unknown}
 
     def run(self) -> None:
         with ServiceShell(self.session, SERVICE, self.robot, in_key=keys.pair_key,
@@ -112,7 +119,8 @@ class DisparityService:
             pair = messages.decode_pair(payload, max_width=self.max_size[0],
                                         max_height=self.max_size[1])
             check_key_robot("pair", pair.robot, robot)
-            disp = process_pair(pair, self.params, max_size=self.max_size)
+            disp = process_pair(pair, self.params, max_size=self.max_size,
+                                unknown=self.unknown)
             # transit: capture stamp -> received here (meaningful with synchronised clocks)
             timings = {"transit": max(0.0, (recv_ns - pair.stamp_ns) / 1e6),
                        "wait": (start_ns - recv_ns) / 1e6, **disp.timings_ms}
@@ -141,7 +149,7 @@ def _main(args: argparse.Namespace) -> int:
     conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
     return run_session(
         conf, lambda session, stop: DisparityService(session, robot, params, max_size,
-                                                     stop).run(),
+                                                     stop, unknown=args.unknown).run(),
         what=SERVICE, before_open=lambda: warm_up(params))
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import logging
 import time
 
-from stereonav.common.method import stereo
+from stereonav.common.method import confidence, stereo
 from stereonav.common.wire import messages
 from stereonav.common.wire.messages import Disparity, MessageError, Pair
 
@@ -15,6 +15,9 @@ log = logging.getLogger(__name__)
 # --------------------------------------------------------------------------- disparity
 
 DEFAULT_STEREO = stereo.StereoParams()
+#: what ``process_pair`` does with pixels the stereo cannot match: ``paper`` keeps the
+#: method's value (usually small: "far"), ``near`` sets them to D - 1 (nearest)
+UNKNOWN = ("paper", "near")
 
 
 def check_key_robot(kind: str, msg_robot: str, key_robot: str) -> None:
@@ -26,13 +29,17 @@ def check_key_robot(kind: str, msg_robot: str, key_robot: str) -> None:
 
 def process_pair(pair: Pair, params: stereo.StereoParams = DEFAULT_STEREO, *,
                  max_size: tuple[int, int] = (messages.MAX_WIDTH, messages.MAX_HEIGHT),
-                 ) -> Disparity:
+                 unknown: str = "paper") -> Disparity:
     """Disparity message of one pair (same robot, seq, stamp_ns and camera).
 
     ``timings_ms`` holds ``decode`` (payload images -> arrays), ``stereo`` (the disparity
-    computation) and ``total``. Raises :class:`MessageError` when the pair's images cannot
-    be used (sizes, encoding, too large, too small for the parameters: ``bad_field``).
+    computation), ``confidence`` (with ``unknown="near"``: the left-right check, see
+    :mod:`stereonav.common.method.confidence`) and ``total``. Raises
+    :class:`MessageError` when the pair's images cannot be used (sizes, encoding, too
+    large, too small for the parameters: ``bad_field``).
     """
+    if unknown not in UNKNOWN:
+        raise ValueError(f"unknown must be one of {', '.join(UNKNOWN)}, got {unknown!r}")
     t0 = time.perf_counter()
     left, right = messages.pair_images(pair, max_size=max_size)
     t1 = time.perf_counter()
@@ -41,7 +48,15 @@ def process_pair(pair: Pair, params: stereo.StereoParams = DEFAULT_STEREO, *,
     except ValueError as exc:  # e.g. an image narrower than max_disparity
         raise MessageError("bad_field", f"pair unusable for stereo: {exc}") from None
     t2 = time.perf_counter()
-    timings = {"decode": (t1 - t0) * 1e3, "stereo": (t2 - t1) * 1e3, "total": (t2 - t0) * 1e3}
+    timings = {"decode": (t1 - t0) * 1e3, "stereo": (t2 - t1) * 1e3}
+    if unknown == "near":
+        mask = confidence.unknown_mask(left, right, params, disparity=disp)
+        disp = disp.copy()
+        disp[mask] = params.max_disparity - 1
+        t3 = time.perf_counter()
+        timings["confidence"] = (t3 - t2) * 1e3
+        t2 = t3
+    timings["total"] = (t2 - t0) * 1e3
     return messages.disparity_from_array(
         disp, robot=pair.robot, seq=pair.seq, stamp_ns=pair.stamp_ns,
         max_disparity=params.max_disparity, timings_ms=timings, camera=pair.camera)

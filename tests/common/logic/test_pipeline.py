@@ -77,7 +77,32 @@ def test_process_pair_rejects_beyond_max_size():
     assert err.value.reason == "too_large"
 
 
+def test_process_pair_unknown_near_marks_what_the_stereo_cannot_match():
+    pair = _pair(shift=8)            # left x < 8 has no counterpart in the right image
+    params = stereo.StereoParams(max_disparity=16)
+    paper = messages.disparity_array(process_pair(pair, params))
+    near_disp = process_pair(pair, params, unknown="near")
+    near = messages.disparity_array(near_disp)
+    assert "confidence" in near_disp.timings_ms
+    changed = near != paper
+    assert np.all(near[changed] == 15)                # unknown -> D - 1, nothing else moves
+    assert changed[20:-20, :8].mean() > 0.9           # the unmatched band
+    assert changed[20:-20, 40:-20].mean() < 0.01      # matched pixels stay as they were
+    with pytest.raises(ValueError, match="unknown must be one of paper, near"):
+        process_pair(pair, params, unknown="far")
+
+
 # --------------------------------------------------------------------------- decide
+
+def test_safer_rules_steer_away_from_a_centre_only_obstacle():
+    # inner area x in [20, 180): centre window [73, 126) near, both sides free
+    disp = _disp(50, region=(73, 126))
+    assert decide_from_disparity(disp).action == "forward"      # the paper's blind spot
+    safer = decide_from_disparity(disp, DecideParams(rules="safer"))
+    assert safer.action == "left" and safer.angle_deg < -15
+    with pytest.raises(PipelineError, match="--rules must be one of paper, safer"):
+        DecideParams(rules="bold")
+
 
 def test_decide_open_scene_is_forward_with_latency_from_the_stamp():
     d = decide_from_disparity(_disp(0), now_ns=1_025_000_000)
