@@ -18,6 +18,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "camera": ("services.camera", "publish stereo pairs from a folder, video, devices or MCAP"),
     "disparity": ("services.disparity", "service: pairs in, disparity maps out"),
     "decide": ("services.decide", "service: disparity maps in, directions out (fail-safe stop)"),
+    "drive": ("services.drive", "service: directions in, velocity commands out (and ROS 2)"),
     "router": ("services.router", "a Zenoh router started from Python"),
     "echo": ("tools.echo", "print each direction as it arrives"),
     "status": ("tools.status", "list live services and their counters"),

@@ -16,10 +16,42 @@ import threading
 from dataclasses import dataclass
 
 from stereonav.common.ros2.cdr import RosCameraInfo, RosImage
-from stereonav.common.ros2.errors import CdrError
+from stereonav.common.ros2.errors import CdrError, Ros2UsageError
+from stereonav.common.ros2.rmw_zenoh import qualified_topic
 
 LEFT, RIGHT = "left", "right"
 SIDES = (LEFT, RIGHT)
+SPEC_PREFIX = "ros2:"
+
+
+def is_ros2_spec(spec: object) -> bool:
+    return isinstance(spec, str) and spec.startswith(SPEC_PREFIX)
+
+
+def camera_info_topic(image_topic: str) -> str:
+    """The CameraInfo beside an image topic (image_transport's convention):
+    ``/stereo/left/image_rect`` -> ``/stereo/left/camera_info``."""
+    head = qualified_topic(image_topic).rsplit("/", 1)[0]
+    return f"{head}/camera_info"
+
+
+def parse_source_spec(spec: str) -> tuple[tuple[str, str | None], tuple[str, str | None]]:
+    """``ros2:LEFT,RIGHT`` -> ((left image, left camera_info), (right image, right
+    camera_info)); a camera_info is None when both images live in one namespace (their
+    sibling camera_info would be the same topic)."""
+    if not is_ros2_spec(spec):
+        raise Ros2UsageError(f"not a ROS 2 source {spec!r}: use ros2:LEFT_TOPIC,RIGHT_TOPIC")
+    parts = [p.strip() for p in spec[len(SPEC_PREFIX):].split(",")]
+    if len(parts) != 2 or not all(parts):
+        raise Ros2UsageError(f"bad ROS 2 source {spec!r}: use ros2:LEFT_TOPIC,RIGHT_TOPIC, "
+                             "e.g. ros2:/stereo/left/image_rect,/stereo/right/image_rect")
+    left, right = (qualified_topic(p) for p in parts)
+    if left == right:
+        raise Ros2UsageError(f"bad ROS 2 source {spec!r}: left and right are one topic")
+    infos: list[str | None] = [camera_info_topic(left), camera_info_topic(right)]
+    if infos[0] == infos[1]:
+        infos = [None, None]
+    return (left, infos[0]), (right, infos[1])
 
 
 @dataclass(frozen=True)

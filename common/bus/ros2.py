@@ -1,0 +1,273 @@
+"""ROS 2 over Zenoh, the session side: a publisher a ROS 2 node using rmw_zenoh receives
+like any ROS publisher, and the stereo image subscription behind
+``camera --source ros2:LEFT,RIGHT``. The formats are in :mod:`stereonav.common.ros2`
+(rmw_zenoh's design document, docs/design.md of github.com/ros2/rmw_zenoh).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import suppress
+from typing import Any
+
+import zenoh
+
+from stereonav.common.bus.session import undeclare_all
+from stereonav.common.logic.counters import Counters
+from stereonav.common.logic.stats import RateLimitedLog
+from stereonav.common.ros2 import cdr
+from stereonav.common.ros2 import rmw_zenoh as rz
+from stereonav.common.ros2.errors import CdrError, Ros2UsageError
+from stereonav.common.ros2.sync import LEFT, RIGHT, StereoSync, is_ros2_spec, parse_source_spec
+
+__all__ = ["BRIDGE", "MODES", "RMW_ZENOH", "Ros2Publisher", "Ros2StereoSource",
+           "add_ros2_source_arguments", "is_ros2_spec"]
+
+log = logging.getLogger(__name__)
+
+RMW_ZENOH, BRIDGE = "rmw-zenoh", "bridge"
+MODES = (RMW_ZENOH, BRIDGE)
+#: entity ids of our node's entities (the node is 0); any distinct numbers serve
+PUBLISHER_ID = 1
+SUBSCRIPTION_IDS = {f"{LEFT}/image": 11, f"{RIGHT}/image": 12, f"{LEFT}/info": 13,
+                    f"{RIGHT}/info": 14}
+
+
+# --------------------------------------------------------------------------- publisher
+
+class Ros2Publisher:
+    """Publish CDR payloads of one ROS 2 type on one topic.
+
+    ``rmw-zenoh``: on ``<domain>/<topic>/<dds type>/<type hash>``, each sample with the
+    attachment rmw_zenoh requires (sequence number from 1, source timestamp, GID), after
+    declaring the node (``NN``) and publisher (``MP``) liveliness tokens, so that
+    ``ros2 topic list`` / ``ros2 topic info`` show it. ``bridge``: plain CDR on
+    ``<namespace>/<topic>`` for zenoh-bridge-ros2dds (which announces it to ROS itself).
+    """
+
+    def __init__(self, session: zenoh.Session, rtype: cdr.RosType, *, mode: str = RMW_ZENOH,
+                 topic: str = "cmd_vel", domain: int = 0, namespace: str = "/",
+                 node_name: str = "stereonav_drive", qos: rz.Qos | None = None,
+                 attachment_format: str = rz.POSITIONAL,
+                 clock: Callable[[], int] = time.time_ns) -> None:
+        if mode not in MODES:
+            raise Ros2UsageError(f"ROS 2 mode must be one of {', '.join(MODES)}, got {mode!r}")
+        if attachment_format not in rz.ATTACHMENT_FORMATS:
+            raise Ros2UsageError(f"attachment format must be one of "
+                                 f"{', '.join(rz.ATTACHMENT_FORMATS)}, got {attachment_format!r}")
+        self.mode, self.rtype, self.qos = mode, rtype, qos or rz.Qos()
+        self.attachment_format = attachment_format
+        self._clock = clock
+        self.seq = 0
+        self.tokens: list[str] = []
+        self._owned: list[Any] = []
+        if mode == BRIDGE:
+            self.topic = rz.qualified_topic(topic, namespace)
+            self.key = rz.bridge_key(topic, namespace)
+            self.gid = b""
+        else:
+            self.node = rz.Node(domain, str(session.info.zid()), node_name, namespace)
+            self.topic = self.node.topic(topic)
+            self.key = rz.data_key(domain, self.topic, rtype.dds_name, rtype.type_hash)
+            pub_token = rz.entity_token(self.node, PUBLISHER_ID, rz.PUBLISHER, topic,
+                                        rtype.dds_name, rtype.type_hash, self.qos)
+            self.tokens = [self.node.token(), pub_token]
+            self.gid = rz.gid_of(pub_token)
+        reliability = (zenoh.Reliability.BEST_EFFORT if self.qos.reliability == "best_effort"
+                       else zenoh.Reliability.RELIABLE)
+        self._pub = session.declare_publisher(self.key, express=True,
+                                              congestion_control=zenoh.CongestionControl.DROP,
+                                              reliability=reliability)
+        self._owned.append(self._pub)
+        for token in self.tokens:
+            self._owned.append(session.liveliness().declare_token(token))
+
+    def put(self, payload: bytes) -> int:
+        """Publish one CDR payload; returns its sequence number (1, 2, ...)."""
+        self.seq += 1
+        if self.mode == BRIDGE:
+            self._pub.put(payload)
+        else:
+            att = rz.Attachment(self.seq, self._clock(), self.gid)
+            self._pub.put(payload, attachment=rz.encode_attachment(att, self.attachment_format))
+        return self.seq
+
+    def describe(self) -> dict[str, Any]:
+        return {"mode": self.mode, "topic": self.topic, "type": self.rtype.ros_name,
+                "key": self.key, "qos": self.qos.keyexpr(), "tokens": list(self.tokens),
+                "attachment": self.attachment_format if self.mode == RMW_ZENOH else None,
+                "published": self.seq}
+
+    def close(self) -> None:
+        undeclare_all(*reversed(self._owned))
+        self._owned.clear()
+
+
+# --------------------------------------------------------------------------- images in
+
+def add_ros2_source_arguments(parser: argparse.ArgumentParser) -> None:
+    """The flags of ``--source ros2:LEFT,RIGHT`` (camera)."""
+    group = parser.add_argument_group("ROS 2 images (--source ros2:LEFT_TOPIC,RIGHT_TOPIC)")
+    group.add_argument("--ros2-domain", type=int, default=0, metavar="N",
+                       help="ROS_DOMAIN_ID of the image topics (default 0)")
+    group.add_argument("--sync-tolerance-ms", type=float, default=0.0, metavar="MS",
+                       help="pair left and right images whose header stamps differ by at "
+                            "most MS (default 0: exact stamps, as hardware-synced drivers "
+                            "give)")
+
+
+class Ros2StereoSource:
+    """Stereo pairs from two ROS 2 ``sensor_msgs/msg/Image`` topics over rmw_zenoh, paired
+    by header stamp, with focal length and baseline from the sibling ``camera_info``
+    topics when they are published. A live source (``kind`` = ``device``): iterating
+    yields the freshest pair, waiting for the next one; an older pair not yet taken is
+    dropped (counted). Undecodable or unpaired images are counted (the camera's status
+    ``rejected``, ``dropped``) and logged at most once a second per reason.
+
+    Construct it from the spec, then :meth:`attach` a session (and the service's
+    counters) before iterating.
+    """
+
+    kind = "device"
+    count = None
+
+    def __init__(self, spec: str, *, domain: int = 0, tolerance_ms: float = 0.0,
+                 max_size: tuple[int, int] = (cdr.MAX_WIDTH, cdr.MAX_HEIGHT)) -> None:
+        self.spec = spec
+        self.topics = parse_source_spec(spec)
+        self.domain = rz.domain_id(domain)
+        if not tolerance_ms >= 0.0:
+            raise Ros2UsageError(f"--sync-tolerance-ms must be >= 0, got {tolerance_ms:g}")
+        self.sync = StereoSync(round(tolerance_ms * 1e6))
+        self.max_size = max_size
+        self.counters: Counters | None = None
+        self._rejects = RateLimitedLog(log)
+        self._cond = threading.Condition()
+        self._latest: Any = None
+        self._closed = False
+        self._owned: list[Any] = []
+        self._index = 0
+        self._stop: threading.Event | None = None
+
+    def keys(self) -> dict[str, str]:
+        """Subscription key per input (``left/image``, ``left/info``, ...)."""
+        out = {}
+        for name, topic in self._topics().items():
+            rtype = cdr.IMAGE if name.endswith("/image") else cdr.CAMERA_INFO
+            out[name] = rz.data_key_any_hash(self.domain, topic, rtype.dds_name)
+        return out
+
+    def _topics(self) -> dict[str, str]:
+        out = {}
+        for side, (image_topic, info_topic) in zip((LEFT, RIGHT), self.topics, strict=True):
+            out[f"{side}/image"] = image_topic
+            if info_topic is not None:
+                out[f"{side}/info"] = info_topic
+        return out
+
+    def attach(self, session: zenoh.Session, counters: Counters | None = None,
+               stop: threading.Event | None = None,
+               node_name: str = "stereonav_camera") -> None:
+        """Subscribe (and announce the subscriptions to the ROS graph); iterating ends when
+        ``stop`` is set or the source is closed."""
+        self.counters = counters
+        self._stop = stop
+        node = rz.Node(self.domain, str(session.info.zid()), node_name)
+        topics = self._topics()
+        tokens = [node.token()]
+        for name, key in self.keys().items():
+            side, what = name.split("/")
+            handler = self._on_image if what == "image" else self._on_info
+            self._owned.append(session.declare_subscriber(
+                key, lambda sample, side=side, handler=handler: handler(side, sample)))
+            rtype = cdr.IMAGE if what == "image" else cdr.CAMERA_INFO
+            tokens.append(rz.entity_token(node, SUBSCRIPTION_IDS[name], rz.SUBSCRIPTION,
+                                          topics[name], rtype.dds_name, rtype.type_hash,
+                                          rz.Qos("best_effort", 5)))
+        for token in tokens:
+            self._owned.append(session.liveliness().declare_token(token))
+        log.info("ROS 2 images: %s", ", ".join(self.keys().values()))
+
+    def _reject(self, exc: CdrError, what: str) -> None:
+        if self.counters is not None:
+            self.counters.on_rejected(exc.reason, f"{what}: {exc}")
+        self._rejects.warning(exc.reason, "rejected %s: %s", what, exc)
+
+    def _on_image(self, side: str, sample: zenoh.Sample) -> None:
+        if self.counters is not None:
+            self.counters.on_received()
+        before = self.sync.unpaired
+        try:
+            image = cdr.decode_image(sample.payload.to_bytes(), max_width=self.max_size[0],
+                                     max_height=self.max_size[1])
+            pair = self.sync.add(side, image)
+        except CdrError as exc:
+            self._reject(exc, f"{side} image on {sample.key_expr}")
+            return
+        unpaired = self.sync.unpaired - before
+        if unpaired:
+            detail = (f"{unpaired} image(s) without a partner within "
+                      f"{self.sync.tolerance_ns / 1e6:g} ms")
+            if self.counters is not None:
+                self.counters.on_rejected("unpaired", detail)
+            self._rejects.warning("unpaired", "unpaired ROS 2 images: %s", detail)
+        if pair is None:
+            return
+        with self._cond:
+            if self._latest is not None and self.counters is not None:
+                self.counters.on_dropped()
+            self._latest = pair
+            self._cond.notify_all()
+
+    def _on_info(self, side: str, sample: zenoh.Sample) -> None:
+        try:
+            self.sync.set_info(side, cdr.decode_camera_info(sample.payload.to_bytes()))
+        except CdrError as exc:
+            self._reject(exc, f"{side} camera_info on {sample.key_expr}")
+
+    @property
+    def camera(self) -> Any:
+        """A :class:`~stereonav.common.wire.messages.Camera` from the CameraInfos, or None."""
+        from stereonav.common.wire.messages import Camera
+
+        got = self.sync.camera()
+        return None if got is None else Camera(*got)
+
+    def __iter__(self) -> Iterator[Any]:
+        from stereonav.common.media.sources import Frame
+
+        while True:
+            with self._cond:
+                while self._latest is None and not self._done():
+                    self._cond.wait(0.1)
+                if self._done():
+                    return
+                pair, self._latest = self._latest, None
+            frame = Frame(pair.left.image, pair.right.image, self._index,
+                          recorded_stamp_ns=pair.stamp_ns)
+            self._index += 1
+            yield frame
+
+    def _done(self) -> bool:
+        return self._closed or (self._stop is not None and self._stop.is_set())
+
+    def close(self) -> None:
+        with self._cond:
+            self._closed = True
+            self._cond.notify_all()
+        with suppress(zenoh.ZError):
+            undeclare_all(*reversed(self._owned))
+        self._owned.clear()
+
+    def __enter__(self) -> Ros2StereoSource:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def __repr__(self) -> str:
+        return f"ROS 2 images {self.topics[0][0]} + {self.topics[1][0]} (domain {self.domain})"

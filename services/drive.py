@@ -1,0 +1,246 @@
+"""``stereonav drive``: directions in, velocity commands out at a fixed rate.
+
+Input ``stereonav/<robot>/direction``; output every ``1 / --rate`` seconds (20 Hz):
+``stereonav/<robot>/cmd_vel`` (CmdVel, msgpack, docs/messages.md) and, with ``--ros2``, a
+ROS 2 ``geometry_msgs/msg/Twist`` (``TwistStamped`` with ``--stamped``):
+
+- ``--ros2 rmw-zenoh``: on rmw_zenoh's key ``<domain>/<topic>/geometry_msgs::msg::dds_::
+  Twist_/RIHS01_...`` with its attachment and the node and publisher liveliness tokens, so
+  a ROS 2 node using rmw_zenoh receives it from the same Zenoh network (docs/ros2.md);
+- ``--ros2 bridge``: the same CDR on ``<namespace>/<topic>`` for zenoh-bridge-ros2dds.
+
+The velocity policy and smoother (common/logic/velocity.py): Nav2 bringup limits,
+acceleration-limited like Nav2's velocity smoother; a stop, a stale (fail-safe) decision
+or no direction for ``--timeout`` gives zero at the rate, at once; on exit one last zero.
+Liveliness token ``stereonav/<robot>/alive/drive``; status queryable
+``stereonav/<robot>/status/drive``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+import threading
+import time
+from typing import Any
+
+import zenoh
+
+from stereonav.common.bus import ros2 as bus_ros2
+from stereonav.common.bus.config import (
+    add_zenoh_arguments,
+    check_robot,
+    zenoh_config,
+    zenoh_encoding,
+)
+from stereonav.common.bus.errors import BusError
+from stereonav.common.bus.session import run_session, undeclare_all
+from stereonav.common.bus.status import declare_alive, declare_status
+from stereonav.common.logic.counters import Counters
+from stereonav.common.logic.disparity import check_key_robot
+from stereonav.common.logic.drive import DriveLoop
+from stereonav.common.logic.process import setup_logging
+from stereonav.common.logic.stats import RateLimitedLog
+from stereonav.common.logic.velocity import VelocityError, VelocityParams
+from stereonav.common.ros2 import cdr
+from stereonav.common.ros2 import rmw_zenoh as rz
+from stereonav.common.wire import keys, messages
+from stereonav.common.wire.messages import CmdVel, MessageError
+
+log = logging.getLogger(__name__)
+
+SERVICE = "drive"
+#: (flag, VelocityParams field, help)
+VELOCITY_FLAGS = (
+    ("--max-linear", "max_linear_mps", "largest forward speed, m/s"),
+    ("--min-linear", "min_linear_mps", "largest reverse speed, m/s (<= 0)"),
+    ("--max-angular", "max_angular_radps", "largest yaw rate, rad/s"),
+    ("--max-accel", "max_accel_mps2", "linear acceleration limit, m/s^2"),
+    ("--max-decel", "max_decel_mps2", "linear deceleration limit, m/s^2 (a magnitude)"),
+    ("--max-accel-angular", "max_accel_radps2", "angular acceleration limit, rad/s^2"),
+    ("--max-decel-angular", "max_decel_radps2", "angular deceleration limit, rad/s^2"),
+    ("--rate", "rate_hz", "output rate, Hz"),
+    ("--timeout", "timeout_s", "zero when no direction arrived for this long, s"),
+    ("--forward-speed", "forward_mps", "speed of forward/left/right decisions, m/s"),
+    ("--backward-speed", "backward_mps", "reverse speed of backward decisions, m/s"),
+    ("--turn-gain", "turn_gain_per_s", "yaw rate per radian of steering angle, 1/s"),
+    ("--turn-slowdown", "turn_slowdown", "fraction of the speed taken off at a full turn"),
+    ("--full-turn-deg", "full_turn_deg", "steering angle counted as a full turn, degrees"),
+)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="stereonav drive",
+        description="Service: directions in (stereonav/<robot>/direction), velocity "
+                    "commands out at a fixed rate (stereonav/<robot>/cmd_vel, and a ROS 2 "
+                    "Twist with --ros2).")
+    defaults = VelocityParams()
+    group = parser.add_argument_group("velocity (defaults: Nav2 bringup)")
+    for flag, name, text in VELOCITY_FLAGS:
+        group.add_argument(flag, dest=name, type=float, default=getattr(defaults, name),
+                           metavar="X", help=f"{text} (default %(default)g)")
+    group.add_argument("--soft-stop", action="store_true",
+                       help="decelerate to a stop at the limits instead of zero at once "
+                            "(the default zeroes at once, like Nav2's collision monitor)")
+    group = parser.add_argument_group("ROS 2 output")
+    group.add_argument("--ros2", choices=bus_ros2.MODES, default=None,
+                       help="also publish a ROS 2 Twist: rmw-zenoh (ROS 2 nodes with "
+                            "rmw_zenoh on this Zenoh network) or bridge (zenoh-bridge-ros2dds)")
+    group.add_argument("--topic", default="cmd_vel",
+                       help="ROS 2 topic; relative names go under --namespace (default "
+                            "cmd_vel: /cmd_vel, or /NS/cmd_vel; with Nav2 use cmd_vel_nav to "
+                            "stay behind its velocity smoother and collision monitor)")
+    group.add_argument("--domain", type=int, default=0, metavar="N",
+                       help="ROS_DOMAIN_ID (default 0)")
+    group.add_argument("--namespace", default="", metavar="NS",
+                       help="ROS 2 namespace of the node (relative topics go under it)")
+    group.add_argument("--node-name", default="stereonav_drive", metavar="NAME",
+                       help="ROS 2 node name (default %(default)s)")
+    group.add_argument("--stamped", action="store_true",
+                       help="publish geometry_msgs/msg/TwistStamped (Jazzy's Nav2 default "
+                            "with enable_stamped_cmd_vel)")
+    group.add_argument("--frame-id", default="base_link",
+                       help="frame_id of --stamped messages (default %(default)s)")
+    group.add_argument("--reliability", choices=tuple(rz.RELIABILITIES), default="reliable",
+                       help="QoS reliability (default %(default)s)")
+    group.add_argument("--depth", type=int, default=10, help="QoS history depth (default 10)")
+    group.add_argument("--attachment", choices=rz.ATTACHMENT_FORMATS, default=rz.POSITIONAL,
+                       help="rmw_zenoh attachment format: positional (current releases, the "
+                            "default) or labelled (older ones)")
+    add_zenoh_arguments(parser)
+    return parser
+
+
+def velocity_params(args: argparse.Namespace) -> VelocityParams:
+    values = {name: getattr(args, name) for _, name, _ in VELOCITY_FLAGS}
+    try:
+        return VelocityParams(**values, hard_stop=not args.soft_stop)
+    except VelocityError as exc:
+        text = str(exc)
+        for flag, name, _ in VELOCITY_FLAGS:
+            text = text.replace(name, flag)
+        raise VelocityError(text) from None
+
+
+class DriveService:
+    """The Zenoh shell around :class:`stereonav.common.logic.drive.DriveLoop`."""
+
+    def __init__(self, session: zenoh.Session, robot: str, params: VelocityParams,
+                 args: argparse.Namespace, stop: threading.Event) -> None:
+        self.session, self.robot, self.params, self.args, self.stop = (
+            session, robot, params, args, stop)
+        self.loop = DriveLoop(robot, params)
+        self.counters = Counters(SERVICE, robot)
+        self.rejects = RateLimitedLog(log)
+        self.ros: bus_ros2.Ros2Publisher | None = None
+        self.rtype = cdr.TWIST_STAMPED if args.stamped else cdr.TWIST
+        self.late = 0
+        self.status_params: dict[str, Any] = {**params.as_dict(), "ros2": args.ros2,
+                                              "stamped": args.stamped}
+
+    def _extra(self) -> dict[str, Any]:
+        last = self.loop.last
+        return {"command": None if last is None else messages.to_jsonable(last),
+                "zeros_sent": self.loop.zeros, "late_ticks": self.late,
+                "ros2": None if self.ros is None else self.ros.describe()}
+
+    def on_sample(self, sample: zenoh.Sample) -> None:
+        self.counters.on_received(self.robot)
+        try:
+            direction = messages.decode_direction(sample.payload.to_bytes())
+            check_key_robot("direction", direction.robot, self.robot)
+        except MessageError as exc:
+            self.counters.reject(exc, "direction", str(sample.key_expr), self.rejects)
+            return
+        self.loop.on_direction(direction, time.monotonic())
+        self.counters.on_processed()
+
+    def publish(self, pub: zenoh.Publisher, cmd: CmdVel) -> None:
+        pub.put(messages.encode_cmd_vel(cmd))
+        if self.ros is not None:
+            if self.args.stamped:
+                payload = cdr.encode_twist_stamped(cmd.linear_x_mps, cmd.angular_z_radps,
+                                                   cmd.stamp_ns, self.args.frame_id)
+            else:
+                payload = cdr.encode_twist(cmd.linear_x_mps, cmd.angular_z_radps)
+            self.ros.put(payload)
+        self.counters.on_published()
+
+    def run(self) -> None:
+        owned: list[Any] = [declare_status(self.session, keys.status_key(self.robot, SERVICE),
+                                           self.counters, self.status_params,
+                                           extra=self._extra)]
+        try:
+            pub = self.session.declare_publisher(
+                keys.cmd_vel_key(self.robot), encoding=zenoh_encoding(messages.CMD_VEL),
+                express=True, congestion_control=zenoh.CongestionControl.DROP,
+                priority=zenoh.Priority.INTERACTIVE_HIGH)
+            owned.append(pub)
+            if self.args.ros2 is not None:
+                self.ros = bus_ros2.Ros2Publisher(
+                    self.session, self.rtype, mode=self.args.ros2, topic=self.args.topic,
+                    domain=self.args.domain, namespace=self.args.namespace or "/",
+                    node_name=self.args.node_name,
+                    qos=rz.Qos(self.args.reliability, self.args.depth),
+                    attachment_format=self.args.attachment)
+                owned.append(self.ros)
+            owned.append(self.session.declare_subscriber(keys.direction_key(self.robot),
+                                                         self.on_sample))
+            owned.append(declare_alive(self.session, self.robot, SERVICE))
+            log.info("drive ready: %s -> %s%s at %g Hz", keys.direction_key(self.robot),
+                     keys.cmd_vel_key(self.robot),
+                     f" and ROS 2 {self.rtype.ros_name} on {self.ros.key}" if self.ros else "",
+                     self.params.rate_hz)
+            self._ticks(pub)
+            self.publish(pub, self.loop.final(time.time_ns()))
+            log.info("drive done: %d commands, the last one zero", self.loop.seq)
+        finally:
+            undeclare_all(*reversed(owned))
+
+    def _ticks(self, pub: zenoh.Publisher) -> None:
+        """One command per period on a fixed grid (a late tick is counted, not repeated)."""
+        period = self.params.period_s
+        halted = True
+        next_t = time.monotonic()
+        while not self.stop.is_set():
+            now = time.monotonic()
+            cmd = self.loop.tick(now, time.time_ns())
+            self.publish(pub, cmd)
+            if cmd.stale and not halted:
+                log.warning("zero velocity: %s", cmd.reason)
+            halted = cmd.stale
+            next_t += period
+            if next_t < now:
+                self.late += 1
+                next_t = now + period
+            self.stop.wait(max(0.0, next_t - time.monotonic()))
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    setup_logging(args.verbose)
+    try:
+        robot = check_robot(args.robot)
+        params = velocity_params(args)
+        rz.domain_id(args.domain)
+        rz.Qos(args.reliability, args.depth)
+        if args.ros2 == bus_ros2.RMW_ZENOH:
+            rz.node_name(args.node_name)
+        rz.qualified_topic(args.topic, args.namespace or "/")
+        conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
+    except (BusError, ValueError) as exc:
+        print(f"stereonav drive: {exc}", file=sys.stderr)
+        return 2
+    cdr.typestore()   # build the ROS types before the first period, not during it
+    try:
+        return run_session(conf, lambda session, stop: DriveService(
+            session, robot, params, args, stop).run(), what=SERVICE)
+    except BusError as exc:
+        print(f"stereonav drive: {exc}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,226 @@
+"""``stereonav drive`` as a real process over a router: CmdVel and ROS 2 Twist out, with
+rmw_zenoh's key, attachment and liveliness tokens, REP 103 signs, zero on a fail-safe stop
+within one period, a last zero on exit, bad input counted."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import time
+from typing import Any
+
+import pytest
+import zenoh
+
+from stereonav.common.ros2 import cdr
+from stereonav.common.ros2 import rmw_zenoh as rz
+from stereonav.common.wire import keys, messages
+from stereonav.common.wire.messages import Direction
+
+ROBOT = "robot"
+TWIST_KEY = f"0/cmd_vel/{cdr.TWIST.dds_name}/{cdr.TWIST.type_hash}"
+
+
+def direction(action: str, angle: float = 0.0, stale: bool = False) -> bytes:
+    return messages.encode_direction(Direction(
+        robot=ROBOT, seq=1, stamp_ns=time.time_ns(), angle_deg=angle,
+        backward=0.9 if action == "backward" else 0.4, action=action, left_pct=0.0,
+        center_pct=0.0, right_pct=0.0, latency_ms=1.0, stale=stale,
+        reason="no disparity for 500 ms" if stale else ""))
+
+
+class Decider:
+    """Publishes the current decision at 20 Hz, like the decide service."""
+
+    def __init__(self, cluster: Any) -> None:
+        self.cluster = cluster
+        self.payload: bytes | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+        self._thread.start()
+
+    def say(self, payload: bytes) -> float:
+        self.payload = payload
+        self.cluster.put(keys.direction_key(ROBOT), payload)
+        return time.monotonic()
+
+    def _run(self) -> None:
+        while not self._stop.wait(0.05):
+            if self.payload is not None:
+                self.cluster.put(keys.direction_key(ROBOT), self.payload)
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join(2)
+
+
+class Samples:
+    """Every sample on a key expression with its key, payload, attachment, receive time."""
+
+    def __init__(self, session: zenoh.Session, key: str) -> None:
+        self.items: list[tuple[float, str, bytes, bytes | None]] = []
+        self._cond = threading.Condition()
+        self._sub = session.declare_subscriber(key, self._on)
+
+    def _on(self, sample: zenoh.Sample) -> None:
+        att = sample.attachment.to_bytes() if sample.attachment is not None else None
+        with self._cond:
+            self.items.append((time.monotonic(), str(sample.key_expr),
+                               sample.payload.to_bytes(), att))
+            self._cond.notify_all()
+
+    def wait(self, predicate: Any, timeout: float = 20.0, since: float = 0.0) -> list[Any]:
+        deadline = time.monotonic() + timeout
+        with self._cond:
+            while True:
+                recent = [i for i in self.items if i[0] >= since]
+                if predicate(recent):
+                    return recent
+                if time.monotonic() > deadline:
+                    raise AssertionError(f"condition not met; last samples: {recent[-3:]}")
+                self._cond.wait(0.1)
+
+    def close(self) -> None:
+        self._sub.undeclare()
+
+
+def twists(items: list[Any]) -> list[tuple[float, float]]:
+    return [cdr.decode_twist(payload)[:2] for _, _, payload, _ in items]
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--max-linear", "-1"], "--max-linear must be > 0"),
+    (["--forward-speed", "0.9"], "--forward-speed must be in 0..--max-linear"),
+    (["--ros2", "rmw-zenoh", "--topic", "bad topic"], "bad ROS 2 topic name"),
+    (["--domain", "300"], "ROS_DOMAIN_ID"),
+    (["--depth", "0"], "depth"),
+    (["--ros2", "rmw-zenoh", "--node-name", "9x"], "node name"),
+])
+def test_bad_flags_are_exit_2(argv: list[str], words: str) -> None:
+    out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "drive", *argv],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and words in out.stderr and "Traceback" not in out.stderr
+
+
+@pytest.mark.slow
+def test_drive_publishes_twist_a_ros2_node_accepts(cluster: Any) -> None:
+    cluster.start_router()
+    s = cluster.session
+    ros = Samples(s, "0/cmd_vel/**")
+    ours = cluster.collect(keys.cmd_vel_key(ROBOT), messages.decode_cmd_vel)
+    proc = cluster.start_service("drive", "--ros2", "rmw-zenoh")
+    decider = Decider(cluster)
+    try:
+        # nothing decided yet: zeros at the rate, stale
+        ros.wait(lambda items: len(items) >= 3)
+        assert all(t == (0.0, 0.0) for t in twists(ros.items))
+        assert ours.wait_for(lambda v: v and v[-1].stale and v[-1].reason == "no direction yet",
+                             10)
+
+        # the key, tokens and attachment rmw_zenoh expects
+        keys_seen = {k for _, k, _, _ in ros.items}
+        assert keys_seen == {TWIST_KEY}
+        tokens = {str(r.ok.key_expr) for r in s.liveliness().get("@ros2_lv/0/**", timeout=3)
+                  if r.ok is not None}
+        node = [t for t in tokens if t.endswith("/NN/%/%/stereonav_drive")]
+        assert len(node) == 1
+        zid = node[0].split("/")[2]
+        pub_token = (f"@ros2_lv/0/{zid}/0/1/MP/%/%/stereonav_drive/%cmd_vel/"
+                     f"{cdr.TWIST.dds_name}/{cdr.TWIST.type_hash}/::,10:,:,:,,")
+        assert pub_token in tokens
+        atts = [rz.decode_attachment(a) for _, _, _, a in ros.items]
+        assert all(fmt == rz.POSITIONAL for _, fmt in atts)
+        seqs = [a.sequence_number for a, _ in atts]
+        assert seqs[0] >= 1 and seqs == list(range(seqs[0], seqs[0] + len(seqs)))
+        assert all(a.gid == rz.gid_of(pub_token) for a, _ in atts)
+        stamps = [a.source_timestamp_ns for a, _ in atts]
+        assert stamps == sorted(stamps) and abs(stamps[-1] - time.time_ns()) < 10e9
+
+        # REP 103 signs: left turns left (angular > 0), right turns right, backward reverses
+        since = decider.say(direction("left", -25.0))
+        got = ros.wait(lambda items: any(a > 0.5 for _, a in twists(items)), since=since)
+        assert all(lin >= 0.0 and ang >= 0.0 for lin, ang in twists(got))
+        assert max(lin for lin, _ in twists(got)) > 0.1
+        since = decider.say(direction("right", 25.0))
+        ros.wait(lambda items: any(a < -0.5 for _, a in twists(items)), since=since)
+        since = decider.say(direction("backward"))
+        got = ros.wait(lambda items: any(t == pytest.approx((-0.1, 0.0)) for t in twists(items)),
+                       since=since)
+        assert min(lin for lin, _ in twists(got)) == pytest.approx(-0.1)   # the reverse limit
+
+        # a fail-safe stop: zero within one output period (at most the command in flight
+        # and the one ticked before the stop arrived are not zero), then zeros at 20 Hz
+        decider.say(direction("forward"))
+        ros.wait(lambda items: any(lin > 0.25 for lin, _ in twists(items)), since=since)
+        since = decider.say(direction("stop", stale=True))
+        got = ros.wait(lambda items: len(items) >= 10, since=since)
+        moving = [t for t in twists(got) if t != (0.0, 0.0)]
+        assert len(moving) <= 2 and twists(got)[2:] == [(0.0, 0.0)] * (len(got) - 2)
+        rate = (len(got) - 1) / (got[-1][0] - got[0][0])
+        assert 10 < rate < 30
+        assert ours.wait_for(lambda v: v[-1].stale and v[-1].reason.startswith("decide:"), 5)
+
+        # bad input is counted and the service carries on
+        cluster.put(keys.direction_key(ROBOT), b"\xc1garbage")
+        cluster.put(keys.direction_key("robot"), messages.encode_direction(Direction(
+            robot="other", seq=1, stamp_ns=1, angle_deg=0.0, backward=0.0, action="forward",
+            left_pct=0.0, center_pct=0.0, right_pct=0.0, latency_ms=0.0)))
+        status = cluster.wait_status(ROBOT, "drive", lambda st: st["rejected"].get(
+            "not_msgpack", 0) >= 1 and st["rejected"].get("bad_field", 0) >= 1)
+        assert status["rejected"]["not_msgpack"] >= 1, status
+        assert status["ros2"]["key"] == TWIST_KEY and status["zeros_sent"] >= 10
+        n = len(ros.items)
+        ros.wait(lambda items: len(items) >= n + 5)
+    finally:
+        decider.close()
+
+    # exit: one last zero, marked as such
+    decider.say(direction("forward"))
+    ros.wait(lambda items: any(lin > 0.25 for lin, _ in twists(items[-3:])))
+    proc.stop()
+    assert proc.popen.returncode == 0, proc.log()
+    assert ours.wait_for(lambda v: v[-1].reason == "drive service exiting", 5)
+    assert ours.values()[-1].linear_x_mps == 0.0 and ours.values()[-1].stale
+    assert twists(ros.items)[-1] == (0.0, 0.0)
+    ros.close()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("mode", ["bridge", "labelled-stamped"])
+def test_bridge_key_and_older_attachment(cluster: Any, mode: str) -> None:
+    cluster.start_router()
+    s = cluster.session
+    if mode == "bridge":
+        args = ["--ros2", "bridge", "--namespace", "robot1"]
+        samples = Samples(s, "robot1/cmd_vel")
+    else:
+        args = ["--ros2", "rmw-zenoh", "--attachment", "labelled", "--stamped", "--domain",
+                "3", "--topic", "cmd_vel_nav", "--reliability", "best_effort"]
+        samples = Samples(s, "3/cmd_vel_nav/**")
+    cluster.start_service("drive", *args)
+    decider = Decider(cluster)
+    try:
+        since = decider.say(direction("left", -20.0))
+        got = samples.wait(lambda items: len(items) >= 3, since=since)
+    finally:
+        decider.close()
+    _, key, payload, att = got[-1]
+    if mode == "bridge":
+        assert key == "robot1/cmd_vel" and att is None
+        assert cdr.decode_twist(payload)[0] >= 0.0
+        assert not {str(r.ok.key_expr) for r in s.liveliness().get("@ros2_lv/**", timeout=2)
+                    if r.ok is not None}
+    else:
+        assert key == (f"3/cmd_vel_nav/{cdr.TWIST_STAMPED.dds_name}/"
+                       f"{cdr.TWIST_STAMPED.type_hash}")
+        attachment, fmt = rz.decode_attachment(att)
+        assert fmt == rz.LABELLED and attachment.sequence_number >= 1
+        linear, angular, stamp = cdr.decode_twist(payload, stamped=True)
+        assert stamp is not None and abs(stamp - time.time_ns()) < 10e9
+        tokens = {str(r.ok.key_expr) for r in s.liveliness().get("@ros2_lv/3/**", timeout=3)
+                  if r.ok is not None}
+        assert any(t.endswith(f"/MP/%/%/stereonav_drive/%cmd_vel_nav/"
+                              f"{cdr.TWIST_STAMPED.dds_name}/{cdr.TWIST_STAMPED.type_hash}/"
+                              "2::,10:,:,:,,") for t in tokens), tokens
+    samples.close()
