@@ -217,6 +217,7 @@ def test_bridge_key_and_older_attachment(cluster: Any, mode: str) -> None:
         attachment, fmt = rz.decode_attachment(att)
         assert fmt == rz.LABELLED and attachment.sequence_number >= 1
         linear, angular, stamp = cdr.decode_twist(payload, stamped=True)
+        assert linear > 0.0 and angular > 0.0                      # left: REP 103
         assert stamp is not None and abs(stamp - time.time_ns()) < 10e9
         tokens = {str(r.ok.key_expr) for r in s.liveliness().get("@ros2_lv/3/**", timeout=3)
                   if r.ok is not None}
