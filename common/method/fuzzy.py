@@ -48,7 +48,7 @@ from typing import Any
 
 import numpy as np
 
-from stereonav.common.method.errors import FuzzyError
+from stereonav.common.method.errors import FuzzyError as FuzzyError
 
 log = logging.getLogger(__name__)
 

@@ -28,7 +28,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from stereonav.common.method.errors import StereoError
+from stereonav.common.method.errors import StereoError as StereoError
 
 log = logging.getLogger(__name__)
 

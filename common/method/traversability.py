@@ -27,7 +27,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from stereonav.common.method.errors import TraversabilityError
+from stereonav.common.method.errors import TraversabilityError as TraversabilityError
 
 log = logging.getLogger(__name__)
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import re
 
-from stereonav.common.wire.errors import KeyExprError
+from stereonav.common.wire.errors import KeyExprError as KeyExprError
 
 PREFIX = "stereonav"
 WILDCARD = "*"

@@ -25,7 +25,7 @@ import msgpack
 import numpy as np
 
 from stereonav.common.wire import keys
-from stereonav.common.wire.errors import MessageError
+from stereonav.common.wire.errors import MessageError as MessageError
 
 VERSION = 1
 ZENOH_ENCODING = "application/msgpack"
