@@ -28,6 +28,7 @@ from stereonav.common.bus.config import (
     zenoh_config,
     zenoh_encoding,
 )
+from stereonav.common.bus.ros2 import Ros2StereoSource, add_ros2_source_arguments, is_ros2_spec
 from stereonav.common.bus.session import run_session, undeclare_all, wait_for_subscriber
 from stereonav.common.bus.status import declare_alive, declare_status
 from stereonav.common.errors import UsageError
@@ -50,8 +51,9 @@ def build_parser() -> argparse.ArgumentParser:
         description="Publish stereo pairs on stereonav/<robot>/pair from a folder, a "
                     "side-by-side video, camera devices, an MCAP recording or 'sample'.")
     parser.add_argument("--source", required=True, metavar="SOURCE",
-                        help="folder, video, device:N, N,M, RUN.mcap, or 'sample' (the "
-                             "bundled sequence)")
+                        help="folder, video, device:N, N,M, RUN.mcap, 'sample' (the "
+                             "bundled sequence), or ros2:LEFT_TOPIC,RIGHT_TOPIC (ROS 2 "
+                             "images over rmw_zenoh)")
     parser.add_argument("--fps", type=float, default=30.0,
                         help="publishing rate (default 30; 0 = as fast as possible)")
     parser.add_argument("--loop", action="store_true", help="replay the source forever")
@@ -88,6 +90,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "ignored for them")
     parser.add_argument("--from", dest="from_s", type=float, default=0.0, metavar="SECONDS",
                         help="RUN.mcap sources: start SECONDS into the recording")
+    add_ros2_source_arguments(parser)
     add_zenoh_arguments(parser)
     return parser
 
@@ -120,6 +123,8 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
     publisher = session.declare_publisher(keys.pair_key(robot),
                                           encoding=zenoh_encoding(messages.PAIR),
                                           express=True, congestion_control=congestion)
+    if isinstance(source, Ros2StereoSource):
+        source.attach(session, counters, stop)
     token = declare_alive(session, robot, SERVICE)
     total = None if source.count is None or args.loop else int(source.count)
     bar = (ProgressBar(total, stderr, unit="fps")
@@ -217,13 +222,18 @@ def _main(args: argparse.Namespace) -> int:
     options: dict[str, Any] = {"start": args.start, "count": args.count, "loop": args.loop,
                                "calibration": args.calibration, "size": size,
                                "left_glob": args.left_glob, "right_glob": args.right_glob}
-    if sources.parse_spec(args.source).kind == "mcap":
+    if not is_ros2_spec(args.source) and sources.parse_spec(args.source).kind == "mcap":
         parse_rate(args.rate or "1")  # validates --rate
         options["start_s"] = args.from_s
     elif args.rate is not None or args.from_s:
         raise UsageError("--rate and --from apply to RUN.mcap sources only")
-    source = sources.open_source(args.source,
-                                 **{k: v for k, v in options.items() if v is not None})
+    source: Any
+    if is_ros2_spec(args.source):
+        source = Ros2StereoSource(args.source, domain=args.ros2_domain,
+                                  tolerance_ms=args.sync_tolerance_ms)
+    else:
+        source = sources.open_source(args.source,
+                                     **{k: v for k, v in options.items() if v is not None})
     with source:
         return run_session(conf, lambda session, stop: run(session, args, robot, source, stop),
                            what=SERVICE)

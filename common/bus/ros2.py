@@ -198,8 +198,6 @@ class Ros2StereoSource:
         self._rejects.warning(exc.reason, "rejected %s: %s", what, exc)
 
     def _on_image(self, side: str, sample: zenoh.Sample) -> None:
-        if self.counters is not None:
-            self.counters.on_received()
         before = self.sync.unpaired
         try:
             image = cdr.decode_image(sample.payload.to_bytes(), max_width=self.max_size[0],
@@ -269,5 +267,9 @@ class Ros2StereoSource:
     def __exit__(self, *exc: object) -> None:
         self.close()
 
-    def __repr__(self) -> str:
+    @property
+    def description(self) -> str:
         return f"ROS 2 images {self.topics[0][0]} + {self.topics[1][0]} (domain {self.domain})"
+
+    def __repr__(self) -> str:
+        return self.description
