@@ -28,7 +28,7 @@ def _mode(conf: zenoh.Config) -> str:
 
 def test_there_is_something_to_test() -> None:
     assert {p.name for p in PLAIN} == {"router.json5", "router-local.json5", "robot.json5",
-                                       "laptop.json5"}
+                                       "laptop.json5", "ros2-robot.json5"}
     assert {p.name for p in (DEPLOY / "tls").glob("*.json5")} == {
         "router.json5", "camera.json5", "disparity.json5", "decide.json5", "laptop.json5"}
     assert {p.name for p in UNITS} == {f"stereonav-{s}.service" for s in
@@ -159,3 +159,34 @@ def test_units_pass_systemd_analyze(tmp_path: Path) -> None:
     result = subprocess.run([analyze, "verify", "--man=no", *units], capture_output=True,
                             text=True, timeout=60)
     assert result.returncode == 0 and not result.stderr.strip(), result.stderr
+
+
+@pytest.mark.slow
+def test_ros2_robot_client_meets_rmw_zenoh_peers() -> None:
+    """ros2-robot.json5 and a session configured like rmw_zenoh's default (a peer of the
+    router with gossip, listening on loopback) exchange data and liveliness both ways."""
+    port = free_port()
+    router = _on_port(zenoh.Config.from_file(str(DEPLOY / "zenoh" / "router.json5")),
+                      "listen/endpoints", port)
+    ros_node = zenoh.Config()
+    ros_node.insert_json5("mode", '"peer"')
+    ros_node.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+    ros_node.insert_json5("listen/endpoints", '["tcp/127.0.0.1:0"]')
+    ros_node.insert_json5("scouting/multicast/enabled", "false")
+    ros_node.insert_json5("scouting/gossip/enabled", "true")
+    ours = _on_port(zenoh.Config.from_file(str(DEPLOY / "zenoh" / "ros2-robot.json5")),
+                    "connect/endpoints", port)
+    with zenoh.open(router), zenoh.open(ros_node) as node, zenoh.open(ours) as drive:
+        got: list[bytes] = []
+        sub = node.declare_subscriber("0/cmd_vel/**", lambda s: got.append(s.payload.to_bytes()))
+        token = drive.liveliness().declare_token("@ros2_lv/0/1f/0/0/NN/%/%/stereonav_drive")
+        deadline = time.monotonic() + 5
+        while not got and time.monotonic() < deadline:
+            drive.put("0/cmd_vel/geometry_msgs::msg::dds_::Twist_/RIHS01_x", b"twist")
+            time.sleep(0.1)
+        seen = {str(r.ok.key_expr) for r in node.liveliness().get("@ros2_lv/0/**", timeout=2)
+                if r.ok is not None}
+        sub.undeclare()
+        token.undeclare()
+    assert got and got[0] == b"twist"
+    assert seen == {"@ros2_lv/0/1f/0/0/NN/%/%/stereonav_drive"}
