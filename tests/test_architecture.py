@@ -21,7 +21,18 @@ ROOT = Path(__file__).resolve().parents[1]
 FOLDERS = {"common": "stereonav.common", "services": "stereonav.services",
            "tools": "stereonav.tools"}
 #: the areas of the library and what each may import of the library besides itself
-AREAS = ("method", "wire", "bus", "logic", "media", "datasets", "ros2", "sim")
+#: (docs/design.md); ``errors`` is the root module every area may use
+MAY_IMPORT: dict[str, set[str]] = {
+    "method": set(),
+    "wire": set(),
+    "ros2": {"wire"},
+    "logic": {"method", "wire"},
+    "datasets": {"method", "wire"},
+    "media": {"method", "wire", "datasets", "logic"},
+    "sim": {"method", "wire", "logic", "datasets", "media"},
+    "bus": {"wire", "logic", "media", "ros2"},
+}
+AREAS = tuple(MAY_IMPORT)
 METHOD_MAY_IMPORT = {"numpy", "cv2", "numba"}
 
 
@@ -103,6 +114,17 @@ def test_the_method_imports_only_numpy_opencv_numba_and_itself(path: Path) -> No
                 and top != "__future__":
             bad.add(name)
     assert not bad, f"{_id(path)} imports {sorted(bad)}"
+
+
+@pytest.mark.parametrize("path", sources("common"), ids=_id)
+def test_each_area_imports_only_the_areas_below_it(path: Path) -> None:
+    parts = path.relative_to(ROOT / "common").parts
+    if len(parts) == 1:
+        return                       # the face and the root errors
+    area = parts[0]
+    used = {n.split(".")[2] for n in ours(imports(path)) if n.startswith("stereonav.common.")}
+    bad = used - MAY_IMPORT.get(area, set()) - {area, "errors"}
+    assert not bad, f"{_id(path)} ({area}) imports the areas {sorted(bad)}"
 
 
 def test_common_is_made_of_named_areas() -> None:
