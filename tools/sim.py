@@ -1,0 +1,386 @@
+"""``stereonav sim``: a simulated robot in a JSON world, driven by the real services.
+
+Renders what the robot's stereo camera sees (:mod:`stereonav.common.sim.render`),
+publishes it on ``stereonav/<robot>/pair`` with the camera block, as the camera service
+would; the real ``disparity`` and ``decide`` services (started here as child processes
+with a router on a free loopback port, unless ``--connect`` points at running ones) answer
+on ``stereonav/<robot>/direction``; the velocity policy
+(:mod:`stereonav.common.logic.velocity`) turns the answers into commands and the robot
+moves (:mod:`stereonav.common.sim.run`). Writes a JSON summary (``--json``: the last line of
+stdout), a top-down PNG of the run and, asked, an MCAP recording (``--record``) that
+``stereonav view`` and Foxglove show.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import logging
+import sys
+import tempfile
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from types import TracebackType
+from typing import Any, TextIO
+
+import zenoh
+
+from stereonav.common.bus.config import (
+    add_zenoh_arguments,
+    check_robot,
+    zenoh_config,
+    zenoh_encoding,
+)
+from stereonav.common.bus.session import open_session, undeclare_all, wait_for_subscriber
+from stereonav.common.bus.status import wait_alive
+from stereonav.common.logic.children import Child, free_port, stop_all
+from stereonav.common.logic.process import install_stop_handlers, run_main, setup_logging
+from stereonav.common.media.recording import Recorder
+from stereonav.common.sim.errors import SimError, WorldError
+from stereonav.common.sim.render import StereoFrame
+from stereonav.common.sim.run import MODES, RunResult, SimParams, plot_run, run
+from stereonav.common.sim.world import World, load_world
+from stereonav.common.wire import keys, messages
+from stereonav.common.wire.messages import Direction, MessageError
+
+log = logging.getLogger(__name__)
+
+SERVICES = ("disparity", "decide")
+#: how long the services may take to come up (a first start compiles the stereo kernels)
+STARTUP_TIMEOUT_S = 90.0
+
+
+@dataclasses.dataclass(frozen=True)
+class Config:
+    """What the services are started with: the sim-bench configurations vary these."""
+
+    rules: str = "paper"
+    unknown: str = "paper"
+    threshold: float | None = None
+    backward_threshold: float | None = None
+    max_disparity: int = 64
+
+    @property
+    def name(self) -> str:
+        return f"{self.rules}, unknown {'far (paper)' if self.unknown == 'paper' else 'near'}"
+
+    def disparity_flags(self) -> list[str]:
+        return ["--max-disparity", str(self.max_disparity), "--unknown", self.unknown]
+
+    def decide_flags(self) -> list[str]:
+        flags = ["--rules", self.rules]
+        if self.threshold is not None:
+            flags += ["--threshold", f"{self.threshold:g}"]
+        if self.backward_threshold is not None:
+            flags += ["--backward-threshold", f"{self.backward_threshold:g}"]
+        return flags
+
+
+class BusLink:
+    """The loop's :class:`~stereonav.common.sim.run.Link` over Zenoh: pairs out, directions
+    in. ``base_seq`` keeps ``seq`` rising over several runs on the same services."""
+
+    def __init__(self, session: zenoh.Session, robot: str, world: World,
+                 recorder: Recorder | None = None, base_seq: int = 0) -> None:
+        self.robot = robot
+        self.camera = messages.Camera(world.camera.focal_px, world.camera.baseline_m)
+        self.recorder = recorder
+        self.base_seq = base_seq
+        self.bad = 0
+        self._cond = threading.Condition()
+        self._answers: dict[int, Direction] = {}
+        self._arrived: list[Direction] = []
+        self.pub = session.declare_publisher(
+            keys.pair_key(robot), encoding=zenoh_encoding(messages.PAIR),
+            congestion_control=zenoh.CongestionControl.BLOCK)
+        self._subs = [session.declare_subscriber(keys.direction_key(robot), self._on_direction)]
+        if recorder is not None:
+            self._subs.append(session.declare_subscriber(keys.disparity_key(robot),
+                                                         self._on_disparity))
+
+    def wait_ready(self, stop: threading.Event, timeout: float) -> bool:
+        return wait_for_subscriber([self.pub], stop, timeout)
+
+    def _on_direction(self, sample: zenoh.Sample) -> None:
+        payload = sample.payload.to_bytes()
+        try:
+            d = messages.decode_direction(payload)
+        except MessageError as exc:
+            self.bad += 1
+            log.warning("bad direction: %s", exc)
+            return
+        if self.recorder is not None:
+            self.recorder.write(str(sample.key_expr), payload)
+        d = dataclasses.replace(d, seq=d.seq - self.base_seq)
+        with self._cond:
+            if not d.stale:
+                self._answers[d.seq] = d
+            self._arrived.append(d)
+            self._cond.notify_all()
+
+    def _on_disparity(self, sample: zenoh.Sample) -> None:
+        try:
+            self.recorder.write(str(sample.key_expr), sample.payload.to_bytes())  # type: ignore[union-attr]
+        except MessageError as exc:
+            log.warning("bad disparity not recorded: %s", exc)
+
+    def send(self, seq: int, frame: StereoFrame, stamp_ns: int) -> None:
+        pair = messages.pair_from_images(frame.left, frame.right, robot=self.robot,
+                                         seq=self.base_seq + seq, stamp_ns=stamp_ns,
+                                         camera=self.camera)
+        payload = messages.encode_pair(pair)
+        self.pub.put(payload)
+        if self.recorder is not None:
+            self.recorder.write(keys.pair_key(self.robot), payload)
+
+    def wait(self, seq: int, timeout_s: float) -> Direction | None:
+        deadline = time.monotonic() + timeout_s
+        with self._cond:
+            while seq not in self._answers:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    return None
+                self._cond.wait(left)
+            d = self._answers.pop(seq)
+            for old in [s for s in self._answers if s < seq]:
+                del self._answers[old]
+            self._arrived.clear()
+            return d
+
+    def poll(self) -> list[Direction]:
+        with self._cond:
+            out, self._arrived = self._arrived, []
+            self._answers.clear()
+            return out
+
+    def close(self) -> None:
+        undeclare_all(*self._subs, self.pub)
+
+
+class ServiceRig:
+    """A session on the services: a router plus disparity and decide as child processes
+    (``connect`` empty), or the running ones at ``connect``."""
+
+    def __init__(self, robot: str, config: Config, log_dir: Path, *,
+                 connect: Sequence[str] = (), mode: str | None = None,
+                 config_file: str | None = None, stop: threading.Event | None = None) -> None:
+        self.robot = robot
+        self.config = config
+        self.log_dir = log_dir
+        self.connect = list(connect)
+        self.mode = mode
+        self.config_file = config_file
+        self.stop = stop or threading.Event()
+        self.children: list[Child] = []
+        self.session: zenoh.Session | None = None
+
+    def __enter__(self) -> ServiceRig:
+        try:
+            self._start()
+        except BaseException:
+            self.close()
+            raise
+        return self
+
+    def _start(self) -> None:
+        if self.connect:
+            conf = zenoh_config(self.mode, self.connect, (), self.config_file)
+        else:
+            endpoint = f"tcp/127.0.0.1:{free_port()}"
+            self.children.append(Child("router", ["--listen", endpoint], self.log_dir))
+            common = ["--connect", endpoint, "--robot", self.robot]
+            self.children.append(Child("disparity", [*common, *self.config.disparity_flags()],
+                                       self.log_dir))
+            self.children.append(Child("decide", [*common, *self.config.decide_flags()],
+                                       self.log_dir))
+            conf = zenoh_config("client", [endpoint])
+        self.session = open_session(conf, self.stop, what="sim", timeout=STARTUP_TIMEOUT_S)
+        if self.session is None:
+            raise SimError("no zenoh session (router not reachable)")
+        tokens = [keys.alive_key(self.robot, name) for name in SERVICES]
+        deadline = time.monotonic() + STARTUP_TIMEOUT_S
+        missing = set(tokens)
+        while missing and time.monotonic() < deadline and not self.stop.is_set():
+            missing = wait_alive(self.session, tokens, timeout=1.0, stop=self.stop)
+            for child in self.children:
+                if not child.alive():
+                    raise SimError(f"{child.name} exited early (exit {child.popen.returncode})"
+                                   f":\n{child.text()[-2000:]}")
+        if missing:
+            raise SimError(f"services not up after {STARTUP_TIMEOUT_S:g} s: "
+                           f"{', '.join(sorted(missing))}")
+
+    def link(self, world: World, recorder: Recorder | None = None, base_seq: int = 0
+             ) -> BusLink:
+        assert self.session is not None
+        link = BusLink(self.session, self.robot, world, recorder, base_seq)
+        if not link.wait_ready(self.stop, 10.0):
+            link.close()
+            raise SimError(f"nothing subscribes to {keys.pair_key(self.robot)}")
+        return link
+
+    def check_children(self) -> None:
+        for child in self.children:
+            if not child.alive():
+                raise SimError(f"{child.name} died (exit {child.popen.returncode}):\n"
+                               f"{child.text()[-2000:]}")
+
+    def close(self) -> None:
+        if self.session is not None:
+            self.session.close()
+            self.session = None
+        stop_all(self.children)
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
+        self.close()
+
+
+def run_world(rig: ServiceRig, world: World, params: SimParams, *,
+              recorder: Recorder | None = None, base_seq: int = 0) -> RunResult:
+    """One run of ``world`` on the rig's services."""
+    link = rig.link(world, recorder, base_seq)
+    try:
+        return run(world, link, params, should_stop=rig.stop.is_set)
+    finally:
+        link.close()
+
+
+# --------------------------------------------------------------------------- command line
+
+def add_config_arguments(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group("the services' settings (for the services sim starts)")
+    group.add_argument("--rules", choices=("paper", "safer"), default=None,
+                       help="decide's rule base (default paper)")
+    group.add_argument("--threshold", type=float, metavar="T",
+                       help="decide's near threshold, 8-bit units (default 120)")
+    group.add_argument("--backward-threshold", type=float, metavar="X",
+                       help="decide's move-backwards threshold (default 0.65)")
+    group.add_argument("--unknown", choices=("paper", "near"), default=None,
+                       help="disparity's treatment of unmatched pixels (default paper)")
+    group.add_argument("--max-disparity", type=int, default=None, metavar="D",
+                       help="disparity levels (default 64)")
+
+
+def add_run_arguments(parser: argparse.ArgumentParser) -> None:
+    group = parser.add_argument_group("the run")
+    group.add_argument("--duration", type=float, default=30.0, metavar="S",
+                       help="simulated seconds (default %(default)g), or until a collision")
+    group.add_argument("--fps", type=float, default=10.0,
+                       help="camera frames per simulated second (default %(default)g)")
+    clock = group.add_mutually_exclusive_group()
+    clock.add_argument("--lockstep", dest="clock", action="store_const", const="lockstep",
+                       help="one decision per frame, simulated time (default; exactly "
+                            "reproducible)")
+    clock.add_argument("--realtime", dest="clock", action="store_const", const="realtime",
+                       help="simulated time is wall time: latency and dropped frames count")
+    parser.set_defaults(clock="lockstep")
+    group.add_argument("--frame-timeout", type=float, default=5.0, metavar="S",
+                       help="lockstep: wall seconds to wait for a decision before the frame "
+                            "counts as missed (default %(default)g)")
+    parser.add_argument("--log-dir", metavar="DIR",
+                        help="keep the services' logs in DIR (default: a temporary folder)")
+
+
+def config_from(args: argparse.Namespace) -> Config:
+    base = Config()
+    return Config(rules=args.rules or base.rules, unknown=args.unknown or base.unknown,
+                  threshold=args.threshold, backward_threshold=args.backward_threshold,
+                  max_disparity=args.max_disparity or base.max_disparity)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="stereonav sim",
+        description="Drive a simulated robot through a JSON world with the real disparity "
+                    "and decide services; print a summary, write a top-down PNG.")
+    parser.add_argument("--world", required=True, metavar="W.json",
+                        help="the world (docs/sim.md; stereonav sim-world makes random ones)")
+    parser.add_argument("--json", action="store_true",
+                        help="print the summary as one JSON object, the last line of stdout")
+    parser.add_argument("--plot", metavar="PNG",
+                        help="top-down picture of the run (default: WORLD-run.png beside "
+                             "the current directory's files, named after the world)")
+    parser.add_argument("--no-plot", action="store_true", help="write no picture")
+    parser.add_argument("--record", metavar="RUN.mcap",
+                        help="record pairs, disparity maps and directions (stereonav view)")
+    add_run_arguments(parser)
+    add_config_arguments(parser)
+    add_zenoh_arguments(parser)
+    return parser
+
+
+def format_summary(s: dict[str, Any]) -> list[str]:
+    head = (f"COLLIDED with {s['collision_with']} at {s['collision_time_s']:.2f} s"
+            if s["collided"] else f"no collision in {s['sim_time_s']:g} s")
+    return [
+        head,
+        f"distance {s['distance_m']:.2f} m (net {s['displacement_m']:.2f} m), "
+        f"min clearance {s['min_clearance_m']:.3f} m",
+        f"frames {s['frames']} (decided {s['decided']}, missed {s['missed_frames']}), "
+        f"stops {s['stops']}, backward frames {s['backward_frames']}",
+        f"|angle change| per frame: mean {s['mean_abs_angle_change_deg']:.2f} deg, "
+        f"max {s['max_abs_angle_change_deg']:.2f} deg",
+        f"{s['fps']:.1f} frames/s wall ({s['wall_s']:.1f} s, {s['mode']})",
+    ]
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    setup_logging(args.verbose, default=logging.WARNING)
+    return run_main("sim", lambda: _main(args, sys.stdout))
+
+
+def _main(args: argparse.Namespace, out: TextIO) -> int:
+    world = load_world(args.world)
+    robot = check_robot(args.robot)
+    params = SimParams(duration_s=args.duration, fps=args.fps, mode=args.clock,
+                       frame_timeout_s=args.frame_timeout)
+    given = [f"--{n.replace('_', '-')}" for n in ("rules", "threshold", "backward_threshold",
+                                                  "unknown", "max_disparity")
+             if getattr(args, n) is not None]
+    if args.connect and given:
+        raise WorldError(f"{', '.join(given)}: the running services' own settings apply "
+                         f"with --connect; start them with these flags instead")
+    config = config_from(args)
+    plot = None if args.no_plot else Path(args.plot or f"{Path(args.world).stem}-run.png")
+    stop = install_stop_handlers()
+    recorder = Recorder(args.record, metadata={"world": args.world}) if args.record else None
+    with tempfile.TemporaryDirectory(prefix="stereonav-sim-") as tmp:
+        log_dir = Path(args.log_dir) if args.log_dir else Path(tmp)
+        log_dir.mkdir(parents=True, exist_ok=True)
+        try:
+            with ServiceRig(robot, config, log_dir, connect=args.connect, mode=args.mode,
+                            config_file=args.config, stop=stop) as rig:
+                result = run_world(rig, world, params, recorder=recorder)
+                rig.check_children()
+        finally:
+            if recorder is not None:
+                recorder.close()
+    if stop.is_set():
+        return 130
+    summary = result.summary.to_json()
+    if plot is not None:
+        import cv2
+
+        if not cv2.imwrite(str(plot), plot_run(world, result)):
+            raise SimError(f"cannot write {plot}")
+    for line in format_summary(summary):
+        print(line, file=out)
+    if plot is not None:
+        print(f"wrote {plot}", file=out)
+    if args.record:
+        print(f"recorded {args.record}", file=out)
+    if args.json:
+        print(json.dumps(summary), file=out, flush=True)
+    return 0
+
+
+__all__ = ["MODES", "BusLink", "Config", "ServiceRig", "build_parser", "main", "run_world"]
+
+
+if __name__ == "__main__":
+    sys.exit(main())
