@@ -225,3 +225,26 @@ def test_bridge_key_and_older_attachment(cluster: Any, mode: str) -> None:
                               f"{cdr.TWIST_STAMPED.dds_name}/{cdr.TWIST_STAMPED.type_hash}/"
                               "2::,10:,:,:,,") for t in tokens), tokens
     samples.close()
+
+
+@pytest.mark.slow
+def test_pipeline_on_the_sample_drives_right_left_back_then_stops(cluster: Any) -> None:
+    """camera (sample) -> disparity -> decide -> drive --ros2 rmw-zenoh: the sample's
+    right, left and backward segments come out as Twists in that order, then zeros."""
+    cluster.start_router()
+    ros = Samples(cluster.session, "0/cmd_vel/**")
+    cluster.start_service("disparity")
+    cluster.start_service("decide")
+    cluster.start_service("drive", "--ros2", "rmw-zenoh")
+    camera = cluster.start("camera", "--source", "sample", "--fps", "10", "--robot", ROBOT)
+    assert camera.wait(60) == 0, cluster.logs()
+    got = ros.wait(lambda items: len(items) > 10 and all(
+        t == (0.0, 0.0) for t in twists(items[-10:])) and any(
+        lin < 0 for lin, _ in twists(items)), timeout=20)
+    ts = twists(got)
+    first_right = next(i for i, (_, a) in enumerate(ts) if a < -0.3)
+    first_left = next(i for i, (_, a) in enumerate(ts) if a > 0.3)
+    first_back = next(i for i, (lin, _) in enumerate(ts) if lin < -0.09)
+    assert first_right < first_left < first_back, cluster.logs()
+    assert max(lin for lin, _ in ts) == pytest.approx(0.3)
+    ros.close()
