@@ -441,6 +441,28 @@ def test_live_the_c_subscriber_receives_what_echo_receives(cluster: Cluster,
 
 
 @pytest.mark.slow
+def test_live_a_direction_at_the_payload_limit_arrives(cluster: Cluster,
+                                                      direction_sub: Path) -> None:
+    """The Makefile's FRAG_MAX_SIZE lets the largest valid Direction through (zenoh-pico's
+    default of 4096 would drop it silently); one byte more arrives and is too_large."""
+    cluster.start_router()
+    c_proc = Proc("direction_sub", [str(direction_sub), "-e", cluster.endpoint, "-j"],
+                  cluster.tmp_path / "direction_sub.log")
+    cluster.procs.append(c_proc)
+    _wait_matching(cluster, keys.direction_key("robot1"))
+    sizes = edge_payloads()[-3:]                      # 65535, 65536, 65537 bytes
+    for payload in sizes:
+        cluster.put(keys.direction_key("robot1"), payload)
+    deadline = time.monotonic() + 30
+    while len(_json_lines(c_proc)) < len(sizes):
+        assert time.monotonic() < deadline, c_proc.log()
+        time.sleep(0.05)
+    got = _json_lines(c_proc)
+    assert [g.get("rejected") for g in got] == [None, None, "too_large"], got
+    assert got[1] == python_result(sizes[1])
+
+
+@pytest.mark.slow
 def test_live_without_a_router_is_exit_1(direction_sub: Path) -> None:
     out = subprocess.run([str(direction_sub), "-e", f"tcp/127.0.0.1:{free_port()}"],
                          capture_output=True, text=True, timeout=60)
