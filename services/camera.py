@@ -90,6 +90,11 @@ def build_parser() -> argparse.ArgumentParser:
                              "ignored for them")
     parser.add_argument("--from", dest="from_s", type=float, default=0.0, metavar="SECONDS",
                         help="RUN.mcap sources: start SECONDS into the recording")
+    parser.add_argument("--check-rectification", type=float, nargs="?", const=60.0,
+                        default=None, metavar="SECONDS",
+                        help="check the rectification (vertical disparity of matched "
+                             "features) once a minute, or every SECONDS: logged, and the "
+                             "status shows the last result")
     add_ros2_source_arguments(parser)
     add_zenoh_arguments(parser)
     return parser
@@ -119,7 +124,14 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
               "size": args.size,
               "congestion_control": ("drop" if congestion == zenoh.CongestionControl.DROP
                                      else "block")}
-    status = declare_status(session, keys.status_key(robot, SERVICE), counters, params)
+    checker = None
+    if args.check_rectification is not None:
+        from stereonav.common.media.rectification import PeriodicCheck
+
+        checker = PeriodicCheck(args.check_rectification)
+    status = declare_status(session, keys.status_key(robot, SERVICE), counters, params,
+                            extra=None if checker is None else
+                            (lambda c=checker: {"rectification": c.status()}))
     publisher = session.declare_publisher(keys.pair_key(robot),
                                           encoding=zenoh_encoding(messages.PAIR),
                                           express=True, congestion_control=congestion)
@@ -176,6 +188,8 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
             seq += 1
             counters.on_processed()
             counters.on_published()
+            if checker is not None:
+                checker.offer(frame.left, frame.right, frame.index)
             if bar is not None:
                 bar.update(seq)
             if stop.is_set():
@@ -210,6 +224,9 @@ def _check_flags(args: argparse.Namespace) -> None:
     RatePacer(args.fps)  # validates --fps
     if (args.left_glob is None) != (args.right_glob is None):
         raise UsageError("give --left-glob and --right-glob together")
+    if args.check_rectification is not None and not args.check_rectification > 0:
+        raise UsageError(f"--check-rectification must be > 0 seconds, got "
+                         f"{args.check_rectification:g}")
 
 
 def _main(args: argparse.Namespace) -> int:

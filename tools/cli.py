@@ -38,6 +38,9 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "view": ("tools.view", "render a run to video/PNGs, or serve a live view in the browser"),
     "plot": ("tools.plot", "plot angle, indicator, action and latency of a run"),
     "eval-run": ("tools.eval_run", "score a recorded run of the bundled sample against truth"),
+    "calibrate": ("tools.calibrate", "stereo calibration file from checkerboard pairs"),
+    "check-rectification": ("tools.check_rectification",
+                            "vertical disparity of matched features: is the pair rectified?"),
 }
 
 

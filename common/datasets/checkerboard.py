@@ -218,7 +218,7 @@ def calibration_views(rig: Rig, board: Board, n: int = 18, seed: int = 1,
     while len(poses) < n and attempt < 50 * n:
         i = len(poses)
         sx, sy = spots[i % len(spots)]
-        near = i % 3 == 0
+        near = i % len(spots) in (0, 5, 6, 7)    # a near board only fits mid-image
         depth = rng.uniform(0.48, 0.56) if near else rng.uniform(0.65, 1.3)
         depth *= 1 + 0.03 * (attempt // 10)  # step back when it does not fit
         tilt_mag = 0.0 if i % 4 == 1 else rng.uniform(15, 35)

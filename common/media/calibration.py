@@ -97,7 +97,7 @@ def _gray(image: np.ndarray) -> np.ndarray:
 def find_board(image: np.ndarray, board: BoardSpec) -> np.ndarray | None:
     """The inner corners (N x 2 float32, OpenCV's order) of ``board`` in ``image``, or None."""
     gray = _gray(np.asarray(image))
-    flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_EXHAUSTIVE | cv2.CALIB_CB_ACCURACY
+    flags = cv2.CALIB_CB_NORMALIZE_IMAGE | cv2.CALIB_CB_ACCURACY   # EXHAUSTIVE: 4x slower
     found, corners = cv2.findChessboardCornersSB(gray, board.pattern, flags=flags)
     if not found or corners is None:
         return None

@@ -13,6 +13,9 @@ wall, a dark room).
 from __future__ import annotations
 
 import logging
+import threading
+import time
+from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -151,3 +154,59 @@ def vertical_disparities(left: np.ndarray, right: np.ndarray,
 def check_pair(left: np.ndarray, right: np.ndarray) -> RectificationCheck:
     """The rectification check of one pair (ValueError for images it cannot use)."""
     return summarise(vertical_disparities(left, right))
+
+
+class PeriodicCheck:
+    """The check of a running camera: at most once every ``interval_s``, the pair offered is
+    copied and checked in a background thread (the publishing loop never waits for it);
+    each result is logged (a warning when poor) and kept for the status."""
+
+    def __init__(self, interval_s: float = 60.0,
+                 clock: Callable[[], float] = time.monotonic) -> None:
+        if not interval_s > 0:
+            raise ValueError(f"check interval must be > 0 s, got {interval_s}")
+        self.interval_s = float(interval_s)
+        self._clock = clock
+        self._next = -float("inf")
+        self._thread: threading.Thread | None = None
+        self._lock = threading.Lock()
+        self._last: dict[str, Any] | None = None
+        self.checks = 0
+
+    def offer(self, left: np.ndarray, right: np.ndarray, index: int | None = None) -> bool:
+        """Start a check of this pair if one is due and none is running (True if started)."""
+        now = self._clock()
+        if now < self._next or (self._thread is not None and self._thread.is_alive()):
+            return False
+        self._next = now + self.interval_s
+        pair = (np.array(left, copy=True), np.array(right, copy=True))
+        self._thread = threading.Thread(target=self._run, args=(*pair, index),
+                                        name="rectification-check", daemon=True)
+        self._thread.start()
+        return True
+
+    def _run(self, left: np.ndarray, right: np.ndarray, index: int | None) -> None:
+        try:
+            result = check_pair(left, right)
+        except (ValueError, cv2.error) as exc:
+            log.warning("rectification check failed: %s", exc)
+            return
+        where = "" if index is None else f" (frame {index})"
+        if result.verdict == "poor":
+            log.warning("%s%s", result.line(), where)
+        else:
+            log.info("%s%s", result.line(), where)
+        with self._lock:
+            self._last = {**result.as_dict(), "frame": index, "stamp_ns": time.time_ns()}
+            self.checks += 1
+
+    def status(self) -> dict[str, Any] | None:
+        """The last result (verdict, median_px, p95_px, matches, frame, stamp_ns) or None."""
+        with self._lock:
+            return None if self._last is None else dict(self._last)
+
+    def wait(self, timeout: float | None = None) -> None:
+        """Wait for a running check to finish (tests; shutting down)."""
+        thread = self._thread
+        if thread is not None:
+            thread.join(timeout)

@@ -36,6 +36,7 @@ def _run(*argv: str) -> subprocess.CompletedProcess[str]:
     (["--source", ".", "--left-glob", "*_L.png"], "--left-glob and --right-glob together"),
     (["--source", "sample", "--left-glob", "*_L.png", "--right-glob", "*_R.png"],
      "apply to a folder source only"),
+    (["--source", "sample", "--check-rectification", "0"], "--check-rectification must be > 0"),
 ])
 def test_bad_input_is_exit_2_with_one_clear_line(argv, words):
     out = _run(*argv)
@@ -210,3 +211,20 @@ def test_a_damaged_chunk_mid_replay_is_a_clear_failure(cluster, tmp_path):
     log = cam.log()
     assert f"stereonav camera: {bad} is corrupt or truncated" in log
     assert "Traceback" not in log
+
+
+@pytest.mark.slow
+def test_check_rectification_is_logged_and_in_the_status(cluster):
+    """--check-rectification 1: the check runs every second on the frame being published;
+    its last result is in the status and in the log."""
+    cluster.start_router()
+    cam = cluster.start("camera", "--source", "sample", "--loop", "--fps", "10", "--robot",
+                        ROBOT, "--check-rectification", "1", "-v")
+    cluster.wait_alive(ROBOT, "camera", proc=cam)
+    status = cluster.wait_status(
+        ROBOT, "camera", lambda s: (s.get("rectification") or {}).get("frame") not in
+        (None, 0) and s["processed"] > 20, timeout=30)
+    check = status["rectification"]
+    assert check["verdict"] == "good", cluster.logs()
+    assert check["p95_px"] < 0.5 and check["matches"] > 100
+    assert "rectification: good: vertical disparity median" in cam.log()

@@ -84,3 +84,31 @@ def test_unusable_images_are_refused(frame: tuple[np.ndarray, np.ndarray]) -> No
         rc.check_pair(left, right[:, :-2])
     with pytest.raises(ValueError, match="uint8"):
         rc.check_pair(left.astype(np.float32), right)
+
+
+def test_periodic_check_runs_once_per_interval(frame: tuple[np.ndarray, np.ndarray],
+                                               caplog: pytest.LogCaptureFixture) -> None:
+    clock = [100.0]
+    checker = rc.PeriodicCheck(60.0, clock=lambda: clock[0])
+    assert checker.status() is None
+    left, right = frame
+    with caplog.at_level("INFO", logger="stereonav.common.media.rectification"):
+        assert checker.offer(left, right, index=7) is True
+        assert checker.offer(left, right) is False            # busy, and not due
+        checker.wait(30)
+        clock[0] += 59.0
+        assert checker.offer(left, right) is False            # not due yet
+        clock[0] += 1.0
+        shifted = cv2.warpAffine(right, np.float32([[1, 0, 0], [0, 1, 1.5]]),
+                                 right.shape[::-1], borderMode=cv2.BORDER_REFLECT)
+        assert checker.offer(left, shifted, index=8) is True
+        checker.wait(30)
+    status = checker.status()
+    assert status is not None and checker.checks == 2
+    assert status["verdict"] == "poor" and status["frame"] == 8
+    assert status["median_px"] == pytest.approx(1.5, abs=0.1)
+    lines = [(r.levelname, r.getMessage()) for r in caplog.records]
+    assert lines[0][0] == "INFO" and "good" in lines[0][1] and "(frame 7)" in lines[0][1]
+    assert lines[1][0] == "WARNING" and "recalibrate" in lines[1][1]
+    with pytest.raises(ValueError, match="> 0"):
+        rc.PeriodicCheck(0)
