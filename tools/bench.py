@@ -110,8 +110,8 @@ def textured_pair(width: int, height: int, max_disparity: int,
 def matchers(max_disparity: int, enhance: bool) -> dict[str, Callable[[np.ndarray, np.ndarray],
                                                                    object]]:
     params = stereo.StereoParams(max_disparity=max_disparity, enhance=enhance)
-    bm = cv2.StereoBM_create(numDisparities=max_disparity, blockSize=BM_BLOCK)
-    sgbm = cv2.StereoSGBM_create(minDisparity=0, numDisparities=max_disparity,
+    bm = cv2.StereoBM.create(numDisparities=max_disparity, blockSize=BM_BLOCK)
+    sgbm = cv2.StereoSGBM.create(minDisparity=0, numDisparities=max_disparity,
                                  blockSize=SGBM_BLOCK)
     return {
         "stereonav": lambda left, right: stereo.compute_disparity(left, right, params),

@@ -85,10 +85,11 @@ def run_method(method: str, left: np.ndarray, right: np.ndarray, max_disparity: 
     lg = stereo.to_gray(left, "left")
     rg = stereo.to_gray(right, "right")
     levels = opencv_levels(max_disparity)
+    matcher: cv2.StereoMatcher
     if method == "bm":
-        matcher = cv2.StereoBM_create(numDisparities=levels, blockSize=window)
+        matcher = cv2.StereoBM.create(numDisparities=levels, blockSize=window)
     elif method == "sgbm":
-        matcher = cv2.StereoSGBM_create(minDisparity=0, numDisparities=levels,
+        matcher = cv2.StereoSGBM.create(minDisparity=0, numDisparities=levels,
                                         blockSize=SGBM_BLOCK)
     else:
         raise ValueError(f"unknown method {method!r}; choose one of {', '.join(METHODS)}")

@@ -50,8 +50,7 @@ def parse_topics(text: str) -> list[str]:
 
 def retarget(kind: str, payload: bytes, robot: str) -> bytes:
     """The payload with its ``robot`` field set to ``robot`` (MessageError if it is bad)."""
-    msg = {"pair": messages.decode_pair, "disparity": messages.decode_disparity,
-           "direction": messages.decode_direction}[kind](payload)
+    msg = messages.decode(kind, payload)
     return messages.encode(dataclasses.replace(msg, robot=robot))
 
 

@@ -89,7 +89,7 @@ def rows_from(alive_keys: list[str], statuses: list[tuple[str, Any]]) -> list[Ro
                 continue
             # two processes serving the same robot and service are two rows, told apart by
             # host and pid
-            host = body.get("host") if isinstance(body.get("host"), str) else ""
+            host = str(body["host"]) if isinstance(body.get("host"), str) else ""
             r = row(robot, service, host, _int(body.get("pid")))
             r.answered = True
             r.status = body

@@ -89,7 +89,8 @@ def wait_for_subscriber(publishers: Sequence[zenoh.Publisher], stop: threading.E
     deadline = None if timeout is None else time.monotonic() + timeout
     told = False
     started = time.monotonic()
-    while not any(p.matching_status.matching for p in publishers):
+    # zenoh's stub says bool; at run time it is a MatchingStatus with .matching
+    while not any(p.matching_status.matching for p in publishers):  # type: ignore[attr-defined]
         if stop.wait(0.01):
             return False
         if deadline is not None and time.monotonic() >= deadline:

@@ -61,7 +61,7 @@ _ENCODERS: dict[type, tuple[str, Callable[[Any], bytes]]] = {
 }
 
 
-def _decompression_errors() -> tuple[type[BaseException], ...]:
+def _decompression_errors() -> tuple[type[Exception], ...]:
     try:
         import zstandard
     except ImportError:  # pragma: no cover - mcap's zstd support is optional
@@ -72,9 +72,13 @@ def _decompression_errors() -> tuple[type[BaseException], ...]:
 #: what the mcap library (and its decompressors) raise on damaged bytes: a bad record
 #: length or opcode, a short read, a CRC mismatch, a chunk that does not decompress
 #: (lz4 raises RuntimeError), an index naming a channel that is not there
-_CORRUPT: tuple[type[BaseException], ...] = (
+_CORRUPT: tuple[type[Exception], ...] = (
     McapError, ValueError, EOFError, struct.error, KeyError, IndexError, OverflowError,
     RuntimeError, *_decompression_errors())
+#: a file that cannot be opened as MCAP at all (damage, or not readable)
+_UNOPENABLE: tuple[type[Exception], ...] = (*_CORRUPT, OSError)
+#: a whole chunk whose bytes changed
+_CHUNK_DAMAGE: tuple[type[Exception], ...] = (CRCValidationError, *_decompression_errors())
 
 
 def _corrupt(path: Path, exc: BaseException) -> CorruptRecordingError:
@@ -313,7 +317,7 @@ class Recording:
         try:
             self._reader = SeekingReader(self._stream)
             self._summary = self._reader.get_summary()
-        except (*_CORRUPT, OSError) as exc:
+        except _UNOPENABLE as exc:
             # McapError covers a bad magic: first check the file is MCAP at all.
             self._stream.seek(0)
             if self._stream.read(8) != b"\x89MCAP0\r\n":
@@ -383,7 +387,7 @@ class Recording:
         if not robots:
             raise RecordingError(f"{self.path} holds no {what}")
         if robot in robots:
-            return robot  # type: ignore[return-value]
+            return robot
         unset = robot in (None, keys.WILDCARD, keys.DEFAULT_ROBOT)
         if unset and len(robots) == 1:
             return robots[0]
@@ -431,7 +435,7 @@ class Recording:
             )
         except RecordingError:
             raise
-        except (CRCValidationError, *_decompression_errors()) as exc:
+        except _CHUNK_DAMAGE as exc:
             # a whole chunk whose bytes changed: damage, not the end of an unfinished file
             raise _corrupt(self.path, exc) from exc
         except _CORRUPT as exc:

@@ -209,15 +209,18 @@ class Rectifier:
         self._maps: tuple[Any, Any, Any, Any] | None = None
 
     def _compute(self, size: tuple[int, int]) -> None:
+        k1, d1, k2, d2 = (np.asarray(m, np.float64) for m in (self.K1, self.D1, self.K2, self.D2))
         if self.R1 is None or self.R2 is None or self.P1 is None or self.P2 is None:
             T = np.asarray(self.T, np.float64).reshape(3, 1)
             r1, r2, p1, p2, *_ = cv2.stereoRectify(
-                self.K1, self.D1, self.K2, self.D2, size, self.R, T,
+                k1, d1, k2, d2, size, np.asarray(self.R, np.float64), T,
                 flags=cv2.CALIB_ZERO_DISPARITY, alpha=self.alpha,
             )
             self.R1, self.R2, self.P1, self.P2 = r1, r2, p1, p2
-        m1 = cv2.initUndistortRectifyMap(self.K1, self.D1, self.R1, self.P1, size, cv2.CV_32FC1)
-        m2 = cv2.initUndistortRectifyMap(self.K2, self.D2, self.R2, self.P2, size, cv2.CV_32FC1)
+        m1 = cv2.initUndistortRectifyMap(k1, d1, np.asarray(self.R1), np.asarray(self.P1), size,
+                                         cv2.CV_32FC1)
+        m2 = cv2.initUndistortRectifyMap(k2, d2, np.asarray(self.R2), np.asarray(self.P2), size,
+                                         cv2.CV_32FC1)
         self._maps = (m1[0], m1[1], m2[0], m2[1])
         self.size = size
 

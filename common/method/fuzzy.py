@@ -247,10 +247,12 @@ class FuzzySystem:
             if rule.term not in names:
                 raise FuzzyError(f"rule {rule} names term {rule.term!r}, but {rule.output} "
                                  f"has only {names}")
-            conds = tuple(code[getattr(rule, n)] for n in INPUTS)
+            idx = [code[getattr(rule, n)] for n in INPUTS]
+            conds = (idx[0], idx[1], idx[2])
             compiled_rules.append((conds, out, names.index(rule.term)))
-        mids = tuple((lo + hi) / 2.0 for lo, hi in ranges)
-        set_(self, "_compiled", _Compiled(xs, curves, mids, tuple(compiled_rules)))
+        mids = ((ranges[0][0] + ranges[0][1]) / 2.0, (ranges[1][0] + ranges[1][1]) / 2.0)
+        set_(self, "_compiled", _Compiled((xs[0], xs[1]), (curves[0], curves[1]), mids,
+                                          tuple(compiled_rules)))
 
     def term(self, output: str, name: str) -> Trapezoid:
         """The membership function of one output term, e.g. ``term("angle", "left")``."""
@@ -265,10 +267,11 @@ class FuzzySystem:
         """A copy with one output term replaced (or added, if ``name`` is new)."""
         if output not in OUTPUTS:
             raise FuzzyError(f"output must be one of {OUTPUTS}, got {output!r}")
-        key = "angle_terms" if output == "angle" else "backward_terms"
-        terms = dict(getattr(self, key))
+        terms = dict(self.angle_terms if output == "angle" else self.backward_terms)
         terms[name] = mf
-        return replace(self, **{key: terms})
+        if output == "angle":
+            return replace(self, angle_terms=terms)  # type: ignore[arg-type]  # normalised
+        return replace(self, backward_terms=terms)  # type: ignore[arg-type]  # in post_init
 
     def describe(self) -> str:
         """The system as readable text (terms, rules, thresholds)."""

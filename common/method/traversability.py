@@ -24,6 +24,7 @@ import math
 import numbers
 from dataclasses import dataclass
 from fractions import Fraction
+from typing import SupportsFloat, SupportsInt, TypeGuard
 
 import numpy as np
 
@@ -46,11 +47,11 @@ class Traversability:
     right_pct: float
 
 
-def _is_real(value: object) -> bool:
+def _is_real(value: object) -> TypeGuard[SupportsFloat]:
     return isinstance(value, numbers.Real) and not isinstance(value, bool)
 
 
-def _is_int(value: object) -> bool:
+def _is_int(value: object) -> TypeGuard[SupportsInt]:
     return isinstance(value, numbers.Integral) and not isinstance(value, bool)
 
 
@@ -167,7 +168,8 @@ def to_8bit(disp: np.ndarray, max_disparity: int) -> np.ndarray:
         raise TraversabilityError("disparity map must be a uint8 array")
     d_max = _check_max_disparity(max_disparity) - 1
     lut = np.minimum(np.round(np.arange(256) * 255.0 / d_max), 255).astype(np.uint8)
-    return lut[disp]
+    out: np.ndarray = lut[disp]
+    return out
 
 
 #: what :func:`traversability` does with pixels marked unknown
@@ -210,7 +212,7 @@ def traversability(disp: np.ndarray, max_disparity: int, threshold: float = DEFA
         counts = [0, 0, 0]
     else:
         near = inner >= cutoff                               # (rows, 3 w), one pass
-        counts = [np.count_nonzero(near[:, i * w:(i + 1) * w]) for i in range(3)]
+        counts = [int(np.count_nonzero(near[:, i * w:(i + 1) * w])) for i in range(3)]
     total = float(w * (y1 - y0))
     left, center, right = (100.0 * float(c) / total for c in counts)
     return Traversability(left, center, right)

@@ -364,7 +364,9 @@ def _as_buffer(payload: Any) -> bytes | bytearray | memoryview:
         return payload
     to_bytes = getattr(payload, "to_bytes", None)   # zenoh.ZBytes
     if callable(to_bytes):
-        return to_bytes()
+        data = to_bytes()
+        if isinstance(data, bytes | bytearray | memoryview):
+            return data
     raise TypeError(f"payload must be bytes-like or zenoh.ZBytes, got {type(payload).__name__}")
 
 
@@ -391,7 +393,8 @@ _MSGPACK_ERRORS = {
 
 
 def _pack(m: dict[str, Any]) -> bytes:
-    return msgpack.packb(m, use_bin_type=True)
+    data: bytes = msgpack.packb(m, use_bin_type=True)
+    return data
 
 
 def _index(value: Any, name: str) -> int:
@@ -458,7 +461,7 @@ def _parse_pair(m: Any, max_width: int, max_height: int) -> Pair:
     right = _bytes(m, "right")
     camera = _camera(m)
     recorded = _int(m, "recorded_stamp_ns", 0, MAX_INT, required=False)
-    _check_pair_bytes(width, height, encoding, left, right)  # type: ignore[arg-type]
+    _check_pair_bytes(width, height, encoding, left, right)
     return Pair(robot=robot, seq=seq, stamp_ns=stamp_ns, width=width, height=height,
                 encoding=encoding, left=left, right=right, camera=camera,  # type: ignore[arg-type]
                 recorded_stamp_ns=recorded)
@@ -839,6 +842,7 @@ def to_jsonable(msg: Message) -> dict[str, Any]:
     """The message as its wire map, ready for ``json.dumps``, with each bytes field replaced
     by ``<field>_len`` (its length in bytes). Absent optional fields are omitted."""
     kind = kind_of(msg)
+    blobs: tuple[str, ...]
     if kind == PAIR:
         m = _pair_map(msg)  # type: ignore[arg-type]
         blobs = ("left", "right")
