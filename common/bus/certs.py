@@ -224,21 +224,41 @@ def common_name_of(cert_pem: bytes) -> str:
 
 # ----------------------------------------------------------------------------- configs
 
-def access_control(services: Iterable[str] = DEFAULT_SERVICES) -> dict[str, Any]:
-    """The router's access control: who may publish on which topic.
+#: identities that only read (subscribe, query): they declare no token, queryable or reply
+READ_ONLY: tuple[str, ...] = ("laptop",)
 
-    Default deny. Every known identity (certificate common name) may subscribe, query,
-    reply, declare queryables and liveliness tokens under ``stereonav/**``, and receive
-    everything (egress); on ingress each identity may put only on its own topic:
-    ``camera`` on ``pair``, ``disparity`` on ``disparity``, ``decide`` on ``direction``.
-    Any other identity (``laptop``, tools, extra names in ``services``) may put nowhere on
-    the three topics. An identity not listed matches no subject and gets nothing.
+
+def owned_keys(name: str) -> dict[str, list[str]]:
+    """The keys identity ``name`` may declare on, by message kind (the router's ingress).
+
+    A service owns its liveliness token ``stereonav/*/alive/<name>`` and its status
+    queryable (and the replies it sends) ``stereonav/*/status/<name>``, each also with
+    anything below (``/**``, e.g. an instance id); a read-only identity owns nothing.
+    """
+    if name in READ_ONLY:
+        return {}
+    return {
+        "liveliness_token": [f"stereonav/*/alive/{name}/**"],
+        "declare_queryable": [f"stereonav/*/status/{name}/**"],
+        "reply": [f"stereonav/*/status/{name}/**"],
+    }
+
+
+def access_control(services: Iterable[str] = DEFAULT_SERVICES) -> dict[str, Any]:
+    """The router's access control: who may publish, declare and answer where.
+
+    Default deny. Every known identity (certificate common name) may subscribe, query and
+    ask for liveliness under ``stereonav/**`` and receive everything (egress). On ingress
+    each identity may put only on its own topic (``camera`` on ``pair``, ``disparity`` on
+    ``disparity``, ``decide`` on ``direction``), and declare liveliness tokens, status
+    queryables and replies only on its own keys (:func:`owned_keys`): only ``disparity``
+    may say ``alive/disparity`` or answer ``status/disparity``. ``laptop`` (status, echo,
+    view, record) only reads. An identity not listed matches no subject and gets nothing.
     """
     given = validate_services(services)
     # the standard identities always, whichever of them this run creates certificates for
     # (the laptop's are often made later, with --ca-dir)
     names = [n for n in dict.fromkeys([*DEFAULT_SERVICES, *given]) if n != "router"]
-    # each service's allowed puts: own topic, plus its own non-topic keys (none today)
     rules: list[dict[str, Any]] = [
         {
             "id": "egress-all",
@@ -250,17 +270,16 @@ def access_control(services: Iterable[str] = DEFAULT_SERVICES) -> dict[str, Any]
             "key_exprs": ["stereonav/**"],
         },
         {
-            "id": "ingress-common",
+            "id": "ingress-read",
             "permission": "allow",
             "flows": ["ingress"],
-            "messages": ["declare_subscriber", "query", "reply", "declare_queryable",
-                         "liveliness_token", "liveliness_query",
+            "messages": ["declare_subscriber", "query", "liveliness_query",
                          "declare_liveliness_subscriber"],
             "key_exprs": ["stereonav/**"],
         },
     ]
     policies: list[dict[str, Any]] = [
-        {"id": "everyone", "rules": ["egress-all", "ingress-common"],
+        {"id": "everyone", "rules": ["egress-all", "ingress-read"],
          "subjects": [f"cn-{n}" for n in names]},
     ]
     for topic, publisher in PUBLISHERS.items():
@@ -275,6 +294,17 @@ def access_control(services: Iterable[str] = DEFAULT_SERVICES) -> dict[str, Any]
         })
         policies.append({"id": f"{publisher}-puts-{topic}", "rules": [f"put-{topic}"],
                          "subjects": [f"cn-{publisher}"]})
+    for name in names:
+        owned = owned_keys(name)
+        if not owned:
+            continue
+        ids = []
+        for kind, key_exprs in owned.items():
+            rule_id = f"{name}-{kind}"
+            rules.append({"id": rule_id, "permission": "allow", "flows": ["ingress"],
+                          "messages": [kind], "key_exprs": key_exprs})
+            ids.append(rule_id)
+        policies.append({"id": f"{name}-own-keys", "rules": ids, "subjects": [f"cn-{name}"]})
     return {
         "enabled": True,
         "default_permission": "deny",

@@ -10,7 +10,7 @@ from __future__ import annotations
 import json
 import threading
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
@@ -225,3 +225,147 @@ def test_identities_made_later_with_the_same_ca_work(tmp_path: Path) -> None:
         time.sleep(0.3)
         decide.put("stereonav/r1/direction", b"allowed from decide")
         assert inbox.arrived.wait(3)
+
+
+# --------------------------------------------------------------------------- identity x kind
+# Which identity may declare a liveliness token on, answer queries on (a status queryable),
+# and send replies for stereonav/<robot>/{alive,status}/<service>: only <service> itself.
+
+OWNERS = tuple(sorted(set(PUBLISHERS.values())))  # camera, decide, disparity
+MATRIX = (*IDENTITIES, "intruder")
+
+
+@pytest.fixture(scope="module")
+def sessions(pki: Path, router: int) -> Iterator[dict[str, zenoh.Session]]:
+    """One session per identity, plus ``observer`` (a second laptop) that looks."""
+    opened = {name: zenoh.open(client_conf(pki, name, router)) for name in MATRIX}
+    opened["observer"] = zenoh.open(client_conf(pki, "laptop", router))
+    try:
+        yield opened
+    finally:
+        for session in opened.values():
+            session.close()
+
+
+def _eventually(check: Callable[[], bool], timeout: float = 5.0) -> bool:
+    deadline = time.monotonic() + timeout
+    while not check():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+def _tokens(observer: zenoh.Session, selector: str) -> set[str]:
+    return {str(r.ok.key_expr) for r in observer.liveliness().get(selector, timeout=1.0)
+            if r.ok is not None}
+
+
+def _answers(observer: zenoh.Session, selector: str) -> set[tuple[str, str]]:
+    """(reply key, payload) of every reply, from every queryable, none merged."""
+    return {(str(r.ok.key_expr), r.ok.payload.to_bytes().decode())
+            for r in observer.get(selector, target=zenoh.QueryTarget.ALL,
+                                  consolidation=zenoh.ConsolidationMode.NONE, timeout=1.0)
+            if r.ok is not None}
+
+
+SETTLE_S = 0.5  # after the positive control arrived, a refused declaration had time too
+
+
+@pytest.mark.parametrize("service", OWNERS)
+@pytest.mark.parametrize("identity", MATRIX)
+def test_liveliness_token_only_by_its_service(sessions: dict[str, zenoh.Session],
+                                              identity: str, service: str) -> None:
+    robot = f"token-{identity}-{service}"
+    key = f"stereonav/{robot}/alive/{service}"
+    observer = sessions["observer"]
+    token = sessions[identity].liveliness().declare_token(key)
+    # the service's own token on a key below: proves the router passes tokens here
+    control = sessions[service].liveliness().declare_token(f"{key}/control")
+    try:
+        assert _eventually(lambda: f"{key}/control" in _tokens(observer, f"{key}/**"))
+        if identity == service:
+            assert _eventually(lambda: key in _tokens(observer, f"{key}/**"))
+        else:
+            time.sleep(SETTLE_S)
+            assert _tokens(observer, f"{key}/**") == {f"{key}/control"}, identity
+    finally:
+        token.undeclare()
+        control.undeclare()
+
+
+@pytest.mark.parametrize("service", OWNERS)
+@pytest.mark.parametrize("identity", MATRIX)
+def test_status_queryable_only_by_its_service(sessions: dict[str, zenoh.Session],
+                                              identity: str, service: str) -> None:
+    key = f"stereonav/query-{identity}-{service}/status/{service}"
+    observer = sessions["observer"]
+    queryables = [sessions[identity].declare_queryable(
+        key, lambda q: q.reply(key, identity.encode()))]
+    if identity != service:   # the real service answers too: the positive control
+        queryables.append(sessions[service].declare_queryable(
+            key, lambda q: q.reply(key, b"control")))
+    expected = {(key, identity if identity == service else "control")}
+    try:
+        assert _eventually(lambda: expected <= _answers(observer, key))
+        time.sleep(SETTLE_S)
+        assert _answers(observer, key) == expected, identity
+    finally:
+        for queryable in queryables:
+            queryable.undeclare()
+
+
+@pytest.mark.parametrize("service", OWNERS)
+@pytest.mark.parametrize("identity", OWNERS)
+def test_replies_only_for_its_own_status(sessions: dict[str, zenoh.Session],
+                                         identity: str, service: str) -> None:
+    """A service's own status queryable answers a ``status/*`` query once for itself and
+    once claiming to be ``service``: the router lets the second through only when it is
+    true. (The laptop and unknown identities may declare no queryable at all, so no query
+    reaches them to answer.)"""
+    robot = f"reply-{identity}-{service}"
+    own, claimed = f"stereonav/{robot}/status/{identity}", f"stereonav/{robot}/status/{service}"
+
+    def on_query(query: zenoh.Query) -> None:
+        query.reply(own, b"own")
+        if claimed != own:
+            query.reply(claimed, b"claimed")
+
+    queryable = sessions[identity].declare_queryable(own, on_query)
+    try:
+        observer = sessions["observer"]
+        selector = f"stereonav/{robot}/status/*"
+        assert _eventually(lambda: (own, "own") in _answers(observer, selector))
+        # when identity == service the claim is its own key: one reply either way
+        assert _answers(observer, selector) == {(own, "own")}
+    finally:
+        queryable.undeclare()
+
+
+@pytest.mark.parametrize(("identity", "pattern"), [
+    ("laptop", "stereonav/**"), ("laptop", "stereonav/*/alive/*"),
+    ("camera", "stereonav/*/alive/*"), ("camera", "stereonav/*/alive/disparity"),
+    ("decide", "stereonav/**"),
+])
+def test_wildcard_tokens_and_queryables_are_refused(sessions: dict[str, zenoh.Session],
+                                                    identity: str, pattern: str) -> None:
+    """A token or queryable on a wildcard covering another service's key is refused as a
+    whole (the router admits a declaration only inside the identity's own keys)."""
+    robot = f"wild-{identity}-{len(pattern)}"
+    key = f"stereonav/{robot}/alive/disparity"
+    status = f"stereonav/{robot}/status/disparity"
+    observer = sessions["observer"]
+    token = sessions[identity].liveliness().declare_token(pattern)
+    queryable = sessions[identity].declare_queryable(
+        pattern.replace("alive", "status"), lambda q: q.reply(status, b"forged"))
+    control = sessions["disparity"].liveliness().declare_token(f"{key}/control")
+    real = sessions["disparity"].declare_queryable(status, lambda q: q.reply(status, b"real"))
+    try:
+        assert _eventually(lambda: f"{key}/control" in _tokens(observer, f"{key}/**"))
+        assert _eventually(lambda: (status, "real") in _answers(observer, status))
+        time.sleep(SETTLE_S)
+        assert _tokens(observer, f"{key}/**") == {f"{key}/control"}
+        assert _answers(observer, status) == {(status, "real")}
+    finally:
+        for entity in (token, queryable, control, real):
+            entity.undeclare()

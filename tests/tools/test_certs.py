@@ -93,9 +93,20 @@ def test_configs_point_at_their_own_files(tmp_path: Path) -> None:
     assert acl["enabled"] is True and acl["default_permission"] == "deny"
     subjects = {s["id"]: s["cert_common_names"] for s in acl["subjects"]}
     assert subjects == {f"cn-{n}": [n] for n in ("camera", "disparity", "decide", "laptop")}
-    puts = {p["subjects"][0]: p["rules"][0] for p in acl["policies"] if p["id"] != "everyone"}
+    puts = {p["subjects"][0]: p["rules"][0] for p in acl["policies"] if "-puts-" in p["id"]}
     assert puts == {"cn-camera": "put-pair", "cn-disparity": "put-disparity",
                     "cn-decide": "put-direction"}
+    # tokens, queryables and replies: each service on its own keys, the laptop nowhere
+    rules = {r["id"]: r for r in acl["rules"]}
+    owned = {p["subjects"][0]: sorted(k for r in p["rules"] for k in rules[r]["key_exprs"])
+             for p in acl["policies"] if p["id"].endswith("-own-keys")}
+    assert owned == {f"cn-{n}": [f"stereonav/*/alive/{n}/**", f"stereonav/*/status/{n}/**",
+                                 f"stereonav/*/status/{n}/**"]
+                     for n in ("camera", "disparity", "decide")}
+    assert rules["disparity-liveliness_token"]["messages"] == ["liveliness_token"]
+    assert rules["disparity-reply"]["messages"] == ["reply"]
+    common = rules["ingress-read"]
+    assert not {"reply", "declare_queryable", "liveliness_token", "put"} & set(common["messages"])
 
 
 def test_router_acl_knows_every_standard_identity(tmp_path: Path) -> None:
