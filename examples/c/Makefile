@@ -30,17 +30,22 @@ $(BUILD)/direction_sub: direction_sub.c stereonav_direction.h $(ZP_LIB)
 	$(CC) -std=c11 -Wall -Wextra $(CFLAGS) $(ZP_DEFINES) -I$(ZP_SRC)/include \
 	    -o $@ direction_sub.c $(ZP_LIB) -lpthread
 
-# Rebuild zenoh-pico when the source or the fragment limit changes.
+# Rebuild zenoh-pico when the source or the fragment limit changes (without ZENOH_PICO_SRC:
+# keep the zenoh-pico already built).
 $(BUILD)/zenoh-pico.conf: FORCE
-	@mkdir -p $(BUILD)
-	@if [ -z "$(ZENOH_PICO_SRC)" ]; then \
+	@mkdir -p $(BUILD); \
+	if [ -z "$(ZENOH_PICO_SRC)" ]; then \
+	    [ -f $@ ] && exit 0; \
 	    echo "set ZENOH_PICO_SRC=/path/to/zenoh-pico-1.9.0.tar.gz (or an extracted folder)" >&2; \
-	    exit 2; fi
-	@if [ ! -e "$(ZENOH_PICO_SRC)" ]; then \
+	    exit 2; \
+	fi; \
+	if [ ! -e "$(ZENOH_PICO_SRC)" ]; then \
 	    echo "ZENOH_PICO_SRC=$(ZENOH_PICO_SRC): no such file or folder (a relative path is" \
-	         "taken from $(CURDIR); give an absolute one)" >&2; exit 2; fi
-	@echo "$(abspath $(ZENOH_PICO_SRC)) FRAG_MAX_SIZE=$(FRAG_MAX_SIZE)" > $@.new
-	@if cmp -s $@.new $@; then rm $@.new; else mv $@.new $@; fi
+	         "taken from $(CURDIR); give an absolute one)" >&2; \
+	    exit 2; \
+	fi; \
+	echo "$(abspath $(ZENOH_PICO_SRC)) FRAG_MAX_SIZE=$(FRAG_MAX_SIZE)" > $@.new; \
+	if cmp -s $@.new $@; then rm $@.new; else mv $@.new $@; fi
 
 $(ZP_SRC)/CMakeLists.txt: $(BUILD)/zenoh-pico.conf
 	rm -rf $(ZP_SRC) $(ZP_BUILD)
@@ -51,7 +56,7 @@ $(ZP_SRC)/CMakeLists.txt: $(BUILD)/zenoh-pico.conf
 	test -f $@ && touch $@
 
 $(ZP_LIB): $(ZP_SRC)/CMakeLists.txt
-	$(CMAKE) -S $(ZP_SRC) -B $(ZP_BUILD) -DCMAKE_BUILD_TYPE=Release -DBUILD_SHARED_LIBS=OFF \
+	CC="$(CC)" $(CMAKE) -S $(ZP_SRC) -B $(ZP_BUILD) -DCMAKE_BUILD_TYPE=Release -DBUILD_SHARED_LIBS=OFF \
 	    -DBUILD_TESTING=OFF -DBUILD_EXAMPLES=OFF -DFRAG_MAX_SIZE=$(FRAG_MAX_SIZE) >/dev/null
 	$(CMAKE) --build $(ZP_BUILD) -j2 >/dev/null
 	test -f $@ && touch $@
