@@ -247,12 +247,22 @@ def log_enhance_generic_tasks(left, right, g, g2, nbands, out_left, out_right, t
 def _wta_band(left, right, ndisp, wts, trunc, y0, y1, out):
     """Rows y0..y1-1 of the WTA disparity, window radius <= 9 (weights zero-padded to 19).
 
-    ``wts``: 19 symmetric float32 weights (only wts[9:] are read). Per disparity: the cost
-    rows of the band plus 9 margin rows on each side (one more below when the band has an
-    odd row count), then per pair of output rows a 19-tap vertical pass computing both rows
-    from 20 loads, and per row a 19-tap horizontal pass on the reflected-padded row fused
-    with the running min/argmin (strict <: ties keep the smaller d), the argmin kept in
-    ``out`` itself (uint8: D <= 256).
+    ``wts``: 19 symmetric float32 weights (only wts[9:] are read). Per disparity d: the
+    cost rows of the band plus 9 margin rows on each side (one more below when the band
+    has an odd row count), then per pair of output rows a 19-tap vertical pass computing
+    both rows from 20 loads, and per row a 19-tap horizontal pass on the reflected-padded
+    row with the running min/argmin (strict <: ties keep the smaller d), the argmin kept
+    in ``out`` itself (uint8: D <= 256).
+
+    Work whose result is known is skipped, without changing any output:
+    - columns x < d hold only truncated costs, so their vertical sum is one constant, and
+      where the whole window is truncated (x < d - 9) d cannot beat a smaller disparity
+      (every float operation here is monotonic, so an all-truncated window never sums
+      below any other window);
+    - the horizontal sum is computed as its 7 central taps plus the rest, all terms >= 0;
+      where the central part alone is already >= the best so far for 16 columns in a
+      row, the rest cannot make d win there and is not computed.
+    Loops start on columns that are multiples of 16 (aligned loads).
     """
     h, w = left.shape
     r = 9
@@ -277,15 +287,36 @@ def _wta_band(left, right, ndisp, wts, trunc, y0, y1, out):
     arg = out[y0:y1]  # the running argmin, in place
     arg[:] = 0
     best[:] = np.inf
-    for d in range(ndisp):
+    part = np.empty(w, np.float32)  # the central 7 taps of the horizontal sum
+    flag = np.zeros(16 * ((w + 15) // 16), np.bool_)  # part < best, 16 at a time
+    f64 = flag.view(np.uint64)
+    # the vertical pass on a column of truncated costs, with the pass's own operations
+    t = trunc
+    sa = w0 * t + w2 * (t + t)
+    sb = w1 * (t + t) + w3 * (t + t)
+    sa += w4 * (t + t)
+    sb += w5 * (t + t)
+    sa += w6 * (t + t)
+    sb += w7 * (t + t)
+    sa += w8 * (t + t)
+    sb += w9 * (t + t)
+    vt = sa + sb
+    for d in range(min(ndisp, w)):
         dd = np.uint8(d)
         n = w - d
+        xv = d - d % 16  # first column of the vertical pass
+        nv = w - xv
+        hx = max(0, d - r)
+        hx -= hx % 16  # first column where d can win
+        fx = max(0, hx - r)  # first column the horizontal pass reads
+        m = w - hx
+        nch = (m + 15) // 16
         for i in range(ext):
             ys = _reflect(y0 - r + i, h)
-            c = cost[i * s : i * s + w]
-            for x in range(d):
-                c[x] = trunc
-            cd = c[d:]
+            ct = cost[i * s + xv : i * s + d]
+            for x in range(ct.size):
+                ct[x] = trunc
+            cd = cost[i * s + d : i * s + w]
             ld = left[ys, d:]
             rd = right[ys, :n]
             for x in range(n):
@@ -293,10 +324,10 @@ def _wta_band(left, right, ndisp, wts, trunc, y0, y1, out):
                 cd[x] = min(v, trunc)
         for p in range(npairs):
             yy = 2 * p
-            c = cost[yy * s :]  # rows yy .. yy + 19 at c[x + k * s]
-            va = vrow[r:]
-            vb = vrow[s + r :]
-            for x in range(w):
+            c = cost[yy * s + xv :]  # rows yy .. yy + 19 at c[x + k * s]
+            va = vrow[r + xv : r + w]
+            vb = vrow[s + r + xv : s + r + w]
+            for x in range(nv):
                 q = c[x + 10 * s]
                 sa = w0 * c[x + 9 * s] + w2 * (c[x + 7 * s] + c[x + 11 * s])
                 sb = w1 * (c[x + 8 * s] + q) + w3 * (c[x + 6 * s] + c[x + 12 * s])
@@ -318,24 +349,49 @@ def _wta_band(left, right, ndisp, wts, trunc, y0, y1, out):
                 vb[x] = ta + tb
             for k in range(min(2, bh - yy)):
                 v = vrow[k * s :]
+                vtr = v[r + fx : r + xv]
+                for x in range(vtr.size):
+                    vtr[x] = vt
                 for j in range(r):
                     v[r - 1 - j] = v[r + lpad[j]]
                     v[r + w + j] = v[r + rpad[j]]
-                bst = best[yy + k]
-                ag = arg[yy + k]
-                for x in range(w):
-                    sa = w0 * v[x + 9] + w2 * (v[x + 7] + v[x + 11])
-                    sb = w1 * (v[x + 8] + v[x + 10]) + w3 * (v[x + 6] + v[x + 12])
-                    sa += w4 * (v[x + 5] + v[x + 13])
-                    sb += w5 * (v[x + 4] + v[x + 14])
-                    sa += w6 * (v[x + 3] + v[x + 15])
-                    sb += w7 * (v[x + 2] + v[x + 16])
-                    sa += w8 * (v[x + 1] + v[x + 17])
-                    sb += w9 * (v[x] + v[x + 18])
-                    a = sa + sb
-                    lt = a < bst[x]
-                    bst[x] = a if lt else bst[x]
-                    ag[x] = dd if lt else ag[x]
+                v = v[hx:]
+                bst = best[yy + k, hx:]
+                ag = arg[yy + k, hx:]
+                for x in range(m):
+                    pa = w0 * v[x + 9] + w1 * (v[x + 8] + v[x + 10])
+                    pa += w2 * (v[x + 7] + v[x + 11])
+                    pa += w3 * (v[x + 6] + v[x + 12])
+                    part[x] = pa
+                    flag[x] = pa < bst[x]
+                for x in range(m, 16 * nch):
+                    flag[x] = False
+                ch = 0
+                while ch < nch:  # runs of 16-column chunks where d may win
+                    if f64[2 * ch] | f64[2 * ch + 1] == 0:
+                        ch += 1
+                        continue
+                    ch1 = ch + 1
+                    while ch1 < nch and f64[2 * ch1] | f64[2 * ch1 + 1] != 0:
+                        ch1 += 1
+                    xa = 16 * ch
+                    xb = min(m, 16 * ch1)
+                    ch = ch1
+                    vc = v[xa:]
+                    pc = part[xa:xb]
+                    bc = bst[xa:xb]
+                    gc = ag[xa:xb]
+                    for x in range(xb - xa):
+                        rb = w4 * (vc[x + 5] + vc[x + 13])
+                        rb += w5 * (vc[x + 4] + vc[x + 14])
+                        rb += w6 * (vc[x + 3] + vc[x + 15])
+                        rb += w7 * (vc[x + 2] + vc[x + 16])
+                        rb += w8 * (vc[x + 1] + vc[x + 17])
+                        rb += w9 * (vc[x] + vc[x + 18])
+                        a = pc[x] + rb
+                        lt = a < bc[x]
+                        bc[x] = a if lt else bc[x]
+                        gc[x] = dd if lt else gc[x]
 
 
 @njit(cache=True, nogil=True)
