@@ -423,9 +423,12 @@ def test_live_the_c_subscriber_receives_what_echo_receives(cluster: Cluster,
     camera = cluster.start("camera", "--source", "sample", "--fps", "10", "--count", str(n))
     assert camera.wait(120) == 0, cluster.logs()
 
-    # every frame is decided unless the disparity service had to drop one (freshest frame)
-    decided = cluster.wait_status("robot", "decide", lambda s: s["processed"] >= n,
-                                  timeout=30)["processed"]
+    # every frame is decided unless a service had to drop one under load (freshest frame)
+    maps = cluster.wait_status("robot", "disparity",
+                               lambda s: s["processed"] + s["dropped"] >= n, timeout=30)
+    decided = cluster.wait_status(
+        "robot", "decide", lambda s: s["processed"] + s["dropped"] >= maps["processed"],
+        timeout=30)["processed"]
     assert decided > 0, cluster.logs()
     deadline = time.monotonic() + 30
     while min(len(_json_lines(echo_proc)), len(_json_lines(c_proc))) < decided:
