@@ -189,6 +189,7 @@ class ServiceRig:
         if self.connect:
             conf = zenoh_config(self.mode, self.connect, (), self.config_file)
         else:
+            self.log_dir.mkdir(parents=True, exist_ok=True)
             endpoint = f"tcp/127.0.0.1:{free_port()}"
             self.children.append(Child("router", ["--listen", endpoint], self.log_dir))
             common = ["--connect", endpoint, "--robot", self.robot]

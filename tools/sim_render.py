@@ -33,7 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
                     "disparity.png (16-bit, d x 256, 0 = sky), as stereonav synth writes them.")
     parser.add_argument("world", metavar="W.json")
     parser.add_argument("-o", "--output", required=True, metavar="DIR")
-    parser.add_argument("--pose", type=parse_pose, metavar="X,Y,YAW_DEG",
+    parser.add_argument("--pose", metavar="X,Y,YAW_DEG",
                         help="robot pose (default: the world's start)")
     parser.add_argument("--frame", type=int, default=0,
                         help="frame number: seeds the sensor noise (default 0)")
@@ -52,7 +52,7 @@ def _main(args: argparse.Namespace) -> int:
     import cv2
 
     world = load_world(args.world)
-    pose = args.pose or world.robot.pose
+    pose = parse_pose(args.pose) if args.pose else world.robot.pose
     renderer = StereoRenderer(world)
     renderer.render(pose, args.frame)            # warm-up: texture grids, first allocations
     t0 = time.perf_counter()

@@ -1,0 +1,98 @@
+"""The closed loop without Zenoh: reproducibility, collisions, the summary, the plot."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from stereonav.common.sim.run import (
+    FrameRecord,
+    InProcessLink,
+    SimParams,
+    _summarise,
+    local_decider,
+    plot_run,
+    run,
+)
+from stereonav.common.sim.world import Arena, Cylinder, Pose, World, WorldError, random_world
+from stereonav.common.wire.messages import Direction
+
+
+def _fixed(action: str, angle: float = 0.0):
+    def decide(seq: int, frame: object, stamp_ns: int) -> Direction:
+        return Direction(robot="sim", seq=seq, stamp_ns=stamp_ns, angle_deg=angle,
+                         backward=0.5, action=action, left_pct=0.0, center_pct=0.0,
+                         right_pct=0.0, latency_ms=0.0)
+    return decide
+
+
+SMALL = dataclasses.replace(random_world(5, 6), camera=dataclasses.replace(
+    random_world(5, 6).camera, width=160, height=120, focal_px=138.5))
+
+
+def test_lockstep_runs_repeat_bit_for_bit() -> None:
+    params = SimParams(duration_s=2.0, fps=5.0)
+    world = random_world(2, 8)
+    a = run(world, InProcessLink(local_decider(world=world)), params)
+    b = run(world, InProcessLink(local_decider(world=world)), params)
+    strip = {"fps", "wall_s"}
+    sa = {k: v for k, v in a.summary.to_json().items() if k not in strip}
+    sb = {k: v for k, v in b.summary.to_json().items() if k not in strip}
+    assert sa == sb
+    assert a.path == b.path and a.summary.frames == 10 and a.summary.decided == 10
+    assert a.summary.distance_m > 0.4                # it drove (0.3 m/s at most)
+
+
+def test_driving_straight_into_a_cylinder_collides_where_the_disc_touches_it() -> None:
+    world = World(Arena(-5, 5, -5, 5), (Cylinder(1.5, 0.0, 0.3, 1.0),),
+                  camera=SMALL.camera)
+    result = run(world, InProcessLink(_fixed("forward")), SimParams(duration_s=20, fps=5))
+    s = result.summary
+    assert s.collided and s.collision_with == "obstacles[0]"
+    assert result.collision_point is not None
+    assert result.collision_point[0] == pytest.approx(1.5 - 0.55, abs=0.011)
+    assert s.min_clearance_m <= 0 and s.distance_m == pytest.approx(0.95, abs=0.011)
+    # 0.3 m/s after the smoother's ramp: about 3.2 s
+    assert 3.0 < s.collision_time_s < 3.6
+    img = plot_run(world, result)
+    assert img.ndim == 3 and (img[..., 2] > 200).any() and img.shape[1] == 800
+
+
+def test_a_decider_that_never_answers_leaves_the_robot_still() -> None:
+    class Silent(InProcessLink):
+        def wait(self, seq: int, timeout_s: float) -> Direction | None:
+            return None
+
+    world = World(Arena(-5, 5, -5, 5), camera=SMALL.camera)
+    s = run(world, Silent(_fixed("forward")), SimParams(duration_s=1.0, fps=5,
+                                                        frame_timeout_s=0.01)).summary
+    assert (s.frames, s.decided, s.missed_frames, s.distance_m) == (5, 0, 5, 0.0)
+    assert s.stops == 1                                  # one episode without a decision
+
+
+def test_the_summary_counts_stops_as_episodes_and_angle_changes() -> None:
+    acts = ["forward", "backward", "backward", "forward", None, "stop", "left"]
+    angles = [0.0, 2.0, 2.0, 0.0, None, 0.0, -20.0]
+    frames = [FrameRecord(i, i * 0.1, Pose(0, 0, 0), a, g, None)
+              for i, (a, g) in enumerate(zip(acts, angles, strict=True))]
+    s = _summarise(frames, 1.0, Pose(0, 0, 0), Pose(1, 0, 0), 0.5, False, None, None, 0.7,
+                   "lockstep", "x", 1.0)
+    assert s.stops == 2 and s.backward_frames == 2 and s.missed_frames == 1
+    assert s.max_abs_angle_change_deg == 20.0
+    assert s.mean_abs_angle_change_deg == pytest.approx(np.mean([2, 0, 2, 0, 20]))
+
+
+def test_realtime_mode_paces_by_the_clock() -> None:
+    world = World(Arena(-5, 5, -5, 5), camera=SMALL.camera)
+    s = run(world, InProcessLink(_fixed("forward")), SimParams(duration_s=0.5, fps=10,
+                                                               mode="realtime")).summary
+    assert s.wall_s >= 0.45 and s.frames == 5 and s.decided == 5 and s.mode == "realtime"
+
+
+def test_bad_run_parameters_say_what_to_change() -> None:
+    with pytest.raises(WorldError, match="--fps must be in"):
+        SimParams(fps=50)
+    with pytest.raises(WorldError, match="--duration must be > 0"):
+        SimParams(duration_s=0)
