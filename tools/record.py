@@ -165,12 +165,10 @@ def record(session: Any, recorder: Recorder, robot: str, topics: list[str],
             failed.append(exc)
             stop.set()
 
-    key_of = {"pair": keys.pair_key, "disparity": keys.disparity_key,
-              "direction": keys.direction_key}
     status = StatusLine(sys.stderr)
     started = time.monotonic()
     deadline = None if args.duration is None else started + args.duration
-    subscribers = [session.declare_subscriber(key_of[t](robot), on_sample) for t in topics]
+    subscribers = [session.declare_subscriber(keys.topic_key(robot, t), on_sample) for t in topics]
     log.info("recording %s of robot %s into %s", ",".join(topics), robot, args.out)
     while not stop.is_set():
         try:

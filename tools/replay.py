@@ -33,8 +33,6 @@ from stereonav.common.wire import keys, messages
 
 log = logging.getLogger(__name__)
 
-_KEY_OF = {"pair": keys.pair_key, "disparity": keys.disparity_key,
-           "direction": keys.direction_key}
 
 
 class ReplayError(UsageError):
@@ -136,7 +134,7 @@ def replay(session: Any, run: Recording, channels: list[Any], args: argparse.Nam
         return publishers[key]
 
     for c in channels:                      # declared up front: subscribers can match them
-        publisher(c.kind, _KEY_OF[c.kind](robot_as) if robot_as else c.topic)
+        publisher(c.kind, keys.topic_key(robot_as, c.kind) if robot_as else c.topic)
     if not args.no_wait and not wait_for_subscriber(list(publishers.values()), stop,
                                                         args.wait_timeout):
         if stop.is_set():
@@ -161,7 +159,7 @@ def replay(session: Any, run: Recording, channels: list[Any], args: argparse.Nam
                     break
                 key, payload = rec.topic, rec.data
                 if robot_as:
-                    key = _KEY_OF[rec.kind](robot_as)
+                    key = keys.topic_key(robot_as, rec.kind)
                     try:
                         payload = retarget(rec.kind, payload, robot_as)
                     except messages.MessageError as exc:

@@ -78,7 +78,8 @@ class Child:
         writes to our own output."""
         if self._log is None or self.log_path is None:
             return ""
-        self._log.flush()
+        if not self._log.closed:
+            self._log.flush()
         try:
             return self.log_path.read_bytes().decode(errors="replace")
         except OSError:

@@ -61,28 +61,36 @@ def validate_service(service: str, allow_wildcard: bool = False) -> str:
     return service
 
 
-def _topic_key(robot: str, topic: str) -> str:
+#: the data topics, one per message kind
+TOPICS = (PAIR, DISPARITY, DIRECTION, CMD_VEL)
+
+
+def topic_key(robot: str, topic: str) -> str:
+    """``stereonav/<robot>/<topic>`` for a data topic (``pair``, ``disparity``,
+    ``direction``, ``cmd_vel``); ``robot`` may be ``*`` (subscribers)."""
+    if topic not in TOPICS:
+        raise KeyExprError(f"unknown topic {topic!r}: use one of {', '.join(TOPICS)}")
     return f"{PREFIX}/{validate_robot(robot, allow_wildcard=True)}/{topic}"
 
 
 def pair_key(robot: str) -> str:
     """``stereonav/<robot>/pair``; ``robot`` may be ``*`` (subscribers)."""
-    return _topic_key(robot, PAIR)
+    return topic_key(robot, PAIR)
 
 
 def disparity_key(robot: str) -> str:
     """``stereonav/<robot>/disparity``; ``robot`` may be ``*`` (subscribers)."""
-    return _topic_key(robot, DISPARITY)
+    return topic_key(robot, DISPARITY)
 
 
 def direction_key(robot: str) -> str:
     """``stereonav/<robot>/direction``; ``robot`` may be ``*`` (subscribers)."""
-    return _topic_key(robot, DIRECTION)
+    return topic_key(robot, DIRECTION)
 
 
 def cmd_vel_key(robot: str) -> str:
     """``stereonav/<robot>/cmd_vel``; ``robot`` may be ``*`` (subscribers)."""
-    return _topic_key(robot, CMD_VEL)
+    return topic_key(robot, CMD_VEL)
 
 
 def alive_key(robot: str, service: str) -> str:
