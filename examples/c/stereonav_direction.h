@@ -12,8 +12,9 @@
  * (stereonav.common.wire.messages.decode_direction), with the same reason keys, so counters
  * compare: the test suite feeds both thousands of mutated payloads (tests/examples/).
  * In short: the whole payload must be one well-formed msgpack value first (strict UTF-8 in
- * every string, at most 1024 nested containers, no array or map as a map key, valid
- * timestamps), then the fields are checked in the order of the spec. Unknown fields of any
+ * every string, at most 1024 nested containers, no array or map as a map key, no ext type
+ * code below 0 but valid timestamps (-1)), then the fields are checked in the order of the
+ * spec. Unknown fields of any
  * type are ignored; a nil field counts as absent.
  *
  * Licence: Apache-2.0, like stereonav. Copy it.
@@ -155,20 +156,20 @@ static long sn_utf8_chars(const uint8_t *s, size_t len) {
     size_t k = 0;
     while (k < len) {
         uint8_t c = s[k];
-        int more;
+        size_t more;
         uint32_t cp, min;
         if (c < 0x80) { k++; chars++; continue; }
         if (c >= 0xc2 && c <= 0xdf) { more = 1; cp = c & 0x1f; min = 0x80; }
         else if (c >= 0xe0 && c <= 0xef) { more = 2; cp = c & 0x0f; min = 0x800; }
         else if (c >= 0xf0 && c <= 0xf4) { more = 3; cp = c & 0x07; min = 0x10000; }
         else return -1;
-        if (len - k <= (size_t)more) return -1;
-        for (int j = 1; j <= more; j++) {
+        if (len - k <= more) return -1;
+        for (size_t j = 1; j <= more; j++) {
             if ((s[k + j] & 0xc0) != 0x80) return -1;
             cp = (cp << 6) | (s[k + j] & 0x3f);
         }
         if (cp < min || cp > 0x10ffff || (cp >= 0xd800 && cp <= 0xdfff)) return -1;
-        k += (size_t)more + 1;
+        k += more + 1;
         chars++;
     }
     return chars;
@@ -197,6 +198,8 @@ static const char *sn_check_msgpack(const uint8_t *p, const uint8_t *end) {
             }
         } else if (v.type == SN_STR) {
             if (sn_utf8_chars(v.ptr, v.len) < 0) return "a string that is not UTF-8";
+        } else if (v.type == SN_EXT && v.ext_type < -1) { /* -128..-2: reserved */
+            return "an ext type code below 0 (other than -1)";
         } else if (v.type == SN_EXT && v.ext_type == -1) { /* msgpack timestamp */
             uint64_t nsec;
             if (v.len == 4) nsec = 0;

@@ -223,6 +223,7 @@ SPECIAL_VALUES: list[Any] = [
     Raw(b"\xa4\xf4\x90\x80\x80"), Raw(b"\xa1\xff"), Raw(b"\xa3\xef\xbf\xbf"),  # last: ok
     Raw(b"\xd5\xff\x00\x00"), Raw(b"\xc7\x0c\xff" + b"\x3b\x9a\xca\x00" + bytes(8)),  # bad ts
     Raw(b"\xc7\x0c\xff" + b"\x3b\x9a\xc9\xff" + bytes(8)), Raw(b"\xd7\xff" + b"\xff" * 8),
+    Raw(b"\xd4\xfe\x00"), Raw(b"\xc7\x00\x80"), Raw(b"\xd8\x7f" + bytes(16)),  # ext codes
     Raw(b"\xc1"),
 ]
 #: values at and just beyond each field's limits
@@ -299,7 +300,7 @@ def _mutate_fields(m: Pairs, rng: random.Random) -> Pairs:
             m[i], m[j] = (m[i][0], m[j][1]), (m[j][0], m[i][1])
         elif op == 4:                                              # an unknown field
             key = rng.choice(["extra", "V", "Robot", "confidence", 1, None, 2.5, b"v",
-                              Raw(b"\xd4\x01\x00"), "ü", [1], Pairs()])
+                              Raw(b"\xd4\x01\x00"), Raw(b"\xd4\xff\x00"), "ü", [1], Pairs()])
             m.insert(rng.randint(0, len(m)), (key, _random_value(rng)))
         elif op == 5 and m:                                        # a duplicate key
             key = rng.choice(FIELDS + INPUTS)
