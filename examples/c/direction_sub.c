@@ -203,7 +203,11 @@ static int subscribe(const char *endpoint, const char *key, long count) {
             print_rejected(source, "too_large", detail);
         } else {
             z_owned_slice_t bytes; /* the payload in one piece (it may arrive in fragments) */
-            z_bytes_to_slice(payload, &bytes);
+            if (z_bytes_to_slice(payload, &bytes) < 0) {
+                fprintf(stderr, "direction_sub: out of memory for a payload from %s\n", source);
+                z_drop(z_move(sample));
+                continue;
+            }
             const uint8_t *data = z_slice_data(z_loan(bytes));
             sn_direction_t d;
             char detail[SN_DETAIL_SIZE];

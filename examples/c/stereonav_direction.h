@@ -178,8 +178,8 @@ static long sn_utf8_chars(const uint8_t *s, size_t len) {
 /* The payload is exactly one msgpack value that msgpack-python would unpack (with
  * raw=False, strict_map_key=False, timestamp=0). NULL if so, else what is wrong. */
 static const char *sn_check_msgpack(const uint8_t *p, const uint8_t *end) {
-    /* items still to read in each open container (a map counts keys and values; sn_read
-     * checked that they fit in the bytes left, so they fit in 32 bits) */
+    /* items still to read in each open container (a map counts keys and values); sn_read
+     * checked that they fit in the bytes left, so in 32 bits for any payload under 2 GiB */
     struct { uint32_t left; bool is_map; } stack[SN_MAX_DEPTH];
     int top = 0;
     do {
