@@ -64,4 +64,5 @@ def unknown_mask(left: np.ndarray, right: np.ndarray, params: StereoParams, *,
     x_r = np.arange(width, dtype=np.int32)[None, :] - d_l
     outside = x_r < 0
     d_r = np.take_along_axis(d_right, np.clip(x_r, 0, width - 1), axis=1).astype(np.int32)
-    return outside | (np.abs(d_l - d_r) > tolerance)
+    mask: np.ndarray = outside | (np.abs(d_l - d_r) > tolerance)
+    return mask

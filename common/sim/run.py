@@ -211,10 +211,10 @@ def run(world: World, link: Link, params: SimParams = SimParams(), *,
             if realtime:
                 pending[sent] = rec
             else:
-                d = link.wait(sent, params.frame_timeout_s)
-                if d is not None and d.seq == sent and not d.stale:
-                    smoother.update(d, t)
-                    frames[-1] = _decided(rec, d)
+                answer = link.wait(sent, params.frame_timeout_s)
+                if answer is not None and answer.seq == sent and not answer.stale:
+                    smoother.update(answer, t)
+                    frames[-1] = _decided(rec, answer)
             if on_frame is not None and not realtime:
                 on_frame(frames[-1])
             sent += 1
@@ -330,9 +330,9 @@ def plot_run(world: World, result: RunResult, *, max_side_px: int = 800) -> np.n
     cv2.circle(img, px(xs[-1], ys[-1]), r, (0, 0, 0), 1, cv2.LINE_AA)
     if result.collision_point is not None:
         cx, cy = px(*result.collision_point)
-        s = max(6, r)
-        cv2.line(img, (cx - s, cy - s), (cx + s, cy + s), (0, 0, 255), 2, cv2.LINE_AA)
-        cv2.line(img, (cx - s, cy + s), (cx + s, cy - s), (0, 0, 255), 2, cv2.LINE_AA)
+        arm = max(6, r)
+        cv2.line(img, (cx - arm, cy - arm), (cx + arm, cy + arm), (0, 0, 255), 2, cv2.LINE_AA)
+        cv2.line(img, (cx - arm, cy + arm), (cx + arm, cy - arm), (0, 0, 255), 2, cv2.LINE_AA)
     s = result.summary
     head = (f"COLLIDED at {s.collision_time_s:.1f} s" if s.collided else "no collision")
     text = (f"{head}  {s.distance_m:.1f} m  clearance {s.min_clearance_m:.2f} m  stops {s.stops}")
