@@ -12,7 +12,9 @@ from pathlib import Path
 
 import pytest
 
+from stereonav.common.errors import UsageError
 from stereonav.common.logic import process
+from stereonav.common.logic.process import parse_size
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -33,6 +35,7 @@ _PROBE = """
 import json, logging, sys
 from stereonav.tools import cli
 from stereonav.common.logic.process import install_stop_handlers, run_until_signal, setup_logging
+
 code = cli.main(json.loads(sys.argv[1]))
 print(json.dumps([code, "zenoh" in sys.modules, bool(logging.getLogger().handlers)]))
 """
@@ -78,3 +81,11 @@ def test_run_until_signal_ticks_until_stopped() -> None:
 
     process.run_until_signal(stop, tick, period=0.01)
     assert len(ticks) == 3
+
+
+def test_parse_size():
+    assert parse_size("640x480") == (640, 480)
+    assert parse_size("64X48") == (64, 48)
+    for bad in ("640", "ax4", "0x5", "1x2x3"):
+        with pytest.raises(UsageError):
+            parse_size(bad)

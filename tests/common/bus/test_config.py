@@ -1,0 +1,166 @@
+"""The shared Zenoh flags and the config they make (common/bus/config.py)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+
+import pytest
+import zenoh
+
+from stereonav.common.bus.config import (
+    add_zenoh_arguments,
+    check_endpoint,
+    check_robot,
+    short_error,
+    zenoh_config,
+)
+from stereonav.common.bus.errors import BusError
+
+
+def _args(*argv: str, wildcard: bool = False) -> argparse.Namespace:
+    parser = argparse.ArgumentParser()
+    add_zenoh_arguments(parser, allow_wildcard_robot=wildcard)
+    return parser.parse_args(list(argv))
+
+
+def _conf(*argv: str, mode: str | None = None) -> zenoh.Config:
+    """The config the shared flags ``argv`` make (as every main does)."""
+    a = _args(*argv)
+    return zenoh_config(mode or a.mode, a.connect, a.listen, a.config)
+
+
+def _get(conf: zenoh.Config, key: str):
+    return json.loads(conf.get_json(key))
+
+
+def test_connect_means_client_without_multicast_and_fast_retry():
+    conf = _conf("--connect", "tcp/127.0.0.1:7447")
+    assert _get(conf, "mode") == "client"
+    assert _get(conf, "connect/endpoints") == ["tcp/127.0.0.1:7447"]
+    assert _get(conf, "scouting/multicast/enabled") is False
+    assert _get(conf, "connect/timeout_ms") == -1
+    assert _get(conf, "connect/exit_on_failure") is False
+    retry = _get(conf, "connect/retry")
+    assert retry["period_max_ms"] <= 250 and retry["period_init_ms"] <= 100
+
+
+def test_lease_defaults_to_one_second_unless_the_file_sets_it(tmp_path):
+    for argv in ((), ("--connect", "tcp/127.0.0.1:7447")):
+        conf = _conf(*argv)
+        assert _get(conf, "transport/link/tx/lease") == 1000
+        assert _get(conf, "transport/link/tx/keep_alive") == 4
+    assert _get(_conf("--listen", "tcp/127.0.0.1:7447", mode="router"),
+                "transport/link/tx/lease") == 1000
+    assert _get(zenoh.Config(), "transport/link/tx/lease") == 10000   # zenoh's own default
+    path = tmp_path / "z.json5"
+    path.write_text("{ transport: { link: { tx: { lease: 3000, keep_alive: 3 } } } }")
+    conf = _conf("--config", str(path))
+    assert _get(conf, "transport/link/tx/lease") == 3000
+    assert _get(conf, "transport/link/tx/keep_alive") == 3
+
+
+def test_no_connect_is_a_peer_with_zenoh_discovery():
+    conf = _conf()
+    assert _get(conf, "mode") == "peer"
+    assert _get(conf, "scouting/multicast/enabled") is None  # zenoh's default (on)
+
+
+def test_peer_on_loopback_listens_on_loopback_only():
+    conf = _conf("--mode", "peer", "--connect", "tcp/127.0.0.1:7447")
+    assert _get(conf, "mode") == "peer"
+    assert _get(conf, "listen/endpoints") == ["tcp/127.0.0.1:0"]
+    conf = _conf("--mode", "peer", "--connect", "tcp/127.0.0.1:7447",
+                                  "--listen", "tcp/127.0.0.1:9000")
+    assert _get(conf, "listen/endpoints") == ["tcp/127.0.0.1:9000"]
+
+
+def test_router_mode_is_forced_by_the_caller():
+    conf = _conf("--listen", "tcp/127.0.0.1:7447", mode="router")
+    assert _get(conf, "mode") == "router"
+    assert _get(conf, "listen/endpoints") == ["tcp/127.0.0.1:7447"]
+
+
+def test_config_file_is_read_and_the_flags_override_it(tmp_path):
+    path = tmp_path / "z.json5"
+    path.write_text("""{
+      // a JSON5 comment
+      mode: "peer",
+      connect: { endpoints: ["tcp/127.0.0.1:1111"], retry: { period_init_ms: 1000,
+                 period_max_ms: 4000, period_increase_factor: 2 } },
+      scouting: { multicast: { enabled: true } },
+    }""")
+    conf = _conf("--config", str(path))
+    assert _get(conf, "mode") == "peer"                         # the file's mode stands
+    assert _get(conf, "connect/retry")["period_max_ms"] == 4000  # the file's choice stands
+    assert _get(conf, "scouting/multicast/enabled") is True
+    conf = _conf("--config", str(path), "--mode", "client",
+                                  "--connect", "tcp/127.0.0.1:2222")
+    assert _get(conf, "mode") == "client"
+    assert _get(conf, "connect/endpoints") == ["tcp/127.0.0.1:2222"]
+
+
+def test_bad_config_and_endpoints_are_clear_errors(tmp_path):
+    with pytest.raises(BusError, match="no such file"):
+        _conf("--config", str(tmp_path / "missing.json5"))
+    bad = tmp_path / "bad.json5"
+    bad.write_text("{ mode: ")
+    with pytest.raises(BusError, match="not a usable zenoh config"):
+        _conf("--config", str(bad))
+    with pytest.raises(BusError,
+                       match="bad endpoint 'nonsense': expected PROTO/ADDRESS") as err:
+        _conf("--connect", "nonsense")
+    assert " at /" not in str(err.value)          # no Rust source location
+
+
+def test_robot_flag_is_validated():
+    assert check_robot("r-1") == "r-1"
+    assert check_robot("robot") == "robot"
+    with pytest.raises(BusError, match="bad robot id"):
+        check_robot("*")
+    assert check_robot("*", allow_wildcard=True) == "*"
+    with pytest.raises(BusError):
+        check_robot("a/b", allow_wildcard=True)
+
+
+@pytest.mark.parametrize("endpoint", [
+    "tcp/127.0.0.1:7447", "tcp/0.0.0.0:0", "udp/localhost:65535", "tcp/[::1]:7447",
+    "tls/robot.local:7447#iface=eth0", "tcp/127.0.0.1:7447?prio=1-7", "quic/[fe80::1%eth0]:1",
+    "unixsock-stream//tmp/zenoh.sock", "ws/127.0.0.1:8080",
+])
+def test_good_endpoints_pass(endpoint: str) -> None:
+    assert check_endpoint(endpoint) == endpoint
+    conf = _conf("--connect", endpoint)
+    assert _get(conf, "connect/endpoints") == [endpoint]
+
+
+@pytest.mark.parametrize("endpoint, why", [
+    ("tcp/127.0.0.1:notaport", "port must be a number 0..65535"),
+    ("tcp/127.0.0.1:65536", "port must be a number 0..65535"),
+    ("tcp/127.0.0.1:-1", "port must be a number 0..65535"),
+    ("tcp/127.0.0.1", "expected HOST:PORT"),
+    ("tcp/:7447", "expected HOST:PORT"),
+    ("tcp/::1:7447", "IPv6 addresses go in brackets"),
+    ("tcp/[::g]:7447", "bad IPv6 address"),
+    ("127.0.0.1:7447", "expected PROTO/ADDRESS"),
+    ("tpc/127.0.0.1:7447", "unknown protocol 'tpc'"),
+    ("tcp/", "no address"),
+])
+def test_bad_endpoints_are_bus_errors(endpoint: str, why: str) -> None:
+    with pytest.raises(BusError, match=f"^bad endpoint '{re.escape(endpoint)}': "
+                                           f".*{re.escape(why)}"):
+        check_endpoint(endpoint)
+    for flag in ("--connect", "--listen"):
+        with pytest.raises(BusError, match=re.escape(why)):
+            _conf(flag, "tcp/127.0.0.1:7447", flag, endpoint)
+
+
+def test_short_error_drops_locations_and_leaves_brackets_balanced() -> None:
+    raw = ("Can not create a new TCP listener bound to tcp/127.0.0.1:45163: [127.0.0.1:45163:"
+           " Address already in use (os error 98) at /root/.cargo/git/zenoh-link-commons/src/"
+           "tcp.rs:61.] at /root/.cargo/git/zenoh-link-tcp/src/unicast.rs:338.")
+    assert short_error(RuntimeError(raw)) == (
+        "Can not create a new TCP listener bound to tcp/127.0.0.1:45163: 127.0.0.1:45163:"
+        " Address already in use (os error 98)")
+    assert short_error(RuntimeError("a [b] c at /x.rs:1")) == "a [b] c"

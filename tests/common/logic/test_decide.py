@@ -1,0 +1,109 @@
+"""One disparity message -> one direction (common/logic/decide.py)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from stereonav.common.logic.decide import (
+    DecideParams,
+    decide_from_disparity,
+    stop_direction,
+    threshold_for,
+)
+from stereonav.common.logic.errors import PipelineError
+from stereonav.common.method import traversability
+from stereonav.common.wire import messages
+from stereonav.common.wire.messages import Camera, MessageError
+
+
+def _disp(value: int, w: int = 200, h: int = 100, d: int = 64, region=None,
+          camera: Camera | None = None) -> messages.Disparity:
+    arr = np.zeros((h, w), np.uint8)
+    if region is None:
+        arr[:] = value
+    else:
+        x0, x1 = region
+        arr[:, x0:x1] = value
+    return messages.disparity_from_array(arr, robot="r1", seq=7, stamp_ns=1_000_000_000,
+                                         max_disparity=d, camera=camera)
+
+
+def test_safer_rules_steer_away_from_a_centre_only_obstacle():
+    # inner area x in [20, 180): centre window [73, 126) near, both sides free
+    disp = _disp(50, region=(73, 126))
+    assert decide_from_disparity(disp).action == "forward"      # the paper's blind spot
+    safer = decide_from_disparity(disp, DecideParams(rules="safer"))
+    assert safer.action == "left" and safer.angle_deg < -15
+    with pytest.raises(PipelineError, match="--rules must be one of paper, safer"):
+        DecideParams(rules="bold")
+
+
+def test_decide_open_scene_is_forward_with_latency_from_the_stamp():
+    d = decide_from_disparity(_disp(0), now_ns=1_025_000_000)
+    assert (d.robot, d.seq, d.stamp_ns) == ("r1", 7, 1_000_000_000)
+    assert d.action == "forward" and d.angle_deg == 0.0 and d.backward == pytest.approx(0.5)
+    assert d.latency_ms == pytest.approx(25.0)
+    assert not d.stale
+
+
+def test_decide_obstacle_left_and_centre_turns_right():
+    # inner area x in [20, 180): windows 53 px wide from 20: left [20, 73), centre [73, 126)
+    d = decide_from_disparity(_disp(50, region=(0, 126)))
+    assert (d.left_pct, d.center_pct, d.right_pct) == (100.0, 100.0, 0.0)
+    assert d.action == "right" and d.angle_deg > 15
+
+
+def test_everything_near_means_backward_and_the_threshold_flag_matters():
+    disp = _disp(50)
+    assert decide_from_disparity(disp).action == "backward"
+    # 50 px at D=64 is 202 in 8 bits: a threshold above that sees nothing near
+    assert decide_from_disparity(disp, DecideParams(threshold=210)).action == "forward"
+    assert decide_from_disparity(disp, DecideParams(threshold_px=50)).action == \
+        "forward"
+    assert decide_from_disparity(disp, DecideParams(threshold_px=49)).action == \
+        "backward"
+
+
+def test_backward_threshold_changes_the_action():
+    disp = _disp(50)
+    high = DecideParams(backward_threshold=0.99)
+    assert decide_from_disparity(disp, high).action != "backward"
+
+
+def test_near_m_uses_the_camera_of_the_message_or_the_flags():
+    cam = Camera(277.0, 0.12)            # d = 50 px is 0.66 m away
+    disp = _disp(50, camera=cam)
+    assert decide_from_disparity(disp, DecideParams(near_m=0.6)).action == "forward"
+    with pytest.raises(MessageError, match="closer than the nearest"):
+        decide_from_disparity(disp, DecideParams(near_m=0.3))
+    assert decide_from_disparity(disp, DecideParams(near_m=1.0)).action == "backward"
+    bare = _disp(50)
+    with pytest.raises(MessageError) as err:
+        decide_from_disparity(bare, DecideParams(near_m=1.0))
+    assert err.value.reason == "missing_field"
+    flags = DecideParams(near_m=1.0, focal_px=277.0, baseline_m=0.12)
+    assert decide_from_disparity(bare, flags).action == "backward"
+    expect = traversability.threshold_from_distance(1.0, 277.0, 0.12, 64)
+    assert threshold_for(bare, flags) == pytest.approx(expect)
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"threshold": 100, "near_m": 1.0}, "only one"),
+    ({"threshold": 300}, "0..255"),
+    ({"near_m": -1}, "> 0"),
+    ({"focal_px": 277.0}, "together"),
+    ({"backward_threshold": 2}, "0..1"),
+    ({"border": -1}, ">= 0"),
+])
+def test_bad_decide_parameters_say_what_to_change(kwargs, words):
+    with pytest.raises(PipelineError, match=words):
+        DecideParams(**kwargs)
+
+
+def test_stop_direction_carries_the_last_input():
+    d = stop_direction("r1", "no disparity for 600 ms", seq=9, stamp_ns=10**9,
+                                now_ns=10**9 + 600_000_000)
+    assert d.action == "stop" and d.stale and d.reason.startswith("no disparity")
+    assert (d.seq, d.stamp_ns, d.latency_ms) == (9, 10**9, pytest.approx(600.0))
+    assert messages.decode_direction(messages.encode_direction(d)) == d

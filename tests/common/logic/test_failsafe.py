@@ -1,0 +1,74 @@
+"""The decide service's fail-safe state machine (common/logic/failsafe.py)."""
+
+from __future__ import annotations
+
+import pytest
+
+from stereonav.common.logic.errors import PipelineError
+from stereonav.common.logic.failsafe import FailSafe
+from tests.support import FakeClock
+
+
+def test_failsafe_stale_after_stale_ms_then_every_period_until_input():
+    clock = FakeClock()
+    fs = FailSafe(stale_ms=500, period_s=0.05, clock=clock)
+    fs.seen("r1", seq=4, stamp_ns=99)
+    clock.t += 0.4
+    assert fs.due() == [] and not fs.is_stale("r1")
+    assert fs.next_due_in() == pytest.approx(0.101, abs=1e-6)
+    clock.t += 0.2
+    (robot, reason, seq, stamp), = fs.due()
+    assert (robot, seq, stamp) == ("r1", 4, 99)
+    assert reason == "no disparity for 600 ms"
+    assert fs.due() == []                 # not again within the period
+    sent = 0
+    for _ in range(100):                  # one simulated second
+        clock.t += 0.01
+        sent += len(fs.due())
+    assert sent == 20
+    assert fs.seen("r1", 5, 100) is True  # input resumed
+    assert fs.due() == [] and fs.stale_robots() == []
+
+
+def test_failsafe_watched_robot_stops_even_if_nothing_ever_came():
+    clock = FakeClock()
+    fs = FailSafe(stale_ms=500, clock=clock)
+    fs.watch("r1")
+    clock.t += 0.6
+    (robot, reason, _seq, stamp), = fs.due()
+    assert robot == "r1" and reason.startswith("no disparity yet") and stamp is None
+
+
+def test_failsafe_liveliness_loss_is_immediate_and_per_robot():
+    clock = FakeClock()
+    fs = FailSafe(stale_ms=500, clock=clock)
+    fs.seen("r1")
+    fs.seen("r2")
+    assert fs.lost(["r2", "ghost"], "disparity service lost (liveliness)") == ["r2"]
+    due = fs.due()
+    assert [(r, why) for r, why, _, _ in due] == [("r2", "disparity service lost (liveliness)")]
+    fs.regained(["r2"])                    # token back: stale by the timer only
+    assert not fs.is_stale("r2")
+    clock.t += 0.6
+    assert sorted(r for r, *_ in fs.due()) == ["r1", "r2"]
+    assert fs.lost(None, "gone") == ["r1", "r2"]
+
+
+def test_failsafe_a_map_received_before_the_loss_does_not_end_it():
+    clock = FakeClock()
+    wall = [1_000_000_000]
+    fs = FailSafe(stale_ms=500, clock=clock, wall=lambda: wall[0])
+    fs.seen("r1", received_ns=wall[0])
+    in_flight = wall[0] + 10                  # received, not yet handled...
+    wall[0] += 20
+    fs.lost(["r1"], "disparity service lost (liveliness)")   # ...when the token went away
+    assert fs.seen("r1", seq=7, received_ns=in_flight) is False
+    assert fs.is_stale("r1")
+    assert [why for _, why, _, _ in fs.due()] == ["disparity service lost (liveliness)"]
+    assert fs.seen("r1", seq=8, received_ns=wall[0] + 5) is True   # input after the loss
+    assert not fs.is_stale("r1")
+
+
+def test_failsafe_rejects_nonpositive_stale_ms():
+    with pytest.raises(PipelineError, match="stale-ms"):
+        FailSafe(0)
