@@ -41,6 +41,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "calibrate": ("tools.calibrate", "stereo calibration file from checkerboard pairs"),
     "check-rectification": ("tools.check_rectification",
                             "vertical disparity of matched features: is the pair rectified?"),
+    "foxglove": ("tools.foxglove_live", "serve the bus live to Foxglove (WebSocket)"),
 }
 
 

@@ -26,7 +26,7 @@ import numpy as np
 from stereonav.common.bus.config import add_zenoh_arguments, check_robot
 from stereonav.common.errors import StereonavError, UsageError
 from stereonav.common.logic.process import run_main, setup_logging
-from stereonav.common.media import render
+from stereonav.common.media import render, video
 from stereonav.common.media.recording import Recording
 from stereonav.common.method import traversability
 from stereonav.common.method.decision import decide_from_map
@@ -34,7 +34,8 @@ from stereonav.common.wire import messages
 
 log = logging.getLogger(__name__)
 
-VIDEO_SUFFIXES = {".mp4": "mp4v", ".avi": "MJPG", ".mkv": "mp4v"}
+#: .mp4 is H.264 and .webm VP9, which browsers play (common/media/video.py)
+VIDEO_SUFFIXES = tuple(video.FORMATS)
 
 
 class ViewError(UsageError):
@@ -138,7 +139,7 @@ def render_run(path: str, out: str, *, robot: str | None = None, fps: float | No
         robot = run.choose_robot(robot)
         if fps is None:
             fps = estimate_fps(run, robot)
-        writer: cv2.VideoWriter | None = None
+        writer: video.VideoWriter | None = None
         folder = Path(out)
         if kind == "folder":
             folder.mkdir(parents=True, exist_ok=True)
@@ -153,16 +154,12 @@ def render_run(path: str, out: str, *, robot: str | None = None, fps: float | No
                 else:
                     image = _even(image)
                     if writer is None:
-                        fourcc = cv2.VideoWriter_fourcc(*VIDEO_SUFFIXES[Path(out).suffix.lower()])
-                        writer = cv2.VideoWriter(out, fourcc, float(fps),
-                                                 (image.shape[1], image.shape[0]))
-                        if not writer.isOpened():
-                            raise ViewError(f"OpenCV cannot write the video {out}")
+                        writer = video.VideoWriter(out, fps, (image.shape[1], image.shape[0]))
                     writer.write(image)
                 n += 1
         finally:
             if writer is not None:
-                writer.release()
+                writer.close()
     return n
 
 
@@ -177,7 +174,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("run", nargs="?", metavar="RUN.mcap", help="recording to render")
     parser.add_argument("-o", "--output", metavar="OUT.mp4|DIR/",
-                        help="video file (.mp4, .avi) or folder of PNGs")
+                        help="video file (.mp4: H.264, .webm: VP9, both play in browsers; "
+                             ".avi, .mkv) or folder of PNGs")
     parser.add_argument("--fps", type=float, default=None,
                         help="video frame rate (default: the recorded rate)")
     parser.add_argument("--limit", type=int, default=None, metavar="N",

@@ -1,20 +1,26 @@
-"""Foxglove companions of stereonav messages, written next to them in MCAP recordings.
+"""Foxglove companions of stereonav messages: what Foxglove shows of each bus message, in
+recordings (:class:`stereonav.common.media.recording.Recorder`, ``foxglove=True``) and live
+(``stereonav foxglove``, tools/foxglove_live.py).
 
-``foxglove/<robot>/left`` and ``foxglove/<robot>/disparity`` carry ``foxglove.CompressedImage``
-(JSON encoding, JSON-schema, ``data`` base64 as Foxglove's JSON encoding expects; the left
-image as JPEG, the disparity map as a PNG colour map with the excluded frame and the three
-windows drawn); ``foxglove/<robot>/direction`` carries the direction as flat JSON (schema
-``stereonav.Direction.v1``, JSON-schema), plottable field by field. Used by
-:class:`stereonav.common.media.recording.Recorder` (``foxglove=True``).
+- ``foxglove/<robot>/left``: ``foxglove.CompressedImage`` (Foxglove's own protobuf schema,
+  from the foxglove-sdk package), the left image as JPEG (a PNG or JPEG pair passes through
+  unchanged);
+- ``foxglove/<robot>/disparity``: ``foxglove.CompressedImage``, the disparity colour map as
+  PNG with the excluded frame and the three windows drawn;
+- ``foxglove/<robot>/direction``: the direction as flat JSON (schema
+  ``stereonav.Direction.v1``, JSON schema), which Foxglove plots field by field;
+- ``foxglove/<robot>/cmd_vel``: the velocity command as flat JSON (``stereonav.CmdVel.v1``).
+
+Protobuf rather than Foxglove's JSON encoding for the images: no base64, so the companion
+channels are 25 % smaller and encode 4 x faster (README, "Foxglove companions").
 """
 
 from __future__ import annotations
 
-import base64
 import dataclasses
 import json
 import logging
-from typing import Any
+from typing import Any, NamedTuple
 
 import cv2
 
@@ -24,9 +30,30 @@ from stereonav.common.wire import messages
 log = logging.getLogger(__name__)
 
 PREFIX = "foxglove"
+#: stereonav message kind -> the last chunk of its Foxglove topic
+WHAT = {"pair": "left", "disparity": "disparity", "direction": "direction",
+        "cmd_vel": "cmd_vel"}
 
-#: (topic, JSON schema, JSON message data) of one Foxglove message
-Companion = tuple[str, dict[str, Any], bytes]
+
+class Companion(NamedTuple):
+    """One Foxglove message: its topic, schema (name, encoding, bytes) and data."""
+
+    topic: str
+    schema_name: str
+    schema_encoding: str
+    schema_data: bytes
+    message_encoding: str
+    data: bytes
+
+
+class ChannelSpec(NamedTuple):
+    """What a Foxglove channel of one kind is declared with (see :func:`channel_spec`)."""
+
+    schema_name: str
+    schema_encoding: str
+    schema_data: bytes
+    message_encoding: str
+
 
 _TIME_SCHEMA: dict[str, Any] = {
     "type": "object",
@@ -35,24 +62,6 @@ _TIME_SCHEMA: dict[str, Any] = {
         "sec": {"type": "integer", "minimum": 0},
         "nsec": {"type": "integer", "minimum": 0, "maximum": 999999999},
     },
-}
-
-#: JSON schema of foxglove.CompressedImage (the fields Foxglove reads).
-COMPRESSED_IMAGE_SCHEMA: dict[str, Any] = {
-    "title": "foxglove.CompressedImage",
-    "description": "A compressed image",
-    "type": "object",
-    "properties": {
-        "timestamp": {**_TIME_SCHEMA, "description": "Timestamp of image"},
-        "frame_id": {"type": "string", "description": "Frame of reference for the image"},
-        "data": {
-            "type": "string",
-            "contentEncoding": "base64",
-            "description": "Compressed image data",
-        },
-        "format": {"type": "string", "description": "Image format: jpeg, png, webp, avif"},
-    },
-    "required": ["timestamp", "frame_id", "data", "format"],
 }
 
 #: JSON schema of the direction as written for Foxglove (stereonav.Direction.v1 as JSON).
@@ -81,10 +90,37 @@ DIRECTION_JSON_SCHEMA: dict[str, Any] = {
     ],
 }
 
+#: JSON schema of the velocity command as written for Foxglove (stereonav.CmdVel.v1).
+CMD_VEL_JSON_SCHEMA: dict[str, Any] = {
+    "title": "stereonav.CmdVel.v1",
+    "description": "Velocity command of the drive service (REP 103: x forward, +yaw left)",
+    "type": "object",
+    "properties": {
+        "timestamp": {**_TIME_SCHEMA, "description": "stamp_ns of the command"},
+        "robot": {"type": "string"},
+        "seq": {"type": "integer", "minimum": 0},
+        "stamp_ns": {"type": "integer"},
+        "linear_x_mps": {"type": "number"},
+        "angular_z_radps": {"type": "number"},
+        "stale": {"type": "boolean", "description": "fail-safe zero"},
+        "reason": {"type": "string"},
+    },
+    "required": ["timestamp", "robot", "seq", "stamp_ns", "linear_x_mps", "angular_z_radps",
+                 "stale"],
+}
+
+_JSON_SCHEMAS = {"direction": DIRECTION_JSON_SCHEMA, "cmd_vel": CMD_VEL_JSON_SCHEMA}
+
 
 def topic(robot: str, what: str) -> str:
-    """``foxglove/<robot>/<what>`` with what in left, disparity, direction."""
+    """``foxglove/<robot>/<what>`` with what in left, disparity, direction, cmd_vel."""
     return f"{PREFIX}/{robot}/{what}"
+
+
+def topic_for(kind: str, robot: str) -> str | None:
+    """The Foxglove topic of a stereonav message kind (None: no companion)."""
+    what = WHAT.get(kind)
+    return None if what is None else topic(robot, what)
 
 
 def stamp_time(stamp_ns: int) -> dict[str, int]:
@@ -93,22 +129,31 @@ def stamp_time(stamp_ns: int) -> dict[str, int]:
     return {"sec": stamp_ns // 1_000_000_000, "nsec": stamp_ns % 1_000_000_000}
 
 
-def compressed_image_json(image: bytes, fmt: str, stamp_ns: int, frame_id: str) -> bytes:
-    """A foxglove.CompressedImage message in Foxglove's JSON encoding (data in base64)."""
-    return json.dumps(
-        {
-            "timestamp": stamp_time(stamp_ns),
-            "frame_id": frame_id,
-            "data": base64.b64encode(image).decode("ascii"),
-            "format": fmt,
-        },
-        separators=(",", ":"),
-    ).encode()
+def channel_spec(kind: str) -> ChannelSpec | None:
+    """Schema and message encoding of the Foxglove channel of ``kind`` (None: none)."""
+    if kind in ("pair", "disparity"):
+        from foxglove.messages import CompressedImage
+
+        schema = CompressedImage.get_schema()
+        return ChannelSpec(schema.name, schema.encoding, bytes(schema.data), "protobuf")
+    if kind in _JSON_SCHEMAS:
+        spec = _JSON_SCHEMAS[kind]
+        return ChannelSpec(spec["title"], "jsonschema", json.dumps(spec).encode(), "json")
+    return None
 
 
-def direction_json(direction: messages.Direction) -> bytes:
-    """The direction as flat JSON (``DIRECTION_JSON_SCHEMA``), for Foxglove's plot panels."""
-    body = {"timestamp": stamp_time(direction.stamp_ns), **dataclasses.asdict(direction)}
+def compressed_image(image: bytes, fmt: str, stamp_ns: int, frame_id: str) -> bytes:
+    """A foxglove.CompressedImage message, protobuf-encoded (Foxglove's own schema)."""
+    from foxglove.messages import CompressedImage, Timestamp
+
+    t = stamp_time(stamp_ns)
+    return bytes(CompressedImage(timestamp=Timestamp(t["sec"], t["nsec"]), frame_id=frame_id,
+                                 data=image, format=fmt).encode())
+
+
+def flat_json(msg: messages.Direction | messages.CmdVel) -> bytes:
+    """A direction or velocity command as flat JSON with a Foxglove ``timestamp``."""
+    body = {"timestamp": stamp_time(msg.stamp_ns), **dataclasses.asdict(msg)}
     return json.dumps(body, separators=(",", ":")).encode()
 
 
@@ -136,21 +181,29 @@ def disparity_png(disp: messages.Disparity) -> bytes:
     return png.tobytes()
 
 
+def message_data(kind: str, msg: Any, jpeg_quality: int = 85) -> bytes:
+    """The Foxglove message of one decoded bus message (ValueError / MessageError if its
+    image cannot be converted; KeyError for a kind without a companion)."""
+    if kind == "pair":
+        data, fmt = left_image_bytes(msg, jpeg_quality)
+        return compressed_image(data, fmt, msg.stamp_ns, f"{msg.robot}/left")
+    if kind == "disparity":
+        return compressed_image(disparity_png(msg), "png", msg.stamp_ns, f"{msg.robot}/left")
+    if kind in _JSON_SCHEMAS:
+        return flat_json(msg)
+    raise KeyError(kind)
+
+
 def companions(kind: str, msg: Any, jpeg_quality: int = 85) -> list[Companion]:
-    """The Foxglove-readable companions of one decoded bus message, as (topic, JSON schema,
-    JSON data); empty (and one warning) when the message's image cannot be converted."""
+    """The Foxglove-readable companions of one decoded bus message; empty (and one warning)
+    when the message's image cannot be converted."""
+    spec = channel_spec(kind)
+    name = topic_for(kind, getattr(msg, "robot", ""))
+    if spec is None or name is None:
+        return []
     try:
-        if kind == "pair":
-            data, fmt = left_image_bytes(msg, jpeg_quality)
-            return [(topic(msg.robot, "left"), COMPRESSED_IMAGE_SCHEMA,
-                     compressed_image_json(data, fmt, msg.stamp_ns, f"{msg.robot}/left"))]
-        if kind == "disparity":
-            return [(topic(msg.robot, "disparity"), COMPRESSED_IMAGE_SCHEMA,
-                     compressed_image_json(disparity_png(msg), "png", msg.stamp_ns,
-                                           f"{msg.robot}/left"))]
-        if kind == "direction":
-            return [(topic(msg.robot, "direction"), DIRECTION_JSON_SCHEMA,
-                     direction_json(msg))]
+        data = message_data(kind, msg, jpeg_quality)
     except (messages.MessageError, ValueError, cv2.error) as exc:
         log.warning("no Foxglove image for %s seq %s: %s", kind, msg.seq, exc)
-    return []
+        return []
+    return [Companion(name, *spec, data)]

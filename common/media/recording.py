@@ -12,8 +12,8 @@ File layout (what other tools and languages can rely on):
 * Log time = the time the recorder received the message (ns since the epoch); publish
   time = the message's own ``stamp_ns``.
 * Optional Foxglove channels (``foxglove=True``), so a recording opens in Foxglove as it is:
-  ``foxglove/<robot>/left``, ``.../disparity`` (``foxglove.CompressedImage``) and
-  ``.../direction`` (JSON), made by :mod:`stereonav.common.media.foxglove`.
+  ``foxglove/<robot>/left``, ``.../disparity`` (``foxglove.CompressedImage``, protobuf) and
+  ``.../direction``, ``.../cmd_vel`` (JSON), made by :mod:`stereonav.common.media.foxglove`.
 
 Replay: ``stereonav replay`` republishes a recording; ``camera --source RUN.mcap`` reads its
 pairs as frames through :mod:`stereonav.common.media.mcap_source`.
@@ -22,7 +22,6 @@ pairs as frames through :mod:`stereonav.common.media.mcap_source`.
 from __future__ import annotations
 
 import dataclasses
-import json
 import logging
 import os
 import struct
@@ -206,11 +205,12 @@ class Recorder:
             self.stats.messages += 1
             self.stats.bytes += len(payload)
             self.stats.per_kind[kind] = self.stats.per_kind.get(kind, 0) + 1
-            for topic, schema, data in extras:
-                fox_schema = self._schema(schema["title"], "jsonschema",
-                                          json.dumps(schema).encode())
-                fox_channel = self._channel(topic, "json", fox_schema, {"robot": robot})
-                self._add(fox_channel, log_time_ns, data, msg.stamp_ns)
+            for extra in extras:
+                fox_schema = self._schema(extra.schema_name, extra.schema_encoding,
+                                          extra.schema_data)
+                fox_channel = self._channel(extra.topic, extra.message_encoding, fox_schema,
+                                            {"robot": robot})
+                self._add(fox_channel, log_time_ns, extra.data, msg.stamp_ns)
                 self.stats.foxglove_messages += 1
         return msg
 

@@ -145,3 +145,73 @@ def test_rendering_does_not_load_the_live_server() -> None:
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          cwd=ROOT, timeout=60)
     assert out.returncode == 0 and out.stdout.strip() == "[]", out.stderr
+
+
+_PLAY_PAGE = """<html><body><video id="v" muted></video><script>
+const v = document.getElementById('v'); const log = [];
+const out = (t) => { log.push(t); document.body.setAttribute('data-result', log.join(';')); };
+v.addEventListener('loadeddata', () => out('loaded ' + v.videoWidth + 'x' + v.videoHeight));
+v.addEventListener('playing', () => out('playing'));
+v.addEventListener('error', () => out('error ' + (v.error && v.error.code)));
+out('can ' + v.canPlayType('video/mp4; codecs="avc1.640028"') + '|'
+    + v.canPlayType('video/webm; codecs="vp9"'));
+v.src = location.hash.slice(1); v.play().catch(e => out('play failed'));
+</script></body></html>"""
+
+
+def _chromium_plays(page: Path, video: Path) -> str:
+    """What headless Chromium reports for ``video``: 'can ...;loaded WxH;playing'."""
+    import re
+    import shutil
+
+    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    assert browser is not None
+    out = subprocess.run(
+        [browser, "--headless=new", "--no-sandbox", "--disable-gpu",
+         "--autoplay-policy=no-user-gesture-required", "--virtual-time-budget=5000",
+         "--dump-dom", f"{page.as_uri()}#{video.name}"],
+        capture_output=True, text=True, timeout=90)
+    found = re.search(r'data-result="([^"]*)"', out.stdout)
+    return found.group(1) if found else f"no result: {out.stderr[-500:]}"
+
+
+def test_mp4_is_h264_and_webm_is_vp9_that_browsers_play(tmp_path: Path) -> None:
+    """-o .mp4 is H.264 (the MP4 sample entry is avc1), -o .webm is VP9; headless Chromium,
+    when installed, loads and plays both (and refuses OpenCV's mp4v, the old output)."""
+    from stereonav.common.media.video import mp4_codecs
+
+    run = tmp_path / "run.mcap"
+    write_run(run, 12)
+    mp4, webm = tmp_path / "run.mp4", tmp_path / "run.webm"
+    assert view.main([str(run), "-o", str(mp4)]) == 0
+    assert view.main([str(run), "-o", str(webm)]) == 0
+    assert mp4_codecs(mp4) == ["avc1"]
+    data = webm.read_bytes()
+    assert data[:4] == b"\x1a\x45\xdf\xa3" and b"webm" in data[:64] and b"V_VP9" in data
+    old = tmp_path / "mp4v.mp4"
+    writer = cv2.VideoWriter(str(old), cv2.VideoWriter.fourcc(*"mp4v"), 20, (120, 80))
+    for i in range(5):
+        writer.write(cv2.cvtColor(_left(i), cv2.COLOR_GRAY2BGR))
+    writer.release()
+    assert mp4_codecs(old) == ["mp4v"]
+    import shutil
+
+    if not (shutil.which("chromium") or shutil.which("chromium-browser")):
+        pytest.skip("no chromium: codecs checked by their MP4/WebM ids only (install the "
+                    "chromium package to check playback too)")
+    page = tmp_path / "play.html"
+    page.write_text(_PLAY_PAGE, encoding="utf-8")
+    w, h = cv2.VideoCapture(str(mp4)).read()[1].shape[1::-1]
+    for video in (mp4, webm):
+        assert _chromium_plays(page, video) == f"can probably|probably;loaded {w}x{h};playing"
+    assert "error 4" in _chromium_plays(page, old)
+
+
+def test_mp4_without_pyav_says_what_to_install(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    run = tmp_path / "run.mcap"
+    write_run(run, 2)
+    monkeypatch.setitem(sys.modules, "av", None)         # import av -> ImportError
+    assert view.main([str(run), "-o", str(tmp_path / "x.mp4")]) == 2
+    err = capsys.readouterr().err
+    assert "stereonav[video]" in err and "-o RUN.webm" in err

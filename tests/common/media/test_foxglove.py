@@ -3,7 +3,6 @@ recording: tests/common/test_recording.py."""
 
 from __future__ import annotations
 
-import base64
 import json
 import logging
 
@@ -17,10 +16,40 @@ from stereonav.common.wire import messages
 STAMP = 1_700_000_000_123_456_789
 
 
+def decode_compressed_image(data: bytes) -> dict:
+    """A protobuf foxglove.CompressedImage by hand (the wire format, not foxglove-sdk):
+    field 1 timestamp {1 sec, 2 nsec}, 4 frame_id, 2 data, 3 format."""
+    def varint(buf: bytes, at: int) -> tuple[int, int]:
+        value = shift = 0
+        while True:
+            b = buf[at]
+            value |= (b & 0x7F) << shift
+            at, shift = at + 1, shift + 7
+            if not b & 0x80:
+                return value, at
+
+    def fields(buf: bytes) -> dict[int, object]:
+        out: dict[int, object] = {}
+        at = 0
+        while at < len(buf):
+            tag, at = varint(buf, at)
+            if tag & 7 == 0:
+                out[tag >> 3], at = varint(buf, at)
+            else:
+                n, at = varint(buf, at)
+                out[tag >> 3], at = buf[at:at + n], at + n
+        return out
+
+    f = fields(data)
+    stamp = fields(f.get(1, b""))  # type: ignore[arg-type]
+    return {"timestamp": {"sec": stamp.get(1, 0), "nsec": stamp.get(2, 0)},
+            "frame_id": f.get(4, b"").decode(), "data": f.get(2, b""),  # type: ignore[union-attr]
+            "format": f.get(3, b"").decode()}  # type: ignore[union-attr]
+
+
 def _decode_image(data: bytes) -> tuple[dict, np.ndarray]:
-    body = json.loads(data)
-    image = cv2.imdecode(np.frombuffer(base64.b64decode(body["data"]), np.uint8),
-                         cv2.IMREAD_UNCHANGED)
+    body = decode_compressed_image(data)
+    image = cv2.imdecode(np.frombuffer(body["data"], np.uint8), cv2.IMREAD_UNCHANGED)
     return body, image
 
 
@@ -33,17 +62,19 @@ def test_topic_and_stamp_time() -> None:
 def test_pair_companion_is_the_left_image_as_jpeg_or_passed_through_png() -> None:
     left = np.tile(np.arange(64, dtype=np.uint8) * 4, (48, 1))
     pair = messages.pair_from_images(left, left, robot="r1", seq=2, stamp_ns=STAMP)
-    (topic, schema, data), = foxglove.companions("pair", pair)
-    assert (topic, schema["title"]) == ("foxglove/r1/left", "foxglove.CompressedImage")
+    (c,) = foxglove.companions("pair", pair)
+    assert (c.topic, c.schema_name) == ("foxglove/r1/left", "foxglove.CompressedImage")
+    assert (c.schema_encoding, c.message_encoding) == ("protobuf", "protobuf")
+    assert b"CompressedImage" in c.schema_data and b"frameId" in c.schema_data   # protobuf
+    data = c.data
     body, image = _decode_image(data)
     assert body["format"] == "jpeg" and body["frame_id"] == "r1/left"
     assert body["timestamp"] == {"sec": 1_700_000_000, "nsec": 123_456_789}
     assert image.shape == (48, 64) and np.abs(image.astype(int) - left).max() < 12
     png = messages.pair_from_images(left, left, robot="r1", seq=2, stamp_ns=STAMP,
                                     encoding="png")
-    (_, _, data), = foxglove.companions("pair", png)
-    body, image = _decode_image(data)
-    assert body["format"] == "png" and base64.b64decode(body["data"]) == bytes(png.left)
+    body, image = _decode_image(foxglove.companions("pair", png)[0].data)
+    assert body["format"] == "png" and body["data"] == bytes(png.left)
     np.testing.assert_array_equal(image, left)
 
 
@@ -52,9 +83,9 @@ def test_disparity_companion_is_the_lossless_colour_map_with_windows() -> None:
     disp[:, 32:64] = 30
     msg = messages.disparity_from_array(disp, robot="r1", seq=1, stamp_ns=STAMP,
                                         max_disparity=64)
-    (topic, _schema, data), = foxglove.companions("disparity", msg)
-    body, image = _decode_image(data)
-    assert topic == "foxglove/r1/disparity" and body["format"] == "png"
+    (c,) = foxglove.companions("disparity", msg)
+    body, image = _decode_image(c.data)
+    assert c.topic == "foxglove/r1/disparity" and body["format"] == "png"
     expected = render.disparity_colormap(disp, 64)
     np.testing.assert_array_equal(image[36, 44:54], expected[36, 44:54])
     assert image[5, 5].sum() < expected[5, 5].sum()           # the 20 px frame is dimmed
@@ -64,11 +95,23 @@ def test_direction_companion_is_flat_json_with_every_required_field() -> None:
     d = messages.Direction(robot="r1", seq=4, stamp_ns=STAMP, angle_deg=-12.5, backward=0.25,
                            action="left", left_pct=5.0, center_pct=80.0, right_pct=40.0,
                            latency_ms=30.0)
-    (topic, schema, data), = foxglove.companions("direction", d)
-    body = json.loads(data)
-    assert topic == "foxglove/r1/direction" and schema is foxglove.DIRECTION_JSON_SCHEMA
+    (c,) = foxglove.companions("direction", d)
+    body, schema = json.loads(c.data), json.loads(c.schema_data)
+    assert c.topic == "foxglove/r1/direction" and schema == foxglove.DIRECTION_JSON_SCHEMA
+    assert (c.schema_encoding, c.message_encoding) == ("jsonschema", "json")
     assert set(schema["required"]) <= set(body)
     assert (body["angle_deg"], body["action"], body["stale"]) == (-12.5, "left", False)
+
+
+def test_cmd_vel_companion_is_flat_json() -> None:
+    v = messages.CmdVel(robot="r1", seq=3, stamp_ns=STAMP, linear_x_mps=0.25,
+                        angular_z_radps=-0.5)
+    (c,) = foxglove.companions("cmd_vel", v)
+    body, schema = json.loads(c.data), json.loads(c.schema_data)
+    assert c.topic == "foxglove/r1/cmd_vel" and c.schema_name == "stereonav.CmdVel.v1"
+    assert set(schema["required"]) <= set(body)
+    assert (body["linear_x_mps"], body["angular_z_radps"]) == (0.25, -0.5)
+    assert body["timestamp"] == {"sec": 1_700_000_000, "nsec": 123_456_789}
 
 
 def test_a_bad_pair_gives_no_companion_and_one_warning(caplog: pytest.LogCaptureFixture) -> None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import base64
 import json
 import re
 from pathlib import Path
@@ -17,6 +16,7 @@ from stereonav.common.media.errors import SourceError, SourceReadError
 from stereonav.common.media.mcap_source import McapSource
 from stereonav.common.media.recording import Recorder, Recording, RecordingError
 from stereonav.common.wire import keys, messages
+from tests.common.media.test_foxglove import decode_compressed_image
 from tests.support import chunk_spans, damage_a_chunk, flip_middle_of_a_chunk
 
 T0 = 1_700_000_000_000_000_000
@@ -106,7 +106,8 @@ def test_file_is_plain_mcap_readable_by_the_mcap_library(tmp_path: Path) -> None
                           "stereonav/r1/pair"]
         encodings = {ch.topic: ch.message_encoding for ch in summary.channels.values()}
         assert encodings["stereonav/r1/pair"] == "msgpack"
-        assert encodings["foxglove/r1/left"] == "json"
+        assert encodings["foxglove/r1/left"] == "protobuf"
+        assert encodings["foxglove/r1/direction"] == "json"
 
 
 def test_foxglove_channels_have_schemas_and_images_decode(tmp_path: Path) -> None:
@@ -118,19 +119,13 @@ def test_foxglove_channels_have_schemas_and_images_decode(tmp_path: Path) -> Non
             if not channel.topic.startswith("foxglove/"):
                 continue
             seen[channel.topic] = seen.get(channel.topic, 0) + 1
-            assert channel.message_encoding == "json"
-            assert schema is not None and schema.encoding == "jsonschema"
-            spec = json.loads(schema.data)
-            body = json.loads(message.data)
-            for name in spec["required"]:
-                assert name in body, (channel.topic, name)
+            assert schema is not None
             if channel.topic.endswith(("/left", "/disparity")):
                 assert schema.name == "foxglove.CompressedImage"
-                assert spec["properties"]["data"]["contentEncoding"] == "base64"
-                assert set(body["timestamp"]) == {"sec", "nsec"}
+                assert (schema.encoding, channel.message_encoding) == ("protobuf", "protobuf")
+                body = decode_compressed_image(message.data)
                 assert body["format"] in ("jpeg", "png")
-                image = cv2.imdecode(np.frombuffer(base64.b64decode(body["data"]), np.uint8),
-                                     cv2.IMREAD_COLOR)
+                image = cv2.imdecode(np.frombuffer(body["data"], np.uint8), cv2.IMREAD_COLOR)
                 assert image is not None and image.shape[:2] == (72, 96)
                 assert message.publish_time == body["timestamp"]["sec"] * 10**9 + \
                     body["timestamp"]["nsec"]
@@ -139,10 +134,15 @@ def test_foxglove_channels_have_schemas_and_images_decode(tmp_path: Path) -> Non
                     expected = render.disparity_colormap(_disp(body_seq(message)), 64)
                     np.testing.assert_array_equal(image[36, 44:54], expected[36, 44:54])
                     assert image[5, 5].sum() < expected[5, 5].sum()
-            else:
-                assert schema.name == "stereonav.Direction.v1"
-                assert body["action"] in ("left", "forward")
-                assert body["angle_deg"] == pytest.approx(-17.5 + body["seq"])
+                continue
+            assert channel.message_encoding == "json" and schema.encoding == "jsonschema"
+            spec = json.loads(schema.data)
+            body = json.loads(message.data)
+            for name in spec["required"]:
+                assert name in body, (channel.topic, name)
+            assert schema.name == "stereonav.Direction.v1"
+            assert body["action"] in ("left", "forward")
+            assert body["angle_deg"] == pytest.approx(-17.5 + body["seq"])
         assert seen == {"foxglove/r1/left": 3, "foxglove/r1/disparity": 3,
                         "foxglove/r1/direction": 3}
 
