@@ -80,7 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--stale-ms", type=float, default=DEFAULT_STALE_MS,
                        metavar="MS", help="say stop when no disparity arrived for MS "
                                           "(default %(default)g)")
-    parser.add_argument("--max-size", default=f"{messages.MAX_WIDTH}x{messages.MAX_HEIGHT}",
+    parser.add_argument("--max-size",
+                        default=f"{messages.DEFAULT_MAX_WIDTH}x{messages.DEFAULT_MAX_HEIGHT}",
                         metavar="WxH", help="reject larger maps (default %(default)s)")
     add_zenoh_arguments(parser, allow_wildcard_robot=True)
     return parser

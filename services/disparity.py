@@ -66,7 +66,8 @@ def build_parser() -> argparse.ArgumentParser:
                             "band x < d): 'paper' keeps the method's value, 'near' publishes "
                             "them as D-1 so decide counts them as obstacles (twice the "
                             "stereo work; default paper)")
-    parser.add_argument("--max-size", default=f"{messages.MAX_WIDTH}x{messages.MAX_HEIGHT}",
+    parser.add_argument("--max-size",
+                        default=f"{messages.DEFAULT_MAX_WIDTH}x{messages.DEFAULT_MAX_HEIGHT}",
                         metavar="WxH", help="reject larger pairs (default %(default)s)")
     add_zenoh_arguments(parser, allow_wildcard_robot=True)
     return parser

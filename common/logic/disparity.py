@@ -28,7 +28,8 @@ def check_key_robot(kind: str, msg_robot: str, key_robot: str) -> None:
 
 
 def process_pair(pair: Pair, params: stereo.StereoParams = DEFAULT_STEREO, *,
-                 max_size: tuple[int, int] = (messages.MAX_WIDTH, messages.MAX_HEIGHT),
+                 max_size: tuple[int, int] = (messages.DEFAULT_MAX_WIDTH,
+                                             messages.DEFAULT_MAX_HEIGHT),
                  unknown: str = "paper") -> Disparity:
     """Disparity message of one pair (same robot, seq, stamp_ns and camera).
 

@@ -46,6 +46,10 @@ ACTIONS = ("forward", "left", "right", "backward", "stop")
 
 MAX_WIDTH = 4096
 MAX_HEIGHT = 4096
+#: the largest image the services accept unless ``--max-size`` says more: what a stereo
+#: camera typically sends per eye (a larger camera needs ``--max-size``)
+DEFAULT_MAX_WIDTH = 1920
+DEFAULT_MAX_HEIGHT = 1200
 #: Largest integer accepted for seq / stamp_ns (fits both int64 and uint64).
 MAX_INT = 2**63 - 1
 MAX_DISPARITY_LIMIT = 256        # data is uint8: values 0..255
@@ -370,20 +374,194 @@ def _as_buffer(payload: Any) -> bytes | bytearray | memoryview:
     raise TypeError(f"payload must be bytes-like or zenoh.ZBytes, got {type(payload).__name__}")
 
 
-def _unpack(payload: Any, kind: str, limit: int) -> Any:
+def _unpack(payload: Any, kind: str, limit: int) -> dict[Any, Any]:
+    """The known fields of one payload as a dict (section 3 of docs/messages.md).
+
+    Bounded: the payload size is checked first; then the top-level map (and the nested
+    maps of ``kind``) is walked header by header, and only the fields of ``kind`` are
+    built, and only when they hold a scalar, a string or a bin, whose cost is their bytes.
+    Unknown fields, of any msgpack type (ext codes included), are passed over unread, and
+    a container where a single value belongs is walked by msgpack without building
+    anything (``Unpacker.skip``) and stands in as an :data:`_UNBUILT` value: whatever a
+    payload holds, decoding it costs about its known fields' bytes.
+    """
     buf = _as_buffer(payload)
-    size = buf.nbytes if isinstance(buf, memoryview) else len(buf)
+    view = memoryview(buf).cast("B")
+    size = view.nbytes
     if size > limit:
         raise _fail("too_large", f"{kind} payload of {size} bytes exceeds the limit {limit}")
     if size == 0:
         raise _fail("not_msgpack", f"empty {kind} payload")
     try:
-        return msgpack.unpackb(buf, raw=False, strict_map_key=False, timestamp=0)
-    except (ValueError, TypeError, msgpack.exceptions.UnpackException) as exc:
+        if _map_header(view, 0) is None:
+            if _end_of(view, 0) != size:
+                raise msgpack.exceptions.ExtraData(None, b"")
+            raise _fail("not_a_map", f"{kind} payload must be a msgpack map, got "
+                                     f"{_type_name(view[0])}")
+        out, end = _read_map(view, 0, _FIELDS[kind])
+        if end != size:
+            raise msgpack.exceptions.ExtraData(None, b"")
+        return out
+    except MessageError:
+        raise
+    except (ValueError, TypeError, IndexError, msgpack.exceptions.UnpackException) as exc:
         # msgpack's FormatError / StackError carry no text: name what they mean
         detail = str(exc).strip() or _MSGPACK_ERRORS.get(type(exc).__name__,
                                                          type(exc).__name__)
+        if isinstance(exc, msgpack.exceptions.ExtraData):
+            detail = "extra data after the msgpack value"
+        elif isinstance(exc, IndexError | msgpack.exceptions.OutOfData):
+            detail = "truncated"
         raise _fail("not_msgpack", f"{kind} payload is not one msgpack value: {detail}") from None
+
+
+#: per kind: field name -> None (a value) or the field names of a nested map (``_ANY``:
+#: keep every entry, as in ``timings_ms``); fields not listed are passed over unread
+_ANY = frozenset({"*"})
+_CAMERA = frozenset({"focal_px", "baseline_m"})
+_HEADER: dict[str, frozenset[str] | None] = {"v": None, "robot": None, "seq": None,
+                                             "stamp_ns": None}
+_FIELDS: dict[str, dict[str, frozenset[str] | None]] = {
+    PAIR: {**_HEADER, "width": None, "height": None, "encoding": None, "left": None,
+           "right": None, "camera": _CAMERA, "recorded_stamp_ns": None},
+    DISPARITY: {**_HEADER, "width": None, "height": None, "max_disparity": None,
+                "data": None, "timings_ms": _ANY, "camera": _CAMERA},
+    DIRECTION: {**_HEADER, "angle_deg": None, "backward": None, "action": None,
+                "inputs": frozenset({"left_pct", "center_pct", "right_pct"}),
+                "latency_ms": None, "stale": None, "reason": None},
+    CMD_VEL: {**_HEADER, "linear_x_mps": None, "angular_z_radps": None, "stale": None,
+              "reason": None},
+}
+
+# msgpack type bytes: total size of fixed-size values, and (length bytes, extra bytes) of
+# the sized ones (str, bin, ext: the ext's type byte is the extra one)
+_FIXED = {0xC0: 1, 0xC2: 1, 0xC3: 1, 0xCA: 5, 0xCB: 9, 0xCC: 2, 0xCD: 3, 0xCE: 5, 0xCF: 9,
+          0xD0: 2, 0xD1: 3, 0xD2: 5, 0xD3: 9, 0xD4: 3, 0xD5: 4, 0xD6: 6, 0xD7: 10, 0xD8: 18}
+_SIZED = {0xC4: (1, 0), 0xC5: (2, 0), 0xC6: (4, 0), 0xD9: (1, 0), 0xDA: (2, 0),
+          0xDB: (4, 0), 0xC7: (1, 1), 0xC8: (2, 1), 0xC9: (4, 1)}
+
+
+def _is_map(byte: int) -> bool:
+    return 0x80 <= byte <= 0x8F or byte in (0xDE, 0xDF)
+
+
+def _type_name(byte: int) -> str:
+    """The Python type msgpack would give a value starting with ``byte``."""
+    if byte <= 0x7F or byte >= 0xE0 or 0xCC <= byte <= 0xD3:
+        return "int"
+    if _is_map(byte):
+        return "dict"
+    if 0x90 <= byte <= 0x9F or byte in (0xDC, 0xDD):
+        return "list"
+    if 0xA0 <= byte <= 0xBF or 0xD9 <= byte <= 0xDB:
+        return "str"
+    if byte in (0xCA, 0xCB):
+        return "float"
+    if byte in (0xC2, 0xC3):
+        return "bool"
+    if 0xC4 <= byte <= 0xC6:
+        return "bytes"
+    return {0xC0: "NoneType"}.get(byte, "ExtType")
+
+
+_KINDS = tuple(_type_name(byte) for byte in range(256))
+#: stand-ins for values that are never built (a container or an ext where a field holds a
+#: single value): the field checks reject them by their type name, as ``bad_field``
+_UNBUILT = {name: type(name, (), {"__slots__": ()})() for name in ("list", "dict", "ExtType")}
+
+
+class _Reader:
+    """``read(n)`` over a memoryview from ``at``: msgpack's Unpacker reads through it in
+    64 KiB steps, so skipping a container needs no copy of the whole payload."""
+
+    def __init__(self, view: memoryview, at: int) -> None:
+        self.view, self.at = view, at
+
+    def read(self, n: int) -> bytes:
+        chunk = bytes(self.view[self.at:self.at + n])
+        self.at += len(chunk)
+        return chunk
+
+
+def _map_header(view: memoryview, at: int) -> tuple[int, int] | None:
+    """(entries, position of the first key) of the map at ``at``, or None if no map."""
+    byte = view[at]
+    if 0x80 <= byte <= 0x8F:
+        return byte & 0x0F, at + 1
+    if byte in (0xDE, 0xDF):
+        width = 2 if byte == 0xDE else 4
+        if at + 1 + width > view.nbytes:
+            raise msgpack.exceptions.OutOfData("truncated map header")
+        return int.from_bytes(view[at + 1:at + 1 + width], "big"), at + 1 + width
+    return None
+
+
+def _end_of(view: memoryview, at: int) -> int:
+    """Where the msgpack value at ``at`` ends, without building it."""
+    byte = view[at]
+    if byte <= 0x7F or byte >= 0xE0:
+        end = at + 1
+    elif 0xA0 <= byte <= 0xBF:
+        end = at + 1 + (byte & 0x1F)
+    elif byte in _FIXED:
+        end = at + _FIXED[byte]
+    elif byte in _SIZED:
+        width, extra = _SIZED[byte]
+        if at + 1 + width > view.nbytes:
+            raise msgpack.exceptions.OutOfData("truncated")
+        end = at + 1 + width + extra + int.from_bytes(view[at + 1:at + 1 + width], "big")
+    elif byte == 0xC1:
+        raise msgpack.exceptions.FormatError()
+    else:   # an array or a map: let msgpack walk it
+        unpacker = msgpack.Unpacker(_Reader(view, at), read_size=min(64 * 1024, view.nbytes),
+                                    max_buffer_size=view.nbytes)
+        unpacker.skip()
+        end = at + unpacker.tell()
+    if end > view.nbytes:
+        raise msgpack.exceptions.OutOfData("truncated")
+    return end
+
+
+def _value(view: memoryview, at: int) -> tuple[Any, int]:
+    """(the value at ``at``, its end): scalars, strings and bins built, other things
+    replaced by their :data:`_UNBUILT` stand-in."""
+    byte = view[at]
+    if 0xA0 <= byte <= 0xBF:            # fixstr: every key stereonav writes
+        end = at + 1 + (byte & 0x1F)
+        if end > view.nbytes:
+            raise msgpack.exceptions.OutOfData("truncated")
+        return str(view[at + 1:end], "utf-8"), end
+    if byte <= 0x7F:                    # positive fixint
+        return byte, at + 1
+    end = _end_of(view, at)
+    kind = _KINDS[byte]
+    if kind in _UNBUILT:
+        return _UNBUILT[kind], end
+    return msgpack.unpackb(view[at:end], raw=False, timestamp=0), end
+
+
+def _read_map(view: memoryview, at: int,
+              fields: dict[str, frozenset[str] | None] | frozenset[str]
+              ) -> tuple[dict[Any, Any], int]:
+    """(the entries of the map at ``at`` named in ``fields``, the map's end). Nested maps
+    of ``fields`` are read the same way; every other entry is passed over unread."""
+    header = _map_header(view, at)
+    assert header is not None
+    n, at = header
+    out: dict[Any, Any] = {}
+    keep_all = fields is _ANY
+    for _ in range(n):
+        key, at = _value(view, at)
+        if not (keep_all or (isinstance(key, str) and key in fields)) or (
+                keep_all and len(out) > MAX_TIMINGS):
+            at = _end_of(view, at)   # unknown (or one entry more than a valid map holds)
+            continue
+        nested = fields.get(key) if isinstance(fields, dict) else None
+        if nested is not None and _is_map(view[at]):
+            out[key], at = _read_map(view, at, nested)
+        else:
+            out[key], at = _value(view, at)
+    return out, at
 
 
 _MSGPACK_ERRORS = {
@@ -565,9 +743,26 @@ def pair_from_images(left: np.ndarray, right: np.ndarray, *, robot: str, seq: in
     return pair
 
 
+_PNG_END = b"IEND\xaeB`\x82"      # the IEND chunk's type and CRC: the last 8 bytes of a PNG
+_JPEG_END = b"\xff\xd9"          # EOI
+
+
+def _complete(data: bytes | bytearray | memoryview, encoding: str) -> bool:
+    """Does the file end as its format says (PNG: the IEND chunk; JPEG: the EOI marker,
+    trailing zero padding allowed)? Decoders fill in what a cut-off file lacks."""
+    tail = bytes(memoryview(data)[-4096:])
+    if encoding == "png":
+        return tail.endswith(_PNG_END)
+    return tail.rstrip(b"\x00").endswith(_JPEG_END)
+
+
 def _decode_image(data: bytes | bytearray | memoryview, pair: Pair, side: str) -> np.ndarray:
     import cv2
 
+    if not _complete(data, pair.encoding):
+        end = "IEND chunk" if pair.encoding == "png" else "EOI marker"
+        raise _fail("decode_failed", f"{side} {pair.encoding} is cut off (it does not end "
+                                     f"with the {end})")
     try:
         img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
     except cv2.error as exc:

@@ -630,3 +630,92 @@ def test_cmd_vel_stale_zero_is_accepted_and_oversize_rejected() -> None:
     with pytest.raises(M.MessageError) as info:
         M.decode_cmd_vel(pack(cmd_vel_map(reason="x" * 70_000)))
     assert info.value.reason == "too_large"
+
+
+# ------------------------------------------------------------------ bounded decoding (issue 12)
+
+def _nil_array_field(payload: bytes, n: int) -> bytes:
+    """``payload`` (a msgpack map) with one more field: ``junk`` = an array of ``n`` nils,
+    written directly (packing a Python list that long would cost 8 bytes per element)."""
+    count = payload[0] & 0x0F
+    assert 0x80 <= payload[0] <= 0x8E
+    return (bytes([0x80 | (count + 1)]) + payload[1:] + b"\xa4junk\xdd"
+            + n.to_bytes(4, "big") + b"\xc0" * n)
+
+
+def test_a_huge_unknown_array_costs_no_memory():
+    """Measured before: a valid pair plus a 90-million nil array (90 MB) took the disparity
+    service to 1.23 GB (8 bytes of list per nil byte). Unknown fields are now walked over
+    by msgpack without building anything: the decode costs about the images' bytes."""
+    import tracemalloc
+
+    left = scene(240, 320)
+    payload = M.encode_pair(M.pair_from_images(left, left, robot="r1", seq=1, stamp_ns=1))
+    hostile = _nil_array_field(payload, 10_000_000)          # 10 MB of nils
+    tracemalloc.start()
+    try:
+        pair = M.decode_pair(hostile)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert pair.width == 320 and pair.left == left.tobytes()
+    images = 2 * left.size
+    assert peak < images + 2_000_000, f"peak {peak / 1e6:.1f} MB for {images / 1e6:.2f} MB"
+
+
+def test_unknown_fields_of_any_msgpack_type_are_ignored():
+    """A negative ext code (-1 with a length that is no timestamp, -5), an ext of a known
+    code, an invalid UTF-8 string, deep nesting, a bin: all in unknown fields, all ignored."""
+    base = pack(direction_map())
+    extras = [b"\xc7\x03\xff" + b"abc", b"\xd4\xfb" + b"z", b"\xd5\x05" + b"zz",
+              b"\xd9\x02\xff\xfe", b"\x91" * 200 + b"\xc0", b"\xc4\x03abc",
+              b"\x81\xa1k\xd4\xfbz"]
+    for extra in extras:
+        payload = bytes([base[0] + 1]) + base[1:] + b"\xa6future" + extra
+        d = M.decode_direction(payload)
+        assert (d.action, d.center_pct) == ("left", 89.62), extra
+    inner = pack(direction_map())     # also inside a known nested map (inputs)
+    at = inner.index(b"\xa6inputs") + 7
+    assert inner[at] == 0x83
+    patched = inner[:at] + b"\x84" + inner[at + 1:]
+    at2 = patched.index(b"\xa9right_pct") + 10 + 9      # after the right_pct float64
+    patched = patched[:at2] + b"\xa3ext\xd4\xff\x01" + patched[at2:]
+    assert M.decode_direction(patched).right_pct == 44.53
+
+
+@pytest.mark.parametrize("value", [[1], {"a": 1}, msgpack.ExtType(5, b"x")])
+def test_a_container_or_ext_in_a_known_field_is_bad_field_and_never_built(value):
+    assert reason_of(M.decode_pair, pack(pair_map(seq=value))) == "bad_field"
+    assert reason_of(M.decode_direction, pack(direction_map(reason=value))) == "bad_field"
+    payload = _nil_array_field(pack(pair_map(left=DROP)), 1000).replace(b"\xa4junk",
+                                                                          b"\xa4left")
+    assert reason_of(M.decode_pair, payload) == "bad_field"
+
+
+def test_timings_beyond_the_limit_are_not_all_built():
+    many = {f"t{i}": 1.0 for i in range(5000)}
+    assert reason_of(M.decode_disparity, pack(disparity_map(timings_ms=many))) == "bad_field"
+
+
+@pytest.mark.parametrize("ext, encoding", [(".jpg", "jpeg"), (".png", "png")])
+def test_a_cut_off_compressed_image_is_rejected_before_it_is_decoded(ext, encoding,
+                                                                    monkeypatch):
+    """Measured before (OpenCV 4): an 800-byte truncated JPEG declaring 4096 x 4096 was
+    decoded (libjpeg fills in the rest with a warning) and went to stereo at full size.
+    Whatever the decoder does, a file that does not end as its format says never reaches it."""
+    img = scene(480, 640)
+    data = imencode(ext, img)
+    cut = data[:800]
+    assert M.image_size(cut, encoding) == (640, 480)
+    calls = []
+    real = cv2.imdecode
+    monkeypatch.setattr(cv2, "imdecode", lambda buf, flags: calls.append(len(buf)) or real(
+        buf, flags))
+    pair = M.decode_pair(pack(pair_map(encoding=encoding, width=640, height=480,
+                                       left=cut, right=cut)))
+    assert reason_of(M.pair_images, pair) == "decode_failed"
+    assert calls == []
+    padded = data + b"\x00" * 16 if encoding == "jpeg" else data
+    ok = M.decode_pair(pack(pair_map(encoding=encoding, width=640, height=480,
+                                     left=padded, right=padded)))
+    assert M.pair_images(ok)[0].shape == (480, 640)
