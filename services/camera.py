@@ -130,8 +130,7 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
 
         checker = PeriodicCheck(args.check_rectification)
     status = declare_status(session, keys.status_key(robot, SERVICE), counters, params,
-                            extra=None if checker is None else
-                            (lambda c=checker: {"rectification": c.status()}))
+                            extra=None if checker is None else checker.status_fields)
     publisher = session.declare_publisher(keys.pair_key(robot),
                                           encoding=zenoh_encoding(messages.PAIR),
                                           express=True, congestion_control=congestion)

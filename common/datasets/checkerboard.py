@@ -169,7 +169,7 @@ class Renderer:
         for rays, (R, tt) in ((self._rays[1], (pose.R, t)), (self._rays[2], (R_r, t_r))):
             img = cv2.resize(self._shade(rays, R, tt), size, interpolation=cv2.INTER_AREA)
             if noise > 0:
-                img = img + rng.normal(0.0, noise, img.shape).astype(np.float32)
+                img = img + np.asarray(rng.normal(0.0, noise, img.shape), np.float32)
             images.append(np.clip(np.rint(img), 0, 255).astype(np.uint8))
         return images[0], images[1]
 

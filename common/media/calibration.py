@@ -139,10 +139,10 @@ def view_params(corners: np.ndarray, board: BoardSpec, image_size: tuple[int, in
     area = abs(cv2.contourArea(outline))
     centre = corners.mean(axis=0)
     # perspective foreshortening: the ratio of opposite sides departs from 1 when tilted
-    top, bottom = (np.linalg.norm(grid[0, -1] - grid[0, 0]),
-                   np.linalg.norm(grid[-1, -1] - grid[-1, 0]))
-    left, right = (np.linalg.norm(grid[-1, 0] - grid[0, 0]),
-                   np.linalg.norm(grid[-1, -1] - grid[0, -1]))
+    top, bottom = (float(np.linalg.norm(grid[0, -1] - grid[0, 0])),
+                   float(np.linalg.norm(grid[-1, -1] - grid[-1, 0])))
+    left, right = (float(np.linalg.norm(grid[-1, 0] - grid[0, 0])),
+                   float(np.linalg.norm(grid[-1, -1] - grid[0, -1])))
     ratio = max(top / max(bottom, 1e-6), bottom / max(top, 1e-6),
                 left / max(right, 1e-6), right / max(left, 1e-6))
     tilt = min(1.0, (ratio - 1.0) / 0.5)

@@ -131,7 +131,7 @@ def vertical_disparities(left: np.ndarray, right: np.ndarray,
     gl, gr = _gray(left), _gray(right)
     if gl.shape != gr.shape:
         raise ValueError(f"left and right differ in size ({gl.shape} vs {gr.shape})")
-    sift = cv2.SIFT_create(nfeatures=max_features)
+    sift = cv2.SIFT_create(nfeatures=max_features)  # type: ignore[attr-defined]
     kl, dl = sift.detectAndCompute(gl, None)
     kr, dr = sift.detectAndCompute(gr, None)
     if dl is None or dr is None or len(kl) < 8 or len(kr) < 8:
@@ -204,6 +204,10 @@ class PeriodicCheck:
         """The last result (verdict, median_px, p95_px, matches, frame, stamp_ns) or None."""
         with self._lock:
             return None if self._last is None else dict(self._last)
+
+    def status_fields(self) -> dict[str, Any]:
+        """``{"rectification": last result or None}``, for a service's status."""
+        return {"rectification": self.status()}
 
     def wait(self, timeout: float | None = None) -> None:
         """Wait for a running check to finish (tests; shutting down)."""

@@ -107,6 +107,7 @@ def test_periodic_check_runs_once_per_interval(frame: tuple[np.ndarray, np.ndarr
     assert status is not None and checker.checks == 2
     assert status["verdict"] == "poor" and status["frame"] == 8
     assert status["median_px"] == pytest.approx(1.5, abs=0.1)
+    assert checker.status_fields() == {"rectification": status}
     lines = [(r.levelname, r.getMessage()) for r in caplog.records]
     assert lines[0][0] == "INFO" and "good" in lines[0][1] and "(frame 7)" in lines[0][1]
     assert lines[1][0] == "WARNING" and "recalibrate" in lines[1][1]
