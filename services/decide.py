@@ -6,10 +6,20 @@ traversability, with the pair's seq and stamp_ns and ``latency_ms`` = now - stam
 
 Fail-safe: when no disparity has arrived for ``--stale-ms`` (default 500) the robot gets
 ``action: stop, stale: true`` with a ``reason``, 20 times a second, until input resumes;
-and at once when the liveliness token of the disparity service serving it
-(``stereonav/<robot>/alive/disparity``, or the ``*`` token of a many-robot service)
-disappears. With a fixed ``--robot`` the stop starts ``--stale-ms`` after startup if
-nothing ever arrives; with ``--robot '*'`` every robot seen is watched on its own.
+and at once when the liveliness token of a disparity service instance serving it
+(``stereonav/<robot>/alive/disparity/<instance>``, or a ``*`` token of a many-robot
+service) disappears, whatever other tokens remain. With a fixed ``--robot`` the stop
+starts ``--stale-ms`` after startup if nothing ever arrives; with ``--robot '*'`` every
+robot seen is watched on its own.
+
+Old data never steers: a map captured more than ``--max-age-ms`` ago (by its
+``stamp_ns`` against this machine's clock), stamped more than ``--max-skew-ms`` in the
+future, or whose ``seq`` does not increase (a replay or a duplicate; a restarted camera,
+seq 0 with new stamps, is accepted) is refused and counted; the fail-safe goes on.
+
+Many robots (``--robot '*'``): at most ``--max-robots`` at a time (``--robots r1,r2``
+only those, each watched from the start); a robot silent for ``--forget-s`` after its
+stops began is forgotten.
 """
 
 from __future__ import annotations
@@ -36,8 +46,14 @@ from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.decide import DecideParams, decide_from_disparity, stop_direction
 from stereonav.common.logic.disparity import check_key_robot
 from stereonav.common.logic.errors import PipelineError
-from stereonav.common.logic.failsafe import DEFAULT_STALE_MS, FailSafe
+from stereonav.common.logic.failsafe import DEFAULT_MAX_SKEW_MS, DEFAULT_STALE_MS, FailSafe
 from stereonav.common.logic.process import parse_size, run_main, setup_logging
+from stereonav.common.logic.slots import (
+    DEFAULT_FORGET_S,
+    DEFAULT_MAX_ROBOTS,
+    RobotGate,
+    parse_robots,
+)
 from stereonav.common.logic.stats import RateLimitedLog, RecentTimes
 from stereonav.common.method import fuzzy, traversability
 from stereonav.common.wire import keys, messages
@@ -80,6 +96,22 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--stale-ms", type=float, default=DEFAULT_STALE_MS,
                        metavar="MS", help="say stop when no disparity arrived for MS "
                                           "(default %(default)g)")
+    group.add_argument("--max-age-ms", type=float, metavar="MS",
+                       help="refuse a map captured longer than MS ago, by its stamp_ns "
+                            "against this clock (default: --stale-ms); the camera's and "
+                            "this machine's clocks must be synchronised (chrony/NTP)")
+    group.add_argument("--max-skew-ms", type=float, default=DEFAULT_MAX_SKEW_MS, metavar="MS",
+                       help="refuse a map stamped more than MS in the future (clock skew "
+                            "allowed; default %(default)g)")
+    group = parser.add_argument_group("many robots (--robot '*')")
+    group.add_argument("--max-robots", type=int, default=DEFAULT_MAX_ROBOTS, metavar="N",
+                       help="serve at most N robots at a time; maps of more are refused "
+                            "and counted (default %(default)s)")
+    group.add_argument("--robots", metavar="R1,R2",
+                       help="serve only these robots, each watched (stop) from the start")
+    group.add_argument("--forget-s", type=float, default=DEFAULT_FORGET_S, metavar="S",
+                       help="forget a robot S seconds after its stops began (it stays "
+                            "silent), freeing its place (default %(default)g)")
     parser.add_argument("--max-size",
                         default=f"{messages.DEFAULT_MAX_WIDTH}x{messages.DEFAULT_MAX_HEIGHT}",
                         metavar="WxH", help="reject larger maps (default %(default)s)")
@@ -88,17 +120,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 class UpstreamWatch:
-    """Tracks the liveliness tokens of disparity services and tells the fail-safe which
-    robots lost theirs. A ``*`` token covers every robot."""
+    """Watches the liveliness tokens of disparity service instances
+    (``stereonav/<robot>/alive/disparity/<instance>``; a ``*`` robot covers every robot).
 
-    def __init__(self, failsafe: FailSafe, on_change: Callable[[], None]) -> None:
+    When one goes away, the robots it served are told to stop at once, whatever other
+    tokens remain: a second process holding a token cannot mask the death of the one that
+    served the maps. The stop lasts until a map received after the loss arrives (another
+    live instance's next map ends it within a frame)."""
+
+    def __init__(self, failsafe: FailSafe, on_change: Callable[[], None],
+                 max_tokens: int = 4 * DEFAULT_MAX_ROBOTS) -> None:
         self.failsafe = failsafe
         self.on_change = on_change
+        self.max_tokens = max_tokens
         self.alive: set[str] = set()
         self._lock = threading.Lock()
-
-    def _covers(self, robot: str) -> bool:
-        return robot in self.alive or keys.WILDCARD in self.alive
 
     def on_sample(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -109,19 +145,16 @@ class UpstreamWatch:
             return
         with self._lock:
             if sample.kind == zenoh.SampleKind.PUT:
-                self.alive.add(robot)
-                self.failsafe.regained(None if robot == keys.WILDCARD else [robot])
+                if len(self.alive) < self.max_tokens:
+                    self.alive.add(key)
                 log.info("disparity service up: %s", key)
                 return
-            self.alive.discard(robot)
-            if robot == keys.WILDCARD:
-                lost = [r for r in self.failsafe.robots() if not self._covers(r)]
-            else:
-                lost = [robot] if not self._covers(robot) else []
-        if lost:
-            affected = self.failsafe.lost(lost, "disparity service lost (liveliness)")
-            log.warning("disparity service gone (%s): stop for %s", key,
-                        ", ".join(affected) or "no robot yet")
+            self.alive.discard(key)
+        affected = self.failsafe.lost(None if robot == keys.WILDCARD else [robot],
+                                      "disparity service lost (liveliness)")
+        log.warning("disparity service gone (%s): stop for %s", key,
+                    ", ".join(affected) or "no robot yet")
+        if affected:
             self.on_change()
 
 
@@ -139,7 +172,10 @@ class DecideService:
     """The Zenoh shell around :func:`stereonav.common.logic.decide.decide_from_disparity`."""
 
     def __init__(self, session: zenoh.Session, robot: str, params: DecideParams,
-                 stale_ms: float, max_size: tuple[int, int], stop: threading.Event) -> None:
+                 stale_ms: float, max_size: tuple[int, int], stop: threading.Event, *,
+                 max_age_ms: float | None = None, max_skew_ms: float = DEFAULT_MAX_SKEW_MS,
+                 max_robots: int = DEFAULT_MAX_ROBOTS, robots: frozenset[str] | None = None,
+                 forget_s: float = DEFAULT_FORGET_S) -> None:
         self.session = session
         self.robot = robot
         self.params = params
@@ -147,16 +183,26 @@ class DecideService:
         self.max_size = max_size
         self.stop = stop
         self.counters = Counters(SERVICE, robot)
-        self.failsafe = FailSafe(stale_ms)
-        if robot != keys.WILDCARD:
-            self.failsafe.watch(robot)
+        self.failsafe = FailSafe(stale_ms, max_age_ms=max_age_ms, max_skew_ms=max_skew_ms,
+                                 forget_s=forget_s)
+        watched = frozenset([robot]) if robot != keys.WILDCARD else (robots or frozenset())
+        for name in watched:
+            self.failsafe.watch(name)
+        # a robot's place is held while it sends anything, for its stale time plus forget_s
+        self.gate = None if robot != keys.WILDCARD else RobotGate(
+            max_robots, robots, forget_s + stale_ms / 1e3, keep=watched)
+        self._housekept = time.monotonic()
         self.compute_ms = RecentTimes()
         self.rejects = RateLimitedLog(log)
         self.stops_sent = 0
         #: robot -> stops sent in its current stale episode (the first one is logged)
         self.episodes: dict[str, int] = {}
-        self.status_params = {**params.as_dict(), "stale_ms": stale_ms,
-                              "max_size": list(max_size)}
+        self.status_params = {
+            **params.as_dict(), "stale_ms": stale_ms,
+            "max_age_ms": stale_ms if max_age_ms is None else max_age_ms,
+            "max_skew_ms": max_skew_ms, "max_size": list(max_size),
+            "max_robots": max_robots, "robots": sorted(robots) if robots else None,
+            "forget_s": forget_s}
 
     def _extra(self) -> dict[str, object]:
         return {"compute_ms": self.compute_ms.summary(), "stale": self.failsafe.stale_robots(),
@@ -169,10 +215,12 @@ class DecideService:
                               encoding=zenoh_encoding(messages.DIRECTION),
                               counters=self.counters, params=self.status_params,
                               extra=self._extra, priority=zenoh.Priority.INTERACTIVE_HIGH,
+                              gate=self.gate,
+                              max_payload=messages.disparity_payload_limit(*self.max_size),
                               ) as shell:
             watch = UpstreamWatch(self.failsafe, shell.sub.slots.wake)
             shell.own(self.session.liveliness().declare_subscriber(
-                keys.alive_key(self.robot, UPSTREAM), watch.on_sample, history=True))
+                keys.alive_pattern(self.robot, UPSTREAM), watch.on_sample, history=True))
             shell.ready()
             log.info("decide ready: %s -> %s (stale after %g ms)",
                      keys.disparity_key(self.robot), keys.direction_key(self.robot),
@@ -181,10 +229,32 @@ class DecideService:
             def tick() -> None:
                 for robot, reason, seq, stamp_ns in self.failsafe.due():
                     self.publish_stop(shell.pubs, robot, reason, seq, stamp_ns)
+                self.housekeeping(shell)
 
             shell.loop(self.stop, lambda robot, payload, recv_ns: self.handle(
                 shell.pubs, robot, payload, recv_ns), tick=tick,
                 timeout=lambda: min(0.1, self.failsafe.next_due_in()))
+
+    def housekeeping(self, shell: ServiceShell | None = None) -> list[str]:
+        """Once a second: forget the robots silent long enough (their fail-safe state,
+        place, publisher and counters); returns them."""
+        now = time.monotonic()
+        if now - self._housekept < 1.0:
+            return []
+        self._housekept = now
+        gone = set(self.failsafe.forget_silent())
+        if self.gate is not None:
+            gone.update(self.gate.forget_silent())
+        for robot in sorted(gone):
+            self.failsafe.forget(robot)
+            if self.gate is not None:
+                self.gate.forget(robot)
+            self.episodes.pop(robot, None)
+            self.counters.forget(robot)
+            if shell is not None:
+                shell.forget(robot)
+            log.info("forgot robot %s (silent for --forget-s after its stops began)", robot)
+        return sorted(gone)
 
     def publish_stop(self, pubs: Publishers, robot: str, reason: str, seq: int,
                      stamp_ns: int | None) -> None:
@@ -207,6 +277,7 @@ class DecideService:
             disp = messages.decode_disparity(payload, max_width=self.max_size[0],
                                              max_height=self.max_size[1])
             check_key_robot("disparity", disp.robot, robot)
+            self.failsafe.check(robot, disp.seq, disp.stamp_ns)
             direction = decide_from_disparity(disp, self.params, system=self.system)
             out = messages.encode_direction(direction)
         except MessageError as exc:
@@ -238,11 +309,16 @@ def _main(args: argparse.Namespace) -> int:
         focal_px=args.focal_px, baseline_m=args.baseline_m, rules=args.rules)
     if not args.stale_ms > 0:
         raise PipelineError(f"--stale-ms must be > 0, got {args.stale_ms:g}")
+    robots = parse_robots(args.robots, robot)
     max_size = parse_size(args.max_size)
+    FailSafe(args.stale_ms, max_age_ms=args.max_age_ms, max_skew_ms=args.max_skew_ms)
+    RobotGate(args.max_robots, robots, args.forget_s)       # the flags' checks, before Zenoh
     conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
     return run_session(
-        conf, lambda session, stop: DecideService(session, robot, params, args.stale_ms,
-                                                  max_size, stop).run(),
+        conf, lambda session, stop: DecideService(
+            session, robot, params, args.stale_ms, max_size, stop, max_age_ms=args.max_age_ms,
+            max_skew_ms=args.max_skew_ms, max_robots=args.max_robots, robots=robots,
+            forget_s=args.forget_s).run(),
         what=SERVICE, before_open=lambda: warm_up(params))
 
 

@@ -4,9 +4,11 @@ Input ``stereonav/<robot>/pair`` (freshest pair per robot only: a pair that arri
 the previous one of that robot is still waiting replaces it and counts as ``dropped``);
 output ``stereonav/<robot>/disparity`` with the pair's seq, stamp_ns and camera, and
 ``timings_ms`` {transit, wait, decode, stereo, total}. ``--robot '*'`` serves every robot, each on
-its own keys. Bad payloads are rejected, logged and counted by reason; the service carries
-on. Liveliness token ``stereonav/<robot>/alive/disparity``; status queryable
-``stereonav/<robot>/status/disparity``.
+its own keys: at most ``--max-robots`` at a time (``--robots r1,r2``: only those), a robot
+silent for ``--forget-s`` forgotten; the pending pairs hold at most two of the largest
+accepted payloads together. Bad payloads are rejected, logged and counted by reason; the
+service carries on. Liveliness token ``stereonav/<robot>/alive/disparity/<instance>``;
+status queryable ``stereonav/<robot>/status/disparity``.
 """
 
 from __future__ import annotations
@@ -32,6 +34,12 @@ from stereonav.common.bus.shell import Publishers, ServiceShell
 from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.disparity import UNKNOWN, check_key_robot, process_pair
 from stereonav.common.logic.process import parse_size, run_main, setup_logging
+from stereonav.common.logic.slots import (
+    DEFAULT_FORGET_S,
+    DEFAULT_MAX_ROBOTS,
+    RobotGate,
+    parse_robots,
+)
 from stereonav.common.logic.stats import RateLimitedLog, RecentTimes
 from stereonav.common.method import stereo
 from stereonav.common.wire import keys, messages
@@ -69,6 +77,14 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--max-size",
                         default=f"{messages.DEFAULT_MAX_WIDTH}x{messages.DEFAULT_MAX_HEIGHT}",
                         metavar="WxH", help="reject larger pairs (default %(default)s)")
+    group = parser.add_argument_group("many robots (--robot '*')")
+    group.add_argument("--max-robots", type=int, default=DEFAULT_MAX_ROBOTS, metavar="N",
+                       help="serve at most N robots at a time; pairs of more are refused "
+                            "and counted (default %(default)s)")
+    group.add_argument("--robots", metavar="R1,R2", help="serve only these robots")
+    group.add_argument("--forget-s", type=float, default=DEFAULT_FORGET_S, metavar="S",
+                       help="forget a robot silent for S seconds, freeing its place "
+                            "(default %(default)g)")
     add_zenoh_arguments(parser, allow_wildcard_robot=True)
     return parser
 
@@ -88,7 +104,7 @@ class DisparityService:
 
     def __init__(self, session: zenoh.Session, robot: str, params: stereo.StereoParams,
                  max_size: tuple[int, int], stop: threading.Event, *,
-                 unknown: str = "paper") -> None:
+                 unknown: str = "paper", gate: RobotGate | None = None) -> None:
         self.session = session
         self.unknown = unknown
         self.robot = robot
@@ -98,21 +114,35 @@ class DisparityService:
         self.counters = Counters(SERVICE, robot)
         self.compute_ms = RecentTimes()
         self.rejects = RateLimitedLog(log)
+        self.gate = gate
         self.status_params = {**asdict(params), "max_size": list(max_size), "unknown": unknown}
+        if gate is not None:
+            self.status_params.update(max_robots=gate.max_robots, forget_s=gate.forget_s,
+                                      robots=sorted(gate.allow) if gate.allow else None)
 
     def run(self) -> None:
+        limit = messages.pair_payload_limit(*self.max_size)
         with ServiceShell(self.session, SERVICE, self.robot, in_key=keys.pair_key,
                               out_key=keys.disparity_key,
                               encoding=zenoh_encoding(messages.DISPARITY),
                               counters=self.counters, params=self.status_params,
                               extra=lambda: {"compute_ms": self.compute_ms.summary()},
-                              ) as shell:
+                              gate=self.gate, max_payload=limit,
+                              max_pending_bytes=2 * limit) as shell:
             shell.ready()
             log.info("disparity ready: %s -> %s (D=%d, window %d)",
                      keys.pair_key(self.robot), keys.disparity_key(self.robot),
                      self.params.max_disparity, self.params.window)
             shell.loop(self.stop, lambda robot, payload, recv_ns: self.handle(
-                shell.pubs, robot, payload, recv_ns))
+                shell.pubs, robot, payload, recv_ns), tick=lambda: self.housekeeping(shell))
+
+    def housekeeping(self, shell: ServiceShell) -> None:
+        if self.gate is None:
+            return
+        for robot in self.gate.forget_silent():
+            self.counters.forget(robot)
+            shell.forget(robot)
+            log.info("forgot robot %s (silent for %g s)", robot, self.gate.forget_s)
 
     def handle(self, pubs: Publishers, robot: str, payload: bytes, recv_ns: int) -> None:
         start_ns = time.time_ns()
@@ -147,10 +177,13 @@ def _main(args: argparse.Namespace) -> int:
                                  truncation=args.truncation, log_sigma=args.log_sigma,
                                  enhance=not args.no_enhance)
     max_size = parse_size(args.max_size)
+    robots = parse_robots(args.robots, robot)
+    gate = RobotGate(args.max_robots, robots, args.forget_s)
     conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
     return run_session(
-        conf, lambda session, stop: DisparityService(session, robot, params, max_size,
-                                                     stop, unknown=args.unknown).run(),
+        conf, lambda session, stop: DisparityService(
+            session, robot, params, max_size, stop, unknown=args.unknown,
+            gate=gate if robot == keys.WILDCARD else None).run(),
         what=SERVICE, before_open=lambda: warm_up(params))
 
 

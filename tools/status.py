@@ -56,9 +56,11 @@ class Row:
 
 
 def _split(key: str, kind: str) -> tuple[str, str] | None:
-    """(robot, service) of ``stereonav/<robot>/<kind>/<service>`` (robot may be ``*``)."""
+    """(robot, service) of ``stereonav/<robot>/<kind>/<service>`` (robot may be ``*``; an
+    alive key may end in ``/<instance>``)."""
     parts = str(key).split("/")
-    if len(parts) != 4 or parts[0] != keys.PREFIX or parts[2] != kind:
+    size_ok = len(parts) == 4 or (len(parts) == 5 and kind == keys.ALIVE)
+    if not size_ok or parts[0] != keys.PREFIX or parts[2] != kind:
         return None
     return parts[1], parts[3]
 
@@ -165,7 +167,7 @@ def format_table(rows: list[Row]) -> str:
 
 def collect(session: Any, robot: str, timeout: float) -> list[Row]:
     """Ask the bus: liveliness tokens and status queryables of ``robot`` (or ``*``)."""
-    alive_handler = session.liveliness().get(keys.alive_key(robot, "*"), timeout=timeout)
+    alive_handler = session.liveliness().get(keys.alive_pattern(robot), timeout=timeout)
     status_handler = session.get(keys.status_key(robot, "*"), timeout=timeout)
     alive = [str(reply.ok.key_expr) for reply in alive_handler if reply.ok is not None]
     statuses: list[tuple[str, Any]] = []

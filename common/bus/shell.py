@@ -15,7 +15,8 @@ import zenoh
 from stereonav.common.bus.session import undeclare_all
 from stereonav.common.bus.status import declare_alive, declare_status
 from stereonav.common.logic.counters import Counters
-from stereonav.common.logic.slots import LatestSlots
+from stereonav.common.logic.slots import LatestSlots, RobotGate
+from stereonav.common.logic.stats import RateLimitedLog
 from stereonav.common.wire import keys
 
 log = logging.getLogger(__name__)
@@ -28,13 +29,26 @@ class FreshestSubscriber:
 
     The Zenoh callback copies the payload out and overwrites that robot's slot (counting
     an overwritten, never-taken one as ``dropped``); the service loop calls :meth:`take`.
+    Before anything is copied, a robot the ``gate`` refuses (too many robots, not on the
+    allow-list) and a payload above ``max_payload`` bytes are rejected and counted
+    (``too_many_robots``, ``robot_not_allowed``, ``too_large``); the pending payloads hold
+    at most ``max_pending_bytes`` together (the longest-waiting ones make room, as drops).
     ``undeclare()`` before closing the session (``close`` does it too).
     """
 
-    def __init__(self, session: zenoh.Session, key: str, counters: Counters) -> None:
-        self.slots: LatestSlots[tuple[bytes, int]] = LatestSlots()
+    def __init__(self, session: zenoh.Session, key: str, counters: Counters, *,
+                 gate: RobotGate | None = None, max_payload: int | None = None,
+                 max_pending_bytes: int | None = None) -> None:
+        self.slots: LatestSlots[tuple[bytes, int]] = LatestSlots(max_pending_bytes)
         self._counters = counters
+        self._gate = gate
+        self._max_payload = max_payload
+        self._rejects = RateLimitedLog(log)
         self._sub = session.declare_subscriber(key, self._on_sample)
+
+    def _refuse(self, reason: str, detail: str) -> None:
+        self._counters.on_rejected(reason, f"{detail} [{reason}]")
+        self._rejects.warning(reason, "rejected: %s [%s]", detail, reason)
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
@@ -43,9 +57,22 @@ class FreshestSubscriber:
         except ValueError:
             self._counters.on_rejected("bad_key", f"sample on unexpected key {key!r}")
             return
+        if self._gate is not None:
+            why = self._gate.admit(robot)
+            if why:
+                self._counters.on_received()
+                self._refuse(why, f"sample on {key}: robot {robot!r} is not served "
+                                  f"(--max-robots {self._gate.max_robots}, --robots)")
+                return
         self._counters.on_received(robot)
-        if self.slots.put(robot, (sample.payload.to_bytes(), time.time_ns())):
-            self._counters.on_dropped()
+        size = len(sample.payload)
+        if self._max_payload is not None and size > self._max_payload:
+            self._refuse("too_large", f"payload of {size} bytes on {key} exceeds the limit "
+                                      f"{self._max_payload}")
+            return
+        dropped = self.slots.put(robot, (sample.payload.to_bytes(), time.time_ns()), size)
+        if dropped:
+            self._counters.on_dropped(dropped)
 
     def take(self, timeout: float | None = None) -> tuple[str, tuple[bytes, int]] | None:
         """(robot, (payload, receive time ns)) of the longest-waiting robot, or None."""
@@ -84,6 +111,13 @@ class Publishers:
     def put(self, key: str, payload: bytes) -> None:
         self.declare(key).put(payload)
 
+    def forget(self, key: str) -> None:
+        """Undeclare ``key``'s publisher, if declared (a forgotten robot)."""
+        pub = self._pubs.pop(key, None)
+        if pub is not None:
+            with suppress(zenoh.ZError):
+                pub.undeclare()
+
     def close(self) -> None:
         for pub in self._pubs.values():
             with suppress(zenoh.ZError):
@@ -108,13 +142,18 @@ class ServiceShell:
                  encoding: zenoh.Encoding, counters: Counters,
                  params: dict[str, Any] | None = None,
                  extra: Callable[[], dict[str, Any]] | None = None,
-                 priority: zenoh.Priority | None = None) -> None:
+                 priority: zenoh.Priority | None = None, gate: RobotGate | None = None,
+                 max_payload: int | None = None,
+                 max_pending_bytes: int | None = None) -> None:
         self.session, self.service, self.robot = session, service, robot
         self.out_key = out_key
-        self.pubs = Publishers(session, encoding, priority=priority)
+        limit = 1024 if gate is None else gate.max_robots + len(gate.keep)
+        self.pubs = Publishers(session, encoding, limit=limit, priority=priority)
         self._owned: list[Any] = [declare_status(session, keys.status_key(robot, service),
                                                  counters, params, extra=extra)]
-        self.sub = FreshestSubscriber(session, in_key(robot), counters)
+        self.sub = FreshestSubscriber(session, in_key(robot), counters, gate=gate,
+                                      max_payload=max_payload,
+                                      max_pending_bytes=max_pending_bytes)
         self._owned.append(self.sub)
         if robot != keys.WILDCARD:
             self.pubs.declare(out_key(robot))
@@ -125,11 +164,16 @@ class ServiceShell:
         return entity
 
     def ready(self) -> None:
-        """Declare the liveliness token ``stereonav/<robot>/alive/<service>``."""
+        """Declare the liveliness token ``stereonav/<robot>/alive/<service>/<instance>``."""
         self._owned.append(declare_alive(self.session, self.robot, self.service))
 
     def publish(self, robot: str, payload: bytes) -> None:
         self.pubs.put(self.out_key(robot), payload)
+
+    def forget(self, robot: str) -> None:
+        """A forgotten robot: its pending input and its publisher go."""
+        self.sub.slots.discard(robot)
+        self.pubs.forget(self.out_key(robot))
 
     def loop(self, stop: threading.Event, handle: Callable[[str, bytes, int], Any], *,
              tick: Callable[[], Any] | None = None,

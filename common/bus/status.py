@@ -46,9 +46,17 @@ def declare_status(session: zenoh.Session, key: str, counters: Counters,
     return session.declare_queryable(key, on_query)
 
 
+def instance_id(session: zenoh.Session) -> str:
+    """This process's instance id in its token keys: its Zenoh session id (hex)."""
+    return str(session.info.zid())
+
+
 def declare_alive(session: zenoh.Session, robot: str, service: str) -> zenoh.LivelinessToken:
-    """The liveliness token ``stereonav/<robot>/alive/<service>`` (``robot`` may be ``*``)."""
-    return session.liveliness().declare_token(keys.alive_key(robot, service))
+    """The liveliness token ``stereonav/<robot>/alive/<service>/<instance>`` (``robot``
+    may be ``*``): a key of its own, so a watcher sees this process go away whatever else
+    declares a token for the same service (Zenoh merges tokens of one key)."""
+    return session.liveliness().declare_token(
+        keys.alive_key(robot, service, instance_id(session)))
 
 
 def query_status(session: zenoh.Session, robot: str = "*", service: str = "*",
@@ -67,13 +75,14 @@ def query_status(session: zenoh.Session, robot: str = "*", service: str = "*",
 
 def wait_alive(session: zenoh.Session, tokens: Iterable[str], timeout: float = 10.0,
                stop: threading.Event | None = None) -> set[str]:
-    """Wait until every liveliness key in ``tokens`` is alive; returns those still missing
-    after ``timeout`` (empty set: all up). A token with ``*`` for robot counts for any."""
+    """Wait until every liveliness key in ``tokens`` (``stereonav/<robot>/alive/<service>``)
+    is alive, by any instance; returns those still missing after ``timeout`` (empty set:
+    all up). A token with ``*`` for robot counts for any."""
     wanted = set(tokens)
     deadline = time.monotonic() + timeout
     while True:
-        alive = {str(r.ok.key_expr) for r in session.liveliness().get(
-            f"{keys.PREFIX}/*/{keys.ALIVE}/*", timeout=1.0) if r.ok is not None}
+        alive = {keys.service_token(str(r.ok.key_expr)) for r in session.liveliness().get(
+            keys.alive_pattern(), timeout=1.0) if r.ok is not None}
         missing = {t for t in wanted if t not in alive and not _covered(t, alive)}
         if not missing or time.monotonic() >= deadline:
             return missing

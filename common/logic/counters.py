@@ -45,6 +45,11 @@ class Counters:
             if robot is not None:
                 self.robots[robot] = self.robots.get(robot, 0) + 1
 
+    def forget(self, robot: str) -> None:
+        """A many-robot service forgot ``robot``: it leaves ``robots``."""
+        with self._lock:
+            self.robots.pop(robot, None)
+
     def on_dropped(self, n: int = 1) -> None:
         with self._lock:
             self.dropped += n

@@ -1,4 +1,5 @@
-"""The decide service's fail-safe: stale robots get ``stop`` 20 times a second."""
+"""The decide service's fail-safe: old data never steers, stale robots get ``stop`` 20
+times a second."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 from stereonav.common.logic.errors import PipelineError
+from stereonav.common.wire.errors import MessageError
 
 log = logging.getLogger(__name__)
 
@@ -17,6 +19,14 @@ log = logging.getLogger(__name__)
 #: how often the fail-safe repeats ``stop`` for a stale robot (20 a second)
 STOP_PERIOD_S = 0.05
 DEFAULT_STALE_MS = 500.0
+#: how far in the future (camera clock ahead of decide's) a stamp may be: synchronised
+#: clocks (chrony/NTP) agree to a few ms on a LAN; 250 ms leaves room for a Wi-Fi-synced
+#: robot and still refuses a map from an unsynchronised one
+DEFAULT_MAX_SKEW_MS = 250.0
+#: reasons a well-formed map is refused (counted under ``rejected`` in decide's status)
+STALE_STAMP = "stale_stamp"       # captured longer ago than --max-age-ms (or stamped 0)
+FUTURE_STAMP = "future_stamp"     # stamped more than --max-skew-ms ahead of decide's clock
+OLD_SEQ = "old_seq"               # seq not above the last accepted one, stamp not newer
 
 
 # --------------------------------------------------------------------------- fail-safe
@@ -30,26 +40,43 @@ class _RobotState:
     lost_reason: str = ""        # non-empty: its disparity service's token went away
     lost_wall_ns: int = 0        # when it went away (wall clock, as receive times)
     last_stop: float = -math.inf
+    watched: bool = False        # never forgotten (a fixed --robot, the --robots list)
 
 
 class FailSafe:
     """Per-robot stale detection for the decide service.
 
     A robot is *stale* when no disparity arrived for ``stale_ms``, or when the liveliness
-    token of the disparity service serving it disappeared (``lost``). While stale,
-    :meth:`due` returns it every ``period_s`` (the caller publishes ``stop``). Input
-    (:meth:`seen`) or the token coming back (:meth:`regained`) ends it.
+    token of a disparity service serving it disappeared (``lost``). While stale,
+    :meth:`due` returns it every ``period_s`` (the caller publishes ``stop``). Only input
+    (:meth:`seen`) received after the loss ends it.
+
+    Old data never steers: :meth:`check` refuses a map captured more than ``max_age_ms``
+    ago (default ``stale_ms``) or stamped more than ``max_skew_ms`` in the future, both by
+    its ``stamp_ns`` against the wall clock, and a map whose ``seq`` is not above the
+    robot's last accepted one unless its stamp is newer (a restarted camera counts from 0
+    again, with new stamps; a replay or a duplicate has the old stamp).
 
     Robots are tracked once seen; ``watch(robot)`` tracks one from the start (a service
-    with a fixed robot id says stop when nothing has ever arrived).
+    with a fixed robot id says stop when nothing has ever arrived) and for good; others are
+    forgotten ``forget_s`` after their stop episode began (:meth:`forget_silent`).
     """
 
     def __init__(self, stale_ms: float = DEFAULT_STALE_MS, period_s: float = STOP_PERIOD_S,
                  clock: Callable[[], float] = time.monotonic,
-                 wall: Callable[[], int] = time.time_ns) -> None:
+                 wall: Callable[[], int] = time.time_ns, *, max_age_ms: float | None = None,
+                 max_skew_ms: float = DEFAULT_MAX_SKEW_MS,
+                 forget_s: float | None = None) -> None:
         if not stale_ms > 0:
             raise PipelineError(f"--stale-ms must be > 0, got {stale_ms}")
+        if max_age_ms is not None and not max_age_ms > 0:
+            raise PipelineError(f"--max-age-ms must be > 0, got {max_age_ms}")
+        if not max_skew_ms >= 0:
+            raise PipelineError(f"--max-skew-ms must be >= 0, got {max_skew_ms}")
         self.stale_s = stale_ms / 1e3
+        self.max_age_ns = int((stale_ms if max_age_ms is None else max_age_ms) * 1e6)
+        self.max_skew_ns = int(max_skew_ms * 1e6)
+        self.forget_s = forget_s
         self.period_s = period_s
         self._clock = clock
         self._wall = wall
@@ -58,7 +85,29 @@ class FailSafe:
 
     def watch(self, robot: str) -> None:
         with self._lock:
-            self._robots.setdefault(robot, _RobotState(self._clock(), False))
+            self._robots.setdefault(robot, _RobotState(self._clock(), False)).watched = True
+
+    def check(self, robot: str, seq: int, stamp_ns: int) -> None:
+        """Refuse a map that must not steer: MessageError ``stale_stamp``, ``future_stamp``
+        or ``old_seq`` (the caller counts it; the robot's fail-safe goes on as if nothing
+        had arrived)."""
+        now = self._wall()
+        age_ns = now - stamp_ns
+        if age_ns > self.max_age_ns:
+            raise MessageError(STALE_STAMP, f"map seq {seq} of {robot} was captured "
+                                            f"{age_ns / 1e6:.0f} ms ago (limit "
+                                            f"{self.max_age_ns / 1e6:g} ms)")
+        if -age_ns > self.max_skew_ns:
+            raise MessageError(FUTURE_STAMP, f"map seq {seq} of {robot} is stamped "
+                                             f"{-age_ns / 1e6:.0f} ms in the future (clock "
+                                             f"skew allowed {self.max_skew_ns / 1e6:g} ms: "
+                                             "are the clocks synchronised?)")
+        with self._lock:
+            state = self._robots.get(robot)
+            if (state is not None and state.ever_input and seq <= state.seq
+                    and stamp_ns <= (state.stamp_ns or 0)):
+                raise MessageError(OLD_SEQ, f"map seq {seq} of {robot} is not newer than "
+                                            f"seq {state.seq} (a replay or a duplicate)")
 
     def seen(self, robot: str, seq: int = 0, stamp_ns: int | None = None,
              received_ns: int | None = None) -> bool:
@@ -96,14 +145,24 @@ class FailSafe:
                 self._robots[name].last_stop = -math.inf
             return names
 
-    def regained(self, robots: Iterable[str] | None) -> None:
+    def forget_silent(self) -> list[str]:
+        """Forget the robots (not watched) whose last input is older than ``stale_ms`` +
+        ``forget_s``: their stop episode has lasted ``forget_s``. Returns them."""
+        if self.forget_s is None:
+            return []
+        limit = self._clock() - self.stale_s - self.forget_s
         with self._lock:
-            names = list(self._robots) if robots is None else list(robots)
-            for name in names:
-                state = self._robots.get(name)
-                if state is not None:
-                    # still stale by the timer until a disparity actually arrives
-                    state.lost_reason = ""
+            gone = [r for r, st in self._robots.items()
+                    if not st.watched and st.last_input < limit]
+            for robot in gone:
+                del self._robots[robot]
+        return gone
+
+    def forget(self, robot: str) -> None:
+        with self._lock:
+            state = self._robots.get(robot)
+            if state is not None and not state.watched:
+                del self._robots[robot]
 
     def _stale(self, state: _RobotState, now: float) -> bool:
         return bool(state.lost_reason) or now - state.last_input > self.stale_s

@@ -6,7 +6,8 @@ Every key is ``stereonav/<robot>/<topic>[/<service>]``:
 - ``stereonav/<robot>/disparity``           disparity maps (disparity -> decide)
 - ``stereonav/<robot>/direction``           decisions (decide -> drive, or the robot)
 - ``stereonav/<robot>/cmd_vel``             velocity commands (drive -> the robot's base)
-- ``stereonav/<robot>/alive/<service>``     liveliness token of a running service
+- ``stereonav/<robot>/alive/<service>/<instance>``  liveliness token of a running service
+  (``<instance>``: its Zenoh session id, so two processes never share a token key)
 - ``stereonav/<robot>/status/<service>``    queryable answering the service's JSON status
 
 A robot id (and a service name) is one key chunk: 1 to 64 characters of ``A-Z a-z 0-9 _ -``.
@@ -93,10 +94,32 @@ def cmd_vel_key(robot: str) -> str:
     return topic_key(robot, CMD_VEL)
 
 
-def alive_key(robot: str, service: str) -> str:
-    """``stereonav/<robot>/alive/<service>``; either may be ``*`` (liveliness subscribers)."""
-    return (f"{PREFIX}/{validate_robot(robot, allow_wildcard=True)}/{ALIVE}/"
-            f"{validate_service(service, allow_wildcard=True)}")
+def alive_key(robot: str, service: str, instance: str | None = None) -> str:
+    """``stereonav/<robot>/alive/<service>`` (either may be ``*``), or with ``instance`` the
+    token key of one process: ``stereonav/<robot>/alive/<service>/<instance>``. Liveliness
+    subscribers and queriers use :func:`alive_pattern`, which matches both."""
+    key = (f"{PREFIX}/{validate_robot(robot, allow_wildcard=True)}/{ALIVE}/"
+           f"{validate_service(service, allow_wildcard=True)}")
+    if instance is None:
+        return key
+    if not isinstance(instance, str) or not _ID.fullmatch(instance):
+        raise KeyExprError(f"bad instance id {instance!r}: use 1 to {MAX_ID_LENGTH} "
+                           "characters of A-Z a-z 0-9 _ -")
+    return f"{key}/{instance}"
+
+
+def alive_pattern(robot: str = WILDCARD, service: str = WILDCARD) -> str:
+    """``stereonav/<robot>/alive/<service>/**``: every token of that service, each
+    instance's (and a token without an instance, as older versions declared)."""
+    return f"{alive_key(robot, service)}/**"
+
+
+def service_token(key: str) -> str:
+    """The alive key without its instance: ``stereonav/<robot>/alive/<service>``."""
+    parts = _parts(key)
+    if parts[2] != ALIVE:
+        raise KeyExprError(f"not an alive key: {key!r}")
+    return "/".join(parts[:4])
 
 
 def status_key(robot: str, service: str) -> str:
@@ -110,7 +133,8 @@ def _parts(key: str) -> list[str]:
     ok = (
         len(parts) >= 3 and parts[0] == PREFIX
         and ((len(parts) == 3 and parts[2] in TOPICS)
-             or (len(parts) == 4 and parts[2] in (ALIVE, STATUS) and parts[3] != ""))
+             or (len(parts) == 4 and parts[2] in (ALIVE, STATUS) and parts[3] != "")
+             or (len(parts) == 5 and parts[2] == ALIVE and "" not in parts[3:]))
     )
     if not ok:
         raise KeyExprError(f"not a stereonav key: {key!r} (expected {PREFIX}/<robot>/<topic>)")
@@ -132,6 +156,6 @@ def topic_of(key: str) -> str:
 def service_of(key: str) -> str:
     """The ``<service>`` chunk of an alive or status key (ValueError for other keys)."""
     parts = _parts(key)
-    if len(parts) != 4:
+    if len(parts) < 4:
         raise KeyExprError(f"not an alive/status key: {key!r}")
     return validate_service(parts[3])

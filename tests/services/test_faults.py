@@ -118,12 +118,12 @@ class AliveEvents:
         self.events: list[tuple[float, str, str]] = []
         self._cond = threading.Condition()
         self._sub = session.liveliness().declare_subscriber(
-            keys.alive_key(ROBOT, "*"), self._on, history=True)
+            keys.alive_pattern(ROBOT), self._on, history=True)
 
     def _on(self, sample: zenoh.Sample) -> None:
         kind = "put" if sample.kind == zenoh.SampleKind.PUT else "delete"
         with self._cond:
-            self.events.append((time.monotonic(), str(sample.key_expr).rsplit("/", 1)[1],
+            self.events.append((time.monotonic(), keys.service_of(str(sample.key_expr)),
                                 kind))
             self._cond.notify_all()
 

@@ -27,6 +27,7 @@ from typing import Any
 import zenoh
 
 from stereonav.common.logic.children import Child, free_port
+from stereonav.common.wire import keys
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -134,9 +135,10 @@ class Cluster:
         return self._session
 
     def alive(self, robot: str = "*", service: str = "*") -> set[str]:
-        replies = self.session.liveliness().get(f"stereonav/{robot}/alive/{service}",
+        """The alive keys ``stereonav/<robot>/alive/<service>`` (instances merged)."""
+        replies = self.session.liveliness().get(keys.alive_pattern(robot, service),
                                                 timeout=2.0)
-        return {str(r.ok.key_expr) for r in replies if r.ok is not None}
+        return {keys.service_token(str(r.ok.key_expr)) for r in replies if r.ok is not None}
 
     def wait_alive(self, robot: str, service: str, timeout: float = 30.0,
                    proc: Proc | None = None) -> None:

@@ -16,6 +16,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
+from stereonav.common.wire import keys
 from stereonav.tools import laptop
 from tests.conftest import free_port
 
@@ -62,8 +63,8 @@ def router() -> Iterator[tuple[int, zenoh.Session]]:
 
 
 def _alive(session: zenoh.Session) -> set[str]:
-    return {str(r.ok.key_expr).rsplit("/", 1)[1]
-            for r in session.liveliness().get("stereonav/*/alive/*", timeout=1.0)
+    return {keys.service_of(str(r.ok.key_expr))
+            for r in session.liveliness().get(keys.alive_pattern(), timeout=1.0)
             if r.ok is not None}
 
 

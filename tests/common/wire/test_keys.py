@@ -65,3 +65,18 @@ def test_robot_of_every_key():
 def test_robot_of_rejects_foreign_keys(bad):
     with pytest.raises(ValueError):
         keys.robot_of(bad)
+
+
+def test_each_instance_has_its_own_alive_key():
+    key = keys.alive_key("r1", "disparity", "3f5281b81a85a20e9b1e5a4e6b7ba7b6")
+    assert key == "stereonav/r1/alive/disparity/3f5281b81a85a20e9b1e5a4e6b7ba7b6"
+    assert (keys.robot_of(key), keys.service_of(key), keys.topic_of(key)) == (
+        "r1", "disparity", "alive")
+    assert keys.service_token(key) == "stereonav/r1/alive/disparity"
+    assert keys.service_token("stereonav/r1/alive/camera") == "stereonav/r1/alive/camera"
+    assert keys.alive_pattern("r1", "disparity") == "stereonav/r1/alive/disparity/**"
+    assert keys.alive_pattern() == "stereonav/*/alive/*/**"
+    with pytest.raises(keys.KeyExprError, match="instance"):
+        keys.alive_key("r1", "disparity", "a/b")
+    with pytest.raises(keys.KeyExprError):
+        keys.service_token("stereonav/r1/pair")
