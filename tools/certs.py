@@ -5,9 +5,12 @@
 writes ``ca.pem`` (+ ``ca.key``, keep it safe), ``<service>.pem`` / ``<service>.key`` and
 ``<service>.json5`` for every service. ``router.json5`` turns on TLS, mutual TLS and the
 access control (only ``camera`` puts on ``pair``, ``disparity`` on ``disparity``, ``decide``
-on ``direction``); each other ``<service>.json5`` connects to the router with that
-service's identity. Copy the folder to the robot (and the files a laptop needs to the
-laptop) and start each service with ``--config DIR/<service>.json5``. See docs/deploy.md.
+on ``direction``; each service alone declares its liveliness token and answers its status);
+each other ``<service>.json5`` connects to the router with that service's identity. With
+``--install-dir DIR`` the configs point at DIR and the files the target machine needs
+(``ca.pem`` and each service's ``.pem``, ``.key``, ``.json5``, never ``ca.key``) go to
+``OUT_DIR/install/``, the folder to copy. Start each service with ``--config
+DIR/<service>.json5``. See docs/deploy.md.
 """
 
 from __future__ import annotations
@@ -64,7 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--install-dir", metavar="DIR",
                         help="absolute folder the files will be copied to on the target "
                              "machine (e.g. /etc/stereonav/certs); the configs point there "
-                             "(default: OUT_DIR)")
+                             "and what that machine needs (not ca.key) is written to "
+                             "OUT_DIR/install/ (default: OUT_DIR, for this machine)")
     parser.add_argument("--force", action="store_true", help="overwrite existing files")
     parser.add_argument("-v", "--verbose", action="count", default=0)
     return parser
@@ -95,9 +99,14 @@ def _main(args: argparse.Namespace) -> int:
     for name, (cert, key) in pki.certs.items():
         print(f"  {name:<{width}}  {cert.name}  {key.name}  {pki.configs[name].name}")
     if args.install_dir:
-        # the configs name files under --install-dir: they work once copied there
-        print(f"Copy {args.out_dir}/ to {args.install_dir}/ on the target machine, then start "
-              "each service with its config, e.g.:")
+        # the configs name files under --install-dir: they work once copied there; the
+        # bundle holds only what the machine needs (never ca.key)
+        files = pki.bundle_files()
+        print(f"Copy the {len(files)} files in {pki.bundle}/ (ca.pem and each service's "
+              f".pem, .key, .json5; not the CA's private key) to {args.install_dir}/ on the "
+              f"target machine, e.g.:\n"
+              f"  scp {pki.bundle}/* HOST:{args.install_dir}/\n"
+              "then start each service with its config, e.g.:")
     else:
         print("Start each service with its config, e.g.:")
     for name in ("router", "camera", "disparity", "decide"):

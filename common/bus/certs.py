@@ -45,13 +45,26 @@ _HOST_RE = re.compile(r"^(?=.{1,253}$)[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])
 
 @dataclass(frozen=True)
 class Pki:
-    """Where ``create_pki`` put things (absolute paths)."""
+    """Where ``create_pki`` put things (absolute paths).
+
+    ``bundle`` is the folder of what the target machine needs: ``OUT_DIR/install`` with
+    ``--install-dir`` (the CA certificate and each service's certificate, key and config,
+    never the CA's key), else ``OUT_DIR`` itself.
+    """
 
     out_dir: Path
     ca_cert: Path
     ca_key: Path
     certs: dict[str, tuple[Path, Path]]  # service -> (certificate, private key)
     configs: dict[str, Path]  # service -> Zenoh JSON5 config
+    bundle: Path
+
+    def bundle_files(self) -> list[Path]:
+        """The files of ``bundle`` this run wrote: ca.pem, then per service .pem .key .json5."""
+        files = [self.bundle / "ca.pem"]
+        for name, (cert, key) in self.certs.items():
+            files += [cert, key, self.configs[name]]
+        return files
 
 
 def validate_services(services: Iterable[str]) -> tuple[str, ...]:
@@ -411,7 +424,10 @@ def create_pki(out_dir: str | os.PathLike[str], *,
     instead of a new one (to add a service later). Refuses to overwrite existing files
     unless ``force``. Paths inside the configs are absolute: ``out_dir``, or ``install_dir``
     when the files will be copied there on another machine (e.g. /etc/stereonav/certs on
-    the robot). The service configs connect to ``connect`` (default ``tls/<first host>:7447``).
+    the robot): then the machine's files (ca.pem and the services' .pem, .key, .json5) go
+    to ``out_dir/install/``, the folder to copy, and the CA (ca.pem, ca.key) stays in
+    ``out_dir``. The service configs connect to ``connect`` (default
+    ``tls/<first host>:7447``).
     """
     names = validate_services(services)
     host_names = validate_hosts(hosts)
@@ -423,7 +439,9 @@ def create_pki(out_dir: str | os.PathLike[str], *,
     base = Path(install_dir).expanduser() if install_dir is not None else out
     if not base.is_absolute():
         raise CertError(f"--install-dir must be an absolute path, got {install_dir}")
-    targets = [out / f"{n}{ext}" for n in names for ext in (".pem", ".key", ".json5")]
+    bundle = out / "install" if install_dir is not None else out
+    targets = [bundle / f"{n}{ext}" for n in names for ext in (".pem", ".key", ".json5")]
+    targets.append(bundle / "ca.pem")
     if ca_dir is None:
         targets += [out / "ca.pem", out / "ca.key"]
     if not force:
@@ -446,12 +464,14 @@ def create_pki(out_dir: str | os.PathLike[str], *,
         if ca_cert.parent != out:
             _write(out / "ca.pem", ca_cert_pem)
             ca_cert = out / "ca.pem"
+    if bundle != out:
+        _write(bundle / "ca.pem", ca_cert_pem)   # the certificate only: ca.key stays in out
 
     certs: dict[str, tuple[Path, Path]] = {}
     for name in names:
         cert_pem, key_pem = make_cert(ca_cert_pem, ca_key_pem, name,
                                       hosts=host_names if name == "router" else (), days=days)
-        cert_path, key_path = out / f"{name}.pem", out / f"{name}.key"
+        cert_path, key_path = bundle / f"{name}.pem", bundle / f"{name}.key"
         _write(cert_path, cert_pem)
         _write(key_path, key_pem, private=True)
         certs[name] = (cert_path, key_path)
@@ -459,11 +479,11 @@ def create_pki(out_dir: str | os.PathLike[str], *,
     rendered = render_configs(base, names, connect=connect or (f"tls/{host_names[0]}:7447",),
                               listen=listen, ca=base / "ca.pem")
     for name, text in rendered.items():
-        config_path = out / f"{name}.json5"
+        config_path = bundle / f"{name}.json5"
         _write(config_path, text.encode())
         configs[name] = config_path
         log.info("wrote %s", config_path)
-    return Pki(out, ca_cert, ca_key, certs, configs)
+    return Pki(out, ca_cert, ca_key, certs, configs, bundle)
 
 
 def render_configs(cert_dir: str | os.PathLike[str], services: Sequence[str] = DEFAULT_SERVICES,

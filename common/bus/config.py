@@ -141,6 +141,22 @@ def _unset(conf: zenoh.Config, key: str, default: zenoh.Config) -> bool:
     return conf.get_json(key) == default.get_json(key)
 
 
+#: the file settings of Zenoh's TLS link (``transport/link/tls/<name>``)
+TLS_FILE_SETTINGS = ("root_ca_certificate", "listen_certificate", "listen_private_key",
+                     "connect_certificate", "connect_private_key")
+
+
+def _check_tls_files(conf: zenoh.Config, path: str) -> None:
+    """BusConfigError naming the first certificate or key file the config names that is
+    not there (Zenoh would otherwise retry the TLS link forever without a word)."""
+    for name in TLS_FILE_SETTINGS:
+        value = json.loads(conf.get_json(f"transport/link/tls/{name}") or "null")
+        if isinstance(value, str) and value and not os.path.isfile(value):
+            raise BusConfigError(
+                f"--config {path}: no such file {value} (transport/link/tls/{name}): copy "
+                "the files `stereonav certs` made there, or fix the path")
+
+
 def zenoh_config(mode: str | None = None, connect: Sequence[str] = (),
                  listen: Sequence[str] = (), config_file: str | None = None) -> zenoh.Config:
     """A ``zenoh.Config`` from the shared flags' values (``--mode``, ``--connect``,
@@ -152,7 +168,8 @@ def zenoh_config(mode: str | None = None, connect: Sequence[str] = (),
     lease (``transport/link/tx/lease``, ``.../keep_alive``), and multicast scouting off
     when there is something to connect to.
     ``mode`` forces a mode (the router passes ``"router"``). Raises BusConfigError, also for a
-    ``--connect`` / ``--listen`` endpoint that is not well formed (:func:`check_endpoint`).
+    ``--connect`` / ``--listen`` endpoint that is not well formed (:func:`check_endpoint`)
+    and for a certificate or key file the config names that does not exist.
     """
     default = zenoh.Config()
     path = config_file
@@ -164,6 +181,7 @@ def zenoh_config(mode: str | None = None, connect: Sequence[str] = (),
         except zenoh.ZError as exc:
             raise BusConfigError(f"--config {path}: not a usable zenoh config: "
                            f"{short_error(exc)}") from None
+        _check_tls_files(conf, path)
     else:
         conf = zenoh.Config()
 

@@ -124,16 +124,40 @@ def test_install_dir_is_where_the_configs_point(tmp_path: Path,
     out = tmp_path / "pki"
     assert cli.main(["certs", str(out), "--install-dir", "/etc/stereonav/certs"]) == 0
     printed = capsys.readouterr().out
-    assert f"Copy {out}/ to /etc/stereonav/certs/ on the target machine" in printed
+    bundle = out / "install"
+    assert (f"Copy the 16 files in {bundle}/ (ca.pem and each service's .pem, .key, .json5; "
+            f"not the CA's private key) to /etc/stereonav/certs/ on the target machine"
+            in printed)
+    assert f"scp {bundle}/* HOST:/etc/stereonav/certs/" in printed
     assert "stereonav router --config /etc/stereonav/certs/router.json5" in printed
     assert "stereonav decide --config /etc/stereonav/certs/decide.json5" in printed
+    # the CA stays where it was made; what is copied holds its certificate, never its key
+    assert {p.name for p in out.iterdir()} == {"ca.pem", "ca.key", "install"}
+    assert {p.name for p in bundle.iterdir()} == {"ca.pem"} | {
+        f"{n}{ext}" for n in certs.DEFAULT_SERVICES for ext in (".pem", ".key", ".json5")}
+    assert (bundle / "ca.pem").read_bytes() == (out / "ca.pem").read_bytes()
+    ca_key = (out / "ca.key").read_bytes()
+    assert not any(ca_key in f.read_bytes() for f in bundle.iterdir())
+    assert stat.S_IMODE((bundle / "camera.key").stat().st_mode) == 0o600
     # the same files as the shipped deploy/tls/ ones, apart from the connect endpoint
     for name in certs.DEFAULT_SERVICES:
-        text = (out / f"{name}.json5").read_text()
+        text = (bundle / f"{name}.json5").read_text()
         assert str(tmp_path) not in text
         assert text == certs.render_configs("/etc/stereonav/certs", connect=(
             "tls/localhost:7447",))[name]
     assert cli.main(["certs", str(tmp_path / "x"), "--install-dir", "relative/dir"]) == 2
+
+
+def test_install_dir_with_ca_dir_ships_no_ca_key(tmp_path: Path) -> None:
+    ca = tmp_path / "ca"
+    assert cli.main(["certs", str(ca), "--services", "router"]) == 0
+    out = tmp_path / "robot"
+    assert cli.main(["certs", str(out), "--services", "camera,disparity", "--ca-dir", str(ca),
+                     "--install-dir", "/etc/stereonav/certs"]) == 0
+    assert sorted(p.name for p in (out / "install").iterdir()) == [
+        "ca.pem", "camera.json5", "camera.key", "camera.pem", "disparity.json5",
+        "disparity.key", "disparity.pem"]
+    assert not list(out.rglob("ca.key"))
 
 
 def test_ca_dir_adds_a_service_signed_by_the_existing_ca(tmp_path: Path) -> None:

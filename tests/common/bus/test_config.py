@@ -114,6 +114,24 @@ def test_bad_config_and_endpoints_are_clear_errors(tmp_path):
     assert " at /" not in str(err.value)          # no Rust source location
 
 
+def test_missing_certificate_file_is_an_error_naming_it(tmp_path):
+    ca, cert = tmp_path / "ca.pem", tmp_path / "camera.pem"
+    ca.write_text("x")
+    path = tmp_path / "camera.json5"
+    path.write_text(json.dumps({"mode": "client", "transport": {"link": {"tls": {
+        "root_ca_certificate": str(ca), "connect_certificate": str(cert),
+        "connect_private_key": str(tmp_path / "camera.key")}}}}))
+    with pytest.raises(BusError) as err:
+        _conf("--config", str(path))
+    assert str(err.value) == (
+        f"--config {path}: no such file {cert} (transport/link/tls/connect_certificate): "
+        "copy the files `stereonav certs` made there, or fix the path")
+    assert err.value.exit_code == 2
+    cert.write_text("x")
+    (tmp_path / "camera.key").write_text("x")
+    assert _get(_conf("--config", str(path)), "mode") == "client"
+
+
 def test_robot_flag_is_validated():
     assert check_robot("r-1") == "r-1"
     assert check_robot("robot") == "robot"
