@@ -27,7 +27,7 @@ import os
 import struct
 import threading
 import time
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
@@ -44,20 +44,11 @@ from stereonav.common.wire import keys, messages
 
 log = logging.getLogger(__name__)
 
-KINDS: tuple[str, ...] = ("pair", "disparity", "direction")
+#: every message kind is recorded: pair, disparity, direction, cmd_vel
+KINDS: tuple[str, ...] = messages.KINDS
 MESSAGE_ENCODING = "msgpack"
 LIBRARY = "stereonav"
 
-_DECODERS: dict[str, Callable[[bytes], Any]] = {
-    "pair": messages.decode_pair,
-    "disparity": messages.decode_disparity,
-    "direction": messages.decode_direction,
-}
-_ENCODERS: dict[type, tuple[str, Callable[[Any], bytes]]] = {
-    messages.Pair: ("pair", messages.encode_pair),
-    messages.Disparity: ("disparity", messages.encode_disparity),
-    messages.Direction: ("direction", messages.encode_direction),
-}
 
 
 def _decompression_errors() -> tuple[type[Exception], ...]:
@@ -184,10 +175,10 @@ class Recorder:
         """
         kind = kind_of_key(key)
         if kind is None:
-            raise RecordingError(f"not a pair/disparity/direction key: {key!r}")
+            raise RecordingError(f"not a stereonav data key ({', '.join(KINDS)}): {key!r}")
         log_time_ns = time.time_ns() if log_time_ns is None else int(log_time_ns)
         try:
-            msg = _DECODERS[kind](payload)
+            msg = messages.decode(kind, payload)
         except messages.MessageError as exc:
             with self._lock:
                 self.stats.rejected[exc.reason] = self.stats.rejected.get(exc.reason, 0) + 1
@@ -218,13 +209,12 @@ class Recorder:
                       log_time_ns: int | None = None) -> None:
         """Encode a Pair/Disparity/Direction and write it (on its robot's key by default)."""
         try:
-            kind, encode = _ENCODERS[type(msg)]
-        except KeyError:
+            kind = messages.kind_of(msg)
+        except TypeError:
             raise RecordingError(f"cannot record a {type(msg).__name__}") from None
         if key is None:
-            key = {"pair": keys.pair_key, "disparity": keys.disparity_key,
-                   "direction": keys.direction_key}[kind](msg.robot)
-        self.write(key, encode(msg), log_time_ns=log_time_ns)
+            key = keys.topic_key(msg.robot, kind)
+        self.write(key, messages.encode(msg), log_time_ns=log_time_ns)
 
     def close(self) -> None:
         """Finish the file (last chunk, summary, indexes) and close it. Idempotent."""
@@ -271,7 +261,7 @@ class RecordedMessage:
 
     def decode(self) -> Any:
         """The decoded Pair / Disparity / Direction (raises messages.MessageError)."""
-        return _DECODERS[self.kind](self.data)
+        return messages.decode(self.kind, self.data)
 
 
 _SCHEMA_KINDS = {messages.schema_name(kind): kind for kind in KINDS}

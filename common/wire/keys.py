@@ -62,10 +62,6 @@ def validate_service(service: str, allow_wildcard: bool = False) -> str:
     return service
 
 
-#: the data topics, one per message kind
-TOPICS = (PAIR, DISPARITY, DIRECTION, CMD_VEL)
-
-
 def topic_key(robot: str, topic: str) -> str:
     """``stereonav/<robot>/<topic>`` for a data topic (``pair``, ``disparity``,
     ``direction``, ``cmd_vel``); ``robot`` may be ``*`` (subscribers)."""

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import base64
 import json
 import os
 import signal
@@ -23,6 +22,7 @@ from stereonav.common.media.recording import Recording
 from stereonav.common.wire import keys, messages
 from stereonav.tools import record
 from tests.conftest import free_port
+from tests.support.foxglove import decode_compressed_image
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -158,13 +158,12 @@ def test_record_every_robot_until_sigint(router: tuple[zenoh.Session, int],
         assert summary is not None
         by_topic = {c.topic: c for c in summary.channels.values()}
         left = by_topic["foxglove/r1/left"]
-        assert left.message_encoding == "json"
+        assert left.message_encoding == "protobuf"
         schema = summary.schemas[left.schema_id]
-        assert (schema.name, schema.encoding) == ("foxglove.CompressedImage", "jsonschema")
+        assert (schema.name, schema.encoding) == ("foxglove.CompressedImage", "protobuf")
         _, _, msg = next(reader.iter_messages(topics=["foxglove/r1/disparity"]))
-        body = json.loads(msg.data)
-        img = cv2.imdecode(np.frombuffer(base64.b64decode(body["data"]), np.uint8),
-                           cv2.IMREAD_COLOR)
+        body = decode_compressed_image(msg.data)
+        img = cv2.imdecode(np.frombuffer(body["data"], np.uint8), cv2.IMREAD_COLOR)
         assert img.shape == (60, 80, 3)
 
 

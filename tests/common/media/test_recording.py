@@ -73,7 +73,8 @@ def test_round_trip_keeps_payloads_times_and_channels(tmp_path: Path) -> None:
         assert infos[keys.pair_key("r1")].schema_name == "stereonav.Pair.v1"
         assert infos[keys.disparity_key("r1")].schema_name == "stereonav.Disparity.v1"
         assert infos[keys.direction_key("r1")].schema_name == "stereonav.Direction.v1"
-        for kind in recording.KINDS:
+        assert "cmd_vel" in recording.KINDS          # recorded too, when on the bus
+        for kind in ("pair", "disparity", "direction"):
             info = infos[f"stereonav/r1/{kind}"]
             assert (info.kind, info.robot, info.count) == (kind, "r1", 5)
             assert info.message_encoding == "msgpack" and info.schema_encoding == ""
