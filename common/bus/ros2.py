@@ -7,6 +7,7 @@ like any ROS publisher, and the stereo image subscription behind
 from __future__ import annotations
 
 import argparse
+import functools
 import logging
 import threading
 import time
@@ -182,8 +183,7 @@ class Ros2StereoSource:
         for name, key in self.keys().items():
             side, what = name.split("/")
             handler = self._on_image if what == "image" else self._on_info
-            self._owned.append(session.declare_subscriber(
-                key, lambda sample, side=side, handler=handler: handler(side, sample)))
+            self._owned.append(session.declare_subscriber(key, functools.partial(handler, side)))
             rtype = cdr.IMAGE if what == "image" else cdr.CAMERA_INFO
             tokens.append(rz.entity_token(node, SUBSCRIPTION_IDS[name], rz.SUBSCRIPTION,
                                           topics[name], rtype.dds_name, rtype.type_hash,
