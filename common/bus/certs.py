@@ -441,7 +441,8 @@ def create_pki(out_dir: str | os.PathLike[str], *,
         raise CertError(f"--install-dir must be an absolute path, got {install_dir}")
     bundle = out / "install" if install_dir is not None else out
     targets = [bundle / f"{n}{ext}" for n in names for ext in (".pem", ".key", ".json5")]
-    targets.append(bundle / "ca.pem")
+    if bundle != out:
+        targets.append(bundle / "ca.pem")
     if ca_dir is None:
         targets += [out / "ca.pem", out / "ca.key"]
     if not force:
