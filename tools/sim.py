@@ -211,8 +211,9 @@ class ServiceRig:
                     raise SimError(f"{child.name} exited early (exit {child.popen.returncode})"
                                    f":\n{child.text()[-2000:]}")
         if missing:
+            logs = "".join(f"\n----- {c.name}\n{c.text()[-1500:]}" for c in self.children)
             raise SimError(f"services not up after {STARTUP_TIMEOUT_S:g} s: "
-                           f"{', '.join(sorted(missing))}")
+                           f"{', '.join(sorted(missing))}{logs}")
 
     def link(self, world: World, recorder: Recorder | None = None, base_seq: int = 0
              ) -> BusLink:
@@ -234,6 +235,7 @@ class ServiceRig:
             self.session.close()
             self.session = None
         stop_all(self.children)
+        self.children = []
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
                  tb: TracebackType | None) -> None:

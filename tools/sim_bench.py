@@ -16,12 +16,14 @@ import json
 import logging
 import sys
 import tempfile
+from contextlib import closing
 from pathlib import Path
 from statistics import fmean
 from typing import Any, TextIO
 
 from stereonav.common.errors import UsageError
 from stereonav.common.logic.process import install_stop_handlers, run_main, setup_logging
+from stereonav.common.sim.errors import SimError
 from stereonav.common.sim.run import SimParams, Summary
 from stereonav.common.sim.world import World, random_world
 from stereonav.tools.sim import Config, ServiceRig, run_world
@@ -90,6 +92,16 @@ def table(rows: dict[str, dict[str, float]]) -> list[str]:
     return lines
 
 
+def _start(rig: ServiceRig) -> ServiceRig:
+    """The rig started; a start that fails (e.g. the machine too busy for the services to
+    come up in time) is tried once more before the bench gives up."""
+    try:
+        return rig.__enter__()
+    except SimError as exc:
+        log.warning("services did not start (%s); trying once more", exc)
+        return rig.__enter__()
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose, default=logging.WARNING)
@@ -114,7 +126,8 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
             log_dir = Path(args.log_dir or tmp) / name
             log_dir.mkdir(parents=True, exist_ok=True)
             runs: list[Summary] = []
-            with ServiceRig(args.robot, CONFIGS[name], log_dir, stop=stop) as rig:
+            with closing(_start(ServiceRig(args.robot, CONFIGS[name], log_dir, stop=stop))) \
+                    as rig:
                 base = 0
                 for i, world in enumerate(worlds):
                     if stop.is_set():
