@@ -5,7 +5,10 @@ loopback (a free port), waits for their liveliness tokens, replays the bundled s
 through the camera service, prints each decision as it arrives next to the sample's
 expected action, then a summary (frames decided vs sent, action agreement, latency
 p50/p99/max) and stops everything. Exit 0 when every frame got its expected decision,
-1 otherwise (the services' logs are printed then).
+1 otherwise (the services' logs are printed then). Ctrl-C, SIGTERM or a closed terminal
+(SIGHUP) stops it with the summary so far (exit 130); the children are in their own
+process groups and get SIGTERM from the kernel if the demo itself is killed (Linux), so
+none is left holding the port.
 """
 
 from __future__ import annotations
@@ -28,7 +31,12 @@ from stereonav.common.bus.status import wait_alive
 from stereonav.common.datasets import scenes
 from stereonav.common.errors import StereonavError, UsageError
 from stereonav.common.logic.children import Child, free_port, port_is_free, stop_all
-from stereonav.common.logic.process import install_stop_handlers, run_main, setup_logging
+from stereonav.common.logic.process import (
+    STOP_SIGNALS_WITH_HUP,
+    install_stop_handlers,
+    run_main,
+    setup_logging,
+)
 from stereonav.common.logic.stats import percentiles
 from stereonav.common.wire import keys, messages
 from stereonav.common.wire.messages import Direction, MessageError
@@ -88,15 +96,17 @@ def format_decision(d: Direction, expected: str | None) -> str:
             f"{d.latency_ms:6.1f} ms  {mark}")
 
 
-def summary(tally: Tally, sent: int) -> tuple[list[str], bool]:
+def summary(tally: Tally, sent: int | None) -> tuple[list[str], bool]:
+    """The summary lines and whether all went well; ``sent`` None: not known (yet)."""
     n = len(tally.expected)
     got = tally.decisions
     agree = sum(1 for seq, d in got.items()
                 if seq < n and d.action == tally.expected[seq])
     lat = percentiles([d.latency_ms for d in got.values()])
     lines = [
-        f"frames sent {sent}, decided {len(got)} of {n}; actions agree with the sample's "
-        f"expected actions: {agree}/{n}",
+        ("" if sent is None else f"frames sent {sent}, ")
+        + f"decided {len(got)} of {n}; actions agree with the sample's expected actions: "
+        f"{agree}/{n}",
     ]
     if got:
         lines.append(f"latency capture -> decision (ms): p50 {lat['p50']:.1f}  "
@@ -117,6 +127,15 @@ def run(args: argparse.Namespace, log_dir: Path, out: TextIO, stop: threading.Ev
     def remaining() -> float:
         return args.timeout - (time.monotonic() - started)
 
+    def interrupted() -> int:
+        """Stopped by a signal: what was decided so far, then 130."""
+        with tally.lock:
+            lines, _ = summary(tally, None)
+        print(f"stereonav demo: interrupted; so far {lines[0]}", file=out, flush=True)
+        for line in lines[1:]:
+            print(line, file=out, flush=True)
+        return 130
+
     def fail(message: str) -> int:
         print(f"stereonav demo: {message}", file=sys.stderr)
         for child in children:
@@ -128,13 +147,16 @@ def run(args: argparse.Namespace, log_dir: Path, out: TextIO, stop: threading.Ev
     session = None
     sub = None
     try:
-        router = Child("router", ["--listen", endpoint], log_dir)
+        router = Child("router", ["--listen", endpoint], log_dir, new_group=True,
+                       die_with_parent=True)
         children.append(router)
         for name in SERVICES:
-            children.append(Child(name, ["--connect", endpoint, "--robot", ROBOT], log_dir))
+            children.append(Child(name, ["--connect", endpoint, "--robot", ROBOT], log_dir,
+                                  new_group=True, die_with_parent=True))
         session = open_session(conf, stop, what="demo", timeout=remaining())
         if session is None:
-            return 130 if stop.is_set() else fail(f"router did not come up on {endpoint}")
+            return interrupted() if stop.is_set() else fail(
+                f"router did not come up on {endpoint}")
 
         def on_direction(sample: object) -> None:
             try:
@@ -156,7 +178,7 @@ def run(args: argparse.Namespace, log_dir: Path, out: TextIO, stop: threading.Ev
             missing = wait_alive(session, tokens, timeout=max(1.0, remaining()),
                                      stop=stop)
         if stop.is_set():
-            return 130
+            return interrupted()
         if missing:
             return fail(f"services not up in time: {', '.join(sorted(missing))}")
         for child in children:
@@ -169,7 +191,8 @@ def run(args: argparse.Namespace, log_dir: Path, out: TextIO, stop: threading.Ev
             print(f"  {'seq':>4}  {'action':<8} {'angle':>10}  {'indicator':<9}  "
                   f"{'T_L   T_C   T_R':>19}    {'latency':>7}  check", file=out, flush=True)
         camera = Child("camera", ["--connect", endpoint, "--robot", ROBOT, "--source",
-                                  "sample", "--fps", f"{args.fps:g}"], log_dir)
+                                  "sample", "--fps", f"{args.fps:g}"], log_dir,
+                       new_group=True, die_with_parent=True)
         children.append(camera)
         def drain(wait: float) -> None:
             try:
@@ -187,7 +210,8 @@ def run(args: argparse.Namespace, log_dir: Path, out: TextIO, stop: threading.Ev
         while camera.alive() and not stop.is_set() and remaining() > 0:
             drain(0.05)
         if stop.is_set():
-            return 130
+            drain(0.01)
+            return interrupted()
         if camera.alive():
             return fail(f"timed out after {args.timeout:g} s (replay not finished)")
         if camera.popen.returncode != 0:
@@ -242,7 +266,7 @@ def _main(args: argparse.Namespace) -> int:
         scenes.sample_dir()
     except scenes.SceneError as exc:     # a broken install, not the user's input
         raise StereonavError(str(exc)) from None
-    stop = install_stop_handlers()
+    stop = install_stop_handlers(signals=STOP_SIGNALS_WITH_HUP)
     try:
         if args.log_dir:
             log_dir = Path(args.log_dir)

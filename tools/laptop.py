@@ -6,7 +6,10 @@
 
 Starts ``decide`` (and ``disparity`` with ``--with-disparity``) as child processes, clients
 of the robot's router, and stops them together: Ctrl-C (or SIGTERM) stops every child; if
-one child exits on its own the others are stopped too and the exit code is 1. With
+one child exits on its own the others are stopped too and the exit code is 1. A closed
+terminal (SIGHUP) stops them the same way, and if the laptop process itself is killed
+(even SIGKILL) each child gets SIGTERM from the kernel (a parent-death signal, Linux) and
+stops: nothing is left running. With
 ``--certs DIR`` each child gets its own identity, ``DIR/<service>.json5`` as written by
 ``stereonav certs``. Each child prints ``started <service> pid=<pid>`` on start.
 """
@@ -23,7 +26,12 @@ from pathlib import Path
 
 from stereonav.common.errors import UsageError
 from stereonav.common.logic.children import Child, stop_all
-from stereonav.common.logic.process import install_stop_handlers, run_main, setup_logging
+from stereonav.common.logic.process import (
+    STOP_SIGNALS_WITH_HUP,
+    install_stop_handlers,
+    run_main,
+    setup_logging,
+)
 from stereonav.common.wire import keys
 
 log = logging.getLogger(__name__)
@@ -114,7 +122,7 @@ def run(planned: list[Planned], stop: threading.Event) -> int:
     children: list[Child] = []
     try:
         for item in planned:
-            child = Child(item.service, argv=item.argv, new_group=True)
+            child = Child(item.service, argv=item.argv, new_group=True, die_with_parent=True)
             children.append(child)
             print(f"started {child.name} pid={child.pid}", flush=True)
         while not stop.wait(0.1):
@@ -140,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(args: argparse.Namespace) -> int:
     children = plan(args)
-    stop = install_stop_handlers()
+    stop = install_stop_handlers(signals=STOP_SIGNALS_WITH_HUP)
     names = " and ".join(c.service for c in children)
     print(f"stereonav laptop: starting {names} (Ctrl-C stops them)", flush=True)
     return run(children, stop)

@@ -166,7 +166,7 @@ def zenoh_config(mode: str | None = None, connect: Sequence[str] = (),
     built-in value): connect retry every <= 250 ms forever (``connect/timeout_ms: -1``,
     ``exit_on_failure: false``), 2 s per attempt, lease 1000 ms with 4 keep-alives per
     lease (``transport/link/tx/lease``, ``.../keep_alive``), and multicast scouting off
-    when there is something to connect to.
+    when there is something to connect to, and for a router that listens on loopback only.
     ``mode`` forces a mode (the router passes ``"router"``). Raises BusConfigError, also for a
     ``--connect`` / ``--listen`` endpoint that is not well formed (:func:`check_endpoint`)
     and for a certificate or key file the config names that does not exist.
@@ -220,9 +220,17 @@ def zenoh_config(mode: str | None = None, connect: Sequence[str] = (),
         put("transport/link/tx/lease", LEASE_MS)
     if _unset(conf, "transport/link/tx/keep_alive", default):
         put("transport/link/tx/keep_alive", KEEP_ALIVE)
-    if has_connect and _unset(conf, "scouting/multicast/enabled", default):
-        put("scouting/multicast/enabled", False)
     effective = json.loads(conf.get_json("mode") or "null")
+    listening = json.loads(conf.get_json("listen/endpoints") or "[]")
+    if isinstance(listening, dict):
+        listening = listening.get("router", [])
+    loopback_router = (effective == "router" and isinstance(listening, list) and listening
+                       and all(isinstance(e, str) and _is_loopback_endpoint(e)
+                               for e in listening))
+    if (has_connect or loopback_router) and _unset(conf, "scouting/multicast/enabled", default):
+        # nothing to discover; a loopback-only router also opens no UDP socket on 0.0.0.0
+        # and joins no multicast group on the other interfaces
+        put("scouting/multicast/enabled", False)
     if (effective == "peer" and has_connect and not listen
             and _unset(conf, "listen/endpoints", default)
             and all(_is_loopback_endpoint(e) for e in endpoints if isinstance(e, str))):

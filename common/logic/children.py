@@ -3,22 +3,32 @@
 A :class:`Child` runs with its output in a log file; :func:`stop_all` stops a group,
 SIGTERM first and SIGKILL after a grace period. :func:`free_port` finds a free loopback
 port for a router.
+
+Children that must not outlive their parent (``die_with_parent``: those of ``stereonav
+laptop`` and ``stereonav demo``) get a parent-death signal, Linux's
+``prctl(PR_SET_PDEATHSIG, SIGTERM)``: when the parent dies by any signal, SIGKILL
+included, the kernel sends each child SIGTERM and it stops as on Ctrl-C. Elsewhere the
+option does nothing (the parent still stops its children on every signal it can catch).
 """
 
 from __future__ import annotations
 
+import ctypes
 import logging
 import os
 import signal
 import socket
 import subprocess
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
-__all__ = ["Child", "free_port", "port_is_free", "stop_all"]
+__all__ = ["Child", "free_port", "parent_death_hook", "port_is_free", "stop_all"]
 
 log = logging.getLogger(__name__)
+
+#: prctl(2) option: the signal this process gets when its parent thread dies
+PR_SET_PDEATHSIG = 1
 
 
 def free_port() -> int:
@@ -39,6 +49,34 @@ def port_is_free(port: int) -> bool:
     return True
 
 
+def parent_death_hook(sig: int = signal.SIGTERM) -> Callable[[], None] | None:
+    """A ``preexec_fn`` that asks Linux to send ``sig`` to the child when its parent dies;
+    None where there is no ``prctl`` (not Linux).
+
+    libc is looked up here, in the parent, so that the child between fork and exec only
+    makes the system call. If the parent is already gone by then, the child signals
+    itself. The kernel watches the *thread* that started the child: start such children
+    from a thread that lives as long as the parent (the main thread).
+    """
+    if not sys.platform.startswith("linux"):
+        return None
+    try:
+        prctl = ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):
+        return None
+    prctl.argtypes = [ctypes.c_int, ctypes.c_ulong, ctypes.c_ulong, ctypes.c_ulong,
+                      ctypes.c_ulong]
+    prctl.restype = ctypes.c_int
+    parent = os.getpid()
+
+    def hook() -> None:
+        prctl(PR_SET_PDEATHSIG, int(sig), 0, 0, 0)
+        if os.getppid() != parent:
+            os.kill(os.getpid(), sig)
+
+    return hook
+
+
 class Child:
     """A child process, started at once.
 
@@ -46,13 +84,14 @@ class Child:
     command. Its output (stdout + stderr) goes to ``log_path``, or ``log_dir/NAME.log``, or,
     with neither, to this process's own stdout and stderr. ``new_group``: the child gets a
     process group of its own, so a terminal's Ctrl-C reaches only the parent, which then
-    stops each child exactly once.
+    stops each child exactly once. ``die_with_parent``: the child gets SIGTERM when this
+    process dies, however (:func:`parent_death_hook`; Linux).
     """
 
     def __init__(self, name: str, args: Sequence[str] = (), log_dir: Path | None = None, *,
                  argv: Sequence[str] | None = None, log_path: Path | None = None,
                  env: dict[str, str] | None = None, cwd: Path | None = None,
-                 new_group: bool = False) -> None:
+                 new_group: bool = False, die_with_parent: bool = False) -> None:
         self.name = name
         self.argv = (list(argv) if argv is not None
                      else [sys.executable, "-m", "stereonav.tools.cli", name, *args])
@@ -64,7 +103,8 @@ class Child:
             env = {**os.environ, "PYTHONUNBUFFERED": "1"}
         self.popen = subprocess.Popen(
             self.argv, stdout=self._log, stderr=subprocess.STDOUT if self._log else None,
-            env=env, cwd=cwd, stdin=subprocess.DEVNULL, process_group=0 if new_group else None)
+            env=env, cwd=cwd, stdin=subprocess.DEVNULL, process_group=0 if new_group else None,
+            preexec_fn=parent_death_hook() if die_with_parent else None)
 
     @property
     def pid(self) -> int:

@@ -35,10 +35,16 @@ def setup_logging(verbose: int = 0, *, default: int = logging.INFO) -> None:
     logging.basicConfig(level=level, format=LOG_FORMAT)
 
 
+#: the signals of a command that owns children: a closed terminal (SIGHUP) stops it cleanly
+STOP_SIGNALS_WITH_HUP: tuple[int, ...] = (
+    signal.SIGINT, signal.SIGTERM, *([signal.SIGHUP] if hasattr(signal, "SIGHUP") else []))
+
+
 def install_stop_handlers(stop: threading.Event | None = None,
                           signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM),
                           ) -> threading.Event:
-    """SIGINT/SIGTERM set the returned Event (a second one exits at once, code 130).
+    """SIGINT/SIGTERM (or ``signals``) set the returned Event (a second one exits at once,
+    code 130). A SIGHUP that is ignored (``nohup``) stays ignored.
 
     Only from the main thread (Python's rule); elsewhere the Event is returned unhooked.
     """
@@ -53,6 +59,8 @@ def install_stop_handlers(stop: threading.Event | None = None,
         stop.set()
 
     for sig in signals:
+        if sig == getattr(signal, "SIGHUP", None) and signal.getsignal(sig) == signal.SIG_IGN:
+            continue
         signal.signal(sig, handler)
     return stop
 

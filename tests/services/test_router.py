@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import json
+import os
 import socket
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 import zenoh
@@ -135,3 +137,36 @@ def test_router_with_a_config_file_prints_the_files_endpoints(tmp_path, cluster)
     # and it is a working router: the test session connects through it
     assert cluster.alive() == set()
     assert proc.stop() == 0
+
+
+def _udp_sockets(pid: int) -> list[str]:
+    """``ADDRESS:PORT`` (hex, as /proc/net/udp* shows them) of every UDP socket of ``pid``."""
+    inodes = set()
+    for fd in Path(f"/proc/{pid}/fd").iterdir():
+        try:
+            target = os.readlink(fd)
+        except OSError:
+            continue
+        if target.startswith("socket:["):
+            inodes.add(target[8:-1])
+    found = []
+    for table in ("udp", "udp6"):
+        for line in Path(f"/proc/{pid}/net/{table}").read_text().splitlines()[1:]:
+            fields = line.split()
+            if fields[9] in inodes:
+                found.append(fields[1])
+    return found
+
+
+@pytest.mark.skipif(not Path("/proc/self/net/udp").exists(), reason="needs Linux /proc")
+def test_a_loopback_router_opens_no_udp_socket_for_scouting(cluster):
+    """Zenoh's multicast scouting binds UDP on 0.0.0.0 and joins 224.0.0.224 on the
+    machine's interfaces: a router told to listen on 127.0.0.1 only must do neither."""
+    proc = cluster.start_router()
+    assert f"listening on {cluster.endpoint}" in proc.log()
+    assert _udp_sockets(proc.pid) == []
+    # the check sees UDP sockets where there are some (ours, on loopback)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        port = sock.getsockname()[1]
+        assert f"0100007F:{port:04X}" in _udp_sockets(os.getpid())

@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import socket
 import subprocess
 import sys
+import time
+from pathlib import Path
 
 import pytest
 
 from stereonav.common.wire import messages
 from stereonav.tools import demo
+from tests.support import free_port
 
 
 def test_summary_counts_agreement_and_latency():
@@ -57,3 +62,82 @@ def test_demo_runs_from_another_folder_and_every_decision_agrees(tmp_path):
            "actions: 60/60" in lines
     assert any(ln.startswith("latency capture -> decision (ms): p50 ") for ln in lines)
     assert lines[-1] == "demo ok"
+
+
+def _children_of(pid: int) -> set[int]:
+    found = set()
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(") ", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if int(fields[1]) == pid:
+            found.add(int(stat.parent.name))
+    return found
+
+
+def _gone(pid: int) -> bool:
+    try:
+        text = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return True
+    return text.rsplit(") ", 1)[1].startswith("Z")     # a zombie is gone for our purpose
+
+
+def _wait(predicate, timeout: float) -> bool:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.05)
+    return True
+
+
+def _start_demo(tmp_path: Path) -> tuple[subprocess.Popen[str], int, set[int]]:
+    """The demo on a free port, once its router listens and its three first children run."""
+    port = free_port()
+    proc = subprocess.Popen([sys.executable, "-m", "stereonav.tools.cli", "demo", "--port",
+                             str(port), "--log-dir", str(tmp_path / "logs")],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    ok = _wait(lambda: not demo.port_is_free(port) and len(_children_of(proc.pid)) >= 3, 60)
+    children = _children_of(proc.pid)
+    if not ok:
+        proc.kill()
+        raise AssertionError(f"demo did not start its children: {proc.communicate()}")
+    return proc, port, children
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"),
+                    reason="the parent-death signal is Linux's prctl(PR_SET_PDEATHSIG)")
+def test_a_killed_demo_leaves_no_child_and_frees_its_port(tmp_path):
+    proc, port, children = _start_demo(tmp_path)
+    try:
+        proc.kill()
+        proc.wait(5)
+        assert _wait(lambda: all(_gone(pid) for pid in children), 10), children
+        assert _wait(lambda: demo.port_is_free(port), 5)
+    finally:
+        for pid in children:
+            if not _gone(pid):
+                os.kill(pid, signal.SIGKILL)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGHUP], ids=["SIGINT", "SIGHUP"])
+def test_ctrl_c_or_sighup_stops_the_demo_with_the_summary_so_far(tmp_path, sig):
+    proc, port, children = _start_demo(tmp_path)
+    try:
+        proc.send_signal(sig)
+        out, err = proc.communicate(timeout=30)
+        assert proc.returncode == 130, err
+        assert "stereonav demo: interrupted; so far decided " in out, out
+        assert "actions agree with the sample's expected actions: " in out
+        assert all(_gone(pid) for pid in children)
+        assert demo.port_is_free(port)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        for pid in children:
+            if not _gone(pid):
+                os.kill(pid, signal.SIGKILL)

@@ -138,3 +138,29 @@ def test_a_child_that_dies_stops_the_others(router: tuple[int, zenoh.Session]) -
         os.kill(pids["decide"], signal.SIGKILL)
         assert proc.wait(10) == 1
         assert _gone(pids["disparity"])
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not sys.platform.startswith("linux"),
+                    reason="the parent-death signal is Linux's prctl(PR_SET_PDEATHSIG)")
+def test_killing_the_laptop_with_sigkill_stops_every_child(
+        router: tuple[int, zenoh.Session]) -> None:
+    port, session = router
+    with _laptop(port) as (proc, pids):
+        assert _wait(lambda: {"decide", "disparity"} <= _alive(session), 30)
+        proc.kill()                       # no handler runs: only the kernel can tell them
+        proc.wait(5)
+        assert _wait(lambda: all(_gone(pid) for pid in pids.values()), 10), pids
+        assert _wait(lambda: not _alive(session), 5)
+
+
+@pytest.mark.slow
+def test_sighup_a_closed_terminal_stops_every_child_cleanly(
+        router: tuple[int, zenoh.Session]) -> None:
+    port, session = router
+    with _laptop(port) as (proc, pids):
+        assert _wait(lambda: {"decide", "disparity"} <= _alive(session), 30)
+        proc.send_signal(signal.SIGHUP)
+        assert proc.wait(10) == 0          # stopped as on Ctrl-C, not killed by SIGHUP
+        assert all(_gone(pid) for pid in pids.values())
+        assert _wait(lambda: not _alive(session), 5)

@@ -76,6 +76,18 @@ def test_peer_on_loopback_listens_on_loopback_only():
     assert _get(conf, "listen/endpoints") == ["tcp/127.0.0.1:9000"]
 
 
+def test_a_loopback_only_router_does_no_multicast_scouting(tmp_path):
+    conf = _conf("--listen", "tcp/127.0.0.1:7447", "--listen", "tcp/[::1]:7447", mode="router")
+    assert _get(conf, "scouting/multicast/enabled") is False
+    for listen in ("tcp/0.0.0.0:7447", "tcp/192.168.1.2:7447"):
+        conf = _conf("--listen", "tcp/127.0.0.1:7448", "--listen", listen, mode="router")
+        assert _get(conf, "scouting/multicast/enabled") is None    # zenoh's default (on)
+    path = tmp_path / "r.json5"
+    path.write_text('{ scouting: { multicast: { enabled: true } } }')
+    conf = _conf("--config", str(path), "--listen", "tcp/127.0.0.1:7447", mode="router")
+    assert _get(conf, "scouting/multicast/enabled") is True        # the file's choice stands
+
+
 def test_router_mode_is_forced_by_the_caller():
     conf = _conf("--listen", "tcp/127.0.0.1:7447", mode="router")
     assert _get(conf, "mode") == "router"

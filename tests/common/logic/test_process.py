@@ -70,6 +70,22 @@ def test_stop_handlers_set_the_event_on_sigterm() -> None:
         signal.signal(signal.SIGINT, old[1])
 
 
+@pytest.mark.skipif(not hasattr(signal, "SIGHUP"), reason="no SIGHUP here")
+def test_sighup_stops_a_parent_of_children_unless_nohup_ignores_it() -> None:
+    saved = {sig: signal.getsignal(sig) for sig in process.STOP_SIGNALS_WITH_HUP}
+    try:
+        signal.signal(signal.SIGHUP, signal.SIG_DFL)
+        stop = process.install_stop_handlers(signals=process.STOP_SIGNALS_WITH_HUP)
+        os.kill(os.getpid(), signal.SIGHUP)
+        assert stop.wait(1)
+        signal.signal(signal.SIGHUP, signal.SIG_IGN)              # as under nohup
+        process.install_stop_handlers(signals=process.STOP_SIGNALS_WITH_HUP)
+        assert signal.getsignal(signal.SIGHUP) == signal.SIG_IGN
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)
+
+
 def test_run_until_signal_ticks_until_stopped() -> None:
     stop = threading.Event()
     ticks: list[int] = []
