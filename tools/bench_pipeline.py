@@ -14,7 +14,14 @@ each size:
    (from the services' status queryables);
 
 and the resident memory of each service (VmRSS, and its peak VmHWM, from /proc).
-A table, or ``--json``. Timings are noisy on a shared machine: compare within one run.
+With each measurement: the CPU time each process spent per decided frame (router, disparity,
+decide, and this process as the camera, from /proc), the wall time of each hop (pair:
+publish -> disparity service; disparity: publish -> arrival here, as at decide; direction:
+decision -> arrival here), and, in this process without Zenoh, each stage's wall and CPU
+time per frame (read, encode, decode, enhancement, matching, traversability + fuzzy).
+``--load N`` runs N busy processes (one busy core each, ending by themselves after the
+run's expected time) beside the pipeline: what stays when the robot's other work takes a
+core. A table, or ``--json``. Timings are noisy on a shared machine: compare within one run.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ import argparse
 import json
 import logging
 import os
+import subprocess
 import sys
 import tempfile
 import threading
@@ -40,6 +48,7 @@ from stereonav.common.bus.session import open_session, undeclare_all
 from stereonav.common.bus.status import query_status, wait_alive
 from stereonav.common.datasets import scenes
 from stereonav.common.errors import UsageError
+from stereonav.common.logic import decide as decide_logic
 from stereonav.common.logic.children import Child, free_port, stop_all
 from stereonav.common.logic.pacing import RatePacer
 from stereonav.common.logic.process import (
@@ -49,6 +58,7 @@ from stereonav.common.logic.process import (
     setup_logging,
 )
 from stereonav.common.logic.stats import percentiles
+from stereonav.common.method import stereo
 from stereonav.common.wire import keys, messages
 
 log = logging.getLogger(__name__)
@@ -70,6 +80,13 @@ def build_parser() -> argparse.ArgumentParser:
                         help="camera rate of the first measurement (default 30)")
     parser.add_argument("--max-disparity", type=int, default=64, metavar="D",
                         help="disparity levels of the disparity service (default 64)")
+    parser.add_argument("--mode", choices=("peer", "client"), default="client",
+                        help="how the services and the camera side join the router: client "
+                             "(every message through the router, default) or peer (direct "
+                             "links between the processes, the router only for discovery)")
+    parser.add_argument("--load", type=int, default=0, metavar="N",
+                        help="run N busy processes beside the pipeline (default 0); they "
+                             "end with the run, and by themselves after its expected time")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("-v", "--verbose", action="count", default=0)
     return parser
@@ -79,7 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
 class Inbox:
     """Decisions and disparity timings by seq, filled by Zenoh callbacks."""
 
-    arrivals: dict[int, tuple[int, int]] = field(default_factory=dict)  # seq -> (recv, stamp)
+    #: seq -> (receive ns, stamp ns, the direction's latency_ms: decided at decide)
+    arrivals: dict[int, tuple[int, int, float]] = field(default_factory=dict)
     timings: dict[int, dict[str, float]] = field(default_factory=dict)
     lock: threading.Lock = field(default_factory=threading.Lock)
 
@@ -91,7 +109,7 @@ class Inbox:
             return
         if not d.stale:
             with self.lock:
-                self.arrivals.setdefault(d.seq, (now, d.stamp_ns))
+                self.arrivals.setdefault(d.seq, (now, d.stamp_ns, d.latency_ms))
 
     def on_disparity(self, sample: zenoh.Sample) -> None:
         now = time.time_ns()
@@ -132,10 +150,117 @@ def memory_kb(pid: int) -> dict[str, int]:
     return out
 
 
+def cpu_ms(pid: int) -> float:
+    """CPU time (user + system, every thread) a process has used so far, in ms."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+    except OSError:
+        return float("nan")
+    return (int(fields[11]) + int(fields[12])) * 1e3 / os.sysconf("SC_CLK_TCK")
+
+
+#: one busy core until the deadline (argv[1], time.time() seconds)
+_BUSY = "import sys, time\nend = float(sys.argv[1])\nwhile time.time() < end:\n    pass\n"
+
+
+class BusyLoad:
+    """``n`` busy processes, each ending by itself at ``time.time() + seconds`` (and
+    terminated by :meth:`stop` or on leaving the ``with`` block, whichever is first)."""
+
+    def __init__(self, n: int, seconds: float) -> None:
+        deadline = time.time() + seconds
+        self.procs = [subprocess.Popen([sys.executable, "-c", _BUSY, repr(deadline)],
+                                       stdin=subprocess.DEVNULL)
+                      for _ in range(n)]
+
+    def stop(self) -> None:
+        for proc in self.procs:
+            if proc.poll() is None:
+                proc.terminate()
+        for proc in self.procs:
+            try:
+                proc.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+    def __enter__(self) -> BusyLoad:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+
+def _median_ms(values: list[float]) -> float:
+    return float(np.median(values)) if values else float("nan")
+
+
+def stage_breakdown(size: tuple[int, int], frames: list[tuple[np.ndarray, np.ndarray]],
+                    max_disparity: int, rounds: int = 20) -> dict[str, dict[str, float]]:
+    """Median wall and CPU ms per frame of each stage, in this process (no Zenoh).
+
+    ``read``: the sample's two PNGs decoded and resized (what ``--source sample`` does; a
+    live camera's read is the driver's); ``pair_encode``: images -> Pair -> msgpack;
+    ``pair_decode``: msgpack -> Pair -> images; ``gray``/``enhance``/``match``: the stereo
+    (:func:`stereo.timed_stages`); ``disparity_encode``; ``decide``: disparity decode,
+    traversability, fuzzy, direction encode.
+    """
+    params = stereo.StereoParams(max_disparity=max_disparity)
+    folder = scenes.sample_dir()
+    manifest = scenes.load_manifest()["frames"]
+    stages: dict[str, list[tuple[float, float]]] = {}
+
+    def timed(name: str, fn: Any, *args: Any, **kwargs: Any) -> Any:
+        w0, c0 = time.perf_counter(), time.thread_time()
+        out = fn(*args, **kwargs)
+        stages.setdefault(name, []).append(((time.perf_counter() - w0) * 1e3,
+                                            (time.thread_time() - c0) * 1e3))
+        return out
+
+    def read(i: int) -> None:
+        for side in ("left", "right"):
+            img = cv2.imread(str(folder / manifest[i % len(manifest)][side]),
+                             cv2.IMREAD_GRAYSCALE)
+            cv2.resize(img, size, interpolation=cv2.INTER_AREA if size[0] < img.shape[1]
+                       else cv2.INTER_LINEAR)
+
+    def encode_pair(left: np.ndarray, right: np.ndarray, seq: int) -> bytes:
+        return messages.encode_pair(messages.pair_from_images(
+            left, right, robot=ROBOT, seq=seq, stamp_ns=time.time_ns()))
+
+    def decode_pair(payload: bytes) -> tuple[np.ndarray, np.ndarray]:
+        return messages.pair_images(messages.decode_pair(payload))
+
+    def encode_disparity(disp: np.ndarray, seq: int) -> bytes:
+        return messages.encode_disparity(messages.disparity_from_array(
+            disp, robot=ROBOT, seq=seq, stamp_ns=time.time_ns(),
+            max_disparity=max_disparity, timings_ms={}))
+
+    def decide(payload: bytes) -> bytes:
+        return messages.encode_direction(decide_logic.decide_from_disparity(
+            messages.decode_disparity(payload)))
+
+    for i in range(rounds + 1):
+        left, right = frames[i % len(frames)]
+        timed("read", read, i)
+        payload = timed("pair_encode", encode_pair, left, right, i)
+        gl, gr = timed("pair_decode", decode_pair, payload)
+        disp, times = stereo.timed_stages(gl, gr, params)
+        for name, (wall, cpu) in times.items():
+            stages.setdefault(name, []).append((wall, cpu))
+        out = timed("disparity_encode", encode_disparity, disp, i)
+        timed("decide", decide, out)
+    return {name: {"wall_ms": round(_median_ms([w for w, _ in v[1:]]), 3),
+                   "cpu_ms": round(_median_ms([c for _, c in v[1:]]), 3)}
+            for name, v in stages.items()}
+
+
 class Bench:
-    def __init__(self, session: zenoh.Session, args: argparse.Namespace) -> None:
+    def __init__(self, session: zenoh.Session, args: argparse.Namespace,
+                 pids: dict[str, int] | None = None) -> None:
         self.session = session
         self.args = args
+        self.pids = {**(pids or {}), "camera": os.getpid()}
         self.inbox = Inbox()
         self.seq = 0
         self.publisher = session.declare_publisher(
@@ -164,8 +289,10 @@ class Bench:
     def measure(self, frames: list[tuple[np.ndarray, np.ndarray]], rate: float,
                 seconds: float, settle: float) -> dict[str, Any]:
         before = {s: self.status(s) for s in SERVICES}
+        cpu0 = {name: cpu_ms(pid) for name, pid in self.pids.items()}
         seqs = self.publish(frames, rate, seconds)
         time.sleep(settle)
+        cpu1 = {name: cpu_ms(pid) for name, pid in self.pids.items()}
         after = {s: self.status(s) for s in SERVICES}
         decide_ms = (after["decide"].get("compute_ms") or {}).get("p50") or 0.0
         with self.inbox.lock:
@@ -173,7 +300,8 @@ class Bench:
             timings = {s: self.inbox.timings[s] for s in seqs if s in self.inbox.timings}
         latency, compute, overhead, wait, leg1, leg2 = [], [], [], [], [], []
         transit: list[float] = []
-        for seq, (recv_ns, stamp_ns) in arrivals.items():
+        hop_disparity, at_decide, hop_direction = [], [], []
+        for seq, (recv_ns, stamp_ns, decided_ms) in arrivals.items():
             lat = (recv_ns - stamp_ns) / 1e6
             latency.append(lat)
             t = timings.get(seq)
@@ -186,6 +314,11 @@ class Bench:
                 leg1.append(t["_arrival_ms"] - t.get("total", 0.0))
                 transit.append(t.get("transit", 0.0))
                 leg2.append(lat - t["_arrival_ms"] - decide_ms)
+                # published about when the service's timings end; here as at decide
+                hop_disparity.append(t["_arrival_ms"] - t.get("transit", 0.0)
+                                     - t.get("wait", 0.0) - t.get("total", 0.0))
+                at_decide.append(decided_ms - t["_arrival_ms"])
+            hop_direction.append(lat - decided_ms)
 
         def delta(service: str, name: str) -> int:
             return int(after[service].get(name, 0)) - int(before[service].get(name, 0))
@@ -202,6 +335,12 @@ class Bench:
             "overhead_to_disparity_ms": _rounded(percentiles(leg1)),
             "overhead_after_disparity_ms": _rounded(percentiles(leg2)),
             "decide_compute_ms": round(decide_ms, 3),
+            "hop_ms": {"pair": _rounded(percentiles(transit)),
+                       "disparity": _rounded(percentiles(hop_disparity)),
+                       "direction": _rounded(percentiles(hop_direction))},
+            "decide_wait_and_compute_ms": _rounded(percentiles(at_decide)),
+            "cpu_ms_per_frame": {name: round((cpu1[name] - cpu0[name]) / len(arrivals), 2)
+                                 if arrivals else None for name in self.pids},
         }
 
     def run_size(self, size: tuple[int, int]) -> dict[str, Any]:
@@ -220,7 +359,8 @@ class Bench:
                                                 and p99 < 3.0 * busy)
         return {"size": f"{size[0]}x{size[1]}", "width": size[0], "height": size[1],
                 "sustainable_hz": round(sustain, 1), "nominal": nominal,
-                "overload": overload}
+                "overload": overload,
+                "stages": stage_breakdown(size, frames, self.args.max_disparity)}
 
 
 def _rounded(d: dict[str, float]) -> dict[str, float | None]:
@@ -252,23 +392,72 @@ def table(result: dict[str, Any]) -> str:
         lines.append(f"{'':<8} sustainable about {run['sustainable_hz']:.1f} Hz; at 2x: p99 "
                      f"{_fmt(o['latency_ms']['p99'])} ms < 3 x compute "
                      f"{_fmt(3 * (o['compute_ms']['p50'] or 0))} ms: {verdict}")
+    for run in result["runs"]:
+        lines.append("")
+        lines.extend(breakdown_table(run))
+    lines.append("")
     lines.append("resident memory (MB): " + ", ".join(
         f"{name} {m.get('vmrss_kb', 0) / 1024:.0f} (peak {m.get('vmhwm_kb', 0) / 1024:.0f})"
         for name, m in result["memory"].items()))
     lines.append(f"machine: {result['machine']['cpus']} CPUs, load average "
-                 f"{result['machine']['load_1min']:.2f} at the end (shared: numbers are noisy)")
+                 f"{result['machine']['load_1min']:.2f} at the start, "
+                 f"{result['machine']['load_1min_end']:.2f} at the end, "
+                 f"{result['load']} busy processes beside the pipeline (shared: numbers "
+                 "are noisy)")
     return "\n".join(lines)
 
 
+#: (label, stage key) of the in-process breakdown, in pipeline order
+STAGES = (("camera read (2 PNG + resize)", "read"), ("pair encode", "pair_encode"),
+          ("pair decode", "pair_decode"), ("stereo: gray/copies", "gray"),
+          ("stereo: LoG enhancement", "enhance"),
+          ("stereo: costs + aggregation + WTA", "match"),
+          ("disparity encode", "disparity_encode"),
+          ("decide: decode + traversability + fuzzy + encode", "decide"))
+
+
+def breakdown_table(run: dict[str, Any]) -> list[str]:
+    """Per-stage wall and CPU ms of one size (in-process stages, hops, process CPU)."""
+    m = run["nominal"]
+    lines = [f"{run['size']} at {m['rate_hz']:.0f} Hz, per frame (ms)   wall p50   CPU p50"]
+    for label, key in STAGES:
+        st = run["stages"].get(key, {})
+        lines.append(f"  {label:<48} {_fmt(st.get('wall_ms'), '.2f'):>8} "
+                     f"{_fmt(st.get('cpu_ms'), '.2f'):>8}")
+    hops = m["hop_ms"]
+    for label, key in (("hop pair: publish -> disparity (incl. encode)", "pair"),
+                       ("hop disparity: publish -> decide", "disparity"),
+                       ("hop direction: decision -> camera side", "direction")):
+        lines.append(f"  {label:<48} {_fmt(hops[key]['p50'], '.2f'):>8} {'':>8}")
+    lines.append(f"  {'disparity service: wait for a core/slot':<48} "
+                 f"{_fmt(m['wait_ms']['p50'], '.2f'):>8}")
+    cpu = m["cpu_ms_per_frame"]
+    lines.append("  CPU per decided frame, whole processes: " + ", ".join(
+        f"{name} {_fmt(cpu.get(name), '.1f')}" for name in ("camera", "router", *SERVICES)))
+    return lines
+
+
 def run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path) -> int:
+    load_start = os.getloadavg()[0]
+    # bounded: the run's expected length (start-up, per size three phases and the
+    # breakdown) with a generous margin; stopped as soon as the run ends
+    busy = BusyLoad(args.load, 90.0 + len(sizes) * (3 * args.seconds + 30.0))
+    try:
+        return _run(args, sizes, log_dir, load_start)
+    finally:
+        busy.stop()
+
+
+def _run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path,
+         load_start: float) -> int:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     stop = install_stop_handlers()
     children = [Child("router", ["--listen", endpoint], log_dir)]
-    children += [Child(name, ["--connect", endpoint, "--robot", ROBOT,
+    children += [Child(name, ["--connect", endpoint, "--mode", args.mode, "--robot", ROBOT,
                               *(["--max-disparity", str(args.max_disparity)]
                                 if name == "disparity" else [])], log_dir)
                  for name in SERVICES]
-    conf = zenoh_config("client", [endpoint])
+    conf = zenoh_config(args.mode, [endpoint])
     session = None
     subs: list[Any] = []
     try:
@@ -282,7 +471,8 @@ def run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path) -
             print(f"stereonav bench: services not up: {', '.join(sorted(missing))}",
                   file=sys.stderr)
             return 1
-        bench = Bench(session, args)
+        bench = Bench(session, args, {name: child.popen.pid for name, child in
+                                      zip(("router", *SERVICES), children, strict=True)})
         subs = [session.declare_subscriber(keys.direction_key(ROBOT), bench.inbox.on_direction),
                 session.declare_subscriber(keys.disparity_key(ROBOT), bench.inbox.on_disparity),
                 bench.publisher]
@@ -298,8 +488,10 @@ def run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path) -
             "runs": runs,
             "memory": {name: memory_kb(child.popen.pid)
                        for name, child in zip(names, children, strict=True)},
-            "machine": {"cpus": os.cpu_count(), "load_1min": os.getloadavg()[0]},
+            "machine": {"cpus": os.cpu_count(), "load_1min": load_start,
+                        "load_1min_end": os.getloadavg()[0]},
             "max_disparity": args.max_disparity,
+            "load": args.load,
         }
         print(json.dumps(result, indent=2) if args.json else table(result), flush=True)
         return 0
@@ -324,6 +516,8 @@ def _main(args: argparse.Namespace) -> int:
         raise UsageError(f"--seconds must be > 0, got {args.seconds:g}")
     if not args.rate > 0:
         raise UsageError(f"--rate must be > 0, got {args.rate:g}")
+    if not 0 <= args.load <= 64:
+        raise UsageError(f"--load must be 0..64 busy processes, got {args.load}")
     for w, _ in sizes:
         if w <= args.max_disparity + 40:
             raise UsageError(f"width {w} is too small for --max-disparity "

@@ -20,6 +20,7 @@ import logging
 import os
 import sys
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
@@ -391,6 +392,41 @@ def compute_disparity(
         lg, rg = el, er
     return _disparity_numba(kernels, lg, rg, params)
 
+
+
+def timed_stages(left: np.ndarray, right: np.ndarray, params: StereoParams = StereoParams()
+                 ) -> tuple[np.ndarray, dict[str, tuple[float, float]]]:
+    """``compute_disparity`` with each stage timed: (map, {stage: (wall ms, CPU ms)}).
+
+    Stages: ``gray`` (input checks, gray / contiguous copies), ``enhance`` (both images),
+    ``match`` (costs, aggregation and winner-takes-all: one fused pass per band). CPU is
+    the process's CPU time (every thread), so run it where nothing else computes.
+    """
+    times: dict[str, tuple[float, float]] = {}
+
+    def mark(name: str, t0: tuple[float, float]) -> tuple[float, float]:
+        now = (time.perf_counter(), time.process_time())
+        times[name] = ((now[0] - t0[0]) * 1e3, (now[1] - t0[1]) * 1e3)
+        return now
+
+    t = (time.perf_counter(), time.process_time())
+    _check_pair(left, right, params)
+    lg, rg = to_gray(left, "left"), to_gray(right, "right")
+    kernels = _kernels()
+    t = mark("gray", t)
+    if params.enhance:
+        if kernels is None:
+            g, g2 = log_kernels(float(params.log_sigma))
+            lg, rg = _enhance_opencv(lg, g, g2), _enhance_opencv(rg, g, g2)
+        else:
+            el, er = np.empty_like(lg), np.empty_like(rg)
+            _enhance_numba(kernels, lg, rg, float(params.log_sigma), el, er, 2)
+            lg, rg = el, er
+    t = mark("enhance", t)
+    disp = (_disparity_opencv(lg, rg, params) if kernels is None
+            else _disparity_numba(kernels, lg, rg, params))
+    mark("match", t)
+    return disp, times
 
 def warm_up(params: StereoParams = StereoParams()) -> None:
     """Compile (or load from numba's cache) and run once, so the first real frame is fast."""

@@ -471,3 +471,12 @@ def test_read_only_input_reuses_the_warmed_up_kernels():
     after = {d.__name__: len(d.signatures) for d in dispatchers}
     assert after == before
     assert np.array_equal(disp, compute_disparity(left.copy(), right.copy(), params))
+
+
+def test_timed_stages_gives_the_same_map_and_each_stage():
+    left, right = textured_pair(40, 120, seed=45)
+    params = StereoParams(max_disparity=16)
+    disp, times = stereo.timed_stages(left, right, params)
+    np.testing.assert_array_equal(disp, compute_disparity(left, right, params))
+    assert set(times) == {"gray", "enhance", "match"}
+    assert all(wall >= 0 and cpu >= 0 for wall, cpu in times.values())
