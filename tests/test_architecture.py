@@ -193,6 +193,20 @@ def test_no_test_imports_the_checkout_folders() -> None:
     assert not bad, f"these tests import the checkout's folders: {bad}"
 
 
+def test_no_test_installs_system_packages() -> None:
+    """Tests skip with a message saying what to install; only .ci/run installs (issue 12)."""
+    words = ("apt-get", "apt", "dnf", "yum", "brew", "snap")
+    bad = []
+    for path in sorted((ROOT / "tests").rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text(), str(path))):
+            if isinstance(node, ast.List | ast.Tuple) and len(node.elts) >= 2:
+                first, second = node.elts[0], node.elts[1]
+                if (isinstance(first, ast.Constant) and first.value in words
+                        and isinstance(second, ast.Constant) and second.value == "install"):
+                    bad.append(f"{_id(path)}:{node.lineno}")
+    assert not bad, f"these tests run a system package manager: {bad}"
+
+
 def test_the_checker_sees_imports(tmp_path: Path) -> None:
     sample = tmp_path / "x.py"
     sample.write_text("import os\nfrom stereonav.services.camera import main\n"

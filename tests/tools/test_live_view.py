@@ -178,23 +178,31 @@ def test_parse_address() -> None:
 # ------------------------------------------------------------------------ the real page
 
 
+CHROMIUM_MISSING = ("headless Chromium is not installed: the live page is checked without "
+                    "a browser only (install it with: apt-get install chromium; tests never "
+                    "install system packages)")
+
+
 def chromium() -> str:
-    """Path of Debian's chromium; installed with apt-get when missing and root, else skip."""
+    """Path of Chromium, else skip saying what to install (never installs anything)."""
     found = shutil.which("chromium") or shutil.which("chromium-browser")
-    if found:
-        return found
-    if os.geteuid() == 0 and shutil.which("apt-get"):
-        env = {**os.environ, "DEBIAN_FRONTEND": "noninteractive"}
-        try:
-            subprocess.run(["apt-get", "install", "-y", "-q", "chromium"], env=env,
-                           capture_output=True, timeout=600, check=False)
-        except subprocess.TimeoutExpired:
-            pass
-        found = shutil.which("chromium")
-        if found:
-            return found
-    pytest.skip("headless Chromium is not installed (apt-get install chromium) and could not "
-                "be installed here (needs root and apt-get)")
+    if not found:
+        pytest.skip(CHROMIUM_MISSING)
+    return found
+
+
+def test_a_missing_chromium_skips_and_installs_nothing(monkeypatch: pytest.MonkeyPatch) -> None:
+    """As root with apt-get at hand (the new-user trial), the test command must still only
+    skip: it once apt-installed about 100 packages from here."""
+    ran: list[object] = []
+    monkeypatch.setattr(shutil, "which", lambda name: "/usr/bin/apt-get"
+                        if name == "apt-get" else None)
+    monkeypatch.setattr(os, "geteuid", lambda: 0)
+    monkeypatch.setattr(subprocess, "run", lambda *a, **k: ran.append(a))
+    monkeypatch.setattr(subprocess, "Popen", lambda *a, **k: ran.append(a))
+    with pytest.raises(pytest.skip.Exception, match="apt-get install chromium"):
+        chromium()
+    assert ran == []
 
 
 class Cdp:
