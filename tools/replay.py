@@ -5,6 +5,13 @@ in recorded order, paced by the recorded receive times (``--rate`` 0.5 / 1 / 2 /
 ``--robot-as ID`` republishes under another robot id (the ``robot`` field of each message
 is rewritten to match its key). To run a fresh pipeline on recorded pairs instead, use
 ``stereonav camera --source RUN.mcap`` (new seq and stamps, like a live camera).
+
+Before publishing it asks the bus who is alive: when a live service already publishes a
+key the replay would publish (``camera`` pairs, ``disparity`` maps, ``decide``
+directions, ``drive`` velocity commands of that robot), it refuses, naming them, since
+every message would then arrive twice, once recorded and late; ``--topics`` (only what
+nothing live publishes), ``--robot-as`` (another robot id) or ``--force`` (beside them,
+with a warning) say what to do instead.
 """
 
 from __future__ import annotations
@@ -37,6 +44,40 @@ log = logging.getLogger(__name__)
 
 class ReplayError(UsageError):
     """Bad input for ``stereonav replay``."""
+
+
+#: the live service that publishes each topic (a replay beside it doubles the topic)
+LIVE_PUBLISHER: dict[str, str] = {keys.PAIR: "camera", keys.DISPARITY: "disparity",
+                                  keys.DIRECTION: "decide", keys.CMD_VEL: "drive"}
+
+
+def live_publishers(session: Any, targets: Sequence[tuple[str, str]],
+                    timeout: float = 1.0) -> dict[str, str]:
+    """Of the keys ``targets`` (kind, robot) a replay would publish, those a live service
+    publishes already: ``{key: service}`` (from the liveliness tokens, a many-robot
+    service's ``*`` token included)."""
+    found: dict[str, str] = {}
+    for kind, robot in targets:
+        service = LIVE_PUBLISHER.get(kind)
+        if service is None:
+            continue
+        replies = session.liveliness().get(keys.alive_pattern(robot, service),
+                                           timeout=timeout)
+        if any(r.ok is not None for r in replies):
+            found[keys.topic_key(robot, kind)] = service
+    return found
+
+
+def clash_message(clash: dict[str, str], topics: Sequence[str]) -> str:
+    """What to say when live services publish on keys the replay would publish."""
+    who = ", ".join(f"{service} on {key}" for key, service in clash.items())
+    busy = {keys.topic_of(key) for key in clash}
+    free = [t for t in topics if t not in busy]
+    instead = [f"--topics {','.join(free)} (only what nothing live publishes)"] if free else []
+    instead += ["--robot-as ID (another robot id)", "--force (publish beside them)"]
+    return (f"live services already publish what this replay would: {who}; every such "
+            f"message would arrive twice, the recorded one late. Use "
+            + ", or ".join(instead))
 
 
 def parse_topics(text: str) -> list[str]:
@@ -73,6 +114,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="do not wait for a subscriber before the first message")
     parser.add_argument("--wait-timeout", type=float, default=None, metavar="S",
                         help="start anyway after S seconds without a subscriber")
+    parser.add_argument("--force", action="store_true",
+                        help="replay even when live services publish the same topics "
+                             "(they are then doubled; a warning says which)")
     add_zenoh_arguments(parser, allow_wildcard_robot=True)
     parser.set_defaults(robot="*")
     for action in parser._actions:          # the shared flag, with its meaning here
@@ -124,6 +168,14 @@ def replay(session: Any, run: Recording, channels: list[Any], args: argparse.Nam
            stop: threading.Event) -> int:
     import zenoh
 
+    targets = list(dict.fromkeys((c.kind, robot_as or c.robot) for c in channels))
+    clash = live_publishers(session, targets)
+    if clash and not args.force:
+        raise ReplayError(clash_message(
+            clash, [t for t in topics if any(c.kind == t for c in channels)]))
+    if clash:
+        log.warning("--force: replaying beside live %s",
+                    ", ".join(f"{service} on {key}" for key, service in clash.items()))
     publishers: dict[str, Any] = {}
 
     def publisher(kind: str, key: str) -> Any:

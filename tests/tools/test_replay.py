@@ -189,6 +189,35 @@ def test_replay_loop_until_sigint(cluster, tmp_path: Path) -> None:
     assert seqs[:12] == [0, 1, 2, 3, 4, 0, 1, 2, 3, 4, 0, 1]
 
 
+@pytest.mark.slow
+def test_replay_refuses_to_double_what_live_services_publish(cluster, tmp_path: Path) -> None:
+    """A replay into a running pipeline published every decision a second time, 57 s late,
+    without a word: it now refuses, naming the live service, unless told how to share."""
+    run = tmp_path / "run.mcap"
+    write_run(run, n=5)
+    cluster.start_router()
+    cluster.start_service("decide", robot="r1")
+    with Recording(run) as rec:
+        recorded = {m.data for m in rec.messages(["direction"])}
+    got = cluster.collect(keys.direction_key("*"))
+    proc = cluster.start("replay", str(run), "--rate", "max", "--no-wait")
+    assert proc.wait(30) == 2, proc.log()
+    assert proc.log().strip().splitlines()[-1] == (
+        "stereonav replay: live services already publish what this replay would: decide on "
+        "stereonav/r1/direction; every such message would arrive twice, the recorded one "
+        "late. Use --topics pair,disparity (only what nothing live publishes), or --robot-as "
+        "ID (another robot id), or --force (publish beside them)")
+    # what nothing live publishes, or under another id, goes out; --force warns and doubles
+    for extra in (["--topics", "pair,disparity"], ["--robot-as", "r9"], ["--force"]):
+        proc = cluster.start("replay", str(run), "--rate", "max", "--no-wait", *extra)
+        assert proc.wait(30) == 0, proc.log()
+        assert ("replaying beside live decide on stereonav/r1/direction" in proc.log()) == (
+            extra == ["--force"])
+    assert got.wait_for(lambda v: recorded <= set(v), 5)
+    assert {k for _, k, v in got.items if v in recorded} == {
+        "stereonav/r1/direction"}             # from --force only (r9's are rewritten)
+
+
 def test_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     run = tmp_path / "run.mcap"
     write_run(run, n=2)
