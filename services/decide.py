@@ -47,7 +47,7 @@ from stereonav.common.logic.decide import DecideParams, decide_from_disparity, s
 from stereonav.common.logic.disparity import check_key_robot
 from stereonav.common.logic.errors import PipelineError
 from stereonav.common.logic.failsafe import DEFAULT_MAX_SKEW_MS, DEFAULT_STALE_MS, FailSafe
-from stereonav.common.logic.process import parse_size, run_main, setup_logging
+from stereonav.common.logic.process import bound_heap, parse_size, run_main, setup_logging
 from stereonav.common.logic.slots import (
     DEFAULT_FORGET_S,
     DEFAULT_MAX_ROBOTS,
@@ -298,6 +298,7 @@ class DecideService:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose)
+    bound_heap()
     return run_main(SERVICE, lambda: _main(args))
 
 

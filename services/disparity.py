@@ -33,7 +33,7 @@ from stereonav.common.bus.session import run_session
 from stereonav.common.bus.shell import Publishers, ServiceShell
 from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.disparity import UNKNOWN, check_key_robot, process_pair
-from stereonav.common.logic.process import parse_size, run_main, setup_logging
+from stereonav.common.logic.process import bound_heap, parse_size, run_main, setup_logging
 from stereonav.common.logic.slots import (
     DEFAULT_FORGET_S,
     DEFAULT_MAX_ROBOTS,
@@ -168,6 +168,7 @@ class DisparityService:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose)
+    bound_heap()
     return run_main(SERVICE, lambda: _main(args))
 
 

@@ -15,11 +15,15 @@ import zenoh
 from stereonav.common.bus.session import undeclare_all
 from stereonav.common.bus.status import declare_alive, declare_status
 from stereonav.common.logic.counters import Counters
+from stereonav.common.logic.process import trim_heap
 from stereonav.common.logic.slots import LatestSlots, RobotGate
 from stereonav.common.logic.stats import RateLimitedLog
 from stereonav.common.wire import keys
 
 log = logging.getLogger(__name__)
+
+#: how often a service loop returns freed heap memory to the system (bounded memory)
+TRIM_PERIOD_S = 5.0
 
 
 # --------------------------------------------------------------------------- subscriptions
@@ -179,10 +183,15 @@ class ServiceShell:
              tick: Callable[[], Any] | None = None,
              timeout: Callable[[], float] | float = 0.1) -> None:
         """Until ``stop``: ``tick()``, then wait up to ``timeout`` (seconds, or a function
-        giving them) for the freshest sample and ``handle(robot, payload, receive_ns)``."""
+        giving them) for the freshest sample and ``handle(robot, payload, receive_ns)``.
+        Every ``TRIM_PERIOD_S`` the freed heap goes back to the system."""
+        trimmed = time.monotonic()
         while not stop.is_set():
             if tick is not None:
                 tick()
+            if time.monotonic() - trimmed > TRIM_PERIOD_S:
+                trim_heap()
+                trimmed = time.monotonic()
             got = self.sub.take(timeout=timeout() if callable(timeout) else timeout)
             if got is not None:
                 robot, (payload, recv_ns) = got

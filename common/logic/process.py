@@ -6,6 +6,7 @@ Importing this module does not import Zenoh (about 0.25 s).
 
 from __future__ import annotations
 
+import functools
 import logging
 import os
 import signal
@@ -110,3 +111,41 @@ def run_main(prog: str, body: Callable[[], int | None]) -> int:
 def _say(prog: str, message: str) -> None:
     sys.stderr.write(f"stereonav {prog}: {message}\n")
     sys.stderr.flush()
+
+
+# --------------------------------------------------------------------------- heap
+
+_M_TRIM_THRESHOLD = -1
+_M_MMAP_THRESHOLD = -3
+
+
+@functools.cache
+def _glibc() -> Any:
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        return libc if hasattr(libc, "mallopt") and hasattr(libc, "malloc_trim") else None
+    except OSError:
+        return None
+
+
+def bound_heap(mmap_threshold: int = 256 * 1024, trim_threshold: int = 8 << 20) -> bool:
+    """Keep a service's memory where its work is (glibc; False elsewhere): every buffer of
+    ``mmap_threshold`` bytes or more (payloads, images) is mapped on its own and goes back
+    to the system when freed, instead of glibc raising the threshold after the first big
+    one and keeping the next ones in a heap that a burst of large payloads leaves
+    fragmented; free heap above ``trim_threshold`` is returned at once."""
+    libc = _glibc()
+    if libc is None:
+        return False
+    return bool(libc.mallopt(_M_MMAP_THRESHOLD, mmap_threshold)
+                and libc.mallopt(_M_TRIM_THRESHOLD, trim_threshold))
+
+
+def trim_heap() -> None:
+    """Give freed heap memory back to the system (glibc ``malloc_trim``; no-op elsewhere):
+    services call it every few seconds, so a burst's leftovers do not stay resident."""
+    libc = _glibc()
+    if libc is not None:
+        libc.malloc_trim(0)

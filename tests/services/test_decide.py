@@ -249,3 +249,141 @@ def test_signals_exit_cleanly_within_2_s_even_while_waiting_for_the_router(clust
     running.popen.send_signal(sig)
     assert running.wait(5) == 0, running.log()
     assert time.monotonic() - t0 < 2.0
+
+
+# --------------------------------------------------------------------------- old data (issue 12)
+
+def _stamped(stamp_ns: int, seq: int = 1, robot: str = ROBOT) -> bytes:
+    d = messages.disparity_from_array(np.zeros((240, 320), np.uint8), robot=robot, seq=seq,
+                                      stamp_ns=stamp_ns, max_disparity=64)
+    return messages.encode_disparity(d)
+
+
+HOUR_NS = 3600 * 10**9
+
+
+@pytest.mark.slow
+def test_old_or_replayed_maps_never_steer_and_are_counted_by_reason(cluster):
+    """Measured before: with the disparity service gone (decide said stop), a map replayed
+    onto the bus -- 2 s, 10 s, 18 s, 1 hour old, stamped 0, stamped 1 hour ahead, the same
+    seq again and again -- was decided as a fresh direction every time, 10 times a second.
+    Now each is refused by its stamp or seq, counted, and the stops go on at >= 10/s; a
+    restarted camera (seq 0 again, new stamps) is served at once."""
+    cluster.start_router()
+    cluster.start_service("decide", "--stale-ms", "500")
+    out = cluster.collect(keys.direction_key(ROBOT), messages.decode_direction)
+    token = cluster.session.liveliness().declare_token(
+        keys.alive_key(ROBOT, "disparity", "test"))
+    cluster.put(keys.disparity_key(ROBOT), _stamped(time.time_ns(), seq=100))
+    assert out.wait_for(lambda v: any(d.seq == 100 and not d.stale for d in v), 10), \
+        cluster.logs()
+    token.undeclare()                                      # the disparity service is gone
+    assert out.wait_for(lambda v: v[-1].stale, 3), cluster.logs()
+    now = time.time_ns
+    cases = {
+        "stale_stamp": [lambda: now() - 2 * 10**9, lambda: now() - 10 * 10**9,
+                        lambda: now() - 18 * 10**9, lambda: now() - HOUR_NS, lambda: 0],
+        "future_stamp": [lambda: now() + HOUR_NS, lambda: now() + 2 * 10**9],
+    }
+    t0 = time.monotonic()
+    sent = 0
+    for stamps in cases.values():
+        for stamp in stamps:
+            for _ in range(10):                            # 10 a second, for a second
+                cluster.put(keys.disparity_key(ROBOT), _stamped(stamp(), seq=200 + sent))
+                sent += 1
+                time.sleep(0.1)
+    status = cluster.wait_status(ROBOT, "decide", lambda s: sum(
+        s["rejected"].get(r, 0) for r in cases) >= sent)
+    elapsed = time.monotonic() - t0
+    assert status["rejected"] == {"stale_stamp": 50, "future_stamp": 20}, status
+    after = [(t, d) for t, _, d in out.items if t >= t0]
+    assert after and all(d.stale and d.action == "stop" for _, d in after), \
+        "an old map steered"
+    assert len(after) >= 10 * elapsed * 0.9, f"{len(after)} stops in {elapsed:.1f} s"
+    # the same seq again and again (within the age limit): one decision, then refused
+    payload = _stamped(time.time_ns(), seq=300)
+    for _ in range(6):
+        cluster.put(keys.disparity_key(ROBOT), payload)
+        time.sleep(0.03)
+    status = cluster.wait_status(ROBOT, "decide", lambda s: s["rejected"].get("old_seq") == 5)
+    assert status["rejected"].get("old_seq") == 5, status
+    assert sum(1 for d in out.values() if d.seq == 300 and not d.stale) == 1
+    # a restarted camera: seq 0, a new stamp: decided
+    cluster.put(keys.disparity_key(ROBOT), _stamped(time.time_ns(), seq=0))
+    assert out.wait_for(lambda v: any(d.seq == 0 and not d.stale for d in v), 5), \
+        cluster.logs()
+    print(f"\nold maps: {sent} replayed over {elapsed:.1f} s, all refused "
+          f"({status['rejected']}); {len(after)} stops meanwhile")
+
+
+@pytest.mark.slow
+def test_the_real_robot_keeps_its_rate_while_2000_made_up_ids_are_announced(cluster):
+    """Measured before: one valid map on each of 2,000 made-up robot ids put decide
+    --robot '*' at 100 % CPU sending 20 stops/s to each of them forever; the real robot
+    got 0 decisions and the status query went unanswered."""
+    cluster.start_router()
+    proc = cluster.start("decide", "--robot", "*", "--stale-ms", "300", "--forget-s", "1")
+    cluster.wait_alive("*", "decide", proc=proc)
+    out = cluster.collect(keys.direction_key("real"), messages.decode_direction)
+    feeder = Feeder(cluster, ["real"], hz=20)
+    try:
+        assert out.wait_for(lambda v: len(v) >= 5, 10), cluster.logs()
+
+        def rate(seconds: float) -> float:
+            t0 = time.monotonic()
+            time.sleep(seconds)
+            return sum(1 for t, _, d in out.items
+                       if t0 <= t and not d.stale) / (time.monotonic() - t0)
+
+        before = rate(3)
+        flood_at = time.time_ns()
+        for i in range(2000):
+            cluster.put(keys.disparity_key(f"made-up-{i}"),
+                        _stamped(flood_at, robot=f"made-up-{i}"), block=False)
+        during = rate(3)
+        t_ask = time.monotonic()
+        status = cluster.status("real", "decide")
+        answered_s = time.monotonic() - t_ask
+        refused = status["rejected"].get("too_many_robots", 0)
+        print(f"\n2000 made-up ids: the real robot {before:.1f} decisions/s before, "
+              f"{during:.1f} during; status answered in {answered_s * 1e3:.0f} ms; "
+              f"{refused} refused (too_many_robots), {len(status['robots'])} robots held")
+        assert during >= 0.8 * before and before >= 15, (before, during)
+        assert len(status["robots"]) <= 64
+        assert refused >= 2000 - 63 - 50    # a few may be dropped by the router (DROP)
+        assert all(not d.stale for t, _, d in out.items if t > t_ask - 3)
+        # the made-up robots are forgotten after their stops: 0.3 s + 1 s (+ housekeeping)
+        status = cluster.wait_status("real", "decide", lambda s: s["robots"] == ["real"], 10)
+        assert status["robots"] == ["real"] and status["stale"] == [], status
+    finally:
+        feeder.stop()
+
+
+@pytest.mark.slow
+def test_another_token_cannot_mask_the_death_of_the_disparity_service(cluster):
+    """Measured before: a second process holding stereonav/robot/alive/disparity masked
+    the death of the real service (Zenoh merges tokens on one key): the stop came from the
+    stale timer. Each instance's token is now its own: the stop comes at once."""
+    cluster.start_router()
+    cluster.start_service("camera", "--source", "sample", "--loop", "--fps", "10",
+                          "--no-wait")
+    disparity = cluster.start_service("disparity", timeout=60)
+    cluster.start_service("decide", "--stale-ms", "5000", timeout=60)
+    masks = [cluster.session.liveliness().declare_token(key) for key in (
+        keys.alive_key(ROBOT, "disparity"), keys.alive_key(ROBOT, "disparity", "impostor"))]
+    out = cluster.collect(keys.direction_key(ROBOT), messages.decode_direction)
+    try:
+        assert out.wait_for(lambda v: sum(not d.stale for d in v) >= 3, 60), cluster.logs()
+        killed = time.monotonic()
+        disparity.kill9()
+        assert out.wait_for(lambda v: v[-1].stale, 8), cluster.logs()
+        first = next(t for t, _, d in out.items if d.stale and t > killed)
+        print(f"\ndisparity killed beside 2 other tokens: stop after {first - killed:.3f} s "
+              f"(--stale-ms 5000)")
+        assert first - killed < 1.5
+        assert next(d.reason for d in out.values() if d.stale) == \
+            "disparity service lost (liveliness)"
+    finally:
+        for token in masks:
+            token.undeclare()

@@ -574,3 +574,138 @@ def test_link_down_and_back(netns: None, tmp_path: Path) -> None:
         assert all(proc.alive() for proc in p.procs), p.logs()
     finally:
         p.close()
+
+
+# --------------------------------------------------------------------------- soak (issue 12)
+
+#: the issue's soak: 10,000 hostile payloads then 60 s of normal traffic
+#: (STEREONAV_SOAK=full); the default is a shorter run of the same mix
+FULL_SOAK = os.environ.get("STEREONAV_SOAK") == "full"
+SOAK_PAYLOADS = 10_000 if FULL_SOAK else 2_000
+SOAK_SECONDS = 60.0 if FULL_SOAK else 20.0
+
+
+def _with_field(payload: bytes, raw: bytes) -> bytes:
+    """A msgpack map payload (fixmap) with one more entry, ``raw`` = key + value bytes."""
+    assert 0x80 <= payload[0] <= 0x8E
+    return bytes([payload[0] + 1]) + payload[1:] + raw
+
+
+def _hostile(rng: np.random.Generator, n: int) -> Iterator[tuple[str, bytes]]:
+    """``n`` payloads an attacker might send, on pair and disparity keys of the real robot
+    and of 300 made-up ones: mutated valid messages, junk, a 10 MB nil array beside a valid
+    pair, png/jpeg headers claiming 4096 x 4096, cut-off jpegs, unknown ext fields, old,
+    future and repeated stamps, maps of another robot, payloads at the size limit."""
+    frames = _sample_frames(2)
+    left, right = frames[0]
+    now = time.time_ns()
+    pair = messages.encode_pair(messages.pair_from_images(left, right, robot=ROBOT, seq=1,
+                                                          stamp_ns=now))
+    jpeg = messages.encode_pair(messages.pair_from_images(left, right, robot=ROBOT, seq=1,
+                                                          stamp_ns=now, encoding="jpeg"))
+    disp = messages.encode_disparity(messages.disparity_from_array(
+        np.zeros((240, 320), np.uint8), robot=ROBOT, seq=1, stamp_ns=now, max_disparity=64))
+    import cv2
+    _, png_img = cv2.imencode(".png", np.zeros((4096, 4096), np.uint8))
+    huge_png = png_img.tobytes()
+    _, jpg_img = cv2.imencode(".jpg", np.zeros((4096, 4096), np.uint8))
+    cut_jpeg = jpg_img.tobytes()[:800]
+    nil_array = _with_field(pair, b"\xa4junk\xdd" + (10_000_000).to_bytes(4, "big")
+                            + b"\xc0" * 10_000_000)
+    import msgpack
+    m = msgpack.unpackb(pair)
+    claims = [msgpack.packb({**m, "width": 4096, "height": 4096, "encoding": enc,
+                             "left": img, "right": img})
+              for enc, img in (("png", huge_png), ("jpeg", cut_jpeg))]
+    at_limit = msgpack.packb({**m, "left": b"\x00" * 6_000_000, "right": b"\x00" * 6_000_000})
+    for i in range(n):
+        robot = ROBOT if rng.random() < 0.5 else f"made-up-{int(rng.integers(300))}"
+        kind = int(rng.integers(10))
+        if i % 500 == 0:
+            yield keys.pair_key(robot), nil_array
+            continue
+        if i % 200 == 0:
+            yield keys.pair_key(robot), at_limit
+            continue
+        if kind <= 3:                               # a mutated valid payload
+            base = (pair, jpeg, disp, disp)[kind]
+            data = bytearray(base)
+            for pos in rng.integers(0, len(data), size=int(rng.integers(1, 8))):
+                data[pos] = int(rng.integers(256))
+            if rng.random() < 0.3:
+                data = data[:int(rng.integers(1, len(data)))]
+            yield (keys.disparity_key(robot) if base is disp else keys.pair_key(robot),
+                   bytes(data))
+        elif kind == 4:
+            yield keys.pair_key(robot), claims[int(rng.integers(2))]
+        elif kind == 5:
+            yield keys.disparity_key(robot), bytes(rng.integers(0, 256, int(rng.integers(
+                1, 4096)), dtype=np.uint8))
+        elif kind == 6:
+            yield keys.disparity_key(robot), _with_field(disp, b"\xa1x\xc7\x03\xff" + b"abc")
+        elif kind == 7:                              # old, future, repeated
+            stamp = (0, now - 3600 * 10**9, now + 3600 * 10**9, now)[int(rng.integers(4))]
+            yield keys.disparity_key(robot), msgpack.packb({**msgpack.unpackb(disp),
+                                                           "stamp_ns": stamp, "robot": robot})
+        elif kind == 8:
+            yield keys.disparity_key(robot), msgpack.packb({**msgpack.unpackb(disp),
+                                                           "robot": "someone-else"})
+        else:
+            yield keys.pair_key(robot), msgpack.packb({**m, "timings": {str(j): [None] * 50
+                                                                         for j in range(50)}})
+
+
+def test_soak_hostile_payloads_then_normal_traffic_memory_returns(cluster: Cluster) -> None:
+    """Measured before: a 90 MB nil array took disparity to 1.23 GB (and it stayed at
+    ~455 MB); decide grew from 103 to 247 MB over a fuzz run, the router from 179 to 232.
+    Now: after a first burst of the same mix (it costs a one-off ~20-30 MB: Zenoh's buffer
+    pools and the code paths of rejection, measured flat over 3 further rounds of 2,000),
+    the hostile payloads, then normal traffic; every process's RSS is back within 20 MB of
+    where it was before them."""
+    c = cluster
+    router = start_router(c)
+    procs = {"router": router}
+    procs["disparity"] = c.start("disparity", "--robot", "*", "--config", ROBOT_CONF)
+    procs["decide"] = c.start("decide", "--robot", "*", "--config", ROBOT_CONF,
+                              "--stale-ms", str(STALE_MS))
+    c.wait_alive("*", "disparity", 60, procs["disparity"])
+    c.wait_alive("*", "decide", 60, procs["decide"])
+    directions = Directions(c.session)
+    normal = Publisher(c.session, _sample_frames(), 10)
+    normal.start()
+    try:
+        assert directions.fresh_after(0, 60), c.logs()
+        time.sleep(10)                                      # caches, pools, the first robots
+        start = {name: _rss_mb(p.pid) for name, p in procs.items()}
+        for key, payload in _hostile(np.random.default_rng(11), 500):   # the first burst
+            c.put(key, payload)
+        time.sleep(5)
+        before = {name: _rss_mb(p.pid) for name, p in procs.items()}
+        rng = np.random.default_rng(12)
+        t0 = time.monotonic()
+        sent = 0
+        for key, payload in _hostile(rng, SOAK_PAYLOADS):
+            c.put(key, payload)
+            sent += 1
+        hostile_s = time.monotonic() - t0
+        peak = {name: _rss_mb(p.pid) for name, p in procs.items()}
+        time.sleep(SOAK_SECONDS)
+        after = {name: _rss_mb(p.pid) for name, p in procs.items()}
+        assert all(p.alive() for p in procs.values()), c.logs()
+        fresh = directions.fresh_after(time.monotonic() - 2, 5)
+        statuses = {name: c.status(ROBOT, name) for name in ("disparity", "decide")}
+    finally:
+        normal.close()
+        directions.close()
+    print(f"\nsoak: {sent} hostile payloads in {hostile_s:.0f} s, then {SOAK_SECONDS:g} s of "
+          f"normal traffic; RSS MB at the start / after a first burst of 500 / after the "
+          f"hostile payloads / at the end: "
+          + ", ".join(f"{n} {start[n]:.0f} / {before[n]:.0f} / {peak[n]:.0f} / "
+                      f"{after[n]:.0f}" for n in procs))
+    for name, s in statuses.items():
+        print(f"  {name}: rejected {dict(sorted(s['rejected'].items()))}, "
+              f"robots held {len(s['robots'])}")
+    assert fresh is not None, "decisions stopped:\n" + c.logs()
+    assert sum(statuses["disparity"]["rejected"].values()) > 0
+    growth = {n: after[n] - before[n] for n in procs}
+    assert all(g < 20 for g in growth.values()), growth

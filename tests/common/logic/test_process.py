@@ -105,3 +105,14 @@ def test_parse_size():
     for bad in ("640", "ax4", "0x5", "1x2x3"):
         with pytest.raises(UsageError):
             parse_size(bad)
+
+
+def test_bound_heap_maps_big_buffers_on_their_own_on_glibc():
+    import platform
+
+    from stereonav.common.logic.process import bound_heap, trim_heap
+
+    if platform.libc_ver()[0] != "glibc":
+        pytest.skip("mallopt/malloc_trim are glibc's")
+    assert bound_heap() is True
+    trim_heap()
