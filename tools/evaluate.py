@@ -2,7 +2,9 @@
 
 Computes the disparity map of LEFT/RIGHT with stereonav (or OpenCV StereoBM / StereoSGBM
 for comparison) and scores it against GT (``d = value / scale``, 0 = unknown): bad-1, bad-2,
-mean absolute error and density, over the non-occluded pixels and over all pixels.
+mean absolute error and density, over the non-occluded pixels and over all pixels. Ground
+truth mostly beyond ``--max-disparity`` is refused with what to pass (``--scale`` when it
+looks stored scaled, else a larger ``--max-disparity``).
 """
 
 from __future__ import annotations
@@ -129,6 +131,7 @@ def evaluate_files(args: argparse.Namespace) -> dict:
         disp = run_method(args.method, left, right, args.max_disparity, args.window,
                           not args.no_enhance)
         ms = (time.perf_counter() - t0) * 1e3
+        evaluation.check_range(disp, gt, args.max_disparity, args.scale)
         scores = evaluation.evaluate(disp, gt, nonocc, allm)
     except ValueError as exc:  # StereoParams / compute_disparity / EvaluationError
         raise UsageError(str(exc)) from exc

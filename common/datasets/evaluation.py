@@ -12,6 +12,7 @@ maps (StereoBM / StereoSGBM: value / 16, negative = invalid) convert with
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -123,3 +124,78 @@ def evaluate(
         nonocc=score_region(disp, gt, _mask(nonocc_mask, gt.shape, "non-occluded"), thresholds),
         all=score_region(disp, gt, _mask(all_mask, gt.shape, "all"), thresholds),
     )
+
+
+#: above this share (%) of known ground truth at or beyond ``max_disparity`` the scores mean
+#: nothing (those pixels cannot be matched): :func:`check_range` refuses
+BEYOND_LIMIT_PCT = 5.0
+#: the stored scales tried when guessing the right one (Middlebury 2001-2003: 16, 8, 4)
+CANDIDATE_SCALES = (1.0, 2.0, 4.0, 8.0, 16.0, 32.0, 64.0, 128.0, 256.0)
+
+
+def agreement(disp: np.ndarray, gt: np.ndarray, scale: float,
+              max_disparity: int) -> dict[float, float]:
+    """Per stored scale (:data:`CANDIDATE_SCALES` and ``scale``), the share (%) of known
+    ground truth that, decoded with it, agrees within 1 px with the estimate ``disp``;
+    ``gt`` was decoded with ``scale``."""
+    raw = gt * scale
+    known = gt > 0
+    n = max(1, int(np.count_nonzero(known)))
+    usable = known & np.isfinite(disp)
+    d = np.where(usable, disp, -1e9)
+    out = {}
+    for s in (scale, *[c for c in CANDIDATE_SCALES if c != scale]):
+        g = raw / s
+        hits = usable & (g < max_disparity) & (np.abs(g - d) <= 1.0)
+        out[s] = 100.0 * float(np.count_nonzero(hits)) / n
+    return out
+
+
+def likely_scale(disp: np.ndarray, gt: np.ndarray, scale: float, max_disparity: int) -> float:
+    """The stored scale under which the ground truth agrees with the estimate at the most
+    pixels (``scale`` itself wins ties)."""
+    shares = agreement(disp, gt, scale, max_disparity)
+    return max(shares, key=lambda s: (shares[s], s == scale))
+
+
+#: a --scale the estimate agrees with at under this share (%), while another scale gets
+#: over :data:`AGREE_PCT`, is taken for a wrong scale even inside the range
+DISAGREE_PCT = 10.0
+AGREE_PCT = 50.0
+
+
+def check_range(disp: np.ndarray, gt: np.ndarray, max_disparity: int, scale: float,
+                limit_pct: float = BEYOND_LIMIT_PCT) -> None:
+    """EvaluationError saying what to pass when the ground truth (pixels, decoded with
+    ``scale``) cannot be what the estimate ``disp`` is scored against: more than
+    ``limit_pct`` % of it at or beyond ``max_disparity`` (a stored scale not given, or a
+    range too small), or inside the range but agreeing with the estimate nowhere while
+    another stored scale agrees almost everywhere (a wrong ``--scale``).
+
+    Such scores would read "100 % bad" with nothing wrong in the method. Which stored scale
+    fits is told by the estimate (:func:`agreement`).
+    """
+    known = gt > 0
+    n = int(np.count_nonzero(known))
+    if n == 0:
+        return
+    share = 100.0 * float(np.count_nonzero(known & (gt >= max_disparity))) / n
+    shares = agreement(disp, gt, scale, max_disparity)
+    better = max(shares, key=lambda s: (shares[s], s == scale))
+    top = float(np.percentile(gt[known], 99))
+    hint = (f"pass --scale {better:g} (the estimate then agrees at {shares[better]:.0f}% of "
+            f"the pixels; Middlebury: Tsukuba 16, Venus 8, Teddy 4)")
+    if share <= limit_pct:
+        if shares[scale] < DISAGREE_PCT and shares[better] > AGREE_PCT:
+            raise EvaluationError(
+                f"the ground truth at --scale {scale:g} agrees with the estimate at only "
+                f"{shares[scale]:.0f}% of the pixels: a wrong scale? {hint}")
+        return
+    head = (f"{share:.1f}% of the known ground truth is at or beyond --max-disparity "
+            f"{max_disparity} (99th percentile {top:.0f} px at --scale {scale:g})")
+    if better != scale:
+        raise EvaluationError(f"{head}: it looks stored scaled; {hint}")
+    needed = 16 * math.ceil((float(gt[known].max()) + 1) / 16)
+    raise EvaluationError(
+        f"{head}: the scene is nearer than the range; pass --max-disparity {needed} (or, "
+        f"if the ground truth is stored scaled, --scale S for d = value / S)")

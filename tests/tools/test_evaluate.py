@@ -83,3 +83,33 @@ def test_bad_input_exits_2_with_one_line(capsys, change, words):
     assert evaluate.main(change(tsukuba_args())) == 2
     err = capsys.readouterr().err
     assert words in err and len(err.strip().splitlines()) == 1
+
+
+TEDDY = DATA / "teddy"
+
+
+@pytest.mark.parametrize(("argv", "says"), [
+    # Tsukuba stored x16, scored without --scale: was "99.98% bad" and exit 0
+    ([str(TSUKUBA / "scene1.row3.col3.ppm"), str(TSUKUBA / "scene1.row3.col4.ppm"),
+      str(TSUKUBA / "truedisp.row3.col3.pgm")],
+     "100.0% of the known ground truth is at or beyond --max-disparity 64 (99th percentile "
+     "224 px at --scale 1): it looks stored scaled; pass --scale 16"),
+    # inside the range but the wrong stored scale
+    ([str(TSUKUBA / "scene1.row3.col3.ppm"), str(TSUKUBA / "scene1.row3.col4.ppm"),
+      str(TSUKUBA / "truedisp.row3.col3.pgm"), "--scale", "4"],
+     "the ground truth at --scale 4 agrees with the estimate at only 0% of the pixels: a "
+     "wrong scale? pass --scale 16"),
+    # the right scale, a range too small for the scene
+    ([str(TEDDY / "im2.png"), str(TEDDY / "im6.png"), str(TEDDY / "disp2.pgm"), "--scale", "4",
+      "--max-disparity", "32"],
+     "43.6% of the known ground truth is at or beyond --max-disparity 32 (99th percentile "
+     "48 px at --scale 4): the scene is nearer than the range; pass --max-disparity 64"),
+])
+def test_ground_truth_out_of_range_says_what_to_pass(capsys, argv, says):
+    assert evaluate.main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"stereonav eval: {says}") and len(err.strip().splitlines()) == 1
+    fixed = {"--scale 16": ["--scale", "16"], "--max-disparity 64": ["--max-disparity", "64"]}
+    extra = next(v for k, v in fixed.items() if k in says)
+    assert evaluate.main([*argv, *extra, "--json"]) == 0        # and what it says works
+    assert json.loads(capsys.readouterr().out)["nonocc"]["bad"]["2"] < 25.0

@@ -7,6 +7,7 @@ import pytest
 
 from stereonav.common.datasets.evaluation import (
     EvaluationError,
+    check_range,
     decode_ground_truth,
     evaluate,
     from_opencv_fixed,
@@ -64,3 +65,19 @@ def test_bad_input_raises_evaluation_error(call, words):
         call()
     assert words in str(info.value)
     assert isinstance(info.value, ValueError)
+
+
+def test_check_range_tells_a_missing_scale_from_a_small_range():
+    rng = np.random.default_rng(3)
+    true = rng.uniform(1, 30, (60, 80))
+    estimate = true + rng.normal(0, 0.3, true.shape)
+    check_range(estimate, true, 32, 1.0)                        # fits: nothing to say
+    near = true.copy()
+    near[:2] = 40.0                                             # 2 of 60 rows (3.3 %) beyond
+    check_range(estimate, near, 32, 1.0)                        # a few: scored as bad
+    with pytest.raises(EvaluationError, match=r"stored scaled; pass --scale 8 "):
+        check_range(estimate, true * 8, 32, 1.0)                # stored x8, read as x1
+    with pytest.raises(EvaluationError, match=r"wrong scale\? pass --scale 8 "):
+        check_range(estimate, true * 8 / 16, 32, 16.0)          # x8 read as x16: in range
+    with pytest.raises(EvaluationError, match=r"nearer than the range; pass --max-disparity 32"):
+        check_range(np.minimum(estimate, 15), true, 16, 1.0)   # the range is too small
