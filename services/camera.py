@@ -30,6 +30,7 @@ from stereonav.common.bus.config import (
 )
 from stereonav.common.bus.ros2 import Ros2StereoSource, add_ros2_source_arguments, is_ros2_spec
 from stereonav.common.bus.session import run_session, undeclare_all, wait_for_subscriber
+from stereonav.common.bus.shm import ShmPayloads
 from stereonav.common.bus.status import declare_alive, declare_status
 from stereonav.common.errors import UsageError
 from stereonav.common.logic.counters import Counters
@@ -134,6 +135,7 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
     publisher = session.declare_publisher(keys.pair_key(robot),
                                           encoding=zenoh_encoding(messages.PAIR),
                                           express=True, congestion_control=congestion)
+    shared = ShmPayloads()  # same-host subscribers map the pair instead of copying it
     if isinstance(source, Ros2StereoSource):
         source.attach(session, counters, stop)
     token = declare_alive(session, robot, SERVICE)
@@ -183,7 +185,7 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
                 counters.on_rejected(exc.reason, str(exc))
                 log.warning("frame %d not published: %s", frame.index, exc)
                 continue
-            publisher.put(payload)
+            publisher.put(shared.wrap(payload))
             seq += 1
             counters.on_processed()
             counters.on_published()

@@ -31,6 +31,7 @@ from stereonav.common.bus.config import (
 )
 from stereonav.common.bus.session import run_session
 from stereonav.common.bus.shell import Publishers, ServiceShell
+from stereonav.common.bus.shm import ShmPayloads
 from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.disparity import UNKNOWN, check_key_robot, process_pair
 from stereonav.common.logic.process import bound_heap, parse_size, run_main, setup_logging
@@ -114,6 +115,7 @@ class DisparityService:
         self.counters = Counters(SERVICE, robot)
         self.compute_ms = RecentTimes()
         self.rejects = RateLimitedLog(log)
+        self.shared = ShmPayloads()  # same-host subscribers map the map, no copy
         self.gate = gate
         self.status_params = {**asdict(params), "max_size": list(max_size), "unknown": unknown}
         if gate is not None:
@@ -159,7 +161,7 @@ class DisparityService:
         except MessageError as exc:
             self.counters.reject(exc, "pair", keys.pair_key(robot), self.rejects)
             return
-        pubs.put(keys.disparity_key(robot), out)
+        pubs.put(keys.disparity_key(robot), self.shared.wrap(out))  # type: ignore[arg-type]
         self.compute_ms.add(disp.timings_ms["total"])
         self.counters.on_processed()
         self.counters.on_published()

@@ -45,6 +45,7 @@ import zenoh
 
 from stereonav.common.bus.config import zenoh_config, zenoh_encoding
 from stereonav.common.bus.session import open_session, undeclare_all
+from stereonav.common.bus.shm import ShmPayloads
 from stereonav.common.bus.status import query_status, wait_alive
 from stereonav.common.datasets import scenes
 from stereonav.common.errors import UsageError
@@ -265,6 +266,7 @@ class Bench:
         self.seq = 0
         self.publisher = session.declare_publisher(
             keys.pair_key(ROBOT), encoding=zenoh_encoding(messages.PAIR), express=True)
+        self.shared = ShmPayloads()  # as the camera publishes
 
     def status(self, service: str) -> dict[str, Any]:
         found = query_status(self.session, ROBOT, service, timeout=3.0)
@@ -281,7 +283,7 @@ class Bench:
             left, right = frames[i % len(frames)]
             pair = messages.pair_from_images(left, right, robot=ROBOT, seq=self.seq,
                                              stamp_ns=time.time_ns())
-            self.publisher.put(messages.encode_pair(pair))
+            self.publisher.put(self.shared.wrap(messages.encode_pair(pair)))
             self.seq += 1
             i += 1
         return range(first, self.seq)
