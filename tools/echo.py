@@ -21,7 +21,7 @@ import zenoh
 
 from stereonav.common.bus.config import add_zenoh_arguments, check_robot, zenoh_config
 from stereonav.common.bus.errors import BusError
-from stereonav.common.bus.session import open_session, undeclare_all
+from stereonav.common.bus.session import open_session, router_problem, undeclare_all
 from stereonav.common.errors import UsageError
 from stereonav.common.logic.process import install_stop_handlers, run_main, setup_logging
 from stereonav.common.wire import keys, messages
@@ -112,7 +112,8 @@ def _main(args: argparse.Namespace) -> int:
     if session is None:
         if stop.is_set():
             return 0
-        raise BusError(f"no router reachable within {args.timeout:g} s")
+        raise BusError(f"cannot reach {router_problem(conf)} (gave up after "
+                       f"{args.timeout:g} s)")
     with session:
         return run(session, robot, args, stop)
 

@@ -116,6 +116,35 @@ def test_plain_tcp_to_the_tls_port_is_refused(router: int) -> None:
     assert_refused(conf)
 
 
+def test_plain_tcp_to_the_tls_router_says_so(router: int,
+                                             capsys: pytest.CaptureFixture[str]) -> None:
+    where = f"127.0.0.1:{router}"
+    assert cli.main(["status", "--connect", f"tcp/{where}", "--timeout", "1"]) == 1
+    assert capsys.readouterr().err == (
+        f"stereonav status: cannot reach the router at tcp/{where}: a TLS router listens on "
+        f"{where}; connect with tls/{where} and your identity's config (--config "
+        "DIR/<name>.json5 of stereonav certs)\n")
+
+
+def test_tls_to_a_plain_router_and_a_refused_certificate_say_so(pki: Path, other_pki: Path,
+                                                               router: int) -> None:
+    from stereonav.common.bus.session import endpoint_problem, router_problem
+
+    port = free_port()
+    plain = zenoh.Config.from_json5(json.dumps({
+        "mode": "router", "listen": {"endpoints": [f"tcp/127.0.0.1:{port}"]},
+        "scouting": {"multicast": {"enabled": False}}}))
+    with zenoh.open(plain):
+        assert endpoint_problem(f"tls/127.0.0.1:{port}") == (
+            f"the router at tls/127.0.0.1:{port}: 127.0.0.1:{port} does not speak TLS (a "
+            f"plain router? connect with tcp/127.0.0.1:{port})")
+    # a certificate of another CA, at the TLS router
+    assert router_problem(client_conf(other_pki, "decide", router)) == (
+        f"the router at tls/127.0.0.1:{router}: the TLS session was refused (the router's "
+        "certificate must name 127.0.0.1: stereonav certs --hosts; both certificates must be "
+        "of one CA; run the router with -v to see why)")
+
+
 class Inbox:
     def __init__(self) -> None:
         self.payloads: list[bytes] = []

@@ -61,3 +61,21 @@ def test_echo_timeout_without_decisions_is_exit_1(cluster):
     proc = cluster.start("echo", "--timeout", "0.5")
     assert proc.wait(20) == 1
     assert "no decision within 0.5 s" in proc.log()
+
+
+@pytest.mark.slow
+def test_echo_without_a_router_says_it_waits_and_why() -> None:
+    """It used to wait in silence (the services logged "waiting for the router")."""
+    from tests.support import free_port
+
+    port = free_port()
+    out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "echo", "--connect",
+                          f"tcp/127.0.0.1:{port}", "--timeout", "4"],
+                         capture_output=True, text=True, timeout=60)
+    cause = (f"the router at tcp/127.0.0.1:{port}: nothing listens on 127.0.0.1:{port} (is "
+             "`stereonav router` running there, on that port?)")
+    assert out.returncode == 1
+    lines = out.stderr.splitlines()
+    assert lines[0].endswith(f"WARNING stereonav.common.bus.session: echo: waiting for "
+                             f"{cause}; still trying"), out.stderr
+    assert lines[-1] == f"stereonav echo: cannot reach {cause} (gave up after 4 s)"

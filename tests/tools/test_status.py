@@ -133,6 +133,10 @@ def test_status_without_a_router_fails_in_time(capsys: pytest.CaptureFixture[str
     import time
 
     start = time.monotonic()
-    code = status.main(["--connect", f"tcp/127.0.0.1:{free_port()}", "--timeout", "1"])
+    port = free_port()
+    code = status.main(["--connect", f"tcp/127.0.0.1:{port}", "--timeout", "1"])
     assert code == 1 and time.monotonic() - start < 4
-    assert "stereonav status:" in capsys.readouterr().err
+    # the endpoint and the likely cause, not Zenoh's raw "Unable to connect ... Timeout!"
+    assert capsys.readouterr().err == (
+        f"stereonav status: cannot reach the router at tcp/127.0.0.1:{port}: nothing listens "
+        f"on 127.0.0.1:{port} (is `stereonav router` running there, on that port?)\n")

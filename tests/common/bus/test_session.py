@@ -87,3 +87,24 @@ def test_run_session_runs_the_body_and_returns_its_code():
     finally:
         signal.signal(signal.SIGTERM, old[0])
         signal.signal(signal.SIGINT, old[1])
+
+
+def test_the_router_problem_names_the_endpoint_and_the_likely_cause():
+    from stereonav.common.bus.session import endpoint_problem, router_problem
+
+    port = free_port()
+    assert endpoint_problem(f"tcp/127.0.0.1:{port}") == (
+        f"the router at tcp/127.0.0.1:{port}: nothing listens on 127.0.0.1:{port} (is "
+        "`stereonav router` running there, on that port?)")
+    with socket.socket() as other:                 # some other program on the port
+        other.bind(("127.0.0.1", 0))
+        other.listen()
+        busy = other.getsockname()[1]
+        assert endpoint_problem(f"tcp/127.0.0.1:{busy}") == (
+            f"the router at tcp/127.0.0.1:{busy}: 127.0.0.1:{busy} accepts connections but "
+            "no Zenoh session opened (another program on that port, or a router still "
+            "starting)")
+    assert router_problem(zenoh_config()) == (
+        "the router: none found by scouting on this network (pass --connect tcp/ROBOT:7447)")
+    both = zenoh_config(connect=[f"tcp/127.0.0.1:{port}", f"tcp/[::1]:{port}"])
+    assert router_problem(both).count("; the router at ") == 1
