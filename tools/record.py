@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import os
 import queue
 import sys
 import threading
@@ -41,8 +42,11 @@ def parse_topics(text: str) -> list[str]:
     return list(dict.fromkeys(topics))
 
 
-def _mb(n: int) -> str:
-    return f"{n / 1e6:.1f} MB"
+def _size(n: int) -> str:
+    """Bytes for people: 512 B, 12.3 kB, 4.5 MB."""
+    if n < 1000:
+        return f"{n} B"
+    return f"{n / 1e3:.1f} kB" if n < 1_000_000 else f"{n / 1e6:.1f} MB"
 
 
 class StatusLine:
@@ -77,7 +81,8 @@ class StatusLine:
 def _summary(rec: Recorder, elapsed: float, dropped: int) -> str:
     stats = rec.stats
     per = ", ".join(f"{k} {stats.per_kind.get(k, 0)}" for k in KINDS if k in stats.per_kind)
-    text = f"{stats.messages} messages ({per or 'none'}), {_mb(stats.bytes)}, {elapsed:.1f} s"
+    text = (f"{stats.messages} messages ({per or 'none'}), {_size(stats.bytes)} of payloads, "
+            f"{elapsed:.1f} s")
     if stats.rejected:
         text += f", rejected {dict(sorted(stats.rejected.items()))}"
     if dropped:
@@ -196,8 +201,9 @@ def record(session: Any, recorder: Recorder, robot: str, topics: list[str],
         return 1
     if not args.quiet:
         status.end()
-    print(f"wrote {args.out}: {_summary(recorder, time.monotonic() - started, dropped[0])}",
-          file=sys.stderr)
+    on_disk = os.path.getsize(args.out)
+    print(f"wrote {args.out}: {_summary(recorder, time.monotonic() - started, dropped[0])}; "
+          f"the file is {_size(on_disk)}", file=sys.stderr)
     return 0
 
 

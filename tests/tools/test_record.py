@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -186,6 +187,9 @@ def test_record_one_topic_until_sigterm_without_foxglove(router: tuple[zenoh.Ses
             proc.wait()
     assert took < 2.0
     assert f"wrote {out}: 5 messages" in err and f"recording {out}: " not in err
+    # the payload bytes and the file size, each labelled as what it is
+    assert re.search(r"\), [\d.]+ k?B of payloads, [\d.]+ s; the file is ", err), err
+    assert err.rstrip().endswith(f"; the file is {out.stat().st_size / 1e3:.1f} kB")
     with Recording(out) as run:
         assert [c.topic for c in run.channels] == ["stereonav/r1/direction"]
         assert run.count("direction") == 5
