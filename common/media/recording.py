@@ -313,7 +313,10 @@ class Recording:
             if self._stream.read(8) != b"\x89MCAP0\r\n":
                 self._stream.close()
                 raise RecordingError(f"{self.path} is not an MCAP file") from exc
-            log.warning("%s is incomplete (%s): reading it sequentially", self.path, exc)
+            log.warning("%s is incomplete (it has no index at its end: the recorder was "
+                        "stopped before finishing it, or the copy is cut short): reading what "
+                        "it holds up to its last complete chunk", self.path)
+            log.debug("%s: %s", self.path, exc)
             self.complete = False
         if self._summary is None:
             self.complete = False

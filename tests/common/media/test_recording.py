@@ -215,7 +215,8 @@ def test_choose_robot(tmp_path: Path) -> None:
             run.choose_robot(None, "pair")
 
 
-def test_incomplete_file_is_read_up_to_the_last_chunk(tmp_path: Path) -> None:
+def test_incomplete_file_is_read_up_to_the_last_chunk(tmp_path: Path,
+                                                      caplog: pytest.LogCaptureFixture) -> None:
     path = tmp_path / "run.mcap"
     write_run(path, n=20, foxglove=False, chunk_size=20_000)
     data = path.read_bytes()
@@ -230,6 +231,12 @@ def test_incomplete_file_is_read_up_to_the_last_chunk(tmp_path: Path) -> None:
         assert full * 0.4 < len(got) < full * 0.7
         assert [m.kind for m in got[:3]] == ["pair", "disparity", "direction"]
         assert run.count("pair") == len([m for m in got if m.kind == "pair"])
+    # said in the user's words, not the mcap reader's ("opcode 200 ... exceeds limit")
+    warnings = [r.getMessage() for r in caplog.records if r.levelname == "WARNING"]
+    assert warnings == [
+        f"{cut} is incomplete (it has no index at its end: the recorder was stopped before "
+        "finishing it, or the copy is cut short): reading what it holds up to its last "
+        "complete chunk"]
 
 
 def test_not_an_mcap_file(tmp_path: Path) -> None:
