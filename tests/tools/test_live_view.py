@@ -285,7 +285,10 @@ PAGE_STATE = """JSON.stringify((() => {
           action: document.getElementById('action').textContent,
           angle: document.getElementById('angle').textContent,
           windows: document.getElementById('windows').textContent,
-          connection: document.getElementById('connection').textContent, plot: lit};
+          connection: document.getElementById('connection').textContent, plot: lit,
+          imgHidden: img.hidden,
+          waiting: document.getElementById('waiting').hidden ? ''
+                   : document.getElementById('waiting').textContent};
 })())"""
 
 
@@ -323,7 +326,6 @@ def test_page_in_headless_chromium_shows_live_frames(tmp_path: Path) -> None:
                     stop.wait(0.1)                     # 10 fps
 
             publisher = threading.Thread(target=publish, daemon=True)
-            publisher.start()
             cdp = Cdp(binary, tmp_path / "profile")
             target = cdp.call("Target.createTarget", {"url": f"http://127.0.0.1:{hport}/"})
             sid = cdp.call("Target.attachToTarget", {"targetId": target["targetId"],
@@ -333,6 +335,21 @@ def test_page_in_headless_chromium_shows_live_frames(tmp_path: Path) -> None:
                 result = cdp.call("Runtime.evaluate", {"expression": PAGE_STATE,
                                                        "returnByValue": True}, sid)
                 return json.loads(result["result"].get("value") or "{}") or {}
+
+            # before the first frame: a waiting state, not "frames 0" and a broken image
+            deadline = time.monotonic() + 30
+            before: dict[str, Any] = {}
+            while time.monotonic() < deadline:
+                try:
+                    before = page()
+                except AssertionError:
+                    before = {}
+                if before.get("connection") == "connected, waiting for frames":
+                    break
+                time.sleep(0.25)
+            assert before.get("imgHidden") is True and before.get("frames") == 0, before
+            assert before["waiting"].startswith("connected; no frame yet: is a camera"), before
+            publisher.start()
 
             deadline = time.monotonic() + 30
             state: dict[str, Any] = {}
@@ -366,6 +383,7 @@ def test_page_in_headless_chromium_shows_live_frames(tmp_path: Path) -> None:
                 _, err = proc.communicate()
     assert proc.returncode == 0, err
     assert later["frames"] >= first + 5
+    assert later["imgHidden"] is False and later["waiting"] == ""
     assert later["src"].startswith("blob:http://127.0.0.1")
     assert (later["width"], later["height"]) == (4 * W, later["height"])
     assert later["height"] > 2 * H

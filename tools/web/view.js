@@ -31,6 +31,8 @@ async function pumpFrames() {
         const old = img.src;
         img.src = URL.createObjectURL(blob);
         if (old.startsWith("blob:")) URL.revokeObjectURL(old);
+        img.hidden = false;                // no broken image before the first frame
+        $("waiting").hidden = true;
         lastFrameId = id;
         frames += 1;
         document.body.dataset.frames = String(frames);
@@ -46,6 +48,10 @@ async function pumpFrames() {
         setConnection(true, "live");
       } else if (r.status === 204) {
         setConnection(true, "connected, waiting for frames");
+        if (frames === 0) {
+          $("waiting").textContent = "connected; no frame yet: is a camera publishing " +
+            "pairs for this robot (and disparity running)?";
+        }
       } else {
         setConnection(false, `server said ${r.status}`);
         await sleep(1000);
