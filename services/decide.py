@@ -283,10 +283,10 @@ class DecideService:
         except MessageError as exc:
             self.counters.reject(exc, "disparity", keys.disparity_key(robot), self.rejects)
             return
-        pubs.put(keys.direction_key(robot), out)
-        self.compute_ms.add((time.perf_counter() - t0) * 1e3)
         self.failsafe.seen(robot, disp.seq, disp.stamp_ns, received_ns)
-        self.counters.on_processed()
+        self.counters.on_processed()      # counted first: a status asked on the decision
+        pubs.put(keys.direction_key(robot), out)  # finds it
+        self.compute_ms.add((time.perf_counter() - t0) * 1e3)
         self.counters.on_published()
         if self.failsafe.is_stale(robot):
             return  # a map received before its service's token went away: the loss stands
