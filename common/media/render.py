@@ -1,7 +1,8 @@
 """Drawing the stereonav view of one frame (pure numpy/OpenCV, BGR uint8 images).
 
 The view is the left image (with the steering arrow) beside the disparity colour map (with
-the excluded 20 px frame dimmed, the three windows and their percentages), above a status
+the excluded 20 px frame dimmed, the three windows and their percentages, and a legend of
+the colour map in the bottom frame: far = 0 px, near = D - 1 px), above a status
 bar that says the action in words, the angle, the move-backwards indicator and the latency.
 Used by ``stereonav view`` (video, PNGs, live page) and by the Foxglove channels of
 ``stereonav record``.
@@ -21,7 +22,9 @@ from stereonav.common.method import traversability
 
 log = logging.getLogger(__name__)
 
-COLORMAP = cv2.COLORMAP_JET       # blue = far (small disparity), red = near
+#: one colour map everywhere (the view, the live page, Foxglove, ``disparity-image``):
+#: turbo, dark blue = far (small disparity), dark red = near; a legend says so in the view
+COLORMAP = cv2.COLORMAP_TURBO
 BACKWARD_THRESHOLD = 0.65         # the indicator above which the robot moves backwards
 FONT = cv2.FONT_HERSHEY_SIMPLEX
 
@@ -65,7 +68,7 @@ def disparity_to_8bit(disp: np.ndarray, max_disparity: int) -> np.ndarray:
 
 
 def disparity_colormap(disp: np.ndarray, max_disparity: int) -> np.ndarray:
-    """A BGR colour map of a disparity map (JET on the 8-bit scale: red = near)."""
+    """A BGR colour map of a disparity map (turbo on the 8-bit scale: red = near)."""
     return cv2.applyColorMap(disparity_to_8bit(disp, max_disparity), COLORMAP)
 
 
@@ -138,6 +141,30 @@ def draw_windows(img: np.ndarray, pcts: Sequence[float] | None, *,
             (_, th), _ = cv2.getTextSize(label, FONT, scale, 1)
             put_text(img, label, ((x0 + x1) // 2, y0 + th + 2 * thick + 4), scale, colour,
                      anchor="centre")
+
+
+def draw_legend(img: np.ndarray, max_disparity: int, *,
+                border: int = traversability.DEFAULT_BORDER, zoom: int = 1) -> None:
+    """In place: the colour scale, 0 (far) to D - 1 px (near), in the bottom frame of the
+    disparity panel (outside the windows, where nothing is judged); skipped when the frame
+    is too thin to read."""
+    h, w = img.shape[:2]
+    b = border * zoom
+    if b < 12 or w < 160:
+        return
+    scale = _scale(w) * 0.9
+    far, near = "far 0", f"{int(max_disparity) - 1} px near"
+    (fw, th), _ = cv2.getTextSize(far, FONT, scale, 1)
+    (nw, _), _ = cv2.getTextSize(near, FONT, scale, 1)
+    x0, x1 = fw + 12, w - nw - 12
+    if x1 - x0 < 32:
+        return
+    y0, y1 = h - b + b // 4, h - b // 4
+    ramp = np.linspace(0, 255, x1 - x0).astype(np.uint8)[None, :]
+    img[y0:y1, x0:x1] = cv2.applyColorMap(np.repeat(ramp, y1 - y0, axis=0), COLORMAP)
+    mid = (y0 + y1) // 2 + th // 2
+    put_text(img, far, (6, mid), scale, (230, 230, 230), background=None)
+    put_text(img, near, (x1 + 6, mid), scale, (230, 230, 230), background=None)
 
 
 def draw_arrow(img: np.ndarray, angle_deg: float, action: str) -> None:
@@ -233,6 +260,7 @@ def render_view(
         pcts = None
     if disp is not None:
         draw_windows(disp_panel, pcts, border=border, zoom=zoom)
+        draw_legend(disp_panel, max_disparity, border=border, zoom=zoom)
 
     scale = _scale(width)
     bar_h = max(44, round(cv2.getTextSize("Ag", FONT, scale * 1.3, 2)[0][1] * 3.4))

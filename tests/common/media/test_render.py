@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -33,6 +34,25 @@ def test_colormap_near_is_red_far_is_blue() -> None:
     cmap = render.disparity_colormap(disp, 64)
     far, near = cmap[0, 0].astype(int), cmap[0, 1].astype(int)
     assert far[0] > far[2] and near[2] > near[0]          # BGR
+
+
+def test_one_colour_map_with_a_legend_in_the_bottom_frame() -> None:
+    """The view used jet and disparity-image turbo, with no legend: now turbo for both, and
+    the scale (far 0 ... D - 1 px near) drawn where the windows never look."""
+    assert render.COLORMAP == cv2.COLORMAP_TURBO     # disparity-image's default too
+    disp = np.full((H, W), 30, np.uint8)
+    view = render.render_view(None, disp, 64, _direction("forward", 0.0), min_width=W)
+    panel = view[:H, W:]
+    border = traversability.DEFAULT_BORDER
+    row = panel[H - border // 2]
+    ramp = cv2.applyColorMap(np.arange(256, dtype=np.uint8)[None, :], cv2.COLORMAP_TURBO)[0]
+    hits = [int(np.argmin(np.abs(ramp.astype(int) - px.astype(int)).sum(axis=1)))
+            for px in row if np.abs(ramp.astype(int) - px.astype(int)).sum(axis=1).min() < 6]
+    assert len(hits) > W // 3 and hits[0] < 10 and hits[-1] > 245     # far -> near, in order
+    assert hits == sorted(hits)
+    # inside the frame the map is untouched
+    np.testing.assert_array_equal(panel[H // 2, W // 2],
+                                  render.disparity_colormap(disp, 64)[0, 0])
 
 
 def test_draw_windows_dims_the_frame_and_outlines_each_window() -> None:
