@@ -94,8 +94,9 @@ class Pair:
     width: int
     height: int
     encoding: str
-    left: bytes
-    right: bytes
+    #: decoded pairs hold read-only views into the payload (no copy), built ones bytes
+    left: bytes | memoryview
+    right: bytes | memoryview
     camera: Camera | None = None
     recorded_stamp_ns: int | None = None
 
@@ -108,7 +109,7 @@ class Disparity:
     width: int
     height: int
     max_disparity: int
-    data: bytes
+    data: bytes | memoryview   # a view into the payload when decoded (no copy)
     timings_ms: dict[str, float] = field(default_factory=dict)
     camera: Camera | None = None
 
@@ -559,9 +560,18 @@ def _read_map(view: memoryview, at: int,
         nested = fields.get(key) if isinstance(fields, dict) else None
         if nested is not None and _is_map(view[at]):
             out[key], at = _read_map(view, at, nested)
+        elif key in _IMAGE_FIELDS and 0xC4 <= view[at] <= 0xC6:
+            # an image's bin: a view of the payload, not a copy (the same bytes, checked
+            # as any bin: _end_of has bounded it within the payload)
+            end = _end_of(view, at)
+            out[key], at = view[at + 1 + _SIZED[view[at]][0]:end], end
         else:
             out[key], at = _value(view, at)
     return out, at
+
+
+#: fields whose msgpack bin is kept as a view of the payload (the images and the map)
+_IMAGE_FIELDS = frozenset({"left", "right", "data"})
 
 
 _MSGPACK_ERRORS = {

@@ -176,15 +176,29 @@ def root_buffer(arr: np.ndarray) -> object:
     return base
 
 
-def test_raw_images_are_views_without_copy():
-    pair = M.decode_pair(pack(pair_map()))
+def payload_of(arr: np.ndarray) -> object:
+    """The object whose memory ``arr`` shows (through numpy bases and memoryviews)."""
+    base = root_buffer(arr)
+    while isinstance(base, memoryview):
+        base = base.obj
+    return base
+
+
+def test_raw_images_are_views_of_the_payload_without_copy():
+    payload = pack(pair_map())
+    pair = M.decode_pair(payload)
     left, right = M.pair_images(pair)
-    assert root_buffer(left) is pair.left and root_buffer(right) is pair.right
+    assert payload_of(left) is payload and payload_of(right) is payload
     assert not left.flags.writeable
     assert left.shape == (3, 4) and int(left[2, 3]) == 11 and int(right[0, 0]) == 12
-    disp = M.decode_disparity(pack(disparity_map()))
+    assert pair.left == bytes(range(12)) and pair.right == bytes(range(12, 24))
+    payload = pack(disparity_map())
+    disp = M.decode_disparity(payload)
     arr = M.disparity_array(disp)
-    assert root_buffer(arr) is disp.data and arr.shape == (2, 4) and int(arr[0, 3]) == 63
+    assert payload_of(arr) is payload and arr.shape == (2, 4) and int(arr[0, 3]) == 63
+    # a decoded message compares equal to the one it was made from, and re-encodes the same
+    again = M.decode_pair(M.encode_pair(pair))
+    assert again == pair and M.encode_pair(again) == M.encode_pair(pair)
 
 
 def test_disparity_round_trip():
