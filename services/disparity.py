@@ -161,7 +161,7 @@ class DisparityService:
         except MessageError as exc:
             self.counters.reject(exc, "pair", keys.pair_key(robot), self.rejects)
             return
-        pubs.put(keys.disparity_key(robot), self.shared.wrap(out))  # type: ignore[arg-type]
+        pubs.put(keys.disparity_key(robot), self.shared.wrap(out))
         self.compute_ms.add(disp.timings_ms["total"])
         self.counters.on_processed()
         self.counters.on_published()

@@ -222,6 +222,8 @@ def stage_breakdown(size: tuple[int, int], frames: list[tuple[np.ndarray, np.nda
         for side in ("left", "right"):
             img = cv2.imread(str(folder / manifest[i % len(manifest)][side]),
                              cv2.IMREAD_GRAYSCALE)
+            if img is None:
+                raise scenes.SceneError(f"cannot read {folder}/{manifest[i][side]}")
             cv2.resize(img, size, interpolation=cv2.INTER_AREA if size[0] < img.shape[1]
                        else cv2.INTER_LINEAR)
 

@@ -320,8 +320,8 @@ def _wta_band(left, right, ndisp, wts, trunc, y0, y1, out):
             ld = left[ys, d:]
             rd = right[ys, :n]
             for x in range(n):
-                v = abs(np.float32(ld[x]) - np.float32(rd[x]))
-                cd[x] = min(v, trunc)
+                e = abs(np.float32(ld[x]) - np.float32(rd[x]))
+                cd[x] = min(e, trunc)
         for p in range(npairs):
             yy = 2 * p
             c = cost[yy * s + xv :]  # rows yy .. yy + 19 at c[x + k * s]

@@ -25,6 +25,7 @@ from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import cv2
 import numpy as np
@@ -178,7 +179,7 @@ if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_forget_pool)
 
 
-def _kernels():  # -> module | None
+def _kernels() -> Any:  # the module, or None
     """The numba kernels, imported (compiled or loaded from cache) on first use.
 
     None without numba: the slower OpenCV path runs instead. numba caches the compiled
@@ -195,7 +196,7 @@ def _kernels():  # -> module | None
     return _KERNELS
 
 
-def _import_kernels():  # -> module | None
+def _import_kernels() -> Any:  # the module, or None
     try:
         import numba  # noqa: F401  (fails fast when numba is missing)
     except ImportError as exc:
