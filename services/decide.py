@@ -46,7 +46,8 @@ from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.decide import DecideParams, decide_from_disparity, stop_direction
 from stereonav.common.logic.disparity import check_key_robot
 from stereonav.common.logic.errors import PipelineError
-from stereonav.common.logic.failsafe import DEFAULT_MAX_SKEW_MS, DEFAULT_STALE_MS, FailSafe
+from stereonav.common.logic.failsafe import DEFAULT_STALE_MS, FailSafe
+from stereonav.common.logic.freshness import DEFAULT_MAX_SKEW_MS
 from stereonav.common.logic.process import bound_heap, parse_size, run_main, setup_logging
 from stereonav.common.logic.slots import (
     DEFAULT_FORGET_S,

@@ -12,6 +12,13 @@ ROS 2 ``geometry_msgs/msg/Twist`` (``TwistStamped`` with ``--stamped``):
 The velocity policy and smoother (common/logic/velocity.py): Nav2 bringup limits,
 acceleration-limited like Nav2's velocity smoother; a stop, a stale (fail-safe) decision
 or no direction for ``--timeout`` gives zero at the rate, at once; on exit one last zero.
+
+Old data never steers, as in decide: a direction captured more than ``--max-age-ms`` ago
+(by its ``stamp_ns`` against this machine's clock), stamped more than ``--max-skew-ms`` in
+the future, or whose ``seq`` does not increase (a replay or a duplicate; a restarted
+camera, seq 0 with new stamps, is accepted) is refused and counted by reason
+(``stale_stamp``, ``future_stamp``, ``old_seq``): it is no input, so ``--timeout`` zeroes.
+A stop or stale direction only zeroes and is always taken.
 Liveliness token ``stereonav/<robot>/alive/drive``; status queryable
 ``stereonav/<robot>/status/drive``.
 """
@@ -34,13 +41,13 @@ from stereonav.common.bus.config import (
     zenoh_config,
     zenoh_encoding,
 )
-from stereonav.common.bus.errors import BusError
 from stereonav.common.bus.session import run_session, undeclare_all
 from stereonav.common.bus.status import declare_alive, declare_status
 from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.disparity import check_key_robot
-from stereonav.common.logic.drive import DriveLoop
-from stereonav.common.logic.process import setup_logging
+from stereonav.common.logic.drive import DEFAULT_MAX_AGE_MS, DriveLoop
+from stereonav.common.logic.freshness import DEFAULT_MAX_SKEW_MS, Freshness
+from stereonav.common.logic.process import run_main, setup_logging
 from stereonav.common.logic.stats import RateLimitedLog
 from stereonav.common.logic.velocity import VelocityError, VelocityParams
 from stereonav.common.ros2 import cdr
@@ -84,6 +91,16 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--soft-stop", action="store_true",
                        help="decelerate to a stop at the limits instead of zero at once "
                             "(the default zeroes at once, like Nav2's collision monitor)")
+    group = parser.add_argument_group("old data never steers (as in decide)")
+    group.add_argument("--max-age-ms", type=float, default=DEFAULT_MAX_AGE_MS, metavar="MS",
+                       help="refuse a direction captured longer than MS ago, by its stamp_ns "
+                            "against this clock (default %(default)g, the age decide allows "
+                            "its map); the camera's and this machine's clocks must be "
+                            "synchronised (chrony/NTP). A refused direction is no input: "
+                            "--timeout zeroes")
+    group.add_argument("--max-skew-ms", type=float, default=DEFAULT_MAX_SKEW_MS, metavar="MS",
+                       help="refuse a direction stamped more than MS in the future (clock "
+                            "skew allowed; default %(default)g)")
     group = parser.add_argument_group("ROS 2 output")
     group.add_argument("--ros2", choices=bus_ros2.MODES, default=None,
                        help="also publish a ROS 2 Twist: rmw-zenoh (ROS 2 nodes with "
@@ -131,14 +148,17 @@ class DriveService:
                  args: argparse.Namespace, stop: threading.Event) -> None:
         self.session, self.robot, self.params, self.args, self.stop = (
             session, robot, params, args, stop)
-        self.loop = DriveLoop(robot, params)
+        self.loop = DriveLoop(robot, params, max_age_ms=args.max_age_ms,
+                              max_skew_ms=args.max_skew_ms)
         self.counters = Counters(SERVICE, robot)
         self.rejects = RateLimitedLog(log)
         self.ros: bus_ros2.Ros2Publisher | None = None
         self.rtype = cdr.TWIST_STAMPED if args.stamped else cdr.TWIST
         self.late = 0
         self.status_params: dict[str, Any] = {**params.as_dict(), "ros2": args.ros2,
-                                              "stamped": args.stamped}
+                                              "stamped": args.stamped,
+                                              "max_age_ms": args.max_age_ms,
+                                              "max_skew_ms": args.max_skew_ms}
 
     def _extra(self) -> dict[str, Any]:
         last = self.loop.last
@@ -151,10 +171,10 @@ class DriveService:
         try:
             direction = messages.decode_direction(sample.payload.to_bytes())
             check_key_robot("direction", direction.robot, self.robot)
+            self.loop.on_direction(direction, time.monotonic(), time.time_ns())
         except MessageError as exc:
             self.counters.reject(exc, "direction", str(sample.key_expr), self.rejects)
             return
-        self.loop.on_direction(direction, time.monotonic())
         self.counters.on_processed()
 
     def publish(self, pub: zenoh.Publisher, cmd: CmdVel) -> None:
@@ -221,25 +241,22 @@ class DriveService:
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose)
-    try:
-        robot = check_robot(args.robot)
-        params = velocity_params(args)
-        rz.domain_id(args.domain)
-        rz.Qos(args.reliability, args.depth)
-        if args.ros2 == bus_ros2.RMW_ZENOH:
-            rz.node_name(args.node_name)
-        rz.qualified_topic(args.topic, args.namespace or "/")
-        conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
-    except (BusError, ValueError) as exc:
-        print(f"stereonav drive: {exc}", file=sys.stderr)
-        return 2
+    return run_main(SERVICE, lambda: _main(args))
+
+
+def _main(args: argparse.Namespace) -> int:
+    robot = check_robot(args.robot)
+    params = velocity_params(args)
+    Freshness(args.max_age_ms, args.max_skew_ms)       # the flags' checks, before Zenoh
+    rz.domain_id(args.domain)
+    rz.Qos(args.reliability, args.depth)
+    if args.ros2 == bus_ros2.RMW_ZENOH:
+        rz.node_name(args.node_name)
+    rz.qualified_topic(args.topic, args.namespace or "/")
+    conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
     cdr.typestore()   # build the ROS types before the first period, not during it
-    try:
-        return run_session(conf, lambda session, stop: DriveService(
-            session, robot, params, args, stop).run(), what=SERVICE)
-    except BusError as exc:
-        print(f"stereonav drive: {exc}", file=sys.stderr)
-        return 1
+    return run_session(conf, lambda session, stop: DriveService(
+        session, robot, params, args, stop).run(), what=SERVICE)
 
 
 if __name__ == "__main__":

@@ -4,41 +4,80 @@
 and numbers the commands. A command is marked ``stale`` (with its ``reason``) when it is a
 fail-safe zero: no direction yet, none for ``timeout_s``, a stale (fail-safe) decision from
 decide, or the service exiting. An explicit ``stop`` decision gives zero, not stale.
+
+Old data never steers (:mod:`~stereonav.common.logic.freshness`, decide's rules for maps):
+a direction that would move the robot is refused when it was captured more than
+``max_age_ms`` ago by its ``stamp_ns`` (``stale_stamp``), is stamped more than
+``max_skew_ms`` ahead (``future_stamp``), or its ``seq`` does not increase while its stamp
+is not newer (``old_seq``: a replay, a duplicate; a restarted camera, seq 0 with new stamps,
+passes). A refused direction is no input: it never becomes the target, and the timeout
+(from the last direction taken) zeroes. ``stop`` and ``stale`` directions only zero, so
+they are always taken.
 """
 
 from __future__ import annotations
 
 import threading
 
+from stereonav.common.logic.failsafe import DEFAULT_STALE_MS
+from stereonav.common.logic.freshness import DEFAULT_MAX_SKEW_MS, Freshness
 from stereonav.common.logic.velocity import VelocityParams, VelocitySmoother
-from stereonav.common.wire.messages import CmdVel, Direction
+from stereonav.common.wire.messages import CmdVel, Direction, MessageError
 
 EXIT_REASON = "drive service exiting"
+#: the age decide allows the map a direction was decided from (its --stale-ms default):
+#: a direction is as old as its map
+DEFAULT_MAX_AGE_MS = DEFAULT_STALE_MS
 
 
 class DriveLoop:
     """Thread-safe: :meth:`on_direction` from the subscriber callback, :meth:`tick` from
-    the output loop. Clocks are passed in (``now_s`` monotonic seconds, ``wall_ns``)."""
+    the output loop. Clocks are passed in (``now_s`` monotonic seconds, ``wall_ns``).
+    ``max_age_ms`` / ``max_skew_ms``: the freshness limits (UsageError when unusable)."""
 
-    def __init__(self, robot: str, params: VelocityParams) -> None:
+    def __init__(self, robot: str, params: VelocityParams, *,
+                 max_age_ms: float = DEFAULT_MAX_AGE_MS,
+                 max_skew_ms: float = DEFAULT_MAX_SKEW_MS) -> None:
         self.robot = robot
         self.params = params
+        self.freshness = Freshness(max_age_ms, max_skew_ms, what="direction")
         self.smoother = VelocitySmoother(params)
         self.seq = 0
         self.zeros = 0
         self.last: CmdVel | None = None
+        self._accepted: tuple[int, int] | None = None   # (seq, stamp_ns) last taken to move
+        self._refused = ""           # reason of a refusal since the last direction taken
         self._lock = threading.Lock()
 
-    def on_direction(self, direction: Direction, now_s: float) -> None:
+    def on_direction(self, direction: Direction, now_s: float, wall_ns: int) -> None:
+        """Take a direction received at ``now_s`` (monotonic s) and ``wall_ns`` (wall clock,
+        against which its ``stamp_ns`` is judged).
+
+        Raises MessageError ``stale_stamp``, ``future_stamp`` or ``old_seq`` for one that
+        would move the robot but must not steer; nothing changes (the caller counts it).
+        A ``stop`` or ``stale`` direction can only zero: it is always taken (decide's
+        fail-safe stops carry the last map's seq and stamp, old by design) and does not
+        count as the last accepted seq.
+        """
         with self._lock:
+            if not (direction.stale or direction.action == "stop"):
+                try:
+                    self.freshness.check(self.robot, direction.seq, direction.stamp_ns,
+                                         wall_ns, self._accepted)
+                except MessageError as exc:
+                    self._refused = exc.reason
+                    raise
+                self._accepted = (direction.seq, direction.stamp_ns)
+            self._refused = ""
             self.smoother.update(direction, now_s)
 
     def _why_halt(self, now_s: float) -> str:
         last = self.smoother.last_direction
+        refused = f" (refused: {self._refused})" if self._refused else ""
         if last is None:
-            return "no direction yet"
+            return f"no direction yet{refused}"
         if self.smoother.timed_out(now_s):
-            return f"no direction for {self.params.timeout_s:g} s"
+            return f"no direction for {self.params.timeout_s:g} s{refused}"
         if last.stale:
             return f"decide: {last.reason or 'stale'}"
         return ""

@@ -11,7 +11,7 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 
 from stereonav.common.logic.errors import PipelineError
-from stereonav.common.wire.errors import MessageError
+from stereonav.common.logic.freshness import DEFAULT_MAX_SKEW_MS, Freshness
 
 log = logging.getLogger(__name__)
 
@@ -19,14 +19,6 @@ log = logging.getLogger(__name__)
 #: how often the fail-safe repeats ``stop`` for a stale robot (20 a second)
 STOP_PERIOD_S = 0.05
 DEFAULT_STALE_MS = 500.0
-#: how far in the future (camera clock ahead of decide's) a stamp may be: synchronised
-#: clocks (chrony/NTP) agree to a few ms on a LAN; 250 ms leaves room for a Wi-Fi-synced
-#: robot and still refuses a map from an unsynchronised one
-DEFAULT_MAX_SKEW_MS = 250.0
-#: reasons a well-formed map is refused (counted under ``rejected`` in decide's status)
-STALE_STAMP = "stale_stamp"       # captured longer ago than --max-age-ms (or stamped 0)
-FUTURE_STAMP = "future_stamp"     # stamped more than --max-skew-ms ahead of decide's clock
-OLD_SEQ = "old_seq"               # seq not above the last accepted one, stamp not newer
 
 
 # --------------------------------------------------------------------------- fail-safe
@@ -51,11 +43,12 @@ class FailSafe:
     :meth:`due` returns it every ``period_s`` (the caller publishes ``stop``). Only input
     (:meth:`seen`) received after the loss ends it.
 
-    Old data never steers: :meth:`check` refuses a map captured more than ``max_age_ms``
-    ago (default ``stale_ms``) or stamped more than ``max_skew_ms`` in the future, both by
-    its ``stamp_ns`` against the wall clock, and a map whose ``seq`` is not above the
-    robot's last accepted one unless its stamp is newer (a restarted camera counts from 0
-    again, with new stamps; a replay or a duplicate has the old stamp).
+    Old data never steers (the rules of :mod:`~stereonav.common.logic.freshness`, which
+    drive applies to directions): :meth:`check` refuses a map captured more than
+    ``max_age_ms`` ago (default ``stale_ms``) or stamped more than ``max_skew_ms`` in the
+    future, both by its ``stamp_ns`` against the wall clock, and a map whose ``seq`` is not
+    above the robot's last accepted one unless its stamp is newer (a restarted camera
+    counts from 0 again, with new stamps; a replay or a duplicate has the old stamp).
 
     Robots are tracked once seen; ``watch(robot)`` tracks one from the start (a service
     with a fixed robot id says stop when nothing has ever arrived) and for good; others are
@@ -69,13 +62,9 @@ class FailSafe:
                  forget_s: float | None = None) -> None:
         if not stale_ms > 0:
             raise PipelineError(f"--stale-ms must be > 0, got {stale_ms}")
-        if max_age_ms is not None and not max_age_ms > 0:
-            raise PipelineError(f"--max-age-ms must be > 0, got {max_age_ms}")
-        if not max_skew_ms >= 0:
-            raise PipelineError(f"--max-skew-ms must be >= 0, got {max_skew_ms}")
         self.stale_s = stale_ms / 1e3
-        self.max_age_ns = int((stale_ms if max_age_ms is None else max_age_ms) * 1e6)
-        self.max_skew_ns = int(max_skew_ms * 1e6)
+        self.freshness = Freshness(stale_ms if max_age_ms is None else max_age_ms,
+                                   max_skew_ms, what="map")
         self.forget_s = forget_s
         self.period_s = period_s
         self._clock = clock
@@ -91,23 +80,11 @@ class FailSafe:
         """Refuse a map that must not steer: MessageError ``stale_stamp``, ``future_stamp``
         or ``old_seq`` (the caller counts it; the robot's fail-safe goes on as if nothing
         had arrived)."""
-        now = self._wall()
-        age_ns = now - stamp_ns
-        if age_ns > self.max_age_ns:
-            raise MessageError(STALE_STAMP, f"map seq {seq} of {robot} was captured "
-                                            f"{age_ns / 1e6:.0f} ms ago (limit "
-                                            f"{self.max_age_ns / 1e6:g} ms)")
-        if -age_ns > self.max_skew_ns:
-            raise MessageError(FUTURE_STAMP, f"map seq {seq} of {robot} is stamped "
-                                             f"{-age_ns / 1e6:.0f} ms in the future (clock "
-                                             f"skew allowed {self.max_skew_ns / 1e6:g} ms: "
-                                             "are the clocks synchronised?)")
         with self._lock:
             state = self._robots.get(robot)
-            if (state is not None and state.ever_input and seq <= state.seq
-                    and stamp_ns <= (state.stamp_ns or 0)):
-                raise MessageError(OLD_SEQ, f"map seq {seq} of {robot} is not newer than "
-                                            f"seq {state.seq} (a replay or a duplicate)")
+            last = ((state.seq, state.stamp_ns or 0)
+                    if state is not None and state.ever_input else None)
+        self.freshness.check(robot, seq, stamp_ns, self._wall(), last)
 
     def seen(self, robot: str, seq: int = 0, stamp_ns: int | None = None,
              received_ns: int | None = None) -> bool:
