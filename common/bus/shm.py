@@ -26,8 +26,9 @@ log = logging.getLogger(__name__)
 
 #: payloads from this size on go through shared memory (smaller ones: plain bytes)
 SHM_THRESHOLD = 64 * 1024
-#: default pool: room for about 25 pairs of 640 x 480 in flight
-SHM_POOL_BYTES = 32 * 1024 * 1024
+#: default pool: about 13 pairs of 640 x 480 in flight (its pages count as resident once
+#: used, so it is kept small: a full pool only means plain bytes for a while)
+SHM_POOL_BYTES = 8 * 1024 * 1024
 #: set to 0 to publish everything as plain bytes
 ENV_SWITCH = "STEREONAV_SHM"
 

@@ -55,7 +55,7 @@ def _pad_indices(r: int, n: int):
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
-def _enhance_band(gray, g, g2, y0, y1, out):
+def _enhance_band(gray, g, g2, y0, y1, out, buf):
     """Rows y0..y1 of: gray with the zero crossings of LoG(gray) set to 255.
 
     LoG = (g2 along x, g along y) + (g along x, g2 along y), with g, g2 (symmetric)
@@ -88,8 +88,8 @@ def _enhance_band(gray, g, g2, y0, y1, out):
     ext = nr + 2 * rk
     row = np.empty(w + 2 * rk, np.float32)
     lpad, rpad = _pad_indices(rk, w)
-    a = np.empty(ext * s, np.float32)  # g2 along x, row i at a[i * s]
-    c = np.empty(ext * s, np.float32)  # g along x
+    a = buf[: ext * s]  # g2 along x, row i at a[i * s]
+    c = buf[ext * s : 2 * ext * s]  # g along x
     for i in range(ext):
         ys = _reflect(y0 - rk + i, h)
         src = gray[ys]
@@ -207,10 +207,11 @@ def _enhance_band_generic(gray, g, g2, y0, y1, out):
 
 
 @njit(cache=True, nogil=True)
-def log_enhance_tasks(left, right, g, g2, nbands, out_left, out_right, t0, t1):
+def log_enhance_tasks(left, right, g, g2, nbands, out_left, out_right, scratch, t0, t1):
     """Tasks t0..t1-1 of enhancing a pair: task t < nbands is band t of ``left``, task
     nbands + b is band b of ``right`` (``_enhance_band``: g, g2 of radius 8). One image:
-    pass it as both and run tasks 0..nbands-1 only."""
+    pass it as both and run tasks 0..nbands-1 only. ``scratch[t]``: task t's buffer
+    (2 * (band rows + 17) * COST_STRIDE floats), kept by the caller from frame to frame."""
     h = left.shape[0]
     band = (h + nbands - 1) // nbands
     for t in range(t0, t1):
@@ -219,9 +220,9 @@ def log_enhance_tasks(left, right, g, g2, nbands, out_left, out_right, t0, t1):
         y1 = min(h, y0 + band)
         if y1 > y0:
             if t < nbands:
-                _enhance_band(left, g, g2, y0, y1, out_left)
+                _enhance_band(left, g, g2, y0, y1, out_left, scratch[t])
             else:
-                _enhance_band(right, g, g2, y0, y1, out_right)
+                _enhance_band(right, g, g2, y0, y1, out_right, scratch[t])
 
 
 @njit(cache=True, nogil=True)
@@ -244,7 +245,7 @@ def log_enhance_generic_tasks(left, right, g, g2, nbands, out_left, out_right, t
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
-def _wta_band(left, right, ndisp, wts, trunc, y0, y1, out):
+def _wta_band(left, right, ndisp, wts, trunc, y0, y1, out, buf):
     """Rows y0..y1-1 of the WTA disparity, window radius <= 9 (weights zero-padded to 19).
 
     ``wts``: 19 symmetric float32 weights (only wts[9:] are read). Per disparity d: the
@@ -280,10 +281,10 @@ def _wta_band(left, right, ndisp, wts, trunc, y0, y1, out):
     bh = y1 - y0
     npairs = (bh + 1) // 2
     ext = 2 * npairs + 2 * r
-    cost = np.empty(ext * s, np.float32)
-    vrow = np.empty(2 * s, np.float32)
+    cost = buf[: ext * s]
+    vrow = buf[ext * s : (ext + 2) * s]
     lpad, rpad = _pad_indices(r, w)
-    best = np.empty((bh, w), np.float32)
+    best = buf[(ext + 2) * s : (ext + 2) * s + bh * w].reshape((bh, w))
     arg = out[y0:y1]  # the running argmin, in place
     arg[:] = 0
     best[:] = np.inf
@@ -394,17 +395,30 @@ def _wta_band(left, right, ndisp, wts, trunc, y0, y1, out):
                         gc[x] = dd if lt else gc[x]
 
 
+def wta_scratch_floats(band_rows: int, width: int) -> int:
+    """Floats of one band's ``wta_tasks`` scratch buffer."""
+    ext = 2 * ((band_rows + 1) // 2) + 2 * UNROLLED_RADIUS
+    return (ext + 2) * COST_STRIDE + band_rows * width
+
+
+def enhance_scratch_floats(band_rows: int) -> int:
+    """Floats of one task's ``log_enhance_tasks`` scratch buffer."""
+    return 2 * (band_rows + 1 + 2 * ENHANCE_RADIUS) * COST_STRIDE
+
+
 @njit(cache=True, nogil=True)
-def wta_tasks(left, right, ndisp, wts, trunc, nbands, out, t0, t1):
+def wta_tasks(left, right, ndisp, wts, trunc, nbands, out, scratch, t0, t1):
     """Bands t0..t1-1 (of nbands) of the WTA disparity map, radius <= 9, width <=
-    ``UNROLLED_MAX_WIDTH`` (``_wta_band``)."""
+    ``UNROLLED_MAX_WIDTH`` (``_wta_band``). ``scratch[b]``: band b's buffer (cost rows,
+    two vertical rows, the running minimum: :func:`wta_scratch_floats`), kept by the caller
+    from frame to frame, so that no frame maps fresh memory (page faults)."""
     h = left.shape[0]
     band = (h + nbands - 1) // nbands
     for b in range(t0, t1):
         y0 = b * band
         y1 = min(h, y0 + band)
         if y1 > y0:
-            _wta_band(left, right, ndisp, wts, trunc, y0, y1, out)
+            _wta_band(left, right, ndisp, wts, trunc, y0, y1, out, scratch[b])
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})

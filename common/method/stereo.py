@@ -277,6 +277,24 @@ def _run_tasks(kernel: Callable[..., None], ntasks: int, *args: object) -> None:
 #: target rows per band in the matching kernel (per-band buffers stay in L2)
 BAND_ROWS = 64
 
+#: the kernels' per-task buffers, kept from frame to frame: allocating them per frame
+#: maps fresh memory each time (thousands of page faults, milliseconds per frame)
+_SCRATCH: dict[tuple[str, int, int], np.ndarray] = {}
+
+
+def _scratch(kind: str, tasks: int, floats: int) -> np.ndarray:
+    """``tasks`` x ``floats`` float32 buffers for ``kind``; the last two sizes of each
+    kind are kept. Call with ``_LOCK`` held."""
+    key = (kind, tasks, floats)
+    buf = _SCRATCH.pop(key, None)
+    if buf is None:
+        buf = np.empty((tasks, floats), np.float32)
+        same = [k for k in _SCRATCH if k[0] == kind]
+        for old in same[:-1]:
+            del _SCRATCH[old]
+    _SCRATCH[key] = buf  # most recent last
+    return buf
+
 
 def enhance(gray: np.ndarray, sigma: float = 2.0) -> np.ndarray:
     """LoG zero crossings (sign change to the right or below) set to 255 on ``gray``."""
@@ -306,12 +324,16 @@ def _enhance_numba(kernels, left: np.ndarray, right: np.ndarray, sigma: float,
         g2_32 = np.zeros_like(g32)
         g32[off : off + g.size] = g
         g2_32[off : off + g.size] = g2
-        kernel = kernels.log_enhance_tasks
-    else:
-        g32, g2_32 = g.astype(np.float32), g2.astype(np.float32)
-        kernel = kernels.log_enhance_generic_tasks
+        with _LOCK:
+            band = -(-left.shape[0] // bands)
+            scratch = _scratch("enhance", 2 * bands, kernels.enhance_scratch_floats(band))
+            _run_tasks(kernels.log_enhance_tasks, images * bands, left, right, g32, g2_32,
+                       bands, out_left, out_right, scratch)
+        return
+    g32, g2_32 = g.astype(np.float32), g2.astype(np.float32)
     with _LOCK:
-        _run_tasks(kernel, images * bands, left, right, g32, g2_32, bands, out_left, out_right)
+        _run_tasks(kernels.log_enhance_generic_tasks, images * bands, left, right, g32, g2_32,
+                   bands, out_left, out_right)
 
 
 def _enhance_opencv(gray: np.ndarray, g: np.ndarray, g2: np.ndarray) -> np.ndarray:
@@ -362,11 +384,15 @@ def _disparity_numba(
         padded = np.zeros(2 * kernels.UNROLLED_RADIUS + 1, np.float32)
         off = kernels.UNROLLED_RADIUS - r
         padded[off : off + weights.size] = weights
-        kernel, weights = kernels.wta_tasks, padded
-    else:
-        kernel = kernels.wta_generic_tasks
+        with _LOCK:
+            band = -(-left.shape[0] // bands)
+            scratch = _scratch("wta", bands, kernels.wta_scratch_floats(band, left.shape[1]))
+            _run_tasks(kernels.wta_tasks, bands, left, right, params.max_disparity, padded,
+                       trunc, bands, out, scratch)
+        return out
     with _LOCK:
-        _run_tasks(kernel, bands, left, right, params.max_disparity, weights, trunc, bands, out)
+        _run_tasks(kernels.wta_generic_tasks, bands, left, right, params.max_disparity,
+                   weights, trunc, bands, out)
     return out
 
 
