@@ -1,9 +1,10 @@
 """``stereonav drive`` as a real process over a router: CmdVel and ROS 2 Twist out, with
 rmw_zenoh's key, attachment and liveliness tokens, REP 103 signs, zero on a fail-safe stop
-within one period, a last zero on exit, bad input counted."""
+within one period, a last zero on exit, bad input counted, old directions never steer."""
 
 from __future__ import annotations
 
+import dataclasses
 import subprocess
 import sys
 import threading
@@ -31,24 +32,39 @@ def direction(action: str, angle: float = 0.0, stale: bool = False) -> bytes:
 
 
 class Decider:
-    """Publishes the current decision at 20 Hz, like the decide service."""
+    """Publishes the current decision at 20 Hz, like the decide service: one per map, so
+    each with the next seq and a new stamp; a stale stop is repeated as it is (decide's
+    fail-safe repeats the last seq and stamp). ``last`` is the last payload sent."""
 
     def __init__(self, cluster: Any) -> None:
         self.cluster = cluster
         self.payload: bytes | None = None
+        self.last: bytes | None = None
+        self._seq = 0
+        self._lock = threading.Lock()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
 
+    def _send(self) -> None:
+        with self._lock:
+            if self.payload is None:
+                return
+            out = messages.decode_direction(self.payload)
+            if not out.stale:
+                self._seq += 1
+                out = dataclasses.replace(out, seq=self._seq, stamp_ns=time.time_ns())
+            self.last = messages.encode_direction(out)
+            self.cluster.put(keys.direction_key(ROBOT), self.last)
+
     def say(self, payload: bytes) -> float:
         self.payload = payload
-        self.cluster.put(keys.direction_key(ROBOT), payload)
+        self._send()
         return time.monotonic()
 
     def _run(self) -> None:
         while not self._stop.wait(0.05):
-            if self.payload is not None:
-                self.cluster.put(keys.direction_key(ROBOT), self.payload)
+            self._send()
 
     def close(self) -> None:
         self._stop.set()
@@ -96,6 +112,8 @@ def twists(items: list[Any]) -> list[tuple[float, float]]:
     (["--domain", "300"], "ROS_DOMAIN_ID"),
     (["--depth", "0"], "depth"),
     (["--ros2", "rmw-zenoh", "--node-name", "9x"], "node name"),
+    (["--max-age-ms", "0"], "--max-age-ms must be > 0"),
+    (["--max-skew-ms", "-1"], "--max-skew-ms must be >= 0"),
 ])
 def test_bad_flags_are_exit_2(argv: list[str], words: str) -> None:
     out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "drive", *argv],
@@ -248,3 +266,61 @@ def test_pipeline_on_the_sample_drives_right_left_back_then_stops(cluster: Any) 
     assert first_right < first_left < first_back, cluster.logs()
     assert max(lin for lin, _ in ts) == pytest.approx(0.3)
     ros.close()
+
+
+@pytest.mark.slow
+def test_a_replayed_old_direction_gives_zero_not_motion(cluster: Any) -> None:
+    """Before, drive judged a direction by its arrival: with decide gone, a direction
+    replayed onto the bus (the last one again, 2 s or 1 hour old, stamped 0, stamped ahead)
+    kept the robot moving, every replay renewing drive's timeout. Now each is refused by its
+    stamp or seq and counted by reason, and the timeout from the last direction taken gives
+    zero, at the rate, for as long as the replay goes on."""
+    cluster.start_router()
+    ours = cluster.collect(keys.cmd_vel_key(ROBOT), messages.decode_cmd_vel)
+    cluster.start_service("drive")
+    decider = Decider(cluster)
+    try:
+        decider.say(direction("forward"))
+        assert ours.wait_for(lambda v: any(c.linear_x_mps > 0.25 for c in v), 10), \
+            cluster.logs()
+    finally:
+        decider.close()                                    # decide is gone
+    t_gone = time.monotonic()
+    last = decider.last
+    assert last is not None
+    base = messages.decode_direction(last)
+    moving = Direction(robot=ROBOT, seq=base.seq, stamp_ns=0, angle_deg=0.0, backward=0.4,
+                       action="forward", left_pct=0.0, center_pct=0.0, right_pct=0.0,
+                       latency_ms=1.0)
+    now = time.time_ns
+    replays = [lambda: last,                               # the same direction again
+               lambda: messages.encode_direction(dataclasses.replace(
+                   moving, seq=base.seq + 100, stamp_ns=now() - 2 * 10**9)),
+               lambda: messages.encode_direction(dataclasses.replace(
+                   moving, seq=base.seq + 200, stamp_ns=now() - 3600 * 10**9)),
+               lambda: messages.encode_direction(dataclasses.replace(
+                   moving, seq=base.seq + 300, stamp_ns=0)),
+               lambda: messages.encode_direction(dataclasses.replace(
+                   moving, seq=base.seq + 400, stamp_ns=now() + 2 * 10**9))]
+    sent = 0
+    while time.monotonic() - t_gone < 3.0:                 # 20 a second for 3 s
+        cluster.put(keys.direction_key(ROBOT), replays[sent % len(replays)]())
+        sent += 1
+        time.sleep(0.05)
+    reasons = ("stale_stamp", "future_stamp", "old_seq")
+    status = cluster.wait_status(ROBOT, "drive", lambda st: sum(
+        st["rejected"].get(r, 0) for r in reasons) >= sent)
+    assert sum(status["rejected"].get(r, 0) for r in reasons) == sent, status
+    assert all(status["rejected"].get(r, 0) >= 1 for r in reasons), status
+    assert status["params"]["max_age_ms"] == 500 and status["params"]["max_skew_ms"] == 250
+    # the timeout runs from the last direction taken (before t_gone): 1 s, one period and
+    # some slack later every command is zero, for the rest of the replay
+    later = [c for t, _, c in ours.items if t >= t_gone + 1.3]
+    assert len(later) >= 20, f"{len(later)} commands"
+    assert all((c.linear_x_mps, c.angular_z_radps) == (0.0, 0.0) for c in later), \
+        "a replayed direction steered"
+    assert all(c.stale and "refused:" in c.reason for c in later), later[-1]
+    first_zero = next(t for t, _, c in ours.items if t >= t_gone and c.linear_x_mps == 0.0)
+    print(f"\nreplayed directions: {sent} over 3 s, all refused "
+          f"({ {r: status['rejected'].get(r, 0) for r in reasons} }); zero "
+          f"{(first_zero - t_gone) * 1e3:.0f} ms after decide went, {len(later)} zeros after")
