@@ -207,11 +207,11 @@ def _enhance_band_generic(gray, g, g2, y0, y1, out):
 
 
 @njit(cache=True, nogil=True)
-def log_enhance_tasks(left, right, g, g2, nbands, out_left, out_right, scratch, t0, t1):
+def log_enhance_tasks(left, right, g, g2, nbands, out_left, out_right, buf, t0, t1):
     """Tasks t0..t1-1 of enhancing a pair: task t < nbands is band t of ``left``, task
     nbands + b is band b of ``right`` (``_enhance_band``: g, g2 of radius 8). One image:
-    pass it as both and run tasks 0..nbands-1 only. ``scratch[t]``: task t's buffer
-    (2 * (band rows + 17) * COST_STRIDE floats), kept by the caller from frame to frame."""
+    pass it as both and run tasks 0..nbands-1 only. ``buf``: the calling thread's buffer
+    (:func:`enhance_scratch_floats`), kept by the caller from frame to frame."""
     h = left.shape[0]
     band = (h + nbands - 1) // nbands
     for t in range(t0, t1):
@@ -220,9 +220,9 @@ def log_enhance_tasks(left, right, g, g2, nbands, out_left, out_right, scratch, 
         y1 = min(h, y0 + band)
         if y1 > y0:
             if t < nbands:
-                _enhance_band(left, g, g2, y0, y1, out_left, scratch[t])
+                _enhance_band(left, g, g2, y0, y1, out_left, buf)
             else:
-                _enhance_band(right, g, g2, y0, y1, out_right, scratch[t])
+                _enhance_band(right, g, g2, y0, y1, out_right, buf)
 
 
 @njit(cache=True, nogil=True)
@@ -407,9 +407,9 @@ def enhance_scratch_floats(band_rows: int) -> int:
 
 
 @njit(cache=True, nogil=True)
-def wta_tasks(left, right, ndisp, wts, trunc, nbands, out, scratch, t0, t1):
+def wta_tasks(left, right, ndisp, wts, trunc, nbands, out, buf, t0, t1):
     """Bands t0..t1-1 (of nbands) of the WTA disparity map, radius <= 9, width <=
-    ``UNROLLED_MAX_WIDTH`` (``_wta_band``). ``scratch[b]``: band b's buffer (cost rows,
+    ``UNROLLED_MAX_WIDTH`` (``_wta_band``). ``buf``: the calling thread's buffer (cost rows,
     two vertical rows, the running minimum: :func:`wta_scratch_floats`), kept by the caller
     from frame to frame, so that no frame maps fresh memory (page faults)."""
     h = left.shape[0]
@@ -418,7 +418,7 @@ def wta_tasks(left, right, ndisp, wts, trunc, nbands, out, scratch, t0, t1):
         y0 = b * band
         y1 = min(h, y0 + band)
         if y1 > y0:
-            _wta_band(left, right, ndisp, wts, trunc, y0, y1, out, scratch[b])
+            _wta_band(left, right, ndisp, wts, trunc, y0, y1, out, buf)
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})

@@ -238,8 +238,10 @@ def _bands(height: int) -> int:
     return max(1, min(height, threads * per_thread))
 
 
-def _run_tasks(kernel: Callable[..., None], ntasks: int, *args: object) -> None:
-    """``kernel(*args, t, t + 1)`` for every task t in 0..ntasks-1, on ``_threads()`` threads.
+def _run_tasks(kernel: Callable[..., None], ntasks: int, *args: object,
+               scratch: np.ndarray | None = None) -> None:
+    """``kernel(*args, t, t + 1)`` for every task t in 0..ntasks-1, on ``_threads()`` threads
+    (with ``scratch``: ``kernel(*args, scratch[i], t, t + 1)`` on the i-th thread).
 
     The calling thread and pool threads take the next task until none is left (a thread
     slowed by other load on the machine takes fewer; the kernels are ``nogil``). Returns
@@ -247,8 +249,10 @@ def _run_tasks(kernel: Callable[..., None], ntasks: int, *args: object) -> None:
     """
     global _POOL, _POOL_SIZE
     threads = min(_threads(), ntasks)
+    if scratch is not None:
+        threads = min(threads, scratch.shape[0])
     if threads <= 1:
-        kernel(*args, 0, ntasks)
+        kernel(*args, *(() if scratch is None else (scratch[0],)), 0, ntasks)
         return
     if _POOL is None or _POOL_SIZE < threads - 1:
         if _POOL is not None:
@@ -258,17 +262,18 @@ def _run_tasks(kernel: Callable[..., None], ntasks: int, *args: object) -> None:
     tasks = iter(range(ntasks))
     take = threading.Lock()
 
-    def work() -> None:
+    def work(i: int) -> None:
+        own = args if scratch is None else (*args, scratch[i])
         while True:
             with take:
                 t = next(tasks, -1)
             if t < 0:
                 return
-            kernel(*args, t, t + 1)
+            kernel(*own, t, t + 1)
 
-    futures: list[Future[None]] = [_POOL.submit(work) for _ in range(threads - 1)]
+    futures: list[Future[None]] = [_POOL.submit(work, i) for i in range(1, threads)]
     try:
-        work()
+        work(0)
     finally:
         for future in futures:
             future.result()
@@ -277,18 +282,18 @@ def _run_tasks(kernel: Callable[..., None], ntasks: int, *args: object) -> None:
 #: target rows per band in the matching kernel (per-band buffers stay in L2)
 BAND_ROWS = 64
 
-#: the kernels' per-task buffers, kept from frame to frame: allocating them per frame
+#: the kernels' per-thread buffers, kept from frame to frame: allocating them per frame
 #: maps fresh memory each time (thousands of page faults, milliseconds per frame)
 _SCRATCH: dict[tuple[str, int, int], np.ndarray] = {}
 
 
-def _scratch(kind: str, tasks: int, floats: int) -> np.ndarray:
-    """``tasks`` x ``floats`` float32 buffers for ``kind``; the last two sizes of each
-    kind are kept. Call with ``_LOCK`` held."""
-    key = (kind, tasks, floats)
+def _scratch(kind: str, floats: int) -> np.ndarray:
+    """One float32 buffer of ``floats`` per kernel thread for ``kind``; the last two sizes
+    of each kind are kept. Call with ``_LOCK`` held."""
+    key = (kind, _threads(), floats)
     buf = _SCRATCH.pop(key, None)
     if buf is None:
-        buf = np.empty((tasks, floats), np.float32)
+        buf = np.empty((key[1], floats), np.float32)
         same = [k for k in _SCRATCH if k[0] == kind]
         for old in same[:-1]:
             del _SCRATCH[old]
@@ -326,9 +331,9 @@ def _enhance_numba(kernels, left: np.ndarray, right: np.ndarray, sigma: float,
         g2_32[off : off + g.size] = g2
         with _LOCK:
             band = -(-left.shape[0] // bands)
-            scratch = _scratch("enhance", 2 * bands, kernels.enhance_scratch_floats(band))
+            scratch = _scratch("enhance", kernels.enhance_scratch_floats(band))
             _run_tasks(kernels.log_enhance_tasks, images * bands, left, right, g32, g2_32,
-                       bands, out_left, out_right, scratch)
+                       bands, out_left, out_right, scratch=scratch)
         return
     g32, g2_32 = g.astype(np.float32), g2.astype(np.float32)
     with _LOCK:
@@ -386,9 +391,9 @@ def _disparity_numba(
         padded[off : off + weights.size] = weights
         with _LOCK:
             band = -(-left.shape[0] // bands)
-            scratch = _scratch("wta", bands, kernels.wta_scratch_floats(band, left.shape[1]))
+            scratch = _scratch("wta", kernels.wta_scratch_floats(band, left.shape[1]))
             _run_tasks(kernels.wta_tasks, bands, left, right, params.max_disparity, padded,
-                       trunc, bands, out, scratch)
+                       trunc, bands, out, scratch=scratch)
         return out
     with _LOCK:
         _run_tasks(kernels.wta_generic_tasks, bands, left, right, params.max_disparity,
