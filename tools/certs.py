@@ -109,7 +109,7 @@ def _main(args: argparse.Namespace) -> int:
               "then start each service with its config, e.g.:")
     else:
         print("Start each service with its config, e.g.:")
-    for name in ("router", "camera", "disparity", "decide"):
+    for name in ("router", "camera", "disparity", "decide", "drive"):
         if name in pki.configs:
             config = pki.configs[name]
             shown = Path(args.install_dir) / config.name if args.install_dir else config

@@ -29,14 +29,16 @@ from stereonav.common.bus.errors import CertError
 log = logging.getLogger(__name__)
 
 #: the services of one robot, the router, and "laptop" (read-only tools: status, echo, view)
-DEFAULT_SERVICES: tuple[str, ...] = ("router", "camera", "disparity", "decide", "laptop")
+DEFAULT_SERVICES: tuple[str, ...] = ("router", "camera", "disparity", "decide", "drive",
+                                     "laptop")
 DEFAULT_HOSTS: tuple[str, ...] = ("localhost", "127.0.0.1")
 DEFAULT_DAYS = 825
 DEFAULT_ROUTER_LISTEN = "tls/0.0.0.0:7447"
 DEFAULT_CONNECT = "tls/localhost:7447"
 
 #: who may publish (put) where: the three data topics of every robot. The router enforces it.
-PUBLISHERS: dict[str, str] = {"pair": "camera", "disparity": "disparity", "direction": "decide"}
+PUBLISHERS: dict[str, str] = {"pair": "camera", "disparity": "disparity", "direction": "decide",
+                              "cmd_vel": "drive"}
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,62}$")
 _HOST_RE = re.compile(r"^(?=.{1,253}$)[A-Za-z0-9]([A-Za-z0-9-]{0,61}[A-Za-z0-9])?"
@@ -263,10 +265,11 @@ def access_control(services: Iterable[str] = DEFAULT_SERVICES) -> dict[str, Any]
     Default deny. Every known identity (certificate common name) may subscribe, query and
     ask for liveliness under ``stereonav/**`` and receive everything (egress). On ingress
     each identity may put only on its own topic (``camera`` on ``pair``, ``disparity`` on
-    ``disparity``, ``decide`` on ``direction``), and declare liveliness tokens, status
-    queryables and replies only on its own keys (:func:`owned_keys`): only ``disparity``
-    may say ``alive/disparity`` or answer ``status/disparity``. ``laptop`` (status, echo,
-    view, record) only reads. An identity not listed matches no subject and gets nothing.
+    ``disparity``, ``decide`` on ``direction``, ``drive`` on ``cmd_vel``), and declare
+    liveliness tokens, status queryables and replies only on its own keys
+    (:func:`owned_keys`): only ``disparity`` may say ``alive/disparity`` or answer
+    ``status/disparity``. ``laptop`` (status, echo, view, record) only reads. An identity
+    not listed matches no subject and gets nothing.
     """
     given = validate_services(services)
     # the standard identities always, whichever of them this run creates certificates for

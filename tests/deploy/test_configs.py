@@ -30,7 +30,8 @@ def test_there_is_something_to_test() -> None:
     assert {p.name for p in PLAIN} == {"router.json5", "router-local.json5", "robot.json5",
                                        "laptop.json5", "ros2-robot.json5"}
     assert {p.name for p in (DEPLOY / "tls").glob("*.json5")} == {
-        "router.json5", "camera.json5", "disparity.json5", "decide.json5", "laptop.json5"}
+        "router.json5", "camera.json5", "disparity.json5", "decide.json5", "drive.json5",
+        "laptop.json5"}
     assert {p.name for p in UNITS} == {f"stereonav-{s}.service" for s in
                                        ("router", "camera", "disparity", "decide")}
 
@@ -112,7 +113,7 @@ def test_shipped_tls_configs_work_with_generated_certificates(tmp_path: Path) ->
         return _on_port(conf, "connect/endpoints", port, "tls")
 
     with zenoh.open(load("router")):
-        for name in ("camera", "disparity", "decide", "laptop"):
+        for name in ("camera", "disparity", "decide", "drive", "laptop"):
             with zenoh.open(load(name)) as session:
                 assert len(session.info.routers_zid()) == 1, name
 

@@ -21,11 +21,11 @@ import zenoh
 
 from stereonav.common.bus.certs import PUBLISHERS
 from stereonav.tools import cli
-from tests.conftest import free_port
+from tests.support import free_port
 
 pytestmark = pytest.mark.slow
 
-IDENTITIES = ("camera", "disparity", "decide", "laptop")
+IDENTITIES = ("camera", "disparity", "decide", "drive", "laptop")
 
 
 def _certs(out: Path, *extra: str) -> Path:

@@ -92,17 +92,18 @@ def test_configs_point_at_their_own_files(tmp_path: Path) -> None:
     acl = json.loads(router.get_json("access_control"))
     assert acl["enabled"] is True and acl["default_permission"] == "deny"
     subjects = {s["id"]: s["cert_common_names"] for s in acl["subjects"]}
-    assert subjects == {f"cn-{n}": [n] for n in ("camera", "disparity", "decide", "laptop")}
+    assert subjects == {f"cn-{n}": [n]
+                        for n in ("camera", "disparity", "decide", "drive", "laptop")}
     puts = {p["subjects"][0]: p["rules"][0] for p in acl["policies"] if "-puts-" in p["id"]}
     assert puts == {"cn-camera": "put-pair", "cn-disparity": "put-disparity",
-                    "cn-decide": "put-direction"}
+                    "cn-decide": "put-direction", "cn-drive": "put-cmd_vel"}
     # tokens, queryables and replies: each service on its own keys, the laptop nowhere
     rules = {r["id"]: r for r in acl["rules"]}
     owned = {p["subjects"][0]: sorted(k for r in p["rules"] for k in rules[r]["key_exprs"])
              for p in acl["policies"] if p["id"].endswith("-own-keys")}
     assert owned == {f"cn-{n}": [f"stereonav/*/alive/{n}/**", f"stereonav/*/status/{n}/**",
                                  f"stereonav/*/status/{n}/**"]
-                     for n in ("camera", "disparity", "decide")}
+                     for n in ("camera", "disparity", "decide", "drive")}
     assert rules["disparity-liveliness_token"]["messages"] == ["liveliness_token"]
     assert rules["disparity-reply"]["messages"] == ["reply"]
     common = rules["ingress-read"]
@@ -116,7 +117,7 @@ def test_router_acl_knows_every_standard_identity(tmp_path: Path) -> None:
     router = zenoh.Config.from_file(str(out / "router.json5"))
     acl = json.loads(router.get_json("access_control"))
     assert {s["cert_common_names"][0] for s in acl["subjects"]} == {
-        "camera", "disparity", "decide", "laptop", "extra"}
+        "camera", "disparity", "decide", "drive", "laptop", "extra"}
 
 
 def test_install_dir_is_where_the_configs_point(tmp_path: Path,
@@ -125,7 +126,7 @@ def test_install_dir_is_where_the_configs_point(tmp_path: Path,
     assert cli.main(["certs", str(out), "--install-dir", "/etc/stereonav/certs"]) == 0
     printed = capsys.readouterr().out
     bundle = out / "install"
-    assert (f"Copy the 16 files in {bundle}/ (ca.pem and each service's .pem, .key, .json5; "
+    assert (f"Copy the 19 files in {bundle}/ (ca.pem and each service's .pem, .key, .json5; "
             f"not the CA's private key) to /etc/stereonav/certs/ on the target machine"
             in printed)
     assert f"scp {bundle}/* HOST:/etc/stereonav/certs/" in printed
