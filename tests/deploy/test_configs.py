@@ -33,7 +33,7 @@ def test_there_is_something_to_test() -> None:
         "router.json5", "camera.json5", "disparity.json5", "decide.json5", "drive.json5",
         "laptop.json5"}
     assert {p.name for p in UNITS} == {f"stereonav-{s}.service" for s in
-                                       ("router", "camera", "disparity", "decide")}
+                                       ("router", "camera", "disparity", "decide", "drive")}
 
 
 @pytest.mark.parametrize("path", CONFIGS, ids=lambda p: str(p.relative_to(DEPLOY)))
