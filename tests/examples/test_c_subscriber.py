@@ -244,6 +244,30 @@ BOUNDARY: dict[str, list[Any]] = {
     "reason": ["a" * 1024, "a" * 1025, "é" * 1024, "😀" * 1024, "😀" * 1025, b"x", None],
     "inputs": [{}, [], None, Pairs([("left_pct", 1), ("left_pct", 2)])],
 }
+
+def _nils(n: int) -> Raw:
+    """An array of ``n`` nils, written directly (array32)."""
+    return Raw(b"\xdd" + n.to_bytes(4, "big") + b"\xc0" * n)
+
+
+#: values an unknown field may hold, passed over unread by both decoders (issue 12: bounded
+#: memory); where a field's value belongs, each is bad_field (bad_version for ``v``)
+HOSTILE: list[Any] = [
+    _nils(20_000),                                                          # a huge array
+    Raw(b"\xde" + (10_000).to_bytes(2, "big") + b"\x01\xc0" * 10_000),       # a huge map
+    Raw(b"\xc9" + (20_000).to_bytes(4, "big") + b"\x80" + bytes(20_000)),   # ext32, code -128
+    Raw(b"\xc7\x03\xff" + b"abc"),                                         # ext -1: no timestamp
+    Raw(b"\xd5\xfe\x00\x00"),                                               # ext -2
+    Raw(b"\x91" * 1023 + b"\x90"),                                         # 1024 nested arrays
+    Raw(b"\x81\xa1k" * 1023 + b"\x80"),                                   # 1024 nested maps
+    # keys that are arrays, maps, ext and bad strings, and a bad string, inside an array
+    Raw(b"\x91\x84\x91\x01\xa1\xff\x81\x80\xc0\x90\xd4\xfe\x00\xd4\xff\x00"
+        b"\xda\x00\x02\xed\xa0\xc0"),
+]
+#: strings that are not UTF-8, fine in an unknown field, not_msgpack as a key or a field
+BAD_STRINGS: list[Any] = [Raw(b"\xda" + (20_000).to_bytes(2, "big") + b"\xff" * 20_000),
+                          Raw(b"\xa3\xed\xa0\x80"), Raw(b"\xd9\x02\xc0\x80")]
+
 FIELDS = ["v", "robot", "seq", "stamp_ns", "angle_deg", "backward", "action", "inputs",
           "latency_ms", "stale", "reason"]
 INPUTS = ["left_pct", "center_pct", "right_pct"]
@@ -285,7 +309,7 @@ def _valid_direction(rng: random.Random) -> Pairs:
 def _mutate_fields(m: Pairs, rng: random.Random) -> Pairs:
     m = Pairs(m)
     for _ in range(rng.randint(1, 3)):
-        op = rng.randrange(10)
+        op = rng.randrange(12)
         inputs_at = next((i for i, (k, _) in enumerate(m) if k == "inputs"), None)
         if op == 0 and inputs_at is not None and isinstance(m[inputs_at][1], Pairs):
             inner = _mutate_fields(m[inputs_at][1], rng)          # something inside inputs
@@ -308,6 +332,12 @@ def _mutate_fields(m: Pairs, rng: random.Random) -> Pairs:
         elif op == 6 and m:                                        # a field renamed
             i = rng.randrange(len(m))
             m[i] = (rng.choice(FIELDS + INPUTS + ["", "vv"]), m[i][1])
+        elif op == 10:                                             # a big or odd unknown
+            key = rng.choice(["extra", "junk", 7, Raw(b"\xd4\xfe\x00"), rng.choice(HOSTILE)])
+            m.insert(rng.randint(0, len(m)), (key, rng.choice(HOSTILE + BAD_STRINGS)))
+        elif op == 11 and m:                                       # a field holds a container
+            i = rng.randrange(len(m))
+            m[i] = (m[i][0], rng.choice(HOSTILE))
         elif m:                                                    # a value at a limit
             i = rng.randrange(len(m))
             key = m[i][0]
@@ -371,6 +401,59 @@ def edge_payloads() -> list[bytes]:
         out.append(msgpack.packb({**good, "extra": bytes(size - head - 3)}))  # bin16 head
     assert [len(p) for p in out[-3:]] == [65535, 65536, 65537]
     return out
+
+
+def test_unknown_fields_of_any_type_are_passed_over_and_containers_in_fields_are_bad(
+        direction_sub: Path) -> None:
+    """Issue 12 (bounded memory): an unknown field holding anything (a huge array or map, an
+    ext of any code, a string that is not UTF-8, arrays and maps as keys) beside valid fields
+    is accepted by both decoders with the same values; an array, map or ext where a field's
+    value belongs is bad_field; a bad string as a key or as a field's value is not_msgpack."""
+    rng = random.Random(1)
+    good = Pairs(msgpack.unpackb((VECTORS / "direction_forward.msgpack").read_bytes()).items())
+    inputs = Pairs(dict(good)["inputs"].items())
+    expected = python_result(_pack(good, rng))
+    assert "rejected" not in expected
+
+    def payload(top: Pairs, inner: Pairs = inputs) -> bytes:
+        return _pack(Pairs((k, inner if k == "inputs" else v) for k, v in top), rng)
+
+    accepted: list[bytes] = []
+    for value in HOSTILE + BAD_STRINGS:
+        accepted += [payload(Pairs([*good, ("extra", value)])),
+                     payload(Pairs([("extra", value), *good])),
+                     payload(good, Pairs([*inputs, ("extra", value)]))]
+    for key in HOSTILE:
+        accepted.append(payload(Pairs([*good, (key, "x")])))
+    accepted.append(payload(Pairs([*good, *(("extra", v) for v in HOSTILE)])))
+    assert all(len(p) <= messages.DIRECTION_PAYLOAD_LIMIT for p in accepted)
+
+    refused: list[tuple[bytes, str]] = []
+    for name in FIELDS + INPUTS:
+        for value in HOSTILE:
+            if name in INPUTS:
+                p = payload(good, Pairs((k, value if k == name else v) for k, v in inputs))
+            elif name == "inputs" and value[:1] in (b"\x81", b"\xde"):
+                continue                  # a map there is read as inputs: missing_field
+            else:
+                p = _pack(Pairs((k, value if k == name else v) for k, v in good), rng)
+            refused.append((p, "bad_version" if name == "v" else "bad_field"))
+    for bad in BAD_STRINGS:
+        refused += [(payload(Pairs([*good, (bad, 1)])), "not_msgpack"),
+                    (payload(good, Pairs([*inputs, (bad, 1)])), "not_msgpack"),
+                    (payload(Pairs((k, bad if k == "reason" else v) for k, v in good)),
+                     "not_msgpack")]
+    for inside in (Raw(b"\x91" * 1024 + b"\x90"), Raw(b"\x92\x01\xc1"), Raw(b"\xdd\xff\xff")):
+        refused += [(payload(Pairs([*good, ("extra", inside)])), "not_msgpack"),
+                    (payload(good, Pairs([*inputs, ("extra", inside)])), "not_msgpack")]
+
+    results = run_batch(direction_sub, accepted + [p for p, _ in refused])
+    for p, got in zip(accepted, results, strict=False):
+        assert python_result(p) == expected, p[:80].hex()
+        assert got == expected, p[:80].hex()
+    for (p, reason), got in zip(refused, results[len(accepted):], strict=True):
+        assert python_result(p) == {"rejected": reason}, (p[:80].hex(), python_result(p))
+        assert got.get("rejected") == reason, (p[:80].hex(), got)
 
 
 def test_c_and_python_decoders_agree_on_mutated_payloads(direction_sub: Path) -> None:
