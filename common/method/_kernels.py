@@ -41,7 +41,7 @@ def _reflect(i: int, n: int) -> int:
 
 
 @njit(cache=True, nogil=True)
-def _pad_indices(r: int, n: int):
+def _pad_indices(r: int, n: int) -> tuple[np.ndarray, np.ndarray]:
     """Columns that the r reflected pixels left of 0 and right of n - 1 copy (abc|cba)."""
     lpad = np.empty(r, np.int64)
     rpad = np.empty(r, np.int64)
@@ -55,7 +55,10 @@ def _pad_indices(r: int, n: int):
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
-def _enhance_band(gray, g, g2, y0, y1, out, buf):
+def _enhance_band(
+    gray: np.ndarray, g: np.ndarray, g2: np.ndarray, y0: int, y1: int, out: np.ndarray,
+    buf: np.ndarray
+) -> None:
     """Rows y0..y1 of: gray with the zero crossings of LoG(gray) set to 255.
 
     LoG = (g2 along x, g along y) + (g along x, g2 along y), with g, g2 (symmetric)
@@ -141,7 +144,7 @@ def _enhance_band(gray, g, g2, y0, y1, out, buf):
 
 
 @njit(cache=True, nogil=True)
-def _mark_edges(gray, pos, y0, y1, out):
+def _mark_edges(gray: np.ndarray, pos: np.ndarray, y0: int, y1: int, out: np.ndarray) -> None:
     """out rows y0..y1-1: 255 where pos differs from its right or lower neighbour."""
     h, w = gray.shape
     for yy in range(y1 - y0):
@@ -161,7 +164,9 @@ def _mark_edges(gray, pos, y0, y1, out):
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
-def _enhance_band_generic(gray, g, g2, y0, y1, out):
+def _enhance_band_generic(
+    gray: np.ndarray, g: np.ndarray, g2: np.ndarray, y0: int, y1: int, out: np.ndarray,
+) -> None:
     """``_enhance_band`` for any kernel radius and width (tap loops not unrolled)."""
     h, w = gray.shape
     rk = g.shape[0] // 2
@@ -207,7 +212,10 @@ def _enhance_band_generic(gray, g, g2, y0, y1, out):
 
 
 @njit(cache=True, nogil=True)
-def log_enhance_tasks(left, right, g, g2, nbands, out_left, out_right, buf, t0, t1):
+def log_enhance_tasks(
+    left: np.ndarray, right: np.ndarray, g: np.ndarray, g2: np.ndarray, nbands: int,
+    out_left: np.ndarray, out_right: np.ndarray, buf: np.ndarray, t0: int, t1: int
+) -> None:
     """Tasks t0..t1-1 of enhancing a pair: task t < nbands is band t of ``left``, task
     nbands + b is band b of ``right`` (``_enhance_band``: g, g2 of radius 8). One image:
     pass it as both and run tasks 0..nbands-1 only. ``buf``: the calling thread's buffer
@@ -226,7 +234,10 @@ def log_enhance_tasks(left, right, g, g2, nbands, out_left, out_right, buf, t0, 
 
 
 @njit(cache=True, nogil=True)
-def log_enhance_generic_tasks(left, right, g, g2, nbands, out_left, out_right, t0, t1):
+def log_enhance_generic_tasks(
+    left: np.ndarray, right: np.ndarray, g: np.ndarray, g2: np.ndarray, nbands: int,
+    out_left: np.ndarray, out_right: np.ndarray, t0: int, t1: int
+) -> None:
     """``log_enhance_tasks`` for any radius and width (``_enhance_band_generic``)."""
     h = left.shape[0]
     band = (h + nbands - 1) // nbands
@@ -245,7 +256,10 @@ def log_enhance_generic_tasks(left, right, g, g2, nbands, out_left, out_right, t
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
-def _wta_band(left, right, ndisp, wts, trunc, y0, y1, out, buf):
+def _wta_band(
+    left: np.ndarray, right: np.ndarray, ndisp: int, wts: np.ndarray, trunc: float, y0: int,
+    y1: int, out: np.ndarray, buf: np.ndarray
+) -> None:
     """Rows y0..y1-1 of the WTA disparity, window radius <= 9 (weights zero-padded to 19).
 
     ``wts``: 19 symmetric float32 weights (only wts[9:] are read). Per disparity d: the
@@ -407,7 +421,10 @@ def enhance_scratch_floats(band_rows: int) -> int:
 
 
 @njit(cache=True, nogil=True)
-def wta_tasks(left, right, ndisp, wts, trunc, nbands, out, buf, t0, t1):
+def wta_tasks(
+    left: np.ndarray, right: np.ndarray, ndisp: int, wts: np.ndarray, trunc: float, nbands: int,
+    out: np.ndarray, buf: np.ndarray, t0: int, t1: int
+) -> None:
     """Bands t0..t1-1 (of nbands) of the WTA disparity map, radius <= 9, width <=
     ``UNROLLED_MAX_WIDTH`` (``_wta_band``). ``buf``: the calling thread's buffer (cost rows,
     two vertical rows, the running minimum: :func:`wta_scratch_floats`), kept by the caller
@@ -422,7 +439,10 @@ def wta_tasks(left, right, ndisp, wts, trunc, nbands, out, buf, t0, t1):
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
-def _wta_generic_band(left, right, ndisp, wts, trunc, y0, y1, out):
+def _wta_generic_band(
+    left: np.ndarray, right: np.ndarray, ndisp: int, wts: np.ndarray, trunc: float, y0: int,
+    y1: int, out: np.ndarray
+) -> None:
     """Same as ``_wta_band`` for any window and width (tap loops not unrolled: slower)."""
     h, w = left.shape
     r = wts.shape[0] // 2
@@ -477,7 +497,10 @@ def _wta_generic_band(left, right, ndisp, wts, trunc, y0, y1, out):
 
 
 @njit(cache=True, nogil=True)
-def wta_generic_tasks(left, right, ndisp, wts, trunc, nbands, out, t0, t1):
+def wta_generic_tasks(
+    left: np.ndarray, right: np.ndarray, ndisp: int, wts: np.ndarray, trunc: float, nbands: int,
+    out: np.ndarray, t0: int, t1: int
+) -> None:
     """Bands t0..t1-1 of ``_wta_generic_band``."""
     h = left.shape[0]
     band = (h + nbands - 1) // nbands

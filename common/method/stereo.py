@@ -25,6 +25,7 @@ from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from functools import lru_cache
+from types import ModuleType
 from typing import Any
 
 import cv2
@@ -220,7 +221,7 @@ def _use_temporary_numba_cache() -> None:
 
     path = os.path.join(tempfile.gettempdir(), f"stereonav-numba-{os.getuid()}")
     os.makedirs(path, mode=0o700, exist_ok=True)
-    config.CACHE_DIR = path
+    config.CACHE_DIR = path  # type: ignore[attr-defined]  # numba's config is dynamic
     log.info("numba cache: package and user cache dirs not writable, using %s", path)
 
 
@@ -228,7 +229,7 @@ def _threads() -> int:
     """Threads for the kernels: ``NUMBA_NUM_THREADS`` (numba's default: one per core)."""
     from numba.core import config
 
-    return max(1, int(config.NUMBA_NUM_THREADS))
+    return max(1, int(config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
 
 
 def _bands(height: int) -> int:
@@ -317,7 +318,7 @@ def enhance(gray: np.ndarray, sigma: float = 2.0) -> np.ndarray:
     return _enhance_opencv(gray, g, g2)
 
 
-def _enhance_numba(kernels, left: np.ndarray, right: np.ndarray, sigma: float,
+def _enhance_numba(kernels: ModuleType, left: np.ndarray, right: np.ndarray, sigma: float,
                    out_left: np.ndarray, out_right: np.ndarray, images: int) -> None:
     """Enhance ``left`` (images=1) or ``left`` and ``right`` (images=2) into the outs."""
     g, g2 = log_kernels(sigma)
@@ -344,7 +345,7 @@ def _enhance_numba(kernels, left: np.ndarray, right: np.ndarray, sigma: float,
 def _enhance_opencv(gray: np.ndarray, g: np.ndarray, g2: np.ndarray) -> np.ndarray:
     src = gray.astype(np.float32)
     g, g2 = g.astype(np.float32), g2.astype(np.float32)
-    resp = cv2.sepFilter2D(src, cv2.CV_32F, g2, g, borderType=cv2.BORDER_REFLECT)
+    resp: np.ndarray = cv2.sepFilter2D(src, cv2.CV_32F, g2, g, borderType=cv2.BORDER_REFLECT)
     resp += cv2.sepFilter2D(src, cv2.CV_32F, g, g2, borderType=cv2.BORDER_REFLECT)
     pos = resp > 0
     edge = np.zeros_like(pos)
@@ -377,7 +378,7 @@ def _disparity_opencv(left: np.ndarray, right: np.ndarray, params: StereoParams)
 
 
 def _disparity_numba(
-    kernels, left: np.ndarray, right: np.ndarray, params: StereoParams
+    kernels: ModuleType, left: np.ndarray, right: np.ndarray, params: StereoParams
 ) -> np.ndarray:
     out = np.empty(left.shape, np.uint8)
     trunc = np.float32(params.truncation * 255.0)

@@ -1,4 +1,4 @@
-"""Plain float64 reference of docs/method.md section 1, for testing ``stereonav.common.method.stereo``.
+"""Plain float64 reference of docs/method.md section 1, for testing method/stereo.py.
 
 Written straight from the text, independent of the library: numpy only (OpenCV only for
 BGR -> gray, no OpenCV filters), ``np.pad(mode="symmetric")`` for the abc|cba borders,
