@@ -88,6 +88,14 @@ class Rig:
         return (self.K1, self.D1) if which == 1 else (self.K2, self.D2)
 
 
+def corner_points(cols: int, rows: int, square_m: float) -> np.ndarray:
+    """(cols * rows, 3) float32 positions in metres of a board's inner corners, in OpenCV's
+    order (row by row), on the board's plane z = 0: what calibration matches detections to."""
+    xs, ys = np.meshgrid(np.arange(cols), np.arange(rows))
+    pts = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1)
+    return (pts * square_m).astype(np.float32)
+
+
 @dataclass(frozen=True)
 class Board:
     """A checkerboard with ``cols`` x ``rows`` inner corners (OpenCV's pattern size)."""
@@ -103,9 +111,7 @@ class Board:
 
     def object_points(self) -> np.ndarray:
         """(cols * rows, 3) float32 corner positions in metres, row by row, z = 0."""
-        xs, ys = np.meshgrid(np.arange(self.cols), np.arange(self.rows))
-        pts = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1)
-        return (pts * self.square_m).astype(np.float32)
+        return corner_points(self.cols, self.rows, self.square_m)
 
     @property
     def centre(self) -> np.ndarray:

@@ -30,6 +30,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from stereonav.common.datasets.checkerboard import corner_points
 from stereonav.common.errors import UsageError
 
 log = logging.getLogger(__name__)
@@ -83,9 +84,7 @@ class BoardSpec:
 
     def object_points(self) -> np.ndarray:
         """(cols * rows, 3) float32 corner positions in metres, in OpenCV's corner order."""
-        xs, ys = np.meshgrid(np.arange(self.cols), np.arange(self.rows))
-        pts = np.stack([xs.ravel(), ys.ravel(), np.zeros(xs.size)], axis=1)
-        return (pts * self.square_m).astype(np.float32)
+        return corner_points(self.cols, self.rows, self.square_m)
 
 
 def _gray(image: np.ndarray) -> np.ndarray:
