@@ -36,7 +36,7 @@ from stereonav.common.errors import UsageError
 from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.pacing import ProgressBar, RatePacer, StampPacer, parse_rate
 from stereonav.common.logic.process import parse_size, run_main, setup_logging
-from stereonav.common.wire import keys, messages
+from stereonav.common.wire import images, keys, messages
 from stereonav.common.wire.messages import Camera, MessageError
 
 log = logging.getLogger(__name__)
@@ -176,7 +176,7 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
             if camera is None:
                 camera = source_camera(source, args)
             try:
-                pair = messages.pair_from_images(
+                pair = images.pair_from_images(
                     frame.left, frame.right, robot=robot, seq=seq, stamp_ns=stamp_ns,
                     encoding=args.encoding, jpeg_quality=args.jpeg_quality, camera=camera,
                     recorded_stamp_ns=frame.recorded_stamp_ns)

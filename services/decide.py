@@ -57,7 +57,7 @@ from stereonav.common.logic.slots import (
 )
 from stereonav.common.logic.stats import RateLimitedLog, RecentTimes
 from stereonav.common.method import fuzzy, traversability
-from stereonav.common.wire import keys, messages
+from stereonav.common.wire import images, keys, messages
 from stereonav.common.wire.errors import KeyExprError, MessageError
 
 log = logging.getLogger(__name__)
@@ -161,7 +161,7 @@ class UpstreamWatch:
 
 def warm_up(params: DecideParams) -> None:
     """Run one decision on a blank map, so the first real one is full speed."""
-    disp = messages.disparity_from_array(np.zeros((240, 320), np.uint8), robot="warmup",
+    disp = images.disparity_from_array(np.zeros((240, 320), np.uint8), robot="warmup",
                                          seq=0, stamp_ns=0, max_disparity=64)
     try:
         decide_from_disparity(disp, params)

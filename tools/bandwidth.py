@@ -26,7 +26,7 @@ import numpy as np
 
 from stereonav.common.errors import UsageError
 from stereonav.common.logic import process
-from stereonav.common.wire import messages
+from stereonav.common.wire import images, messages
 
 log = logging.getLogger(__name__)
 
@@ -80,7 +80,7 @@ def pair_sizes(frames: Iterable[tuple[np.ndarray, np.ndarray]], encoding: str,
     sizes, times = [], []
     for seq, (left, right) in enumerate(frames):
         t0 = time.perf_counter()
-        pair = messages.pair_from_images(left, right, robot="robot", seq=seq,
+        pair = images.pair_from_images(left, right, robot="robot", seq=seq,
                                          stamp_ns=time.time_ns(), encoding=encoding,
                                          jpeg_quality=quality)
         payload = messages.encode_pair(pair)

@@ -60,7 +60,7 @@ from stereonav.common.logic.process import (
 )
 from stereonav.common.logic.stats import percentiles
 from stereonav.common.method import stereo
-from stereonav.common.wire import keys, messages
+from stereonav.common.wire import images, keys, messages
 
 log = logging.getLogger(__name__)
 
@@ -228,14 +228,14 @@ def stage_breakdown(size: tuple[int, int], frames: list[tuple[np.ndarray, np.nda
                        else cv2.INTER_LINEAR)
 
     def encode_pair(left: np.ndarray, right: np.ndarray, seq: int) -> bytes:
-        return messages.encode_pair(messages.pair_from_images(
+        return messages.encode_pair(images.pair_from_images(
             left, right, robot=ROBOT, seq=seq, stamp_ns=time.time_ns()))
 
     def decode_pair(payload: bytes) -> tuple[np.ndarray, np.ndarray]:
-        return messages.pair_images(messages.decode_pair(payload))
+        return images.pair_images(messages.decode_pair(payload))
 
     def encode_disparity(disp: np.ndarray, seq: int) -> bytes:
-        return messages.encode_disparity(messages.disparity_from_array(
+        return messages.encode_disparity(images.disparity_from_array(
             disp, robot=ROBOT, seq=seq, stamp_ns=time.time_ns(),
             max_disparity=max_disparity, timings_ms={}))
 
@@ -283,7 +283,7 @@ class Bench:
         while time.monotonic() < end:
             pacer.wait()
             left, right = frames[i % len(frames)]
-            pair = messages.pair_from_images(left, right, robot=ROBOT, seq=self.seq,
+            pair = images.pair_from_images(left, right, robot=ROBOT, seq=self.seq,
                                              stamp_ns=time.time_ns())
             self.publisher.put(self.shared.wrap(messages.encode_pair(pair)))
             self.seq += 1

@@ -36,7 +36,7 @@ from stereonav.common.errors import UsageError
 from stereonav.common.logic.process import run_until_signal
 from stereonav.common.media import render
 from stereonav.common.method import traversability
-from stereonav.common.wire import keys, messages
+from stereonav.common.wire import images, keys, messages
 
 log = logging.getLogger(__name__)
 
@@ -156,10 +156,10 @@ class LiveState:
         left = None
         if pair is not None:
             try:
-                left = messages.pair_images(pair)[0]
+                left = images.pair_images(pair)[0]
             except messages.MessageError as exc:
                 log.warning("cannot decode pair %s: %s", pair.seq, exc)
-        disp_arr = messages.disparity_array(disp) if disp is not None else None
+        disp_arr = images.disparity_array(disp) if disp is not None else None
         max_d = disp.max_disparity if disp is not None else 64
         seq = disp.seq if disp is not None else (pair.seq if pair is not None else None)
         image = render.render_view(left, disp_arr, max_d, direction, border=self.border,

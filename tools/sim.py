@@ -43,7 +43,7 @@ from stereonav.common.sim.errors import SimError, WorldError
 from stereonav.common.sim.render import StereoFrame
 from stereonav.common.sim.run import MODES, RunResult, SimParams, plot_run, run
 from stereonav.common.sim.world import World, load_world
-from stereonav.common.wire import keys, messages
+from stereonav.common.wire import images, keys, messages
 from stereonav.common.wire.messages import Direction, MessageError
 
 log = logging.getLogger(__name__)
@@ -128,7 +128,7 @@ class BusLink:
             log.warning("bad disparity not recorded: %s", exc)
 
     def send(self, seq: int, frame: StereoFrame, stamp_ns: int) -> None:
-        pair = messages.pair_from_images(frame.left, frame.right, robot=self.robot,
+        pair = images.pair_from_images(frame.left, frame.right, robot=self.robot,
                                          seq=self.base_seq + seq, stamp_ns=stamp_ns,
                                          camera=self.camera)
         payload = messages.encode_pair(pair)

@@ -30,7 +30,7 @@ from stereonav.common.media import render, video
 from stereonav.common.media.recording import Recording
 from stereonav.common.method import traversability
 from stereonav.common.method.decision import decide_from_map
-from stereonav.common.wire import messages
+from stereonav.common.wire import images, messages
 
 log = logging.getLogger(__name__)
 
@@ -81,13 +81,13 @@ def iter_views(run: Recording, robot: str, *, border: int = traversability.DEFAU
         pair = msg if rec.kind == "pair" else pairs.pop(key, None)
         if pair is not None:
             try:
-                left = messages.pair_images(pair)[0]
+                left = images.pair_images(pair)[0]
             except messages.MessageError as exc:
                 log.warning("cannot decode recorded pair %s: %s", pair.seq, exc)
         title = f"{robot}  seq {msg.seq}"
         direction: Any = directions.get(key)
         if rec.kind == "disparity":
-            disp = messages.disparity_array(msg)
+            disp = images.disparity_array(msg)
             max_d = msg.max_disparity
             if direction is None:
                 try:

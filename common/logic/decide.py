@@ -10,7 +10,7 @@ from typing import Any
 from stereonav.common.logic.errors import PipelineError
 from stereonav.common.method import fuzzy, traversability
 from stereonav.common.method.decision import decide_from_map
-from stereonav.common.wire import messages
+from stereonav.common.wire import images
 from stereonav.common.wire.messages import Camera, Direction, Disparity, MessageError
 
 log = logging.getLogger(__name__)
@@ -118,7 +118,7 @@ def decide_from_disparity(disp: Disparity, params: DecideParams = DecideParams()
     ``latency_ms`` = ``now_ns`` (default: the clock now, after the decision) minus the
     pair's capture ``stamp_ns``. Raises MessageError when the map is unusable.
     """
-    arr = messages.disparity_array(disp)
+    arr = images.disparity_array(disp)
     threshold = threshold_for(disp, params)
     try:
         t, decision = decide_from_map(arr, disp.max_disparity, threshold, params.border,

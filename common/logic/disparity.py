@@ -6,7 +6,7 @@ import logging
 import time
 
 from stereonav.common.method import confidence, stereo
-from stereonav.common.wire import messages
+from stereonav.common.wire import images, messages
 from stereonav.common.wire.messages import Disparity, MessageError, Pair
 
 log = logging.getLogger(__name__)
@@ -42,7 +42,7 @@ def process_pair(pair: Pair, params: stereo.StereoParams = DEFAULT_STEREO, *,
     if unknown not in UNKNOWN:
         raise ValueError(f"unknown must be one of {', '.join(UNKNOWN)}, got {unknown!r}")
     t0 = time.perf_counter()
-    left, right = messages.pair_images(pair, max_size=max_size)
+    left, right = images.pair_images(pair, max_size=max_size)
     t1 = time.perf_counter()
     try:
         disp = stereo.compute_disparity(left, right, params)
@@ -58,7 +58,7 @@ def process_pair(pair: Pair, params: stereo.StereoParams = DEFAULT_STEREO, *,
         timings["confidence"] = (t3 - t2) * 1e3
         t2 = t3
     timings["total"] = (t2 - t0) * 1e3
-    return messages.disparity_from_array(
+    return images.disparity_from_array(
         disp, robot=pair.robot, seq=pair.seq, stamp_ns=pair.stamp_ns,
         max_disparity=params.max_disparity, timings_ms=timings, camera=pair.camera)
 

@@ -25,7 +25,7 @@ from typing import Any, NamedTuple
 import cv2
 
 from stereonav.common.media import render
-from stereonav.common.wire import messages
+from stereonav.common.wire import images, messages
 
 log = logging.getLogger(__name__)
 
@@ -163,7 +163,7 @@ def left_image_bytes(pair: messages.Pair, jpeg_quality: int) -> tuple[bytes, str
         return bytes(pair.left), "jpeg"
     if pair.encoding == "png":
         return bytes(pair.left), "png"
-    left, _ = messages.pair_images(pair)
+    left, _ = images.pair_images(pair)
     ok, buf = cv2.imencode(".jpg", left, [cv2.IMWRITE_JPEG_QUALITY, jpeg_quality])
     if not ok:
         raise ValueError("JPEG encoding of the left image failed")
@@ -173,7 +173,7 @@ def left_image_bytes(pair: messages.Pair, jpeg_quality: int) -> tuple[bytes, str
 def disparity_png(disp: messages.Disparity) -> bytes:
     """The disparity map as a PNG colour map, the excluded frame and the three windows drawn
     (as in ``stereonav view``); ValueError if it cannot be encoded."""
-    colour = render.disparity_colormap(messages.disparity_array(disp), disp.max_disparity)
+    colour = render.disparity_colormap(images.disparity_array(disp), disp.max_disparity)
     render.draw_windows(colour, None)
     ok, png = cv2.imencode(".png", colour)
     if not ok:

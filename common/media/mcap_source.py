@@ -19,7 +19,7 @@ import numpy as np
 from stereonav.common.media.errors import RecordingError
 from stereonav.common.media.recording import Recording
 from stereonav.common.media.sources import FrameSource
-from stereonav.common.wire import messages
+from stereonav.common.wire import images, messages
 
 log = logging.getLogger(__name__)
 
@@ -105,7 +105,7 @@ class McapSource(FrameSource):
                 continue
             try:
                 pair = rec.decode()
-                left, right = messages.pair_images(pair)
+                left, right = images.pair_images(pair)
             except messages.MessageError as exc:
                 log.warning("skipping recorded pair: %s", exc)
                 continue

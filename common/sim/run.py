@@ -353,7 +353,7 @@ def local_decider(robot: str = "sim", *, stereo_params: Any = None, decide_param
     same functions the services call): for :class:`InProcessLink`."""
     from stereonav.common.logic.decide import DecideParams, decide_from_disparity
     from stereonav.common.logic.disparity import DEFAULT_STEREO, process_pair
-    from stereonav.common.wire import messages
+    from stereonav.common.wire import images, messages
 
     sp = stereo_params or DEFAULT_STEREO
     dp = decide_params or DecideParams()
@@ -362,7 +362,7 @@ def local_decider(robot: str = "sim", *, stereo_params: Any = None, decide_param
                                                         world.camera.baseline_m)
 
     def decide(seq: int, frame: StereoFrame, stamp_ns: int) -> Direction:
-        pair = messages.pair_from_images(frame.left, frame.right, robot=robot, seq=seq,
+        pair = images.pair_from_images(frame.left, frame.right, robot=robot, seq=seq,
                                          stamp_ns=stamp_ns, camera=camera)
         disp = process_pair(messages.decode_pair(messages.encode_pair(pair)), sp)
         return decide_from_disparity(disp, dp, system=system)

@@ -16,6 +16,12 @@ Key expressions are in :mod:`stereonav.common.wire.keys` (``direction_key(robot)
 from __future__ import annotations
 
 from stereonav.common.wire.errors import KeyExprError, MessageError
+from stereonav.common.wire.images import (
+    disparity_array,
+    disparity_from_array,
+    pair_from_images,
+    pair_images,
+)
 from stereonav.common.wire.messages import (
     ACTIONS,
     ENCODINGS,
@@ -33,15 +39,11 @@ from stereonav.common.wire.messages import (
     decode_disparity,
     decode_for_key,
     decode_pair,
-    disparity_array,
-    disparity_from_array,
     encode,
     encode_cmd_vel,
     encode_direction,
     encode_disparity,
     encode_pair,
-    pair_from_images,
-    pair_images,
     to_jsonable,
 )
 

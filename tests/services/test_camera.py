@@ -13,7 +13,7 @@ import pytest
 import zenoh
 
 from stereonav.common.datasets import scenes
-from stereonav.common.wire import keys, messages
+from stereonav.common.wire import images, keys, messages
 from stereonav.services import camera
 from tests.support import damage_a_chunk
 
@@ -78,7 +78,7 @@ def test_replay_waits_for_a_subscriber_and_loses_nothing(cluster):
     first = got[0]
     assert (first.width, first.height, first.encoding) == (320, 240, "mono8")
     assert first.camera == messages.Camera(cam_block["focal_px"], cam_block["baseline_m"])
-    left, _right = messages.pair_images(first)
+    left, _right = images.pair_images(first)
     want = cv2.imread(str(scenes.sample_dir() / manifest["frames"][10]["left"]),
                       cv2.IMREAD_GRAYSCALE)
     assert np.array_equal(left, want), "frame 10 first, lossless"
@@ -104,8 +104,8 @@ def test_loop_keeps_counting_and_sigterm_is_a_clean_exit(cluster):
     assert [p.seq for p in got] == list(range(len(got)))
     assert all(p.encoding == "jpeg" for p in got)
     assert got[0].camera == messages.Camera(300.0, 0.1)
-    left0, _ = messages.pair_images(got[0])
-    left3, _ = messages.pair_images(got[3])
+    left0, _ = images.pair_images(got[0])
+    left3, _ = images.pair_images(got[3])
     assert np.abs(left0.astype(int) - left3.astype(int)).mean() < 1.0, "frame 0 again"
 
 
@@ -121,7 +121,7 @@ def test_no_wait_publishes_at_once_and_png_is_lossless(cluster):
     assert cam.wait(30) == 0
     assert pairs.wait_for(lambda v: len(v) >= 1, 5)
     (p,) = pairs.values()
-    left, _ = messages.pair_images(p)
+    left, _ = images.pair_images(p)
     manifest = scenes.load_manifest()
     want = cv2.imread(str(scenes.sample_dir() / manifest["frames"][0]["left"]),
                       cv2.IMREAD_GRAYSCALE)
@@ -156,7 +156,7 @@ def test_left_and_right_globs_name_the_files_of_a_folder(cluster, tmp_path):
                         "--right-glob", "*_R.png", "--fps", "0", "--robot", ROBOT)
     assert cam.wait(30) == 0, cluster.logs()
     assert pairs.wait_for(lambda v: len(v) >= 2, 5)
-    got = [messages.pair_images(p) for p in pairs.values()]
+    got = [images.pair_images(p) for p in pairs.values()]
     assert len(got) == 2
     for (gl, gr), (wl, wr) in zip(got, want, strict=True):
         assert np.array_equal(gl, wl) and np.array_equal(gr, wr)
@@ -169,7 +169,7 @@ def _recording(path, n: int = 12, chunk_size: int = 4000) -> None:
     with Recorder(path, foxglove=False, chunk_size=chunk_size) as rec:
         for i in range(n):
             left = rng.integers(0, 256, (48, 128), dtype=np.uint8)
-            pair = messages.pair_from_images(left, np.roll(left, -2, axis=1), robot=ROBOT,
+            pair = images.pair_from_images(left, np.roll(left, -2, axis=1), robot=ROBOT,
                                              seq=i, stamp_ns=10**9 + i * 10**8)
             rec.write_message(pair, log_time_ns=10**9 + i * 10**8)
 

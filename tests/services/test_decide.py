@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from stereonav.common.logic.decide import DecideParams
-from stereonav.common.wire import keys, messages
+from stereonav.common.wire import images, keys, messages
 from stereonav.services import decide
 from tests.support import repack
 
@@ -29,7 +29,7 @@ def _disp_payload(robot: str = ROBOT, seq: int = 0, value: int = 0, region=None,
         arr[:] = value
     else:
         arr[:, region[0]:region[1]] = value
-    d = messages.disparity_from_array(arr, robot=robot, seq=seq, stamp_ns=time.time_ns(),
+    d = images.disparity_from_array(arr, robot=robot, seq=seq, stamp_ns=time.time_ns(),
                                       max_disparity=64, camera=camera)
     return repack(messages.encode_disparity(d), **fields)
 
@@ -254,7 +254,7 @@ def test_signals_exit_cleanly_within_2_s_even_while_waiting_for_the_router(clust
 # --------------------------------------------------------------------------- old data (issue 12)
 
 def _stamped(stamp_ns: int, seq: int = 1, robot: str = ROBOT) -> bytes:
-    d = messages.disparity_from_array(np.zeros((240, 320), np.uint8), robot=robot, seq=seq,
+    d = images.disparity_from_array(np.zeros((240, 320), np.uint8), robot=robot, seq=seq,
                                       stamp_ns=stamp_ns, max_disparity=64)
     return messages.encode_disparity(d)
 

@@ -10,7 +10,7 @@ import msgpack
 import numpy as np
 import pytest
 
-from stereonav.common.wire import keys, messages
+from stereonav.common.wire import images, keys, messages
 from stereonav.services import disparity
 from tests.support import repack
 
@@ -26,7 +26,7 @@ def _images(w: int = 320, h: int = 240, shift: int = 10, seed: int = 0):
 def _pair_payload(robot: str = ROBOT, seq: int = 0, w: int = 320, h: int = 240,
                   **fields) -> bytes:
     left, right = _images(w, h, seed=seq)
-    pair = messages.pair_from_images(left, right, robot=robot, seq=seq,
+    pair = images.pair_from_images(left, right, robot=robot, seq=seq,
                                      stamp_ns=time.time_ns())
     return repack(messages.encode_pair(pair), **fields)
 
@@ -76,7 +76,7 @@ def test_each_bad_payload_is_rejected_counted_and_the_next_good_one_served(clust
     (d,) = out.values()
     assert (d.robot, d.seq, d.width, d.height, d.max_disparity) == (ROBOT, 42, 320, 240, 64)
     assert {"transit", "wait", "decode", "stereo", "total"} <= set(d.timings_ms)
-    arr = messages.disparity_array(d)
+    arr = images.disparity_array(d)
     assert np.median(arr[30:-30, 90:-30]) == 10
     status = cluster.status(ROBOT, "disparity")
     assert status["rejected"] == {reason: 1 for reason in bad}

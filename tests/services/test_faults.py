@@ -28,7 +28,7 @@ import pytest
 import zenoh
 
 from stereonav.common.bus.config import zenoh_encoding
-from stereonav.common.wire import keys, messages
+from stereonav.common.wire import images, keys, messages
 from stereonav.common.wire.messages import Direction
 from tests.support.procs import Cluster, Proc
 
@@ -321,7 +321,7 @@ class Publisher(threading.Thread):
         while not self.stop.is_set():
             period = 1.0 / self.rate  # the test may raise the rate on the way
             left, right = self.frames[self.sent % len(self.frames)]
-            pair = messages.pair_from_images(left, right, robot=ROBOT, seq=self.sent + 1,
+            pair = images.pair_from_images(left, right, robot=ROBOT, seq=self.sent + 1,
                                              stamp_ns=time.time_ns())
             self.pub.put(messages.encode_pair(pair))
             self.sent += 1
@@ -599,11 +599,11 @@ def _hostile(rng: np.random.Generator, n: int) -> Iterator[tuple[str, bytes]]:
     frames = _sample_frames(2)
     left, right = frames[0]
     now = time.time_ns()
-    pair = messages.encode_pair(messages.pair_from_images(left, right, robot=ROBOT, seq=1,
+    pair = messages.encode_pair(images.pair_from_images(left, right, robot=ROBOT, seq=1,
                                                           stamp_ns=now))
-    jpeg = messages.encode_pair(messages.pair_from_images(left, right, robot=ROBOT, seq=1,
+    jpeg = messages.encode_pair(images.pair_from_images(left, right, robot=ROBOT, seq=1,
                                                           stamp_ns=now, encoding="jpeg"))
-    disp = messages.encode_disparity(messages.disparity_from_array(
+    disp = messages.encode_disparity(images.disparity_from_array(
         np.zeros((240, 320), np.uint8), robot=ROBOT, seq=1, stamp_ns=now, max_disparity=64))
     import cv2
     _, png_img = cv2.imencode(".png", np.zeros((4096, 4096), np.uint8))

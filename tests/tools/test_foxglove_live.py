@@ -16,7 +16,7 @@ import pytest
 from mcap.reader import make_reader
 
 from stereonav.common.logic.children import free_port
-from stereonav.common.wire import keys, messages
+from stereonav.common.wire import images, keys, messages
 from stereonav.tools import foxglove_live
 from tests.common.media.test_foxglove import decode_compressed_image
 
@@ -40,7 +40,7 @@ def test_bridge_logs_what_a_sink_listens_to_and_rejects_bad_payloads(tmp_path: P
     path = tmp_path / "live.mcap"
     with foxglove.open_mcap(path, context=context):
         left = np.tile(np.arange(64, dtype=np.uint8), (48, 1))
-        bridge.slots.put(keys.pair_key("r1"), messages.encode(messages.pair_from_images(
+        bridge.slots.put(keys.pair_key("r1"), messages.encode(images.pair_from_images(
             left, left, robot="r1", seq=1, stamp_ns=STAMP + 1)))
         bridge.pump(0.1)
         for seq in (1, 2):

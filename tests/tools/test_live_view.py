@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 import zenoh
 
-from stereonav.common.wire import messages
+from stereonav.common.wire import images, messages
 from stereonav.tools import live_view
 from tests.conftest import free_port
 
@@ -37,9 +37,9 @@ def frame_payloads(i: int, robot: str = "robot") -> tuple[bytes, bytes, bytes]:
     disp = np.zeros((H, W), np.uint8)
     disp[:, 60:100] = 40
     return (
-        messages.encode_pair(messages.pair_from_images(left, left, robot=robot, seq=i,
+        messages.encode_pair(images.pair_from_images(left, left, robot=robot, seq=i,
                                                        stamp_ns=stamp)),
-        messages.encode_disparity(messages.disparity_from_array(
+        messages.encode_disparity(images.disparity_from_array(
             disp, robot=robot, seq=i, stamp_ns=stamp, max_disparity=64)),
         messages.encode_direction(messages.Direction(
             robot=robot, seq=i, stamp_ns=stamp, angle_deg=-17.1 + (i % 5), backward=0.5,

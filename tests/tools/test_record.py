@@ -20,7 +20,7 @@ from mcap.reader import make_reader
 
 from stereonav.common.bus.config import zenoh_encoding
 from stereonav.common.media.recording import Recording
-from stereonav.common.wire import keys, messages
+from stereonav.common.wire import images, keys, messages
 from stereonav.tools import record
 from tests.conftest import free_port
 from tests.support.foxglove import decode_compressed_image
@@ -63,9 +63,9 @@ def frame_messages(robot: str, i: int, stamp: int) -> dict[str, bytes]:
     disp = np.zeros((60, 80), np.uint8)
     disp[:, 40:] = 30
     return {
-        "pair": messages.encode_pair(messages.pair_from_images(
+        "pair": messages.encode_pair(images.pair_from_images(
             left, np.roll(left, -2, axis=1), robot=robot, seq=i, stamp_ns=stamp)),
-        "disparity": messages.encode_disparity(messages.disparity_from_array(
+        "disparity": messages.encode_disparity(images.disparity_from_array(
             disp, robot=robot, seq=i, stamp_ns=stamp, max_disparity=64)),
         "direction": messages.encode_direction(messages.Direction(
             robot=robot, seq=i, stamp_ns=stamp, angle_deg=18.6, backward=0.5, action="right",

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from stereonav.common.media.recording import Recorder, Recording
-from stereonav.common.wire import keys, messages
+from stereonav.common.wire import images, keys, messages
 from stereonav.tools import eval_run, plot, replay, view
 from tests.support import chunk_spans, flip_middle_of_a_chunk
 
@@ -83,7 +83,7 @@ def test_recorded_run_replayed_into_a_fresh_pipeline_decides_the_same(cluster,
     assert [p.recorded_stamp_ns for p in got] == [p.stamp_ns for p in pairs]
     assert all(p.stamp_ns > started_ns for p in got)              # fresh stamps
     for p, q in zip(got, pairs, strict=True):
-        np.testing.assert_array_equal(messages.pair_images(p)[0], messages.pair_images(q)[0])
+        np.testing.assert_array_equal(images.pair_images(p)[0], images.pair_images(q)[0])
     # recorded pace: 29 recorded intervals (0.1 s at --fps 10) take about 2.9 s
     recorded_span = (pairs[-1].stamp_ns - pairs[0].stamp_ns) / 1e9
     times = [t for t, _, _ in replayed_pairs.items]
@@ -120,9 +120,9 @@ def write_run(path: Path, n: int = 10, period_ns: int = 100_000_000, *,
             else:
                 img = rng.integers(0, 256, (40, 60), dtype=np.uint8)
                 disp = img // 4
-            rec.write_message(messages.pair_from_images(img, img, robot="r1", seq=i,
+            rec.write_message(images.pair_from_images(img, img, robot="r1", seq=i,
                                                         stamp_ns=stamp), log_time_ns=stamp)
-            rec.write_message(messages.disparity_from_array(disp, robot="r1", seq=i,
+            rec.write_message(images.disparity_from_array(disp, robot="r1", seq=i,
                                                             stamp_ns=stamp, max_disparity=64),
                               log_time_ns=stamp + 1_000_000)
             rec.write_message(messages.Direction(

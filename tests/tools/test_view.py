@@ -14,7 +14,7 @@ import pytest
 from stereonav.common.media import render
 from stereonav.common.media.recording import Recorder
 from stereonav.common.method import fuzzy
-from stereonav.common.wire import messages
+from stereonav.common.wire import images, messages
 from stereonav.tools import view
 
 T0 = 1_700_000_000_000_000_000
@@ -38,10 +38,10 @@ def write_run(path: Path, n: int, *, skip_direction: tuple[int, ...] = (),
         for i in range(n):
             stamp = T0 + i * PERIOD
             if i not in skip_pair:
-                rec.write_message(messages.pair_from_images(_left(i), _left(i), robot="bot",
+                rec.write_message(images.pair_from_images(_left(i), _left(i), robot="bot",
                                                             seq=i, stamp_ns=stamp),
                                   log_time_ns=stamp + 1)
-            rec.write_message(messages.disparity_from_array(_disp(i), robot="bot", seq=i,
+            rec.write_message(images.disparity_from_array(_disp(i), robot="bot", seq=i,
                                                             stamp_ns=stamp, max_disparity=64),
                               log_time_ns=stamp + 2)
             if i not in skip_direction:

@@ -13,7 +13,7 @@ from stereonav.common.logic.decide import (
 )
 from stereonav.common.logic.errors import PipelineError
 from stereonav.common.method import traversability
-from stereonav.common.wire import messages
+from stereonav.common.wire import images, messages
 from stereonav.common.wire.messages import Camera, MessageError
 
 
@@ -25,7 +25,7 @@ def _disp(value: int, w: int = 200, h: int = 100, d: int = 64, region=None,
     else:
         x0, x1 = region
         arr[:, x0:x1] = value
-    return messages.disparity_from_array(arr, robot="r1", seq=7, stamp_ns=1_000_000_000,
+    return images.disparity_from_array(arr, robot="r1", seq=7, stamp_ns=1_000_000_000,
                                          max_disparity=d, camera=camera)
 
 

@@ -7,7 +7,7 @@ import pytest
 
 from stereonav.common.logic.disparity import check_key_robot, process_pair
 from stereonav.common.method import stereo
-from stereonav.common.wire import messages
+from stereonav.common.wire import images, messages
 from stereonav.common.wire.messages import Camera, MessageError
 
 
@@ -16,7 +16,7 @@ def _pair(w: int = 160, h: int = 120, shift: int = 8, seq: int = 3, **kw) -> mes
     right = rng.integers(0, 256, (h, w + shift), dtype=np.uint8)
     left = right[:, :w].copy()            # left(x) = right(x - shift) over the valid part
     right = right[:, shift:shift + w].copy()
-    return messages.pair_from_images(left, right, robot="r1", seq=seq, stamp_ns=123_456,
+    return images.pair_from_images(left, right, robot="r1", seq=seq, stamp_ns=123_456,
                                      **kw)
 
 
@@ -27,7 +27,7 @@ def test_process_pair_keeps_identity_and_measures_the_shift():
     disp = process_pair(pair, params)
     assert (disp.robot, disp.seq, disp.stamp_ns, disp.camera) == ("r1", 3, 123_456, cam)
     assert (disp.width, disp.height, disp.max_disparity) == (160, 120, 16)
-    arr = messages.disparity_array(disp)
+    arr = images.disparity_array(disp)
     inner = arr[20:-20, 40:-20]
     assert np.median(inner) == 8
     assert set(disp.timings_ms) == {"decode", "stereo", "total"}
@@ -50,9 +50,9 @@ def test_process_pair_rejects_beyond_max_size():
 def test_process_pair_unknown_near_marks_what_the_stereo_cannot_match():
     pair = _pair(shift=8)            # left x < 8 has no counterpart in the right image
     params = stereo.StereoParams(max_disparity=16)
-    paper = messages.disparity_array(process_pair(pair, params))
+    paper = images.disparity_array(process_pair(pair, params))
     near_disp = process_pair(pair, params, unknown="near")
-    near = messages.disparity_array(near_disp)
+    near = images.disparity_array(near_disp)
     assert "confidence" in near_disp.timings_ms
     changed = near != paper
     assert np.all(near[changed] == 15)                # unknown -> D - 1, nothing else moves

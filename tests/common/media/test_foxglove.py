@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from stereonav.common.media import foxglove, render
-from stereonav.common.wire import messages
+from stereonav.common.wire import images, messages
 from tests.support.foxglove import decode_compressed_image
 
 STAMP = 1_700_000_000_123_456_789
@@ -31,7 +31,7 @@ def test_topic_and_stamp_time() -> None:
 
 def test_pair_companion_is_the_left_image_as_jpeg_or_passed_through_png() -> None:
     left = np.tile(np.arange(64, dtype=np.uint8) * 4, (48, 1))
-    pair = messages.pair_from_images(left, left, robot="r1", seq=2, stamp_ns=STAMP)
+    pair = images.pair_from_images(left, left, robot="r1", seq=2, stamp_ns=STAMP)
     (c,) = foxglove.companions("pair", pair)
     assert (c.topic, c.schema_name) == ("foxglove/r1/left", "foxglove.CompressedImage")
     assert (c.schema_encoding, c.message_encoding) == ("protobuf", "protobuf")
@@ -41,7 +41,7 @@ def test_pair_companion_is_the_left_image_as_jpeg_or_passed_through_png() -> Non
     assert body["format"] == "jpeg" and body["frame_id"] == "r1/left"
     assert body["timestamp"] == {"sec": 1_700_000_000, "nsec": 123_456_789}
     assert image.shape == (48, 64) and np.abs(image.astype(int) - left).max() < 12
-    png = messages.pair_from_images(left, left, robot="r1", seq=2, stamp_ns=STAMP,
+    png = images.pair_from_images(left, left, robot="r1", seq=2, stamp_ns=STAMP,
                                     encoding="png")
     body, image = _decode_image(foxglove.companions("pair", png)[0].data)
     assert body["format"] == "png" and body["data"] == bytes(png.left)
@@ -51,7 +51,7 @@ def test_pair_companion_is_the_left_image_as_jpeg_or_passed_through_png() -> Non
 def test_disparity_companion_is_the_lossless_colour_map_with_windows() -> None:
     disp = np.full((72, 96), 10, np.uint8)
     disp[:, 32:64] = 30
-    msg = messages.disparity_from_array(disp, robot="r1", seq=1, stamp_ns=STAMP,
+    msg = images.disparity_from_array(disp, robot="r1", seq=1, stamp_ns=STAMP,
                                         max_disparity=64)
     (c,) = foxglove.companions("disparity", msg)
     body, image = _decode_image(c.data)

@@ -15,7 +15,7 @@ from stereonav.common.media import recording, render, sources
 from stereonav.common.media.errors import SourceError, SourceReadError
 from stereonav.common.media.mcap_source import McapSource
 from stereonav.common.media.recording import Recorder, Recording, RecordingError
-from stereonav.common.wire import keys, messages
+from stereonav.common.wire import images, keys, messages
 from tests.common.media.test_foxglove import decode_compressed_image
 from tests.support import chunk_spans, damage_a_chunk, flip_middle_of_a_chunk
 
@@ -55,10 +55,10 @@ def write_run(path: Path, n: int = 6, robots: tuple[str, ...] = ("r1",),
             for robot in robots:
                 stamp = T0 + i * PERIOD
                 left, right = _images(i)
-                pair = messages.pair_from_images(left, right, robot=robot, seq=i,
+                pair = images.pair_from_images(left, right, robot=robot, seq=i,
                                                  stamp_ns=stamp, encoding=encoding)
                 rec.write_message(pair, log_time_ns=stamp + 500_000)
-                disp = messages.disparity_from_array(_disp(i), robot=robot, seq=i,
+                disp = images.disparity_from_array(_disp(i), robot=robot, seq=i,
                                                      stamp_ns=stamp, max_disparity=64)
                 rec.write_message(disp, log_time_ns=stamp + 1_000_000)
                 rec.write_message(_direction(robot, i), log_time_ns=stamp + 2_000_000)
@@ -88,7 +88,7 @@ def test_round_trip_keeps_payloads_times_and_channels(tmp_path: Path) -> None:
         pairs = [m for m in msgs if m.kind == "pair"]
         assert [p.publish_time_ns for p in pairs] == [T0 + i * PERIOD for i in range(5)]
         assert pairs[2].log_time_ns == T0 + 2 * PERIOD + 500_000
-        left, _right = messages.pair_images(pairs[2].decode())
+        left, _right = images.pair_images(pairs[2].decode())
         np.testing.assert_array_equal(left, _images(2)[0])
         dirs = list(run.decoded(["direction"]))
         assert dirs == [_direction("r1", i) for i in range(5)]
@@ -164,7 +164,7 @@ def test_bad_payload_is_rejected_counted_and_not_written(tmp_path: Path) -> None
             rec.write(keys.pair_key("r1"), b"\xc1 not msgpack")
         with pytest.raises(messages.MessageError):
             rec.write(keys.direction_key("r1"), messages.encode_disparity(
-                messages.disparity_from_array(_disp(0), robot="r1", seq=0, stamp_ns=T0,
+                images.disparity_from_array(_disp(0), robot="r1", seq=0, stamp_ns=T0,
                                               max_disparity=64)))
         with pytest.raises(RecordingError):
             rec.write("stereonav/r1/alive/camera", b"")
@@ -355,7 +355,7 @@ def test_pair_source_from_past_the_last_pair_says_where_the_pairs_are(tmp_path: 
         for i in range(11):                                         # pairs at 1.4 .. 3.4 s
             left, right = _images(i)
             stamp = T0 + 1_400_000_000 + i * 200_000_000
-            rec.write_message(messages.pair_from_images(left, right, robot="r1", seq=i,
+            rec.write_message(images.pair_from_images(left, right, robot="r1", seq=i,
                                                         stamp_ns=stamp), log_time_ns=stamp)
     with McapSource(path, start_s=3.4) as src:                  # the last pair is kept
         assert len(src) == 1

@@ -384,13 +384,13 @@ def test_calibration_errors(tmp_path: Path) -> None:
 def test_mcap_recording(tmp_path: Path) -> None:
     """``.mcap`` goes to the MCAP pair source; start/count/size still apply."""
     from stereonav.common.media.recording import Recorder
-    from stereonav.common.wire import messages
+    from stereonav.common.wire import images, messages
 
     path = tmp_path / "run.mcap"
     cam = messages.Camera(80.0, 0.12)
     with Recorder(path, foxglove=False) as rec:
         for i in range(4):
-            pair = messages.pair_from_images(
+            pair = images.pair_from_images(
                 _img(i), _img(i + 10), robot="bot", seq=i, stamp_ns=1_000_000_000 + i * 10**8,
                 camera=cam,
             )
@@ -415,7 +415,7 @@ def test_mcap_recording(tmp_path: Path) -> None:
 
 def test_a_junk_or_damaged_mcap_is_a_source_error(tmp_path: Path) -> None:
     from stereonav.common.media.recording import Recorder
-    from stereonav.common.wire import messages
+    from stereonav.common.wire import images
 
     junk = tmp_path / "junk.mcap"
     junk.write_bytes(b"definitely not a recording\n" * 20)
@@ -424,7 +424,7 @@ def test_a_junk_or_damaged_mcap_is_a_source_error(tmp_path: Path) -> None:
     path = tmp_path / "run.mcap"
     with Recorder(path, foxglove=False, chunk_size=4000) as rec:
         for i in range(12):
-            pair = messages.pair_from_images(_img(i), _img(i + 10), robot="bot", seq=i,
+            pair = images.pair_from_images(_img(i), _img(i + 10), robot="bot", seq=i,
                                              stamp_ns=10**9 + i * 10**8)
             rec.write_message(pair, log_time_ns=10**9 + i * 10**8)
     bad = tmp_path / "bad.mcap"

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from stereonav.common.bus.config import zenoh_encoding
+from stereonav.common.wire import images
 from stereonav.common.wire import messages as M
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -116,12 +117,12 @@ def test_importable_and_usable_without_zenoh():
 @pytest.mark.parametrize("channels", [1, 3])
 def test_lossless_pair_round_trip(encoding, channels):
     left, right = scene(channels=channels, seed=1), scene(channels=channels, seed=2)
-    pair = M.pair_from_images(left, right, robot="r1", seq=0, stamp_ns=BIG_STAMP,
+    pair = images.pair_from_images(left, right, robot="r1", seq=0, stamp_ns=BIG_STAMP,
                               encoding=encoding, camera=CAM)
     back = M.decode_pair(M.encode_pair(pair))
     assert back == pair
     assert back.seq == 0 and back.stamp_ns == BIG_STAMP and back.camera == CAM
-    got_left, got_right = M.pair_images(back)
+    got_left, got_right = images.pair_images(back)
     if encoding == "mono8" and channels == 3:
         left, right = (cv2.cvtColor(i, cv2.COLOR_BGR2GRAY) for i in (left, right))
     if encoding == "bgr8" and channels == 1:
@@ -134,17 +135,17 @@ def test_lossless_pair_round_trip(encoding, channels):
 @pytest.mark.parametrize("channels", [1, 3])
 def test_jpeg_pair_round_trip_is_close(channels):
     left, right = scene(channels=channels, seed=3), scene(channels=channels, seed=4)
-    pair = M.pair_from_images(left, right, robot="r1", seq=MAX_SEQ, stamp_ns=BIG_STAMP,
+    pair = images.pair_from_images(left, right, robot="r1", seq=MAX_SEQ, stamp_ns=BIG_STAMP,
                               encoding="jpeg", jpeg_quality=95)
     back = M.decode_pair(M.encode_pair(pair))
     assert back.seq == MAX_SEQ and back.camera is None
     assert back.left[:2] == b"\xff\xd8"
-    got_left, got_right = M.pair_images(back)
+    got_left, got_right = images.pair_images(back)
     assert got_left.shape == left.shape and got_right.shape == right.shape
     err = np.abs(got_left.astype(int) - left.astype(int)).mean()
     assert err < 3.0, err
     # a lower quality makes smaller files
-    small = M.pair_from_images(left, right, robot="r1", seq=0, stamp_ns=0, encoding="jpeg",
+    small = images.pair_from_images(left, right, robot="r1", seq=0, stamp_ns=0, encoding="jpeg",
                                jpeg_quality=20)
     assert len(small.left) < len(pair.left)
 
@@ -187,14 +188,14 @@ def payload_of(arr: np.ndarray) -> object:
 def test_raw_images_are_views_of_the_payload_without_copy():
     payload = pack(pair_map())
     pair = M.decode_pair(payload)
-    left, right = M.pair_images(pair)
+    left, right = images.pair_images(pair)
     assert payload_of(left) is payload and payload_of(right) is payload
     assert not left.flags.writeable
     assert left.shape == (3, 4) and int(left[2, 3]) == 11 and int(right[0, 0]) == 12
     assert pair.left == bytes(range(12)) and pair.right == bytes(range(12, 24))
     payload = pack(disparity_map())
     disp = M.decode_disparity(payload)
-    arr = M.disparity_array(disp)
+    arr = images.disparity_array(disp)
     assert payload_of(arr) is payload and arr.shape == (2, 4) and int(arr[0, 3]) == 63
     # a decoded message compares equal to the one it was made from, and re-encodes the same
     again = M.decode_pair(M.encode_pair(pair))
@@ -203,13 +204,13 @@ def test_raw_images_are_views_of_the_payload_without_copy():
 
 def test_disparity_round_trip():
     arr = np.arange(64 * 48, dtype=np.uint32).reshape(48, 64) % 64
-    d = M.disparity_from_array(arr.astype(np.uint8), robot="r1", seq=7, stamp_ns=BIG_STAMP,
+    d = images.disparity_from_array(arr.astype(np.uint8), robot="r1", seq=7, stamp_ns=BIG_STAMP,
                                max_disparity=64, timings_ms={"decode": 0.5, "stereo": 20.25},
                                camera=CAM)
     back = M.decode_disparity(M.encode_disparity(d))
     assert back == d
     assert back.timings_ms == {"decode": 0.5, "stereo": 20.25}
-    np.testing.assert_array_equal(M.disparity_array(back), arr)
+    np.testing.assert_array_equal(images.disparity_array(back), arr)
     no_cam = M.decode_disparity(pack(disparity_map(timings_ms=DROP)))
     assert no_cam.camera is None and no_cam.timings_ms == {}
 
@@ -370,7 +371,7 @@ def test_bad_disparity_fields(changes):
 
 def test_all_values_allowed_at_max_disparity_256():
     d = M.decode_disparity(pack(disparity_map(max_disparity=256, data=bytes([255] * 8))))
-    assert int(M.disparity_array(d).max()) == 255
+    assert int(images.disparity_array(d).max()) == 255
 
 
 def test_bad_encoding():
@@ -381,11 +382,11 @@ def test_bad_encoding():
     assert ok
     pair = M.decode_pair(pack(pair_map(encoding="png", left=buf.tobytes(),
                                        right=buf.tobytes())))
-    assert reason_of(M.pair_images, pair) == "bad_encoding"
+    assert reason_of(images.pair_images, pair) == "bad_encoding"
     ok, rgba = cv2.imencode(".png", np.zeros((3, 4, 4), np.uint8))
     pair = M.decode_pair(pack(pair_map(encoding="png", left=rgba.tobytes(),
                                        right=rgba.tobytes())))
-    assert reason_of(M.pair_images, pair) == "bad_encoding"
+    assert reason_of(images.pair_images, pair) == "bad_encoding"
 
 
 def test_size_mismatch():
@@ -403,7 +404,7 @@ def test_size_mismatch():
         # a Pair built in memory is checked again by pair_images
         pair = M.Pair(robot="r1", seq=0, stamp_ns=0, width=41, height=30, encoding=encoding,
                       left=buf.tobytes(), right=buf.tobytes())
-        assert reason_of(M.pair_images, pair) == "size_mismatch"
+        assert reason_of(images.pair_images, pair) == "size_mismatch"
         assert reason_of(M.encode_pair, pair) == "size_mismatch"
 
 
@@ -416,9 +417,9 @@ def test_pair_size_mismatch():
     # same size, one gray and one colour: caught when decoding
     c = imencode(".png", scene(30, 40, channels=3))
     m = pair_map(encoding="png", width=40, height=30, left=a, right=c)
-    assert reason_of(M.pair_images, M.decode_pair(pack(m))) == "pair_size_mismatch"
+    assert reason_of(images.pair_images, M.decode_pair(pack(m))) == "pair_size_mismatch"
     with pytest.raises(M.MessageError, match="left is"):
-        M.pair_from_images(scene(3, 4), scene(3, 5), robot="r", seq=0, stamp_ns=0)
+        images.pair_from_images(scene(3, 4), scene(3, 5), robot="r", seq=0, stamp_ns=0)
 
 
 def test_too_large_is_checked_before_the_bytes():
@@ -429,7 +430,7 @@ def test_too_large_is_checked_before_the_bytes():
     assert reason_of(M.decode_pair, pack(pair_map()), max_width=3) == "too_large"
     assert M.decode_pair(pack(pair_map()), max_width=4, max_height=3).width == 4
     pair = M.decode_pair(pack(pair_map()))
-    assert reason_of(M.pair_images, pair, max_size=(4, 2)) == "too_large"
+    assert reason_of(images.pair_images, pair, max_size=(4, 2)) == "too_large"
 
 
 def test_payload_cap_is_checked_before_unpacking():
@@ -465,7 +466,7 @@ def test_decode_failed():
         broken = data[:len(data) // 3]
         pair = M.decode_pair(pack(pair_map(encoding=encoding, width=40, height=30,
                                            left=broken, right=broken)))
-        assert reason_of(M.pair_images, pair) == "decode_failed", encoding
+        assert reason_of(images.pair_images, pair) == "decode_failed", encoding
 
 
 def test_encode_refuses_what_decode_would_reject():
@@ -478,11 +479,11 @@ def test_encode_refuses_what_decode_would_reject():
     assert reason_of(M.encode_direction, d) == "bad_field"
     with pytest.raises(M.MessageError):
         M.encode_direction(M.Direction("r1", 0, 0, math.nan, 0.5, "forward", 0, 0, 0, 1.0))
-    assert reason_of(M.pair_from_images, scene(3, 4).astype(np.float32), scene(3, 4),
+    assert reason_of(images.pair_from_images, scene(3, 4).astype(np.float32), scene(3, 4),
                      robot="r1", seq=0, stamp_ns=0) == "bad_field"
-    assert reason_of(M.pair_from_images, scene(3, 4), scene(3, 4), robot="r1", seq=0,
+    assert reason_of(images.pair_from_images, scene(3, 4), scene(3, 4), robot="r1", seq=0,
                      stamp_ns=0, encoding="tiff") == "bad_encoding"
-    assert reason_of(M.pair_from_images, scene(3, 4), scene(3, 4), robot="r1", seq=0,
+    assert reason_of(images.pair_from_images, scene(3, 4), scene(3, 4), robot="r1", seq=0,
                      stamp_ns=0, encoding="jpeg", jpeg_quality=101) == "bad_field"
     with pytest.raises(TypeError):
         M.encode_pair(d)  # type: ignore[arg-type]
@@ -560,9 +561,9 @@ def test_mangled_payloads_only_ever_raise_message_error():
     """Random byte flips, truncations and splices of valid payloads: every outcome is a
     valid message or a MessageError with a known reason, never another exception."""
     rng = np.random.default_rng(7)
-    png_pair = M.pair_from_images(scene(12, 16), scene(12, 16, seed=1), robot="r1", seq=1,
+    png_pair = images.pair_from_images(scene(12, 16), scene(12, 16, seed=1), robot="r1", seq=1,
                                   stamp_ns=BIG_STAMP, encoding="png", camera=CAM)
-    jpeg_pair = M.pair_from_images(scene(12, 16), scene(12, 16, seed=1), robot="r1", seq=1,
+    jpeg_pair = images.pair_from_images(scene(12, 16), scene(12, 16, seed=1), robot="r1", seq=1,
                                    stamp_ns=BIG_STAMP, encoding="jpeg")
     cases = [
         (M.decode_pair, M.encode_pair(png_pair), True),
@@ -588,7 +589,7 @@ def test_mangled_payloads_only_ever_raise_message_error():
             try:
                 msg = decode(bytes(data))
                 if is_pair:
-                    M.pair_images(msg)
+                    images.pair_images(msg)
             except M.MessageError as exc:
                 reasons.add(exc.reason)
     assert reasons <= set(M.REASONS)
@@ -664,7 +665,7 @@ def test_a_huge_unknown_array_costs_no_memory():
     import tracemalloc
 
     left = scene(240, 320)
-    payload = M.encode_pair(M.pair_from_images(left, left, robot="r1", seq=1, stamp_ns=1))
+    payload = M.encode_pair(images.pair_from_images(left, left, robot="r1", seq=1, stamp_ns=1))
     hostile = _nil_array_field(payload, 10_000_000)          # 10 MB of nils
     tracemalloc.start()
     try:
@@ -673,8 +674,9 @@ def test_a_huge_unknown_array_costs_no_memory():
     finally:
         tracemalloc.stop()
     assert pair.width == 320 and pair.left == left.tobytes()
-    images = 2 * left.size
-    assert peak < images + 2_000_000, f"peak {peak / 1e6:.1f} MB for {images / 1e6:.2f} MB"
+    image_bytes = 2 * left.size
+    assert peak < image_bytes + 2_000_000, \
+        f"peak {peak / 1e6:.1f} MB for {image_bytes / 1e6:.2f} MB"
 
 
 def test_unknown_fields_of_any_msgpack_type_are_ignored():
@@ -727,9 +729,9 @@ def test_a_cut_off_compressed_image_is_rejected_before_it_is_decoded(ext, encodi
         buf, flags))
     pair = M.decode_pair(pack(pair_map(encoding=encoding, width=640, height=480,
                                        left=cut, right=cut)))
-    assert reason_of(M.pair_images, pair) == "decode_failed"
+    assert reason_of(images.pair_images, pair) == "decode_failed"
     assert calls == []
     padded = data + b"\x00" * 16 if encoding == "jpeg" else data
     ok = M.decode_pair(pack(pair_map(encoding=encoding, width=640, height=480,
                                      left=padded, right=padded)))
-    assert M.pair_images(ok)[0].shape == (480, 640)
+    assert images.pair_images(ok)[0].shape == (480, 640)

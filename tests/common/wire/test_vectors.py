@@ -16,7 +16,7 @@ import msgpack
 import numpy as np
 import pytest
 
-from stereonav.common.wire import keys, messages
+from stereonav.common.wire import images, keys, messages
 
 VECTORS = Path(__file__).resolve().parents[2] / "vectors"
 REQUIRED = {"pair_mono8_camera", "pair_png_replayed", "disparity", "direction_forward",
@@ -119,7 +119,7 @@ def test_python_decoder_accepts_or_rejects_each_vector(name):
 def test_png_vector_decodes_to_its_pixels():
     gen = load_generator()
     doc, payload = committed()["pair_png_replayed"]
-    left, right = messages.pair_images(messages.decode_pair(payload))
+    left, right = images.pair_images(messages.decode_pair(payload))
     np.testing.assert_array_equal(left, np.array(gen.PNG_LEFT_PIXELS, np.uint8))
     np.testing.assert_array_equal(right, np.array(gen.PNG_RIGHT_PIXELS, np.uint8))
     assert messages.decode_pair(payload).recorded_stamp_ns == doc["message"]["recorded_stamp_ns"]
