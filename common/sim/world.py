@@ -40,6 +40,19 @@ __all__ = ["Arena", "Box", "CameraRig", "Cylinder", "Obstacle", "Pose", "RobotSt
 log = logging.getLogger(__name__)
 
 
+#: the world of docs/sim.md (``stereonav sim-world --example``)
+EXAMPLE: dict[str, Any] = {
+    "arena": {"x_min": -10, "x_max": 10, "y_min": -10, "y_max": 10, "walls": True},
+    "obstacles": [{"type": "box", "x": 3.0, "y": 0.0, "size_x": 0.6, "size_y": 1.2,
+                   "height": 1.0, "yaw_deg": 0},
+                  {"type": "cylinder", "x": 5.0, "y": -1.0, "radius": 0.3, "height": 1.0}],
+    "robot": {"x": 0, "y": 0, "yaw_deg": 0, "radius": 0.25},
+    "camera": {"width": 320, "height": 240, "focal_px": 277, "baseline_m": 0.12,
+               "height_m": 0.6, "pitch_deg": 0},
+    "seed": 7,
+}
+
+
 # --------------------------------------------------------------------------- field checks
 
 def _number(m: Mapping[str, Any], key: str, where: str, *, default: float | None = None,

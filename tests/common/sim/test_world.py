@@ -9,6 +9,7 @@ import pytest
 
 from stereonav.common.errors import UsageError
 from stereonav.common.sim.world import (
+    EXAMPLE,
     Box,
     Cylinder,
     WorldError,
@@ -17,17 +18,6 @@ from stereonav.common.sim.world import (
     random_world,
     save_world,
 )
-
-EXAMPLE = {
-    "arena": {"x_min": -10, "x_max": 10, "y_min": -10, "y_max": 10, "walls": True},
-    "obstacles": [{"type": "box", "x": 3.0, "y": 0.0, "size_x": 0.6, "size_y": 1.2,
-                   "height": 1.0, "yaw_deg": 0},
-                  {"type": "cylinder", "x": 5.0, "y": -1.0, "radius": 0.3, "height": 1.0}],
-    "robot": {"x": 0, "y": 0, "yaw_deg": 0, "radius": 0.25},
-    "camera": {"width": 320, "height": 240, "focal_px": 277, "baseline_m": 0.12,
-               "height_m": 0.6, "pitch_deg": 0},
-    "seed": 7,
-}
 
 
 def _with(path: str, value: object) -> dict:
