@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from tests.conftest import free_port
+from tests.support import free_port
 
 ROOT = Path(__file__).resolve().parents[2]
 DEPLOY = ROOT / "deploy"

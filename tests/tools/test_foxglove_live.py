@@ -18,7 +18,7 @@ from mcap.reader import make_reader
 from stereonav.common.logic.children import free_port
 from stereonav.common.wire import images, keys, messages
 from stereonav.tools import foxglove_live
-from tests.common.media.test_foxglove import decode_compressed_image
+from tests.support.foxglove import decode_compressed_image
 
 foxglove = pytest.importorskip("foxglove", reason="pip install foxglove-sdk")
 STAMP = 1_700_000_000_000_000_000

@@ -18,7 +18,7 @@ import zenoh
 
 from stereonav.common.wire import keys
 from stereonav.tools import laptop
-from tests.conftest import free_port
+from tests.support import free_port
 
 ROOT = Path(__file__).resolve().parents[2]
 

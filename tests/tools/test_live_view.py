@@ -25,7 +25,7 @@ import zenoh
 
 from stereonav.common.wire import images, messages
 from stereonav.tools import live_view
-from tests.conftest import free_port
+from tests.support import free_port
 
 ROOT = Path(__file__).resolve().parents[2]
 W, H = 160, 120

@@ -22,7 +22,7 @@ from stereonav.common.bus.config import zenoh_encoding
 from stereonav.common.media.recording import Recording
 from stereonav.common.wire import images, keys, messages
 from stereonav.tools import record
-from tests.conftest import free_port
+from tests.support import free_port
 from tests.support.foxglove import decode_compressed_image
 
 ROOT = Path(__file__).resolve().parents[2]

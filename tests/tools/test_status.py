@@ -12,7 +12,7 @@ from stereonav.common.bus.status import declare_alive, declare_status
 from stereonav.common.logic.counters import Counters
 from stereonav.common.wire import keys
 from stereonav.tools import status
-from tests.conftest import free_port
+from tests.support import free_port
 
 
 def test_rows_merge_tokens_and_statuses() -> None:

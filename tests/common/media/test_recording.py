@@ -16,8 +16,8 @@ from stereonav.common.media.errors import SourceError, SourceReadError
 from stereonav.common.media.mcap_source import McapSource
 from stereonav.common.media.recording import Recorder, Recording, RecordingError
 from stereonav.common.wire import images, keys, messages
-from tests.common.media.test_foxglove import decode_compressed_image
 from tests.support import chunk_spans, damage_a_chunk, flip_middle_of_a_chunk
+from tests.support.foxglove import decode_compressed_image
 
 T0 = 1_700_000_000_000_000_000
 PERIOD = 100_000_000          # 10 fps
