@@ -36,6 +36,7 @@ from stereonav.common.errors import UsageError
 from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.pacing import ProgressBar, RatePacer, StampPacer, parse_rate
 from stereonav.common.logic.process import parse_size, run_main, setup_logging
+from stereonav.common.media.options import add_source_arguments, check_source_globs
 from stereonav.common.wire import images, keys, messages
 from stereonav.common.wire.messages import Camera, MessageError
 
@@ -51,21 +52,14 @@ def build_parser() -> argparse.ArgumentParser:
         prog="stereonav camera",
         description="Publish stereo pairs on stereonav/<robot>/pair from a folder, a "
                     "side-by-side video, camera devices, an MCAP recording or 'sample'.")
-    parser.add_argument("--source", required=True, metavar="SOURCE",
-                        help="folder, video, device:N, N,M, RUN.mcap, 'sample' (the "
-                             "bundled sequence), or ros2:LEFT_TOPIC,RIGHT_TOPIC (ROS 2 "
-                             "images over rmw_zenoh)")
+    add_source_arguments(parser, more_kinds="or ros2:LEFT_TOPIC,RIGHT_TOPIC (ROS 2 images "
+                                          "over rmw_zenoh)")
     parser.add_argument("--fps", type=float, default=30.0,
                         help="publishing rate (default 30; 0 = as fast as possible)")
     parser.add_argument("--loop", action="store_true", help="replay the source forever")
     parser.add_argument("--start", type=int, default=0, metavar="FRAME",
                         help="first frame of the source (default 0)")
     parser.add_argument("--count", type=int, metavar="N", help="frames per pass")
-    parser.add_argument("--left-glob", metavar="PATTERN",
-                        help="folder sources with other file names: the left images, e.g. "
-                             "'*_L.png' (relative to the folder; with --right-glob)")
-    parser.add_argument("--right-glob", metavar="PATTERN",
-                        help="the right images, e.g. '*_R.png' (with --left-glob)")
     parser.add_argument("--calibration", metavar="FILE",
                         help="OpenCV stereo calibration to rectify with")
     parser.add_argument("--size", metavar="WxH", help="resize frames to WxH")
@@ -223,8 +217,7 @@ def _check_flags(args: argparse.Namespace) -> None:
     if args.wait_timeout is not None and args.wait_timeout < 0:
         raise UsageError(f"--wait-timeout must be >= 0, got {args.wait_timeout:g}")
     RatePacer(args.fps)  # validates --fps
-    if (args.left_glob is None) != (args.right_glob is None):
-        raise UsageError("give --left-glob and --right-glob together")
+    check_source_globs(args.left_glob, args.right_glob)
     if args.check_rectification is not None and not args.check_rectification > 0:
         raise UsageError(f"--check-rectification must be > 0 seconds, got "
                          f"{args.check_rectification:g}")

@@ -29,6 +29,7 @@ from typing import TextIO
 from stereonav.common.errors import UsageError
 from stereonav.common.logic.process import install_stop_handlers, run_main, setup_logging
 from stereonav.common.media import calibration as cal
+from stereonav.common.media.options import add_source_arguments, check_source_globs
 
 log = logging.getLogger(__name__)
 
@@ -40,11 +41,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog="stereonav calibrate",
         description="Stereo calibration from checkerboard pairs (a folder, a video, an MCAP "
                     "recording or live cameras); writes the file camera --calibration reads.")
-    parser.add_argument("--source", metavar="SOURCE",
-                        help="folder of pairs, side-by-side video, RUN.mcap, device:N or N,M")
-    parser.add_argument("--left-glob", metavar="PATTERN",
-                        help="folder sources with other file names: the left images")
-    parser.add_argument("--right-glob", metavar="PATTERN", help="the right images")
+    add_source_arguments(parser, required=False)
     parser.add_argument("--board", metavar="COLSxROWS",
                         help="inner corners of the checkerboard, as OpenCV counts them (a "
                              "board of 10 x 7 squares is 9x6)")
@@ -141,8 +138,7 @@ def run(args: argparse.Namespace, stdout: TextIO | None = None, stderr: TextIO |
         raise UsageError(f"--views must be >= {cal.MIN_VIEWS}, got {args.views}")
     if not args.min_distance >= 0:
         raise UsageError(f"--min-distance must be >= 0, got {args.min_distance:g}")
-    if (args.left_glob is None) != (args.right_glob is None):
-        raise UsageError("give --left-glob and --right-glob together")
+    check_source_globs(args.left_glob, args.right_glob)
     board = cal.BoardSpec.parse(args.board, args.square_m)
     out = Path(args.output)
     if out.suffix.lower() not in (".yaml", ".yml", ".xml", ".json"):

@@ -24,6 +24,7 @@ import numpy as np
 from stereonav.common.errors import UsageError
 from stereonav.common.logic.process import install_stop_handlers, run_main, setup_logging
 from stereonav.common.media import rectification as rc
+from stereonav.common.media.options import add_source_arguments, check_source_globs
 
 log = logging.getLogger(__name__)
 
@@ -33,13 +34,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="stereonav check-rectification",
         description="Vertical disparity of matched features between left and right: is the "
                     "pair (still) rectified?")
-    parser.add_argument("--source", required=True, metavar="SOURCE",
-                        help="folder of pairs, side-by-side video, RUN.mcap, device:N or N,M")
+    add_source_arguments(parser)
     parser.add_argument("--calibration", metavar="FILE",
                         help="rectify with this calibration first (as camera --calibration)")
-    parser.add_argument("--left-glob", metavar="PATTERN",
-                        help="folder sources with other file names: the left images")
-    parser.add_argument("--right-glob", metavar="PATTERN", help="the right images")
     parser.add_argument("--frames", type=int, default=5, metavar="N",
                         help="check N pairs (default 5)")
     parser.add_argument("--step", type=int, default=1, metavar="K",
@@ -56,8 +53,7 @@ def run(args: argparse.Namespace, stdout: TextIO | None = None) -> int:
         raise UsageError(f"--frames must be >= 1, got {args.frames}")
     if args.step < 1:
         raise UsageError(f"--step must be >= 1, got {args.step}")
-    if (args.left_glob is None) != (args.right_glob is None):
-        raise UsageError("give --left-glob and --right-glob together")
+    check_source_globs(args.left_glob, args.right_glob)
     from stereonav.common.media.sources import open_source
 
     options = {"calibration": args.calibration, "left_glob": args.left_glob,
