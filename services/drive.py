@@ -18,6 +18,8 @@ Old data never steers, as in decide: a direction captured more than ``--max-age-
 the future, or whose ``seq`` does not increase (a replay or a duplicate; a restarted
 camera, seq 0 with new stamps, is accepted) is refused and counted by reason
 (``stale_stamp``, ``future_stamp``, ``old_seq``): it is no input, so ``--timeout`` zeroes.
+A direction taken steers only until it is ``--max-age-ms`` old by its stamp, then zero
+(stale, "direction older than ... ms"), even within ``--timeout``.
 A stop or stale direction only zeroes and is always taken.
 Liveliness token ``stereonav/<robot>/alive/drive``; status queryable
 ``stereonav/<robot>/status/drive``.
@@ -93,7 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
                             "(the default zeroes at once, like Nav2's collision monitor)")
     group = parser.add_argument_group("old data never steers (as in decide)")
     group.add_argument("--max-age-ms", type=float, default=DEFAULT_MAX_AGE_MS, metavar="MS",
-                       help="refuse a direction captured longer than MS ago, by its stamp_ns "
+                       help="refuse a direction captured longer than MS ago, and stop steering "
+                            "on a taken one once it is that old, by its stamp_ns "
                             "against this clock (default %(default)g, the age decide allows "
                             "its map); the camera's and this machine's clocks must be "
                             "synchronised (chrony/NTP). A refused direction is no input: "

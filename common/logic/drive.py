@@ -11,8 +11,11 @@ a direction that would move the robot is refused when it was captured more than
 ``max_skew_ms`` ahead (``future_stamp``), or its ``seq`` does not increase while its stamp
 is not newer (``old_seq``: a replay, a duplicate; a restarted camera, seq 0 with new stamps,
 passes). A refused direction is no input: it never becomes the target, and the timeout
-(from the last direction taken) zeroes. ``stop`` and ``stale`` directions only zero, so
-they are always taken.
+(from the last direction taken) zeroes. A direction taken steers only while it is younger
+than ``max_age_ms`` by its stamp: one taken at 400 ms old moves the robot for at most
+100 ms more (then zero, stale, "direction older than 500 ms"), however long the timeout;
+its age is counted from 0 when it is stamped ahead (within ``max_skew_ms``).
+``stop`` and ``stale`` directions only zero, so they are always taken.
 """
 
 from __future__ import annotations
@@ -60,6 +63,7 @@ class DriveLoop:
         count as the last accepted seq.
         """
         with self._lock:
+            valid_until_s = None
             if not (direction.stale or direction.action == "stop"):
                 try:
                     self.freshness.check(self.robot, direction.seq, direction.stamp_ns,
@@ -68,8 +72,10 @@ class DriveLoop:
                     self._refused = exc.reason
                     raise
                 self._accepted = (direction.seq, direction.stamp_ns)
+                age_ns = max(0, wall_ns - direction.stamp_ns)
+                valid_until_s = now_s + (self.freshness.max_age_ns - age_ns) / 1e9
             self._refused = ""
-            self.smoother.update(direction, now_s)
+            self.smoother.update(direction, now_s, valid_until_s)
 
     def _why_halt(self, now_s: float) -> str:
         last = self.smoother.last_direction
@@ -78,6 +84,8 @@ class DriveLoop:
             return f"no direction yet{refused}"
         if self.smoother.timed_out(now_s):
             return f"no direction for {self.params.timeout_s:g} s{refused}"
+        if self.smoother.expired(now_s):
+            return f"direction older than {self.freshness.max_age_ms:g} ms{refused}"
         if last.stale:
             return f"decide: {last.reason or 'stale'}"
         return ""

@@ -146,20 +146,30 @@ class VelocitySmoother:
         self._target = (0.0, 0.0)
         self._halt = True              # the target is a stop (stale, stop, or nothing yet)
         self._last_update_s: float | None = None
+        self._valid_until_s: float | None = None
         self._command = (0.0, 0.0)
         self.last_direction: Direction | None = None
 
-    def update(self, direction: Direction, now_s: float) -> None:
-        """Take ``direction`` as the latest decision (received at ``now_s``)."""
+    def update(self, direction: Direction, now_s: float,
+               valid_until_s: float | None = None) -> None:
+        """Take ``direction`` as the latest decision (received at ``now_s``). With
+        ``valid_until_s`` its target also ends then (:meth:`expired`), even before the
+        timeout: the drive service passes the moment the direction grows too old by its
+        capture stamp."""
         self._target = target_velocity(direction, self.params)
         self._halt = direction.stale or direction.action == "stop"
         self._last_update_s = now_s
+        self._valid_until_s = valid_until_s
         self.last_direction = direction
 
     def timed_out(self, now_s: float) -> bool:
         """True when no decision arrived for ``timeout_s`` (or none ever did)."""
         return (self._last_update_s is None
                 or now_s - self._last_update_s > self.params.timeout_s)
+
+    def expired(self, now_s: float) -> bool:
+        """True when the latest decision's ``valid_until_s`` has passed."""
+        return self._valid_until_s is not None and now_s > self._valid_until_s
 
     @property
     def command(self) -> tuple[float, float]:
@@ -168,9 +178,10 @@ class VelocitySmoother:
 
     def step(self, now_s: float) -> tuple[float, float]:
         """The command for the next output period (1/rate_hz): acceleration-limited
-        toward the target, zero target when no update for timeout_s."""
+        toward the target, zero target when no update for timeout_s or past the
+        decision's ``valid_until_s``."""
         p = self.params
-        halt = self._halt or self.timed_out(now_s)
+        halt = self._halt or self.timed_out(now_s) or self.expired(now_s)
         target = (0.0, 0.0) if halt else self._target
         if halt and p.hard_stop:
             self._command = (0.0, 0.0)

@@ -9,7 +9,8 @@ Zenoh in ``stereonav sim``; :class:`InProcessLink` for tests and quick looks).
 
 - ``lockstep``: frame k is sent, the loop waits for the direction with seq k (up to
   ``frame_timeout_s`` wall seconds; none = a missed frame, the smoother keeps its last
-  target until its timeout) and hands it to the smoother at the frame's own time. Time
+  target until it is the drive service's max age old, 500 ms after its frame, or the
+  timeout) and hands it to the smoother at the frame's own time. Time
   advances by ticks, not by the wall clock, so a run repeats bit for bit on any machine.
 - ``realtime``: simulated time is wall time. Ticks are paced by the clock; a frame is
   rendered and sent when due (late frames are skipped, as a camera drops them); every
@@ -33,6 +34,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from stereonav.common.logic.drive import DEFAULT_MAX_AGE_MS
 from stereonav.common.logic.velocity import VelocityParams, VelocitySmoother
 from stereonav.common.sim.errors import WorldError
 from stereonav.common.sim.render import StereoFrame, StereoRenderer
@@ -44,6 +46,8 @@ __all__ = ["MODES", "FrameRecord", "InProcessLink", "Link", "RunResult", "SimPar
            "Summary", "plot_run", "run"]
 
 log = logging.getLogger(__name__)
+#: a direction steers until it is this old by its frame's time, as in the drive service
+MAX_AGE_S = DEFAULT_MAX_AGE_MS / 1000.0
 
 MODES = ("lockstep", "realtime")
 #: actions that end forward motion: a run of frames with one of these is one stop
@@ -193,8 +197,10 @@ def run(world: World, link: Link, params: SimParams = SimParams(), *,
             if delay > 0:
                 time.sleep(delay)
             for d in link.poll():
-                smoother.update(d, t)
                 rec = pending.pop(d.seq, None)
+                # as the drive service: it steers until it is max-age old by its capture
+                captured = frames[d.seq].t_s if 0 <= d.seq < len(frames) else t
+                smoother.update(d, t, valid_until_s=captured + MAX_AGE_S)
                 if rec is not None and not d.stale:
                     frames[rec.seq] = _decided(rec, d)
         due = 0
@@ -213,7 +219,7 @@ def run(world: World, link: Link, params: SimParams = SimParams(), *,
             else:
                 answer = link.wait(sent, params.frame_timeout_s)
                 if answer is not None and answer.seq == sent and not answer.stale:
-                    smoother.update(answer, t)
+                    smoother.update(answer, t, valid_until_s=t + MAX_AGE_S)
                     frames[-1] = _decided(rec, answer)
             if on_frame is not None and not realtime:
                 on_frame(frames[-1])

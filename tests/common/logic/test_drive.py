@@ -83,7 +83,7 @@ def refused(loop: DriveLoop, d: Direction, now_s: float, wall_ns: int = NOW) -> 
 def test_a_direction_is_judged_by_its_stamp_not_its_arrival(age_ms: float, reason: str) -> None:
     loop = DriveLoop("r", VelocityParams())
     assert refused(loop, direction("forward", stamp_ns=NOW - int(age_ms * MS)), 0.0) == reason
-    cmd = loop.tick(0.05, NOW)
+    cmd = loop.tick(0.0005, NOW)       # the first period (499 ms old: 1 ms left to steer)
     if reason:                                            # no input: it never steers
         assert (cmd.linear_x_mps, cmd.angular_z_radps, cmd.stale) == (0.0, 0.0, True)
         assert cmd.reason == f"no direction yet (refused: {reason})"
@@ -104,10 +104,14 @@ def test_an_old_direction_never_becomes_the_target_and_the_timeout_zeroes() -> N
         == "future_stamp"
     cmd = loop.tick(0.35, NOW)
     assert cmd.angular_z_radps == 0.0 and cmd.linear_x_mps == pytest.approx(0.3)  # forward
-    # nothing accepted for the timeout (1 s after seq 10 arrived): zero, saying why
-    assert loop.tick(0.95, NOW).linear_x_mps == pytest.approx(0.3)
-    cmd = loop.tick(1.05, NOW)
+    # seq 10 (30 ms old when it came) steers until it is 500 ms old, then zero, saying why
+    assert loop.tick(0.45, NOW).linear_x_mps == pytest.approx(0.3)
+    cmd = loop.tick(0.48, NOW)
     assert (cmd.linear_x_mps, cmd.angular_z_radps, cmd.stale) == (0.0, 0.0, True)
+    assert cmd.reason == "direction older than 500 ms (refused: future_stamp)"
+    # nothing accepted for the timeout (1 s after seq 10 arrived): the timeout says so
+    cmd = loop.tick(1.05, NOW)
+    assert (cmd.linear_x_mps, cmd.stale) == (0.0, True)
     assert cmd.reason == "no direction for 1 s (refused: future_stamp)"
     # a fresh one is taken at once, and the reason clears
     loop.on_direction(direction("forward", seq=14, stamp_ns=NOW - 10 * MS), 1.1, NOW)
@@ -157,3 +161,29 @@ def test_the_freshness_limits_are_flags_checked_on_their_own() -> None:
         DriveLoop("r", VelocityParams(), max_age_ms=0)
     with pytest.raises(PipelineError, match="--max-skew-ms must be >= 0"):
         DriveLoop("r", VelocityParams(), max_skew_ms=-1)
+
+
+@pytest.mark.parametrize("age_ms, moving_until_s", [
+    (0, 0.5), (40, 0.46), (400, 0.1), (499, 0.001),
+    (-200, 0.5),                       # stamped ahead (within the skew): counted from 0
+])
+def test_a_direction_steers_only_until_it_is_max_age_old_by_its_stamp(
+        age_ms: float, moving_until_s: float) -> None:
+    loop = DriveLoop("r", VelocityParams())
+    loop.on_direction(direction("forward", stamp_ns=NOW - int(age_ms * MS)), 10.0, NOW)
+    moving = loop.tick(10.0 + moving_until_s - 0.0005, NOW)
+    assert moving.linear_x_mps > 0 and not moving.stale
+    cmd = loop.tick(10.0 + moving_until_s + 0.0005, NOW)
+    assert (cmd.linear_x_mps, cmd.angular_z_radps, cmd.stale) == (0.0, 0.0, True)
+    assert cmd.reason == "direction older than 500 ms"
+
+
+def test_the_age_limit_follows_max_age_ms_and_each_fresh_direction_renews_it() -> None:
+    loop = DriveLoop("r", VelocityParams(), max_age_ms=200)
+    for i in range(10):                                 # 10 Hz, each 50 ms old on arrival
+        loop.on_direction(direction("forward", seq=i, stamp_ns=NOW + (100 * i - 50) * MS),
+                          0.1 * i, NOW + 100 * i * MS)
+        assert loop.tick(0.1 * i + 0.05, NOW).linear_x_mps > 0
+    assert loop.tick(0.9 + 0.149, NOW).linear_x_mps > 0
+    cmd = loop.tick(0.9 + 0.151, NOW)                   # the last one is 200 ms old now
+    assert cmd.stale and cmd.reason == "direction older than 200 ms"

@@ -118,6 +118,18 @@ def test_timeout_zeroes_the_target() -> None:
     assert s.step(1.01) == (0.0, 0.0)
 
 
+def test_valid_until_ends_the_target_before_the_timeout_and_the_next_update_renews_it() -> None:
+    s = VelocitySmoother(P)
+    s.update(direction("left", -30.0), 0.0, valid_until_s=0.3)
+    for i in range(1, 6):
+        s.step(0.05 * i)
+    assert s.command[0] > 0 and s.command[1] > 0 and not s.expired(0.3)
+    assert s.expired(0.301) and not s.timed_out(0.301)
+    assert s.step(0.35) == (0.0, 0.0)                     # hard stop: zero at once
+    s.update(direction("forward"), 0.4)                   # no limit given: the timeout only
+    assert not s.expired(1.3) and s.step(0.45) == (0.125, 0.0)
+
+
 def test_no_negative_zero() -> None:
     s = VelocitySmoother(P)
     s.update(direction("forward", 0.0), 0.0)

@@ -96,3 +96,25 @@ def test_bad_run_parameters_say_what_to_change() -> None:
         SimParams(fps=50)
     with pytest.raises(WorldError, match="--duration must be > 0"):
         SimParams(duration_s=0)
+
+
+class _FirstFrameOnly:
+    """A link that answers frame 0 (forward) and then never again: missed frames."""
+
+    def send(self, seq: int, frame: object, stamp_ns: int) -> None:
+        self.stamp_ns = stamp_ns
+
+    def wait(self, seq: int, timeout_s: float) -> Direction | None:
+        return _fixed("forward")(0, None, self.stamp_ns) if seq == 0 else None
+
+    def poll(self) -> list[Direction]:
+        return []
+
+
+def test_a_lone_direction_steers_until_it_is_drive_max_age_old_then_the_robot_stops() -> None:
+    world = World(Arena(-5, 5, -5, 5), camera=SMALL.camera)
+    s = run(world, _FirstFrameOnly(), SimParams(duration_s=2.0, fps=5)).summary
+    # 11 ticks of 50 ms up to 0.5 s (0.125, 0.25, then 0.3 m/s): 0.154 m; with the 1 s
+    # timeout alone it drove 21 ticks, 0.304 m
+    assert s.frames == 10 and s.decided == 1 and not s.collided
+    assert s.distance_m == pytest.approx(0.15375)
