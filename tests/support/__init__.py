@@ -3,15 +3,23 @@
 
 from __future__ import annotations
 
+import signal
 from pathlib import Path
 
 from stereonav.common.logic.children import free_port
 
-__all__ = ["DATA", "FakeClock", "chunk_spans", "damage_a_chunk", "flip_middle_of_a_chunk",
-           "free_port", "repack"]
+__all__ = ["DATA", "FakeClock", "chunk_spans", "damage_a_chunk", "default_sighup",
+           "flip_middle_of_a_chunk", "free_port", "repack"]
 
 TESTS = Path(__file__).resolve().parents[1]
 DATA = TESTS / "data"
+
+
+def default_sighup() -> None:
+    """A ``preexec_fn`` for a command whose SIGHUP handling is tested: SIGHUP as a terminal
+    gives it, also when the tests themselves run under ``nohup`` (an ignored SIGHUP is
+    inherited, and stereonav rightly keeps it ignored)."""
+    signal.signal(signal.SIGHUP, signal.SIG_DFL)
 
 
 def repack(payload: bytes, **fields: object) -> bytes:

@@ -14,7 +14,7 @@ import pytest
 
 from stereonav.common.wire import messages
 from stereonav.tools import demo
-from tests.support import free_port
+from tests.support import default_sighup, free_port
 
 
 def test_summary_counts_agreement_and_latency():
@@ -98,7 +98,8 @@ def _start_demo(tmp_path: Path) -> tuple[subprocess.Popen[str], int, set[int]]:
     port = free_port()
     proc = subprocess.Popen([sys.executable, "-m", "stereonav.tools.cli", "demo", "--port",
                              str(port), "--log-dir", str(tmp_path / "logs")],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=default_sighup)
     ok = _wait(lambda: not demo.port_is_free(port) and len(_children_of(proc.pid)) >= 3, 60)
     children = _children_of(proc.pid)
     if not ok:

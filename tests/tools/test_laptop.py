@@ -18,7 +18,7 @@ import zenoh
 
 from stereonav.common.wire import keys
 from stereonav.tools import laptop
-from tests.support import free_port
+from tests.support import default_sighup, free_port
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -85,7 +85,7 @@ def _laptop(port: int) -> Iterator[tuple[subprocess.Popen[str], dict[str, int]]]
         [sys.executable, "-m", "stereonav.tools.cli", "laptop", "--connect",
          f"tcp/127.0.0.1:{port}",
          "--with-disparity"],
-        cwd=ROOT, stdout=subprocess.PIPE, text=True,
+        cwd=ROOT, stdout=subprocess.PIPE, text=True, preexec_fn=default_sighup,
         env={**os.environ, "PYTHONPATH": str(ROOT)})
     assert proc.stdout is not None
     pids: dict[str, int] = {}
