@@ -340,7 +340,7 @@ def test_the_real_robot_keeps_its_rate_while_2000_made_up_ids_are_announced(clus
         flood_at = time.time_ns()
         for i in range(2000):
             cluster.put(keys.disparity_key(f"made-up-{i}"),
-                        _stamped(flood_at, robot=f"made-up-{i}"), block=False)
+                        _stamped(flood_at, robot=f"made-up-{i}"))
         during = rate(3)
         t_ask = time.monotonic()
         status = cluster.status("real", "decide")
@@ -351,7 +351,7 @@ def test_the_real_robot_keeps_its_rate_while_2000_made_up_ids_are_announced(clus
               f"{refused} refused (too_many_robots), {len(status['robots'])} robots held")
         assert during >= 0.8 * before and before >= 15, (before, during)
         assert len(status["robots"]) <= 64
-        assert refused >= 2000 - 63 - 50    # a few may be dropped by the router (DROP)
+        assert refused >= 2000 - 63         # all put reliably; at most 63 held beside "real"
         assert all(not d.stale for t, _, d in out.items if t > t_ask - 3)
         # the made-up robots are forgotten after their stops: 0.3 s + 1 s (+ housekeeping)
         status = cluster.wait_status("real", "decide", lambda s: s["robots"] == ["real"], 10)
