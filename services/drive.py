@@ -90,10 +90,6 @@ def build_parser() -> argparse.ArgumentParser:
     for flag, name, text in VELOCITY_FLAGS:
         group.add_argument(flag, dest=name, type=float, default=getattr(defaults, name),
                            metavar="X", help=f"{text} (default %(default)g)")
-    group.add_argument("--backward-straight", action="store_true",
-                       help="back straight on a backward decision (the default turns as a "
-                            "forward decision with the same angle would: toward the freer "
-                            "side)")
     group.add_argument("--soft-stop", action="store_true",
                        help="decelerate to a stop at the limits instead of zero at once "
                             "(the default zeroes at once, like Nav2's collision monitor)")
@@ -140,8 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
 def velocity_params(args: argparse.Namespace) -> VelocityParams:
     values = {name: getattr(args, name) for _, name, _ in VELOCITY_FLAGS}
     try:
-        return VelocityParams(**values, hard_stop=not args.soft_stop,
-                              backward_turn=not args.backward_straight)
+        return VelocityParams(**values, hard_stop=not args.soft_stop)
     except VelocityError as exc:
         text = str(exc)
         for flag, name, _ in VELOCITY_FLAGS:

@@ -10,11 +10,7 @@ Two steps, both pure:
    - ``forward`` / ``left`` / ``right``: ``forward_mps``, slowed by up to ``turn_slowdown``
      (a fraction) as ``|angle_deg|`` grows to ``full_turn_deg``:
      ``linear = forward_mps * (1 - turn_slowdown * min(1, |angle| / full_turn_deg))``;
-   - ``backward``: ``-backward_mps`` back, turning as a forward decision with the same
-     angle would (``angular_z_radps = -turn_gain_per_s * radians(angle_deg)``): the fuzzy
-     angle of a backward decision points to the freer side, so the robot backs away
-     turning to face it, instead of coming straight forward again into what stopped it;
-     ``backward_turn=False`` backs straight;
+   - ``backward``: ``-backward_mps`` straight back (no turn);
    - ``stop``, or any ``stale`` message: ``(0.0, 0.0)``.
 
    The result is clipped to the velocity limits.
@@ -68,12 +64,11 @@ class VelocityParams:
     turn_slowdown: float = 0.5
     full_turn_deg: float = 30.0
     hard_stop: bool = True
-    backward_turn: bool = True
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
-            if f.name in ("hard_stop", "backward_turn"):
+            if f.name == "hard_stop":
                 if not isinstance(value, bool):
                     raise VelocityError(f"{f.name} must be true or false, got {value!r}")
                 continue
@@ -118,18 +113,14 @@ def target_velocity(direction: Direction, params: VelocityParams) -> tuple[float
     REP 103: stereonav's negative angle is left -> angular_z > 0."""
     if direction.stale or direction.action == "stop":
         return 0.0, 0.0
+    if direction.action == "backward":
+        return _clip(-params.backward_mps, params.min_linear_mps, 0.0), 0.0
     angle = float(direction.angle_deg)
     if not math.isfinite(angle):
         return 0.0, 0.0
-    angular = -params.turn_gain_per_s * math.radians(angle)
-    if direction.action == "backward":
-        linear = _clip(-params.backward_mps, params.min_linear_mps, 0.0)
-        if not params.backward_turn:
-            return linear + 0.0, 0.0
-        return (linear + 0.0,
-                _clip(angular, -params.max_angular_radps, params.max_angular_radps) + 0.0)
     turn = min(1.0, abs(angle) / params.full_turn_deg)
     linear = params.forward_mps * (1.0 - params.turn_slowdown * turn)
+    angular = -params.turn_gain_per_s * math.radians(angle)
     return (_clip(linear, params.min_linear_mps, params.max_linear_mps) + 0.0,
             _clip(angular, -params.max_angular_radps, params.max_angular_radps) + 0.0)
 

@@ -18,7 +18,6 @@ from stereonav.common.ros2 import cdr
 from stereonav.common.ros2 import rmw_zenoh as rz
 from stereonav.common.wire import keys, messages
 from stereonav.common.wire.messages import Direction
-from stereonav.services import drive
 
 ROBOT = "robot"
 TWIST_KEY = f"0/cmd_vel/{cdr.TWIST.dds_name}/{cdr.TWIST.type_hash}"
@@ -104,14 +103,6 @@ class Samples:
 
 def twists(items: list[Any]) -> list[tuple[float, float]]:
     return [cdr.decode_twist(payload)[:2] for _, _, payload, _ in items]
-
-
-def test_policy_flags_reach_the_velocity_params() -> None:
-    parse = drive.build_parser().parse_args
-    assert drive.velocity_params(parse([])).backward_turn is True
-    p = drive.velocity_params(parse(["--backward-straight", "--soft-stop",
-                                     "--backward-speed", "0.2"]))
-    assert (p.backward_turn, p.hard_stop, p.backward_mps) == (False, False, 0.2)
 
 
 @pytest.mark.parametrize("argv, words", [

@@ -52,20 +52,6 @@ def test_forward_backward_stop_stale() -> None:
     assert target_velocity(direction("stop", stale=True), P) == (0.0, 0.0)
 
 
-def test_backward_turns_to_face_the_freer_side_unless_told_to_back_straight() -> None:
-    # the fuzzy angle of a backward decision points to the freer side (left here: T_L 60 %,
-    # T_C and T_R 90 %: angle -16.7 deg); backing away, the robot turns left to face it
-    d = Direction(robot="r", seq=1, stamp_ns=1, angle_deg=-16.7, backward=0.68,
-                  action="backward", left_pct=60.0, center_pct=90.0, right_pct=90.0,
-                  latency_ms=1.0)
-    linear, angular = target_velocity(d, P)
-    assert linear == -0.1 and angular == pytest.approx(2.0 * math.radians(16.7))
-    assert target_velocity(d, VelocityParams(backward_turn=False)) == (-0.1, 0.0)
-    assert target_velocity(direction("backward"), P) == (-0.1, 0.0)       # angle 0: straight
-    with pytest.raises(VelocityError, match="backward_turn must be true or false"):
-        VelocityParams(backward_turn=1)  # type: ignore[arg-type]
-
-
 def test_target_is_clipped_to_the_limits() -> None:
     params = VelocityParams(max_angular_radps=0.5, turn_gain_per_s=10.0)
     assert target_velocity(direction("left", -30.0), params)[1] == 0.5
