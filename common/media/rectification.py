@@ -22,6 +22,8 @@ from typing import Any
 import cv2
 import numpy as np
 
+from stereonav.common.method.stereo import to_gray
+
 log = logging.getLogger(__name__)
 
 GOOD_PX = 0.5
@@ -74,17 +76,6 @@ def summarise(dy: np.ndarray) -> RectificationCheck:
     return RectificationCheck(n, med, p95, verdict(p95, n))
 
 
-def _gray(image: np.ndarray) -> np.ndarray:
-    image = np.asarray(image)
-    if image.dtype != np.uint8:
-        raise ValueError(f"images must be uint8, got {image.dtype}")
-    if image.ndim == 3:
-        return cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-    if image.ndim != 2:
-        raise ValueError(f"images must be HxW or HxWx3, got shape {image.shape}")
-    return image
-
-
 def _subpixel(scores: np.ndarray, i: int, j: int) -> tuple[float, float]:
     """Parabola fit of the correlation peak at (row i, column j): (dx, dy) offsets."""
     def fit(a: float, b: float, c: float) -> float:
@@ -128,7 +119,7 @@ def refine(left: np.ndarray, right: np.ndarray, pl: np.ndarray, pr: np.ndarray
 def vertical_disparities(left: np.ndarray, right: np.ndarray,
                          max_features: int = 2000) -> np.ndarray:
     """|y_left - y_right| (px) of the consistent, refined feature matches of one pair."""
-    gl, gr = _gray(left), _gray(right)
+    gl, gr = to_gray(left, "left"), to_gray(right, "right")
     if gl.shape != gr.shape:
         raise ValueError(f"left and right differ in size ({gl.shape} vs {gr.shape})")
     sift = cv2.SIFT_create(nfeatures=max_features)  # type: ignore[attr-defined]
