@@ -3,16 +3,8 @@
 Frame: x forward at yaw 0, y to the left, z up, metres; yaw in degrees, counter-clockwise
 (REP 103). A world is an arena (a rectangle, optionally walled), obstacles standing on the
 ground (boxes and cylinders), the robot's start pose and radius, the stereo camera on the
-robot and a seed that fixes the textures (and the sensor noise)::
-
-    {"arena": {"x_min": -10, "x_max": 10, "y_min": -10, "y_max": 10, "walls": true},
-     "obstacles": [{"type": "box", "x": 3.0, "y": 0.0, "size_x": 0.6, "size_y": 1.2,
-                    "height": 1.0, "yaw_deg": 0},
-                   {"type": "cylinder", "x": 5.0, "y": -1.0, "radius": 0.3, "height": 1.0}],
-     "robot": {"x": 0, "y": 0, "yaw_deg": 0, "radius": 0.25},
-     "camera": {"width": 320, "height": 240, "focal_px": 277, "baseline_m": 0.12,
-                "height_m": 0.6, "pitch_deg": 0},
-     "seed": 7}
+robot and a seed that fixes the textures (and the sensor noise): :data:`EXAMPLE` is one
+(``stereonav sim-world --example`` writes it).
 
 Unknown fields are errors (a typo must not silently mean "default"). Every problem is a
 :class:`WorldError` naming the field: ``obstacles[1].radius: must be > 0, got -0.3``.
