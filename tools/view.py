@@ -106,7 +106,7 @@ def estimate_fps(run: Recording, robot: str) -> float:
     """Frames per second of a run from the median gap between recorded disparity stamps."""
     kind = "disparity" if run.count("disparity", robot) else "pair"
     stamps = [m.publish_time_ns for m in run.messages([kind], robot=robot)]
-    gaps = np.diff(np.asarray(stamps, dtype=np.int64))
+    gaps = np.diff(np.asarray(stamps, dtype=np.int64)).astype(np.float64)
     gaps = gaps[gaps > 0]
     if gaps.size == 0:
         return 10.0
