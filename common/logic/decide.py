@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 import logging
+import math
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any
 
 from stereonav.common.logic.errors import PipelineError
@@ -79,8 +80,6 @@ class DecideParams:
         return Camera(self.focal_px, self.baseline_m)
 
     def system(self) -> fuzzy.FuzzySystem:
-        from dataclasses import replace
-
         return replace(fuzzy.DEFAULT_SYSTEM, backward_threshold=self.backward_threshold,
                        rules=RULE_BASES[self.rules])
 
@@ -143,3 +142,73 @@ def stop_direction(robot: str, reason: str, *, seq: int = 0, stamp_ns: int | Non
                      latency_ms=max(0.0, (now - stamp) / 1e6), stale=True, reason=reason)
 
 
+
+
+# --------------------------------------------------------------------------- footprint
+
+#: ``decide --planner``: the paper's fuzzy rules (the default, unchanged) or the footprint
+#: planner (scan + odometry + grid memory + VFH+ + search, common/planning)
+PLANNERS = ("paper", "footprint")
+
+
+@dataclass(frozen=True)
+class ScanSettings:
+    """How a map becomes a scan: the camera's mounting (when the message has none)."""
+
+    height_m: float = 0.6
+    pitch_deg: float = 0.0
+    mount_x_m: float = 0.0
+    mount_y_m: float = 0.0
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.height_m) and self.height_m > 0):
+            raise PipelineError(f"--camera-height-m must be > 0, got {self.height_m}")
+        if not -45.0 <= self.pitch_deg <= 45.0:
+            raise PipelineError(f"--camera-pitch-deg must be in -45..45, got {self.pitch_deg}")
+
+
+def scan_of(disp: Disparity, settings: ScanSettings, params: DecideParams) -> Any:
+    """The scan of one map (needs the camera block, or --focal-px and --baseline-m)."""
+    from stereonav.common.planning.interim_scan import scan_from_disparity
+
+    camera = disp.camera or params.camera
+    if camera is None:
+        raise MessageError("missing_field", "field 'camera' is needed for --planner "
+                                            "footprint (or pass --focal-px and --baseline-m)")
+    return scan_from_disparity(images.disparity_array(disp), camera.focal_px,
+                               camera.baseline_m, height_m=settings.height_m,
+                               pitch_deg=settings.pitch_deg,
+                               unmatched_px=disp.max_disparity)
+
+
+class FootprintDecider:
+    """``decide --planner footprint``: each map -> scan -> planner step at the odometry
+    pose -> a Direction carrying ``linear_mps`` / ``angular_radps`` (and the paper's
+    window shares, for readers that show them). No odometry: a stop (reason says so)."""
+
+    def __init__(self, planner_params: Any = None, settings: ScanSettings = ScanSettings(),
+                 params: DecideParams = DecideParams()) -> None:
+        from stereonav.common.planning.footprint import FootprintParams, FootprintPlanner
+
+        self.planner = FootprintPlanner(planner_params or FootprintParams())
+        self.settings = settings
+        self.params = params
+        self.system = params.system()
+        self.last_scan: Any = None
+
+    def decide(self, disp: Disparity, odom: Any, *, now_ns: int | None = None) -> Direction:
+        """``odom``: the robot's pose (``Pose2D``, odometry frame) at the map's capture, or
+        None when there is no fresh odometry."""
+        base = decide_from_disparity(disp, self.params, system=self.system, now_ns=now_ns)
+        scan = scan_of(disp, self.settings, self.params)
+        self.last_scan = scan
+        if odom is None:
+            return replace(base, action="stop", angle_deg=0.0, linear_mps=0.0,
+                           angular_radps=0.0, reason="no fresh odometry")
+        cmd = self.planner.step(scan, odom, disp.stamp_ns / 1e9,
+                                mount_x_m=self.settings.mount_x_m,
+                                mount_y_m=self.settings.mount_y_m)
+        return replace(base, action=cmd.action, angle_deg=cmd.angle_deg,
+                       backward=1.0 if cmd.linear_mps < 0 else 0.0,
+                       linear_mps=float(cmd.linear_mps), angular_radps=float(cmd.angular_radps),
+                       reason=cmd.reason)

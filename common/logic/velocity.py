@@ -11,7 +11,10 @@ Two steps, both pure:
      (a fraction) as ``|angle_deg|`` grows to ``full_turn_deg``:
      ``linear = forward_mps * (1 - turn_slowdown * min(1, |angle| / full_turn_deg))``;
    - ``backward``: ``-backward_mps`` straight back (no turn);
-   - ``stop``, or any ``stale`` message: ``(0.0, 0.0)``.
+   - ``stop``, or any ``stale`` message: ``(0.0, 0.0)``;
+   - a direction carrying ``linear_mps`` and ``angular_radps`` (a planner's velocity,
+     e.g. ``decide --planner footprint``, which may turn in place): those, whatever the
+     action says (save stop and stale).
 
    The result is clipped to the velocity limits.
 
@@ -113,6 +116,13 @@ def target_velocity(direction: Direction, params: VelocityParams) -> tuple[float
     REP 103: stereonav's negative angle is left -> angular_z > 0."""
     if direction.stale or direction.action == "stop":
         return 0.0, 0.0
+    if direction.linear_mps is not None and direction.angular_radps is not None:
+        # a planner's own velocity (Direction's optional fields), within the limits
+        if not (math.isfinite(direction.linear_mps) and math.isfinite(direction.angular_radps)):
+            return 0.0, 0.0
+        return (_clip(direction.linear_mps, params.min_linear_mps, params.max_linear_mps) + 0.0,
+                _clip(direction.angular_radps, -params.max_angular_radps,
+                      params.max_angular_radps) + 0.0)
     if direction.action == "backward":
         return _clip(-params.backward_mps, params.min_linear_mps, 0.0), 0.0
     angle = float(direction.angle_deg)

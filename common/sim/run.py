@@ -22,6 +22,7 @@ The :class:`Summary` says what happened; :func:`plot_run` draws it from above.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import itertools
 import logging
@@ -36,13 +37,15 @@ import numpy as np
 
 from stereonav.common.logic.drive import DEFAULT_MAX_AGE_MS
 from stereonav.common.logic.velocity import VelocityParams, VelocitySmoother
+from stereonav.common.planning.geometry import Pose2D, ScanLike
+from stereonav.common.planning.monitor import MonitorParams, SafetyMonitor
 from stereonav.common.sim.errors import WorldError
 from stereonav.common.sim.render import StereoFrame, StereoRenderer
 from stereonav.common.sim.robot import move
 from stereonav.common.sim.world import Box, Pose, World
 from stereonav.common.wire.messages import Direction
 
-__all__ = ["MODES", "FrameRecord", "InProcessLink", "Link", "RunResult", "SimParams",
+__all__ = ["MODES", "FrameRecord", "InProcessLink", "Link", "LocalPlanner", "RunResult", "SimParams",
            "Summary", "plot_run", "run"]
 
 log = logging.getLogger(__name__)
@@ -55,15 +58,20 @@ _HALTS = ("backward", "stop", None)
 
 
 class Link(Protocol):
-    """How the loop reaches a decision maker: ``send`` a frame as pair ``seq``;
-    ``wait`` for the decision on ``seq`` (lockstep; None after ``timeout_s``); ``poll``
-    every decision that has arrived since the last call (realtime)."""
+    """How the loop reaches a decision maker: ``send`` a frame as pair ``seq`` (with the
+    odometry pose it was taken at); ``wait`` for the decision on ``seq`` (lockstep; None
+    after ``timeout_s``); ``poll`` every decision that has arrived since the last call
+    (realtime); ``scan`` the scan computed from frame ``seq`` if one came (the monitor's
+    input)."""
 
-    def send(self, seq: int, frame: StereoFrame, stamp_ns: int) -> None: ...
+    def send(self, seq: int, frame: StereoFrame, stamp_ns: int,
+             odom: Pose2D | None = None) -> None: ...
 
     def wait(self, seq: int, timeout_s: float) -> Direction | None: ...
 
     def poll(self) -> list[Direction]: ...
+
+    def scan(self, seq: int) -> ScanLike | None: ...
 
 
 @dataclass(frozen=True)
@@ -73,8 +81,18 @@ class SimParams:
     mode: str = "lockstep"
     frame_timeout_s: float = 5.0
     velocity: VelocityParams = field(default_factory=VelocityParams)
+    #: the drive service's safety monitor (``drive --monitor``); None: off
+    monitor: MonitorParams | None = None
+    #: odometry drift: distance error per metre driven (a fraction), yaw error per radian
+    #: turned (a fraction); the signs are drawn from the world's seed
+    odom_noise_m: float = 0.0
+    odom_noise_rad: float = 0.0
 
     def __post_init__(self) -> None:
+        for name in ("odom_noise_m", "odom_noise_rad"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and 0.0 <= value <= 0.5):
+                raise WorldError(f"--{name.replace('_', '-')} must be in 0..0.5, got {value:g}")
         if not (math.isfinite(self.duration_s) and self.duration_s > 0):
             raise WorldError(f"--duration must be > 0 seconds, got {self.duration_s:g}")
         if not (math.isfinite(self.fps) and 0 < self.fps <= self.velocity.rate_hz):
@@ -125,6 +143,11 @@ class Summary:
     path_digest: str
     fps: float
     wall_s: float
+    #: output periods in which the safety monitor stopped / slowed the robot, or stopped
+    #: it for want of a fresh scan (all 0 without --monitor)
+    monitor_stops: int = 0
+    monitor_slows: int = 0
+    monitor_no_scan: int = 0
 
     def to_json(self) -> dict[str, Any]:
         return asdict(self)
@@ -143,15 +166,22 @@ class InProcessLink:
     """The disparity and decide logic called directly (no bus): for tests and quick runs.
     ``decide(frame) -> Direction`` does the work; ``wait`` returns its answer."""
 
-    def __init__(self, decide: Callable[[int, StereoFrame, int], Direction]) -> None:
+    def __init__(self, decide: Callable[..., Direction], *, odom: bool = False) -> None:
         self._decide = decide
+        self._odom = odom
         self._pending: list[Direction] = []
         self._answers: dict[int, Direction] = {}
 
-    def send(self, seq: int, frame: StereoFrame, stamp_ns: int) -> None:
-        d = self._decide(seq, frame, stamp_ns)
+    def send(self, seq: int, frame: StereoFrame, stamp_ns: int,
+             odom: Pose2D | None = None) -> None:
+        d = (self._decide(seq, frame, stamp_ns, odom) if self._odom
+             else self._decide(seq, frame, stamp_ns))
         self._answers[seq] = d
         self._pending.append(d)
+
+    def scan(self, seq: int) -> ScanLike | None:
+        scans = getattr(self._decide, "scans", None)
+        return None if scans is None else scans.pop(seq, None)
 
     def wait(self, seq: int, timeout_s: float) -> Direction | None:
         self._pending.clear()
@@ -187,6 +217,11 @@ def run(world: World, link: Link, params: SimParams = SimParams(), *,
     realtime = params.mode == "realtime"
     wall0 = time.monotonic()
     pending: dict[int, FrameRecord] = {}
+    monitor = None if params.monitor is None else SafetyMonitor(params.monitor)
+    odom = Pose2D(start.x, start.y, math.radians(start.yaw_deg))
+    signs = np.random.default_rng([world.seed, 0x0D0]).choice([-1.0, 1.0], size=2)
+    bias_m, bias_rad = signs[0] * params.odom_noise_m, signs[1] * params.odom_noise_rad
+    odom_at: dict[int, Pose2D] = {}
     tick = 0
     for tick in range(ticks):
         if should_stop is not None and should_stop():
@@ -201,6 +236,8 @@ def run(world: World, link: Link, params: SimParams = SimParams(), *,
                 # as the drive service: it steers until it is max-age old by its capture
                 captured = frames[d.seq].t_s if 0 <= d.seq < len(frames) else t
                 smoother.update(d, t, valid_until_s=captured + MAX_AGE_S)
+                if monitor is not None and rec is not None:
+                    _monitor_scan(monitor, link, d.seq, captured, odom_at.pop(d.seq, None))
                 if rec is not None and not d.stale:
                     frames[rec.seq] = _decided(rec, d)
         due = 0
@@ -211,7 +248,8 @@ def run(world: World, link: Link, params: SimParams = SimParams(), *,
             if realtime and due > 1:
                 log.debug("%d frame(s) skipped: the loop is behind", due - 1)
             frame = renderer.render(pose, sent)
-            link.send(sent, frame, time.time_ns())
+            link.send(sent, frame, time.time_ns(), odom=odom)
+            odom_at[sent] = odom
             rec = FrameRecord(sent, t, pose, None, None, None)
             frames.append(rec)
             if realtime:
@@ -221,11 +259,17 @@ def run(world: World, link: Link, params: SimParams = SimParams(), *,
                 if answer is not None and answer.seq == sent and not answer.stale:
                     smoother.update(answer, t, valid_until_s=t + MAX_AGE_S)
                     frames[-1] = _decided(rec, answer)
+                if monitor is not None:
+                    _monitor_scan(monitor, link, sent, t, odom_at.pop(sent, None))
             if on_frame is not None and not realtime:
                 on_frame(frames[-1])
             sent += 1
         linear, angular = smoother.step(t)
+        if monitor is not None:
+            verdict = monitor.check(linear, angular, t, odom)
+            linear, angular = verdict.linear_mps, verdict.angular_radps
         motion = move(world, pose, linear, angular, dt)
+        odom = _odometry(odom, pose, motion.pose, bias_m, bias_rad)
         distance += abs(linear) * dt if not motion.collided else math.hypot(
             motion.pose.x - pose.x, motion.pose.y - pose.y)
         pose = motion.pose
@@ -247,7 +291,38 @@ def run(world: World, link: Link, params: SimParams = SimParams(), *,
     wall = time.monotonic() - wall0
     summary = _summarise(frames, distance, start, pose, min_clear, collided, hit, collision_t,
                          (tick + 1) * dt, params.mode, digest.hexdigest()[:16], wall)
+    if monitor is not None:
+        summary = dataclasses.replace(summary, monitor_stops=monitor.counts["stop"],
+                                      monitor_slows=monitor.counts["slow"],
+                                      monitor_no_scan=monitor.counts["no_scan"])
     return RunResult(summary, frames, path, (pose.x, pose.y) if collided else None)
+
+
+def _monitor_scan(monitor: SafetyMonitor, link: Link, seq: int, t_s: float,
+                  odom: Pose2D | None) -> None:
+    scan = link.scan(seq)
+    if scan is not None:
+        monitor.add_scan(scan, t_s, odom)
+
+
+def _odometry(odom: Pose2D, before: Pose, after: Pose, bias_m: float, bias_rad: float
+              ) -> Pose2D:
+    """Odometry after the robot moved from ``before`` to ``after``: the true motion in the
+    robot's frame, its length off by ``bias_m`` per metre, its turn by ``bias_rad`` per
+    radian (and ``bias_m`` radians per metre driven), applied to the odometry pose."""
+    yaw0 = math.radians(before.yaw_deg)
+    dx, dy = after.x - before.x, after.y - before.y
+    fwd = math.cos(yaw0) * dx + math.sin(yaw0) * dy
+    side = -math.sin(yaw0) * dx + math.cos(yaw0) * dy
+    dyaw = math.radians((after.yaw_deg - before.yaw_deg + 180.0) % 360.0 - 180.0)
+    dist = math.hypot(fwd, side)
+    scale = 1.0 + bias_m
+    yaw_mid = odom.yaw + 0.5 * dyaw * (1.0 + bias_rad)
+    c, s = math.cos(yaw_mid - 0.5 * dyaw), math.sin(yaw_mid - 0.5 * dyaw)
+    x = odom.x + scale * (c * fwd - s * side)
+    y = odom.y + scale * (s * fwd + c * side)
+    yaw = odom.yaw + dyaw * (1.0 + bias_rad) + bias_m * dist
+    return Pose2D(x, y, (yaw + math.pi) % (2.0 * math.pi) - math.pi)
 
 
 def _decided(rec: FrameRecord, d: Direction) -> FrameRecord:
@@ -374,3 +449,88 @@ def local_decider(robot: str = "sim", *, stereo_params: Any = None, decide_param
         return decide_from_disparity(disp, dp, system=system)
 
     return decide
+
+
+class LocalPlanner:
+    """A decider in this process for any ``--planner``, with the scans it computed kept
+    for the monitor (:meth:`InProcessLink.scan`): ``paper`` (the services' fuzzy decision,
+    unchanged), ``footprint`` (decide's footprint planner on the frame's scan at the
+    odometry pose) or ``truth`` (the same planner on the world's true map: the upper bound).
+    ``exact``: the renderer's exact disparity instead of the stereo method (fast, for
+    development). Its clock is the frame's simulated time (``seq / fps``), so runs repeat."""
+
+    def __init__(self, world: World, planner: str = "footprint", *, fps: float = 10.0,
+                 exact: bool = False, planner_params: Any = None, robot: str = "sim",
+                 stereo_params: Any = None) -> None:
+        from stereonav.common.logic.decide import DecideParams, FootprintDecider, ScanSettings
+        from stereonav.common.logic.disparity import DEFAULT_STEREO
+        from stereonav.common.wire import messages
+
+        if planner not in ("paper", "footprint", "truth"):
+            raise WorldError(f"planner must be paper, footprint or truth, got {planner!r}")
+        self.world, self.planner, self.fps, self.exact, self.robot = (
+            world, planner, fps, exact, robot)
+        self.stereo = stereo_params or DEFAULT_STEREO
+        self.params = DecideParams()
+        self.system = self.params.system()
+        self.camera = messages.Camera(world.camera.focal_px, world.camera.baseline_m)
+        settings = ScanSettings(height_m=world.camera.height_m,
+                                pitch_deg=world.camera.pitch_deg)
+        self.footprint = FootprintDecider(planner_params, settings, self.params)
+        self.settings = settings
+        self.scans: dict[int, Any] = {}
+        self._truth: np.ndarray | None = None
+
+    def _disparity(self, seq: int, frame: StereoFrame, stamp_ns: int) -> Any:
+        from stereonav.common.logic.disparity import process_pair
+        from stereonav.common.wire import images, messages
+
+        if self.exact:
+            d = np.clip(np.rint(frame.disparity), 0, self.stereo.max_disparity - 1)
+            return images.disparity_from_array(d.astype(np.uint8), robot=self.robot, seq=seq,
+                                               stamp_ns=stamp_ns,
+                                               max_disparity=self.stereo.max_disparity,
+                                               camera=self.camera)
+        pair = images.pair_from_images(frame.left, frame.right, robot=self.robot, seq=seq,
+                                         stamp_ns=stamp_ns, camera=self.camera)
+        return process_pair(messages.decode_pair(messages.encode_pair(pair)), self.stereo)
+
+    def truth_points(self) -> np.ndarray:
+        """Odometry-frame (= world-frame) centres of the cells the world occupies."""
+        if self._truth is None:
+            cell = self.footprint.planner.grid.params.cell_m
+            a = self.world.arena
+            xs = np.arange(a.x_min - 0.5, a.x_max + 0.5, cell) + cell / 2
+            ys = np.arange(a.y_min - 0.5, a.y_max + 0.5, cell) + cell / 2
+            pts = [(x, y) for x in xs for y in ys
+                   if self.world.clearance(float(x), float(y), 0.0)[0] <= cell / 2]
+            self._truth = np.array(pts, np.float64).reshape(-1, 2)
+        return self._truth
+
+    def __call__(self, seq: int, frame: StereoFrame, stamp_ns: int,
+                 odom: Pose2D | None = None) -> Direction:
+        from stereonav.common.logic.decide import decide_from_disparity, scan_of
+
+        sim_ns = round(seq / self.fps * 1e9)
+        disp = self._disparity(seq, frame, sim_ns)
+        if self.planner == "paper":
+            self.scans[seq] = scan_of(disp, self.settings, self.params)
+            d = decide_from_disparity(disp, self.params, system=self.system)
+        elif self.planner == "footprint":
+            d = self.footprint.decide(disp, odom)
+            self.scans[seq] = self.footprint.last_scan
+        else:
+            assert odom is not None
+            planner = self.footprint.planner
+            planner.grid.recentre(odom)
+            planner.grid.logodds[:] = -planner.grid.params.limit
+            pts = self.truth_points()
+            planner.grid.mark(pts[:, 0], pts[:, 1], planner.grid.params.limit)
+            cmd = planner.step(None, odom, seq / self.fps)
+            base = decide_from_disparity(disp, self.params, system=self.system)
+            d = dataclasses.replace(base, action=cmd.action, angle_deg=cmd.angle_deg,
+                                    backward=1.0 if cmd.linear_mps < 0 else 0.0,
+                                    linear_mps=float(cmd.linear_mps),
+                                    angular_radps=float(cmd.angular_radps), reason=cmd.reason)
+            self.scans[seq] = scan_of(disp, self.settings, self.params)
+        return dataclasses.replace(d, seq=seq, stamp_ns=stamp_ns)

@@ -128,6 +128,10 @@ class Direction:
     latency_ms: float
     stale: bool = False
     reason: str = ""
+    #: optional velocity a planner asks for (REP 103; None: not given, the drive policy
+    #: turns ``action``/``angle_deg`` into velocity as before)
+    linear_mps: float | None = None
+    angular_radps: float | None = None
 
 
 @dataclass(frozen=True)
@@ -774,10 +778,14 @@ def _parse_direction(m: Any) -> Direction:
     reason = _str(m, "reason", required=False) or ""
     if stale and action != "stop":
         raise _fail("bad_field", f"stale is true only on 'stop' messages, got action {action!r}")
+    linear = _float(m, "linear_mps", -MAX_CMD_VEL, MAX_CMD_VEL, required=False)
+    angular = _float(m, "angular_radps", -MAX_CMD_VEL, MAX_CMD_VEL, required=False)
+    if (linear is None) != (angular is None):
+        raise _fail("bad_field", "linear_mps and angular_radps come together")
     return Direction(robot=robot, seq=seq, stamp_ns=stamp_ns, angle_deg=angle,  # type: ignore[arg-type]
                      backward=backward, action=action, left_pct=pcts[0],  # type: ignore[arg-type]
                      center_pct=pcts[1], right_pct=pcts[2], latency_ms=latency,  # type: ignore[arg-type]
-                     stale=stale, reason=reason)
+                     stale=stale, reason=reason, linear_mps=linear, angular_radps=angular)
 
 
 def _direction_map(d: Direction) -> dict[str, Any]:
@@ -793,6 +801,9 @@ def _direction_map(d: Direction) -> dict[str, Any]:
                    "right_pct": _number(d.right_pct, "right_pct")},
         "latency_ms": _number(d.latency_ms, "latency_ms"),
         "stale": bool(d.stale), "reason": d.reason,
+        **({} if d.linear_mps is None and d.angular_radps is None else {
+            "linear_mps": _number(d.linear_mps, "linear_mps"),
+            "angular_radps": _number(d.angular_radps, "angular_radps")}),
     }
 
 

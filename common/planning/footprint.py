@@ -1,0 +1,259 @@
+"""The footprint planner: scans and odometry in, a velocity command out, each frame.
+
+1. The scan goes into the :class:`~stereonav.common.planning.grid.OccupancyGrid` (memory
+   that decays; unknown is not free).
+2. A search on a coarse copy of the grid (:func:`~stereonav.common.planning.search.
+   cost_to_go`; occupied cells grown by the robot's radius plus ``margin_m`` are walls,
+   unknown cells cost ``unknown_cost`` times a seen-free one) gives the cost to go to the
+   goal -- a point (``goal``, odometry frame) or, without one, the start heading -- and the
+   path's direction ``lookahead_m`` ahead: the way out of a dead end.
+3. VFH+ (:class:`~stereonav.common.planning.vfh.VfhPlus`) picks the heading nearest that
+   direction among the free valleys of the remembered obstacle points.
+4. The command: turn in place while the heading is more than ``turn_in_place_deg`` off;
+   otherwise drive at up to ``max_linear_mps``, slowed as the seen-free distance ahead
+   (disc plus margin clear of occupied cells, centre line through seen-free cells) falls
+   from ``slow_m`` to ``stop_m``; back up only when the disc is already too close and the
+   space behind was seen free.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from stereonav.common.planning.errors import PlanningError
+from stereonav.common.planning.geometry import Pose2D, ScanLike, to_frame, wrap
+from stereonav.common.planning.grid import FREE, OCCUPIED, UNKNOWN, GridParams, OccupancyGrid
+from stereonav.common.planning.search import cost_to_go, dilate, path_heading
+from stereonav.common.planning.vfh import VfhParams, VfhPlus
+
+__all__ = ["Command", "FootprintParams", "FootprintPlanner"]
+
+
+@dataclass(frozen=True)
+class FootprintParams:
+    radius_m: float = 0.25
+    margin_m: float = 0.05
+    max_linear_mps: float = 0.3
+    backward_mps: float = 0.1
+    max_angular_radps: float = 1.0
+    turn_gain: float = 1.5
+    turn_in_place_deg: float = 35.0
+    slow_m: float = 0.9
+    stop_m: float = 0.15
+    back_m: float = 0.3
+    lookahead_m: float = 0.8
+    unknown_cost: float = 3.0
+    coarse: int = 2
+    goal: tuple[float, float] | None = None
+    goal_tolerance_m: float = 0.2
+    grid: GridParams = field(default_factory=GridParams)
+    vfh: VfhParams = field(default_factory=VfhParams)
+
+    def __post_init__(self) -> None:
+        for name in ("radius_m", "max_linear_mps", "max_angular_radps", "turn_gain",
+                     "slow_m", "lookahead_m", "unknown_cost", "goal_tolerance_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise PlanningError(f"planner {name} must be > 0, got {value}")
+        for name in ("margin_m", "backward_mps", "stop_m", "back_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise PlanningError(f"planner {name} must be >= 0, got {value}")
+        if not self.stop_m < self.slow_m:
+            raise PlanningError("planner: stop_m must be below slow_m")
+        if not 0 < self.turn_in_place_deg <= 180:
+            raise PlanningError("planner turn_in_place_deg must be in (0, 180]")
+        if self.coarse < 1 or self.grid.cells % self.coarse:
+            raise PlanningError("planner coarse must divide the grid's cells")
+        if self.goal is not None and not all(math.isfinite(v) for v in self.goal):
+            raise PlanningError(f"--goal must be finite, got {self.goal}")
+
+
+@dataclass(frozen=True)
+class Command:
+    """What the planner asks: velocities (REP 103), the heading it chose (robot frame,
+    radians CCW; None when boxed in), an action name for older readers and why."""
+
+    linear_mps: float
+    angular_radps: float
+    heading_rad: float | None
+    action: str
+    reason: str = ""
+
+    @property
+    def angle_deg(self) -> float:
+        """The chosen heading in stereonav's convention (negative = left), within +-90."""
+        if self.heading_rad is None:
+            return 0.0
+        return float(max(-90.0, min(90.0, -math.degrees(self.heading_rad))))
+
+
+class FootprintPlanner:
+    def __init__(self, params: FootprintParams = FootprintParams()) -> None:
+        self.params = params
+        self.grid = OccupancyGrid(params.grid)
+        self.vfh = VfhPlus(params.vfh)
+        self.goal_heading: float | None = None
+        self.previous_odom: float | None = None
+        self.last_target: float | None = None
+
+    # ------------------------------------------------------------------ pieces
+    def _robot_cell(self, pose: Pose2D) -> tuple[int, int]:
+        row, col = self.grid.cell_of(pose.x, pose.y)
+        return int(row), int(col)
+
+    def _seeds(self, pose: Pose2D, shape: tuple[int, int], cell: float,
+               origin: tuple[float, float]) -> np.ndarray:
+        h, w = shape
+        xs = origin[0] + (np.arange(w) + 0.5) * cell
+        ys = origin[1] + (np.arange(h) + 0.5) * cell
+        gx, gy = np.meshgrid(xs, ys)
+        border = np.zeros(shape, bool)
+        border[0, :] = border[-1, :] = border[:, 0] = border[:, -1] = True
+        seeds = np.full(shape, np.inf)
+        goal = self.params.goal
+        if goal is not None:
+            col = int(math.floor((goal[0] - origin[0]) / cell))
+            row = int(math.floor((goal[1] - origin[1]) / cell))
+            if 0 <= row < h and 0 <= col < w:
+                seeds[row, col] = 0.0
+                return seeds
+            seeds[border] = (np.hypot(gx - goal[0], gy - goal[1]) / cell)[border]
+            return seeds
+        heading = self.goal_heading if self.goal_heading is not None else pose.yaw
+        proj = (gx * math.cos(heading) + gy * math.sin(heading)) / cell
+        seeds[border] = (proj.max() - proj)[border]
+        return seeds
+
+    def _target(self, pose: Pose2D, state: np.ndarray) -> float:
+        """The search's direction (robot frame) toward the goal, or straight to it."""
+        p = self.params
+        g = self.grid.params
+        k = p.coarse
+        n = g.cells // k
+        occ = state == OCCUPIED
+        walls = dilate(occ, (p.radius_m + p.margin_m) / g.cell_m)
+        touching = dilate(occ, p.radius_m / g.cell_m)
+        blocked_c = walls.reshape(n, k, n, k).any(axis=(1, 3))
+        touching_c = touching.reshape(n, k, n, k).any(axis=(1, 3))
+        unknown_c = (state == UNKNOWN).reshape(n, k, n, k).all(axis=(1, 3))
+        cost = np.where(unknown_c, p.unknown_cost, 1.0)
+        cost = np.where(blocked_c, np.inf, cost)
+        r0, c0 = self._robot_cell(pose)
+        r0, c0 = r0 // k, c0 // k
+        # the robot may already be inside the margin: let it leave through cells it fits
+        near = int(math.ceil((p.radius_m + p.margin_m) / (g.cell_m * k)))
+        rs, cs = slice(max(0, r0 - near), r0 + near + 1), slice(max(0, c0 - near), c0 + near + 1)
+        local = cost[rs, cs]
+        local[~np.isfinite(local) & ~touching_c[rs, cs]] = 4.0
+        seeds = self._seeds(pose, (n, n), g.cell_m * k, self.grid.origin)
+        dist = cost_to_go(cost, seeds)
+        steps = max(1, int(round(p.lookahead_m / (g.cell_m * k))))
+        end = path_heading(dist, (r0, c0), steps)
+        if end is None or end == (r0, c0):
+            return self._goal_direction(pose)
+        x = self.grid.origin[0] + (end[1] + 0.5) * g.cell_m * k
+        y = self.grid.origin[1] + (end[0] + 0.5) * g.cell_m * k
+        return float(wrap(math.atan2(y - pose.y, x - pose.x) - pose.yaw))
+
+    def _goal_direction(self, pose: Pose2D) -> float:
+        goal = self.params.goal
+        if goal is not None:
+            return float(wrap(math.atan2(goal[1] - pose.y, goal[0] - pose.x) - pose.yaw))
+        heading = self.goal_heading if self.goal_heading is not None else pose.yaw
+        return float(wrap(heading - pose.yaw))
+
+    def free_distance(self, pose: Pose2D, state: np.ndarray, direction: float,
+                      reach_m: float) -> float:
+        """How far the disc (radius + margin) can go along ``direction`` (robot frame)
+        without touching an occupied cell, its centre line on seen-free cells."""
+        p = self.params
+        g = self.grid.params
+        n = g.cells
+        occ = state == OCCUPIED
+        rr, cc = np.nonzero(occ)
+        ox = self.grid.origin[0] + (cc + 0.5) * g.cell_m
+        oy = self.grid.origin[1] + (rr + 0.5) * g.cell_m
+        heading = pose.yaw + direction
+        ux, uy = math.cos(heading), math.sin(heading)
+        step = g.cell_m
+        clear = p.radius_m + p.margin_m
+        for i in range(1, int(reach_m / step) + 1):
+            d = i * step
+            x, y = pose.x + d * ux, pose.y + d * uy
+            if ox.size and np.min((ox - x) ** 2 + (oy - y) ** 2) < clear * clear:
+                return d - step
+            if d > p.radius_m:               # the centre line ahead of the disc's front
+                fx, fy = pose.x + (d + p.radius_m) * ux, pose.y + (d + p.radius_m) * uy
+                r, c = self.grid.cell_of(fx, fy)
+                if 0 <= r < n and 0 <= c < n and state[r, c] == UNKNOWN \
+                        and d + p.radius_m < g.free_range_m:
+                    return d - step
+        return reach_m
+
+    def _behind_free(self, pose: Pose2D, state: np.ndarray) -> bool:
+        p = self.params
+        g = self.grid.params
+        n = g.cells
+        ux, uy = -math.cos(pose.yaw), -math.sin(pose.yaw)
+        if self.free_distance(Pose2D(pose.x, pose.y, pose.yaw), state, math.pi,
+                              p.back_m) < p.back_m:
+            return False
+        for d in np.arange(g.cell_m, p.back_m + p.radius_m, g.cell_m):
+            r, c = self.grid.cell_of(pose.x + d * ux, pose.y + d * uy)
+            if not (0 <= r < n and 0 <= c < n) or state[r, c] != FREE:
+                return False
+        return True
+
+    # ------------------------------------------------------------------ the step
+    def step(self, scan: ScanLike | None, pose: Pose2D, stamp_s: float, *,
+             mount_x_m: float = 0.0, mount_y_m: float = 0.0) -> Command:
+        """One frame: take the scan (None: no new one) taken at ``pose``; the command."""
+        p = self.params
+        if self.goal_heading is None:
+            self.goal_heading = pose.yaw
+        if scan is not None:
+            self.grid.update(scan, pose, stamp_s, mount_x_m=mount_x_m, mount_y_m=mount_y_m)
+        else:
+            self.grid.recentre(pose)
+        if p.goal is not None and math.hypot(p.goal[0] - pose.x,
+                                             p.goal[1] - pose.y) < p.goal_tolerance_m:
+            return Command(0.0, 0.0, 0.0, "stop", "goal reached")
+        state = self.grid.state()
+        target = self._target(pose, state)
+        self.last_target = target
+        pts = self.grid.occupied_points()
+        pts = to_frame(pts, pose) if pts.size else np.zeros((0, 2))
+        previous = None if self.previous_odom is None else float(wrap(self.previous_odom
+                                                                      - pose.yaw))
+        heading = self.vfh.choose(pts, target, 0.0, previous)
+        ahead = self.free_distance(pose, state, 0.0, p.slow_m)
+        if heading is None:
+            self.previous_odom = None
+            if ahead < p.stop_m and self._behind_free(pose, state):
+                return Command(-p.backward_mps, 0.0, None, "backward", "boxed in: backing")
+            turn = math.copysign(p.max_angular_radps, target)
+            return Command(0.0, turn, None, "left" if turn > 0 else "right",
+                           "boxed in: turning")
+        self.previous_odom = pose.yaw + heading
+        angular = max(-p.max_angular_radps, min(p.max_angular_radps, p.turn_gain * heading))
+        if abs(heading) > math.radians(p.turn_in_place_deg):
+            angular = math.copysign(p.max_angular_radps, heading)
+            return Command(0.0, angular, heading, "left" if heading > 0 else "right",
+                           "turning in place")
+        if ahead <= p.stop_m:
+            if ahead < p.stop_m * 0.5 and self._behind_free(pose, state):
+                return Command(-p.backward_mps, 0.0, heading, "backward", "too close: backing")
+            if abs(heading) < math.radians(5.0):
+                # the way ahead is not clear though the heading is free: look around
+                angular = math.copysign(p.max_angular_radps * 0.5, target or 1.0)
+            return Command(0.0, angular, heading, "left" if angular > 0 else "right",
+                           "blocked ahead: turning")
+        scale = min(1.0, (ahead - p.stop_m) / (p.slow_m - p.stop_m))
+        linear = p.max_linear_mps * scale * max(0.0, math.cos(heading))
+        action = ("forward" if abs(heading) < math.radians(8.0)
+                  else "left" if heading > 0 else "right")
+        return Command(linear, angular, heading, action, "")

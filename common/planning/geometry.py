@@ -1,0 +1,78 @@
+"""Poses in the odometry frame and scans as points (REP 103: x forward, y left, yaw CCW)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+__all__ = ["Pose2D", "ScanLike", "scan_points", "to_frame", "wrap"]
+
+
+class ScanLike(Protocol):
+    """What the planner reads of a scan (``stereonav.common.perception.scan.Scan`` is one):
+    beam i points at ``angle_min_rad + i * angle_increment_rad`` (counter-clockwise, 0 =
+    straight ahead); ``ranges_m[i]`` is the nearest obstacle, +inf nothing within
+    ``range_max_m``, NaN unknown."""
+
+    @property
+    def angle_min_rad(self) -> float: ...
+
+    @property
+    def angle_increment_rad(self) -> float: ...
+
+    @property
+    def range_min_m(self) -> float: ...
+
+    @property
+    def range_max_m(self) -> float: ...
+
+    @property
+    def ranges_m(self) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class Pose2D:
+    """A pose in the odometry frame: metres and radians (counter-clockwise)."""
+
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+
+
+def wrap(angle: float | np.ndarray) -> float | np.ndarray:
+    """Angle(s) into [-pi, pi)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+def scan_angles(scan: ScanLike) -> np.ndarray:
+    n = len(scan.ranges_m)
+    return scan.angle_min_rad + scan.angle_increment_rad * np.arange(n, dtype=np.float64)
+
+
+def scan_points(scan: ScanLike, mount_x_m: float = 0.0, mount_y_m: float = 0.0
+                ) -> np.ndarray:
+    """The scan's obstacle points (finite ranges within the limits) in the robot frame
+    (N x 2; the scan's origin at (mount_x_m, mount_y_m) in base_link)."""
+    r = np.asarray(scan.ranges_m, dtype=np.float64)
+    a = scan_angles(scan)
+    ok = np.isfinite(r) & (r >= scan.range_min_m) & (r <= scan.range_max_m)
+    return np.stack([mount_x_m + r[ok] * np.cos(a[ok]), mount_y_m + r[ok] * np.sin(a[ok])],
+                    axis=1)
+
+
+def to_frame(points_odom: np.ndarray, pose: Pose2D) -> np.ndarray:
+    """Odometry-frame points (N x 2) in the robot frame of ``pose``."""
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    dx = points_odom[:, 0] - pose.x
+    dy = points_odom[:, 1] - pose.y
+    return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=1)
+
+
+def to_odom(points_robot: np.ndarray, pose: Pose2D) -> np.ndarray:
+    """Robot-frame points (N x 2) in the odometry frame."""
+    c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+    x, y = points_robot[:, 0], points_robot[:, 1]
+    return np.stack([pose.x + c * x - s * y, pose.y + s * x + c * y], axis=1)
