@@ -25,6 +25,11 @@ log = logging.getLogger(__name__)
 RULE_BASES: dict[str, tuple[fuzzy.Rule, ...]] = {
     "paper": fuzzy.DEFAULT_RULES,
     "safer": (*fuzzy.DEFAULT_RULES, fuzzy.Rule("large", "not large", "large", "angle", "left")),
+    # issue 19's "one blocked side" prototype: the safer base plus L only -> right and
+    # R only -> left (a side window that is not large alone steers away from it)
+    "sides": (*fuzzy.DEFAULT_RULES, fuzzy.Rule("large", "not large", "large", "angle", "left"),
+              fuzzy.Rule("not large", "large", "large", "angle", "right"),
+              fuzzy.Rule("large", "large", "not large", "angle", "left")),
 }
 
 

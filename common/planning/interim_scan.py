@@ -30,8 +30,8 @@ class Scan:
 
 def scan_from_disparity(disparity: np.ndarray, focal_px: float, baseline_m: float, *,
                         height_m: float = 0.6, pitch_deg: float = 0.0,
-                        min_height_m: float = 0.1, max_height_m: float = 2.0,
-                        range_max_m: float = 5.0, support: int = 4,
+                        min_height_m: float = 0.15, max_height_m: float = 2.0,
+                        height_per_m: float = 0.04, range_max_m: float = 4.0, support: int = 6,
                         unmatched_px: int = 0) -> Scan:
     d = np.asarray(disparity, dtype=np.float64)
     h, w = d.shape
@@ -46,7 +46,9 @@ def scan_from_disparity(disparity: np.ndarray, focal_px: float, baseline_m: floa
     forward = z * math.cos(p) - y_cam * math.sin(p)
     up = height_m - (y_cam * math.cos(p) + z * math.sin(p))
     rng = np.hypot(forward, x_cam)
-    obstacle = valid & (up > min_height_m) & (up < max_height_m) & (rng <= range_max_m)
+    # far points need more height: a disparity off by a pixel lifts far ground
+    obstacle = valid & (up > min_height_m + height_per_m * rng) & (up < max_height_m) \
+        & (rng <= range_max_m)
     ranges = np.where(obstacle, rng, np.inf)
     k = min(support, h) - 1
     nearest = np.partition(ranges, k, axis=0)[k] if k > 0 else ranges.min(axis=0)

@@ -461,7 +461,7 @@ class LocalPlanner:
 
     def __init__(self, world: World, planner: str = "footprint", *, fps: float = 10.0,
                  exact: bool = False, planner_params: Any = None, robot: str = "sim",
-                 stereo_params: Any = None) -> None:
+                 stereo_params: Any = None, decide_params: Any = None) -> None:
         from stereonav.common.logic.decide import DecideParams, FootprintDecider, ScanSettings
         from stereonav.common.logic.disparity import DEFAULT_STEREO
         from stereonav.common.wire import messages
@@ -471,7 +471,7 @@ class LocalPlanner:
         self.world, self.planner, self.fps, self.exact, self.robot = (
             world, planner, fps, exact, robot)
         self.stereo = stereo_params or DEFAULT_STEREO
-        self.params = DecideParams()
+        self.params = decide_params or DecideParams()
         self.system = self.params.system()
         self.camera = messages.Camera(world.camera.focal_px, world.camera.baseline_m)
         settings = ScanSettings(height_m=world.camera.height_m,

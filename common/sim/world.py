@@ -27,7 +27,8 @@ import numpy as np
 from stereonav.common.sim.errors import WorldError
 
 __all__ = ["Arena", "Box", "CameraRig", "Cylinder", "Obstacle", "Pose", "RobotStart", "World",
-           "WorldError", "load_world", "parse_world", "random_world", "save_world"]
+           "WORLD_SETS", "WorldError", "load_world", "parse_world", "random_world", "save_world",
+           "world_of_set"]
 
 log = logging.getLogger(__name__)
 
@@ -410,3 +411,79 @@ def _overlap(ob: Obstacle, reach: float, other: Obstacle) -> bool:
     other_reach = (other.radius if isinstance(other, Cylinder)
                    else math.hypot(other.size_x, other.size_y) / 2.0)
     return math.hypot(ob.x - other.x, ob.y - other.y) < reach + other_reach + 0.1
+
+
+# --------------------------------------------------------------------------- world sets
+
+#: the world kinds of ``sim-bench --set`` (docs/sim.md)
+WORLD_SETS = ("random", "dense", "posts", "corridor", "doorway")
+
+
+def _wall(x0: float, y0: float, x1: float, y1: float, height: float = 1.0) -> Box:
+    """An axis-aligned box from corner (x0, y0) to (x1, y1)."""
+    return Box(round((x0 + x1) / 2, 4), round((y0 + y1) / 2, 4), round(abs(x1 - x0), 4),
+               round(abs(y1 - y0), 4), height, 0.0)
+
+
+def world_of_set(kind: str, seed: int) -> World:
+    """World ``seed`` of a set: ``random`` (:func:`random_world`, 8 obstacles), ``dense``
+    (16), ``posts`` (4 random obstacles plus 3-5 thin posts, 6-12 cm across, on the start
+    heading's line 1.5-6 m ahead, so they are really met), ``corridor`` (a cross wall 1.6 m
+    ahead with a 0.8-0.9 m opening that continues as a 2.4 m corridor) and ``doorway`` (a
+    cross wall 2-3.5 m ahead with a 0.8-0.9 m door, plus 3 random obstacles). The same
+    kind and seed give the same world."""
+    if kind not in WORLD_SETS:
+        raise WorldError(f"--set must be one of {', '.join(WORLD_SETS)}, got {kind!r}")
+    if kind == "random":
+        return random_world(seed, 8)
+    if kind == "dense":
+        return random_world(seed, 16)
+    rng = np.random.default_rng([seed, 0x5E7, WORLD_SETS.index(kind)])
+    if kind == "posts":
+        base = random_world(seed, 4)
+        yaw = math.radians(base.robot.yaw_deg)
+        posts: list[Obstacle] = []
+        x = 1.5
+        for _ in range(int(rng.integers(3, 6))):
+            x += float(rng.uniform(0.0, 1.0))
+            if x > 6.0:
+                break
+            off = float(rng.uniform(-0.15, 0.15))
+            px, py = x * math.cos(yaw) - off * math.sin(yaw), x * math.sin(yaw) + off * math.cos(yaw)
+            post = Cylinder(round(px, 3), round(py, 3), round(float(rng.uniform(0.03, 0.06)), 3),
+                            round(float(rng.uniform(0.6, 1.5)), 2))
+            if all(_clear_of(post, other, 0.1) for other in base.obstacles) \
+                    and base.arena.wall_distance(post.x, post.y) > 0.3:
+                posts.append(post)
+            x += 0.8
+        return World(base.arena, (*base.obstacles, *posts), base.robot, base.camera, seed)
+    arena = Arena(-1.0, 7.0, -3.0, 3.0, True, 2.5)
+    robot = RobotStart(0.0, 0.0, float(round(rng.uniform(-5.0, 5.0), 1)), 0.25)
+    width = float(round(rng.uniform(0.8, 0.9), 3))
+    camera = CameraRig(noise_std=1.5)
+    if kind == "corridor":
+        x0, y0 = 1.6, float(round(rng.uniform(-0.6, 0.6), 3))
+        lo, hi = y0 - width / 2, y0 + width / 2
+        obs: list[Obstacle] = [_wall(x0, arena.y_min, x0 + 0.2, lo), _wall(x0, hi, x0 + 0.2, arena.y_max),
+                               _wall(x0 + 0.2, lo - 0.2, x0 + 2.6, lo),
+                               _wall(x0 + 0.2, hi, x0 + 2.6, hi + 0.2)]
+        return World(arena, tuple(obs), robot, camera, seed)
+    x0 = float(round(rng.uniform(2.0, 3.5), 2))
+    y0 = float(round(rng.uniform(-1.5, 1.5), 3))
+    lo, hi = y0 - width / 2, y0 + width / 2
+    obs = [_wall(x0, arena.y_min, x0 + 0.2, lo), _wall(x0, hi, x0 + 0.2, arena.y_max)]
+    extra = random_world(seed, 12).obstacles
+    for ob in extra:
+        if len(obs) >= 5:
+            break
+        reach = ob.radius if isinstance(ob, Cylinder) else math.hypot(ob.size_x, ob.size_y) / 2
+        # keep the door and its approach free: nothing within 0.8 m of the door's line
+        if abs(ob.x - (x0 + 0.1)) < reach + 0.8:
+            continue
+        obs.append(ob)
+    return World(arena, tuple(obs), robot, camera, seed)
+
+
+def _clear_of(ob: Obstacle, other: Obstacle, gap: float) -> bool:
+    reach = ob.radius if isinstance(ob, Cylinder) else math.hypot(ob.size_x, ob.size_y) / 2
+    return other.distance(ob.x, ob.y) > reach + gap
