@@ -59,18 +59,20 @@ def cost_to_go(cost: np.ndarray, seeds: np.ndarray, *, max_iterations: int = 100
 
 def path_heading(dist: np.ndarray, start: tuple[int, int], steps: int
                  ) -> tuple[int, int] | None:
-    """The cell reached by walking ``steps`` cells downhill on ``dist`` from ``start``
-    (None when the start cannot reach any seed)."""
+    """The cell reached by walking ``steps`` cells down the steepest slope of ``dist``
+    from ``start`` (None when the start cannot reach any seed)."""
     h, w = dist.shape
     r, c = start
     if not (0 <= r < h and 0 <= c < w) or not np.isfinite(dist[r, c]):
         return None
     for _ in range(steps):
-        best, nxt = dist[r, c], None
+        best, nxt = 0.0, None           # the steepest way down: drop per metre of step
         for dr, dc in _STEPS:
             rr, cc = r + dr, c + dc
-            if 0 <= rr < h and 0 <= cc < w and dist[rr, cc] < best:
-                best, nxt = dist[rr, cc], (rr, cc)
+            if 0 <= rr < h and 0 <= cc < w and dist[rr, cc] < dist[r, c]:
+                slope = (dist[r, c] - dist[rr, cc]) / (math.sqrt(2.0) if dr and dc else 1.0)
+                if slope > best + 1e-9:
+                    best, nxt = slope, (rr, cc)
         if nxt is None:
             break
         r, c = nxt
