@@ -121,7 +121,7 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
                                      else "block")}
     checker = None
     if args.check_rectification is not None:
-        from stereonav.common.media.rectification import PeriodicCheck
+        from stereonav.common.calibration.drift import PeriodicCheck
 
         checker = PeriodicCheck(args.check_rectification)
     status = declare_status(session, keys.status_key(robot, SERVICE), counters, params,

@@ -28,7 +28,8 @@ MAY_IMPORT: dict[str, set[str]] = {
     "ros2": {"wire"},
     "logic": {"method", "wire"},
     "datasets": {"method", "wire"},
-    "media": {"method", "wire", "datasets", "logic"},
+    "calibration": {"method", "datasets"},
+    "media": {"method", "wire", "datasets", "logic", "calibration"},
     "sim": {"method", "wire", "logic", "datasets", "media"},
     "bus": {"wire", "logic", "media", "ros2"},
 }

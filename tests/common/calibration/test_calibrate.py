@@ -1,4 +1,4 @@
-"""Stereo calibration (common/media/calibration.py) on checkerboard pairs rendered with a
+"""Stereo calibration (common/calibration/calibrate.py) on checkerboard pairs rendered with a
 known rig (common/datasets/checkerboard.py): the recovered rig, the file the Rectifier reads,
 coverage, outliers."""
 
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from stereonav.common.datasets import checkerboard as cb
-from stereonav.common.media import calibration as cal
+from stereonav.common.calibration import calibrate as cal
 from stereonav.common.media.sources import Rectifier
 
 RIG = cb.Rig()

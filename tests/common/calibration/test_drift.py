@@ -1,4 +1,4 @@
-"""The rectification check (common/media/rectification.py): vertical disparity of matched
+"""The rectification check (common/calibration/drift.py): vertical disparity of matched
 features on rectified pairs (the sample, Middlebury) and on pairs made worse on purpose."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from stereonav.common.media import rectification as rc
+from stereonav.common.calibration import drift as rc
 from stereonav.common.media.sources import open_source
 
 
@@ -92,7 +92,7 @@ def test_periodic_check_runs_once_per_interval(frame: tuple[np.ndarray, np.ndarr
     checker = rc.PeriodicCheck(60.0, clock=lambda: clock[0])
     assert checker.status() is None
     left, right = frame
-    with caplog.at_level("INFO", logger="stereonav.common.media.rectification"):
+    with caplog.at_level("INFO", logger="stereonav.common.calibration.drift"):
         assert checker.offer(left, right, index=7) is True
         assert checker.offer(left, right) is False            # busy, and not due
         checker.wait(30)
