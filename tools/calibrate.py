@@ -26,9 +26,9 @@ import threading
 from pathlib import Path
 from typing import TextIO
 
+from stereonav.common.calibration import calibrate as cal
 from stereonav.common.errors import UsageError
 from stereonav.common.logic.process import install_stop_handlers, run_main, setup_logging
-from stereonav.common.calibration import calibrate as cal
 from stereonav.common.media.options import add_source_arguments, check_source_globs
 
 log = logging.getLogger(__name__)

@@ -21,9 +21,9 @@ from typing import TextIO
 
 import numpy as np
 
+from stereonav.common.calibration import drift as rc
 from stereonav.common.errors import UsageError
 from stereonav.common.logic.process import install_stop_handlers, run_main, setup_logging
-from stereonav.common.calibration import drift as rc
 from stereonav.common.media.options import add_source_arguments, check_source_globs
 
 log = logging.getLogger(__name__)

@@ -1,5 +1,6 @@
 """Stereo calibration from checkerboard pairs (pure OpenCV), written in the file
-``stereonav camera --calibration`` reads (:class:`stereonav.common.media.sources.Rectifier`).
+``stereonav camera --calibration`` reads
+(:class:`stereonav.common.calibration.rectification.Rectifier`).
 
 The steps, each usable alone:
 
@@ -30,8 +31,8 @@ from typing import Any
 import cv2
 import numpy as np
 
+from stereonav.common.calibration.errors import CalibrationError
 from stereonav.common.datasets.checkerboard import corner_points
-from stereonav.common.errors import UsageError
 
 log = logging.getLogger(__name__)
 
@@ -40,11 +41,6 @@ MIN_VIEWS = 6
 #: a view whose RMS error exceeds max(OUTLIER_FACTOR x median, OUTLIER_FLOOR_PX) is an outlier
 OUTLIER_FACTOR = 2.0
 OUTLIER_FLOOR_PX = 0.5
-
-
-class CalibrationError(UsageError):
-    """Calibration input that cannot work (too few views, bad board, no file); the message
-    says what to change."""
 
 
 @dataclass(frozen=True)

@@ -16,7 +16,7 @@ File layout (what other tools and languages can rely on):
   ``.../direction``, ``.../cmd_vel`` (JSON), made by :mod:`stereonav.common.media.foxglove`.
 
 Replay: ``stereonav replay`` republishes a recording; ``camera --source RUN.mcap`` reads its
-pairs as frames through :mod:`stereonav.common.media.mcap_source`.
+pairs as frames through :mod:`stereonav.common.media.sources.mcap`.
 """
 
 from __future__ import annotations

@@ -10,9 +10,9 @@ from pathlib import Path
 import cv2
 import pytest
 
+from stereonav.common.calibration.rectification import Rectifier
 from stereonav.common.datasets import checkerboard as cb
 from stereonav.common.datasets.scenes import sample_dir
-from stereonav.common.media.sources import Rectifier
 from stereonav.tools import calibrate
 
 

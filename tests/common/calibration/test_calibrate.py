@@ -10,9 +10,9 @@ import cv2
 import numpy as np
 import pytest
 
-from stereonav.common.datasets import checkerboard as cb
 from stereonav.common.calibration import calibrate as cal
-from stereonav.common.media.sources import Rectifier
+from stereonav.common.calibration.rectification import Rectifier
+from stereonav.common.datasets import checkerboard as cb
 
 RIG = cb.Rig()
 BOARD = cb.Board()

@@ -13,8 +13,8 @@ from mcap.reader import make_reader
 
 from stereonav.common.media import recording, render, sources
 from stereonav.common.media.errors import SourceError, SourceReadError
-from stereonav.common.media.mcap_source import McapSource
 from stereonav.common.media.recording import Recorder, Recording, RecordingError
+from stereonav.common.media.sources.mcap import McapSource
 from stereonav.common.wire import images, keys, messages
 from tests.support import chunk_spans, damage_a_chunk, flip_middle_of_a_chunk
 from tests.support.foxglove import decode_compressed_image

@@ -1,6 +1,6 @@
 """The recorded pairs of an MCAP file as a frame source (``camera --source RUN.mcap``).
 
-A :class:`~stereonav.common.media.sources.FrameSource` over the recording reader, like the
+A :class:`~stereonav.common.media.sources.base.FrameSource` over the recording reader, like the
 folder source is over image files: it reads as fast as the caller iterates. The camera
 paces it by the recorded stamps (``Frame.recorded_stamp_ns``, see
 :class:`~stereonav.common.logic.pacing.StampPacer`), as it paces every other source by
@@ -18,7 +18,7 @@ import numpy as np
 
 from stereonav.common.media.errors import RecordingError
 from stereonav.common.media.recording import Recording
-from stereonav.common.media.sources import FrameSource
+from stereonav.common.media.sources.base import FrameSource
 from stereonav.common.wire import images, messages
 
 log = logging.getLogger(__name__)
