@@ -48,7 +48,6 @@ from stereonav.common.logic.disparity import check_key_robot
 from stereonav.common.logic.errors import PipelineError
 from stereonav.common.logic.failsafe import DEFAULT_STALE_MS, FailSafe
 from stereonav.common.logic.freshness import DEFAULT_MAX_SKEW_MS
-from stereonav.common.logic.process import bound_heap, parse_size, run_main, setup_logging
 from stereonav.common.logic.slots import (
     DEFAULT_FORGET_S,
     DEFAULT_MAX_ROBOTS,
@@ -57,6 +56,7 @@ from stereonav.common.logic.slots import (
 )
 from stereonav.common.logic.stats import RateLimitedLog, RecentTimes
 from stereonav.common.method import fuzzy, traversability
+from stereonav.common.runtime.process import bound_heap, parse_size, run_main, setup_logging
 from stereonav.common.wire import images, keys, messages
 from stereonav.common.wire.errors import KeyExprError, MessageError
 

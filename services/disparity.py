@@ -34,7 +34,6 @@ from stereonav.common.bus.shell import Publishers, ServiceShell
 from stereonav.common.bus.shm import ShmPayloads
 from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.disparity import UNKNOWN, check_key_robot, process_pair
-from stereonav.common.logic.process import bound_heap, parse_size, run_main, setup_logging
 from stereonav.common.logic.slots import (
     DEFAULT_FORGET_S,
     DEFAULT_MAX_ROBOTS,
@@ -43,6 +42,7 @@ from stereonav.common.logic.slots import (
 )
 from stereonav.common.logic.stats import RateLimitedLog, RecentTimes
 from stereonav.common.method import stereo
+from stereonav.common.runtime.process import bound_heap, parse_size, run_main, setup_logging
 from stereonav.common.wire import keys, messages
 from stereonav.common.wire.messages import MessageError
 

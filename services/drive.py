@@ -49,11 +49,11 @@ from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.disparity import check_key_robot
 from stereonav.common.logic.drive import DEFAULT_MAX_AGE_MS, DriveLoop
 from stereonav.common.logic.freshness import DEFAULT_MAX_SKEW_MS, Freshness
-from stereonav.common.logic.process import run_main, setup_logging
 from stereonav.common.logic.stats import RateLimitedLog
 from stereonav.common.logic.velocity import VelocityError, VelocityParams
 from stereonav.common.ros2 import cdr
 from stereonav.common.ros2 import rmw_zenoh as rz
+from stereonav.common.runtime.process import run_main, setup_logging
 from stereonav.common.wire import keys, messages
 from stereonav.common.wire.messages import CmdVel, MessageError
 

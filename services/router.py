@@ -19,7 +19,7 @@ import zenoh
 
 from stereonav.common.bus.config import add_zenoh_arguments, zenoh_config
 from stereonav.common.bus.session import run_session
-from stereonav.common.logic.process import run_main, run_until_signal, setup_logging
+from stereonav.common.runtime.process import run_main, run_until_signal, setup_logging
 
 log = logging.getLogger(__name__)
 

@@ -25,13 +25,15 @@ FOLDERS = {"common": "stereonav.common", "services": "stereonav.services",
 MAY_IMPORT: dict[str, set[str]] = {
     "method": set(),
     "wire": set(),
+    "runtime": set(),
+    "security": set(),
     "ros2": {"wire"},
     "logic": {"method", "wire"},
     "datasets": {"method", "wire"},
     "calibration": {"method", "datasets"},
     "media": {"method", "wire", "datasets", "logic", "calibration"},
     "sim": {"method", "wire", "logic", "datasets", "media"},
-    "bus": {"wire", "logic", "media", "ros2"},
+    "bus": {"wire", "logic", "media", "ros2", "runtime"},
 }
 AREAS = tuple(MAY_IMPORT)
 METHOD_MAY_IMPORT = {"numpy", "cv2", "numba"}

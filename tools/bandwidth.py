@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from stereonav.common.errors import UsageError
-from stereonav.common.logic import process
+from stereonav.common.runtime import process
 from stereonav.common.wire import images, messages
 
 log = logging.getLogger(__name__)

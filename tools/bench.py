@@ -24,9 +24,9 @@ import cv2
 import numpy as np
 
 from stereonav.common.errors import UsageError
-from stereonav.common.logic import process
-from stereonav.common.logic.process import parse_size
 from stereonav.common.method import stereo
+from stereonav.common.runtime import process
+from stereonav.common.runtime.process import parse_size
 
 log = logging.getLogger(__name__)
 

@@ -50,16 +50,16 @@ from stereonav.common.bus.status import query_status, wait_alive
 from stereonav.common.datasets import scenes
 from stereonav.common.errors import UsageError
 from stereonav.common.logic import decide as decide_logic
-from stereonav.common.logic.children import Child, free_port, stop_all
 from stereonav.common.logic.pacing import RatePacer
-from stereonav.common.logic.process import (
+from stereonav.common.logic.stats import percentiles
+from stereonav.common.method import stereo
+from stereonav.common.runtime.children import Child, free_port, stop_all
+from stereonav.common.runtime.process import (
     install_stop_handlers,
     parse_size,
     run_main,
     setup_logging,
 )
-from stereonav.common.logic.stats import percentiles
-from stereonav.common.method import stereo
 from stereonav.common.wire import images, keys, messages
 
 log = logging.getLogger(__name__)

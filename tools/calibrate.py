@@ -28,8 +28,8 @@ from typing import TextIO
 
 from stereonav.common.calibration import calibrate as cal
 from stereonav.common.errors import UsageError
-from stereonav.common.logic.process import install_stop_handlers, run_main, setup_logging
 from stereonav.common.media.options import add_source_arguments, check_source_globs
+from stereonav.common.runtime.process import install_stop_handlers, run_main, setup_logging
 
 log = logging.getLogger(__name__)
 

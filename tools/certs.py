@@ -20,14 +20,14 @@ import logging
 import sys
 from pathlib import Path
 
-from stereonav.common.bus.certs import (
+from stereonav.common.runtime import process
+from stereonav.common.security.certs import (
     DEFAULT_DAYS,
     DEFAULT_HOSTS,
     DEFAULT_ROUTER_LISTEN,
     DEFAULT_SERVICES,
     create_pki,
 )
-from stereonav.common.logic import process
 
 log = logging.getLogger(__name__)
 

@@ -23,8 +23,8 @@ import numpy as np
 
 from stereonav.common.calibration import drift as rc
 from stereonav.common.errors import UsageError
-from stereonav.common.logic.process import install_stop_handlers, run_main, setup_logging
 from stereonav.common.media.options import add_source_arguments, check_source_globs
+from stereonav.common.runtime.process import install_stop_handlers, run_main, setup_logging
 
 log = logging.getLogger(__name__)
 

@@ -30,14 +30,14 @@ from stereonav.common.bus.session import open_session, undeclare_all
 from stereonav.common.bus.status import wait_alive
 from stereonav.common.datasets import scenes
 from stereonav.common.errors import StereonavError, UsageError
-from stereonav.common.logic.children import Child, free_port, port_is_free, stop_all
-from stereonav.common.logic.process import (
+from stereonav.common.logic.stats import percentiles
+from stereonav.common.runtime.children import Child, free_port, port_is_free, stop_all
+from stereonav.common.runtime.process import (
     STOP_SIGNALS_WITH_HUP,
     install_stop_handlers,
     run_main,
     setup_logging,
 )
-from stereonav.common.logic.stats import percentiles
 from stereonav.common.wire import keys, messages
 from stereonav.common.wire.messages import Direction, MessageError
 

@@ -27,9 +27,9 @@ import cv2
 import numpy as np
 
 from stereonav.common.errors import UsageError
-from stereonav.common.logic import process
 from stereonav.common.method import fuzzy, stereo, traversability
 from stereonav.common.method.decision import decide_from_map
+from stereonav.common.runtime import process
 
 log = logging.getLogger(__name__)
 

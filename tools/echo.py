@@ -23,7 +23,7 @@ from stereonav.common.bus.config import add_zenoh_arguments, check_robot, zenoh_
 from stereonav.common.bus.errors import BusError
 from stereonav.common.bus.session import open_session, router_problem, undeclare_all
 from stereonav.common.errors import UsageError
-from stereonav.common.logic.process import install_stop_handlers, run_main, setup_logging
+from stereonav.common.runtime.process import install_stop_handlers, run_main, setup_logging
 from stereonav.common.wire import keys, messages
 from stereonav.common.wire.messages import Direction, MessageError
 

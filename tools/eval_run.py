@@ -20,8 +20,8 @@ from typing import Any
 
 from stereonav.common.datasets import scenes
 from stereonav.common.errors import StereonavError, UsageError
-from stereonav.common.logic import process
 from stereonav.common.media.recording import Recording
+from stereonav.common.runtime import process
 from stereonav.common.wire import messages
 
 log = logging.getLogger(__name__)

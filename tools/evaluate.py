@@ -21,8 +21,8 @@ import numpy as np
 
 from stereonav.common.datasets import evaluation
 from stereonav.common.errors import UsageError
-from stereonav.common.logic import process
 from stereonav.common.method import stereo
+from stereonav.common.runtime import process
 
 log = logging.getLogger(__name__)
 

@@ -29,9 +29,9 @@ import zenoh
 from stereonav.common.bus.config import add_zenoh_arguments, check_robot, zenoh_config
 from stereonav.common.bus.session import run_session, undeclare_all
 from stereonav.common.errors import UsageError
-from stereonav.common.logic.process import run_main, setup_logging
 from stereonav.common.logic.slots import LatestSlots
 from stereonav.common.media import foxglove as fx
+from stereonav.common.runtime.process import run_main, setup_logging
 from stereonav.common.wire import keys, messages
 
 log = logging.getLogger(__name__)

@@ -25,8 +25,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from stereonav.common.errors import UsageError
-from stereonav.common.logic.children import Child, stop_all
-from stereonav.common.logic.process import (
+from stereonav.common.runtime.children import Child, stop_all
+from stereonav.common.runtime.process import (
     STOP_SIGNALS_WITH_HUP,
     install_stop_handlers,
     run_main,

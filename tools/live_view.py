@@ -33,9 +33,9 @@ import cv2
 from stereonav.common.bus.config import zenoh_config
 from stereonav.common.bus.session import run_session
 from stereonav.common.errors import UsageError
-from stereonav.common.logic.process import run_until_signal
 from stereonav.common.media import render
 from stereonav.common.method import traversability
+from stereonav.common.runtime.process import run_until_signal
 from stereonav.common.wire import images, keys, messages
 
 log = logging.getLogger(__name__)

@@ -21,9 +21,9 @@ import cv2
 import numpy as np
 
 from stereonav.common.errors import UsageError
-from stereonav.common.logic import process
 from stereonav.common.media import render
 from stereonav.common.media.recording import Recording
+from stereonav.common.runtime import process
 from stereonav.common.wire import messages
 
 log = logging.getLogger(__name__)

@@ -24,8 +24,8 @@ from typing import Any, TextIO
 from stereonav.common.bus.config import add_zenoh_arguments, check_robot, zenoh_config
 from stereonav.common.bus.session import run_session
 from stereonav.common.errors import UsageError
-from stereonav.common.logic.process import run_main, setup_logging
 from stereonav.common.media.recording import KINDS, Recorder, RecordingError
+from stereonav.common.runtime.process import run_main, setup_logging
 from stereonav.common.wire import keys, messages
 
 log = logging.getLogger(__name__)

@@ -36,9 +36,9 @@ from stereonav.common.bus.config import (
 )
 from stereonav.common.bus.session import open_session, undeclare_all, wait_for_subscriber
 from stereonav.common.bus.status import wait_alive
-from stereonav.common.logic.children import Child, free_port, stop_all
-from stereonav.common.logic.process import install_stop_handlers, run_main, setup_logging
 from stereonav.common.media.recording import Recorder
+from stereonav.common.runtime.children import Child, free_port, stop_all
+from stereonav.common.runtime.process import install_stop_handlers, run_main, setup_logging
 from stereonav.common.sim.errors import SimError, WorldError
 from stereonav.common.sim.render import StereoFrame
 from stereonav.common.sim.run import MODES, RunResult, SimParams, plot_run, run

@@ -22,7 +22,7 @@ from statistics import fmean
 from typing import Any, TextIO
 
 from stereonav.common.errors import UsageError
-from stereonav.common.logic.process import install_stop_handlers, run_main, setup_logging
+from stereonav.common.runtime.process import install_stop_handlers, run_main, setup_logging
 from stereonav.common.sim.errors import SimError
 from stereonav.common.sim.run import SimParams, Summary
 from stereonav.common.sim.world import World, random_world

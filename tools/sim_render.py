@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from stereonav.common.errors import UsageError
-from stereonav.common.logic.process import run_main, setup_logging
+from stereonav.common.runtime.process import run_main, setup_logging
 from stereonav.common.sim.render import StereoRenderer
 from stereonav.common.sim.world import Pose, load_world
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from stereonav.common.logic.process import run_main, setup_logging
+from stereonav.common.runtime.process import run_main, setup_logging
 from stereonav.common.sim.world import EXAMPLE, parse_world, random_world, save_world
 
 

@@ -27,7 +27,7 @@ from typing import Any
 from stereonav.common.bus.config import add_zenoh_arguments, check_robot, describe, zenoh_config
 from stereonav.common.bus.session import open_session
 from stereonav.common.errors import StereonavError, UsageError
-from stereonav.common.logic.process import install_stop_handlers, run_main, setup_logging
+from stereonav.common.runtime.process import install_stop_handlers, run_main, setup_logging
 from stereonav.common.wire import keys
 
 log = logging.getLogger(__name__)

@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 
 from stereonav.common.datasets import scenes
-from stereonav.common.logic import process
+from stereonav.common.runtime import process
 
 log = logging.getLogger(__name__)
 

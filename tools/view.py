@@ -25,11 +25,11 @@ import numpy as np
 
 from stereonav.common.bus.config import add_zenoh_arguments, check_robot
 from stereonav.common.errors import StereonavError, UsageError
-from stereonav.common.logic.process import run_main, setup_logging
 from stereonav.common.media import render, video
 from stereonav.common.media.recording import Recording
 from stereonav.common.method import traversability
 from stereonav.common.method.decision import decide_from_map
+from stereonav.common.runtime.process import run_main, setup_logging
 from stereonav.common.wire import images, messages
 
 log = logging.getLogger(__name__)

@@ -1,18 +1,14 @@
-"""Errors of the bus: Zenoh configuration, sessions, certificates."""
+"""Errors of the bus: Zenoh configuration, sessions."""
 
 from __future__ import annotations
 
 from stereonav.common.errors import StereonavError, UsageError
 
-__all__ = ["BusConfigError", "BusError", "CertError"]
+__all__ = ["BusConfigError", "BusError"]
 
 
 class BusError(StereonavError, RuntimeError):
     """A Zenoh configuration or session that cannot be used (message says what to change)."""
-
-
-class CertError(UsageError):
-    """Bad input for certificate creation (names, hosts, days, output folder)."""
 
 
 class BusConfigError(BusError, UsageError):

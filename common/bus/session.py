@@ -16,7 +16,7 @@ import zenoh
 
 from stereonav.common.bus.config import describe, route_zenoh_log, short_error
 from stereonav.common.bus.errors import BusError
-from stereonav.common.logic.process import install_stop_handlers
+from stereonav.common.runtime.process import install_stop_handlers
 
 log = logging.getLogger(__name__)
 

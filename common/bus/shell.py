@@ -15,9 +15,9 @@ import zenoh
 from stereonav.common.bus.session import undeclare_all
 from stereonav.common.bus.status import declare_alive, declare_status
 from stereonav.common.logic.counters import Counters
-from stereonav.common.logic.process import trim_heap
 from stereonav.common.logic.slots import LatestSlots, RobotGate
 from stereonav.common.logic.stats import RateLimitedLog
+from stereonav.common.runtime.process import trim_heap
 from stereonav.common.wire import keys
 
 log = logging.getLogger(__name__)

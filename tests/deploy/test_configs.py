@@ -82,14 +82,15 @@ def test_plain_router_and_clients_work_together(router: str) -> None:
 
 
 def test_shipped_tls_configs_are_what_certs_writes() -> None:
-    pytest.importorskip("cryptography", reason="stereonav.common.bus.certs needs 'cryptography'")
-    from stereonav.common.bus.certs import shipped_configs
+    pytest.importorskip("cryptography",
+                        reason="stereonav.common.security.certs needs 'cryptography'")
+    from stereonav.common.security.certs import shipped_configs
 
     for name, text in shipped_configs().items():
         shipped = (DEPLOY / "tls" / f"{name}.json5").read_text()
         assert shipped == text, (
-            f"deploy/tls/{name}.json5 is out of date: python -c \"from stereonav.common.bus.certs "
-            f"import "
+            f"deploy/tls/{name}.json5 is out of date: python -c \"from "
+            f"stereonav.common.security.certs import "
             f"write_shipped_configs; write_shipped_configs('deploy/tls')\"")
 
 

@@ -19,7 +19,7 @@ pytest.importorskip("cryptography", reason="stereonav certs needs 'cryptography'
                                            "(pip install -e '.[security]')")
 import zenoh
 
-from stereonav.common.bus.certs import PUBLISHERS
+from stereonav.common.security.certs import PUBLISHERS
 from stereonav.tools import cli
 from tests.support import free_port
 

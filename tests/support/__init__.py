@@ -6,7 +6,7 @@ from __future__ import annotations
 import signal
 from pathlib import Path
 
-from stereonav.common.logic.children import free_port
+from stereonav.common.runtime.children import free_port
 
 __all__ = ["DATA", "FakeClock", "chunk_spans", "damage_a_chunk", "default_sighup",
            "flip_middle_of_a_chunk", "free_port", "repack"]

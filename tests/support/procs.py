@@ -26,7 +26,7 @@ from typing import Any
 
 import zenoh
 
-from stereonav.common.logic.children import Child, free_port
+from stereonav.common.runtime.children import Child, free_port
 from stereonav.common.wire import keys
 
 ROOT = Path(__file__).resolve().parents[2]

@@ -17,7 +17,7 @@ from cryptography.hazmat.primitives import serialization
 from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
-from stereonav.common.bus import certs
+from stereonav.common.security import certs
 from stereonav.tools import cli
 
 

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from mcap.reader import make_reader
 
-from stereonav.common.logic.children import free_port
+from stereonav.common.runtime.children import free_port
 from stereonav.common.wire import images, keys, messages
 from stereonav.tools import foxglove_live
 from tests.support.foxglove import decode_compressed_image

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from stereonav.common.bus.errors import CertError
+from stereonav.common.security.errors import CertError
 
 log = logging.getLogger(__name__)
 
@@ -527,7 +527,7 @@ SHIPPED_CERT_DIR = "/etc/stereonav/certs"
 def shipped_configs() -> dict[str, str]:
     """The text of deploy/tls/<name>.json5 (tests check the shipped files equal it).
 
-    Regenerate the folder with ``python -c "from stereonav.common.bus.certs import
+    Regenerate the folder with ``python -c "from stereonav.common.security.certs import
     write_shipped_configs;
     write_shipped_configs('deploy/tls')"``.
     """

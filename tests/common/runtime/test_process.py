@@ -1,4 +1,4 @@
-"""Process setup without Zenoh (common/logic/process.py): logging, signals, sizes."""
+"""Process setup without Zenoh (common/runtime/process.py): logging, signals, sizes."""
 
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 
 from stereonav.common.errors import UsageError
-from stereonav.common.logic import process
-from stereonav.common.logic.process import parse_size
+from stereonav.common.runtime import process
+from stereonav.common.runtime.process import parse_size
 
 ROOT = Path(__file__).resolve().parents[3]
 
@@ -34,7 +34,7 @@ NO_ZENOH = {
 _PROBE = """
 import json, logging, sys
 from stereonav.tools import cli
-from stereonav.common.logic.process import install_stop_handlers, run_until_signal, setup_logging
+from stereonav.common.runtime.process import install_stop_handlers, run_until_signal, setup_logging
 
 code = cli.main(json.loads(sys.argv[1]))
 print(json.dumps([code, "zenoh" in sys.modules, bool(logging.getLogger().handlers)]))
@@ -110,7 +110,7 @@ def test_parse_size():
 def test_bound_heap_maps_big_buffers_on_their_own_on_glibc():
     import platform
 
-    from stereonav.common.logic.process import bound_heap, trim_heap
+    from stereonav.common.runtime.process import bound_heap, trim_heap
 
     if platform.libc_ver()[0] != "glibc":
         pytest.skip("mallopt/malloc_trim are glibc's")

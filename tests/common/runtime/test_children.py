@@ -1,4 +1,4 @@
-"""Child processes (common/logic/children.py): the parent-death signal."""
+"""Child processes (common/runtime/children.py): the parent-death signal."""
 
 from __future__ import annotations
 
@@ -11,11 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from stereonav.common.logic.children import parent_death_hook
+from stereonav.common.runtime.children import parent_death_hook
 
 PARENT = """
 import sys, time
-from stereonav.common.logic.children import Child
+from stereonav.common.runtime.children import Child
 child = Child("sleeper", argv=[sys.executable, "-c", "import time; time.sleep(60)"],
               die_with_parent={die})
 print(child.pid, flush=True)
