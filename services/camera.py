@@ -34,9 +34,10 @@ from stereonav.common.bus.shm import ShmPayloads
 from stereonav.common.bus.status import declare_alive, declare_status
 from stereonav.common.errors import UsageError
 from stereonav.common.logic.counters import Counters
-from stereonav.common.logic.pacing import ProgressBar, RatePacer, StampPacer, parse_rate
+from stereonav.common.logic.pacing import RatePacer, StampPacer, parse_rate
 from stereonav.common.media.options import add_source_arguments, check_source_globs
 from stereonav.common.runtime.process import parse_size, run_main, setup_logging
+from stereonav.common.runtime.progress import ProgressBar
 from stereonav.common.wire import images, keys, messages
 from stereonav.common.wire.messages import Camera, MessageError
 

@@ -33,9 +33,10 @@ from stereonav.common.bus.config import (
 )
 from stereonav.common.bus.session import run_session, wait_for_subscriber
 from stereonav.common.errors import StereonavError, UsageError
-from stereonav.common.logic.pacing import ProgressBar, StampPacer, parse_rate
+from stereonav.common.logic.pacing import StampPacer, parse_rate
 from stereonav.common.media.recording import KINDS, Recording, RecordingError
 from stereonav.common.runtime.process import run_main, setup_logging
+from stereonav.common.runtime.progress import ProgressBar
 from stereonav.common.wire import keys, messages
 
 log = logging.getLogger(__name__)
