@@ -12,11 +12,15 @@ import logging
 import threading
 import time
 from collections.abc import Callable, Iterator
-from contextlib import suppress
 from typing import Any
 
-import zenoh
-
+from stereonav.common.bus.entities import (
+    Publisher,
+    Session,
+    declare_subscriber,
+    declare_token,
+    session_id,
+)
 from stereonav.common.bus.session import undeclare_all
 from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.stats import RateLimitedLog
@@ -50,7 +54,7 @@ class Ros2Publisher:
     ``<namespace>/<topic>`` for zenoh-bridge-ros2dds (which announces it to ROS itself).
     """
 
-    def __init__(self, session: zenoh.Session, rtype: cdr.RosType, *, mode: str = RMW_ZENOH,
+    def __init__(self, session: Session, rtype: cdr.RosType, *, mode: str = RMW_ZENOH,
                  topic: str = "cmd_vel", domain: int = 0, namespace: str = "/",
                  node_name: str = "stereonav_drive", qos: rz.Qos | None = None,
                  attachment_format: str = rz.POSITIONAL,
@@ -71,21 +75,18 @@ class Ros2Publisher:
             self.key = rz.bridge_key(topic, namespace)
             self.gid = b""
         else:
-            self.node = rz.Node(domain, str(session.info.zid()), node_name, namespace)
+            self.node = rz.Node(domain, session_id(session), node_name, namespace)
             self.topic = self.node.topic(topic)
             self.key = rz.data_key(domain, self.topic, rtype.dds_name, rtype.type_hash)
             pub_token = rz.entity_token(self.node, PUBLISHER_ID, rz.PUBLISHER, topic,
                                         rtype.dds_name, rtype.type_hash, self.qos)
             self.tokens = [self.node.token(), pub_token]
             self.gid = rz.gid_of(pub_token)
-        reliability = (zenoh.Reliability.BEST_EFFORT if self.qos.reliability == "best_effort"
-                       else zenoh.Reliability.RELIABLE)
-        self._pub = session.declare_publisher(self.key, express=True,
-                                              congestion_control=zenoh.CongestionControl.DROP,
-                                              reliability=reliability)
+        self._pub = Publisher(session, self.key, express=True, drop=True,
+                              reliable=self.qos.reliability != "best_effort")
         self._owned.append(self._pub)
         for token in self.tokens:
-            self._owned.append(session.liveliness().declare_token(token))
+            self._owned.append(declare_token(session, token))
 
     def put(self, payload: bytes) -> int:
         """Publish one CDR payload; returns its sequence number (1, 2, ...)."""
@@ -170,26 +171,26 @@ class Ros2StereoSource:
                 out[f"{side}/info"] = info_topic
         return out
 
-    def attach(self, session: zenoh.Session, counters: Counters | None = None,
+    def attach(self, session: Session, counters: Counters | None = None,
                stop: threading.Event | None = None,
                node_name: str = "stereonav_camera") -> None:
         """Subscribe (and announce the subscriptions to the ROS graph); iterating ends when
         ``stop`` is set or the source is closed."""
         self.counters = counters
         self._stop = stop
-        node = rz.Node(self.domain, str(session.info.zid()), node_name)
+        node = rz.Node(self.domain, session_id(session), node_name)
         topics = self._topics()
         tokens = [node.token()]
         for name, key in self.keys().items():
             side, what = name.split("/")
             handler = self._on_image if what == "image" else self._on_info
-            self._owned.append(session.declare_subscriber(key, functools.partial(handler, side)))
+            self._owned.append(declare_subscriber(session, key, functools.partial(handler, side)))
             rtype = cdr.IMAGE if what == "image" else cdr.CAMERA_INFO
             tokens.append(rz.entity_token(node, SUBSCRIPTION_IDS[name], rz.SUBSCRIPTION,
                                           topics[name], rtype.dds_name, rtype.type_hash,
                                           rz.Qos("best_effort", 5)))
         for token in tokens:
-            self._owned.append(session.liveliness().declare_token(token))
+            self._owned.append(declare_token(session, token))
         log.info("ROS 2 images: %s", ", ".join(self.keys().values()))
 
     def _reject(self, exc: CdrError, what: str) -> None:
@@ -197,14 +198,14 @@ class Ros2StereoSource:
             self.counters.on_rejected(exc.reason, f"{what}: {exc}")
         self._rejects.warning(exc.reason, "rejected %s: %s", what, exc)
 
-    def _on_image(self, side: str, sample: zenoh.Sample) -> None:
+    def _on_image(self, side: str, key: str, payload: bytes) -> None:
         before = self.sync.unpaired
         try:
-            image = cdr.decode_image(sample.payload.to_bytes(), max_width=self.max_size[0],
+            image = cdr.decode_image(payload, max_width=self.max_size[0],
                                      max_height=self.max_size[1])
             pair = self.sync.add(side, image)
         except CdrError as exc:
-            self._reject(exc, f"{side} image on {sample.key_expr}")
+            self._reject(exc, f"{side} image on {key}")
             return
         unpaired = self.sync.unpaired - before
         if unpaired:
@@ -221,11 +222,11 @@ class Ros2StereoSource:
             self._latest = pair
             self._cond.notify_all()
 
-    def _on_info(self, side: str, sample: zenoh.Sample) -> None:
+    def _on_info(self, side: str, key: str, payload: bytes) -> None:
         try:
-            self.sync.set_info(side, cdr.decode_camera_info(sample.payload.to_bytes()))
+            self.sync.set_info(side, cdr.decode_camera_info(payload))
         except CdrError as exc:
-            self._reject(exc, f"{side} camera_info on {sample.key_expr}")
+            self._reject(exc, f"{side} camera_info on {key}")
 
     @property
     def camera(self) -> Any:
@@ -257,8 +258,7 @@ class Ros2StereoSource:
         with self._cond:
             self._closed = True
             self._cond.notify_all()
-        with suppress(zenoh.ZError):
-            undeclare_all(*reversed(self._owned))
+        undeclare_all(*reversed(self._owned))
         self._owned.clear()
 
     def __enter__(self) -> Ros2StereoSource:
