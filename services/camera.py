@@ -28,7 +28,6 @@ from stereonav.common.bus.config import (
     zenoh_config,
     zenoh_encoding,
 )
-from stereonav.common.bus.ros2 import Ros2StereoSource, add_ros2_source_arguments, is_ros2_spec
 from stereonav.common.bus.session import run_session, undeclare_all, wait_for_subscriber
 from stereonav.common.bus.shm import ShmPayloads
 from stereonav.common.bus.status import declare_alive, declare_status
@@ -36,6 +35,7 @@ from stereonav.common.errors import UsageError
 from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.pacing import RatePacer, StampPacer, parse_rate
 from stereonav.common.media.options import add_source_arguments, check_source_globs
+from stereonav.common.ros2.node import Ros2StereoSource, add_ros2_source_arguments, is_ros2_spec
 from stereonav.common.runtime.process import parse_size, run_main, setup_logging
 from stereonav.common.runtime.progress import ProgressBar
 from stereonav.common.wire import images, keys, messages

@@ -36,7 +36,6 @@ from typing import Any
 
 import zenoh
 
-from stereonav.common.bus import ros2 as bus_ros2
 from stereonav.common.bus.config import (
     add_zenoh_arguments,
     check_robot,
@@ -52,6 +51,7 @@ from stereonav.common.logic.freshness import DEFAULT_MAX_SKEW_MS, Freshness
 from stereonav.common.logic.stats import RateLimitedLog
 from stereonav.common.logic.velocity import VelocityError, VelocityParams
 from stereonav.common.ros2 import cdr
+from stereonav.common.ros2 import node as ros2_node
 from stereonav.common.ros2 import rmw_zenoh as rz
 from stereonav.common.runtime.process import run_main, setup_logging
 from stereonav.common.wire import keys, messages
@@ -105,7 +105,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="refuse a direction stamped more than MS in the future (clock "
                             "skew allowed; default %(default)g)")
     group = parser.add_argument_group("ROS 2 output")
-    group.add_argument("--ros2", choices=bus_ros2.MODES, default=None,
+    group.add_argument("--ros2", choices=ros2_node.MODES, default=None,
                        help="also publish a ROS 2 Twist: rmw-zenoh (ROS 2 nodes with "
                             "rmw_zenoh on this Zenoh network) or bridge (zenoh-bridge-ros2dds)")
     group.add_argument("--topic", default="cmd_vel",
@@ -155,7 +155,7 @@ class DriveService:
                               max_skew_ms=args.max_skew_ms)
         self.counters = Counters(SERVICE, robot)
         self.rejects = RateLimitedLog(log)
-        self.ros: bus_ros2.Ros2Publisher | None = None
+        self.ros: ros2_node.Ros2Publisher | None = None
         self.rtype = cdr.TWIST_STAMPED if args.stamped else cdr.TWIST
         self.late = 0
         self.status_params: dict[str, Any] = {**params.as_dict(), "ros2": args.ros2,
@@ -202,7 +202,7 @@ class DriveService:
                 priority=zenoh.Priority.INTERACTIVE_HIGH)
             owned.append(pub)
             if self.args.ros2 is not None:
-                self.ros = bus_ros2.Ros2Publisher(
+                self.ros = ros2_node.Ros2Publisher(
                     self.session, self.rtype, mode=self.args.ros2, topic=self.args.topic,
                     domain=self.args.domain, namespace=self.args.namespace or "/",
                     node_name=self.args.node_name,
@@ -253,7 +253,7 @@ def _main(args: argparse.Namespace) -> int:
     Freshness(args.max_age_ms, args.max_skew_ms)       # the flags' checks, before Zenoh
     rz.domain_id(args.domain)
     rz.Qos(args.reliability, args.depth)
-    if args.ros2 == bus_ros2.RMW_ZENOH:
+    if args.ros2 == ros2_node.RMW_ZENOH:
         rz.node_name(args.node_name)
     rz.qualified_topic(args.topic, args.namespace or "/")
     conf = zenoh_config(args.mode, args.connect, args.listen, args.config)

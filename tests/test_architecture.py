@@ -27,13 +27,13 @@ MAY_IMPORT: dict[str, set[str]] = {
     "wire": set(),
     "runtime": set(),
     "security": set(),
-    "ros2": {"wire"},
     "logic": {"method", "wire"},
     "datasets": {"method", "wire"},
     "calibration": {"method", "datasets"},
     "media": {"method", "wire", "datasets", "logic", "calibration"},
     "sim": {"method", "wire", "logic", "datasets", "media"},
-    "bus": {"wire", "logic", "media", "ros2", "runtime"},
+    "bus": {"wire", "logic", "media", "runtime"},
+    "ros2": {"wire", "logic", "media", "bus"},
 }
 AREAS = tuple(MAY_IMPORT)
 METHOD_MAY_IMPORT = {"numpy", "cv2", "numba"}

@@ -1,7 +1,8 @@
 """ROS 2 over Zenoh, the session side: a publisher a ROS 2 node using rmw_zenoh receives
 like any ROS publisher, and the stereo image subscription behind
-``camera --source ros2:LEFT,RIGHT``. The formats are in :mod:`stereonav.common.ros2`
-(rmw_zenoh's design document, docs/design.md of github.com/ros2/rmw_zenoh).
+``camera --source ros2:LEFT,RIGHT``. The formats are the pure modules beside this one
+(rmw_zenoh's design document, docs/design.md of github.com/ros2/rmw_zenoh); the Zenoh
+entities are the bus's generic ones (:mod:`stereonav.common.bus.entities`).
 """
 
 from __future__ import annotations
