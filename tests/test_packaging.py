@@ -47,5 +47,5 @@ def test_package_data_is_installed() -> None:
     sample = resources.files("stereonav.common.datasets") / "sample"
     assert (sample / "manifest.json").is_file()
     assert len(list((sample / "left").iterdir())) == 60
-    assert (resources.files("stereonav.tools") / "web" / "index.html").is_file()
+    assert (resources.files("stereonav.tools.inspect") / "web" / "index.html").is_file()
     assert (resources.files("stereonav.common") / "py.typed").is_file()

@@ -1,6 +1,6 @@
 """Foxglove companions of stereonav messages: what Foxglove shows of each bus message, in
 recordings (:class:`stereonav.common.media.recording.Recorder`, ``foxglove=True``) and live
-(``stereonav foxglove``, tools/foxglove_live.py).
+(``stereonav foxglove``, tools/inspect/foxglove_live.py).
 
 - ``foxglove/<robot>/left``: ``foxglove.CompressedImage`` (Foxglove's own protobuf schema,
   from the foxglove-sdk package), the left image as JPEG (a PNG or JPEG pair passes through

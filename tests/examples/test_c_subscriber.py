@@ -27,7 +27,7 @@ import pytest
 
 from stereonav.common.wire import keys, messages
 from stereonav.common.wire.messages import MessageError
-from stereonav.tools import echo
+from stereonav.tools.inspect import echo
 from tests.support import free_port
 from tests.support.procs import ROOT, Cluster, Proc
 

@@ -13,7 +13,7 @@ from stereonav.common.media.options import (
     check_source_globs,
 )
 from stereonav.services import camera
-from stereonav.tools import calibrate, check_rectification
+from stereonav.tools.calibrate import calibrate, check_rectification
 
 
 def _help(parser: argparse.ArgumentParser, flag: str) -> str:

@@ -1,0 +1,98 @@
+"""``stereonav bench --pipeline``: a short smoke run and its JSON fields."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+from stereonav.tools.bench import bench_pipeline
+
+
+def test_memory_of_this_process():
+    mem = bench_pipeline.memory_kb(os.getpid())
+    assert mem["vmhwm_kb"] >= mem["vmrss_kb"] > 1000
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--sizes", "big"], "WIDTHxHEIGHT"),
+    (["--seconds", "0"], "--seconds must be > 0"),
+    (["--sizes", "80x60"], "too small"),
+    (["--load", "-1"], "--load must be 0..64"),
+])
+def test_bad_flags_are_exit_2(argv, words, capsys):
+    assert bench_pipeline.main(argv) == 2
+    assert words in capsys.readouterr().err
+
+
+def test_cpu_ms_counts_this_process_work():
+    before = bench_pipeline.cpu_ms(os.getpid())
+    end = time.process_time() + 0.2
+    while time.process_time() < end:
+        pass
+    assert bench_pipeline.cpu_ms(os.getpid()) - before >= 150
+    assert bench_pipeline.cpu_ms(2**22 + 12345) != bench_pipeline.cpu_ms(2**22 + 12345)  # nan
+
+
+def test_busy_load_keeps_cores_busy_and_ends_by_itself():
+    with bench_pipeline.BusyLoad(1, 1.0) as load:
+        (proc,) = load.procs
+        start = bench_pipeline.cpu_ms(proc.pid)
+        time.sleep(0.5)
+        assert bench_pipeline.cpu_ms(proc.pid) - start > 100   # spinning, not sleeping
+        assert proc.wait(timeout=30) == 0                      # ends at its deadline
+    with bench_pipeline.BusyLoad(2, 60.0) as load:
+        pass                                                   # leaving the block ends them
+    assert all(p.poll() is not None for p in load.procs)
+
+
+def test_stage_breakdown_times_every_stage():
+    frames = bench_pipeline.sample_frames((160, 120))
+    stages = bench_pipeline.stage_breakdown((160, 120), frames, 32, rounds=2)
+    assert {key for _, key in bench_pipeline.STAGES} == set(stages)
+    for timing in stages.values():
+        assert timing["wall_ms"] >= 0 and timing["cpu_ms"] >= 0
+    assert stages["match"]["wall_ms"] > stages["pair_decode"]["wall_ms"]
+
+
+@pytest.mark.slow
+def test_smoke_run_prints_json_with_every_field():
+    out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "bench", "--pipeline",
+                          "--seconds", "0.5", "--sizes", "160x120", "--json"],
+                         capture_output=True, text=True, timeout=180)
+    assert out.returncode == 0, out.stdout + out.stderr
+    result = json.loads(out.stdout)
+    (run,) = result["runs"]
+    assert run["size"] == "160x120" and run["sustainable_hz"] > 0
+    for phase in ("nominal", "overload"):
+        m = run[phase]
+        assert m["sent"] > 0 and 0 < m["decided"] <= m["sent"]
+        assert set(m["dropped"]) == {"disparity", "decide"}
+        for name in ("latency_ms", "compute_ms", "overhead_ms", "wait_ms"):
+            assert {"p50", "p99", "max"} <= set(m[name])
+        assert m["latency_ms"]["p50"] > m["compute_ms"]["p50"] > 0
+    assert run["nominal"]["rate_hz"] == 30.0
+    assert isinstance(run["overload"]["p99_under_3x_compute"], bool)
+    for name in ("router", "disparity", "decide"):
+        assert result["memory"][name]["vmrss_kb"] > 10_000
+    nominal = run["nominal"]
+    assert set(nominal["hop_ms"]) == {"pair", "disparity", "direction"}
+    assert nominal["hop_ms"]["pair"]["p50"] > 0
+    assert nominal["cpu_ms_per_frame"]["disparity"] > 0
+    assert set(nominal["cpu_ms_per_frame"]) == {"camera", "router", "disparity", "decide"}
+    assert run["stages"]["match"]["cpu_ms"] > 0
+    assert result["load"] == 0
+
+
+@pytest.mark.slow
+def test_load_and_peer_mode_run():
+    out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "bench", "--pipeline",
+                          "--seconds", "0.5", "--sizes", "160x120", "--load", "1",
+                          "--mode", "peer"], capture_output=True, text=True, timeout=180)
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert "1 busy processes beside the pipeline" in out.stdout
+    assert "hop pair: publish -> disparity" in out.stdout

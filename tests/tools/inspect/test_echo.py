@@ -1,0 +1,81 @@
+"""``stereonav echo``: one line (or one JSON object) per decision."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+
+import pytest
+
+from stereonav.common.wire import keys, messages
+from stereonav.tools.inspect import echo
+
+
+def _direction(seq: int, stale: bool = False) -> messages.Direction:
+    if stale:
+        return messages.Direction("r1", seq, 10**18, 0.0, 0.0, "stop", 0.0, 0.0, 0.0, 612.0,
+                                  stale=True, reason="no disparity for 612 ms")
+    return messages.Direction("r1", seq, 10**18, -17.1, 0.5, "left", 8.75, 89.62, 44.53, 12.5)
+
+
+def test_line_format():
+    assert echo.format_line(_direction(7)) == (
+        "r1                7 left      -17.1 deg back 0.50    12.5 ms")
+    assert echo.format_line(_direction(8, stale=True)).endswith(
+        "STALE no disparity for 612 ms")
+
+
+def test_json_format_is_the_wire_map():
+    obj = json.loads(echo.format_json(_direction(7)))
+    assert obj["seq"] == 7 and obj["action"] == "left" and obj["inputs"]["center_pct"] == 89.62
+
+
+def test_bad_flags_are_exit_2():
+    out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "echo", "--count", "0"],
+                         capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2 and "--count must be >= 1" in out.stderr
+
+
+@pytest.mark.slow
+def test_echo_prints_each_decision_and_exits_after_count(cluster):
+    cluster.start_router()
+    proc = cluster.start("echo", "--robot", "*", "--json", "--count", "3")
+    time.sleep(1.5)   # its subscription is in place (it has no liveliness token)
+    for seq in range(5):
+        cluster.put(keys.direction_key("r1"), messages.encode_direction(
+            _direction(seq, stale=seq == 1)))
+        cluster.put(keys.direction_key("r1"), b"not a direction")
+        time.sleep(0.05)
+    assert proc.wait(20) == 0, proc.log()
+    lines = [ln for ln in proc.log().splitlines() if ln.startswith("{")]
+    assert [json.loads(ln)["seq"] for ln in lines] == [0, 1, 2]
+    assert json.loads(lines[1])["stale"] is True
+    assert "bad direction" in proc.log()
+
+
+@pytest.mark.slow
+def test_echo_timeout_without_decisions_is_exit_1(cluster):
+    cluster.start_router()
+    proc = cluster.start("echo", "--timeout", "0.5")
+    assert proc.wait(20) == 1
+    assert "no decision within 0.5 s" in proc.log()
+
+
+@pytest.mark.slow
+def test_echo_without_a_router_says_it_waits_and_why() -> None:
+    """It used to wait in silence (the services logged "waiting for the router")."""
+    from tests.support import free_port
+
+    port = free_port()
+    out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "echo", "--connect",
+                          f"tcp/127.0.0.1:{port}", "--timeout", "4"],
+                         capture_output=True, text=True, timeout=60)
+    cause = (f"the router at tcp/127.0.0.1:{port}: nothing listens on 127.0.0.1:{port} (is "
+             "`stereonav router` running there, on that port?)")
+    assert out.returncode == 1
+    lines = out.stderr.splitlines()
+    assert lines[0].endswith(f"WARNING stereonav.common.bus.session: echo: waiting for "
+                             f"{cause}; still trying"), out.stderr
+    assert lines[-1] == f"stereonav echo: cannot reach {cause} (gave up after 4 s)"

@@ -1,0 +1,208 @@
+"""``stereonav foxglove``: the bridge from bus payloads to Foxglove channels, and the live
+server spoken to by a WebSocket client of Foxglove's protocol (foxglove.websocket.v1)."""
+
+from __future__ import annotations
+
+import json
+import struct
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import pytest
+from mcap.reader import make_reader
+
+from stereonav.common.runtime.children import free_port
+from stereonav.common.wire import images, keys, messages
+from stereonav.tools.inspect import foxglove_live
+from tests.support.foxglove import decode_compressed_image
+
+foxglove = pytest.importorskip("foxglove", reason="pip install foxglove-sdk")
+STAMP = 1_700_000_000_000_000_000
+SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
+
+
+def _direction(seq: int) -> messages.Direction:
+    return messages.Direction(robot="r1", seq=seq, stamp_ns=STAMP + seq, angle_deg=-10.0 + seq,
+                              backward=0.5, action="left", left_pct=1.0, center_pct=70.0,
+                              right_pct=40.0, latency_ms=12.0)
+
+
+def test_bridge_logs_what_a_sink_listens_to_and_rejects_bad_payloads(tmp_path: Path) -> None:
+    context = foxglove.Context()
+    bridge = foxglove_live.Bridge(context)
+    key = keys.direction_key("r1")
+    bridge.slots.put(key, messages.encode(_direction(0)))
+    assert bridge.pump(0.1) is True and bridge.sent == {}     # no sink yet: not converted
+    path = tmp_path / "live.mcap"
+    with foxglove.open_mcap(path, context=context):
+        left = np.tile(np.arange(64, dtype=np.uint8), (48, 1))
+        bridge.slots.put(keys.pair_key("r1"), messages.encode(images.pair_from_images(
+            left, left, robot="r1", seq=1, stamp_ns=STAMP + 1)))
+        bridge.pump(0.1)
+        for seq in (1, 2):
+            bridge.slots.put(key, messages.encode(_direction(seq)))
+            bridge.pump(0.1)
+        bridge.slots.put(key, b"\xc1 not msgpack")
+        bridge.pump(0.1)
+        bridge.slots.put(keys.cmd_vel_key("r1"), messages.encode(messages.CmdVel(
+            robot="r1", seq=0, stamp_ns=STAMP, linear_x_mps=0.2, angular_z_radps=0.1)))
+        bridge.pump(0.1)
+        assert bridge.pump(0.01) is False                      # nothing waiting
+    assert bridge.rejected == {"not_msgpack": 1}
+    assert bridge.sent == {"foxglove/r1/direction": 2, "foxglove/r1/left": 1,
+                           "foxglove/r1/cmd_vel": 1}
+    with open(path, "rb") as f:
+        got = [(c.topic, s.name, c.message_encoding, m.log_time, m.data)
+               for s, c, m in make_reader(f).iter_messages()]
+    directions = [json.loads(d) for t, _, _, _, d in got if t.endswith("/direction")]
+    assert [d["angle_deg"] for d in directions] == [-9.0, -8.0]
+    (_, name, enc, log_time, data), = [g for g in got if g[0] == "foxglove/r1/left"]
+    assert (name, enc, log_time) == ("foxglove.CompressedImage", "protobuf", STAMP + 1)
+    image = cv2.imdecode(np.frombuffer(decode_compressed_image(data)["data"], np.uint8),
+                         cv2.IMREAD_GRAYSCALE)
+    assert image.shape == (48, 64) and np.abs(image.astype(int) - left).max() < 12
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--serve", "8765"], "HOST:PORT"),
+    (["--serve", "127.0.0.1:http"], "bad port"),
+    (["--serve", "127.0.0.1:70000"], "out of range"),
+    (["--robot", "a/b"], "bad robot id"),
+    (["--jpeg-quality", "101"], "0..100"),
+])
+def test_bad_input_is_exit_2(argv: list[str], words: str,
+                             capsys: pytest.CaptureFixture[str]) -> None:
+    assert foxglove_live.main(argv) == 2
+    assert words in capsys.readouterr().err
+
+
+class FoxgloveClient:
+    """A WebSocket client of Foxglove's protocol (foxglove.sdk.v1 / .websocket.v1): subscribes
+    to every advertised channel and counts the binary message-data frames (opcode 1, u32
+    subscription, u64 log time)."""
+
+    def __init__(self, url: str) -> None:
+        from websockets.sync.client import ClientConnection, connect
+
+        # foxglove-sdk 0.30 speaks foxglove.sdk.v1, the successor of foxglove.websocket.v1
+        # with the same framing; the Foxglove app offers both
+        self._conn = connect(url, subprotocols=[*SUBPROTOCOLS], open_timeout=10)
+        self.ws: ClientConnection = self._conn.__enter__()
+        self.channels: dict[int, dict[str, Any]] = {}
+        self.by_sub: dict[int, str] = {}
+        self.got: dict[str, list[tuple[float, int, bytes]]] = {}
+        self.server_info: dict[str, Any] | None = None
+        self._lock = threading.Lock()
+        self._stop = False
+        self._thread = threading.Thread(target=self._read, daemon=True)
+        self._thread.start()
+
+    def _read(self) -> None:
+        from websockets.exceptions import ConnectionClosed
+
+        try:
+            while not self._stop:
+                try:
+                    frame = self.ws.recv(timeout=0.2)
+                except TimeoutError:
+                    continue
+                if isinstance(frame, str):
+                    self._control(json.loads(frame))
+                elif frame[0] == 1:
+                    sub, log_time = struct.unpack_from("<IQ", frame, 1)
+                    with self._lock:
+                        topic = self.by_sub[sub]
+                        self.got.setdefault(topic, []).append(
+                            (time.monotonic(), log_time, bytes(frame[13:])))
+        except ConnectionClosed:
+            return
+
+    def _control(self, msg: dict[str, Any]) -> None:
+        if msg["op"] == "serverInfo":
+            self.server_info = msg
+        elif msg["op"] == "advertise":
+            subs = []
+            with self._lock:
+                for ch in msg["channels"]:
+                    self.channels[ch["id"]] = ch
+                    sub_id = len(self.by_sub) + 1
+                    self.by_sub[sub_id] = ch["topic"]
+                    subs.append({"id": sub_id, "channelId": ch["id"]})
+            self.ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+
+    def messages(self, topic: str) -> list[tuple[float, int, bytes]]:
+        with self._lock:
+            return list(self.got.get(topic, []))
+
+    def close(self) -> None:
+        self._stop = True
+        self._conn.__exit__(None, None, None)
+        self._thread.join(5)
+
+
+@pytest.mark.slow
+def test_live_channels_arrive_at_the_frame_rate(cluster: Any) -> None:
+    pytest.importorskip("websockets", reason="pip install websockets (a test dependency)")
+    fps = 10.0
+    port = free_port()
+    cluster.start_router()
+    fox = cluster.start("foxglove", "--serve", f"127.0.0.1:{port}", "--robot", "robot")
+    cluster.start_service("disparity", "--max-disparity", "64")
+    cluster.start_service("decide")
+    deadline = time.monotonic() + 30
+    while "Foxglove: open ws://127.0.0.1" not in fox.log():
+        assert fox.alive() and time.monotonic() < deadline, fox.log()
+        time.sleep(0.05)
+    client = FoxgloveClient(f"ws://127.0.0.1:{port}")
+    stop = threading.Event()
+
+    def drive() -> None:        # a velocity command at the frame rate, as a drive would
+        seq = 0
+        while not stop.wait(1 / fps):
+            cluster.put(keys.cmd_vel_key("robot"), messages.encode(messages.CmdVel(
+                robot="robot", seq=seq, stamp_ns=time.time_ns(), linear_x_mps=0.3,
+                angular_z_radps=-0.2)))
+            seq += 1
+
+    driver = threading.Thread(target=drive, daemon=True)
+    try:
+        cluster.start("camera", "--source", "sample", "--loop", "--fps", str(fps),
+                      "--robot", "robot")
+        driver.start()
+        topics = [f"foxglove/robot/{w}" for w in ("left", "disparity", "direction",
+                                                  "cmd_vel")]
+        deadline = time.monotonic() + 60
+        while not all(len(client.messages(t)) >= 5 for t in topics):
+            assert time.monotonic() < deadline, (
+                {t: len(client.messages(t)) for t in topics}, cluster.logs())
+            time.sleep(0.1)
+        start = {t: len(client.messages(t)) for t in topics}
+        time.sleep(4.0)
+        rates = {t: (len(client.messages(t)) - start[t]) / 4.0 for t in topics}
+        for t in topics:
+            assert rates[t] >= 0.7 * fps, (rates, cluster.logs())
+            assert rates[t] <= 1.3 * fps, rates
+    finally:
+        stop.set()
+        client.close()
+    assert client.ws.subprotocol in SUBPROTOCOLS
+    assert client.server_info is not None and client.server_info["name"] == "stereonav"
+    schemas = {ch["topic"]: (ch["schemaName"], ch["encoding"])
+               for ch in client.channels.values()}
+    assert schemas["foxglove/robot/left"] == ("foxglove.CompressedImage", "protobuf")
+    assert schemas["foxglove/robot/disparity"] == ("foxglove.CompressedImage", "protobuf")
+    assert schemas["foxglove/robot/direction"] == ("stereonav.Direction.v1", "json")
+    assert schemas["foxglove/robot/cmd_vel"] == ("stereonav.CmdVel.v1", "json")
+    _, log_time, data = client.messages("foxglove/robot/disparity")[-1]
+    assert abs(log_time - time.time_ns()) < 30e9          # the frame's capture stamp
+    image = cv2.imdecode(np.frombuffer(decode_compressed_image(data)["data"], np.uint8),
+                         cv2.IMREAD_COLOR)
+    assert image.shape == (240, 320, 3)
+    body = json.loads(client.messages("foxglove/robot/direction")[-1][2])
+    assert body["robot"] == "robot" and -30 <= body["angle_deg"] <= 30
+    vel = json.loads(client.messages("foxglove/robot/cmd_vel")[-1][2])
+    assert (vel["linear_x_mps"], vel["angular_z_radps"]) == (0.3, -0.2)

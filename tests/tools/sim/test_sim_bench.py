@@ -1,0 +1,32 @@
+"""stereonav sim-bench: the same worlds for every configuration, one table."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from stereonav.tools.sim import sim_bench
+
+
+def test_unknown_configuration_is_exit_2(capsys) -> None:
+    assert sim_bench.main(["--configs", "paper,bold"]) == 2
+    assert "--configs: unknown bold" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_tiny_bench_drives_the_same_worlds_per_configuration(tmp_path: Path,
+                                                               capsys) -> None:
+    rc = sim_bench.main(["--worlds", "2", "--seed", "5", "--duration", "2", "--fps", "5",
+                         "--configs", "paper,safer+near", "--json",
+                         "--log-dir", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "| paper | " in out and "| safer+near | " in out
+    doc = json.loads(out.strip().splitlines()[-1])
+    assert set(doc["configs"]) == {"paper", "safer+near"}
+    for name, runs in doc["runs"].items():
+        assert len(runs) == 2 and doc["configs"][name]["runs"] == 2
+        assert all(r["frames"] == r["decided"] for r in runs)
+    assert 0 <= doc["configs"]["paper"]["collision_free_pct"] <= 100

@@ -1,0 +1,1 @@
+"""Calibrating the rig and checking that a pair is still rectified."""

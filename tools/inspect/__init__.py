@@ -1,0 +1,2 @@
+"""Looking at a running or recorded bus: echo, status, view (recorded and live), Foxglove, plots,
+one pair's disparity."""

@@ -1,0 +1,1 @@
+"""Recording the bus into MCAP and replaying it."""

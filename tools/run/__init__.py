@@ -1,0 +1,1 @@
+"""Running stereonav: the demo, the laptop side, the certificates of a deployment."""

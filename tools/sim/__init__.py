@@ -1,0 +1,1 @@
+"""The closed-loop simulator: runs, worlds, renders and the benchmark over random worlds."""
