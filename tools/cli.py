@@ -11,8 +11,9 @@ import importlib
 import sys
 from collections.abc import Sequence
 
-#: subcommand -> (module under ``stereonav.``, one-line description), in ``--help`` order.
-#: This registry is the only way the tools reach the services.
+#: subcommand -> (module under ``stereonav.``, one-line description). ``--help`` lists them
+#: in this order within the section of their package (:data:`SECTIONS`). This registry is
+#: the only way the tools reach the services.
 COMMANDS: dict[str, tuple[str, str]] = {
     "demo": ("tools.run.demo", "run router + camera + disparity + decide on the bundled sample"),
     "camera": ("services.camera", "publish stereo pairs from a folder, video, devices or MCAP"),
@@ -48,16 +49,37 @@ COMMANDS: dict[str, tuple[str, str]] = {
 }
 
 
+#: the help's sections, in order: a command's section is its module's package
+SECTIONS: dict[str, str] = {
+    "tools.run": "run a pipeline",
+    "services": "services (one process each)",
+    "tools.inspect": "inspect a live or recorded bus",
+    "tools.record": "record and replay",
+    "tools.calibrate": "calibrate the camera",
+    "tools.sim": "simulate the closed loop",
+    "tools.bench": "measure and evaluate",
+}
+
+
+def section(module: str) -> str:
+    """The help section of a command's module (``tools.sim.sim`` -> ``tools.sim``)."""
+    package = module.rpartition(".")[0]
+    return package if package in SECTIONS else "other"
+
+
 def _usage() -> str:
     width = max(len(name) for name in COMMANDS)
     lines = [
         "usage: stereonav COMMAND [options]",
         "",
         "Obstacle avoidance from one stereo camera, over Zenoh.",
-        "",
-        "commands:",
     ]
-    lines += [f"  {name:<{width}}  {text}" for name, (_, text) in COMMANDS.items()]
+    titles = {**SECTIONS, "other": "other"}
+    for key, title in titles.items():
+        names = [name for name, (module, _) in COMMANDS.items() if section(module) == key]
+        if names:
+            lines += ["", f"{title}:"]
+            lines += [f"  {name:<{width}}  {COMMANDS[name][1]}" for name in names]
     lines += ["", "Run 'stereonav COMMAND --help' for a command's options."]
     return "\n".join(lines)
 

@@ -14,6 +14,19 @@ def test_help_lists_every_command(capsys):
         assert f"  {name} " in out
 
 
+def test_help_is_in_sections_by_package(capsys):
+    assert cli.main(["--help"]) == 0
+    out = capsys.readouterr().out
+    blocks = {block.split(":\n")[0]: block for block in out.split("\n\n")}
+    assert "  demo " in blocks["run a pipeline"]
+    assert "  camera " in blocks["services (one process each)"]
+    assert "  echo " in blocks["inspect a live or recorded bus"]
+    assert "  sim-bench " in blocks["simulate the closed loop"]
+    assert "  check-rectification " in blocks["calibrate the camera"]
+    assert "other" not in blocks, "a command whose package has no section"
+    assert cli.section("tools.sim.sim") == "tools.sim" and cli.section("x.y") == "other"
+
+
 def test_unknown_command_is_exit_2(capsys):
     assert cli.main(["no-such-command"]) == 2
     assert "unknown command 'no-such-command'" in capsys.readouterr().err
@@ -25,7 +38,7 @@ def test_no_arguments_is_usage_error(capsys):
 
 def test_every_command_module_exists_and_has_main():
     for name, (module, _) in cli.COMMANDS.items():
-        spec = importlib.util.find_spec(module)
+        spec = importlib.util.find_spec(f"stereonav.{module}")
         assert spec is not None, f"{name}: module {module} missing"
 
 
