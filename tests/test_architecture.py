@@ -1,10 +1,12 @@
 """The house rules, checked on the source: floors, areas, packaging, no import circles.
 
+Every check reads every import of a module, those inside functions (lazy) included.
 Floors: ``stereonav.common`` <- ``stereonav.services`` <- ``stereonav.tools``; a service
 imports only the library (never another service); the tools reach services only through
 the CLI's registry (module paths as strings), never by importing them.
-Areas of the library (docs/design.md): only ``common/bus`` imports zenoh; the method
-imports only numpy, OpenCV, numba, the standard library and itself.
+Areas of the library (docs/design.md): each imports only the areas its row names (no
+import runs up); only ``common/bus`` imports zenoh; the method imports only numpy, OpenCV,
+numba, the standard library and itself. No import circle, lazy imports included.
 """
 
 from __future__ import annotations
@@ -21,19 +23,23 @@ ROOT = Path(__file__).resolve().parents[1]
 FOLDERS = {"common": "stereonav.common", "services": "stereonav.services",
            "tools": "stereonav.tools"}
 #: the areas of the library and what each may import of the library besides itself
-#: (docs/design.md); ``errors`` is the root module every area may use
+#: (docs/design.md); ``errors`` is the root module every area may use. The order is the
+#: floors', bottom first.
 MAY_IMPORT: dict[str, set[str]] = {
     "method": set(),
     "wire": set(),
     "runtime": set(),
     "security": set(),
-    "logic": {"method", "wire"},
+    "motion": {"wire"},
+    "perception": {"method", "wire"},
+    "planning": {"method", "wire", "perception"},
+    "logic": {"method", "wire", "perception", "motion", "planning"},
     "datasets": {"method", "wire"},
     "calibration": {"method", "datasets"},
-    "media": {"method", "wire", "datasets", "logic", "calibration"},
-    "sim": {"method", "wire", "logic", "datasets", "media"},
+    "media": {"method", "wire", "datasets", "logic", "calibration", "perception"},
+    "sim": {"method", "wire", "logic", "datasets", "media", "perception", "motion", "planning"},
     "bus": {"wire", "logic", "media", "runtime"},
-    "ros2": {"wire", "logic", "media", "bus"},
+    "ros2": {"wire", "logic", "media", "bus", "perception", "motion"},
 }
 AREAS = tuple(MAY_IMPORT)
 METHOD_MAY_IMPORT = {"numpy", "cv2", "numba"}
@@ -48,19 +54,31 @@ def module_name(path: Path) -> str:
     return ".".join(parts)
 
 
-def imports(path: Path, *, top_level_only: bool = False) -> set[str]:
-    """Absolute names a module imports (``from a import b`` gives ``a`` and ``a.b``)."""
+def _is_type_checking(node: ast.AST) -> bool:
+    test = node.test if isinstance(node, ast.If) else None
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING")
+
+
+def imports(path: Path, *, run_only: bool = False) -> set[str]:
+    """Absolute names a module imports anywhere in it, functions included (``from a import
+    b`` gives ``a`` and ``a.b``). ``run_only`` leaves out ``if TYPE_CHECKING:`` blocks,
+    which never run."""
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
-    nodes: Iterable[ast.AST] = tree.body if top_level_only else ast.walk(tree)
     found: set[str] = set()
-    for node in nodes:
+
+    def visit(node: ast.AST) -> None:
+        if run_only and _is_type_checking(node):
+            return
         if isinstance(node, ast.Import):
             found.update(alias.name for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
             found.add(node.module)
             found.update(f"{node.module}.{alias.name}" for alias in node.names)
-        elif isinstance(node, ast.If) and top_level_only:   # `if TYPE_CHECKING:` is not run
-            continue
+        for child in ast.iter_child_nodes(node):
+            visit(child)
+
+    visit(tree)
     return found
 
 
@@ -150,40 +168,73 @@ def test_every_package_is_installed() -> None:
                              f"listed but absent: {sorted(listed - found)}")
 
 
-def test_no_import_circles() -> None:
-    """Module-level imports among our modules form no cycle (a lazy import inside a
-    function does not count: it runs after both modules exist)."""
-    names = {module_name(p): p for p in ALL}
+def import_graph(modules: dict[str, Path]) -> dict[str, set[str]]:
+    """Module -> our modules it imports, lazy imports included (an import inside a function
+    runs too, later), each name resolved to the module it lands in through ``stereonav.*``
+    (``from stereonav.common.media.sources import Frame`` is the package's face). A package
+    imported by one of its own submodules is left out: Python initialises the package
+    first, so that is no circle."""
     graph: dict[str, set[str]] = {}
-    for name, path in names.items():
+    for name, path in modules.items():
         deps = set()
-        for imported in ours(imports(path, top_level_only=True)):
-            while imported and imported not in names:
+        for imported in ours(imports(path, run_only=True)):
+            while imported and imported not in modules:
                 imported = imported.rpartition(".")[0]
-            if imported and imported != name:
+            if imported and imported != name and not name.startswith(imported + "."):
                 deps.add(imported)
         graph[name] = deps
-    # packages import their parents implicitly: a package's own __init__ is not a cycle
-    for name in graph:
-        graph[name] = {d for d in graph[name] if not name.startswith(d + ".")}
+    return graph
+
+
+def find_circle(graph: dict[str, set[str]]) -> list[str] | None:
+    """One import circle of ``graph`` (``[a, b, a]``), or None."""
     state: dict[str, int] = {}
     stack: list[str] = []
 
-    def visit(n: str) -> None:
+    def visit(n: str) -> list[str] | None:
         state[n] = 1
         stack.append(n)
-        for d in sorted(graph[n]):
+        for d in sorted(graph.get(n, ())):
             if state.get(d) == 1:
-                cycle = [*stack[stack.index(d):], d]
-                raise AssertionError("import circle: " + " -> ".join(cycle))
+                return [*stack[stack.index(d):], d]
             if d not in state:
-                visit(d)
+                found = visit(d)
+                if found:
+                    return found
         stack.pop()
         state[n] = 2
+        return None
 
     for n in sorted(graph):
         if n not in state:
-            visit(n)
+            found = visit(n)
+            if found:
+                return found
+    return None
+
+
+def test_no_import_circles() -> None:
+    """No circle among our modules, lazy imports included (issue 18: a lazy import that
+    closes a circle only hides it until the day someone moves it to the top)."""
+    circle = find_circle(import_graph({module_name(p): p for p in ALL}))
+    assert circle is None, "import circle: " + " -> ".join(circle or [])
+
+
+def test_the_circle_check_sees_lazy_imports(tmp_path: Path) -> None:
+    a, b, c = tmp_path / "a.py", tmp_path / "b.py", tmp_path / "c.py"
+    a.write_text("from stereonav.x import b\n")
+    b.write_text("def f():\n    from stereonav.x.c import thing\n")
+    c.write_text("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
+                 "    from stereonav.x import a\ndef g():\n    import stereonav.x.a\n")
+    graph = import_graph({"stereonav.x.a": a, "stereonav.x.b": b, "stereonav.x.c": c})
+    assert graph == {"stereonav.x.a": {"stereonav.x.b"}, "stereonav.x.b": {"stereonav.x.c"},
+                     "stereonav.x.c": {"stereonav.x.a"}}
+    assert find_circle(graph) == ["stereonav.x.a", "stereonav.x.b", "stereonav.x.c",
+                                  "stereonav.x.a"]
+    c.write_text("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n"
+                 "    from stereonav.x import a\n")
+    assert find_circle(import_graph({"stereonav.x.a": a, "stereonav.x.b": b,
+                                     "stereonav.x.c": c})) is None
 
 
 def test_no_test_imports_the_checkout_folders() -> None:
@@ -212,9 +263,13 @@ def test_no_test_installs_system_packages() -> None:
 
 def test_the_checker_sees_imports(tmp_path: Path) -> None:
     sample = tmp_path / "x.py"
-    sample.write_text("import os\nfrom stereonav.services.camera import main\n"
-                      "def f():\n    import stereonav.tools.cli as c\n")
+    sample.write_text("import os\nfrom typing import TYPE_CHECKING\n"
+                      "from stereonav.services.camera import main\n"
+                      "def f():\n    import stereonav.tools.cli as c\n"
+                      "if TYPE_CHECKING:\n    from stereonav.common.wire import keys\n")
     assert ours(imports(sample)) == {"stereonav.services.camera",
-                                     "stereonav.services.camera.main", "stereonav.tools.cli"}
-    assert ours(imports(sample, top_level_only=True)) == {"stereonav.services.camera",
-                                                          "stereonav.services.camera.main"}
+                                     "stereonav.services.camera.main", "stereonav.tools.cli",
+                                     "stereonav.common.wire", "stereonav.common.wire.keys"}
+    assert ours(imports(sample, run_only=True)) == {"stereonav.services.camera",
+                                                    "stereonav.services.camera.main",
+                                                    "stereonav.tools.cli"}
