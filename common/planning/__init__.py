@@ -1,4 +1,4 @@
-"""Local planning for a disc robot: scans and odometry into a grid with memory, a VFH+ heading, a grid search, a safety monitor."""
+"""Local planning for a disc robot: grid memory, VFH+, grid search, a safety monitor."""
 
 from __future__ import annotations
 
@@ -10,6 +10,21 @@ from stereonav.common.planning.monitor import MonitorParams, SafetyMonitor, Verd
 from stereonav.common.planning.search import cost_to_go, path_heading
 from stereonav.common.planning.vfh import VfhParams, VfhPlus
 
-__all__ = ["Command", "FootprintParams", "FootprintPlanner", "GridParams", "MonitorParams",
-           "OccupancyGrid", "PlanningError", "Pose2D", "SafetyMonitor", "ScanLike",
-           "VfhParams", "VfhPlus", "Verdict", "cost_to_go", "path_heading", "scan_points"]
+__all__ = [
+           "Command",
+           "FootprintParams",
+           "FootprintPlanner",
+           "GridParams",
+           "MonitorParams",
+           "OccupancyGrid",
+           "PlanningError",
+           "Pose2D",
+           "SafetyMonitor",
+           "ScanLike",
+           "Verdict",
+           "VfhParams",
+           "VfhPlus",
+           "cost_to_go",
+           "path_heading",
+           "scan_points",
+]

@@ -116,8 +116,8 @@ class FootprintPlanner:
         seeds = np.full(shape, np.inf)
         goal = self.params.goal
         if goal is not None:
-            col = int(math.floor((goal[0] - origin[0]) / cell))
-            row = int(math.floor((goal[1] - origin[1]) / cell))
+            col = math.floor((goal[0] - origin[0]) / cell)
+            row = math.floor((goal[1] - origin[1]) / cell)
             if 0 <= row < h and 0 <= col < w:
                 seeds[row, col] = 0.0
                 return seeds
@@ -145,13 +145,13 @@ class FootprintPlanner:
         r0, c0 = self._robot_cell(pose)
         r0, c0 = r0 // k, c0 // k
         # the robot may already be inside the margin: let it leave through cells it fits
-        near = int(math.ceil((p.radius_m + p.margin_m) / (g.cell_m * k)))
+        near = math.ceil((p.radius_m + p.margin_m) / (g.cell_m * k))
         rs, cs = slice(max(0, r0 - near), r0 + near + 1), slice(max(0, c0 - near), c0 + near + 1)
         local = cost[rs, cs]
         local[~np.isfinite(local) & ~touching_c[rs, cs]] = 4.0
         seeds = self._seeds(pose, (n, n), g.cell_m * k, self.grid.origin)
         dist = cost_to_go(cost, seeds)
-        steps = max(1, int(round(p.lookahead_m / (g.cell_m * k))))
+        steps = max(1, round(p.lookahead_m / (g.cell_m * k)))
         end = path_heading(dist, (r0, c0), steps)
         if end is None or end == (r0, c0):
             return self._goal_direction(pose)

@@ -51,7 +51,7 @@ class GridParams:
 
     @property
     def cells(self) -> int:
-        return int(round(self.size_m / self.cell_m))
+        return round(self.size_m / self.cell_m)
 
 
 class OccupancyGrid:
@@ -89,8 +89,8 @@ class OccupancyGrid:
         cy = self.origin[1] + p.size_m / 2.0
         if abs(pose.x - cx) < p.size_m / 4.0 and abs(pose.y - cy) < p.size_m / 4.0:
             return
-        dc = int(round((pose.x - cx) / p.cell_m))
-        dr = int(round((pose.y - cy) / p.cell_m))
+        dc = round((pose.x - cx) / p.cell_m)
+        dr = round((pose.y - cy) / p.cell_m)
         n = p.cells
         moved = np.zeros_like(self.logodds)
         rs, re = max(0, dr), min(n, n + dr)

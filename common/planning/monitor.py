@@ -124,7 +124,7 @@ class SafetyMonitor:
         """Smallest distance from a point to the disc centre along the arc ahead."""
         p = self.params
         length = max(abs(v) * p.horizon_s, p.min_sweep_m)
-        steps = max(2, int(math.ceil(length / 0.02)) + 1)
+        steps = max(2, math.ceil(length / 0.02) + 1)
         s = np.linspace(0.0, length, steps) * math.copysign(1.0, v)
         if abs(w) < 1e-9:
             xs, ys = s, np.zeros_like(s)

@@ -24,7 +24,7 @@ _STEPS = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
 def dilate(mask: np.ndarray, radius_cells: float) -> np.ndarray:
     """``mask`` grown by a disc of ``radius_cells`` (cells within that distance of a True)."""
     out = mask.copy()
-    r = int(math.floor(radius_cells))
+    r = math.floor(radius_cells)
     h, w = mask.shape
     for dr in range(-r, r + 1):
         for dc in range(-r, r + 1):

@@ -54,7 +54,7 @@ class VfhParams:
 
     @property
     def sectors(self) -> int:
-        return int(round(360.0 / self.sector_deg))
+        return round(360.0 / self.sector_deg)
 
 
 class VfhPlus:
@@ -67,7 +67,7 @@ class VfhPlus:
 
     def _sector(self, angle: float) -> int:
         n = self.params.sectors
-        return int(round(angle / math.radians(self.params.sector_deg))) % n
+        return round(angle / math.radians(self.params.sector_deg)) % n
 
     def polar(self, points: np.ndarray) -> np.ndarray:
         """The primary polar histogram of robot-frame points (N x 2), sector 0 = ahead,

@@ -45,8 +45,8 @@ from stereonav.common.sim.robot import move
 from stereonav.common.sim.world import Box, Pose, World
 from stereonav.common.wire.messages import Direction
 
-__all__ = ["MODES", "FrameRecord", "InProcessLink", "Link", "LocalPlanner", "RunResult", "SimParams",
-           "Summary", "plot_run", "run"]
+__all__ = ["MODES", "FrameRecord", "InProcessLink", "Link", "LocalPlanner", "RunResult",
+           "SimParams", "Summary", "plot_run", "run"]
 
 log = logging.getLogger(__name__)
 #: a direction steers until it is this old by its frame's time, as in the drive service

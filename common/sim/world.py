@@ -26,9 +26,23 @@ import numpy as np
 
 from stereonav.common.sim.errors import WorldError
 
-__all__ = ["Arena", "Box", "CameraRig", "Cylinder", "Obstacle", "Pose", "RobotStart", "World",
-           "WORLD_SETS", "WorldError", "load_world", "parse_world", "random_world", "save_world",
-           "world_of_set"]
+__all__ = [
+    "WORLD_SETS",
+    "Arena",
+    "Box",
+    "CameraRig",
+    "Cylinder",
+    "Obstacle",
+    "Pose",
+    "RobotStart",
+    "World",
+    "WorldError",
+    "load_world",
+    "parse_world",
+    "random_world",
+    "save_world",
+    "world_of_set",
+]
 
 log = logging.getLogger(__name__)
 
@@ -449,7 +463,8 @@ def world_of_set(kind: str, seed: int) -> World:
             if x > 6.0:
                 break
             off = float(rng.uniform(-0.15, 0.15))
-            px, py = x * math.cos(yaw) - off * math.sin(yaw), x * math.sin(yaw) + off * math.cos(yaw)
+            px = x * math.cos(yaw) - off * math.sin(yaw)
+            py = x * math.sin(yaw) + off * math.cos(yaw)
             post = Cylinder(round(px, 3), round(py, 3), round(float(rng.uniform(0.03, 0.06)), 3),
                             round(float(rng.uniform(0.6, 1.5)), 2))
             if all(_clear_of(post, other, 0.1) for other in base.obstacles) \
@@ -464,7 +479,8 @@ def world_of_set(kind: str, seed: int) -> World:
     if kind == "corridor":
         x0, y0 = 1.6, float(round(rng.uniform(-0.6, 0.6), 3))
         lo, hi = y0 - width / 2, y0 + width / 2
-        obs: list[Obstacle] = [_wall(x0, arena.y_min, x0 + 0.2, lo), _wall(x0, hi, x0 + 0.2, arena.y_max),
+        obs: list[Obstacle] = [_wall(x0, arena.y_min, x0 + 0.2, lo),
+                               _wall(x0, hi, x0 + 0.2, arena.y_max),
                                _wall(x0 + 0.2, lo - 0.2, x0 + 2.6, lo),
                                _wall(x0 + 0.2, hi, x0 + 2.6, hi + 0.2)]
         return World(arena, tuple(obs), robot, camera, seed)
