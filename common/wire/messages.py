@@ -433,7 +433,8 @@ _FIELDS: dict[str, dict[str, frozenset[str] | None]] = {
                 "data": None, "timings_ms": _ANY, "camera": _CAMERA},
     DIRECTION: {**_HEADER, "angle_deg": None, "backward": None, "action": None,
                 "inputs": frozenset({"left_pct", "center_pct", "right_pct"}),
-                "latency_ms": None, "stale": None, "reason": None},
+                "latency_ms": None, "stale": None, "reason": None, "linear_mps": None,
+                "angular_radps": None},
     CMD_VEL: {**_HEADER, "linear_x_mps": None, "angular_z_radps": None, "stale": None,
               "reason": None},
 }

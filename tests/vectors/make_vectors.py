@@ -117,6 +117,20 @@ def vectors() -> list[dict[str, Any]]:
                            backward=0.5, action="left", left_pct=8.75, center_pct=89.62,
                            right_pct=44.53, latency_ms=41.0))
 
+    add("direction_velocity", "direction",
+        "a planner's decision with the optional velocity fields (decide --planner "
+        "footprint): turning in place to the left; readers that do not know "
+        "linear_mps / angular_radps ignore them and see action left",
+        {"v": 1, "robot": "robot1", "seq": 1234, "stamp_ns": STAMP, "angle_deg": -45.0,
+         "backward": 0.0, "action": "left",
+         "inputs": {"left_pct": 62.5, "center_pct": 20.25, "right_pct": 71.0},
+         "latency_ms": 38.5, "stale": False, "reason": "turning in place",
+         "linear_mps": 0.0, "angular_radps": 1.0},
+        messages.Direction(robot="robot1", seq=1234, stamp_ns=STAMP, angle_deg=-45.0,
+                           backward=0.0, action="left", left_pct=62.5, center_pct=20.25,
+                           right_pct=71.0, latency_ms=38.5, reason="turning in place",
+                           linear_mps=0.0, angular_radps=1.0))
+
     add("cmd_vel_left", "cmd_vel",
         "a velocity command turning left (REP 103: angular_z > 0) while driving forward",
         {"v": 1, "robot": "robot1", "seq": 41, "stamp_ns": STAMP, "linear_x_mps": 0.25,

@@ -34,7 +34,15 @@ from stereonav.common.logic.decide import DecideParams
 from stereonav.common.planning.monitor import MonitorParams
 from stereonav.common.runtime.process import install_stop_handlers, run_main, setup_logging
 from stereonav.common.sim.errors import SimError
-from stereonav.common.sim.run import InProcessLink, LocalPlanner, SimParams, Summary, run
+from stereonav.common.sim.run import (
+    InProcessLink,
+    LocalPlanner,
+    RunResult,
+    SimParams,
+    Summary,
+    plot_run,
+    run,
+)
 from stereonav.common.sim.world import WORLD_SETS, World, random_world, world_of_set
 from stereonav.tools.sim.sim import Config, ServiceRig, run_world
 
@@ -90,6 +98,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "(0.02 = 2 %%; default 0)")
     parser.add_argument("--realtime", action="store_true",
                         help="simulated time is wall time (latency counts); default lockstep")
+    parser.add_argument("--plots", metavar="DIR",
+                        help="write the top-down PNG of every run that did not succeed to "
+                             "DIR/CONFIG-SET-SEED.png")
     parser.add_argument("--min-displacement", type=float, default=3.0, metavar="M",
                         help="success needs a net displacement of M metres (default 3)")
     parser.add_argument("--robot", default="sim", metavar="ID",
@@ -177,6 +188,17 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
     stop = install_stop_handlers()
     results: dict[str, list[Summary]] = {}
 
+    def picture(name: str, i: int, world: World, result: RunResult) -> None:
+        if args.plots is None or succeeded(result.summary, args.min_displacement):
+            return
+        import cv2
+
+        folder = Path(args.plots)
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / f"{name}-{args.world_set}-{args.seed + i}.png"
+        if not cv2.imwrite(str(path), plot_run(world, result)):
+            raise SimError(f"cannot write {path}")
+
     def report(name: str, i: int, s: Summary) -> None:
         print(f"{name:<17} world {args.seed + i:>4}: "
               f"{'COLLIDED ' + str(s.collision_with) if s.collided else 'ok':<24}"
@@ -195,10 +217,11 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
                     return 130
                 local = LocalPlanner(world, planner, fps=args.fps, exact=args.exact,
                                      decide_params=DecideParams(rules=rules, near_m=near_m))
-                s = run(world, InProcessLink(local, odom=True), params,
-                        should_stop=stop.is_set).summary
-                runs.append(s)
-                report(name, i, s)
+                result = run(world, InProcessLink(local, odom=True), params,
+                             should_stop=stop.is_set)
+                runs.append(result.summary)
+                report(name, i, result.summary)
+                picture(name, i, world, result)
             results[name] = runs
     else:
         with tempfile.TemporaryDirectory(prefix="stereonav-sim-bench-") as tmp:
@@ -217,6 +240,7 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
                         base += result.summary.frames
                         runs.append(result.summary)
                         report(name, i, result.summary)
+                        picture(name, i, world, result)
                 results[name] = runs
     rows = {name: aggregate(runs, args.min_displacement) for name, runs in results.items()}
     what = (f"{args.obstacles} obstacles" if args.world_set == "random" else "")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -10,6 +11,7 @@ import pytest
 from stereonav.common.errors import UsageError
 from stereonav.common.sim.world import (
     EXAMPLE,
+    WORLD_SETS,
     Box,
     Cylinder,
     WorldError,
@@ -17,6 +19,7 @@ from stereonav.common.sim.world import (
     parse_world,
     random_world,
     save_world,
+    world_of_set,
 )
 
 
@@ -99,3 +102,41 @@ def test_box_distance_is_to_the_rotated_footprint() -> None:
     assert box.distance(0.0, 2.0) == pytest.approx(1.0)
     assert box.distance(0.0, 0.0) == pytest.approx(-0.5)
     assert box.distance(1.5, 2.0) == pytest.approx(2.0 ** 0.5)
+
+
+@pytest.mark.parametrize("kind", WORLD_SETS)
+def test_every_world_set_is_repeatable_and_starts_clear(kind: str) -> None:
+    for seed in range(5):
+        w = world_of_set(kind, seed)
+        assert w == world_of_set(kind, seed)
+        clearance, _ = w.clearance(w.robot.x, w.robot.y, w.robot.radius)
+        assert clearance > 0.3
+
+
+def test_posts_are_thin_and_stand_on_the_start_heading() -> None:
+    met = 0
+    for seed in range(10):
+        w = world_of_set("posts", seed)
+        yaw = math.radians(w.robot.yaw_deg)
+        posts = [o for o in w.obstacles if isinstance(o, Cylinder) and o.radius <= 0.06]
+        assert posts, seed
+        for p in posts:
+            assert 0.03 <= p.radius <= 0.06
+            off = -p.x * math.sin(yaw) + p.y * math.cos(yaw)   # distance from the line
+            met += abs(off) <= 0.15 + 1e-9
+    assert met >= 20
+
+
+@pytest.mark.parametrize("kind", ["corridor", "doorway"])
+def test_passages_are_0_8_to_0_9_m_wide(kind: str) -> None:
+    for seed in range(5):
+        w = world_of_set(kind, seed)
+        cross = sorted((o for o in w.obstacles if isinstance(o, Box) and o.size_y > 1.0
+                        and o.size_x <= 0.2), key=lambda o: o.y)
+        gap = (cross[1].y - cross[1].size_y / 2) - (cross[0].y + cross[0].size_y / 2)
+        assert 0.8 <= gap <= 0.9
+
+
+def test_an_unknown_world_set_names_the_choices() -> None:
+    with pytest.raises(WorldError, match="--set must be one of random, dense"):
+        world_of_set("maze", 0)

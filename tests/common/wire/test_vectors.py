@@ -20,7 +20,8 @@ from stereonav.common.wire import images, keys, messages
 
 VECTORS = Path(__file__).resolve().parents[2] / "vectors"
 REQUIRED = {"pair_mono8_camera", "pair_png_replayed", "disparity", "direction_forward",
-            "direction_stale_stop", "direction_unknown_fields", "cmd_vel_left",
+            "direction_stale_stop", "direction_unknown_fields", "direction_velocity",
+            "cmd_vel_left",
             "cmd_vel_stale_zero"}
 
 

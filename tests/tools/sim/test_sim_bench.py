@@ -30,3 +30,25 @@ def test_a_tiny_bench_drives_the_same_worlds_per_configuration(tmp_path: Path,
         assert len(runs) == 2 and doc["configs"][name]["runs"] == 2
         assert all(r["frames"] == r["decided"] for r in runs)
     assert 0 <= doc["configs"]["paper"]["collision_free_pct"] <= 100
+
+
+def test_exact_disparity_needs_the_in_process_bench(capsys) -> None:
+    assert sim_bench.main(["--exact", "--configs", "paper"]) == 2
+    assert "--exact needs --in-process" in capsys.readouterr().err
+
+
+def test_an_in_process_bench_scores_success_and_draws_the_failures(tmp_path: Path,
+                                                                   capsys) -> None:
+    rc = sim_bench.main(["--in-process", "--exact", "--worlds", "1", "--seed", "3",
+                         "--duration", "2", "--fps", "5", "--set", "corridor",
+                         "--configs", "footprint+monitor,truth", "--json",
+                         "--plots", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    doc = json.loads(out.strip().splitlines()[-1])
+    assert doc["set"] == "corridor" and set(doc["configs"]) == {"footprint+monitor", "truth"}
+    for name, row in doc["configs"].items():
+        # 2 s at 0.3 m/s cannot make 3 m: unhurt but no success, and its picture written
+        assert row["collision_free_pct"] == 100.0 and row["success_pct"] == 0.0
+        assert (tmp_path / f"{name}-corridor-3.png").is_file()
+        assert doc["runs"][name][0]["displacement_m"] > 0.1
