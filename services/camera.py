@@ -14,6 +14,7 @@ Liveliness token ``stereonav/<robot>/alive/camera``; status queryable
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import sys
 import threading
@@ -72,6 +73,17 @@ def build_parser() -> argparse.ArgumentParser:
                              "(default: from the source, e.g. the sample's manifest)")
     parser.add_argument("--baseline-m", type=float, metavar="B",
                         help="stereo baseline (metres) for the camera block")
+    mount = parser.add_argument_group(
+        "mounting", "where the camera sits on the robot, for metric perception (the scan): "
+                    "sent in the camera block; each overrides the --calibration file's")
+    mount.add_argument("--height-m", type=float, metavar="H",
+                       help="optical centre above the ground (metres)")
+    mount.add_argument("--pitch-deg", type=float, metavar="P",
+                       help="tilt, positive = looking down (ROS pitch about y-left; default 0)")
+    mount.add_argument("--mount-x-m", type=float, metavar="X",
+                       help="camera position in base_link, forward (metres; default 0)")
+    mount.add_argument("--mount-y-m", type=float, metavar="Y",
+                       help="camera position in base_link, left (metres; default 0)")
     parser.add_argument("--progress", action="store_true",
                         help="progress bar on stderr even when it is not a terminal")
     parser.add_argument("--no-wait", action="store_true",
@@ -104,10 +116,32 @@ def congestion_control(source: Any) -> zenoh.CongestionControl:
     return zenoh.CongestionControl.BLOCK
 
 
-def source_camera(source: Any, args: argparse.Namespace) -> Camera | None:
-    if args.focal_px is not None:
-        return Camera(args.focal_px, args.baseline_m)
-    return getattr(source, "camera", None)
+def mounting(args: argparse.Namespace) -> dict[str, float]:
+    """The rig's mounting for the camera block: the --calibration file's fields, each
+    overridden by its flag (CalibrationError, a one-line usage error, if out of bounds)."""
+    from stereonav.common.media.calibration import check_mounting, read_mounting
+
+    values: dict[str, float] = read_mounting(args.calibration) if args.calibration else {}
+    flags = {name: getattr(args, name) for name in MOUNTING_FLAGS}
+    values.update(check_mounting(flags, "--height-m/--pitch-deg/--mount-x-m/--mount-y-m"))
+    return values
+
+
+#: the mounting flags, named as the camera block's fields
+MOUNTING_FLAGS = ("height_m", "pitch_deg", "mount_x_m", "mount_y_m")
+
+
+def source_camera(source: Any, args: argparse.Namespace,
+                  mount: dict[str, float] | None = None) -> Camera | None:
+    """The camera block: --focal-px/--baseline-m or the source's, with ``mount`` added."""
+    camera = (Camera(args.focal_px, args.baseline_m) if args.focal_px is not None
+              else getattr(source, "camera", None))
+    if camera is not None and mount:
+        camera = dataclasses.replace(camera, **mount)
+    elif camera is None and mount:
+        log.warning("the mounting (%s) is not sent: the camera block needs the focal length "
+                    "and baseline too (--focal-px, --baseline-m)", ", ".join(sorted(mount)))
+    return camera
 
 
 def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: Any,
@@ -156,6 +190,7 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
         log.info("camera publishing %s on %s at %s", source.description, keys.pair_key(robot),
                  pace)
         camera = None
+        mount = mounting(args)
         frames = iter(source)
         # a fixed rate ticks first, then takes the frame (stamps are fresh); recorded stamps
         # are known only once the frame is read
@@ -168,7 +203,7 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
             stamp_ns = time.time_ns()
             counters.on_received(robot)
             if camera is None:
-                camera = source_camera(source, args)
+                camera = source_camera(source, args, mount)
             try:
                 pair = images.pair_from_images(
                     frame.left, frame.right, robot=robot, seq=seq, stamp_ns=stamp_ns,
@@ -218,6 +253,7 @@ def _check_flags(args: argparse.Namespace) -> None:
         raise UsageError(f"--wait-timeout must be >= 0, got {args.wait_timeout:g}")
     RatePacer(args.fps)  # validates --fps
     check_source_globs(args.left_glob, args.right_glob)
+    mounting(args)  # validates the mounting flags and the calibration file's
     if args.check_rectification is not None and not args.check_rectification > 0:
         raise UsageError(f"--check-rectification must be > 0 seconds, got "
                          f"{args.check_rectification:g}")

@@ -26,10 +26,12 @@ MAY_IMPORT: dict[str, set[str]] = {
     "method": set(),
     "wire": set(),
     "ros2": {"wire"},
-    "logic": {"method", "wire"},
+    "perception": {"method", "wire"},
+    "motion": {"wire"},
+    "logic": {"method", "wire", "perception", "motion"},
     "datasets": {"method", "wire"},
-    "media": {"method", "wire", "datasets", "logic"},
-    "sim": {"method", "wire", "logic", "datasets", "media"},
+    "media": {"method", "wire", "datasets", "logic", "perception"},
+    "sim": {"method", "wire", "logic", "datasets", "media", "perception", "motion"},
     "bus": {"wire", "logic", "media", "ros2"},
 }
 AREAS = tuple(MAY_IMPORT)

@@ -16,6 +16,11 @@ The steps, each usable alone:
 4. :func:`write_calibration` writes ``K1 D1 K2 D2 R T R1 R2 P1 P2 Q image_width
    image_height`` (plus the report's numbers) with ``cv2.FileStorage``: one format, the one
    the Rectifier reads.
+
+The file may also carry the rig's mounting on the robot (``height_m``, ``pitch_deg``,
+``mount_x_m``, ``mount_y_m``: the optional fields of the messages' camera block, added by
+hand or by ``write_calibration(..., mounting=)``); :func:`read_mounting` reads them for
+``stereonav camera --calibration``.
 """
 
 from __future__ import annotations
@@ -355,9 +360,66 @@ def drop_views(views: Sequence[tuple[np.ndarray, np.ndarray]], indices: Sequence
     return [v for v, _ in kept], [i for _, i in kept]
 
 
-def write_calibration(path: str | Path, calib: Calibration) -> None:
+#: the mounting fields a calibration file may hold, with their bounds (the camera block's,
+#: docs/messages.md): (lowest, highest, lowest excluded)
+MOUNTING: dict[str, tuple[float, float, bool]] = {
+    "height_m": (0.0, 100.0, True), "pitch_deg": (-90.0, 90.0, False),
+    "mount_x_m": (-100.0, 100.0, False), "mount_y_m": (-100.0, 100.0, False)}
+
+
+def check_mounting(values: dict[str, float | None], where: str) -> dict[str, float]:
+    """The given (not None) mounting values, checked against :data:`MOUNTING`'s bounds;
+    CalibrationError naming ``where`` (a file, or ``--height-m`` ...) otherwise."""
+    out: dict[str, float] = {}
+    for name, value in values.items():
+        if name not in MOUNTING:
+            raise CalibrationError(f"{where}: unknown mounting field {name!r}: use "
+                                   f"{', '.join(MOUNTING)}")
+        if value is None:
+            continue
+        lo, hi, lo_open = MOUNTING[name]
+        if not (math.isfinite(value) and (value > lo if lo_open else value >= lo)
+                and value <= hi):
+            low = f"({lo:g}" if lo_open else f"[{lo:g}"
+            raise CalibrationError(f"{where}: {name} = {value:g} is outside {low}, {hi:g}]")
+        out[name] = float(value)
+    return out
+
+
+def read_mounting(path: str | Path) -> dict[str, float]:
+    """The mounting fields (:data:`MOUNTING`) a calibration file holds, checked (missing
+    ones are left out: none at all gives ``{}``)."""
+    path = Path(path)
+    if not path.is_file():
+        raise CalibrationError(f"no calibration file {path}")
+    try:
+        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except (cv2.error, SystemError) as exc:  # OpenCV wraps parse errors in SystemError
+        reason = str(exc.__cause__ or exc).strip().splitlines()[-1]
+        raise CalibrationError(f"cannot read calibration {path}: {reason}") from None
+    try:
+        if not fs.isOpened():
+            raise CalibrationError(f"cannot read calibration {path} (not a cv2.FileStorage "
+                                   "file)")
+        values: dict[str, float | None] = {}
+        for name in MOUNTING:
+            node = fs.getNode(name)
+            if node.empty():
+                continue
+            if not node.isReal() and not node.isInt():
+                raise CalibrationError(f"{path}: {name} must be a number")
+            values[name] = float(node.real())
+    finally:
+        fs.release()
+    return check_mounting(values, str(path))
+
+
+def write_calibration(path: str | Path, calib: Calibration,
+                      mounting: dict[str, float] | None = None) -> None:
     """Write the calibration file ``camera --calibration`` reads (cv2.FileStorage; YAML
-    for ``.yaml``/``.yml``, XML for ``.xml``, JSON for ``.json``)."""
+    for ``.yaml``/``.yml``, XML for ``.xml``, JSON for ``.json``), with the rig's
+    ``mounting`` (:data:`MOUNTING` fields) when given."""
+    mount = check_mounting(dict(mounting or {}), "mounting")
     path = Path(path)
     if path.suffix.lower() not in (".yaml", ".yml", ".xml", ".json"):
         raise CalibrationError(f"calibration file must end in .yaml, .yml, .xml or .json, "
@@ -380,5 +442,7 @@ def write_calibration(path: str | Path, calib: Calibration) -> None:
         fs.write("views", int(calib.views))
         fs.write("board", f"{calib.board[0]}x{calib.board[1]}")
         fs.write("square_m", float(calib.square_m))
+        for key, number in mount.items():
+            fs.write(key, number)
     finally:
         fs.release()

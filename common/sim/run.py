@@ -40,7 +40,7 @@ from stereonav.common.sim.errors import WorldError
 from stereonav.common.sim.render import StereoFrame, StereoRenderer
 from stereonav.common.sim.robot import move
 from stereonav.common.sim.world import Box, Pose, World
-from stereonav.common.wire.messages import Direction
+from stereonav.common.wire.messages import Camera, Direction
 
 __all__ = ["MODES", "FrameRecord", "InProcessLink", "Link", "RunResult", "SimParams",
            "Summary", "plot_run", "run"]
@@ -353,6 +353,15 @@ def plot_run(world: World, result: RunResult, *, max_side_px: int = 800) -> np.n
     return img
 
 
+def camera_block(world: World) -> Camera:
+    """The camera block of the simulated rig's pairs: focal length, baseline and its
+    mounting (height, pitch; the optical centres sit over the robot's centre, so the
+    offsets in base_link are 0)."""
+    rig = world.camera
+    return Camera(rig.focal_px, rig.baseline_m, height_m=rig.height_m,
+                  pitch_deg=rig.pitch_deg, mount_x_m=0.0, mount_y_m=0.0)
+
+
 def local_decider(robot: str = "sim", *, stereo_params: Any = None, decide_params: Any = None,
                   world: World | None = None) -> Callable[[int, StereoFrame, int], Direction]:
     """The disparity and decide services' logic in this process, message by message (the
@@ -364,8 +373,7 @@ def local_decider(robot: str = "sim", *, stereo_params: Any = None, decide_param
     sp = stereo_params or DEFAULT_STEREO
     dp = decide_params or DecideParams()
     system = dp.system()
-    camera = None if world is None else messages.Camera(world.camera.focal_px,
-                                                        world.camera.baseline_m)
+    camera = None if world is None else camera_block(world)
 
     def decide(seq: int, frame: StereoFrame, stamp_ns: int) -> Direction:
         pair = images.pair_from_images(frame.left, frame.right, robot=robot, seq=seq,

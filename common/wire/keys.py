@@ -6,6 +6,8 @@ Every key is ``stereonav/<robot>/<topic>[/<service>]``:
 - ``stereonav/<robot>/disparity``           disparity maps (disparity -> decide)
 - ``stereonav/<robot>/direction``           decisions (decide -> drive, or the robot)
 - ``stereonav/<robot>/cmd_vel``             velocity commands (drive -> the robot's base)
+- ``stereonav/<robot>/scan``                planar range scans (from disparity maps)
+- ``stereonav/<robot>/odom``                odometry (the robot's pose and velocities)
 - ``stereonav/<robot>/alive/<service>/<instance>``  liveliness token of a running service
   (``<instance>``: its Zenoh session id, so two processes never share a token key)
 - ``stereonav/<robot>/status/<service>``    queryable answering the service's JSON status
@@ -30,9 +32,11 @@ PAIR = "pair"
 DISPARITY = "disparity"
 DIRECTION = "direction"
 CMD_VEL = "cmd_vel"
+SCAN = "scan"
+ODOM = "odom"
 ALIVE = "alive"
 STATUS = "status"
-TOPICS = (PAIR, DISPARITY, DIRECTION, CMD_VEL)
+TOPICS = (PAIR, DISPARITY, DIRECTION, CMD_VEL, SCAN, ODOM)
 
 _ID = re.compile(rf"[A-Za-z0-9_-]{{1,{MAX_ID_LENGTH}}}")
 
@@ -64,7 +68,7 @@ def validate_service(service: str, allow_wildcard: bool = False) -> str:
 
 def topic_key(robot: str, topic: str) -> str:
     """``stereonav/<robot>/<topic>`` for a data topic (``pair``, ``disparity``,
-    ``direction``, ``cmd_vel``); ``robot`` may be ``*`` (subscribers)."""
+    ``direction``, ``cmd_vel``, ``scan``, ``odom``); ``robot`` may be ``*`` (subscribers)."""
     if topic not in TOPICS:
         raise KeyExprError(f"unknown topic {topic!r}: use one of {', '.join(TOPICS)}")
     return f"{PREFIX}/{validate_robot(robot, allow_wildcard=True)}/{topic}"
@@ -88,6 +92,16 @@ def direction_key(robot: str) -> str:
 def cmd_vel_key(robot: str) -> str:
     """``stereonav/<robot>/cmd_vel``; ``robot`` may be ``*`` (subscribers)."""
     return topic_key(robot, CMD_VEL)
+
+
+def scan_key(robot: str) -> str:
+    """``stereonav/<robot>/scan``; ``robot`` may be ``*`` (subscribers)."""
+    return topic_key(robot, SCAN)
+
+
+def odom_key(robot: str) -> str:
+    """``stereonav/<robot>/odom``; ``robot`` may be ``*`` (subscribers)."""
+    return topic_key(robot, ODOM)
 
 
 def alive_key(robot: str, service: str, instance: str | None = None) -> str:
@@ -144,8 +158,8 @@ def robot_of(key: str, allow_wildcard: bool = False) -> str:
 
 
 def topic_of(key: str) -> str:
-    """``pair``, ``disparity``, ``direction``, ``cmd_vel``, ``alive`` or ``status``
-    (ValueError if not ours)."""
+    """``pair``, ``disparity``, ``direction``, ``cmd_vel``, ``scan``, ``odom``, ``alive`` or
+    ``status`` (ValueError if not ours)."""
     return _parts(key)[2]
 
 

@@ -1,4 +1,5 @@
-"""stereonav bus messages: Pair, Disparity, Direction, CmdVel as versioned msgpack maps.
+"""stereonav bus messages: Pair, Disparity, Direction, CmdVel, Scan, Odometry as versioned
+msgpack maps.
 
 The wire format is specified for every language in docs/messages.md; this module is the
 Python implementation. Each message is one msgpack map with string keys, always carrying
@@ -34,9 +35,11 @@ PAIR = "pair"
 DISPARITY = "disparity"
 DIRECTION = "direction"
 CMD_VEL = "cmd_vel"
-KINDS = (PAIR, DISPARITY, DIRECTION, CMD_VEL)
+SCAN = "scan"
+ODOM = "odom"
+KINDS = (PAIR, DISPARITY, DIRECTION, CMD_VEL, SCAN, ODOM)
 _SCHEMA_TYPES = {PAIR: "Pair", DISPARITY: "Disparity", DIRECTION: "Direction",
-                 CMD_VEL: "CmdVel"}
+                 CMD_VEL: "CmdVel", SCAN: "Scan", ODOM: "Odometry"}
 
 #: Pair encodings: raw 8-bit gray, raw 8-bit BGR (interleaved), or compressed file bytes.
 ENCODINGS = ("mono8", "bgr8", "png", "jpeg")
@@ -62,6 +65,21 @@ CMD_VEL_PAYLOAD_LIMIT = 64 * 1024
 #: largest |linear_x_mps| / |angular_z_radps| a CmdVel may carry (a sanity bound, not a limit
 #: of any robot: the drive service's own limits are far below)
 MAX_CMD_VEL = 100.0
+#: Scan: at most this many rays (one per image column of the largest image)
+MAX_RANGES = 4096
+SCAN_PAYLOAD_LIMIT = 4 * MAX_RANGES + PAYLOAD_SLACK
+ODOM_PAYLOAD_LIMIT = 64 * 1024
+#: largest range_max_m of a Scan, and |x_m|, |y_m| of an Odometry (sanity bounds, metres)
+MAX_RANGE_M = 1000.0
+MAX_POSITION_M = 1.0e7
+#: longest Scan ``frame_id`` / Odometry ``source``
+MAX_LABEL_LENGTH = 64
+#: the frame of every Scan stereonav publishes (docs/messages.md, docs/ros2.md)
+SCAN_FRAME = "stereonav_scan"
+#: the camera block's mounting bounds: height (m), pitch (degrees), offsets (m)
+MAX_MOUNT_HEIGHT_M = 100.0
+MAX_MOUNT_OFFSET_M = 100.0
+MAX_PITCH_DEG = 90.0
 
 #: Every ``MessageError.reason`` (stable: services count rejections under these keys).
 REASONS = (
@@ -80,10 +98,24 @@ REASONS = (
 
 @dataclass(frozen=True)
 class Camera:
-    """Calibration passed along with the images: focal length (pixels) and baseline (metres)."""
+    """Calibration passed along with the images: focal length (pixels) and baseline (metres),
+    and optionally the rig's mounting on the robot: ``height_m`` (optical centre above the
+    ground), ``pitch_deg`` (positive = looking down: ROS pitch about y-left),
+    ``mount_x_m``/``mount_y_m`` (the camera's position in ``base_link``: x forward, y left).
+    None = not given (older publishers send only focal length and baseline)."""
 
     focal_px: float
     baseline_m: float
+    height_m: float | None = None
+    pitch_deg: float | None = None
+    mount_x_m: float | None = None
+    mount_y_m: float | None = None
+
+    @property
+    def mounted(self) -> bool:
+        """True when the height is known (pitch and offsets default to 0): enough to find
+        the ground plane."""
+        return self.height_m is not None
 
 
 @dataclass(frozen=True)
@@ -146,9 +178,59 @@ class CmdVel:
     reason: str = ""
 
 
-Message = Pair | Disparity | Direction | CmdVel
+@dataclass(frozen=True, eq=False)
+class Scan:
+    """A planar range scan from one disparity map (the semantics of sensor_msgs/LaserScan):
+    ray ``i`` points at ``angle_min_rad + i * angle_increment_rad`` (counter-clockwise, REP
+    103: index 0 is the rightmost ray), ``ranges_m[i]`` is the horizontal range of the
+    nearest obstacle on it, ``+inf`` seen free to ``range_max_m``, NaN unknown. ``seq`` and
+    ``stamp_ns`` are the map's (the pair's capture time). ``ranges_m`` is a float32 array
+    (read-only, a view of the payload, when decoded)."""
+
+    robot: str
+    seq: int
+    stamp_ns: int
+    angle_min_rad: float
+    angle_increment_rad: float
+    range_min_m: float
+    range_max_m: float
+    ranges_m: np.ndarray
+    frame_id: str = SCAN_FRAME
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Scan):
+            return NotImplemented
+        return (self.robot, self.seq, self.stamp_ns, self.angle_min_rad,
+                self.angle_increment_rad, self.range_min_m, self.range_max_m,
+                self.frame_id) == (other.robot, other.seq, other.stamp_ns,
+                                   other.angle_min_rad, other.angle_increment_rad,
+                                   other.range_min_m, other.range_max_m, other.frame_id) \
+            and np.array_equal(self.ranges_m, other.ranges_m, equal_nan=True)
+
+    __hash__ = None  # type: ignore[assignment]
+
+
+@dataclass(frozen=True)
+class Odometry:
+    """The robot's pose in its odometry frame (x forward at the start, y left, yaw
+    counter-clockwise, REP 103) and its velocities, at ``stamp_ns``; ``seq`` counts the
+    publisher's messages; ``source`` says who integrated it (``sim``, ``drive``,
+    ``ros2`` ...)."""
+
+    robot: str
+    seq: int
+    stamp_ns: int
+    x_m: float
+    y_m: float
+    yaw_rad: float
+    linear_mps: float
+    angular_radps: float
+    source: str = ""
+
+
+Message = Pair | Disparity | Direction | CmdVel | Scan | Odometry
 _CLASSES: dict[str, type] = {PAIR: Pair, DISPARITY: Disparity, DIRECTION: Direction,
-                             CMD_VEL: CmdVel}
+                             CMD_VEL: CmdVel, SCAN: Scan, ODOM: Odometry}
 
 
 # --------------------------------------------------------------------------- names
@@ -170,7 +252,8 @@ def encoding_string(kind: str) -> str:
 
 
 def kind_of(msg: Message) -> str:
-    """``"pair"``, ``"disparity"``, ``"direction"`` or ``"cmd_vel"`` for a message object."""
+    """``"pair"``, ``"disparity"``, ``"direction"``, ``"cmd_vel"``, ``"scan"`` or ``"odom"``
+    for a message object."""
     for kind, cls in _CLASSES.items():
         if isinstance(msg, cls):
             return kind
@@ -292,6 +375,13 @@ def _camera(m: Mapping[Any, Any]) -> Camera | None:
         return Camera(
             focal_px=_float(cam, "focal_px", 0.0, lo_open=True),  # type: ignore[arg-type]
             baseline_m=_float(cam, "baseline_m", 0.0, lo_open=True),  # type: ignore[arg-type]
+            height_m=_float(cam, "height_m", 0.0, MAX_MOUNT_HEIGHT_M, required=False,
+                            lo_open=True),
+            pitch_deg=_float(cam, "pitch_deg", -MAX_PITCH_DEG, MAX_PITCH_DEG, required=False),
+            mount_x_m=_float(cam, "mount_x_m", -MAX_MOUNT_OFFSET_M, MAX_MOUNT_OFFSET_M,
+                             required=False),
+            mount_y_m=_float(cam, "mount_y_m", -MAX_MOUNT_OFFSET_M, MAX_MOUNT_OFFSET_M,
+                             required=False),
         )
     except MessageError as exc:
         raise _fail(exc.reason, f"camera: {exc.detail}") from None
@@ -419,7 +509,9 @@ def _unpack(payload: Any, kind: str, limit: int) -> dict[Any, Any]:
 #: per kind: field name -> None (a value) or the field names of a nested map (``_ANY``:
 #: keep every entry, as in ``timings_ms``); fields not listed are passed over unread
 _ANY = frozenset({"*"})
-_CAMERA = frozenset({"focal_px", "baseline_m"})
+#: the camera block's fields, in the order stereonav writes them
+CAMERA_FIELDS = ("focal_px", "baseline_m", "height_m", "pitch_deg", "mount_x_m", "mount_y_m")
+_CAMERA = frozenset(CAMERA_FIELDS)
 _HEADER: dict[str, frozenset[str] | None] = {"v": None, "robot": None, "seq": None,
                                              "stamp_ns": None}
 _FIELDS: dict[str, dict[str, frozenset[str] | None]] = {
@@ -432,6 +524,10 @@ _FIELDS: dict[str, dict[str, frozenset[str] | None]] = {
                 "latency_ms": None, "stale": None, "reason": None},
     CMD_VEL: {**_HEADER, "linear_x_mps": None, "angular_z_radps": None, "stale": None,
               "reason": None},
+    SCAN: {**_HEADER, "angle_min_rad": None, "angle_increment_rad": None,
+           "range_min_m": None, "range_max_m": None, "ranges_m": None, "frame_id": None},
+    ODOM: {**_HEADER, "x_m": None, "y_m": None, "yaw_rad": None, "linear_mps": None,
+           "angular_radps": None, "source": None},
 }
 
 # msgpack type bytes: total size of fixed-size values, and (length bytes, extra bytes) of
@@ -571,7 +667,7 @@ def _read_map(view: memoryview, at: int,
 
 
 #: fields whose msgpack bin is kept as a view of the payload (the images and the map)
-_IMAGE_FIELDS = frozenset({"left", "right", "data"})
+_IMAGE_FIELDS = frozenset({"left", "right", "data", "ranges_m"})
 
 
 _MSGPACK_ERRORS = {
@@ -606,8 +702,12 @@ def _camera_map(camera: Camera | None) -> dict[str, float] | None:
         return None
     if not isinstance(camera, Camera):
         raise _fail("bad_field", f"camera must be a Camera, got {type(camera).__name__}")
-    return {"focal_px": _number(camera.focal_px, "focal_px"),
-            "baseline_m": _number(camera.baseline_m, "baseline_m")}
+    out = {}
+    for name in CAMERA_FIELDS:       # optional mounting fields are omitted when not given
+        value = getattr(camera, name)
+        if value is not None:
+            out[name] = _number(value, name)
+    return out
 
 
 # --------------------------------------------------------------------------- Pair
@@ -847,6 +947,124 @@ def decode_cmd_vel(payload: Any, *, max_payload: int = CMD_VEL_PAYLOAD_LIMIT) ->
     return _parse_cmd_vel(_unpack(payload, CMD_VEL, max_payload))
 
 
+# --------------------------------------------------------------------------- Scan
+
+def _ranges(value: Any, range_min: float, range_max: float) -> np.ndarray:
+    """The float32 array of a ``ranges_m`` bin (little-endian IEEE 754), checked: 1 to
+    :data:`MAX_RANGES` values, each NaN, +inf or within [range_min, range_max]."""
+    n = memoryview(value).nbytes
+    if n % 4:
+        raise _fail("size_mismatch", f"ranges_m has {n} bytes, not a whole number of "
+                                     "float32 values")
+    if not 0 < n // 4 <= MAX_RANGES:
+        raise _fail("bad_field", f"ranges_m has {n // 4} values: 1 to {MAX_RANGES} allowed")
+    ranges = np.frombuffer(value, "<f4")
+    finite = np.isfinite(ranges)
+    bad = ~(np.isnan(ranges) | np.isposinf(ranges)
+            | (finite & (ranges >= np.float32(range_min)) & (ranges <= np.float32(range_max))))
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise _fail("bad_field", f"ranges_m[{i}] = {float(ranges[i])} is neither NaN, +inf "
+                                 f"nor within range_min_m..range_max_m ({range_min}..{range_max})")
+    return ranges
+
+
+def _parse_scan(m: Any) -> Scan:
+    robot, seq, stamp_ns = _header(m, SCAN)
+    angle_min = _float(m, "angle_min_rad", -math.pi, math.pi)
+    increment = _float(m, "angle_increment_rad", 0.0, 2.0 * math.pi, lo_open=True)
+    range_min = _float(m, "range_min_m", 0.0, MAX_RANGE_M)
+    range_max = _float(m, "range_max_m", 0.0, MAX_RANGE_M, lo_open=True)
+    data = _bytes(m, "ranges_m")
+    frame_id = _str(m, "frame_id", required=False, max_length=MAX_LABEL_LENGTH)
+    if not range_max > range_min:  # type: ignore[operator]
+        raise _fail("bad_field", f"range_max_m = {range_max} is not above range_min_m = "
+                                 f"{range_min}")
+    ranges = _ranges(data, range_min, range_max)  # type: ignore[arg-type]
+    last = angle_min + (ranges.size - 1) * increment  # type: ignore[operator]
+    if last > math.pi + 1e-6:
+        raise _fail("bad_field", f"the last ray's angle {last:.6f} rad is beyond pi "
+                                 f"({ranges.size} rays from {angle_min} by {increment})")
+    return Scan(robot=robot, seq=seq, stamp_ns=stamp_ns, angle_min_rad=angle_min,  # type: ignore[arg-type]
+                angle_increment_rad=increment, range_min_m=range_min,  # type: ignore[arg-type]
+                range_max_m=range_max, ranges_m=ranges,  # type: ignore[arg-type]
+                frame_id=SCAN_FRAME if frame_id is None else frame_id)
+
+
+def _scan_map(s: Scan) -> dict[str, Any]:
+    if not isinstance(s, Scan):
+        raise TypeError(f"encode_scan needs a Scan, got {type(s).__name__}")
+    ranges = np.asarray(s.ranges_m)
+    if ranges.ndim != 1 or ranges.dtype.kind != "f":
+        raise _fail("bad_field", f"ranges_m must be a 1-D float array, got {ranges.dtype} "
+                                 f"of shape {ranges.shape}")
+    return {
+        "v": VERSION, "robot": s.robot, "seq": _index(s.seq, "seq"),
+        "stamp_ns": _index(s.stamp_ns, "stamp_ns"),
+        "angle_min_rad": _number(s.angle_min_rad, "angle_min_rad"),
+        "angle_increment_rad": _number(s.angle_increment_rad, "angle_increment_rad"),
+        "range_min_m": _number(s.range_min_m, "range_min_m"),
+        "range_max_m": _number(s.range_max_m, "range_max_m"),
+        "ranges_m": ranges.astype("<f4").tobytes(),
+        "frame_id": s.frame_id,
+    }
+
+
+def encode_scan(s: Scan) -> bytes:
+    """The msgpack payload of a Scan (validated like ``decode_scan``)."""
+    m = _scan_map(s)
+    _parse_scan(m)
+    return _pack(m)
+
+
+def decode_scan(payload: Any, *, max_payload: int = SCAN_PAYLOAD_LIMIT) -> Scan:
+    """Validate and decode a Scan payload; MessageError if bad."""
+    return _parse_scan(_unpack(payload, SCAN, max_payload))
+
+
+# --------------------------------------------------------------------------- Odometry
+
+def _parse_odom(m: Any) -> Odometry:
+    robot, seq, stamp_ns = _header(m, ODOM)
+    x = _float(m, "x_m", -MAX_POSITION_M, MAX_POSITION_M)
+    y = _float(m, "y_m", -MAX_POSITION_M, MAX_POSITION_M)
+    yaw = _float(m, "yaw_rad", -math.pi, math.pi)
+    linear = _float(m, "linear_mps", -MAX_CMD_VEL, MAX_CMD_VEL)
+    angular = _float(m, "angular_radps", -MAX_CMD_VEL, MAX_CMD_VEL)
+    source = _str(m, "source", required=False, max_length=MAX_LABEL_LENGTH) or ""
+    return Odometry(robot=robot, seq=seq, stamp_ns=stamp_ns, x_m=x, y_m=y,  # type: ignore[arg-type]
+                    yaw_rad=yaw, linear_mps=linear, angular_radps=angular,  # type: ignore[arg-type]
+                    source=source)
+
+
+def _odom_map(o: Odometry) -> dict[str, Any]:
+    if not isinstance(o, Odometry):
+        raise TypeError(f"encode_odom needs an Odometry, got {type(o).__name__}")
+    m: dict[str, Any] = {
+        "v": VERSION, "robot": o.robot, "seq": _index(o.seq, "seq"),
+        "stamp_ns": _index(o.stamp_ns, "stamp_ns"),
+        "x_m": _number(o.x_m, "x_m"), "y_m": _number(o.y_m, "y_m"),
+        "yaw_rad": _number(o.yaw_rad, "yaw_rad"),
+        "linear_mps": _number(o.linear_mps, "linear_mps"),
+        "angular_radps": _number(o.angular_radps, "angular_radps"),
+    }
+    if o.source:
+        m["source"] = o.source
+    return m
+
+
+def encode_odom(o: Odometry) -> bytes:
+    """The msgpack payload of an Odometry (validated like ``decode_odom``)."""
+    m = _odom_map(o)
+    _parse_odom(m)
+    return _pack(m)
+
+
+def decode_odom(payload: Any, *, max_payload: int = ODOM_PAYLOAD_LIMIT) -> Odometry:
+    """Validate and decode an Odometry payload; MessageError if bad."""
+    return _parse_odom(_unpack(payload, ODOM, max_payload))
+
+
 # --------------------------------------------------------------------------- generic
 
 def encode(msg: Message) -> bytes:
@@ -858,13 +1076,17 @@ def encode(msg: Message) -> bytes:
         return encode_disparity(msg)  # type: ignore[arg-type]
     if kind == CMD_VEL:
         return encode_cmd_vel(msg)  # type: ignore[arg-type]
+    if kind == SCAN:
+        return encode_scan(msg)  # type: ignore[arg-type]
+    if kind == ODOM:
+        return encode_odom(msg)  # type: ignore[arg-type]
     return encode_direction(msg)  # type: ignore[arg-type]
 
 
 def decode(kind: str, payload: Any, *, max_width: int = MAX_WIDTH,
            max_height: int = MAX_HEIGHT) -> Message:
     """Decode a payload of the given kind (``pair``, ``disparity``, ``direction``,
-    ``cmd_vel``)."""
+    ``cmd_vel``, ``scan``, ``odom``)."""
     _check_kind(kind)
     if kind == PAIR:
         return decode_pair(payload, max_width=max_width, max_height=max_height)
@@ -872,6 +1094,10 @@ def decode(kind: str, payload: Any, *, max_width: int = MAX_WIDTH,
         return decode_disparity(payload, max_width=max_width, max_height=max_height)
     if kind == CMD_VEL:
         return decode_cmd_vel(payload)
+    if kind == SCAN:
+        return decode_scan(payload)
+    if kind == ODOM:
+        return decode_odom(payload)
     return decode_direction(payload)
 
 
@@ -879,7 +1105,7 @@ def decode_for_key(key: str, payload: Any, *, max_width: int = MAX_WIDTH,
                    max_height: int = MAX_HEIGHT) -> Message:
     """Decode a payload received on a stereonav key (the key's topic says the kind).
 
-    ValueError if the key is not a pair/disparity/direction/cmd_vel key; MessageError if the payload
+    ValueError if the key carries no messages (alive, status); MessageError if the payload
     is bad.
     """
     topic = keys.topic_of(key)
@@ -901,6 +1127,12 @@ def to_jsonable(msg: Message) -> dict[str, Any]:
         blobs = ("data",)
     elif kind == CMD_VEL:
         m = _cmd_vel_map(msg)  # type: ignore[arg-type]
+        blobs = ()
+    elif kind == SCAN:
+        m = _scan_map(msg)  # type: ignore[arg-type]
+        blobs = ("ranges_m",)
+    elif kind == ODOM:
+        m = _odom_map(msg)  # type: ignore[arg-type]
         blobs = ()
     else:
         m = _direction_map(msg)  # type: ignore[arg-type]

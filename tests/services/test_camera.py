@@ -37,6 +37,8 @@ def _run(*argv: str) -> subprocess.CompletedProcess[str]:
     (["--source", "sample", "--left-glob", "*_L.png", "--right-glob", "*_R.png"],
      "apply to a folder source only"),
     (["--source", "sample", "--check-rectification", "0"], "--check-rectification must be > 0"),
+    (["--source", "sample", "--height-m", "-0.5"], "height_m = -0.5 is outside (0, 100]"),
+    (["--source", "sample", "--pitch-deg", "120"], "pitch_deg = 120 is outside [-90, 90]"),
 ])
 def test_bad_input_is_exit_2_with_one_clear_line(argv, words):
     out = _run(*argv)
@@ -92,7 +94,8 @@ def test_loop_keeps_counting_and_sigterm_is_a_clean_exit(cluster):
     pairs = cluster.collect(keys.pair_key(ROBOT), messages.decode_pair)
     cam = cluster.start("camera", "--source", "sample", "--count", "3", "--loop", "--fps",
                         "50", "--robot", ROBOT, "--encoding", "jpeg", "--jpeg-quality", "80",
-                        "--focal-px", "300", "--baseline-m", "0.1")
+                        "--focal-px", "300", "--baseline-m", "0.1", "--height-m", "0.45",
+                        "--pitch-deg", "7.5")
     assert pairs.wait_for(lambda v: len(v) >= 8, 30), cluster.logs()
     status = cluster.status(ROBOT, "camera")
     assert status["processed"] >= 8 and status["params"]["encoding"] == "jpeg"
@@ -103,7 +106,7 @@ def test_loop_keeps_counting_and_sigterm_is_a_clean_exit(cluster):
     got = pairs.values()
     assert [p.seq for p in got] == list(range(len(got)))
     assert all(p.encoding == "jpeg" for p in got)
-    assert got[0].camera == messages.Camera(300.0, 0.1)
+    assert got[0].camera == messages.Camera(300.0, 0.1, height_m=0.45, pitch_deg=7.5)
     left0, _ = images.pair_images(got[0])
     left3, _ = images.pair_images(got[3])
     assert np.abs(left0.astype(int) - left3.astype(int)).mean() < 1.0, "frame 0 again"
@@ -228,3 +231,29 @@ def test_check_rectification_is_logged_and_in_the_status(cluster):
     assert check["verdict"] == "good", cluster.logs()
     assert check["p95_px"] < 0.5 and check["matches"] > 100
     assert "rectification: good: vertical disparity median" in cam.log()
+
+
+def _args(*argv: str):
+    return camera.build_parser().parse_args(["--source", "sample", *argv])
+
+
+def test_mounting_comes_from_the_calibration_file_and_the_flags_override_it(tmp_path):
+    path = tmp_path / "calib.yaml"
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    fs.write("height_m", 0.55)
+    fs.write("pitch_deg", 12.0)
+    fs.write("mount_x_m", 0.2)
+    fs.release()
+    source = types.SimpleNamespace(camera=messages.Camera(277.0, 0.12))
+    args = _args("--calibration", str(path), "--pitch-deg", "5")
+    cam = camera.source_camera(source, args, camera.mounting(args))
+    assert cam == messages.Camera(277.0, 0.12, height_m=0.55, pitch_deg=5.0, mount_x_m=0.2)
+    # no mounting anywhere: the camera block stays as the source gives it
+    args = _args()
+    assert camera.source_camera(source, args, camera.mounting(args)) == source.camera
+
+
+def test_mounting_without_focal_length_is_not_sent(caplog):
+    args = _args("--height-m", "0.5")
+    got = camera.source_camera(types.SimpleNamespace(camera=None), args, camera.mounting(args))
+    assert got is None and "needs the focal length" in caplog.text

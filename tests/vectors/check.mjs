@@ -126,7 +126,8 @@ for (const name of names) {
     compare(doc.get("message"), decoded, "", errors);
     // the documented header of every stereonav message
     const kind = doc.get("kind");
-    const schema = { pair: "Pair", disparity: "Disparity", direction: "Direction", cmd_vel: "CmdVel" }[kind];
+    const schema = { pair: "Pair", disparity: "Disparity", direction: "Direction", cmd_vel: "CmdVel",
+                     scan: "Scan", odom: "Odometry" }[kind];
     if (!schema) errors.push(`unknown kind ${kind}`);
     const enc = doc.get("zenoh_encoding");
     if (doc.get("accept") === true && enc !== `application/msgpack;stereonav.${schema}.v1`) {

@@ -19,11 +19,14 @@ from __future__ import annotations
 
 import base64
 import json
+import math
+import struct
 import sys
 from pathlib import Path
 from typing import Any
 
 import msgpack
+import numpy as np
 
 from stereonav.common.wire import keys, messages
 
@@ -144,6 +147,50 @@ def vectors() -> list[dict[str, Any]]:
          "inputs": {"left_pct": 0.0, "center_pct": 0.0, "right_pct": 0.0},
          "latency_ms": 30.0, "stale": False, "reason": ""},
         reject="bad_version")
+
+    mounted = {**CAMERA, "height_m": 0.6, "pitch_deg": 10.0, "mount_x_m": 0.15,
+               "mount_y_m": 0.0}
+    add("disparity_mounted", "disparity",
+        "6x4 disparity map whose camera block carries the rig's mounting (height_m, "
+        "pitch_deg looking down, mount_x_m, mount_y_m in base_link): optional fields a "
+        "receiver that predates them ignores",
+        {"v": 1, "robot": "robot1", "seq": 1235, "stamp_ns": STAMP, "width": 6, "height": 4,
+         "max_disparity": 64, "data": data, "timings_ms": dict(timings),
+         "camera": dict(mounted)},
+        messages.Disparity(robot="robot1", seq=1235, stamp_ns=STAMP, width=6, height=4,
+                           max_disparity=64, data=data, timings_ms=dict(timings),
+                           camera=messages.Camera(**mounted)))
+
+    # 7 rays from -0.5 rad (rightmost) by 1/6 rad: an obstacle at 1.25 m, free (+inf),
+    # unknown (NaN, the quiet NaN 0x7fc00000), range_min and range_max themselves
+    ranges = [1.25, math.inf, math.inf, math.nan, 0.25, 3.0, 2.5]
+    ranges_bytes = struct.pack("<7f", *ranges)
+    add("scan", "scan",
+        "a 7-ray scan (little-endian float32 ranges_m): an obstacle, +inf seen free, NaN "
+        "unknown, values at range_min_m and range_max_m",
+        {"v": 1, "robot": "robot1", "seq": 1234, "stamp_ns": STAMP, "angle_min_rad": -0.5,
+         "angle_increment_rad": 1 / 6, "range_min_m": 0.25, "range_max_m": 3.0,
+         "ranges_m": ranges_bytes, "frame_id": "stereonav_scan"},
+        messages.Scan(robot="robot1", seq=1234, stamp_ns=STAMP, angle_min_rad=-0.5,
+                      angle_increment_rad=1 / 6, range_min_m=0.25, range_max_m=3.0,
+                      ranges_m=np.array(ranges, np.float32)))
+
+    add("odom", "odom",
+        "odometry integrated by drive from its commands: pose, yaw counter-clockwise, "
+        "velocities",
+        {"v": 1, "robot": "robot1", "seq": 77, "stamp_ns": STAMP, "x_m": 1.5, "y_m": -0.25,
+         "yaw_rad": 0.375, "linear_mps": 0.3, "angular_radps": -0.125, "source": "drive"},
+        messages.Odometry(robot="robot1", seq=77, stamp_ns=STAMP, x_m=1.5, y_m=-0.25,
+                          yaw_rad=0.375, linear_mps=0.3, angular_radps=-0.125,
+                          source="drive"))
+
+    add("reject_scan_beyond_range_max", "scan",
+        "a range above range_max_m is no LaserScan value (+inf says nothing seen): "
+        "rejected (reason bad_field)",
+        {"v": 1, "robot": "robot1", "seq": 1, "stamp_ns": STAMP, "angle_min_rad": -0.5,
+         "angle_increment_rad": 0.5, "range_min_m": 0.25, "range_max_m": 3.0,
+         "ranges_m": struct.pack("<3f", 1.0, 3.5, 2.0)},
+        reject="bad_field")
 
     add("reject_size_mismatch", "pair",
         "mono8 4x3 needs 12 bytes per image, these have 11 (reason size_mismatch)",

@@ -66,9 +66,10 @@ def test_written_file_rectifies_a_new_view(result: cal.Calibration, renderer: cb
     """The file, read by the camera's Rectifier, rectifies a pose never calibrated on: the
     same corner lands on the same row in both images (and did not before)."""
     path = tmp_path / "calib.yaml"
-    cal.write_calibration(path, result)
+    cal.write_calibration(path, result, mounting={"height_m": 0.5, "pitch_deg": 4.0})
     rect = Rectifier(path)
     assert rect.size == RIG.size
+    assert cal.read_mounting(path) == {"height_m": 0.5, "pitch_deg": 4.0}
     pose = cb.pose_at(RIG, BOARD, 300, 260, 0.8, (12.0, -20.0, 6.0))
     left, right = renderer.render(pose, 1.0, np.random.default_rng(9))
     raw_l, raw_r = cal.find_board(left, SPEC), cal.find_board(right, SPEC)
@@ -163,3 +164,22 @@ def test_write_refuses_unknown_suffix_and_missing_folder(result: cal.Calibration
         cal.write_calibration(tmp_path / "calib.txt", result)
     with pytest.raises(cal.CalibrationError, match="no folder"):
         cal.write_calibration(tmp_path / "nope" / "calib.yaml", result)
+
+
+def test_the_mounting_is_read_from_the_calibration_file_and_checked(tmp_path):
+    from stereonav.common.media.calibration import read_mounting
+
+    path = tmp_path / "rig.yaml"
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    fs.write("focal_px", 277.0)
+    fs.write("height_m", 0.6)
+    fs.write("pitch_deg", 10)            # an integer node is a number too
+    fs.release()
+    assert read_mounting(path) == {"height_m": 0.6, "pitch_deg": 10.0}
+    fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_WRITE)
+    fs.write("height_m", -2.0)
+    fs.release()
+    with pytest.raises(cal.CalibrationError, match="height_m = -2 is outside"):
+        read_mounting(path)
+    with pytest.raises(cal.CalibrationError, match="no calibration file"):
+        read_mounting(tmp_path / "missing.yaml")

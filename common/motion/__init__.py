@@ -1,0 +1,1 @@
+"""How the robot moves: planar poses, the exact unicycle arc, odometry from velocities."""

@@ -1,0 +1,365 @@
+"""A planar range scan from one disparity map: the nearest obstacle per direction, in metres.
+
+What a LaserScan from a stereo camera should say, as depthimage_to_laserscan makes one from
+a depth image, with the ground taken out and unknown kept apart from free:
+
+1. Every pixel with a usable disparity (``d >= 1``; ``d = 0`` is the method's "nothing
+   matched", sky or a blank wall; the left band ``x < d``, whose match would lie outside
+   the right image; the pixels of an optional ``unknown`` mask, e.g. the left-right check
+   of :func:`stereonav.common.method.confidence.unknown_mask`) becomes a point: depth
+   ``Z = f B / d``, then through the rig's mounting (``height_m``, ``pitch_deg`` of the
+   camera block) its height above the ground plane and its horizontal range and bearing
+   from the camera's ground point (REP 103: x forward, y left, angles counter-clockwise).
+2. A point more than ``min_height_m`` above the ground and at most ``max_height_m`` up,
+   at a horizontal range within ``range_min_m .. range_max_m`` (depthimage_to_laserscan's
+   ``use_point`` range check), is an **obstacle** point of the ray its bearing falls in.
+3. A ray's range is that of its ``min_support``-th nearest obstacle point (one stray pixel
+   cannot stop the robot; ``min_support`` agreeing pixels can), averaged with the points
+   up to one pixel of disparity farther (integer disparities make the nearest alone up to
+   half a pixel short wherever the true disparity varies along the ray).
+4. A ray with no supported obstacle is ``+inf`` (REP 117: nothing within ``range_max_m``)
+   only when at least ``min_support`` confident points show free space reaching
+   ``free_reach_m`` or farther: the ground seen within the margin, or anything beyond
+   ``range_max_m``. Otherwise it is **NaN**: unknown, not free. A blank map, an untextured
+   wall (the method matches nothing there) or a map of unmatched pixels is all NaN.
+
+Rays are uniform in angle between the bearings of the outermost columns at the principal
+point's row (index 0 = ``angle_min_rad`` = the rightmost ray); by default there are as
+many as the image's columns are wide at its centre (``focal_px`` times the field of view:
+one column per ray there, a little more than one towards the edges), so no ray falls
+between columns. The principal point is the image centre, ``((W-1)/2, (H-1)/2)`` (a
+rectified pair, as the simulator renders it).
+
+Vectorised numpy: the per-pixel geometry (depth factor of each row, range factor and ray
+of each pixel) is computed once per image size and camera; each map costs a depth look-up,
+a few comparisons, and a histogram of obstacle ranges per ray (log-spaced cells of
+:data:`RANGE_STEP` relative width, the value reported at the cell's geometric centre: an
+error of at most ``RANGE_STEP / 2``, far below what one pixel of disparity means).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any
+
+import numpy as np
+
+from stereonav.common.perception.errors import ScanError
+from stereonav.common.wire import messages
+from stereonav.common.wire.images import disparity_array
+
+__all__ = ["RANGE_STEP", "Scan", "ScanParams", "describe", "scan_from_disparity",
+           "scan_from_pair", "scan_message"]
+
+#: relative width of the range cells (0.4 %: the scan's quantisation, +-0.2 %)
+RANGE_STEP = 0.004
+
+
+@dataclass(frozen=True)
+class ScanParams:
+    """How a disparity map becomes a scan (units in the names).
+
+    ``min_height_m``: margin above the ground plane; lower points are ground (free).
+    ``max_height_m``: higher points are overhead, not obstacles (a robot passes under).
+    ``range_min_m``, ``range_max_m``: horizontal ranges outside are not obstacles (as a
+    LaserScan's limits). ``min_support``: obstacle pixels a ray needs (its range is the
+    ``min_support``-th nearest), and free pixels it needs to be ``+inf``.
+    ``free_reach_m``: how far free evidence must reach for ``+inf`` (default three quarters
+    of ``range_max_m``). ``bins``: number of rays (None: one per image column at the
+    centre). ``left_right_tolerance_px``: the left-right check's tolerance when a scan is
+    made from a pair (:func:`stereonav.common.method.confidence.unknown_mask`).
+    ``ground_tolerance_px``: a point below the camera is an obstacle only if it is above
+    the margin even with its disparity this much smaller (farther): the method's 19 x 19
+    window overestimates the ground's disparity by a pixel or more where it changes fast.
+    """
+
+    min_height_m: float = 0.10
+    max_height_m: float = 2.0
+    range_min_m: float = 0.2
+    range_max_m: float = 3.0
+    min_support: int = 6
+    free_reach_m: float | None = None
+    bins: int | None = None
+    left_right_tolerance_px: int = 1
+    ground_tolerance_px: float = 1.0
+
+    def __post_init__(self) -> None:
+        for name in ("min_height_m", "max_height_m", "range_min_m", "range_max_m"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float) \
+                    or not math.isfinite(value):
+                raise ScanError(f"{name} must be a finite number, got {value!r}")
+        if not self.min_height_m >= 0.0:
+            raise ScanError(f"min_height_m must be >= 0, got {self.min_height_m}")
+        if not self.max_height_m > self.min_height_m:
+            raise ScanError(f"max_height_m ({self.max_height_m}) must be above min_height_m "
+                            f"({self.min_height_m})")
+        if not 0.0 < self.range_min_m < self.range_max_m <= messages.MAX_RANGE_M:
+            raise ScanError(f"need 0 < range_min_m < range_max_m <= {messages.MAX_RANGE_M:g}, "
+                            f"got {self.range_min_m} and {self.range_max_m}")
+        for name, lo in (("min_support", 1), ("left_right_tolerance_px", 0)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+                raise ScanError(f"{name} must be an integer >= {lo}, got {value!r}")
+        if self.bins is not None and (isinstance(self.bins, bool)
+                                      or not isinstance(self.bins, int)
+                                      or not 2 <= self.bins <= messages.MAX_RANGES):
+            raise ScanError(f"bins must be None (one per column) or 2 .. "
+                            f"{messages.MAX_RANGES}, got {self.bins!r}")
+        tol = self.ground_tolerance_px
+        if isinstance(tol, bool) or not isinstance(tol, int | float) or not 0.0 <= tol <= 16.0:
+            raise ScanError(f"ground_tolerance_px must be within 0 .. 16, got {tol!r}")
+        reach = self.free_reach_m
+        if reach is not None and not (isinstance(reach, int | float) and not isinstance(
+                reach, bool) and self.range_min_m <= reach <= self.range_max_m):
+            raise ScanError(f"free_reach_m must be within range_min_m .. range_max_m, got "
+                            f"{reach!r}")
+
+    @property
+    def reach_m(self) -> float:
+        """``free_reach_m``, or its default: three quarters of ``range_max_m``."""
+        if self.free_reach_m is not None:
+            return float(self.free_reach_m)
+        return max(self.range_min_m, 0.75 * self.range_max_m)
+
+
+@dataclass(frozen=True, eq=False)
+class Scan:
+    """Rays ``i = 0 .. n-1`` at ``angle_min_rad + i * angle_increment_rad`` (radians,
+    counter-clockwise from straight ahead, REP 103: index 0 is the rightmost ray);
+    ``ranges_m[i]`` (float32) is the horizontal range from the camera's ground point to
+    the nearest obstacle, ``+inf`` seen free to ``range_max_m``, NaN unknown."""
+
+    angle_min_rad: float
+    angle_increment_rad: float
+    range_min_m: float
+    range_max_m: float
+    ranges_m: np.ndarray
+
+    @property
+    def angle_max_rad(self) -> float:
+        return self.angle_min_rad + (self.ranges_m.size - 1) * self.angle_increment_rad
+
+    def angles_rad(self) -> np.ndarray:
+        """The angle of every ray (float64)."""
+        return self.angle_min_rad + self.angle_increment_rad * np.arange(self.ranges_m.size)
+
+    def to_message(self, robot: str, seq: int, stamp_ns: int) -> messages.Scan:
+        """The wire message (frame ``stereonav_scan``) of this scan."""
+        return messages.Scan(robot=robot, seq=seq, stamp_ns=stamp_ns,
+                             angle_min_rad=self.angle_min_rad,
+                             angle_increment_rad=self.angle_increment_rad,
+                             range_min_m=self.range_min_m, range_max_m=self.range_max_m,
+                             ranges_m=self.ranges_m)
+
+    @classmethod
+    def from_message(cls, msg: messages.Scan) -> Scan:
+        return cls(msg.angle_min_rad, msg.angle_increment_rad, msg.range_min_m,
+                   msg.range_max_m, np.asarray(msg.ranges_m, np.float32))
+
+
+@dataclass(frozen=True)
+class _Geometry:
+    """Per image size and rig: what every map of that size shares."""
+
+    angle_min: float
+    increment: float
+    bins: int
+    up: np.ndarray       # (H, 1) float32: height above the camera per metre of depth
+    reach: np.ndarray    # (H, W) float32: horizontal range per metre of depth
+    ray: np.ndarray      # (H, W) int32: the ray of each pixel's bearing, -1 outside
+    column: np.ndarray   # (1, W) uint8-comparable: x, for the band x < d
+
+
+def _bins_for(width: int, focal_px: float, cx: float) -> int:
+    half_right = math.atan((width - 1 - cx) / focal_px)
+    half_left = math.atan(cx / focal_px)
+    return max(2, min(messages.MAX_RANGES,
+                      math.floor((half_left + half_right) * focal_px) + 1))
+
+
+@lru_cache(maxsize=8)
+def _geometry(height: int, width: int, focal_px: float, pitch_deg: float,
+              bins: int | None) -> _Geometry:
+    cx, cy = (width - 1) / 2.0, (height - 1) / 2.0
+    a = (np.arange(width, dtype=np.float64) - cx) / focal_px      # X / Z (right)
+    b = (np.arange(height, dtype=np.float64) - cy) / focal_px     # Y / Z (down)
+    pitch = math.radians(pitch_deg)
+    forward = math.cos(pitch) - b * math.sin(pitch)               # per metre of Z
+    up = -(math.sin(pitch) + b * math.cos(pitch))
+    left = -a
+    angle_min = -math.atan((width - 1 - cx) / focal_px)
+    angle_max = math.atan(cx / focal_px)
+    n = _bins_for(width, focal_px, cx) if bins is None else bins
+    increment = (angle_max - angle_min) / (n - 1)
+    fwd = forward[:, None]
+    bearing = np.arctan2(np.broadcast_to(left[None, :], (height, width)), fwd)
+    ray = np.rint((bearing - angle_min) / increment)
+    # behind the camera (a pitch past the vertical field of view) or outside the rays
+    ray[(fwd <= 0.0).repeat(width, axis=1) | (ray < 0) | (ray > n - 1)] = -1
+    arrays = (up[:, None].astype(np.float32), np.hypot(fwd, left[None, :]).astype(np.float32),
+              ray.astype(np.int32), np.arange(width, dtype=np.int32)[None, :])
+    for arr in arrays:
+        arr.flags.writeable = False
+    return _Geometry(angle_min, increment, n, *arrays)
+
+
+def _left_band(d: np.ndarray) -> np.ndarray:
+    """True where a pixel may lie in the band the right image does not see: ``x`` below
+    the disparity of some pixel at most ``max(d)`` columns to its right on the same row (a
+    near surface at the left edge continues into the band, where the method can only
+    return disparities up to ``x``, wrong ones)."""
+    width = d.shape[1]
+    span = min(width, int(d.max()) + 1)
+    band = np.zeros(d.shape, bool)
+    if span <= 1:
+        return band
+    # running maximum over the next `span` columns, by doubling shifts (log2(span) steps)
+    head = d[:, :min(width, 2 * span)].copy()
+    step = 1
+    while step < span:
+        shifted = np.zeros_like(head)
+        shifted[:, :-step] = head[:, step:]
+        np.maximum(head, shifted, out=head)
+        step *= 2
+    columns = np.arange(span, dtype=np.int32)[None, :]
+    band[:, :span] = columns < head[:, :span]
+    return band
+
+
+def _camera_geometry(camera: messages.Camera | None) -> tuple[float, float, float, float]:
+    if camera is None:
+        raise ScanError("a scan needs the camera block (focal length, baseline and mounting "
+                        "height): start the camera with --focal-px, --baseline-m and "
+                        "--height-m")
+    if camera.height_m is None:
+        raise ScanError("the camera block has no mounting height, so the ground plane is "
+                        "unknown: start the camera with --height-m H (and --pitch-deg P), "
+                        "or put height_m in its calibration file")
+    pitch = 0.0 if camera.pitch_deg is None else float(camera.pitch_deg)
+    return float(camera.focal_px), float(camera.baseline_m), float(camera.height_m), pitch
+
+
+def scan_from_disparity(disparity: np.ndarray, camera: messages.Camera | None,
+                        params: ScanParams | None = None, *,
+                        unknown: np.ndarray | None = None) -> Scan:
+    """The scan of one disparity map (H x W, integer disparities of the left view, as the
+    Disparity message carries them) seen by ``camera`` (focal length, baseline, and the
+    mounting: ``height_m`` required, ``pitch_deg`` default 0). ``unknown``: an optional
+    H x W boolean mask of pixels to leave out (e.g. failing the left-right check)."""
+    params = params or ScanParams()
+    focal, baseline, height_m, pitch = _camera_geometry(camera)
+    d = np.asarray(disparity)
+    if d.ndim != 2 or d.size == 0 or d.dtype.kind not in "ui":
+        raise ScanError(f"a disparity map is a non-empty H x W integer array, got "
+                        f"{d.dtype} of shape {d.shape}")
+    if d.dtype != np.uint8:
+        if d.min() < 0 or d.max() > 255:
+            raise ScanError("disparities must be within 0 .. 255 (the Disparity message's "
+                            "uint8)")
+        d = d.astype(np.uint8)
+    if unknown is not None and np.shape(unknown) != d.shape:
+        raise ScanError(f"the unknown mask is {np.shape(unknown)}, the map {d.shape}")
+    geo = _geometry(d.shape[0], d.shape[1], focal, pitch, params.bins)
+    depth_of = np.empty(256, np.float32)                 # Z = f B / d; d = 0: no depth
+    depth_of[0] = np.inf
+    depth_of[1:] = focal * baseline / np.arange(1, 256, dtype=np.float64)
+    z = depth_of[d]
+    with np.errstate(divide="ignore"):
+        farther = np.arange(256, dtype=np.float64) - params.ground_tolerance_px
+        depth_far = np.where(farther > 0, focal * baseline / farther, np.inf).astype(
+            np.float32)
+    valid = (d > 0) & ~_left_band(d) & (geo.ray >= 0)
+    if unknown is not None:
+        valid &= ~np.asarray(unknown, bool)
+    h = z * geo.up
+    h += np.float32(height_m)                             # height above the ground plane
+    r = z * geo.reach                                     # horizontal range
+    lo, hi = np.float32(params.min_height_m), np.float32(params.max_height_m)
+    # above the margin even if the point were farther (below the camera, a larger depth
+    # means a lower point; above the camera every point is above the margin)
+    with np.errstate(invalid="ignore"):
+        above = (depth_far[d] * geo.up + np.float32(height_m)) > lo
+    obstacle = valid & above & (h <= hi) & (r >= np.float32(params.range_min_m)) \
+        & (r <= np.float32(params.range_max_m))
+    free = valid & (h >= -lo) & (~above | (r > np.float32(params.range_max_m))) \
+        & (r >= np.float32(params.reach_m))
+    n, k = geo.bins, params.min_support
+    free_count = np.bincount(geo.ray[free], minlength=n)
+    ranges = np.where(free_count >= k, np.float32(np.inf), np.float32(np.nan)).astype(
+        np.float32)
+    obstacle_rays = geo.ray[obstacle]
+    if obstacle_rays.size >= k:
+        log_step = math.log1p(RANGE_STEP)
+        cells = math.ceil(math.log(params.range_max_m / params.range_min_m) / log_step) + 1
+        cell = (np.log(r[obstacle] * np.float32(1.0 / params.range_min_m))
+                * np.float32(1.0 / log_step)).astype(np.int32)
+        np.clip(cell, 0, cells - 1, out=cell)
+        counts = np.bincount(obstacle_rays * cells + cell, minlength=n * cells).reshape(
+            n, cells)
+        per_ray = counts.cumsum(axis=1, dtype=np.int32)
+        supported = np.flatnonzero(per_ray[:, -1] >= k)
+        per_ray = per_ray[supported]
+        first = np.argmax(per_ray >= k, axis=1)
+        centre = params.range_min_m * np.exp((np.arange(cells) + 0.5) * log_step)
+        # the range is the mean of the cluster from the k-th nearest point to one pixel of
+        # disparity farther: the nearest of integer disparities alone is up to half a
+        # pixel short wherever the true disparity varies along the ray (a tilted camera)
+        d_k = focal * baseline / centre[first]
+        last = np.minimum(first + np.ceil(np.log1p(1.0 / d_k) / log_step).astype(np.int64),
+                          cells - 1)
+        weighted = (counts[supported] * centre).cumsum(axis=1)
+        rows = np.arange(supported.size)
+        before = first - 1
+        n_in = per_ray[rows, last] - np.where(before >= 0, per_ray[rows, before], 0)
+        sum_in = weighted[rows, last] - np.where(before >= 0, weighted[rows, before], 0.0)
+        ranges[supported] = np.clip(sum_in / n_in, params.range_min_m, params.range_max_m)
+    return Scan(geo.angle_min, geo.increment, float(params.range_min_m),
+                float(params.range_max_m), ranges)
+
+
+def scan_message(disparity: messages.Disparity, params: ScanParams | None = None, *,
+                 camera: messages.Camera | None = None,
+                 unknown: np.ndarray | None = None) -> messages.Scan:
+    """The Scan message of a Disparity message (its robot, seq and stamp_ns), with the
+    map's own camera block unless ``camera`` is given."""
+    scan = scan_from_disparity(disparity_array(disparity), camera or disparity.camera, params,
+                               unknown=unknown)
+    return scan.to_message(disparity.robot, disparity.seq, disparity.stamp_ns)
+
+
+def scan_from_pair(left: np.ndarray, right: np.ndarray, disparity: np.ndarray,
+                   camera: messages.Camera | None, params: ScanParams | None = None,
+                   stereo_params: Any = None) -> Scan:
+    """The scan of a map with the pair it came from: the left-right check
+    (:func:`stereonav.common.method.confidence.unknown_mask`, tolerance
+    ``params.left_right_tolerance_px``) leaves out the pixels that fail it. It costs a
+    second stereo computation, and removes most false obstacles of the method's
+    mismatches (on the simulator's open ground at 3 m: 21 false rays of 2320 without it, 1
+    with it)."""
+    from stereonav.common.method.confidence import unknown_mask
+    from stereonav.common.method.stereo import StereoParams
+
+    params = params or ScanParams()
+    sp = stereo_params or StereoParams()
+    mask = unknown_mask(left, right, sp, disparity=np.asarray(disparity),
+                        tolerance=params.left_right_tolerance_px)
+    return scan_from_disparity(disparity, camera, params, unknown=mask)
+
+
+def describe(scan: Scan | messages.Scan) -> dict[str, Any]:
+    """A short summary for logs and status: rays, nearest range and its bearing (degrees),
+    and the share of free and unknown rays."""
+    ranges = np.asarray(scan.ranges_m, np.float32)
+    finite = np.isfinite(ranges)
+    out: dict[str, Any] = {"rays": int(ranges.size),
+                           "free_pct": round(100.0 * float(np.isposinf(ranges).mean()), 1),
+                           "unknown_pct": round(100.0 * float(np.isnan(ranges).mean()), 1)}
+    if finite.any():
+        i = int(np.argmin(np.where(finite, ranges, np.inf)))
+        out["nearest_m"] = round(float(ranges[i]), 3)
+        out["nearest_deg"] = round(math.degrees(scan.angle_min_rad
+                                                + i * scan.angle_increment_rad), 1)
+    return out

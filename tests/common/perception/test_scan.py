@@ -1,0 +1,206 @@
+"""The scan: real ranges from rendered pairs through the method's own stereo, ground out,
+unknown kept apart from free, angles counter-clockwise (REP 103)."""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+import pytest
+
+from stereonav.common.method.stereo import StereoParams, compute_disparity
+from stereonav.common.perception.errors import ScanError
+from stereonav.common.perception.scan import (
+    RANGE_STEP,
+    Scan,
+    ScanParams,
+    describe,
+    scan_from_disparity,
+    scan_from_pair,
+    scan_message,
+)
+from stereonav.common.sim.render import render
+from stereonav.common.sim.run import camera_block
+from stereonav.common.sim.world import Arena, Box, CameraRig, RobotStart, World
+from stereonav.common.wire import images, messages
+
+
+def _world(x_wall: float | None, obstacles: tuple[Box, ...] = (), pitch_deg: float = 0.0,
+           seed: int = 3) -> World:
+    walls = x_wall is not None
+    return World(Arena(-20.0, x_wall if walls else 20.0, -20.0, 20.0, walls=walls),
+                 obstacles, RobotStart(0.0, 0.0, 0.0), CameraRig(pitch_deg=pitch_deg),
+                 seed=seed)
+
+
+@lru_cache(maxsize=16)
+def _seen(x_wall: float | None, obstacles: tuple[Box, ...] = (), pitch_deg: float = 0.0,
+          seed: int = 3) -> tuple[np.ndarray, np.ndarray, np.ndarray, messages.Camera]:
+    world = _world(x_wall, obstacles, pitch_deg, seed)
+    frame = render(world)
+    disparity = compute_disparity(frame.left, frame.right, StereoParams())
+    return frame.left, frame.right, disparity, camera_block(world)
+
+
+@pytest.mark.parametrize("x_wall, pitch_deg", [(1.0, 0.0), (1.5, 0.0), (1.5, 10.0)])
+def test_a_frontal_wall_is_within_3_percent_of_its_true_range(x_wall, pitch_deg):
+    _, _, disparity, camera = _seen(x_wall, pitch_deg=pitch_deg)
+    scan = scan_from_disparity(disparity, camera)
+    truth = x_wall / np.cos(scan.angles_rad())      # horizontal range to the plane x = x_wall
+    seen = np.isfinite(scan.ranges_m)
+    assert seen.mean() > 0.9, "the wall is seen on nearly every ray"
+    error = np.abs(scan.ranges_m[seen] / truth[seen] - 1.0)
+    assert error.max() < 0.03, f"worst ray {error.max():.3%} off"
+    assert np.median(error) < 0.015
+    assert not np.isposinf(scan.ranges_m).any(), "a wall is never 'free'"
+    # what is not seen is the band at the left edge (the highest indices) the right image
+    # does not see: unknown, not free
+    unseen = np.flatnonzero(~seen)
+    assert unseen.min() > 0.85 * scan.ranges_m.size and np.isnan(scan.ranges_m[unseen]).all()
+
+
+def test_rays_are_uniform_counter_clockwise_from_the_rightmost():
+    _, _, disparity, camera = _seen(1.5)
+    scan = scan_from_disparity(disparity, camera)
+    half = math.atan((320 - 1) / 2 / camera.focal_px)
+    assert scan.angle_min_rad == pytest.approx(-half)
+    assert scan.angle_max_rad == pytest.approx(half)
+    # one ray per column at the centre: f * field of view + 1
+    assert scan.ranges_m.size == math.floor(2 * half * camera.focal_px) + 1
+    assert scan.ranges_m.dtype == np.float32
+    assert scan.range_min_m == ScanParams().range_min_m
+    assert scan.range_max_m == ScanParams().range_max_m
+
+
+def test_the_ground_alone_is_free():
+    left, right, disparity, camera = _seen(None)
+    scan = scan_from_pair(left, right, disparity, camera)
+    r = scan.ranges_m
+    assert np.isposinf(r).mean() > 0.95, describe(scan)
+    false = np.degrees(scan.angles_rad()[np.isfinite(r)])
+    assert false.size == 0, f"false obstacles at {false} degrees"
+    # what is not free is the left band: unknown
+    assert np.flatnonzero(np.isnan(r)).min() > 0.9 * r.size
+
+
+def test_the_ground_stays_out_when_the_camera_looks_down():
+    left, right, disparity, camera = _seen(None, pitch_deg=8.0)
+    scan = scan_from_pair(left, right, disparity, camera)
+    assert np.isfinite(scan.ranges_m).sum() == 0
+    assert np.isposinf(scan.ranges_m).mean() > 0.95
+    # the same map read as if the camera were level: the ground rises in front of it
+    level = messages.Camera(camera.focal_px, camera.baseline_m, height_m=camera.height_m,
+                            pitch_deg=0.0)
+    assert np.isfinite(scan_from_disparity(disparity, level).ranges_m).mean() > 0.5
+
+
+def test_a_blank_map_is_unknown_not_free():
+    camera = messages.Camera(277.0, 0.12, height_m=0.6)
+    scan = scan_from_disparity(np.zeros((240, 320), np.uint8), camera)
+    assert np.isnan(scan.ranges_m).all()
+    # an untextured pair: the method matches nothing, so nothing is free either
+    blank = np.full((240, 320), 128, np.uint8)
+    disparity = compute_disparity(blank, blank, StereoParams())
+    assert np.isnan(scan_from_pair(blank, blank, disparity, camera).ranges_m).all()
+
+
+def test_a_box_off_to_the_left_lands_at_positive_angles():
+    box = Box(2.0, 0.6, 0.4, 0.4, 0.5)      # near face x = 1.8 m, y = 0.4 .. 0.8 m (left)
+    left, right, disparity, camera = _seen(None, (box,))
+    scan = scan_from_pair(left, right, disparity, camera)
+    angles = np.degrees(scan.angles_rad())
+    hit = np.isfinite(scan.ranges_m)
+    assert hit.sum() >= 20
+    assert (angles[hit] > 0).mean() > 0.95
+    on_face = hit & (angles > math.degrees(math.atan2(0.45, 1.8))) \
+        & (angles < math.degrees(math.atan2(0.75, 1.8)))
+    truth = 1.8 / np.cos(np.radians(angles[on_face]))
+    assert on_face.sum() >= 30
+    assert np.abs(scan.ranges_m[on_face] / truth - 1).max() < 0.05
+    assert np.isposinf(scan.ranges_m[angles < -2.0]).mean() > 0.9, "free on the right"
+
+
+def test_min_support_ignores_a_few_stray_pixels():
+    camera = messages.Camera(277.0, 0.12, height_m=0.6)
+    d = np.zeros((240, 320), np.uint8)
+    d[100:103, 160] = 30                      # 3 pixels at 1.1 m, 0.6 m up: a speck
+    assert np.isnan(scan_from_disparity(d, camera, ScanParams(min_support=4)).ranges_m).all()
+    scan = scan_from_disparity(d, camera, ScanParams(min_support=3))
+    (i,) = np.flatnonzero(np.isfinite(scan.ranges_m))
+    assert abs(scan.angles_rad()[i]) < 0.01
+    z = 277.0 * 0.12 / 30
+    assert scan.ranges_m[i] == pytest.approx(z, rel=RANGE_STEP)
+
+
+def test_the_kth_nearest_point_is_the_range():
+    camera = messages.Camera(277.0, 0.12, height_m=0.6)
+    d = np.zeros((240, 320), np.uint8)
+    d[60:100, 200] = 20                       # a post at 1.66 m, above the ground
+    d[60, 200] = 60                           # one pixel claims 0.55 m
+    scan = scan_from_disparity(d, camera, ScanParams(min_support=4))
+    finite = scan.ranges_m[np.isfinite(scan.ranges_m)]
+    horizontal = 277 * 0.12 / 20 * math.hypot(1.0, (200 - 159.5) / 277)
+    assert finite.size == 1 and finite[0] == pytest.approx(horizontal, rel=RANGE_STEP)
+    assert scan.angles_rad()[np.isfinite(scan.ranges_m)][0] < 0, "right of centre"
+
+
+def test_heights_outside_the_band_are_not_obstacles():
+    camera = messages.Camera(277.0, 0.12, height_m=0.6)
+    d = np.zeros((240, 320), np.uint8)
+    # a thing high above: rows far above the horizon at 1.1 m are ~0.6 m over the camera
+    d[0:20, 150:170] = 30
+    high = scan_from_disparity(d, camera, ScanParams(max_height_m=1.0))
+    assert not np.isfinite(high.ranges_m).any()
+    assert np.isfinite(scan_from_disparity(d, camera, ScanParams(max_height_m=2.0)).ranges_m).any()
+
+
+def test_unknown_mask_leaves_pixels_out():
+    _, _, disparity, camera = _seen(1.5)
+    everything = np.ones(disparity.shape, bool)
+    assert np.isnan(scan_from_disparity(disparity, camera, unknown=everything).ranges_m).all()
+
+
+def test_bins_and_message_round_trip():
+    _, _, disparity, camera = _seen(1.5)
+    scan = scan_from_disparity(disparity, camera, ScanParams(bins=90))
+    assert scan.ranges_m.size == 90
+    disp = images.disparity_from_array(disparity, robot="r1", seq=7, stamp_ns=123,
+                                       max_disparity=64, camera=camera)
+    msg = scan_message(messages.decode_disparity(messages.encode_disparity(disp)),
+                       ScanParams(bins=90))
+    assert (msg.robot, msg.seq, msg.stamp_ns, msg.frame_id) == ("r1", 7, 123, "stereonav_scan")
+    back = messages.decode_scan(messages.encode_scan(msg))
+    assert back == msg
+    again = Scan.from_message(back)
+    np.testing.assert_array_equal(again.ranges_m, scan.ranges_m)
+    assert again.angle_min_rad == scan.angle_min_rad
+
+
+@pytest.mark.parametrize("camera, words", [
+    (None, "camera block"),
+    (messages.Camera(277.0, 0.12), "--height-m"),
+])
+def test_a_camera_without_mounting_is_a_clear_error(camera, words):
+    with pytest.raises(ScanError, match=words):
+        scan_from_disparity(np.zeros((4, 4), np.uint8), camera)
+
+
+@pytest.mark.parametrize("kwargs", [
+    {"min_height_m": -0.1}, {"max_height_m": 0.05}, {"range_min_m": 0.0},
+    {"range_max_m": 0.1}, {"min_support": 0}, {"bins": 1}, {"bins": 5000},
+    {"free_reach_m": 10.0}, {"ground_tolerance_px": -1}, {"range_max_m": float("nan")},
+])
+def test_bad_params_are_rejected(kwargs):
+    with pytest.raises(ScanError):
+        ScanParams(**kwargs)
+
+
+def test_bad_maps_are_rejected():
+    camera = messages.Camera(277.0, 0.12, height_m=0.6)
+    with pytest.raises(ScanError, match="H x W"):
+        scan_from_disparity(np.zeros((4, 4, 3), np.uint8), camera)
+    with pytest.raises(ScanError, match=r"0 \.\. 255"):
+        scan_from_disparity(np.full((4, 4), 300, np.int32), camera)
+    with pytest.raises(ScanError, match="unknown mask"):
+        scan_from_disparity(np.zeros((4, 4), np.uint8), camera, unknown=np.zeros((3, 4), bool))
