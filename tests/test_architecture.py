@@ -32,7 +32,7 @@ MAY_IMPORT: dict[str, set[str]] = {
     "security": set(),
     "motion": {"wire"},
     "perception": {"method", "wire"},
-    "planning": {"method", "wire", "perception"},
+    "planning": {"method", "wire", "perception", "motion"},
     "logic": {"method", "wire", "perception", "motion", "planning"},
     "datasets": {"method", "wire"},
     "calibration": {"method", "datasets"},
