@@ -158,32 +158,48 @@ PLANNERS = ("paper", "footprint")
 
 @dataclass(frozen=True)
 class ScanSettings:
-    """How a map becomes a scan: the camera's mounting (when the message has none)."""
+    """The camera's mounting when the map's camera block has none (``decide
+    --camera-height-m`` ...), and how the map becomes a scan (perception's ScanParams)."""
 
-    height_m: float = 0.6
+    height_m: float | None = None
     pitch_deg: float = 0.0
     mount_x_m: float = 0.0
     mount_y_m: float = 0.0
+    scan: Any = None
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.height_m) and self.height_m > 0):
+        if self.height_m is not None and not (math.isfinite(self.height_m)
+                                              and self.height_m > 0):
             raise PipelineError(f"--camera-height-m must be > 0, got {self.height_m}")
         if not -45.0 <= self.pitch_deg <= 45.0:
             raise PipelineError(f"--camera-pitch-deg must be in -45..45, got {self.pitch_deg}")
 
+    def camera(self, disp: Disparity, params: DecideParams) -> Camera:
+        """The camera the scan is computed with: the map's block (mounting included when
+        it carries one), else the flags'."""
+        block = disp.camera or params.camera
+        if block is None:
+            raise MessageError("missing_field", "field 'camera' is needed for a scan "
+                                                "(or pass --focal-px and --baseline-m)")
+        if block.mounted:
+            return block
+        if self.height_m is None:
+            raise MessageError("missing_field", "the camera block has no height_m (the "
+                                                "camera's mounting): pass --camera-height-m")
+        return replace(block, height_m=self.height_m, pitch_deg=self.pitch_deg,
+                       mount_x_m=self.mount_x_m, mount_y_m=self.mount_y_m)
+
 
 def scan_of(disp: Disparity, settings: ScanSettings, params: DecideParams) -> Any:
-    """The scan of one map (needs the camera block, or --focal-px and --baseline-m)."""
-    from stereonav.common.planning.interim_scan import scan_from_disparity
+    """The scan of one map (:func:`stereonav.common.perception.scan.scan_from_disparity`)."""
+    from stereonav.common.perception.errors import ScanError
+    from stereonav.common.perception.scan import scan_from_disparity
 
-    camera = disp.camera or params.camera
-    if camera is None:
-        raise MessageError("missing_field", "field 'camera' is needed for --planner "
-                                            "footprint (or pass --focal-px and --baseline-m)")
-    return scan_from_disparity(images.disparity_array(disp), camera.focal_px,
-                               camera.baseline_m, height_m=settings.height_m,
-                               pitch_deg=settings.pitch_deg,
-                               unmatched_px=disp.max_disparity)
+    camera = settings.camera(disp, params)
+    try:
+        return scan_from_disparity(images.disparity_array(disp), camera, settings.scan)
+    except ScanError as exc:
+        raise MessageError("bad_field", f"no scan from this map: {exc}") from None
 
 
 class FootprintDecider:
@@ -210,9 +226,10 @@ class FootprintDecider:
         if odom is None:
             return replace(base, action="stop", angle_deg=0.0, linear_mps=0.0,
                            angular_radps=0.0, reason="no fresh odometry")
+        camera = self.settings.camera(disp, self.params)
         cmd = self.planner.step(scan, odom, disp.stamp_ns / 1e9,
-                                mount_x_m=self.settings.mount_x_m,
-                                mount_y_m=self.settings.mount_y_m)
+                                mount_x_m=camera.mount_x_m or 0.0,
+                                mount_y_m=camera.mount_y_m or 0.0)
         return replace(base, action=cmd.action, angle_deg=cmd.angle_deg,
                        backward=1.0 if cmd.linear_mps < 0 else 0.0,
                        linear_mps=float(cmd.linear_mps), angular_radps=float(cmd.angular_radps),

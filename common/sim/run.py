@@ -472,7 +472,6 @@ class LocalPlanner:
                  stereo_params: Any = None, decide_params: Any = None) -> None:
         from stereonav.common.logic.decide import DecideParams, FootprintDecider, ScanSettings
         from stereonav.common.logic.disparity import DEFAULT_STEREO
-        from stereonav.common.wire import messages
 
         if planner not in ("paper", "footprint", "truth"):
             raise WorldError(f"planner must be paper, footprint or truth, got {planner!r}")
@@ -481,9 +480,8 @@ class LocalPlanner:
         self.stereo = stereo_params or DEFAULT_STEREO
         self.params = decide_params or DecideParams()
         self.system = self.params.system()
-        self.camera = messages.Camera(world.camera.focal_px, world.camera.baseline_m)
-        settings = ScanSettings(height_m=world.camera.height_m,
-                                pitch_deg=world.camera.pitch_deg)
+        self.camera = camera_block(world)
+        settings = ScanSettings()
         self.footprint = FootprintDecider(planner_params, settings, self.params)
         self.settings = settings
         self.scans: dict[int, Any] = {}
