@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import sys
 import threading
 import time
@@ -43,7 +44,16 @@ from stereonav.common.bus.config import (
 from stereonav.common.bus.session import run_session
 from stereonav.common.bus.shell import Publishers, ServiceShell
 from stereonav.common.logic.counters import Counters
-from stereonav.common.logic.decide import DecideParams, decide_from_disparity, stop_direction
+from stereonav.common.logic.decide import (
+    PLANNERS,
+    DecideParams,
+    FootprintDecider,
+    OdometryInput,
+    ScanSettings,
+    decide_from_disparity,
+    scan_of,
+    stop_direction,
+)
 from stereonav.common.logic.disparity import check_key_robot
 from stereonav.common.logic.errors import PipelineError
 from stereonav.common.logic.failsafe import DEFAULT_STALE_MS, FailSafe
@@ -93,6 +103,22 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--rules", choices=("paper", "safer"), default="paper",
                        help="rule base: the paper's four rules, or those plus a rule "
                             "steering left when only the centre is blocked (default paper)")
+    group = parser.add_argument_group("planner (docs/planner.md)")
+    group.add_argument("--planner", choices=PLANNERS, default="paper",
+                       help="paper: the published fuzzy rules on the three windows (the "
+                            "default, unchanged); footprint: a scan from each map, odometry "
+                            "from stereonav/<robot>/odom, a grid with memory, VFH+ and a "
+                            "search; its Direction carries linear_mps and angular_radps")
+    group.add_argument("--goal", metavar="X,Y",
+                       help="footprint: drive to this point of the odometry frame (metres); "
+                            "default: keep the heading the robot started with")
+    group.add_argument("--publish-scan", action="store_true",
+                       help="paper: also publish the scan of each map on "
+                            "stereonav/<robot>/scan (for drive --monitor); footprint always does")
+    group.add_argument("--camera-height-m", type=float, metavar="M",
+                       help="the camera's height when the maps' camera block has no mounting")
+    group.add_argument("--camera-pitch-deg", type=float, default=0.0, metavar="DEG",
+                       help="its downward tilt then (default 0)")
     group = parser.add_argument_group("fail-safe")
     group.add_argument("--stale-ms", type=float, default=DEFAULT_STALE_MS,
                        metavar="MS", help="say stop when no disparity arrived for MS "
@@ -176,8 +202,22 @@ class DecideService:
                  stale_ms: float, max_size: tuple[int, int], stop: threading.Event, *,
                  max_age_ms: float | None = None, max_skew_ms: float = DEFAULT_MAX_SKEW_MS,
                  max_robots: int = DEFAULT_MAX_ROBOTS, robots: frozenset[str] | None = None,
-                 forget_s: float = DEFAULT_FORGET_S) -> None:
+                 forget_s: float = DEFAULT_FORGET_S, planner: str = "paper",
+                 goal: tuple[float, float] | None = None, publish_scan: bool = False,
+                 scan_settings: ScanSettings | None = None) -> None:
         self.session = session
+        self.planner = planner
+        self.scan_settings = scan_settings = scan_settings or ScanSettings()
+        self.publish_scan = publish_scan or planner == "footprint"
+        self.footprint: FootprintDecider | None = None
+        self.odometry: OdometryInput | None = None
+        if planner == "footprint":
+            from stereonav.common.planning.footprint import FootprintParams
+
+            self.footprint = FootprintDecider(FootprintParams(goal=goal), scan_settings, params)
+            self.odometry = OdometryInput(robot, stale_ms if max_age_ms is None else max_age_ms,
+                                          max_skew_ms)
+        self.scan_pub: zenoh.Publisher | None = None
         self.robot = robot
         self.params = params
         self.system = params.system()
@@ -203,11 +243,19 @@ class DecideService:
             "max_age_ms": stale_ms if max_age_ms is None else max_age_ms,
             "max_skew_ms": max_skew_ms, "max_size": list(max_size),
             "max_robots": max_robots, "robots": sorted(robots) if robots else None,
-            "forget_s": forget_s}
+            "forget_s": forget_s, "planner": planner, "goal": list(goal) if goal else None,
+            "publish_scan": self.publish_scan}
 
     def _extra(self) -> dict[str, object]:
         return {"compute_ms": self.compute_ms.summary(), "stale": self.failsafe.stale_robots(),
                 "stops_sent": self.stops_sent}
+
+    def on_odom(self, sample: zenoh.Sample) -> None:
+        assert self.odometry is not None
+        try:
+            self.odometry.take(sample.payload.to_bytes(), time.time_ns())
+        except MessageError as exc:
+            self.counters.reject(exc, "odometry", keys.odom_key(self.robot), self.rejects)
 
     def run(self) -> None:
         # decisions (and stops) are small and urgent: ahead of the image traffic
@@ -222,6 +270,13 @@ class DecideService:
             watch = UpstreamWatch(self.failsafe, shell.sub.slots.wake)
             shell.own(self.session.liveliness().declare_subscriber(
                 keys.alive_pattern(self.robot, UPSTREAM), watch.on_sample, history=True))
+            if self.publish_scan:
+                self.scan_pub = shell.own(self.session.declare_publisher(
+                    keys.scan_key(self.robot), encoding=zenoh_encoding(messages.SCAN),
+                    express=True))
+            if self.odometry is not None:
+                shell.own(self.session.declare_subscriber(keys.odom_key(self.robot),
+                                                          self.on_odom))
             shell.ready()
             log.info("decide ready: %s -> %s (stale after %g ms)",
                      keys.disparity_key(self.robot), keys.direction_key(self.robot),
@@ -279,7 +334,17 @@ class DecideService:
                                              max_height=self.max_size[1])
             check_key_robot("disparity", disp.robot, robot)
             self.failsafe.check(robot, disp.seq, disp.stamp_ns)
-            direction = decide_from_disparity(disp, self.params, system=self.system)
+            scan_payload = None
+            if self.footprint is not None and self.odometry is not None:
+                direction = self.footprint.decide(disp, self.odometry.pose(time.time_ns()))
+                scan = self.footprint.last_scan
+            else:
+                direction = decide_from_disparity(disp, self.params, system=self.system)
+                scan = scan_of(disp, self.scan_settings, self.params) if self.publish_scan \
+                    else None
+            if scan is not None:
+                scan_payload = messages.encode_scan(scan.to_message(robot, disp.seq,
+                                                                    disp.stamp_ns))
             out = messages.encode_direction(direction)
         except MessageError as exc:
             self.counters.reject(exc, "disparity", keys.disparity_key(robot), self.rejects)
@@ -287,6 +352,8 @@ class DecideService:
         self.failsafe.seen(robot, disp.seq, disp.stamp_ns, received_ns)
         self.counters.on_processed()      # counted first: a status asked on the decision
         pubs.put(keys.direction_key(robot), out)  # finds it
+        if scan_payload is not None and self.scan_pub is not None:
+            self.scan_pub.put(scan_payload)
         self.compute_ms.add((time.perf_counter() - t0) * 1e3)
         self.counters.on_published()
         if self.failsafe.is_stale(robot):
@@ -294,6 +361,19 @@ class DecideService:
         stops = self.episodes.pop(robot, 0)
         if stops:
             log.info("input for %s resumed (seq %d) after %d stops", robot, disp.seq, stops)
+
+
+def parse_goal(text: str | None) -> tuple[float, float] | None:
+    """``X,Y`` (metres) -> (x, y); None stays None."""
+    if text is None:
+        return None
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise PipelineError(f"--goal must be X,Y in metres, got {text!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise PipelineError(f"--goal must be finite, got {text!r}")
+    return x, y
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -312,6 +392,13 @@ def _main(args: argparse.Namespace) -> int:
     if not args.stale_ms > 0:
         raise PipelineError(f"--stale-ms must be > 0, got {args.stale_ms:g}")
     robots = parse_robots(args.robots, robot)
+    goal = parse_goal(args.goal)
+    if (args.planner == "footprint" or args.publish_scan) and robot == keys.WILDCARD:
+        raise PipelineError("--planner footprint and --publish-scan serve one robot: give "
+                            "--robot ID")
+    if args.goal is not None and args.planner != "footprint":
+        raise PipelineError("--goal needs --planner footprint")
+    settings = ScanSettings(height_m=args.camera_height_m, pitch_deg=args.camera_pitch_deg)
     max_size = parse_size(args.max_size)
     FailSafe(args.stale_ms, max_age_ms=args.max_age_ms, max_skew_ms=args.max_skew_ms)
     RobotGate(args.max_robots, robots, args.forget_s)       # the flags' checks, before Zenoh
@@ -320,7 +407,8 @@ def _main(args: argparse.Namespace) -> int:
         conf, lambda session, stop: DecideService(
             session, robot, params, args.stale_ms, max_size, stop, max_age_ms=args.max_age_ms,
             max_skew_ms=args.max_skew_ms, max_robots=args.max_robots, robots=robots,
-            forget_s=args.forget_s).run(),
+            forget_s=args.forget_s, planner=args.planner, goal=goal,
+            publish_scan=args.publish_scan, scan_settings=settings).run(),
         what=SERVICE, before_open=lambda: warm_up(params))
 
 

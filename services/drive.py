@@ -50,6 +50,7 @@ from stereonav.common.logic.drive import DEFAULT_MAX_AGE_MS, DriveLoop
 from stereonav.common.logic.freshness import DEFAULT_MAX_SKEW_MS, Freshness
 from stereonav.common.logic.stats import RateLimitedLog
 from stereonav.common.logic.velocity import VelocityError, VelocityParams
+from stereonav.common.planning.monitor import MonitorParams
 from stereonav.common.ros2 import cdr
 from stereonav.common.ros2 import node as ros2_node
 from stereonav.common.ros2 import rmw_zenoh as rz
@@ -104,6 +105,25 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--max-skew-ms", type=float, default=DEFAULT_MAX_SKEW_MS, metavar="MS",
                        help="refuse a direction stamped more than MS in the future (clock "
                             "skew allowed; default %(default)g)")
+    group = parser.add_argument_group("safety monitor and odometry (docs/planner.md)")
+    group.add_argument("--monitor", action="store_true",
+                       help="judge every command on the latest fresh scan "
+                            "(stereonav/<robot>/scan, e.g. decide --publish-scan) and the "
+                            "points remembered from recent ones: stop and slowdown zones "
+                            "around the footprint, no fresh scan -> zero; counted in status")
+    mdef = MonitorParams()
+    group.add_argument("--radius", type=float, default=mdef.radius_m, metavar="M",
+                       help="the robot's footprint, a disc (default %(default)g m)")
+    group.add_argument("--stop-zone", type=float, default=mdef.stop_m, metavar="M",
+                       help="stop when an obstacle comes within M of the footprint on the "
+                            "commanded arc (default %(default)g)")
+    group.add_argument("--slow-zone", type=float, default=mdef.slow_m, metavar="M",
+                       help="slow down within M (default %(default)g)")
+    group.add_argument("--slow-ratio", type=float, default=mdef.slow_ratio, metavar="F",
+                       help="speed factor in the slowdown zone (default %(default)g)")
+    group.add_argument("--publish-odom", action="store_true",
+                       help="publish the odometry integrated from the commands sent on "
+                            "stereonav/<robot>/odom (when the base gives nothing better)")
     group = parser.add_argument_group("ROS 2 output")
     group.add_argument("--ros2", choices=ros2_node.MODES, default=None,
                        help="also publish a ROS 2 Twist: rmw-zenoh (ROS 2 nodes with "
@@ -152,21 +172,26 @@ class DriveService:
         self.session, self.robot, self.params, self.args, self.stop = (
             session, robot, params, args, stop)
         self.loop = DriveLoop(robot, params, max_age_ms=args.max_age_ms,
-                              max_skew_ms=args.max_skew_ms)
+                              max_skew_ms=args.max_skew_ms, monitor=monitor_params(args))
         self.counters = Counters(SERVICE, robot)
         self.rejects = RateLimitedLog(log)
         self.ros: ros2_node.Ros2Publisher | None = None
         self.rtype = cdr.TWIST_STAMPED if args.stamped else cdr.TWIST
         self.late = 0
+        self.odom_pub: zenoh.Publisher | None = None
         self.status_params: dict[str, Any] = {**params.as_dict(), "ros2": args.ros2,
                                               "stamped": args.stamped,
                                               "max_age_ms": args.max_age_ms,
-                                              "max_skew_ms": args.max_skew_ms}
+                                              "max_skew_ms": args.max_skew_ms,
+                                              "monitor": args.monitor,
+                                              "publish_odom": args.publish_odom}
 
     def _extra(self) -> dict[str, Any]:
         last = self.loop.last
         return {"command": None if last is None else messages.to_jsonable(last),
                 "zeros_sent": self.loop.zeros, "late_ticks": self.late,
+                "monitor": (None if self.loop.monitor is None
+                            else dict(self.loop.monitor.counts)),
                 "ros2": None if self.ros is None else self.ros.describe()}
 
     def on_sample(self, sample: zenoh.Sample) -> None:
@@ -179,6 +204,14 @@ class DriveService:
             self.counters.reject(exc, "direction", str(sample.key_expr), self.rejects)
             return
         self.counters.on_processed()
+
+    def on_scan(self, sample: zenoh.Sample) -> None:
+        try:
+            scan = messages.decode_scan(sample.payload.to_bytes())
+            check_key_robot("scan", scan.robot, self.robot)
+            self.loop.on_scan(scan, time.time_ns())
+        except MessageError as exc:
+            self.counters.reject(exc, "scan", str(sample.key_expr), self.rejects)
 
     def publish(self, pub: zenoh.Publisher, cmd: CmdVel) -> None:
         pub.put(messages.encode_cmd_vel(cmd))
@@ -211,6 +244,14 @@ class DriveService:
                 owned.append(self.ros)
             owned.append(self.session.declare_subscriber(keys.direction_key(self.robot),
                                                          self.on_sample))
+            if self.loop.monitor is not None:
+                owned.append(self.session.declare_subscriber(keys.scan_key(self.robot),
+                                                             self.on_scan))
+            if self.args.publish_odom:
+                self.odom_pub = self.session.declare_publisher(
+                    keys.odom_key(self.robot), encoding=zenoh_encoding(messages.ODOM),
+                    express=True)
+                owned.append(self.odom_pub)
             owned.append(declare_alive(self.session, self.robot, SERVICE))
             log.info("drive ready: %s -> %s%s at %g Hz", keys.direction_key(self.robot),
                      keys.cmd_vel_key(self.robot),
@@ -231,6 +272,8 @@ class DriveService:
             now = time.monotonic()
             cmd = self.loop.tick(now, time.time_ns())
             self.publish(pub, cmd)
+            if self.odom_pub is not None and self.loop.odometry is not None:
+                self.odom_pub.put(messages.encode_odom(self.loop.odometry))
             if cmd.stale and not halted:
                 log.warning("zero velocity: %s", cmd.reason)
             halted = cmd.stale
@@ -239,6 +282,14 @@ class DriveService:
                 self.late += 1
                 next_t = now + period
             self.stop.wait(max(0.0, next_t - time.monotonic()))
+
+
+def monitor_params(args: argparse.Namespace) -> MonitorParams | None:
+    """The monitor's zones from the flags (None without --monitor)."""
+    if not args.monitor:
+        return None
+    return MonitorParams(radius_m=args.radius, stop_m=args.stop_zone, slow_m=args.slow_zone,
+                         slow_ratio=args.slow_ratio, max_age_s=args.max_age_ms / 1e3)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -250,6 +301,7 @@ def main(argv: list[str] | None = None) -> int:
 def _main(args: argparse.Namespace) -> int:
     robot = check_robot(args.robot)
     params = velocity_params(args)
+    monitor_params(args)                                # the zones' checks, before Zenoh
     Freshness(args.max_age_ms, args.max_skew_ms)       # the flags' checks, before Zenoh
     rz.domain_id(args.domain)
     rz.Qos(args.reliability, args.depth)

@@ -234,3 +234,37 @@ class FootprintDecider:
                        backward=1.0 if cmd.linear_mps < 0 else 0.0,
                        linear_mps=float(cmd.linear_mps), angular_radps=float(cmd.angular_radps),
                        reason=cmd.reason)
+
+
+class OdometryInput:
+    """The latest Odometry of one robot, checked like every input: the key's robot, a
+    stamp not older than ``max_age_ms`` nor in the future beyond ``max_skew_ms``, a rising
+    seq. :meth:`pose` is None when there is none fresh (the footprint planner then stops)."""
+
+    def __init__(self, robot: str, max_age_ms: float, max_skew_ms: float) -> None:
+        from stereonav.common.logic.freshness import Freshness
+
+        self.robot = robot
+        self.freshness = Freshness(max_age_ms, max_skew_ms, what="odometry")
+        self.latest: Any = None
+        self._last: tuple[int, int] | None = None
+
+    def take(self, payload: bytes, now_ns: int) -> None:
+        """Decode and check one payload (MessageError when refused)."""
+        from stereonav.common.logic.disparity import check_key_robot
+        from stereonav.common.wire.messages import decode_odom
+
+        odom = decode_odom(payload)
+        check_key_robot("odometry", odom.robot, self.robot)
+        self.freshness.check(self.robot, odom.seq, odom.stamp_ns, now_ns, self._last)
+        self._last = (odom.seq, odom.stamp_ns)
+        self.latest = odom
+
+    def pose(self, now_ns: int) -> Any:
+        """The latest pose (``planning.Pose2D``) if it is fresh, else None."""
+        from stereonav.common.planning.geometry import Pose2D
+
+        odom = self.latest
+        if odom is None or now_ns - odom.stamp_ns > self.freshness.max_age_ns:
+            return None
+        return Pose2D(odom.x_m, odom.y_m, odom.yaw_rad)

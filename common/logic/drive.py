@@ -16,11 +16,20 @@ than ``max_age_ms`` by its stamp: one taken at 400 ms old moves the robot for at
 100 ms more (then zero, stale, "direction older than 500 ms"), however long the timeout;
 its age is counted from 0 when it is stamped ahead (within ``max_skew_ms``).
 ``stop`` and ``stale`` directions only zero, so they are always taken.
+
+With a :class:`~stereonav.common.planning.monitor.SafetyMonitor` (``drive --monitor``) each
+command is judged on the latest fresh scan (:meth:`DriveLoop.on_scan`, checked like a
+direction) and the points remembered from recent ones, placed by the loop's own odometry:
+stop and slowdown zones around the footprint, no fresh scan -> zero; every intervention is
+counted. The loop integrates its commands into odometry (:attr:`DriveLoop.odometry`, the
+last Odometry message: what ``drive --publish-odom`` publishes when the base gives nothing
+better).
 """
 
 from __future__ import annotations
 
 import threading
+from typing import Any
 
 from stereonav.common.logic.failsafe import DEFAULT_STALE_MS
 from stereonav.common.logic.freshness import DEFAULT_MAX_SKEW_MS, Freshness
@@ -40,8 +49,16 @@ class DriveLoop:
 
     def __init__(self, robot: str, params: VelocityParams, *,
                  max_age_ms: float = DEFAULT_MAX_AGE_MS,
-                 max_skew_ms: float = DEFAULT_MAX_SKEW_MS) -> None:
+                 max_skew_ms: float = DEFAULT_MAX_SKEW_MS, monitor: Any = None) -> None:
+        from stereonav.common.motion.odometry import OdometryIntegrator
+        from stereonav.common.planning.monitor import SafetyMonitor
+
         self.robot = robot
+        self.monitor = None if monitor is None else SafetyMonitor(monitor)
+        self.integrator = OdometryIntegrator(robot, source="drive")
+        self.odometry: Any = None
+        self.scan_freshness = Freshness(max_age_ms, max_skew_ms, what="scan")
+        self._scan_last: tuple[int, int] | None = None
         self.params = params
         self.freshness = Freshness(max_age_ms, max_skew_ms, what="direction")
         self.smoother = VelocitySmoother(params)
@@ -77,6 +94,23 @@ class DriveLoop:
             self._refused = ""
             self.smoother.update(direction, now_s, valid_until_s)
 
+    def on_scan(self, scan: Any, wall_ns: int) -> None:
+        """Take a Scan message for the monitor (MessageError when stale, future or old)."""
+        if self.monitor is None:
+            return
+        with self._lock:
+            self.scan_freshness.check(self.robot, scan.seq, scan.stamp_ns, wall_ns,
+                                      self._scan_last)
+            self._scan_last = (scan.seq, scan.stamp_ns)
+            pose = self._pose()
+            self.monitor.add_scan(scan, scan.stamp_ns / 1e9, pose)
+
+    def _pose(self) -> Any:
+        from stereonav.common.planning.geometry import Pose2D
+
+        p = self.integrator.pose
+        return Pose2D(p.x_m, p.y_m, p.yaw_rad)
+
     def _why_halt(self, now_s: float) -> str:
         last = self.smoother.last_direction
         refused = f" (refused: {self._refused})" if self._refused else ""
@@ -105,6 +139,14 @@ class DriveLoop:
                 stale, reason = False, "stop decision"
             else:
                 stale, reason = False, ""
+            if self.monitor is not None:
+                verdict = self.monitor.check(linear, angular, wall_ns / 1e9, self._pose())
+                if verdict.action != "pass":
+                    linear, angular = verdict.linear_mps, verdict.angular_radps
+                    reason = f"monitor {verdict.action}: {verdict.reason}"
+                    stale = stale or (linear == 0.0 and angular == 0.0
+                                      and verdict.action == "no_scan")
+            self.odometry = self.integrator.update(linear, angular, wall_ns)
             return self._emit(linear, angular, stale, reason, wall_ns)
 
     def final(self, wall_ns: int) -> CmdVel:
