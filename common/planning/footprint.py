@@ -1,7 +1,8 @@
 """The footprint planner: scans and odometry in, a velocity command out, each frame.
 
 1. The scan goes into the :class:`~stereonav.common.planning.grid.OccupancyGrid` (memory
-   that decays; unknown is not free).
+   that decays; unknown is not free); unseen cells within ``shadow_m`` of an obstacle
+   count as obstacle (the flank behind the face the camera saw).
 2. A search on a coarse copy of the grid (:func:`~stereonav.common.planning.search.
    cost_to_go`; occupied cells grown by the robot's radius plus ``margin_m`` are walls,
    unknown cells cost ``unknown_cost`` times a seen-free one) gives the cost to go to the
@@ -12,8 +13,9 @@
 4. The command: turn in place while the heading is more than ``turn_in_place_deg`` off;
    otherwise drive at up to ``max_linear_mps``, slowed as the seen-free distance ahead
    (disc plus margin clear of occupied cells, centre line through seen-free cells) falls
-   from ``slow_m`` to ``stop_m``; back up only when the disc is already too close and the
-   space behind was seen free.
+   from ``slow_m`` to ``stop_m``, and slower still until the arc it drives for
+   ``arc_horizon_s`` keeps the disc plus margin clear of every remembered point; back up
+   only when the disc is already too close and the space behind was seen free.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ import numpy as np
 from stereonav.common.planning.errors import PlanningError
 from stereonav.common.planning.geometry import Pose2D, ScanLike, to_frame, wrap
 from stereonav.common.planning.grid import FREE, OCCUPIED, UNKNOWN, GridParams, OccupancyGrid
+from stereonav.common.planning.monitor import sweep_gap
 from stereonav.common.planning.search import cost_to_go, dilate, path_heading
 from stereonav.common.planning.vfh import VfhParams, VfhPlus
 
@@ -45,6 +48,8 @@ class FootprintParams:
     stop_m: float = 0.15
     back_m: float = 0.3
     lookahead_m: float = 0.8
+    arc_horizon_s: float = 1.5
+    shadow_m: float = 0.35
     unknown_cost: float = 3.0
     coarse: int = 2
     goal: tuple[float, float] | None = None
@@ -58,7 +63,7 @@ class FootprintParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise PlanningError(f"planner {name} must be > 0, got {value}")
-        for name in ("margin_m", "backward_mps", "stop_m", "back_m"):
+        for name in ("margin_m", "backward_mps", "stop_m", "back_m", "shadow_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise PlanningError(f"planner {name} must be >= 0, got {value}")
@@ -208,6 +213,18 @@ class FootprintPlanner:
                 return False
         return True
 
+    def solid_state(self) -> np.ndarray:
+        """The grid's state with the unseen cells next to an obstacle counted as obstacle:
+        the camera saw a face, the flank behind it (in its shadow, unknown) is where a
+        passing disc would scrape it."""
+        state = self.grid.state()
+        p = self.params
+        occ = state == OCCUPIED
+        if p.shadow_m > 0 and occ.any():
+            grown = dilate(occ, p.shadow_m / self.grid.params.cell_m)
+            state[grown & (state == UNKNOWN)] = OCCUPIED
+        return state
+
     # ------------------------------------------------------------------ the step
     def step(self, scan: ScanLike | None, pose: Pose2D, stamp_s: float, *,
              mount_x_m: float = 0.0, mount_y_m: float = 0.0) -> Command:
@@ -222,10 +239,13 @@ class FootprintPlanner:
         if p.goal is not None and math.hypot(p.goal[0] - pose.x,
                                              p.goal[1] - pose.y) < p.goal_tolerance_m:
             return Command(0.0, 0.0, 0.0, "stop", "goal reached")
-        state = self.grid.state()
+        state = self.solid_state()
         target = self._target(pose, state)
         self.last_target = target
-        pts = self.grid.occupied_points()
+        g = self.grid.params
+        rows, cols = np.nonzero(state == OCCUPIED)
+        pts = np.stack([self.grid.origin[0] + (cols + 0.5) * g.cell_m,
+                        self.grid.origin[1] + (rows + 0.5) * g.cell_m], axis=1)
         pts = to_frame(pts, pose) if pts.size else np.zeros((0, 2))
         previous = None if self.previous_odom is None else float(wrap(self.previous_odom
                                                                       - pose.yaw))
@@ -254,6 +274,13 @@ class FootprintPlanner:
                            "blocked ahead: turning")
         scale = min(1.0, (ahead - p.stop_m) / (p.slow_m - p.stop_m))
         linear = p.max_linear_mps * scale * max(0.0, math.cos(heading))
+        # the arc actually driven must clear the remembered points too (a turn while
+        # moving swings the disc toward what is beside it): slow until it does
+        while linear > 0.02 and sweep_gap(pts, linear, angular, max(
+                linear * p.arc_horizon_s, 0.1)) < p.radius_m + p.margin_m:
+            linear *= 0.5
+        if linear <= 0.02:
+            linear = 0.0
         action = ("forward" if abs(heading) < math.radians(8.0)
                   else "left" if heading > 0 else "right")
         return Command(linear, angular, heading, action, "")

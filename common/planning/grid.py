@@ -4,8 +4,10 @@ Each cell holds a log-odds value: 0 is unknown, positive occupied, negative free
 adds evidence along every beam from the sensor: free up to the range, occupied at the
 range (an obstacle point); a beam reading +inf marks free up to ``free_range_m`` (or the
 scan's ``range_max_m`` if shorter); a NaN beam (unknown) adds nothing. Before each update
-every cell decays toward unknown with time constant ``decay_s``, so what left the view is
-remembered for a few seconds and then forgotten -- never turned into free. The grid keeps
+every cell decays toward unknown, free ones with time constant ``decay_s``, occupied ones
+with ``occupied_decay_s`` (longer: an obstacle beside the robot, out of the camera's view,
+must outlast the pass), so what left the view is remembered and then forgotten -- never
+turned into free. The grid keeps
 the robot near its centre by shifting whole cells (what falls off the edge is forgotten).
 """
 
@@ -31,6 +33,7 @@ class GridParams:
     size_m: float = 8.0
     cell_m: float = 0.05
     decay_s: float = 6.0
+    occupied_decay_s: float = 20.0
     hit: float = 1.2
     miss: float = 0.4
     limit: float = 4.0
@@ -39,8 +42,8 @@ class GridParams:
     free_range_m: float = 4.0
 
     def __post_init__(self) -> None:
-        for name in ("size_m", "cell_m", "decay_s", "hit", "miss", "limit", "occupied_above",
-                     "free_range_m"):
+        for name in ("size_m", "cell_m", "decay_s", "occupied_decay_s", "hit", "miss",
+                     "limit", "occupied_above", "free_range_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise PlanningError(f"grid {name} must be > 0, got {value}")
@@ -103,7 +106,11 @@ class OccupancyGrid:
     # ------------------------------------------------------------------ evidence
     def decay(self, stamp_s: float) -> None:
         if self.stamp_s is not None and stamp_s > self.stamp_s:
-            self.logodds *= np.float32(math.exp(-(stamp_s - self.stamp_s) / self.params.decay_s))
+            dt = stamp_s - self.stamp_s
+            occupied = self.logodds > 0
+            self.logodds *= np.where(
+                occupied, np.float32(math.exp(-dt / self.params.occupied_decay_s)),
+                np.float32(math.exp(-dt / self.params.decay_s)))
         if self.stamp_s is None or stamp_s > self.stamp_s:
             self.stamp_s = stamp_s
 

@@ -27,7 +27,7 @@ import numpy as np
 from stereonav.common.planning.errors import PlanningError
 from stereonav.common.planning.geometry import Pose2D, ScanLike, scan_points, to_frame, to_odom
 
-__all__ = ["MonitorParams", "SafetyMonitor", "Verdict"]
+__all__ = ["MonitorParams", "SafetyMonitor", "Verdict", "sweep_gap"]
 
 
 @dataclass(frozen=True)
@@ -121,21 +121,27 @@ class SafetyMonitor:
         return Verdict(linear_mps, angular_radps, "pass")
 
     def _sweep_gap(self, pts: np.ndarray, v: float, w: float) -> float:
-        """Smallest distance from a point to the disc centre along the arc ahead."""
         p = self.params
-        length = max(abs(v) * p.horizon_s, p.min_sweep_m)
-        steps = max(2, math.ceil(length / 0.02) + 1)
-        s = np.linspace(0.0, length, steps) * math.copysign(1.0, v)
-        if abs(w) < 1e-9:
-            xs, ys = s, np.zeros_like(s)
-        else:
-            k = w / abs(v)                      # curvature of the path (1/m)
-            xs = np.sin(k * s) / k
-            ys = (1.0 - np.cos(k * s)) / k
-        # only the points the motion approaches count: a wall alongside does not stop a
-        # robot driving parallel to it, nor does what it drives away from
-        d2 = (pts[:, 0:1] - xs[None, 1:]) ** 2 + (pts[:, 1:2] - ys[None, 1:]) ** 2
-        d_min = np.sqrt(d2.min(axis=1))
-        d_now = np.hypot(pts[:, 0], pts[:, 1])
-        closing = d_min < d_now - 1e-3
-        return float(d_min[closing].min()) if closing.any() else math.inf
+        return sweep_gap(pts, v, w, max(abs(v) * p.horizon_s, p.min_sweep_m))
+
+
+def sweep_gap(pts: np.ndarray, v: float, w: float, length_m: float) -> float:
+    """Smallest distance from a robot-frame point to the disc's centre along the arc of
+    (v, w) for ``length_m`` of travel, among the points the motion approaches (a wall
+    alongside does not stop a robot driving parallel to it, nor does what it drives away
+    from); inf when there is none."""
+    if pts.size == 0 or v == 0.0:
+        return math.inf
+    steps = max(2, math.ceil(length_m / 0.02) + 1)
+    s = np.linspace(0.0, length_m, steps) * math.copysign(1.0, v)
+    if abs(w) < 1e-9:
+        xs, ys = s, np.zeros_like(s)
+    else:
+        k = w / abs(v)                      # curvature of the path (1/m)
+        xs = np.sin(k * s) / k
+        ys = (1.0 - np.cos(k * s)) / k
+    d2 = (pts[:, 0:1] - xs[None, 1:]) ** 2 + (pts[:, 1:2] - ys[None, 1:]) ** 2
+    d_min = np.sqrt(d2.min(axis=1))
+    d_now = np.hypot(pts[:, 0], pts[:, 1])
+    closing = d_min < d_now - 1e-3
+    return float(d_min[closing].min()) if closing.any() else math.inf

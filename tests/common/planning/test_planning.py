@@ -54,7 +54,7 @@ def test_a_scan_marks_free_up_to_the_hit_occupied_at_it_and_leaves_the_rest_unkn
 
 
 def test_memory_decays_to_unknown_never_to_free() -> None:
-    grid = OccupancyGrid(GridParams(decay_s=2.0))
+    grid = OccupancyGrid(GridParams(decay_s=2.0, occupied_decay_s=2.0))
     for k in range(3):
         grid.update(wall_scan(2.0), Pose2D(), 0.1 * k)
     r, c = grid.cell_of(2.0, 0.0)
