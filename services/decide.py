@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import math
 import sys
 import threading
 import time
@@ -46,11 +45,13 @@ from stereonav.common.bus.shell import Publishers, ServiceShell
 from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.decide import (
     PLANNERS,
+    RULE_BASES,
     DecideParams,
     FootprintDecider,
     OdometryInput,
     ScanSettings,
     decide_from_disparity,
+    parse_goal,
     scan_of,
     stop_direction,
 )
@@ -100,9 +101,11 @@ def build_parser() -> argparse.ArgumentParser:
                        default=fuzzy.DEFAULT_SYSTEM.backward_threshold, metavar="X",
                        help="move backwards when the indicator exceeds X (default "
                             "%(default)s)")
-    group.add_argument("--rules", choices=("paper", "safer"), default="paper",
-                       help="rule base: the paper's four rules, or those plus a rule "
-                            "steering left when only the centre is blocked (default paper)")
+    group.add_argument("--rules", choices=tuple(RULE_BASES), default="paper",
+                       help="rule base: the paper's four rules; safer: those plus a rule "
+                            "steering left when only the centre is blocked; sides: safer "
+                            "plus left blocked alone -> right, right alone -> left "
+                            "(default paper)")
     group = parser.add_argument_group("planner (docs/planner.md)")
     group.add_argument("--planner", choices=PLANNERS, default="paper",
                        help="paper: the published fuzzy rules on the three windows (the "
@@ -361,19 +364,6 @@ class DecideService:
         stops = self.episodes.pop(robot, 0)
         if stops:
             log.info("input for %s resumed (seq %d) after %d stops", robot, disp.seq, stops)
-
-
-def parse_goal(text: str | None) -> tuple[float, float] | None:
-    """``X,Y`` (metres) -> (x, y); None stays None."""
-    if text is None:
-        return None
-    try:
-        x, y = (float(v) for v in text.split(","))
-    except ValueError:
-        raise PipelineError(f"--goal must be X,Y in metres, got {text!r}") from None
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise PipelineError(f"--goal must be finite, got {text!r}")
-    return x, y
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -202,6 +202,19 @@ def scan_of(disp: Disparity, settings: ScanSettings, params: DecideParams) -> An
         raise MessageError("bad_field", f"no scan from this map: {exc}") from None
 
 
+def parse_goal(text: str | None) -> tuple[float, float] | None:
+    """``--goal X,Y`` (metres) -> (x, y); None stays None."""
+    if text is None:
+        return None
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise PipelineError(f"--goal must be X,Y in metres, got {text!r}") from None
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise PipelineError(f"--goal must be finite, got {text!r}")
+    return x, y
+
+
 class FootprintDecider:
     """``decide --planner footprint``: each map -> scan -> planner step at the odometry
     pose -> a Direction carrying ``linear_mps`` / ``angular_radps`` (and the paper's

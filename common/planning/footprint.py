@@ -1,8 +1,7 @@
 """The footprint planner: scans and odometry in, a velocity command out, each frame.
 
 1. The scan goes into the :class:`~stereonav.common.planning.grid.OccupancyGrid` (memory
-   that decays; unknown is not free); unseen cells within ``shadow_m`` of an obstacle
-   count as obstacle (the flank behind the face the camera saw).
+   that decays; unknown is not free).
 2. A search on a coarse copy of the grid (:func:`~stereonav.common.planning.search.
    cost_to_go`; occupied cells grown by the robot's radius plus ``margin_m`` are walls,
    unknown cells cost ``unknown_cost`` times a seen-free one) gives the cost to go to the
@@ -14,7 +13,11 @@
    otherwise drive at up to ``max_linear_mps``, slowed as the seen-free distance ahead
    (disc plus margin clear of occupied cells, centre line through seen-free cells) falls
    from ``slow_m`` to ``stop_m``, and slower still until the arc it drives for
-   ``arc_horizon_s`` keeps the disc plus margin clear of every remembered point; back up
+   ``arc_horizon_s`` keeps the disc plus margin plus ``sweep_margin_m`` (the scan's ranges
+   of a round obstacle seen obliquely run long by up to a cell or two) clear of every
+   remembered point and of the
+   unseen cells within ``shadow_m`` of one (the flank behind the face the camera saw,
+   where a passing disc scrapes what the 60 degree view never showed); back up
    only when the disc is already too close and the space behind was seen free.
 """
 
@@ -49,7 +52,8 @@ class FootprintParams:
     back_m: float = 0.3
     lookahead_m: float = 0.8
     arc_horizon_s: float = 1.5
-    shadow_m: float = 0.35
+    shadow_m: float = 0.25
+    sweep_margin_m: float = 0.08
     unknown_cost: float = 3.0
     coarse: int = 2
     goal: tuple[float, float] | None = None
@@ -63,7 +67,8 @@ class FootprintParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise PlanningError(f"planner {name} must be > 0, got {value}")
-        for name in ("margin_m", "backward_mps", "stop_m", "back_m", "shadow_m"):
+        for name in ("margin_m", "backward_mps", "stop_m", "back_m", "shadow_m",
+                     "sweep_margin_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise PlanningError(f"planner {name} must be >= 0, got {value}")
@@ -213,6 +218,16 @@ class FootprintPlanner:
                 return False
         return True
 
+    def _points(self, state: np.ndarray, pose: Pose2D) -> np.ndarray:
+        """Robot-frame centres of the cells ``state`` marks OCCUPIED."""
+        g = self.grid.params
+        rows, cols = np.nonzero(state == OCCUPIED)
+        if rows.size == 0:
+            return np.zeros((0, 2))
+        pts = np.stack([self.grid.origin[0] + (cols + 0.5) * g.cell_m,
+                        self.grid.origin[1] + (rows + 0.5) * g.cell_m], axis=1)
+        return to_frame(pts, pose)
+
     def solid_state(self) -> np.ndarray:
         """The grid's state with the unseen cells next to an obstacle counted as obstacle:
         the camera saw a face, the flank behind it (in its shadow, unknown) is where a
@@ -239,14 +254,11 @@ class FootprintPlanner:
         if p.goal is not None and math.hypot(p.goal[0] - pose.x,
                                              p.goal[1] - pose.y) < p.goal_tolerance_m:
             return Command(0.0, 0.0, 0.0, "stop", "goal reached")
-        state = self.solid_state()
+        state = self.grid.state()
         target = self._target(pose, state)
         self.last_target = target
-        g = self.grid.params
-        rows, cols = np.nonzero(state == OCCUPIED)
-        pts = np.stack([self.grid.origin[0] + (cols + 0.5) * g.cell_m,
-                        self.grid.origin[1] + (rows + 0.5) * g.cell_m], axis=1)
-        pts = to_frame(pts, pose) if pts.size else np.zeros((0, 2))
+        pts = self._points(state, pose)
+        solid = self._points(self.solid_state(), pose)
         previous = None if self.previous_odom is None else float(wrap(self.previous_odom
                                                                       - pose.yaw))
         heading = self.vfh.choose(pts, target, 0.0, previous)
@@ -276,8 +288,8 @@ class FootprintPlanner:
         linear = p.max_linear_mps * scale * max(0.0, math.cos(heading))
         # the arc actually driven must clear the remembered points too (a turn while
         # moving swings the disc toward what is beside it): slow until it does
-        while linear > 0.02 and sweep_gap(pts, linear, angular, max(
-                linear * p.arc_horizon_s, 0.1)) < p.radius_m + p.margin_m:
+        while linear > 0.02 and sweep_gap(solid, linear, angular, max(
+                linear * p.arc_horizon_s, 0.1)) < p.radius_m + p.margin_m + p.sweep_margin_m:
             linear *= 0.5
         if linear <= 0.02:
             linear = 0.0

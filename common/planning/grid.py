@@ -39,7 +39,7 @@ class GridParams:
     limit: float = 4.0
     occupied_above: float = 0.6
     free_below: float = -0.3
-    free_range_m: float = 4.0
+    free_range_m: float = 2.0
 
     def __post_init__(self) -> None:
         for name in ("size_m", "cell_m", "decay_s", "occupied_decay_s", "hit", "miss",

@@ -39,7 +39,7 @@ def test_footprint_decide_publishes_scans_and_velocities_and_stops_without_odome
         cluster.put(keys.disparity_key(ROBOT), messages.encode_disparity(d))
         time.sleep(0.1)
     assert directions.wait_for(lambda v: any(not d.stale for d in v), 10), cluster.logs()
-    first = [d for d in directions.values() if not d.stale][0]
+    first = next(d for d in directions.values() if not d.stale)
     assert first.action == "stop" and first.reason == "no fresh odometry"
     for seq in range(3, 10):
         cluster.put(keys.odom_key(ROBOT), _odom(seq))

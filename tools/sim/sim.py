@@ -36,12 +36,15 @@ from stereonav.common.bus.config import (
 )
 from stereonav.common.bus.session import open_session, undeclare_all, wait_for_subscriber
 from stereonav.common.bus.status import wait_alive
+from stereonav.common.logic.decide import parse_goal
 from stereonav.common.media.recording import Recorder
+from stereonav.common.planning.geometry import Pose2D
+from stereonav.common.planning.monitor import MonitorParams
 from stereonav.common.runtime.children import Child, free_port, stop_all
 from stereonav.common.runtime.process import install_stop_handlers, run_main, setup_logging
 from stereonav.common.sim.errors import SimError, WorldError
 from stereonav.common.sim.render import StereoFrame
-from stereonav.common.sim.run import MODES, RunResult, SimParams, plot_run, run
+from stereonav.common.sim.run import MODES, RunResult, SimParams, camera_block, plot_run, run
 from stereonav.common.sim.world import World, load_world
 from stereonav.common.wire import images, keys, messages
 from stereonav.common.wire.messages import Direction, MessageError
@@ -62,6 +65,13 @@ class Config:
     threshold: float | None = None
     backward_threshold: float | None = None
     max_disparity: int = 64
+    planner: str = "paper"
+    goal: tuple[float, float] | None = None
+    #: decide publishes the scan of each map (the monitor's input; footprint always does)
+    publish_scan: bool = False
+    near_m: float | None = None
+    #: the simulator applies drive's safety monitor (sim-bench; implies publish_scan)
+    monitor: bool = False
 
     @property
     def name(self) -> str:
@@ -76,18 +86,29 @@ class Config:
             flags += ["--threshold", f"{self.threshold:g}"]
         if self.backward_threshold is not None:
             flags += ["--backward-threshold", f"{self.backward_threshold:g}"]
+        if self.near_m is not None:
+            flags += ["--near-m", f"{self.near_m:g}"]
+        if self.planner != "paper":
+            flags += ["--planner", self.planner]
+        if self.goal is not None:
+            flags += ["--goal", f"{self.goal[0]:g},{self.goal[1]:g}"]
+        if (self.publish_scan or self.monitor) and self.planner == "paper":
+            flags += ["--publish-scan"]
         return flags
 
 
 class BusLink:
-    """The loop's :class:`~stereonav.common.sim.run.Link` over Zenoh: pairs out, directions
-    in. ``base_seq`` keeps ``seq`` rising over several runs on the same services."""
+    """The loop's :class:`~stereonav.common.sim.run.Link` over Zenoh: pairs and odometry
+    out, directions (and scans, for the monitor) in. ``base_seq`` keeps ``seq`` rising
+    over several runs on the same services."""
 
     def __init__(self, session: zenoh.Session, robot: str, world: World,
                  recorder: Recorder | None = None, base_seq: int = 0) -> None:
         self.robot = robot
-        self.camera = messages.Camera(world.camera.focal_px, world.camera.baseline_m)
+        self.camera = camera_block(world)
         self.recorder = recorder
+        self._scans: dict[int, Any] = {}
+        self._odom_seq = 0
         self.base_seq = base_seq
         self.bad = 0
         self._cond = threading.Condition()
@@ -96,7 +117,11 @@ class BusLink:
         self.pub = session.declare_publisher(
             keys.pair_key(robot), encoding=zenoh_encoding(messages.PAIR),
             congestion_control=zenoh.CongestionControl.BLOCK)
-        self._subs = [session.declare_subscriber(keys.direction_key(robot), self._on_direction)]
+        self.odom_pub = session.declare_publisher(
+            keys.odom_key(robot), encoding=zenoh_encoding(messages.ODOM),
+            congestion_control=zenoh.CongestionControl.BLOCK)
+        self._subs = [session.declare_subscriber(keys.direction_key(robot), self._on_direction),
+                      session.declare_subscriber(keys.scan_key(robot), self._on_scan)]
         if recorder is not None:
             self._subs.append(session.declare_subscriber(keys.disparity_key(robot),
                                                          self._on_disparity))
@@ -121,13 +146,36 @@ class BusLink:
             self._arrived.append(d)
             self._cond.notify_all()
 
+    def _on_scan(self, sample: zenoh.Sample) -> None:
+        try:
+            scan = messages.decode_scan(sample.payload.to_bytes())
+        except MessageError as exc:
+            self.bad += 1
+            log.warning("bad scan: %s", exc)
+            return
+        with self._cond:
+            self._scans[scan.seq - self.base_seq] = scan
+            while len(self._scans) > 64:
+                del self._scans[min(self._scans)]
+
+    def scan(self, seq: int) -> Any:
+        with self._cond:
+            return self._scans.pop(seq, None)
+
     def _on_disparity(self, sample: zenoh.Sample) -> None:
         try:
             self.recorder.write(str(sample.key_expr), sample.payload.to_bytes())  # type: ignore[union-attr]
         except MessageError as exc:
             log.warning("bad disparity not recorded: %s", exc)
 
-    def send(self, seq: int, frame: StereoFrame, stamp_ns: int) -> None:
+    def send(self, seq: int, frame: StereoFrame, stamp_ns: int,
+             odom: Pose2D | None = None) -> None:
+        if odom is not None:        # first, so decide has it when the frame's map arrives
+            self.odom_pub.put(messages.encode_odom(messages.Odometry(
+                robot=self.robot, seq=self._odom_seq, stamp_ns=stamp_ns, x_m=odom.x,
+                y_m=odom.y, yaw_rad=odom.yaw, linear_mps=0.0, angular_radps=0.0,
+                source="sim")))
+            self._odom_seq += 1
         pair = images.pair_from_images(frame.left, frame.right, robot=self.robot,
                                          seq=self.base_seq + seq, stamp_ns=stamp_ns,
                                          camera=self.camera)
@@ -157,7 +205,7 @@ class BusLink:
             return out
 
     def close(self) -> None:
-        undeclare_all(*self._subs, self.pub)
+        undeclare_all(*self._subs, self.pub, self.odom_pub)
 
 
 class ServiceRig:
@@ -256,7 +304,7 @@ def run_world(rig: ServiceRig, world: World, params: SimParams, *,
 
 def add_config_arguments(parser: argparse.ArgumentParser) -> None:
     group = parser.add_argument_group("the services' settings (for the services sim starts)")
-    group.add_argument("--rules", choices=("paper", "safer"), default=None,
+    group.add_argument("--rules", choices=("paper", "safer", "sides"), default=None,
                        help="decide's rule base (default paper)")
     group.add_argument("--threshold", type=float, metavar="T",
                        help="decide's near threshold, 8-bit units (default 120)")
@@ -266,6 +314,18 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
                        help="disparity's treatment of unmatched pixels (default paper)")
     group.add_argument("--max-disparity", type=int, default=None, metavar="D",
                        help="disparity levels (default 64)")
+    group.add_argument("--planner", choices=("paper", "footprint"), default=None,
+                       help="decide's planner (default paper: the published rules, "
+                            "unchanged; footprint: scan, odometry, grid memory, VFH+, search)")
+    group.add_argument("--goal", metavar="X,Y",
+                       help="footprint: drive to this point (world = odometry frame, metres)")
+    group = parser.add_argument_group("the drive policy the simulator applies")
+    group.add_argument("--monitor", action="store_true",
+                       help="the safety monitor of drive --monitor on every command (any "
+                            "planner; decide then publishes its scans)")
+    group.add_argument("--odom-noise", type=float, default=0.0, metavar="F",
+                       help="odometry drift: F per metre driven and per radian turned "
+                            "(0.02 = 2 %%; default 0)")
 
 
 def add_run_arguments(parser: argparse.ArgumentParser) -> None:
@@ -290,9 +350,14 @@ def add_run_arguments(parser: argparse.ArgumentParser) -> None:
 
 def config_from(args: argparse.Namespace) -> Config:
     base = Config()
+    goal = parse_goal(args.goal)
+    planner = args.planner or base.planner
+    if goal is not None and planner != "footprint":
+        raise WorldError("--goal needs --planner footprint")
     return Config(rules=args.rules or base.rules, unknown=args.unknown or base.unknown,
                   threshold=args.threshold, backward_threshold=args.backward_threshold,
-                  max_disparity=args.max_disparity or base.max_disparity)
+                  max_disparity=args.max_disparity or base.max_disparity,
+                  planner=planner, goal=goal, publish_scan=args.monitor)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -341,9 +406,11 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
     world = load_world(args.world)
     robot = check_robot(args.robot)
     params = SimParams(duration_s=args.duration, fps=args.fps, mode=args.clock,
-                       frame_timeout_s=args.frame_timeout)
+                       frame_timeout_s=args.frame_timeout,
+                       monitor=MonitorParams(radius_m=world.robot.radius) if args.monitor
+                       else None, odom_noise_m=args.odom_noise, odom_noise_rad=args.odom_noise)
     given = [f"--{n.replace('_', '-')}" for n in ("rules", "threshold", "backward_threshold",
-                                                  "unknown", "max_disparity")
+                                                  "unknown", "max_disparity", "planner", "goal")
              if getattr(args, n) is not None]
     if args.connect and given:
         raise WorldError(f"{', '.join(given)}: the running services' own settings apply "

@@ -54,7 +54,13 @@ CONFIGS: dict[str, Config] = {
     "paper+near": Config("paper", "near"),
     "safer": Config("safer", "paper"),
     "safer+near": Config("safer", "near"),
+    "paper+monitor": Config("paper", "paper", monitor=True),
+    "sides": Config("sides", "paper", near_m=1.5),
+    "footprint": Config(planner="footprint"),
+    "footprint+monitor": Config(planner="footprint", monitor=True),
 }
+#: the configurations through the services compared by default (today's table)
+DEFAULT_SERVICES = "paper,paper+near,safer,safer+near"
 #: the configurations in process: (planner, rules, near_m, monitor)
 LOCAL_CONFIGS: dict[str, tuple[str, str, float | None, bool]] = {
     "paper": ("paper", "paper", None, False),
@@ -84,8 +90,8 @@ def build_parser() -> argparse.ArgumentParser:
                         help="camera frames per simulated second (default %(default)g)")
     parser.add_argument("--configs", default=None, metavar="A,B",
                         help=f"configurations, comma-separated: through the services "
-                             f"{', '.join(CONFIGS)} (default: all); --in-process "
-                             f"{', '.join(LOCAL_CONFIGS)} (default: all)")
+                             f"{', '.join(CONFIGS)} (default: {DEFAULT_SERVICES}); "
+                             f"--in-process {', '.join(LOCAL_CONFIGS)} (default: all)")
     parser.add_argument("--set", dest="world_set", choices=WORLD_SETS, default="random",
                         help="the kind of worlds (default random; --obstacles applies to "
                              "random only)")
@@ -168,7 +174,7 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
     if not 1 <= args.worlds <= 10000:
         raise UsageError(f"--worlds must be 1..10000, got {args.worlds}")
     known = LOCAL_CONFIGS if args.in_process else CONFIGS
-    default = DEFAULT_LOCAL if args.in_process else ",".join(CONFIGS)
+    default = DEFAULT_LOCAL if args.in_process else DEFAULT_SERVICES
     names = [n.strip() for n in (args.configs or default).split(",") if n.strip()]
     unknown = [n for n in names if n not in known]
     if unknown or not names:
@@ -229,13 +235,16 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
                 log_dir = Path(args.log_dir or tmp) / name
                 log_dir.mkdir(parents=True, exist_ok=True)
                 runs = []
-                with closing(_start(ServiceRig(args.robot, CONFIGS[name], log_dir,
+                config = CONFIGS[name]
+                params = replace(base_params,
+                                 monitor=MonitorParams() if config.monitor else None)
+                with closing(_start(ServiceRig(args.robot, config, log_dir,
                                                stop=stop))) as rig:
                     base = 0
                     for i, world in enumerate(worlds):
                         if stop.is_set():
                             return 130
-                        result = run_world(rig, world, base_params, base_seq=base)
+                        result = run_world(rig, world, params, base_seq=base)
                         rig.check_children()
                         base += result.summary.frames
                         runs.append(result.summary)
