@@ -3,13 +3,14 @@
 It sits between the planner and the base and judges each velocity command on the obstacle
 points it knows: the latest fresh scan plus, with odometry, the points of the scans of
 the last ``memory_s`` seconds (kept in the odometry frame, so an obstacle that left the
-camera's view still counts). The robot's disc is swept along the commanded arc for
-``horizon_s`` (at least ``min_sweep_m`` of travel):
+camera's view still counts). The robot's disc is swept along the commanded arc (at least
+``min_sweep_m`` of travel):
 
-- **stop** zone: a point within ``radius_m + stop_m`` of the swept disc -> linear speed 0
-  (turning in place is let through: a disc turning on the spot sweeps nothing);
-- **slowdown** zone: a point within ``radius_m + slow_m`` -> linear speed times
-  ``slow_ratio``;
+- **stop** zone: a point within ``radius_m + stop_m`` of the disc swept for
+  ``stop_horizon_s`` (about one braking distance plus an output period) -> linear speed
+  0 (turning in place is let through: a disc turning on the spot sweeps nothing);
+- **slowdown** zone: a point within ``radius_m + slow_m`` of the disc swept for
+  ``horizon_s`` -> linear speed times ``slow_ratio``;
 - no scan younger than ``max_age_s`` -> stop (linear and angular 0), as Nav2 does when a
   source times out.
 
@@ -37,12 +38,13 @@ class MonitorParams:
     slow_m: float = 0.25
     slow_ratio: float = 0.4
     horizon_s: float = 1.0
-    min_sweep_m: float = 0.15
+    stop_horizon_s: float = 0.2
+    min_sweep_m: float = 0.1
     max_age_s: float = 0.5
     memory_s: float = 6.0
 
     def __post_init__(self) -> None:
-        for name in ("radius_m", "horizon_s", "max_age_s"):
+        for name in ("radius_m", "horizon_s", "stop_horizon_s", "max_age_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise PlanningError(f"monitor {name} must be > 0, got {value}")
@@ -109,20 +111,19 @@ class SafetyMonitor:
         pts = self.points(pose)
         if pts.size == 0:
             return Verdict(linear_mps, angular_radps, "pass")
-        gap = self._sweep_gap(pts, linear_mps, angular_radps)
+        gap = sweep_gap(pts, linear_mps, angular_radps,
+                        max(abs(linear_mps) * p.stop_horizon_s, p.min_sweep_m))
         if gap < p.radius_m + p.stop_m:
             self.counts["stop"] += 1
             return Verdict(0.0, angular_radps, "stop", f"obstacle {gap - p.radius_m:.2f} m "
                                                         "from the footprint")
+        gap = sweep_gap(pts, linear_mps, angular_radps,
+                        max(abs(linear_mps) * p.horizon_s, p.min_sweep_m))
         if gap < p.radius_m + p.slow_m:
             self.counts["slow"] += 1
             return Verdict(linear_mps * p.slow_ratio, angular_radps, "slow",
                            f"obstacle {gap - p.radius_m:.2f} m from the footprint")
         return Verdict(linear_mps, angular_radps, "pass")
-
-    def _sweep_gap(self, pts: np.ndarray, v: float, w: float) -> float:
-        p = self.params
-        return sweep_gap(pts, v, w, max(abs(v) * p.horizon_s, p.min_sweep_m))
 
 
 def sweep_gap(pts: np.ndarray, v: float, w: float, length_m: float) -> float:

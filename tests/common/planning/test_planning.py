@@ -108,18 +108,18 @@ def test_the_search_goes_around_a_wall_out_of_a_dead_end() -> None:
 
 def test_the_monitor_stops_slows_lets_turning_through_and_counts() -> None:
     mon = SafetyMonitor(MonitorParams(radius_m=0.25, stop_m=0.05, slow_m=0.25))
-    mon.add_scan(wall_scan(0.5), 1.0, Pose2D())
-    v = mon.check(0.3, 0.0, 1.05, Pose2D())
+    mon.add_scan(wall_scan(0.38), 1.0, Pose2D())
+    v = mon.check(0.3, 0.0, 1.05, Pose2D())    # 0.1 m on, 0.03 m from the footprint
     assert (v.action, v.linear_mps) == ("stop", 0.0)
     v = mon.check(0.0, 1.0, 1.05, Pose2D())
     assert (v.action, v.angular_radps) == ("pass", 1.0)    # turning in place is let through
     v = mon.check(-0.1, 0.0, 1.05, Pose2D())
     assert v.action == "pass"                              # backing away from it
     mon.add_scan(wall_scan(0.6), 1.1, Pose2D(0.6, 0.0, 0.0))
-    v = mon.check(0.1, 0.0, 1.12, Pose2D(0.6, 0.0, 0.0))
-    # 0.15 m of travel toward a wall 0.35 m from the disc leaves 0.2 m: slowed, not
-    # stopped; the remembered wall at x = 0.5 is behind the robot now and does not count
-    assert (v.action, v.linear_mps) == ("slow", pytest.approx(0.04))
+    v = mon.check(0.2, 0.0, 1.12, Pose2D(0.6, 0.0, 0.0))
+    # 1 s (0.2 m) toward a wall 0.35 m from the disc leaves 0.15 m: slowed, not stopped
+    # (0.1 m on it is 0.25 m away); the remembered wall at x = 0.38 is behind the robot
+    assert (v.action, v.linear_mps) == ("slow", pytest.approx(0.08))
     v = mon.check(0.3, 0.0, 5.0, Pose2D())
     assert v.action == "no_scan" and v.linear_mps == 0.0
     assert mon.counts["stop"] == 1 and mon.counts["no_scan"] == 1
@@ -127,7 +127,7 @@ def test_the_monitor_stops_slows_lets_turning_through_and_counts() -> None:
 
 def test_the_monitor_remembers_what_left_the_view() -> None:
     mon = SafetyMonitor()
-    mon.add_scan(wall_scan(0.45), 0.0, Pose2D())
+    mon.add_scan(wall_scan(0.3), 0.0, Pose2D())
     # the robot turned 90 degrees left: the wall is now on its right, out of a new
     # empty scan's view; driving right (turning) into it is stopped by memory
     empty = FakeScan(-0.5, 0.1, 0.05, 5.0, np.full(11, np.inf, np.float32))

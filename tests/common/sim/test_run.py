@@ -101,7 +101,7 @@ def test_bad_run_parameters_say_what_to_change() -> None:
 class _FirstFrameOnly:
     """A link that answers frame 0 (forward) and then never again: missed frames."""
 
-    def send(self, seq: int, frame: object, stamp_ns: int) -> None:
+    def send(self, seq: int, frame: object, stamp_ns: int, odom: object = None) -> None:
         self.stamp_ns = stamp_ns
 
     def wait(self, seq: int, timeout_s: float) -> Direction | None:
@@ -109,6 +109,9 @@ class _FirstFrameOnly:
 
     def poll(self) -> list[Direction]:
         return []
+
+    def scan(self, seq: int) -> None:
+        return None
 
 
 def test_a_lone_direction_steers_until_it_is_drive_max_age_old_then_the_robot_stops() -> None:
@@ -118,3 +121,25 @@ def test_a_lone_direction_steers_until_it_is_drive_max_age_old_then_the_robot_st
     # timeout alone it drove 21 ticks, 0.304 m
     assert s.frames == 10 and s.decided == 1 and not s.collided
     assert s.distance_m == pytest.approx(0.15375)
+
+
+def test_odometry_drifts_as_asked_and_the_monitor_stops_a_blind_forward_before_a_wall() -> None:
+    from stereonav.common.planning.monitor import MonitorParams
+    from stereonav.common.sim.run import LocalPlanner
+
+    world = World(Arena(-1, 2.0, -3, 3), robot=random_world(0).robot.__class__(0, 0, 0, 0.25),
+                  camera=dataclasses.replace(SMALL.camera, noise_std=0.0))
+    # the paper's forward everywhere (a fixed decider), with the scans of the frames
+    local = LocalPlanner(world, "paper", fps=5, exact=True)
+
+    def forward(seq: int, frame, stamp_ns: int, odom=None) -> Direction:
+        local(seq, frame, stamp_ns, odom)
+        return _fixed("forward")(seq, frame, stamp_ns)
+
+    forward.scans = local.scans  # type: ignore[attr-defined]
+    blind = run(world, InProcessLink(forward, odom=True), SimParams(duration_s=8.0, fps=5))
+    assert blind.summary.collided and blind.summary.collision_with == "wall"
+    safe = run(world, InProcessLink(forward, odom=True),
+               SimParams(duration_s=8.0, fps=5, monitor=MonitorParams()))
+    s = safe.summary
+    assert not s.collided and s.monitor_stops > 0 and 0.0 < s.min_clearance_m < 0.2
