@@ -13,8 +13,9 @@
    otherwise drive at up to ``max_linear_mps``, slowed as the seen-free distance ahead
    (disc plus margin clear of occupied cells, centre line through seen-free cells) falls
    from ``slow_m`` to ``stop_m``, and slower still until the arc it drives for
-   ``arc_horizon_s`` keeps the disc plus margin plus ``sweep_margin_m`` (the scan's ranges
-   of a round obstacle seen obliquely run long by up to a cell or two) clear of every
+   ``arc_horizon_s`` keeps the disc plus margin plus up to ``sweep_margin_m`` (growing with
+   the turn rate to its full value at 0.5 rad/s: the scan's ranges of a round obstacle
+   seen obliquely run long by a cell or two) clear of every
    remembered point and of the
    unseen cells within ``shadow_m`` of one (the flank behind the face the camera saw,
    where a passing disc scrapes what the 60 degree view never showed); back up
@@ -288,8 +289,11 @@ class FootprintPlanner:
         linear = p.max_linear_mps * scale * max(0.0, math.cos(heading))
         # the arc actually driven must clear the remembered points too (a turn while
         # moving swings the disc toward what is beside it): slow until it does
+        # the extra margin grows with the turn: a straight pass along a corridor wall
+        # keeps the plain margin, a turn toward an obstacle's flank the full extra
+        extra = p.sweep_margin_m * min(1.0, abs(angular) / 0.5)
         while linear > 0.02 and sweep_gap(solid, linear, angular, max(
-                linear * p.arc_horizon_s, 0.1)) < p.radius_m + p.margin_m + p.sweep_margin_m:
+                linear * p.arc_horizon_s, 0.1)) < p.radius_m + p.margin_m + extra:
             linear *= 0.5
         if linear <= 0.02:
             linear = 0.0
