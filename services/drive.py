@@ -50,6 +50,7 @@ from stereonav.common.logic.drive import DEFAULT_MAX_AGE_MS, DriveLoop
 from stereonav.common.logic.freshness import DEFAULT_MAX_SKEW_MS, Freshness
 from stereonav.common.logic.stats import RateLimitedLog
 from stereonav.common.logic.velocity import VelocityError, VelocityParams
+from stereonav.common.planning.errors import PlanningError
 from stereonav.common.planning.monitor import MonitorParams
 from stereonav.common.ros2 import cdr
 from stereonav.common.ros2 import node as ros2_node
@@ -288,8 +289,16 @@ def monitor_params(args: argparse.Namespace) -> MonitorParams | None:
     """The monitor's zones from the flags (None without --monitor)."""
     if not args.monitor:
         return None
-    return MonitorParams(radius_m=args.radius, stop_m=args.stop_zone, slow_m=args.slow_zone,
-                         slow_ratio=args.slow_ratio, max_age_s=args.max_age_ms / 1e3)
+    try:
+        return MonitorParams(radius_m=args.radius, stop_m=args.stop_zone,
+                             slow_m=args.slow_zone, slow_ratio=args.slow_ratio,
+                             max_age_s=args.max_age_ms / 1e3)
+    except PlanningError as exc:
+        text = str(exc)
+        for name, flag in (("radius_m", "--radius"), ("stop_m", "--stop-zone"),
+                           ("slow_m", "--slow-zone"), ("slow_ratio", "--slow-ratio")):
+            text = text.replace(f"monitor {name}", flag).replace(name, flag)
+        raise PlanningError(text) from None
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -53,7 +53,7 @@ class MonitorParams:
             if not (math.isfinite(value) and value >= 0):
                 raise PlanningError(f"monitor {name} must be >= 0, got {value}")
         if not self.slow_m >= self.stop_m:
-            raise PlanningError("monitor: slow_m must be >= stop_m")
+            raise PlanningError("monitor slow_m must be >= stop_m")
         if not 0 <= self.slow_ratio <= 1:
             raise PlanningError(f"monitor slow_ratio must be in 0..1, got {self.slow_ratio}")
 

@@ -60,6 +60,10 @@ class Feeder:
     (["--focal-px", "300"], "together"),
     (["--stale-ms", "0"], "--stale-ms must be > 0"),
     (["--backward-threshold", "3"], "0..1"),
+    (["--planner", "footprint", "--goal", "1"], "--goal must be X,Y"),
+    (["--goal", "1,2"], "--goal needs --planner footprint"),
+    (["--planner", "footprint", "--robot", "*"], "serve one robot"),
+    (["--camera-height-m", "-1"], "--camera-height-m must be > 0"),
 ])
 def test_bad_flags_are_exit_2(argv, words):
     out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "decide", *argv],

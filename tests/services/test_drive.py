@@ -114,6 +114,9 @@ def twists(items: list[Any]) -> list[tuple[float, float]]:
     (["--ros2", "rmw-zenoh", "--node-name", "9x"], "node name"),
     (["--max-age-ms", "0"], "--max-age-ms must be > 0"),
     (["--max-skew-ms", "-1"], "--max-skew-ms must be >= 0"),
+    (["--monitor", "--slow-ratio", "2"], "--slow-ratio must be in 0..1"),
+    (["--monitor", "--stop-zone", "0.5", "--slow-zone", "0.2"],
+     "--slow-zone must be >= --stop-zone"),
 ])
 def test_bad_flags_are_exit_2(argv: list[str], words: str) -> None:
     out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "drive", *argv],
