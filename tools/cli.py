@@ -15,6 +15,7 @@ from collections.abc import Sequence
 #: in this order within the section of their package (:data:`SECTIONS`). This registry is
 #: the only way the tools reach the services.
 COMMANDS: dict[str, tuple[str, str]] = {
+    "up": ("tools.run.up", "start the router and services a pipeline file describes"),
     "demo": ("tools.run.demo", "run router + camera + disparity + decide on the bundled sample"),
     "camera": ("services.camera", "publish stereo pairs from a folder, video, devices or MCAP"),
     "disparity": ("services.disparity", "service: pairs in, disparity maps out"),

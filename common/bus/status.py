@@ -8,11 +8,14 @@ import logging
 import math
 import threading
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
 import zenoh
 
+from stereonav.common.bus.config import zenoh_config
+from stereonav.common.bus.errors import BusError
+from stereonav.common.bus.session import open_session
 from stereonav.common.logic.counters import Counters
 from stereonav.common.wire import keys
 
@@ -97,3 +100,30 @@ def _covered(token: str, alive: set[str]) -> bool:
     return len(parts) == 4 and f"{parts[0]}/*/{parts[2]}/{parts[3]}" in alive
 
 
+
+
+class AliveWatcher:
+    """The launcher's readiness check (:class:`stereonav.common.runtime.launch.Watcher`): a
+    client session of its own to ``endpoints`` (``config_file``: e.g. the pipeline's TLS
+    identity), asking which services' tokens are missing. BusError when the router cannot
+    be reached within ``timeout``."""
+
+    def __init__(self, endpoints: Sequence[str], config_file: str | None = None, *,
+                 stop: threading.Event | None = None, timeout: float = 20.0) -> None:
+        conf = zenoh_config("client", list(endpoints), (), config_file)
+        session = open_session(conf, stop, what="launcher", timeout=timeout)
+        if session is None and not (stop is not None and stop.is_set()):
+            raise BusError(f"launcher: no router answers at {', '.join(endpoints)}")
+        self.session = session
+
+    def missing(self, wanted: Sequence[tuple[str, str]], timeout: float,
+                stop: threading.Event) -> set[tuple[str, str]]:
+        if self.session is None:
+            return set(wanted)
+        tokens = {keys.alive_key(robot, service): (robot, service) for robot, service in wanted}
+        return {tokens[t] for t in wait_alive(self.session, tokens, timeout, stop)}
+
+    def close(self) -> None:
+        if self.session is not None:
+            self.session.close()
+            self.session = None

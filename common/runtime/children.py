@@ -13,6 +13,7 @@ option does nothing (the parent still stops its children on every signal it can 
 
 from __future__ import annotations
 
+import collections
 import ctypes
 import logging
 import os
@@ -20,8 +21,10 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import IO, TextIO
 
 __all__ = ["Child", "free_port", "parent_death_hook", "port_is_free", "stop_all"]
 
@@ -85,13 +88,19 @@ class Child:
     with neither, to this process's own stdout and stderr. ``new_group``: the child gets a
     process group of its own, so a terminal's Ctrl-C reaches only the parent, which then
     stops each child exactly once. ``die_with_parent``: the child gets SIGTERM when this
-    process dies, however (:func:`parent_death_hook`; Linux).
+    process dies, however (:func:`parent_death_hook`; Linux). ``echo``: each line of the
+    output is also written to that stream, after ``prefix`` (the launcher's
+    ``camera    | ...``), by a thread of this process; the log file, if any, still gets it all.
     """
+
+    #: lines of output kept in memory for :meth:`text` when echoing without a log file
+    TAIL_LINES = 2000
 
     def __init__(self, name: str, args: Sequence[str] = (), log_dir: Path | None = None, *,
                  argv: Sequence[str] | None = None, log_path: Path | None = None,
                  env: dict[str, str] | None = None, cwd: Path | None = None,
-                 new_group: bool = False, die_with_parent: bool = False) -> None:
+                 new_group: bool = False, die_with_parent: bool = False,
+                 echo: TextIO | None = None, prefix: str = "") -> None:
         self.name = name
         self.argv = (list(argv) if argv is not None
                      else [sys.executable, "-m", "stereonav.tools.cli", name, *args])
@@ -99,12 +108,39 @@ class Child:
             log_path = log_dir / f"{name}.log"
         self.log_path = log_path
         self._log = open(log_path, "wb") if log_path is not None else None  # closed in stop()
+        self._tail: collections.deque[str] = collections.deque(maxlen=self.TAIL_LINES)
+        self._reader: threading.Thread | None = None
         if env is None:
             env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+        out: int | IO[bytes] | None = self._log
+        if echo is not None:
+            out = subprocess.PIPE
         self.popen = subprocess.Popen(
-            self.argv, stdout=self._log, stderr=subprocess.STDOUT if self._log else None,
+            self.argv, stdout=out,
+            stderr=subprocess.STDOUT if out is not None else None,
             env=env, cwd=cwd, stdin=subprocess.DEVNULL, process_group=0 if new_group else None,
             preexec_fn=parent_death_hook() if die_with_parent else None)
+        if echo is not None:
+            self._reader = threading.Thread(target=self._pump, args=(echo, prefix),
+                                            name=f"echo-{name}", daemon=True)
+            self._reader.start()
+
+    def _pump(self, echo: TextIO, prefix: str) -> None:
+        """Copy the child's output, line by line, to the log file and to ``echo``."""
+        assert self.popen.stdout is not None
+        for raw in iter(self.popen.stdout.readline, b""):
+            if self._log is not None and not self._log.closed:
+                self._log.write(raw)
+                self._log.flush()
+            line = raw.decode(errors="replace").rstrip("\n")
+            if self._log is None:
+                self._tail.append(line)
+            try:
+                echo.write(f"{prefix}{line}\n")
+                echo.flush()
+            except (OSError, ValueError):     # a closed terminal or pipe: keep the log only
+                pass
+        self.popen.stdout.close()
 
     @property
     def pid(self) -> int:
@@ -114,10 +150,10 @@ class Child:
         return self.popen.poll() is None
 
     def text(self) -> str:
-        """The output so far (``\r`` kept, e.g. of a progress bar); empty when the child
-        writes to our own output."""
+        """The output so far (``\r`` kept, e.g. of a progress bar); without a log file the
+        last echoed lines, or empty when the child writes to our own output."""
         if self._log is None or self.log_path is None:
-            return ""
+            return "".join(f"{line}\n" for line in list(self._tail))
         if not self._log.closed:
             self._log.flush()
         try:
@@ -142,6 +178,8 @@ class Child:
                         timeout)
             self.popen.kill()
             self.popen.wait(5)
+        if self._reader is not None:
+            self._reader.join(2.0)   # the rest of its output, unless a grandchild holds it
         if self._log is not None:
             self._log.close()
         return self.popen.returncode
