@@ -5,7 +5,9 @@
     stereonav laptop --connect tls/robot.local:7447 --certs ~/stereonav-certs   # mutual TLS
 
 Starts ``decide`` (and ``disparity`` with ``--with-disparity``) as child processes, clients
-of the robot's router, and stops them together: Ctrl-C (or SIGTERM) stops every child; if
+of the robot's router, through the launcher (:mod:`stereonav.common.runtime.launch`, as
+``stereonav up deploy/pipelines/laptop.toml`` does; their output comes prefixed by their
+name), and stops them together: Ctrl-C (or SIGTERM) stops every child; if
 one child exits on its own the others are stopped too and the exit code is 1. A closed
 terminal (SIGHUP) stops them the same way, and if the laptop process itself is killed
 (even SIGKILL) each child gets SIGTERM from the kernel (a parent-death signal, Linux) and
@@ -21,11 +23,10 @@ import logging
 import shlex
 import sys
 import threading
-from dataclasses import dataclass
 from pathlib import Path
 
 from stereonav.common.errors import UsageError
-from stereonav.common.runtime.children import Child, stop_all
+from stereonav.common.runtime.launch import Launch, Pipeline, Service
 from stereonav.common.runtime.process import (
     STOP_SIGNALS_WITH_HUP,
     install_stop_handlers,
@@ -42,14 +43,6 @@ STOP_GRACE_S = 5.0
 
 class LaptopError(UsageError):
     """Bad options for ``stereonav laptop``."""
-
-
-@dataclass
-class Planned:
-    """One child to start: its service and full command line."""
-
-    service: str
-    argv: list[str]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -79,8 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def plan(args: argparse.Namespace) -> list[Planned]:
-    """The children to start, with their full command lines (LaptopError if bad)."""
+def plan(args: argparse.Namespace) -> Pipeline:
+    """The pipeline of children to start (LaptopError if the options are bad)."""
     if not (args.connect or args.config or args.certs):
         raise LaptopError("say where the robot's router is: --connect tcp/ROBOT:7447 "
                           "(or --config FILE / --certs DIR whose files name it)")
@@ -88,55 +81,44 @@ def plan(args: argparse.Namespace) -> list[Planned]:
         keys.validate_robot(args.robot, allow_wildcard=True)
     except ValueError as exc:
         raise LaptopError(f"--robot: {exc}") from None
-    services = ["decide"] + (["disparity"] if args.with_disparity else [])
-    children = []
-    for service in services:
-        argv = [sys.executable, "-m", "stereonav.tools.cli", service, "--robot", args.robot]
-        for endpoint in args.connect:
-            argv += ["--connect", endpoint]
-        if args.config:
-            if not Path(args.config).is_file():
-                raise LaptopError(f"--config {args.config}: no such file")
-            argv += ["--config", args.config]
+    if args.config and not Path(args.config).is_file():
+        raise LaptopError(f"--config {args.config}: no such file")
+    names = ["decide"] + (["disparity"] if args.with_disparity else [])
+    services = []
+    for name in names:
+        config = None
         if args.certs:
-            config = Path(args.certs) / f"{service}.json5"
-            if not config.is_file():
-                raise LaptopError(f"--certs {args.certs}: no {config.name} there (make it "
-                                  f"with: stereonav certs {args.certs} --services {service} "
+            path = Path(args.certs) / f"{name}.json5"
+            if not path.is_file():
+                raise LaptopError(f"--certs {args.certs}: no {path.name} there (make it "
+                                  f"with: stereonav certs {args.certs} --services {name} "
                                   f"--ca-dir CA_DIR)")
-            argv += ["--config", str(config)]
-        if args.verbose:
-            argv.append("-" + "v" * args.verbose)
-        extra = args.decide_args if service == "decide" else args.disparity_args
+            config = str(path)
+        extra = args.decide_args if name == "decide" else args.disparity_args
         try:
-            argv += shlex.split(extra)
+            extra_args = shlex.split(extra)
         except ValueError as exc:
-            raise LaptopError(f"--{service}-args: {exc}") from None
-        children.append(Planned(service, argv))
-    return children
+            raise LaptopError(f"--{name}-args: {exc}") from None
+        verbose = ["-" + "v" * args.verbose] if args.verbose else []
+        services.append(Service(name, config=config, args=(*verbose, *extra_args)))
+    return Pipeline(services=tuple(services), robot=args.robot, connect=tuple(args.connect),
+                    config=args.config, stop_grace_s=STOP_GRACE_S, name="laptop")
 
 
-def run(planned: list[Planned], stop: threading.Event) -> int:
-    """Start the children, wait for ``stop`` or for one of them to exit; stop them all."""
-    code = 0
-    children: list[Child] = []
-    try:
-        for item in planned:
-            child = Child(item.service, argv=item.argv, new_group=True, die_with_parent=True)
-            children.append(child)
-            print(f"started {child.name} pid={child.pid}", flush=True)
-        while not stop.wait(0.1):
-            for child in children:
-                status = child.popen.poll()
-                if status is not None:
-                    print(f"stereonav laptop: {child.name} exited with code {status}; "
-                          f"stopping the others", file=sys.stderr)
-                    code = 1
-                    stop.set()
-                    break
-    finally:
-        stop_all(children, STOP_GRACE_S)
-    return code
+def run(pipeline: Pipeline, stop: threading.Event) -> int:
+    """Start the children (their output prefixed on our stdout), wait for ``stop`` or for
+    one of them to exit; stop them all. No liveliness wait: the robot's router may come
+    later, and each service waits for it by itself."""
+    with Launch(pipeline, echo=sys.stdout, stop=stop) as launch:
+        launch.start(wait=False)
+        for s in launch.started:
+            print(f"started {s.service.name} pid={s.child.pid}", flush=True)
+        launch.supervise()
+        ended_by_child = not stop.is_set()
+        if ended_by_child:
+            print("stereonav laptop: a child exited (its output is above); stopping the "
+                  "others", file=sys.stderr)
+    return 1 if ended_by_child else 0
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -147,11 +129,11 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _main(args: argparse.Namespace) -> int:
-    children = plan(args)
+    pipeline = plan(args)
     stop = install_stop_handlers(signals=STOP_SIGNALS_WITH_HUP)
-    names = " and ".join(c.service for c in children)
+    names = " and ".join(s.name for s in pipeline.services)
     print(f"stereonav laptop: starting {names} (Ctrl-C stops them)", flush=True)
-    return run(children, stop)
+    return run(pipeline, stop)
 
 
 if __name__ == "__main__":

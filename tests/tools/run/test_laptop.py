@@ -27,16 +27,19 @@ def test_plan_builds_each_child_command(tmp_path: Path) -> None:
     args = laptop.build_parser().parse_args(
         ["--connect", "tcp/10.0.0.2:7447", "--with-disparity", "--robot", "r1",
          "--decide-args", "--stale-ms 300", "-v"])
-    children = laptop.plan(args)
-    assert [c.service for c in children] == ["decide", "disparity"]
-    assert children[0].argv[1:] == ["-m", "stereonav.tools.cli", "decide", "--robot", "r1",
-                                    "--connect",
-                                    "tcp/10.0.0.2:7447", "-v", "--stale-ms", "300"]
-    assert children[1].argv[3:] == ["disparity", "--robot", "r1", "--connect",
-                                    "tcp/10.0.0.2:7447", "-v"]
+    pipeline = laptop.plan(args)
+    assert [s.name for s in pipeline.services] == ["decide", "disparity"]
+    assert pipeline.router is None            # the robot's router: nothing started here
+    decide, disparity = (pipeline.argv(s, pipeline.connect) for s in pipeline.services)
+    assert decide == ["decide", "--robot", "r1", "--connect", "tcp/10.0.0.2:7447", "-v",
+                      "--stale-ms", "300"]
+    assert disparity == ["disparity", "--robot", "r1", "--connect", "tcp/10.0.0.2:7447",
+                         "-v"]
     (tmp_path / "decide.json5").write_text("{}")
     args = laptop.build_parser().parse_args(["--certs", str(tmp_path)])
-    assert laptop.plan(args)[0].argv[-2:] == ["--config", str(tmp_path / "decide.json5")]
+    pipeline = laptop.plan(args)
+    assert pipeline.argv(pipeline.services[0], pipeline.connect)[-2:] == [
+        "--config", str(tmp_path / "decide.json5")]
 
 
 @pytest.mark.parametrize(("argv", "message"), [
