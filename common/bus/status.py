@@ -110,11 +110,19 @@ class AliveWatcher:
 
     def __init__(self, endpoints: Sequence[str], config_file: str | None = None, *,
                  stop: threading.Event | None = None, timeout: float = 20.0) -> None:
+        self._owned = True
         conf = zenoh_config("client", list(endpoints), (), config_file)
         session = open_session(conf, stop, what="launcher", timeout=timeout)
         if session is None and not (stop is not None and stop.is_set()):
             raise BusError(f"launcher: no router answers at {', '.join(endpoints)}")
         self.session = session
+
+    @classmethod
+    def on(cls, session: zenoh.Session) -> AliveWatcher:
+        """A watcher on a session the caller already has (and keeps: close() leaves it)."""
+        watcher = cls.__new__(cls)
+        watcher.session, watcher._owned = session, False
+        return watcher
 
     def missing(self, wanted: Sequence[tuple[str, str]], timeout: float,
                 stop: threading.Event) -> set[tuple[str, str]]:
@@ -124,6 +132,6 @@ class AliveWatcher:
         return {tokens[t] for t in wait_alive(self.session, tokens, timeout, stop)}
 
     def close(self) -> None:
-        if self.session is not None:
+        if self.session is not None and self._owned:
             self.session.close()
-            self.session = None
+        self.session = None

@@ -1,14 +1,15 @@
 """``stereonav demo``: the whole pipeline on this machine, on the bundled sample.
 
-Starts a Zenoh router and the disparity and decide services as child processes on
-loopback (a free port), waits for their liveliness tokens, replays the bundled sample once
-through the camera service, prints each decision as it arrives next to the sample's
-expected action, then a summary (frames decided vs sent, action agreement, latency
-p50/p99/max) and stops everything. Exit 0 when every frame got its expected decision,
-1 otherwise (the services' logs are printed then). Ctrl-C, SIGTERM or a closed terminal
-(SIGHUP) stops it with the summary so far (exit 130); the children are in their own
-process groups and get SIGTERM from the kernel if the demo itself is killed (Linux), so
-none is left holding the port.
+Starts a Zenoh router and the disparity and decide services as child processes on loopback
+(a free port) through the launcher (:mod:`stereonav.common.runtime.launch`; the same
+pipeline as ``deploy/pipelines/demo.toml``), waits for their liveliness tokens, replays
+the bundled sample once through the camera service, prints each decision as it arrives
+next to the sample's expected action, then a summary (frames decided vs sent, action
+agreement, latency p50/p99/max) and stops everything. Exit 0 when every frame got its
+expected decision, 1 otherwise (the services' logs are printed then). Ctrl-C, SIGTERM or a
+closed terminal (SIGHUP) stops it with the summary so far (exit 130); the children are in
+their own process groups and get SIGTERM from the kernel if the demo itself is killed
+(Linux), so none is left holding the port.
 """
 
 from __future__ import annotations
@@ -27,11 +28,13 @@ from typing import TextIO
 
 from stereonav.common.bus.config import zenoh_config
 from stereonav.common.bus.session import open_session, undeclare_all
-from stereonav.common.bus.status import wait_alive
+from stereonav.common.bus.status import AliveWatcher
 from stereonav.common.datasets import scenes
 from stereonav.common.errors import StereonavError, UsageError
 from stereonav.common.logic.stats import percentiles
-from stereonav.common.runtime.children import Child, free_port, port_is_free, stop_all
+from stereonav.common.runtime.children import Child, free_port, port_is_free
+from stereonav.common.runtime.errors import LaunchError
+from stereonav.common.runtime.launch import Launch, Pipeline, Router, Service
 from stereonav.common.runtime.process import (
     STOP_SIGNALS_WITH_HUP,
     install_stop_handlers,
@@ -146,13 +149,20 @@ def run(args: argparse.Namespace, log_dir: Path, out: TextIO, stop: threading.Ev
     conf = zenoh_config("client", [endpoint])
     session = None
     sub = None
+    pipeline = Pipeline(
+        services=(Service("disparity"), Service("decide"),
+                  Service("camera", after=SERVICES,
+                          flags=(("source", "sample"), ("fps", f"{args.fps:g}")))),
+        router=Router(listen=(endpoint,)), robot=ROBOT, name="demo")
+    launch = Launch(pipeline, watch=lambda endpoints: AliveWatcher.on(session), log_dir=log_dir,
+                    stop=stop)
     try:
-        router = Child("router", ["--listen", endpoint], log_dir, new_group=True,
-                       die_with_parent=True)
-        children.append(router)
-        for name in SERVICES:
-            children.append(Child(name, ["--connect", endpoint, "--robot", ROBOT], log_dir,
-                                  new_group=True, die_with_parent=True))
+        try:
+            launch.start_router(timeout=max(1.0, remaining()))
+        except LaunchError as exc:
+            return fail(str(exc))
+        launch.start(SERVICES, wait=False)
+        children.extend([launch.child("router"), *(launch.child(n) for n in SERVICES)])
         session = open_session(conf, stop, what="demo", timeout=remaining())
         if session is None:
             return interrupted() if stop.is_set() else fail(
@@ -170,29 +180,28 @@ def run(args: argparse.Namespace, log_dir: Path, out: TextIO, stop: threading.Ev
                 printed.put(new)      # printed by the main thread (a callback must not block)
 
         sub = session.declare_subscriber(keys.direction_key(ROBOT), on_direction)
-        tokens = [keys.alive_key(ROBOT, name) for name in SERVICES]
-        missing = wait_alive(session, tokens, timeout=5.0, stop=stop)
-        if missing and not stop.is_set():
-            print("waiting for the services (a first start compiles the stereo kernels, "
-                  "which can take a while)...", file=out, flush=True)
-            missing = wait_alive(session, tokens, timeout=max(1.0, remaining()),
-                                     stop=stop)
+        try:
+            try:
+                launch.wait_ready(SERVICES, timeout=5.0)
+            except LaunchError:
+                if not all(c.alive() for c in children):
+                    raise
+                print("waiting for the services (a first start compiles the stereo kernels, "
+                      "which can take a while)...", file=out, flush=True)
+                launch.wait_ready(SERVICES, timeout=max(1.0, remaining()))
+        except LaunchError as exc:
+            return fail(f"services not up in time: {exc}" if "not alive" in str(exc)
+                        else str(exc))
         if stop.is_set():
             return interrupted()
-        if missing:
-            return fail(f"services not up in time: {', '.join(sorted(missing))}")
-        for child in children:
-            if not child.alive():
-                return fail(f"{child.name} exited early")
         if not args.quiet:
             print(f"router {endpoint}; disparity and decide up after "
                   f"{time.monotonic() - started:.1f} s; replaying {len(expected)} frames at "
                   f"{args.fps:g} fps", file=out, flush=True)
             print(f"  {'seq':>4}  {'action':<8} {'angle':>10}  {'indicator':<9}  "
                   f"{'T_L   T_C   T_R':>19}    {'latency':>7}  check", file=out, flush=True)
-        camera = Child("camera", ["--connect", endpoint, "--robot", ROBOT, "--source",
-                                  "sample", "--fps", f"{args.fps:g}"], log_dir,
-                       new_group=True, die_with_parent=True)
+        launch.start(["camera"], wait=False)
+        camera = launch.child("camera")
         children.append(camera)
         def drain(wait: float) -> None:
             try:
@@ -231,7 +240,7 @@ def run(args: argparse.Namespace, log_dir: Path, out: TextIO, stop: threading.Ev
     finally:
         if sub is not None:
             undeclare_all(sub)
-        stop_all(children)
+        launch.close()          # the camera first, then decide, disparity, the router last
         if session is not None:
             session.close()
 
