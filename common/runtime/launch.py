@@ -471,11 +471,14 @@ class Launch:
         self.pipeline = replace(self.pipeline, services=(*self.pipeline.services, service))
         self._width = max(self._width, len(service.name))
 
-    def start(self, names: Iterable[str] | None = None, *, wait: bool = True) -> None:
-        """Start the router if need be, then the given services (default: all not yet
-        started) in pipeline order, each once those its ``after`` names are ready; with
-        ``wait``, return when every one started is ready (LaunchError if not in time)."""
-        self.start_router()
+    def start(self, names: Iterable[str] | None = None, *, wait: bool = True,
+              router: bool = True) -> None:
+        """Start the router if need be (unless ``router`` is false), then the given services
+        (default: all not yet started) in pipeline order, each once those its ``after``
+        names are ready; with ``wait``, return when every one started is ready (LaunchError
+        if not in time)."""
+        if router:
+            self.start_router()
         wanted = None if names is None else set(names)
         running = {s.service.name for s in self.started}
         for service in self.pipeline.services:

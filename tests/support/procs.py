@@ -4,7 +4,9 @@
 127.0.0.1 port, the processes started against it (``python -m stereonav.tools.cli NAME
 --connect tcp/127.0.0.1:PORT ...``, output in ``tmp_path/NAME-N.log``) and one Zenoh
 client session for the test itself; everything is stopped (SIGTERM, then SIGKILL) and
-closed at exit, whatever happened.
+closed at exit, whatever happened. The processes are a pipeline of the launcher
+(:mod:`stereonav.common.runtime.launch`), the one that ``stereonav up`` runs: the same
+start, the same teardown (the last started first, the router last).
 
     with Cluster(tmp_path) as c:
         c.start_router()
@@ -16,8 +18,6 @@ closed at exit, whatever happened.
 from __future__ import annotations
 
 import json
-import os
-import sys
 import threading
 import time
 from collections.abc import Callable, Sequence
@@ -27,17 +27,21 @@ from typing import Any
 import zenoh
 
 from stereonav.common.runtime.children import Child, free_port
+from stereonav.common.runtime.launch import Launch, Pipeline, Router, Service
 from stereonav.common.wire import keys
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
 class Proc(Child):
-    """One child process (any ``argv``, run from the repository root) with its log file."""
+    """One child process (any ``argv``, run from the repository root) with its log file;
+    the launcher makes the cluster's own with Child's keywords."""
 
-    def __init__(self, name: str, argv: Sequence[str], log_path: Path,
-                 env: dict[str, str] | None = None) -> None:
-        super().__init__(name, (), argv=argv, log_path=log_path, env=env, cwd=ROOT)
+    def __init__(self, name: str, argv: Sequence[str] | None = None,
+                 log_path: Path | None = None, env: dict[str, str] | None = None,
+                 **options: Any) -> None:
+        options.setdefault("cwd", ROOT)
+        super().__init__(name, (), argv=argv, log_path=log_path, env=env, **options)
 
     def log(self) -> str:
         return self.text()
@@ -86,7 +90,11 @@ class Cluster:
         self.tmp_path = Path(tmp_path)
         self.port = port or free_port()
         self.endpoint = f"tcp/127.0.0.1:{self.port}"
+        #: every process started, and those a test adds (stopped first at exit)
         self.procs: list[Proc] = []
+        self.launch = Launch(Pipeline(services=(), router=Router(listen=(self.endpoint,)),
+                                      stop_grace_s=3.0, name="cluster"),
+                             log_dir=self.tmp_path, child_type=Proc, cwd=ROOT)
         self._session: zenoh.Session | None = None
         self._collectors: list[Collector] = []
         self._counter = 0
@@ -96,22 +104,22 @@ class Cluster:
               env: dict[str, str] | None = None) -> Proc:
         """``python -m stereonav.tools.cli NAME [--connect ENDPOINT] ARGS`` (no waiting)."""
         self._counter += 1
-        argv = [sys.executable, "-m", "stereonav.tools.cli", name]
-        if connect:
-            argv += ["--connect", self.endpoint]
-        argv += list(args)
-        full_env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
-        proc = Proc(name, argv, self.tmp_path / f"{name}-{self._counter}.log", full_env)
+        instance = f"{name}-{self._counter}"
+        self.launch.add(Service(instance, command=name, args=tuple(args), robot="",
+                                connect=(self.endpoint,) if connect else (), ready="started",
+                                env=tuple((env or {}).items())))
+        self.launch.start([instance], wait=False, router=False)
+        proc = self.launch.child(instance)
+        assert isinstance(proc, Proc)
         self.procs.append(proc)
         return proc
 
     def start_router(self) -> Proc:
-        proc = self.start("router", "--listen", self.endpoint, connect=False)
-        deadline = time.monotonic() + 20
-        while "listening on" not in proc.log():
-            if not proc.alive() or time.monotonic() > deadline:
-                raise AssertionError(f"router did not start:\n{proc.log()}")
-            time.sleep(0.02)
+        """The cluster's router, once its port accepts connections."""
+        self.launch.start_router()
+        proc = self.launch.router
+        assert isinstance(proc, Proc)
+        self.procs.append(proc)
         return proc
 
     def start_service(self, name: str, *args: str, robot: str = "robot",
@@ -204,9 +212,12 @@ class Cluster:
             except zenoh.ZError:
                 pass
         self._collectors.clear()
-        # services first, the router last
-        for proc in sorted(self.procs, key=lambda p: p.name == "router"):
-            proc.stop()
+        # what a test added first, then the pipeline: the last started first, router last
+        owned = {id(s.child) for s in self.launch.started} | {id(self.launch.router)}
+        for proc in self.procs:
+            if id(proc) not in owned:
+                proc.stop()
+        self.launch.close()
         if self._session is not None:
             self._session.close()
             self._session = None
