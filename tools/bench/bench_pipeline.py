@@ -46,14 +46,16 @@ import zenoh
 from stereonav.common.bus.config import zenoh_config, zenoh_encoding
 from stereonav.common.bus.session import open_session, undeclare_all
 from stereonav.common.bus.shm import ShmPayloads
-from stereonav.common.bus.status import query_status, wait_alive
+from stereonav.common.bus.status import AliveWatcher, query_status
 from stereonav.common.datasets import scenes
 from stereonav.common.errors import UsageError
 from stereonav.common.logic import decide as decide_logic
 from stereonav.common.logic.pacing import RatePacer
 from stereonav.common.logic.stats import percentiles
 from stereonav.common.method import stereo
-from stereonav.common.runtime.children import Child, free_port, stop_all
+from stereonav.common.runtime.children import free_port
+from stereonav.common.runtime.errors import LaunchError
+from stereonav.common.runtime.launch import Launch, Pipeline, Router, Service
 from stereonav.common.runtime.process import (
     install_stop_handlers,
     parse_size,
@@ -456,24 +458,28 @@ def _run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path,
          load_start: float) -> int:
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     stop = install_stop_handlers()
-    children = [Child("router", ["--listen", endpoint], log_dir)]
-    children += [Child(name, ["--connect", endpoint, "--mode", args.mode, "--robot", ROBOT,
-                              *(["--max-disparity", str(args.max_disparity)]
-                                if name == "disparity" else [])], log_dir)
-                 for name in SERVICES]
-    conf = zenoh_config(args.mode, [endpoint])
+    pipeline = Pipeline(
+        services=tuple(Service(name, mode=args.mode,
+                               flags=(("max-disparity", args.max_disparity),)
+                               if name == "disparity" else ()) for name in SERVICES),
+        router=Router(listen=(endpoint,)), robot=ROBOT, ready_timeout_s=60, name="bench")
     session = None
+    launch = Launch(pipeline, watch=lambda endpoints: AliveWatcher.on(session),
+                    log_dir=log_dir, stop=stop)
+    conf = zenoh_config(args.mode, [endpoint])
     subs: list[Any] = []
     try:
+        launch.start_router()
+        launch.start(wait=False)
+        children = [launch.child(name) for name in ("router", *SERVICES)]
         session = open_session(conf, stop, what="bench", timeout=30)
         if session is None:
             print("stereonav bench: the router did not come up", file=sys.stderr)
             return 1
-        missing = wait_alive(session, [keys.alive_key(ROBOT, s) for s in SERVICES],
-                                 timeout=60, stop=stop)
-        if missing:
-            print(f"stereonav bench: services not up: {', '.join(sorted(missing))}",
-                  file=sys.stderr)
+        try:
+            launch.wait_ready(SERVICES)
+        except LaunchError as exc:
+            print(f"stereonav bench: services not up: {exc}", file=sys.stderr)
             return 1
         bench = Bench(session, args, {name: child.popen.pid for name, child in
                                       zip(("router", *SERVICES), children, strict=True)})
@@ -501,7 +507,7 @@ def _run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path,
         return 0
     finally:
         undeclare_all(*subs)
-        stop_all(children)
+        launch.close()
         if session is not None:
             session.close()
 

@@ -35,9 +35,11 @@ from stereonav.common.bus.config import (
     zenoh_encoding,
 )
 from stereonav.common.bus.session import open_session, undeclare_all, wait_for_subscriber
-from stereonav.common.bus.status import wait_alive
+from stereonav.common.bus.status import AliveWatcher, wait_alive
 from stereonav.common.media.recording import Recorder
-from stereonav.common.runtime.children import Child, free_port, stop_all
+from stereonav.common.runtime.children import Child
+from stereonav.common.runtime.errors import LaunchError
+from stereonav.common.runtime.launch import Launch, Pipeline, Router, Service
 from stereonav.common.runtime.process import install_stop_handlers, run_main, setup_logging
 from stereonav.common.sim.errors import SimError, WorldError
 from stereonav.common.sim.render import StereoFrame
@@ -176,6 +178,7 @@ class ServiceRig:
         self.stop = stop or threading.Event()
         self.children: list[Child] = []
         self.session: zenoh.Session | None = None
+        self.launch: Launch | None = None
 
     def __enter__(self) -> ServiceRig:
         try:
@@ -190,17 +193,26 @@ class ServiceRig:
             conf = zenoh_config(self.mode, self.connect, (), self.config_file)
         else:
             self.log_dir.mkdir(parents=True, exist_ok=True)
-            endpoint = f"tcp/127.0.0.1:{free_port()}"
-            self.children.append(Child("router", ["--listen", endpoint], self.log_dir))
-            common = ["--connect", endpoint, "--robot", self.robot]
-            self.children.append(Child("disparity", [*common, *self.config.disparity_flags()],
-                                       self.log_dir))
-            self.children.append(Child("decide", [*common, *self.config.decide_flags()],
-                                       self.log_dir))
-            conf = zenoh_config("client", [endpoint])
+            self.launch = Launch(
+                Pipeline(services=(Service("disparity", args=tuple(self.config.disparity_flags())),
+                                   Service("decide", args=tuple(self.config.decide_flags()))),
+                         router=Router(listen=("tcp/127.0.0.1:0",)), robot=self.robot,
+                         ready_timeout_s=STARTUP_TIMEOUT_S, name="sim"),
+                watch=lambda endpoints: AliveWatcher.on(self.session), log_dir=self.log_dir,
+                stop=self.stop)
+            self.launch.start_router()
+            self.launch.start(wait=False)
+            self.children = [self.launch.child(name) for name in ("router", *SERVICES)]
+            conf = zenoh_config("client", self.launch.endpoints)
         self.session = open_session(conf, self.stop, what="sim", timeout=STARTUP_TIMEOUT_S)
         if self.session is None:
             raise SimError("no zenoh session (router not reachable)")
+        if self.launch is not None:
+            try:
+                self.launch.wait_ready(SERVICES)
+            except LaunchError as exc:
+                raise SimError(str(exc)) from None
+            return
         tokens = [keys.alive_key(self.robot, name) for name in SERVICES]
         deadline = time.monotonic() + STARTUP_TIMEOUT_S
         missing = set(tokens)
@@ -234,7 +246,9 @@ class ServiceRig:
         if self.session is not None:
             self.session.close()
             self.session = None
-        stop_all(self.children)
+        if self.launch is not None:
+            self.launch.close()
+            self.launch = None
         self.children = []
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
