@@ -118,8 +118,9 @@ class AliveWatcher:
         self.session = session
 
     @classmethod
-    def on(cls, session: zenoh.Session) -> AliveWatcher:
-        """A watcher on a session the caller already has (and keeps: close() leaves it)."""
+    def on(cls, session: zenoh.Session | None) -> AliveWatcher:
+        """A watcher on a session the caller already has (and keeps: close() leaves it);
+        with None, every service counts as missing."""
         watcher = cls.__new__(cls)
         watcher.session, watcher._owned = session, False
         return watcher

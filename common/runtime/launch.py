@@ -338,7 +338,7 @@ def pipeline_from_dict(data: Mapping[str, Any], where: str = "<pipeline>", *,
             robot=s.text("robot"), connect=s.texts("connect"),
             mode=s.text("mode", choices=("client", "peer")),
             config=s.path_of("config", base), after=after,
-            ready=s.text("ready", "", choices=READY) if "ready" in s.table else "",
+            ready=(s.text("ready", choices=READY) or "") if "ready" in s.table else "",
             on_exit=s.text("on_exit", "stop", choices=ON_EXIT) or "stop",
             env=tuple(env_table.table.items())))
     return Pipeline(
