@@ -20,7 +20,7 @@ log = logging.getLogger(__name__)
 
 #: the rule bases ``--rules`` chooses: the paper's four rules, or those plus the rule for
 #: "only the centre is blocked" (IF T_L large AND T_C not large AND T_R large THEN left),
-#: which the paper's rules leave to the default "forward" (README, "Know the rule base")
+#: which the paper's rules leave to the default "forward" (docs/library.md, "Know the rule base")
 RULE_BASES: dict[str, tuple[fuzzy.Rule, ...]] = {
     "paper": fuzzy.DEFAULT_RULES,
     "safer": (*fuzzy.DEFAULT_RULES, fuzzy.Rule("large", "not large", "large", "angle", "left")),

@@ -12,7 +12,7 @@ recordings (:class:`stereonav.common.media.recording.Recorder`, ``foxglove=True`
 - ``foxglove/<robot>/cmd_vel``: the velocity command as flat JSON (``stereonav.CmdVel.v1``).
 
 Protobuf rather than Foxglove's JSON encoding for the images: no base64, so the companion
-channels are 25 % smaller and encode 4 x faster (README, "Foxglove companions").
+channels are 25 % smaller and encode 4 x faster (docs/benchmarks.md, "Recordings").
 """
 
 from __future__ import annotations
