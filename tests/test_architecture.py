@@ -215,3 +215,13 @@ def test_the_checker_sees_imports(tmp_path: Path) -> None:
                                      "stereonav.services.camera.main", "stereonav.tools.cli"}
     assert ours(imports(sample, top_level_only=True)) == {"stereonav.services.camera",
                                                           "stereonav.services.camera.main"}
+
+
+def test_test_folders_mirror_the_tree() -> None:
+    """Each folder of tests/ is a folder of the repository (tests/docs checks docs/), or one
+    of the test-only folders: helpers, data, golden vectors."""
+    test_only = {"support", "data", "vectors", "__pycache__"}
+    folders = {p.name for p in (ROOT / "tests").iterdir()
+               if p.is_dir() and not p.name.startswith(".")} - test_only
+    unmirrored = sorted(f for f in folders if not (ROOT / f).is_dir())
+    assert not unmirrored, f"tests/ folders with no counterpart in the tree: {unmirrored}"
