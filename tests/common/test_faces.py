@@ -1,4 +1,4 @@
-"""The public faces: what the README shows imports, stays cheap, and says what it exports."""
+"""The public faces: what docs/library.md shows imports, stays cheap, and says what it exports."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ def _run(code: str) -> str:
     return out.stdout.strip()
 
 
-def test_the_method_face_imports_what_the_readme_shows() -> None:
+def test_the_method_face_imports_what_the_library_page_shows() -> None:
     from stereonav.common import (  # noqa: F401
         DEFAULT_SYSTEM,
         Decision,
