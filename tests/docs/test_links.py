@@ -1,5 +1,6 @@
 """The README and docs/ hold together: every relative link resolves (file and #anchor),
-every docs page is linked from the README, and the README stays short enough to follow."""
+every repository path they name in code exists, every docs page is linked from the README,
+and the README stays short enough to follow."""
 
 from __future__ import annotations
 
@@ -13,6 +14,10 @@ PAGES = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 LINK = re.compile(r"(?<!!)\[[^\]]*\]\(([^)\s]+)\)")
 FENCE = re.compile(r"^[ \t]*```.*?^[ \t]*```", re.S | re.M)
 README_MAX_LINES = 350
+#: a path of the repository written in inline code: `tests/common/...py`, `deploy/zenoh/`
+PATH = re.compile(r"`((?:common|services|tools|tests|deploy|examples|docs)/[^`\s]*)`")
+#: what a build writes (it is not in the repository)
+GENERATED = ("examples/c/build",)
 
 
 def slug(heading: str) -> str:
@@ -62,6 +67,25 @@ def test_every_relative_link_resolves(page: Path) -> None:
         elif anchor and dest.suffix == ".md" and anchor not in anchors(dest):
             broken.append(f"{target}: no heading with that anchor in {dest.name}")
     assert not broken, f"{page.relative_to(ROOT)}: {broken}"
+
+
+def named_paths(text: str) -> list[str]:
+    """Repository paths named in inline code (``::test`` and trailing punctuation cut off;
+    patterns with ``*``, ``<>``, ``{}`` or ``[]`` left out)."""
+    paths = (m.split("::")[0].rstrip(",.:;") for m in PATH.findall(text))
+    return [p for p in paths if not re.search(r"[*<>{}\[\]]", p)]
+
+
+def test_named_paths_are_found() -> None:
+    text = "`tests/a/test_b.py::test_c`, `deploy/zenoh/*.json5`, `docs/x.md`. `stereonav x`"
+    assert named_paths(text) == ["tests/a/test_b.py", "docs/x.md"]
+
+
+@pytest.mark.parametrize("page", PAGES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_every_named_repository_path_exists(page: Path) -> None:
+    missing = [p for p in named_paths(page.read_text(encoding="utf-8"))
+               if not p.startswith(GENERATED) and not (ROOT / p).exists()]
+    assert not missing, f"{page.relative_to(ROOT)} names paths that do not exist: {missing}"
 
 
 def test_the_readme_links_every_docs_page() -> None:

@@ -11,7 +11,7 @@ from stereonav.common import compute_disparity, decide_from_map
 from stereonav.common.datasets.scenes import expected_actions
 from stereonav.common.media.sources import open_source
 from stereonav.common.wire import messages
-from stereonav.tools import demo
+from stereonav.tools.run import demo
 
 ROOT = Path(__file__).resolve().parents[2]
 BLOCK = re.compile(r"^```\n(router tcp/.*?^demo ok\n)```$", re.S | re.M)
