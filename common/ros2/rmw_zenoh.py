@@ -20,18 +20,22 @@ sections "Topic and Service name mapping to Zenoh key expressions", "Graph Cache
   value after its name: ``"sequence_number"``, ``"source_timestamp"``, ``"source_gid"``
   (zenoh-ext serialization: strings and byte arrays after a LEB128 length).
 
-rmw_zenoh derives an entity's GID from an XXH3-128 hash of its liveliness token; here it
-is BLAKE2b-128 of the same string (hashlib, no extra dependency). Subscribers only compare
-GIDs with each other (message info, lost-message accounting), so any stable, unique 16
-bytes serve.
+GID (``liveliness_utils.cpp``, ``Entity`` constructor): rmw_zenoh hashes the entity's whole
+liveliness token with XXH3-128 (``simplified_xxhash3.cpp``: the portable XXH3 of xxHash,
+default secret, seed 0) and stores ``low64`` then ``high64``, each with ``memcpy`` from a
+little-endian host: ``gid = low64.to_bytes(8, "little") + high64.to_bytes(8, "little")``.
+A ROS 2 node computes the same 16 bytes from the token it sees in the graph and compares
+them with the GID in each sample's attachment (message info, lost-message counting,
+``ros2 topic info -v``), so they must be exact; the ``xxhash`` package computes XXH3-128.
 """
 
 from __future__ import annotations
 
-import hashlib
 import re
 import struct
 from dataclasses import dataclass
+
+import xxhash
 
 from stereonav.common.ros2.errors import CdrError, Ros2UsageError
 
@@ -49,6 +53,7 @@ TRANSIENT_LOCAL, VOLATILE = 1, 2
 KEEP_LAST, KEEP_ALL = 1, 2
 DEFAULT_DEPTH = 42
 RELIABILITIES = {"reliable": RELIABLE, "best_effort": BEST_EFFORT}
+DURABILITIES = {"volatile": VOLATILE, "transient_local": TRANSIENT_LOCAL}
 
 _TOKEN = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 _NODE = re.compile(r"[A-Za-z_][A-Za-z0-9_]{0,254}")
@@ -127,10 +132,12 @@ def bridge_key(topic: str, ns: str = "/") -> str:
 
 @dataclass(frozen=True)
 class Qos:
-    """The QoS a publisher announces (KEEP_LAST, VOLATILE, no deadline/lifespan)."""
+    """The QoS an entity announces: reliability, durability (``transient_local`` for latched
+    topics such as ``/tf_static``), KEEP_LAST ``depth``; no deadline, lifespan or lease."""
 
     reliability: str = "reliable"
     depth: int = 10
+    durability: str = "volatile"
 
     def __post_init__(self) -> None:
         if self.reliability not in RELIABILITIES:
@@ -139,15 +146,25 @@ class Qos:
         if isinstance(self.depth, bool) or not isinstance(self.depth, int) \
                 or not 1 <= self.depth <= 10_000:
             raise Ros2UsageError(f"bad QoS depth {self.depth!r}: use 1 to 10000")
+        if self.durability not in DURABILITIES:
+            raise Ros2UsageError(f"bad QoS durability {self.durability!r}: use "
+                                 f"{' or '.join(DURABILITIES)}")
+
+    @property
+    def transient_local(self) -> bool:
+        return self.durability == "transient_local"
 
     def keyexpr(self) -> str:
         """rmw_zenoh's ``qos_to_keyexpr``: ``<rel>:<dur>:<hist>,<depth>:<deadline s>,<ns>:
         <lifespan s>,<ns>:<liveliness>,<lease s>,<ns>`` with defaults left empty, e.g.
-        ``::,10:,:,:,,`` for reliable depth 10."""
+        ``::,10:,:,:,,`` for reliable volatile depth 10, ``:1:,1:,:,:,,`` for reliable
+        transient-local depth 1 (``/tf_static``)."""
         rel = RELIABILITIES[self.reliability]
         rel_s = "" if rel == RELIABLE else str(rel)
+        dur = DURABILITIES[self.durability]
+        dur_s = "" if dur == VOLATILE else str(dur)
         depth_s = "" if self.depth == DEFAULT_DEPTH else str(self.depth)
-        return f"{rel_s}::,{depth_s}:,:,:,,"
+        return f"{rel_s}:{dur_s}:,{depth_s}:,:,:,,"
 
 
 @dataclass(frozen=True)
@@ -193,8 +210,11 @@ def entity_token(node: Node, entity_id: int, kind: str, topic: str, type_name: s
 
 
 def gid_of(token: str) -> bytes:
-    """The 16-byte GID of an entity, from its liveliness token (stable, unique)."""
-    return hashlib.blake2b(token.encode(), digest_size=GID_SIZE).digest()
+    """The 16-byte GID rmw_zenoh gives the entity with this liveliness token: XXH3-128 of
+    the token's bytes, ``low64`` then ``high64``, each little-endian."""
+    value = xxhash.xxh3_128_intdigest(token.encode())
+    low, high = value & 0xFFFF_FFFF_FFFF_FFFF, value >> 64
+    return low.to_bytes(8, "little") + high.to_bytes(8, "little")
 
 
 # --------------------------------------------------------------------------- attachment

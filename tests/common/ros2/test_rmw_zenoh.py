@@ -70,9 +70,61 @@ def test_bad_node_domain_qos() -> None:
         R.Qos("sometimes")
 
 
+# GIDs that rmw_zenoh's own hash gives, captured from its C++ ``simplified_XXH3_128bits``
+# (rmw_zenoh_cpp/src/detail/simplified_xxhash3.cpp) by a public ROS-on-Zenoh codec's reference
+# test (RaftRuntime's ZenohROSIdentity test), stored there low64 then high64 as rmw_zenoh's
+# Entity constructor memcpy's them: three tokens of three lengths (medium-size path).
+_ZID = "aac3178e146ba6f1fc6e6a4085e77f21"
+CAPTURED_GIDS = {
+    f"@ros2_lv/23/{_ZID}/0/1/MP/%/%raft_test/raft_fixture/%raft_test%chatter/{STRING}/"
+    f"{STRING_HASH}/2::,5:,:,:,,": "e4f56c26790a63265397a613657e3aab",
+    f"@ros2_lv/23/{_ZID}/0/2/MS/%/%raft_test/raft_fixture/%raft_test%chatter/{STRING}/"
+    f"{STRING_HASH}/2::,5:,:,:,,": "3747c389aa1c3b32ca6f32a904ff7c18",
+    f"@ros2_lv/0/1/0/0/MP/%/%/a/%b/a::msg::dds_::B_/{STRING_HASH}/::,:,:,:,,":
+        "d6944d1f878b2ccca940730c04a67353",
+}
+
+
+@pytest.mark.parametrize("token", sorted(CAPTURED_GIDS))
+def test_gid_equals_rmw_zenohs_own_hash(token: str) -> None:
+    assert R.gid_of(token).hex() == CAPTURED_GIDS[token]
+
+
+def test_gid_tokens_are_built_as_rmw_zenoh_builds_them() -> None:
+    """The captured publisher and subscription tokens come out of entity_token, so the GID of
+    a stereonav entity is the one a ROS 2 node computes from its token."""
+    node = R.Node(domain=23, zid=_ZID, name="raft_fixture", namespace="/raft_test")
+    qos = R.Qos("best_effort", 5)
+    pub = R.entity_token(node, 1, R.PUBLISHER, "chatter", STRING, STRING_HASH, qos)
+    sub = R.entity_token(node, 2, R.SUBSCRIPTION, "chatter", STRING, STRING_HASH, qos)
+    assert R.gid_of(pub).hex() == "e4f56c26790a63265397a613657e3aab"
+    assert R.gid_of(sub).hex() == "3747c389aa1c3b32ca6f32a904ff7c18"
+
+
+def test_gid_byte_order_by_a_second_route() -> None:
+    """xxhash's canonical digest is the 128-bit value big-endian (high64 first); rmw_zenoh's
+    GID is low64 then high64, each little-endian: the same 16 bytes reversed. The empty
+    string's XXH3-128 is xxHash's published 99aa06d3014798d8 6001c324468d497f."""
+    import xxhash
+
+    assert R.gid_of("").hex() == "7f498d4624c30160d8984701d306aa99"
+    assert xxhash.xxh3_128_hexdigest(b"") == "99aa06d3014798d86001c324468d497f"
+    for token in [*CAPTURED_GIDS, "@ros2_lv/0/1f/0/1/MP/x", "x" * 300]:
+        assert R.gid_of(token) == xxhash.xxh3_128_digest(token.encode())[::-1]
+
+
 def test_gid_is_stable_unique_16_bytes() -> None:
     a, b = R.gid_of("@ros2_lv/0/1f/0/1/MP/x"), R.gid_of("@ros2_lv/0/1f/0/2/MP/x")
     assert len(a) == 16 and a != b and a == R.gid_of("@ros2_lv/0/1f/0/1/MP/x")
+
+
+def test_transient_local_qos_string() -> None:
+    """rmw enum TRANSIENT_LOCAL = 1 in the durability slot; volatile is the default, empty."""
+    assert R.Qos("reliable", 1, "transient_local").keyexpr() == ":1:,1:,:,:,,"
+    assert R.Qos("best_effort", 42, "transient_local").keyexpr() == "2:1:,:,:,:,,"
+    assert R.Qos("reliable", 10).keyexpr() == "::,10:,:,:,,"
+    with pytest.raises(UsageError, match="durability"):
+        R.Qos(durability="forever")
 
 
 def test_positional_attachment_bytes() -> None:
