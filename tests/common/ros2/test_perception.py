@@ -1,0 +1,148 @@
+"""LaserScan, DisparityImage, TF and Odometry CDR: pinned hashes, the values stereonav
+computed read back by rosbags, depthimage_to_laserscan's and stereo_image_proc's rules."""
+
+from __future__ import annotations
+
+import math
+import struct
+
+import numpy as np
+import pytest
+
+from stereonav.common.ros2 import cdr
+from stereonav.common.ros2 import perception as P
+from stereonav.common.ros2.errors import CdrError
+
+STAMP = 1_700_000_000_123_456_789
+
+
+@pytest.mark.parametrize("rtype", P.PERCEPTION_TYPES, ids=lambda t: t.ros_name)
+def test_pinned_hashes_are_what_rosbags_computes(rtype: cdr.RosType) -> None:
+    assert cdr.typestore().hash_rihs01(rtype.ros_name) == rtype.type_hash
+
+
+def test_dds_names() -> None:
+    assert P.LASER_SCAN.dds_name == "sensor_msgs::msg::dds_::LaserScan_"
+    assert P.DISPARITY_IMAGE.dds_name == "stereo_msgs::msg::dds_::DisparityImage_"
+
+
+def test_laser_scan_reads_back_with_depthimage_to_laserscan_rules() -> None:
+    ranges = [0.2, 0.45, 1.5, math.inf, math.nan, 12.0, -math.inf, 10.0]
+    data = P.encode_laser_scan(ranges, angle_min_rad=-0.5, angle_increment_rad=0.125,
+                               range_min_m=0.45, range_max_m=10.0, stamp_ns=STAMP,
+                               scan_time_s=0.2)
+    assert data[:4] == cdr.CDR_LE_HEADER
+    msg = P.decode_laser_scan(data)
+    assert msg.header.frame_id == P.SCAN_FRAME
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1_700_000_000, 123_456_789)
+    assert msg.angle_min == -0.5 and msg.angle_max == pytest.approx(-0.5 + 7 * 0.125)
+    assert msg.angle_increment == 0.125 and msg.time_increment == 0.0
+    assert msg.scan_time == pytest.approx(0.2)
+    assert (msg.range_min, msg.range_max) == (pytest.approx(0.45), 10.0)
+    got = np.asarray(msg.ranges)
+    assert got.dtype == np.float32 and got.size == 8 and len(msg.intensities) == 0
+    # in range kept (limits included), +inf kept, NaN kept; too close, too far, -inf -> NaN
+    assert got[1] == np.float32(0.45) and got[2] == 1.5 and got[7] == 10.0
+    assert np.isposinf(got[3])
+    assert np.isnan(got[[0, 4, 5, 6]]).all()
+
+
+def test_laser_scan_bad_values() -> None:
+    with pytest.raises(ValueError, match="range_min_m"):
+        P.encode_laser_scan([1.0], angle_min_rad=0, angle_increment_rad=0.1, range_min_m=2,
+                            range_max_m=1, stamp_ns=0)
+    with pytest.raises(ValueError, match="angle_increment"):
+        P.encode_laser_scan([1.0], angle_min_rad=0, angle_increment_rad=0.0,
+                            range_min_m=0.1, range_max_m=1, stamp_ns=0)
+    with pytest.raises(ValueError, match="ranges_m"):
+        P.scan_ranges(np.zeros(P.MAX_SCAN_RANGES + 1), 0.1, 1.0)
+
+
+def test_disparity_image_as_stereo_image_proc_fills_it() -> None:
+    disp = np.arange(40 * 64, dtype=np.uint8).reshape(40, 64) % 32
+    unknown = np.zeros(disp.shape, bool)
+    unknown[5, 7] = True
+    data = P.encode_disparity_image(disp, focal_px=400.0, baseline_m=0.12, max_disparity=32,
+                                    window=19, stamp_ns=STAMP, unknown=unknown)
+    msg = P.decode_disparity_image(data)
+    assert msg.header.frame_id == msg.image.header.frame_id == P.OPTICAL_FRAME
+    assert msg.image.header.stamp.nanosec == 123_456_789
+    assert (msg.f, msg.t) == (400.0, pytest.approx(0.12))
+    assert (msg.min_disparity, msg.max_disparity, msg.delta_d) == (0.0, 31.0, 1.0)
+    img = msg.image
+    assert (img.encoding, img.width, img.height, img.step, img.is_bigendian) == \
+        ("32FC1", 64, 40, 256, 0)
+    values = np.frombuffer(bytes(img.data), "<f4").reshape(40, 64)
+    expect = disp.astype(np.float32)
+    expect[5, 7] = -1.0
+    np.testing.assert_array_equal(values, expect)
+    # stereo_image_proc: left = range + min + border - 1, right = W - 1 - (border + min)
+    roi = msg.valid_window
+    assert (roi.x_offset, roi.y_offset, roi.width, roi.height) == (40, 9, 54 - 40, 30 - 9)
+    # depth = f * T / d, the consumer's formula, gives the metres stereonav meant
+    assert msg.f * msg.t / values[0, 12] == pytest.approx(400 * 0.12 / 12, rel=1e-6)
+
+
+def test_disparity_image_needs_calibration() -> None:
+    with pytest.raises(ValueError, match="focal_px"):
+        P.encode_disparity_image(np.zeros((4, 4), np.uint8), focal_px=0.0, baseline_m=0.1,
+                                 max_disparity=16, window=5, stamp_ns=0)
+
+
+def test_tf_static_frames_and_pitch() -> None:
+    mount = P.Mounting(height_m=0.5, pitch_deg=10.0, mount_x_m=0.1, mount_y_m=-0.02)
+    got = P.decode_tf(P.encode_tf_static(mount, STAMP))
+    assert [(p, c) for p, c, _, _ in got] == [(P.BASE_FRAME, P.CAMERA_FRAME),
+                                              (P.CAMERA_FRAME, P.OPTICAL_FRAME),
+                                              (P.BASE_FRAME, P.SCAN_FRAME)]
+    (_, _, xyz, q), (_, _, _, q_opt), (_, _, xyz_scan, q_scan) = got
+    assert xyz == (0.1, -0.02, 0.5) and xyz_scan == xyz and q_scan == (0.0, 0.0, 0.0, 1.0)
+    # the camera's forward axis, rotated by q, points 10 degrees below the horizon
+    x, y, z, w = q
+    forward = (1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y))
+    assert forward[2] == pytest.approx(-math.sin(math.radians(10.0)))
+    assert forward[0] == pytest.approx(math.cos(math.radians(10.0)))
+    # optical z (forward of the image) is the camera's x; optical x (image right) is -y
+    x, y, z, w = q_opt
+    z_axis = (2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y))
+    x_axis = (1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y))
+    assert z_axis == pytest.approx((1.0, 0.0, 0.0)) and x_axis == pytest.approx((0, -1, 0))
+
+
+@pytest.mark.parametrize("bad", [dict(height_m=0.0), dict(height_m=0.5, pitch_deg=95.0),
+                                 dict(height_m=math.nan)])
+def test_bad_mounting(bad: dict[str, float]) -> None:
+    with pytest.raises(ValueError):
+        P.Mounting(**bad)
+
+
+def test_odometry_round_trip() -> None:
+    data = P.encode_odometry(1.5, -2.0, 2.5, 0.3, -0.4, STAMP)
+    odom = P.decode_odometry(data)
+    assert (odom.x_m, odom.y_m, odom.v_mps, odom.w_radps) == (1.5, -2.0, 0.3, -0.4)
+    assert odom.yaw_rad == pytest.approx(2.5)
+    assert odom.stamp_ns == STAMP and (odom.frame_id, odom.child_frame_id) == \
+        ("odom", "base_link")
+
+
+def _patch_float64(payload: bytes, old: float, new: float) -> bytes:
+    raw = struct.pack("<d", old)
+    assert payload.count(raw) == 1
+    return payload.replace(raw, struct.pack("<d", new))
+
+
+def test_odometry_bad_input() -> None:
+    good = P.encode_odometry(1.25, 0.0, 0.0, 0.3, 0.0, STAMP)
+    with pytest.raises(CdrError) as exc:
+        P.decode_odometry(_patch_float64(good, 1.25, math.nan))
+    assert exc.value.reason == "bad_field"
+    with pytest.raises(CdrError, match="out of bounds"):
+        P.decode_odometry(_patch_float64(good, 1.25, 1e9))
+    with pytest.raises(CdrError, match="unit quaternion"):
+        P.decode_odometry(_patch_float64(good, 1.0, 3.0))   # orientation.w
+    with pytest.raises(CdrError) as exc:
+        P.decode_odometry(good[:40])
+    assert exc.value.reason == "bad_cdr"
+    with pytest.raises(CdrError) as exc:
+        P.decode_odometry(good + bytes(P.ODOMETRY_PAYLOAD_LIMIT))
+    assert exc.value.reason == "too_large"
