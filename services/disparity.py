@@ -9,6 +9,12 @@ silent for ``--forget-s`` forgotten; the pending pairs hold at most two of the l
 accepted payloads together. Bad payloads are rejected, logged and counted by reason; the
 service carries on. Liveliness token ``stereonav/<robot>/alive/disparity/<instance>``;
 status queryable ``stereonav/<robot>/status/disparity``.
+
+``--ros2 rmw-zenoh`` (or ``bridge``) also publishes each map as a ROS 2
+``stereo_msgs/msg/DisparityImage`` (``--disparity-topic``, default ``disparity``) as
+stereo_image_proc does, and the camera's mounting on ``/tf_static`` once it is first known
+(the pair's camera block, or ``--height-m/--pitch-deg``), again whenever it changes
+(docs/ros2.md).
 """
 
 from __future__ import annotations
@@ -23,6 +29,7 @@ from dataclasses import asdict, replace
 import numpy as np
 import zenoh
 
+from stereonav.common.bus import ros2 as bus_ros2
 from stereonav.common.bus.config import (
     add_zenoh_arguments,
     check_robot,
@@ -43,6 +50,9 @@ from stereonav.common.logic.slots import (
 )
 from stereonav.common.logic.stats import RateLimitedLog, RecentTimes
 from stereonav.common.method import stereo
+from stereonav.common.ros2 import perception as ros_perception
+from stereonav.common.ros2 import rmw_zenoh as rz
+from stereonav.common.ros2.errors import Ros2UsageError
 from stereonav.common.wire import keys, messages
 from stereonav.common.wire.messages import MessageError
 
@@ -86,8 +96,81 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--forget-s", type=float, default=DEFAULT_FORGET_S, metavar="S",
                        help="forget a robot silent for S seconds, freeing its place "
                             "(default %(default)g)")
+    bus_ros2.add_ros2_output_arguments(
+        parser, "stereonav_disparity",
+        {"--disparity-topic": ("disparity", "stereo_msgs/msg/DisparityImage")})
+    group = parser.add_argument_group("camera mounting, for /tf_static with --ros2")
+    group.add_argument("--height-m", type=float, default=None, metavar="M",
+                       help="camera height above the ground, when the pair's camera block "
+                            "carries none")
+    group.add_argument("--pitch-deg", type=float, default=0.0, metavar="DEG",
+                       help="camera pitch, positive looking down, with --height-m (default 0)")
+    group.add_argument("--mount-x-m", type=float, default=0.0, metavar="M",
+                       help="camera position forward of base_link (default 0)")
+    group.add_argument("--mount-y-m", type=float, default=0.0, metavar="M",
+                       help="camera position left of base_link (default 0)")
     add_zenoh_arguments(parser, allow_wildcard_robot=True)
     return parser
+
+
+class DisparityRos2:
+    """The ROS 2 side of the disparity service: a DisparityImage per map, the mounting on
+    /tf_static when first known or changed. Maps without focal length and baseline (no
+    camera block) are skipped and counted in ``without_camera``."""
+
+    def __init__(self, session: zenoh.Session, args: argparse.Namespace,
+                 params: stereo.StereoParams) -> None:
+        self.args, self.params = args, params
+        self.node = bus_ros2.open_ros2_node(session, args)
+        self.disparity = self.node.publisher(ros_perception.DISPARITY_IMAGE,
+                                             args.disparity_topic, rz.Qos("best_effort", 1))
+        self.tf = self.node.publisher(ros_perception.TF_MESSAGE, "/tf_static",
+                                      rz.Qos("reliable", 1, "transient_local"))
+        self.mounting: ros_perception.Mounting | None = None
+        self.without_camera = 0
+        self.bad_mounting = 0
+        self._log = RateLimitedLog(log)
+
+    def _mounting(self, camera: object) -> ros_perception.Mounting | None:
+        height = getattr(camera, "height_m", None)
+        pitch = getattr(camera, "pitch_deg", None)
+        if height is None:
+            height, pitch = self.args.height_m, self.args.pitch_deg
+        if height is None:
+            return None
+        try:
+            return ros_perception.Mounting(float(height), float(pitch or 0.0),
+                                           self.args.mount_x_m, self.args.mount_y_m)
+        except ValueError as exc:
+            self.bad_mounting += 1
+            self._log.warning("mounting", "no /tf_static: %s", exc)
+            return None
+
+    def publish(self, disp: messages.Disparity) -> None:
+        camera = disp.camera
+        mounting = self._mounting(camera)
+        if mounting is not None and mounting != self.mounting:
+            self.tf.put(ros_perception.encode_tf_static(mounting, disp.stamp_ns))
+            self.mounting = mounting
+            log.info("/tf_static: %s", mounting)
+        if camera is None:
+            self.without_camera += 1
+            self._log.warning("no_camera", "no DisparityImage for maps without a camera "
+                                           "block (focal length, baseline): %d so far",
+                              self.without_camera)
+            return
+        image = np.frombuffer(disp.data, np.uint8).reshape(disp.height, disp.width)
+        self.disparity.put(ros_perception.encode_disparity_image(
+            image, focal_px=camera.focal_px, baseline_m=camera.baseline_m,
+            max_disparity=disp.max_disparity, window=self.params.window,
+            stamp_ns=disp.stamp_ns))
+
+    def describe(self) -> dict[str, object]:
+        return {**self.node.describe(), "without_camera": self.without_camera,
+                "mounting": None if self.mounting is None else asdict(self.mounting)}
+
+    def close(self) -> None:
+        self.node.close()
 
 
 def warm_up(params: stereo.StereoParams) -> None:
@@ -105,8 +188,11 @@ class DisparityService:
 
     def __init__(self, session: zenoh.Session, robot: str, params: stereo.StereoParams,
                  max_size: tuple[int, int], stop: threading.Event, *,
-                 unknown: str = "paper", gate: RobotGate | None = None) -> None:
+                 unknown: str = "paper", gate: RobotGate | None = None,
+                 ros2: argparse.Namespace | None = None) -> None:
         self.session = session
+        self.ros2_args = ros2
+        self.ros: DisparityRos2 | None = None
         self.unknown = unknown
         self.robot = robot
         self.params = params
@@ -123,12 +209,27 @@ class DisparityService:
                                       robots=sorted(gate.allow) if gate.allow else None)
 
     def run(self) -> None:
+        if self.ros2_args is not None and self.ros2_args.ros2 is not None:
+            self.ros = DisparityRos2(self.session, self.ros2_args, self.params)
+        try:
+            self._run()
+        finally:
+            if self.ros is not None:
+                self.ros.close()
+
+    def _extra(self) -> dict[str, object]:
+        out: dict[str, object] = {"compute_ms": self.compute_ms.summary()}
+        if self.ros is not None:
+            out["ros2"] = self.ros.describe()
+        return out
+
+    def _run(self) -> None:
         limit = messages.pair_payload_limit(*self.max_size)
         with ServiceShell(self.session, SERVICE, self.robot, in_key=keys.pair_key,
                               out_key=keys.disparity_key,
                               encoding=zenoh_encoding(messages.DISPARITY),
                               counters=self.counters, params=self.status_params,
-                              extra=lambda: {"compute_ms": self.compute_ms.summary()},
+                              extra=self._extra,
                               gate=self.gate, max_payload=limit,
                               max_pending_bytes=2 * limit) as shell:
             shell.ready()
@@ -162,6 +263,8 @@ class DisparityService:
             self.counters.reject(exc, "pair", keys.pair_key(robot), self.rejects)
             return
         pubs.put(keys.disparity_key(robot), self.shared.wrap(out))
+        if self.ros is not None:
+            self.ros.publish(disp)
         self.compute_ms.add(disp.timings_ms["total"])
         self.counters.on_processed()
         self.counters.on_published()
@@ -182,11 +285,19 @@ def _main(args: argparse.Namespace) -> int:
     max_size = parse_size(args.max_size)
     robots = parse_robots(args.robots, robot)
     gate = RobotGate(args.max_robots, robots, args.forget_s)
+    if args.ros2 is not None:
+        bus_ros2.check_ros2_output_arguments(args, ("disparity_topic",))
+        if args.height_m is not None:
+            try:
+                ros_perception.Mounting(args.height_m, args.pitch_deg, args.mount_x_m,
+                                        args.mount_y_m)
+            except ValueError as exc:
+                raise Ros2UsageError(f"--height-m/--pitch-deg/--mount-*: {exc}") from None
     conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
     return run_session(
         conf, lambda session, stop: DisparityService(
             session, robot, params, max_size, stop, unknown=args.unknown,
-            gate=gate if robot == keys.WILDCARD else None).run(),
+            gate=gate if robot == keys.WILDCARD else None, ros2=args).run(),
         what=SERVICE, before_open=lambda: warm_up(params))
 
 

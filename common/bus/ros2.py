@@ -16,6 +16,7 @@ from contextlib import suppress
 from typing import Any
 
 import zenoh
+import zenoh.ext as zenoh_ext
 
 from stereonav.common.bus.session import undeclare_all
 from stereonav.common.logic.counters import Counters
@@ -25,8 +26,19 @@ from stereonav.common.ros2 import rmw_zenoh as rz
 from stereonav.common.ros2.errors import CdrError, Ros2UsageError
 from stereonav.common.ros2.sync import LEFT, RIGHT, StereoSync, is_ros2_spec, parse_source_spec
 
-__all__ = ["BRIDGE", "MODES", "RMW_ZENOH", "Ros2Publisher", "Ros2StereoSource",
-           "add_ros2_source_arguments", "is_ros2_spec"]
+__all__ = [
+    "BRIDGE",
+    "MODES",
+    "RMW_ZENOH",
+    "Ros2Node",
+    "Ros2Publisher",
+    "Ros2StereoSource",
+    "add_ros2_output_arguments",
+    "add_ros2_source_arguments",
+    "check_ros2_output_arguments",
+    "is_ros2_spec",
+    "open_ros2_node",
+]
 
 log = logging.getLogger(__name__)
 
@@ -34,6 +46,8 @@ RMW_ZENOH, BRIDGE = "rmw-zenoh", "bridge"
 MODES = (RMW_ZENOH, BRIDGE)
 #: entity ids of our node's entities (the node is 0); any distinct numbers serve
 PUBLISHER_ID = 1
+#: sample-miss heartbeat of a reliable transient-local publisher (seconds)
+HEARTBEAT_S = 1.0
 SUBSCRIPTION_IDS = {f"{LEFT}/image": 11, f"{RIGHT}/image": 12, f"{LEFT}/info": 13,
                     f"{RIGHT}/info": 14}
 
@@ -48,13 +62,21 @@ class Ros2Publisher:
     declaring the node (``NN``) and publisher (``MP``) liveliness tokens, so that
     ``ros2 topic list`` / ``ros2 topic info`` show it. ``bridge``: plain CDR on
     ``<namespace>/<topic>`` for zenoh-bridge-ros2dds (which announces it to ROS itself).
+
+    Several publishers of one node: pass the :class:`Ros2Node`'s ``node`` and a distinct
+    ``entity_id`` (the node's token is then the node's to declare, not the publisher's).
+    A ``transient_local`` QoS (``/tf_static``) is declared as rmw_zenoh declares it: a
+    zenoh-ext advanced publisher with a cache of ``depth`` samples and publisher detection
+    (and sample-miss heartbeats when reliable), so a subscriber joining later gets the
+    last samples from the cache.
     """
 
     def __init__(self, session: zenoh.Session, rtype: cdr.RosType, *, mode: str = RMW_ZENOH,
                  topic: str = "cmd_vel", domain: int = 0, namespace: str = "/",
                  node_name: str = "stereonav_drive", qos: rz.Qos | None = None,
                  attachment_format: str = rz.POSITIONAL,
-                 clock: Callable[[], int] = time.time_ns) -> None:
+                 clock: Callable[[], int] = time.time_ns, node: rz.Node | None = None,
+                 entity_id: int = PUBLISHER_ID) -> None:
         if mode not in MODES:
             raise Ros2UsageError(f"ROS 2 mode must be one of {', '.join(MODES)}, got {mode!r}")
         if attachment_format not in rz.ATTACHMENT_FORMATS:
@@ -71,18 +93,28 @@ class Ros2Publisher:
             self.key = rz.bridge_key(topic, namespace)
             self.gid = b""
         else:
-            self.node = rz.Node(domain, str(session.info.zid()), node_name, namespace)
+            own_node = node is None
+            self.node = node or rz.Node(domain, str(session.info.zid()), node_name, namespace)
             self.topic = self.node.topic(topic)
-            self.key = rz.data_key(domain, self.topic, rtype.dds_name, rtype.type_hash)
-            pub_token = rz.entity_token(self.node, PUBLISHER_ID, rz.PUBLISHER, topic,
+            self.key = rz.data_key(self.node.domain, self.topic, rtype.dds_name,
+                                   rtype.type_hash)
+            pub_token = rz.entity_token(self.node, entity_id, rz.PUBLISHER, topic,
                                         rtype.dds_name, rtype.type_hash, self.qos)
-            self.tokens = [self.node.token(), pub_token]
+            self.tokens = [self.node.token(), pub_token] if own_node else [pub_token]
             self.gid = rz.gid_of(pub_token)
-        reliability = (zenoh.Reliability.BEST_EFFORT if self.qos.reliability == "best_effort"
-                       else zenoh.Reliability.RELIABLE)
-        self._pub = session.declare_publisher(self.key, express=True,
-                                              congestion_control=zenoh.CongestionControl.DROP,
-                                              reliability=reliability)
+        reliable = self.qos.reliability != "best_effort"
+        reliability = zenoh.Reliability.RELIABLE if reliable else zenoh.Reliability.BEST_EFFORT
+        if self.qos.transient_local and mode == RMW_ZENOH:
+            miss = (zenoh_ext.MissDetectionConfig(sporadic_heartbeat=HEARTBEAT_S)
+                    if reliable else None)
+            self._pub = zenoh_ext.declare_advanced_publisher(
+                session, self.key, congestion_control=zenoh.CongestionControl.DROP,
+                reliability=reliability, cache=zenoh_ext.CacheConfig(self.qos.depth),
+                sample_miss_detection=miss, publisher_detection=True)
+        else:
+            self._pub = session.declare_publisher(
+                self.key, express=True, congestion_control=zenoh.CongestionControl.DROP,
+                reliability=reliability)
         self._owned.append(self._pub)
         for token in self.tokens:
             self._owned.append(session.liveliness().declare_token(token))
@@ -100,12 +132,92 @@ class Ros2Publisher:
     def describe(self) -> dict[str, Any]:
         return {"mode": self.mode, "topic": self.topic, "type": self.rtype.ros_name,
                 "key": self.key, "qos": self.qos.keyexpr(), "tokens": list(self.tokens),
+                "gid": self.gid.hex() or None,
                 "attachment": self.attachment_format if self.mode == RMW_ZENOH else None,
                 "published": self.seq}
 
     def close(self) -> None:
         undeclare_all(*reversed(self._owned))
         self._owned.clear()
+
+
+class Ros2Node:
+    """One ROS 2 node over rmw_zenoh with several publishers: the node's ``NN`` token once,
+    each publisher its own entity id (1, 2, ...), ``MP`` token and GID. Close it (or use it
+    in a ``with`` block) to undeclare everything."""
+
+    def __init__(self, session: zenoh.Session, node_name: str, *, mode: str = RMW_ZENOH,
+                 domain: int = 0, namespace: str = "/",
+                 attachment_format: str = rz.POSITIONAL) -> None:
+        if mode not in MODES:
+            raise Ros2UsageError(f"ROS 2 mode must be one of {', '.join(MODES)}, got {mode!r}")
+        self.session, self.mode, self.namespace = session, mode, namespace
+        self.node = rz.Node(domain, str(session.info.zid()), node_name, namespace)
+        self.attachment_format = attachment_format
+        self.publishers: list[Ros2Publisher] = []
+        self._token = (session.liveliness().declare_token(self.node.token())
+                       if mode == RMW_ZENOH else None)
+
+    def publisher(self, rtype: cdr.RosType, topic: str, qos: rz.Qos | None = None
+                  ) -> Ros2Publisher:
+        pub = Ros2Publisher(self.session, rtype, mode=self.mode, topic=topic, qos=qos,
+                            namespace=self.namespace, node=self.node,
+                            entity_id=len(self.publishers) + 1,
+                            attachment_format=self.attachment_format)
+        self.publishers.append(pub)
+        return pub
+
+    def describe(self) -> dict[str, Any]:
+        return {"node": self.node.token() if self.mode == RMW_ZENOH else None,
+                "publishers": [p.describe() for p in self.publishers]}
+
+    def close(self) -> None:
+        undeclare_all(*reversed(self.publishers), self._token)
+        self.publishers.clear()
+
+    def __enter__(self) -> Ros2Node:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def add_ros2_output_arguments(parser: argparse.ArgumentParser, node_name: str,
+                              topics: dict[str, tuple[str, str]]) -> None:
+    """The flags of a service's ROS 2 outputs: ``--ros2 rmw-zenoh|bridge``, ``--domain``,
+    ``--namespace``, ``--node-name``, ``--attachment`` and one ``--<what>-topic`` per entry
+    of ``topics`` (flag -> (default topic, what it carries))."""
+    group = parser.add_argument_group("ROS 2 output (docs/ros2.md)")
+    group.add_argument("--ros2", choices=MODES, default=None,
+                       help="also publish ROS 2 messages: rmw-zenoh (ROS 2 nodes with "
+                            "rmw_zenoh on this Zenoh network) or bridge (zenoh-bridge-ros2dds)")
+    for flag, (default, what) in topics.items():
+        group.add_argument(flag, default=default, metavar="TOPIC",
+                           help=f"ROS 2 topic of the {what}; relative names go under "
+                                f"--namespace (default {default})")
+    group.add_argument("--domain", type=int, default=0, metavar="N",
+                       help="ROS_DOMAIN_ID (default 0)")
+    group.add_argument("--namespace", default="", metavar="NS",
+                       help="ROS 2 namespace of the node (relative topics go under it)")
+    group.add_argument("--node-name", default=node_name, metavar="NAME",
+                       help="ROS 2 node name (default %(default)s)")
+    group.add_argument("--attachment", choices=rz.ATTACHMENT_FORMATS, default=rz.POSITIONAL,
+                       help="rmw_zenoh attachment format: positional (current releases, the "
+                            "default) or labelled (older ones)")
+
+
+def check_ros2_output_arguments(args: argparse.Namespace, topic_flags: tuple[str, ...]) -> None:
+    """The ROS 2 flags' checks, before Zenoh (a bad one is a usage error, exit 2)."""
+    rz.domain_id(args.domain)
+    rz.node_name(args.node_name)
+    for dest in topic_flags:
+        rz.qualified_topic(getattr(args, dest), args.namespace or "/")
+
+
+def open_ros2_node(session: zenoh.Session, args: argparse.Namespace) -> Ros2Node:
+    """The :class:`Ros2Node` the flags of :func:`add_ros2_output_arguments` describe."""
+    return Ros2Node(session, args.node_name, mode=args.ros2, domain=args.domain,
+                    namespace=args.namespace or "/", attachment_format=args.attachment)
 
 
 # --------------------------------------------------------------------------- images in
