@@ -35,6 +35,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sim-bench": ("tools.sim_bench", "collision-free share of rule bases over random worlds"),
     "record": ("tools.record", "record the bus into an MCAP file (Foxglove-ready)"),
     "replay": ("tools.replay", "republish every recorded topic of an MCAP file"),
+    "export-ros2": ("tools.export_ros2", "export a recording as a ROS 2 bag (rosbag2, MCAP)"),
     "view": ("tools.view", "render a run to video/PNGs, or serve a live view in the browser"),
     "plot": ("tools.plot", "plot angle, indicator, action and latency of a run"),
     "eval-run": ("tools.eval_run", "score a recorded run of the bundled sample against truth"),
