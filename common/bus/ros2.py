@@ -33,6 +33,7 @@ __all__ = [
     "Ros2Node",
     "Ros2Publisher",
     "Ros2StereoSource",
+    "Ros2Subscription",
     "add_ros2_output_arguments",
     "add_ros2_source_arguments",
     "check_ros2_output_arguments",
@@ -155,6 +156,8 @@ class Ros2Node:
         self.node = rz.Node(domain, str(session.info.zid()), node_name, namespace)
         self.attachment_format = attachment_format
         self.publishers: list[Ros2Publisher] = []
+        self.subscriptions: list[Ros2Subscription] = []
+        self._entities = 0              # the node is entity 0, its publishers 1, 2, ...
         self._token = (session.liveliness().declare_token(self.node.token())
                        if mode == RMW_ZENOH else None)
 
@@ -162,24 +165,96 @@ class Ros2Node:
                   ) -> Ros2Publisher:
         pub = Ros2Publisher(self.session, rtype, mode=self.mode, topic=topic, qos=qos,
                             namespace=self.namespace, node=self.node,
-                            entity_id=len(self.publishers) + 1,
+                            entity_id=self._next_entity_id(),
                             attachment_format=self.attachment_format)
         self.publishers.append(pub)
         return pub
 
+    def _next_entity_id(self) -> int:
+        self._entities += 1
+        return self._entities
+
+    def subscription(self, rtype: cdr.RosType, topic: str, decode: Callable[[bytes], Any],
+                     on_value: Callable[[Any], None], *, counters: Counters | None = None,
+                     qos: rz.Qos | None = None,
+                     max_payload: int = 1 << 20) -> Ros2Subscription:
+        """Subscribe to a ROS 2 topic (any type hash: Humble says TypeHashNotSupported) and
+        announce it with an ``MS`` token; ``decode`` (a CdrError for a bad payload, counted
+        by reason and logged at most once a second) turns each payload into what
+        ``on_value`` gets. Bridge mode: the plain key zenoh-bridge-ros2dds routes to."""
+        sub = Ros2Subscription(self, rtype, topic, decode, on_value, counters=counters,
+                               qos=qos or rz.Qos("best_effort", 1),
+                               entity_id=self._next_entity_id(),
+                               max_payload=max_payload)
+        self.subscriptions.append(sub)
+        return sub
+
     def describe(self) -> dict[str, Any]:
         return {"node": self.node.token() if self.mode == RMW_ZENOH else None,
-                "publishers": [p.describe() for p in self.publishers]}
+                "publishers": [p.describe() for p in self.publishers],
+                "subscriptions": [s.describe() for s in self.subscriptions]}
 
     def close(self) -> None:
-        undeclare_all(*reversed(self.publishers), self._token)
+        undeclare_all(*reversed(self.subscriptions), *reversed(self.publishers), self._token)
         self.publishers.clear()
+        self.subscriptions.clear()
 
     def __enter__(self) -> Ros2Node:
         return self
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+class Ros2Subscription:
+    """One ROS 2 topic in, decoded and validated (see :meth:`Ros2Node.subscription`)."""
+
+    def __init__(self, node: Ros2Node, rtype: cdr.RosType, topic: str,
+                 decode: Callable[[bytes], Any], on_value: Callable[[Any], None], *,
+                 counters: Counters | None, qos: rz.Qos, entity_id: int,
+                 max_payload: int) -> None:
+        self.rtype, self.decode, self.on_value = rtype, decode, on_value
+        self.counters, self.max_payload = counters, max_payload
+        self.received = 0
+        self.rejected = 0
+        self._rejects = RateLimitedLog(log)
+        self._owned: list[Any] = []
+        session = node.session
+        if node.mode == BRIDGE:
+            self.topic = rz.qualified_topic(topic, node.namespace)
+            self.key = rz.bridge_key(topic, node.namespace)
+        else:
+            self.topic = node.node.topic(topic)
+            self.key = rz.data_key_any_hash(node.node.domain, self.topic, rtype.dds_name)
+            token = rz.entity_token(node.node, entity_id, rz.SUBSCRIPTION, topic,
+                                    rtype.dds_name, rtype.type_hash, qos)
+            self._owned.append(session.liveliness().declare_token(token))
+        self._owned.insert(0, session.declare_subscriber(self.key, self._on_sample))
+
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        try:
+            if len(sample.payload) > self.max_payload:
+                raise CdrError("too_large", f"{self.rtype.ros_name} payload of "
+                                            f"{len(sample.payload)} bytes exceeds "
+                                            f"{self.max_payload}")
+            value = self.decode(sample.payload.to_bytes())
+        except CdrError as exc:
+            self.rejected += 1
+            if self.counters is not None:
+                self.counters.on_rejected(exc.reason, f"{self.topic}: {exc}")
+            self._rejects.warning(exc.reason, "rejected %s on %s: %s", self.rtype.ros_name,
+                                  self.topic, exc)
+            return
+        self.received += 1
+        self.on_value(value)
+
+    def describe(self) -> dict[str, Any]:
+        return {"topic": self.topic, "type": self.rtype.ros_name, "key": self.key,
+                "received": self.received, "rejected": self.rejected}
+
+    def close(self) -> None:
+        undeclare_all(*reversed(self._owned))
+        self._owned.clear()
 
 
 def add_ros2_output_arguments(parser: argparse.ArgumentParser, node_name: str,

@@ -6,6 +6,7 @@ from __future__ import annotations
 import threading
 import time
 
+import pytest
 import zenoh
 import zenoh.ext
 
@@ -59,3 +60,33 @@ def test_node_tokens_gids_and_late_joiner_of_tf_static(
         assert P.decode_tf(got[0].payload.to_bytes())[0][2] == (0.0, 0.0, 0.4)
     time.sleep(0.3)
     assert not _tokens(ros)
+
+
+def test_odometry_subscription_decodes_counts_and_announces(
+        two_peers: tuple[zenoh.Session, zenoh.Session]) -> None:
+    from stereonav.common.logic.counters import Counters
+
+    ours, ros = two_peers
+    got: list[P.Odom] = []
+    counters = Counters("decide", "robot")
+    with Ros2Node(ours, "stereonav_decide") as node:
+        node.publisher(P.LASER_SCAN, "scan", rz.Qos("best_effort", 1))
+        sub = node.subscription(P.ODOMETRY, "odom", P.decode_odometry, got.append,
+                                counters=counters, max_payload=P.ODOMETRY_PAYLOAD_LIMIT)
+        time.sleep(0.3)
+        zid = str(ours.info.zid())
+        tokens = _tokens(ros)
+        assert (f"@ros2_lv/0/{zid}/0/2/MS/%/%/stereonav_decide/%odom/"
+                f"{P.ODOMETRY.dds_name}/{P.ODOMETRY.type_hash}/2::,1:,:,:,,") in tokens
+        # a robot base's publisher, with a Humble-style hash chunk: any hash is taken
+        key = f"0/odom/{P.ODOMETRY.dds_name}/TypeHashNotSupported"
+        ros.put(key, P.encode_odometry(2.0, 1.0, 0.5, 0.25, 0.1, 7))
+        ros.put(key, b"\x00\x01\x00\x00garbage")
+        ros.put(key, bytes(P.ODOMETRY_PAYLOAD_LIMIT + 1))
+        deadline = time.monotonic() + 5
+        while (sub.received + sub.rejected) < 3 and time.monotonic() < deadline:
+            time.sleep(0.05)
+    assert len(got) == 1 and (got[0].x_m, got[0].y_m, got[0].v_mps) == (2.0, 1.0, 0.25)
+    assert got[0].yaw_rad == pytest.approx(0.5) and got[0].stamp_ns == 7
+    assert sub.rejected == 2
+    assert counters.status()["rejected"] == {"bad_cdr": 1, "too_large": 1}
