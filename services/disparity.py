@@ -99,6 +99,10 @@ def build_parser() -> argparse.ArgumentParser:
     bus_ros2.add_ros2_output_arguments(
         parser, "stereonav_disparity",
         {"--disparity-topic": ("disparity", "stereo_msgs/msg/DisparityImage")})
+    parser.add_argument("--points-topic", default=None, metavar="TOPIC",
+                        help="with --ros2, also publish a sensor_msgs/msg/PointCloud2 (x, y, z "
+                             "in the optical frame) on TOPIC, e.g. points2 (off by default: "
+                             "about 3.7 MB and 2 ms per 640x480 frame)")
     group = parser.add_argument_group("camera mounting, for /tf_static with --ros2")
     group.add_argument("--height-m", type=float, default=None, metavar="M",
                        help="camera height above the ground, when the pair's camera block "
@@ -126,10 +130,24 @@ class DisparityRos2:
                                              args.disparity_topic, rz.Qos("best_effort", 1))
         self.tf = self.node.publisher(ros_perception.TF_MESSAGE, "/tf_static",
                                       rz.Qos("reliable", 1, "transient_local"))
+        self.points = (None if args.points_topic is None else self.node.publisher(
+            ros_perception.POINT_CLOUD2, args.points_topic, rz.Qos("best_effort", 1)))
         self.mounting: ros_perception.Mounting | None = None
         self.without_camera = 0
+        self._warm_up()
         self.bad_mounting = 0
         self._log = RateLimitedLog(log)
+
+    @staticmethod
+    def _warm_up() -> None:
+        """rosbags generates each type's serializer on first use (tenths of a second):
+        before the first frame, not during it."""
+        tiny = np.ones((4, 4), np.uint8)
+        ros_perception.encode_disparity_image(tiny, focal_px=1.0, baseline_m=1.0,
+                                              max_disparity=2, window=1, stamp_ns=0)
+        ros_perception.encode_point_cloud2(ros_perception.disparity_points(
+            tiny, focal_px=1.0, baseline_m=1.0), 0)
+        ros_perception.encode_tf_static(ros_perception.Mounting(1.0), 0)
 
     def _mounting(self, camera: object) -> ros_perception.Mounting | None:
         height = getattr(camera, "height_m", None)
@@ -164,6 +182,10 @@ class DisparityRos2:
             image, focal_px=camera.focal_px, baseline_m=camera.baseline_m,
             max_disparity=disp.max_disparity, window=self.params.window,
             stamp_ns=disp.stamp_ns))
+        if self.points is not None:
+            self.points.put(ros_perception.encode_point_cloud2(ros_perception.disparity_points(
+                image, focal_px=camera.focal_px, baseline_m=camera.baseline_m),
+                disp.stamp_ns))
 
     def describe(self) -> dict[str, object]:
         return {**self.node.describe(), "without_camera": self.without_camera,
@@ -286,7 +308,8 @@ def _main(args: argparse.Namespace) -> int:
     robots = parse_robots(args.robots, robot)
     gate = RobotGate(args.max_robots, robots, args.forget_s)
     if args.ros2 is not None:
-        bus_ros2.check_ros2_output_arguments(args, ("disparity_topic",))
+        bus_ros2.check_ros2_output_arguments(
+            args, ("disparity_topic",) + (("points_topic",) if args.points_topic else ()))
         if args.height_m is not None:
             try:
                 ros_perception.Mounting(args.height_m, args.pitch_deg, args.mount_x_m,

@@ -30,10 +30,11 @@ from stereonav.common.ros2.cdr import (
 from stereonav.common.ros2.errors import CdrError
 
 __all__ = ["BASE_FRAME", "CAMERA_FRAME", "DISPARITY_IMAGE", "LASER_SCAN", "ODOMETRY",
-           "OPTICAL_FRAME", "PERCEPTION_TYPES", "SCAN_FRAME", "TF_MESSAGE", "Mounting",
-           "Odom", "decode_disparity_image", "decode_laser_scan", "decode_odometry",
-           "decode_tf", "encode_disparity_image", "encode_laser_scan", "encode_odometry",
-           "encode_tf_static", "scan_ranges", "tf_static_transforms"]
+           "OPTICAL_FRAME", "PERCEPTION_TYPES", "POINT_CLOUD2", "SCAN_FRAME", "TF_MESSAGE",
+           "Mounting", "Odom", "decode_disparity_image", "decode_laser_scan", "decode_odometry",
+           "decode_point_cloud2", "decode_tf", "disparity_points", "encode_disparity_image",
+           "encode_laser_scan", "encode_odometry", "encode_point_cloud2", "encode_tf_static",
+           "scan_ranges", "tf_static_transforms"]
 
 LASER_SCAN = RosType("sensor_msgs/msg/LaserScan",
                      "RIHS01_64c191398013af96509d518dac71d5164f9382553fce5c1f8cca5be7924bd828")
@@ -42,9 +43,11 @@ DISPARITY_IMAGE = RosType(
     "RIHS01_1ec1ff6b5bace919e4544a37f2d96ead9f81783701b7b7a4d97a09325ecf2711")
 ODOMETRY = RosType("nav_msgs/msg/Odometry",
                    "RIHS01_3cc97dc7fb7502f8714462c526d369e35b603cfc34d946e3f2eda2766dfec6e0")
+POINT_CLOUD2 = RosType("sensor_msgs/msg/PointCloud2",
+                       "RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5")
 TF_MESSAGE = RosType("tf2_msgs/msg/TFMessage",
                      "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087")
-PERCEPTION_TYPES = (LASER_SCAN, DISPARITY_IMAGE, ODOMETRY, TF_MESSAGE)
+PERCEPTION_TYPES = (LASER_SCAN, DISPARITY_IMAGE, ODOMETRY, TF_MESSAGE, POINT_CLOUD2)
 
 BASE_FRAME = "base_link"
 CAMERA_FRAME = "stereonav_camera"
@@ -176,6 +179,57 @@ def decode_disparity_image(payload: Any, *, max_pixels: int = 4096 * 4096) -> An
         raise CdrError("size_mismatch", f"DisparityImage image {img.encoding} "
                                         f"{img.width}x{img.height} step {img.step}")
     return msg
+
+
+def disparity_points(disparity: np.ndarray, *, focal_px: float, baseline_m: float,
+                     unknown: np.ndarray | None = None) -> np.ndarray:
+    """H x W x 3 float32 points (x right, y down, z forward, metres, the optical frame) of a
+    disparity map, as stereo_image_proc's point cloud projects it with the principal point
+    in the image centre: ``z = f * T / d``, ``x = (u - cx) * z / f``, ``y = (v - cy) * z / f``;
+    a pixel with no finite point (disparity 0, unknown) is NaN."""
+    disp = np.asarray(disparity, np.float32)
+    if disp.ndim != 2 or not (focal_px > 0 and baseline_m > 0):
+        raise ValueError("need an H x W disparity map and focal_px, baseline_m > 0")
+    height, width = disp.shape
+    bad = disp <= 0
+    if unknown is not None:
+        bad |= np.asarray(unknown, bool)
+    with np.errstate(divide="ignore"):
+        z = np.float32(focal_px * baseline_m) / disp
+    z[bad] = np.nan
+    scale = z / np.float32(focal_px)
+    u = np.arange(width, dtype=np.float32) - np.float32((width - 1) / 2.0)
+    v = np.arange(height, dtype=np.float32) - np.float32((height - 1) / 2.0)
+    out = np.empty((height, width, 3), np.float32)
+    out[..., 0] = u[None, :] * scale
+    out[..., 1] = v[:, None] * scale
+    out[..., 2] = z
+    return out
+
+
+def encode_point_cloud2(points: np.ndarray, stamp_ns: int,
+                        frame_id: str = OPTICAL_FRAME) -> bytes:
+    """CDR of an organised ``sensor_msgs/msg/PointCloud2`` (height x width as the image,
+    fields x, y, z float32, point_step 12, NaN for no point, ``is_dense`` false) from
+    :func:`disparity_points`."""
+    pts = np.ascontiguousarray(points, "<f4")
+    if pts.ndim != 3 or pts.shape[2] != 3:
+        raise ValueError(f"points must be H x W x 3, got {pts.shape}")
+    height, width = int(pts.shape[0]), int(pts.shape[1])
+    types = typestore().types
+    field = types["sensor_msgs/msg/PointField"]
+    fields = [field(name=name, offset=4 * i, datatype=7, count=1)   # 7 = FLOAT32
+              for i, name in enumerate("xyz")]
+    msg = types[POINT_CLOUD2.ros_name](
+        header=_header(stamp_ns, frame_id), height=height, width=width, fields=fields,
+        is_bigendian=False, point_step=12, row_step=12 * width,
+        data=np.frombuffer(pts.tobytes(), np.uint8), is_dense=False)
+    return _serialize(msg, POINT_CLOUD2)
+
+
+def decode_point_cloud2(payload: Any, *, max_points: int = 4096 * 4096) -> Any:
+    """A PointCloud2 as rosbags' message object (tests, tools); CdrError when unusable."""
+    return _deserialize(payload, POINT_CLOUD2, 16 * max_points + 64 * 1024)
 
 
 # --------------------------------------------------------------------------- TF

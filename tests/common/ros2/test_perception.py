@@ -146,3 +146,24 @@ def test_odometry_bad_input() -> None:
     with pytest.raises(CdrError) as exc:
         P.decode_odometry(good + bytes(P.ODOMETRY_PAYLOAD_LIMIT))
     assert exc.value.reason == "too_large"
+
+
+def test_point_cloud2_projects_the_disparity_as_stereo_image_proc() -> None:
+    disp = np.zeros((3, 5), np.uint8)
+    disp[1, 4] = 12                 # centre row, right of centre: x > 0, y = 0
+    disp[0, 0] = 24
+    unknown = np.zeros(disp.shape, bool)
+    unknown[2, 2] = True
+    disp[2, 2] = 8
+    pts = P.disparity_points(disp, focal_px=400.0, baseline_m=0.12, unknown=unknown)
+    z = 400 * 0.12 / 12
+    assert pts[1, 4] == pytest.approx((2.0 * z / 400, 0.0, z), rel=1e-6)
+    assert pts[0, 0] == pytest.approx((-2.0 * 2 / 400, -1.0 * 2 / 400, 2.0), rel=1e-6)
+    assert np.isnan(pts[2, 2]).all() and np.isnan(pts[1, 1]).all()   # unknown, d = 0
+    cloud = P.decode_point_cloud2(P.encode_point_cloud2(pts, STAMP))
+    assert (cloud.height, cloud.width, cloud.point_step, cloud.row_step) == (3, 5, 12, 60)
+    assert [(f.name, f.offset, f.datatype) for f in cloud.fields] == \
+        [("x", 0, 7), ("y", 4, 7), ("z", 8, 7)]
+    assert not cloud.is_dense and cloud.header.frame_id == P.OPTICAL_FRAME
+    back = np.frombuffer(bytes(cloud.data), "<f4").reshape(3, 5, 3)
+    np.testing.assert_array_equal(back, pts)
