@@ -132,6 +132,8 @@ class DisparityRos2:
                                       rz.Qos("reliable", 1, "transient_local"))
         self.points = (None if args.points_topic is None else self.node.publisher(
             ros_perception.POINT_CLOUD2, args.points_topic, rz.Qos("best_effort", 1)))
+        self.fallback = (None if args.height_m is None else ros_perception.Mounting(
+            args.height_m, args.pitch_deg, args.mount_x_m, args.mount_y_m))
         self.mounting: ros_perception.Mounting | None = None
         self.without_camera = 0
         self._warm_up()
@@ -150,15 +152,8 @@ class DisparityRos2:
         ros_perception.encode_tf_static(ros_perception.Mounting(1.0), 0)
 
     def _mounting(self, camera: object) -> ros_perception.Mounting | None:
-        height = getattr(camera, "height_m", None)
-        pitch = getattr(camera, "pitch_deg", None)
-        if height is None:
-            height, pitch = self.args.height_m, self.args.pitch_deg
-        if height is None:
-            return None
         try:
-            return ros_perception.Mounting(float(height), float(pitch or 0.0),
-                                           self.args.mount_x_m, self.args.mount_y_m)
+            return ros_perception.mounting_of(camera, self.fallback)
         except ValueError as exc:
             self.bad_mounting += 1
             self._log.warning("mounting", "no /tf_static: %s", exc)

@@ -67,18 +67,6 @@ def _qos(transient_local: bool) -> Any:
                liveliness_lease_duration=infinite, avoid_ros_namespace_conventions=False)
 
 
-def _mounting(camera: Any, fallback: P.Mounting | None) -> P.Mounting | None:
-    height = getattr(camera, "height_m", None)
-    if height is None:
-        return fallback
-    try:
-        return P.Mounting(float(height), float(getattr(camera, "pitch_deg", 0.0) or 0.0),
-                          fallback.mount_x_m if fallback else 0.0,
-                          fallback.mount_y_m if fallback else 0.0)
-    except ValueError:
-        return fallback
-
-
 class BagWriter:
     """Write stereonav messages (decoded :class:`Pair`, :class:`Disparity`, :class:`CmdVel`
     and scans) into a new rosbag2 folder; :attr:`counts` says what went in per topic and
@@ -116,7 +104,11 @@ class BagWriter:
         self.counts[topic] += 1
 
     def _tf(self, camera: Any, stamp_ns: int, log_time_ns: int) -> None:
-        mounting = _mounting(camera, self.mounting_fallback)
+        try:
+            mounting = P.mounting_of(camera, self.mounting_fallback)
+        except ValueError:
+            self.skipped["implausible mounting"] += 1
+            mounting = None
         if mounting is not None and self._mounting is None:
             self._put(TF_STATIC, log_time_ns, P.encode_tf_static(mounting, stamp_ns))
             self._mounting = mounting

@@ -34,7 +34,7 @@ __all__ = ["BASE_FRAME", "CAMERA_FRAME", "DISPARITY_IMAGE", "LASER_SCAN", "ODOME
            "Mounting", "Odom", "decode_disparity_image", "decode_laser_scan", "decode_odometry",
            "decode_point_cloud2", "decode_tf", "disparity_points", "encode_disparity_image",
            "encode_laser_scan", "encode_odometry", "encode_point_cloud2", "encode_tf_static",
-           "scan_ranges", "tf_static_transforms"]
+           "mounting_of", "scan_ranges", "tf_static_transforms"]
 
 LASER_SCAN = RosType("sensor_msgs/msg/LaserScan",
                      "RIHS01_64c191398013af96509d518dac71d5164f9382553fce5c1f8cca5be7924bd828")
@@ -255,6 +255,23 @@ class Mounting:
                 or abs(self.mount_x_m) > 10.0 or abs(self.mount_y_m) > 10.0:
             raise ValueError(f"implausible mounting {self}: height 0-10 m, pitch -90..90 deg, "
                              "offsets within 10 m")
+
+
+def mounting_of(camera: Any, fallback: Mounting | None = None) -> Mounting | None:
+    """The mounting a camera block carries (``height_m``, ``pitch_deg``, ``mount_x_m``,
+    ``mount_y_m``; a value it leaves out is taken from ``fallback``, else 0), or
+    ``fallback`` when it carries no height; ValueError for an implausible one."""
+    height = getattr(camera, "height_m", None)
+    if height is None:
+        return fallback
+
+    def pick(name: str) -> float:
+        value = getattr(camera, name, None)
+        if value is None:
+            value = getattr(fallback, name, 0.0) if fallback is not None else 0.0
+        return float(value)
+
+    return Mounting(float(height), pick("pitch_deg"), pick("mount_x_m"), pick("mount_y_m"))
 
 
 def _transform(parent: str, child: str, stamp_ns: int, xyz: tuple[float, ...],

@@ -100,7 +100,7 @@ def test_disparity_image_and_tf_static_over_rmw_zenoh(cluster: object) -> None:
             assert np.median(got[10:-10, 30:-10]) == 10.0     # the pair's 10 px shift
 
         # the point cloud: z = f * T / d = 400 * 0.12 / 10 at the pair's shift
-        points.wait(lambda items: len(items) >= 3)
+        points.wait(lambda items: len(items) >= 1)   # best effort, DROP: maybe not all
         cloud = P.decode_point_cloud2(points.items[0][2])
         xyz = np.frombuffer(bytes(cloud.data), "<f4").reshape(120, 160, 3)
         assert np.nanmedian(xyz[10:-10, 30:-10, 2]) == pytest.approx(4.8, rel=1e-6)

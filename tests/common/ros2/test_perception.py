@@ -167,3 +167,14 @@ def test_point_cloud2_projects_the_disparity_as_stereo_image_proc() -> None:
     assert not cloud.is_dense and cloud.header.frame_id == P.OPTICAL_FRAME
     back = np.frombuffer(bytes(cloud.data), "<f4").reshape(3, 5, 3)
     np.testing.assert_array_equal(back, pts)
+
+
+def test_mounting_of_a_camera_block() -> None:
+    class Block:
+        height_m, pitch_deg, mount_x_m, mount_y_m = 0.3, 7.0, None, 0.05
+
+    fallback = P.Mounting(height_m=1.0, pitch_deg=1.0, mount_x_m=0.2)
+    assert P.mounting_of(Block(), fallback) == P.Mounting(0.3, 7.0, 0.2, 0.05)
+    assert P.mounting_of(Block()) == P.Mounting(0.3, 7.0, 0.0, 0.05)
+    assert P.mounting_of(object(), fallback) is fallback      # an older block: no height
+    assert P.mounting_of(None) is None
