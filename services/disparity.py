@@ -29,7 +29,6 @@ from dataclasses import asdict, replace
 import numpy as np
 import zenoh
 
-from stereonav.common.bus import ros2 as bus_ros2
 from stereonav.common.bus.config import (
     add_zenoh_arguments,
     check_robot,
@@ -41,7 +40,6 @@ from stereonav.common.bus.shell import Publishers, ServiceShell
 from stereonav.common.bus.shm import ShmPayloads
 from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.disparity import UNKNOWN, check_key_robot, process_pair
-from stereonav.common.logic.process import bound_heap, parse_size, run_main, setup_logging
 from stereonav.common.logic.slots import (
     DEFAULT_FORGET_S,
     DEFAULT_MAX_ROBOTS,
@@ -50,9 +48,11 @@ from stereonav.common.logic.slots import (
 )
 from stereonav.common.logic.stats import RateLimitedLog, RecentTimes
 from stereonav.common.method import stereo
+from stereonav.common.ros2 import node as ros2_node
 from stereonav.common.ros2 import perception as ros_perception
 from stereonav.common.ros2 import rmw_zenoh as rz
 from stereonav.common.ros2.errors import Ros2UsageError
+from stereonav.common.runtime.process import bound_heap, parse_size, run_main, setup_logging
 from stereonav.common.wire import keys, messages
 from stereonav.common.wire.messages import MessageError
 
@@ -96,7 +96,7 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--forget-s", type=float, default=DEFAULT_FORGET_S, metavar="S",
                        help="forget a robot silent for S seconds, freeing its place "
                             "(default %(default)g)")
-    bus_ros2.add_ros2_output_arguments(
+    ros2_node.add_ros2_output_arguments(
         parser, "stereonav_disparity",
         {"--disparity-topic": ("disparity", "stereo_msgs/msg/DisparityImage")})
     parser.add_argument("--points-topic", default=None, metavar="TOPIC",
@@ -125,7 +125,7 @@ class DisparityRos2:
     def __init__(self, session: zenoh.Session, args: argparse.Namespace,
                  params: stereo.StereoParams) -> None:
         self.args, self.params = args, params
-        self.node = bus_ros2.open_ros2_node(session, args)
+        self.node = ros2_node.open_ros2_node(session, args)
         self.disparity = self.node.publisher(ros_perception.DISPARITY_IMAGE,
                                              args.disparity_topic, rz.Qos("best_effort", 1))
         self.tf = self.node.publisher(ros_perception.TF_MESSAGE, "/tf_static",
@@ -303,7 +303,7 @@ def _main(args: argparse.Namespace) -> int:
     robots = parse_robots(args.robots, robot)
     gate = RobotGate(args.max_robots, robots, args.forget_s)
     if args.ros2 is not None:
-        bus_ros2.check_ros2_output_arguments(
+        ros2_node.check_ros2_output_arguments(
             args, ("disparity_topic",) + (("points_topic",) if args.points_topic else ()))
         if args.height_m is not None:
             try:

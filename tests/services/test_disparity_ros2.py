@@ -65,7 +65,7 @@ def test_disparity_image_and_tf_static_over_rmw_zenoh(cluster: object) -> None:
                     ros.wait(lambda items, n=seq: len(items) >= n, timeout=5)  # type: ignore[misc]
                     break
         cluster.put(keys.pair_key(ROBOT), _pair(9, None))  # type: ignore[attr-defined]
-        assert ours.wait_for(lambda v: len(v) >= 4, 10)
+        assert ours.wait_for(lambda v: any(d.camera is None for d in v), 10)
 
         key = f"0/disparity/{P.DISPARITY_IMAGE.dds_name}/{P.DISPARITY_IMAGE.type_hash}"
         assert {k for _, k, _, _ in ros.items} == {key}
@@ -80,8 +80,8 @@ def test_disparity_image_and_tf_static_over_rmw_zenoh(cluster: object) -> None:
                     f"{P.TF_MESSAGE.dds_name}/{P.TF_MESSAGE.type_hash}/:1:,1:,:,:,,")
         assert pub_token in tokens and tf_token in tokens
         atts = [rz.decode_attachment(a)[0] for _, _, _, a in ros.items]
-        seqs = [a.sequence_number for a in atts]
-        assert seqs == list(range(1, len(seqs) + 1))
+        seqs = [a.sequence_number for a in atts]     # rising from 1 (best effort: a sample
+        assert seqs[0] >= 1 and seqs == sorted(set(seqs))   # may be dropped, never repeated)
         assert all(a.gid == rz.gid_of(pub_token) for a in atts)
 
         # the ROS message holds the very map stereonav published, with f and T for f * T / d
