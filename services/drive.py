@@ -216,11 +216,36 @@ class DriveService:
                      keys.cmd_vel_key(self.robot),
                      f" and ROS 2 {self.rtype.ros_name} on {self.ros.key}" if self.ros else "",
                      self.params.rate_hz)
-            self._ticks(pub)
-            self.publish(pub, self.loop.final(time.time_ns()))
-            log.info("drive done: %d commands, the last one zero", self.loop.seq)
+            try:
+                self._ticks(pub)
+            finally:   # whatever ends the loop (signal, exception, lost session): zero last
+                self.final_zero(pub)
         finally:
             undeclare_all(*reversed(owned))
+
+    def final_zero(self, pub: zenoh.Publisher) -> None:
+        """The last command: zero, also when the loop ended by an exception (logged, and
+        re-raised by the caller); a failure to send it is one line, never a traceback."""
+        cmd = self.loop.final(time.time_ns())
+        sent = True
+        for what, send in (("cmd_vel", lambda: pub.put(messages.encode_cmd_vel(cmd))),
+                           ("ROS 2 Twist", self._ros_zero)):
+            try:        # each on its own: a failed one must not keep the other's zero back
+                send()
+            except Exception as exc:  # noqa: BLE001 - the session may be gone: say so, go on
+                sent = False
+                log.error("could not send the last zero on %s: %s", what, exc)
+        if sent:
+            self.counters.on_published()
+            log.info("drive done: %d commands, the last one zero", self.loop.seq)
+
+    def _ros_zero(self) -> None:
+        if self.ros is None:
+            return
+        if self.args.stamped:
+            self.ros.put(cdr.encode_twist_stamped(0.0, 0.0, time.time_ns(), self.args.frame_id))
+        else:
+            self.ros.put(cdr.encode_twist(0.0, 0.0))
 
     def _ticks(self, pub: zenoh.Publisher) -> None:
         """One command per period on a fixed grid (a late tick is counted, not repeated)."""

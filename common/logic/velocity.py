@@ -45,6 +45,19 @@ from stereonav.common.wire.messages import Direction
 __all__ = ["VelocityError", "VelocityParams", "VelocitySmoother", "target_velocity"]
 
 
+#: the largest magnitude each limit may take: beyond any mobile base this stack drives
+#: (a typo such as 150 for 1.50 m/s is refused at start instead of driving the base; the
+#: CmdVel message itself carries at most 100 m/s): field -> (bound, unit)
+UPPER_LIMITS: dict[str, tuple[float, str]] = {
+    "max_linear_mps": (10.0, "m/s"), "min_linear_mps": (10.0, "m/s"),
+    "max_angular_radps": (20.0, "rad/s"), "max_accel_mps2": (50.0, "m/s^2"),
+    "max_decel_mps2": (50.0, "m/s^2"), "max_accel_radps2": (100.0, "rad/s^2"),
+    "max_decel_radps2": (100.0, "rad/s^2"), "rate_hz": (1000.0, "Hz"),
+    "timeout_s": (60.0, "s"), "turn_gain_per_s": (50.0, "1/s"),
+    "full_turn_deg": (180.0, "degrees"),
+}
+
+
 @dataclass(frozen=True)
 class VelocityParams:
     """Velocity limits (Nav2 bringup defaults), output rate, timeout and the policy."""
@@ -81,6 +94,11 @@ class VelocityParams:
         for name in positive:
             if not getattr(self, name) > 0.0:
                 raise VelocityError(f"{name} must be > 0, got {getattr(self, name)}")
+        for name, (hi, unit) in UPPER_LIMITS.items():
+            value = abs(getattr(self, name))
+            if value > hi:
+                raise VelocityError(f"{name} must be at most {hi:g} {unit} in magnitude "
+                                    f"(a mobile robot's range), got {getattr(self, name)}")
         if not self.min_linear_mps <= 0.0:
             raise VelocityError(f"min_linear_mps must be <= 0 (a reverse limit), got "
                                 f"{self.min_linear_mps}")

@@ -114,6 +114,11 @@ def twists(items: list[Any]) -> list[tuple[float, float]]:
     (["--ros2", "rmw-zenoh", "--node-name", "9x"], "node name"),
     (["--max-age-ms", "0"], "--max-age-ms must be > 0"),
     (["--max-skew-ms", "-1"], "--max-skew-ms must be >= 0"),
+    # the issue's repro: 100 m/s reached the base, then an exception skipped the last zero
+    (["--max-linear", "150", "--forward-speed", "120", "--max-accel", "1000"],
+     "--max-linear must be at most 10 m/s"),
+    (["--max-accel", "1000"], "--max-accel must be at most 50 m/s^2"),
+    (["--rate", "1e6"], "--rate must be at most 1000 Hz"),
 ])
 def test_bad_flags_are_exit_2(argv: list[str], words: str) -> None:
     out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "drive", *argv],
@@ -324,3 +329,31 @@ def test_a_replayed_old_direction_gives_zero_not_motion(cluster: Any) -> None:
     print(f"\nreplayed directions: {sent} over 3 s, all refused "
           f"({ {r: status['rejected'].get(r, 0) for r in reasons} }); zero "
           f"{(first_zero - t_gone) * 1e3:.0f} ms after decide went, {len(later)} zeros after")
+
+
+def test_an_exception_in_the_output_loop_still_ends_on_zero() -> None:
+    """Whatever ends the loop, the base's last command is zero: here the 6th put raises
+    (as a lost session or a bad command would) after the robot was driving forward."""
+    from unittest import mock
+
+    from stereonav.services.drive import DriveService, build_parser, velocity_params
+
+    args = build_parser().parse_args(["--max-accel", "50", "--rate", "100"])
+    sent: list[messages.CmdVel] = []
+
+    def put(payload: bytes) -> None:
+        sent.append(messages.decode_cmd_vel(payload))
+        if len(sent) == 6:
+            raise RuntimeError("session closed")
+
+    session = mock.MagicMock()
+    session.info.zid.return_value = "abc123"
+    session.declare_publisher.return_value.put.side_effect = put
+    service = DriveService(session, ROBOT, velocity_params(args), args, threading.Event())
+    service.loop.on_direction(messages.decode_direction(direction("forward")),
+                              time.monotonic(), time.time_ns())
+    with pytest.raises(RuntimeError, match="session closed"):
+        service.run()
+    assert max(c.linear_x_mps for c in sent[:6]) > 0.0       # it was driving
+    assert len(sent) == 7
+    assert sent[-1].linear_x_mps == 0.0 and sent[-1].angular_z_radps == 0.0 and sent[-1].stale
