@@ -43,7 +43,12 @@ from stereonav.common.bus.config import (
 from stereonav.common.bus.session import run_session
 from stereonav.common.bus.shell import Publishers, ServiceShell
 from stereonav.common.logic.counters import Counters
-from stereonav.common.logic.decide import DecideParams, decide_from_disparity, stop_direction
+from stereonav.common.logic.decide import (
+    DecideParams,
+    decide_from_disparity,
+    is_blind,
+    stop_direction,
+)
 from stereonav.common.logic.disparity import check_key_robot
 from stereonav.common.logic.errors import PipelineError
 from stereonav.common.logic.failsafe import DEFAULT_STALE_MS, FailSafe
@@ -56,7 +61,7 @@ from stereonav.common.logic.slots import (
     parse_robots,
 )
 from stereonav.common.logic.stats import RateLimitedLog, RecentTimes
-from stereonav.common.method import fuzzy, traversability
+from stereonav.common.method import blindness, fuzzy, traversability
 from stereonav.common.wire import images, keys, messages
 from stereonav.common.wire.errors import KeyExprError, MessageError
 
@@ -93,6 +98,19 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--rules", choices=("paper", "safer"), default="paper",
                        help="rule base: the paper's four rules, or those plus a rule "
                             "steering left when only the centre is blocked (default paper)")
+    group = parser.add_argument_group("blind view: stop (reason 'blind'); 0 switches a check off")
+    group.add_argument("--blind-texture-pct", type=float,
+                       default=blindness.DEFAULT_MIN_TEXTURED_PCT, metavar="P",
+                       help="stop when a window has fewer textured pixels than P %% "
+                            "(default %(default)g)")
+    group.add_argument("--blind-correlation", type=float,
+                       default=blindness.DEFAULT_MIN_CORRELATION, metavar="R",
+                       help="stop when a window's adjacent pixels correlate less than R: "
+                            "noise, not an image (default %(default)g)")
+    group.add_argument("--blind-confident-pct", type=float,
+                       default=blindness.DEFAULT_MIN_CONFIDENT_PCT, metavar="P",
+                       help="stop when fewer than P %% of the windows' pixels pass the "
+                            "left-right check (default %(default)g)")
     group = parser.add_argument_group("fail-safe")
     group.add_argument("--stale-ms", type=float, default=DEFAULT_STALE_MS,
                        metavar="MS", help="say stop when no disparity arrived for MS "
@@ -198,6 +216,9 @@ class DecideService:
         self.stops_sent = 0
         #: robot -> stops sent in its current stale episode (the first one is logged)
         self.episodes: dict[str, int] = {}
+        #: robot -> blind stops sent (status ``blind_stops``); robots blind now
+        self.blind_stops: dict[str, int] = {}
+        self.blind_now: set[str] = set()
         self.status_params = {
             **params.as_dict(), "stale_ms": stale_ms,
             "max_age_ms": stale_ms if max_age_ms is None else max_age_ms,
@@ -207,7 +228,8 @@ class DecideService:
 
     def _extra(self) -> dict[str, object]:
         return {"compute_ms": self.compute_ms.summary(), "stale": self.failsafe.stale_robots(),
-                "stops_sent": self.stops_sent}
+                "stops_sent": self.stops_sent, "blind": sorted(self.blind_now),
+                "blind_stops": dict(self.blind_stops)}
 
     def run(self) -> None:
         # decisions (and stops) are small and urgent: ahead of the image traffic
@@ -251,6 +273,8 @@ class DecideService:
             if self.gate is not None:
                 self.gate.forget(robot)
             self.episodes.pop(robot, None)
+            self.blind_now.discard(robot)
+            self.blind_stops.pop(robot, None)
             self.counters.forget(robot)
             if shell is not None:
                 shell.forget(robot)
@@ -289,11 +313,25 @@ class DecideService:
         pubs.put(keys.direction_key(robot), out)  # finds it
         self.compute_ms.add((time.perf_counter() - t0) * 1e3)
         self.counters.on_published()
+        self.note_blind(robot, direction)
         if self.failsafe.is_stale(robot):
             return  # a map received before its service's token went away: the loss stands
         stops = self.episodes.pop(robot, 0)
         if stops:
             log.info("input for %s resumed (seq %d) after %d stops", robot, disp.seq, stops)
+
+
+    def note_blind(self, robot: str, direction: messages.Direction) -> None:
+        """Count a blind stop; log the first of an episode (WARNING) and its end (INFO)."""
+        if is_blind(direction):
+            self.blind_stops[robot] = self.blind_stops.get(robot, 0) + 1
+            if robot not in self.blind_now:
+                self.blind_now.add(robot)
+                log.warning("stop for %s: %s (until the view recovers)", robot,
+                            direction.reason)
+        elif robot in self.blind_now:
+            self.blind_now.discard(robot)
+            log.info("view of %s recovered (seq %d)", robot, direction.seq)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -308,7 +346,9 @@ def _main(args: argparse.Namespace) -> int:
     params = DecideParams(
         threshold=args.threshold, threshold_px=args.threshold_px, near_m=args.near_m,
         border=args.border, backward_threshold=args.backward_threshold,
-        focal_px=args.focal_px, baseline_m=args.baseline_m, rules=args.rules)
+        focal_px=args.focal_px, baseline_m=args.baseline_m, rules=args.rules,
+        blind_texture_pct=args.blind_texture_pct, blind_confident_pct=args.blind_confident_pct,
+        blind_correlation=args.blind_correlation)
     if not args.stale_ms > 0:
         raise PipelineError(f"--stale-ms must be > 0, got {args.stale_ms:g}")
     robots = parse_robots(args.robots, robot)

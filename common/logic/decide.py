@@ -8,7 +8,7 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 from stereonav.common.logic.errors import PipelineError
-from stereonav.common.method import fuzzy, traversability
+from stereonav.common.method import blindness, fuzzy, traversability
 from stereonav.common.method.decision import decide_from_map
 from stereonav.common.wire import images
 from stereonav.common.wire.messages import Camera, Direction, Disparity, MessageError
@@ -44,8 +44,18 @@ class DecideParams:
     focal_px: float | None = None
     baseline_m: float | None = None
     rules: str = "paper"
+    #: a blind view (the message's ``view``, or a uniform map) is a stop; 0 switches a
+    #: measure off (stereonav.common.method.blindness)
+    blind_texture_pct: float = blindness.DEFAULT_MIN_TEXTURED_PCT
+    blind_confident_pct: float = blindness.DEFAULT_MIN_CONFIDENT_PCT
+    blind_correlation: float = blindness.DEFAULT_MIN_CORRELATION
 
     def __post_init__(self) -> None:
+        try:
+            blindness.check_thresholds(self.blind_texture_pct, self.blind_confident_pct,
+                                       self.blind_correlation)
+        except ValueError as exc:
+            raise PipelineError(str(exc)) from None
         if self.rules not in RULE_BASES:
             raise PipelineError(f"--rules must be one of {', '.join(RULE_BASES)}, got "
                                 f"{self.rules!r}")
@@ -126,10 +136,41 @@ def decide_from_disparity(disp: Disparity, params: DecideParams = DecideParams()
     except ValueError as exc:
         raise MessageError("bad_field", f"disparity map unusable: {exc}") from None
     now = time.time_ns() if now_ns is None else now_ns
+    blind = blind_reason(disp, params)
+    if blind is not None:   # the shares are kept for a viewer; nothing here may move
+        return Direction(robot=disp.robot, seq=disp.seq, stamp_ns=disp.stamp_ns,
+                         angle_deg=0.0, backward=0.0, action="stop", left_pct=t.left_pct,
+                         center_pct=t.center_pct, right_pct=t.right_pct,
+                         latency_ms=(now - disp.stamp_ns) / 1e6, reason=blind)
     return Direction(robot=disp.robot, seq=disp.seq, stamp_ns=disp.stamp_ns,
                      angle_deg=decision.angle_deg, backward=decision.backward,
                      action=decision.action, left_pct=t.left_pct, center_pct=t.center_pct,
                      right_pct=t.right_pct, latency_ms=(now - disp.stamp_ns) / 1e6)
+
+
+def blind_reason(disp: Disparity, params: DecideParams) -> str | None:
+    """``"blind: ..."`` when the map comes from a view the camera cannot see, by the
+    message's ``view`` measures against the thresholds. None when the map can be decided,
+    also for a map without the measures (another producer): it is decided as the paper
+    does, so a producer of maps should send them (docs/messages.md)."""
+    if max(params.blind_texture_pct, params.blind_confident_pct,
+           params.blind_correlation) <= 0.0:
+        return None
+    if disp.view is not None:
+        return blindness.blind_reason(
+            blindness.ViewQuality(disp.view.textured_pct, disp.view.confident_pct,
+                                  disp.view.correlation),
+            params.blind_texture_pct, params.blind_confident_pct, params.blind_correlation)
+    return None
+
+
+def is_blind(direction: Direction) -> bool:
+    """A stop for a blind view (:func:`blind_reason`), not a fail-safe or planner stop."""
+    return direction.action == "stop" and direction.reason.startswith(BLIND)
+
+
+#: the first word of every blind stop's reason
+BLIND = "blind"
 
 
 def stop_direction(robot: str, reason: str, *, seq: int = 0, stamp_ns: int | None = None,

@@ -5,9 +5,11 @@ from __future__ import annotations
 import logging
 import time
 
-from stereonav.common.method import confidence, stereo
+import numpy as np
+
+from stereonav.common.method import blindness, confidence, stereo
 from stereonav.common.wire import images, messages
-from stereonav.common.wire.messages import Disparity, MessageError, Pair
+from stereonav.common.wire.messages import Disparity, MessageError, Pair, View
 
 log = logging.getLogger(__name__)
 
@@ -35,7 +37,9 @@ def process_pair(pair: Pair, params: stereo.StereoParams = DEFAULT_STEREO, *,
 
     ``timings_ms`` holds ``decode`` (payload images -> arrays), ``stereo`` (the disparity
     computation), ``confidence`` (with ``unknown="near"``: the left-right check, see
-    :mod:`stereonav.common.method.confidence`) and ``total``. Raises
+    :mod:`stereonav.common.method.confidence`), ``view`` (the blindness measures,
+    :mod:`stereonav.common.method.blindness`, carried as the message's ``view``) and
+    ``total``. Raises
     :class:`MessageError` when the pair's images cannot be used (sizes, encoding, too
     large, too small for the parameters: ``bad_field``).
     """
@@ -50,6 +54,7 @@ def process_pair(pair: Pair, params: stereo.StereoParams = DEFAULT_STEREO, *,
         raise MessageError("bad_field", f"pair unusable for stereo: {exc}") from None
     t2 = time.perf_counter()
     timings = {"decode": (t1 - t0) * 1e3, "stereo": (t2 - t1) * 1e3}
+    mask = None
     if unknown == "near":
         mask = confidence.unknown_mask(left, right, params, disparity=disp)
         disp = disp.copy()
@@ -57,9 +62,25 @@ def process_pair(pair: Pair, params: stereo.StereoParams = DEFAULT_STEREO, *,
         t3 = time.perf_counter()
         timings["confidence"] = (t3 - t2) * 1e3
         t2 = t3
-    timings["total"] = (t2 - t0) * 1e3
+    view = _view(left, right, params, mask)
+    t3 = time.perf_counter()
+    timings["view"] = (t3 - t2) * 1e3
+    timings["total"] = (t3 - t0) * 1e3
     return images.disparity_from_array(
         disp, robot=pair.robot, seq=pair.seq, stamp_ns=pair.stamp_ns,
-        max_disparity=params.max_disparity, timings_ms=timings, camera=pair.camera)
+        max_disparity=params.max_disparity, timings_ms=timings, camera=pair.camera,
+        view=view)
+
+
+def _view(left: np.ndarray, right: np.ndarray, params: stereo.StereoParams,
+          mask: np.ndarray | None) -> View | None:
+    """The blindness measures (decide's default border); None when the pair is too small
+    for the windows (decide then judges the map alone)."""
+    try:
+        q = blindness.view_quality(left, right, params, unknown=mask)
+    except ValueError:
+        return None
+    return View(round(q.textured_pct, 2), round(q.confident_pct, 2),
+                round(max(-1.0, min(1.0, q.correlation)), 3))
 
 

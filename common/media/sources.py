@@ -43,6 +43,7 @@ from typing import Any
 import cv2
 import numpy as np
 
+from stereonav.common.media import calibration as calib
 from stereonav.common.media.errors import RecordingError, SourceError, SourceReadError
 
 log = logging.getLogger(__name__)
@@ -128,21 +129,6 @@ def _check_pair(left: np.ndarray, right: np.ndarray, what: str) -> None:
 # --------------------------------------------------------------------------- rectification
 
 
-def _read_mat(fs: cv2.FileStorage, *names: str) -> np.ndarray | None:
-    for name in names:
-        node = fs.getNode(name)
-        if node.empty():
-            continue
-        if node.isSeq():
-            return np.array([node.at(i).real() for i in range(node.size())], np.float64)
-        if node.isReal() or node.isInt():  # before mat(): OpenCV 5 asserts on a scalar
-            return np.array([node.real()], np.float64)
-        mat = node.mat()
-        if mat is not None:
-            return np.asarray(mat, np.float64)
-    return None
-
-
 class Rectifier:
     """Undistort + rectify both views from an OpenCV stereo calibration file.
 
@@ -158,6 +144,7 @@ class Rectifier:
         self.path = str(path)
         if not Path(self.path).is_file():
             raise SourceError(f"no calibration file {self.path}")
+        calib.check_calibration_file(self.path)
         try:
             fs = cv2.FileStorage(self.path, cv2.FILE_STORAGE_READ)
         except (cv2.error, SystemError) as exc:  # OpenCV wraps parse errors in SystemError
@@ -166,6 +153,9 @@ class Rectifier:
         if not fs.isOpened():
             raise SourceError(f"cannot read calibration {self.path} (not a cv2.FileStorage file)")
         try:
+            def _read_mat(fs: cv2.FileStorage, *names: str) -> np.ndarray | None:
+                return calib.read_matrix(fs, self.path, *names)
+
             self.K1 = _read_mat(fs, "K1", "M1", "cameraMatrix1", "camera_matrix_1")
             self.D1 = _read_mat(fs, "D1", "distCoeffs1", "dist_coeffs_1")
             self.K2 = _read_mat(fs, "K2", "M2", "cameraMatrix2", "camera_matrix_2")
@@ -207,8 +197,18 @@ class Rectifier:
         elif w is not None and h is not None:
             self.size = (int(w[0]), int(h[0]))
         self._maps: tuple[Any, Any, Any, Any] | None = None
+        calib.check_rig(self.path, K1=self.K1, D1=self.D1, K2=self.K2, D2=self.D2, R=self.R,
+                        T=self.T, R1=self.R1, R2=self.R2, P1=self.P1, P2=self.P2,
+                        size=self.size)
 
     def _compute(self, size: tuple[int, int]) -> None:
+        try:
+            self._build(size)
+        except cv2.error as exc:
+            raise calib.CalibrationError(f"{self.path}: OpenCV cannot rectify with it: "
+                                         f"{str(exc).strip().splitlines()[-1]}") from None
+
+    def _build(self, size: tuple[int, int]) -> None:
         k1, d1, k2, d2 = (np.asarray(m, np.float64) for m in (self.K1, self.D1, self.K2, self.D2))
         if self.R1 is None or self.R2 is None or self.P1 is None or self.P2 is None:
             T = np.asarray(self.T, np.float64).reshape(3, 1)
@@ -217,10 +217,14 @@ class Rectifier:
                 flags=cv2.CALIB_ZERO_DISPARITY, alpha=self.alpha,
             )
             self.R1, self.R2, self.P1, self.P2 = r1, r2, p1, p2
+        for name, k in (("K1", k1), ("K2", k2)):
+            calib.check_principal_point(self.path, name, k, size)
+        calib.check_zoom(self.path, k1, np.asarray(self.P1))
         m1 = cv2.initUndistortRectifyMap(k1, d1, np.asarray(self.R1), np.asarray(self.P1), size,
                                          cv2.CV_32FC1)
         m2 = cv2.initUndistortRectifyMap(k2, d2, np.asarray(self.R2), np.asarray(self.P2), size,
                                          cv2.CV_32FC1)
+        calib.check_maps(self.path, (m1[0], m1[1], m2[0], m2[1]), size)
         self._maps = (m1[0], m1[1], m2[0], m2[1])
         self.size = size
 

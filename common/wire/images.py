@@ -20,6 +20,7 @@ from stereonav.common.wire.messages import (
     Camera,
     Disparity,
     Pair,
+    View,
     _check_pair_bytes,
     _disparity_map,
     _fail,
@@ -164,7 +165,8 @@ def pair_images(pair: Pair, max_size: tuple[int, int] = (MAX_WIDTH, MAX_HEIGHT)
 
 def disparity_from_array(disp: np.ndarray, *, robot: str, seq: int, stamp_ns: int,
                          max_disparity: int, timings_ms: Mapping[str, float] | None = None,
-                         camera: Camera | None = None) -> Disparity:
+                         camera: Camera | None = None, view: View | None = None
+                         ) -> Disparity:
     """Build a Disparity from a uint8 HxW array (values below ``max_disparity``)."""
     arr = np.asarray(disp)
     if arr.dtype != np.uint8 or arr.ndim != 2:
@@ -173,7 +175,7 @@ def disparity_from_array(disp: np.ndarray, *, robot: str, seq: int, stamp_ns: in
     d = Disparity(robot=robot, seq=seq, stamp_ns=stamp_ns, width=int(arr.shape[1]),
                   height=int(arr.shape[0]), max_disparity=max_disparity,
                   data=np.ascontiguousarray(arr).tobytes(),
-                  timings_ms=dict(timings_ms or {}), camera=camera)
+                  timings_ms=dict(timings_ms or {}), camera=camera, view=view)
     _parse_disparity(_disparity_map(d), MAX_WIDTH, MAX_HEIGHT)
     return d
 

@@ -87,6 +87,18 @@ class Camera:
 
 
 @dataclass(frozen=True)
+class View:
+    """How well the camera sees (stereonav.common.method.blindness): the worst of the three
+    windows' share of pixels with a gray-level gradient (``textured_pct``) and adjacent-
+    pixel correlation (``correlation``, -1..1), and the windows' share of pixels passing
+    the stereo's left-right check (``confident_pct``)."""
+
+    textured_pct: float
+    confident_pct: float
+    correlation: float = 1.0
+
+
+@dataclass(frozen=True)
 class Pair:
     robot: str
     seq: int
@@ -112,6 +124,10 @@ class Disparity:
     data: bytes | memoryview   # a view into the payload when decoded (no copy)
     timings_ms: dict[str, float] = field(default_factory=dict)
     camera: Camera | None = None
+    #: what the view gave the stereo (optional, version 1 readers pass it over): the worst
+    #: window's shares of textured pixels and of confident matches; decide stops on a
+    #: blind view (docs/messages.md section 3, stereonav.common.method.blindness)
+    view: View | None = None
 
 
 @dataclass(frozen=True)
@@ -426,7 +442,8 @@ _FIELDS: dict[str, dict[str, frozenset[str] | None]] = {
     PAIR: {**_HEADER, "width": None, "height": None, "encoding": None, "left": None,
            "right": None, "camera": _CAMERA, "recorded_stamp_ns": None},
     DISPARITY: {**_HEADER, "width": None, "height": None, "max_disparity": None,
-                "data": None, "timings_ms": _ANY, "camera": _CAMERA},
+                "data": None, "timings_ms": _ANY, "camera": _CAMERA,
+                "view": frozenset({"textured_pct", "confident_pct", "correlation"})},
     DIRECTION: {**_HEADER, "angle_deg": None, "backward": None, "action": None,
                 "inputs": frozenset({"left_pct", "center_pct", "right_pct"}),
                 "latency_ms": None, "stale": None, "reason": None},
@@ -707,6 +724,7 @@ def _parse_disparity(m: Any, max_width: int, max_height: int) -> Disparity:
                                      f"{MAX_NAME_LENGTH} characters")
         timings[name] = _float(raw, name, 0.0)  # type: ignore[assignment]
     camera = _camera(m)
+    view = _view(m)
     n = memoryview(data).nbytes
     if n != width * height:
         raise _fail("size_mismatch", f"disparity {width}x{height} needs {width * height} bytes, "
@@ -718,7 +736,19 @@ def _parse_disparity(m: Any, max_width: int, max_height: int) -> Disparity:
                                      f"max_disparity={max_disparity}")
     return Disparity(robot=robot, seq=seq, stamp_ns=stamp_ns, width=width, height=height,
                      max_disparity=max_disparity, data=data, timings_ms=timings,  # type: ignore[arg-type]
-                     camera=camera)
+                     camera=camera, view=view)
+
+
+def _view(m: Mapping[Any, Any]) -> View | None:
+    raw = _map(m, "view", required=False)
+    if raw is None:
+        return None
+    try:
+        return View(_float(raw, "textured_pct", 0.0, 100.0),  # type: ignore[arg-type]
+                    _float(raw, "confident_pct", 0.0, 100.0),  # type: ignore[arg-type]
+                    _float(raw, "correlation", -1.0, 1.0))  # type: ignore[arg-type]
+    except MessageError as exc:
+        raise _fail(exc.reason, f"view: {exc.detail}") from None
 
 
 def _disparity_map(d: Disparity) -> dict[str, Any]:
@@ -736,6 +766,10 @@ def _disparity_map(d: Disparity) -> dict[str, Any]:
     camera = _camera_map(d.camera)
     if camera is not None:
         m["camera"] = camera
+    if d.view is not None:
+        m["view"] = {"textured_pct": _number(d.view.textured_pct, "view.textured_pct"),
+                     "confident_pct": _number(d.view.confident_pct, "view.confident_pct"),
+                     "correlation": _number(d.view.correlation, "view.correlation")}
     return m
 
 

@@ -76,3 +76,66 @@ def test_kill_9_of_disparity_means_stop_then_recovery(cluster):
     assert back, "decisions came back after the restart"
     # no stop after decisions resumed (the stream is live again)
     assert not [t for t, _, d in directions.items if d.stale and t > back[0] + 0.2]
+
+
+def test_a_blind_camera_means_stop_within_one_frame_never_forward(cluster, tmp_path):
+    """Black frame, a NaN calibration's output and a lens-cap sequence fed to the running
+    pipeline: each is decided ``stop`` (reason ``blind``) on its own frame, none
+    ``forward``; the view recovering gives the paper's decisions again; decide's status
+    counts the blind stops. The NaN calibration itself is refused by the camera."""
+    import cv2
+    import numpy as np
+
+    from stereonav.common.wire import images
+
+    bad = tmp_path / "k1_nan.yaml"
+    bad.write_text("%YAML:1.0\n---\nK1: !!opencv-matrix\n   rows: 3\n   cols: 3\n   dt: d\n"
+                   "   data: [.nan, 0., 160., 0., 277., 120., 0., 0., 1.]\n"
+                   "K2: [277., 0., 160., 0., 277., 120., 0., 0., 1.]\n"
+                   "R: [1., 0., 0., 0., 1., 0., 0., 0., 1.]\nT: [-0.12, 0., 0.]\n")
+    camera = cluster.start("camera", "--source", "sample", "--calibration", str(bad),
+                           "--robot", ROBOT, connect=False)
+    assert camera.wait(60) == 2
+    assert "K1 holds a value that is not finite" in camera.log() and "Traceback" not in camera.log()
+
+    cluster.start_router()
+    cluster.start_service("disparity")
+    cluster.start_service("decide")
+    directions = cluster.collect(keys.direction_key(ROBOT), messages.decode_direction)
+    folder = scenes.sample_dir()
+    lefts, rights = sorted((folder / "left").glob("*.png")), sorted((folder / "right").glob("*.png"))
+
+    def sample(i):
+        return cv2.imread(str(lefts[i]), 0), cv2.imread(str(rights[i]), 0)
+
+    nan_maps = np.full((240, 320), np.nan, np.float32)
+    rng = np.random.default_rng(0)
+
+    def cap():
+        return tuple(np.clip(8 + rng.normal(0, 2, (240, 320)), 0, 255).astype(np.uint8)
+                     for _ in range(2))
+
+    frames = ([("sample", sample(i)) for i in (0, 13, 26)]
+              + [("black", (np.zeros((240, 320), np.uint8),) * 2)]
+              + [("nan calibration", tuple(cv2.remap(img, nan_maps, nan_maps, cv2.INTER_LINEAR)
+                                           for img in sample(5)))]
+              + [("lens cap", cap()) for _ in range(5)]
+              + [("sample", sample(i)) for i in (1, 14, 27)])
+    got = []
+    for seq, (_, (left, right)) in enumerate(frames):
+        cluster.put(keys.pair_key(ROBOT), messages.encode_pair(images.pair_from_images(
+            left, right, robot=ROBOT, seq=seq, stamp_ns=time.time_ns())))
+        assert directions.wait_for(lambda v, s=seq: any(d.seq == s and not d.stale for d in v),
+                                   10), cluster.logs()
+        got.append(next(d for d in directions.values() if d.seq == seq and not d.stale))
+    kinds = [k for k, _ in frames]
+    for kind, d in zip(kinds, got, strict=True):
+        if kind == "sample":
+            assert d.action != "stop", (kind, d)
+        else:
+            assert d.action == "stop" and d.reason.startswith("blind"), (kind, d)
+    assert [d.action for d in got[:3]] == ["forward", "right", "left"]
+    assert [d.action for d in got[-3:]] == ["forward", "right", "left"]
+    assert not any(d.action == "forward" for k, d in zip(kinds, got, strict=True) if k != "sample")
+    status = cluster.status(ROBOT, "decide")
+    assert status["blind_stops"] == {ROBOT: 7} and status["blind"] == []

@@ -107,3 +107,45 @@ def test_stop_direction_carries_the_last_input():
     assert d.action == "stop" and d.stale and d.reason.startswith("no disparity")
     assert (d.seq, d.stamp_ns, d.latency_ms) == (9, 10**9, pytest.approx(600.0))
     assert messages.decode_direction(messages.encode_direction(d)) == d
+
+
+def test_a_blind_view_is_a_stop_and_textured_maps_keep_the_papers_rules():
+    """Through the disparity logic (which measures the view) and decide: a black pair was
+    ``forward`` before; now a stop whose reason says blind. The 60 sample frames keep their
+    expected actions (24 forward, 12 right, 12 left, 12 backward)."""
+    import cv2
+
+    from stereonav.common.datasets import scenes
+    from stereonav.common.logic.disparity import process_pair
+
+    def decided(left, right, params=DecideParams()):
+        pair = images.pair_from_images(left, right, robot="r1", seq=1, stamp_ns=1)
+        return decide_from_disparity(process_pair(pair), params, now_ns=2)
+
+    black = np.zeros((240, 320), np.uint8)
+    stop = decided(black, black)
+    assert stop.action == "stop" and stop.reason.startswith("blind: ") and not stop.stale
+    assert stop.angle_deg == 0.0 and stop.backward == 0.0
+    off = DecideParams(blind_texture_pct=0, blind_confident_pct=0, blind_correlation=0)
+    assert decided(black, black, off).action == "forward"       # the paper's reading
+    folder = scenes.sample_dir()
+    actions = [decided(cv2.imread(str(a), 0), cv2.imread(str(b), 0)).action
+               for a, b in zip(sorted((folder / "left").glob("*.png")),
+                               sorted((folder / "right").glob("*.png")), strict=True)]
+    assert actions == scenes.expected_actions()
+
+
+def test_a_map_without_view_measures_is_decided_as_the_paper_does():
+    """A map from another producer (no ``view`` field) cannot be judged: the paper's rules
+    (an all-zero map is open ground); with the measures of a black view it is a stop."""
+    assert _disp(0).view is None
+    assert decide_from_disparity(_disp(0), now_ns=2_000_000_000).action == "forward"
+    blind = images.disparity_from_array(
+        np.zeros((100, 200), np.uint8), robot="r1", seq=7, stamp_ns=1, max_disparity=64,
+        view=messages.View(textured_pct=0.0, confident_pct=100.0, correlation=1.0))
+    d = decide_from_disparity(blind, now_ns=2)
+    assert d.action == "stop" and d.reason.startswith("blind: a window has 0.0 % textured")
+    assert decide_from_disparity(blind, DecideParams(blind_texture_pct=0), now_ns=2
+                                 ).action == "forward"
+    with pytest.raises(PipelineError, match="--blind-correlation must be in 0..1"):
+        DecideParams(blind_correlation=2.0)

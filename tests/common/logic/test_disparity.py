@@ -30,7 +30,8 @@ def test_process_pair_keeps_identity_and_measures_the_shift():
     arr = images.disparity_array(disp)
     inner = arr[20:-20, 40:-20]
     assert np.median(inner) == 8
-    assert set(disp.timings_ms) == {"decode", "stereo", "total"}
+    assert set(disp.timings_ms) == {"decode", "stereo", "view", "total"}
+    assert disp.view is not None and disp.view.textured_pct > 50.0
     assert disp.timings_ms["total"] >= disp.timings_ms["stereo"] > 0
 
 

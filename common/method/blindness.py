@@ -1,0 +1,183 @@
+"""Is the camera blind? Texture, structure and confident matches in the windows (beyond
+the paper).
+
+The method reads a map with nothing near as free space, and a view it cannot see gives
+exactly such a map: a black frame (lens cap, dark room, a NaN calibration's remap), a
+uniform or saturated one (cable fault, the sun) matches every pixel at disparity 0, so
+all three windows read "free" and the paper's rules say ``forward``. Pure sensor noise
+matches at random. Three measures of the left image and the pair, over the three windows
+of :func:`traversability.windows`, tell such a view from a real one:
+
+- ``textured_pct`` (worst window): the share of pixels whose gray-level gradient (Sobel
+  magnitude) is at least :data:`TEXTURE_GRADIENT`; black, uniform or saturated: 0 %, a
+  dark frame with faint sensor noise a few per cent, real views 35-99 %;
+- ``correlation`` (worst window): the correlation of horizontally adjacent pixels; a
+  real image is smooth at the pixel scale (0.85-0.97 on the sample, Middlebury and the
+  simulator), pure noise is not (about 0.0);
+- ``confident_pct`` (all three windows together): the share of pixels the left-right
+  check of :mod:`stereonav.common.method.confidence` (what ``--unknown near`` computes)
+  accepts, on the half-resolution pair (a quarter of the pixels, half the disparities)
+  unless the full-resolution mask is at hand. Real views give 73-99 %, independent noise
+  in the two images 30-40 %; but an obstacle nearer than the largest disparity fails the
+  check as well (a robot about to touch a box in the simulator: 25 % in that window), so
+  this measure alone cannot tell noise from a near obstacle, and its default threshold is
+  low.
+
+:func:`blind_reason` is the judgement: blind when a measure is below its threshold. The
+defaults never fire on the bundled sample, the Middlebury pairs of the tests or the
+simulator's worlds and always fire on black, uniform, saturated and pure-noise frames
+(docs/reliability.md has the figures). It lives with the method because it is a
+judgement on the method's own input and matching, with no message or service in it: the
+disparity service measures (it has the images), decide judges (it has the thresholds).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
+
+from stereonav.common.method.errors import StereoError
+from stereonav.common.method.traversability import DEFAULT_BORDER, windows
+
+if TYPE_CHECKING:
+    from stereonav.common.method.stereo import StereoParams
+
+__all__ = ["DEFAULT_MIN_CONFIDENT_PCT", "DEFAULT_MIN_CORRELATION", "DEFAULT_MIN_TEXTURED_PCT",
+           "TEXTURE_GRADIENT", "ViewQuality", "blind_reason", "check_thresholds",
+           "confident_pct", "correlation", "textured_pct", "view_quality"]
+
+#: Sobel gradient magnitude (3 x 3 kernel, gray levels) a pixel needs to count as textured
+TEXTURE_GRADIENT = 16.0
+#: the view is blind when a window has less texture than this share (per cent)
+DEFAULT_MIN_TEXTURED_PCT = 10.0
+#: ... or fewer pixels passing the left-right check than this share (per cent)
+DEFAULT_MIN_CONFIDENT_PCT = 15.0
+#: ... or a window's adjacent pixels correlate less than this (noise, not an image)
+DEFAULT_MIN_CORRELATION = 0.5
+
+
+@dataclass(frozen=True)
+class ViewQuality:
+    """The worst window's share of textured pixels (%) and adjacent-pixel correlation,
+    and the three windows' share of confident matches (%)."""
+
+    textured_pct: float
+    confident_pct: float
+    correlation: float = 1.0
+
+
+def _gray(img: np.ndarray) -> np.ndarray:
+    if img.ndim == 3:
+        return cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_BGR2GRAY)
+    return img
+
+
+def _shares(mask: np.ndarray, border: int, scale: int = 1) -> list[float]:
+    h, w = mask.shape
+    out = []
+    for x0, y0, x1, y1 in windows(w * scale, h * scale, border):
+        part = mask[y0 // scale:max(y0 // scale + 1, y1 // scale),
+                    x0 // scale:max(x0 // scale + 1, x1 // scale)]
+        out.append(float(part.mean()) * 100.0)
+    return out
+
+
+def textured_pct(image: np.ndarray, border: int = DEFAULT_BORDER) -> list[float]:
+    """Per window (left, centre, right): per cent of pixels with a gradient of at least
+    :data:`TEXTURE_GRADIENT` gray levels (8-bit image, gray or BGR)."""
+    gray = _gray(np.asarray(image))
+    if gray.dtype != np.uint8:
+        raise StereoError(f"images must be uint8, got {gray.dtype}")
+    gx = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3)
+    gy = cv2.Sobel(gray, cv2.CV_32F, 0, 1, ksize=3)
+    return _shares(gx * gx + gy * gy >= TEXTURE_GRADIENT ** 2, border)
+
+
+def correlation(image: np.ndarray, border: int = DEFAULT_BORDER) -> list[float]:
+    """Per window: the correlation of each pixel with its right-hand neighbour (-1..1; a
+    window of one gray level counts as 1.0: it is :func:`textured_pct` that fails it)."""
+    gray = _gray(np.asarray(image)).astype(np.float32)
+    h, w = gray.shape
+    out = []
+    for x0, y0, x1, y1 in windows(w, h, border):
+        part = gray[y0:y1, x0:x1]
+        a, b = part[:, :-1], part[:, 1:]
+        da, db = a - a.mean(), b - b.mean()
+        denom = float(np.sqrt((da * da).mean() * (db * db).mean()))
+        out.append(1.0 if denom < 1e-6 else float((da * db).mean()) / denom)
+    return out
+
+
+def _half_params(params: StereoParams) -> StereoParams:
+    from stereonav.common.method.stereo import StereoParams
+
+    window = max(3, (params.window // 2) | 1)
+    return StereoParams(max_disparity=max(2, params.max_disparity // 2), window=window,
+                        truncation=params.truncation, log_sigma=params.log_sigma,
+                        enhance=params.enhance)
+
+
+def confident_pct(left: np.ndarray, right: np.ndarray, params: StereoParams | None = None,
+                  border: int = DEFAULT_BORDER, *, unknown: np.ndarray | None = None
+                  ) -> list[float]:
+    """Per window: per cent of pixels passing the left-right check. ``unknown`` is the
+    full-resolution :func:`unknown_mask` when already computed; otherwise the check runs on
+    the half-resolution pair (too small a pair for that: at full resolution)."""
+    if unknown is not None:
+        return _shares(~unknown, border)
+    # the stereo (numba) only where measured: decide imports this module for the judgement
+    from stereonav.common.method.confidence import unknown_mask
+    from stereonav.common.method.stereo import StereoParams, compute_disparity
+
+    params = StereoParams() if params is None else params
+    left, right = _gray(np.asarray(left)), _gray(np.asarray(right))
+    half = _half_params(params)
+    h, w = left.shape
+    if w // 2 >= half.max_disparity + half.window and h // 2 >= half.window:
+        small_l, small_r = cv2.pyrDown(left), cv2.pyrDown(right)
+        d = compute_disparity(small_l, small_r, half)
+        mask = unknown_mask(small_l, small_r, half, disparity=d)
+        return _shares(~mask[:h // 2, :w // 2], border, 2)
+    return _shares(~unknown_mask(left, right, params), border)
+
+
+def view_quality(left: np.ndarray, right: np.ndarray, params: StereoParams | None = None,
+                 border: int = DEFAULT_BORDER, *, unknown: np.ndarray | None = None
+                 ) -> ViewQuality:
+    """The worst window's :func:`textured_pct` and :func:`correlation` (left image), the
+    mean of the windows' :func:`confident_pct` (equal-sized windows: the share of their
+    union)."""
+    conf = confident_pct(left, right, params, border, unknown=unknown)
+    return ViewQuality(min(textured_pct(left, border)), sum(conf) / len(conf),
+                       min(correlation(left, border)))
+
+
+def check_thresholds(min_textured_pct: float, min_confident_pct: float,
+                     min_correlation: float = DEFAULT_MIN_CORRELATION) -> None:
+    """ValueError naming the flag when a threshold is out of its range."""
+    for flag, value in (("--blind-texture-pct", min_textured_pct),
+                        ("--blind-confident-pct", min_confident_pct)):
+        if not 0.0 <= value <= 100.0:
+            raise StereoError(f"{flag} must be in 0..100 (per cent), got {value}")
+    if not 0.0 <= min_correlation <= 1.0:
+        raise StereoError(f"--blind-correlation must be in 0..1, got {min_correlation}")
+
+
+def blind_reason(quality: ViewQuality, min_textured_pct: float = DEFAULT_MIN_TEXTURED_PCT,
+                 min_confident_pct: float = DEFAULT_MIN_CONFIDENT_PCT,
+                 min_correlation: float = DEFAULT_MIN_CORRELATION) -> str | None:
+    """``"blind: ..."`` saying which measure failed, or None when the view can be used.
+    A threshold of 0 switches its measure off."""
+    if quality.textured_pct < min_textured_pct:
+        return (f"blind: a window has {quality.textured_pct:.1f} % textured pixels "
+                f"(< {min_textured_pct:g} %)")
+    if quality.correlation < min_correlation:
+        return (f"blind: a window looks like noise (adjacent pixels correlate "
+                f"{quality.correlation:.2f} < {min_correlation:g})")
+    if quality.confident_pct < min_confident_pct:
+        return (f"blind: {quality.confident_pct:.1f} % of the windows' pixels are "
+                f"confident matches (< {min_confident_pct:g} %)")
+    return None
