@@ -103,7 +103,8 @@ def test_a_blind_camera_means_stop_within_one_frame_never_forward(cluster, tmp_p
     cluster.start_service("decide")
     directions = cluster.collect(keys.direction_key(ROBOT), messages.decode_direction)
     folder = scenes.sample_dir()
-    lefts, rights = sorted((folder / "left").glob("*.png")), sorted((folder / "right").glob("*.png"))
+    lefts = sorted((folder / "left").glob("*.png"))
+    rights = sorted((folder / "right").glob("*.png"))
 
     def sample(i):
         return cv2.imread(str(lefts[i]), 0), cv2.imread(str(rights[i]), 0)

@@ -118,7 +118,8 @@ def test_a_blind_view_is_a_stop_and_textured_maps_keep_the_papers_rules():
     from stereonav.common.datasets import scenes
     from stereonav.common.logic.disparity import process_pair
 
-    def decided(left, right, params=DecideParams()):
+    def decided(left, right, params=None):
+        params = DecideParams() if params is None else params
         pair = images.pair_from_images(left, right, robot="r1", seq=1, stamp_ns=1)
         return decide_from_disparity(process_pair(pair), params, now_ns=2)
 
@@ -147,5 +148,5 @@ def test_a_map_without_view_measures_is_decided_as_the_paper_does():
     assert d.action == "stop" and d.reason.startswith("blind: a window has 0.0 % textured")
     assert decide_from_disparity(blind, DecideParams(blind_texture_pct=0), now_ns=2
                                  ).action == "forward"
-    with pytest.raises(PipelineError, match="--blind-correlation must be in 0..1"):
+    with pytest.raises(PipelineError, match=r"--blind-correlation must be in 0\.\.1"):
         DecideParams(blind_correlation=2.0)

@@ -198,24 +198,30 @@ def _yaml(path: Path, **override: str) -> Path:
 
 def test_a_good_handwritten_calibration_loads(tmp_path: Path) -> None:
     rect = Rectifier(_yaml(tmp_path / "good.yaml"))
-    left, right = rect(np.full((240, 320), 90, np.uint8), np.full((240, 320), 90, np.uint8))
+    left, _ = rect(np.full((240, 320), 90, np.uint8), np.full((240, 320), 90, np.uint8))
     assert left.mean() == pytest.approx(90.0) and rect.baseline_m == pytest.approx(0.12)
 
 
+K_NAN = "[.nan, 0., 159.5, 0., 277., 119.5, 0., 0., 1.]"
+K_ZERO = "[0., 0., 159.5, 0., 0., 119.5, 0., 0., 1.]"
+K_OFF = "[277., 0., 900., 0., 277., 119.5, 0., 0., 1.]"
+EYE = "[1., 0., 0., 0., 1., 0., 0., 0., 1.]"
+P_ZERO = "[" + ", ".join(["0."] * 12) + "]"
+
+
 @pytest.mark.parametrize("override, words", [
-    ({"K1": "[.nan, 0., 159.5, 0., 277., 119.5, 0., 0., 1.]"}, "K1 holds a value that is not finite"),
-    ({"K1": "[0., 0., 159.5, 0., 0., 119.5, 0., 0., 1.]"}, "K1 focal lengths must be > 0"),
-    ({"K2": "[277., 0., 900., 0., 277., 119.5, 0., 0., 1.]"}, "K2 principal point (900, 119.5) is outside the 320x240"),
+    ({"K1": K_NAN}, "K1 holds a value that is not finite"),
+    ({"K1": K_ZERO}, "K1 focal lengths must be > 0"),
+    ({"K2": K_OFF}, "K2 principal point (900, 119.5) is outside the 320x240"),
     ({"D1": "[300., 0., 0., 0., 0.]"}, "the rectification scales the image by"),
-    ({"R1": "[1., 0., 0., 0., 1., 0., 0., 0., 1.]", "R2": "[1., 0., 0., 0., 1., 0., 0., 0., 1.]",
-      "P1": "[277., 0., 159.5, 0., 0., 277., 119.5, 0., 0., 0., 1., 0.]", "D1": "[300., 0., 0., 0., 0.]",
-      "P2": "[277., 0., 159.5, -33.24, 0., 277., 119.5, 0., 0., 0., 1., 0.]"}, "left rectification maps only"),
+    ({"R1": EYE, "R2": EYE, "D1": "[300., 0., 0., 0., 0.]",
+      "P1": "[277., 0., 159.5, 0., 0., 277., 119.5, 0., 0., 0., 1., 0.]",
+      "P2": "[277., 0., 159.5, -33.24, 0., 277., 119.5, 0., 0., 0., 1., 0.]"},
+     "left rectification maps only"),
     ({"T": "[0., 0., 0.]"}, "T gives a baseline of 0 m, outside 0.005..5 m"),
     ({"T": "[-120., 0., 0.]"}, "in millimetres"),
     ({"D1": "[" + ", ".join(["0."] * 1000) + "]"}, "D1 declares 1 x 1000 values"),
-    ({"R1": "[1., 0., 0., 0., 1., 0., 0., 0., 1.]", "R2": "[1., 0., 0., 0., 1., 0., 0., 0., 1.]",
-      "P1": "[0., 0., 0., 0., 0., 0., 0., 0., 0., 0., 0., 0.]",
-      "P2": "[0., 0., 0., 0., 0., 0., 0., 0., 0., 0., 0., 0.]"}, "P1 focal lengths must be > 0"),
+    ({"R1": EYE, "R2": EYE, "P1": P_ZERO, "P2": P_ZERO}, "P1 focal lengths must be > 0"),
     ({"K1": "'not a matrix'"}, "K1 must be numbers, got text"),
     ({"K1": _mat(100000, 100000, "[1., 2.]")}, "K1 declares 100000 x 100000 values"),
     ({"R": "[1., 0., 0., 0., 2., 0., 0., 0., 1.]"}, "R is not a rotation matrix"),

@@ -110,5 +110,5 @@ def test_the_full_resolution_mask_is_used_when_given() -> None:
 def test_a_threshold_of_zero_switches_a_check_off() -> None:
     q = B.ViewQuality(textured_pct=0.0, confident_pct=100.0, correlation=1.0)
     assert B.blind_reason(q) is not None and B.blind_reason(q, 0.0) is None
-    with pytest.raises(ValueError, match="--blind-texture-pct must be in 0..100"):
+    with pytest.raises(ValueError, match=r"--blind-texture-pct must be in 0\.\.100"):
         B.check_thresholds(120.0, 15.0)
