@@ -9,6 +9,7 @@ from collections.abc import Callable
 from typing import Any
 
 import zenoh
+import zenoh.ext
 
 from stereonav.common.bus.status import instance_id
 
@@ -25,17 +26,32 @@ def session_id(session: zenoh.Session) -> str:
 
 class Publisher:
     """One key's publisher: ``reliable`` (else best effort), ``express`` (no batching),
-    ``drop`` (drop under congestion rather than block the caller)."""
+    ``drop`` (drop under congestion rather than block the caller).
+
+    ``cache_depth``: a zenoh-ext advanced publisher keeping the last ``cache_depth``
+    samples for subscribers that join later (their history query), detectable through
+    liveliness, and, when reliable, announcing its last sequence number every
+    ``heartbeat_s`` when it changed (sample-miss detection): what rmw_zenoh declares for
+    a transient-local ROS 2 publisher (``/tf_static``)."""
 
     def __init__(self, session: zenoh.Session, key: str, *, reliable: bool = True,
-                 express: bool = True, drop: bool = True) -> None:
+                 express: bool = True, drop: bool = True, cache_depth: int | None = None,
+                 heartbeat_s: float = 1.0) -> None:
         self.key = key
-        self._pub = session.declare_publisher(
-            key, express=express,
-            congestion_control=(zenoh.CongestionControl.DROP if drop
-                                else zenoh.CongestionControl.BLOCK),
-            reliability=(zenoh.Reliability.RELIABLE if reliable
-                         else zenoh.Reliability.BEST_EFFORT))
+        congestion = zenoh.CongestionControl.DROP if drop else zenoh.CongestionControl.BLOCK
+        reliability = zenoh.Reliability.RELIABLE if reliable else zenoh.Reliability.BEST_EFFORT
+        self._pub: Any
+        if cache_depth is None:
+            self._pub = session.declare_publisher(key, express=express,
+                                                  congestion_control=congestion,
+                                                  reliability=reliability)
+            return
+        miss = (zenoh.ext.MissDetectionConfig(heartbeat=None, sporadic_heartbeat=heartbeat_s)
+                if reliable else None)
+        self._pub = zenoh.ext.declare_advanced_publisher(
+            session, key, express=express, congestion_control=congestion,
+            reliability=reliability, cache=zenoh.ext.CacheConfig(cache_depth),
+            sample_miss_detection=miss, publisher_detection=True)
 
     def put(self, payload: bytes, attachment: bytes | None = None) -> None:
         if attachment is None:
