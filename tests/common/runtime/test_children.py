@@ -11,7 +11,7 @@ from pathlib import Path
 
 import pytest
 
-from stereonav.common.runtime.children import parent_death_hook
+from stereonav.common.runtime.children import Child, parent_death_hook
 
 PARENT = """
 import sys, time
@@ -60,3 +60,20 @@ def test_a_child_dies_with_its_parent_only_when_asked() -> None:
 def test_no_hook_where_there_is_no_prctl(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(sys, "platform", "darwin")
     assert parent_death_hook() is None
+
+
+def test_echo_prefixes_each_line_and_keeps_the_tail(tmp_path: Path) -> None:
+    import io
+
+    buf = io.StringIO()
+    child = Child("talker", argv=[sys.executable, "-c", "print('one'); print('two')"],
+                  echo=buf, prefix="talker | ")
+    assert child.wait(30) == 0
+    child.stop()
+    assert buf.getvalue() == "talker | one\ntalker | two\n"
+    assert child.text() == "one\ntwo\n"
+    logged = Child("logged", argv=[sys.executable, "-c", "print('x')"], echo=io.StringIO(),
+                   log_path=tmp_path / "l.log")
+    logged.wait(30)
+    logged.stop()
+    assert (tmp_path / "l.log").read_text() == "x\n"

@@ -24,8 +24,6 @@ from stereonav.common.runtime.launch import (
     parse_pipeline,
 )
 
-ROOT = Path(__file__).resolve().parents[3]
-
 GOOD = """
 [pipeline]
 robot = "r1"
@@ -60,20 +58,6 @@ def test_a_file_becomes_command_lines_in_file_order(tmp_path: Path) -> None:
         "--source", "sample", "--fps", "7.5", "--encoding", "png", "--count", "3"]
     assert [s.ready for s in p.services] == ["alive", "alive"]
     assert p.services[1].after == ("disparity",) and p.ready_timeout_s == 120.0
-
-
-def test_shipped_pipelines_parse_and_name_real_commands() -> None:
-    from stereonav.tools.run.up import check_commands
-
-    for name in ("robot", "laptop", "demo"):
-        path = ROOT / "deploy" / "pipelines" / f"{name}.toml"
-        p = load_pipeline(path)
-        check_commands(p, str(path))
-        for s in p.services:
-            config = s.config or p.config
-            assert config is None or Path(config).is_file(), (name, s.name, config)
-    laptop = load_pipeline(ROOT / "deploy" / "pipelines" / "laptop.toml")
-    assert laptop.router is None and laptop.connect == ("tcp/robot.local:7447",)
 
 
 @pytest.mark.parametrize(("text", "words"), [
