@@ -30,15 +30,18 @@ one column per ray there, a little more than one towards the edges), so no ray f
 between columns. The principal point is the image centre, ``((W-1)/2, (H-1)/2)`` (a
 rectified pair, as the simulator renders it).
 
-Vectorised numpy: the per-pixel geometry (depth factor of each row, range factor and ray
-of each pixel) is computed once per image size and camera; each map costs a depth look-up,
-a few comparisons, and a histogram of obstacle ranges per ray (log-spaced cells of
-:data:`RANGE_STEP` relative width, the value reported at the cell's geometric centre: an
-error of at most ``RANGE_STEP / 2``, far below what one pixel of disparity means).
+The per-pixel geometry (height per metre of depth of each row, horizontal range per
+metre and ray of each pixel) is computed once per image size and rig. Each map then
+costs one pass of a numba kernel (:mod:`._kernels`: exact ranges) or, without numba, a
+vectorised numpy path (ranges in log-spaced cells of :data:`RANGE_STEP`, the same
+classification). CPU time per 640 x 480 map, measured on the shared 2-core development
+machine under load: 1.9 ms for a rendered scene, 4.7 ms for a map of random disparities
+(every pixel a point: the worst case); the numpy path 6 and 17 ms.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 from functools import lru_cache
@@ -52,6 +55,8 @@ from stereonav.common.wire.images import disparity_array
 
 __all__ = ["RANGE_STEP", "Scan", "ScanParams", "describe", "scan_from_disparity",
            "scan_from_pair", "scan_message"]
+
+log = logging.getLogger(__name__)
 
 #: relative width of the range cells (0.4 %: the scan's quantisation, +-0.2 %)
 RANGE_STEP = 0.004
@@ -206,6 +211,28 @@ def _geometry(height: int, width: int, focal_px: float, pitch_deg: float,
     return _Geometry(angle_min, increment, n, *arrays)
 
 
+_KERNELS: Any = None
+_KERNELS_TRIED = False
+
+
+def _kernels() -> Any:  # the module, or None
+    """The numba kernel (compiled, or loaded from numba's cache, on first use); None
+    without numba or a writable cache: the numpy path runs instead."""
+    global _KERNELS, _KERNELS_TRIED
+    if not _KERNELS_TRIED:
+        _KERNELS_TRIED = True
+        try:
+            from stereonav.common.perception import _kernels as kernels
+        except ImportError as exc:
+            log.warning("numba unavailable (%s): scans take the numpy path", exc)
+        except RuntimeError as exc:   # "cannot cache function ...: no locator available"
+            log.warning("numba cannot cache the scan kernel (%s): scans take the numpy "
+                        "path", exc)
+        else:
+            _KERNELS = kernels
+    return _KERNELS
+
+
 def _left_band(d: np.ndarray) -> np.ndarray:
     """True where a pixel may lie in the band the right image does not see: ``x`` below
     the disparity of some pixel at most ``max(d)`` columns to its right on the same row (a
@@ -242,35 +269,12 @@ def _camera_geometry(camera: messages.Camera | None) -> tuple[float, float, floa
     return float(camera.focal_px), float(camera.baseline_m), float(camera.height_m), pitch
 
 
-def scan_from_disparity(disparity: np.ndarray, camera: messages.Camera | None,
-                        params: ScanParams | None = None, *,
-                        unknown: np.ndarray | None = None) -> Scan:
-    """The scan of one disparity map (H x W, integer disparities of the left view, as the
-    Disparity message carries them) seen by ``camera`` (focal length, baseline, and the
-    mounting: ``height_m`` required, ``pitch_deg`` default 0). ``unknown``: an optional
-    H x W boolean mask of pixels to leave out (e.g. failing the left-right check)."""
-    params = params or ScanParams()
-    focal, baseline, height_m, pitch = _camera_geometry(camera)
-    d = np.asarray(disparity)
-    if d.ndim != 2 or d.size == 0 or d.dtype.kind not in "ui":
-        raise ScanError(f"a disparity map is a non-empty H x W integer array, got "
-                        f"{d.dtype} of shape {d.shape}")
-    if d.dtype != np.uint8:
-        if d.min() < 0 or d.max() > 255:
-            raise ScanError("disparities must be within 0 .. 255 (the Disparity message's "
-                            "uint8)")
-        d = d.astype(np.uint8)
-    if unknown is not None and np.shape(unknown) != d.shape:
-        raise ScanError(f"the unknown mask is {np.shape(unknown)}, the map {d.shape}")
-    geo = _geometry(d.shape[0], d.shape[1], focal, pitch, params.bins)
-    depth_of = np.empty(256, np.float32)                 # Z = f B / d; d = 0: no depth
-    depth_of[0] = np.inf
-    depth_of[1:] = focal * baseline / np.arange(1, 256, dtype=np.float64)
+def _ranges_numpy(d: np.ndarray, geo: _Geometry, depth_of: np.ndarray,
+                  depth_far: np.ndarray, height_m: float, focal_baseline: float,
+                  params: ScanParams, unknown: np.ndarray | None) -> np.ndarray:
+    """The ranges without numba: the same classification, vectorised; each ray's obstacle
+    ranges in log-spaced cells of :data:`RANGE_STEP` (an error of at most half a cell)."""
     z = depth_of[d]
-    with np.errstate(divide="ignore"):
-        farther = np.arange(256, dtype=np.float64) - params.ground_tolerance_px
-        depth_far = np.where(farther > 0, focal * baseline / farther, np.inf).astype(
-            np.float32)
     valid = (d > 0) & ~_left_band(d) & (geo.ray >= 0)
     if unknown is not None:
         valid &= ~np.asarray(unknown, bool)
@@ -307,7 +311,7 @@ def scan_from_disparity(disparity: np.ndarray, camera: messages.Camera | None,
         # the range is the mean of the cluster from the k-th nearest point to one pixel of
         # disparity farther: the nearest of integer disparities alone is up to half a
         # pixel short wherever the true disparity varies along the ray (a tilted camera)
-        d_k = focal * baseline / centre[first]
+        d_k = focal_baseline / centre[first]
         last = np.minimum(first + np.ceil(np.log1p(1.0 / d_k) / log_step).astype(np.int64),
                           cells - 1)
         weighted = (counts[supported] * centre).cumsum(axis=1)
@@ -316,6 +320,50 @@ def scan_from_disparity(disparity: np.ndarray, camera: messages.Camera | None,
         n_in = per_ray[rows, last] - np.where(before >= 0, per_ray[rows, before], 0)
         sum_in = weighted[rows, last] - np.where(before >= 0, weighted[rows, before], 0.0)
         ranges[supported] = np.clip(sum_in / n_in, params.range_min_m, params.range_max_m)
+    return ranges
+
+
+def scan_from_disparity(disparity: np.ndarray, camera: messages.Camera | None,
+                        params: ScanParams | None = None, *,
+                        unknown: np.ndarray | None = None) -> Scan:
+    """The scan of one disparity map (H x W, integer disparities of the left view, as the
+    Disparity message carries them) seen by ``camera`` (focal length, baseline, and the
+    mounting: ``height_m`` required, ``pitch_deg`` default 0). ``unknown``: an optional
+    H x W boolean mask of pixels to leave out (e.g. failing the left-right check)."""
+    params = params or ScanParams()
+    focal, baseline, height_m, pitch = _camera_geometry(camera)
+    d = np.asarray(disparity)
+    if d.ndim != 2 or d.size == 0 or d.dtype.kind not in "ui":
+        raise ScanError(f"a disparity map is a non-empty H x W integer array, got "
+                        f"{d.dtype} of shape {d.shape}")
+    if d.dtype != np.uint8:
+        if d.min() < 0 or d.max() > 255:
+            raise ScanError("disparities must be within 0 .. 255 (the Disparity message's "
+                            "uint8)")
+        d = d.astype(np.uint8)
+    if unknown is not None and np.shape(unknown) != d.shape:
+        raise ScanError(f"the unknown mask is {np.shape(unknown)}, the map {d.shape}")
+    geo = _geometry(d.shape[0], d.shape[1], focal, pitch, params.bins)
+    depth_of = np.empty(256, np.float32)                 # Z = f B / d; d = 0: no depth
+    depth_of[0] = np.inf
+    depth_of[1:] = focal * baseline / np.arange(1, 256, dtype=np.float64)
+    with np.errstate(divide="ignore"):
+        farther = np.arange(256, dtype=np.float64) - params.ground_tolerance_px
+        depth_far = np.where(farther > 0, focal * baseline / farther, np.inf).astype(
+            np.float32)
+    kernels = _kernels()
+    if kernels is not None:
+        d = np.ascontiguousarray(d)
+        mask = (np.zeros((1, 1), bool) if unknown is None
+                else np.ascontiguousarray(unknown, dtype=bool))
+        ranges = kernels.scan(d, kernels.left_band(d), mask, unknown is not None,
+                              geo.up[:, 0], geo.reach, geo.ray, depth_of, depth_far,
+                              height_m, params.min_height_m, params.max_height_m,
+                              params.range_min_m, params.range_max_m, params.reach_m,
+                              params.min_support, geo.bins, focal * baseline)
+    else:
+        ranges = _ranges_numpy(d, geo, depth_of, depth_far, height_m, focal * baseline,
+                               params, unknown)
     return Scan(geo.angle_min, geo.increment, float(params.range_min_m),
                 float(params.range_max_m), ranges)
 

@@ -204,3 +204,25 @@ def test_bad_maps_are_rejected():
         scan_from_disparity(np.full((4, 4), 300, np.int32), camera)
     with pytest.raises(ScanError, match="unknown mask"):
         scan_from_disparity(np.zeros((4, 4), np.uint8), camera, unknown=np.zeros((3, 4), bool))
+
+
+@pytest.mark.parametrize("obstacles, pitch_deg", [((), 0.0), ((Box(2.0, 0.6, 0.4, 0.4, 0.5),),
+                                                                 6.0)])
+def test_the_numpy_path_agrees_with_the_numba_kernel(monkeypatch, obstacles, pitch_deg):
+    from stereonav.common.perception import scan as scan_module
+
+    if scan_module._kernels() is None:
+        pytest.skip("numba is not installed: only the numpy path runs")
+    left, right, disparity, camera = _seen(2.5, obstacles, pitch_deg)
+    fast = scan_from_pair(left, right, disparity, camera).ranges_m
+    monkeypatch.setattr(scan_module, "_kernels", lambda: None)
+    slow = scan_from_pair(left, right, disparity, camera).ranges_m
+    assert np.array_equal(np.isnan(fast), np.isnan(slow))
+    assert np.array_equal(np.isposinf(fast), np.isposinf(slow))
+    both = np.isfinite(fast)
+    assert both.sum() > 100
+    # the numpy path bins ranges in cells of RANGE_STEP, so a cluster's edge may move by
+    # a cell (a point more or less in a ray's mean)
+    diff = np.abs(slow[both] / fast[both] - 1)
+    assert np.median(diff) < RANGE_STEP and np.quantile(diff, 0.95) < 0.01
+    assert diff.max() < 0.05
