@@ -3,6 +3,8 @@
 ``robot seq action angle indicator latency`` (stale stops add their reason), or with
 ``--json`` one JSON object per line (the message's wire map). ``--count N`` exits after N
 decisions, ``--timeout S`` after S seconds (exit 1 if nothing arrived by then).
+``--topic scan`` prints scans instead (``robot seq rays nearest range and bearing, free and
+unknown shares``), ``--topic odom`` odometry (``robot seq x y yaw v w source``).
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import os
 import queue
 import sys
@@ -29,11 +32,16 @@ from stereonav.common.wire.messages import Direction, MessageError
 
 log = logging.getLogger(__name__)
 
+#: the topics echo prints
+TOPICS = (keys.DIRECTION, keys.SCAN, keys.ODOM)
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="stereonav echo",
         description="Print each direction (stereonav/<robot>/direction) as it arrives.")
+    parser.add_argument("--topic", choices=TOPICS, default=keys.DIRECTION,
+                        help="what to print: direction (default), scan or odom")
     parser.add_argument("--json", action="store_true", help="one JSON object per line")
     parser.add_argument("--count", type=int, metavar="N", help="exit after N decisions")
     parser.add_argument("--timeout", type=float, metavar="S", help="exit after S seconds")
@@ -52,15 +60,51 @@ def format_line(d: Direction) -> str:
     return line
 
 
-def format_json(d: Direction) -> str:
+def format_scan_line(s: messages.Scan) -> str:
+    """``robot seq rays nearest`` (range and bearing, degrees counter-clockwise) and the
+    shares of free (+inf) and unknown (NaN) rays."""
+    import numpy as np
+
+    r = np.asarray(s.ranges_m, np.float32)
+    finite = np.isfinite(r)
+    if finite.any():
+        i = int(np.argmin(np.where(finite, r, np.inf)))
+        bearing = math.degrees(s.angle_min_rad + i * s.angle_increment_rad)
+        nearest = f"nearest {float(r[i]):5.2f} m at {bearing:+6.1f} deg"
+    else:
+        nearest = "nearest  none"
+    return (f"{s.robot:<12} {s.seq:>6} scan {r.size:>4} rays  {nearest}  "
+            f"free {100 * float(np.isposinf(r).mean()):5.1f} %  "
+            f"unknown {100 * float(np.isnan(r).mean()):5.1f} %")
+
+
+def format_odom_line(o: messages.Odometry) -> str:
+    """``robot seq x y yaw v w source``."""
+    return (f"{o.robot:<12} {o.seq:>6} odom x {o.x_m:+8.3f} m  y {o.y_m:+8.3f} m  "
+            f"yaw {math.degrees(o.yaw_rad):+7.1f} deg  v {o.linear_mps:+5.2f} m/s  "
+            f"w {o.angular_radps:+5.2f} rad/s  {o.source}").rstrip()
+
+
+def format_any(msg: messages.Message) -> str:
+    if isinstance(msg, messages.Scan):
+        return format_scan_line(msg)
+    if isinstance(msg, messages.Odometry):
+        return format_odom_line(msg)
+    assert isinstance(msg, Direction)
+    return format_line(msg)
+
+
+def format_json(d: messages.Message) -> str:
     return json.dumps(messages.to_jsonable(d), separators=(",", ":"))
 
 
 def run(session: zenoh.Session, robot: str, args: argparse.Namespace,
         stop: threading.Event, out: TextIO = sys.stdout) -> int:
     inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+    topic = getattr(args, "topic", keys.DIRECTION)
     sub = session.declare_subscriber(
-        keys.direction_key(robot), lambda s: inbox.put((str(s.key_expr), s.payload.to_bytes())))
+        keys.topic_key(robot, topic),
+        lambda s: inbox.put((str(s.key_expr), s.payload.to_bytes())))
     deadline = None if args.timeout is None else time.monotonic() + args.timeout
     seen = 0
     try:
@@ -75,21 +119,22 @@ def run(session: zenoh.Session, robot: str, args: argparse.Namespace,
             except queue.Empty:
                 continue
             try:
-                d = messages.decode_direction(payload)
+                d = messages.decode(topic, payload)
             except MessageError as exc:
-                log.warning("bad direction on %s: %s", key, exc)
+                log.warning("bad %s on %s: %s", topic, key, exc)
                 continue
-            if args.no_stale and d.stale:
+            if args.no_stale and getattr(d, "stale", False):
                 continue
             seen += 1
-            print(format_json(d) if args.json else format_line(d), file=out, flush=True)
+            print(format_json(d) if args.json else format_any(d), file=out, flush=True)
     except BrokenPipeError:    # the reader went away (| head)
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     finally:
         undeclare_all(sub)
     if args.timeout is not None and seen == 0 and not stop.is_set():
-        print(f"stereonav echo: no decision within {args.timeout:g} s", file=sys.stderr)
+        what = "decision" if topic == keys.DIRECTION else topic
+        print(f"stereonav echo: no {what} within {args.timeout:g} s", file=sys.stderr)
         return 1
     return 0
 

@@ -38,7 +38,7 @@ log = logging.getLogger(__name__)
 
 DEFAULT_SERVE = "127.0.0.1:8765"
 #: the bus topics bridged (each has a Foxglove companion)
-KINDS = ("pair", "disparity", "direction", "cmd_vel")
+KINDS = tuple(fx.WHAT)
 
 
 def parse_address(text: str) -> tuple[str, int]:

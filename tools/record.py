@@ -1,9 +1,10 @@
 """``stereonav record OUT.mcap``: record the bus into an MCAP file (Foxglove-ready).
 
-Subscribes to the pair, disparity and direction keys of one robot (or every robot with
-``--robot '*'``) and writes every message as received (msgpack, one channel per key, log
-time = receive time, publish time = the message's ``stamp_ns``), plus Foxglove channels
-(left image, disparity colour map, direction as JSON) unless ``--no-foxglove``. A live
+Subscribes to the pair, disparity, direction, cmd_vel, scan and odom keys of one robot (or
+every robot with ``--robot '*'``; ``--topics`` to choose) and writes every message as
+received (msgpack, one channel per key, log time = receive time, publish time = the
+message's ``stamp_ns``), plus Foxglove channels (left image, disparity colour map, scan as
+a LaserScan, direction, cmd_vel and odometry as JSON) unless ``--no-foxglove``. A live
 count goes to stderr once a second. Ctrl-C (SIGINT) or SIGTERM finishes the file (last
 chunk, summary, index) before exiting.
 """
@@ -93,16 +94,17 @@ def _summary(rec: Recorder, elapsed: float, dropped: int) -> str:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="stereonav record",
-        description="Record pairs, disparity maps and directions into an MCAP file "
+        description="Record pairs, disparity maps, directions, commands, scans and odometry "
+                    "into an MCAP file "
                     "(opens in Foxglove as it is). Stop with Ctrl-C: the file is finished "
                     "and complete.",
     )
     parser.add_argument("out", metavar="OUT.mcap", help="file to write")
     parser.add_argument("--topics", default=",".join(KINDS),
-                        help="comma list of pair,disparity,direction (default: all three)")
+                        help=f"comma list of {','.join(KINDS)} (default: all)")
     parser.add_argument("--foxglove", action=argparse.BooleanOptionalAction, default=True,
-                        help="also write the left image, disparity colour map and direction "
-                             "as Foxglove channels (default: on)")
+                        help="also write the left image, disparity colour map, scan and the "
+                             "other messages as Foxglove channels (default: on)")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="stop by itself after S seconds")
     parser.add_argument("-f", "--force", action="store_true", help="overwrite OUT if it exists")

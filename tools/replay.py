@@ -8,10 +8,10 @@ is rewritten to match its key). To run a fresh pipeline on recorded pairs instea
 
 Before publishing it asks the bus who is alive: when a live service already publishes a
 key the replay would publish (``camera`` pairs, ``disparity`` maps, ``decide``
-directions, ``drive`` velocity commands of that robot), it refuses, naming them, since
-every message would then arrive twice, once recorded and late; ``--topics`` (only what
-nothing live publishes), ``--robot-as`` (another robot id) or ``--force`` (beside them,
-with a warning) say what to do instead.
+directions and scans, ``drive`` velocity commands and odometry of that robot), it
+refuses, naming them, since every message would then arrive twice, once recorded and
+late; ``--topics`` (only what nothing live publishes), ``--robot-as`` (another robot id)
+or ``--force`` (beside them, with a warning) say what to do instead.
 """
 
 from __future__ import annotations
@@ -48,7 +48,8 @@ class ReplayError(UsageError):
 
 #: the live service that publishes each topic (a replay beside it doubles the topic)
 LIVE_PUBLISHER: dict[str, str] = {keys.PAIR: "camera", keys.DISPARITY: "disparity",
-                                  keys.DIRECTION: "decide", keys.CMD_VEL: "drive"}
+                                  keys.DIRECTION: "decide", keys.CMD_VEL: "drive",
+                                  keys.SCAN: "decide", keys.ODOM: "drive"}
 
 
 def live_publishers(session: Any, targets: Sequence[tuple[str, str]],
@@ -105,7 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--from", dest="from_s", type=float, default=0.0, metavar="SECONDS",
                         help="start SECONDS into the recording")
     parser.add_argument("--topics", default=",".join(KINDS),
-                        help="comma list of pair,disparity,direction (default: all three)")
+                        help=f"comma list of {','.join(KINDS)} (default: all)")
     parser.add_argument("--robot-as", default=None, metavar="ID",
                         help="republish under this robot id instead of the recorded one")
     parser.add_argument("--progress", action="store_true",

@@ -9,7 +9,10 @@ recordings (:class:`stereonav.common.media.recording.Recorder`, ``foxglove=True`
   PNG with the excluded frame and the three windows drawn;
 - ``foxglove/<robot>/direction``: the direction as flat JSON (schema
   ``stereonav.Direction.v1``, JSON schema), which Foxglove plots field by field;
-- ``foxglove/<robot>/cmd_vel``: the velocity command as flat JSON (``stereonav.CmdVel.v1``).
+- ``foxglove/<robot>/cmd_vel``: the velocity command as flat JSON (``stereonav.CmdVel.v1``);
+- ``foxglove/<robot>/scan``: ``foxglove.LaserScan`` (protobuf), the scan in its frame
+  ``stereonav_scan`` (start and end angles counter-clockwise, +inf free, NaN unknown);
+- ``foxglove/<robot>/odom``: the odometry as flat JSON (``stereonav.Odometry.v1``).
 
 Protobuf rather than Foxglove's JSON encoding for the images: no base64, so the companion
 channels are 25 % smaller and encode 4 x faster (README, "Foxglove companions").
@@ -32,7 +35,7 @@ log = logging.getLogger(__name__)
 PREFIX = "foxglove"
 #: stereonav message kind -> the last chunk of its Foxglove topic
 WHAT = {"pair": "left", "disparity": "disparity", "direction": "direction",
-        "cmd_vel": "cmd_vel"}
+        "cmd_vel": "cmd_vel", "scan": "scan", "odom": "odom"}
 
 
 class Companion(NamedTuple):
@@ -109,11 +112,34 @@ CMD_VEL_JSON_SCHEMA: dict[str, Any] = {
                  "stale"],
 }
 
-_JSON_SCHEMAS = {"direction": DIRECTION_JSON_SCHEMA, "cmd_vel": CMD_VEL_JSON_SCHEMA}
+#: JSON schema of the odometry as written for Foxglove (stereonav.Odometry.v1).
+ODOM_JSON_SCHEMA: dict[str, Any] = {
+    "title": "stereonav.Odometry.v1",
+    "description": "The robot's pose in its odometry frame and its velocities (REP 103)",
+    "type": "object",
+    "properties": {
+        "timestamp": {**_TIME_SCHEMA, "description": "stamp_ns of the pose"},
+        "robot": {"type": "string"},
+        "seq": {"type": "integer", "minimum": 0},
+        "stamp_ns": {"type": "integer"},
+        "x_m": {"type": "number"},
+        "y_m": {"type": "number"},
+        "yaw_rad": {"type": "number", "description": "counter-clockwise"},
+        "linear_mps": {"type": "number"},
+        "angular_radps": {"type": "number", "description": "positive = turning left"},
+        "source": {"type": "string"},
+    },
+    "required": ["timestamp", "robot", "seq", "stamp_ns", "x_m", "y_m", "yaw_rad",
+                 "linear_mps", "angular_radps"],
+}
+
+_JSON_SCHEMAS = {"direction": DIRECTION_JSON_SCHEMA, "cmd_vel": CMD_VEL_JSON_SCHEMA,
+                 "odom": ODOM_JSON_SCHEMA}
 
 
 def topic(robot: str, what: str) -> str:
-    """``foxglove/<robot>/<what>`` with what in left, disparity, direction, cmd_vel."""
+    """``foxglove/<robot>/<what>`` with what in left, disparity, direction, cmd_vel, scan,
+    odom."""
     return f"{PREFIX}/{robot}/{what}"
 
 
@@ -136,6 +162,11 @@ def channel_spec(kind: str) -> ChannelSpec | None:
 
         schema = CompressedImage.get_schema()
         return ChannelSpec(schema.name, schema.encoding, bytes(schema.data), "protobuf")
+    if kind == "scan":
+        from foxglove.messages import LaserScan
+
+        schema = LaserScan.get_schema()
+        return ChannelSpec(schema.name, schema.encoding, bytes(schema.data), "protobuf")
     if kind in _JSON_SCHEMAS:
         spec = _JSON_SCHEMAS[kind]
         return ChannelSpec(spec["title"], "jsonschema", json.dumps(spec).encode(), "json")
@@ -151,8 +182,22 @@ def compressed_image(image: bytes, fmt: str, stamp_ns: int, frame_id: str) -> by
                                  data=image, format=fmt).encode())
 
 
-def flat_json(msg: messages.Direction | messages.CmdVel) -> bytes:
-    """A direction or velocity command as flat JSON with a Foxglove ``timestamp``."""
+def laser_scan(scan: messages.Scan) -> bytes:
+    """A foxglove.LaserScan message, protobuf-encoded: the rays from ``start_angle`` to
+    ``end_angle`` (counter-clockwise, as the Scan's), in the Scan's frame."""
+    from foxglove.messages import LaserScan, Timestamp
+
+    t = stamp_time(scan.stamp_ns)
+    end = scan.angle_min_rad + (scan.ranges_m.size - 1) * scan.angle_increment_rad
+    return bytes(LaserScan(timestamp=Timestamp(t["sec"], t["nsec"]), frame_id=scan.frame_id,
+                           start_angle=scan.angle_min_rad, end_angle=end,
+                           ranges=[float(r) for r in scan.ranges_m],
+                           intensities=[]).encode())
+
+
+def flat_json(msg: messages.Direction | messages.CmdVel | messages.Odometry) -> bytes:
+    """A direction, velocity command or odometry as flat JSON with a Foxglove
+    ``timestamp``."""
     body = {"timestamp": stamp_time(msg.stamp_ns), **dataclasses.asdict(msg)}
     return json.dumps(body, separators=(",", ":")).encode()
 
@@ -189,6 +234,8 @@ def message_data(kind: str, msg: Any, jpeg_quality: int = 85) -> bytes:
         return compressed_image(data, fmt, msg.stamp_ns, f"{msg.robot}/left")
     if kind == "disparity":
         return compressed_image(disparity_png(msg), "png", msg.stamp_ns, f"{msg.robot}/left")
+    if kind == "scan":
+        return laser_scan(msg)
     if kind in _JSON_SCHEMAS:
         return flat_json(msg)
     raise KeyError(kind)

@@ -12,8 +12,9 @@ File layout (what other tools and languages can rely on):
 * Log time = the time the recorder received the message (ns since the epoch); publish
   time = the message's own ``stamp_ns``.
 * Optional Foxglove channels (``foxglove=True``), so a recording opens in Foxglove as it is:
-  ``foxglove/<robot>/left``, ``.../disparity`` (``foxglove.CompressedImage``, protobuf) and
-  ``.../direction``, ``.../cmd_vel`` (JSON), made by :mod:`stereonav.common.media.foxglove`.
+  ``foxglove/<robot>/left``, ``.../disparity`` (``foxglove.CompressedImage``, protobuf),
+  ``.../scan`` (``foxglove.LaserScan``) and ``.../direction``, ``.../cmd_vel``, ``.../odom``
+  (JSON), made by :mod:`stereonav.common.media.foxglove`.
 
 Replay: ``stereonav replay`` republishes a recording; ``camera --source RUN.mcap`` reads its
 pairs as frames through :mod:`stereonav.common.media.mcap_source`.

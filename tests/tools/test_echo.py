@@ -32,6 +32,25 @@ def test_json_format_is_the_wire_map():
     assert obj["seq"] == 7 and obj["action"] == "left" and obj["inputs"]["center_pct"] == 89.62
 
 
+def _scan(seq: int) -> messages.Scan:
+    import numpy as np
+
+    ranges = np.array([np.inf, 2.5, 1.25, np.nan], np.float32)   # right to left
+    return messages.Scan("r1", seq, 10**18, -0.3, 0.2, 0.2, 3.0, ranges)
+
+
+def test_scan_and_odom_lines():
+    line = echo.format_scan_line(_scan(4))
+    assert line.startswith("r1                4 scan    4 rays")
+    assert "nearest  1.25 m at   +5.7 deg" in line            # ray 2: -0.3 + 0.4 rad
+    assert "free  25.0 %" in line and "unknown  25.0 %" in line
+    odom = messages.Odometry("r1", 9, 10**18, 1.5, -0.25, 0.5, 0.3, -0.1, "drive")
+    assert echo.format_odom_line(odom) == (
+        "r1                9 odom x   +1.500 m  y   -0.250 m  yaw   +28.6 deg  "
+        "v +0.30 m/s  w -0.10 rad/s  drive")
+    assert json.loads(echo.format_json(_scan(4)))["ranges_m_len"] == 16
+
+
 def test_bad_flags_are_exit_2():
     out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "echo", "--count", "0"],
                          capture_output=True, text=True, timeout=60)
@@ -53,6 +72,21 @@ def test_echo_prints_each_decision_and_exits_after_count(cluster):
     assert [json.loads(ln)["seq"] for ln in lines] == [0, 1, 2]
     assert json.loads(lines[1])["stale"] is True
     assert "bad direction" in proc.log()
+
+
+@pytest.mark.slow
+def test_echo_prints_scans(cluster):
+    cluster.start_router()
+    proc = cluster.start("echo", "--robot", "r1", "--topic", "scan", "--count", "2")
+    deadline = time.monotonic() + 30
+    seq = 0
+    while proc.alive() and time.monotonic() < deadline:   # until its subscription is up
+        cluster.put(keys.scan_key("r1"), messages.encode_scan(_scan(seq)))
+        seq += 1
+        time.sleep(0.2)
+    assert proc.wait(20) == 0, proc.log()
+    lines = [ln for ln in proc.log().splitlines() if " scan " in ln]
+    assert len(lines) == 2 and "nearest  1.25 m" in lines[0]
 
 
 @pytest.mark.slow

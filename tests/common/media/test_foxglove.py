@@ -91,3 +91,31 @@ def test_a_bad_pair_gives_no_companion_and_one_warning(caplog: pytest.LogCapture
         assert foxglove.companions("pair", bad) == []
     assert len(caplog.records) == 1 and "seq 9" in caplog.text
     assert foxglove.companions("other", bad) == []
+
+
+def test_scan_companion_is_a_foxglove_laser_scan() -> None:
+    from tests.support.foxglove import decode_laser_scan
+
+    ranges = np.array([np.inf, 2.5, 1.25, np.nan], np.float32)
+    scan = messages.Scan("r1", 3, 1_765_630_000_123_456_789, -0.3, 0.2, 0.2, 3.0, ranges)
+    (companion,) = foxglove.companions("scan", scan)
+    assert companion.topic == "foxglove/r1/scan"
+    assert (companion.schema_name, companion.schema_encoding,
+            companion.message_encoding) == ("foxglove.LaserScan", "protobuf", "protobuf")
+    got = decode_laser_scan(companion.data)
+    assert got["timestamp"] == {"sec": 1_765_630_000, "nsec": 123_456_789}
+    assert got["frame_id"] == "stereonav_scan"
+    assert got["start_angle"] == pytest.approx(-0.3)
+    assert got["end_angle"] == pytest.approx(0.3)          # counter-clockwise, 4 rays
+    assert got["ranges"][0] == float("inf") and got["ranges"][1:3] == [2.5, 1.25]
+    assert np.isnan(got["ranges"][3])
+
+
+def test_odom_companion_is_flat_json() -> None:
+    odom = messages.Odometry("r1", 9, 2_000_000_001, 1.5, -0.25, 0.5, 0.3, -0.1, "drive")
+    (companion,) = foxglove.companions("odom", odom)
+    assert companion.topic == "foxglove/r1/odom"
+    body = json.loads(companion.data)
+    assert body["timestamp"] == {"sec": 2, "nsec": 1}
+    assert set(foxglove.ODOM_JSON_SCHEMA["required"]) <= set(body)
+    assert (body["x_m"], body["yaw_rad"], body["source"]) == (1.5, 0.5, "drive")

@@ -386,3 +386,26 @@ def test_pair_source_reads_unpaced_and_its_stamps_pace_the_camera(tmp_path: Path
             assert pacer.wait(frame.recorded_stamp_ns)
         elapsed = time.monotonic() - t
         assert expected * 0.9 < elapsed < expected + 0.25, (rate, elapsed)
+
+
+def test_scans_and_odometry_are_recorded_with_their_foxglove_channels(tmp_path: Path) -> None:
+    path = tmp_path / "run.mcap"
+    ranges = np.array([np.inf, 1.5, np.nan], np.float32)
+    scans = [messages.Scan("r1", i, T0 + i * PERIOD, -0.2, 0.2, 0.2, 3.0, ranges)
+             for i in range(3)]
+    odoms = [messages.Odometry("r1", i, T0 + i * PERIOD, 0.1 * i, 0.0, 0.0, 0.3, 0.0, "sim")
+             for i in range(3)]
+    with Recorder(path) as rec:
+        for scan, odom in zip(scans, odoms, strict=True):
+            rec.write_message(scan, log_time_ns=scan.stamp_ns + 1000)
+            rec.write_message(odom, log_time_ns=odom.stamp_ns + 2000)
+    with Recording(path) as run:
+        infos = {c.topic: c for c in run.channels}
+        assert infos[keys.scan_key("r1")].schema_name == "stereonav.Scan.v1"
+        assert infos[keys.odom_key("r1")].schema_name == "stereonav.Odometry.v1"
+        assert list(run.decoded(["scan"])) == scans
+        assert list(run.decoded(["odom"])) == odoms
+    with open(path, "rb") as f:
+        fox = {c.topic: c for c in make_reader(f).get_summary().channels.values()
+               if c.topic.startswith("foxglove/")}
+    assert {"foxglove/r1/scan", "foxglove/r1/odom"} <= set(fox)
