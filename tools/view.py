@@ -4,7 +4,9 @@ Recorded: ``stereonav view RUN.mcap -o OUT.mp4`` (or ``-o DIR/`` for PNGs) rende
 per recorded disparity map: the left image with the steering arrow, the disparity colour map
 with the 20 px frame, the three windows and their percentages, and the action in words. The
 decision is the recorded direction of the same robot, seq and stamp; when none was recorded
-it is computed from the disparity map (and the view says so).
+it is computed from the disparity map (and the view says so). When the run holds scans
+(``stereonav/<robot>/scan``, as a planner publishes them), the scan of the same frame is
+drawn from above in a third panel.
 
 Live: ``stereonav view --live --serve 127.0.0.1:8080`` serves the same view of one robot
 in the browser: tools/live_view.py (the HTTP server and its endpoints).
@@ -13,6 +15,7 @@ in the browser: tools/live_view.py (the HTTP server and its endpoints).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import sys
 from collections import OrderedDict
@@ -61,6 +64,9 @@ def iter_views(run: Recording, robot: str, *, border: int = traversability.DEFAU
     directions: dict[tuple[int, int], messages.Direction] = {
         (d.seq, d.stamp_ns): d for d in run.decoded(["direction"], robot=robot)
     }
+    scans: dict[tuple[int, int], messages.Scan] = {
+        (s.seq, s.stamp_ns): s for s in run.decoded(["scan"], robot=robot)
+    }
     driver = "disparity" if run.count("disparity", robot) else "pair"
     pairs: OrderedDict[tuple[int, int], messages.Pair] = OrderedDict()
     n = 0
@@ -95,11 +101,26 @@ def iter_views(run: Recording, robot: str, *, border: int = traversability.DEFAU
                     title += "  (decision computed: none recorded)"
                 except ValueError as exc:
                     log.warning("no decision for seq %s: %s", msg.seq, exc)
+        scan = scans.get(key)
+        if scans and scan is None:
+            # a run with scans keeps three panels: an empty scan says "none for this frame"
+            title += "  (no scan)"
         yield msg.seq, msg.stamp_ns, render.render_view(left, disp, max_d, direction,
-                                                        border=border, title=title)
+                                                        border=border, title=title,
+                                                        scan=scan if scan is not None
+                                                        else _no_scan(scans))
         n += 1
         if limit is not None and n >= limit:
             return
+
+
+def _no_scan(scans: dict[tuple[int, int], messages.Scan]) -> Any:
+    """None for a run without scans (two panels); for a frame without its scan in a run
+    with scans, an all-unknown scan like the run's others (the video keeps its size)."""
+    if not scans:
+        return None
+    like = next(iter(scans.values()))
+    return dataclasses.replace(like, ranges_m=np.full(like.ranges_m.size, np.nan, np.float32))
 
 
 def estimate_fps(run: Recording, robot: str) -> float:

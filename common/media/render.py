@@ -4,6 +4,9 @@ The view is the left image (with the steering arrow) beside the disparity colour
 the excluded 20 px frame dimmed, the three windows and their percentages, and a legend of
 the colour map in the bottom frame: far = 0 px, near = D - 1 px), above a status
 bar that says the action in words, the angle, the move-backwards indicator and the latency.
+When a scan is given (a ``messages.Scan`` or a perception ``Scan``), a third panel shows
+it from above: the camera at the bottom centre, range rings every metre, each ray green
+where seen free, grey where unknown, and a red point at each obstacle.
 Used by ``stereonav view`` (video, PNGs, live page) and by the Foxglove channels of
 ``stereonav record``.
 """
@@ -192,6 +195,64 @@ def draw_arrow(img: np.ndarray, angle_deg: float, action: str) -> None:
     cv2.arrowedLine(img, start, end, colour, thick, cv2.LINE_AA, tipLength=0.25)
 
 
+SCAN_FREE = (60, 140, 60)            # BGR: seen free
+SCAN_UNKNOWN = (70, 70, 70)          # unknown (NaN)
+SCAN_CLEAR = (120, 120, 120)         # the ray up to an obstacle
+SCAN_HIT = (40, 40, 240)             # the obstacle
+
+
+def draw_scan(width: int, height: int, scan: Any) -> np.ndarray:
+    """A top-down panel of a scan (``angle_min_rad``, ``angle_increment_rad``,
+    ``range_max_m``, ``ranges_m``): x forward is up, positive angles (left) to the left."""
+    img = np.full((height, width, 3), 24, np.uint8)
+    ranges = np.asarray(scan.ranges_m, np.float64)
+    n = ranges.size
+    range_max = float(scan.range_max_m)
+    margin = max(8, height // 20)
+    origin = (width / 2.0, height - margin)
+    half_fov = max(abs(scan.angle_min_rad),
+                   abs(scan.angle_min_rad + (n - 1) * scan.angle_increment_rad), 1e-3)
+    # the fan fits the panel: up to range_max ahead, and sideways at its widest angle
+    side = max(math.sin(min(half_fov, math.pi / 2)), 1e-3)
+    px_per_m = min((height - 2 * margin) / range_max, (width / 2 - margin) / (range_max * side))
+    angles = scan.angle_min_rad + scan.angle_increment_rad * np.arange(n)
+    dx, dy = -np.sin(angles), -np.cos(angles)           # image x right, y down
+
+    def point(r: np.ndarray) -> np.ndarray:
+        return np.stack([origin[0] + r * px_per_m * dx, origin[1] + r * px_per_m * dy],
+                        axis=1).round().astype(np.int32)
+
+    far = point(np.full(n, range_max))
+    hit = np.isfinite(ranges)
+    ends = point(np.where(hit, ranges, range_max))
+    o = (round(origin[0]), round(origin[1]))
+    thick = 1 if n > width / 2 else 2
+    for i in range(n):
+        colour = SCAN_CLEAR if hit[i] else SCAN_FREE if ranges[i] > 0 else SCAN_UNKNOWN
+        cv2.line(img, o, (int(ends[i, 0]), int(ends[i, 1])), colour, thick)
+    for metre in range(1, int(range_max) + 1):          # range rings, every metre
+        radius = round(metre * px_per_m)
+        cv2.ellipse(img, o, (radius, radius), -90.0, -math.degrees(half_fov),
+                    math.degrees(half_fov), (110, 110, 110), 1, cv2.LINE_AA)
+        put_text(img, f"{metre} m", (o[0] + 4, o[1] - radius - 2), _scale(width) * 0.7,
+                 (170, 170, 170), background=None)
+    cv2.polylines(img, [far[[0, -1]].reshape(-1, 1, 2)], False, (90, 90, 90), 1)
+    dot = max(2, round(width / 160))
+    for x, y in ends[hit]:
+        cv2.circle(img, (int(x), int(y)), dot, SCAN_HIT, cv2.FILLED)
+    cv2.circle(img, o, dot + 2, (230, 230, 230), cv2.FILLED)
+    finite = ranges[hit]
+    label = (f"scan {n} rays  nearest {finite.min():.2f} m" if finite.size
+             else f"scan {n} rays  no obstacle")
+    put_text(img, label, (6, int(18 * _scale(width)) + 4), _scale(width), (255, 255, 255))
+    free = float(np.isposinf(ranges).mean()) * 100.0
+    unknown = float(np.isnan(ranges).mean()) * 100.0
+    put_text(img, f"free {free:.0f}%  unknown {unknown:.0f}%",
+             (6, int(40 * _scale(width)) + 6), _scale(width) * 0.85, (220, 220, 220),
+             background=None)
+    return img
+
+
 def _placeholder(width: int, height: int, text: str) -> np.ndarray:
     img = np.full((height, width, 3), 48, np.uint8)
     put_text(img, text, (width // 2, height // 2), _scale(width), (200, 200, 200),
@@ -217,6 +278,7 @@ def render_view(
     title: str = "",
     size: tuple[int, int] | None = None,
     min_width: int = 320,
+    scan: Any = None,
 ) -> np.ndarray:
     """The whole view of one frame as one BGR image.
 
@@ -225,7 +287,7 @@ def render_view(
     decision known). ``size`` = (width, height) of each panel when neither image is given.
     Panels take the disparity map's size (enlarged a whole number of times, pixels kept
     square and sharp, up to ``min_width`` for readable text); the left image is resized to
-    it if needed.
+    it if needed. ``scan``: a Scan, drawn from above in a third panel (none: two panels).
     """
     if disp is not None:
         height, width = np.asarray(disp).shape[:2]
@@ -264,9 +326,13 @@ def render_view(
 
     scale = _scale(width)
     bar_h = max(44, round(cv2.getTextSize("Ag", FONT, scale * 1.3, 2)[0][1] * 3.4))
-    canvas = np.zeros((height + bar_h, 2 * width, 3), np.uint8)
+    panels = 2 if scan is None else 3
+    canvas = np.zeros((height + bar_h, panels * width, 3), np.uint8)
     canvas[:height, :width] = left_panel
-    canvas[:height, width:] = disp_panel
+    canvas[:height, width:2 * width] = disp_panel
+    if scan is not None:
+        canvas[:height, 2 * width:] = draw_scan(width, height, scan)
+        cv2.line(canvas, (2 * width, 0), (2 * width, height - 1), (0, 0, 0), 1)
     canvas[height:] = (32, 32, 32)
     cv2.line(canvas, (width, 0), (width, height - 1), (0, 0, 0), 1)
 
@@ -289,7 +355,7 @@ def render_view(
                f"seq {_get(direction, 'seq', '?')}")
     put_text(canvas, details, (10, line2), scale, (220, 220, 220), background=None)
     # the move-backwards indicator as a bar, with the 0.65 threshold marked
-    bx0, bx1 = int(2 * width * 0.72), 2 * width - 12
+    bx0, bx1 = int(2 * width * 0.72), 2 * width - 12     # under the first two panels
     by0, by1 = height + int(bar_h * 0.22), height + int(bar_h * 0.5)
     cv2.rectangle(canvas, (bx0, by0), (bx1, by1), (90, 90, 90), 1)
     fill = bx0 + round((bx1 - bx0) * min(1.0, max(0.0, backward)))

@@ -121,6 +121,44 @@ def test_recorded_direction_is_matched_by_seq_else_computed(
     np.testing.assert_array_equal(calls[4]["disp"], _disp(4))
 
 
+def _scan(i: int) -> messages.Scan:
+    ranges = np.full(60, np.inf, np.float32)
+    ranges[20:40] = 1.0 + 0.1 * i               # an obstacle ahead, nearer each frame
+    ranges[:5] = np.nan
+    return messages.Scan("bot", i, T0 + i * PERIOD, -0.5, 1.0 / 59, 0.2, 3.0, ranges)
+
+
+def test_recorded_scans_are_drawn_in_a_third_panel(tmp_path: Path) -> None:
+    run = tmp_path / "run.mcap"
+    write_run(run, 4)
+    with Recorder(run.with_name("scans.mcap"), foxglove=False) as rec:
+        for i in range(4):
+            stamp = T0 + i * PERIOD
+            rec.write_message(images.disparity_from_array(_disp(i), robot="bot", seq=i,
+                                                            stamp_ns=stamp, max_disparity=64),
+                              log_time_ns=stamp + 2)
+            if i != 2:                                 # frame 2 has no scan
+                rec.write_message(_scan(i), log_time_ns=stamp + 4)
+    out = tmp_path / "frames"
+    assert view.main([str(run.with_name("scans.mcap")), "-o", f"{out}/"]) == 0
+    files = sorted(out.glob("*.png"))
+    assert len(files) == 4
+    first = cv2.imread(str(files[0]))
+    two_panels = render.render_view(None, _disp(0), 64, None)
+    assert first.shape[1] == 3 * two_panels.shape[1] // 2     # a third panel, same size
+    # the obstacle's red points, free green rays, unknown grey ones: all drawn
+    scan_part = first[:, 2 * (first.shape[1] // 3):]
+    assert ((scan_part[..., 2] > 200) & (scan_part[..., 1] < 80)).sum() > 20
+    assert (np.abs(scan_part.astype(int) - render.SCAN_FREE).sum(axis=2) < 10).sum() > 100
+    # a frame without its scan keeps the size, all unknown, and says so
+    third = cv2.imread(str(files[2]))
+    assert third.shape == first.shape
+    # a run without scans keeps two panels
+    plain = tmp_path / "plain"
+    assert view.main([str(run), "-o", f"{plain}/", "--limit", "1"]) == 0
+    assert cv2.imread(str(next(plain.glob("*.png")))).shape[1] == two_panels.shape[1]
+
+
 def test_bad_input(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     run = tmp_path / "run.mcap"
     write_run(run, 2)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import cv2
 import numpy as np
 import pytest
@@ -143,3 +145,21 @@ def test_small_maps_are_enlarged_whole_times_for_readable_text() -> None:
 def test_encode_jpeg() -> None:
     data = render.encode_jpeg(np.zeros((8, 8, 3), np.uint8))
     assert data[:2] == b"\xff\xd8"
+
+
+def test_the_scan_panel_puts_left_obstacles_left_and_unknown_apart() -> None:
+    ranges = np.full(61, np.inf, np.float32)
+    ranges[50:55] = 1.0               # +0.33 .. +0.4 rad: to the left, 1 m away
+    ranges[:10] = np.nan              # the rightmost rays unknown
+    scan = messages.Scan("r", 0, 1, -0.5, 1 / 60, 0.2, 2.0, ranges)
+    panel = render.draw_scan(320, 240, scan)
+    red = (panel[..., 2] > 200) & (panel[..., 1] < 80) & (panel[..., 0] < 80)
+    ys, xs = np.nonzero(red)
+    assert xs.size > 10 and xs.max() < 160, "left of the centre line"
+    # 1 m of 2 m above the camera's point (the panel's bottom centre)
+    assert 240 - 12 - ys.mean() == pytest.approx(0.5 * (240 - 24) * math.cos(0.36), rel=0.15)
+    grey = (np.abs(panel.astype(int) - render.SCAN_UNKNOWN).sum(axis=2) < 6)
+    assert np.nonzero(grey)[1].mean() > 160, "the unknown rays are on the right"
+    view = render.render_view(None, np.zeros((60, 80), np.uint8), 64, None, scan=scan)
+    assert view.shape[1] == 3 * render.render_view(None, np.zeros((60, 80), np.uint8), 64,
+                                                   None).shape[1] // 2
