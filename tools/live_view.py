@@ -4,9 +4,13 @@
 page (tools/web/) with the view ``stereonav view`` renders for recordings, updated at the
 frame rate, and a plot of the recent angle and move-backwards indicator. Endpoints: ``/``
 (page), ``/frame.jpg?after=N`` (the next rendered frame after id N, long-polled; headers
-``X-Frame-Id``, ``X-Seq``), ``/stream.mjpg`` (MJPEG for players without JavaScript),
+``X-Frame-Id``, ``X-Seq``, and ``X-Scan`` when scans are on the bus: the frame's scan in
+brief, as JSON), ``/stream.mjpg`` (MJPEG for players without JavaScript),
 ``/events`` (server-sent events: one ``direction`` event per decision), ``/state.json``
-(latest decision, recent history, counters). The server binds only to the address given.
+(latest decision, recent history, counters, the latest scan in brief). When a scan is on
+the bus (``stereonav/<robot>/scan``, as a planner publishes them) the view gains its third
+panel, the scan from above, and the page a line on it. The server binds only to the
+address given.
 
 Imported by :func:`stereonav.tools.view.main` only for ``--live``.
 """
@@ -36,6 +40,7 @@ from stereonav.common.errors import UsageError
 from stereonav.common.logic.process import run_until_signal
 from stereonav.common.media import render
 from stereonav.common.method import traversability
+from stereonav.common.perception.scan import describe
 from stereonav.common.wire import images, keys, messages
 
 log = logging.getLogger(__name__)
@@ -65,6 +70,9 @@ class LiveState:
         self.stop = threading.Event()
         self.pairs: OrderedDict[tuple[int, int], messages.Pair] = OrderedDict()
         self.directions: OrderedDict[tuple[int, int], messages.Direction] = OrderedDict()
+        self.scans: OrderedDict[tuple[int, int], messages.Scan] = OrderedDict()
+        self.last_scan: messages.Scan | None = None
+        self.frame_scan: dict[str, Any] | None = None
         self.disparity: messages.Disparity | None = None
         self.disparity_at = 0.0
         self.pair_only: messages.Pair | None = None
@@ -75,7 +83,7 @@ class LiveState:
         self.frame_jpeg: bytes | None = None
         self.frame_id = 0
         self.frame_seq: int | None = None
-        self.received = {kind: 0 for kind in ("pair", "disparity", "direction")}
+        self.received = {kind: 0 for kind in ("pair", "disparity", "direction", "scan")}
         self.rejected: dict[str, int] = {}
         self.started = time.monotonic()
 
@@ -130,29 +138,54 @@ class LiveState:
             self.direction_count += 1
             self.cond.notify_all()
 
+    def on_scan(self, payload: Any) -> None:
+        try:
+            scan = messages.decode_scan(payload)
+        except messages.MessageError as exc:
+            self._reject("scan", exc)
+            return
+        with self.cond:
+            self.received["scan"] += 1
+            self.scans[(scan.seq, scan.stamp_ns)] = scan
+            while len(self.scans) > 64:
+                self.scans.popitem(last=False)
+            self.last_scan = scan
+            self.cond.notify_all()
+
     # ------------------------------------------------------------------------ rendering
+    def _scan_for(self, key: tuple[int, int]) -> messages.Scan | None:
+        """The scan of frame ``key``; once scans are on the bus, an all-unknown one for a
+        frame without its own (the view keeps its three panels); None before any."""
+        scan = self.scans.get(key)
+        if scan is None and self.last_scan is not None:
+            return render.unknown_scan_like(self.last_scan)      # type: ignore[no-any-return]
+        return scan
+
     def _next_job(self) -> tuple[messages.Pair | None, messages.Disparity | None,
-                                 messages.Direction | None] | None:
+                                 messages.Direction | None, messages.Scan | None] | None:
         """Under the lock: what to render now, or None (nothing new or not yet ready)."""
         now = time.monotonic()
         disp = self.disparity
         if disp is not None:
             key = (disp.seq, disp.stamp_ns)
             direction = self.directions.get(key)
-            if direction is None and now - self.disparity_at < self.decision_wait_s:
+            waiting = direction is None or (self.last_scan is not None
+                                            and key not in self.scans)
+            if waiting and now - self.disparity_at < self.decision_wait_s:
                 return None
             self.disparity = None
             self.pair_only = None
-            return self.pairs.get(key), disp, direction
+            return self.pairs.get(key), disp, direction, self._scan_for(key)
         alone = self.pairs_alone_since
         if (self.pair_only is not None and alone is not None and now - alone > 1.0
                 and now - self.last_disparity_at > 1.0):
             pair, self.pair_only = self.pair_only, None       # no disparity service running
-            return pair, None, self.directions.get((pair.seq, pair.stamp_ns))
+            key = (pair.seq, pair.stamp_ns)
+            return pair, None, self.directions.get(key), self._scan_for(key)
         return None
 
-    def render_once(self, job: tuple[Any, Any, Any]) -> None:
-        pair, disp, direction = job
+    def render_once(self, job: tuple[Any, Any, Any, Any]) -> None:
+        pair, disp, direction, scan = job
         left = None
         if pair is not None:
             try:
@@ -163,12 +196,14 @@ class LiveState:
         max_d = disp.max_disparity if disp is not None else 64
         seq = disp.seq if disp is not None else (pair.seq if pair is not None else None)
         image = render.render_view(left, disp_arr, max_d, direction, border=self.border,
-                                   title=f"{self.robot}  seq {seq}")
+                                   title=f"{self.robot}  seq {seq}", scan=scan)
         jpeg = render.encode_jpeg(image, self.jpeg_quality)
+        brief = None if scan is None else describe(scan)
         with self.cond:
             self.frame_jpeg = jpeg
             self.frame_id += 1
             self.frame_seq = seq
+            self.frame_scan = brief
             self.cond.notify_all()
 
     def render_loop(self) -> None:
@@ -194,6 +229,11 @@ class LiveState:
                 self.cond.wait(min(left, 0.25))
             return self.frame_id, self.frame_seq, self.frame_jpeg
 
+    def frame_scan_brief(self) -> dict[str, Any] | None:
+        """The scan of the latest rendered frame in brief (None: no scans on the bus)."""
+        with self.cond:
+            return None if self.frame_scan is None else dict(self.frame_scan)
+
     def wait_directions(self, after: int, timeout: float) -> tuple[int, list[dict[str, Any]]]:
         """(count, decisions after the ``after``-th) waiting up to ``timeout`` for one."""
         deadline = time.monotonic() + timeout
@@ -218,6 +258,7 @@ class LiveState:
                 "history": list(self.history)[-200:],
                 "received": dict(self.received),
                 "rejected": dict(self.rejected),
+                "scan": None if self.last_scan is None else describe(self.last_scan),
                 "uptime_s": round(time.monotonic() - self.started, 1),
             }
 
@@ -292,8 +333,11 @@ class ViewHandler(BaseHTTPRequestHandler):
             self.send_header("Content-Length", "0")
             self.end_headers()
             return
-        self._send(200, jpeg, "image/jpeg",
-                   {"X-Frame-Id": str(frame_id), "X-Seq": "" if seq is None else str(seq)})
+        headers = {"X-Frame-Id": str(frame_id), "X-Seq": "" if seq is None else str(seq)}
+        brief = self.state.frame_scan_brief()
+        if brief is not None:
+            headers["X-Scan"] = json.dumps(brief, separators=(",", ":"))
+        self._send(200, jpeg, "image/jpeg", headers)
 
     def _stream_headers(self, ctype: str) -> None:
         self.send_response(200)
@@ -389,6 +433,8 @@ def serve_live(robot: str, host: str, port: int, *, border: int,
                                        lambda s: state.on_disparity(s.payload.to_bytes())),
             session.declare_subscriber(keys.direction_key(robot),
                                        lambda s: state.on_direction(s.payload.to_bytes())),
+            session.declare_subscriber(keys.scan_key(robot),
+                                       lambda s: state.on_scan(s.payload.to_bytes())),
         ]
         for t in threads:
             t.start()

@@ -15,7 +15,6 @@ in the browser: tools/live_view.py (the HTTP server and its endpoints).
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import logging
 import sys
 from collections import OrderedDict
@@ -117,10 +116,7 @@ def iter_views(run: Recording, robot: str, *, border: int = traversability.DEFAU
 def _no_scan(scans: dict[tuple[int, int], messages.Scan]) -> Any:
     """None for a run without scans (two panels); for a frame without its scan in a run
     with scans, an all-unknown scan like the run's others (the video keeps its size)."""
-    if not scans:
-        return None
-    like = next(iter(scans.values()))
-    return dataclasses.replace(like, ranges_m=np.full(like.ranges_m.size, np.nan, np.float32))
+    return render.unknown_scan_like(next(iter(scans.values()))) if scans else None
 
 
 def estimate_fps(run: Recording, robot: str) -> float:

@@ -253,6 +253,15 @@ def draw_scan(width: int, height: int, scan: Any) -> np.ndarray:
     return img
 
 
+def unknown_scan_like(scan: Any) -> Any:
+    """A copy of ``scan`` with every ray unknown (NaN): drawn for a frame whose scan is
+    missing, so a run with scans keeps its three panels."""
+    import dataclasses
+
+    return dataclasses.replace(scan, ranges_m=np.full(np.asarray(scan.ranges_m).size,
+                                                      np.nan, np.float32))
+
+
 def _placeholder(width: int, height: int, text: str) -> np.ndarray:
     img = np.full((height, width, 3), 48, np.uint8)
     put_text(img, text, (width // 2, height // 2), _scale(width), (200, 200, 200),

@@ -97,7 +97,8 @@ def test_frame_long_poll_state_and_static_files(live: tuple[live_view.LiveState,
     assert 0.2 < time.monotonic() - t < 3
     with urllib.request.urlopen(f"{base}/state.json") as r:
         st = json.load(r)
-    assert st["received"] == {"pair": 2, "disparity": 2, "direction": 2}
+    assert st["received"] == {"pair": 2, "disparity": 2, "direction": 2, "scan": 0}
+    assert st["scan"] is None
     assert st["direction"]["seq"] == 1 and st["direction"]["action"] == "left"
     assert [d["seq"] for d in st["history"]] == [0, 1]
     for path, ctype in (("/", "text/html"), ("/view.js", "text/javascript"),
@@ -132,6 +133,45 @@ def test_events_and_mjpeg_streams(live: tuple[live_view.LiveState, str]) -> None
     jpeg = mjpeg.read(length)
     assert cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR) is not None
     mjpeg.close()
+
+
+def scan_payload(i: int, stamp_ns: int, robot: str = "robot") -> bytes:
+    ranges = np.full(40, np.inf, np.float32)
+    ranges[25:30] = 1.2                         # left of centre
+    ranges[:3] = np.nan
+    return messages.encode_scan(messages.Scan(robot, i, stamp_ns, -0.5, 1 / 39, 0.2, 3.0,
+                                              ranges))
+
+
+def test_scans_add_a_panel_and_a_brief_to_each_frame(
+        live: tuple[live_view.LiveState, str]) -> None:
+    state, base = live
+    pair, disp, direction = frame_payloads(0)
+    stamp = messages.decode_pair(pair).stamp_ns
+    state.on_scan(scan_payload(0, stamp))           # a planner's scan, before the map
+    state.on_pair(pair)
+    state.on_disparity(disp)
+    state.on_direction(direction)
+    with urllib.request.urlopen(f"{base}/frame.jpg?after=0&timeout=5") as r:
+        brief = json.loads(r.headers["X-Scan"])
+        img = cv2.imdecode(np.frombuffer(r.read(), np.uint8), cv2.IMREAD_COLOR)
+    assert img.shape[1] == 3 * 2 * W                        # image, map, scan
+    assert brief["rays"] == 40 and brief["nearest_m"] == pytest.approx(1.2)
+    assert brief["nearest_deg"] > 0 and brief["unknown_pct"] == pytest.approx(7.5)
+    # a later frame whose scan never comes keeps three panels, all unknown
+    pair, disp, direction = frame_payloads(1)
+    state.on_pair(pair)
+    state.on_disparity(disp)
+    state.on_direction(direction)
+    with urllib.request.urlopen(f"{base}/frame.jpg?after=1&timeout=5") as r:
+        assert json.loads(r.headers["X-Scan"])["unknown_pct"] == 100.0
+        img = cv2.imdecode(np.frombuffer(r.read(), np.uint8), cv2.IMREAD_COLOR)
+    assert img.shape[1] == 3 * 2 * W
+    with urllib.request.urlopen(f"{base}/state.json") as r:
+        st = json.load(r)
+    assert st["received"]["scan"] == 1 and st["scan"]["nearest_m"] == pytest.approx(1.2)
+    state.on_scan(b"\x91\x01")                                # not a map: counted
+    assert state.rejected == {"not_a_map": 1}
 
 
 def test_bad_payloads_are_counted_not_fatal(live: tuple[live_view.LiveState, str]) -> None:

@@ -38,6 +38,7 @@ async function pumpFrames() {
         document.body.dataset.frames = String(frames);
         $("frames").textContent = String(frames);
         $("seq").textContent = r.headers.get("X-Seq") || "–";
+        showScan(r.headers.get("X-Scan"));
         const now = performance.now();
         frameTimes.push(now);
         while (frameTimes.length > 1 && now - frameTimes[0] > 3000) frameTimes.shift();
@@ -61,6 +62,21 @@ async function pumpFrames() {
       await sleep(1000);
     }
   }
+}
+
+// -------------------------------------------------------------------- scan
+// shown only once a scan is on the bus (the frame then carries X-Scan: its scan in brief)
+function showScan(header) {
+  if (!header) return;
+  let s;
+  try { s = JSON.parse(header); } catch (err) { return; }
+  $("scan").hidden = false;
+  document.body.dataset.scan = "1";
+  $("scan-nearest").textContent = s.nearest_m === undefined ? "none within range"
+    : `${s.nearest_m.toFixed(2)} m at ${(s.nearest_deg >= 0 ? "+" : "")}` +
+      `${s.nearest_deg.toFixed(1)} deg (${s.nearest_deg >= 0 ? "left" : "right"})`;
+  $("scan-shares").textContent = `${s.free_pct.toFixed(0)} % / ${s.unknown_pct.toFixed(0)} %` +
+    ` of ${s.rays}`;
 }
 
 // --------------------------------------------------------------- decisions
