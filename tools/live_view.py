@@ -158,7 +158,7 @@ class LiveState:
         frame without its own (the view keeps its three panels); None before any."""
         scan = self.scans.get(key)
         if scan is None and self.last_scan is not None:
-            return render.unknown_scan_like(self.last_scan)    
+            return render.unknown_scan_like(self.last_scan)
         return scan
 
     def _next_job(self) -> tuple[messages.Pair | None, messages.Disparity | None,
