@@ -29,15 +29,16 @@ from stereonav.common.bus.config import (
     zenoh_config,
     zenoh_encoding,
 )
-from stereonav.common.bus.ros2 import Ros2StereoSource, add_ros2_source_arguments, is_ros2_spec
 from stereonav.common.bus.session import run_session, undeclare_all, wait_for_subscriber
 from stereonav.common.bus.shm import ShmPayloads
 from stereonav.common.bus.status import declare_alive, declare_status
 from stereonav.common.errors import UsageError
 from stereonav.common.logic.counters import Counters
-from stereonav.common.logic.pacing import ProgressBar, RatePacer, StampPacer, parse_rate
-from stereonav.common.logic.process import parse_size, run_main, setup_logging
+from stereonav.common.logic.pacing import RatePacer, StampPacer, parse_rate
 from stereonav.common.media.options import add_source_arguments, check_source_globs
+from stereonav.common.ros2.node import Ros2StereoSource, add_ros2_source_arguments, is_ros2_spec
+from stereonav.common.runtime.process import parse_size, run_main, setup_logging
+from stereonav.common.runtime.progress import ProgressBar
 from stereonav.common.wire import images, keys, messages
 from stereonav.common.wire.messages import Camera, MessageError
 
@@ -119,7 +120,7 @@ def congestion_control(source: Any) -> zenoh.CongestionControl:
 def mounting(args: argparse.Namespace) -> dict[str, float]:
     """The rig's mounting for the camera block: the --calibration file's fields, each
     overridden by its flag (CalibrationError, a one-line usage error, if out of bounds)."""
-    from stereonav.common.media.calibration import check_mounting, read_mounting
+    from stereonav.common.calibration.calibrate import check_mounting, read_mounting
 
     values: dict[str, float] = read_mounting(args.calibration) if args.calibration else {}
     flags = {name: getattr(args, name) for name in MOUNTING_FLAGS}
@@ -155,7 +156,7 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
                                      else "block")}
     checker = None
     if args.check_rectification is not None:
-        from stereonav.common.media.rectification import PeriodicCheck
+        from stereonav.common.calibration.drift import PeriodicCheck
 
         checker = PeriodicCheck(args.check_rectification)
     status = declare_status(session, keys.status_key(robot, SERVICE), counters, params,
