@@ -48,12 +48,15 @@ def scan(d: np.ndarray, band: np.ndarray, unknown: np.ndarray, use_unknown: bool
          up: np.ndarray, reach: np.ndarray, ray: np.ndarray, depth: np.ndarray,
          depth_far: np.ndarray, height_m: float, min_h: float, max_h: float,
          range_min: float, range_max: float, free_reach: float, support: int,
-         bins: int, focal_baseline: float) -> np.ndarray:  # pragma: no cover - compiled
-    """float32 ranges per ray: the cluster mean of the ``support``-th nearest obstacle,
-    +inf with ``support`` free points, else NaN."""
+         free_support: int, bins: int, focal_baseline: float, dominance: int
+         ) -> np.ndarray:  # pragma: no cover - compiled
+    """float32 ranges per ray: the cluster mean of the ``support``-th nearest obstacle;
+    +inf with ``free_support`` free points and ``dominance`` times more free points than
+    obstacle and below-ground ones (mismatches); else NaN."""
     rows, cols = d.shape
     nearest = np.full((bins, support), np.inf, np.float32)
     free = np.zeros(bins, np.int32)
+    obstacles = np.zeros(bins, np.int32)
     for y in range(rows):
         u = up[y]
         for x in range(cols):
@@ -66,6 +69,7 @@ def scan(d: np.ndarray, band: np.ndarray, unknown: np.ndarray, use_unknown: bool
             r = z * reach[y, x]
             above = height_m + depth_far[dv] * u > min_h
             if above and h <= max_h and range_min <= r <= range_max:
+                obstacles[b] += 1
                 row = nearest[b]
                 if r < row[support - 1]:
                     i = support - 1
@@ -73,7 +77,9 @@ def scan(d: np.ndarray, band: np.ndarray, unknown: np.ndarray, use_unknown: bool
                         row[i] = row[i - 1]
                         i -= 1
                     row[i] = r
-            elif h >= -min_h and (not above or r > range_max) and r >= free_reach:
+            elif h < -min_h:
+                obstacles[b] += 1       # below the ground: a mismatch, counted against free
+            elif (not above or r > range_max) and r >= free_reach:
                 free[b] += 1
     out = np.empty(bins, np.float32)
     kth = np.empty(bins, np.float32)
@@ -82,7 +88,7 @@ def scan(d: np.ndarray, band: np.ndarray, unknown: np.ndarray, use_unknown: bool
         kth[b] = nearest[b, support - 1]
         # one pixel of disparity farther than the k-th nearest
         upper[b] = kth[b] * (1.0 + kth[b] / focal_baseline)
-        if free[b] >= support:
+        if free[b] >= free_support and free[b] >= dominance * obstacles[b]:
             out[b] = np.inf
         else:
             out[b] = np.nan

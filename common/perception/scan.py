@@ -18,10 +18,13 @@ a depth image, with the ground taken out and unknown kept apart from free:
    up to one pixel of disparity farther (integer disparities make the nearest alone up to
    half a pixel short wherever the true disparity varies along the ray).
 4. A ray with no supported obstacle is ``+inf`` (REP 117: nothing within ``range_max_m``)
-   only when at least ``min_support`` confident points show free space reaching
-   ``free_reach_m`` or farther: the ground seen within the margin, or anything beyond
-   ``range_max_m``. Otherwise it is **NaN**: unknown, not free. A blank map, an untextured
-   wall (the method matches nothing there) or a map of unmatched pixels is all NaN.
+   only when at least ``min_free_support`` confident points show free space reaching
+   ``free_reach_m`` or farther (the ground seen within the margin, or anything beyond
+   ``range_max_m``), and :data:`FREE_DOMINANCE` times more than the ray's stray obstacle
+   points and points below the ground (which only mismatches give). Otherwise it is
+   **NaN**: unknown, not free. A blank map or an untextured wall (the method matches
+   nothing there: disparity 0; with sensor noise, at random) is NaN or blocked, never
+   free.
 
 Rays are uniform in angle between the bearings of the outermost columns at the principal
 point's row (index 0 = ``angle_min_rad`` = the rightmost ray); by default there are as
@@ -60,6 +63,10 @@ log = logging.getLogger(__name__)
 
 #: relative width of the range cells (0.4 %: the scan's quantisation, +-0.2 %)
 RANGE_STEP = 0.004
+#: a ray is free only with this many times more free points than (unsupported) obstacle
+#: points and points below the ground: where the stereo matches at random (a blank wall
+#: with sensor noise) all kinds turn up, and that is unknown, not free
+FREE_DOMINANCE = 4
 
 
 @dataclass(frozen=True)
@@ -70,7 +77,8 @@ class ScanParams:
     ``max_height_m``: higher points are overhead, not obstacles (a robot passes under).
     ``range_min_m``, ``range_max_m``: horizontal ranges outside are not obstacles (as a
     LaserScan's limits). ``min_support``: obstacle pixels a ray needs (its range is the
-    ``min_support``-th nearest), and free pixels it needs to be ``+inf``.
+    ``min_support``-th nearest). ``min_free_support``: free pixels a ray needs to be
+    ``+inf`` (default twice ``min_support``).
     ``free_reach_m``: how far free evidence must reach for ``+inf`` (default three quarters
     of ``range_max_m``). ``bins``: number of rays (None: one per image column at the
     centre). ``left_right_tolerance_px``: the left-right check's tolerance when a scan is
@@ -85,6 +93,7 @@ class ScanParams:
     range_min_m: float = 0.2
     range_max_m: float = 3.0
     min_support: int = 6
+    min_free_support: int | None = None
     free_reach_m: float | None = None
     bins: int | None = None
     left_right_tolerance_px: int = 1
@@ -104,6 +113,11 @@ class ScanParams:
         if not 0.0 < self.range_min_m < self.range_max_m <= messages.MAX_RANGE_M:
             raise ScanError(f"need 0 < range_min_m < range_max_m <= {messages.MAX_RANGE_M:g}, "
                             f"got {self.range_min_m} and {self.range_max_m}")
+        if self.min_free_support is not None and (
+                isinstance(self.min_free_support, bool)
+                or not isinstance(self.min_free_support, int) or self.min_free_support < 1):
+            raise ScanError(f"min_free_support must be None or an integer >= 1, got "
+                            f"{self.min_free_support!r}")
         for name, lo in (("min_support", 1), ("left_right_tolerance_px", 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < lo:
@@ -121,6 +135,13 @@ class ScanParams:
                 reach, bool) and self.range_min_m <= reach <= self.range_max_m):
             raise ScanError(f"free_reach_m must be within range_min_m .. range_max_m, got "
                             f"{reach!r}")
+
+    @property
+    def free_support(self) -> int:
+        """``min_free_support``, or its default: twice ``min_support`` (a ray wrongly free
+        is worse than one wrongly blocked)."""
+        return 2 * self.min_support if self.min_free_support is None \
+            else self.min_free_support
 
     @property
     def reach_m(self) -> float:
@@ -292,9 +313,11 @@ def _ranges_numpy(d: np.ndarray, geo: _Geometry, depth_of: np.ndarray,
         & (r >= np.float32(params.reach_m))
     n, k = geo.bins, params.min_support
     free_count = np.bincount(geo.ray[free], minlength=n)
-    ranges = np.where(free_count >= k, np.float32(np.inf), np.float32(np.nan)).astype(
-        np.float32)
     obstacle_rays = geo.ray[obstacle]
+    against = np.bincount(obstacle_rays, minlength=n) + np.bincount(
+        geo.ray[valid & (h < -lo)], minlength=n)          # obstacles, points below the ground
+    seen_free = (free_count >= params.free_support) & (free_count >= FREE_DOMINANCE * against)
+    ranges = np.where(seen_free, np.float32(np.inf), np.float32(np.nan)).astype(np.float32)
     if obstacle_rays.size >= k:
         log_step = math.log1p(RANGE_STEP)
         cells = math.ceil(math.log(params.range_max_m / params.range_min_m) / log_step) + 1
@@ -360,7 +383,8 @@ def scan_from_disparity(disparity: np.ndarray, camera: messages.Camera | None,
                               geo.up[:, 0], geo.reach, geo.ray, depth_of, depth_far,
                               height_m, params.min_height_m, params.max_height_m,
                               params.range_min_m, params.range_max_m, params.reach_m,
-                              params.min_support, geo.bins, focal * baseline)
+                              params.min_support, params.free_support, geo.bins,
+                              focal * baseline, FREE_DOMINANCE)
     else:
         ranges = _ranges_numpy(d, geo, depth_of, depth_far, height_m, focal * baseline,
                                params, unknown)

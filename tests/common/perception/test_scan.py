@@ -105,6 +105,28 @@ def test_a_blank_map_is_unknown_not_free():
     assert np.isnan(scan_from_pair(blank, blank, disparity, camera).ranges_m).all()
 
 
+def test_an_untextured_wall_with_sensor_noise_is_never_free():
+    """The method matches a blank, noisy wall at random: some pixels far, some near, some
+    below the ground. Blocked or unknown, never seen free (with or without the left-right
+    check)."""
+    world = World(Arena(-20.0, 1.5, -20.0, 20.0), (), RobotStart(0.0, 0.0, 0.0),
+                  CameraRig(noise_std=2.0), seed=3)
+    frame = render(world)
+    rng = np.random.default_rng(1)
+    views = []
+    for image, exact in ((frame.left, frame.disparity), (frame.right, frame.right_disparity)):
+        wall = np.abs(exact - 277.0 * 0.12 / 1.5) < 3.0         # the wall, in this view
+        flat = image.astype(np.float64)
+        flat[wall] = 150.0 + rng.normal(0.0, 2.0, int(wall.sum()))
+        views.append(np.clip(flat, 0, 255).astype(np.uint8))
+    left, right = views
+    disparity = compute_disparity(left, right, StereoParams())
+    camera = camera_block(world)
+    for scan in (scan_from_disparity(disparity, camera),
+                 scan_from_pair(left, right, disparity, camera)):
+        assert not np.isposinf(scan.ranges_m).any(), describe(scan)
+
+
 def test_a_box_off_to_the_left_lands_at_positive_angles():
     box = Box(2.0, 0.6, 0.4, 0.4, 0.5)      # near face x = 1.8 m, y = 0.4 .. 0.8 m (left)
     left, right, disparity, camera = _seen(None, (box,))
