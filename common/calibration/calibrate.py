@@ -442,3 +442,4 @@ def write_calibration(path: str | Path, calib: Calibration,
             fs.write(key, number)
     finally:
         fs.release()
+

@@ -30,8 +30,20 @@ from stereonav.common.ros2 import rmw_zenoh as rz
 from stereonav.common.ros2.errors import CdrError, Ros2UsageError
 from stereonav.common.ros2.sync import LEFT, RIGHT, StereoSync, is_ros2_spec, parse_source_spec
 
-__all__ = ["BRIDGE", "MODES", "RMW_ZENOH", "Ros2Publisher", "Ros2StereoSource",
-           "add_ros2_source_arguments", "is_ros2_spec"]
+__all__ = [
+    "BRIDGE",
+    "MODES",
+    "RMW_ZENOH",
+    "Ros2Node",
+    "Ros2Publisher",
+    "Ros2StereoSource",
+    "Ros2Subscription",
+    "add_ros2_output_arguments",
+    "add_ros2_source_arguments",
+    "check_ros2_output_arguments",
+    "is_ros2_spec",
+    "open_ros2_node",
+]
 
 log = logging.getLogger(__name__)
 
@@ -39,6 +51,8 @@ RMW_ZENOH, BRIDGE = "rmw-zenoh", "bridge"
 MODES = (RMW_ZENOH, BRIDGE)
 #: entity ids of our node's entities (the node is 0); any distinct numbers serve
 PUBLISHER_ID = 1
+#: sample-miss heartbeat of a reliable transient-local publisher (seconds)
+HEARTBEAT_S = 1.0
 SUBSCRIPTION_IDS = {f"{LEFT}/image": 11, f"{RIGHT}/image": 12, f"{LEFT}/info": 13,
                     f"{RIGHT}/info": 14}
 
@@ -53,13 +67,21 @@ class Ros2Publisher:
     declaring the node (``NN``) and publisher (``MP``) liveliness tokens, so that
     ``ros2 topic list`` / ``ros2 topic info`` show it. ``bridge``: plain CDR on
     ``<namespace>/<topic>`` for zenoh-bridge-ros2dds (which announces it to ROS itself).
+
+    Several publishers of one node: pass the :class:`Ros2Node`'s ``node`` and a distinct
+    ``entity_id`` (the node's token is then the node's to declare, not the publisher's).
+    A ``transient_local`` QoS (``/tf_static``) is declared as rmw_zenoh declares it: a
+    zenoh-ext advanced publisher with a cache of ``depth`` samples and publisher detection
+    (and sample-miss heartbeats when reliable), so a subscriber joining later gets the
+    last samples from the cache.
     """
 
     def __init__(self, session: Session, rtype: cdr.RosType, *, mode: str = RMW_ZENOH,
                  topic: str = "cmd_vel", domain: int = 0, namespace: str = "/",
                  node_name: str = "stereonav_drive", qos: rz.Qos | None = None,
                  attachment_format: str = rz.POSITIONAL,
-                 clock: Callable[[], int] = time.time_ns) -> None:
+                 clock: Callable[[], int] = time.time_ns, node: rz.Node | None = None,
+                 entity_id: int = PUBLISHER_ID) -> None:
         if mode not in MODES:
             raise Ros2UsageError(f"ROS 2 mode must be one of {', '.join(MODES)}, got {mode!r}")
         if attachment_format not in rz.ATTACHMENT_FORMATS:
@@ -76,15 +98,19 @@ class Ros2Publisher:
             self.key = rz.bridge_key(topic, namespace)
             self.gid = b""
         else:
-            self.node = rz.Node(domain, session_id(session), node_name, namespace)
+            own_node = node is None
+            self.node = node or rz.Node(domain, session_id(session), node_name, namespace)
             self.topic = self.node.topic(topic)
-            self.key = rz.data_key(domain, self.topic, rtype.dds_name, rtype.type_hash)
-            pub_token = rz.entity_token(self.node, PUBLISHER_ID, rz.PUBLISHER, topic,
+            self.key = rz.data_key(self.node.domain, self.topic, rtype.dds_name,
+                                   rtype.type_hash)
+            pub_token = rz.entity_token(self.node, entity_id, rz.PUBLISHER, topic,
                                         rtype.dds_name, rtype.type_hash, self.qos)
-            self.tokens = [self.node.token(), pub_token]
+            self.tokens = [self.node.token(), pub_token] if own_node else [pub_token]
             self.gid = rz.gid_of(pub_token)
+        cache = self.qos.depth if self.qos.transient_local and mode == RMW_ZENOH else None
         self._pub = Publisher(session, self.key, express=True, drop=True,
-                              reliable=self.qos.reliability != "best_effort")
+                              reliable=self.qos.reliability != "best_effort",
+                              cache_depth=cache, heartbeat_s=HEARTBEAT_S)
         self._owned.append(self._pub)
         for token in self.tokens:
             self._owned.append(declare_token(session, token))
@@ -102,12 +128,164 @@ class Ros2Publisher:
     def describe(self) -> dict[str, Any]:
         return {"mode": self.mode, "topic": self.topic, "type": self.rtype.ros_name,
                 "key": self.key, "qos": self.qos.keyexpr(), "tokens": list(self.tokens),
+                "gid": self.gid.hex() or None,
                 "attachment": self.attachment_format if self.mode == RMW_ZENOH else None,
                 "published": self.seq}
 
     def close(self) -> None:
         undeclare_all(*reversed(self._owned))
         self._owned.clear()
+
+
+class Ros2Node:
+    """One ROS 2 node over rmw_zenoh with several publishers: the node's ``NN`` token once,
+    each publisher its own entity id (1, 2, ...), ``MP`` token and GID. Close it (or use it
+    in a ``with`` block) to undeclare everything."""
+
+    def __init__(self, session: Session, node_name: str, *, mode: str = RMW_ZENOH,
+                 domain: int = 0, namespace: str = "/",
+                 attachment_format: str = rz.POSITIONAL) -> None:
+        if mode not in MODES:
+            raise Ros2UsageError(f"ROS 2 mode must be one of {', '.join(MODES)}, got {mode!r}")
+        self.session, self.mode, self.namespace = session, mode, namespace
+        self.node = rz.Node(domain, session_id(session), node_name, namespace)
+        self.attachment_format = attachment_format
+        self.publishers: list[Ros2Publisher] = []
+        self.subscriptions: list[Ros2Subscription] = []
+        self._entities = 0              # the node is entity 0, its publishers 1, 2, ...
+        self._token = declare_token(session, self.node.token()) if mode == RMW_ZENOH else None
+
+    def publisher(self, rtype: cdr.RosType, topic: str, qos: rz.Qos | None = None
+                  ) -> Ros2Publisher:
+        pub = Ros2Publisher(self.session, rtype, mode=self.mode, topic=topic, qos=qos,
+                            namespace=self.namespace, node=self.node,
+                            entity_id=self._next_entity_id(),
+                            attachment_format=self.attachment_format)
+        self.publishers.append(pub)
+        return pub
+
+    def _next_entity_id(self) -> int:
+        self._entities += 1
+        return self._entities
+
+    def subscription(self, rtype: cdr.RosType, topic: str, decode: Callable[[bytes], Any],
+                     on_value: Callable[[Any], None], *, counters: Counters | None = None,
+                     qos: rz.Qos | None = None,
+                     max_payload: int = 1 << 20) -> Ros2Subscription:
+        """Subscribe to a ROS 2 topic (any type hash: Humble says TypeHashNotSupported) and
+        announce it with an ``MS`` token; ``decode`` (a CdrError for a bad payload, counted
+        by reason and logged at most once a second) turns each payload into what
+        ``on_value`` gets. Bridge mode: the plain key zenoh-bridge-ros2dds routes to."""
+        sub = Ros2Subscription(self, rtype, topic, decode, on_value, counters=counters,
+                               qos=qos or rz.Qos("best_effort", 1),
+                               entity_id=self._next_entity_id(),
+                               max_payload=max_payload)
+        self.subscriptions.append(sub)
+        return sub
+
+    def describe(self) -> dict[str, Any]:
+        return {"node": self.node.token() if self.mode == RMW_ZENOH else None,
+                "publishers": [p.describe() for p in self.publishers],
+                "subscriptions": [s.describe() for s in self.subscriptions]}
+
+    def close(self) -> None:
+        undeclare_all(*reversed(self.subscriptions), *reversed(self.publishers), self._token)
+        self.publishers.clear()
+        self.subscriptions.clear()
+
+    def __enter__(self) -> Ros2Node:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class Ros2Subscription:
+    """One ROS 2 topic in, decoded and validated (see :meth:`Ros2Node.subscription`)."""
+
+    def __init__(self, node: Ros2Node, rtype: cdr.RosType, topic: str,
+                 decode: Callable[[bytes], Any], on_value: Callable[[Any], None], *,
+                 counters: Counters | None, qos: rz.Qos, entity_id: int,
+                 max_payload: int) -> None:
+        self.rtype, self.decode, self.on_value = rtype, decode, on_value
+        self.counters, self.max_payload = counters, max_payload
+        self.received = 0
+        self.rejected = 0
+        self._rejects = RateLimitedLog(log)
+        self._owned: list[Any] = []
+        session = node.session
+        if node.mode == BRIDGE:
+            self.topic = rz.qualified_topic(topic, node.namespace)
+            self.key = rz.bridge_key(topic, node.namespace)
+        else:
+            self.topic = node.node.topic(topic)
+            self.key = rz.data_key_any_hash(node.node.domain, self.topic, rtype.dds_name)
+            token = rz.entity_token(node.node, entity_id, rz.SUBSCRIPTION, topic,
+                                    rtype.dds_name, rtype.type_hash, qos)
+            self._owned.append(declare_token(session, token))
+        self._owned.insert(0, declare_subscriber(session, self.key, self._on_sample))
+
+    def _on_sample(self, key: str, payload: bytes) -> None:
+        try:
+            if len(payload) > self.max_payload:
+                raise CdrError("too_large", f"{self.rtype.ros_name} payload of "
+                                            f"{len(payload)} bytes exceeds {self.max_payload}")
+            value = self.decode(payload)
+        except CdrError as exc:
+            self.rejected += 1
+            if self.counters is not None:
+                self.counters.on_rejected(exc.reason, f"{self.topic}: {exc}")
+            self._rejects.warning(exc.reason, "rejected %s on %s: %s", self.rtype.ros_name,
+                                  self.topic, exc)
+            return
+        self.received += 1
+        self.on_value(value)
+
+    def describe(self) -> dict[str, Any]:
+        return {"topic": self.topic, "type": self.rtype.ros_name, "key": self.key,
+                "received": self.received, "rejected": self.rejected}
+
+    def close(self) -> None:
+        undeclare_all(*reversed(self._owned))
+        self._owned.clear()
+
+
+def add_ros2_output_arguments(parser: argparse.ArgumentParser, node_name: str,
+                              topics: dict[str, tuple[str, str]]) -> None:
+    """The flags of a service's ROS 2 outputs: ``--ros2 rmw-zenoh|bridge``, ``--domain``,
+    ``--namespace``, ``--node-name``, ``--attachment`` and one ``--<what>-topic`` per entry
+    of ``topics`` (flag -> (default topic, what it carries))."""
+    group = parser.add_argument_group("ROS 2 output (docs/ros2.md)")
+    group.add_argument("--ros2", choices=MODES, default=None,
+                       help="also publish ROS 2 messages: rmw-zenoh (ROS 2 nodes with "
+                            "rmw_zenoh on this Zenoh network) or bridge (zenoh-bridge-ros2dds)")
+    for flag, (default, what) in topics.items():
+        group.add_argument(flag, default=default, metavar="TOPIC",
+                           help=f"ROS 2 topic of the {what}; relative names go under "
+                                f"--namespace (default {default})")
+    group.add_argument("--domain", type=int, default=0, metavar="N",
+                       help="ROS_DOMAIN_ID (default 0)")
+    group.add_argument("--namespace", default="", metavar="NS",
+                       help="ROS 2 namespace of the node (relative topics go under it)")
+    group.add_argument("--node-name", default=node_name, metavar="NAME",
+                       help="ROS 2 node name (default %(default)s)")
+    group.add_argument("--attachment", choices=rz.ATTACHMENT_FORMATS, default=rz.POSITIONAL,
+                       help="rmw_zenoh attachment format: positional (current releases, the "
+                            "default) or labelled (older ones)")
+
+
+def check_ros2_output_arguments(args: argparse.Namespace, topic_flags: tuple[str, ...]) -> None:
+    """The ROS 2 flags' checks, before Zenoh (a bad one is a usage error, exit 2)."""
+    rz.domain_id(args.domain)
+    rz.node_name(args.node_name)
+    for dest in topic_flags:
+        rz.qualified_topic(getattr(args, dest), args.namespace or "/")
+
+
+def open_ros2_node(session: Session, args: argparse.Namespace) -> Ros2Node:
+    """The :class:`Ros2Node` the flags of :func:`add_ros2_output_arguments` describe."""
+    return Ros2Node(session, args.node_name, mode=args.ros2, domain=args.domain,
+                    namespace=args.namespace or "/", attachment_format=args.attachment)
 
 
 # --------------------------------------------------------------------------- images in
