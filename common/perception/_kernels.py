@@ -48,21 +48,32 @@ def scan(d: np.ndarray, band: np.ndarray, unknown: np.ndarray, use_unknown: bool
          up: np.ndarray, reach: np.ndarray, ray: np.ndarray, depth: np.ndarray,
          depth_far: np.ndarray, height_m: float, min_h: float, max_h: float,
          range_min: float, range_max: float, free_reach: float, support: int,
-         free_support: int, bins: int, focal_baseline: float, dominance: int
-         ) -> np.ndarray:  # pragma: no cover - compiled
+         free_support: int, bins: int, focal_baseline: float, dominance: int,
+         unseen_fraction: float) -> np.ndarray:  # pragma: no cover - compiled
     """float32 ranges per ray: the cluster mean of the ``support``-th nearest obstacle;
-    +inf with ``free_support`` free points and ``dominance`` times more free points than
-    obstacle and below-ground ones (mismatches); else NaN."""
+    +inf with ``free_support`` free points, ``dominance`` times more free points than
+    obstacle and below-ground ones (mismatches), and at most ``unseen_fraction`` of the
+    sight lines that meet the ground before ``free_reach`` unmatched; else NaN."""
     rows, cols = d.shape
     nearest = np.full((bins, support), np.inf, np.float32)
     free = np.zeros(bins, np.int32)
     obstacles = np.zeros(bins, np.int32)
+    low = np.zeros(bins, np.int32)
+    unseen = np.zeros(bins, np.int32)
     for y in range(rows):
         u = up[y]
+        ground_z = height_m / -u if u < 0.0 else np.inf     # depth where it meets the ground
         for x in range(cols):
-            dv = d[y, x]
             b = ray[y, x]
-            if dv == 0 or b < 0 or band[y, x] or (use_unknown and unknown[y, x]):
+            if b < 0:
+                continue
+            dv = d[y, x]
+            invalid = dv == 0 or band[y, x] or (use_unknown and unknown[y, x])
+            if ground_z * reach[y, x] < free_reach:
+                low[b] += 1                 # a sight line that must be seen for +inf
+                if invalid:
+                    unseen[b] += 1
+            if invalid:
                 continue
             z = depth[dv]
             h = height_m + z * u
@@ -79,8 +90,8 @@ def scan(d: np.ndarray, band: np.ndarray, unknown: np.ndarray, use_unknown: bool
                     row[i] = r
             elif h < -min_h:
                 obstacles[b] += 1       # below the ground: a mismatch, counted against free
-            elif (not above or r > range_max) and r >= free_reach:
-                free[b] += 1
+            elif u <= 0.0 and (not above or r > range_max) and r >= free_reach:
+                free[b] += 1            # a line of sight going down, clear that far
     out = np.empty(bins, np.float32)
     kth = np.empty(bins, np.float32)
     upper = np.empty(bins, np.float32)
@@ -88,7 +99,8 @@ def scan(d: np.ndarray, band: np.ndarray, unknown: np.ndarray, use_unknown: bool
         kth[b] = nearest[b, support - 1]
         # one pixel of disparity farther than the k-th nearest
         upper[b] = kth[b] * (1.0 + kth[b] / focal_baseline)
-        if free[b] >= free_support and free[b] >= dominance * obstacles[b]:
+        if free[b] >= free_support and free[b] >= dominance * obstacles[b] \
+                and unseen[b] <= unseen_fraction * low[b]:
             out[b] = np.inf
         else:
             out[b] = np.nan

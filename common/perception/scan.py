@@ -19,10 +19,15 @@ a depth image, with the ground taken out and unknown kept apart from free:
    half a pixel short wherever the true disparity varies along the ray).
 4. A ray with no supported obstacle is ``+inf`` (REP 117: nothing within ``range_max_m``)
    only when at least ``min_free_support`` confident points show free space reaching
-   ``free_reach_m`` or farther (the ground seen within the margin, or anything beyond
-   ``range_max_m``), and :data:`FREE_DOMINANCE` times more than the ray's stray obstacle
-   points and points below the ground (which only mismatches give). Otherwise it is
-   **NaN**: unknown, not free. A blank map or an untextured wall (the method matches
+   ``free_reach_m`` or farther along lines of sight going down (the ground seen within
+   the margin, or anything beyond ``range_max_m`` below the camera: a far wall seen above
+   an obstacle the stereo could not match says nothing of the obstacle), and
+   :data:`FREE_DOMINANCE` times more than the ray's stray obstacle points and points
+   below the ground (which only mismatches give), and with nearly all
+   (:data:`FREE_UNSEEN_FRACTION`) of its sight lines that meet the ground before
+   ``free_reach_m`` matched: a low obstacle the stereo cannot see (in the band only the
+   left camera sees) hides under the sight lines that pass over it to the far ground.
+   Otherwise it is **NaN**: unknown, not free. A blank map or an untextured wall (the method matches
    nothing there: disparity 0; with sensor noise, at random) is NaN or blocked, never
    free.
 
@@ -38,8 +43,8 @@ metre and ray of each pixel) is computed once per image size and rig. Each map t
 costs one pass of a numba kernel (:mod:`._kernels`: exact ranges) or, without numba, a
 vectorised numpy path (ranges in log-spaced cells of :data:`RANGE_STEP`, the same
 classification). CPU time per 640 x 480 map, measured on the shared 2-core development
-machine under load: 1.9 ms for a rendered scene, 4.7 ms for a map of random disparities
-(every pixel a point: the worst case); the numpy path 6 and 17 ms.
+machine under load: 2 to 3.4 ms for a rendered scene, 5.5 ms for a map of random
+disparities (every pixel a point: the worst case); the numpy path 6 and 17 ms.
 """
 
 from __future__ import annotations
@@ -67,6 +72,10 @@ RANGE_STEP = 0.004
 #: points and points below the ground: where the stereo matches at random (a blank wall
 #: with sensor noise) all kinds turn up, and that is unknown, not free
 FREE_DOMINANCE = 4
+#: a ray is free only if at most this share of its sight lines that meet the ground
+#: before ``free_reach_m`` are unmatched: an obstacle the stereo cannot match (in the band
+#: only the left camera sees) hides there, under sight lines that pass over it
+FREE_UNSEEN_FRACTION = 0.1
 
 
 @dataclass(frozen=True)
@@ -290,13 +299,13 @@ def _camera_geometry(camera: messages.Camera | None) -> tuple[float, float, floa
     return float(camera.focal_px), float(camera.baseline_m), float(camera.height_m), pitch
 
 
-def _ranges_numpy(d: np.ndarray, geo: _Geometry, depth_of: np.ndarray,
+def _ranges_numpy(d: np.ndarray, band: np.ndarray, geo: _Geometry, depth_of: np.ndarray,
                   depth_far: np.ndarray, height_m: float, focal_baseline: float,
                   params: ScanParams, unknown: np.ndarray | None) -> np.ndarray:
     """The ranges without numba: the same classification, vectorised; each ray's obstacle
     ranges in log-spaced cells of :data:`RANGE_STEP` (an error of at most half a cell)."""
     z = depth_of[d]
-    valid = (d > 0) & ~_left_band(d) & (geo.ray >= 0)
+    valid = (d > 0) & ~band & (geo.ray >= 0)
     if unknown is not None:
         valid &= ~np.asarray(unknown, bool)
     h = z * geo.up
@@ -309,14 +318,23 @@ def _ranges_numpy(d: np.ndarray, geo: _Geometry, depth_of: np.ndarray,
         above = (depth_far[d] * geo.up + np.float32(height_m)) > lo
     obstacle = valid & above & (h <= hi) & (r >= np.float32(params.range_min_m)) \
         & (r <= np.float32(params.range_max_m))
-    free = valid & (h >= -lo) & (~above | (r > np.float32(params.range_max_m))) \
-        & (r >= np.float32(params.reach_m))
+    # free evidence: a line of sight going down (it sweeps the space the robot drives
+    # through) that ends on the ground or beyond range_max, far enough
+    free = valid & (geo.up <= 0.0) & (h >= -lo) \
+        & (~above | (r > np.float32(params.range_max_m))) & (r >= np.float32(params.reach_m))
     n, k = geo.bins, params.min_support
     free_count = np.bincount(geo.ray[free], minlength=n)
     obstacle_rays = geo.ray[obstacle]
     against = np.bincount(obstacle_rays, minlength=n) + np.bincount(
         geo.ray[valid & (h < -lo)], minlength=n)          # obstacles, points below the ground
     seen_free = (free_count >= params.free_support) & (free_count >= FREE_DOMINANCE * against)
+    # the sight lines meeting the ground before free_reach must be matched (all but a few)
+    with np.errstate(divide="ignore"):
+        ground_z = np.where(geo.up < 0.0, np.float32(height_m) / -geo.up, np.float32(np.inf))
+    low = (ground_z * geo.reach < np.float32(params.reach_m)) & (geo.ray >= 0)
+    low_count = np.bincount(geo.ray[low], minlength=n)
+    unseen_count = np.bincount(geo.ray[low & ~valid], minlength=n)
+    seen_free &= unseen_count <= FREE_UNSEEN_FRACTION * low_count
     ranges = np.where(seen_free, np.float32(np.inf), np.float32(np.nan)).astype(np.float32)
     if obstacle_rays.size >= k:
         log_step = math.log1p(RANGE_STEP)
@@ -348,11 +366,13 @@ def _ranges_numpy(d: np.ndarray, geo: _Geometry, depth_of: np.ndarray,
 
 def scan_from_disparity(disparity: np.ndarray, camera: messages.Camera | None,
                         params: ScanParams | None = None, *,
-                        unknown: np.ndarray | None = None) -> Scan:
+                        unknown: np.ndarray | None = None, exact: bool = False) -> Scan:
     """The scan of one disparity map (H x W, integer disparities of the left view, as the
     Disparity message carries them) seen by ``camera`` (focal length, baseline, and the
     mounting: ``height_m`` required, ``pitch_deg`` default 0). ``unknown``: an optional
-    H x W boolean mask of pixels to leave out (e.g. failing the left-right check)."""
+    H x W boolean mask of pixels to leave out (e.g. failing the left-right check).
+    ``exact``: the map is right everywhere (the simulator's rendered disparity), so the
+    band at the left edge is kept."""
     params = params or ScanParams()
     focal, baseline, height_m, pitch = _camera_geometry(camera)
     d = np.asarray(disparity)
@@ -375,19 +395,23 @@ def scan_from_disparity(disparity: np.ndarray, camera: messages.Camera | None,
         depth_far = np.where(farther > 0, focal * baseline / farther, np.inf).astype(
             np.float32)
     kernels = _kernels()
+    d = np.ascontiguousarray(d)
+    if exact:
+        band = np.zeros(d.shape, bool)
+    else:
+        band = kernels.left_band(d) if kernels is not None else _left_band(d)
     if kernels is not None:
-        d = np.ascontiguousarray(d)
         mask = (np.zeros((1, 1), bool) if unknown is None
                 else np.ascontiguousarray(unknown, dtype=bool))
-        ranges = kernels.scan(d, kernels.left_band(d), mask, unknown is not None,
+        ranges = kernels.scan(d, band, mask, unknown is not None,
                               geo.up[:, 0], geo.reach, geo.ray, depth_of, depth_far,
                               height_m, params.min_height_m, params.max_height_m,
                               params.range_min_m, params.range_max_m, params.reach_m,
                               params.min_support, params.free_support, geo.bins,
-                              focal * baseline, FREE_DOMINANCE)
+                              focal * baseline, FREE_DOMINANCE, FREE_UNSEEN_FRACTION)
     else:
-        ranges = _ranges_numpy(d, geo, depth_of, depth_far, height_m, focal * baseline,
-                               params, unknown)
+        ranges = _ranges_numpy(d, band, geo, depth_of, depth_far, height_m,
+                               focal * baseline, params, unknown)
     return Scan(geo.angle_min, geo.increment, float(params.range_min_m),
                 float(params.range_max_m), ranges)
 

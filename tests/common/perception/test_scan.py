@@ -77,10 +77,11 @@ def test_the_ground_alone_is_free():
     left, right, disparity, camera = _seen(None)
     scan = scan_from_pair(left, right, disparity, camera)
     r = scan.ranges_m
-    assert np.isposinf(r).mean() > 0.95, describe(scan)
+    assert np.isposinf(r).mean() > 0.9, describe(scan)
     false = np.degrees(scan.angles_rad()[np.isfinite(r)])
     assert false.size == 0, f"false obstacles at {false} degrees"
-    # what is not free is the left band: unknown
+    # what is not free is the left band, whose near ground only the left camera sees:
+    # unknown
     assert np.flatnonzero(np.isnan(r)).min() > 0.9 * r.size
 
 
@@ -88,7 +89,8 @@ def test_the_ground_stays_out_when_the_camera_looks_down():
     left, right, disparity, camera = _seen(None, pitch_deg=8.0)
     scan = scan_from_pair(left, right, disparity, camera)
     assert np.isfinite(scan.ranges_m).sum() == 0
-    assert np.isposinf(scan.ranges_m).mean() > 0.95
+    assert np.isposinf(scan.ranges_m).mean() > 0.9
+    assert np.flatnonzero(np.isnan(scan.ranges_m)).min() > 0.85 * scan.ranges_m.size
     # the same map read as if the camera were level: the ground rises in front of it
     level = messages.Camera(camera.focal_px, camera.baseline_m, height_m=camera.height_m,
                             pitch_deg=0.0)
@@ -125,6 +127,23 @@ def test_an_untextured_wall_with_sensor_noise_is_never_free():
     for scan in (scan_from_disparity(disparity, camera),
                  scan_from_pair(left, right, disparity, camera)):
         assert not np.isposinf(scan.ranges_m).any(), describe(scan)
+
+
+@pytest.mark.parametrize("y", [0.55, 0.62, 0.7])
+def test_a_low_box_only_the_left_camera_sees_is_never_free(y):
+    """At the left edge the right camera does not see a near box (the band): the stereo
+    cannot match it, while the sight lines above it reach the far ground. Its rays are
+    unknown, never free."""
+    box = Box(1.2, y, 0.3, 0.3, 0.4)                 # lower than the camera (0.6 m)
+    left, right, disparity, camera = _seen(None, (box,))
+    corners = [(box.x + sx * 0.15, box.y + sy * 0.15) for sx in (-1, 1) for sy in (-1, 1)]
+    bearings = [math.atan2(cy, cx) for cx, cy in corners]
+    for scan in (scan_from_disparity(disparity, camera),
+                 scan_from_pair(left, right, disparity, camera)):
+        angles = scan.angles_rad()
+        behind = (angles >= min(bearings)) & (angles <= max(bearings))
+        assert behind.sum() >= 5
+        assert not np.isposinf(scan.ranges_m[behind]).any(), np.degrees(angles[behind])
 
 
 def test_a_box_off_to_the_left_lands_at_positive_angles():
@@ -248,3 +267,33 @@ def test_the_numpy_path_agrees_with_the_numba_kernel(monkeypatch, obstacles, pit
     diff = np.abs(slow[both] / fast[both] - 1)
     assert np.median(diff) < RANGE_STEP and np.quantile(diff, 0.95) < 0.01
     assert diff.max() < 0.05
+
+
+@pytest.mark.parametrize("seed", [0, 1, 5])
+def test_on_random_worlds_no_ray_an_obstacle_blocks_reads_free(seed):
+    """Against the renderer's exact disparity (every pixel right, the band kept): where the
+    truth has an obstacle within range, stereo says an obstacle or unknown, never free;
+    where both see one, the ranges agree (median within 1 %)."""
+    from stereonav.common.sim.render import StereoRenderer
+    from stereonav.common.sim.world import Pose, random_world
+
+    world = random_world(seed)
+    renderer = StereoRenderer(world)
+    camera = camera_block(world)
+    yaw = math.radians(world.robot.yaw_deg)
+    pose = Pose(world.robot.x + 0.8 * math.cos(yaw), world.robot.y + 0.8 * math.sin(yaw),
+                world.robot.yaw_deg)
+    frame = renderer.render(pose, 1)
+    exact = np.rint(np.nan_to_num(frame.disparity, posinf=0.0)).clip(0, 255).astype(np.uint8)
+    truth = scan_from_disparity(exact, camera, ScanParams(min_support=2, min_free_support=2),
+                                exact=True).ranges_m
+    disparity = compute_disparity(frame.left, frame.right, StereoParams())
+    blocked = np.isfinite(truth)
+    assert blocked.sum() > 20
+    for scan in (scan_from_disparity(disparity, camera),
+                 scan_from_pair(frame.left, frame.right, disparity, camera)):
+        r = scan.ranges_m
+        assert not np.isposinf(r[blocked]).any(), np.degrees(scan.angles_rad()[blocked
+                                                                               & np.isposinf(r)])
+        both = blocked & np.isfinite(r)
+        assert np.median(np.abs(r[both] / truth[both] - 1)) < 0.01
