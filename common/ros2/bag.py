@@ -21,7 +21,7 @@ from stereonav.common.ros2 import cdr
 from stereonav.common.ros2 import perception as P
 from stereonav.common.ros2.errors import Ros2Error
 from stereonav.common.wire import images
-from stereonav.common.wire.messages import CmdVel, Disparity, MessageError, Pair
+from stereonav.common.wire.messages import CmdVel, Disparity, MessageError, Pair, Scan
 
 __all__ = ["BAG_VERSION", "CMD_VEL", "DISPARITY", "LEFT_IMAGE", "RIGHT_IMAGE", "SCAN",
            "TF_STATIC", "BagError", "BagWriter", "read_bag"]
@@ -122,7 +122,7 @@ class BagWriter:
         elif isinstance(msg, CmdVel):
             self._put(CMD_VEL, log_time_ns,
                       cdr.encode_twist(msg.linear_x_mps, msg.angular_z_radps))
-        elif hasattr(msg, "ranges_m"):
+        elif isinstance(msg, Scan):
             self._scan(msg, log_time_ns)
         else:
             self.skipped[type(msg).__name__] += 1
@@ -154,12 +154,9 @@ class BagWriter:
             baseline_m=d.camera.baseline_m, max_disparity=d.max_disparity,
             window=self.window, stamp_ns=d.stamp_ns))
 
-    def _scan(self, scan: Any, log_time_ns: int) -> None:
+    def _scan(self, scan: Scan, log_time_ns: int) -> None:
         try:
-            data = P.encode_laser_scan(
-                scan.ranges_m, angle_min_rad=scan.angle_min_rad,
-                angle_increment_rad=scan.angle_increment_rad, range_min_m=scan.range_min_m,
-                range_max_m=scan.range_max_m, stamp_ns=scan.stamp_ns)
+            data = P.encode_scan(scan)
         except ValueError:
             self.skipped["scan"] += 1
             return

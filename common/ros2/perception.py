@@ -28,13 +28,15 @@ from stereonav.common.ros2.cdr import (
     typestore,
 )
 from stereonav.common.ros2.errors import CdrError
+from stereonav.common.wire import messages
 
 __all__ = ["BASE_FRAME", "CAMERA_FRAME", "DISPARITY_IMAGE", "LASER_SCAN", "ODOMETRY",
            "OPTICAL_FRAME", "PERCEPTION_TYPES", "POINT_CLOUD2", "SCAN_FRAME", "TF_MESSAGE",
            "Mounting", "Odom", "decode_disparity_image", "decode_laser_scan", "decode_odometry",
            "decode_point_cloud2", "decode_tf", "disparity_points", "encode_disparity_image",
-           "encode_laser_scan", "encode_odometry", "encode_point_cloud2", "encode_tf_static",
-           "mounting_of", "scan_ranges", "tf_static_transforms"]
+           "encode_laser_scan", "encode_odometry", "encode_point_cloud2", "encode_scan",
+           "encode_tf_static", "mounting_of", "odometry_message", "scan_ranges",
+           "tf_static_transforms"]
 
 LASER_SCAN = RosType("sensor_msgs/msg/LaserScan",
                      "RIHS01_64c191398013af96509d518dac71d5164f9382553fce5c1f8cca5be7924bd828")
@@ -52,7 +54,7 @@ PERCEPTION_TYPES = (LASER_SCAN, DISPARITY_IMAGE, ODOMETRY, TF_MESSAGE, POINT_CLO
 BASE_FRAME = "base_link"
 CAMERA_FRAME = "stereonav_camera"
 OPTICAL_FRAME = "stereonav_camera_optical"
-SCAN_FRAME = "stereonav_scan"
+SCAN_FRAME = messages.SCAN_FRAME      # "stereonav_scan", the wire Scan's frame
 
 #: bounds of what is accepted or built (a scan of one range per image column, an odometry)
 MAX_SCAN_RANGES = 8192
@@ -114,6 +116,16 @@ def encode_laser_scan(ranges_m: Any, *, angle_min_rad: float, angle_increment_ra
         time_increment=0.0, scan_time=float(scan_time_s), range_min=float(range_min_m),
         range_max=float(range_max_m), ranges=ranges, intensities=np.zeros(0, np.float32))
     return _serialize(msg, LASER_SCAN)
+
+
+def encode_scan(scan: messages.Scan, *, scan_time_s: float = 0.0) -> bytes:
+    """The LaserScan of a stereonav ``Scan`` message (its stamp, angles, limits and
+    ranges; frame :data:`SCAN_FRAME`, the scan's own ``frame_id`` when it names one)."""
+    return encode_laser_scan(scan.ranges_m, angle_min_rad=scan.angle_min_rad,
+                             angle_increment_rad=scan.angle_increment_rad,
+                             range_min_m=scan.range_min_m, range_max_m=scan.range_max_m,
+                             stamp_ns=scan.stamp_ns, frame_id=scan.frame_id or SCAN_FRAME,
+                             scan_time_s=scan_time_s)
 
 
 def decode_laser_scan(payload: Any) -> Any:
@@ -365,6 +377,14 @@ def decode_odometry(payload: Any) -> Odom:
     return Odom(stamp_ns=_stamp_ns(msg.header), x_m=float(p.x), y_m=float(p.y),
                 yaw_rad=yaw, v_mps=float(tw.linear.x), w_radps=float(tw.angular.z),
                 frame_id=str(msg.header.frame_id), child_frame_id=str(msg.child_frame_id))
+
+
+def odometry_message(odom: Odom, *, robot: str, seq: int) -> messages.Odometry:
+    """A ROS 2 odometry as stereonav's ``Odometry`` message (``source`` ``ros2``), to go
+    through the same freshness and bounds checks as one from the bus."""
+    return messages.Odometry(robot=robot, seq=seq, stamp_ns=odom.stamp_ns, x_m=odom.x_m,
+                             y_m=odom.y_m, yaw_rad=odom.yaw_rad, linear_mps=odom.v_mps,
+                             angular_radps=odom.w_radps, source="ros2")
 
 
 def encode_odometry(x_m: float, y_m: float, yaw_rad: float, v_mps: float, w_radps: float,

@@ -178,3 +178,47 @@ def test_mounting_of_a_camera_block() -> None:
     assert P.mounting_of(Block()) == P.Mounting(0.3, 7.0, 0.0, 0.05)
     assert P.mounting_of(object(), fallback) is fallback      # an older block: no height
     assert P.mounting_of(None) is None
+
+
+def test_a_frontal_wall_in_a_rendered_pair_reads_back_within_3_percent() -> None:
+    """Through the whole chain a ROS 2 user gets: render -> the method's stereo ->
+    perception's scan -> LaserScan CDR -> rosbags; angles as a ROS consumer computes them
+    from angle_min and angle_increment."""
+    from stereonav.common.method.stereo import StereoParams, compute_disparity
+    from stereonav.common.perception.scan import scan_message
+    from stereonav.common.sim.render import render
+    from stereonav.common.sim.run import camera_block
+    from stereonav.common.sim.world import Arena, CameraRig, RobotStart, World
+    from stereonav.common.wire import images
+
+    x_wall = 1.5
+    world = World(Arena(-20.0, x_wall, -20.0, 20.0, walls=True), (), RobotStart(0.0, 0.0, 0.0),
+                  CameraRig(), seed=3)
+    frame = render(world)
+    disp = images.disparity_from_array(
+        compute_disparity(frame.left, frame.right, StereoParams()), robot="r1", seq=4,
+        stamp_ns=STAMP, max_disparity=64, camera=camera_block(world))
+    scan = scan_message(disp)
+    msg = P.decode_laser_scan(P.encode_scan(scan))
+    assert msg.header.frame_id == P.SCAN_FRAME == "stereonav_scan"
+    assert (msg.range_min, msg.range_max) == (pytest.approx(scan.range_min_m),
+                                              pytest.approx(scan.range_max_m))
+    ranges = np.asarray(msg.ranges, np.float64)
+    angles = msg.angle_min + np.arange(ranges.size) * msg.angle_increment
+    assert msg.angle_max == pytest.approx(angles[-1])
+    truth = x_wall / np.cos(angles)
+    seen = np.isfinite(ranges)
+    assert seen.mean() > 0.9 and not np.isposinf(ranges).any()
+    assert np.abs(ranges[seen] / truth[seen] - 1.0).max() < 0.03
+    np.testing.assert_array_equal(np.isnan(ranges), np.isnan(scan.ranges_m))
+
+
+def test_ros_odometry_becomes_a_stereonav_odometry_message() -> None:
+    from stereonav.common.wire import messages
+
+    odom = P.decode_odometry(P.encode_odometry(1.0, 2.0, -0.5, 0.2, 0.1, STAMP))
+    msg = P.odometry_message(odom, robot="r1", seq=3)
+    back = messages.decode_odom(messages.encode_odom(msg))
+    assert (back.robot, back.seq, back.stamp_ns, back.source) == ("r1", 3, STAMP, "ros2")
+    assert (back.x_m, back.y_m, back.linear_mps, back.angular_radps) == (1.0, 2.0, 0.2, 0.1)
+    assert back.yaw_rad == pytest.approx(-0.5)

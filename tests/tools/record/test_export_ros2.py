@@ -15,7 +15,7 @@ from stereonav.common.media.recording import Recorder
 from stereonav.common.ros2 import bag, cdr
 from stereonav.common.ros2 import perception as P
 from stereonav.common.wire import images
-from stereonav.common.wire.messages import Camera, CmdVel
+from stereonav.common.wire.messages import Camera, CmdVel, Scan
 from stereonav.tools.record import export_ros2
 
 T0 = 1_700_000_000_000_000_000
@@ -37,6 +37,11 @@ def _recording(path: Path, frames: int = 3) -> list[np.ndarray]:
             rec.write_message(images.disparity_from_array(
                 disp, robot="r1", seq=i, stamp_ns=stamp, max_disparity=16, camera=CAMERA),
                 log_time_ns=stamp + 2)
+            rec.write_message(Scan(robot="r1", seq=i, stamp_ns=stamp, angle_min_rad=-0.5,
+                                   angle_increment_rad=0.25, range_min_m=0.2, range_max_m=5.0,
+                                   ranges_m=np.array([1.0, np.inf, np.nan, 2.0 + i, 5.0],
+                                                     np.float32)),
+                              log_time_ns=stamp + 2)
             rec.write_message(CmdVel(robot="r1", seq=i, stamp_ns=stamp + 3,
                                      linear_x_mps=0.2, angular_z_radps=-0.1 * i),
                               log_time_ns=stamp + 3)
@@ -63,10 +68,12 @@ def test_export_reads_back_message_for_message(tmp_path: Path,
     assert hashes[bag.LEFT_IMAGE] == hashes[bag.RIGHT_IMAGE] == cdr.IMAGE.type_hash
     assert hashes[bag.CMD_VEL] == cdr.TWIST.type_hash
     assert hashes[bag.TF_STATIC] == P.TF_MESSAGE.type_hash
+    assert hashes[bag.SCAN] == P.LASER_SCAN.type_hash
     counts = {t["topic_metadata"]["name"]: t["message_count"]
               for t in meta["topics_with_message_count"]}
     assert counts == {bag.LEFT_IMAGE: 3, bag.RIGHT_IMAGE: 3, bag.LEFT_INFO: 3,
-                      bag.RIGHT_INFO: 3, bag.DISPARITY: 3, bag.CMD_VEL: 3, bag.TF_STATIC: 1}
+                      bag.RIGHT_INFO: 3, bag.DISPARITY: 3, bag.SCAN: 3, bag.CMD_VEL: 3,
+                      bag.TF_STATIC: 1}
 
     got = list(bag.read_bag(out))
     assert [ts for _, _, ts, _ in got] == sorted(ts for _, _, ts, _ in got)
@@ -75,6 +82,11 @@ def test_export_reads_back_message_for_message(tmp_path: Path,
         values = np.frombuffer(bytes(msg.image.data), "<f4").reshape(48, 64)
         np.testing.assert_array_equal(values, want.astype(np.float32))
         assert (msg.f, msg.t) == (300.0, pytest.approx(0.1))
+    scans = [m for topic, _, _, m in got if topic == bag.SCAN]
+    assert [float(m.ranges[3]) for m in scans] == [2.0, 3.0, 4.0]
+    first = np.asarray(scans[0].ranges)     # +inf (free) and NaN (unknown) kept as they are
+    assert first[0] == 1.0 and np.isposinf(first[1]) and np.isnan(first[2]) and first[4] == 5
+    assert scans[0].header.frame_id == "stereonav_scan" and scans[0].angle_min == -0.5
     twists = [(m.linear.x, m.angular.z) for topic, _, _, m in got if topic == bag.CMD_VEL]
     assert twists == [(0.2, 0.0), (0.2, -0.1), (0.2, -0.2)]
     lefts = [m for topic, _, _, m in got if topic == bag.LEFT_IMAGE]
