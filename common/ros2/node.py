@@ -26,14 +26,17 @@ from stereonav.common.bus.session import undeclare_all
 from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.stats import RateLimitedLog
 from stereonav.common.ros2 import cdr
+from stereonav.common.ros2 import perception as P
 from stereonav.common.ros2 import rmw_zenoh as rz
 from stereonav.common.ros2.errors import CdrError, Ros2UsageError
 from stereonav.common.ros2.sync import LEFT, RIGHT, StereoSync, is_ros2_spec, parse_source_spec
+from stereonav.common.wire import messages
 
 __all__ = [
     "BRIDGE",
     "MODES",
     "RMW_ZENOH",
+    "DecideRos2",
     "Ros2Node",
     "Ros2Publisher",
     "Ros2StereoSource",
@@ -248,6 +251,60 @@ class Ros2Subscription:
     def close(self) -> None:
         undeclare_all(*reversed(self._owned))
         self._owned.clear()
+
+
+class DecideRos2:
+    """The ROS 2 side of decide: the scan it plans on as a ``sensor_msgs/msg/LaserScan``
+    (best effort, depth 5: the sensor-data QoS Nav2's costmaps subscribe with), the
+    mounting of the maps' camera block on ``/tf_static`` (the same transforms the disparity
+    service publishes, so either alone gives the tree), and ``nav_msgs/msg/Odometry`` in,
+    handed on as stereonav ``Odometry`` payloads (``take(payload, now_ns)``, decide's own
+    freshness checks). ``scan_topic``/``odom_topic``: None leaves that side out."""
+
+    def __init__(self, session: Session, args: argparse.Namespace, robot: str, *,
+                 take_odometry: Callable[[bytes, int], None] | None = None) -> None:
+        self.robot = robot
+        self.node = open_ros2_node(session, args)
+        self.scan = (None if getattr(args, "scan_topic", None) is None else
+                     self.node.publisher(P.LASER_SCAN, args.scan_topic,
+                                         rz.Qos("best_effort", 5)))
+        self.tf = self.node.publisher(P.TF_MESSAGE, "/tf_static",
+                                      rz.Qos("reliable", 1, "transient_local"))
+        self.mounting: Any = None
+        self._take = take_odometry
+        self._odom_seq = 0
+        self.odom = None
+        if take_odometry is not None and getattr(args, "odom_topic", None) is not None:
+            self.odom = self.node.subscription(P.ODOMETRY, args.odom_topic, P.decode_odometry,
+                                               self._on_odometry,
+                                               max_payload=P.ODOMETRY_PAYLOAD_LIMIT)
+        P.encode_laser_scan([1.0], angle_min_rad=0.0, angle_increment_rad=1.0,
+                            range_min_m=0.1, range_max_m=2.0, stamp_ns=0)  # warm rosbags up
+
+    def _on_odometry(self, odom: Any) -> None:
+        assert self._take is not None
+        self._odom_seq += 1
+        self._take(messages.encode_odom(P.odometry_message(odom, robot=self.robot,
+                                                            seq=self._odom_seq)),
+                   time.time_ns())
+
+    def publish(self, scan: Any, camera: Any = None) -> None:
+        """One map's scan (a stereonav ``Scan`` message, or None) and its camera block."""
+        try:
+            mounting = P.mounting_of(camera)
+        except ValueError:
+            mounting = None
+        if mounting is not None and mounting != self.mounting:
+            self.tf.put(P.encode_tf_static(mounting, time.time_ns()))
+            self.mounting = mounting
+        if scan is not None and self.scan is not None:
+            self.scan.put(P.encode_scan(scan))
+
+    def describe(self) -> dict[str, Any]:
+        return self.node.describe()
+
+    def close(self) -> None:
+        self.node.close()
 
 
 def add_ros2_output_arguments(parser: argparse.ArgumentParser, node_name: str,

@@ -90,3 +90,48 @@ def test_odometry_subscription_decodes_counts_and_announces(
     assert got[0].yaw_rad == pytest.approx(0.5) and got[0].stamp_ns == 7
     assert sub.rejected == 2
     assert counters.status()["rejected"] == {"bad_cdr": 1, "too_large": 1}
+
+
+def test_decide_side_scan_out_tf_and_odometry_in(
+        two_peers: tuple[zenoh.Session, zenoh.Session]) -> None:
+    import argparse
+
+    import numpy as np
+
+    from stereonav.common.ros2.node import DecideRos2, add_ros2_output_arguments
+    from stereonav.common.wire import messages
+
+    parser = argparse.ArgumentParser()
+    add_ros2_output_arguments(parser, "stereonav_decide",
+                              {"--scan-topic": ("scan", "LaserScan"),
+                               "--odom-topic": ("odom", "Odometry (in)")})
+    args = parser.parse_args(["--ros2", "rmw-zenoh", "--odom-topic", "/base/odom"])
+    ours, ros = two_peers
+    heard: list[tuple[str, bytes]] = []
+    ros.declare_subscriber("0/**", lambda s: heard.append((str(s.key_expr),
+                                                           s.payload.to_bytes())))
+    taken: list[messages.Odometry] = []
+    side = DecideRos2(ours, args, "r1",
+                      take_odometry=lambda payload, now: taken.append(
+                          messages.decode_odom(payload)))
+    try:
+        time.sleep(0.3)
+        scan = messages.Scan(robot="r1", seq=1, stamp_ns=9, angle_min_rad=-0.5,
+                             angle_increment_rad=0.5, range_min_m=0.2, range_max_m=4.0,
+                             ranges_m=np.array([1.0, np.inf, np.nan], np.float32))
+        side.publish(scan, messages.Camera(300.0, 0.1, height_m=0.3, pitch_deg=5.0))
+        for i in range(2):
+            ros.put(f"0/base/odom/{P.ODOMETRY.dds_name}/{P.ODOMETRY.type_hash}",
+                    P.encode_odometry(0.5 * i, 0.0, 0.0, 0.2, 0.0, 100 + i))
+        deadline = time.monotonic() + 5
+        while (len(taken) < 2 or len(heard) < 2) and time.monotonic() < deadline:
+            time.sleep(0.05)
+    finally:
+        side.close()
+    scans = [p for k, p in heard if k.startswith(f"0/scan/{P.LASER_SCAN.dds_name}/")]
+    tfs = [p for k, p in heard if k.startswith("0/tf_static/")]
+    assert len(scans) == 1 and len(tfs) == 1
+    ranges = np.asarray(P.decode_laser_scan(scans[0]).ranges)
+    assert ranges[0] == 1.0 and np.isposinf(ranges[1]) and np.isnan(ranges[2])
+    assert P.decode_tf(tfs[0])[0][2] == (0.0, 0.0, 0.3)
+    assert [(o.seq, o.x_m, o.source) for o in taken] == [(1, 0.0, "ros2"), (2, 0.5, "ros2")]
