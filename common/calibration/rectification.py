@@ -11,24 +11,10 @@ from typing import Any
 import cv2
 import numpy as np
 
+from stereonav.common.calibration import checks
 from stereonav.common.calibration.errors import CalibrationError
 
 __all__ = ["Rectifier"]
-
-
-def _read_mat(fs: cv2.FileStorage, *names: str) -> np.ndarray | None:
-    for name in names:
-        node = fs.getNode(name)
-        if node.empty():
-            continue
-        if node.isSeq():
-            return np.array([node.at(i).real() for i in range(node.size())], np.float64)
-        if node.isReal() or node.isInt():  # before mat(): OpenCV 5 asserts on a scalar
-            return np.array([node.real()], np.float64)
-        mat = node.mat()
-        if mat is not None:
-            return np.asarray(mat, np.float64)
-    return None
 
 
 class Rectifier:
@@ -46,6 +32,7 @@ class Rectifier:
         self.path = str(path)
         if not Path(self.path).is_file():
             raise CalibrationError(f"no calibration file {self.path}")
+        checks.check_calibration_file(self.path)
         try:
             fs = cv2.FileStorage(self.path, cv2.FILE_STORAGE_READ)
         except (cv2.error, SystemError) as exc:  # OpenCV wraps parse errors in SystemError
@@ -54,6 +41,9 @@ class Rectifier:
         if not fs.isOpened():
             raise CalibrationError(
                 f"cannot read calibration {self.path} (not a cv2.FileStorage file)")
+        def _read_mat(fs: cv2.FileStorage, *names: str) -> np.ndarray | None:
+            return checks.read_matrix(fs, self.path, *names)
+
         try:
             self.K1 = _read_mat(fs, "K1", "M1", "cameraMatrix1", "camera_matrix_1")
             self.D1 = _read_mat(fs, "D1", "distCoeffs1", "dist_coeffs_1")
@@ -96,8 +86,18 @@ class Rectifier:
         elif w is not None and h is not None:
             self.size = (int(w[0]), int(h[0]))
         self._maps: tuple[Any, Any, Any, Any] | None = None
+        checks.check_rig(self.path, K1=self.K1, D1=self.D1, K2=self.K2, D2=self.D2, R=self.R,
+                         T=self.T, R1=self.R1, R2=self.R2, P1=self.P1, P2=self.P2,
+                         size=self.size)
 
     def _compute(self, size: tuple[int, int]) -> None:
+        try:
+            self._build(size)
+        except cv2.error as exc:
+            raise CalibrationError(f"{self.path}: OpenCV cannot rectify with it: "
+                                   f"{str(exc).strip().splitlines()[-1]}") from None
+
+    def _build(self, size: tuple[int, int]) -> None:
         k1, d1, k2, d2 = (np.asarray(m, np.float64) for m in (self.K1, self.D1, self.K2, self.D2))
         if self.R1 is None or self.R2 is None or self.P1 is None or self.P2 is None:
             T = np.asarray(self.T, np.float64).reshape(3, 1)
@@ -106,10 +106,14 @@ class Rectifier:
                 flags=cv2.CALIB_ZERO_DISPARITY, alpha=self.alpha,
             )
             self.R1, self.R2, self.P1, self.P2 = r1, r2, p1, p2
+        for name, k in (("K1", k1), ("K2", k2)):
+            checks.check_principal_point(self.path, name, k, size)
+        checks.check_zoom(self.path, k1, np.asarray(self.P1))
         m1 = cv2.initUndistortRectifyMap(k1, d1, np.asarray(self.R1), np.asarray(self.P1), size,
                                          cv2.CV_32FC1)
         m2 = cv2.initUndistortRectifyMap(k2, d2, np.asarray(self.R2), np.asarray(self.P2), size,
                                          cv2.CV_32FC1)
+        checks.check_maps(self.path, (m1[0], m1[1], m2[0], m2[1]), size)
         self._maps = (m1[0], m1[1], m2[0], m2[1])
         self.size = size
 
