@@ -46,7 +46,8 @@ class Publisher:
                                                   congestion_control=congestion,
                                                   reliability=reliability)
             return
-        miss = zenoh.ext.MissDetectionConfig(sporadic_heartbeat=heartbeat_s) if reliable else None
+        miss = (zenoh.ext.MissDetectionConfig(heartbeat=None, sporadic_heartbeat=heartbeat_s)
+                if reliable else None)
         self._pub = zenoh.ext.declare_advanced_publisher(
             session, key, express=express, congestion_control=congestion,
             reliability=reliability, cache=zenoh.ext.CacheConfig(cache_depth),

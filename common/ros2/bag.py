@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections import Counter
 from collections.abc import Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, Final
 
 from stereonav.common.ros2 import cdr
 from stereonav.common.ros2 import perception as P
@@ -35,7 +35,7 @@ SCAN = "/scan"
 CMD_VEL = "/cmd_vel"
 TF_STATIC = "/tf_static"
 #: rosbag2 metadata version 9 (Jazzy and later read it)
-BAG_VERSION = 9
+BAG_VERSION: Final = 9
 #: the stereo window a recording's maps were made with, for valid_window (the default)
 DEFAULT_WINDOW = 19
 
