@@ -35,8 +35,6 @@ import re
 import struct
 from dataclasses import dataclass
 
-import xxhash
-
 from stereonav.common.ros2.errors import CdrError, Ros2UsageError
 
 ADMIN_SPACE = "@ros2_lv"
@@ -211,7 +209,10 @@ def entity_token(node: Node, entity_id: int, kind: str, topic: str, type_name: s
 
 def gid_of(token: str) -> bytes:
     """The 16-byte GID rmw_zenoh gives the entity with this liveliness token: XXH3-128 of
-    the token's bytes, ``low64`` then ``high64``, each little-endian."""
+    the token's bytes, ``low64`` then ``high64``, each little-endian (xxhash is imported
+    here, like rosbags in :mod:`.cdr`: only a service that speaks ROS 2 needs it)."""
+    import xxhash
+
     value = xxhash.xxh3_128_intdigest(token.encode())
     low, high = value & 0xFFFF_FFFF_FFFF_FFFF, value >> 64
     return low.to_bytes(8, "little") + high.to_bytes(8, "little")
