@@ -6,7 +6,8 @@ Topics (each message at the recording's receive time, its header stamp the messa
 or bgr8, frame :data:`~stereonav.common.ros2.perception.OPTICAL_FRAME`) and their
 ``camera_info`` when the pair carries a camera block, :data:`DISPARITY`
 (``stereo_msgs/msg/DisparityImage``, maps with a camera block), :data:`SCAN`
-(``sensor_msgs/msg/LaserScan``), :data:`CMD_VEL` (``geometry_msgs/msg/Twist``) and
+(``sensor_msgs/msg/LaserScan``), :data:`CMD_VEL` (``geometry_msgs/msg/Twist``),
+:data:`ODOM` (``nav_msgs/msg/Odometry``, frames ``odom`` -> ``base_link``) and
 :data:`TF_STATIC` (the mounting, once, transient-local) when a mounting is known.
 """
 
@@ -21,9 +22,16 @@ from stereonav.common.ros2 import cdr
 from stereonav.common.ros2 import perception as P
 from stereonav.common.ros2.errors import Ros2Error
 from stereonav.common.wire import images
-from stereonav.common.wire.messages import CmdVel, Disparity, MessageError, Pair, Scan
+from stereonav.common.wire.messages import (
+    CmdVel,
+    Disparity,
+    MessageError,
+    Odometry,
+    Pair,
+    Scan,
+)
 
-__all__ = ["BAG_VERSION", "CMD_VEL", "DISPARITY", "LEFT_IMAGE", "RIGHT_IMAGE", "SCAN",
+__all__ = ["BAG_VERSION", "CMD_VEL", "DISPARITY", "LEFT_IMAGE", "ODOM", "RIGHT_IMAGE", "SCAN",
            "TF_STATIC", "BagError", "BagWriter", "read_bag"]
 
 LEFT_IMAGE = "/stereonav/left/image_rect"
@@ -33,6 +41,7 @@ RIGHT_INFO = "/stereonav/right/camera_info"
 DISPARITY = "/stereonav/disparity"
 SCAN = "/scan"
 CMD_VEL = "/cmd_vel"
+ODOM = "/odom"
 TF_STATIC = "/tf_static"
 #: rosbag2 metadata version 9 (Jazzy and later read it)
 BAG_VERSION: Final = 9
@@ -41,7 +50,7 @@ DEFAULT_WINDOW = 19
 
 _TYPES = {LEFT_IMAGE: cdr.IMAGE, RIGHT_IMAGE: cdr.IMAGE, LEFT_INFO: cdr.CAMERA_INFO,
           RIGHT_INFO: cdr.CAMERA_INFO, DISPARITY: P.DISPARITY_IMAGE, SCAN: P.LASER_SCAN,
-          CMD_VEL: cdr.TWIST, TF_STATIC: P.TF_MESSAGE}
+          CMD_VEL: cdr.TWIST, ODOM: P.ODOMETRY, TF_STATIC: P.TF_MESSAGE}
 
 
 class BagError(Ros2Error):
@@ -124,6 +133,9 @@ class BagWriter:
                       cdr.encode_twist(msg.linear_x_mps, msg.angular_z_radps))
         elif isinstance(msg, Scan):
             self._scan(msg, log_time_ns)
+        elif isinstance(msg, Odometry):
+            self._put(ODOM, log_time_ns, P.encode_odometry(
+                msg.x_m, msg.y_m, msg.yaw_rad, msg.linear_mps, msg.angular_radps, msg.stamp_ns))
         else:
             self.skipped[type(msg).__name__] += 1
 

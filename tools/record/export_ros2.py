@@ -3,7 +3,8 @@
 
 Left and right ``sensor_msgs/msg/Image`` (and ``camera_info`` when the pairs carry a camera
 block), ``stereo_msgs/msg/DisparityImage``, ``sensor_msgs/msg/LaserScan`` (recorded scans),
-``geometry_msgs/msg/Twist`` from ``cmd_vel``, and the camera mounting on ``/tf_static``
+``geometry_msgs/msg/Twist`` from ``cmd_vel``, ``nav_msgs/msg/Odometry`` from ``odom``, and
+the camera mounting on ``/tf_static``
 (from the camera block, or ``--height-m/--pitch-deg``). The recording is read through the
 same bounded reader as ``replay``; the bag is read back with rosbags' reader and its message
 count per topic checked before the command reports success (docs/ros2.md).

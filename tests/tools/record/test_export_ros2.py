@@ -15,7 +15,7 @@ from stereonav.common.media.recording import Recorder
 from stereonav.common.ros2 import bag, cdr
 from stereonav.common.ros2 import perception as P
 from stereonav.common.wire import images
-from stereonav.common.wire.messages import Camera, CmdVel, Scan
+from stereonav.common.wire.messages import Camera, CmdVel, Odometry, Scan
 from stereonav.tools.record import export_ros2
 
 T0 = 1_700_000_000_000_000_000
@@ -42,6 +42,9 @@ def _recording(path: Path, frames: int = 3) -> list[np.ndarray]:
                                    ranges_m=np.array([1.0, np.inf, np.nan, 2.0 + i, 5.0],
                                                      np.float32)),
                               log_time_ns=stamp + 2)
+            rec.write_message(Odometry(robot="r1", seq=i, stamp_ns=stamp, x_m=0.1 * i, y_m=0.0,
+                                       yaw_rad=0.05 * i, linear_mps=0.5, angular_radps=0.25,
+                                       source="sim"), log_time_ns=stamp + 2)
             rec.write_message(CmdVel(robot="r1", seq=i, stamp_ns=stamp + 3,
                                      linear_x_mps=0.2, angular_z_radps=-0.1 * i),
                               log_time_ns=stamp + 3)
@@ -73,7 +76,7 @@ def test_export_reads_back_message_for_message(tmp_path: Path,
               for t in meta["topics_with_message_count"]}
     assert counts == {bag.LEFT_IMAGE: 3, bag.RIGHT_IMAGE: 3, bag.LEFT_INFO: 3,
                       bag.RIGHT_INFO: 3, bag.DISPARITY: 3, bag.SCAN: 3, bag.CMD_VEL: 3,
-                      bag.TF_STATIC: 1}
+                      bag.ODOM: 3, bag.TF_STATIC: 1}
 
     got = list(bag.read_bag(out))
     assert [ts for _, _, ts, _ in got] == sorted(ts for _, _, ts, _ in got)
@@ -87,6 +90,9 @@ def test_export_reads_back_message_for_message(tmp_path: Path,
     first = np.asarray(scans[0].ranges)     # +inf (free) and NaN (unknown) kept as they are
     assert first[0] == 1.0 and np.isposinf(first[1]) and np.isnan(first[2]) and first[4] == 5
     assert scans[0].header.frame_id == "stereonav_scan" and scans[0].angle_min == -0.5
+    odoms = [m for topic, _, _, m in got if topic == bag.ODOM]
+    assert [round(m.pose.pose.position.x, 6) for m in odoms] == [0.0, 0.1, 0.2]
+    assert odoms[2].twist.twist.angular.z == 0.25 and odoms[2].child_frame_id == "base_link"
     twists = [(m.linear.x, m.angular.z) for topic, _, _, m in got if topic == bag.CMD_VEL]
     assert twists == [(0.2, 0.0), (0.2, -0.1), (0.2, -0.2)]
     lefts = [m for topic, _, _, m in got if topic == bag.LEFT_IMAGE]
