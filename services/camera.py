@@ -35,6 +35,7 @@ from stereonav.common.errors import UsageError
 from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.pacing import RatePacer, StampPacer, parse_rate
 from stereonav.common.media.options import add_source_arguments, check_source_globs
+from stereonav.common.media.recording import add_chunk_argument, chunk_limit
 from stereonav.common.ros2.node import Ros2StereoSource, add_ros2_source_arguments, is_ros2_spec
 from stereonav.common.runtime.process import parse_size, run_main, setup_logging
 from stereonav.common.runtime.progress import ProgressBar
@@ -86,6 +87,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "ignored for them")
     parser.add_argument("--from", dest="from_s", type=float, default=0.0, metavar="SECONDS",
                         help="RUN.mcap sources: start SECONDS into the recording")
+    add_chunk_argument(parser)
     parser.add_argument("--check-rectification", type=float, nargs="?", const=60.0,
                         default=None, metavar="SECONDS",
                         help="check the rectification (vertical disparity of matched "
@@ -237,6 +239,7 @@ def _main(args: argparse.Namespace) -> int:
     if not is_ros2_spec(args.source) and sources.parse_spec(args.source).kind == "mcap":
         parse_rate(args.rate or "1")  # validates --rate
         options["start_s"] = args.from_s
+        options["max_chunk_bytes"] = chunk_limit(args.max_chunk_mb)
     elif args.rate is not None or args.from_s:
         raise UsageError("--rate and --from apply to RUN.mcap sources only")
     source: Any

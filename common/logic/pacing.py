@@ -76,12 +76,18 @@ class RatePacer:
         return not (stop is not None and stop.is_set())
 
 
+#: the longest pause between two recorded messages a replay waits out (``--max-gap``)
+DEFAULT_MAX_GAP_S = 10.0
+
+
 class StampPacer:
     """Reproduces recorded timing: :meth:`wait` sleeps until a recorded stamp is due.
 
     Frame k is due at ``t0 + (stamp_k - stamp_0) / rate`` (no drift: a late frame is sent at
     once and the next ones catch up). A stamp earlier than the previous one (a loop restart)
-    or more than ``max_lag_s`` of lateness re-anchors the clock. ``rate=None``: no waiting.
+    or more than ``max_lag_s`` of lateness re-anchors the clock. A gap between two stamps
+    longer than ``max_gap_s`` (a crafted or broken recording: 10^17 ns is three years) is
+    waited as ``max_gap_s`` and counted in :attr:`gaps_capped`. ``rate=None``: no waiting.
     ``stop`` (set from another thread) interrupts a wait.
     """
 
@@ -91,8 +97,13 @@ class StampPacer:
         *,
         stop: threading.Event | None = None,
         max_lag_s: float = 1.0,
+        max_gap_s: float = DEFAULT_MAX_GAP_S,
         clock: Callable[[], int] = time.monotonic_ns,
     ) -> None:
+        if not max_gap_s > 0:
+            raise PacingError(f"--max-gap must be > 0 seconds, got {max_gap_s:g}")
+        self.max_gap_ns = int(max_gap_s * 1e9)
+        self.gaps_capped = 0
         self.rate = rate
         self.stop = stop or threading.Event()
         self.max_lag_ns = int(max_lag_s * 1e9)
@@ -107,6 +118,12 @@ class StampPacer:
         if self._anchor is None or self._last_stamp is None or stamp_ns < self._last_stamp:
             gap = self._last_delta if self._anchor is not None else 0
             self._anchor = (stamp_ns, now + int(gap / (self.rate or 1.0)))
+        elif stamp_ns - self._last_stamp > self.max_gap_ns:     # wait max_gap_s, not years
+            self.gaps_capped += 1
+            previous = self._anchor[1] + int((self._last_stamp - self._anchor[0])
+                                             / (self.rate or 1.0))
+            self._anchor = (stamp_ns, previous + int(self.max_gap_ns / (self.rate or 1.0)))
+            self._last_delta = self.max_gap_ns
         else:
             self._last_delta = stamp_ns - self._last_stamp
         self._last_stamp = stamp_ns

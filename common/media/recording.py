@@ -22,6 +22,7 @@ pairs as frames through :mod:`stereonav.common.media.sources.mcap`.
 from __future__ import annotations
 
 import dataclasses
+import heapq
 import logging
 import os
 import struct
@@ -32,10 +33,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, Any
 
+from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
-from mcap.reader import NonSeekingReader, SeekingReader
-from mcap.records import Channel, Message, Schema
-from mcap.stream_reader import CRCValidationError
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Chunk, Message, Schema
+from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 from mcap.writer import CompressionType, Writer
 
 from stereonav.common.media import foxglove
@@ -48,6 +50,27 @@ log = logging.getLogger(__name__)
 KINDS: tuple[str, ...] = messages.KINDS
 MESSAGE_ENCODING = "msgpack"
 LIBRARY = "stereonav"
+#: the largest chunk (and top-level record) a recording may hold, decompressed: four times
+#: the largest pair the services accept by default (1920 x 1200 bgr8, 13.8 MB); a bigger
+#: one is refused before it is decompressed (``--max-chunk-mb`` raises it)
+DEFAULT_MAX_CHUNK_BYTES = 64 << 20
+#: the most channels an unindexed recording may declare
+MAX_CHANNELS = 4096
+
+
+def chunk_limit(mb: float) -> int:
+    """``--max-chunk-mb`` in bytes (RecordingError unless in 1..4096 MiB)."""
+    if not 1 <= mb <= 4096:
+        raise RecordingError(f"--max-chunk-mb must be in 1..4096 (MiB), got {mb:g}")
+    return int(mb * 2**20)
+
+
+def add_chunk_argument(parser: Any) -> None:
+    """The shared ``--max-chunk-mb`` flag of the commands that read recordings."""
+    parser.add_argument("--max-chunk-mb", type=float, default=DEFAULT_MAX_CHUNK_BYTES / 2**20,
+                        metavar="MB", help="refuse a recording chunk larger than MB MiB "
+                                           "decompressed, before decompressing it "
+                                           "(default %(default)g)")
 
 
 
@@ -293,8 +316,10 @@ class Recording:
     the last complete chunk, with a warning.
     """
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
+    def __init__(self, path: str | os.PathLike[str], *,
+                 max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES) -> None:
         self.path = Path(path)
+        self.max_chunk_bytes = int(max_chunk_bytes)
         if not self.path.is_file():
             raise RecordingError(f"no such recording: {self.path}")
         try:
@@ -405,35 +430,147 @@ class Recording:
         self, topics: list[str] | None, start_ns: int | None, end_ns: int | None,
         ordered: bool = True,
     ) -> Iterator[tuple[Schema | None, Channel, Message]]:
-        if self.complete:
-            self._stream.seek(0)
+        """Every message record, each chunk checked against :attr:`max_chunk_bytes` before
+        it is decompressed (its declared size, then the bytes as they come out: a
+        decompression bomb stops at the limit); a complete file through its chunk index,
+        in log-time order, an incomplete one front to back up to its last complete chunk."""
+        self._stream.seek(0)
+        if self.complete and self._summary is not None and self._summary.chunk_indexes:
             try:
-                reader = SeekingReader(self._stream, validate_crcs=True)
-                yield from reader.iter_messages(
-                    topics=topics, starting_at=start_ns, ending_before=end_ns,
-                    log_time_order=ordered,
-                )
+                yield from self._indexed(topics, start_ns, end_ns, ordered)
             except RecordingError:
                 raise
             except _CORRUPT as exc:
                 raise _corrupt(self.path, exc) from exc
             return
-        self._stream.seek(0)
-        # validate_crcs checks each complete chunk; a partial last record still ends the read
-        stream = NonSeekingReader(self._stream, validate_crcs=True)
         try:
-            yield from stream.iter_messages(
-                topics=topics, starting_at=start_ns, ending_before=end_ns,
-                log_time_order=False,
-            )
+            yield from self._streamed(topics, start_ns, end_ns)
         except RecordingError:
             raise
         except _CHUNK_DAMAGE as exc:
             # a whole chunk whose bytes changed: damage, not the end of an unfinished file
             raise _corrupt(self.path, exc) from exc
         except _CORRUPT as exc:
+            if self.complete:
+                raise _corrupt(self.path, exc) from exc
             # an unfinished file ends in a partial record: everything before it is read
             log.debug("end of incomplete recording %s: %s", self.path, exc)
+
+    def _wanted(self, channel: Channel, message: Message, topics: list[str] | None,
+                start_ns: int | None, end_ns: int | None) -> bool:
+        return ((topics is None or channel.topic in topics)
+                and (start_ns is None or message.log_time >= start_ns)
+                and (end_ns is None or message.log_time < end_ns))
+
+    def _indexed(self, topics: list[str] | None, start_ns: int | None, end_ns: int | None,
+                 ordered: bool) -> Iterator[tuple[Schema | None, Channel, Message]]:
+        summary = self._summary
+        assert summary is not None
+        wanted_ids = None if topics is None else {
+            cid for cid, c in summary.channels.items() if c.topic in topics}
+        indexes = [ci for ci in summary.chunk_indexes
+                   if (start_ns is None or ci.message_end_time >= start_ns)
+                   and (end_ns is None or ci.message_start_time < end_ns)
+                   and (wanted_ids is None or not ci.message_index_offsets
+                        or wanted_ids & set(ci.message_index_offsets))]
+        if ordered:
+            indexes.sort(key=lambda ci: (ci.message_start_time, ci.chunk_start_offset))
+        pending: list[tuple[int, int, Message]] = []     # (log_time, order, message) heap
+        order = 0
+        for ci in indexes:
+            self.check_chunk_size(ci.uncompressed_size, ci.compressed_size)
+            while ordered and pending and pending[0][0] < ci.message_start_time:
+                yield self._resolve(heapq.heappop(pending)[2])
+            self._stream.seek(ci.chunk_start_offset + 1 + 8)
+            chunk = Chunk.read(ReadDataStream(self._stream))
+            for record in self._records(chunk):
+                if not isinstance(record, Message):
+                    continue
+                channel = summary.channels.get(record.channel_id)
+                if channel is None:
+                    raise RecordingError(f"{self.path} is corrupt: a message of channel "
+                                         f"{record.channel_id}, which it does not declare")
+                if not self._wanted(channel, record, topics, start_ns, end_ns):
+                    continue
+                if ordered:
+                    heapq.heappush(pending, (record.log_time, order, record))
+                    order += 1
+                else:
+                    yield self._resolve(record)
+        while pending:
+            yield self._resolve(heapq.heappop(pending)[2])
+
+    def _resolve(self, message: Message) -> tuple[Schema | None, Channel, Message]:
+        assert self._summary is not None
+        channel = self._summary.channels[message.channel_id]
+        return self._summary.schemas.get(channel.schema_id), channel, message
+
+    def _streamed(self, topics: list[str] | None, start_ns: int | None, end_ns: int | None
+                  ) -> Iterator[tuple[Schema | None, Channel, Message]]:
+        reader = StreamReader(self._stream, emit_chunks=True, validate_crcs=True,
+                              record_size_limit=self.max_chunk_bytes)
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Channel] = {}
+
+        def inner(records: Iterable[Any]) -> Iterator[tuple[Schema | None, Channel, Message]]:
+            for record in records:
+                if isinstance(record, Schema):
+                    schemas[record.id] = record
+                elif isinstance(record, Channel):
+                    if len(channels) >= MAX_CHANNELS and record.id not in channels:
+                        raise RecordingError(f"{self.path} declares more than {MAX_CHANNELS} "
+                                             "channels")
+                    channels[record.id] = record
+                elif isinstance(record, Message):
+                    channel = channels.get(record.channel_id)
+                    if channel is None or not self._wanted(channel, record, topics,
+                                                           start_ns, end_ns):
+                        continue
+                    yield schemas.get(channel.schema_id), channel, record
+
+        for record in reader.records:
+            if isinstance(record, Chunk):
+                self.check_chunk_size(record.uncompressed_size, len(record.data))
+                yield from inner(self._records(record))
+            else:
+                yield from inner([record])
+
+    def check_chunk_size(self, uncompressed: int, compressed: int) -> None:
+        """RecordingError naming the limit when a chunk declares more than
+        :attr:`max_chunk_bytes` (before anything is decompressed)."""
+        size = max(uncompressed, compressed)
+        if size > self.max_chunk_bytes:
+            raise RecordingError(
+                f"{self.path}: a chunk of {size / 2**20:.0f} MiB is beyond the limit of "
+                f"{self.max_chunk_bytes / 2**20:.0f} MiB (--max-chunk-mb to raise it)")
+
+    def _records(self, chunk: Chunk) -> list[Any]:
+        """The records of ``chunk``, decompressed at most to :attr:`max_chunk_bytes` (a
+        frame declaring more, or bytes beyond it, stop there: a bomb costs the limit)."""
+        limit = self.max_chunk_bytes
+        if chunk.compression == "zstd":
+            import zstandard
+
+            data = zstandard.ZstdDecompressor().stream_reader(chunk.data).read(limit + 1)
+        elif chunk.compression == "lz4":
+            import lz4.frame
+
+            data = lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=limit + 1)
+        elif chunk.compression == "":
+            data = chunk.data
+        else:
+            raise RecordingError(f"{self.path}: unknown chunk compression "
+                                 f"{chunk.compression[:32]!r}")
+        if len(data) > limit:
+            raise RecordingError(
+                f"{self.path}: a chunk decompresses to more than the limit of "
+                f"{limit / 2**20:.0f} MiB (--max-chunk-mb to raise it)")
+        if len(data) != chunk.uncompressed_size:
+            raise CorruptRecordingError(
+                f"{self.path} is corrupt or truncated: a chunk declares "
+                f"{chunk.uncompressed_size} bytes and holds {len(data)}")
+        plain = dataclasses.replace(chunk, compression="", data=data)
+        return breakup_chunk(plain, validate_crc=True)
 
     def messages(
         self,

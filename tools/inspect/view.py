@@ -26,7 +26,12 @@ import numpy as np
 from stereonav.common.bus.config import add_zenoh_arguments, check_robot
 from stereonav.common.errors import StereonavError, UsageError
 from stereonav.common.media import render, video
-from stereonav.common.media.recording import Recording
+from stereonav.common.media.recording import (
+    DEFAULT_MAX_CHUNK_BYTES,
+    Recording,
+    add_chunk_argument,
+    chunk_limit,
+)
 from stereonav.common.method import traversability
 from stereonav.common.method.decision import decide_from_map
 from stereonav.common.runtime.process import run_main, setup_logging
@@ -132,10 +137,11 @@ def output_kind(out: str) -> str:
 
 
 def render_run(path: str, out: str, *, robot: str | None = None, fps: float | None = None,
-               border: int = traversability.DEFAULT_BORDER, limit: int | None = None) -> int:
+               border: int = traversability.DEFAULT_BORDER, limit: int | None = None,
+               max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES) -> int:
     """Render a recording to a video or a folder of PNGs; returns the number of frames."""
     kind = output_kind(out)
-    with Recording(path) as run:
+    with Recording(path, max_chunk_bytes=max_chunk_bytes) as run:
         robot = run.choose_robot(robot)
         if fps is None:
             fps = estimate_fps(run, robot)
@@ -182,6 +188,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="render at most N frames")
     parser.add_argument("--border", type=int, default=traversability.DEFAULT_BORDER,
                         help="excluded frame in pixels, as the decide service (default 20)")
+    add_chunk_argument(parser)
     parser.add_argument("--live", action="store_true", help="watch the bus live in a browser")
     parser.add_argument("--serve", default="127.0.0.1:8080", metavar="HOST:PORT",
                         help="address of the live page (default 127.0.0.1:8080; binds only "
@@ -211,7 +218,8 @@ def _main(args: argparse.Namespace) -> int:
     if args.fps is not None and not 0 < args.fps <= 240:
         raise ViewError("--fps must be in (0, 240]")
     n = render_run(args.run, args.output, robot=args.robot, fps=args.fps,
-                   border=args.border, limit=args.limit)
+                   border=args.border, limit=args.limit,
+                   max_chunk_bytes=chunk_limit(args.max_chunk_mb))
     if n == 0:
         raise StereonavError(f"{args.run} holds no frames to render")
     print(f"wrote {args.output}: {n} frames", file=sys.stderr)

@@ -1,17 +1,23 @@
-"""``stereonav replay RUN.mcap``: republish every recorded topic at its recorded pace.
+"""``stereonav replay RUN.mcap``: republish the recorded stereonav messages at their pace.
 
-The payloads go out exactly as recorded (msgpack bytes untouched), on their recorded keys,
-in recorded order, paced by the recorded receive times (``--rate`` 0.5 / 1 / 2 / max).
-``--robot-as ID`` republishes under another robot id (the ``robot`` field of each message
-is rewritten to match its key). To run a fresh pipeline on recorded pairs instead, use
+A recording is untrusted input: only stereonav's own message kinds go out, each decoded
+and validated first (a bad one is skipped and counted), on the key of the robot the
+message names (``stereonav/<robot>/<kind>``) or the ``--robot-as`` one (its ``robot``
+field rewritten) -- never on the topic the file names, so a crafted file cannot put a
+ROS 2 key or anything else on the bus. Velocity commands (``cmd_vel``) are replayed only
+with ``--allow-cmd-vel``: a recorded command moves whatever robot listens. Valid payloads
+go out as recorded (msgpack bytes untouched), in recorded order, paced by the recorded
+receive times (``--rate`` 0.5 / 1 / 2 / max; a gap longer than ``--max-gap`` is waited
+as that). To run a fresh pipeline on recorded pairs instead, use
 ``stereonav camera --source RUN.mcap`` (new seq and stamps, like a live camera).
 
-Before publishing it asks the bus who is alive: when a live service already publishes a
-key the replay would publish (``camera`` pairs, ``disparity`` maps, ``decide``
-directions, ``drive`` velocity commands of that robot), it refuses, naming them, since
-every message would then arrive twice, once recorded and late; ``--topics`` (only what
-nothing live publishes), ``--robot-as`` (another robot id) or ``--force`` (beside them,
-with a warning) say what to do instead.
+Before publishing on a key it asks the bus who is alive there: when a live service already
+publishes that key (``camera`` pairs, ``disparity`` maps, ``decide`` directions, ``drive``
+velocity commands of that robot), it refuses, naming them, since every message would then
+arrive twice, once recorded and late; ``--topics`` (only what nothing live publishes),
+``--robot-as`` (another robot id) or ``--force`` (beside them, with a warning) say what to
+do instead. The check is made on the key a message would go to, whatever the file's
+metadata says.
 """
 
 from __future__ import annotations
@@ -33,8 +39,14 @@ from stereonav.common.bus.config import (
 )
 from stereonav.common.bus.session import run_session, wait_for_subscriber
 from stereonav.common.errors import StereonavError, UsageError
-from stereonav.common.logic.pacing import StampPacer, parse_rate
-from stereonav.common.media.recording import KINDS, Recording, RecordingError
+from stereonav.common.logic.pacing import DEFAULT_MAX_GAP_S, StampPacer, parse_rate
+from stereonav.common.media.recording import (
+    KINDS,
+    Recording,
+    RecordingError,
+    add_chunk_argument,
+    chunk_limit,
+)
 from stereonav.common.runtime.process import run_main, setup_logging
 from stereonav.common.runtime.progress import ProgressBar
 from stereonav.common.wire import keys, messages
@@ -46,6 +58,11 @@ log = logging.getLogger(__name__)
 class ReplayError(UsageError):
     """Bad input for ``stereonav replay``."""
 
+
+#: what a replay publishes unless told: never a velocity command
+DEFAULT_TOPICS: tuple[str, ...] = (keys.PAIR, keys.DISPARITY, keys.DIRECTION)
+#: the most keys (robot x kind) one replay publishes on; messages for more are skipped
+MAX_KEYS = 256
 
 #: the live service that publishes each topic (a replay beside it doubles the topic)
 LIVE_PUBLISHER: dict[str, str] = {keys.PAIR: "camera", keys.DISPARITY: "disparity",
@@ -81,10 +98,13 @@ def clash_message(clash: dict[str, str], topics: Sequence[str]) -> str:
             + ", or ".join(instead))
 
 
-def parse_topics(text: str) -> list[str]:
+def parse_topics(text: str, allow_cmd_vel: bool = False) -> list[str]:
     topics = [t.strip() for t in text.split(",") if t.strip()]
     if not topics or any(t not in KINDS for t in topics):
         raise ReplayError(f"--topics takes a comma list of {', '.join(KINDS)}; got {text!r}")
+    if keys.CMD_VEL in topics and not allow_cmd_vel:
+        raise ReplayError("--topics cmd_vel replays recorded velocity commands, which move "
+                          "whatever robot listens: add --allow-cmd-vel to mean it")
     return list(dict.fromkeys(topics))
 
 
@@ -105,8 +125,16 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--loop", action="store_true", help="start over at the end, forever")
     parser.add_argument("--from", dest="from_s", type=float, default=0.0, metavar="SECONDS",
                         help="start SECONDS into the recording")
-    parser.add_argument("--topics", default=",".join(KINDS),
-                        help="comma list of pair,disparity,direction (default: all three)")
+    parser.add_argument("--topics", default=None,
+                        help="comma list of pair,disparity,direction,cmd_vel (default: "
+                             "pair,disparity,direction; with --allow-cmd-vel also cmd_vel)")
+    parser.add_argument("--allow-cmd-vel", action="store_true",
+                        help="also replay recorded velocity commands "
+                             "(stereonav/<robot>/cmd_vel): they move a live robot")
+    parser.add_argument("--max-gap", type=float, default=DEFAULT_MAX_GAP_S, metavar="S",
+                        help="wait at most S seconds between two recorded messages "
+                             "(default %(default)g)")
+    add_chunk_argument(parser)
     parser.add_argument("--robot-as", default=None, metavar="ID",
                         help="republish under this robot id instead of the recorded one")
     parser.add_argument("--progress", action="store_true",
@@ -134,7 +162,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _main(args: argparse.Namespace) -> int:
     rate = parse_rate(args.rate)
-    topics = parse_topics(args.topics)
+    default = ",".join((*DEFAULT_TOPICS, keys.CMD_VEL) if args.allow_cmd_vel
+                       else DEFAULT_TOPICS)
+    topics = parse_topics(args.topics or default, args.allow_cmd_vel)
+    StampPacer(rate, max_gap_s=args.max_gap)          # the flag's check, before Zenoh
+    max_chunk = chunk_limit(args.max_chunk_mb)
     robot = check_robot(args.robot, allow_wildcard=True)
     robot_as = check_robot(args.robot_as) if args.robot_as else None
     if args.from_s < 0:
@@ -142,7 +174,7 @@ def _main(args: argparse.Namespace) -> int:
     if args.wait_timeout is not None and args.wait_timeout < 0:
         raise ReplayError("--wait-timeout must be >= 0")
     conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
-    with Recording(args.run) as run:
+    with Recording(args.run, max_chunk_bytes=max_chunk) as run:
         channels = [c for c in run.channels if c.kind in topics
                     and (robot == "*" or c.robot == robot)]
         if not channels:
@@ -169,27 +201,38 @@ def replay(session: Any, run: Recording, channels: list[Any], args: argparse.Nam
            stop: threading.Event) -> int:
     import zenoh
 
-    targets = list(dict.fromkeys((c.kind, robot_as or c.robot) for c in channels))
-    clash = live_publishers(session, targets)
-    if clash and not args.force:
-        raise ReplayError(clash_message(
-            clash, [t for t in topics if any(c.kind == t for c in channels)]))
-    if clash:
-        log.warning("--force: replaying beside live %s",
-                    ", ".join(f"{service} on {key}" for key, service in clash.items()))
     publishers: dict[str, Any] = {}
+    free = [t for t in topics if any(c.kind == t for c in channels)]
 
-    def publisher(kind: str, key: str) -> Any:
-        if key not in publishers:
-            publishers[key] = session.declare_publisher(   # BLOCK: a replay loses nothing
-                key, encoding=zenoh_encoding(kind), express=True,
-                congestion_control=zenoh.CongestionControl.BLOCK)
+    def publisher(kind: str, target: str) -> Any | None:
+        """The publisher of ``target``'s ``kind`` key, declared after the live check of
+        that very key (None beyond MAX_KEYS keys)."""
+        key = keys.topic_key(target, kind)
+        if key in publishers:
+            return publishers[key]
+        if len(publishers) >= MAX_KEYS:
+            return None
+        clash = live_publishers(session, [(kind, target)])
+        if clash and not args.force:
+            raise ReplayError(clash_message(clash, free))
+        if clash:
+            log.warning("--force: replaying beside live %s",
+                        ", ".join(f"{service} on {k}" for k, service in clash.items()))
+        publishers[key] = session.declare_publisher(   # BLOCK: a replay loses nothing
+            key, encoding=zenoh_encoding(kind), express=True,
+            congestion_control=zenoh.CongestionControl.BLOCK)
         return publishers[key]
 
-    for c in channels:                      # declared up front: subscribers can match them
-        publisher(c.kind, keys.topic_key(robot_as, c.kind) if robot_as else c.topic)
-    if not args.no_wait and not wait_for_subscriber(list(publishers.values()), stop,
-                                                        args.wait_timeout):
+    # the keys the channels announce, checked and declared up front so subscribers can
+    # match them; a message naming another robot gets its key checked when it comes
+    for kind, target in dict.fromkeys((c.kind, robot_as or c.robot) for c in channels):
+        try:
+            keys.validate_robot(target)
+        except ValueError:                  # metadata naming no valid robot: no key
+            continue
+        publisher(kind, target)
+    if not args.no_wait and publishers and not wait_for_subscriber(
+            list(publishers.values()), stop, args.wait_timeout):
         if stop.is_set():
             return 0
         log.warning("no subscriber after %g s: replaying anyway", args.wait_timeout)
@@ -202,24 +245,24 @@ def replay(session: Any, run: Recording, channels: list[Any], args: argparse.Nam
     total = sum(c.count or 0 for c in channels) if (run.complete and not args.from_s) else None
     bar = (ProgressBar(None if args.loop else total, sys.stderr, unit="msg/s")
            if args.progress or sys.stderr.isatty() else None)
-    pacer = StampPacer(rate, stop=stop)
-    sent = rejected = 0
+    pacer = StampPacer(rate, stop=stop, max_gap_s=args.max_gap)
+    sent = 0
+    skipped: dict[str, int] = {}
     try:
         while not stop.is_set():
             produced = 0
             for rec in run.messages(topics, robot=robot, start_ns=start_ns):
                 if not pacer.wait(rec.log_time_ns):
                     break
-                key, payload = rec.topic, rec.data
-                if robot_as:
-                    key = keys.topic_key(robot_as, rec.kind)
-                    try:
-                        payload = retarget(rec.kind, payload, robot_as)
-                    except messages.MessageError as exc:
-                        rejected += 1
-                        log.warning("skipping bad recorded %s: %s", rec.kind, exc)
-                        continue
-                publisher(rec.kind, key).put(payload)
+                why, payload, target = checked(rec, robot, robot_as)
+                pub = None if why else publisher(rec.kind, target)
+                if why or pub is None:
+                    why = why or "too_many_keys"
+                    if why not in skipped:
+                        log.warning("skipping recorded %s: %s", rec.kind, why)
+                    skipped[why] = skipped.get(why, 0) + 1
+                    continue
+                pub.put(payload)
                 sent += 1
                 produced += 1
                 if bar is not None:
@@ -233,13 +276,34 @@ def replay(session: Any, run: Recording, channels: list[Any], args: argparse.Nam
     finally:
         for pub in publishers.values():
             pub.undeclare()
+    bad = sum(skipped.values())
     print(f"replayed {sent} messages from {args.run}"
-          + (f" ({rejected} bad ones skipped)" if rejected else ""), file=sys.stderr)
+          + (f" ({bad} bad ones skipped: "
+             + ", ".join(f"{n} {why.split(':')[0]}" for why, n in skipped.items()) + ")"
+             if bad else "")
+          + (f"; {pacer.gaps_capped} gaps longer than {args.max_gap:g} s shortened"
+             if pacer.gaps_capped else ""), file=sys.stderr)
     if sent == 0 and start_ns is not None and not stop.is_set():
         print(f"stereonav replay: no {','.join(topics)} messages at or after --from "
               f"{args.from_s:g} s", file=sys.stderr)
         return 2
     return 0
+
+
+def checked(rec: Any, robot: str, robot_as: str | None) -> tuple[str, bytes, str]:
+    """(why it is skipped or "", the payload to publish, the robot whose key it goes on):
+    the message decoded and validated; its own ``robot`` field, not the file's metadata,
+    says whose it is."""
+    try:
+        msg = messages.decode(rec.kind, rec.data)
+    except messages.MessageError as exc:
+        return f"{exc.reason}: {exc}", b"", ""
+    if robot != keys.WILDCARD and msg.robot != robot:
+        return f"other_robot: a message of robot {msg.robot!r} in a channel of {robot!r}", \
+            b"", ""
+    if robot_as is None:
+        return "", rec.data, msg.robot
+    return "", messages.encode(dataclasses.replace(msg, robot=robot_as)), robot_as
 
 
 if __name__ == "__main__":

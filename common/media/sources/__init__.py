@@ -114,7 +114,8 @@ def open_source(spec: str | os.PathLike[str], **options: Any) -> FrameSource:
             raise SourceError(f"no recording {parsed.path}")
         from stereonav.common.media.sources.mcap import McapSource
 
-        extra = {k: options.pop(k) for k in ("robot", "start_s") if k in options}
+        extra = {k: options.pop(k) for k in ("robot", "start_s", "max_chunk_bytes")
+                 if k in options}
         if options:
             raise SourceError(f"unknown source option(s): {', '.join(sorted(options))}")
         try:

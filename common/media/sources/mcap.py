@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from stereonav.common.media.errors import RecordingError
-from stereonav.common.media.recording import Recording
+from stereonav.common.media.recording import DEFAULT_MAX_CHUNK_BYTES, Recording
 from stereonav.common.media.sources.base import FrameSource
 from stereonav.common.wire import images, messages
 
@@ -41,10 +41,11 @@ class McapSource(FrameSource):
     kind = "mcap"
 
     def __init__(self, path: str | os.PathLike[str], *, robot: str | None = None,
-                 start_s: float = 0.0, **options: Any) -> None:
+                 start_s: float = 0.0, max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES,
+                 **options: Any) -> None:
         if start_s < 0:
             raise RecordingError(f"--from must be >= 0 seconds, got {start_s:g}")
-        self.recording = Recording(path)
+        self.recording = Recording(path, max_chunk_bytes=max_chunk_bytes)
         try:
             self.robot = self._choose_robot(robot)
             self.start_s = float(start_s)

@@ -73,6 +73,18 @@ def test_stamp_pacer_due_times_rate_loop_and_stall() -> None:
     assert pacer.due_ns(1_000 + 200_000_000) == 10_000_000_000 + 50_000_000
 
 
+def test_an_absurd_gap_is_waited_as_max_gap_not_three_years() -> None:
+    """A recording with 10^17 ns between two messages made replay wait about 3 years."""
+    clock = FakeClock(0)
+    pacer = StampPacer(1.0, clock=clock, max_gap_s=10.0)
+    assert pacer.due_ns(5) == 0
+    assert pacer.due_ns(5 + 10**17) == 10_000_000_000 and pacer.gaps_capped == 1
+    assert pacer.due_ns(5 + 10**17 + 100_000_000) == 10_100_000_000    # pace resumes
+    assert StampPacer(2.0, clock=FakeClock(0), max_gap_s=4.0).due_ns(0) == 0
+    with pytest.raises(PacingError, match="--max-gap must be > 0"):
+        StampPacer(1.0, max_gap_s=0.0)
+
+
 def test_stamp_pacer_max_rate_never_waits_and_stop_interrupts() -> None:
     assert StampPacer(None).wait(123) is True
     stop = threading.Event()

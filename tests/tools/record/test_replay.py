@@ -310,3 +310,130 @@ def test_replay_of_a_chunk_with_flipped_bytes_is_exit_1(cluster, tmp_path: Path)
     log = proc.log()
     assert f"stereonav replay: {bad} is corrupt or truncated" in log
     assert "Traceback" not in log
+
+
+# --------------------------------------------------------------------------- crafted files
+
+def _direction(robot: str, seq: int = 1, action: str = "forward") -> bytes:
+    return messages.encode_direction(messages.Direction(
+        robot=robot, seq=seq, stamp_ns=T0 + seq, angle_deg=0.0, backward=0.1, action=action,
+        left_pct=0.0, center_pct=0.0, right_pct=0.0, latency_ms=1.0))
+
+
+def _cmd_vel(robot: str) -> bytes:
+    return messages.encode_cmd_vel(messages.CmdVel(robot=robot, seq=0, stamp_ns=T0,
+                                                   linear_x_mps=0.5, angular_z_radps=1.0))
+
+
+@pytest.mark.slow
+def test_replay_publishes_only_validated_stereonav_messages_on_their_robots_keys(
+        cluster, tmp_path: Path) -> None:
+    """A crafted file put Twist CDR (0.5 m/s, 1 rad/s) on ``cmd_vel`` and on the rmw_zenoh
+    Twist key. Now a message goes out only decoded, on the key of the robot it names;
+    recorded velocity commands only with --allow-cmd-vel."""
+    from stereonav.common.ros2 import cdr
+    from tests.support.bombs import write_crafted
+
+    twist = cdr.encode_twist(0.5, 1.0)
+    twist_key = f"0/cmd_vel/{cdr.TWIST.dds_name}/{cdr.TWIST.type_hash}"
+    run = write_crafted(tmp_path / "crafted.mcap", [
+        ("cmd_vel", "stereonav.Direction.v1", {"kind": "direction"}, _direction("r1", 1), T0),
+        (twist_key, "stereonav.Direction.v1", {"robot": "r1"}, twist, T0 + 1),
+        ("cmd_vel", "stereonav.CmdVel.v1", {"robot": "r1"}, twist, T0 + 2),
+        ("stereonav/r1/cmd_vel", "stereonav.CmdVel.v1", {"robot": "r1"}, _cmd_vel("r1"),
+         T0 + 3),
+        ("stereonav/r1/direction", "stereonav.Direction.v1", {"robot": "r1"},
+         _direction("r1", 2), T0 + 4),
+    ])
+    cluster.start_router()
+    everything = cluster.collect("**")
+    proc = cluster.start("replay", str(run), "--rate", "max", "--no-wait")
+    assert proc.wait(30) == 0, proc.log()
+    assert "replayed 2 messages" in proc.log() and "1 not_msgpack" in proc.log()
+    time.sleep(0.3)
+    got = [(k, v) for _, k, v in everything.items if k.startswith(("stereonav/r1/", "0/",
+                                                                      "cmd_vel"))]
+    assert got == [("stereonav/r1/direction", _direction("r1", 1)),
+                   ("stereonav/r1/direction", _direction("r1", 2))]
+    proc = cluster.start("replay", str(run), "--rate", "max", "--no-wait", "--topics",
+                         "cmd_vel")
+    assert proc.wait(30) == 2 and "add --allow-cmd-vel to mean it" in proc.log()
+    cmd = cluster.collect(keys.cmd_vel_key("r1"))
+    proc = cluster.start("replay", str(run), "--rate", "max", "--no-wait", "--allow-cmd-vel",
+                         "--topics", "cmd_vel")
+    assert proc.wait(30) == 0, proc.log()
+    assert cmd.wait_for(lambda v: v == [_cmd_vel("r1")], 5), cmd.items   # the Twist: skipped
+    assert not any(k.startswith(("0/", "cmd_vel")) for _, k, _ in everything.items)
+
+
+@pytest.mark.slow
+def test_the_live_check_looks_at_the_keys_replay_publishes_not_the_metadata(
+        cluster, tmp_path: Path) -> None:
+    """With decide live for ``victim``, a file whose channel says ``decoy`` but whose
+    directions name ``victim`` replayed onto stereonav/victim/direction. Now refused."""
+    from tests.support.bombs import write_crafted
+
+    run = write_crafted(tmp_path / "decoy.mcap", [
+        ("stereonav/decoy/direction", "stereonav.Direction.v1",
+         {"robot": "decoy", "kind": "direction"}, _direction("victim", i), T0 + i)
+        for i in range(1, 4)])
+    cluster.start_router()
+    cluster.start_service("decide", robot="victim")
+    victim = cluster.collect(keys.direction_key("victim"), messages.decode_direction)
+    proc = cluster.start("replay", str(run), "--rate", "max", "--no-wait")
+    assert proc.wait(30) == 2, proc.log()
+    assert "decide on stereonav/victim/direction" in proc.log().strip().splitlines()[-1]
+    time.sleep(0.3)
+    assert [d for d in victim.values() if not d.stale and d.seq in (1, 2, 3)
+            and d.action == "forward"] == []
+    # the robot asked for, and only its messages: --robot decoy finds none of decoy's
+    proc = cluster.start("replay", str(run), "--rate", "max", "--no-wait", "--robot", "decoy")
+    assert proc.wait(30) == 0 and "3 other_robot" in proc.log(), proc.log()
+
+
+def test_a_decompression_bomb_is_one_line_naming_the_limit(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """31 KB holding a 1 GB zstd chunk took camera, replay and view to ~2 GB. Now refused
+    before decompression when the chunk declares its size, and cut at the limit when it
+    lies; --max-chunk-mb raises the limit."""
+    import resource
+
+    from tests.support.bombs import write_bomb
+
+    bomb = write_bomb(tmp_path / "bomb.mcap")
+    liar = write_bomb(tmp_path / "liar.mcap", 256 << 20, declared=1000)
+    assert bomb.stat().st_size < 64_000
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    assert replay.main([str(bomb)]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"stereonav replay: {bomb}: a chunk of 1024 MiB is beyond the limit of 64 MiB "
+        "(--max-chunk-mb to raise it)")
+    assert replay.main([str(liar), "--max-chunk-mb", "32"]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f"stereonav replay: {liar}: a chunk decompresses to more than the limit of 32 MiB "
+        "(--max-chunk-mb to raise it)")
+    assert view.main([str(bomb), "-o", str(tmp_path / "out/")]) == 2
+    assert "beyond the limit of 64 MiB" in capsys.readouterr().err
+    grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
+    assert grown_mb < 200, grown_mb
+    assert replay.main([str(bomb), "--max-chunk-mb", "0"]) == 2
+    assert "--max-chunk-mb must be in 1..4096" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_an_absurd_gap_is_waited_as_max_gap(cluster, tmp_path: Path) -> None:
+    """10^17 ns between two messages made replay wait about 3 years."""
+    from tests.support.bombs import write_crafted
+
+    run = write_crafted(tmp_path / "gap.mcap", [
+        ("stereonav/r1/direction", "stereonav.Direction.v1", {"robot": "r1"},
+         _direction("r1", 1), T0),
+        ("stereonav/r1/direction", "stereonav.Direction.v1", {"robot": "r1"},
+         _direction("r1", 2), T0 + 10**17)])
+    cluster.start_router()
+    t0 = time.monotonic()
+    proc = cluster.start("replay", str(run), "--no-wait", "--max-gap", "0.5")
+    assert proc.wait(30) == 0, proc.log()
+    assert time.monotonic() - t0 < 15
+    assert "replayed 2 messages" in proc.log() and "1 gaps longer than 0.5 s shortened" \
+        in proc.log()
