@@ -170,8 +170,8 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
                 break
             stamp_ns = time.time_ns()
             counters.on_received(robot)
-            if camera is None:
-                camera = source_camera(source, args)
+            if camera is None or source.kind == "device":   # a live one follows its
+                camera = source_camera(source, args)          # latest valid CameraInfo
             try:
                 pair = images.pair_from_images(
                     frame.left, frame.right, robot=robot, seq=seq, stamp_ns=stamp_ns,

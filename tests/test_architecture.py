@@ -35,7 +35,7 @@ MAY_IMPORT: dict[str, set[str]] = {
     "planning": {"method", "wire", "perception"},
     "logic": {"method", "wire", "perception", "motion", "planning"},
     "datasets": {"method", "wire"},
-    "calibration": {"method", "datasets"},
+    "calibration": {"method", "datasets", "wire"},
     "media": {"method", "wire", "datasets", "logic", "calibration", "perception"},
     "sim": {"method", "wire", "logic", "datasets", "media", "perception", "motion", "planning"},
     "bus": {"wire", "logic", "media", "runtime"},

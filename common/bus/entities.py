@@ -53,7 +53,21 @@ def declare_token(session: zenoh.Session, key: str) -> zenoh.LivelinessToken:
 
 
 def declare_subscriber(session: zenoh.Session, key: str,
-                       callback: Callable[[str, bytes], Any]) -> zenoh.Subscriber[None]:
-    """Subscribe to ``key``; ``callback(key_of_the_sample, payload)`` runs on Zenoh's thread."""
-    return session.declare_subscriber(
-        key, lambda sample: callback(str(sample.key_expr), sample.payload.to_bytes()))
+                       callback: Callable[[str, bytes], Any], *,
+                       max_payload: int | None = None,
+                       on_too_large: Callable[[str, int, int], Any] | None = None
+                       ) -> zenoh.Subscriber[None]:
+    """Subscribe to ``key``; ``callback(key_of_the_sample, payload)`` runs on Zenoh's thread.
+    A payload above ``max_payload`` bytes is never copied off the bus: it goes to
+    ``on_too_large(key, size, limit)`` instead (or is dropped)."""
+
+    def on_sample(sample: zenoh.Sample) -> None:
+        if max_payload is not None:
+            size = len(sample.payload)
+            if size > max_payload:
+                if on_too_large is not None:
+                    on_too_large(str(sample.key_expr), size, max_payload)
+                return
+        callback(str(sample.key_expr), sample.payload.to_bytes())
+
+    return session.declare_subscriber(key, on_sample)

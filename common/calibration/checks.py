@@ -17,6 +17,8 @@ import cv2
 import numpy as np
 
 from stereonav.common.calibration.errors import CalibrationError
+from stereonav.common.wire import limits
+from stereonav.common.wire.limits import BASELINE_RANGE_M
 
 __all__ = ["BASELINE_RANGE_M", "DISTORTION_SIZES", "MAX_CALIBRATION_BYTES",
            "MAX_MATRIX_VALUES", "MAX_ZOOM", "MIN_INSIDE_SHARE", "check_baseline",
@@ -29,8 +31,6 @@ MAX_CALIBRATION_BYTES = 1 << 20
 MAX_MATRIX_VALUES = 16
 #: the distortion models OpenCV takes (k1 k2 p1 p2 [k3 [k4 k5 k6 [s1..s4 [tx ty]]]])
 DISTORTION_SIZES = (0, 4, 5, 8, 12, 14)
-#: the stereo baselines accepted, metres (a longer one is usually T in millimetres)
-BASELINE_RANGE_M = (0.005, 5.0)
 #: each rectified view must take at least this share of its pixels from inside the image
 MIN_INSIDE_SHARE = 0.5
 
@@ -142,12 +142,9 @@ def check_principal_point(path: str, name: str, k: np.ndarray, size: tuple[int, 
 
 
 def check_baseline(path: str, name: str, baseline: float) -> None:
-    lo, hi = BASELINE_RANGE_M
-    if not lo <= baseline <= hi:
-        hint = " (is it in millimetres? calibrate with the square size in metres)" \
-            if baseline > hi else ""
-        raise CalibrationError(f"{path}: {name} gives a baseline of {baseline:g} m, outside "
-                               f"{lo:g}..{hi:g} m{hint}")
+    problem = limits.baseline_problem(baseline)
+    if problem:
+        raise CalibrationError(f"{path}: {name} gives {problem}")
 
 
 #: the rectified focal length must stay within this factor of the cameras' (a rectification

@@ -28,7 +28,15 @@ from stereonav.common.logic.stats import RateLimitedLog
 from stereonav.common.ros2 import cdr
 from stereonav.common.ros2 import rmw_zenoh as rz
 from stereonav.common.ros2.errors import CdrError, Ros2UsageError
-from stereonav.common.ros2.sync import LEFT, RIGHT, StereoSync, is_ros2_spec, parse_source_spec
+from stereonav.common.ros2.sync import (
+    LEFT,
+    RIGHT,
+    StereoSync,
+    check_camera_info,
+    is_ros2_spec,
+    parse_source_spec,
+)
+from stereonav.common.wire.messages import DEFAULT_MAX_HEIGHT, DEFAULT_MAX_WIDTH
 
 __all__ = ["BRIDGE", "MODES", "RMW_ZENOH", "Ros2Publisher", "Ros2StereoSource",
            "add_ros2_source_arguments", "is_ros2_spec"]
@@ -139,7 +147,7 @@ class Ros2StereoSource:
     count = None
 
     def __init__(self, spec: str, *, domain: int = 0, tolerance_ms: float = 0.0,
-                 max_size: tuple[int, int] = (cdr.MAX_WIDTH, cdr.MAX_HEIGHT)) -> None:
+                 max_size: tuple[int, int] = (DEFAULT_MAX_WIDTH, DEFAULT_MAX_HEIGHT)) -> None:
         self.spec = spec
         self.topics = parse_source_spec(spec)
         self.domain = rz.domain_id(domain)
@@ -185,7 +193,11 @@ class Ros2StereoSource:
         for name, key in self.keys().items():
             side, what = name.split("/")
             handler = self._on_image if what == "image" else self._on_info
-            self._owned.append(declare_subscriber(session, key, functools.partial(handler, side)))
+            limit = (cdr.image_payload_limit(*self.max_size) if what == "image"
+                     else cdr.CAMERA_INFO_PAYLOAD_LIMIT)
+            self._owned.append(declare_subscriber(
+                session, key, functools.partial(handler, side), max_payload=limit,
+                on_too_large=functools.partial(self._too_large, f"{side} {what}")))
             rtype = cdr.IMAGE if what == "image" else cdr.CAMERA_INFO
             tokens.append(rz.entity_token(node, SUBSCRIPTION_IDS[name], rz.SUBSCRIPTION,
                                           topics[name], rtype.dds_name, rtype.type_hash,
@@ -198,6 +210,10 @@ class Ros2StereoSource:
         if self.counters is not None:
             self.counters.on_rejected(exc.reason, f"{what}: {exc}")
         self._rejects.warning(exc.reason, "rejected %s: %s", what, exc)
+
+    def _too_large(self, what: str, key: str, size: int, limit: int) -> None:
+        self._reject(CdrError("too_large", f"payload of {size} bytes exceeds the limit {limit} "
+                                           "(refused before it was copied)"), f"{what} on {key}")
 
     def _on_image(self, side: str, key: str, payload: bytes) -> None:
         before = self.sync.unpaired
@@ -224,8 +240,9 @@ class Ros2StereoSource:
             self._cond.notify_all()
 
     def _on_info(self, side: str, key: str, payload: bytes) -> None:
-        try:
-            self.sync.set_info(side, cdr.decode_camera_info(payload))
+        try:   # a bad one is refused: the camera block keeps the latest valid one
+            self.sync.set_info(side, check_camera_info(side, cdr.decode_camera_info(payload),
+                                                       self.max_size))
         except CdrError as exc:
             self._reject(exc, f"{side} camera_info on {key}")
 

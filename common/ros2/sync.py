@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from stereonav.common.ros2.cdr import RosCameraInfo, RosImage
 from stereonav.common.ros2.errors import CdrError, Ros2UsageError
 from stereonav.common.ros2.rmw_zenoh import qualified_topic
+from stereonav.common.wire import limits
 
 LEFT, RIGHT = "left", "right"
 SIDES = (LEFT, RIGHT)
@@ -74,6 +75,32 @@ def stereo_camera(left: RosCameraInfo | None, right: RosCameraInfo | None
     if not baseline > 0.0:
         return None
     return left.fx, baseline
+
+
+def check_camera_info(side: str, info: RosCameraInfo,
+                      max_size: tuple[int, int] | None = None) -> RosCameraInfo:
+    """``info`` when what it implies is a usable camera, else CdrError ``bad_field`` naming
+    it: image size within ``max_size``, focal lengths (P[0], P[5]) in
+    ``limits.FOCAL_RANGE_PX``, the principal point (P[2], P[6]) inside the image, and on
+    the right camera a baseline ``-P[3] / P[0]`` in ``limits.BASELINE_RANGE_M``. (A finite
+    P such as fx = 1e-300, P[3] = -1e10 implies an infinite baseline.)"""
+    w, h = info.width, info.height
+    if max_size is not None and (w > max_size[0] or h > max_size[1]):
+        raise CdrError("too_large", f"{side} CameraInfo {w}x{h} exceeds the limit "
+                                    f"{max_size[0]}x{max_size[1]}")
+    p = info.p
+    for name, value in (("P[0] (fx)", p[0]), ("P[5] (fy)", p[5])):
+        problem = limits.focal_problem(value)
+        if problem:
+            raise CdrError("bad_field", f"{side} CameraInfo {name} gives {problem}")
+    if w > 0 and h > 0 and not (0.0 <= p[2] < w and 0.0 <= p[6] < h):
+        raise CdrError("bad_field", f"{side} CameraInfo principal point ({p[2]:g}, {p[6]:g}) "
+                                    f"is outside the {w}x{h} image")
+    if side == RIGHT:
+        problem = limits.baseline_problem(-p[3] / p[0])
+        if problem:
+            raise CdrError("bad_field", f"right CameraInfo P[3] / P[0] gives {problem}")
+    return info
 
 
 class StereoSync:

@@ -34,6 +34,7 @@ class RosCamera:
         self.cluster = cluster
         self.seq = 0
         self.gid = rz.gid_of("test-driver")
+        self.baseline = BASELINE
 
     def put(self, topic: str, rtype: cdr.RosType, payload: bytes) -> None:
         self.seq += 1
@@ -44,7 +45,7 @@ class RosCamera:
     def frame(self, index: int, stamp_ns: int) -> None:
         for side, topic in (("left", LEFT), ("right", RIGHT)):
             img = read_image(SAMPLE / side / f"{index:06d}.png", gray=True)
-            tx = 0.0 if side == "left" else -FOCAL * BASELINE
+            tx = 0.0 if side == "left" else -FOCAL * self.baseline
             info_topic = topic.rsplit("/", 1)[0] + "/camera_info"
             self.put(info_topic, cdr.CAMERA_INFO,
                      cdr.encode_camera_info(img.shape[1], img.shape[0], FOCAL, stamp_ns, tx=tx))
@@ -109,3 +110,41 @@ def test_ros2_images_feed_the_pipeline(cluster: Any) -> None:
     assert directions.wait_for(lambda v: len(decided()) >= before + 3, 30), cluster.logs()
     got = decided()
     assert all(got[i] == expected[i] for i in got)
+
+
+@pytest.mark.slow
+def test_camera_info_is_judged_by_what_it_implies_and_the_latest_valid_one_counts(
+        cluster: Any) -> None:
+    """fx = 1e-300, P[3] = -1e10 passed (finite) and implied an infinite baseline; the
+    camera kept the first camera block it saw, so 0.12 m after 5.0 m was ignored; a payload
+    was copied off the bus before its size was checked. Now: refused and counted, the block
+    follows the latest valid CameraInfo, an oversized payload is refused uncopied."""
+    cluster.start_router()
+    pairs = cluster.collect(keys.pair_key(ROBOT), messages.decode_pair)
+    cluster.start_service("camera", "--source", f"ros2:{LEFT},{RIGHT}", "--fps", "0")
+    driver = RosCamera(cluster)
+
+    def send(first: int, n: int) -> None:
+        for index in range(first, first + n):
+            driver.frame(index % 60, T0 + index * 100_000_000)
+            time.sleep(0.1)
+
+    def baselines() -> list[float]:
+        return [p.camera.baseline_m for p in pairs.values() if p.camera is not None]
+
+    driver.baseline = 5.0
+    send(0, 5)
+    assert pairs.wait_for(lambda v: 5.0 in baselines(), 20), cluster.logs()
+    right_info = RIGHT.rsplit("/", 1)[0] + "/camera_info"
+    driver.put(right_info, cdr.CAMERA_INFO,
+               cdr.encode_camera_info(320, 240, 1e-300, T0, tx=-1e10))
+    huge = b"\x00\x01\x00\x00" + bytes(cdr.image_payload_limit(1920, 1200))
+    driver.put(LEFT, cdr.IMAGE, huge)
+    status = cluster.wait_status(ROBOT, "camera", lambda st: {"bad_field", "too_large"}
+                                 <= set(st["rejected"]))
+    assert status["rejected"]["bad_field"] == 1 and status["rejected"]["too_large"] == 1
+    driver.baseline = BASELINE
+    send(5, 5)
+    assert pairs.wait_for(lambda v: baselines()[-1:] == [pytest.approx(BASELINE)], 20), \
+        baselines()
+    assert all(b in (5.0, pytest.approx(BASELINE)) for b in baselines())

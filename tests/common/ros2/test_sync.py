@@ -66,3 +66,28 @@ def test_camera_from_camera_infos() -> None:
     sync.set_info(LEFT, info(400.0, 0.0))
     sync.set_info(RIGHT, info(400.0, -40.0))
     assert sync.camera() == (400.0, pytest.approx(0.1))
+
+
+@pytest.mark.parametrize("p, side, words", [
+    ((1e-300, 0, 159.5, -1e10, 0, 1e-300, 119.5, 0, 0, 0, 1, 0), "right",
+     "P[0] (fx) gives a focal length of 1e-300 px"),
+    ((277.0, 0, 159.5, -1e10, 0, 277.0, 119.5, 0, 0, 0, 1, 0), "right",
+     "right CameraInfo P[3] / P[0] gives a baseline of 3.61011e+07 m"),
+    ((277.0, 0, 159.5, 0.0, 0, 277.0, 119.5, 0, 0, 0, 1, 0), "right",
+     "a baseline of -0 m"),
+    ((277.0, 0, 900.0, 0.0, 0, 277.0, 119.5, 0, 0, 0, 1, 0), "left",
+     "principal point (900, 119.5) is outside the 320x240 image"),
+])
+def test_camera_info_is_judged_by_what_it_implies(p, side, words) -> None:
+    from stereonav.common.ros2.cdr import RosCameraInfo
+    from stereonav.common.ros2.errors import CdrError
+    from stereonav.common.ros2.sync import check_camera_info
+
+    info = RosCameraInfo(stamp_ns=1, frame_id="cam", width=320, height=240,
+                         p=tuple(float(v) for v in p))
+    with pytest.raises(CdrError) as err:
+        check_camera_info(side, info)
+    assert err.value.reason == "bad_field" and words in str(err.value)
+    good = RosCameraInfo(stamp_ns=1, frame_id="cam", width=320, height=240,
+                         p=(277.0, 0, 159.5, -33.24, 0, 277.0, 119.5, 0, 0, 0, 1, 0))
+    assert check_camera_info("right", good) is good
