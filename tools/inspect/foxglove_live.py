@@ -12,6 +12,11 @@ Open connection -> Foxglove WebSocket -> ``ws://HOST:PORT``; the layout
 
 Freshest message per key: the Zenoh callbacks only store the payload; one worker decodes,
 converts and logs the newest of each key, and converts only what a client subscribed to.
+
+Hostile viewers and made-up robots: a WebSocket handshake from a web page whose Origin is
+neither loopback nor in ``--allow-origin`` is refused (tools/inspect/foxglove_gate.py);
+with ``--robot '*'`` at most ``--max-robots`` robots get channels (others are refused
+before their payload is copied), and a robot silent for ``--forget-s`` loses its channels.
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ import zenoh
 from stereonav.common.bus.config import add_zenoh_arguments, check_robot, zenoh_config
 from stereonav.common.bus.session import run_session, undeclare_all
 from stereonav.common.errors import UsageError
-from stereonav.common.logic.slots import LatestSlots
+from stereonav.common.logic.slots import DEFAULT_FORGET_S, LatestSlots, RobotGate
 from stereonav.common.media import foxglove as fx
 from stereonav.common.runtime.process import run_main, setup_logging
 from stereonav.common.wire import keys, messages
@@ -37,6 +42,8 @@ from stereonav.common.wire import keys, messages
 log = logging.getLogger(__name__)
 
 DEFAULT_SERVE = "127.0.0.1:8765"
+#: with ``--robot '*'``: the robots that get channels at a time (4 channels each)
+DEFAULT_MAX_FOXGLOVE_ROBOTS = 16
 #: the bus topics bridged (each has a Foxglove companion)
 KINDS = ("pair", "disparity", "direction", "cmd_vel")
 
@@ -59,12 +66,16 @@ class Bridge:
     """Bus payloads in (:meth:`on_sample`, any thread), Foxglove messages out (:meth:`pump`,
     one worker thread). Channels are made on a topic's first message."""
 
-    def __init__(self, context: Any, jpeg_quality: int = 85) -> None:
+    def __init__(self, context: Any, jpeg_quality: int = 85, *,
+                 gate: RobotGate | None = None) -> None:
         import foxglove
 
         self._foxglove = foxglove
         self.context = context
         self.jpeg_quality = jpeg_quality
+        #: which robots get channels (``--robot '*'``); None: every one (a fixed robot)
+        self.gate = gate
+        self._housekept = float("-inf")
         self.slots: LatestSlots[bytes] = LatestSlots()
         self.channels: dict[str, Any] = {}
         self.sent: Counter[str] = Counter()
@@ -72,7 +83,32 @@ class Bridge:
         self._last_warning = 0.0
 
     def on_sample(self, sample: zenoh.Sample) -> None:
-        self.slots.put(str(sample.key_expr), sample.payload.to_bytes())
+        key = str(sample.key_expr)
+        if self.gate is not None:      # a refused robot's payload is never copied
+            try:
+                refused = self.gate.admit(keys.robot_of(key))
+            except ValueError:
+                refused = "bad_key"
+            if refused:
+                self.rejected[refused] += 1
+                return
+        self.slots.put(key, sample.payload.to_bytes())
+
+    def forget_silent(self, now: float | None = None) -> list[str]:
+        """Once a second: close the channels of robots silent for ``--forget-s``."""
+        now = time.monotonic() if now is None else now
+        if self.gate is None or now - self._housekept < 1.0:
+            return []
+        self._housekept = now
+        gone = self.gate.forget_silent()
+        for robot in gone:
+            for kind in KINDS:
+                name = fx.topic_for(kind, robot)
+                channel = self.channels.pop(name, None) if name else None
+                if channel is not None:
+                    channel.close()
+            log.info("Foxglove: robot %s silent for --forget-s: its channels closed", robot)
+        return gone
 
     def declare(self, robot: str) -> None:
         """Make every channel of ``robot`` now. A client that subscribes the moment a new
@@ -110,6 +146,9 @@ class Bridge:
         try:
             kind = keys.topic_of(key)
             msg = messages.decode_for_key(key, payload)
+            if msg.robot != keys.robot_of(key):     # its channel is the key's robot's
+                raise messages.MessageError("bad_field", f"a message of robot {msg.robot!r} "
+                                                         "on another robot's key")
         except (messages.MessageError, ValueError) as exc:
             self._reject(getattr(exc, "reason", "bad_key"), f"{key}: {exc}")
             return True
@@ -145,35 +184,57 @@ def build_parser() -> argparse.ArgumentParser:
                              "on loopback or a trusted network)")
     parser.add_argument("--jpeg-quality", type=int, default=85, metavar="Q",
                         help="JPEG quality of the left image of raw pairs (default 85)")
+    parser.add_argument("--allow-origin", action="append", default=[], metavar="ORIGIN",
+                        help="also accept WebSocket connections from pages of this origin, "
+                             "e.g. https://app.foxglove.dev (repeatable; loopback pages and "
+                             "clients sending no Origin are always accepted)")
+    parser.add_argument("--max-robots", type=int, default=DEFAULT_MAX_FOXGLOVE_ROBOTS,
+                        metavar="N", help="with --robot '*': channels for at most N robots "
+                                          "at a time (default %(default)s)")
+    parser.add_argument("--forget-s", type=float, default=DEFAULT_FORGET_S, metavar="S",
+                        help="with --robot '*': close a robot's channels after S silent "
+                             "seconds (default %(default)g)")
     add_zenoh_arguments(parser, allow_wildcard_robot=True)
     return parser
 
 
 def serve(session: zenoh.Session, robot: str, host: str, port: int, jpeg_quality: int,
-          stop: threading.Event) -> int:
+          stop: threading.Event, *, allow_origin: tuple[str, ...] = (),
+          max_robots: int = DEFAULT_MAX_FOXGLOVE_ROBOTS, forget_s: float = DEFAULT_FORGET_S) -> int:
     import foxglove
 
+    from stereonav.tools.inspect.foxglove_gate import OriginGate
+
     context = foxglove.Context()
-    try:
-        server = foxglove.start_server(name="stereonav", host=host, port=port,
+    try:        # on a free loopback port: clients reach it through the Origin gate only
+        server = foxglove.start_server(name="stereonav", host="127.0.0.1", port=0,
                                        context=context)
     except RuntimeError as exc:
-        raise UsageError(f"cannot serve Foxglove on {host}:{port}: {exc}") from None
-    bridge = Bridge(context, jpeg_quality)
+        raise UsageError(f"cannot serve Foxglove on 127.0.0.1: {exc}") from None
+    try:
+        door = OriginGate(host, port, ("127.0.0.1", server.port), allow_origin)
+    except OSError as exc:
+        server.stop()
+        raise UsageError(f"cannot serve Foxglove on {host}:{port}: {exc.strerror or exc}"
+                         ) from None
+    gate = None if robot != keys.WILDCARD else RobotGate(max_robots, None, forget_s)
+    bridge = Bridge(context, jpeg_quality, gate=gate)
     if robot != keys.WILDCARD:
         bridge.declare(robot)
     subs = [session.declare_subscriber(keys.topic_key(robot, kind), bridge.on_sample)
             for kind in KINDS]
     where = f"[{host}]" if ":" in host else host
-    print(f"Foxglove: open ws://{where}:{server.port} (Open connection -> Foxglove "
+    print(f"Foxglove: open ws://{where}:{door.port} (Open connection -> Foxglove "
           f"WebSocket); layout deploy/foxglove/stereonav.json; robot {robot}",
           file=sys.stderr, flush=True)
     try:
         while not stop.is_set():
             bridge.pump(0.1)
+            bridge.forget_silent()
     finally:
         undeclare_all(*subs)
         bridge.slots.close()
+        door.close()
         server.stop()
         log.info("Foxglove server stopped; sent %s", dict(bridge.sent))
     return 0
@@ -190,10 +251,12 @@ def _main(args: argparse.Namespace) -> int:
     host, port = parse_address(args.serve)
     if not 0 <= args.jpeg_quality <= 100:
         raise UsageError(f"--jpeg-quality must be in 0..100, got {args.jpeg_quality}")
+    RobotGate(args.max_robots, None, args.forget_s)     # the flags' checks, before Zenoh
     conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
-    return run_session(conf, lambda session, stop: serve(session, robot, host, port,
-                                                         args.jpeg_quality, stop),
-                       what="foxglove")
+    return run_session(conf, lambda session, stop: serve(
+        session, robot, host, port, args.jpeg_quality, stop,
+        allow_origin=tuple(args.allow_origin), max_robots=args.max_robots,
+        forget_s=args.forget_s), what="foxglove")
 
 
 if __name__ == "__main__":

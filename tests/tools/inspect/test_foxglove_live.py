@@ -206,3 +206,97 @@ def test_live_channels_arrive_at_the_frame_rate(cluster: Any) -> None:
     assert body["robot"] == "robot" and -30 <= body["angle_deg"] <= 30
     vel = json.loads(client.messages("foxglove/robot/cmd_vel")[-1][2])
     assert (vel["linear_x_mps"], vel["angular_z_radps"]) == (0.3, -0.2)
+
+
+# --------------------------------------------------------------------------- hostile viewers
+
+def test_which_origins_may_connect() -> None:
+    from stereonav.tools.inspect.foxglove_gate import origin_allowed, origin_of
+
+    assert origin_allowed(None)                                   # not a browser
+    for ok in ("http://localhost:3000", "https://127.0.0.1", "http://[::1]:8080",
+               "http://127.0.0.2", "http://app.localhost"):
+        assert origin_allowed(ok), ok
+    for bad in ("https://evil.example", "http://192.168.1.5", "null", "file://",
+                "http://localhost.evil.example", "ws://localhost", "http://[bad"):
+        assert not origin_allowed(bad), bad
+    assert origin_allowed("https://app.foxglove.dev/", ["https://app.foxglove.dev"])
+    assert not origin_allowed("https://app.foxglove.dev.evil", ["https://app.foxglove.dev"])
+    assert origin_of(b"GET / HTTP/1.1\r\nHost: x\r\norigin: https://a.b\r\n\r\n") == "https://a.b"
+    assert origin_of(b"GET / HTTP/1.1\r\nHost: x\r\n\r\n") is None
+
+
+def test_a_web_page_of_another_origin_cannot_read_the_camera() -> None:
+    """Any WebSocket Origin was accepted: a web page open on the laptop could read the
+    live camera. Now the handshake is refused with 403 unless loopback or allowed."""
+    pytest.importorskip("websockets", reason="pip install websockets (a test dependency)")
+    from websockets.exceptions import InvalidStatus
+    from websockets.sync.client import connect
+
+    from stereonav.tools.inspect.foxglove_gate import OriginGate
+
+    context = foxglove.Context()
+    server = foxglove.start_server(name="t", host="127.0.0.1", port=0, context=context)
+    gate = OriginGate("127.0.0.1", 0, ("127.0.0.1", server.port), ["https://app.foxglove.dev"])
+    url = f"ws://127.0.0.1:{gate.port}"
+    try:
+        for origin in (None, "http://localhost:5173", "https://app.foxglove.dev"):
+            with connect(url, subprotocols=[*SUBPROTOCOLS], origin=origin,  # type: ignore[arg-type]
+                         open_timeout=10) as conn:
+                hello = json.loads(conn.recv(timeout=10))
+                assert hello["op"] == "serverInfo", (origin, hello)
+        with pytest.raises(InvalidStatus) as err:
+            connect(url, subprotocols=[*SUBPROTOCOLS], origin="https://evil.example",  # type: ignore[arg-type]
+                    open_timeout=10)
+        assert err.value.response.status_code == 403 and gate.refused == 1
+    finally:
+        gate.close()
+        server.stop()
+
+
+def test_channels_for_made_up_robots_are_bounded_and_closed_when_they_go_quiet() -> None:
+    """With --robot '*', 15,000 made-up ids made 60,000 channels (RSS 71 -> 230 MB, 60.5 MB
+    of advertise per new client). Now at most --max-robots robots get channels; the others
+    are refused before their payload is copied; a silent robot's channels are closed."""
+    from types import SimpleNamespace
+
+    from stereonav.common.logic.slots import RobotGate
+
+    now = [1000.0]
+    gate = RobotGate(16, None, 10.0, clock=lambda: now[0])
+    bridge = foxglove_live.Bridge(foxglove.Context(), gate=gate)
+
+    class Payload:
+        def __init__(self, data: bytes) -> None:
+            self.data, self.copies = data, 0
+
+        def to_bytes(self) -> bytes:
+            self.copies += 1
+            return self.data
+
+    payloads = []
+    for i in range(200):
+        robot = f"fake{i}"
+        payload = Payload(messages.encode(dataclasses_replace(_direction(1), robot=robot)))
+        payloads.append(payload)
+        bridge.on_sample(SimpleNamespace(key_expr=keys.direction_key(robot), payload=payload))
+        while bridge.pump(0.0):
+            pass
+    assert len(bridge.channels) == 16 * len(foxglove_live.KINDS)
+    assert bridge.rejected == {"too_many_robots": 184}
+    assert sum(p.copies for p in payloads) == 16                  # the refused: never copied
+    now[0] += 11.0
+    gone = bridge.forget_silent(now=now[0])
+    assert len(gone) == 16 and bridge.channels == {}
+    bridge.on_sample(SimpleNamespace(key_expr=keys.direction_key("real"), payload=Payload(
+        messages.encode(dataclasses_replace(_direction(2), robot="real")))))
+    while bridge.pump(0.0):
+        pass
+    assert set(bridge.channels) == {f"foxglove/real/{k}" for k in ("left", "disparity",
+                                                                  "direction", "cmd_vel")}
+
+
+def dataclasses_replace(obj: Any, **changes: Any) -> Any:
+    import dataclasses
+
+    return dataclasses.replace(obj, **changes)
