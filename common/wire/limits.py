@@ -1,10 +1,12 @@
-"""Sanity limits on what a camera can be, shared by every place a calibration enters
-(calibration files, ROS 2 CameraInfo): a value outside them is refused naming the field,
-since a stereo rig outside them gives no usable map (docs/reliability.md)."""
+"""Sanity limits shared by every place a camera or an image enters stereonav: what a
+camera can be (calibration files, ROS 2 CameraInfo), how large an image may be and what
+an encoded image declares before it is decoded (folder sources, calibration images, png
+and jpeg pairs). A value outside them is refused naming it (docs/reliability.md)."""
 
 from __future__ import annotations
 
-__all__ = ["BASELINE_RANGE_M", "FOCAL_RANGE_PX", "baseline_problem", "focal_problem"]
+__all__ = ["BASELINE_RANGE_M", "FOCAL_RANGE_PX", "MAX_IMAGE_SIDE", "baseline_problem",
+           "declared_image_size", "focal_problem", "image_size_problem"]
 
 #: the stereo baselines accepted, metres (a longer one is usually T in millimetres)
 BASELINE_RANGE_M = (0.005, 5.0)
@@ -27,3 +29,49 @@ def focal_problem(focal_px: float) -> str | None:
     if lo <= focal_px <= hi:
         return None
     return f"a focal length of {focal_px:g} px, outside {lo:g}..{hi:g} px"
+
+
+#: the largest image side read anywhere (folder sources, calibration images, pair payloads)
+MAX_IMAGE_SIDE = 4096
+
+
+def declared_image_size(data: bytes | bytearray | memoryview) -> tuple[int, int] | None:
+    """(width, height) an encoded image declares in its header, read without decoding it:
+    PNG and JPEG (:func:`stereonav.common.wire.messages.image_size`, what pair payloads are
+    checked with), PNM (P1..P6) and BMP; None for another format or a header cut short.
+    What a decoder would allocate, so a 389 KB PNG declaring 20000 x 20000 can be refused
+    before it costs 1.2 GB."""
+    from stereonav.common.wire.messages import image_size
+
+    head = bytes(memoryview(data)[:64])
+    if head.startswith(b"\x89PNG"):
+        return image_size(data, "png")
+    if head.startswith(b"\xff\xd8"):
+        return image_size(data, "jpeg")
+    if head[:1] == b"P" and head[1:2] in b"123456" and len(head) > 2:
+        return _pnm_size(bytes(memoryview(data)[:4096]))
+    if head.startswith(b"BM") and len(head) >= 26:
+        width = int.from_bytes(head[18:22], "little", signed=True)
+        height = int.from_bytes(head[22:26], "little", signed=True)
+        return abs(width), abs(height)
+    return None
+
+
+def _pnm_size(head: bytes) -> tuple[int, int] | None:
+    tokens: list[int] = []
+    for line in head[2:].split(b"\n"):
+        for word in line.split(b"#", 1)[0].split():
+            if not word.isdigit():
+                return None
+            tokens.append(int(word))
+            if len(tokens) == 2:
+                return tokens[0], tokens[1]
+    return None
+
+
+def image_size_problem(width: int, height: int, max_width: int = MAX_IMAGE_SIDE,
+                       max_height: int = MAX_IMAGE_SIDE) -> str | None:
+    """What is wrong with an image of ``width`` x ``height`` (beyond the limit), or None."""
+    if width > max_width or height > max_height:
+        return f"{width}x{height} exceeds the limit {max_width}x{max_height}"
+    return None

@@ -61,3 +61,22 @@ def write_crafted(path: Path, entries: list[tuple[str, str, dict[str, str], byte
                                publish_time=log_time)
         writer.finish()
     return path
+
+
+def png_declaring(path: Path, width: int, height: int) -> Path:
+    """A small, valid-looking PNG whose header declares ``width`` x ``height`` (8-bit
+    gray): its IDAT holds a few rows only, so the file is tiny; a decoder would still
+    allocate the declared size."""
+    import struct
+    import zlib
+
+    def chunk(kind: bytes, data: bytes) -> bytes:
+        return (struct.pack(">I", len(data)) + kind + data
+                + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF))
+
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 0, 0, 0, 0)
+    idat = zlib.compress(bytes((width + 1) * 4))
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", idat)
+                     + chunk(b"IEND", b""))
+    return path

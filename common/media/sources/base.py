@@ -16,6 +16,7 @@ import numpy as np
 from stereonav.common.calibration.errors import CalibrationError
 from stereonav.common.calibration.rectification import Rectifier
 from stereonav.common.media.errors import RecordingError, SourceError, SourceReadError
+from stereonav.common.media.limits import read_image_file
 
 __all__ = ["Frame", "FrameSource", "RawPairs", "read_image", "split_side_by_side", "to_uint8"]
 
@@ -66,7 +67,8 @@ def to_uint8(image: np.ndarray, gray: bool = False) -> np.ndarray:
 
 
 def read_image(path: str | Path, gray: bool = False) -> np.ndarray:
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    data = read_image_file(path)           # its declared size checked before decoding
+    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED) if data else None
     if img is None:
         raise SourceError(f"cannot read image {path} (missing, unreadable or not an image)")
     return to_uint8(img, gray)

@@ -735,3 +735,20 @@ def test_a_cut_off_compressed_image_is_rejected_before_it_is_decoded(ext, encodi
     ok = M.decode_pair(pack(pair_map(encoding=encoding, width=640, height=480,
                                      left=padded, right=padded)))
     assert images.pair_images(ok)[0].shape == (480, 640)
+
+
+
+def test_image_files_declare_their_size_in_every_format_read(tmp_path) -> None:
+    """What folder sources check before decoding (common/wire/limits.py)."""
+    from stereonav.common.wire import limits
+    from tests.support.bombs import png_declaring
+
+    gray, colour = np.zeros((37, 53), np.uint8), np.zeros((37, 53, 3), np.uint8)
+    for ext, img in ((".png", gray), (".jpg", gray), (".pgm", gray), (".ppm", colour),
+                     (".bmp", gray)):
+        ok, data = cv2.imencode(ext, img)
+        assert ok and limits.declared_image_size(data.tobytes()) == (53, 37), ext
+    assert limits.declared_image_size(b"GIF89a....") is None
+    bomb = png_declaring(tmp_path / "x.png", 20000, 20000).read_bytes()
+    assert len(bomb) < 1000 and limits.declared_image_size(bomb) == (20000, 20000)
+    assert limits.image_size_problem(20000, 20000) == "20000x20000 exceeds the limit 4096x4096"

@@ -48,3 +48,27 @@ def test_bad_input_is_exit_2(argv: list[str], words: str,
                              capsys: pytest.CaptureFixture[str]) -> None:
     assert check_rectification.main(argv) == 2
     assert words in capsys.readouterr().err
+
+
+def test_an_image_declaring_20000_by_20000_is_one_line_not_gigabytes(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A 389 KB PNG pair declaring 20000 x 20000 took check-rectification to 2.4 GB and
+    calibrate to 5.9 GB, then an out-of-memory traceback. Now refused from its header."""
+    import resource
+
+    from stereonav.tools.calibrate import calibrate
+    from tests.support.bombs import png_declaring
+
+    for side in ("left", "right"):
+        png_declaring(tmp_path / "pairs" / side / "000000.png", 20000, 20000)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    # found while reading the source, like an unreadable image: exit 1, one line
+    assert check_rectification.main(["--source", str(tmp_path / "pairs")]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.endswith("declares 20000x20000 exceeds the limit 4096x4096 (not decoded)"), err
+    assert len(err.splitlines()) == 1
+    assert calibrate.main(["--source", str(tmp_path / "pairs"), "--board", "9x6",
+                           "--square-m", "0.04", "-o", str(tmp_path / "c.yaml")]) in (1, 2)
+    err = capsys.readouterr().err
+    assert "exceeds the limit 4096x4096" in err and "Traceback" not in err
+    assert (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024 < 200
