@@ -512,7 +512,7 @@ def load_manifest(path: str | Path | None = None) -> dict[str, Any]:
         data = json.loads(p.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise SceneError(f"no manifest at {p}") from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
         raise SceneError(f"cannot read manifest {p}: {exc}") from None
     if not isinstance(data, dict) or data.get("format") != MANIFEST_FORMAT:
         raise SceneError(f"{p} is not a {MANIFEST_FORMAT} manifest")

@@ -153,7 +153,7 @@ class StereoRenderer:
         dx, dy, dz = rays
         ox, oy, oz = (float(c) for c in origin)
         depth = np.full(self.shape, np.inf)
-        sid = np.zeros(self.shape, np.int16)
+        sid = np.zeros(self.shape, np.int32)   # OBSTACLE + 4 i + face: int16 overflowed at i 8190
         with np.errstate(divide="ignore", invalid="ignore"):
             if oz > 0.0:
                 hit = -oz / dz
@@ -195,7 +195,7 @@ class StereoRenderer:
                     hit, face = _hit_cylinder(ob, ox, oy, oz, rx, ry, rz)
                 better = hit < flat_depth[idx]
                 flat_depth[idx[better]] = hit[better]
-                flat_sid[idx[better]] = OBSTACLE + 4 * i + face[better]
+                flat_sid[idx[better]] = OBSTACLE + 4 * i + face[better].astype(np.int32)
         return depth, sid
 
     # ------------------------------------------------------------------ shading

@@ -91,6 +91,13 @@ def _map(value: Any, name: str, allowed: tuple[str, ...]) -> Mapping[str, Any]:
 
 # --------------------------------------------------------------------------- the parts
 
+#: the largest simulated camera: the services' default --max-size (a 4096 x 4096 one took
+#: 15 s and 3.2 GB per frame, and its pairs would be refused anyway)
+MAX_CAMERA_SIZE = (1920, 1200)
+#: the most obstacles a world may hold (each costs a pass over the rays per frame)
+MAX_OBSTACLES = 10_000
+
+
 @dataclass(frozen=True)
 class Pose:
     """Where the robot is: position (m) and heading (degrees, counter-clockwise from +x)."""
@@ -257,8 +264,10 @@ class CameraRig:
     @classmethod
     def parse(cls, value: Any) -> CameraRig:
         m = _map(value, "camera", cls.FIELDS)
-        return cls(_integer(m, "width", "camera", default=320, minimum=32, maximum=4096),
-                   _integer(m, "height", "camera", default=240, minimum=32, maximum=4096),
+        return cls(_integer(m, "width", "camera", default=320, minimum=32,
+                            maximum=MAX_CAMERA_SIZE[0]),
+                   _integer(m, "height", "camera", default=240, minimum=32,
+                            maximum=MAX_CAMERA_SIZE[1]),
                    _number(m, "focal_px", "camera", default=277.0, above=0.0),
                    _number(m, "baseline_m", "camera", default=0.12, above=0.0),
                    _number(m, "height_m", "camera", default=0.6, above=0.0),
@@ -314,6 +323,8 @@ def parse_world(value: Any) -> World:
     raw = m.get("obstacles", [])
     if not isinstance(raw, list):
         raise WorldError(f"obstacles: must be a list, got {type(raw).__name__}")
+    if len(raw) > MAX_OBSTACLES:
+        raise WorldError(f"obstacles: {len(raw)} of them, at most {MAX_OBSTACLES}")
     obstacles: list[Obstacle] = []
     for i, item in enumerate(raw):
         where = f"obstacles[{i}]"
@@ -347,6 +358,8 @@ def load_world(path: str | os.PathLike[str]) -> World:
         raise WorldError(f"{path}: cannot read: {exc.strerror}") from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise WorldError(f"{path}: not JSON: {exc}") from None
+    except RecursionError:
+        raise WorldError(f"{path}: nested too deeply to be a world file") from None
     try:
         return parse_world(value)
     except WorldError as exc:

@@ -134,7 +134,7 @@ def _manifest_camera(folder: Path) -> Any:
     try:
         cam = json.loads(path.read_text(encoding="utf-8")).get("camera", {})
         return Camera(float(cam["focal_px"]), float(cam["baseline_m"]))
-    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError) as exc:
         log.warning("ignoring camera of %s: %s", path, exc)
         return None
 

@@ -94,3 +94,15 @@ def test_surface_ids_see_the_ground_below_the_horizon() -> None:
     depth, sid = r.cast(left, r.rays(Pose(0, 0, 0)))
     assert np.all(sid[int(CAM.cy) + 1:] == GROUND)
     assert np.all(np.isinf(depth[: int(CAM.cy) + 1]))
+
+
+def test_an_obstacle_with_index_8190_or_more_renders() -> None:
+    """The surface id was int16 (OBSTACLE + 4 i + face): the simulator crashed as soon as
+    an obstacle with index >= 8,190 was visible. 8,200 small boxes behind the camera and
+    the last one in front of it."""
+    hidden = tuple(Box(-20.0 - 0.01 * i, 0.0, 0.05, 0.05, 0.05) for i in range(8199))
+    world = World(Arena(-40.0, 20.0, -10.0, 10.0), (*hidden, Box(3.0, 0.0, 0.6, 1.2, 1.0)),
+                  camera=CAM)
+    frame = render(world, Pose(0.0, 0.0, 0.0))
+    centre = frame.disparity[CAM.height // 2, CAM.width // 2]
+    assert centre == pytest.approx(CAM.focal_px * CAM.baseline_m / (3.0 - 0.3), rel=0.02)

@@ -99,3 +99,16 @@ def test_box_distance_is_to_the_rotated_footprint() -> None:
     assert box.distance(0.0, 2.0) == pytest.approx(1.0)
     assert box.distance(0.0, 0.0) == pytest.approx(-0.5)
     assert box.distance(1.5, 2.0) == pytest.approx(2.0 ** 0.5)
+
+
+def test_hostile_world_files_are_one_line(tmp_path: Path) -> None:
+    """A 100k-deep JSON world was a RecursionError traceback; a 4096 x 4096 camera cost
+    15 s and 3.2 GB a frame; now each is a WorldError naming what to change."""
+    deep = tmp_path / "deep.json"
+    deep.write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(WorldError, match=r"deep\.json: nested too deeply"):
+        load_world(deep)
+    with pytest.raises(WorldError, match=r"camera\.width: must be in 32\.\.1920, got 4096"):
+        parse_world({"arena": EXAMPLE["arena"], "camera": {"width": 4096, "height": 4096}})
+    with pytest.raises(WorldError, match="obstacles: 10001 of them, at most 10000"):
+        parse_world({"arena": EXAMPLE["arena"], "obstacles": [{}] * 10_001})
