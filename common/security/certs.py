@@ -354,6 +354,9 @@ CONNECT_RETRY: dict[str, Any] = {
 #: link lease: a silent peer (hung, unplugged) is dropped after this many ms
 LEASE_MS = 1000
 KEEP_ALIVE = 4  # keep-alive messages per lease (one every 250 ms)
+#: the largest message a link accepts (Zenoh's default is 1 GiB): the largest pair the
+#: services accept by default (1920 x 1200 bgr8, 13.9 MB) fits; raise it with --max-size
+MAX_MESSAGE_SIZE = 16 << 20
 #: a link open (TCP + TLS + Zenoh handshake) not done by then is abandoned and retried
 OPEN_TIMEOUT_MS = 2000
 
@@ -364,6 +367,7 @@ def _transport(tls: dict[str, Any]) -> dict[str, Any]:
         "link": {
             "protocols": ["tls"],
             "tx": {"lease": LEASE_MS, "keep_alive": KEEP_ALIVE},
+            "rx": {"max_message_size": MAX_MESSAGE_SIZE},
             "tls": tls,
         },
     }

@@ -13,6 +13,8 @@ from pathlib import Path
 import pytest
 import zenoh
 
+from stereonav.common.wire import messages
+
 from tests.support import free_port
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -44,6 +46,11 @@ def test_every_config_loads(path: Path) -> None:
     assert json.loads(conf.get_json("transport/link/tx/lease")) == 1000
     assert json.loads(conf.get_json("transport/link/tx/keep_alive")) == 4
     assert json.loads(conf.get_json("scouting/multicast/enabled")) is False
+    # a 400 MB pair took disparity to 572 MB and the router to 505 MB under Zenoh's 1 GiB:
+    # 16 MiB, and the largest pair the services accept by default still fits
+    size = json.loads(conf.get_json("transport/link/rx/max_message_size"))
+    assert size == 16 << 20 and size > messages.pair_payload_limit(
+        messages.DEFAULT_MAX_WIDTH, messages.DEFAULT_MAX_HEIGHT)
     if _mode(conf) == "client":
         assert json.loads(conf.get_json("connect/timeout_ms")) == -1
         assert json.loads(conf.get_json("connect/exit_on_failure")) is False
@@ -192,3 +199,37 @@ def test_ros2_robot_client_meets_rmw_zenoh_peers() -> None:
         token.undeclare()
     assert got and got[0] == b"twist"
     assert seen == {"@ros2_lv/0/1f/0/0/NN/%/%/stereonav_drive"}
+
+
+@pytest.mark.slow
+def test_the_shipped_configs_refuse_a_message_beyond_16_mib() -> None:
+    """With Zenoh's 1 GiB default a 400 MB pair reached disparity (572 MB) through the
+    router (505 MB). With the shipped configs a 20 MiB message does not arrive; a pair at
+    the services' default limit does, and so do the messages after it."""
+    port = free_port()
+    conf = _on_port(zenoh.Config.from_file(str(DEPLOY / "zenoh" / "router.json5")),
+                    "listen/endpoints", port)
+    with zenoh.open(conf):
+        got: list[int] = []
+        robot = _on_port(zenoh.Config.from_file(str(DEPLOY / "zenoh" / "robot.json5")),
+                         "connect/endpoints", port)
+        laptop = _on_port(zenoh.Config.from_file(str(DEPLOY / "zenoh" / "laptop.json5")),
+                          "connect/endpoints", port)
+        with zenoh.open(laptop) as decide:
+            sub = decide.declare_subscriber("stereonav/*/pair",
+                                            lambda s: got.append(len(s.payload)))
+            time.sleep(0.5)
+            with zenoh.open(robot) as camera:
+                time.sleep(0.5)
+                camera.put("stereonav/r/pair", bytes(20 << 20),
+                           congestion_control=zenoh.CongestionControl.BLOCK)
+                time.sleep(1.0)
+                largest = messages.pair_payload_limit(messages.DEFAULT_MAX_WIDTH,
+                                                      messages.DEFAULT_MAX_HEIGHT)
+                deadline = time.monotonic() + 10
+                while largest not in got and time.monotonic() < deadline:
+                    camera.put("stereonav/r/pair", bytes(largest),
+                               congestion_control=zenoh.CongestionControl.BLOCK)
+                    time.sleep(0.5)
+            sub.undeclare()
+    assert largest in got and (20 << 20) not in got, got
