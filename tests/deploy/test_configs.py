@@ -14,7 +14,6 @@ import pytest
 import zenoh
 
 from stereonav.common.wire import messages
-
 from tests.support import free_port
 
 ROOT = Path(__file__).resolve().parents[2]
