@@ -72,3 +72,31 @@ def test_an_image_declaring_20000_by_20000_is_one_line_not_gigabytes(
     err = capsys.readouterr().err
     assert "exceeds the limit 4096x4096" in err and "Traceback" not in err
     assert (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024 < 200
+
+
+_RIG = {"K1": "[277., 0., 160., 0., 277., 120., 0., 0., 1.]",
+        "K2": "[277., 0., 160., 0., 277., 120., 0., 0., 1.]",
+        "R": "[1., 0., 0., 0., 1., 0., 0., 0., 1.]", "T": "[-0.12, 0., 0.]"}
+_ZERO_P = "[" + ", ".join(["0."] * 12) + "]"
+
+
+@pytest.mark.parametrize("override, words", [
+    ({"T": "[0., 0., 0.]"}, "T gives a baseline of 0 m, outside 0.005..5 m"),
+    ({"D1": "[" + ", ".join(["0."] * 1000) + "]"}, "D1 has 1000 values, at most 16"),
+    ({"R1": _RIG["R"], "R2": _RIG["R"], "P1": _ZERO_P, "P2": _ZERO_P},
+     "P1 focal lengths must be > 0 px"),
+    ({"K1": "'abc'"}, "K1 must be numbers, got text 'abc'"),
+    ({"K1": "!!opencv-matrix\n   rows: 100000\n   cols: 100000\n   dt: d\n   data: [1., 2.]"},
+     "K1 declares 100000 x 100000 values"),
+])
+def test_a_bad_calibration_is_one_line_not_a_cv2_traceback(
+        override: dict[str, str], words: str, tmp_path: Path,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    """Each of these was a cv2 traceback, exit 1, in calibrate, check-rectification and
+    camera (all read the file through the Rectifier)."""
+    path = tmp_path / "bad.yaml"
+    path.write_text("%YAML:1.0\n---\n" + "".join(
+        f"{k}: {v}\n" for k, v in {**_RIG, **override}.items()))
+    assert check_rectification.main(["--source", "sample", "--calibration", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert words in err and len(err.splitlines()) == 1 and "Traceback" not in err, err
