@@ -194,6 +194,9 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
                  pace)
         camera = None
         mount = mounting(args)
+        # a ROS 2 camera's block follows its latest valid CameraInfo (not only the first)
+        follows = isinstance(source, Ros2StereoSource) and args.focal_px is None
+        followed = None
         frames = iter(source)
         # a fixed rate ticks first, then takes the frame (stamps are fresh); recorded stamps
         # are known only once the frame is read
@@ -205,8 +208,9 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
                 break
             stamp_ns = time.time_ns()
             counters.on_received(robot)
-            if camera is None or source.kind == "device":   # a live one follows its
-                camera = source_camera(source, args, mount)   # latest valid CameraInfo
+            latest = source.camera if follows else None    # the latest valid CameraInfo
+            if camera is None or latest != followed:
+                camera, followed = source_camera(source, args, mount), latest
             try:
                 pair = images.pair_from_images(
                     frame.left, frame.right, robot=robot, seq=seq, stamp_ns=stamp_ns,
