@@ -35,7 +35,7 @@ from stereonav.common.bus.status import declare_alive, declare_status
 from stereonav.common.errors import UsageError
 from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.pacing import ProgressBar, RatePacer, StampPacer, parse_rate
-from stereonav.common.logic.process import parse_size, run_main, setup_logging
+from stereonav.common.logic.process import bound_heap, parse_size, run_main, setup_logging
 from stereonav.common.media.options import add_source_arguments, check_source_globs
 from stereonav.common.wire import images, keys, messages
 from stereonav.common.wire.messages import Camera, MessageError
@@ -202,6 +202,7 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose)
+    bound_heap()  # a frame's payload buffers reused from the heap, no fresh pages per frame
     return run_main(SERVICE, lambda: _main(args))
 
 

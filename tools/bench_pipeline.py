@@ -53,6 +53,7 @@ from stereonav.common.logic import decide as decide_logic
 from stereonav.common.logic.children import Child, free_port, stop_all
 from stereonav.common.logic.pacing import RatePacer
 from stereonav.common.logic.process import (
+    bound_heap,
     install_stop_handlers,
     parse_size,
     run_main,
@@ -158,6 +159,36 @@ def cpu_ms(pid: int) -> float:
     except OSError:
         return float("nan")
     return (int(fields[11]) + int(fields[12])) * 1e3 / os.sysconf("SC_CLK_TCK")
+
+
+def proc_counters(pid: int) -> dict[str, float]:
+    """A process's counters so far, summed over its threads: ``cpu_ms`` (user + system),
+    ``minflt`` (minor page faults: fresh memory mapped), ``ctxsw`` (voluntary + involuntary
+    context switches: thread wake-ups and preemptions) and ``threads`` (now). Unlike wall
+    times, fault and switch counts do not grow when the machine is busy."""
+    out: dict[str, float] = {"cpu_ms": cpu_ms(pid)}
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+        out["minflt"] = float(fields[7])
+        out["threads"] = float(fields[17])
+    except OSError:
+        return {**out, "minflt": float("nan"), "ctxsw": float("nan"),
+                "threads": float("nan")}
+    switches = 0
+    try:
+        tasks = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        tasks = []
+    for tid in tasks:
+        try:
+            text = Path(f"/proc/{pid}/task/{tid}/status").read_text()
+        except OSError:  # the thread ended meanwhile
+            continue
+        for line in text.splitlines():
+            if "ctxt_switches:" in line:
+                switches += int(line.split()[-1])
+    out["ctxsw"] = float(switches)
+    return out
 
 
 #: one busy core until the deadline (argv[1], time.time() seconds)
@@ -293,10 +324,10 @@ class Bench:
     def measure(self, frames: list[tuple[np.ndarray, np.ndarray]], rate: float,
                 seconds: float, settle: float) -> dict[str, Any]:
         before = {s: self.status(s) for s in SERVICES}
-        cpu0 = {name: cpu_ms(pid) for name, pid in self.pids.items()}
+        cpu0 = {name: proc_counters(pid) for name, pid in self.pids.items()}
         seqs = self.publish(frames, rate, seconds)
         time.sleep(settle)
-        cpu1 = {name: cpu_ms(pid) for name, pid in self.pids.items()}
+        cpu1 = {name: proc_counters(pid) for name, pid in self.pids.items()}
         after = {s: self.status(s) for s in SERVICES}
         decide_ms = (after["decide"].get("compute_ms") or {}).get("p50") or 0.0
         with self.inbox.lock:
@@ -327,6 +358,9 @@ class Bench:
         def delta(service: str, name: str) -> int:
             return int(after[service].get(name, 0)) - int(before[service].get(name, 0))
 
+        handled = {name: len(seqs) for name in self.pids}
+        handled.update({s: delta(s, "processed") for s in SERVICES if s in self.pids})
+
         return {
             "rate_hz": round(rate, 2), "seconds": seconds, "sent": len(seqs),
             "decided": len(arrivals),
@@ -343,8 +377,16 @@ class Bench:
                        "disparity": _rounded(percentiles(hop_disparity)),
                        "direction": _rounded(percentiles(hop_direction))},
             "decide_wait_and_compute_ms": _rounded(percentiles(at_decide)),
-            "cpu_ms_per_frame": {name: round((cpu1[name] - cpu0[name]) / len(arrivals), 2)
+            "cpu_ms_per_frame": {name: round((cpu1[name]["cpu_ms"] - cpu0[name]["cpu_ms"])
+                                             / len(arrivals), 2)
                                  if arrivals else None for name in self.pids},
+            # per frame each process handled: the camera side and the router carry every
+            # frame sent, the services every frame they processed (drops cost little)
+            **{f"{what}_per_handled": {
+                name: round((cpu1[name][what] - cpu0[name][what]) / handled[name], 2)
+                if handled[name] else None for name in self.pids}
+               for what in ("cpu_ms", "minflt", "ctxsw")},
+            "threads": {name: cpu1[name]["threads"] for name in self.pids},
         }
 
     def run_size(self, size: tuple[int, int]) -> dict[str, Any]:
@@ -435,9 +477,14 @@ def breakdown_table(run: dict[str, Any]) -> list[str]:
         lines.append(f"  {label:<48} {_fmt(hops[key]['p50'], '.2f'):>8} {'':>8}")
     lines.append(f"  {'disparity service: wait for a core/slot':<48} "
                  f"{_fmt(m['wait_ms']['p50'], '.2f'):>8}")
-    cpu = m["cpu_ms_per_frame"]
-    lines.append("  CPU per decided frame, whole processes: " + ", ".join(
-        f"{name} {_fmt(cpu.get(name), '.1f')}" for name in ("camera", "router", *SERVICES)))
+    lines.append("  whole processes, per frame handled    CPU ms   faults  switches  threads"
+                 "   CPU ms per decided frame")
+    for name in ("camera", "router", *SERVICES):
+        lines.append(f"    {name:<34} {_fmt(m['cpu_ms_per_handled'].get(name), '.1f'):>7} "
+                     f"{_fmt(m['minflt_per_handled'].get(name), '.0f'):>8} "
+                     f"{_fmt(m['ctxsw_per_handled'].get(name), '.0f'):>9} "
+                     f"{_fmt(m['threads'].get(name), '.0f'):>8} "
+                     f"{_fmt(m['cpu_ms_per_frame'].get(name), '.1f'):>10}")
     return lines
 
 
@@ -509,6 +556,7 @@ def _run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path,
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose, default=logging.WARNING)
+    bound_heap()  # this process publishes as the camera service does (services/camera.py)
     return run_main("bench", lambda: _main(args))
 
 

@@ -130,12 +130,21 @@ def _glibc() -> Any:
         return None
 
 
-def bound_heap(mmap_threshold: int = 256 * 1024, trim_threshold: int = 8 << 20) -> bool:
+#: buffers from this size on are mapped on their own by :func:`bound_heap`: above a
+#: 640 x 480 pair payload (614 kB) and its images, so that the buffers a frame allocates
+#: and frees (payload copy, gray and enhanced images, the map, its payload) are reused
+#: from the heap frame after frame; mapped on their own they cost about 900 fresh pages
+#: (minor faults) per 640 x 480 frame in the disparity service
+MMAP_THRESHOLD = 4 << 20
+
+
+def bound_heap(mmap_threshold: int = MMAP_THRESHOLD, trim_threshold: int = 8 << 20) -> bool:
     """Keep a service's memory where its work is (glibc; False elsewhere): every buffer of
-    ``mmap_threshold`` bytes or more (payloads, images) is mapped on its own and goes back
-    to the system when freed, instead of glibc raising the threshold after the first big
-    one and keeping the next ones in a heap that a burst of large payloads leaves
-    fragmented; free heap above ``trim_threshold`` is returned at once."""
+    ``mmap_threshold`` bytes or more is mapped on its own and goes back to the system when
+    freed, instead of glibc raising the threshold after the first big one and keeping ever
+    larger ones in the heap; free heap above ``trim_threshold`` is returned at once, and
+    :func:`trim_heap` (every few seconds) returns the free pages a burst leaves inside it.
+    Smaller buffers, a frame's, are reused from the heap without fresh page faults."""
     libc = _glibc()
     if libc is None:
         return False

@@ -38,6 +38,20 @@ def test_cpu_ms_counts_this_process_work():
     assert bench_pipeline.cpu_ms(2**22 + 12345) != bench_pipeline.cpu_ms(2**22 + 12345)  # nan
 
 
+def test_process_counters_count_faults_switches_and_threads():
+    before = bench_pipeline.proc_counters(os.getpid())
+    fresh = bytearray(8 << 20)  # 2048 fresh pages, touched
+    for i in range(0, len(fresh), 4096):
+        fresh[i] = 1
+    time.sleep(0.01)  # at least one voluntary switch
+    after = bench_pipeline.proc_counters(os.getpid())
+    assert after["minflt"] - before["minflt"] >= 1500
+    assert after["ctxsw"] > before["ctxsw"]
+    assert after["threads"] >= 1 and after["cpu_ms"] >= before["cpu_ms"]
+    gone = bench_pipeline.proc_counters(2**22 + 12345)
+    assert all(v != v for v in gone.values())  # nan for a process that does not exist
+
+
 def test_busy_load_keeps_cores_busy_and_ends_by_itself():
     with bench_pipeline.BusyLoad(1, 1.0) as load:
         (proc,) = load.procs
@@ -84,6 +98,10 @@ def test_smoke_run_prints_json_with_every_field():
     assert nominal["hop_ms"]["pair"]["p50"] > 0
     assert nominal["cpu_ms_per_frame"]["disparity"] > 0
     assert set(nominal["cpu_ms_per_frame"]) == {"camera", "router", "disparity", "decide"}
+    for what in ("cpu_ms", "minflt", "ctxsw"):
+        assert set(nominal[f"{what}_per_handled"]) == set(nominal["cpu_ms_per_frame"])
+    assert nominal["ctxsw_per_handled"]["disparity"] > 0
+    assert nominal["threads"]["disparity"] >= 2
     assert run["stages"]["match"]["cpu_ms"] > 0
     assert result["load"] == 0
 
