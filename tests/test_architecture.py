@@ -33,7 +33,7 @@ MAY_IMPORT: dict[str, set[str]] = {
     "bus": {"wire", "logic", "media", "ros2"},
 }
 AREAS = tuple(MAY_IMPORT)
-METHOD_MAY_IMPORT = {"numpy", "cv2", "numba"}
+METHOD_MAY_IMPORT = {"numpy", "cv2", "numba", "llvmlite"}  # llvmlite: numba's own backend
 
 
 def module_name(path: Path) -> str:

@@ -17,7 +17,9 @@ falls back to a per-user temporary directory when nothing else is writable.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from llvmlite import ir
+from numba import njit, types
+from numba.core.extending import intrinsic
 
 #: the unrolled matching kernel handles windows up to this radius (window 19)
 UNROLLED_RADIUS = 9
@@ -509,3 +511,79 @@ def wta_generic_tasks(
         y1 = min(h, y0 + band)
         if y1 > y0:
             _wta_generic_band(left, right, ndisp, wts, trunc, y0, y1, out)
+
+
+# --------------------------------------------------------------------------- machine peak
+
+#: independent accumulator chains of the peak kernel (FMA latency 4-5 cycles x 2 pipes:
+#: 10 chains keep both busy; 12 leave registers spare on AVX2's 16 and NEON's 32)
+PEAK_CHAINS = 12
+#: float32 lanes per vector of the peak kernel: one AVX2 register (two NEON registers)
+PEAK_LANES = 8
+
+
+@intrinsic
+def _fma_chains(typingctx: object, n: object, m: object) -> object:
+    """``PEAK_CHAINS`` vectors of ``PEAK_LANES`` float32, each ``x = fma(x, m, c)`` ``n``
+    times, summed to one float32: registers only (no load or store in the loop), so the
+    loop runs at the machine's FMA issue rate. Emitted as LLVM vector FMAs, because the
+    compiler does not vectorise independent scalar chains."""
+    sig = types.float32(types.int64, types.float32)
+
+    def codegen(context: object, builder: ir.IRBuilder, signature: object,
+                args: tuple[ir.Value, ir.Value]) -> ir.Value:
+        n_, m_ = args
+        f32, i32, i64 = ir.FloatType(), ir.IntType(32), ir.IntType(64)
+        vec = ir.VectorType(f32, PEAK_LANES)
+        module = builder.module
+        name = f"llvm.fma.v{PEAK_LANES}f32"
+        fma = module.globals.get(name) or ir.Function(
+            module, ir.FunctionType(vec, [vec, vec, vec]), name)
+
+        def splat(x: ir.Value) -> ir.Value:
+            v = ir.Constant(vec, ir.Undefined)
+            for k in range(PEAK_LANES):
+                v = builder.insert_element(v, x, ir.Constant(i32, k))
+            return v
+
+        mv = splat(m_)
+        cv = splat(ir.Constant(f32, 1e-3))
+        inits = [splat(ir.Constant(f32, 1.0 + 0.01 * k)) for k in range(PEAK_CHAINS)]
+        pre = builder.block
+        loop = builder.append_basic_block("peak.loop")
+        done = builder.append_basic_block("peak.done")
+        builder.cbranch(builder.icmp_signed(">", n_, ir.Constant(i64, 0)), loop, done)
+        builder.position_at_end(loop)
+        i = builder.phi(i64)
+        accs = [builder.phi(vec) for _ in range(PEAK_CHAINS)]
+        i.add_incoming(ir.Constant(i64, 0), pre)
+        for acc, init in zip(accs, inits, strict=True):
+            acc.add_incoming(init, pre)
+        new = [builder.call(fma, [acc, mv, cv]) for acc in accs]
+        i1 = builder.add(i, ir.Constant(i64, 1))
+        for acc, value in zip(accs, new, strict=True):
+            acc.add_incoming(value, loop)
+        i.add_incoming(i1, loop)
+        builder.cbranch(builder.icmp_signed("<", i1, n_), loop, done)
+        builder.position_at_end(done)
+        results = [builder.phi(vec) for _ in range(PEAK_CHAINS)]
+        for res, init, value in zip(results, inits, new, strict=True):
+            res.add_incoming(init, pre)
+            res.add_incoming(value, loop)
+        total = results[0]
+        for res in results[1:]:
+            total = builder.fadd(total, res)
+        out = builder.extract_element(total, ir.Constant(i32, 0))
+        for k in range(1, PEAK_LANES):
+            out = builder.fadd(out, builder.extract_element(total, ir.Constant(i32, k)))
+        return out
+
+    return sig, codegen
+
+
+@njit(cache=True, nogil=True)
+def peak_fma_tasks(n: int, m: float, out: np.ndarray, t0: int, t1: int) -> None:
+    """Tasks t0..t1-1 of the peak measurement: each runs ``n`` iterations of
+    ``PEAK_CHAINS x PEAK_LANES`` float32 FMAs and stores its sum in ``out[t]``."""
+    for t in range(t0, t1):
+        out[t] = _fma_chains(n, np.float32(m))
