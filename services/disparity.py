@@ -32,8 +32,15 @@ from stereonav.common.bus.config import (
 from stereonav.common.bus.session import run_session
 from stereonav.common.bus.shell import Publishers, ServiceShell
 from stereonav.common.bus.shm import ShmPayloads
+from stereonav.common.errors import UsageError
 from stereonav.common.logic.counters import Counters
-from stereonav.common.logic.disparity import UNKNOWN, check_key_robot, process_pair
+from stereonav.common.logic.disparity import (
+    SCALES,
+    UNKNOWN,
+    check_key_robot,
+    check_scale,
+    process_pair,
+)
 from stereonav.common.logic.process import bound_heap, parse_size, run_main, setup_logging
 from stereonav.common.logic.slots import (
     DEFAULT_FORGET_S,
@@ -75,6 +82,13 @@ def build_parser() -> argparse.ArgumentParser:
                             "band x < d): 'paper' keeps the method's value, 'near' publishes "
                             "them as D-1 so decide counts them as obstacles (twice the "
                             "stereo work; default paper)")
+    group.add_argument("--scale", type=float, default=1.0, metavar="S",
+                       help="compute the map from the pair downscaled by S (one of "
+                            f"{', '.join(f'{v:g}' for v in SCALES)}; max disparity scaled "
+                            "with it) for small CPUs: about S^3 of the stereo work; the map "
+                            "is published at full size in full-resolution disparity units, "
+                            "so decide's thresholds (pixels or metres) keep their meaning "
+                            "(default 1)")
     parser.add_argument("--max-size",
                         default=f"{messages.DEFAULT_MAX_WIDTH}x{messages.DEFAULT_MAX_HEIGHT}",
                         metavar="WxH", help="reject larger pairs (default %(default)s)")
@@ -105,9 +119,11 @@ class DisparityService:
 
     def __init__(self, session: zenoh.Session, robot: str, params: stereo.StereoParams,
                  max_size: tuple[int, int], stop: threading.Event, *,
-                 unknown: str = "paper", gate: RobotGate | None = None) -> None:
+                 unknown: str = "paper", gate: RobotGate | None = None,
+                 scale: float = 1.0) -> None:
         self.session = session
         self.unknown = unknown
+        self.scale = check_scale(scale)
         self.robot = robot
         self.params = params
         self.max_size = max_size
@@ -117,7 +133,8 @@ class DisparityService:
         self.rejects = RateLimitedLog(log)
         self.shared = ShmPayloads()  # same-host subscribers map the map, no copy
         self.gate = gate
-        self.status_params = {**asdict(params), "max_size": list(max_size), "unknown": unknown}
+        self.status_params = {**asdict(params), "max_size": list(max_size), "unknown": unknown,
+                              "scale": self.scale}
         if gate is not None:
             self.status_params.update(max_robots=gate.max_robots, forget_s=gate.forget_s,
                                       robots=sorted(gate.allow) if gate.allow else None)
@@ -153,7 +170,7 @@ class DisparityService:
                                         max_height=self.max_size[1])
             check_key_robot("pair", pair.robot, robot)
             disp = process_pair(pair, self.params, max_size=self.max_size,
-                                unknown=self.unknown)
+                                unknown=self.unknown, scale=self.scale)
             # transit: capture stamp -> received here (meaningful with synchronised clocks)
             timings = {"transit": max(0.0, (recv_ns - pair.stamp_ns) / 1e6),
                        "wait": (start_ns - recv_ns) / 1e6, **disp.timings_ms}
@@ -176,6 +193,10 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(args: argparse.Namespace) -> int:
     robot = check_robot(args.robot, allow_wildcard=True)
+    try:
+        check_scale(args.scale)
+    except ValueError as exc:
+        raise UsageError(str(exc)) from None
     params = stereo.StereoParams(max_disparity=args.max_disparity, window=args.window,
                                  truncation=args.truncation, log_sigma=args.log_sigma,
                                  enhance=not args.no_enhance)
@@ -185,7 +206,7 @@ def _main(args: argparse.Namespace) -> int:
     conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
     return run_session(
         conf, lambda session, stop: DisparityService(
-            session, robot, params, max_size, stop, unknown=args.unknown,
+            session, robot, params, max_size, stop, unknown=args.unknown, scale=args.scale,
             gate=gate if robot == keys.WILDCARD else None).run(),
         what=SERVICE, before_open=lambda: warm_up(params))
 

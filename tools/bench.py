@@ -23,10 +23,13 @@ from collections.abc import Callable
 import cv2
 import numpy as np
 
+from stereonav.common.datasets import scenes
 from stereonav.common.errors import UsageError
 from stereonav.common.logic import process
+from stereonav.common.logic.disparity import SCALES, downscaled_disparity
 from stereonav.common.logic.process import parse_size
-from stereonav.common.method import stereo
+from stereonav.common.method import roofline, stereo
+from stereonav.common.method.decision import decide_from_map
 
 log = logging.getLogger(__name__)
 
@@ -52,6 +55,13 @@ def parse_ints(text: str) -> list[int]:
         raise argparse.ArgumentTypeError(f"expected whole numbers, got {text!r}") from None
 
 
+def parse_floats(text: str) -> list[float]:
+    try:
+        return [float(part) for part in text.split(",") if part]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected numbers, got {text!r}") from None
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="stereonav bench",
@@ -74,7 +84,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="methods to time (default all; ratios need bm)")
     p.add_argument("--no-enhance", action="store_true",
                    help="time stereonav without the LoG enhancement")
-    p.add_argument("--json", action="store_true", help="print the raw numbers as JSON")
+    p.add_argument("--decisions", action="store_true",
+                   help="instead: on the bundled sample sequence, CPU ms per frame of each "
+                        "--scales entry and the share of frames whose action equals the "
+                        "full-resolution exact path's (sizes default 320x240 640x480, D 64)")
+    p.add_argument("--scales", type=parse_floats, default=list(SCALES), metavar="S,...",
+                   help="with --decisions: the disparity service's --scale values "
+                        f"(default {','.join(f'{v:g}' for v in SCALES)})")
+    p.add_argument("--json", action="store_true",
+                   help="print one line of JSON: the whole report, the last configuration's "
+                        "summary at its top level")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
     return p
 
@@ -120,13 +139,20 @@ def matchers(max_disparity: int, enhance: bool) -> dict[str, Callable[[np.ndarra
     }
 
 
+#: the machine's peak, measured in every round beside the methods (seconds per round)
+PEAK_SECONDS = 0.02
+
+
 def run(sizes: list[tuple[int, int]], disparities: list[int], runs: int,
         methods: list[str], enhance: bool = True) -> dict:
-    """Time every (size, D, method); returns the raw numbers (JSON-ready)."""
+    """Time every (size, D, method), and this machine's float32 multiply-add peak in every
+    round beside them; returns the raw numbers (JSON-ready)."""
     t0 = time.perf_counter()
     stereo.warm_up(stereo.StereoParams(enhance=enhance))
     warm_s = time.perf_counter() - t0
+    roofline.peak_multiply_adds(PEAK_SECONDS)  # compile or load the peak kernel
     results = []
+    configurations = []
     for width, height in sizes:
         for ndisp in disparities:
             left, right = textured_pair(width, height, ndisp)
@@ -134,11 +160,19 @@ def run(sizes: list[tuple[int, int]], disparities: list[int], runs: int,
             for fn in fns.values():  # first call: allocation, numba dispatch
                 fn(left, right)
             samples: dict[str, list[float]] = {m: [] for m in fns}
+            peaks: list[tuple[float, float]] = []  # (per wall second, per CPU second)
+            cpu: list[float] = []  # stereonav's CPU ms (every thread of this process)
             for _ in range(runs):
+                c = time.process_time()
+                rate = roofline.peak_multiply_adds(PEAK_SECONDS)
+                spent = time.process_time() - c
+                peaks.append((rate, rate * PEAK_SECONDS / spent if spent > 0 else rate))
                 for name, fn in fns.items():
-                    t = time.perf_counter()
+                    t, c = time.perf_counter(), time.process_time()
                     fn(left, right)
                     samples[name].append((time.perf_counter() - t) * 1e3)
+                    if name == "stereonav":
+                        cpu.append((time.process_time() - c) * 1e3)
             bm_ms = statistics.median(samples["bm"]) if "bm" in samples else None
             bm_min = min(samples["bm"]) if "bm" in samples else None
             for name, values in samples.items():
@@ -152,6 +186,8 @@ def run(sizes: list[tuple[int, int]], disparities: list[int], runs: int,
                     "samples_ms": values,
                 })
                 log.info("%dx%d D=%d %s: %.2f ms", width, height, ndisp, name, ms)
+            configurations.append(configuration(width, height, ndisp, enhance, samples, cpu,
+                                                peaks))
     try:
         import numba
 
@@ -159,6 +195,7 @@ def run(sizes: list[tuple[int, int]], disparities: list[int], runs: int,
     except ImportError:
         threads = None
     return {
+        **(configurations[-1] if configurations else {}),
         "runs": runs,
         "enhance": enhance,
         "bm_block": BM_BLOCK,
@@ -169,8 +206,106 @@ def run(sizes: list[tuple[int, int]], disparities: list[int], runs: int,
         "machine": platform.machine(),
         "opencv": cv2.__version__,
         "first_warm_up_s": warm_s,
+        "configurations": configurations,
         "results": results,
     }
+
+
+def configuration(width: int, height: int, ndisp: int, enhance: bool,
+                  samples: dict[str, list[float]], cpu: list[float],
+                  peaks: list[tuple[float, float]]) -> dict:
+    """One (size, D)'s summary: the medians, and the exact path against the machine's peak:
+    useful multiply-adds per second over the peak kernel's, by wall time (both medians of
+    the rounds: ``roofline_share``) and by CPU time (``roofline_share_cpu``: steadier when
+    other processes take the cores, since neither counts the time they are off a core)."""
+    params = stereo.StereoParams(max_disparity=ndisp, enhance=enhance)
+    work = roofline.multiply_adds(width, height, params)
+
+    def median(name: str) -> float | None:
+        return statistics.median(samples[name]) if name in samples else None
+
+    stereo_ms = median("stereonav")
+    peak = statistics.median(p for p, _ in peaks)
+    peak_cpu = statistics.median(p for _, p in peaks)
+    useful = work / (stereo_ms / 1e3) if stereo_ms else None
+    cpu_ms = statistics.median(cpu) if cpu else None
+    useful_cpu = work / (cpu_ms / 1e3) if cpu_ms else None
+    return {
+        "width": width, "height": height, "max_disparity": ndisp,
+        "stereo_ms": stereo_ms, "stereobm_ms": median("bm"), "sgbm_ms": median("sgbm"),
+        "stereo_cpu_ms": cpu_ms,
+        "multiply_adds_per_pixel_disparity":
+            roofline.multiply_adds_per_pixel_disparity(params),
+        # GFLOPS: 2 floating-point operations per multiply-add
+        "peak_gflops": 2 * peak / 1e9,
+        "stereo_gflops": 2 * useful / 1e9 if useful else None,
+        "roofline_share": useful / peak if useful else None,
+        "peak_gflops_per_cpu_s": 2 * peak_cpu / 1e9,
+        "stereo_gflops_per_cpu_s": 2 * useful_cpu / 1e9 if useful_cpu else None,
+        "roofline_share_cpu": useful_cpu / peak_cpu if useful_cpu else None,
+    }
+
+
+def sample_pairs(size: tuple[int, int]) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The bundled sample sequence's pairs (gray), resized to ``size``."""
+    folder = scenes.sample_dir()
+    out = []
+    for frame in scenes.load_manifest()["frames"]:
+        pair = []
+        for side in ("left", "right"):
+            img = cv2.imread(str(folder / frame[side]), cv2.IMREAD_GRAYSCALE)
+            if img is None:
+                raise scenes.SceneError(f"cannot read {folder / frame[side]}")
+            if (img.shape[1], img.shape[0]) != size:
+                interp = cv2.INTER_AREA if size[0] < img.shape[1] else cv2.INTER_LINEAR
+                img = cv2.resize(img, size, interpolation=interp)
+            pair.append(img)
+        out.append((pair[0], pair[1]))
+    return out
+
+
+def decisions(sizes: list[tuple[int, int]], max_disparity: int,
+              variants: list[dict]) -> dict:
+    """Per size and variant (``{"scale": s}``): the median CPU ms per frame (this process,
+    every thread) and the share of the sample's frames whose action (the paper's decide:
+    threshold 120, border 20) equals the exact full-resolution path's."""
+    rows = []
+    for size in sizes:
+        pairs = sample_pairs(size)
+        reference: list[str] = []
+        for variant in [{"scale": 1.0}, *variants]:
+            params = stereo.StereoParams(max_disparity=max_disparity)
+            downscaled_disparity(*pairs[0], params, variant["scale"])  # buffers, dispatch
+            actions, cpu = [], []
+            for left, right in pairs:
+                c = time.process_time()
+                disp = downscaled_disparity(left, right, params, variant["scale"])
+                cpu.append((time.process_time() - c) * 1e3)
+                actions.append(decide_from_map(disp, max_disparity)[1].action)
+            row = {"width": size[0], "height": size[1], "max_disparity": max_disparity,
+                   **variant, "cpu_ms": statistics.median(cpu), "frames": len(pairs),
+                   "same_action": None, "agreement": None}  # the reference: no agreement
+            if reference:
+                same = sum(a == b for a, b in zip(actions, reference, strict=True))
+                row.update(same_action=same, agreement=same / len(pairs))
+            else:
+                reference = actions
+            rows.append(row)
+    return {"sample_frames": len(scenes.load_manifest()["frames"]), "rows": rows,
+            "numba_threads": stereo._threads() if stereo._kernels() is not None else None}
+
+
+def format_decisions(report: dict) -> str:
+    lines = [f"bundled sample ({report['sample_frames']} frames): CPU per frame (median, "
+             f"this process, {report['numba_threads']} threads) and actions equal to the "
+             "exact full-resolution path's", "",
+             f"{'size':>9} {'D':>4} {'scale':>6} {'CPU ms/frame':>12} {'same action':>12}"]
+    for r in report["rows"]:
+        lines.append(f"{r['width']:>4}x{r['height']:<4} {r['max_disparity']:>4} "
+                     f"{r['scale']:>6g} {r['cpu_ms']:12.2f} "
+                     + ("   reference" if r["agreement"] is None
+                        else f"{100 * r['agreement']:10.1f} %"))
+    return "\n".join(lines)
 
 
 def format_table(report: dict) -> str:
@@ -193,6 +328,23 @@ def format_table(report: dict) -> str:
     lines.append("")
     lines.append("ms/frame, frames/s and x StereoBM: medians; best: the fastest round "
                  "(less sensitive to other load on the machine)")
+    lines.append("")
+    lines.append(f"{'size':>9} {'D':>4}  {'peak GFLOPS':>11} {'stereonav GFLOPS':>16} "
+                 f"{'share':>6}   {'per CPU s: peak':>15} {'stereonav':>9} {'share':>6}")
+    for c in report["configurations"]:
+        if c["roofline_share"] is None:
+            continue
+        lines.append(f"{c['width']:>4}x{c['height']:<4} {c['max_disparity']:>4}  "
+                     f"{c['peak_gflops']:11.1f} {c['stereo_gflops']:16.1f} "
+                     f"{c['roofline_share']:6.2f}   {c['peak_gflops_per_cpu_s']:15.1f} "
+                     f"{c['stereo_gflops_per_cpu_s']:9.1f} {c['roofline_share_cpu']:6.2f}")
+    if report["configurations"]:
+        per = report["configurations"][0]["multiply_adds_per_pixel_disparity"]
+        lines.append(f"the exact path against this machine's float32 multiply-add peak (a "
+                     f"register-only FMA loop on the same {report['numba_threads']} threads, "
+                     f"every round): useful work W x H x D x {per} multiply-adds (the "
+                     "19 x 19 Gaussian, 19 per pass), 2 FLOPs each; share: of the medians, "
+                     "by wall time and by CPU time")
     lines.append("")
     lines.append(f"first warm_up in this process (numba import + compile or cache load): "
                  f"{report['first_warm_up_s']:.2f} s")
@@ -224,6 +376,9 @@ def _main(args: argparse.Namespace) -> int:
                    else list(DEFAULT_DISPARITIES))
     if args.runs < 1:
         raise UsageError(f"--runs must be >= 1, got {args.runs}")
+    if args.decisions:
+        return _decisions(args, sizes if args.sizes else [(320, 240), (640, 480)],
+                          disparities[0] if args.disparities else 64)
     for d in disparities:
         if d < 16 or d % 16 or d > stereo.MAX_DISPARITY_LIMIT:
             raise UsageError(f"--disparities: {d} is not a multiple of 16 in 16..256 "
@@ -236,10 +391,21 @@ def _main(args: argparse.Namespace) -> int:
             if h < BM_BLOCK:
                 raise UsageError(f"--sizes: {w}x{h} is lower than the {BM_BLOCK} px block")
     report = run(sizes, disparities, args.runs, args.methods, enhance=not args.no_enhance)
-    if args.json:
-        print(json.dumps(report, indent=2))
+    if args.json:  # one line: the whole report, the last (size, D) at its top level
+        print(json.dumps(report))
     else:
         print(format_table(report))
+    return 0
+
+
+def _decisions(args: argparse.Namespace, sizes: list[tuple[int, int]], ndisp: int) -> int:
+    for scale in args.scales:
+        if scale not in SCALES:
+            raise UsageError(f"--scales: {scale:g} is not one of "
+                             f"{', '.join(f'{v:g}' for v in SCALES)}")
+    stereo.warm_up(stereo.StereoParams(max_disparity=ndisp))
+    report = decisions(sizes, ndisp, [{"scale": s} for s in args.scales if s != 1.0])
+    print(json.dumps(report) if args.json else format_decisions(report))
     return 0
 
 

@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import logging
 import time
+from dataclasses import replace
+
+import cv2
+import numpy as np
 
 from stereonav.common.method import confidence, stereo
 from stereonav.common.wire import images, messages
@@ -27,25 +31,60 @@ def check_key_robot(kind: str, msg_robot: str, key_robot: str) -> None:
                                         f"{key_robot!r}'s key")
 
 
+#: the ``--scale`` values the disparity service takes (1: full resolution)
+SCALES = (1.0, 0.5, 0.25)
+
+
+def check_scale(scale: float) -> float:
+    """``scale`` if it is one of :data:`SCALES`, else ``ValueError`` naming them."""
+    if scale not in SCALES:
+        raise ValueError(f"--scale must be one of {', '.join(f'{s:g}' for s in SCALES)}, "
+                         f"got {scale:g}")
+    return float(scale)
+
+
+def downscaled_disparity(left: np.ndarray, right: np.ndarray, params: stereo.StereoParams,
+                         scale: float) -> np.ndarray:
+    """The disparity map of the pair downscaled by ``scale`` (0.5: half the width and
+    height, a quarter of the pixels; max disparity scaled alike, at least 1), brought back
+    to the full size and to full-resolution disparity units (nearest neighbour, values
+    x 1 / scale, at most D - 1): the same message, so thresholds in pixels or metres
+    mean what they mean at full resolution; the map is coarser (steps of 1 / scale px).
+    ``scale`` 1 is :func:`stereo.compute_disparity` itself."""
+    if scale == 1.0:
+        return stereo.compute_disparity(left, right, params)
+    h, w = left.shape[:2]
+    size = (max(1, round(w * scale)), max(1, round(h * scale)))
+    small = replace(params, max_disparity=max(1, round(params.max_disparity * scale)))
+    disp = stereo.compute_disparity(cv2.resize(left, size, interpolation=cv2.INTER_AREA),
+                                    cv2.resize(right, size, interpolation=cv2.INTER_AREA),
+                                    small)
+    up = cv2.resize(disp, (w, h), interpolation=cv2.INTER_NEAREST).astype(np.float32)
+    return np.minimum(np.rint(up * np.float32(w / size[0])),
+                      params.max_disparity - 1).astype(np.uint8)
+
+
 def process_pair(pair: Pair, params: stereo.StereoParams = DEFAULT_STEREO, *,
                  max_size: tuple[int, int] = (messages.DEFAULT_MAX_WIDTH,
                                              messages.DEFAULT_MAX_HEIGHT),
-                 unknown: str = "paper") -> Disparity:
+                 unknown: str = "paper", scale: float = 1.0) -> Disparity:
     """Disparity message of one pair (same robot, seq, stamp_ns and camera).
 
     ``timings_ms`` holds ``decode`` (payload images -> arrays), ``stereo`` (the disparity
     computation), ``confidence`` (with ``unknown="near"``: the left-right check, see
     :mod:`stereonav.common.method.confidence`) and ``total``. Raises
     :class:`MessageError` when the pair's images cannot be used (sizes, encoding, too
-    large, too small for the parameters: ``bad_field``).
+    large, too small for the parameters: ``bad_field``). ``scale`` < 1: the map is
+    computed from the downscaled pair (:func:`downscaled_disparity`).
     """
     if unknown not in UNKNOWN:
         raise ValueError(f"unknown must be one of {', '.join(UNKNOWN)}, got {unknown!r}")
+    check_scale(scale)
     t0 = time.perf_counter()
     left, right = images.pair_images(pair, max_size=max_size)
     t1 = time.perf_counter()
     try:
-        disp = stereo.compute_disparity(left, right, params)
+        disp = downscaled_disparity(left, right, params, scale)
     except ValueError as exc:  # e.g. an image narrower than max_disparity
         raise MessageError("bad_field", f"pair unusable for stereo: {exc}") from None
     t2 = time.perf_counter()

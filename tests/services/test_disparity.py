@@ -41,6 +41,7 @@ def test_parser_flags_reach_the_stereo_parameters():
     (["--window", "4"], "window must be an odd integer"),
     (["--max-disparity", "0"], "max_disparity must be between"),
     (["--max-size", "huge"], "WIDTHxHEIGHT"),
+    (["--scale", "0.3"], "--scale must be one of 1, 0.5, 0.25, got 0.3"),
     (["--robot", "bad robot"], "bad robot id"),
     (["--connect", "tcp/127.0.0.1:notaport"],      # zenoh would wait for it forever
      "bad endpoint 'tcp/127.0.0.1:notaport': port must be a number 0..65535"),

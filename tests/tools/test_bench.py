@@ -30,6 +30,22 @@ def test_json_report_structure_and_positive_ratios(capsys):
         if r["method"] == "bm":
             assert r["ratio_to_bm"] == pytest.approx(1.0)
     assert report["first_warm_up_s"] >= 0
+    assert len(report["configurations"]) == 4
+
+
+def test_json_is_one_line_with_the_roofline_of_the_last_configuration(capsys):
+    assert bench.main(["--sizes", "96x40", "--disparities", "16", "32", "--runs", "2",
+                       "--json"]) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    last = json.loads(out[-1])
+    assert last["width"] == 96 and last["height"] == 40 and last["max_disparity"] == 32
+    for name in ("stereo_ms", "stereobm_ms", "sgbm_ms", "peak_gflops", "stereo_gflops",
+                 "roofline_share", "roofline_share_cpu"):
+        assert last[name] > 0, name
+    work = 96 * 40 * 32 * 38
+    assert last["stereo_gflops"] == pytest.approx(2 * work / last["stereo_ms"] / 1e6)
+    assert last["roofline_share"] == pytest.approx(last["stereo_gflops"] / last["peak_gflops"])
+    assert [c["max_disparity"] for c in last["configurations"]] == [16, 32]
 
 
 def test_text_table(capsys):
@@ -37,8 +53,13 @@ def test_text_table(capsys):
     out = capsys.readouterr().out
     assert "median of 2 rounds" in out and "StereoSGBM block 5" in out
     lines = [line for line in out.splitlines() if line.strip().startswith("96x40")]
-    assert [line.split()[2] for line in lines] == ["stereonav", "bm", "sgbm"]
-    assert all(float(line.split()[3]) > 0 for line in lines)
+    assert [line.split()[2] for line in lines[:3]] == ["stereonav", "bm", "sgbm"]
+    assert all(float(line.split()[3]) > 0 for line in lines[:3])
+    (roof,) = lines[3:]  # the exact path against the machine's peak
+    peak, gflops, share, peak_cpu, gflops_cpu, share_cpu = map(float, roof.split()[2:])
+    assert peak > 0 and gflops > 0 and share == pytest.approx(gflops / peak, abs=0.01)
+    assert share_cpu == pytest.approx(gflops_cpu / peak_cpu, abs=0.01)
+    assert "W x H x D x 38 multiply-adds" in out
 
 
 def test_methods_subset_without_bm_has_no_ratio(capsys):
@@ -97,3 +118,21 @@ def test_sizes_and_disparities_by_commas_as_for_the_pipeline(capsys):
     rows = json.loads(capsys.readouterr().out)["results"]
     assert {(r["width"], r["height"], r["max_disparity"]) for r in rows} == {
         (96, 40, 16), (96, 40, 32), (112, 32, 16), (112, 32, 32)}
+
+
+def test_decisions_table_gives_cpu_and_agreement_per_scale(capsys):
+    assert bench.main(["--decisions", "--sizes", "160x120", "--disparities", "32",
+                       "--scales", "1,0.5", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    full, half = report["rows"]
+    assert (full["scale"], half["scale"]) == (1.0, 0.5)
+    assert full["agreement"] is None and full["frames"] == report["sample_frames"] == 60
+    assert 0 <= half["same_action"] <= 60
+    assert half["agreement"] == pytest.approx(half["same_action"] / 60)
+    assert half["agreement"] > 0.5  # a coarser map of the same scenes mostly agrees
+    assert full["cpu_ms"] > half["cpu_ms"] > 0
+
+
+def test_decisions_refuse_a_scale_the_service_does_not_take(capsys):
+    assert bench.main(["--decisions", "--scales", "0.3"]) == 2
+    assert "0.3 is not one of 1, 0.5, 0.25" in capsys.readouterr().err

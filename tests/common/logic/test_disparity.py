@@ -5,7 +5,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from stereonav.common.logic.disparity import check_key_robot, process_pair
+from stereonav.common.logic.disparity import (
+    check_key_robot,
+    check_scale,
+    downscaled_disparity,
+    process_pair,
+)
 from stereonav.common.method import stereo
 from stereonav.common.wire import images, messages
 from stereonav.common.wire.messages import Camera, MessageError
@@ -67,3 +72,30 @@ def test_check_key_robot_names_both_robots():
     with pytest.raises(MessageError, match="pair of robot 'r2' published on robot 'r1'") as err:
         check_key_robot("pair", "r2", "r1")
     assert err.value.reason == "bad_field"
+
+
+@pytest.mark.parametrize("scale", [0.5, 0.25])
+def test_a_downscaled_pair_gives_a_full_size_map_in_full_resolution_units(scale):
+    pair = _pair(w=320, h=120, shift=16)
+    params = stereo.StereoParams(max_disparity=32)
+    disp = process_pair(pair, params, scale=scale)
+    assert (disp.width, disp.height, disp.max_disparity) == (320, 120, 32)
+    arr = images.disparity_array(disp)
+    assert np.median(arr[30:-30, 80:-40]) == 16   # the shift, as at full resolution
+    assert arr.max() <= 31 and set(np.unique(arr)) <= set(range(0, 32, round(1 / scale)))
+
+
+def test_downscaled_disparity_at_scale_1_is_the_exact_map():
+    left, right = images.pair_images(_pair())
+    params = stereo.StereoParams(max_disparity=16)
+    assert np.array_equal(downscaled_disparity(left, right, params, 1.0),
+                          stereo.compute_disparity(left, right, params))
+
+
+def test_only_the_listed_scales_are_taken():
+    assert check_scale(0.5) == 0.5
+    for bad in (0.3, 0.0, 2.0):
+        with pytest.raises(ValueError, match="one of 1, 0.5, 0.25"):
+            check_scale(bad)
+    with pytest.raises(ValueError):
+        process_pair(_pair(), stereo.StereoParams(max_disparity=16), scale=0.3)
