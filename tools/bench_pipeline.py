@@ -46,7 +46,7 @@ import zenoh
 from stereonav.common.bus.config import zenoh_config, zenoh_encoding
 from stereonav.common.bus.session import open_session, undeclare_all
 from stereonav.common.bus.shm import ShmPayloads
-from stereonav.common.bus.status import query_status, wait_alive
+from stereonav.common.bus.status import declare_alive, query_status, wait_alive
 from stereonav.common.datasets import scenes
 from stereonav.common.errors import UsageError
 from stereonav.common.logic import decide as decide_logic
@@ -67,6 +67,8 @@ log = logging.getLogger(__name__)
 
 ROBOT = "bench"
 SERVICES = ("disparity", "decide")
+#: pings of the transport probe (at --rate) before the pipeline runs
+PROBE_COUNT = 100
 DEFAULT_SIZES = "320x240,640x480"
 
 
@@ -189,6 +191,65 @@ def proc_counters(pid: int) -> dict[str, float]:
                 switches += int(line.split()[-1])
     out["ctxsw"] = float(switches)
     return out
+
+
+#: keys of the transport probe: this process puts pings, the pong child puts each back
+PING_KEY = "stereonav/bench-probe/ping"
+PONG_KEY = "stereonav/bench-probe/pong"
+#: the probe's payload, a small message (a Direction is about 150 bytes)
+PING_BYTES = 100
+
+
+def pong(endpoint: str, mode: str) -> int:
+    """The transport probe's other process: every ping straight back as a pong."""
+    stop = install_stop_handlers()
+    session = open_session(zenoh_config(mode, [endpoint]), stop, what="bench pong",
+                           timeout=30)
+    if session is None:
+        return 1
+    publisher = session.declare_publisher(PONG_KEY, express=True)
+    sub = session.declare_subscriber(PING_KEY, lambda sample: publisher.put(sample.payload))
+    token = declare_alive(session, ROBOT, "pong")
+    try:
+        stop.wait()
+    finally:
+        undeclare_all(token, sub, publisher)
+        session.close()
+    return 0
+
+
+def zenoh_one_way(session: zenoh.Session, stop: threading.Event, count: int, rate: float
+                  ) -> dict[str, Any]:
+    """Zenoh's own one-way latency between two processes, on the pipeline's links: half the
+    round trip of a ``PING_BYTES`` message to the pong child and back, one every 1 / rate
+    s (as frames come), p50/p99 over ``count`` (the child must be up: :func:`wait_alive`)."""
+    got: dict[int, int] = {}
+    lock = threading.Lock()
+
+    def on_pong(sample: zenoh.Sample) -> None:
+        now = time.perf_counter_ns()
+        data = sample.payload.to_bytes()
+        with lock:
+            got.setdefault(int.from_bytes(data[:8], "little"), now)
+
+    sub = session.declare_subscriber(PONG_KEY, on_pong)
+    publisher = session.declare_publisher(PING_KEY, express=True)
+    sent: dict[int, int] = {}
+    try:
+        pacer = RatePacer(rate)
+        for i in range(count + 5):  # the first 5: links and routes warming up
+            if stop.is_set():
+                break
+            pacer.wait()
+            sent[i] = time.perf_counter_ns()
+            publisher.put(i.to_bytes(8, "little") + bytes(PING_BYTES - 8))
+        time.sleep(0.5)
+    finally:
+        undeclare_all(sub, publisher)
+    with lock:
+        one_way = [(got[i] - sent[i]) / 2e6 for i in sent if i >= 5 and i in got]
+    return {"payload_bytes": PING_BYTES, "rate_hz": rate, "sent": max(0, len(sent) - 5),
+            "returned": len(one_way), "one_way_ms": _rounded(percentiles(one_way))}
 
 
 #: one busy core until the deadline (argv[1], time.time() seconds)
@@ -441,6 +502,16 @@ def table(result: dict[str, Any]) -> str:
     for run in result["runs"]:
         lines.append("")
         lines.extend(breakdown_table(run))
+    t = result["zenoh_one_way"]
+    lines.append("")
+    lines.append(f"Zenoh alone, one way between two processes ({t['payload_bytes']} bytes at "
+                 f"{t['rate_hz']:g} Hz, half the round trip through the same router, "
+                 f"{t['returned']} of {t['sent']}): p50 {_fmt(t['one_way_ms']['p50'], '.2f')} "
+                 f"ms, p99 {_fmt(t['one_way_ms']['p99'], '.2f')} ms; the pipeline's overhead "
+                 "beyond compute (three hops) p50: " + ", ".join(
+                     f"{r['size']} {_fmt(r['nominal']['overhead_ms']['p50'], '.1f')} ms = "
+                     f"{_fmt(r['nominal']['overhead_over_one_way'], '.1f')} x"
+                     for r in result["runs"]))
     lines.append("")
     lines.append("resident memory (MB): " + ", ".join(
         f"{name} {m.get('vmrss_kb', 0) / 1024:.0f} (peak {m.get('vmhwm_kb', 0) / 1024:.0f})"
@@ -508,6 +579,9 @@ def _run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path,
                               *(["--max-disparity", str(args.max_disparity)]
                                 if name == "disparity" else [])], log_dir)
                  for name in SERVICES]
+    children.append(Child("pong", log_dir=log_dir, argv=[
+        sys.executable, "-m", __spec__.name if __spec__ else "stereonav.tools.bench_pipeline",
+        "--pong", endpoint, args.mode]))
     conf = zenoh_config(args.mode, [endpoint])
     session = None
     subs: list[Any] = []
@@ -516,18 +590,19 @@ def _run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path,
         if session is None:
             print("stereonav bench: the router did not come up", file=sys.stderr)
             return 1
-        missing = wait_alive(session, [keys.alive_key(ROBOT, s) for s in SERVICES],
-                                 timeout=60, stop=stop)
+        missing = wait_alive(session, [keys.alive_key(ROBOT, s) for s in SERVICES]
+                             + [keys.alive_key(ROBOT, "pong")], timeout=60, stop=stop)
         if missing:
             print(f"stereonav bench: services not up: {', '.join(sorted(missing))}",
                   file=sys.stderr)
             return 1
         bench = Bench(session, args, {name: child.popen.pid for name, child in
-                                      zip(("router", *SERVICES), children, strict=True)})
+                                      zip(("router", *SERVICES), children[:3], strict=True)})
         subs = [session.declare_subscriber(keys.direction_key(ROBOT), bench.inbox.on_direction),
                 session.declare_subscriber(keys.disparity_key(ROBOT), bench.inbox.on_disparity),
                 bench.publisher]
         time.sleep(0.3)
+        transport = zenoh_one_way(session, stop, PROBE_COUNT, args.rate)
         runs = []
         for size in sizes:
             if stop.is_set():
@@ -538,12 +613,18 @@ def _run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path,
         result = {
             "runs": runs,
             "memory": {name: memory_kb(child.popen.pid)
-                       for name, child in zip(names, children, strict=True)},
+                       for name, child in zip(names, children[:3], strict=True)},
             "machine": {"cpus": os.cpu_count(), "load_1min": load_start,
                         "load_1min_end": os.getloadavg()[0]},
             "max_disparity": args.max_disparity,
             "load": args.load,
+            "zenoh_one_way": transport,
         }
+        one_way = transport["one_way_ms"]["p50"]
+        for r in runs:
+            overhead = r["nominal"]["overhead_ms"]["p50"]
+            r["nominal"]["overhead_over_one_way"] = (
+                round(overhead / one_way, 2) if overhead is not None and one_way else None)
         print(json.dumps(result, indent=2) if args.json else table(result), flush=True)
         return 0
     finally:
@@ -554,6 +635,9 @@ def _run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path,
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["--pong"] and len(argv) == 3:  # the transport probe's child
+        return run_main("bench pong", lambda: pong(argv[1], argv[2]))
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose, default=logging.WARNING)
     bound_heap()  # this process publishes as the camera service does (services/camera.py)

@@ -104,6 +104,11 @@ def test_smoke_run_prints_json_with_every_field():
     assert nominal["threads"]["disparity"] >= 2
     assert run["stages"]["match"]["cpu_ms"] > 0
     assert result["load"] == 0
+    probe = result["zenoh_one_way"]  # Zenoh alone between two processes, same run
+    assert probe["sent"] == bench_pipeline.PROBE_COUNT and probe["returned"] >= 90
+    assert 0 < probe["one_way_ms"]["p50"] < nominal["latency_ms"]["p50"]
+    assert nominal["overhead_over_one_way"] == pytest.approx(
+        nominal["overhead_ms"]["p50"] / probe["one_way_ms"]["p50"], rel=0.02)
 
 
 @pytest.mark.slow
