@@ -587,3 +587,139 @@ def peak_fma_tasks(n: int, m: float, out: np.ndarray, t0: int, t1: int) -> None:
     ``PEAK_CHAINS x PEAK_LANES`` float32 FMAs and stores its sum in ``out[t]``."""
     for t in range(t0, t1):
         out[t] = _fma_chains(n, np.float32(m))
+
+
+# --------------------------------------------------------------------------- fast path
+
+#: the fast path's aggregation: a 19 x 19 triangle (two boxes of 10 in each direction)
+FAST_BOX = 10
+#: its radius (the triangle's taps: 2 * FAST_BOX - 1 = 19)
+FAST_RADIUS = FAST_BOX - 1
+#: the fast path's costs are 5 x the truncated absolute difference (0..51 for the paper's
+#: truncation 0.04 x 255 = 10.2): whole numbers, so every sum below (at most 51 x 10^4)
+#: is exact in float32 and the result does not depend on the order of the additions
+FAST_COST_SCALE = 5.0
+
+
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def _fast_band(
+    left: np.ndarray, right: np.ndarray, ndisp: int, trunc: float, y0: int, y1: int,
+    out: np.ndarray, buf: np.ndarray
+) -> None:
+    """Rows y0..y1-1 of the fast WTA disparity: the exact path's costs (x 5) aggregated by
+    a 19 x 19 triangle (separable: two boxes of 10 per direction) instead of the Gaussian,
+    borders reflected as in the exact path, strict < (ties keep the smaller d).
+
+    Per disparity, one pass down the band's rows (plus 9 margin rows each side), all in
+    rings of 10 rows: the cost row, a running box of 10 rows over it, a running box of 10
+    over that (the vertical triangle: 4 additions per pixel); each finished row is
+    reflected at its ends and summed along x by two boxes of 10 (pair sums, then five of
+    them: 10 additions), and the winner updated in the same loop. About 16 additions per
+    pixel and disparity where the Gaussian takes 38 multiply-adds."""
+    h, w = left.shape
+    r = FAST_RADIUS
+    nb = FAST_BOX
+    bh = y1 - y0
+    ext = bh + 2 * r
+    ring_c = buf[: nb * w].reshape((nb, w))
+    ring_s = buf[nb * w : 2 * nb * w].reshape((nb, w))
+    best = buf[2 * nb * w : 2 * nb * w + bh * w].reshape((bh, w))
+    lpad, rpad = _pad_indices(r, w)
+    s1 = np.empty(w, np.float32)
+    row = np.empty(w + 2 * r, np.float32)  # the vertical triangle, padded for x
+    b2 = np.empty(w + 2 * r, np.float32)
+    t10 = np.empty(w + 2 * r, np.float32)
+    arg = out[y0:y1]
+    arg[:] = 0
+    best[:] = np.inf
+    scale = np.float32(FAST_COST_SCALE)
+    top = np.float32(trunc) * scale
+    s2 = row[r : r + w]
+    for d in range(min(ndisp, w)):
+        dd = np.uint8(d)
+        n = w - d
+        for x in range(w):
+            s1[x] = 0.0
+            s2[x] = 0.0
+        for i in range(ext):
+            ys = _reflect(y0 - r + i, h)
+            c = ring_c[i % nb]
+            ld = left[ys, d:]
+            rd = right[ys, :n]
+            if i >= nb:
+                # s1 loses row i - 10 (still in c's slot) and gains row i
+                for x in range(d):
+                    s1[x] += top - c[x]
+                    c[x] = top
+                cd = c[d:]
+                s1d = s1[d:]
+                for x in range(n):
+                    e = min(abs(np.float32(ld[x]) - np.float32(rd[x])) * scale, top)
+                    s1d[x] += e - cd[x]
+                    cd[x] = e
+            else:
+                for x in range(d):
+                    c[x] = top
+                    s1[x] += top
+                cd = c[d:]
+                s1d = s1[d:]
+                for x in range(n):
+                    e = min(abs(np.float32(ld[x]) - np.float32(rd[x])) * scale, top)
+                    cd[x] = e
+                    s1d[x] += e
+            if i < nb - 1:
+                continue
+            # s1 = rows i - 9 .. i; s2 gains it and loses the s1 of 10 rows before
+            j = i - (nb - 1)
+            sr = ring_s[j % nb]
+            if j >= nb:
+                for x in range(w):
+                    v = s1[x]
+                    s2[x] += v - sr[x]
+                    sr[x] = v
+            else:
+                for x in range(w):
+                    v = s1[x]
+                    s2[x] += v
+                    sr[x] = v
+            if j < nb - 1:
+                continue
+            yy = j - (nb - 1)  # s2 = the vertical triangle of output row yy
+            for k in range(r):
+                row[r - 1 - k] = row[r + lpad[k]]
+                row[r + w + k] = row[r + rpad[k]]
+            for x in range(w + 2 * r - 1):
+                b2[x] = row[x] + row[x + 1]
+            for x in range(w + r):
+                t10[x] = (b2[x] + b2[x + 2]) + (b2[x + 4] + b2[x + 6]) + b2[x + 8]
+            for x in range(w + r - 1):
+                b2[x] = t10[x] + t10[x + 1]
+            bst = best[yy]
+            ag = arg[yy]
+            for x in range(w):
+                a = (b2[x] + b2[x + 2]) + (b2[x + 4] + b2[x + 6]) + b2[x + 8]
+                lt = a < bst[x]
+                bst[x] = a if lt else bst[x]
+                ag[x] = dd if lt else ag[x]
+
+
+def fast_scratch_floats(band_rows: int, width: int) -> int:
+    """Floats of one band's ``fast_tasks`` scratch buffer (two rings, the running min)."""
+    return 2 * FAST_BOX * width + band_rows * width
+
+
+@njit(cache=True, nogil=True)
+def fast_tasks(
+    left: np.ndarray, right: np.ndarray, ndisp: int, trunc: float, nbands: int,
+    out: np.ndarray, buf: np.ndarray, t0: int, t1: int
+) -> None:
+    """Bands t0..t1-1 (of nbands) of the fast WTA disparity (``_fast_band``), width <=
+    ``UNROLLED_MAX_WIDTH``; ``buf``: the calling thread's buffer
+    (:func:`fast_scratch_floats`)."""
+    h = left.shape[0]
+    band = (h + nbands - 1) // nbands
+    for b in range(t0, t1):
+        y0 = b * band
+        y1 = min(h, y0 + band)
+        if y1 > y0:
+            _fast_band(left, right, ndisp, trunc, y0, y1, out, buf)
