@@ -37,8 +37,6 @@ log = logging.getLogger(__name__)
 
 #: largest ``max_disparity`` accepted (the output is uint8)
 MAX_DISPARITY_LIMIT = 256
-#: ``StereoParams.precision`` values: the paper's aggregation, or the opt-in fast one
-PRECISIONS = ("exact", "fast")
 
 
 @dataclass(frozen=True)
@@ -50,10 +48,6 @@ class StereoParams:
     truncation: absolute differences are capped at ``truncation * 255``.
     log_sigma: sigma of the Laplacian of Gaussian used for the edge enhancement.
     enhance: superimpose the LoG zero crossings (as 255) before matching.
-    precision: ``"exact"`` (the paper's Gaussian aggregation, equal to the float64
-    reference) or ``"fast"``: the same costs aggregated by a ``window x window``
-    triangle (two boxes of ``(window + 1) / 2`` per direction, whole-number sums,
-    about a third of the arithmetic), a different map: docs/benchmarks.md measures it.
     """
 
     max_disparity: int = 64
@@ -61,7 +55,6 @@ class StereoParams:
     truncation: float = 0.04
     log_sigma: float = 2.0
     enhance: bool = True
-    precision: str = "exact"
 
     def __post_init__(self) -> None:
         validate_params(self)
@@ -85,9 +78,6 @@ def validate_params(params: StereoParams) -> None:
     s = params.log_sigma
     if not isinstance(s, int | float | np.floating) or not float(s) > 0.0 or s != s:
         raise StereoError(f"log_sigma must be > 0, got {s!r}")
-    if params.precision not in PRECISIONS:
-        raise StereoError(f"precision must be one of {', '.join(PRECISIONS)}, got "
-                          f"{params.precision!r}")
 
 
 # --------------------------------------------------------------------------- kernels
@@ -387,50 +377,9 @@ def _disparity_opencv(left: np.ndarray, right: np.ndarray, params: StereoParams)
     return arg
 
 
-@lru_cache(maxsize=16)
-def triangle_weights(window: int) -> np.ndarray:
-    """The fast path's 1-D aggregation: two boxes of (window + 1) / 2 convolved, whole
-    numbers 1, 2, .., (window + 1) / 2, .., 2, 1 (the sums stay exact in float32)."""
-    box = np.ones((window + 1) // 2)
-    w = np.convolve(box, box)
-    w.flags.writeable = False
-    return w
-
-
-#: the fast path's costs are this multiple of the truncated absolute difference: whole
-#: numbers for the paper's truncation (5 x 10.2 = 51), so its sums are exact
-FAST_COST_SCALE = 5.0
-
-
-def _disparity_fast_opencv(left: np.ndarray, right: np.ndarray,
-                           params: StereoParams) -> np.ndarray:
-    """The fast path with OpenCV (without numba, or wider than the numba kernel takes):
-    the same map as the numba kernel (whole-number sums, same borders and ties)."""
-    h, w = left.shape
-    top = np.float32(params.truncation * 255.0) * np.float32(FAST_COST_SCALE)
-    k = triangle_weights(params.window).astype(np.float32)
-    lf = left.astype(np.float32)
-    rf = right.astype(np.float32)
-    best = np.full((h, w), np.inf, np.float32)
-    arg = np.zeros((h, w), np.uint8)
-    cost = np.empty((h, w), np.float32)
-    for d in range(min(params.max_disparity, w)):
-        cost[:, :d] = top
-        cv2.absdiff(lf[:, d:], rf[:, : w - d], dst=cost[:, d:])
-        cost[:, d:] *= np.float32(FAST_COST_SCALE)
-        np.minimum(cost, top, out=cost)
-        agg = cv2.sepFilter2D(cost, cv2.CV_32F, k, k, borderType=cv2.BORDER_REFLECT)
-        better = agg < best
-        best[better] = agg[better]
-        arg[better] = d
-    return arg
-
-
 def _disparity_numba(
     kernels: ModuleType, left: np.ndarray, right: np.ndarray, params: StereoParams
 ) -> np.ndarray:
-    if params.precision == "fast":
-        return _disparity_fast_numba(kernels, left, right, params)
     out = np.empty(left.shape, np.uint8)
     trunc = np.float32(params.truncation * 255.0)
     weights = aggregation_weights(params.window).astype(np.float32)
@@ -453,29 +402,6 @@ def _disparity_numba(
     return out
 
 
-def _disparity_fast_numba(
-    kernels: ModuleType, left: np.ndarray, right: np.ndarray, params: StereoParams
-) -> np.ndarray:
-    if params.window != 2 * kernels.FAST_BOX - 1 or left.shape[1] > kernels.UNROLLED_MAX_WIDTH:
-        return _disparity_fast_opencv(left, right, params)
-    out = np.empty(left.shape, np.uint8)
-    trunc = np.float32(params.truncation * 255.0)
-    bands = _bands(left.shape[0])
-    with _LOCK:
-        band = -(-left.shape[0] // bands)
-        scratch = _scratch("fast", kernels.fast_scratch_floats(band, left.shape[1]))
-        _run_tasks(kernels.fast_tasks, bands, left, right, params.max_disparity, trunc, bands,
-                   out, scratch=scratch)
-    return out
-
-
-def _disparity_opencv_any(left: np.ndarray, right: np.ndarray,
-                          params: StereoParams) -> np.ndarray:
-    if params.precision == "fast":
-        return _disparity_fast_opencv(left, right, params)
-    return _disparity_opencv(left, right, params)
-
-
 def compute_disparity(
     left: np.ndarray, right: np.ndarray, params: StereoParams = StereoParams()
 ) -> np.ndarray:
@@ -492,7 +418,7 @@ def compute_disparity(
         if params.enhance:
             g, g2 = log_kernels(float(params.log_sigma))
             lg, rg = _enhance_opencv(lg, g, g2), _enhance_opencv(rg, g, g2)
-        return _disparity_opencv_any(lg, rg, params)
+        return _disparity_opencv(lg, rg, params)
     if params.enhance:
         el, er = np.empty_like(lg), np.empty_like(rg)
         _enhance_numba(kernels, lg, rg, float(params.log_sigma), el, er, 2)
@@ -530,7 +456,7 @@ def timed_stages(left: np.ndarray, right: np.ndarray, params: StereoParams = Ste
             _enhance_numba(kernels, lg, rg, float(params.log_sigma), el, er, 2)
             lg, rg = el, er
     t = mark("enhance", t)
-    disp = (_disparity_opencv_any(lg, rg, params) if kernels is None
+    disp = (_disparity_opencv(lg, rg, params) if kernels is None
             else _disparity_numba(kernels, lg, rg, params))
     mark("match", t)
     return disp, times
