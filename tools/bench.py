@@ -150,7 +150,7 @@ def run(sizes: list[tuple[int, int]], disparities: list[int], runs: int,
     t0 = time.perf_counter()
     stereo.warm_up(stereo.StereoParams(enhance=enhance))
     warm_s = time.perf_counter() - t0
-    roofline.peak_multiply_adds(PEAK_SECONDS)  # compile or load the peak kernel
+    roofline.measure_peak(PEAK_SECONDS)  # compile or load the peak kernel
     results = []
     configurations = []
     for width, height in sizes:
@@ -163,10 +163,8 @@ def run(sizes: list[tuple[int, int]], disparities: list[int], runs: int,
             peaks: list[tuple[float, float]] = []  # (per wall second, per CPU second)
             cpu: list[float] = []  # stereonav's CPU ms (every thread of this process)
             for _ in range(runs):
-                c = time.process_time()
-                rate = roofline.peak_multiply_adds(PEAK_SECONDS)
-                spent = time.process_time() - c
-                peaks.append((rate, rate * PEAK_SECONDS / spent if spent > 0 else rate))
+                peak = roofline.measure_peak(PEAK_SECONDS)
+                peaks.append((peak.per_s, peak.per_cpu_s))
                 for name, fn in fns.items():
                     t, c = time.perf_counter(), time.process_time()
                     fn(left, right)

@@ -19,12 +19,14 @@ access in its loop) on the stereo's own threads, beside the same load, so
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
 from stereonav.common.method import stereo
 
-__all__ = ["multiply_adds", "multiply_adds_per_pixel_disparity", "peak_multiply_adds"]
+__all__ = ["PeakSample", "measure_peak", "multiply_adds", "multiply_adds_per_pixel_disparity",
+           "peak_multiply_adds"]
 
 
 def multiply_adds_per_pixel_disparity(params: stereo.StereoParams) -> int:
@@ -40,12 +42,29 @@ def multiply_adds(width: int, height: int, params: stereo.StereoParams) -> int:
 _ITERATIONS_PER_S: float | None = None
 
 
-def peak_multiply_adds(seconds: float = 0.02) -> float:
-    """float32 multiply-adds per second of this machine on the stereo's threads (all of
-    them together), measured now for about ``seconds``: a register-only FMA loop.
+@dataclass(frozen=True)
+class PeakSample:
+    """One run of the peak kernel: the multiply-adds it did, in how long."""
 
-    Raises :class:`stereo.StereoError` without numba (the limit is measured with it).
-    """
+    multiply_adds: int
+    wall_s: float
+    #: this process's CPU time over the run (every thread: the kernel's and any other)
+    cpu_s: float
+
+    @property
+    def per_s(self) -> float:
+        """Multiply-adds per wall second."""
+        return self.multiply_adds / max(self.wall_s, 1e-9)
+
+    @property
+    def per_cpu_s(self) -> float:
+        """Multiply-adds per CPU second (time off a core, other processes', not counted)."""
+        return self.multiply_adds / max(self.cpu_s, 1e-9)
+
+
+def measure_peak(seconds: float = 0.02) -> PeakSample:
+    """Run the register-only FMA kernel on the stereo's threads (all of them together)
+    for about ``seconds``. Raises :class:`stereo.StereoError` without numba."""
     global _ITERATIONS_PER_S
     kernels = stereo._kernels()
     if kernels is None:
@@ -60,8 +79,13 @@ def peak_multiply_adds(seconds: float = 0.02) -> float:
             _ITERATIONS_PER_S = 200_000 / max(time.perf_counter() - t, 1e-6)
     n = max(1000, int(_ITERATIONS_PER_S * seconds))
     with stereo._LOCK:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         stereo._run_tasks(kernels.peak_fma_tasks, threads, n, 0.999, out)
-        wall = time.perf_counter() - t
-    per_iteration = kernels.PEAK_CHAINS * kernels.PEAK_LANES
-    return threads * n * per_iteration / max(wall, 1e-9)
+        wall, cpu = time.perf_counter() - t, time.process_time() - c
+    return PeakSample(threads * n * kernels.PEAK_CHAINS * kernels.PEAK_LANES, wall, cpu)
+
+
+def peak_multiply_adds(seconds: float = 0.02) -> float:
+    """float32 multiply-adds per second of this machine on the stereo's threads, measured
+    now for about ``seconds`` (:func:`measure_peak`)."""
+    return measure_peak(seconds).per_s

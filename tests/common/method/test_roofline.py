@@ -21,3 +21,11 @@ def test_peak_is_a_positive_rate_that_grows_with_nothing_but_the_machine():
     second = roofline.peak_multiply_adds(0.02)
     # at least 100 M multiply-adds/s: any machine with a vector unit, even shared
     assert first > 1e8 and second > 1e8
+
+
+def test_a_peak_sample_counts_its_work_by_wall_and_cpu_time():
+    pytest.importorskip("numba")
+    sample = roofline.measure_peak(0.01)
+    assert sample.multiply_adds > 0 and sample.wall_s > 0 and sample.cpu_s > 0
+    assert sample.per_s == pytest.approx(sample.multiply_adds / sample.wall_s)
+    assert sample.per_cpu_s == pytest.approx(sample.multiply_adds / sample.cpu_s)
