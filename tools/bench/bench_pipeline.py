@@ -46,7 +46,7 @@ import zenoh
 from stereonav.common.bus.config import zenoh_config, zenoh_encoding
 from stereonav.common.bus.session import open_session, undeclare_all
 from stereonav.common.bus.shm import ShmPayloads
-from stereonav.common.bus.status import AliveWatcher, query_status
+from stereonav.common.bus.status import AliveWatcher, declare_alive, query_status, wait_alive
 from stereonav.common.datasets import scenes
 from stereonav.common.errors import UsageError
 from stereonav.common.logic import decide as decide_logic
@@ -57,6 +57,7 @@ from stereonav.common.runtime.children import free_port
 from stereonav.common.runtime.errors import LaunchError
 from stereonav.common.runtime.launch import Launch, Pipeline, Router, Service
 from stereonav.common.runtime.process import (
+    bound_heap,
     install_stop_handlers,
     parse_size,
     run_main,
@@ -68,6 +69,8 @@ log = logging.getLogger(__name__)
 
 ROBOT = "bench"
 SERVICES = ("disparity", "decide")
+#: pings of the transport probe (at --rate) before the pipeline runs
+PROBE_COUNT = 100
 DEFAULT_SIZES = "320x240,640x480"
 
 
@@ -160,6 +163,95 @@ def cpu_ms(pid: int) -> float:
     except OSError:
         return float("nan")
     return (int(fields[11]) + int(fields[12])) * 1e3 / os.sysconf("SC_CLK_TCK")
+
+
+def proc_counters(pid: int) -> dict[str, float]:
+    """A process's counters so far, summed over its threads: ``cpu_ms`` (user + system),
+    ``minflt`` (minor page faults: fresh memory mapped), ``ctxsw`` (voluntary + involuntary
+    context switches: thread wake-ups and preemptions) and ``threads`` (now). Unlike wall
+    times, fault and switch counts do not grow when the machine is busy."""
+    out: dict[str, float] = {"cpu_ms": cpu_ms(pid)}
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
+        out["minflt"] = float(fields[7])
+        out["threads"] = float(fields[17])
+    except OSError:
+        return {**out, "minflt": float("nan"), "ctxsw": float("nan"),
+                "threads": float("nan")}
+    switches = 0
+    try:
+        tasks = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        tasks = []
+    for tid in tasks:
+        try:
+            text = Path(f"/proc/{pid}/task/{tid}/status").read_text()
+        except OSError:  # the thread ended meanwhile
+            continue
+        for line in text.splitlines():
+            if "ctxt_switches:" in line:
+                switches += int(line.split()[-1])
+    out["ctxsw"] = float(switches)
+    return out
+
+
+#: keys of the transport probe: this process puts pings, the pong child puts each back
+PING_KEY = "stereonav/bench-probe/ping"
+PONG_KEY = "stereonav/bench-probe/pong"
+#: the probe's payload, a small message (a Direction is about 150 bytes)
+PING_BYTES = 100
+
+
+def pong(endpoint: str, mode: str) -> int:
+    """The transport probe's other process: every ping straight back as a pong."""
+    stop = install_stop_handlers()
+    session = open_session(zenoh_config(mode, [endpoint]), stop, what="bench pong",
+                           timeout=30)
+    if session is None:
+        return 1
+    publisher = session.declare_publisher(PONG_KEY, express=True)
+    sub = session.declare_subscriber(PING_KEY, lambda sample: publisher.put(sample.payload))
+    token = declare_alive(session, ROBOT, "pong")
+    try:
+        stop.wait()
+    finally:
+        undeclare_all(token, sub, publisher)
+        session.close()
+    return 0
+
+
+def zenoh_one_way(session: zenoh.Session, stop: threading.Event, count: int, rate: float
+                  ) -> dict[str, Any]:
+    """Zenoh's own one-way latency between two processes, on the pipeline's links: half the
+    round trip of a ``PING_BYTES`` message to the pong child and back, one every 1 / rate
+    s (as frames come), p50/p99 over ``count`` (the child must be up: :func:`wait_alive`)."""
+    got: dict[int, int] = {}
+    lock = threading.Lock()
+
+    def on_pong(sample: zenoh.Sample) -> None:
+        now = time.perf_counter_ns()
+        data = sample.payload.to_bytes()
+        with lock:
+            got.setdefault(int.from_bytes(data[:8], "little"), now)
+
+    sub = session.declare_subscriber(PONG_KEY, on_pong)
+    publisher = session.declare_publisher(PING_KEY, express=True)
+    sent: dict[int, int] = {}
+    try:
+        pacer = RatePacer(rate)
+        for i in range(count + 5):  # the first 5: links and routes warming up
+            if stop.is_set():
+                break
+            pacer.wait()
+            sent[i] = time.perf_counter_ns()
+            publisher.put(i.to_bytes(8, "little") + bytes(PING_BYTES - 8))
+        time.sleep(0.5)
+    finally:
+        undeclare_all(sub, publisher)
+    with lock:
+        one_way = [(got[i] - sent[i]) / 2e6 for i in sent if i >= 5 and i in got]
+    return {"payload_bytes": PING_BYTES, "rate_hz": rate, "sent": max(0, len(sent) - 5),
+            "returned": len(one_way), "one_way_ms": _rounded(percentiles(one_way))}
 
 
 #: one busy core until the deadline (argv[1], time.time() seconds)
@@ -295,10 +387,10 @@ class Bench:
     def measure(self, frames: list[tuple[np.ndarray, np.ndarray]], rate: float,
                 seconds: float, settle: float) -> dict[str, Any]:
         before = {s: self.status(s) for s in SERVICES}
-        cpu0 = {name: cpu_ms(pid) for name, pid in self.pids.items()}
+        cpu0 = {name: proc_counters(pid) for name, pid in self.pids.items()}
         seqs = self.publish(frames, rate, seconds)
         time.sleep(settle)
-        cpu1 = {name: cpu_ms(pid) for name, pid in self.pids.items()}
+        cpu1 = {name: proc_counters(pid) for name, pid in self.pids.items()}
         after = {s: self.status(s) for s in SERVICES}
         decide_ms = (after["decide"].get("compute_ms") or {}).get("p50") or 0.0
         with self.inbox.lock:
@@ -329,6 +421,9 @@ class Bench:
         def delta(service: str, name: str) -> int:
             return int(after[service].get(name, 0)) - int(before[service].get(name, 0))
 
+        handled = {name: len(seqs) for name in self.pids}
+        handled.update({s: delta(s, "processed") for s in SERVICES if s in self.pids})
+
         return {
             "rate_hz": round(rate, 2), "seconds": seconds, "sent": len(seqs),
             "decided": len(arrivals),
@@ -345,8 +440,16 @@ class Bench:
                        "disparity": _rounded(percentiles(hop_disparity)),
                        "direction": _rounded(percentiles(hop_direction))},
             "decide_wait_and_compute_ms": _rounded(percentiles(at_decide)),
-            "cpu_ms_per_frame": {name: round((cpu1[name] - cpu0[name]) / len(arrivals), 2)
+            "cpu_ms_per_frame": {name: round((cpu1[name]["cpu_ms"] - cpu0[name]["cpu_ms"])
+                                             / len(arrivals), 2)
                                  if arrivals else None for name in self.pids},
+            # per frame each process handled: the camera side and the router carry every
+            # frame sent, the services every frame they processed (drops cost little)
+            **{f"{what}_per_handled": {
+                name: round((cpu1[name][what] - cpu0[name][what]) / handled[name], 2)
+                if handled[name] else None for name in self.pids}
+               for what in ("cpu_ms", "minflt", "ctxsw")},
+            "threads": {name: cpu1[name]["threads"] for name in self.pids},
         }
 
     def run_size(self, size: tuple[int, int]) -> dict[str, Any]:
@@ -401,6 +504,16 @@ def table(result: dict[str, Any]) -> str:
     for run in result["runs"]:
         lines.append("")
         lines.extend(breakdown_table(run))
+    t = result["zenoh_one_way"]
+    lines.append("")
+    lines.append(f"Zenoh alone, one way between two processes ({t['payload_bytes']} bytes at "
+                 f"{t['rate_hz']:g} Hz, half the round trip through the same router, "
+                 f"{t['returned']} of {t['sent']}): p50 {_fmt(t['one_way_ms']['p50'], '.2f')} "
+                 f"ms, p99 {_fmt(t['one_way_ms']['p99'], '.2f')} ms; the pipeline's overhead "
+                 "beyond compute (three hops) p50: " + ", ".join(
+                     f"{r['size']} {_fmt(r['nominal']['overhead_ms']['p50'], '.1f')} ms = "
+                     f"{_fmt(r['nominal']['overhead_over_one_way'], '.1f')} x"
+                     for r in result["runs"]))
     lines.append("")
     lines.append("resident memory (MB): " + ", ".join(
         f"{name} {m.get('vmrss_kb', 0) / 1024:.0f} (peak {m.get('vmhwm_kb', 0) / 1024:.0f})"
@@ -437,9 +550,14 @@ def breakdown_table(run: dict[str, Any]) -> list[str]:
         lines.append(f"  {label:<48} {_fmt(hops[key]['p50'], '.2f'):>8} {'':>8}")
     lines.append(f"  {'disparity service: wait for a core/slot':<48} "
                  f"{_fmt(m['wait_ms']['p50'], '.2f'):>8}")
-    cpu = m["cpu_ms_per_frame"]
-    lines.append("  CPU per decided frame, whole processes: " + ", ".join(
-        f"{name} {_fmt(cpu.get(name), '.1f')}" for name in ("camera", "router", *SERVICES)))
+    lines.append("  whole processes, per frame handled    CPU ms   faults  switches  threads"
+                 "   CPU ms per decided frame")
+    for name in ("camera", "router", *SERVICES):
+        lines.append(f"    {name:<34} {_fmt(m['cpu_ms_per_handled'].get(name), '.1f'):>7} "
+                     f"{_fmt(m['minflt_per_handled'].get(name), '.0f'):>8} "
+                     f"{_fmt(m['ctxsw_per_handled'].get(name), '.0f'):>9} "
+                     f"{_fmt(m['threads'].get(name), '.0f'):>8} "
+                     f"{_fmt(m['cpu_ms_per_frame'].get(name), '.1f'):>10}")
     return lines
 
 
@@ -459,9 +577,12 @@ def _run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path,
     endpoint = f"tcp/127.0.0.1:{free_port()}"
     stop = install_stop_handlers()
     pipeline = Pipeline(
-        services=tuple(Service(name, mode=args.mode,
-                               flags=(("max-disparity", args.max_disparity),)
-                               if name == "disparity" else ()) for name in SERVICES),
+        services=(*(Service(name, mode=args.mode,
+                            flags=(("max-disparity", args.max_disparity),)
+                            if name == "disparity" else ()) for name in SERVICES),
+                  # the transport probe's other process (stereonav bench --pipeline --pong)
+                  Service("pong", command="bench", robot="", connect=(),
+                          args=("--pipeline", "--pong", endpoint, args.mode))),
         router=Router(listen=(endpoint,)), robot=ROBOT, ready_timeout_s=60, name="bench")
     session = None
     launch = Launch(pipeline, watch=lambda endpoints: AliveWatcher.on(session),
@@ -481,12 +602,16 @@ def _run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path,
         except LaunchError as exc:
             print(f"stereonav bench: services not up: {exc}", file=sys.stderr)
             return 1
+        if wait_alive(session, [keys.alive_key(ROBOT, "pong")], timeout=60, stop=stop):
+            print("stereonav bench: the transport probe (pong) is not up", file=sys.stderr)
+            return 1
         bench = Bench(session, args, {name: child.popen.pid for name, child in
-                                      zip(("router", *SERVICES), children, strict=True)})
+                                      zip(("router", *SERVICES), children[:3], strict=True)})
         subs = [session.declare_subscriber(keys.direction_key(ROBOT), bench.inbox.on_direction),
                 session.declare_subscriber(keys.disparity_key(ROBOT), bench.inbox.on_disparity),
                 bench.publisher]
         time.sleep(0.3)
+        transport = zenoh_one_way(session, stop, PROBE_COUNT, args.rate)
         runs = []
         for size in sizes:
             if stop.is_set():
@@ -497,12 +622,18 @@ def _run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path,
         result = {
             "runs": runs,
             "memory": {name: memory_kb(child.popen.pid)
-                       for name, child in zip(names, children, strict=True)},
+                       for name, child in zip(names, children[:3], strict=True)},
             "machine": {"cpus": os.cpu_count(), "load_1min": load_start,
                         "load_1min_end": os.getloadavg()[0]},
             "max_disparity": args.max_disparity,
             "load": args.load,
+            "zenoh_one_way": transport,
         }
+        one_way = transport["one_way_ms"]["p50"]
+        for r in runs:
+            overhead = r["nominal"]["overhead_ms"]["p50"]
+            r["nominal"]["overhead_over_one_way"] = (
+                round(overhead / one_way, 2) if overhead is not None and one_way else None)
         print(json.dumps(result, indent=2) if args.json else table(result), flush=True)
         return 0
     finally:
@@ -513,8 +644,12 @@ def _run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path,
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["--pong"] and len(argv) == 3:  # the transport probe's child
+        return run_main("bench pong", lambda: pong(argv[1], argv[2]))
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose, default=logging.WARNING)
+    bound_heap()  # this process publishes as the camera service does (services/camera.py)
     return run_main("bench", lambda: _main(args))
 
 
