@@ -15,6 +15,7 @@ from collections.abc import Sequence
 #: in this order within the section of their package (:data:`SECTIONS`). This registry is
 #: the only way the tools reach the services.
 COMMANDS: dict[str, tuple[str, str]] = {
+    "up": ("tools.run.up", "start the router and services a pipeline file describes"),
     "demo": ("tools.run.demo", "run router + camera + disparity + decide on the bundled sample"),
     "camera": ("services.camera", "publish stereo pairs from a folder, video, devices or MCAP"),
     "disparity": ("services.disparity", "service: pairs in, disparity maps out"),
@@ -37,6 +38,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sim-bench": ("tools.sim.sim_bench", "collision-free share of rule bases over random worlds"),
     "record": ("tools.record.record", "record the bus into an MCAP file (Foxglove-ready)"),
     "replay": ("tools.record.replay", "republish every recorded topic of an MCAP file"),
+    "export-ros2": ("tools.record.export_ros2",
+                    "export a recording as a ROS 2 bag (rosbag2, MCAP storage)"),
     "view": ("tools.inspect.view",
              "render a run to video/PNGs, or serve a live view in the browser"),
     "plot": ("tools.inspect.plot", "plot angle, indicator, action and latency of a run"),
@@ -54,7 +57,7 @@ SECTIONS: dict[str, str] = {
     "tools.run": "run a pipeline",
     "services": "services (one process each)",
     "tools.inspect": "inspect a live or recorded bus",
-    "tools.record": "record and replay",
+    "tools.record": "record, replay and export",
     "tools.calibrate": "calibrate the camera",
     "tools.sim": "simulate the closed loop",
     "tools.bench": "measure and evaluate",
