@@ -33,7 +33,7 @@ class VfhParams:
     sector_deg: float = 5.0
     window_m: float = 2.0
     radius_m: float = 0.25
-    safety_m: float = 0.1
+    safety_m: float = 0.05
     tau_low: float = 0.8
     tau_high: float = 1.6
     s_max: int = 16
