@@ -57,6 +57,7 @@ class DriveLoop:
         self.monitor = None if monitor is None else SafetyMonitor(monitor)
         self.integrator = OdometryIntegrator(robot, source="drive")
         self.odometry: Any = None
+        self._odom_ns = 0
         self.scan_freshness = Freshness(max_age_ms, max_skew_ms, what="scan")
         self._scan_last: tuple[int, int] | None = None
         self.params = params
@@ -146,7 +147,9 @@ class DriveLoop:
                     reason = f"monitor {verdict.action}: {verdict.reason}"
                     stale = stale or (linear == 0.0 and angular == 0.0
                                       and verdict.action == "no_scan")
-            self.odometry = self.integrator.update(linear, angular, wall_ns)
+            # a wall clock stepped back (NTP) integrates nothing rather than failing
+            self._odom_ns = max(self._odom_ns, wall_ns)
+            self.odometry = self.integrator.update(linear, angular, self._odom_ns)
             return self._emit(linear, angular, stale, reason, wall_ns)
 
     def final(self, wall_ns: int) -> CmdVel:
