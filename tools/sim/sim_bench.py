@@ -106,7 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="simulated time is wall time (latency counts); default lockstep")
     parser.add_argument("--plots", metavar="DIR",
                         help="write the top-down PNG of every run that did not succeed to "
-                             "DIR/CONFIG-SET-SEED.png")
+                             "DIR/CONFIG-SET-SEED[-exact][-odomF].png")
     parser.add_argument("--min-displacement", type=float, default=3.0, metavar="M",
                         help="success needs a net displacement of M metres (default 3)")
     parser.add_argument("--robot", default="sim", metavar="ID",
@@ -201,7 +201,9 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
 
         folder = Path(args.plots)
         folder.mkdir(parents=True, exist_ok=True)
-        path = folder / f"{name}-{args.world_set}-{args.seed + i}.png"
+        tag = ("-exact" if args.exact else "") + (f"-odom{args.odom_noise:g}"
+                                                  if args.odom_noise else "")
+        path = folder / f"{name}-{args.world_set}-{args.seed + i}{tag}.png"
         if not cv2.imwrite(str(path), plot_run(world, result)):
             raise SimError(f"cannot write {path}")
 
