@@ -50,5 +50,5 @@ def test_an_in_process_bench_scores_success_and_draws_the_failures(tmp_path: Pat
     for name, row in doc["configs"].items():
         # 2 s at 0.3 m/s cannot make 3 m: unhurt but no success, and its picture written
         assert row["collision_free_pct"] == 100.0 and row["success_pct"] == 0.0
-        assert (tmp_path / f"{name}-corridor-3.png").is_file()
+        assert (tmp_path / f"{name}-corridor-3-exact.png").is_file()
         assert doc["runs"][name][0]["displacement_m"] > 0.1
