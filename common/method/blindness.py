@@ -16,11 +16,11 @@ of :func:`traversability.windows`, tell such a view from a real one:
   simulator), pure noise is not (about 0.0);
 - ``confident_pct`` (all three windows together): the share of pixels the left-right
   check of :mod:`stereonav.common.method.confidence` (what ``--unknown near`` computes)
-  accepts, on the half-resolution pair (a quarter of the pixels, half the disparities)
-  unless the full-resolution mask is at hand. Real views give 73-99 %, independent noise
-  in the two images 30-40 %; but an obstacle nearer than the largest disparity fails the
-  check as well (a robot about to touch a box in the simulator: 25 % in that window), so
-  this measure alone cannot tell noise from a near obstacle, and its default threshold is
+  accepts, on the pair reduced to a quarter each way (:data:`REDUCTION`) unless the
+  full-resolution mask is at hand. Real views give 62-90 %, independent noise in the two
+  images 37-43 %; but an obstacle nearer than the largest disparity fails the check as
+  well (a robot about to touch a box in the simulator: 29 % in that window), so this
+  measure alone cannot tell noise from a near obstacle, and its default threshold is
   low.
 
 :func:`blind_reason` is the judgement: blind when a measure is below its threshold. The
@@ -111,11 +111,18 @@ def correlation(image: np.ndarray, border: int = DEFAULT_BORDER) -> list[float]:
     return out
 
 
-def _half_params(params: StereoParams) -> StereoParams:
+#: the left-right check of :func:`confident_pct` runs on the pair reduced this much each way
+#: (a sixteenth of the pixels, a quarter of the disparities: 1.6 ms of CPU at 320 x 240
+#: against 8.7 ms at half resolution; the separation it serves, real views against noise,
+#: holds: 63-92 % against 37-42 %)
+REDUCTION = 4
+
+
+def _reduced_params(params: StereoParams, factor: int) -> StereoParams:
     from stereonav.common.method.stereo import StereoParams
 
-    window = max(3, (params.window // 2) | 1)
-    return StereoParams(max_disparity=max(2, params.max_disparity // 2), window=window,
+    return StereoParams(max_disparity=max(2, params.max_disparity // factor),
+                        window=max(3, (params.window // factor) | 1),
                         truncation=params.truncation, log_sigma=params.log_sigma,
                         enhance=params.enhance)
 
@@ -124,8 +131,8 @@ def confident_pct(left: np.ndarray, right: np.ndarray, params: StereoParams | No
                   border: int = DEFAULT_BORDER, *, unknown: np.ndarray | None = None
                   ) -> list[float]:
     """Per window: per cent of pixels passing the left-right check. ``unknown`` is the
-    full-resolution :func:`unknown_mask` when already computed; otherwise the check runs on
-    the half-resolution pair (too small a pair for that: at full resolution)."""
+    full-resolution ``confidence.unknown_mask`` when already computed; otherwise the check
+    runs on the pair reduced :data:`REDUCTION` times each way (less for a small pair)."""
     if unknown is not None:
         return _shares(~unknown, border)
     # the stereo (numba) only where measured: decide imports this module for the judgement
@@ -133,15 +140,19 @@ def confident_pct(left: np.ndarray, right: np.ndarray, params: StereoParams | No
     from stereonav.common.method.stereo import StereoParams, compute_disparity
 
     params = StereoParams() if params is None else params
-    left, right = _gray(np.asarray(left)), _gray(np.asarray(right))
-    half = _half_params(params)
-    h, w = left.shape
-    if w // 2 >= half.max_disparity + half.window and h // 2 >= half.window:
-        small_l, small_r = cv2.pyrDown(left), cv2.pyrDown(right)
-        d = compute_disparity(small_l, small_r, half)
-        mask = unknown_mask(small_l, small_r, half, disparity=d)
-        return _shares(~mask[:h // 2, :w // 2], border, 2)
-    return _shares(~unknown_mask(left, right, params), border)
+    small_l, small_r = _gray(np.asarray(left)), _gray(np.asarray(right))
+    h, w = small_l.shape
+    factor = 1
+    while factor < REDUCTION:
+        reduced = _reduced_params(params, factor * 2)
+        if (w // (factor * 2) < reduced.max_disparity + reduced.window
+                or h // (factor * 2) < reduced.window):
+            break
+        small_l, small_r, factor = cv2.pyrDown(small_l), cv2.pyrDown(small_r), factor * 2
+    small = _reduced_params(params, factor) if factor > 1 else params
+    mask = unknown_mask(small_l, small_r, small,
+                        disparity=compute_disparity(small_l, small_r, small))
+    return _shares(~mask[:h // factor, :w // factor], border, factor)
 
 
 def view_quality(left: np.ndarray, right: np.ndarray, params: StereoParams | None = None,

@@ -65,7 +65,7 @@ def test_the_defaults_never_fire_on_the_bundled_sample() -> None:
     # the margins the defaults keep (docs/reliability.md)
     assert min(q.textured_pct for q in qualities) > 80.0
     assert min(q.correlation for q in qualities) > 0.8
-    assert min(q.confident_pct for q in qualities) > 80.0
+    assert min(q.confident_pct for q in qualities) > 60.0
 
 
 @pytest.mark.parametrize("name", list(MIDDLEBURY))
