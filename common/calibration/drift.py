@@ -183,7 +183,7 @@ class PeriodicCheck:
             log.warning("rectification check failed: %s", exc)
             return
         where = "" if index is None else f" (frame {index})"
-        if result.verdict == "poor":
+        if result.verdict in ("poor", "unknown"):   # unknown: a blank or blind view, too
             log.warning("%s%s", result.line(), where)
         else:
             log.info("%s%s", result.line(), where)

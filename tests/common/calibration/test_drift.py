@@ -113,3 +113,15 @@ def test_periodic_check_runs_once_per_interval(frame: tuple[np.ndarray, np.ndarr
     assert lines[1][0] == "WARNING" and "recalibrate" in lines[1][1]
     with pytest.raises(ValueError, match="> 0"):
         rc.PeriodicCheck(0)
+
+
+def test_a_blank_view_is_a_warning_not_an_info_line(caplog: pytest.LogCaptureFixture) -> None:
+    """The camera of a NaN calibration published black frames and the drift check only
+    said "unknown ... point the camera at a textured scene" at INFO."""
+    checker = rc.PeriodicCheck(60.0)
+    black = np.zeros((240, 320), np.uint8)
+    with caplog.at_level("INFO", logger="stereonav.common.calibration.drift"):
+        assert checker.offer(black, black, index=3) is True
+        checker.wait(30)
+    assert [(r.levelname, "unknown" in r.getMessage()) for r in caplog.records] == [
+        ("WARNING", True)]
