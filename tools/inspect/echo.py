@@ -1,6 +1,6 @@
 """``stereonav echo``: print each decision (Direction) as it arrives, one line each.
 
-``robot seq action angle indicator latency`` (stale stops add their reason), or with
+``robot seq action angle indicator latency`` (stops add their reason), or with
 ``--json`` one JSON object per line (the message's wire map). ``--count N`` exits after N
 decisions, ``--timeout S`` after S seconds (exit 1 if nothing arrived by then).
 """
@@ -44,11 +44,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def format_line(d: Direction) -> str:
-    """``robot seq action angle indicator latency`` (+ ``STALE reason``)."""
+    """``robot seq action angle indicator latency`` (+ ``STALE reason``, or the reason of
+    another stop, e.g. ``blind: ...``)."""
     line = (f"{d.robot:<12} {d.seq:>6} {d.action:<8} {d.angle_deg:+6.1f} deg "
             f"back {d.backward:4.2f} {d.latency_ms:7.1f} ms")
     if d.stale:
         line += f"  STALE {d.reason}"
+    elif d.action == "stop" and d.reason:
+        line += f"  {d.reason}"
     return line
 
 

@@ -25,6 +25,11 @@ def test_line_format():
         "r1                7 left      -17.1 deg back 0.50    12.5 ms")
     assert echo.format_line(_direction(8, stale=True)).endswith(
         "STALE no disparity for 612 ms")
+    blind = messages.Direction("r1", 9, 10**18, 0.0, 0.0, "stop", 0.0, 0.0, 0.0, 20.0,
+                               reason="blind: a window has 0.0 % textured pixels (< 10 %)")
+    assert echo.format_line(blind).endswith(
+        "stop       +0.0 deg back 0.00    20.0 ms  blind: a window has 0.0 % textured "
+        "pixels (< 10 %)")
 
 
 def test_json_format_is_the_wire_map():
