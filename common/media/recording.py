@@ -548,19 +548,15 @@ class Recording:
         """The records of ``chunk``, decompressed at most to :attr:`max_chunk_bytes` (a
         frame declaring more, or bytes beyond it, stop there: a bomb costs the limit)."""
         limit = self.max_chunk_bytes
-        if chunk.compression == "zstd":
-            import zstandard
-
-            data = zstandard.ZstdDecompressor().stream_reader(chunk.data).read(limit + 1)
-        elif chunk.compression == "lz4":
-            import lz4.frame
-
-            data = lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=limit + 1)
-        elif chunk.compression == "":
-            data = chunk.data
-        else:
+        if chunk.compression not in ("", "zstd", "lz4"):
             raise RecordingError(f"{self.path}: unknown chunk compression "
                                  f"{chunk.compression[:32]!r}")
+        try:
+            data = _decompress(chunk, limit + 1)
+        except ImportError as exc:
+            raise RecordingError(f"{self.path}: its chunks are {chunk.compression}-compressed "
+                                 f"and {exc.name} is not installed (pip install "
+                                 f"{exc.name})") from None
         if len(data) > limit:
             raise RecordingError(
                 f"{self.path}: a chunk decompresses to more than the limit of "
@@ -625,6 +621,22 @@ class Recording:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+
+def _decompress(chunk: Chunk, at_most: int) -> bytes:
+    """At most ``at_most`` bytes of a chunk's content (compression "", zstd or lz4),
+    however much it holds or declares."""
+    if chunk.compression == "zstd":
+        import zstandard
+
+        out: bytes = zstandard.ZstdDecompressor().stream_reader(chunk.data).read(at_most)
+        return out
+    if chunk.compression == "lz4":
+        import lz4.frame  # type: ignore[import-untyped]
+
+        return bytes(lz4.frame.LZ4FrameDecompressor().decompress(chunk.data,
+                                                                 max_length=at_most))
+    return bytes(chunk.data)
 
 
 def open_recording(path: str | os.PathLike[str]) -> Recording:

@@ -386,3 +386,19 @@ def test_pair_source_reads_unpaced_and_its_stamps_pace_the_camera(tmp_path: Path
             assert pacer.wait(frame.recorded_stamp_ns)
         elapsed = time.monotonic() - t
         assert expected * 0.9 < elapsed < expected + 0.25, (rate, elapsed)
+
+
+@pytest.mark.parametrize("compression", ["zstd", "lz4", "none"])
+def test_every_chunk_compression_reads_back_through_the_bounded_reader(
+        tmp_path: Path, compression: str) -> None:
+    path = tmp_path / f"{compression}.mcap"
+    with Recorder(path, foxglove=False, compression=compression, chunk_size=4096) as rec:
+        for i in range(20):
+            rec.write_message(images.disparity_from_array(
+                np.full((40, 60), i, np.uint8), robot="r1", seq=i, stamp_ns=10**18 + i,
+                max_disparity=64), log_time_ns=10**18 + i)
+    with Recording(path) as run:
+        assert [m.seq for m in run.decoded(["disparity"])] == list(range(20))
+    with Recording(path, max_chunk_bytes=1000) as run, pytest.raises(
+            RecordingError, match="beyond the limit of 0 MiB"):
+        list(run.messages())
