@@ -44,7 +44,7 @@ class DecideParams:
     focal_px: float | None = None
     baseline_m: float | None = None
     rules: str = "paper"
-    #: a blind view (the message's ``view``, or a uniform map) is a stop; 0 switches a
+    #: a blind view (by the message's ``view`` measures) is a stop; 0 switches a
     #: measure off (stereonav.common.method.blindness)
     blind_texture_pct: float = blindness.DEFAULT_MIN_TEXTURED_PCT
     blind_confident_pct: float = blindness.DEFAULT_MIN_CONFIDENT_PCT
