@@ -115,11 +115,16 @@ class Cluster:
         return proc
 
     def start_router(self) -> Proc:
-        """The cluster's router, once its port accepts connections."""
+        """The cluster's router, once its port accepts connections and it has said so."""
         self.launch.start_router()
         proc = self.launch.router
         assert isinstance(proc, Proc)
         self.procs.append(proc)
+        deadline = time.monotonic() + 20
+        while "listening on" not in proc.log():
+            if not proc.alive() or time.monotonic() > deadline:
+                raise AssertionError(f"router did not start:\n{proc.log()}")
+            time.sleep(0.02)
         return proc
 
     def start_service(self, name: str, *args: str, robot: str = "robot",
