@@ -1,1 +1,2 @@
-"""stereonav tools: the CLI dispatcher, benchmarks, evaluation, synthesis, recording, viewing."""
+"""stereonav tools: the CLI dispatcher (``cli``) and the other subcommands in groups by
+concern: ``run``, ``inspect``, ``record``, ``calibrate``, ``sim``, ``bench``."""
