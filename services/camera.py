@@ -36,8 +36,9 @@ from stereonav.common.errors import UsageError
 from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.pacing import RatePacer, StampPacer, parse_rate
 from stereonav.common.media.options import add_source_arguments, check_source_globs
+from stereonav.common.media.recording import add_chunk_argument, chunk_limit
 from stereonav.common.ros2.node import Ros2StereoSource, add_ros2_source_arguments, is_ros2_spec
-from stereonav.common.runtime.process import parse_size, run_main, setup_logging
+from stereonav.common.runtime.process import bound_heap, parse_size, run_main, setup_logging
 from stereonav.common.runtime.progress import ProgressBar
 from stereonav.common.wire import images, keys, messages
 from stereonav.common.wire.messages import Camera, MessageError
@@ -98,6 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "ignored for them")
     parser.add_argument("--from", dest="from_s", type=float, default=0.0, metavar="SECONDS",
                         help="RUN.mcap sources: start SECONDS into the recording")
+    add_chunk_argument(parser)
     parser.add_argument("--check-rectification", type=float, nargs="?", const=60.0,
                         default=None, metavar="SECONDS",
                         help="check the rectification (vertical disparity of matched "
@@ -192,6 +194,9 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
                  pace)
         camera = None
         mount = mounting(args)
+        # a ROS 2 camera's block follows its latest valid CameraInfo (not only the first)
+        follows = isinstance(source, Ros2StereoSource) and args.focal_px is None
+        followed = None
         frames = iter(source)
         # a fixed rate ticks first, then takes the frame (stamps are fresh); recorded stamps
         # are known only once the frame is read
@@ -203,8 +208,9 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
                 break
             stamp_ns = time.time_ns()
             counters.on_received(robot)
-            if camera is None:
-                camera = source_camera(source, args, mount)
+            latest = source.camera if follows else None    # the latest valid CameraInfo
+            if camera is None or latest != followed:
+                camera, followed = source_camera(source, args, mount), latest
             try:
                 pair = images.pair_from_images(
                     frame.left, frame.right, robot=robot, seq=seq, stamp_ns=stamp_ns,
@@ -238,6 +244,7 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose)
+    bound_heap()  # a frame's payload buffers reused from the heap, no fresh pages per frame
     return run_main(SERVICE, lambda: _main(args))
 
 
@@ -273,6 +280,7 @@ def _main(args: argparse.Namespace) -> int:
     if not is_ros2_spec(args.source) and sources.parse_spec(args.source).kind == "mcap":
         parse_rate(args.rate or "1")  # validates --rate
         options["start_s"] = args.from_s
+        options["max_chunk_bytes"] = chunk_limit(args.max_chunk_mb)
     elif args.rate is not None or args.from_s:
         raise UsageError("--rate and --from apply to RUN.mcap sources only")
     source: Any

@@ -35,14 +35,14 @@ MAY_IMPORT: dict[str, set[str]] = {
     "planning": {"method", "wire", "perception", "motion"},
     "logic": {"method", "wire", "perception", "motion", "planning"},
     "datasets": {"method", "wire"},
-    "calibration": {"method", "datasets"},
+    "calibration": {"method", "datasets", "wire"},
     "media": {"method", "wire", "datasets", "logic", "calibration", "perception"},
     "sim": {"method", "wire", "logic", "datasets", "media", "perception", "motion", "planning"},
     "bus": {"wire", "logic", "media", "runtime"},
     "ros2": {"wire", "logic", "media", "bus", "perception", "motion"},
 }
 AREAS = tuple(MAY_IMPORT)
-METHOD_MAY_IMPORT = {"numpy", "cv2", "numba"}
+METHOD_MAY_IMPORT = {"numpy", "cv2", "numba", "llvmlite"}  # llvmlite: numba's own backend
 
 
 def module_name(path: Path) -> str:
