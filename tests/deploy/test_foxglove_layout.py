@@ -28,7 +28,8 @@ def test_layout_places_every_panel_and_names_real_topics_and_fields() -> None:
     assert sorted(_leaves(layout["layout"])) == sorted(panels)
     topics = {fx.topic_for(kind, keys.DEFAULT_ROBOT): kind for kind in fx.WHAT}
     fields = {"direction": set(fx.DIRECTION_JSON_SCHEMA["properties"]),
-              "cmd_vel": set(fx.CMD_VEL_JSON_SCHEMA["properties"])}
+              "cmd_vel": set(fx.CMD_VEL_JSON_SCHEMA["properties"]),
+              "odom": set(fx.ODOM_JSON_SCHEMA["properties"])}
     shown = set()
     for panel_id, config in panels.items():
         if panel_id.startswith("Image!"):
@@ -39,6 +40,10 @@ def test_layout_places_every_panel_and_names_real_topics_and_fields() -> None:
             for path in config["paths"]:
                 topic, field = path["value"].rsplit(".", 1)
                 assert field in fields[topics[topic]], path["value"]
+                shown.add(topic)
+        elif panel_id.startswith("3D!"):
+            for topic in config["topics"]:
+                assert topics[topic] == "scan"
                 shown.add(topic)
         else:
             assert topics[config["topicPath"]] == "direction"
