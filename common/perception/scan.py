@@ -18,10 +18,18 @@ a depth image, with the ground taken out and unknown kept apart from free:
    up to one pixel of disparity farther (integer disparities make the nearest alone up to
    half a pixel short wherever the true disparity varies along the ray).
 4. A ray with no supported obstacle is ``+inf`` (REP 117: nothing within ``range_max_m``)
-   only when at least ``min_support`` confident points show free space reaching
-   ``free_reach_m`` or farther: the ground seen within the margin, or anything beyond
-   ``range_max_m``. Otherwise it is **NaN**: unknown, not free. A blank map, an untextured
-   wall (the method matches nothing there) or a map of unmatched pixels is all NaN.
+   only when at least ``min_free_support`` confident points show free space reaching
+   ``free_reach_m`` or farther along lines of sight going down (the ground seen within
+   the margin, or anything beyond ``range_max_m`` below the camera: a far wall seen above
+   an obstacle the stereo could not match says nothing of the obstacle), and
+   :data:`FREE_DOMINANCE` times more than the ray's stray obstacle points and points
+   below the ground (which only mismatches give), and with nearly all
+   (:data:`FREE_UNSEEN_FRACTION`) of its sight lines that meet the ground before
+   ``free_reach_m`` matched: a low obstacle the stereo cannot see (in the band only the
+   left camera sees) hides under the sight lines that pass over it to the far ground.
+   Otherwise it is **NaN**: unknown, not free. A blank map or an untextured wall (the method matches
+   nothing there: disparity 0; with sensor noise, at random) is NaN or blocked, never
+   free.
 
 Rays are uniform in angle between the bearings of the outermost columns at the principal
 point's row (index 0 = ``angle_min_rad`` = the rightmost ray); by default there are as
@@ -30,15 +38,18 @@ one column per ray there, a little more than one towards the edges), so no ray f
 between columns. The principal point is the image centre, ``((W-1)/2, (H-1)/2)`` (a
 rectified pair, as the simulator renders it).
 
-Vectorised numpy: the per-pixel geometry (depth factor of each row, range factor and ray
-of each pixel) is computed once per image size and camera; each map costs a depth look-up,
-a few comparisons, and a histogram of obstacle ranges per ray (log-spaced cells of
-:data:`RANGE_STEP` relative width, the value reported at the cell's geometric centre: an
-error of at most ``RANGE_STEP / 2``, far below what one pixel of disparity means).
+The per-pixel geometry (height per metre of depth of each row, horizontal range per
+metre and ray of each pixel) is computed once per image size and rig. Each map then
+costs one pass of a numba kernel (:mod:`._kernels`: exact ranges) or, without numba, a
+vectorised numpy path (ranges in log-spaced cells of :data:`RANGE_STEP`, the same
+classification). CPU time per 640 x 480 map, measured on the shared 2-core development
+machine under load: 2 to 3.4 ms for a rendered scene, 5.5 ms for a map of random
+disparities (every pixel a point: the worst case); the numpy path 6 and 17 ms.
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 from functools import lru_cache
@@ -53,8 +64,18 @@ from stereonav.common.wire.images import disparity_array
 __all__ = ["RANGE_STEP", "Scan", "ScanParams", "describe", "scan_from_disparity",
            "scan_from_pair", "scan_message"]
 
+log = logging.getLogger(__name__)
+
 #: relative width of the range cells (0.4 %: the scan's quantisation, +-0.2 %)
 RANGE_STEP = 0.004
+#: a ray is free only with this many times more free points than (unsupported) obstacle
+#: points and points below the ground: where the stereo matches at random (a blank wall
+#: with sensor noise) all kinds turn up, and that is unknown, not free
+FREE_DOMINANCE = 4
+#: a ray is free only if at most this share of its sight lines that meet the ground
+#: before ``free_reach_m`` are unmatched: an obstacle the stereo cannot match (in the band
+#: only the left camera sees) hides there, under sight lines that pass over it
+FREE_UNSEEN_FRACTION = 0.1
 
 
 @dataclass(frozen=True)
@@ -65,7 +86,8 @@ class ScanParams:
     ``max_height_m``: higher points are overhead, not obstacles (a robot passes under).
     ``range_min_m``, ``range_max_m``: horizontal ranges outside are not obstacles (as a
     LaserScan's limits). ``min_support``: obstacle pixels a ray needs (its range is the
-    ``min_support``-th nearest), and free pixels it needs to be ``+inf``.
+    ``min_support``-th nearest). ``min_free_support``: free pixels a ray needs to be
+    ``+inf`` (default twice ``min_support``).
     ``free_reach_m``: how far free evidence must reach for ``+inf`` (default three quarters
     of ``range_max_m``). ``bins``: number of rays (None: one per image column at the
     centre). ``left_right_tolerance_px``: the left-right check's tolerance when a scan is
@@ -80,6 +102,7 @@ class ScanParams:
     range_min_m: float = 0.2
     range_max_m: float = 3.0
     min_support: int = 6
+    min_free_support: int | None = None
     free_reach_m: float | None = None
     bins: int | None = None
     left_right_tolerance_px: int = 1
@@ -99,6 +122,11 @@ class ScanParams:
         if not 0.0 < self.range_min_m < self.range_max_m <= messages.MAX_RANGE_M:
             raise ScanError(f"need 0 < range_min_m < range_max_m <= {messages.MAX_RANGE_M:g}, "
                             f"got {self.range_min_m} and {self.range_max_m}")
+        if self.min_free_support is not None and (
+                isinstance(self.min_free_support, bool)
+                or not isinstance(self.min_free_support, int) or self.min_free_support < 1):
+            raise ScanError(f"min_free_support must be None or an integer >= 1, got "
+                            f"{self.min_free_support!r}")
         for name, lo in (("min_support", 1), ("left_right_tolerance_px", 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < lo:
@@ -116,6 +144,13 @@ class ScanParams:
                 reach, bool) and self.range_min_m <= reach <= self.range_max_m):
             raise ScanError(f"free_reach_m must be within range_min_m .. range_max_m, got "
                             f"{reach!r}")
+
+    @property
+    def free_support(self) -> int:
+        """``min_free_support``, or its default: twice ``min_support`` (a ray wrongly free
+        is worse than one wrongly blocked)."""
+        return 2 * self.min_support if self.min_free_support is None \
+            else self.min_free_support
 
     @property
     def reach_m(self) -> float:
@@ -206,6 +241,28 @@ def _geometry(height: int, width: int, focal_px: float, pitch_deg: float,
     return _Geometry(angle_min, increment, n, *arrays)
 
 
+_KERNELS: Any = None
+_KERNELS_TRIED = False
+
+
+def _kernels() -> Any:  # the module, or None
+    """The numba kernel (compiled, or loaded from numba's cache, on first use); None
+    without numba or a writable cache: the numpy path runs instead."""
+    global _KERNELS, _KERNELS_TRIED
+    if not _KERNELS_TRIED:
+        _KERNELS_TRIED = True
+        try:
+            from stereonav.common.perception import _kernels as kernels
+        except ImportError as exc:
+            log.warning("numba unavailable (%s): scans take the numpy path", exc)
+        except RuntimeError as exc:   # "cannot cache function ...: no locator available"
+            log.warning("numba cannot cache the scan kernel (%s): scans take the numpy "
+                        "path", exc)
+        else:
+            _KERNELS = kernels
+    return _KERNELS
+
+
 def _left_band(d: np.ndarray) -> np.ndarray:
     """True where a pixel may lie in the band the right image does not see: ``x`` below
     the disparity of some pixel at most ``max(d)`` columns to its right on the same row (a
@@ -242,13 +299,80 @@ def _camera_geometry(camera: messages.Camera | None) -> tuple[float, float, floa
     return float(camera.focal_px), float(camera.baseline_m), float(camera.height_m), pitch
 
 
+def _ranges_numpy(d: np.ndarray, band: np.ndarray, geo: _Geometry, depth_of: np.ndarray,
+                  depth_far: np.ndarray, height_m: float, focal_baseline: float,
+                  params: ScanParams, unknown: np.ndarray | None) -> np.ndarray:
+    """The ranges without numba: the same classification, vectorised; each ray's obstacle
+    ranges in log-spaced cells of :data:`RANGE_STEP` (an error of at most half a cell)."""
+    z = depth_of[d]
+    valid = (d > 0) & ~band & (geo.ray >= 0)
+    if unknown is not None:
+        valid &= ~np.asarray(unknown, bool)
+    h = z * geo.up
+    h += np.float32(height_m)                             # height above the ground plane
+    r = z * geo.reach                                     # horizontal range
+    lo, hi = np.float32(params.min_height_m), np.float32(params.max_height_m)
+    # above the margin even if the point were farther (below the camera, a larger depth
+    # means a lower point; above the camera every point is above the margin)
+    with np.errstate(invalid="ignore"):
+        above = (depth_far[d] * geo.up + np.float32(height_m)) > lo
+    obstacle = valid & above & (h <= hi) & (r >= np.float32(params.range_min_m)) \
+        & (r <= np.float32(params.range_max_m))
+    # free evidence: a line of sight going down (it sweeps the space the robot drives
+    # through) that ends on the ground or beyond range_max, far enough
+    free = valid & (geo.up <= 0.0) & (h >= -lo) \
+        & (~above | (r > np.float32(params.range_max_m))) & (r >= np.float32(params.reach_m))
+    n, k = geo.bins, params.min_support
+    free_count = np.bincount(geo.ray[free], minlength=n)
+    obstacle_rays = geo.ray[obstacle]
+    against = np.bincount(obstacle_rays, minlength=n) + np.bincount(
+        geo.ray[valid & (h < -lo)], minlength=n)          # obstacles, points below the ground
+    seen_free = (free_count >= params.free_support) & (free_count >= FREE_DOMINANCE * against)
+    # the sight lines meeting the ground before free_reach must be matched (all but a few)
+    with np.errstate(divide="ignore"):
+        ground_z = np.where(geo.up < 0.0, np.float32(height_m) / -geo.up, np.float32(np.inf))
+    low = (ground_z * geo.reach < np.float32(params.reach_m)) & (geo.ray >= 0)
+    low_count = np.bincount(geo.ray[low], minlength=n)
+    unseen_count = np.bincount(geo.ray[low & ~valid], minlength=n)
+    seen_free &= unseen_count <= FREE_UNSEEN_FRACTION * low_count
+    ranges = np.where(seen_free, np.float32(np.inf), np.float32(np.nan)).astype(np.float32)
+    if obstacle_rays.size >= k:
+        log_step = math.log1p(RANGE_STEP)
+        cells = math.ceil(math.log(params.range_max_m / params.range_min_m) / log_step) + 1
+        cell = (np.log(r[obstacle] * np.float32(1.0 / params.range_min_m))
+                * np.float32(1.0 / log_step)).astype(np.int32)
+        np.clip(cell, 0, cells - 1, out=cell)
+        counts = np.bincount(obstacle_rays * cells + cell, minlength=n * cells).reshape(
+            n, cells)
+        per_ray = counts.cumsum(axis=1, dtype=np.int32)
+        supported = np.flatnonzero(per_ray[:, -1] >= k)
+        per_ray = per_ray[supported]
+        first = np.argmax(per_ray >= k, axis=1)
+        centre = params.range_min_m * np.exp((np.arange(cells) + 0.5) * log_step)
+        # the range is the mean of the cluster from the k-th nearest point to one pixel of
+        # disparity farther: the nearest of integer disparities alone is up to half a
+        # pixel short wherever the true disparity varies along the ray (a tilted camera)
+        d_k = focal_baseline / centre[first]
+        last = np.minimum(first + np.ceil(np.log1p(1.0 / d_k) / log_step).astype(np.int64),
+                          cells - 1)
+        weighted = (counts[supported] * centre).cumsum(axis=1)
+        rows = np.arange(supported.size)
+        before = first - 1
+        n_in = per_ray[rows, last] - np.where(before >= 0, per_ray[rows, before], 0)
+        sum_in = weighted[rows, last] - np.where(before >= 0, weighted[rows, before], 0.0)
+        ranges[supported] = np.clip(sum_in / n_in, params.range_min_m, params.range_max_m)
+    return ranges
+
+
 def scan_from_disparity(disparity: np.ndarray, camera: messages.Camera | None,
                         params: ScanParams | None = None, *,
-                        unknown: np.ndarray | None = None) -> Scan:
+                        unknown: np.ndarray | None = None, exact: bool = False) -> Scan:
     """The scan of one disparity map (H x W, integer disparities of the left view, as the
     Disparity message carries them) seen by ``camera`` (focal length, baseline, and the
     mounting: ``height_m`` required, ``pitch_deg`` default 0). ``unknown``: an optional
-    H x W boolean mask of pixels to leave out (e.g. failing the left-right check)."""
+    H x W boolean mask of pixels to leave out (e.g. failing the left-right check).
+    ``exact``: the map is right everywhere (the simulator's rendered disparity), so the
+    band at the left edge is kept."""
     params = params or ScanParams()
     focal, baseline, height_m, pitch = _camera_geometry(camera)
     d = np.asarray(disparity)
@@ -266,56 +390,28 @@ def scan_from_disparity(disparity: np.ndarray, camera: messages.Camera | None,
     depth_of = np.empty(256, np.float32)                 # Z = f B / d; d = 0: no depth
     depth_of[0] = np.inf
     depth_of[1:] = focal * baseline / np.arange(1, 256, dtype=np.float64)
-    z = depth_of[d]
     with np.errstate(divide="ignore"):
         farther = np.arange(256, dtype=np.float64) - params.ground_tolerance_px
         depth_far = np.where(farther > 0, focal * baseline / farther, np.inf).astype(
             np.float32)
-    valid = (d > 0) & ~_left_band(d) & (geo.ray >= 0)
-    if unknown is not None:
-        valid &= ~np.asarray(unknown, bool)
-    h = z * geo.up
-    h += np.float32(height_m)                             # height above the ground plane
-    r = z * geo.reach                                     # horizontal range
-    lo, hi = np.float32(params.min_height_m), np.float32(params.max_height_m)
-    # above the margin even if the point were farther (below the camera, a larger depth
-    # means a lower point; above the camera every point is above the margin)
-    with np.errstate(invalid="ignore"):
-        above = (depth_far[d] * geo.up + np.float32(height_m)) > lo
-    obstacle = valid & above & (h <= hi) & (r >= np.float32(params.range_min_m)) \
-        & (r <= np.float32(params.range_max_m))
-    free = valid & (h >= -lo) & (~above | (r > np.float32(params.range_max_m))) \
-        & (r >= np.float32(params.reach_m))
-    n, k = geo.bins, params.min_support
-    free_count = np.bincount(geo.ray[free], minlength=n)
-    ranges = np.where(free_count >= k, np.float32(np.inf), np.float32(np.nan)).astype(
-        np.float32)
-    obstacle_rays = geo.ray[obstacle]
-    if obstacle_rays.size >= k:
-        log_step = math.log1p(RANGE_STEP)
-        cells = math.ceil(math.log(params.range_max_m / params.range_min_m) / log_step) + 1
-        cell = (np.log(r[obstacle] * np.float32(1.0 / params.range_min_m))
-                * np.float32(1.0 / log_step)).astype(np.int32)
-        np.clip(cell, 0, cells - 1, out=cell)
-        counts = np.bincount(obstacle_rays * cells + cell, minlength=n * cells).reshape(
-            n, cells)
-        per_ray = counts.cumsum(axis=1, dtype=np.int32)
-        supported = np.flatnonzero(per_ray[:, -1] >= k)
-        per_ray = per_ray[supported]
-        first = np.argmax(per_ray >= k, axis=1)
-        centre = params.range_min_m * np.exp((np.arange(cells) + 0.5) * log_step)
-        # the range is the mean of the cluster from the k-th nearest point to one pixel of
-        # disparity farther: the nearest of integer disparities alone is up to half a
-        # pixel short wherever the true disparity varies along the ray (a tilted camera)
-        d_k = focal * baseline / centre[first]
-        last = np.minimum(first + np.ceil(np.log1p(1.0 / d_k) / log_step).astype(np.int64),
-                          cells - 1)
-        weighted = (counts[supported] * centre).cumsum(axis=1)
-        rows = np.arange(supported.size)
-        before = first - 1
-        n_in = per_ray[rows, last] - np.where(before >= 0, per_ray[rows, before], 0)
-        sum_in = weighted[rows, last] - np.where(before >= 0, weighted[rows, before], 0.0)
-        ranges[supported] = np.clip(sum_in / n_in, params.range_min_m, params.range_max_m)
+    kernels = _kernels()
+    d = np.ascontiguousarray(d)
+    if exact:
+        band = np.zeros(d.shape, bool)
+    else:
+        band = kernels.left_band(d) if kernels is not None else _left_band(d)
+    if kernels is not None:
+        mask = (np.zeros((1, 1), bool) if unknown is None
+                else np.ascontiguousarray(unknown, dtype=bool))
+        ranges = kernels.scan(d, band, mask, unknown is not None,
+                              geo.up[:, 0], geo.reach, geo.ray, depth_of, depth_far,
+                              height_m, params.min_height_m, params.max_height_m,
+                              params.range_min_m, params.range_max_m, params.reach_m,
+                              params.min_support, params.free_support, geo.bins,
+                              focal * baseline, FREE_DOMINANCE, FREE_UNSEEN_FRACTION)
+    else:
+        ranges = _ranges_numpy(d, band, geo, depth_of, depth_far, height_m,
+                               focal * baseline, params, unknown)
     return Scan(geo.angle_min, geo.increment, float(params.range_min_m),
                 float(params.range_max_m), ranges)
 

@@ -45,7 +45,7 @@ DEFAULT_SERVE = "127.0.0.1:8765"
 #: with ``--robot '*'``: the robots that get channels at a time (4 channels each)
 DEFAULT_MAX_FOXGLOVE_ROBOTS = 16
 #: the bus topics bridged (each has a Foxglove companion)
-KINDS = ("pair", "disparity", "direction", "cmd_vel")
+KINDS = tuple(fx.WHAT)
 
 
 def parse_address(text: str) -> tuple[str, int]:

@@ -60,13 +60,14 @@ class ReplayError(UsageError):
 
 
 #: what a replay publishes unless told: never a velocity command
-DEFAULT_TOPICS: tuple[str, ...] = (keys.PAIR, keys.DISPARITY, keys.DIRECTION)
+DEFAULT_TOPICS: tuple[str, ...] = (keys.PAIR, keys.DISPARITY, keys.DIRECTION, keys.SCAN)
 #: the most keys (robot x kind) one replay publishes on; messages for more are skipped
 MAX_KEYS = 256
 
 #: the live service that publishes each topic (a replay beside it doubles the topic)
 LIVE_PUBLISHER: dict[str, str] = {keys.PAIR: "camera", keys.DISPARITY: "disparity",
-                                  keys.DIRECTION: "decide", keys.CMD_VEL: "drive"}
+                                  keys.DIRECTION: "decide", keys.CMD_VEL: "drive",
+                                  keys.SCAN: "decide", keys.ODOM: "drive"}
 
 
 def live_publishers(session: Any, targets: Sequence[tuple[str, str]],
@@ -126,8 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--from", dest="from_s", type=float, default=0.0, metavar="SECONDS",
                         help="start SECONDS into the recording")
     parser.add_argument("--topics", default=None,
-                        help="comma list of pair,disparity,direction,cmd_vel (default: "
-                             "pair,disparity,direction; with --allow-cmd-vel also cmd_vel)")
+                        help=f"comma list of {','.join(KINDS)} (default: "
+                             f"{','.join(DEFAULT_TOPICS)}; with --allow-cmd-vel also cmd_vel)")
     parser.add_argument("--allow-cmd-vel", action="store_true",
                         help="also replay recorded velocity commands "
                              "(stereonav/<robot>/cmd_vel): they move a live robot")
