@@ -292,8 +292,9 @@ def test_channels_for_made_up_robots_are_bounded_and_closed_when_they_go_quiet()
         messages.encode(dataclasses_replace(_direction(2), robot="real")))))
     while bridge.pump(0.0):
         pass
-    assert set(bridge.channels) == {f"foxglove/real/{k}" for k in ("left", "disparity",
-                                                                  "direction", "cmd_vel")}
+    from stereonav.common.media import foxglove as fx
+
+    assert set(bridge.channels) == {fx.topic_for(k, "real") for k in foxglove_live.KINDS} - {None}
 
 
 def dataclasses_replace(obj: Any, **changes: Any) -> Any:
