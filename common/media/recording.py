@@ -633,7 +633,7 @@ def _decompress(chunk: Chunk, at_most: int) -> bytes:
         out: bytes = zstandard.ZstdDecompressor().stream_reader(chunk.data).read(at_most)
         return out
     if chunk.compression == "lz4":
-        import lz4.frame  # type: ignore[import-untyped]
+        import lz4.frame
 
         return bytes(lz4.frame.LZ4FrameDecompressor().decompress(chunk.data,
                                                                  max_length=at_most))
