@@ -161,6 +161,17 @@ def vectors() -> list[dict[str, Any]]:
                            max_disparity=64, data=data, timings_ms=dict(timings),
                            camera=messages.Camera(**mounted)))
 
+    add("disparity_blind_view", "disparity",
+        "6x4 disparity map of a blind view (a black frame matches at 0 everywhere), with "
+        "the optional view measures decide stops on: 0 % textured (reason 'blind'); a "
+        "receiver that predates them ignores them",
+        {"v": 1, "robot": "robot1", "seq": 1236, "stamp_ns": STAMP, "width": 6, "height": 4,
+         "max_disparity": 64, "data": bytes(24), "timings_ms": dict(timings),
+         "view": {"textured_pct": 0.0, "confident_pct": 100.0, "correlation": 1.0}},
+        messages.Disparity(robot="robot1", seq=1236, stamp_ns=STAMP, width=6, height=4,
+                           max_disparity=64, data=bytes(24), timings_ms=dict(timings),
+                           view=messages.View(0.0, 100.0, 1.0)))
+
     # 7 rays from -0.5 rad (rightmost) by 1/6 rad: an obstacle at 1.25 m, free (+inf),
     # unknown (NaN, the quiet NaN 0x7fc00000), range_min and range_max themselves
     ranges = [1.25, math.inf, math.inf, math.nan, 0.25, 3.0, 2.5]
