@@ -586,4 +586,4 @@ def peak_fma_tasks(n: int, m: float, out: np.ndarray, t0: int, t1: int) -> None:
     """Tasks t0..t1-1 of the peak measurement: each runs ``n`` iterations of
     ``PEAK_CHAINS x PEAK_LANES`` float32 FMAs and stores its sum in ``out[t]``."""
     for t in range(t0, t1):
-        out[t] = _fma_chains(n, np.float32(m))
+        out[t] = _fma_chains(n, np.float32(m))  # type: ignore[call-arg]  # typingctx is numba's
