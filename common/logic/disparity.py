@@ -9,8 +9,6 @@ from dataclasses import replace
 import cv2
 import numpy as np
 
-import numpy as np
-
 from stereonav.common.method import blindness, confidence, stereo
 from stereonav.common.wire import images, messages
 from stereonav.common.wire.messages import Disparity, MessageError, Pair, View

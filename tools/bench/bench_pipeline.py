@@ -580,7 +580,7 @@ def _run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path,
                                 if name == "disparity" else [])], log_dir)
                  for name in SERVICES]
     children.append(Child("pong", log_dir=log_dir, argv=[
-        sys.executable, "-m", __spec__.name if __spec__ else "stereonav.tools.bench_pipeline",
+        sys.executable, "-m", __spec__.name if __spec__ else "stereonav.tools.bench.bench_pipeline",
         "--pong", endpoint, args.mode]))
     conf = zenoh_config(args.mode, [endpoint])
     session = None

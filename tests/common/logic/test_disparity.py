@@ -96,7 +96,7 @@ def test_downscaled_disparity_at_scale_1_is_the_exact_map():
 def test_only_the_listed_scales_are_taken():
     assert check_scale(0.5) == 0.5
     for bad in (0.3, 0.0, 2.0):
-        with pytest.raises(ValueError, match="one of 1, 0.5, 0.25"):
+        with pytest.raises(ValueError, match=r"one of 1, 0\.5, 0\.25"):
             check_scale(bad)
     with pytest.raises(ValueError):
         process_pair(_pair(), stereo.StereoParams(max_disparity=16), scale=0.3)
