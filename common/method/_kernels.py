@@ -23,6 +23,9 @@ from numba.core.extending import intrinsic
 
 #: the unrolled matching kernel handles windows up to this radius (window 19)
 UNROLLED_RADIUS = 9
+#: windows up to this radius (window 9, e.g. the blind-view check's half-resolution
+#: stereo) run a variant without the zero-padded taps' terms (the same map)
+SHORT_RADIUS = 4
 #: row stride (floats) of the unrolled kernel's cost buffer: a compile-time constant, so
 #: that the vertical pass addresses its 20 rows as one pointer plus constant offsets (20
 #: row pointers do not fit in the registers); not a multiple of 4 KiB (cache sets)
@@ -409,6 +412,158 @@ def _wta_band(
                         lt = a < bc[x]
                         bc[x] = a if lt else bc[x]
                         gc[x] = dd if lt else gc[x]
+
+
+@njit(cache=True, nogil=True, fastmath={"contract"})
+def _wta_band_r4(
+    left: np.ndarray, right: np.ndarray, ndisp: int, wts: np.ndarray, trunc: float, y0: int,
+    y1: int, out: np.ndarray, buf: np.ndarray
+) -> None:
+    """``_wta_band`` for window radius <= 4 (``wts`` zero-padded to 19 as there, so
+    wts[14:] are 0): the same operations in the same order without the terms of the zero
+    weights (each of which adds an exact 0.0), so the same map with about half the
+    arithmetic; the geometry (margins, skips) is ``_wta_band``'s.
+
+    (``_wta_band``'s own description follows.)
+    Rows y0..y1-1 of the WTA disparity, window radius <= 9 (weights zero-padded to 19).
+
+    ``wts``: 19 symmetric float32 weights (only wts[9:] are read). Per disparity d: the
+    cost rows of the band plus 9 margin rows on each side (one more below when the band
+    has an odd row count), then per pair of output rows a 19-tap vertical pass computing
+    both rows from 20 loads, and per row a 19-tap horizontal pass on the reflected-padded
+    row with the running min/argmin (strict <: ties keep the smaller d), the argmin kept
+    in ``out`` itself (uint8: D <= 256).
+
+    Work whose result is known is skipped, without changing any output:
+    - columns x < d hold only truncated costs, so their vertical sum is one constant, and
+      where the whole window is truncated (x < d - 9) d cannot beat a smaller disparity
+      (every float operation here is monotonic, so an all-truncated window never sums
+      below any other window);
+    - the horizontal sum is computed as its 7 central taps plus the rest, all terms >= 0;
+      where the central part alone is already >= the best so far for 16 columns in a
+      row, the rest cannot make d win there and is not computed.
+    Loops start on columns that are multiples of 16 (aligned loads).
+    """
+    h, w = left.shape
+    r = 9
+    s = COST_STRIDE
+    w0 = wts[9]
+    w1 = wts[10]
+    w2 = wts[11]
+    w3 = wts[12]
+    w4 = wts[13]
+    bh = y1 - y0
+    npairs = (bh + 1) // 2
+    ext = 2 * npairs + 2 * r
+    cost = buf[: ext * s]
+    vrow = buf[ext * s : (ext + 2) * s]
+    lpad, rpad = _pad_indices(r, w)
+    best = buf[(ext + 2) * s : (ext + 2) * s + bh * w].reshape((bh, w))
+    arg = out[y0:y1]  # the running argmin, in place
+    arg[:] = 0
+    best[:] = np.inf
+    part = np.empty(w, np.float32)  # the central 7 taps of the horizontal sum
+    flag = np.zeros(16 * ((w + 15) // 16), np.bool_)  # part < best, 16 at a time
+    f64 = flag.view(np.uint64)
+    # the vertical pass on a column of truncated costs, with the pass's own operations
+    t = trunc
+    sa = w0 * t + w2 * (t + t)
+    sb = w1 * (t + t) + w3 * (t + t)
+    sa += w4 * (t + t)
+    vt = sa + sb
+    for d in range(min(ndisp, w)):
+        dd = np.uint8(d)
+        n = w - d
+        xv = d - d % 16  # first column of the vertical pass
+        nv = w - xv
+        hx = max(0, d - r)
+        hx -= hx % 16  # first column where d can win
+        fx = max(0, hx - r)  # first column the horizontal pass reads
+        m = w - hx
+        nch = (m + 15) // 16
+        for i in range(ext):
+            ys = _reflect(y0 - r + i, h)
+            ct = cost[i * s + xv : i * s + d]
+            for x in range(ct.size):
+                ct[x] = trunc
+            cd = cost[i * s + d : i * s + w]
+            ld = left[ys, d:]
+            rd = right[ys, :n]
+            for x in range(n):
+                e = abs(np.float32(ld[x]) - np.float32(rd[x]))
+                cd[x] = min(e, trunc)
+        for p in range(npairs):
+            yy = 2 * p
+            c = cost[yy * s + xv :]  # rows yy .. yy + 19 at c[x + k * s]
+            va = vrow[r + xv : r + w]
+            vb = vrow[s + r + xv : s + r + w]
+            for x in range(nv):
+                q = c[x + 10 * s]
+                sa = w0 * c[x + 9 * s] + w2 * (c[x + 7 * s] + c[x + 11 * s])
+                sb = w1 * (c[x + 8 * s] + q) + w3 * (c[x + 6 * s] + c[x + 12 * s])
+                sa += w4 * (c[x + 5 * s] + c[x + 13 * s])
+                va[x] = sa + sb
+                ta = w0 * q + w2 * (c[x + 8 * s] + c[x + 12 * s])
+                tb = w1 * (c[x + 9 * s] + c[x + 11 * s]) + w3 * (c[x + 7 * s] + c[x + 13 * s])
+                ta += w4 * (c[x + 6 * s] + c[x + 14 * s])
+                vb[x] = ta + tb
+            for k in range(min(2, bh - yy)):
+                v = vrow[k * s :]
+                vtr = v[r + fx : r + xv]
+                for x in range(vtr.size):
+                    vtr[x] = vt
+                for j in range(r):
+                    v[r - 1 - j] = v[r + lpad[j]]
+                    v[r + w + j] = v[r + rpad[j]]
+                v = v[hx:]
+                bst = best[yy + k, hx:]
+                ag = arg[yy + k, hx:]
+                for x in range(m):
+                    pa = w0 * v[x + 9] + w1 * (v[x + 8] + v[x + 10])
+                    pa += w2 * (v[x + 7] + v[x + 11])
+                    pa += w3 * (v[x + 6] + v[x + 12])
+                    part[x] = pa
+                    flag[x] = pa < bst[x]
+                for x in range(m, 16 * nch):
+                    flag[x] = False
+                ch = 0
+                while ch < nch:  # runs of 16-column chunks where d may win
+                    if f64[2 * ch] | f64[2 * ch + 1] == 0:
+                        ch += 1
+                        continue
+                    ch1 = ch + 1
+                    while ch1 < nch and f64[2 * ch1] | f64[2 * ch1 + 1] != 0:
+                        ch1 += 1
+                    xa = 16 * ch
+                    xb = min(m, 16 * ch1)
+                    ch = ch1
+                    vc = v[xa:]
+                    pc = part[xa:xb]
+                    bc = bst[xa:xb]
+                    gc = ag[xa:xb]
+                    for x in range(xb - xa):
+                        rb = w4 * (vc[x + 5] + vc[x + 13])
+                        a = pc[x] + rb
+                        lt = a < bc[x]
+                        bc[x] = a if lt else bc[x]
+                        gc[x] = dd if lt else gc[x]
+
+
+
+
+@njit(cache=True, nogil=True)
+def wta_r4_tasks(
+    left: np.ndarray, right: np.ndarray, ndisp: int, wts: np.ndarray, trunc: float, nbands: int,
+    out: np.ndarray, buf: np.ndarray, t0: int, t1: int
+) -> None:
+    """``wta_tasks`` for window radius <= 4 (``_wta_band_r4``: the same map, cheaper)."""
+    h = left.shape[0]
+    band = (h + nbands - 1) // nbands
+    for b in range(t0, t1):
+        y0 = b * band
+        y1 = min(h, y0 + band)
+        if y1 > y0:
+            _wta_band_r4(left, right, ndisp, wts, trunc, y0, y1, out, buf)
 
 
 def wta_scratch_floats(band_rows: int, width: int) -> int:

@@ -393,7 +393,8 @@ def _disparity_numba(
         with _LOCK:
             band = -(-left.shape[0] // bands)
             scratch = _scratch("wta", kernels.wta_scratch_floats(band, left.shape[1]))
-            _run_tasks(kernels.wta_tasks, bands, left, right, params.max_disparity, padded,
+            task = kernels.wta_r4_tasks if r <= kernels.SHORT_RADIUS else kernels.wta_tasks
+            _run_tasks(task, bands, left, right, params.max_disparity, padded,
                        trunc, bands, out, scratch=scratch)
         return out
     with _LOCK:

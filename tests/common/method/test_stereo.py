@@ -480,3 +480,31 @@ def test_timed_stages_gives_the_same_map_and_each_stage():
     np.testing.assert_array_equal(disp, compute_disparity(left, right, params))
     assert set(times) == {"gray", "enhance", "match"}
     assert all(wall >= 0 and cpu >= 0 for wall, cpu in times.values())
+
+
+@pytest.mark.parametrize("window", [9, 7, 5, 3])
+def test_short_window_kernel_gives_the_19_tap_kernels_map_bit_for_bit(window):
+    """Windows up to 9 run a kernel without the zero-padded taps' terms; each of those
+    adds an exact 0.0, so the map must be the 19-tap kernel's, pixel for pixel."""
+    kernels = stereo._kernels()
+    if kernels is None:
+        pytest.skip("numba not installed")
+    left, right, *_ = load_pair("teddy")
+    left = enhance(stereo.to_gray(left))
+    right = enhance(stereo.to_gray(right))
+    params = StereoParams(max_disparity=64, window=window)
+    weights = stereo.aggregation_weights(window).astype(np.float32)
+    padded = np.zeros(2 * kernels.UNROLLED_RADIUS + 1, np.float32)
+    off = kernels.UNROLLED_RADIUS - window // 2
+    padded[off : off + weights.size] = weights
+    bands = -(-left.shape[0] // 64)
+    buf = np.empty(kernels.wta_scratch_floats(64, left.shape[1]), np.float32)
+    maps = []
+    for task in (kernels.wta_tasks, kernels.wta_r4_tasks):
+        out = np.empty(left.shape, np.uint8)
+        task(left, right, 64, padded, np.float32(params.truncation * 255.0), bands, out, buf,
+             0, bands)
+        maps.append(out)
+    assert np.array_equal(*maps)
+    assert np.array_equal(compute_disparity(left, right, dataclasses.replace(
+        params, enhance=False)), maps[0])
