@@ -4,7 +4,9 @@ Recorded: ``stereonav view RUN.mcap -o OUT.mp4`` (or ``-o DIR/`` for PNGs) rende
 per recorded disparity map: the left image with the steering arrow, the disparity colour map
 with the 20 px frame, the three windows and their percentages, and the action in words. The
 decision is the recorded direction of the same robot, seq and stamp; when none was recorded
-it is computed from the disparity map (and the view says so).
+it is computed from the disparity map (and the view says so). When the run holds scans
+(``stereonav/<robot>/scan``, as a planner publishes them), the scan of the same frame is
+drawn from above in a third panel.
 
 Live: ``stereonav view --live --serve 127.0.0.1:8080`` serves the same view of one robot
 in the browser: tools/inspect/live_view.py (the HTTP server and its endpoints).
@@ -26,7 +28,12 @@ import numpy as np
 from stereonav.common.bus.config import add_zenoh_arguments, check_robot
 from stereonav.common.errors import StereonavError, UsageError
 from stereonav.common.media import render, video
-from stereonav.common.media.recording import Recording
+from stereonav.common.media.recording import (
+    DEFAULT_MAX_CHUNK_BYTES,
+    Recording,
+    add_chunk_argument,
+    chunk_limit,
+)
 from stereonav.common.method import traversability
 from stereonav.common.method.decision import decide_from_map
 from stereonav.common.runtime.process import run_main, setup_logging
@@ -60,6 +67,9 @@ def iter_views(run: Recording, robot: str, *, border: int = traversability.DEFAU
     pair, when the run holds no disparity maps)."""
     directions: dict[tuple[int, int], messages.Direction] = {
         (d.seq, d.stamp_ns): d for d in run.decoded(["direction"], robot=robot)
+    }
+    scans: dict[tuple[int, int], messages.Scan] = {
+        (s.seq, s.stamp_ns): s for s in run.decoded(["scan"], robot=robot)
     }
     driver = "disparity" if run.count("disparity", robot) else "pair"
     pairs: OrderedDict[tuple[int, int], messages.Pair] = OrderedDict()
@@ -95,11 +105,23 @@ def iter_views(run: Recording, robot: str, *, border: int = traversability.DEFAU
                     title += "  (decision computed: none recorded)"
                 except ValueError as exc:
                     log.warning("no decision for seq %s: %s", msg.seq, exc)
+        scan = scans.get(key)
+        if scans and scan is None:
+            # a run with scans keeps three panels: an empty scan says "none for this frame"
+            title += "  (no scan)"
         yield msg.seq, msg.stamp_ns, render.render_view(left, disp, max_d, direction,
-                                                        border=border, title=title)
+                                                        border=border, title=title,
+                                                        scan=scan if scan is not None
+                                                        else _no_scan(scans))
         n += 1
         if limit is not None and n >= limit:
             return
+
+
+def _no_scan(scans: dict[tuple[int, int], messages.Scan]) -> Any:
+    """None for a run without scans (two panels); for a frame without its scan in a run
+    with scans, an all-unknown scan like the run's others (the video keeps its size)."""
+    return render.unknown_scan_like(next(iter(scans.values()))) if scans else None
 
 
 def estimate_fps(run: Recording, robot: str) -> float:
@@ -132,10 +154,11 @@ def output_kind(out: str) -> str:
 
 
 def render_run(path: str, out: str, *, robot: str | None = None, fps: float | None = None,
-               border: int = traversability.DEFAULT_BORDER, limit: int | None = None) -> int:
+               border: int = traversability.DEFAULT_BORDER, limit: int | None = None,
+               max_chunk_bytes: int = DEFAULT_MAX_CHUNK_BYTES) -> int:
     """Render a recording to a video or a folder of PNGs; returns the number of frames."""
     kind = output_kind(out)
-    with Recording(path) as run:
+    with Recording(path, max_chunk_bytes=max_chunk_bytes) as run:
         robot = run.choose_robot(robot)
         if fps is None:
             fps = estimate_fps(run, robot)
@@ -182,6 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="render at most N frames")
     parser.add_argument("--border", type=int, default=traversability.DEFAULT_BORDER,
                         help="excluded frame in pixels, as the decide service (default 20)")
+    add_chunk_argument(parser)
     parser.add_argument("--live", action="store_true", help="watch the bus live in a browser")
     parser.add_argument("--serve", default="127.0.0.1:8080", metavar="HOST:PORT",
                         help="address of the live page (default 127.0.0.1:8080; binds only "
@@ -211,7 +235,8 @@ def _main(args: argparse.Namespace) -> int:
     if args.fps is not None and not 0 < args.fps <= 240:
         raise ViewError("--fps must be in (0, 240]")
     n = render_run(args.run, args.output, robot=args.robot, fps=args.fps,
-                   border=args.border, limit=args.limit)
+                   border=args.border, limit=args.limit,
+                   max_chunk_bytes=chunk_limit(args.max_chunk_mb))
     if n == 0:
         raise StereonavError(f"{args.run} holds no frames to render")
     print(f"wrote {args.output}: {n} frames", file=sys.stderr)
