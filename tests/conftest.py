@@ -10,7 +10,14 @@ from pathlib import Path
 
 import pytest
 
+from stereonav.common.bus.config import keep_zenoh_log_off
 from tests.support import DATA, free_port
+
+# Zenoh's own log (Rust, straight to fd 1) stays off in the test process: pytest hands fd 1
+# back to the terminal between tests, and an in-process router's "ERROR ... Unknown token
+# id=2" (a client that left mid-declaration) would land among the results. The routers,
+# services and tools a test starts keep theirs, in their log files. RUST_LOG=... shows it.
+keep_zenoh_log_off()
 
 
 @pytest.fixture

@@ -264,9 +264,21 @@ _zenoh_log_routed = False
 
 
 def route_zenoh_log() -> None:
-    """Route Zenoh's own log (``RUST_LOG``, else errors only) through Python's logging,
-    once per process (every command that opens a session does it before opening)."""
+    """Switch Zenoh's own log on (``RUST_LOG``, else errors only), once per process (every
+    command that opens a session does it before opening). Zenoh writes it from its own
+    threads straight to file descriptor 1, not through Python's logging: a service's
+    output file gets both."""
     global _zenoh_log_routed
     if not _zenoh_log_routed:
         zenoh.init_log_from_env_or("error")
+        _zenoh_log_routed = True
+
+
+def keep_zenoh_log_off() -> None:
+    """Make :func:`route_zenoh_log` do nothing in this process from now on (unless
+    ``RUST_LOG`` asks for the log): for a host process such as the test runner, whose
+    in-process routers and sessions would otherwise write Zenoh's lines between its own.
+    Our own errors go through Python's logging and are not affected."""
+    global _zenoh_log_routed
+    if "RUST_LOG" not in os.environ:
         _zenoh_log_routed = True

@@ -16,6 +16,7 @@ from stereonav.common.media.sources import Rectifier
 from stereonav.tools import calibrate
 
 
+@pytest.mark.slow  # whole-tool calibrations: ~10 s of CPU each
 def test_demo_pairs_calibrate_to_the_known_rig(tmp_path: Path,
                                                capsys: pytest.CaptureFixture[str]) -> None:
     demo = tmp_path / "demo"
@@ -83,6 +84,7 @@ def test_bad_input_is_exit_2(argv: list[str], words: str, tmp_path: Path,
     assert err.startswith("stereonav calibrate: ") and words in err
 
 
+@pytest.mark.slow  # whole-tool calibrations: ~10 s of CPU each
 def test_outliers_are_offered_for_dropping(tmp_path: Path,
                                            capsys: pytest.CaptureFixture[str]) -> None:
     """A blurred pair gives a view whose corners are off: flagged, then dropped."""
