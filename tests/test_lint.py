@@ -7,15 +7,15 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_ruff_clean():
-    ruff = shutil.which("ruff") or str(Path(sys.executable).with_name("ruff"))
-    if not Path(ruff).exists():
-        pytest.skip("ruff not installed (pip install '.[test]')")
+    # the pinned ruff of the test extra, beside this Python; a missing one is a failure
+    ruff = Path(sys.executable).with_name("ruff")
+    if not ruff.exists():
+        ruff = Path(shutil.which("ruff") or ruff)
+    assert ruff.exists(), "ruff is in the test extra: pip install '.[test]'"
     result = subprocess.run(
         [ruff, "check", "common", "services", "tools", "tests"],
         cwd=ROOT, capture_output=True, text=True,

@@ -17,7 +17,6 @@ FOLDERS = ("common", "services", "tools")
 
 @pytest.mark.slow
 def test_mypy_is_clean(tmp_path: Path) -> None:
-    pytest.importorskip("mypy", reason="mypy is in the test extra: pip install '.[test]'")
     # mypy does not run setuptools' import hooks: give it the namespace as links
     package = tmp_path / "stereonav"
     package.mkdir()

@@ -82,7 +82,6 @@ def test_plain_router_and_clients_work_together(router: str) -> None:
 
 
 def test_shipped_tls_configs_are_what_certs_writes() -> None:
-    pytest.importorskip("cryptography", reason="stereonav.common.bus.certs needs 'cryptography'")
     from stereonav.common.bus.certs import shipped_configs
 
     for name, text in shipped_configs().items():
@@ -95,7 +94,6 @@ def test_shipped_tls_configs_are_what_certs_writes() -> None:
 
 @pytest.mark.slow
 def test_shipped_tls_configs_work_with_generated_certificates(tmp_path: Path) -> None:
-    pytest.importorskip("cryptography", reason="stereonav certs needs 'cryptography'")
     from stereonav.tools import cli
 
     certs = tmp_path / "certs"

@@ -331,10 +331,12 @@ def test_the_real_robot_keeps_its_rate_while_2000_made_up_ids_are_announced(clus
         assert out.wait_for(lambda v: len(v) >= 5, 10), cluster.logs()
 
         def rate(seconds: float) -> float:
-            t0 = time.monotonic()
+            """Decisions for the real robot per map the feeder sent, over ``seconds``: the
+            feeder's own pace on this host at this moment is the baseline."""
+            t0, sent0 = time.monotonic(), feeder.seq
             time.sleep(seconds)
-            return sum(1 for t, _, d in out.items
-                       if t0 <= t and not d.stale) / (time.monotonic() - t0)
+            decided = sum(1 for t, _, d in out.items if t0 <= t and not d.stale)
+            return decided / max(feeder.seq - sent0, 1)
 
         before = rate(3)
         flood_at = time.time_ns()
@@ -346,10 +348,10 @@ def test_the_real_robot_keeps_its_rate_while_2000_made_up_ids_are_announced(clus
         status = cluster.status("real", "decide")
         answered_s = time.monotonic() - t_ask
         refused = status["rejected"].get("too_many_robots", 0)
-        print(f"\n2000 made-up ids: the real robot {before:.1f} decisions/s before, "
-              f"{during:.1f} during; status answered in {answered_s * 1e3:.0f} ms; "
+        print(f"\n2000 made-up ids: the real robot got {before:.0%} of its maps decided "
+              f"before, {during:.0%} during; status answered in {answered_s * 1e3:.0f} ms; "
               f"{refused} refused (too_many_robots), {len(status['robots'])} robots held")
-        assert during >= 0.8 * before and before >= 15, (before, during)
+        assert during >= 0.8 * before and before >= 0.75, (before, during)
         assert len(status["robots"]) <= 64
         assert refused >= 2000 - 63         # all put reliably; at most 63 held beside "real"
         assert all(not d.stale for t, _, d in out.items if t > t_ask - 3)

@@ -187,6 +187,7 @@ def test_drive_publishes_twist_a_ros2_node_accepts(cluster: Any) -> None:
         status = cluster.wait_status(ROBOT, "drive", lambda st: st["rejected"].get(
             "not_msgpack", 0) >= 1 and st["rejected"].get("bad_field", 0) >= 1)
         assert status["rejected"]["not_msgpack"] >= 1, status
+        assert status["rejected"]["bad_field"] >= 1, status   # another robot's direction
         assert status["ros2"]["key"] == TWIST_KEY and status["zeros_sent"] >= 10
         n = len(ros.items)
         ros.wait(lambda items: len(items) >= n + 5)

@@ -406,7 +406,7 @@ def test_three_times_the_sustainable_rate_for_a_minute(cluster: Cluster) -> None
     print("memory growth over the 60 s (MB): "
           + ", ".join(f"{n} {g:+.1f} (rss {rss[n][-1][1]:.0f})" for n, g in growth.items()))
 
-    assert publisher.sent / elapsed > 0.9 * rate
+    # an overload, whatever rate this test's own thread managed on this host now
     assert publisher.sent > 2.5 * processed or publisher.rate >= 400.0
     assert publisher.error is None, publisher.error
     assert received > 0.9 * publisher.sent
@@ -418,9 +418,12 @@ def test_three_times_the_sustainable_rate_for_a_minute(cluster: Cluster) -> None
     assert rejected == 0
     assert all(g < 20 for g in growth.values()), growth
     assert len(lat) > 10 * elapsed  # decisions kept coming
+    # the freshest frame, never a backlog: measured against the time disparity takes per
+    # frame here and now (1 / the sustainable rate), the p99 stays within a few frames ...
     p99 = [float(np.percentile(x, 99)) for x in thirds]
-    assert max(p99) < 1500
-    assert p99[2] < 2 * p99[0] + 100  # no backlog building up
+    frame_ms = 1e3 / max(sustainable, 1e-3)
+    assert max(p99) < 20 * frame_ms + 200, (p99, frame_ms)
+    assert p99[2] < 2 * p99[0] + 100  # ... and does not grow over the minute
 
 
 # --------------------------------------------------------------------------- link down

@@ -14,18 +14,26 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
-
-pytest.importorskip("cryptography", reason="stereonav certs needs 'cryptography' "
-                                           "(pip install -e '.[security]')")
 import zenoh
 
-from stereonav.common.bus.certs import PUBLISHERS
+from stereonav.common.bus import certs
 from stereonav.tools import cli
 from tests.support import free_port
 
 pytestmark = pytest.mark.slow
 
 IDENTITIES = ("camera", "disparity", "decide", "drive", "laptop")
+
+#: who may publish on which topic of a robot, as docs/services.md says (written out here,
+#: not taken from certs.PUBLISHERS, the table under test): each topic by its one service
+PUBLISHERS = {"pair": "camera", "disparity": "disparity", "direction": "decide",
+              "cmd_vel": "drive"}
+
+
+def test_the_router_guards_exactly_these_topics() -> None:
+    """A topic certs starts guarding (or stops guarding) is added to the table above, so
+    the tests below try it from every identity."""
+    assert certs.PUBLISHERS == PUBLISHERS
 
 
 def _certs(out: Path, *extra: str) -> Path:
@@ -260,7 +268,7 @@ def test_identities_made_later_with_the_same_ca_work(tmp_path: Path) -> None:
 # Which identity may declare a liveliness token on, answer queries on (a status queryable),
 # and send replies for stereonav/<robot>/{alive,status}/<service>: only <service> itself.
 
-OWNERS = tuple(sorted(set(PUBLISHERS.values())))  # camera, decide, disparity
+OWNERS = ("camera", "decide", "disparity", "drive")   # the services with a status
 MATRIX = (*IDENTITIES, "intruder")
 
 

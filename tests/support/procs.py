@@ -174,12 +174,17 @@ class Cluster:
     def wait_status(self, robot: str, service: str,
                     predicate: Callable[[dict[str, Any]], bool],
                     timeout: float = 10.0) -> dict[str, Any]:
-        """Poll the status until ``predicate`` holds; the last status if it never does."""
+        """Poll the status until ``predicate`` holds and return it; AssertionError (with
+        the last status and the logs) if it does not within ``timeout`` seconds."""
         deadline = time.monotonic() + timeout
         while True:
             status = self.status(robot, service)
-            if predicate(status) or time.monotonic() > deadline:
+            if predicate(status):
                 return status
+            if time.monotonic() > deadline:
+                raise AssertionError(f"{robot}/{service}: the status never met the "
+                                     f"condition within {timeout:g} s; last status "
+                                     f"{json.dumps(status)}\n{self.logs()}")
             time.sleep(0.02)
 
     def collect(self, key: str, decode: Callable[[bytes], Any] | None = None) -> Collector:

@@ -7,9 +7,6 @@ import stat
 from pathlib import Path
 
 import pytest
-
-pytest.importorskip("cryptography", reason="stereonav certs needs 'cryptography' "
-                                           "(pip install -e '.[security]')")
 import zenoh
 from cryptography import x509
 from cryptography.exceptions import InvalidSignature

@@ -14,8 +14,6 @@ from stereonav.common.bus import shm
 from stereonav.common.bus.config import zenoh_config
 from tests.support import free_port
 
-pytest.importorskip("zenoh.shm", reason="this zenoh build has no shared memory")
-
 
 def test_small_payloads_stay_bytes_and_large_ones_are_shared():
     payloads = shm.ShmPayloads(pool_bytes=4 * 1024 * 1024, threshold=1024)

@@ -10,6 +10,7 @@ import cv2
 import msgpack
 import numpy as np
 import pytest
+import zenoh
 
 from stereonav.common.bus.config import zenoh_encoding
 from stereonav.common.wire import images
@@ -90,7 +91,6 @@ def test_schema_and_encoding_strings():
 
 
 def test_zenoh_encoding_has_schema():
-    zenoh = pytest.importorskip("zenoh")
     enc = zenoh_encoding("direction")
     assert isinstance(enc, zenoh.Encoding)
     assert str(enc) == "application/msgpack;stereonav.Direction.v1"
@@ -253,7 +253,6 @@ def test_unknown_fields_are_ignored():
 
 
 def test_zbytes_payload():
-    zenoh = pytest.importorskip("zenoh")
     payload = zenoh.ZBytes(pack(direction_map()))
     assert M.decode_direction(payload).action == "left"
     with pytest.raises(TypeError, match="bytes-like"):
@@ -533,7 +532,6 @@ def test_to_jsonable():
 def test_published_over_zenoh_with_its_schema(port):
     """The encoding reaches subscribers as the documented string; a payload published
     without one (shows up as ``zenoh/bytes``) decodes just the same."""
-    zenoh = pytest.importorskip("zenoh")
     conf = zenoh.Config()
     conf.insert_json5("mode", json.dumps("peer"))
     conf.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
