@@ -37,6 +37,7 @@ from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.pacing import ProgressBar, RatePacer, StampPacer, parse_rate
 from stereonav.common.logic.process import parse_size, run_main, setup_logging
 from stereonav.common.media.options import add_source_arguments, check_source_globs
+from stereonav.common.ros2 import cdr
 from stereonav.common.wire import images, keys, messages
 from stereonav.common.wire.messages import Camera, MessageError
 
@@ -240,6 +241,7 @@ def _main(args: argparse.Namespace) -> int:
         raise UsageError("--rate and --from apply to RUN.mcap sources only")
     source: Any
     if is_ros2_spec(args.source):
+        cdr.typestore()          # the ros2 extra, before any connecting
         source = Ros2StereoSource(args.source, domain=args.ros2_domain,
                                   tolerance_ms=args.sync_tolerance_ms)
     else:

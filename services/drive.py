@@ -257,7 +257,8 @@ def _main(args: argparse.Namespace) -> int:
         rz.node_name(args.node_name)
     rz.qualified_topic(args.topic, args.namespace or "/")
     conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
-    cdr.typestore()   # build the ROS types before the first period, not during it
+    if args.ros2 is not None:
+        cdr.typestore()   # the ros2 extra; the ROS types built before the first period
     return run_session(conf, lambda session, stop: DriveService(
         session, robot, params, args, stop).run(), what=SERVICE)
 

@@ -28,7 +28,7 @@ import zenoh
 
 from stereonav.common.bus.config import add_zenoh_arguments, check_robot, zenoh_config
 from stereonav.common.bus.session import run_session, undeclare_all
-from stereonav.common.errors import UsageError
+from stereonav.common.errors import UsageError, import_extra
 from stereonav.common.logic.process import run_main, setup_logging
 from stereonav.common.logic.slots import LatestSlots
 from stereonav.common.media import foxglove as fx
@@ -60,9 +60,7 @@ class Bridge:
     one worker thread). Channels are made on a topic's first message."""
 
     def __init__(self, context: Any, jpeg_quality: int = 85) -> None:
-        import foxglove
-
-        self._foxglove = foxglove
+        self._foxglove = _sdk()
         self.context = context
         self.jpeg_quality = jpeg_quality
         self.slots: LatestSlots[bytes] = LatestSlots()
@@ -149,16 +147,36 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _sdk() -> Any:
+    return import_extra("foxglove", "foxglove", "the Foxglove server")
+
+
+def server_error(exc: BaseException, host: str, port: int) -> str:
+    """What to do when the Foxglove server cannot start, in place of foxglove-sdk's own
+    text (``FoxgloveError: Failed to bind port: Address already in use (os error 98)``)."""
+    text = str(exc)
+    where = f"[{host}]:{port}" if ":" in host else f"{host}:{port}"
+    if "os error 98" in text or "already in use" in text:
+        return (f"port {port} is in use on {host} (another stereonav foxglove or Foxglove "
+                f"bridge?): stop it, or serve on another port with --serve {host}:PORT")
+    if "os error 99" in text or "assign requested address" in text:
+        return (f"{host} is not an address of this machine: serve on one of its addresses "
+                f"(--serve 127.0.0.1:{port}, or 0.0.0.0:{port} for every interface)")
+    if "os error 13" in text or "ermission denied" in text:
+        return f"not allowed to listen on {where}: choose a port above 1023 (--serve)"
+    reason = text.removeprefix("FoxgloveError: ").splitlines()[0] if text else type(exc).__name__
+    return f"cannot serve Foxglove on {where}: {reason}"
+
+
 def serve(session: zenoh.Session, robot: str, host: str, port: int, jpeg_quality: int,
           stop: threading.Event) -> int:
-    import foxglove
-
+    foxglove = _sdk()
     context = foxglove.Context()
     try:
         server = foxglove.start_server(name="stereonav", host=host, port=port,
                                        context=context)
     except RuntimeError as exc:
-        raise UsageError(f"cannot serve Foxglove on {host}:{port}: {exc}") from None
+        raise UsageError(server_error(exc, host, port)) from None
     bridge = Bridge(context, jpeg_quality)
     if robot != keys.WILDCARD:
         bridge.declare(robot)
@@ -190,6 +208,7 @@ def _main(args: argparse.Namespace) -> int:
     host, port = parse_address(args.serve)
     if not 0 <= args.jpeg_quality <= 100:
         raise UsageError(f"--jpeg-quality must be in 0..100, got {args.jpeg_quality}")
+    _sdk()                                     # the extra's error before any connecting
     conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
     return run_session(conf, lambda session, stop: serve(session, robot, host, port,
                                                          args.jpeg_quality, stop),

@@ -1,9 +1,10 @@
 """``stereonav record OUT.mcap``: record the bus into an MCAP file (Foxglove-ready).
 
-Subscribes to the pair, disparity and direction keys of one robot (or every robot with
+Subscribes to the pair, disparity, direction and cmd_vel keys of one robot (or every robot with
 ``--robot '*'``) and writes every message as received (msgpack, one channel per key, log
 time = receive time, publish time = the message's ``stamp_ns``), plus Foxglove channels
-(left image, disparity colour map, direction as JSON) unless ``--no-foxglove``. A live
+(left image, disparity colour map, direction and velocity command as JSON) unless
+``--no-foxglove`` or the foxglove extra is not installed. A live
 count goes to stderr once a second. Ctrl-C (SIGINT) or SIGTERM finishes the file (last
 chunk, summary, index) before exiting.
 """
@@ -23,8 +24,9 @@ from typing import Any, TextIO
 
 from stereonav.common.bus.config import add_zenoh_arguments, check_robot, zenoh_config
 from stereonav.common.bus.session import run_session
-from stereonav.common.errors import UsageError
+from stereonav.common.errors import UsageError, import_extra
 from stereonav.common.logic.process import run_main, setup_logging
+from stereonav.common.media import foxglove
 from stereonav.common.media.recording import KINDS, Recorder, RecordingError
 from stereonav.common.wire import keys, messages
 
@@ -93,16 +95,18 @@ def _summary(rec: Recorder, elapsed: float, dropped: int) -> str:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="stereonav record",
-        description="Record pairs, disparity maps and directions into an MCAP file "
+        description="Record pairs, disparity maps, directions and velocity commands into an "
+                    "MCAP file "
                     "(opens in Foxglove as it is). Stop with Ctrl-C: the file is finished "
                     "and complete.",
     )
     parser.add_argument("out", metavar="OUT.mcap", help="file to write")
     parser.add_argument("--topics", default=",".join(KINDS),
-                        help="comma list of pair,disparity,direction (default: all three)")
-    parser.add_argument("--foxglove", action=argparse.BooleanOptionalAction, default=True,
-                        help="also write the left image, disparity colour map and direction "
-                             "as Foxglove channels (default: on)")
+                        help=f"comma list of {','.join(KINDS)} (default: all {len(KINDS)})")
+    parser.add_argument("--foxglove", action=argparse.BooleanOptionalAction, default=None,
+                        help="also write the left image, disparity colour map, direction "
+                             "and velocity command as Foxglove channels (default: on when "
+                             "the foxglove extra is installed)")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="stop by itself after S seconds")
     parser.add_argument("-f", "--force", action="store_true", help="overwrite OUT if it exists")
@@ -128,6 +132,13 @@ def _main(args: argparse.Namespace) -> int:
         raise UsageError(f"no folder {out.parent} for {out.name}")
     if args.duration is not None and args.duration <= 0:
         raise UsageError("--duration must be > 0 seconds")
+    if args.foxglove is None:
+        args.foxglove = foxglove.available()
+        if not args.foxglove:
+            log.info("no Foxglove channels: the foxglove extra is not installed "
+                     "(pip install 'stereonav[foxglove]')")
+    elif args.foxglove:
+        import_extra("foxglove", "foxglove", "record --foxglove")
     conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
 
     def body(session: Any, stop: threading.Event) -> int:

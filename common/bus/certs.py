@@ -99,10 +99,8 @@ def _require_cryptography() -> Any:
     try:
         from cryptography import x509
     except ImportError as exc:
-        raise CertError(
-            "creating certificates needs the 'cryptography' package: "
-            "pip install cryptography (or, from the stereonav clone: pip install '.[security]')"
-        ) from exc
+        raise CertError("creating certificates needs the security extra: "
+                        "pip install 'stereonav[security]'") from exc
     return x509
 
 

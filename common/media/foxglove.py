@@ -18,12 +18,14 @@ channels are 25 % smaller and encode 4 x faster (README, "Foxglove companions").
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import json
 import logging
 from typing import Any, NamedTuple
 
 import cv2
 
+from stereonav.common.errors import import_extra
 from stereonav.common.media import render
 from stereonav.common.wire import images, messages
 
@@ -123,6 +125,16 @@ def topic_for(kind: str, robot: str) -> str | None:
     return None if what is None else topic(robot, what)
 
 
+def available() -> bool:
+    """Whether foxglove-sdk (the foxglove extra) is installed: Foxglove's image channels
+    are made with its messages."""
+    return importlib.util.find_spec("foxglove") is not None
+
+
+def _messages() -> Any:
+    return import_extra("foxglove.messages", "foxglove", "Foxglove image channels")
+
+
 def stamp_time(stamp_ns: int) -> dict[str, int]:
     """Foxglove's ``time`` ({sec, nsec}) of a stamp in ns since the epoch (clamped at 0)."""
     stamp_ns = max(0, int(stamp_ns))
@@ -132,9 +144,7 @@ def stamp_time(stamp_ns: int) -> dict[str, int]:
 def channel_spec(kind: str) -> ChannelSpec | None:
     """Schema and message encoding of the Foxglove channel of ``kind`` (None: none)."""
     if kind in ("pair", "disparity"):
-        from foxglove.messages import CompressedImage
-
-        schema = CompressedImage.get_schema()
+        schema = _messages().CompressedImage.get_schema()
         return ChannelSpec(schema.name, schema.encoding, bytes(schema.data), "protobuf")
     if kind in _JSON_SCHEMAS:
         spec = _JSON_SCHEMAS[kind]
@@ -144,11 +154,10 @@ def channel_spec(kind: str) -> ChannelSpec | None:
 
 def compressed_image(image: bytes, fmt: str, stamp_ns: int, frame_id: str) -> bytes:
     """A foxglove.CompressedImage message, protobuf-encoded (Foxglove's own schema)."""
-    from foxglove.messages import CompressedImage, Timestamp
-
+    fm = _messages()
     t = stamp_time(stamp_ns)
-    return bytes(CompressedImage(timestamp=Timestamp(t["sec"], t["nsec"]), frame_id=frame_id,
-                                 data=image, format=fmt).encode())
+    return bytes(fm.CompressedImage(timestamp=fm.Timestamp(t["sec"], t["nsec"]),
+                                    frame_id=frame_id, data=image, format=fmt).encode())
 
 
 def flat_json(msg: messages.Direction | messages.CmdVel) -> bytes:

@@ -11,7 +11,8 @@ File layout (what other tools and languages can rely on):
   and ``kind``.
 * Log time = the time the recorder received the message (ns since the epoch); publish
   time = the message's own ``stamp_ns``.
-* Optional Foxglove channels (``foxglove=True``), so a recording opens in Foxglove as it is:
+* Optional Foxglove channels (``foxglove=True``; by default when the foxglove extra is
+  installed), so a recording opens in Foxglove as it is:
   ``foxglove/<robot>/left``, ``.../disparity`` (``foxglove.CompressedImage``, protobuf) and
   ``.../direction``, ``.../cmd_vel`` (JSON), made by :mod:`stereonav.common.media.foxglove`.
 
@@ -40,6 +41,7 @@ from mcap.writer import CompressionType, Writer
 
 from stereonav.common.media import foxglove
 from stereonav.common.media.errors import CorruptRecordingError, RecordingError
+from stereonav.common.media.foxglove import available as foxglove_available
 from stereonav.common.wire import keys, messages
 
 log = logging.getLogger(__name__)
@@ -105,7 +107,7 @@ class Recorder:
         self,
         output: str | os.PathLike[str] | IO[bytes],
         *,
-        foxglove: bool = True,
+        foxglove: bool | None = None,
         chunk_size: int = 1 << 20,
         compression: str = "zstd",
         metadata: dict[str, str] | None = None,
@@ -127,7 +129,8 @@ class Recorder:
         else:
             self._stream = output
             self._owns_stream = False
-        self.foxglove = foxglove
+        # None: the Foxglove channels when foxglove-sdk (the foxglove extra) is installed
+        self.foxglove = foxglove_available() if foxglove is None else foxglove
         self.jpeg_quality = int(jpeg_quality)
         self._writer = Writer(self._stream, chunk_size=chunk_size,
                               compression=compressions[compression])

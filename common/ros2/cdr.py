@@ -19,6 +19,7 @@ from typing import Any
 
 import numpy as np
 
+from stereonav.common.errors import import_extra
 from stereonav.common.ros2.errors import CdrError
 
 CDR_LE_HEADER = b"\x00\x01\x00\x00"
@@ -58,16 +59,15 @@ PINNED = (TWIST, TWIST_STAMPED, IMAGE, CAMERA_INFO)
 
 @functools.cache
 def typestore() -> Any:
-    """rosbags' ROS 2 Jazzy type store (built once; the import costs ~0.1 s)."""
-    from rosbags.typesys import Stores, get_typestore
-
-    return get_typestore(Stores.ROS2_JAZZY)
+    """rosbags' ROS 2 Jazzy type store (built once; the import costs ~0.1 s).
+    MissingExtraError without the ros2 extra."""
+    typesys = import_extra("rosbags.typesys", "ros2", "ROS 2 messages (CDR)")
+    return typesys.get_typestore(typesys.Stores.ROS2_JAZZY)
 
 
 def _decode_errors() -> tuple[type[BaseException], ...]:
-    from rosbags.serde import SerdeError
-
-    return (SerdeError, ValueError, IndexError, KeyError, TypeError, struct.error,
+    serde = import_extra("rosbags.serde", "ros2", "ROS 2 messages (CDR)")
+    return (serde.SerdeError, ValueError, IndexError, KeyError, TypeError, struct.error,
             UnicodeDecodeError, OverflowError)
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import cv2
+import foxglove
 import numpy as np
 import pytest
 from mcap.reader import make_reader
@@ -20,7 +21,6 @@ from stereonav.common.wire import images, keys, messages
 from stereonav.tools import foxglove_live
 from tests.support.foxglove import decode_compressed_image
 
-foxglove = pytest.importorskip("foxglove", reason="pip install foxglove-sdk")
 STAMP = 1_700_000_000_000_000_000
 SUBPROTOCOLS = ("foxglove.sdk.v1", "foxglove.websocket.v1")
 
@@ -146,7 +146,6 @@ class FoxgloveClient:
 
 @pytest.mark.slow
 def test_live_channels_arrive_at_the_frame_rate(cluster: Any) -> None:
-    pytest.importorskip("websockets", reason="pip install websockets (a test dependency)")
     fps = 10.0
     port = free_port()
     cluster.start_router()
@@ -173,19 +172,25 @@ def test_live_channels_arrive_at_the_frame_rate(cluster: Any) -> None:
         cluster.start("camera", "--source", "sample", "--loop", "--fps", str(fps),
                       "--robot", "robot")
         driver.start()
-        topics = [f"foxglove/robot/{w}" for w in ("left", "disparity", "direction",
-                                                  "cmd_vel")]
+        # the baseline: what the bus carried in the same seconds (on this host, now)
+        bus = {f"foxglove/robot/{w}": cluster.collect(key) for w, key in (
+            ("left", keys.pair_key("robot")), ("disparity", keys.disparity_key("robot")),
+            ("direction", keys.direction_key("robot")), ("cmd_vel", keys.cmd_vel_key("robot")))}
+        topics = list(bus)
         deadline = time.monotonic() + 60
         while not all(len(client.messages(t)) >= 5 for t in topics):
             assert time.monotonic() < deadline, (
                 {t: len(client.messages(t)) for t in topics}, cluster.logs())
             time.sleep(0.1)
         start = {t: len(client.messages(t)) for t in topics}
+        on_bus = {t: len(bus[t].values()) for t in topics}
         time.sleep(4.0)
-        rates = {t: (len(client.messages(t)) - start[t]) / 4.0 for t in topics}
-        for t in topics:
-            assert rates[t] >= 0.7 * fps, (rates, cluster.logs())
-            assert rates[t] <= 1.3 * fps, rates
+        got = {t: len(client.messages(t)) - start[t] for t in topics}
+        sent = {t: len(bus[t].values()) - on_bus[t] for t in topics}
+        print(f"\nFoxglove messages per bus message in 4 s: {got} of {sent}")
+        for t in topics:    # each bus message becomes one Foxglove message (+-2 at the edges)
+            assert sent[t] >= 4, (sent, cluster.logs())
+            assert 0.8 * sent[t] - 2 <= got[t] <= sent[t] + 2, (got, sent, cluster.logs())
     finally:
         stop.set()
         client.close()
@@ -206,3 +211,23 @@ def test_live_channels_arrive_at_the_frame_rate(cluster: Any) -> None:
     assert body["robot"] == "robot" and -30 <= body["angle_deg"] <= 30
     vel = json.loads(client.messages("foxglove/robot/cmd_vel")[-1][2])
     assert (vel["linear_x_mps"], vel["angular_z_radps"]) == (0.3, -0.2)
+
+
+def test_a_port_in_use_is_one_readable_line() -> None:
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        with pytest.raises(RuntimeError) as info:
+            foxglove.start_server(name="test", host="127.0.0.1", port=port)
+    assert foxglove_live.server_error(info.value, "127.0.0.1", port) == (
+        f"port {port} is in use on 127.0.0.1 (another stereonav foxglove or Foxglove "
+        "bridge?): stop it, or serve on another port with --serve 127.0.0.1:PORT")
+    assert foxglove_live.server_error(RuntimeError(
+        "FoxgloveError: Failed to bind port: Cannot assign requested address (os error 99)"),
+        "10.9.9.9", 8765).startswith("10.9.9.9 is not an address of this machine")
+    assert foxglove_live.server_error(RuntimeError("FoxgloveError: something new\nmore"),
+                                      "::1", 8765) == (
+        "cannot serve Foxglove on [::1]:8765: something new")
