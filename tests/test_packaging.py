@@ -49,3 +49,14 @@ def test_package_data_is_installed() -> None:
     assert len(list((sample / "left").iterdir())) == 60
     assert (resources.files("stereonav.tools") / "web" / "index.html").is_file()
     assert (resources.files("stereonav.common") / "py.typed").is_file()
+
+
+def test_the_license_is_the_unmodified_apache_2_0_text() -> None:
+    """pyproject declares Apache-2.0; LICENSE is apache.org's LICENSE-2.0.txt byte for byte
+    (its well-known MD5)."""
+    import hashlib
+
+    root = Path(__file__).resolve().parents[1]
+    text = (root / "LICENSE").read_bytes()
+    assert hashlib.md5(text).hexdigest() == "3b83ef96387f14655fc854ddc3c6bd57"
+    assert "Apache-2.0" in (root / "pyproject.toml").read_text()
