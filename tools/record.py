@@ -22,8 +22,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
-from stereonav.common.bus.config import add_zenoh_arguments, check_robot, zenoh_config
+from stereonav.common.bus.config import add_zenoh_arguments, check_robot, tool_config
 from stereonav.common.bus.session import run_session
+from stereonav.common.bus.status import describe_robots, live_robots
 from stereonav.common.errors import UsageError, import_extra
 from stereonav.common.logic.process import run_main, setup_logging
 from stereonav.common.media import foxglove
@@ -139,7 +140,7 @@ def _main(args: argparse.Namespace) -> int:
                      "(pip install 'stereonav[foxglove]')")
     elif args.foxglove:
         import_extra("foxglove", "foxglove", "record --foxglove")
-    conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
+    conf, hint = tool_config(args.mode, args.connect, args.listen, args.config)
 
     def body(session: Any, stop: threading.Event) -> int:
         recorder = Recorder(out, foxglove=args.foxglove,
@@ -152,7 +153,7 @@ def _main(args: argparse.Namespace) -> int:
             except OSError as exc:
                 log.error("cannot finish %s: %s", out, exc)
 
-    return run_session(conf, body, what="record")
+    return run_session(conf, body, what="record", hint=hint)
 
 
 def record(session: Any, recorder: Recorder, robot: str, topics: list[str],
@@ -215,6 +216,10 @@ def record(session: Any, recorder: Recorder, robot: str, topics: list[str],
     on_disk = os.path.getsize(args.out)
     print(f"wrote {args.out}: {_summary(recorder, time.monotonic() - started, dropped[0])}; "
           f"the file is {_size(on_disk)}", file=sys.stderr)
+    if not recorder.stats.messages:
+        whose = "any robot" if robot == keys.WILDCARD else f"robot {robot!r}"
+        print(f"stereonav record: nothing arrived from {whose}; "
+              f"{describe_robots(live_robots(session))}", file=sys.stderr)
     return 0
 
 

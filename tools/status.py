@@ -10,6 +10,10 @@ serving the same robot and service are told apart as ``service@host:pid``): rece
 dropped (overwritten before being processed: the freshest-frame policy), rejected (bad
 payloads; total and the most frequent reason), fps and the last error.
 
+Without ``--connect`` it looks for ``stereonav router`` on this machine
+(tcp/127.0.0.1:7447) and says so when none answers there. When no service of the robot
+given with ``--robot`` answers, the robots that are live are named.
+
 Exit code: 0 when at least one service answered, 1 when none did (or the router is not
 reachable within ``--timeout``), 2 for bad options.
 """
@@ -24,8 +28,9 @@ import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from stereonav.common.bus.config import add_zenoh_arguments, check_robot, describe, zenoh_config
+from stereonav.common.bus.config import add_zenoh_arguments, check_robot, describe, tool_config
 from stereonav.common.bus.session import open_session
+from stereonav.common.bus.status import describe_robots, live_robots
 from stereonav.common.errors import StereonavError, UsageError
 from stereonav.common.logic.process import install_stop_handlers, run_main, setup_logging
 from stereonav.common.wire import keys
@@ -208,12 +213,12 @@ def _main(args: argparse.Namespace) -> int:
     if not 0 < args.timeout <= 600:
         raise UsageError(f"--timeout must be in (0, 600] seconds, got {args.timeout}")
     robot = check_robot(args.robot, allow_wildcard=True)
-    conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
+    conf, hint = tool_config(args.mode, args.connect, args.listen, args.config)
     # a status query must not wait forever for a router that is not there
     conf.insert_json5("connect/timeout_ms", str(int(args.timeout * 1000)))
     conf.insert_json5("connect/exit_on_failure", "true")
     stop = install_stop_handlers()
-    session = open_session(conf, stop, what="stereonav status")
+    session = open_session(conf, stop, what="stereonav status", hint=hint)
     if session is None:
         return 130
     started = time.monotonic()
@@ -221,13 +226,15 @@ def _main(args: argparse.Namespace) -> int:
         if json.loads(conf.get_json("mode") or "null") in (None, "peer"):
             time.sleep(min(0.5, args.timeout / 2))  # let scouting find the peers first
         rows = collect(session, robot, max(0.1, args.timeout - (time.monotonic() - started)))
+        others = live_robots(session) if not rows and robot != keys.WILDCARD else None
     if args.json:
         print(json.dumps([asdict(r) for r in rows], indent=1))
     elif rows:
         print(format_table(rows))
     if not rows:
+        where = f"; {describe_robots(others)}" if others is not None else ""
         raise StereonavError(f"no stereonav service answered for robot {robot!r} "
-                             f"({describe(conf)})")
+                             f"({describe(conf)}){where}")
     return 0
 
 

@@ -30,6 +30,11 @@ OPEN_TIMEOUT_MS = 2000
 LEASE_MS = 1000
 #: keep-alives per lease period when there is no data (every 1000/4 = 250 ms)
 KEEP_ALIVE = 4
+#: where the tools that watch the bus (status, echo, record) look when told nothing else:
+#: ``stereonav router`` on this machine, at its default port
+DEFAULT_ROUTER = "tcp/127.0.0.1:7447"
+#: how long such a tool tries the default router before saying that none answers there
+DEFAULT_ROUTER_WAIT_S = 3.0
 
 
 # --------------------------------------------------------------------------- flags
@@ -237,6 +242,23 @@ def zenoh_config(mode: str | None = None, connect: Sequence[str] = (),
         # a peer on loopback stays on loopback (zenoh's default listens on every interface)
         put("listen/endpoints", ["tcp/127.0.0.1:0"])
     return conf
+
+
+def tool_config(mode: str | None = None, connect: Sequence[str] = (),
+                listen: Sequence[str] = (), config_file: str | None = None,
+                wait_s: float = DEFAULT_ROUTER_WAIT_S) -> tuple[zenoh.Config, str]:
+    """:func:`zenoh_config` for a tool that watches the bus, and the hint to add to a
+    "cannot reach" error. Given none of ``--mode --connect --listen --config``, the tool is
+    a client of :data:`DEFAULT_ROUTER` that gives up after ``wait_s`` seconds (the hint then
+    says where it looked and how to point it elsewhere; else the hint is empty)."""
+    if mode or connect or listen or config_file:
+        return zenoh_config(mode, connect, listen, config_file), ""
+    conf = zenoh_config("client", [DEFAULT_ROUTER])
+    conf.insert_json5("connect/timeout_ms", str(max(1, int(wait_s * 1000))))
+    conf.insert_json5("connect/exit_on_failure", "true")
+    return conf, (f" ({DEFAULT_ROUTER} is where the tools look by default; for a router "
+                  "elsewhere pass --connect tcp/HOST:7447, or --mode peer to find the "
+                  "services by multicast scouting)")
 
 
 def describe(conf: zenoh.Config) -> str:

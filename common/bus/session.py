@@ -99,12 +99,14 @@ def _is_connect_failure(exc: BaseException) -> bool:
 # --------------------------------------------------------------------------- session
 
 def open_session(conf: zenoh.Config, stop: threading.Event | None = None, *,
-                 what: str = "zenoh", timeout: float | None = None) -> zenoh.Session | None:
+                 what: str = "zenoh", timeout: float | None = None,
+                 hint: str = "") -> zenoh.Session | None:
     """``zenoh.open(conf)`` in a helper thread, so SIGINT/SIGTERM still work while a client
     waits for its router. None when ``stop`` was set first or after ``timeout`` seconds;
     BusError if opening fails ("cannot reach the router at ENDPOINT: CAUSE" when Zenoh
     gave up connecting). Still waiting after 2 s, it logs a warning once: "WHAT: waiting
-    for the router at ENDPOINT: CAUSE" (:func:`router_problem`)."""
+    for the router at ENDPOINT: CAUSE" (:func:`router_problem`). ``hint`` ends the "cannot
+    reach" error (a tool's default router: where it looked, how to point it elsewhere)."""
     route_zenoh_log()
     box: dict[str, Any] = {}
 
@@ -130,7 +132,7 @@ def open_session(conf: zenoh.Config, stop: threading.Event | None = None, *,
             told = True
     if "error" in box:
         if _is_connect_failure(box["error"]):
-            raise BusError(f"cannot reach {router_problem(conf)}")
+            raise BusError(f"cannot reach {router_problem(conf)}{hint}")
         raise BusError(f"cannot open a zenoh session ({describe(conf)}): "
                        f"{short_error(box['error'])}")
     session = box["session"]
@@ -150,7 +152,7 @@ def _tell_waiting(conf: zenoh.Config, what: str, opening: threading.Thread) -> N
 def run_session(conf: zenoh.Config, body: Callable[[zenoh.Session, threading.Event], int | None],
                 *, what: str, stop: threading.Event | None = None,
                 before_open: Callable[[], Any] | None = None,
-                timeout: float | None = None) -> int:
+                timeout: float | None = None, hint: str = "") -> int:
     """The tail of every ``main`` that opens a session, as an exit code.
 
     Installs the SIGINT/SIGTERM handlers (on ``stop``), runs ``before_open()`` (e.g. a
@@ -158,12 +160,12 @@ def run_session(conf: zenoh.Config, body: Callable[[zenoh.Session, threading.Eve
     :func:`open_session`) and runs ``body(session, stop)`` inside ``with session``:
     returns its exit code (None: 0); 0 when stopped before the session was open (or after
     ``timeout``). Raises BusError when the session cannot be opened: the CLI prints it
-    as its one-line error and exits 1.
+    as its one-line error and exits 1 (``hint`` ends a "cannot reach" one).
     """
     stop = install_stop_handlers(stop)
     if before_open is not None:
         before_open()
-    session = open_session(conf, stop, what=what, timeout=timeout)
+    session = open_session(conf, stop, what=what, timeout=timeout, hint=hint)
     if session is None:
         return 0
     with session:

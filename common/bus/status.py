@@ -97,3 +97,24 @@ def _covered(token: str, alive: set[str]) -> bool:
     return len(parts) == 4 and f"{parts[0]}/*/{parts[2]}/{parts[3]}" in alive
 
 
+
+
+def live_robots(session: zenoh.Session, timeout: float = 1.0) -> dict[str, list[str]]:
+    """robot -> its live services (sorted), from the liveliness tokens on the bus; a
+    many-robot service (token robot ``*``) is listed under ``*``."""
+    robots: dict[str, set[str]] = {}
+    for reply in session.liveliness().get(keys.alive_pattern(), timeout=timeout):
+        if reply.ok is None:
+            continue
+        parts = str(reply.ok.key_expr).split("/")
+        if len(parts) >= 4 and parts[0] == keys.PREFIX and parts[2] == keys.ALIVE:
+            robots.setdefault(parts[1], set()).add(parts[3])
+    return {robot: sorted(services) for robot, services in sorted(robots.items())}
+
+
+def describe_robots(robots: dict[str, list[str]]) -> str:
+    """``"live robots here: r1 (camera, decide), r2 (drive)"``, or that there is none."""
+    if not robots:
+        return "no robot is live here (no stereonav service has a liveliness token)"
+    return "live robots here: " + ", ".join(f"{robot} ({', '.join(services)})"
+                                            for robot, services in robots.items())

@@ -8,6 +8,7 @@ import sys
 import time
 
 import pytest
+import zenoh
 
 from stereonav.common.wire import keys, messages
 from stereonav.tools import echo
@@ -25,6 +26,13 @@ def test_line_format():
         "r1                7 left      -17.1 deg back 0.50    12.5 ms")
     assert echo.format_line(_direction(8, stale=True)).endswith(
         "STALE no disparity for 612 ms")
+
+
+def test_cmd_vel_line_format_keeps_rep_103_signs():
+    left = messages.CmdVel("r1", 12, 10**18, 0.3, 0.5)
+    assert echo.format_cmd_vel(left) == "r1               12 linear  +0.30 m/s angular  +0.50 rad/s"
+    stop = messages.CmdVel("r1", 13, 10**18, 0.0, 0.0, stale=True, reason="no direction yet")
+    assert echo.format_cmd_vel(stop).endswith("+0.00 rad/s  STALE no direction yet")
 
 
 def test_json_format_is_the_wire_map():
@@ -56,11 +64,43 @@ def test_echo_prints_each_decision_and_exits_after_count(cluster):
 
 
 @pytest.mark.slow
+def test_echo_cmd_vel_prints_drives_commands(cluster):
+    cluster.start_router()
+    cluster.start_service("drive")             # no direction yet: zeros, marked stale
+    proc = cluster.start("echo", "--cmd-vel", "--count", "3")
+    assert proc.wait(30) == 0, cluster.logs()
+    lines = [ln for ln in proc.log().splitlines() if ln.startswith("robot")]
+    assert len(lines) == 3, proc.log()
+    assert all("linear  +0.00 m/s angular  +0.00 rad/s  STALE" in ln for ln in lines), lines
+
+
+def test_a_silent_robot_is_told_with_the_live_ones(capsys, monkeypatch):
+    """`echo --robot robto` (a typo) says which robots are live instead of only "no
+    decision"; without --connect it looks at the local router."""
+    from stereonav.common.bus import config
+    from stereonav.common.bus.status import declare_alive
+    from tests.support import free_port
+
+    port = free_port()
+    monkeypatch.setattr(config, "DEFAULT_ROUTER", f"tcp/127.0.0.1:{port}")
+    router = zenoh.Config.from_json5(json.dumps({
+        "mode": "router", "listen": {"endpoints": [f"tcp/127.0.0.1:{port}"]},
+        "scouting": {"multicast": {"enabled": False}}}))
+    with zenoh.open(router) as session:
+        token = declare_alive(session, "robot", "decide")
+        assert echo.main(["--robot", "robto", "--timeout", "1"]) == 1
+        token.undeclare()
+    assert capsys.readouterr().err == (
+        "stereonav echo: no decision for robot 'robto' within 1 s; live robots here: "
+        "robot (decide)\n")
+
+
+@pytest.mark.slow
 def test_echo_timeout_without_decisions_is_exit_1(cluster):
     cluster.start_router()
     proc = cluster.start("echo", "--timeout", "0.5")
     assert proc.wait(20) == 1
-    assert "no decision within 0.5 s" in proc.log()
+    assert "no decision for robot 'robot' within 0.5 s; no robot is live here" in proc.log()
 
 
 @pytest.mark.slow

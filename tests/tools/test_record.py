@@ -206,6 +206,9 @@ def test_record_stops_after_duration(router: tuple[zenoh.Session, int], tmp_path
     assert proc.returncode == 0, proc.stderr
     assert time.monotonic() - t < 15
     assert "0 messages" in proc.stderr
+    assert proc.stderr.splitlines()[-1] == (
+        "stereonav record: nothing arrived from robot 'robot'; no robot is live here (no "
+        "stereonav service has a liveliness token)")
     with Recording(out) as run:
         assert run.complete and run.channels == []
 
@@ -224,6 +227,16 @@ def test_bad_input_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -
     assert "--robot" in capsys.readouterr().err
     assert record.main([str(tmp_path / "y.mcap"), "--duration", "-1"]) == 2
     assert not (tmp_path / "y.mcap").exists()
+
+
+def test_help_names_every_topic_it_records() -> None:
+    from stereonav.common.wire import messages
+    from stereonav.tools import record
+
+    text = record.build_parser().format_help()
+    assert f"comma list of {','.join(messages.KINDS)}" in " ".join(text.split())
+    assert f"(default: all {len(messages.KINDS)})" in " ".join(text.split())
+    assert "all three" not in text
 
 
 def test_parse_topics() -> None:

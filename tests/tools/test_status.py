@@ -140,3 +140,52 @@ def test_status_without_a_router_fails_in_time(capsys: pytest.CaptureFixture[str
     assert capsys.readouterr().err == (
         f"stereonav status: cannot reach the router at tcp/127.0.0.1:{port}: nothing listens "
         f"on 127.0.0.1:{port} (is `stereonav router` running there, on that port?)\n")
+
+
+def test_without_flags_it_asks_the_local_router_and_says_so(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    """`stereonav status` alone looks at tcp/127.0.0.1:7447 (here a free port, as tests use
+    no fixed one) and, with no router there, says where it looked and how to point it."""
+    from stereonav.common.bus import config
+
+    port = free_port()
+    monkeypatch.setattr(config, "DEFAULT_ROUTER", f"tcp/127.0.0.1:{port}")
+    assert status.main(["--timeout", "1"]) == 1
+    assert capsys.readouterr().err == (
+        f"stereonav status: cannot reach the router at tcp/127.0.0.1:{port}: nothing listens "
+        f"on 127.0.0.1:{port} (is `stereonav router` running there, on that port?) "
+        f"(tcp/127.0.0.1:{port} is where the tools look by default; for a router elsewhere "
+        "pass --connect tcp/HOST:7447, or --mode peer to find the services by multicast "
+        "scouting)\n")
+
+
+def test_without_flags_it_finds_the_local_router(
+        router: int, monkeypatch: pytest.MonkeyPatch,
+        capsys: pytest.CaptureFixture[str]) -> None:
+    from stereonav.common.bus import config
+
+    monkeypatch.setattr(config, "DEFAULT_ROUTER", f"tcp/127.0.0.1:{router}")
+    with zenoh.open(_client(router)) as session:
+        token = declare_alive(session, "r1", "camera")
+        assert status.main(["--timeout", "2"]) == 0
+        token.undeclare()
+    assert capsys.readouterr().out.splitlines()[1].split()[:3] == ["r1", "camera", "yes"]
+
+
+def test_a_silent_robot_is_told_with_the_live_ones(router: int,
+                                                   capsys: pytest.CaptureFixture[str]) -> None:
+    endpoint = f"tcp/127.0.0.1:{router}"
+    with zenoh.open(_client(router)) as session:
+        tokens = [declare_alive(session, "robot", "camera"),
+                  declare_alive(session, "robot", "decide"),
+                  declare_alive(session, "r2", "drive")]
+        assert status.main(["--connect", endpoint, "--robot", "robto", "--timeout", "1"]) == 1
+        for token in tokens:
+            token.undeclare()
+    assert capsys.readouterr().err == (
+        f"stereonav status: no stereonav service answered for robot 'robto' (mode=client "
+        f"connect=['{endpoint}']); live robots here: r2 (drive), robot (camera, decide)\n")
+    with zenoh.open(_client(router)):
+        assert status.main(["--connect", endpoint, "--robot", "robto", "--timeout", "1"]) == 1
+    assert capsys.readouterr().err.endswith(
+        "; no robot is live here (no stereonav service has a liveliness token)\n")

@@ -14,6 +14,7 @@ from stereonav.common.bus.config import (
     check_endpoint,
     check_robot,
     short_error,
+    tool_config,
     zenoh_config,
 )
 from stereonav.common.bus.errors import BusError
@@ -194,3 +195,25 @@ def test_short_error_drops_locations_and_leaves_brackets_balanced() -> None:
         "Can not create a new TCP listener bound to tcp/127.0.0.1:45163: 127.0.0.1:45163:"
         " Address already in use (os error 98)")
     assert short_error(RuntimeError("a [b] c at /x.rs:1")) == "a [b] c"
+
+
+def test_a_tool_told_nothing_is_a_client_of_the_local_router_that_gives_up():
+    conf, hint = tool_config(wait_s=2.5)
+    assert _get(conf, "mode") == "client"
+    assert _get(conf, "connect/endpoints") == ["tcp/127.0.0.1:7447"]
+    assert _get(conf, "connect/timeout_ms") == 2500
+    assert _get(conf, "connect/exit_on_failure") is True
+    assert _get(conf, "scouting/multicast/enabled") is False
+    assert hint == (" (tcp/127.0.0.1:7447 is where the tools look by default; for a router "
+                    "elsewhere pass --connect tcp/HOST:7447, or --mode peer to find the "
+                    "services by multicast scouting)")
+
+
+@pytest.mark.parametrize("argv", [["--connect", "tcp/10.0.0.2:7447"], ["--mode", "peer"],
+                                  ["--listen", "tcp/127.0.0.1:0"]])
+def test_a_tool_told_where_goes_there_and_waits_as_before(argv: list[str]) -> None:
+    a = _args(*argv)
+    conf, hint = tool_config(a.mode, a.connect, a.listen, a.config)
+    assert hint == ""
+    assert conf.get_json("connect/endpoints") == _conf(*argv).get_json("connect/endpoints")
+    assert _get(conf, "connect/timeout_ms") == -1
