@@ -351,7 +351,10 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
     config = config_from(args)
     plot = None if args.no_plot else Path(args.plot or f"{Path(args.world).stem}-run.png")
     stop = install_stop_handlers()
-    recorder = Recorder(args.record, metadata={"world": args.world}) if args.record else None
+    # fps: the frames per simulated second; a lockstep run's stamps are wall time, so a
+    # video of it (stereonav view) takes its rate from here, not from the stamps
+    recorder = (Recorder(args.record, metadata={"world": args.world, "fps": f"{args.fps:g}"})
+                if args.record else None)
     with tempfile.TemporaryDirectory(prefix="stereonav-sim-") as tmp:
         log_dir = Path(args.log_dir) if args.log_dir else Path(tmp)
         log_dir.mkdir(parents=True, exist_ok=True)

@@ -103,14 +103,25 @@ def iter_views(run: Recording, robot: str, *, border: int = traversability.DEFAU
 
 
 def estimate_fps(run: Recording, robot: str) -> float:
-    """Frames per second of a run from the median gap between recorded disparity stamps."""
+    """Frames per second of a run from the median gap between recorded disparity stamps,
+    as the exact nominal rate (:func:`video.nominal_fps`: 10, not 10.004)."""
     kind = "disparity" if run.count("disparity", robot) else "pair"
     stamps = [m.publish_time_ns for m in run.messages([kind], robot=robot)]
     gaps = np.diff(np.asarray(stamps, dtype=np.int64)).astype(np.float64)
     gaps = gaps[gaps > 0]
     if gaps.size == 0:
         return 10.0
-    return float(min(60.0, max(1.0, 1e9 / float(np.median(gaps)))))
+    return float(video.nominal_fps(min(60.0, max(1.0, 1e9 / float(np.median(gaps))))))
+
+
+def recorded_fps(text: str) -> float | None:
+    """The frame rate a recording states (the simulator's, in simulated time), as its
+    exact nominal rate; None when it is not a usable number."""
+    try:
+        value = float(text)
+    except ValueError:
+        return None
+    return float(video.nominal_fps(value)) if 0 < value <= 240 else None
 
 
 def _even(img: np.ndarray) -> np.ndarray:
@@ -137,6 +148,8 @@ def render_run(path: str, out: str, *, robot: str | None = None, fps: float | No
     kind = output_kind(out)
     with Recording(path) as run:
         robot = run.choose_robot(robot)
+        if fps is None and "fps" in run.metadata():
+            fps = recorded_fps(run.metadata()["fps"])
         if fps is None:
             fps = estimate_fps(run, robot)
         writer: video.VideoWriter | None = None

@@ -393,6 +393,20 @@ class Recording:
         raise RecordingError(f"{self.path} holds {what} of robots {robots}: choose one with "
                              "--robot")
 
+    def metadata(self) -> dict[str, str]:
+        """The ``stereonav`` metadata record the recorder wrote (``Recorder(metadata=...)``:
+        robot, topics; the simulator's world and fps), empty if none or the file is
+        incomplete."""
+        if self._summary is None:
+            return {}
+        try:
+            for record in self._reader.iter_metadata():
+                if record.name == "stereonav":
+                    return {str(k): str(v) for k, v in record.metadata.items()}
+        except _UNOPENABLE as exc:
+            log.warning("%s: unreadable metadata: %s", self.path, exc)
+        return {}
+
     @property
     def start_ns(self) -> int | None:
         stats = self._summary.statistics if self._summary else None

@@ -37,6 +37,22 @@ class VideoError(UsageError):
     """A video that cannot be written here (format, missing encoder); says what to do."""
 
 
+def nominal_fps(measured: float, tolerance: float = 0.01) -> Fraction:
+    """The exact frame rate a video gets for a rate measured from stamps: the nearest of
+    the whole numbers and the NTSC rates (23.976, 29.97, 59.94... = N x 1000/1001) when
+    within ``tolerance`` (1 %); else the measurement itself as a fraction with a
+    denominator up to 1001. A 10 fps run whose stamps give 10.004 plays at 10, not at
+    7823/782."""
+    if not measured > 0:
+        raise VideoError(f"a frame rate must be > 0, got {measured}")
+    nice = [Fraction(max(1, round(measured)))]
+    nice += [Fraction(n * 1000, 1001) for n in (24, 30, 48, 60, 120)]
+    best = min(nice, key=lambda rate: abs(float(rate) - measured))
+    if abs(float(best) - measured) <= tolerance * measured:
+        return best
+    return Fraction(measured).limit_denominator(1001)
+
+
 class VideoWriter:
     """Writes BGR uint8 frames of one size (even width and height) to ``path``; the codec
     follows the suffix (:data:`FORMATS`). A context manager; :meth:`close` finishes the file."""

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
@@ -33,10 +34,12 @@ def _disp(i: int) -> np.ndarray:
 
 
 def write_run(path: Path, n: int, *, skip_direction: tuple[int, ...] = (),
-              skip_pair: tuple[int, ...] = ()) -> None:
-    with Recorder(path, foxglove=False) as rec:
+              skip_pair: tuple[int, ...] = (), period: int = PERIOD,
+              jitter_ns: int = 0, metadata: dict[str, str] | None = None) -> None:
+    rng = np.random.default_rng(3)
+    with Recorder(path, foxglove=False, metadata=metadata) as rec:
         for i in range(n):
-            stamp = T0 + i * PERIOD
+            stamp = T0 + i * period + int(rng.integers(0, jitter_ns + 1))
             if i not in skip_pair:
                 rec.write_message(images.pair_from_images(_left(i), _left(i), robot="bot",
                                                             seq=i, stamp_ns=stamp),
@@ -72,6 +75,49 @@ def test_video_has_one_frame_per_disparity_map(tmp_path: Path) -> None:
     assert n == 15
     expected = render.render_view(_left(0), _disp(0), 64, None).shape
     assert shape[1] == expected[1] and abs(shape[0] - expected[0]) <= 1
+
+
+def test_a_10_fps_run_plays_at_exactly_10_fps(tmp_path: Path) -> None:
+    """Stamps of a 10 fps run are 100 ms apart give or take the camera's scheduling: the
+    video's rate is exactly 10/1 (it was 7823/782, from the median gap of the stamps)."""
+    import av
+
+    run = tmp_path / "run.mcap"
+    write_run(run, 12, period=100_000_000, jitter_ns=2_000_000)
+    out = tmp_path / "out.mp4"
+    assert view.main([str(run), "-o", str(out)]) == 0
+    with av.open(str(out)) as container:
+        stream = container.streams.video[0]
+        assert stream.average_rate == 10 and stream.frames == 12
+        assert float(stream.duration * stream.time_base) == pytest.approx(1.2)
+
+
+def test_a_lockstep_sim_run_plays_at_its_simulated_rate(tmp_path: Path) -> None:
+    """A lockstep simulator run at 10 frames per simulated second, 6.5 per wall second
+    (stamps are wall time): its recording says fps 10, and the video plays at 10."""
+    import av
+
+    from stereonav.common.media.recording import Recording
+
+    run = tmp_path / "run.mcap"
+    write_run(run, 8, period=153_846_154, metadata={"world": "w.json", "fps": "10"})
+    with Recording(run) as rec:
+        assert rec.metadata() == {"world": "w.json", "fps": "10"}
+    out = tmp_path / "out.mp4"
+    assert view.main([str(run), "-o", str(out)]) == 0
+    with av.open(str(out)) as container:
+        assert container.streams.video[0].average_rate == 10
+    assert view.recorded_fps("junk") is None and view.recorded_fps("0") is None
+
+
+@pytest.mark.parametrize(("measured", "nominal"), [
+    (10.0038, Fraction(10)), (9.93, Fraction(10)), (29.97, Fraction(30000, 1001)),
+    (30.02, Fraction(30)), (12.5, Fraction(25, 2)), (59.94, Fraction(60000, 1001)),
+    (7.3, Fraction(73, 10))])
+def test_nominal_frame_rates(measured: float, nominal: Fraction) -> None:
+    from stereonav.common.media.video import nominal_fps
+
+    assert nominal_fps(measured) == nominal
 
 
 def test_png_folder_matches_the_render_of_each_frame(tmp_path: Path) -> None:
