@@ -1,13 +1,28 @@
 """Is a stereo pair still rectified? The vertical disparity of matched features.
 
 In a rectified pair a scene point lies on the same row in both images. :func:`check_pair`
-matches features between left and right (SIFT, Lowe's ratio test, then a RANSAC
-fundamental matrix that keeps only geometrically consistent matches, whatever the
-rectification), refines each match to sub-pixel accuracy by normalised cross-correlation
-of a patch around it, and reports ``|y_left - y_right|``: median and 95th percentile in
-pixels, with a verdict: ``good`` when the 95th percentile is under 0.5 px, ``poor`` above
-1 px (recalibrate), ``fair`` between, ``unknown`` when too few features match (a blank
-wall, a dark room).
+matches features between left and right (SIFT, Lowe's ratio test and mutual best matches,
+then a RANSAC fundamental matrix that keeps only geometrically consistent matches, whatever
+the rectification), refines each match to sub-pixel accuracy by normalised
+cross-correlation of a patch around it, and reports ``|y_left - y_right|``: median and 95th
+percentile in pixels, with a verdict: ``good`` when the 95th percentile is under 0.5 px,
+``poor`` above 1 px (recalibrate), ``fair`` between, ``unknown`` when too few features
+match (a blank wall, a dark room).
+
+A scene that repeats itself (the checkerboard of a calibration) matches corners to their
+neighbours one square away, and a plane lets such matches pass the fundamental matrix
+(planar points do not determine it): a correct calibration was called poor with a p95 of
+31 px. Three rules keep those out: a left feature that looks like another place of the
+left image (Lowe's ratio test against the left image itself) matches nothing; a
+correlation peak more than :data:`MAX_MOVE_PX` from the
+feature is another place of the pattern (the match is dropped), and a match whose
+vertical disparity is more than :data:`SMOOTH_PX` off the error the other matches share is
+a mismatch: a rectification error is smooth across the image (a vertical shift, a small
+rotation or scale: ``dy = a + b x + c y``, fitted around the densest value of ``dy``), and
+stays in whole. On the
+calibration's own rendered checkerboards a good calibration (RMS 0.12 px) is now ``good``
+or ``fair`` (p95 0.3-0.75 px: the board's corners are all the scene has), and the same
+pairs shifted by 1.5 px are ``poor``.
 """
 
 from __future__ import annotations
@@ -33,6 +48,10 @@ MIN_MATCHES = 20
 #: half size of the patch refined by correlation, and how far it may move (px)
 PATCH = 7
 SEARCH = 3
+#: farthest a correlation peak may lie from its feature for the refinement to count (px)
+MAX_MOVE_PX = 1.0
+#: how far a match's vertical disparity may be from the smooth error of the others (px)
+SMOOTH_PX = 2.0
 
 
 @dataclass(frozen=True)
@@ -111,9 +130,49 @@ def refine(left: np.ndarray, right: np.ndarray, pl: np.ndarray, pr: np.ndarray
             continue
         dx, dy = _subpixel(scores, i, j)
         # the left patch's centre is at (xl_i, yl_i); keep the keypoint's own sub-pixel offset
-        out[k] = (xr_i - SEARCH + j + dx + (xl - xl_i), yr_i - SEARCH + i + dy + (yl - yl_i))
+        refined = (xr_i - SEARCH + j + dx + (xl - xl_i), yr_i - SEARCH + i + dy + (yl - yl_i))
+        if max(abs(refined[0] - xr), abs(refined[1] - yr)) > MAX_MOVE_PX:
+            continue                      # the peak is another place of a repeating texture
+        out[k] = refined
         keep[k] = True
     return out, keep
+
+
+def smooth_error_inliers(points: np.ndarray, dy: np.ndarray) -> np.ndarray:
+    """Mask of the matches (left positions ``points``, N x 2) whose signed vertical
+    disparity ``dy`` is within :data:`SMOOTH_PX` of the smooth error ``a + b x + c y`` most
+    of them share: first the densest value of ``dy`` (most matches within SMOOTH_PX of
+    it), then least-squares refits of the plane on the matches near it, which re-admit
+    those a tilt or scale error moved away. All kept when there are fewer than 6 matches."""
+    n = len(dy)
+    if n < 6:
+        return np.ones(n, bool)
+    near = np.abs(dy[:, None] - dy[None, :]) <= SMOOTH_PX
+    inliers = near[int(np.argmax(near.sum(axis=1)))]
+    a = np.column_stack([np.ones(n), points[:, 0] / 1000.0, points[:, 1] / 1000.0])
+    for _ in range(3):
+        if int(inliers.sum()) < 3:
+            break
+        coef = np.linalg.lstsq(a[inliers], dy[inliers], rcond=None)[0]
+        refit = np.abs(a @ coef - dy) <= SMOOTH_PX
+        if np.array_equal(refit, inliers):
+            break
+        inliers = refit
+    return np.asarray(inliers)
+
+
+def _twin_distances(keypoints: Any, descriptors: np.ndarray) -> np.ndarray:
+    """Per feature, the descriptor distance to the most similar *other* feature of the same
+    image (more than 3 px away: not the same corner found twice); inf if none."""
+    out = np.full(len(keypoints), np.inf)
+    points = np.array([k.pt for k in keypoints], np.float64)
+    for matches in cv2.BFMatcher(cv2.NORM_L2).knnMatch(descriptors, descriptors, k=4):
+        for m in matches:
+            if (m.trainIdx != m.queryIdx
+                    and np.hypot(*(points[m.trainIdx] - points[m.queryIdx])) > 3.0):
+                out[m.queryIdx] = m.distance
+                break
+    return out
 
 
 def vertical_disparities(left: np.ndarray, right: np.ndarray,
@@ -128,7 +187,11 @@ def vertical_disparities(left: np.ndarray, right: np.ndarray,
     if dl is None or dr is None or len(kl) < 8 or len(kr) < 8:
         return np.zeros(0)
     pairs = cv2.BFMatcher(cv2.NORM_L2).knnMatch(dl, dr, k=2)
-    good = [m[0] for m in pairs if len(m) == 2 and m[0].distance < 0.75 * m[1].distance]
+    back = {m.queryIdx: m.trainIdx for m in cv2.BFMatcher(cv2.NORM_L2).match(dr, dl)}
+    twins = _twin_distances(kl, dl)
+    good = [m[0] for m in pairs if len(m) == 2 and m[0].distance < 0.75 * m[1].distance
+            and back.get(m[0].trainIdx) == m[0].queryIdx       # each the other's best
+            and m[0].distance < 0.75 * twins[m[0].queryIdx]]   # not a repeating texture
     if len(good) < 8:
         return np.zeros(0)
     pl = np.array([kl[m.queryIdx].pt for m in good], np.float64)
@@ -139,7 +202,9 @@ def vertical_disparities(left: np.ndarray, right: np.ndarray,
     inl = mask.reshape(-1).astype(bool)
     pl, pr = pl[inl], pr[inl]
     pr, keep = refine(gl, gr, pl, pr)
-    return np.abs(pl[keep, 1] - pr[keep, 1])
+    pl, pr = pl[keep], pr[keep]
+    dy = pl[:, 1] - pr[:, 1]
+    return np.abs(dy[smooth_error_inliers(pl, dy)])
 
 
 def check_pair(left: np.ndarray, right: np.ndarray) -> RectificationCheck:

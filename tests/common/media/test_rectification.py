@@ -51,6 +51,19 @@ def test_vertical_shift_is_measured(frame: tuple[np.ndarray, np.ndarray], shift:
         assert "recalibrate" in check.line()
 
 
+def test_matches_one_square_off_are_dropped_and_a_tilt_is_kept() -> None:
+    """A checkerboard's corners matched to the next row (dy +-30 px, a third of them) are
+    not the rectification error; a tilt of the rows (dy from -1.5 to +1.5 px across the
+    image) is, and stays whole."""
+    rng = np.random.default_rng(1)
+    points = rng.uniform([0, 0], [640, 480], (90, 2))
+    tilt = (points[:, 0] - 320) / 320 * 1.5 + rng.normal(0, 0.05, 90)
+    off = rng.choice([-30.0, 30.0, 31.0], 30)
+    dy = np.concatenate([tilt[:60], tilt[60:] + off])
+    kept = rc.smooth_error_inliers(points, dy)
+    assert kept[:60].all() and not kept[60:].any()
+
+
 def test_small_rotation_is_poor(frame: tuple[np.ndarray, np.ndarray]) -> None:
     """Half a degree of roll: rows still agree in the middle, not at the sides."""
     left, right = frame
