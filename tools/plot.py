@@ -1,7 +1,8 @@
 """``stereonav plot RUN.mcap -o OUT.png``: angle, indicator, action and latency over time.
 
 Four stacked panels sharing the time axis (seconds since the first recorded direction): the
-steering angle (-30..30 deg), the move-backwards indicator (0..1, with the 0.65 threshold),
+steering angle (-30..30 deg, in REP 103's signs as cmd_vel: + turns left; the Direction's
+``angle_deg`` is + right), the move-backwards indicator (0..1, with the 0.65 threshold),
 the action (one row per action; stale fail-safe stops in red) and the latency (ms, capture
 to decision). Lines follow the fresh decisions; while the fail-safe stops (stale) the
 panels get light red bands. Drawn with OpenCV, no plotting library.
@@ -189,8 +190,10 @@ def plot_series(s: Series, width: int = 1200, height: int = 900, title: str = ""
     # 1. angle
     p = panel(0, -30, 30)
     stale_bands(p)
-    draw_axes(img, p, "steering angle (deg; - left, + right)", [-30, -15, 0, 15, 30])
-    _polyline(img, p, s.t[fresh], s.angle[fresh], LINE)
+    # REP 103, as cmd_vel's angular.z: + turns left (the message's angle_deg is + right)
+    draw_axes(img, p, "steering (deg; + left, - right: REP 103, as cmd_vel)",
+              [-30, -15, 0, 15, 30], ["-30 R", "-15", "0", "+15", "+30 L"])
+    _polyline(img, p, s.t[fresh], -s.angle[fresh], LINE)
     # 2. indicator
     p = panel(1, 0, 1)
     stale_bands(p)

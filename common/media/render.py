@@ -3,7 +3,8 @@
 The view is the left image (with the steering arrow) beside the disparity colour map (with
 the excluded 20 px frame dimmed, the three windows and their percentages, and a legend of
 the colour map in the bottom frame: far = 0 px, near = D - 1 px), above a status
-bar that says the action in words, the angle, the move-backwards indicator and the latency.
+bar that says the action in words, the steering (REP 103 signs: + left), the labelled
+move-backwards indicator bar (its 0.65 threshold marked) and the latency.
 Used by ``stereonav view`` (video, PNGs, live page) and by the Foxglove channels of
 ``stereonav record``.
 """
@@ -192,6 +193,16 @@ def draw_arrow(img: np.ndarray, angle_deg: float, action: str) -> None:
     cv2.arrowedLine(img, start, end, colour, thick, cv2.LINE_AA, tipLength=0.25)
 
 
+def details_line(direction: Any) -> str:
+    """``steer +17.1 deg left   latency 12 ms   seq 3``: the steering in REP 103's signs
+    (+ turns left, as cmd_vel's angular.z; the Direction's ``angle_deg`` is + right)."""
+    steer = -float(_get(direction, "angle_deg", 0.0))
+    side = " left" if steer > 0.05 else " right" if steer < -0.05 else ""
+    return (f"steer {steer:+.1f} deg{side}   "
+            f"latency {float(_get(direction, 'latency_ms', 0.0)):.0f} ms   "
+            f"seq {_get(direction, 'seq', '?')}")
+
+
 def _placeholder(width: int, height: int, text: str) -> np.ndarray:
     img = np.full((height, width, 3), 48, np.uint8)
     put_text(img, text, (width // 2, height // 2), _scale(width), (200, 200, 200),
@@ -283,14 +294,13 @@ def render_view(
     put_text(canvas, words, (10, line1), scale * 1.3, action_colour(str(action)),
              thickness=2, background=None)
     backward = float(_get(direction, "backward", 0.0))
-    details = (f"angle {float(_get(direction, 'angle_deg', 0.0)):+.1f} deg   "
-               f"backward {backward:.2f}   "
-               f"latency {float(_get(direction, 'latency_ms', 0.0)):.0f} ms   "
-               f"seq {_get(direction, 'seq', '?')}")
-    put_text(canvas, details, (10, line2), scale, (220, 220, 220), background=None)
-    # the move-backwards indicator as a bar, with the 0.65 threshold marked
+    put_text(canvas, details_line(direction), (10, line2), scale, (220, 220, 220),
+             background=None)
+    # the move-backwards indicator as a bar, with the 0.65 threshold marked, labelled
     bx0, bx1 = int(2 * width * 0.72), 2 * width - 12
     by0, by1 = height + int(bar_h * 0.22), height + int(bar_h * 0.5)
+    put_text(canvas, f"backward {backward:.2f}, line {BACKWARD_THRESHOLD:g}", (bx0, line2),
+             scale, (220, 220, 220), background=None)
     cv2.rectangle(canvas, (bx0, by0), (bx1, by1), (90, 90, 90), 1)
     fill = bx0 + round((bx1 - bx0) * min(1.0, max(0.0, backward)))
     cv2.rectangle(canvas, (bx0, by0), (fill, by1),

@@ -295,7 +295,10 @@ ACTION_COLOURS: dict[str | None, tuple[int, int, int]] = {
 
 def plot_run(world: World, result: RunResult, *, max_side_px: int = 800) -> np.ndarray:
     """A top-down BGR picture: arena, obstacles, the path coloured by action, start, end,
-    the collision point (a red cross) and the summary's headline."""
+    the collision point (a red cross) and the summary's headline, on metre axes (x to the
+    right, y up, ticks and grid every metre or two), with a 1 m scale bar and the robot's
+    heading as arrows: at the start (the world's ``yaw_deg``) and at the end (the way it
+    last moved; backwards, the other way)."""
     import cv2
 
     xs = [p[0] for p in result.path]
@@ -308,14 +311,35 @@ def plot_run(world: World, result: RunResult, *, max_side_px: int = 800) -> np.n
         pts_y = ys + [o.y for o in world.obstacles]
         x0, x1 = min(pts_x) - 1.0, max(pts_x) + 1.0
         y0, y1 = min(pts_y) - 1.0, max(pts_y) + 1.0
-    margin = 20
-    scale = (max_side_px - 2 * margin) / max(x1 - x0, y1 - y0)
-    width = math.ceil((x1 - x0) * scale) + 2 * margin
-    height = math.ceil((y1 - y0) * scale) + 2 * margin + 24
+    margin, left, top, bottom = 20, 48, 30, 58      # room for the legend, ticks, summary
+    scale = (max_side_px - left - margin) / max(x1 - x0, y1 - y0)
+    width = math.ceil((x1 - x0) * scale) + left + margin
+    height = math.ceil((y1 - y0) * scale) + top + bottom
     img = np.full((height, width, 3), 255, np.uint8)
 
     def px(x: float, y: float) -> tuple[int, int]:   # x to the right, y up
-        return (round(margin + (x - x0) * scale), round(margin + (y1 - y) * scale))
+        return (round(left + (x - x0) * scale), round(top + (y1 - y) * scale))
+
+    font, grey = cv2.FONT_HERSHEY_SIMPLEX, (120, 120, 120)
+    step = 1.0 if max(x1 - x0, y1 - y0) <= 12 else 2.0
+    for gx in np.arange(math.ceil(x0 / step) * step, x1 + 1e-9, step):
+        (u, v0), (_, v1) = px(gx, y0), px(gx, y1)
+        cv2.line(img, (u, v1), (u, v0), (235, 235, 235), 1)
+        cv2.putText(img, f"{gx:g}", (u - 6, v0 + 14), font, 0.35, grey, 1, cv2.LINE_AA)
+    for gy in np.arange(math.ceil(y0 / step) * step, y1 + 1e-9, step):
+        (u0, v), (u1, _) = px(x0, gy), px(x1, gy)
+        cv2.line(img, (u0, v), (u1, v), (235, 235, 235), 1)
+        cv2.putText(img, f"{gy:g}", (u0 - 28, v + 4), font, 0.35, grey, 1, cv2.LINE_AA)
+    cv2.putText(img, "x (m)", (px(x1, y0)[0] - 34, px(x1, y0)[1] + 28), font, 0.4, grey, 1,
+                cv2.LINE_AA)
+    cv2.putText(img, "y (m)", (4, top - 8), font, 0.4, grey, 1, cv2.LINE_AA)
+    # a 1 m scale bar, bottom left under the axis labels
+    sx, sy = left, px(x0, y0)[1] + 28
+    cv2.line(img, (sx, sy), (sx + round(scale), sy), (0, 0, 0), 2)
+    for end in (sx, sx + round(scale)):
+        cv2.line(img, (end, sy - 4), (end, sy + 4), (0, 0, 0), 1)
+    cv2.putText(img, "1 m", (sx + round(scale) + 6, sy + 4), font, 0.4, (0, 0, 0), 1,
+                cv2.LINE_AA)
 
     if a.walls:
         cv2.rectangle(img, px(a.x_min, a.y_max), px(a.x_max, a.y_min), (0, 0, 0), 2)
@@ -334,6 +358,20 @@ def plot_run(world: World, result: RunResult, *, max_side_px: int = 800) -> np.n
     r = max(2, round(world.robot.radius * scale))
     cv2.circle(img, px(xs[0], ys[0]), r, (0, 160, 0), 1, cv2.LINE_AA)
     cv2.circle(img, px(xs[-1], ys[-1]), r, (0, 0, 0), 1, cv2.LINE_AA)
+
+    def heading(x: float, y: float, yaw_rad: float, colour: tuple[int, int, int]) -> None:
+        tip = (x + 2.2 * world.robot.radius * math.cos(yaw_rad),
+               y + 2.2 * world.robot.radius * math.sin(yaw_rad))
+        cv2.arrowedLine(img, px(x, y), px(*tip), colour, 2, cv2.LINE_AA, tipLength=0.35)
+
+    heading(xs[0], ys[0], math.radians(world.robot.yaw_deg), (0, 160, 0))
+    moves = [(xa, ya, xb, yb, act) for (xa, ya, _), (xb, yb, act)
+             in zip(result.path, result.path[1:], strict=False)
+             if math.hypot(xb - xa, yb - ya) > 1e-6]
+    if moves:
+        xa, ya, xb, yb, act = moves[-1]
+        yaw = math.atan2(yb - ya, xb - xa) + (math.pi if act == "backward" else 0.0)
+        heading(xs[-1], ys[-1], yaw, (0, 0, 0))
     if result.collision_point is not None:
         cx, cy = px(*result.collision_point)
         arm = max(6, r)
@@ -342,7 +380,7 @@ def plot_run(world: World, result: RunResult, *, max_side_px: int = 800) -> np.n
     s = result.summary
     head = (f"COLLIDED at {s.collision_time_s:.1f} s" if s.collided else "no collision")
     text = (f"{head}  {s.distance_m:.1f} m  clearance {s.min_clearance_m:.2f} m  stops {s.stops}")
-    cv2.putText(img, text, (margin, height - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1,
+    cv2.putText(img, text, (left, height - 8), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1,
                 cv2.LINE_AA)
     x = width - margin - 5 * 72
     for name in ("forward", "left", "right", "backward", "stop"):

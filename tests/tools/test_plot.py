@@ -39,7 +39,8 @@ def test_series_and_plot_geometry(tmp_path: Path) -> None:
     assert s.stale.sum() == 1 and s.action[30] == "stop"
     img = plot.plot_series(s, 1200, 900)
     assert img.shape == (900, 1200, 3)
-    # the angle line: at t = 1 s it is at +20, at t = 2.5 s at -20 (panel 0 geometry)
+    # the steering line in REP 103 signs (+ left, as cmd_vel): the first half turns right
+    # (angle_deg +20) and is drawn at -20, the second half turns left and is drawn at +20
     left, right, top, gap = 110, 30, 78, 38
     panel_h = (900 - top - 50 - 3 * gap) // 4
     p = plot.Panel(left, top, 1200 - right, top + panel_h, 0.0, 3.9, -30, 30)
@@ -49,7 +50,7 @@ def test_series_and_plot_geometry(tmp_path: Path) -> None:
         col = img[p.y0 + 1:p.y1, x].astype(int)
         return p.y0 + 1 + np.nonzero(np.abs(col - plot.LINE).sum(axis=1) < 80)[0]
 
-    for t, angle in ((1.0, 20.0), (2.5, -20.0)):
+    for t, angle in ((1.0, -20.0), (2.5, 20.0)):
         ys = column_hits(t)
         assert ys.size and abs(ys.mean() - float(p.py(angle))) < 3, (t, ys)
     # the stale stop is a red mark in the action panel, row "stop"

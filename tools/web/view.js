@@ -71,7 +71,10 @@ function showDecision(d) {
   if (d.stale) words += d.reason ? ` (stale: ${d.reason})` : " (stale)";
   action.textContent = words;
   action.className = `action ${d.action}`;
-  $("angle").textContent = (d.angle_deg >= 0 ? "+" : "") + d.angle_deg.toFixed(1);
+  // REP 103 signs, as cmd_vel: + turns left (the Direction's angle_deg is + right)
+  const steer = -d.angle_deg;
+  const side = steer > 0.05 ? " left" : steer < -0.05 ? " right" : "";
+  $("angle").textContent = (steer >= 0 ? "+" : "") + steer.toFixed(1) + side;
   $("backward").textContent = d.backward.toFixed(2) + (d.backward > 0.65 ? " (> 0.65)" : "");
   $("windows").textContent =
     `${d.left_pct.toFixed(1)} / ${d.center_pct.toFixed(1)} / ${d.right_pct.toFixed(1)} %`;
@@ -116,7 +119,8 @@ function drawPlot() {
   ctx.lineWidth = 1;
   for (const a of [-30, -15, 0, 15, 30]) {
     ctx.beginPath(); ctx.moveTo(L, yAngle(a)); ctx.lineTo(W - R, yAngle(a)); ctx.stroke();
-    ctx.textAlign = "right"; ctx.fillText(String(a), L - 6, yAngle(a) + 4);
+    const label = a > 0 ? `+${a} L` : a < 0 ? `${a} R` : "0";
+    ctx.textAlign = "right"; ctx.fillText(label, L - 6, yAngle(a) + 4);
   }
   for (const v of [0, 0.5, 1]) {
     ctx.textAlign = "left"; ctx.fillText(v.toFixed(1), W - R + 6, yInd(v) + 4);
@@ -135,14 +139,14 @@ function drawPlot() {
     history.forEach((d, i) => (i ? ctx.lineTo(x(d.t), y(d)) : ctx.moveTo(x(d.t), y(d))));
     ctx.stroke();
   };
-  line("#4aa3ff", (d) => yAngle(d.angle_deg));
+  line("#4aa3ff", (d) => yAngle(-d.angle_deg));       // REP 103: + left
   line("#f0a030", (d) => yInd(d.backward));
   // stale decisions as red ticks
   ctx.fillStyle = "#eb3c3c";
   for (const d of history) if (d.stale) ctx.fillRect(x(d.t) - 1, T, 2, 6);
   ctx.textAlign = "left";
-  ctx.fillStyle = "#4aa3ff"; ctx.fillText("angle", L + 6, T + 12);
-  ctx.fillStyle = "#f0a030"; ctx.fillText("move backwards", L + 50, T + 12);
+  ctx.fillStyle = "#4aa3ff"; ctx.fillText("steer (+ left)", L + 6, T + 12);
+  ctx.fillStyle = "#f0a030"; ctx.fillText("move backwards", L + 96, T + 12);
 }
 
 async function loadState() {

@@ -101,6 +101,29 @@ def test_action_words() -> None:
     assert render.action_words("stop", stale=True, reason="no pairs") == "STOP (stale: no pairs)"
 
 
+def test_the_status_line_steers_in_rep_103_signs() -> None:
+    """+ turns left, as cmd_vel's angular.z (the Direction's angle_deg is + right)."""
+    left = messages.Direction("r", 3, 1, -17.1, 0.2, "left", 1.0, 80.0, 40.0, 12.5)
+    right = messages.Direction("r", 4, 1, 20.0, 0.2, "right", 1.0, 80.0, 40.0, 9.0)
+    assert render.details_line(left) == "steer +17.1 deg left   latency 12 ms   seq 3"
+    assert render.details_line(right).startswith("steer -20.0 deg right")
+
+
+def test_the_backward_bar_is_labelled() -> None:
+    """Text under the move-backwards bar (bottom right) says what it is; without a
+    decision there is no bar and no label."""
+    rng = np.random.default_rng(0)
+    left = rng.integers(0, 255, (240, 320), dtype=np.uint8)
+    disp = np.zeros((240, 320), np.uint8)
+    d = messages.Direction("r", 3, 1, 0.0, 0.72, "backward", 1.0, 80.0, 40.0, 12.5)
+    with_bar = render.render_view(left, disp, 64, d)
+    without = render.render_view(left, disp, 64, None)
+    x0 = int(640 * 0.72)
+    under_bar = (slice(240 + (with_bar.shape[0] - 240) // 2, None), slice(x0, 640))
+    assert (with_bar[under_bar] > 200).sum() > 100       # the label's letters
+    assert (without[under_bar] > 200).sum() == 0
+
+
 def test_render_view_layout_and_panels() -> None:
     rng = np.random.default_rng(1)
     left = rng.integers(0, 256, (H, W), dtype=np.uint8)

@@ -16,7 +16,15 @@ from stereonav.common.sim.run import (
     plot_run,
     run,
 )
-from stereonav.common.sim.world import Arena, Cylinder, Pose, World, WorldError, random_world
+from stereonav.common.sim.world import (
+    Arena,
+    Cylinder,
+    Pose,
+    RobotStart,
+    World,
+    WorldError,
+    random_world,
+)
 from stereonav.common.wire.messages import Direction
 
 
@@ -58,6 +66,23 @@ def test_driving_straight_into_a_cylinder_collides_where_the_disc_touches_it() -
     assert 3.0 < s.collision_time_s < 3.6
     img = plot_run(world, result)
     assert img.ndim == 3 and (img[..., 2] > 200).any() and img.shape[1] == 800
+
+
+def test_the_plot_has_metre_axes_a_scale_bar_and_the_heading() -> None:
+    world = World(Arena(-5, 5, -5, 5), robot=RobotStart(yaw_deg=90.0), camera=SMALL.camera)
+    result = run(world, InProcessLink(_fixed("forward")), SimParams(duration_s=2, fps=5))
+    img = plot_run(world, result)
+    scale = (800 - 48 - 20) / 10.0                      # px per metre (layout of plot_run)
+    bar_y = 30 + round(10 * scale) + 28
+    bar = img[bar_y, 48:48 + round(scale)]
+    assert (bar.sum(axis=1) < 100).all()                 # the 1 m bar, black, 1 m long
+    assert (img[bar_y, 48 + round(scale) + 40:48 + round(scale) + 60] > 200).all()
+    # the start heading: yaw 90 deg points up (+y): green pixels above the start circle
+    sx, sy = 48 + round(5 * scale), 30 + round(5 * scale)
+    above = img[sy - round(2.2 * 0.25 * scale):sy - round(0.25 * scale) - 2, sx]
+    assert ((above[:, 1] > 120) & (above[:, 2] < 80)).any()
+    # grid lines every metre (light grey) between the walls
+    assert tuple(img[30 + round(2.5 * scale), 48 + round(1 * scale)]) == (235, 235, 235)
 
 
 def test_a_decider_that_never_answers_leaves_the_robot_still() -> None:
