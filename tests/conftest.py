@@ -1,14 +1,18 @@
-"""Shared fixtures: a free loopback port, the bundled test data, a router cluster.
+"""Shared fixtures: a free loopback port, the bundled test data, a router cluster, two
+linked Zenoh peers (the bus and ROS 2 tests).
 
 Helpers live in :mod:`tests.support`; processes on a router in :mod:`tests.support.procs`.
 """
 
 from __future__ import annotations
 
+import json
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+import zenoh
 
 from stereonav.common.bus.config import keep_zenoh_log_off
 from tests.support import DATA, free_port
@@ -38,3 +42,20 @@ def cluster(tmp_path: Path) -> Iterator[object]:
 
     with Cluster(tmp_path) as c:
         yield c
+
+
+@pytest.fixture
+def two_peers() -> Iterator[tuple[zenoh.Session, zenoh.Session]]:
+    """Two peer sessions linked on a free loopback port (the second one configured the way
+    stereonav configures peers)."""
+    from stereonav.common.bus.config import zenoh_config
+
+    port = free_port()
+    a = zenoh.Config()
+    a.insert_json5("mode", '"peer"')
+    a.insert_json5("listen/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+    a.insert_json5("scouting/multicast/enabled", "false")
+    b = zenoh_config("peer", [f"tcp/127.0.0.1:{port}"])
+    with zenoh.open(a) as sa, zenoh.open(b) as sb:
+        time.sleep(0.3)
+        yield sa, sb

@@ -1,6 +1,6 @@
 """Foxglove companions of stereonav messages: what Foxglove shows of each bus message, in
 recordings (:class:`stereonav.common.media.recording.Recorder`, ``foxglove=True``) and live
-(``stereonav foxglove``, tools/foxglove_live.py).
+(``stereonav foxglove``, tools/inspect/foxglove_live.py).
 
 - ``foxglove/<robot>/left``: ``foxglove.CompressedImage`` (Foxglove's own protobuf schema,
   from the foxglove-sdk package), the left image as JPEG (a PNG or JPEG pair passes through
@@ -12,7 +12,7 @@ recordings (:class:`stereonav.common.media.recording.Recorder`, ``foxglove=True`
 - ``foxglove/<robot>/cmd_vel``: the velocity command as flat JSON (``stereonav.CmdVel.v1``).
 
 Protobuf rather than Foxglove's JSON encoding for the images: no base64, so the companion
-channels are 25 % smaller and encode 4 x faster (README, "Foxglove companions").
+channels are 25 % smaller and encode 4 x faster (docs/benchmarks.md, "Recordings").
 """
 
 from __future__ import annotations

@@ -18,8 +18,10 @@ from stereonav.common.errors import MissingExtraError, StereonavError, import_ex
 
 ROOT = Path(__file__).resolve().parents[2]
 
-#: the top-level package each extra of pyproject.toml installs
-EXTRAS = {"ros2": "rosbags", "foxglove": "foxglove", "video": "av", "security": "cryptography"}
+#: the top-level packages each extra of pyproject.toml installs (import names)
+EXTRAS = {"ros2": ("rosbags", "xxhash"), "foxglove": ("foxglove",), "video": ("av",),
+          "security": ("cryptography",)}
+DISTRIBUTIONS = {"foxglove": "foxglove-sdk"}
 
 
 def _missing(monkeypatch: pytest.MonkeyPatch, *names: str) -> None:
@@ -37,6 +39,14 @@ def test_import_extra_names_the_extra(monkeypatch: pytest.MonkeyPatch) -> None:
                                "pip install 'stereonav[ros2]'")
     assert isinstance(info.value, StereonavError) and isinstance(info.value, ImportError)
     assert import_extra("json", "none", "x") is json
+
+
+def test_rmw_zenoh_identities_without_xxhash(monkeypatch: pytest.MonkeyPatch) -> None:
+    from stereonav.common.ros2 import rmw_zenoh
+
+    _missing(monkeypatch, "xxhash")
+    with pytest.raises(MissingExtraError, match=r"pip install 'stereonav\[ros2\]'"):
+        rmw_zenoh.gid_of("@ros2_lv/0/x")
 
 
 def test_ros2_messages_without_rosbags(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -127,7 +137,8 @@ print(len(loaded))
 def test_the_core_imports_no_extra() -> None:
     """With every extra's package missing, every module imports and every service's and
     the robot tools' parsers work: the extras are imported only where they are used."""
-    out = subprocess.run([sys.executable, "-c", _CORE_ONLY, json.dumps(list(EXTRAS.values()))],
+    missing = [name for names in EXTRAS.values() for name in names]
+    out = subprocess.run([sys.executable, "-c", _CORE_ONLY, json.dumps(missing)],
                          cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-3000:]
     assert int(out.stdout.strip().splitlines()[-1]) > 50
@@ -138,9 +149,9 @@ def test_the_extras_are_the_packages_pyproject_lists() -> None:
 
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     extras = project["optional-dependencies"]
-    for extra, package in EXTRAS.items():
+    for extra, packages in EXTRAS.items():
         names = [req.split(">")[0].split("=")[0].split("[")[0] for req in extras[extra]]
-        assert package.replace("foxglove", "foxglove-sdk") in names, (extra, names)
+        assert [DISTRIBUTIONS.get(p, p) for p in packages] == names, (extra, names)
     assert extras["all"] == ["stereonav[ros2,foxglove,video,security]"]
     assert "stereonav[all]" in extras["test"]
     core = {req.split(">")[0].split("=")[0] for req in project["dependencies"]}

@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 import zenoh
 
-from stereonav.common.bus import certs
+from stereonav.common.security import certs
 from stereonav.tools import cli
 from tests.support import free_port
 
