@@ -40,11 +40,13 @@ def result(coverage: cal.Coverage) -> cal.Calibration:
     return cal.calibrate(coverage.kept, SPEC, RIG.size, coverage.indices)
 
 
+@pytest.mark.slow  # the 16 rendered views and their calibration: ~10 s CPU
 def test_every_view_is_found_and_enough_are_kept(coverage: cal.Coverage) -> None:
     assert coverage.seen == 16 and coverage.found_both == 16
     assert 10 <= len(coverage.kept) <= 16
 
 
+@pytest.mark.slow  # the 16 rendered views and their calibration: ~10 s CPU
 def test_recovers_focal_length_and_baseline_within_1_percent(result: cal.Calibration) -> None:
     assert result.K1[0, 0] == pytest.approx(RIG.focal_px, rel=0.01)
     assert result.K1[1, 1] == pytest.approx(RIG.focal_px, rel=0.01)
@@ -56,11 +58,13 @@ def test_recovers_focal_length_and_baseline_within_1_percent(result: cal.Calibra
     assert result.rms_px < 0.3
 
 
+@pytest.mark.slow  # the 16 rendered views and their calibration: ~10 s CPU
 def test_rectified_epipolar_error_is_under_half_a_pixel(result: cal.Calibration) -> None:
     assert result.epipolar_error_px < 0.5
     assert result.epipolar_p95_px < 0.5
 
 
+@pytest.mark.slow  # the 16 rendered views and their calibration: ~10 s CPU
 def test_written_file_rectifies_a_new_view(result: cal.Calibration, renderer: cb.Renderer,
                                            tmp_path: Path) -> None:
     """The file, read by the camera's Rectifier, rectifies a pose never calibrated on: the
@@ -85,6 +89,7 @@ def test_written_file_rectifies_a_new_view(result: cal.Calibration, renderer: cb
     assert rect.baseline_m == pytest.approx(RIG.baseline_m, rel=0.01)
 
 
+@pytest.mark.slow  # the 16 rendered views and their calibration: ~10 s CPU
 def test_file_holds_the_report_numbers(result: cal.Calibration, tmp_path: Path) -> None:
     path = tmp_path / "calib.yml"
     cal.write_calibration(path, result)
@@ -100,6 +105,7 @@ def test_file_holds_the_report_numbers(result: cal.Calibration, tmp_path: Path) 
     assert result.summary()["views"] == result.views
 
 
+@pytest.mark.slow  # the 16 rendered views and their calibration: ~10 s CPU
 def test_outlier_view_is_flagged_and_dropping_it_helps(coverage: cal.Coverage) -> None:
     views = [(a.copy(), b.copy()) for a, b in coverage.kept]
     bad = 3
@@ -158,6 +164,7 @@ def test_bad_boards_and_too_few_views_are_refused() -> None:
     assert cal.find_board(np.full((240, 320), 128, np.uint8), SPEC) is None
 
 
+@pytest.mark.slow  # the 16 rendered views and their calibration: ~10 s CPU
 def test_write_refuses_unknown_suffix_and_missing_folder(result: cal.Calibration,
                                                          tmp_path: Path) -> None:
     with pytest.raises(cal.CalibrationError, match=r"\.yaml"):

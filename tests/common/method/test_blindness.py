@@ -76,6 +76,7 @@ def test_the_defaults_never_fire_on_the_middlebury_pairs(name: str) -> None:
     assert B.blind_reason(q) is None and q.textured_pct > 30 and q.correlation > 0.9, q
 
 
+@pytest.mark.slow  # a whole simulator run: ~30 s here
 def test_the_defaults_never_fire_on_a_simulator_run_up_to_its_collision() -> None:
     """World 0 of sim-bench, the paper's rules: the robot drives into a box; on its last
     frames the box is nearer than 64 px of disparity allow and a window fails the

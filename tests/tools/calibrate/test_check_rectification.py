@@ -66,6 +66,7 @@ def _true_calibration(path: Path) -> None:
         views=1, square_m=board.square_m, board=board.pattern))
 
 
+@pytest.mark.slow  # renders 5 views and checks them twice: ~6 s CPU
 def test_the_calibrations_own_checkerboards_are_not_called_poor(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     """`stereonav calibrate --demo`'s checkerboard pairs, rectified with the rig's true
