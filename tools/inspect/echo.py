@@ -1,12 +1,14 @@
-"""``stereonav echo``: print each decision (Direction) as it arrives, one line each; with
-``--cmd-vel`` each velocity command of ``drive`` (CmdVel) instead.
+"""``stereonav echo``: print each decision (Direction) as it arrives, one line each.
 
-``robot seq action angle indicator latency`` (stale stops add their reason), for commands
-``robot seq linear m/s angular rad/s`` (REP 103: positive angular turns left), or with
+``robot seq action angle indicator latency`` (stale stops add their reason), or with
 ``--json`` one JSON object per line (the message's wire map). ``--count N`` exits after N
 messages, ``--timeout S`` after S seconds (exit 1 if nothing arrived by then, naming the
-robots that are live). Without ``--connect`` it looks for ``stereonav router`` on this
-machine (tcp/127.0.0.1:7447) and says so when none answers there.
+robots that are live). ``--cmd-vel`` (``--topic cmd_vel``) prints drive's velocity commands
+(``robot seq linear m/s angular rad/s``, REP 103: positive angular turns left), ``--topic
+scan`` scans (``robot seq rays nearest range and bearing, free and unknown shares``),
+``--topic odom`` odometry (``robot seq x y yaw v w source``). Without ``--connect`` it looks
+for ``stereonav router`` on this machine (tcp/127.0.0.1:7447) and says so when none answers
+there.
 """
 
 from __future__ import annotations
@@ -14,12 +16,12 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import os
 import queue
 import sys
 import threading
 import time
-from collections.abc import Callable
 from typing import TextIO
 
 import zenoh
@@ -35,6 +37,8 @@ from stereonav.common.wire.messages import CmdVel, Direction, MessageError
 
 log = logging.getLogger(__name__)
 
+#: the topics echo prints
+TOPICS = (keys.DIRECTION, keys.CMD_VEL, keys.SCAN, keys.ODOM)
 #: silent this long (no --timeout), echo says once which robots are live
 SILENCE_NOTE_S = 5.0
 
@@ -43,9 +47,11 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="stereonav echo",
         description="Print each direction (stereonav/<robot>/direction) as it arrives, or "
-                    "with --cmd-vel each velocity command of drive (stereonav/<robot>/cmd_vel).")
-    parser.add_argument("--cmd-vel", action="store_true",
-                        help="the velocity commands drive sends to the base, not the directions")
+                    "drive's velocity commands, the scans or the odometry (--topic).")
+    parser.add_argument("--topic", choices=TOPICS, default=keys.DIRECTION,
+                        help="what to print: direction (default), cmd_vel, scan or odom")
+    parser.add_argument("--cmd-vel", dest="topic", action="store_const", const=keys.CMD_VEL,
+                        help="the velocity commands drive sends to the base (--topic cmd_vel)")
     parser.add_argument("--json", action="store_true", help="one JSON object per line")
     parser.add_argument("--count", type=int, metavar="N", help="exit after N messages")
     parser.add_argument("--timeout", type=float, metavar="S", help="exit after S seconds")
@@ -73,7 +79,43 @@ def format_cmd_vel(c: CmdVel) -> str:
     return line
 
 
-def format_json(d: Direction | CmdVel) -> str:
+def format_scan_line(s: messages.Scan) -> str:
+    """``robot seq rays nearest`` (range and bearing, degrees counter-clockwise) and the
+    shares of free (+inf) and unknown (NaN) rays."""
+    import numpy as np
+
+    r = np.asarray(s.ranges_m, np.float32)
+    finite = np.isfinite(r)
+    if finite.any():
+        i = int(np.argmin(np.where(finite, r, np.inf)))
+        bearing = math.degrees(s.angle_min_rad + i * s.angle_increment_rad)
+        nearest = f"nearest {float(r[i]):5.2f} m at {bearing:+6.1f} deg"
+    else:
+        nearest = "nearest  none"
+    return (f"{s.robot:<12} {s.seq:>6} scan {r.size:>4} rays  {nearest}  "
+            f"free {100 * float(np.isposinf(r).mean()):5.1f} %  "
+            f"unknown {100 * float(np.isnan(r).mean()):5.1f} %")
+
+
+def format_odom_line(o: messages.Odometry) -> str:
+    """``robot seq x y yaw v w source``."""
+    return (f"{o.robot:<12} {o.seq:>6} odom x {o.x_m:+8.3f} m  y {o.y_m:+8.3f} m  "
+            f"yaw {math.degrees(o.yaw_rad):+7.1f} deg  v {o.linear_mps:+5.2f} m/s  "
+            f"w {o.angular_radps:+5.2f} rad/s  {o.source}").rstrip()
+
+
+def format_any(msg: messages.Message) -> str:
+    if isinstance(msg, messages.Scan):
+        return format_scan_line(msg)
+    if isinstance(msg, messages.Odometry):
+        return format_odom_line(msg)
+    if isinstance(msg, CmdVel):
+        return format_cmd_vel(msg)
+    assert isinstance(msg, Direction)
+    return format_line(msg)
+
+
+def format_json(d: messages.Message) -> str:
     return json.dumps(messages.to_jsonable(d), separators=(",", ":"))
 
 
@@ -89,14 +131,12 @@ def _silent(session: zenoh.Session, robot: str, what: str, seconds: float) -> st
 
 def run(session: zenoh.Session, robot: str, args: argparse.Namespace,
         stop: threading.Event, out: TextIO = sys.stdout) -> int:
-    cmd_vel = bool(getattr(args, "cmd_vel", False))
-    what = "velocity command" if cmd_vel else "decision"
-    key_of = keys.cmd_vel_key if cmd_vel else keys.direction_key
-    decode: Callable[[bytes], Direction | CmdVel] = (
-        messages.decode_cmd_vel if cmd_vel else messages.decode_direction)
     inbox: queue.SimpleQueue[tuple[str, bytes]] = queue.SimpleQueue()
+    topic = getattr(args, "topic", keys.DIRECTION)
     sub = session.declare_subscriber(
-        key_of(robot), lambda s: inbox.put((str(s.key_expr), s.payload.to_bytes())))
+        keys.topic_key(robot, topic),
+        lambda s: inbox.put((str(s.key_expr), s.payload.to_bytes())))
+    what = {keys.DIRECTION: "decision", keys.CMD_VEL: "velocity command"}.get(topic, topic)
     started = time.monotonic()
     deadline = None if args.timeout is None else started + args.timeout
     noted = False
@@ -117,18 +157,14 @@ def run(session: zenoh.Session, robot: str, args: argparse.Namespace,
             except queue.Empty:
                 continue
             try:
-                msg = decode(payload)
+                d = messages.decode(topic, payload)
             except MessageError as exc:
-                log.warning("bad %s on %s: %s", "cmd_vel" if cmd_vel else "direction", key, exc)
+                log.warning("bad %s on %s: %s", topic, key, exc)
                 continue
-            if args.no_stale and msg.stale:
+            if args.no_stale and getattr(d, "stale", False):
                 continue
             seen += 1
-            if args.json:
-                line = format_json(msg)
-            else:
-                line = format_cmd_vel(msg) if isinstance(msg, CmdVel) else format_line(msg)
-            print(line, file=out, flush=True)
+            print(format_json(d) if args.json else format_any(d), file=out, flush=True)
     except BrokenPipeError:    # the reader went away (| head)
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0

@@ -1,10 +1,11 @@
 """``stereonav record OUT.mcap``: record the bus into an MCAP file (Foxglove-ready).
 
-Subscribes to the pair, disparity, direction and cmd_vel keys of one robot (or every robot with
-``--robot '*'``) and writes every message as received (msgpack, one channel per key, log
-time = receive time, publish time = the message's ``stamp_ns``), plus Foxglove channels
-(left image, disparity colour map, direction and velocity command as JSON) unless
-``--no-foxglove`` or the foxglove extra is not installed. A live
+Subscribes to the pair, disparity, direction, cmd_vel, scan and odom keys of one robot (or
+every robot with ``--robot '*'``; ``--topics`` to choose) and writes every message as
+received (msgpack, one channel per key, log time = receive time, publish time = the
+message's ``stamp_ns``), plus Foxglove channels (left image, disparity colour map, scan as
+a LaserScan, direction, cmd_vel and odometry as JSON) unless ``--no-foxglove`` or the
+foxglove extra is not installed. A live
 count goes to stderr once a second. Ctrl-C (SIGINT) or SIGTERM finishes the file (last
 chunk, summary, index) before exiting.
 """
@@ -96,8 +97,8 @@ def _summary(rec: Recorder, elapsed: float, dropped: int) -> str:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="stereonav record",
-        description="Record pairs, disparity maps, directions and velocity commands into an "
-                    "MCAP file "
+        description="Record pairs, disparity maps, directions, commands, scans and odometry "
+                    "into an MCAP file "
                     "(opens in Foxglove as it is). Stop with Ctrl-C: the file is finished "
                     "and complete.",
     )
@@ -105,9 +106,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--topics", default=",".join(KINDS),
                         help=f"comma list of {','.join(KINDS)} (default: all {len(KINDS)})")
     parser.add_argument("--foxglove", action=argparse.BooleanOptionalAction, default=None,
-                        help="also write the left image, disparity colour map, direction "
-                             "and velocity command as Foxglove channels (default: on when "
-                             "the foxglove extra is installed)")
+                        help="also write the left image, disparity colour map, scan and the "
+                             "other messages as Foxglove channels (default: on when the "
+                             "foxglove extra is installed)")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="stop by itself after S seconds")
     parser.add_argument("-f", "--force", action="store_true", help="overwrite OUT if it exists")
