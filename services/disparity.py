@@ -60,7 +60,7 @@ from stereonav.common.ros2 import perception as ros_perception
 from stereonav.common.ros2 import rmw_zenoh as rz
 from stereonav.common.ros2.errors import Ros2UsageError
 from stereonav.common.runtime.process import bound_heap, parse_size, run_main, setup_logging
-from stereonav.common.wire import keys, messages
+from stereonav.common.wire import images, keys, messages
 from stereonav.common.wire.messages import MessageError
 
 log = logging.getLogger(__name__)
@@ -204,14 +204,18 @@ class DisparityRos2:
         self.node.close()
 
 
-def warm_up(params: stereo.StereoParams) -> None:
-    """Compile and allocate before declaring ourselves, so the first pair is full speed."""
+def warm_up(params: stereo.StereoParams, unknown: str = "paper", scale: float = 1.0) -> None:
+    """Compile and allocate before declaring ourselves, so the first pair is full speed:
+    a pair through the whole per-frame path, the blind-view check included (its
+    half-resolution stereo has a window of its own, another kernel: compiled on the first
+    pair, it took 5.7 s on a fresh install, and 3 of the demo's 60 frames were decided)."""
     stereo.warm_up(params)
     rng = np.random.default_rng(1)
     for w, h in WARM_SIZES:
         if w > params.max_disparity + params.window:
             img = rng.integers(0, 256, (h, w), dtype=np.uint8)
-            stereo.compute_disparity(img, img, params)
+            pair = images.pair_from_images(img, img, robot="warmup", seq=0, stamp_ns=0)
+            process_pair(pair, params, unknown=unknown, scale=scale)
 
 
 class DisparityService:
@@ -336,7 +340,7 @@ def _main(args: argparse.Namespace) -> int:
         conf, lambda session, stop: DisparityService(
             session, robot, params, max_size, stop, unknown=args.unknown, scale=args.scale,
             gate=gate if robot == keys.WILDCARD else None, ros2=args).run(),
-        what=SERVICE, before_open=lambda: warm_up(params))
+        what=SERVICE, before_open=lambda: warm_up(params, args.unknown, args.scale))
 
 
 if __name__ == "__main__":
