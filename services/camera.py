@@ -38,7 +38,7 @@ from stereonav.common.logic.pacing import RatePacer, StampPacer, parse_rate
 from stereonav.common.media.options import add_source_arguments, check_source_globs
 from stereonav.common.media.recording import add_chunk_argument, chunk_limit
 from stereonav.common.ros2.node import Ros2StereoSource, add_ros2_source_arguments, is_ros2_spec
-from stereonav.common.runtime.process import parse_size, run_main, setup_logging
+from stereonav.common.runtime.process import bound_heap, parse_size, run_main, setup_logging
 from stereonav.common.runtime.progress import ProgressBar
 from stereonav.common.wire import images, keys, messages
 from stereonav.common.wire.messages import Camera, MessageError
@@ -244,6 +244,7 @@ def run(session: zenoh.Session, args: argparse.Namespace, robot: str, source: An
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose)
+    bound_heap()  # a frame's payload buffers reused from the heap, no fresh pages per frame
     return run_main(SERVICE, lambda: _main(args))
 
 

@@ -42,7 +42,7 @@ MAY_IMPORT: dict[str, set[str]] = {
     "ros2": {"wire", "logic", "media", "bus", "perception", "motion"},
 }
 AREAS = tuple(MAY_IMPORT)
-METHOD_MAY_IMPORT = {"numpy", "cv2", "numba"}
+METHOD_MAY_IMPORT = {"numpy", "cv2", "numba", "llvmlite"}  # llvmlite: numba's own backend
 
 
 def module_name(path: Path) -> str:
