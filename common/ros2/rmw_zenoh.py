@@ -35,6 +35,7 @@ import re
 import struct
 from dataclasses import dataclass
 
+from stereonav.common.errors import import_extra
 from stereonav.common.ros2.errors import CdrError, Ros2UsageError
 
 ADMIN_SPACE = "@ros2_lv"
@@ -209,10 +210,9 @@ def entity_token(node: Node, entity_id: int, kind: str, topic: str, type_name: s
 
 def gid_of(token: str) -> bytes:
     """The 16-byte GID rmw_zenoh gives the entity with this liveliness token: XXH3-128 of
-    the token's bytes, ``low64`` then ``high64``, each little-endian (xxhash is imported
-    here, like rosbags in :mod:`.cdr`: only a service that speaks ROS 2 needs it)."""
-    import xxhash
-
+    the token's bytes, ``low64`` then ``high64``, each little-endian (the ros2 extra's
+    xxhash; MissingExtraError without it)."""
+    xxhash = import_extra("xxhash", "ros2", "rmw_zenoh identities (GIDs)")
     value = xxhash.xxh3_128_intdigest(token.encode())
     low, high = value & 0xFFFF_FFFF_FFFF_FFFF, value >> 64
     return low.to_bytes(8, "little") + high.to_bytes(8, "little")

@@ -115,11 +115,16 @@ class Cluster:
         return proc
 
     def start_router(self) -> Proc:
-        """The cluster's router, once its port accepts connections."""
+        """The cluster's router, once its port accepts connections and it has said so."""
         self.launch.start_router()
         proc = self.launch.router
         assert isinstance(proc, Proc)
         self.procs.append(proc)
+        deadline = time.monotonic() + 20
+        while "listening on" not in proc.log():
+            if not proc.alive() or time.monotonic() > deadline:
+                raise AssertionError(f"router did not start:\n{proc.log()}")
+            time.sleep(0.02)
         return proc
 
     def start_service(self, name: str, *args: str, robot: str = "robot",
@@ -182,12 +187,17 @@ class Cluster:
     def wait_status(self, robot: str, service: str,
                     predicate: Callable[[dict[str, Any]], bool],
                     timeout: float = 10.0) -> dict[str, Any]:
-        """Poll the status until ``predicate`` holds; the last status if it never does."""
+        """Poll the status until ``predicate`` holds and return it; AssertionError (with
+        the last status and the logs) if it does not within ``timeout`` seconds."""
         deadline = time.monotonic() + timeout
         while True:
             status = self.status(robot, service)
-            if predicate(status) or time.monotonic() > deadline:
+            if predicate(status):
                 return status
+            if time.monotonic() > deadline:
+                raise AssertionError(f"{robot}/{service}: the status never met the "
+                                     f"condition within {timeout:g} s; last status "
+                                     f"{json.dumps(status)}\n{self.logs()}")
             time.sleep(0.02)
 
     def collect(self, key: str, decode: Callable[[bytes], Any] | None = None) -> Collector:

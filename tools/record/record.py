@@ -4,7 +4,8 @@ Subscribes to the pair, disparity, direction, cmd_vel, scan and odom keys of one
 every robot with ``--robot '*'``; ``--topics`` to choose) and writes every message as
 received (msgpack, one channel per key, log time = receive time, publish time = the
 message's ``stamp_ns``), plus Foxglove channels (left image, disparity colour map, scan as
-a LaserScan, direction, cmd_vel and odometry as JSON) unless ``--no-foxglove``. A live
+a LaserScan, direction, cmd_vel and odometry as JSON) unless ``--no-foxglove`` or the
+foxglove extra is not installed. A live
 count goes to stderr once a second. Ctrl-C (SIGINT) or SIGTERM finishes the file (last
 chunk, summary, index) before exiting.
 """
@@ -22,9 +23,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, TextIO
 
-from stereonav.common.bus.config import add_zenoh_arguments, check_robot, zenoh_config
+from stereonav.common.bus.config import add_zenoh_arguments, check_robot, tool_config
 from stereonav.common.bus.session import run_session
-from stereonav.common.errors import UsageError
+from stereonav.common.bus.status import describe_robots, live_robots
+from stereonav.common.errors import UsageError, import_extra
+from stereonav.common.media import foxglove
 from stereonav.common.media.recording import KINDS, Recorder, RecordingError
 from stereonav.common.runtime.process import run_main, setup_logging
 from stereonav.common.wire import keys, messages
@@ -101,10 +104,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("out", metavar="OUT.mcap", help="file to write")
     parser.add_argument("--topics", default=",".join(KINDS),
-                        help=f"comma list of {','.join(KINDS)} (default: all)")
-    parser.add_argument("--foxglove", action=argparse.BooleanOptionalAction, default=True,
+                        help=f"comma list of {','.join(KINDS)} (default: all {len(KINDS)})")
+    parser.add_argument("--foxglove", action=argparse.BooleanOptionalAction, default=None,
                         help="also write the left image, disparity colour map, scan and the "
-                             "other messages as Foxglove channels (default: on)")
+                             "other messages as Foxglove channels (default: on when the "
+                             "foxglove extra is installed)")
     parser.add_argument("--duration", type=float, default=None, metavar="S",
                         help="stop by itself after S seconds")
     parser.add_argument("-f", "--force", action="store_true", help="overwrite OUT if it exists")
@@ -130,7 +134,14 @@ def _main(args: argparse.Namespace) -> int:
         raise UsageError(f"no folder {out.parent} for {out.name}")
     if args.duration is not None and args.duration <= 0:
         raise UsageError("--duration must be > 0 seconds")
-    conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
+    if args.foxglove is None:
+        args.foxglove = foxglove.available()
+        if not args.foxglove:
+            log.info("no Foxglove channels: the foxglove extra is not installed "
+                     "(pip install 'stereonav[foxglove]')")
+    elif args.foxglove:
+        import_extra("foxglove", "foxglove", "record --foxglove")
+    conf, hint = tool_config(args.mode, args.connect, args.listen, args.config)
 
     def body(session: Any, stop: threading.Event) -> int:
         recorder = Recorder(out, foxglove=args.foxglove,
@@ -143,7 +154,7 @@ def _main(args: argparse.Namespace) -> int:
             except OSError as exc:
                 log.error("cannot finish %s: %s", out, exc)
 
-    return run_session(conf, body, what="record")
+    return run_session(conf, body, what="record", hint=hint)
 
 
 def record(session: Any, recorder: Recorder, robot: str, topics: list[str],
@@ -206,6 +217,10 @@ def record(session: Any, recorder: Recorder, robot: str, topics: list[str],
     on_disk = os.path.getsize(args.out)
     print(f"wrote {args.out}: {_summary(recorder, time.monotonic() - started, dropped[0])}; "
           f"the file is {_size(on_disk)}", file=sys.stderr)
+    if not recorder.stats.messages:
+        whose = "any robot" if robot == keys.WILDCARD else f"robot {robot!r}"
+        print(f"stereonav record: nothing arrived from {whose}; "
+              f"{describe_robots(live_robots(session))}", file=sys.stderr)
     return 0
 
 
