@@ -5,8 +5,11 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import pytest
 
 from stereonav.common.wire import images, keys, messages
+
+pytestmark = pytest.mark.slow     # real router and services
 
 ROBOT = "robot"
 CAMERA = messages.Camera(277.0, 0.12, height_m=0.6, pitch_deg=0.0, mount_x_m=0.0,

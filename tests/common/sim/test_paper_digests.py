@@ -20,6 +20,7 @@ PINNED = {
 }
 
 
+@pytest.mark.slow     # two closed-loop runs with the stereo method: tens of seconds of CPU
 @pytest.mark.parametrize("seed", sorted(PINNED))
 def test_the_paper_configuration_drives_the_paths_it_drove_before(seed: int) -> None:
     world = random_world(seed)

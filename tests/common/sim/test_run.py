@@ -148,6 +148,7 @@ def test_a_lone_direction_steers_until_it_is_drive_max_age_old_then_the_robot_st
     assert s.distance_m == pytest.approx(0.15375)
 
 
+@pytest.mark.slow
 def test_odometry_drifts_as_asked_and_the_monitor_stops_a_blind_forward_before_a_wall() -> None:
     from stereonav.common.planning.monitor import MonitorParams
     from stereonav.common.sim.run import LocalPlanner

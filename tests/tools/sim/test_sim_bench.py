@@ -37,6 +37,7 @@ def test_exact_disparity_needs_the_in_process_bench(capsys) -> None:
     assert "--exact needs --in-process" in capsys.readouterr().err
 
 
+@pytest.mark.slow
 def test_an_in_process_bench_scores_success_and_draws_the_failures(tmp_path: Path,
                                                                    capsys) -> None:
     rc = sim_bench.main(["--in-process", "--exact", "--worlds", "1", "--seed", "3",
