@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -149,7 +150,7 @@ def test_a_lone_direction_steers_until_it_is_drive_max_age_old_then_the_robot_st
 
 
 @pytest.mark.slow
-def test_odometry_drifts_as_asked_and_the_monitor_stops_a_blind_forward_before_a_wall() -> None:
+def test_the_monitor_stops_the_papers_blind_forward_before_a_wall() -> None:
     from stereonav.common.planning.monitor import MonitorParams
     from stereonav.common.sim.run import LocalPlanner
 
@@ -169,3 +170,16 @@ def test_odometry_drifts_as_asked_and_the_monitor_stops_a_blind_forward_before_a
                SimParams(duration_s=8.0, fps=5, monitor=MonitorParams()))
     s = safe.summary
     assert not s.collided and s.monitor_stops > 0 and 0.0 < s.min_clearance_m < 0.2
+
+
+def test_odometry_drift_is_per_metre_and_per_radian() -> None:
+    from stereonav.common.planning.geometry import Pose2D
+    from stereonav.common.sim.run import _odometry
+
+    odom = Pose2D(0.0, 0.0, 0.0)
+    exact = _odometry(odom, Pose(0, 0, 0), Pose(1.0, 0, 0), 0.0, 0.0)
+    assert (exact.x, exact.y, exact.yaw) == pytest.approx((1.0, 0.0, 0.0))
+    drift = _odometry(odom, Pose(0, 0, 0), Pose(1.0, 0, 0), 0.02, 0.0)
+    assert drift.x == pytest.approx(1.02) and drift.yaw == pytest.approx(0.02)
+    turn = _odometry(odom, Pose(0, 0, 0), Pose(0, 0, 90.0), 0.0, 0.02)
+    assert turn.yaw == pytest.approx(math.pi / 2 * 1.02)
