@@ -18,6 +18,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any, Final
 
+from stereonav.common.errors import import_extra
 from stereonav.common.ros2 import cdr
 from stereonav.common.ros2 import perception as P
 from stereonav.common.ros2.errors import Ros2Error
@@ -58,22 +59,14 @@ class BagError(Ros2Error):
 
 
 def _qos(transient_local: bool) -> Any:
-    from rosbags.interfaces import (
-        Qos,
-        QosDurability,
-        QosHistory,
-        QosLiveliness,
-        QosReliability,
-        QosTime,
-    )
-
-    infinite = QosTime(sec=2147483647, nsec=4294967295)
-    return Qos(history=QosHistory.KEEP_LAST, depth=1,
-               reliability=QosReliability.RELIABLE,
-               durability=(QosDurability.TRANSIENT_LOCAL if transient_local
-                           else QosDurability.VOLATILE),
-               deadline=infinite, lifespan=infinite, liveliness=QosLiveliness.AUTOMATIC,
-               liveliness_lease_duration=infinite, avoid_ros_namespace_conventions=False)
+    q = import_extra("rosbags.interfaces", "ros2", "ROS 2 bags")
+    infinite = q.QosTime(sec=2147483647, nsec=4294967295)
+    return q.Qos(history=q.QosHistory.KEEP_LAST, depth=1,
+                 reliability=q.QosReliability.RELIABLE,
+                 durability=(q.QosDurability.TRANSIENT_LOCAL if transient_local
+                             else q.QosDurability.VOLATILE),
+                 deadline=infinite, lifespan=infinite, liveliness=q.QosLiveliness.AUTOMATIC,
+                 liveliness_lease_duration=infinite, avoid_ros_namespace_conventions=False)
 
 
 class BagWriter:
@@ -83,8 +76,7 @@ class BagWriter:
 
     def __init__(self, path: str | Path, *, mounting: P.Mounting | None = None,
                  window: int = DEFAULT_WINDOW) -> None:
-        from rosbags.rosbag2 import StoragePlugin, Writer, WriterError
-
+        rosbag2 = import_extra("rosbags.rosbag2", "ros2", "ROS 2 bags")
         self.path = Path(path)
         if self.path.exists():
             raise BagError(f"{self.path} exists: rosbag2 writes a new folder")
@@ -93,11 +85,11 @@ class BagWriter:
         self.counts: Counter[str] = Counter()
         self.skipped: Counter[str] = Counter()
         self._mounting: P.Mounting | None = None
-        self._writer = Writer(self.path, version=BAG_VERSION,
-                              storage_plugin=StoragePlugin.MCAP)
+        self._writer = rosbag2.Writer(self.path, version=BAG_VERSION,
+                                      storage_plugin=rosbag2.StoragePlugin.MCAP)
         try:
             self._writer.open()
-        except WriterError as exc:
+        except rosbag2.WriterError as exc:
             raise BagError(f"cannot write {self.path}: {exc}") from None
         self._connections: dict[str, Any] = {}
 
@@ -187,13 +179,12 @@ class BagWriter:
 def read_bag(path: str | Path) -> Iterator[tuple[str, str, int, Any]]:
     """(topic, ROS type, timestamp ns, message decoded by rosbags) of every message of a
     rosbag2 folder, in time order; BagError when it cannot be read."""
-    from rosbags.rosbag2 import Reader, ReaderError
-
+    rosbag2 = import_extra("rosbags.rosbag2", "ros2", "ROS 2 bags")
     try:
-        with Reader(Path(path)) as reader:
+        with rosbag2.Reader(Path(path)) as reader:
             for conn, timestamp, raw in reader.messages():
                 msg = cdr.typestore().deserialize_cdr(raw, conn.msgtype)
                 yield conn.topic, conn.msgtype, int(timestamp), msg
-    except ReaderError as exc:
+    except rosbag2.ReaderError as exc:
         raise BagError(f"cannot read bag {path}: {exc}") from None
 
