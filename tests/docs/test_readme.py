@@ -49,3 +49,17 @@ def test_the_summary_is_demos() -> None:
     assert ok and agree in lines and lines[-1] == "demo ok"
     shown = next(ln for ln in lines if ln.startswith("latency"))
     assert shown.split(":")[0] == latency.split(":")[0]
+
+
+def test_the_extras_the_readme_names_are_pyprojects_and_each_has_its_row() -> None:
+    import tomllib
+
+    extras = set(tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+                 ["project"]["optional-dependencies"])
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    named = {e for group in re.findall(r"\.\[([a-z0-9,-]+)\]", text) for e in group.split(",")}
+    named |= set(re.findall(r"`\[([a-z0-9-]+)\]`", text))
+    assert named and named <= extras, f"the README names extras pyproject lacks: {named - extras}"
+    rows = set(re.findall(r"^\| `\[([a-z0-9-]+)\]` \|", text, re.M))
+    assert extras - {"all"} <= rows, f"extras without a row in the README's table: " \
+                                     f"{sorted(extras - {'all'} - rows)}"
