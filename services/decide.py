@@ -20,6 +20,11 @@ seq 0 with new stamps, is accepted) is refused and counted; the fail-safe goes o
 Many robots (``--robot '*'``): at most ``--max-robots`` at a time (``--robots r1,r2``
 only those, each watched from the start); a robot silent for ``--forget-s`` after its
 stops began is forgotten.
+
+``--ros2 rmw-zenoh`` (or ``bridge``, one robot): the scan of each map as a ROS 2
+``sensor_msgs/msg/LaserScan`` on ``--scan-topic`` (default ``scan``), the maps' mounting on
+``/tf_static``, and with ``--planner footprint`` ``nav_msgs/msg/Odometry`` from
+``--odom-topic`` (default ``odom``) as its odometry (docs/ros2.md section 4).
 """
 
 from __future__ import annotations
@@ -68,6 +73,7 @@ from stereonav.common.logic.slots import (
 )
 from stereonav.common.logic.stats import RateLimitedLog, RecentTimes
 from stereonav.common.method import blindness, fuzzy, traversability
+from stereonav.common.ros2 import node as ros2_node
 from stereonav.common.runtime.process import bound_heap, parse_size, run_main, setup_logging
 from stereonav.common.wire import images, keys, messages
 from stereonav.common.wire.errors import KeyExprError, MessageError
@@ -136,6 +142,10 @@ def build_parser() -> argparse.ArgumentParser:
                        default=blindness.DEFAULT_MIN_CONFIDENT_PCT, metavar="P",
                        help="stop when fewer than P %% of the windows' pixels pass the "
                             "left-right check (default %(default)g)")
+    ros2_node.add_ros2_output_arguments(
+        parser, "stereonav_decide",
+        {"--scan-topic": ("scan", "sensor_msgs/msg/LaserScan: the scan decide plans on"),
+         "--odom-topic": ("odom", "nav_msgs/msg/Odometry taken in for --planner footprint")})
     group = parser.add_argument_group("fail-safe")
     group.add_argument("--stale-ms", type=float, default=DEFAULT_STALE_MS,
                        metavar="MS", help="say stop when no disparity arrived for MS "
@@ -221,8 +231,11 @@ class DecideService:
                  max_robots: int = DEFAULT_MAX_ROBOTS, robots: frozenset[str] | None = None,
                  forget_s: float = DEFAULT_FORGET_S, planner: str = "paper",
                  goal: tuple[float, float] | None = None, publish_scan: bool = False,
-                 scan_settings: ScanSettings | None = None) -> None:
+                 scan_settings: ScanSettings | None = None,
+                 ros2: argparse.Namespace | None = None) -> None:
         self.session = session
+        self.ros2_args = ros2 if ros2 is not None and ros2.ros2 is not None else None
+        self.ros: ros2_node.DecideRos2 | None = None
         self.planner = planner
         self.scan_settings = scan_settings = scan_settings or ScanSettings()
         self.publish_scan = publish_scan or planner == "footprint"
@@ -278,6 +291,24 @@ class DecideService:
         except MessageError as exc:
             self.counters.reject(exc, "odometry", keys.odom_key(self.robot), self.rejects)
 
+    def take_ros_odometry(self, payload: bytes, now_ns: int) -> None:
+        """An odometry from ROS 2 /odom (already a stereonav Odometry message)."""
+        assert self.odometry is not None and self.ros2_args is not None
+        try:
+            self.odometry.take(payload, now_ns)
+        except MessageError as exc:
+            self.counters.reject(exc, "odometry", self.ros2_args.odom_topic, self.rejects)
+
+    def _ros_scan(self, disp: messages.Disparity, robot: str) -> messages.Scan | None:
+        """The paper planner's map as a scan for ROS 2 only: a map that gives none (no
+        mounting) still gets its decision, and is logged once a second."""
+        try:
+            scan = scan_of(disp, self.scan_settings, self.params)
+        except MessageError as exc:
+            self.rejects.warning("ros2_scan", "no /scan for this map: %s", exc)
+            return None
+        return scan.to_message(robot, disp.seq, disp.stamp_ns)
+
     def run(self) -> None:
         # decisions (and stops) are small and urgent: ahead of the image traffic
         with ServiceShell(self.session, SERVICE, self.robot, in_key=keys.disparity_key,
@@ -298,6 +329,10 @@ class DecideService:
             if self.odometry is not None:
                 shell.own(self.session.declare_subscriber(keys.odom_key(self.robot),
                                                           self.on_odom))
+            if self.ros2_args is not None:
+                self.ros = shell.own(ros2_node.DecideRos2(
+                    self.session, self.ros2_args, self.robot,
+                    take_odometry=self.take_ros_odometry if self.odometry else None))
             shell.ready()
             log.info("decide ready: %s -> %s (stale after %g ms)",
                      keys.disparity_key(self.robot), keys.direction_key(self.robot),
@@ -358,6 +393,7 @@ class DecideService:
             check_key_robot("disparity", disp.robot, robot)
             self.failsafe.check(robot, disp.seq, disp.stamp_ns)
             scan_payload = None
+            scan_msg = None
             if self.footprint is not None and self.odometry is not None:
                 direction = self.footprint.decide(disp, self.odometry.pose(time.time_ns()))
                 scan = self.footprint.last_scan
@@ -366,8 +402,8 @@ class DecideService:
                 scan = scan_of(disp, self.scan_settings, self.params) if self.publish_scan \
                     else None
             if scan is not None:
-                scan_payload = messages.encode_scan(scan.to_message(robot, disp.seq,
-                                                                    disp.stamp_ns))
+                scan_msg = scan.to_message(robot, disp.seq, disp.stamp_ns)
+                scan_payload = messages.encode_scan(scan_msg)
             out = messages.encode_direction(direction)
         except MessageError as exc:
             self.counters.reject(exc, "disparity", keys.disparity_key(robot), self.rejects)
@@ -377,6 +413,10 @@ class DecideService:
         pubs.put(keys.direction_key(robot), out)  # finds it
         if scan_payload is not None and self.scan_pub is not None:
             self.scan_pub.put(scan_payload)
+        if self.ros is not None:
+            if scan_msg is None and self.footprint is None:
+                scan_msg = self._ros_scan(disp, robot)
+            self.ros.publish(scan_msg, disp.camera)
         self.compute_ms.add((time.perf_counter() - t0) * 1e3)
         self.counters.on_published()
         self.note_blind(robot, direction)
@@ -424,6 +464,10 @@ def _main(args: argparse.Namespace) -> int:
                             "--robot ID")
     if args.goal is not None and args.planner != "footprint":
         raise PipelineError("--goal needs --planner footprint")
+    if args.ros2 is not None:
+        if robot == keys.WILDCARD:
+            raise PipelineError("--ros2 serves one robot: give --robot ID")
+        ros2_node.check_ros2_output_arguments(args, ("scan_topic", "odom_topic"))
     settings = ScanSettings(height_m=args.camera_height_m, pitch_deg=args.camera_pitch_deg)
     max_size = parse_size(args.max_size)
     FailSafe(args.stale_ms, max_age_ms=args.max_age_ms, max_skew_ms=args.max_skew_ms)
@@ -434,7 +478,7 @@ def _main(args: argparse.Namespace) -> int:
             session, robot, params, args.stale_ms, max_size, stop, max_age_ms=args.max_age_ms,
             max_skew_ms=args.max_skew_ms, max_robots=args.max_robots, robots=robots,
             forget_s=args.forget_s, planner=args.planner, goal=goal,
-            publish_scan=args.publish_scan, scan_settings=settings).run(),
+            publish_scan=args.publish_scan, scan_settings=settings, ros2=args).run(),
         what=SERVICE, before_open=lambda: warm_up(params))
 
 
