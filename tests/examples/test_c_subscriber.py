@@ -82,10 +82,29 @@ def python_result(payload: bytes) -> dict[str, Any]:
     return decoded
 
 
+#: Direction fields newer than the C example (optional, docs/messages.md 6): the C decoder is
+#: an older reader, which passes over them, so it is compared on the fields it knows
+NEWER_FIELDS = ("linear_mps", "angular_radps")
+
+
 def same(c: dict[str, Any], py: dict[str, Any]) -> bool:
     if "rejected" in py or "rejected" in c:
         return c.get("rejected") == py.get("rejected")
-    return c == py       # floats: the C prints the shortest text that reads back exactly
+    known = {k: v for k, v in py.items() if k not in NEWER_FIELDS}
+    return c == known    # floats: the C prints the shortest text that reads back exactly
+
+
+def older_reader_result(payload: bytes) -> dict[str, Any] | None:
+    """Python's verdict on the payload without the newer fields (what an older reader is
+    given to judge), or None when the payload is no map that names one."""
+    try:
+        raw = msgpack.unpackb(payload, raw=False, strict_map_key=False)
+    except Exception:  # noqa: BLE001 -- any unpacking failure: not such a payload
+        return None
+    if not isinstance(raw, dict) or not any(k in raw for k in NEWER_FIELDS):
+        return None
+    return python_result(msgpack.packb({k: v for k, v in raw.items()
+                                        if k not in NEWER_FIELDS}))
 
 
 # --------------------------------------------------------------------------- golden vectors
@@ -461,6 +480,12 @@ def test_c_and_python_decoders_agree_on_mutated_payloads(direction_sub: Path) ->
     results = run_batch(direction_sub, payloads)
     wrong = [(p, got, python_result(p)) for p, got in zip(payloads, results, strict=True)
              if not same(got, python_result(p))]
+    # Python refuses a bad newer field (bad_field) that the C program, an older reader,
+    # passes over: it must then judge the rest exactly as Python judges it without them
+    older = [(p, c, py) for p, c, py in wrong if "rejected" in py
+             and (alone := older_reader_result(p)) is not None and same(c, alone)]
+    assert all(py["rejected"] == "bad_field" for _, _, py in older), older[:3]
+    wrong = [w for w in wrong if w not in older]
     report = "\n".join(f"{p[:200].hex()} ({len(p)} B)\n  C:      {c}\n  Python: {py}"
                        for p, c, py in wrong[:5])
     assert not wrong, f"{len(wrong)} of {len(payloads)} differ, e.g.:\n{report}"
