@@ -35,7 +35,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from stereonav.common.logic.drive import DEFAULT_MAX_AGE_MS
+from stereonav.common.logic.drive import DEFAULT_MAX_AGE_MS, EXIT_REASON
 from stereonav.common.logic.velocity import VelocityParams, VelocitySmoother
 from stereonav.common.planning.geometry import Pose2D, ScanLike
 from stereonav.common.planning.monitor import MonitorParams, SafetyMonitor
@@ -45,8 +45,8 @@ from stereonav.common.sim.robot import move
 from stereonav.common.sim.world import Box, Pose, World
 from stereonav.common.wire.messages import Camera, Direction
 
-__all__ = ["MODES", "FrameRecord", "InProcessLink", "Link", "LocalPlanner", "RunResult",
-           "SimParams", "Summary", "plot_run", "run"]
+__all__ = ["MODES", "CommandSink", "FrameRecord", "InProcessLink", "Link", "LocalPlanner",
+           "RunResult", "SimParams", "Summary", "plot_run", "run"]
 
 log = logging.getLogger(__name__)
 #: a direction steers until it is this old by its frame's time, as in the drive service
@@ -72,6 +72,16 @@ class Link(Protocol):
     def poll(self) -> list[Direction]: ...
 
     def scan(self, seq: int) -> ScanLike | None: ...
+
+
+class CommandSink(Protocol):
+    """Told each velocity command the simulated drive applied, once per tick (after the
+    monitor): simulated time ``t_s``, the command, whether it is a fail-safe zero
+    (``stale``) and why (drive's ``reason``); the last one is the exit zero. Only
+    observes: the run does not depend on it."""
+
+    def __call__(self, t_s: float, linear_mps: float, angular_radps: float, stale: bool,
+                 reason: str) -> None: ...
 
 
 @dataclass(frozen=True)
@@ -196,8 +206,10 @@ class InProcessLink:
 def run(world: World, link: Link, params: SimParams = SimParams(), *,
         renderer: StereoRenderer | None = None,
         on_frame: Callable[[FrameRecord], None] | None = None,
+        on_command: CommandSink | None = None,
         should_stop: Callable[[], bool] | None = None) -> RunResult:
-    """Drive the robot through ``world`` for ``params.duration_s`` or until it collides."""
+    """Drive the robot through ``world`` for ``params.duration_s`` or until it collides;
+    ``on_command`` sees every command driven (for a recording)."""
     renderer = renderer or StereoRenderer(world)
     vel = params.velocity
     smoother = VelocitySmoother(vel)
@@ -265,9 +277,14 @@ def run(world: World, link: Link, params: SimParams = SimParams(), *,
                 on_frame(frames[-1])
             sent += 1
         linear, angular = smoother.step(t)
+        reason = ""
         if monitor is not None:
             verdict = monitor.check(linear, angular, t, odom)
             linear, angular = verdict.linear_mps, verdict.angular_radps
+            if verdict.action != "pass":
+                reason = f"monitor {verdict.action}: {verdict.reason}"
+        if on_command is not None:
+            _command(on_command, smoother, t, linear, angular, reason)
         motion = move(world, pose, linear, angular, dt)
         odom = _odometry(odom, pose, motion.pose, bias_m, bias_rad)
         distance += abs(linear) * dt if not motion.collided else math.hypot(
@@ -280,6 +297,8 @@ def run(world: World, link: Link, params: SimParams = SimParams(), *,
         if motion.collided:
             collided, hit, collision_t = True, motion.hit, t + dt
             break
+    if on_command is not None:     # as drive on exit: the last command is zero
+        on_command((tick + 1) * dt, 0.0, 0.0, True, EXIT_REASON)
     if realtime:       # decisions still in flight get a short grace period
         deadline = time.monotonic() + 0.3
         while pending and time.monotonic() < deadline:
@@ -296,6 +315,21 @@ def run(world: World, link: Link, params: SimParams = SimParams(), *,
                                       monitor_slows=monitor.counts["slow"],
                                       monitor_no_scan=monitor.counts["no_scan"])
     return RunResult(summary, frames, path, (pose.x, pose.y) if collided else None)
+
+
+def _command(sink: CommandSink, smoother: VelocitySmoother, t_s: float, linear: float,
+             angular: float, reason: str) -> None:
+    """Tell ``sink`` one tick's command, stale and reason as drive would mark it."""
+    last = smoother.last_direction
+    why = ("no direction yet" if last is None
+           else f"decide: {last.reason or 'stale'}" if last.stale else "")
+    zero = linear == 0.0 and angular == 0.0
+    if why and not reason:
+        reason = why if zero else f"slowing down: {why}"
+    elif not reason and last is not None and last.action == "stop":
+        reason = "stop decision"
+    sink(t_s, linear, angular, bool(zero and (why or reason.startswith("monitor no_scan"))),
+         reason)
 
 
 def _monitor_scan(monitor: SafetyMonitor, link: Link, seq: int, t_s: float,

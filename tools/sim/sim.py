@@ -7,8 +7,9 @@ with a router on a free loopback port, unless ``--connect`` points at running on
 on ``stereonav/<robot>/direction``; the velocity policy
 (:mod:`stereonav.common.logic.velocity`) turns the answers into commands and the robot
 moves (:mod:`stereonav.common.sim.run`). Writes a JSON summary (``--json``: the last line of
-stdout), a top-down PNG of the run and, asked, an MCAP recording (``--record``) that
-``stereonav view`` and Foxglove show.
+stdout), a top-down PNG of the run and, asked, an MCAP recording (``--record``: pairs, maps,
+directions, scans, odometry and the velocity commands driven, as on a robot's bus) that
+``stereonav view``, ``export-ros2`` and Foxglove take.
 """
 
 from __future__ import annotations
@@ -111,6 +112,7 @@ class BusLink:
         self.recorder = recorder
         self._scans: dict[int, Any] = {}
         self._odom_seq = 0
+        self._cmd_seq = 0
         self.base_seq = base_seq
         self.bad = 0
         self._cond = threading.Condition()
@@ -149,12 +151,15 @@ class BusLink:
             self._cond.notify_all()
 
     def _on_scan(self, sample: zenoh.Sample) -> None:
+        payload = sample.payload.to_bytes()
         try:
-            scan = messages.decode_scan(sample.payload.to_bytes())
+            scan = messages.decode_scan(payload)
         except MessageError as exc:
             self.bad += 1
             log.warning("bad scan: %s", exc)
             return
+        if self.recorder is not None:
+            self.recorder.write(str(sample.key_expr), payload)
         with self._cond:
             self._scans[scan.seq - self.base_seq] = scan
             while len(self._scans) > 64:
@@ -173,11 +178,14 @@ class BusLink:
     def send(self, seq: int, frame: StereoFrame, stamp_ns: int,
              odom: Pose2D | None = None) -> None:
         if odom is not None:        # first, so decide has it when the frame's map arrives
-            self.odom_pub.put(messages.encode_odom(messages.Odometry(
+            odom_payload = messages.encode_odom(messages.Odometry(
                 robot=self.robot, seq=self._odom_seq, stamp_ns=stamp_ns, x_m=odom.x,
                 y_m=odom.y, yaw_rad=odom.yaw, linear_mps=0.0, angular_radps=0.0,
-                source="sim")))
+                source="sim"))
+            self.odom_pub.put(odom_payload)
             self._odom_seq += 1
+            if self.recorder is not None:
+                self.recorder.write(keys.odom_key(self.robot), odom_payload)
         pair = images.pair_from_images(frame.left, frame.right, robot=self.robot,
                                          seq=self.base_seq + seq, stamp_ns=stamp_ns,
                                          camera=self.camera)
@@ -185,6 +193,19 @@ class BusLink:
         self.pub.put(payload)
         if self.recorder is not None:
             self.recorder.write(keys.pair_key(self.robot), payload)
+
+    def command(self, t_s: float, linear_mps: float, angular_radps: float, stale: bool,
+                reason: str) -> None:
+        """Record a command the simulated drive applied (a
+        :class:`~stereonav.common.sim.run.CommandSink`) as the drive service would publish
+        it on ``stereonav/<robot>/cmd_vel``: its own ``seq``, stamped when it is applied."""
+        if self.recorder is None:
+            return
+        self.recorder.write_message(messages.CmdVel(
+            robot=self.robot, seq=self._cmd_seq, stamp_ns=time.time_ns(),
+            linear_x_mps=float(linear_mps), angular_z_radps=float(angular_radps),
+            stale=stale, reason=reason))
+        self._cmd_seq += 1
 
     def wait(self, seq: int, timeout_s: float) -> Direction | None:
         deadline = time.monotonic() + timeout_s
@@ -309,7 +330,8 @@ def run_world(rig: ServiceRig, world: World, params: SimParams, *,
     """One run of ``world`` on the rig's services."""
     link = rig.link(world, recorder, base_seq)
     try:
-        return run(world, link, params, should_stop=rig.stop.is_set)
+        return run(world, link, params, should_stop=rig.stop.is_set,
+                   on_command=None if recorder is None else link.command)
     finally:
         link.close()
 
@@ -388,7 +410,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "the current directory's files, named after the world)")
     parser.add_argument("--no-plot", action="store_true", help="write no picture")
     parser.add_argument("--record", metavar="RUN.mcap",
-                        help="record pairs, disparity maps and directions (stereonav view)")
+                        help="record what the pipeline carried: pairs, disparity maps, "
+                             "directions, scans, odometry and the velocity commands driven "
+                             "(stereonav view, export-ros2)")
     add_run_arguments(parser)
     add_config_arguments(parser)
     add_zenoh_arguments(parser)

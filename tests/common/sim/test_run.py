@@ -183,3 +183,40 @@ def test_odometry_drift_is_per_metre_and_per_radian() -> None:
     assert drift.x == pytest.approx(1.02) and drift.yaw == pytest.approx(0.02)
     turn = _odometry(odom, Pose(0, 0, 0), Pose(0, 0, 90.0), 0.0, 0.02)
     assert turn.yaw == pytest.approx(math.pi / 2 * 1.02)
+
+
+def test_on_command_sees_every_tick_driven_then_the_exit_zero_and_changes_nothing() -> None:
+    world = World(Arena(-5, 5, -5, 5), camera=SMALL.camera)
+    params = SimParams(duration_s=1.0, fps=5)
+    seen: list[tuple[float, float, float, bool, str]] = []
+    plain = run(world, InProcessLink(_fixed("forward")), params)
+    heard = run(world, InProcessLink(_fixed("forward")), params,
+                on_command=lambda *cmd: seen.append(cmd))
+    assert heard.summary.path_digest == plain.summary.path_digest
+    assert len(seen) == 20 + 1                       # 20 ticks of 50 ms, then the exit zero
+    assert [c[0] for c in seen[:3]] == pytest.approx([0.0, 0.05, 0.1])
+    # 0.125 m/s per tick up to 0.3 m/s, the robot's path length is what it was told
+    assert [c[1] for c in seen[:4]] == pytest.approx([0.125, 0.25, 0.3, 0.3])
+    assert sum(c[1] for c in seen[:-1]) * 0.05 == pytest.approx(heard.summary.distance_m)
+    assert seen[-1] == (1.0, 0.0, 0.0, True, "drive service exiting")
+    assert not any(c[3] for c in seen[:-1])
+
+
+def test_commands_without_a_direction_are_stale_zeros_saying_why() -> None:
+    seen: list[tuple[float, float, float, bool, str]] = []
+    run(World(Arena(-5, 5, -5, 5), camera=SMALL.camera), _FirstFrameOnly(),
+        SimParams(duration_s=0.2, fps=5), on_command=lambda *cmd: seen.append(cmd))
+    assert seen[0][1:] == (0.125, 0.0, False, "")        # frame 0's forward, at once
+    silent = [c for c in seen if c[1] == 0.0]
+    assert silent == [(0.2, 0.0, 0.0, True, "drive service exiting")]
+    gone: list[tuple[float, float, float, bool, str]] = []
+
+    class Silent(_FirstFrameOnly):
+        def wait(self, seq: int, timeout_s: float) -> Direction | None:
+            return None
+
+    run(World(Arena(-5, 5, -5, 5), camera=SMALL.camera), Silent(),
+        SimParams(duration_s=0.2, fps=5, frame_timeout_s=0.01),
+        on_command=lambda *cmd: gone.append(cmd))
+    assert [c[0] for c in gone] == pytest.approx([0.0, 0.05, 0.1, 0.15, 0.2])
+    assert [c[1:] for c in gone[:4]] == [(0.0, 0.0, True, "no direction yet")] * 4

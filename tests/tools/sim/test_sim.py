@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
+import itertools
 import json
+from collections import Counter
 from pathlib import Path
 
 import pytest
@@ -10,6 +13,7 @@ import pytest
 from stereonav.common.media.recording import open_recording
 from stereonav.common.sim.run import SimParams
 from stereonav.common.sim.world import parse_world, random_world, save_world
+from stereonav.tools.record import export_ros2
 from stereonav.tools.sim import sim
 from stereonav.tools.sim.sim import Config, ServiceRig, run_world
 
@@ -98,3 +102,49 @@ def test_lockstep_runs_through_the_services_repeat_bit_for_bit(tmp_path: Path) -
         {k: v for k, v in b.summary.to_json().items() if k not in strip}
     assert a.summary.decided == a.summary.frames == 15
     assert [f.inputs for f in a.frames] == [f.inputs for f in b.frames]
+
+
+@pytest.mark.slow
+def test_a_footprint_run_records_what_the_pipeline_carried_and_exports_a_full_bag(
+        tmp_path: Path, capsys) -> None:
+    from rosbags.rosbag2 import Reader
+
+    small = random_world(4, 4)
+    world = dataclasses.replace(small, camera=dataclasses.replace(
+        small.camera, width=160, height=120, focal_px=138.5, pitch_deg=4.0))
+    save_world(world, tmp_path / "w.json")
+    run = tmp_path / "run.mcap"
+    assert sim.main(["--world", str(tmp_path / "w.json"), "--planner", "footprint",
+                     "--duration", "2", "--fps", "5", "--lockstep", "--no-plot", "--json",
+                     "--record", str(run), "--log-dir", str(tmp_path / "logs")]) == 0
+    s = _last_json(capsys.readouterr().out)
+    assert s["frames"] == s["decided"] == 10
+    with open_recording(run) as rec:
+        counts = {kind: rec.count(kind) for kind in
+                  ("pair", "disparity", "direction", "scan", "cmd_vel", "odom")}
+        got = list(rec.decoded())
+    # every frame's pair, odometry, map and scan; 40 ticks of 50 ms and drive's exit zero
+    assert counts["pair"] == counts["odom"] == counts["disparity"] == counts["scan"] == 10
+    assert counts["cmd_vel"] == 41 and counts["direction"] >= 10
+    pairs = {m.seq: m for m in got if type(m).__name__ == "Pair"}
+    assert pairs[0].camera.height_m == 0.6 and pairs[0].camera.pitch_deg == 4.0
+    scans = [m for m in got if type(m).__name__ == "Scan"]
+    assert all(m.stamp_ns == pairs[m.seq].stamp_ns for m in scans)  # the map's capture time
+    cmds = [m for m in got if type(m).__name__ == "CmdVel"]
+    assert [m.seq for m in cmds] == list(range(41))
+    assert all(a.stamp_ns <= b.stamp_ns for a, b in itertools.pairwise(cmds))
+    assert cmds[0].stamp_ns >= pairs[0].stamp_ns and cmds[-1].stamp_ns >= pairs[9].stamp_ns
+    assert max(m.linear_x_mps for m in cmds) > 0.1
+    assert (cmds[-1].linear_x_mps, cmds[-1].angular_z_radps, cmds[-1].stale) == (0, 0, True)
+
+    out = tmp_path / "bag"
+    assert export_ros2.main([str(run), "-o", str(out)]) == 0
+    assert "skipped: Direction" in capsys.readouterr().out     # directions have no ROS type
+    with Reader(out) as reader:
+        types = Counter(conn.msgtype for conn, _, _ in reader.messages())
+    assert types["sensor_msgs/msg/Image"] == 2 * counts["pair"]
+    assert types["stereo_msgs/msg/DisparityImage"] == counts["disparity"]
+    assert types["sensor_msgs/msg/LaserScan"] == counts["scan"]
+    assert types["geometry_msgs/msg/Twist"] == counts["cmd_vel"]
+    assert types["nav_msgs/msg/Odometry"] == counts["odom"]
+    assert types["tf2_msgs/msg/TFMessage"] == 1          # the mounting from the camera block
