@@ -534,6 +534,27 @@ def load_manifest(path: str | Path | None = None) -> dict[str, Any]:
     return data
 
 
+def sample_pairs(size: tuple[int, int] | None = None) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The bundled sample sequence's pairs (gray uint8), in the manifest's order, resized to
+    ``size`` (width, height) when it is given and differs (area filter when shrinking)."""
+    import cv2  # the package's readers are numpy-only; reading image files needs OpenCV
+
+    folder = sample_dir()
+    out = []
+    for frame in load_manifest()["frames"]:
+        pair = []
+        for side in ("left", "right"):
+            img = cv2.imread(str(folder / frame[side]), cv2.IMREAD_GRAYSCALE)
+            if img is None:
+                raise SceneError(f"cannot read {folder / frame[side]}")
+            if size is not None and (img.shape[1], img.shape[0]) != size:
+                interp = cv2.INTER_AREA if size[0] < img.shape[1] else cv2.INTER_LINEAR
+                img = cv2.resize(img, size, interpolation=interp)
+            pair.append(img)
+        out.append((pair[0], pair[1]))
+    return out
+
+
 def expected_actions(manifest: dict[str, Any] | None = None) -> list[str]:
     """The expected action of each frame of a manifest (default: the bundled sample)."""
     m = manifest if manifest is not None else load_manifest()

@@ -244,23 +244,6 @@ def configuration(width: int, height: int, ndisp: int, enhance: bool,
     }
 
 
-def sample_pairs(size: tuple[int, int]) -> list[tuple[np.ndarray, np.ndarray]]:
-    """The bundled sample sequence's pairs (gray), resized to ``size``."""
-    folder = scenes.sample_dir()
-    out = []
-    for frame in scenes.load_manifest()["frames"]:
-        pair = []
-        for side in ("left", "right"):
-            img = cv2.imread(str(folder / frame[side]), cv2.IMREAD_GRAYSCALE)
-            if img is None:
-                raise scenes.SceneError(f"cannot read {folder / frame[side]}")
-            if (img.shape[1], img.shape[0]) != size:
-                interp = cv2.INTER_AREA if size[0] < img.shape[1] else cv2.INTER_LINEAR
-                img = cv2.resize(img, size, interpolation=interp)
-            pair.append(img)
-        out.append((pair[0], pair[1]))
-    return out
-
 
 def decisions(sizes: list[tuple[int, int]], max_disparity: int,
               variants: list[dict]) -> dict:
@@ -269,7 +252,7 @@ def decisions(sizes: list[tuple[int, int]], max_disparity: int,
     threshold 120, border 20) equals the exact full-resolution path's."""
     rows = []
     for size in sizes:
-        pairs = sample_pairs(size)
+        pairs = scenes.sample_pairs(size)
         reference: list[str] = []
         for variant in [{"scale": 1.0}, *variants]:
             params = stereo.StereoParams(max_disparity=max_disparity)

@@ -127,20 +127,6 @@ class Inbox:
             self.timings[d.seq] = {**d.timings_ms, "_arrival_ms": (now - d.stamp_ns) / 1e6}
 
 
-def sample_frames(size: tuple[int, int]) -> list[tuple[np.ndarray, np.ndarray]]:
-    folder = scenes.sample_dir()
-    out = []
-    for frame in scenes.load_manifest()["frames"]:
-        pair = []
-        for side in ("left", "right"):
-            img = cv2.imread(str(folder / frame[side]), cv2.IMREAD_GRAYSCALE)
-            if img is None:
-                raise scenes.SceneError(f"cannot read {folder / frame[side]}")
-            interp = cv2.INTER_AREA if size[0] < img.shape[1] else cv2.INTER_LINEAR
-            pair.append(cv2.resize(img, size, interpolation=interp))
-        out.append((pair[0], pair[1]))
-    return out
-
 
 def memory_kb(pid: int) -> dict[str, int]:
     """VmRSS and VmHWM (kB) of a process, from /proc/<pid>/status."""
@@ -453,7 +439,7 @@ class Bench:
         }
 
     def run_size(self, size: tuple[int, int]) -> dict[str, Any]:
-        frames = sample_frames(size)
+        frames = scenes.sample_pairs(size)
         self.measure(frames, 5.0, 1.0, 0.5)           # warm-up: allocations at this size
         nominal = self.measure(frames, self.args.rate, self.args.seconds, 1.0)
         compute = nominal["compute_ms"]["p50"]

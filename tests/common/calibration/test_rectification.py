@@ -12,24 +12,7 @@ import pytest
 from stereonav.common.calibration.errors import CalibrationError
 from stereonav.common.calibration.rectification import Rectifier
 from stereonav.common.media.sources import SourceError, open_source
-
-
-def _img(seed: int, shape: tuple[int, ...] = (48, 64)) -> np.ndarray:
-    return np.random.default_rng(seed).integers(0, 256, shape, dtype=np.uint8)
-
-
-def _write_pairs(root: Path, lname: str, rname: str, n: int, ext: str = ".png") -> list:
-    (root / lname).mkdir(parents=True)
-    (root / rname).mkdir(parents=True)
-    pairs = []
-    for i in range(n):
-        left, right = _img(2 * i), _img(2 * i + 1)
-        # names sort by text: 2 < 10 must not matter, the zero padding decides
-        cv2.imwrite(str(root / lname / f"{i:04d}{ext}"), left)
-        cv2.imwrite(str(root / rname / f"{i:04d}{ext}"), right)
-        pairs.append((left, right))
-    return pairs
-
+from tests.support.pairs import write_pairs
 
 K = np.array([[80.0, 0.0, 39.5], [0.0, 80.0, 29.5], [0.0, 0.0, 1.0]])
 
@@ -56,7 +39,7 @@ def _textured(seed: int, shape: tuple[int, int] = (60, 80)) -> np.ndarray:
 
 
 def test_identity_calibration_keeps_images(tmp_path: Path) -> None:
-    _write_pairs(tmp_path, "left", "right", 1)
+    write_pairs(tmp_path, "left", "right", 1)
     left, right = _textured(1), _textured(2)
     cv2.imwrite(str(tmp_path / "left" / "0000.png"), left)
     cv2.imwrite(str(tmp_path / "right" / "0000.png"), right)
@@ -142,7 +125,7 @@ def test_calibration_errors(tmp_path: Path) -> None:
         Rectifier(_write_calib(tmp_path / "nok.yml", R=np.eye(3)))
     with pytest.raises(CalibrationError, match="R and T"):
         Rectifier(_write_calib(tmp_path / "nor.yml", K1=K, K2=K))
-    _write_pairs(tmp_path / "pairs", "left", "right", 1)
+    write_pairs(tmp_path / "pairs", "left", "right", 1)
     calib = _write_calib(tmp_path / "c.yml", K1=K, K2=K, R=np.eye(3),
                          T=np.array([-0.1, 0, 0]), image_size=(640, 480))
     with pytest.raises(SourceError, match="640x480"):

@@ -194,3 +194,16 @@ def test_manifest_round_trip(tmp_path) -> None:
         scenes.load_manifest(tmp_path)
     with pytest.raises(SceneError, match="no manifest"):
         scenes.load_manifest(tmp_path / "nowhere")
+
+
+def test_sample_pairs_are_the_manifests_frames_gray_and_resized_on_request():
+    manifest = scenes.load_manifest()
+    full = scenes.sample_pairs()
+    assert len(full) == len(manifest["frames"]) == 60
+    left, right = full[0]
+    assert left.dtype == np.uint8 and left.ndim == 2 and left.shape == right.shape
+    small = scenes.sample_pairs((left.shape[1] // 2, left.shape[0] // 2))
+    assert small[0][0].shape == (left.shape[0] // 2, left.shape[1] // 2)
+    # same size asked: the very pixels, not a resampled copy
+    same = scenes.sample_pairs((left.shape[1], left.shape[0]))
+    assert np.array_equal(same[7][1], full[7][1])

@@ -18,23 +18,7 @@ from stereonav.common.media.sources import (
     split_side_by_side,
 )
 from tests.support import damage_a_chunk
-
-
-def _img(seed: int, shape: tuple[int, ...] = (48, 64)) -> np.ndarray:
-    return np.random.default_rng(seed).integers(0, 256, shape, dtype=np.uint8)
-
-
-def _write_pairs(root: Path, lname: str, rname: str, n: int, ext: str = ".png") -> list:
-    (root / lname).mkdir(parents=True)
-    (root / rname).mkdir(parents=True)
-    pairs = []
-    for i in range(n):
-        left, right = _img(2 * i), _img(2 * i + 1)
-        # names sort by text: 2 < 10 must not matter, the zero padding decides
-        cv2.imwrite(str(root / lname / f"{i:04d}{ext}"), left)
-        cv2.imwrite(str(root / rname / f"{i:04d}{ext}"), right)
-        pairs.append((left, right))
-    return pairs
+from tests.support.pairs import noise, write_pairs
 
 
 @pytest.mark.parametrize(
@@ -43,7 +27,7 @@ def _write_pairs(root: Path, lname: str, rname: str, n: int, ext: str = ".png") 
      ("image_02/data", "image_03/data")],
 )
 def test_folder_layouts(tmp_path: Path, lname: str, rname: str) -> None:
-    pairs = _write_pairs(tmp_path, lname, rname, 4)
+    pairs = write_pairs(tmp_path, lname, rname, 4)
     with open_source(tmp_path) as src:
         assert isinstance(src, FrameSource)
         assert src.count == 4 and len(src) == 4
@@ -61,12 +45,12 @@ def test_sorted_name_order(tmp_path: Path) -> None:
     (tmp_path / "left").mkdir()
     (tmp_path / "right").mkdir()
     for name, seed in (("b.png", 1), ("a.png", 0), ("c.png", 2)):
-        cv2.imwrite(str(tmp_path / "left" / name), _img(seed))
-        cv2.imwrite(str(tmp_path / "right" / name), _img(seed + 10))
+        cv2.imwrite(str(tmp_path / "left" / name), noise(seed))
+        cv2.imwrite(str(tmp_path / "right" / name), noise(seed + 10))
     (tmp_path / "left" / "notes.txt").write_text("not an image")
     frames = list(open_source(str(tmp_path)))
     assert len(frames) == 3
-    assert np.array_equal(frames[0].left, _img(0)) and np.array_equal(frames[2].left, _img(2))
+    assert np.array_equal(frames[0].left, noise(0)) and np.array_equal(frames[2].left, noise(2))
 
 
 @pytest.mark.parametrize(
@@ -75,7 +59,7 @@ def test_sorted_name_order(tmp_path: Path) -> None:
      ("scene1.row3.col3.ppm", "scene1.row3.col4.ppm")],
 )
 def test_middlebury_names(tmp_path: Path, lname: str, rname: str) -> None:
-    left, right = _img(1, (30, 40, 3)), _img(2, (30, 40, 3))
+    left, right = noise(1, (30, 40, 3)), noise(2, (30, 40, 3))
     cv2.imwrite(str(tmp_path / lname), left)
     cv2.imwrite(str(tmp_path / rname), right)
     frames = list(open_source(tmp_path))
@@ -85,7 +69,7 @@ def test_middlebury_names(tmp_path: Path, lname: str, rname: str) -> None:
 
 
 def test_gray_option_and_16bit(tmp_path: Path) -> None:
-    left, right = _img(1, (30, 40, 3)), _img(2, (30, 40, 3))
+    left, right = noise(1, (30, 40, 3)), noise(2, (30, 40, 3))
     cv2.imwrite(str(tmp_path / "im2.png"), left)
     cv2.imwrite(str(tmp_path / "im6.png"), (right.astype(np.uint16) * 257))
     f = next(open_source(tmp_path, gray=True))
@@ -96,14 +80,14 @@ def test_gray_option_and_16bit(tmp_path: Path) -> None:
 
 def test_glob_flags(tmp_path: Path) -> None:
     for i in range(3):
-        cv2.imwrite(str(tmp_path / f"frame{i}_L.png"), _img(i))
-        cv2.imwrite(str(tmp_path / f"frame{i}_R.png"), _img(i + 50))
+        cv2.imwrite(str(tmp_path / f"frame{i}_L.png"), noise(i))
+        cv2.imwrite(str(tmp_path / f"frame{i}_R.png"), noise(i + 50))
     with pytest.raises(SourceError, match="no stereo layout"):
         open_source(tmp_path)
     src = open_source(tmp_path, left_glob="*_L.png", right_glob="*_R.png")
     frames = list(src)
     assert len(frames) == 3
-    assert np.array_equal(frames[1].left, _img(1)) and np.array_equal(frames[1].right, _img(51))
+    assert np.array_equal(frames[1].left, noise(1)) and np.array_equal(frames[1].right, noise(51))
     with pytest.raises(SourceError, match="both"):
         open_source(tmp_path, left_glob="*_L.png")
     with pytest.raises(SourceError, match="matches left_glob"):
@@ -117,7 +101,7 @@ def test_glob_flags(tmp_path: Path) -> None:
 
 
 def test_start_count_loop(tmp_path: Path) -> None:
-    pairs = _write_pairs(tmp_path, "left", "right", 5)
+    pairs = write_pairs(tmp_path, "left", "right", 5)
     src = open_source(tmp_path, start=2)
     assert src.count == 3
     assert [f.index for f in src] == [2, 3, 4]
@@ -146,13 +130,13 @@ def test_start_count_loop(tmp_path: Path) -> None:
 
 
 def test_mismatched_counts_and_sizes(tmp_path: Path) -> None:
-    _write_pairs(tmp_path, "left", "right", 3)
+    write_pairs(tmp_path, "left", "right", 3)
     (tmp_path / "right" / "0002.png").unlink()
     with pytest.raises(SourceError, match="3 left images but 2 right images"):
         open_source(tmp_path)
     other = tmp_path / "sizes"
-    _write_pairs(other, "left", "right", 2)
-    cv2.imwrite(str(other / "right" / "0001.png"), _img(9, (40, 64)))
+    write_pairs(other, "left", "right", 2)
+    cv2.imwrite(str(other / "right" / "0001.png"), noise(9, (40, 64)))
     src = open_source(other)
     next(src)
     with pytest.raises(SourceError, match="same size"):
@@ -170,14 +154,14 @@ def test_mismatched_counts_and_sizes(tmp_path: Path) -> None:
 
 
 def test_resize_scales_camera(tmp_path: Path) -> None:
-    _write_pairs(tmp_path, "left", "right", 2)
+    write_pairs(tmp_path, "left", "right", 2)
     (tmp_path / "manifest.json").write_text('{"camera": {"focal_px": 50.0, "baseline_m": 0.1}}')
     src = open_source(tmp_path, size="32x24")
     assert src.camera.focal_px == 50.0
     f = next(src)
     assert f.left.shape == (24, 32) and f.right.shape == (24, 32)
     assert src.camera.focal_px == pytest.approx(25.0) and src.camera.baseline_m == 0.1
-    assert np.array_equal(f.left, cv2.resize(_img(0), (32, 24), interpolation=cv2.INTER_AREA))
+    assert np.array_equal(f.left, cv2.resize(noise(0), (32, 24), interpolation=cv2.INTER_AREA))
 
 
 def test_bundled_sample_spec() -> None:
@@ -199,8 +183,8 @@ def _write_video(path: Path, frames: list[np.ndarray], fourcc: str) -> None:
 
 
 def test_side_by_side_video(tmp_path: Path) -> None:
-    lefts = [_img(i, (32, 40, 3)) for i in range(6)]
-    rights = [_img(100 + i, (32, 40, 3)) for i in range(6)]
+    lefts = [noise(i, (32, 40, 3)) for i in range(6)]
+    rights = [noise(100 + i, (32, 40, 3)) for i in range(6)]
     path = tmp_path / "sbs.avi"
     _write_video(path, [np.hstack([a, b]) for a, b in zip(lefts, rights, strict=True)], "FFV1")
     with open_source(str(path)) as src:
@@ -220,8 +204,8 @@ def test_side_by_side_video(tmp_path: Path) -> None:
 
 def test_odd_width_video_and_bad_file(tmp_path: Path) -> None:
     with pytest.raises(SourceError, match="even width"):
-        split_side_by_side(_img(0, (32, 41, 3)))
-    a, b = split_side_by_side(_img(0, (32, 40, 3)))
+        split_side_by_side(noise(0, (32, 41, 3)))
+    a, b = split_side_by_side(noise(0, (32, 40, 3)))
     assert a.shape == b.shape == (32, 20, 3)
     junk = tmp_path / "junk.mp4"
     junk.write_bytes(b"\0" * 100)
@@ -254,7 +238,7 @@ def test_missing_recording(tmp_path: Path) -> None:
 
 
 def test_frame_is_frozen() -> None:
-    f = Frame(_img(0), _img(1), 3)
+    f = Frame(noise(0), noise(1), 3)
     with pytest.raises(AttributeError):
         f.index = 4  # type: ignore[misc]
     assert f.width == 64 and f.height == 48 and f.recorded_stamp_ns is None
@@ -270,7 +254,7 @@ def test_mcap_recording(tmp_path: Path) -> None:
     with Recorder(path, foxglove=False) as rec:
         for i in range(4):
             pair = images.pair_from_images(
-                _img(i), _img(i + 10), robot="bot", seq=i, stamp_ns=1_000_000_000 + i * 10**8,
+                noise(i), noise(i + 10), robot="bot", seq=i, stamp_ns=1_000_000_000 + i * 10**8,
                 camera=cam,
             )
             rec.write_message(pair, log_time_ns=1_000_000_000 + i * 10**8)
@@ -278,8 +262,8 @@ def test_mcap_recording(tmp_path: Path) -> None:
         assert src.kind == "mcap" and src.count == 4
         frames = list(src)
     assert [f.recorded_stamp_ns for f in frames] == [1_000_000_000 + i * 10**8 for i in range(4)]
-    assert all(np.array_equal(f.left, _img(i)) for i, f in enumerate(frames))
-    assert all(np.array_equal(f.right, _img(i + 10)) for i, f in enumerate(frames))
+    assert all(np.array_equal(f.left, noise(i)) for i, f in enumerate(frames))
+    assert all(np.array_equal(f.right, noise(i + 10)) for i, f in enumerate(frames))
     with open_source(str(path), start=1, count=2, size=(32, 24)) as src:
         frames = list(src)
         assert src.camera is not None and src.camera.focal_px == pytest.approx(40.0)
@@ -303,7 +287,7 @@ def test_a_junk_or_damaged_mcap_is_a_source_error(tmp_path: Path) -> None:
     path = tmp_path / "run.mcap"
     with Recorder(path, foxglove=False, chunk_size=4000) as rec:
         for i in range(12):
-            pair = images.pair_from_images(_img(i), _img(i + 10), robot="bot", seq=i,
+            pair = images.pair_from_images(noise(i), noise(i + 10), robot="bot", seq=i,
                                              stamp_ns=10**9 + i * 10**8)
             rec.write_message(pair, log_time_ns=10**9 + i * 10**8)
     bad = tmp_path / "bad.mcap"

@@ -10,6 +10,7 @@ import time
 
 import pytest
 
+from stereonav.common.datasets import scenes
 from stereonav.tools.bench import bench_pipeline
 
 
@@ -65,7 +66,7 @@ def test_busy_load_keeps_cores_busy_and_ends_by_itself():
 
 
 def test_stage_breakdown_times_every_stage():
-    frames = bench_pipeline.sample_frames((160, 120))
+    frames = scenes.sample_pairs((160, 120))
     stages = bench_pipeline.stage_breakdown((160, 120), frames, 32, rounds=2)
     assert {key for _, key in bench_pipeline.STAGES} == set(stages)
     for timing in stages.values():
