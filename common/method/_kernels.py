@@ -423,26 +423,6 @@ def _wta_band_r4(
     wts[14:] are 0): the same operations in the same order without the terms of the zero
     weights (each of which adds an exact 0.0), so the same map with about half the
     arithmetic; the geometry (margins, skips) is ``_wta_band``'s.
-
-    (``_wta_band``'s own description follows.)
-    Rows y0..y1-1 of the WTA disparity, window radius <= 9 (weights zero-padded to 19).
-
-    ``wts``: 19 symmetric float32 weights (only wts[9:] are read). Per disparity d: the
-    cost rows of the band plus 9 margin rows on each side (one more below when the band
-    has an odd row count), then per pair of output rows a 19-tap vertical pass computing
-    both rows from 20 loads, and per row a 19-tap horizontal pass on the reflected-padded
-    row with the running min/argmin (strict <: ties keep the smaller d), the argmin kept
-    in ``out`` itself (uint8: D <= 256).
-
-    Work whose result is known is skipped, without changing any output:
-    - columns x < d hold only truncated costs, so their vertical sum is one constant, and
-      where the whole window is truncated (x < d - 9) d cannot beat a smaller disparity
-      (every float operation here is monotonic, so an all-truncated window never sums
-      below any other window);
-    - the horizontal sum is computed as its 7 central taps plus the rest, all terms >= 0;
-      where the central part alone is already >= the best so far for 16 columns in a
-      row, the rest cannot make d win there and is not computed.
-    Loops start on columns that are multiples of 16 (aligned loads).
     """
     h, w = left.shape
     r = 9

@@ -3,37 +3,6 @@
 from __future__ import annotations
 
 
-def decode_compressed_image(data: bytes) -> dict:
-    """A protobuf foxglove.CompressedImage by hand (the wire format, not foxglove-sdk):
-    field 1 timestamp {1 sec, 2 nsec}, 4 frame_id, 2 data, 3 format."""
-    def varint(buf: bytes, at: int) -> tuple[int, int]:
-        value = shift = 0
-        while True:
-            b = buf[at]
-            value |= (b & 0x7F) << shift
-            at, shift = at + 1, shift + 7
-            if not b & 0x80:
-                return value, at
-
-    def fields(buf: bytes) -> dict[int, object]:
-        out: dict[int, object] = {}
-        at = 0
-        while at < len(buf):
-            tag, at = varint(buf, at)
-            if tag & 7 == 0:
-                out[tag >> 3], at = varint(buf, at)
-            else:
-                n, at = varint(buf, at)
-                out[tag >> 3], at = buf[at:at + n], at + n
-        return out
-
-    f = fields(data)
-    stamp = fields(f.get(1, b""))  # type: ignore[arg-type]
-    return {"timestamp": {"sec": stamp.get(1, 0), "nsec": stamp.get(2, 0)},
-            "frame_id": f.get(4, b"").decode(), "data": f.get(2, b""),  # type: ignore[union-attr]
-            "format": f.get(3, b"").decode()}  # type: ignore[union-attr]
-
-
 def _fields(buf: bytes) -> dict[int, object]:
     """Every field of a protobuf message (varint, 64-bit, length-delimited, 32-bit)."""
     def varint(at: int) -> tuple[int, int]:
@@ -60,6 +29,16 @@ def _fields(buf: bytes) -> dict[int, object]:
             n, at = varint(at)
             out[tag >> 3], at = buf[at:at + n], at + n
     return out
+
+
+def decode_compressed_image(data: bytes) -> dict:
+    """A protobuf foxglove.CompressedImage by hand (the wire format, not foxglove-sdk):
+    field 1 timestamp {1 sec, 2 nsec}, 4 frame_id, 2 data, 3 format."""
+    f = _fields(data)
+    stamp = _fields(f.get(1, b""))  # type: ignore[arg-type]
+    return {"timestamp": {"sec": stamp.get(1, 0), "nsec": stamp.get(2, 0)},
+            "frame_id": f.get(4, b"").decode(), "data": f.get(2, b""),  # type: ignore[union-attr]
+            "format": f.get(3, b"").decode()}  # type: ignore[union-attr]
 
 
 def decode_laser_scan(data: bytes) -> dict:

@@ -133,16 +133,26 @@ class BusLink:
     def wait_ready(self, stop: threading.Event, timeout: float) -> bool:
         return wait_for_subscriber([self.pub], stop, timeout)
 
-    def _on_direction(self, sample: zenoh.Sample) -> None:
+    def _record(self, key: str, payload: bytes) -> None:
+        if self.recorder is not None:
+            self.recorder.write(key, payload)
+
+    def _received(self, sample: zenoh.Sample, kind: str) -> Any:
+        """The sample decoded as ``kind`` and recorded, or None (counted in ``bad``)."""
         payload = sample.payload.to_bytes()
         try:
-            d = messages.decode_direction(payload)
+            msg = messages.decode(kind, payload)
         except MessageError as exc:
             self.bad += 1
-            log.warning("bad direction: %s", exc)
+            log.warning("bad %s: %s", kind, exc)
+            return None
+        self._record(str(sample.key_expr), payload)
+        return msg
+
+    def _on_direction(self, sample: zenoh.Sample) -> None:
+        d = self._received(sample, messages.DIRECTION)
+        if d is None:
             return
-        if self.recorder is not None:
-            self.recorder.write(str(sample.key_expr), payload)
         d = dataclasses.replace(d, seq=d.seq - self.base_seq)
         with self._cond:
             if not d.stale:
@@ -151,15 +161,9 @@ class BusLink:
             self._cond.notify_all()
 
     def _on_scan(self, sample: zenoh.Sample) -> None:
-        payload = sample.payload.to_bytes()
-        try:
-            scan = messages.decode_scan(payload)
-        except MessageError as exc:
-            self.bad += 1
-            log.warning("bad scan: %s", exc)
+        scan = self._received(sample, messages.SCAN)
+        if scan is None:
             return
-        if self.recorder is not None:
-            self.recorder.write(str(sample.key_expr), payload)
         with self._cond:
             self._scans[scan.seq - self.base_seq] = scan
             while len(self._scans) > 64:
@@ -184,15 +188,13 @@ class BusLink:
                 source="sim"))
             self.odom_pub.put(odom_payload)
             self._odom_seq += 1
-            if self.recorder is not None:
-                self.recorder.write(keys.odom_key(self.robot), odom_payload)
+            self._record(keys.odom_key(self.robot), odom_payload)
         pair = images.pair_from_images(frame.left, frame.right, robot=self.robot,
                                          seq=self.base_seq + seq, stamp_ns=stamp_ns,
                                          camera=self.camera)
         payload = messages.encode_pair(pair)
         self.pub.put(payload)
-        if self.recorder is not None:
-            self.recorder.write(keys.pair_key(self.robot), payload)
+        self._record(keys.pair_key(self.robot), payload)
 
     def command(self, t_s: float, linear_mps: float, angular_radps: float, stale: bool,
                 reason: str) -> None:
