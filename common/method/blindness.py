@@ -76,39 +76,70 @@ def _gray(img: np.ndarray) -> np.ndarray:
 
 
 def _shares(mask: np.ndarray, border: int, scale: int = 1) -> list[float]:
+    """Per window: per cent of ``mask``'s pixels that are set (bool, or uint8 0/255)."""
     h, w = mask.shape
+    flags = mask.view(np.uint8) if mask.dtype == np.bool_ else mask
     out = []
     for x0, y0, x1, y1 in windows(w * scale, h * scale, border):
-        part = mask[y0 // scale:max(y0 // scale + 1, y1 // scale),
-                    x0 // scale:max(x0 // scale + 1, x1 // scale)]
-        out.append(float(part.mean()) * 100.0)
+        part = flags[y0 // scale:max(y0 // scale + 1, y1 // scale),
+                     x0 // scale:max(x0 // scale + 1, x1 // scale)]
+        out.append(cv2.countNonZero(part) / part.size * 100.0)
     return out
+
+
+def _needed_gy() -> np.ndarray:
+    """Per |gx| (0..255, saturated): the least |gy| with gx^2 + gy^2 >= TEXTURE_GRADIENT^2,
+    as a 256-entry lookup table (whole numbers: Sobel of 8-bit images is exact)."""
+    need = np.zeros((1, 256), np.uint8)
+    limit = TEXTURE_GRADIENT ** 2
+    for ax in range(256):
+        ay = 0
+        while ax * ax + ay * ay < limit:
+            ay += 1
+        need[0, ax] = ay
+    return need
+
+
+_NEEDED_GY = _needed_gy()
 
 
 def textured_pct(image: np.ndarray, border: int = DEFAULT_BORDER) -> list[float]:
     """Per window (left, centre, right): per cent of pixels with a gradient of at least
-    :data:`TEXTURE_GRADIENT` gray levels (8-bit image, gray or BGR)."""
+    :data:`TEXTURE_GRADIENT` gray levels (8-bit image, gray or BGR).
+
+    In 8-bit integers, exactly: the 3 x 3 Sobel of an 8-bit image is a whole number, so
+    gx^2 + gy^2 >= 16^2 holds exactly when |gy| reaches the least value that |gx| needs
+    (a lookup table; |g| saturated at 255 changes nothing above 16). The same pixels as
+    in float32, at about an eighth of the CPU time (no float images of the frame's size)."""
     gray = _gray(np.asarray(image))
     if gray.dtype != np.uint8:
         raise StereoError(f"images must be uint8, got {gray.dtype}")
-    gx = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3)
-    gy = cv2.Sobel(gray, cv2.CV_32F, 0, 1, ksize=3)
-    return _shares(gx * gx + gy * gy >= TEXTURE_GRADIENT ** 2, border)
+    ax = cv2.convertScaleAbs(cv2.Sobel(gray, cv2.CV_16S, 1, 0, ksize=3))
+    ay = cv2.convertScaleAbs(cv2.Sobel(gray, cv2.CV_16S, 0, 1, ksize=3))
+    return _shares(cv2.compare(ay, cv2.LUT(ax, _NEEDED_GY), cv2.CMP_GE), border)
 
 
 def correlation(image: np.ndarray, border: int = DEFAULT_BORDER) -> list[float]:
     """Per window: the correlation of each pixel with its right-hand neighbour (-1..1; a
-    window of one gray level counts as 1.0: it is :func:`textured_pct` that fails it)."""
-    gray = _gray(np.asarray(image)).astype(np.float32)
+    window of one gray level counts as 1.0: it is :func:`textured_pct` that fails it).
+
+    From variances alone, in double precision on the 8-bit image (no float copy of it):
+    cov(a, b) = (var(a + b) - var(a) - var(b)) / 2, a and b the image without its last
+    and first column, a + b in 16 bits."""
+    gray = _gray(np.asarray(image))
+    if gray.dtype != np.uint8:
+        raise StereoError(f"images must be uint8, got {gray.dtype}")
     h, w = gray.shape
     out = []
     for x0, y0, x1, y1 in windows(w, h, border):
-        part = gray[y0:y1, x0:x1]
-        a, b = part[:, :-1], part[:, 1:]
-        da, db = a - a.mean(), b - b.mean()
-        denom = float(np.sqrt((da * da).mean() * (db * db).mean()))
-        out.append(1.0 if denom < 1e-6 else float((da * db).mean()) / denom)
+        a, b = gray[y0:y1, x0:x1 - 1], gray[y0:y1, x0 + 1:x1]
+        var_a = float(cv2.meanStdDev(a)[1][0, 0]) ** 2
+        var_b = float(cv2.meanStdDev(b)[1][0, 0]) ** 2
+        var_ab = float(cv2.meanStdDev(cv2.add(a, b, dtype=cv2.CV_16U))[1][0, 0]) ** 2
+        denom = float(np.sqrt(var_a * var_b))
+        out.append(1.0 if denom < 1e-6 else (var_ab - var_a - var_b) / 2.0 / denom)
     return out
+
 
 
 #: the left-right check of :func:`confident_pct` runs on the pair reduced this much each way

@@ -52,7 +52,7 @@ from stereonav.common.errors import UsageError
 from stereonav.common.logic import decide as decide_logic
 from stereonav.common.logic.pacing import RatePacer
 from stereonav.common.logic.stats import percentiles
-from stereonav.common.method import stereo
+from stereonav.common.method import blindness, stereo
 from stereonav.common.runtime.children import free_port
 from stereonav.common.runtime.errors import LaunchError
 from stereonav.common.runtime.launch import Launch, Pipeline, Router, Service
@@ -283,8 +283,9 @@ def stage_breakdown(size: tuple[int, int], frames: list[tuple[np.ndarray, np.nda
     ``read``: the sample's two PNGs decoded and resized (what ``--source sample`` does; a
     live camera's read is the driver's); ``pair_encode``: images -> Pair -> msgpack;
     ``pair_decode``: msgpack -> Pair -> images; ``gray``/``enhance``/``match``: the stereo
-    (:func:`stereo.timed_stages`); ``disparity_encode``; ``decide``: disparity decode,
-    traversability, fuzzy, direction encode.
+    (:func:`stereo.timed_stages`); ``view``: the blind-view measures the disparity service
+    adds to every map (:func:`blindness.view_quality`); ``disparity_encode``; ``decide``:
+    disparity decode, traversability, fuzzy, direction encode.
     """
     params = stereo.StereoParams(max_disparity=max_disparity)
     folder = scenes.sample_dir()
@@ -331,6 +332,7 @@ def stage_breakdown(size: tuple[int, int], frames: list[tuple[np.ndarray, np.nda
         disp, times = stereo.timed_stages(gl, gr, params)
         for name, (wall, cpu) in times.items():
             stages.setdefault(name, []).append((wall, cpu))
+        timed("view", blindness.view_quality, gl, gr, params)
         out = timed("disparity_encode", encode_disparity, disp, i)
         timed("decide", decide, out)
     return {name: {"wall_ms": round(_median_ms([w for w, _ in v[1:]]), 3),
@@ -517,6 +519,7 @@ STAGES = (("camera read (2 PNG + resize)", "read"), ("pair encode", "pair_encode
           ("pair decode", "pair_decode"), ("stereo: gray/copies", "gray"),
           ("stereo: LoG enhancement", "enhance"),
           ("stereo: costs + aggregation + WTA", "match"),
+          ("blind-view check (texture, correlation, 1/4 L-R)", "view"),
           ("disparity encode", "disparity_encode"),
           ("decide: decode + traversability + fuzzy + encode", "decide"))
 

@@ -13,6 +13,7 @@ import pytest
 
 from stereonav.common.datasets import scenes
 from stereonav.common.method import blindness as B
+from stereonav.common.method.traversability import DEFAULT_BORDER, windows
 from stereonav.common.sim.render import StereoFrame
 from stereonav.common.wire.messages import Direction
 
@@ -113,3 +114,47 @@ def test_a_threshold_of_zero_switches_a_check_off() -> None:
     assert B.blind_reason(q) is not None and B.blind_reason(q, 0.0) is None
     with pytest.raises(ValueError, match=r"--blind-texture-pct must be in 0\.\.100"):
         B.check_thresholds(120.0, 15.0)
+
+
+def _float_textured(gray: np.ndarray) -> list[float]:
+    """textured_pct's definition, in float64 (the implementation works in 8-bit integers)."""
+    gx = cv2.Sobel(gray, cv2.CV_64F, 1, 0, ksize=3)
+    gy = cv2.Sobel(gray, cv2.CV_64F, 0, 1, ksize=3)
+    mask = gx * gx + gy * gy >= B.TEXTURE_GRADIENT ** 2
+    return [float(mask[y0:y1, x0:x1].mean()) * 100.0
+            for x0, y0, x1, y1 in windows(gray.shape[1], gray.shape[0], DEFAULT_BORDER)]
+
+
+def _float_correlation(gray: np.ndarray) -> list[float]:
+    """correlation's definition, in float64 (the implementation works from variances)."""
+    out = []
+    for x0, y0, x1, y1 in windows(gray.shape[1], gray.shape[0], DEFAULT_BORDER):
+        part = gray[y0:y1, x0:x1].astype(np.float64)
+        a, b = part[:, :-1] - part[:, :-1].mean(), part[:, 1:] - part[:, 1:].mean()
+        denom = np.sqrt((a * a).mean() * (b * b).mean())
+        out.append(1.0 if denom < 1e-6 else float((a * b).mean() / denom))
+    return out
+
+
+def _measured_images() -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(7)
+    x = np.arange(W, dtype=np.int32)[None, :].repeat(H, 0)
+    images = {name: pair[0] if pair[0].ndim == 2 else cv2.cvtColor(pair[0], cv2.COLOR_BGR2GRAY)
+              for name, pair in _blind_frames().items()}
+    images["sample 30"] = scenes.sample_pairs((W, H))[30][0]
+    images["teddy"] = cv2.resize(cv2.imread(str(DATA / "teddy" / "im2.png"), 0), (W, H))
+    # ramps whose Sobel gradient is 14, 16 and 18: just under, at and over the threshold
+    for slope in (1.75, 2.0, 2.25):
+        images[f"ramp {slope}"] = np.clip(x * slope, 0, 255).astype(np.uint8)
+    # |gx| and |gy| around 16 together (10 + 13: under, 12 + 12: over the magnitude 16)
+    images["small steps"] = rng.integers(0, 6, (H, W), dtype=np.uint8)
+    return images
+
+
+@pytest.mark.parametrize("name", list(_measured_images()))
+def test_texture_and_correlation_are_their_definitions(name: str) -> None:
+    """The 8-bit texture share is the float definition's exactly (same pixels), and the
+    correlation from variances is the float64 definition's to 1e-9."""
+    gray = _measured_images()[name]
+    assert B.textured_pct(gray) == _float_textured(gray)
+    assert B.correlation(gray) == pytest.approx(_float_correlation(gray), abs=1e-9)
