@@ -35,7 +35,7 @@ import sys
 import tempfile
 import threading
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -196,7 +196,12 @@ def pong(endpoint: str, mode: str) -> int:
     if session is None:
         return 1
     publisher = session.declare_publisher(PONG_KEY, express=True)
-    sub = session.declare_subscriber(PING_KEY, lambda sample: publisher.put(sample.payload))
+
+    def echo(sample: zenoh.Sample) -> None:
+        sample.payload.to_bytes()        # the copy out every subscriber of stereonav makes
+        publisher.put(sample.payload)    # the same payload back (shared memory stays shared)
+
+    sub = session.declare_subscriber(PING_KEY, echo)
     token = declare_alive(session, ROBOT, "pong")
     try:
         stop.wait()
@@ -206,13 +211,19 @@ def pong(endpoint: str, mode: str) -> int:
     return 0
 
 
-def zenoh_one_way(session: zenoh.Session, stop: threading.Event, count: int, rate: float
+def zenoh_one_way(session: zenoh.Session, stop: threading.Event, count: int, rate: float,
+                  payload_bytes: int = PING_BYTES, shared: ShmPayloads | None = None
                   ) -> dict[str, Any]:
     """Zenoh's own one-way latency between two processes, on the pipeline's links: half the
-    round trip of a ``PING_BYTES`` message to the pong child and back, one every 1 / rate
-    s (as frames come), p50/p99 over ``count`` (the child must be up: :func:`wait_alive`)."""
+    round trip of a ``payload_bytes`` message to the pong child and back, one every
+    1 / rate s (as frames come), p50/p99 over ``count`` (the child must be up:
+    :func:`wait_alive`). With ``shared``, each ping is put as the services put a payload
+    of that size (copied into shared memory from 64 kB); the pong copies it out as a
+    subscriber does and sends the same payload back. So a hop of the pipeline costs
+    this plus stereonav's own work (encoding, decoding, the hand-over to the loop)."""
     got: dict[int, int] = {}
     lock = threading.Lock()
+    payload_bytes = max(8, payload_bytes)
 
     def on_pong(sample: zenoh.Sample) -> None:
         now = time.perf_counter_ns()
@@ -223,6 +234,7 @@ def zenoh_one_way(session: zenoh.Session, stop: threading.Event, count: int, rat
     sub = session.declare_subscriber(PONG_KEY, on_pong)
     publisher = session.declare_publisher(PING_KEY, express=True)
     sent: dict[int, int] = {}
+    filler = bytes(payload_bytes - 8)
     try:
         pacer = RatePacer(rate)
         for i in range(count + 5):  # the first 5: links and routes warming up
@@ -230,14 +242,58 @@ def zenoh_one_way(session: zenoh.Session, stop: threading.Event, count: int, rat
                 break
             pacer.wait()
             sent[i] = time.perf_counter_ns()
-            publisher.put(i.to_bytes(8, "little") + bytes(PING_BYTES - 8))
+            ping = i.to_bytes(8, "little") + filler
+            publisher.put(ping if shared is None else shared.wrap(ping))
         time.sleep(0.5)
     finally:
         undeclare_all(sub, publisher)
     with lock:
         one_way = [(got[i] - sent[i]) / 2e6 for i in sent if i >= 5 and i in got]
-    return {"payload_bytes": PING_BYTES, "rate_hz": rate, "sent": max(0, len(sent) - 5),
+    return {"payload_bytes": payload_bytes, "rate_hz": rate, "sent": max(0, len(sent) - 5),
             "returned": len(one_way), "one_way_ms": _rounded(percentiles(one_way))}
+
+
+#: pings per message size of each run's probe (:func:`hop_payload_bytes`)
+HOP_PROBE_COUNT = 60
+
+
+def hop_payload_bytes(frames: list[tuple[np.ndarray, np.ndarray]], max_disparity: int
+                      ) -> dict[str, int]:
+    """The payload sizes of a frame's three hops: its pair, its disparity map (with the
+    timings and view a service adds) and its direction, as encoded for this run."""
+    left, right = frames[0]
+    pair = images.pair_from_images(left, right, robot=ROBOT, seq=2**31, stamp_ns=time.time_ns())
+    disp = images.disparity_from_array(
+        np.zeros(left.shape[:2], np.uint8), robot=ROBOT, seq=2**31, stamp_ns=time.time_ns(),
+        max_disparity=max_disparity, view=messages.View(99.99, 99.99, 0.999),
+        timings_ms=dict.fromkeys(("transit", "wait", "decode", "stereo", "view", "total"),
+                                 12.345))
+    direction = decide_logic.decide_from_disparity(disp)
+    return {"pair": len(messages.encode_pair(pair)),
+            "disparity": len(messages.encode_disparity(disp)),
+            "direction": len(messages.encode_direction(replace(direction, latency_ms=12.345)))}
+
+
+def bus_against_zenoh(nominal: dict[str, Any], probes: dict[str, dict[str, Any]]
+                      ) -> dict[str, Any]:
+    """The pipeline's hops against Zenoh alone for the same messages (p50s): each hop over
+    its message's one-way latency, and the overhead beyond compute over the three one-way
+    latencies together (the issue's measure: at most 1.5 x), with what the three hops leave
+    unexplained (the disparity service's wait for its loop, decoding before the stereo,
+    decide's hand-over)."""
+    own = {hop: probes[hop]["one_way_ms"]["p50"] for hop in ("pair", "disparity", "direction")}
+    hops = {hop: nominal["hop_ms"][hop]["p50"] for hop in own}
+    overhead = nominal["overhead_ms"]["p50"]
+    total = sum(v for v in own.values() if v is not None) if all(own.values()) else None
+    return {
+        "zenoh_one_way_ms": own,
+        "hop_over_one_way": {hop: (round(hops[hop] / own[hop], 2)
+                                   if hops[hop] is not None and own[hop] else None)
+                             for hop in own},
+        "zenoh_three_hops_ms": None if total is None else round(total, 3),
+        "overhead_over_one_way": (round(overhead / total, 2)
+                                  if overhead is not None and total else None),
+    }
 
 
 #: one busy core until the deadline (argv[1], time.time() seconds)
@@ -342,9 +398,11 @@ def stage_breakdown(size: tuple[int, int], frames: list[tuple[np.ndarray, np.nda
 
 class Bench:
     def __init__(self, session: zenoh.Session, args: argparse.Namespace,
-                 pids: dict[str, int] | None = None) -> None:
+                 pids: dict[str, int] | None = None,
+                 stop: threading.Event | None = None) -> None:
         self.session = session
         self.args = args
+        self.stop = threading.Event() if stop is None else stop
         self.pids = {**(pids or {}), "camera": os.getpid()}
         self.inbox = Inbox()
         self.seq = 0
@@ -443,7 +501,12 @@ class Bench:
     def run_size(self, size: tuple[int, int]) -> dict[str, Any]:
         frames = scenes.sample_pairs(size)
         self.measure(frames, 5.0, 1.0, 0.5)           # warm-up: allocations at this size
+        # Zenoh alone, for each hop's message at this size, just before the frames
+        probes = {hop: zenoh_one_way(self.session, self.stop, HOP_PROBE_COUNT, self.args.rate,
+                                     n, self.shared)
+                  for hop, n in hop_payload_bytes(frames, self.args.max_disparity).items()}
         nominal = self.measure(frames, self.args.rate, self.args.seconds, 1.0)
+        nominal.update(bus_against_zenoh(nominal, probes))
         compute = nominal["compute_ms"]["p50"]
         sustain = 1000.0 / compute if compute and compute > 0 else self.args.rate
         overload = self.measure(frames, 2.0 * sustain, self.args.seconds,
@@ -456,7 +519,7 @@ class Bench:
                                                 and p99 < 3.0 * busy)
         return {"size": f"{size[0]}x{size[1]}", "width": size[0], "height": size[1],
                 "sustainable_hz": round(sustain, 1), "nominal": nominal,
-                "overload": overload,
+                "overload": overload, "zenoh_one_way": probes,
                 "stages": stage_breakdown(size, frames, self.args.max_disparity)}
 
 
@@ -497,11 +560,8 @@ def table(result: dict[str, Any]) -> str:
     lines.append(f"Zenoh alone, one way between two processes ({t['payload_bytes']} bytes at "
                  f"{t['rate_hz']:g} Hz, half the round trip through the same router, "
                  f"{t['returned']} of {t['sent']}): p50 {_fmt(t['one_way_ms']['p50'], '.2f')} "
-                 f"ms, p99 {_fmt(t['one_way_ms']['p99'], '.2f')} ms; the pipeline's overhead "
-                 "beyond compute (three hops) p50: " + ", ".join(
-                     f"{r['size']} {_fmt(r['nominal']['overhead_ms']['p50'], '.1f')} ms = "
-                     f"{_fmt(r['nominal']['overhead_over_one_way'], '.1f')} x"
-                     for r in result["runs"]))
+                 f"ms, p99 {_fmt(t['one_way_ms']['p99'], '.2f')} ms")
+    lines.extend(bus_table(result))
     lines.append("")
     lines.append("resident memory (MB): " + ", ".join(
         f"{name} {m.get('vmrss_kb', 0) / 1024:.0f} (peak {m.get('vmhwm_kb', 0) / 1024:.0f})"
@@ -512,6 +572,24 @@ def table(result: dict[str, Any]) -> str:
                  f"{result['load']} busy processes beside the pipeline (shared: numbers "
                  "are noisy)")
     return "\n".join(lines)
+
+
+def bus_table(result: dict[str, Any]) -> list[str]:
+    """Each hop of the paced run against Zenoh alone for the same message, p50 ms."""
+    lines = ["the bus against Zenoh alone, same messages, same run (p50 ms: pipeline / Zenoh "
+             "one way = ratio)"]
+    for run in result["runs"]:
+        m = run["nominal"]
+        own = m["zenoh_one_way_ms"]
+        hops = "  ".join(
+            f"{hop} ({run['zenoh_one_way'][hop]['payload_bytes']} B) "
+            f"{_fmt(m['hop_ms'][hop]['p50'], '.2f')} / {_fmt(own[hop], '.2f')} = "
+            f"{_fmt(m['hop_over_one_way'][hop], '.1f')} x" for hop in own)
+        lines.append(f"  {run['size']:<8} {hops}")
+        lines.append(f"  {'':<8} overhead beyond compute {_fmt(m['overhead_ms']['p50'], '.2f')}"
+                     f" / three hops {_fmt(m['zenoh_three_hops_ms'], '.2f')} = "
+                     f"{_fmt(m['overhead_over_one_way'], '.2f')} x (target 1.5 x)")
+    return lines
 
 
 #: (label, stage key) of the in-process breakdown, in pipeline order
@@ -595,7 +673,8 @@ def _run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path,
             print("stereonav bench: the transport probe (pong) is not up", file=sys.stderr)
             return 1
         bench = Bench(session, args, {name: child.popen.pid for name, child in
-                                      zip(("router", *SERVICES), children[:3], strict=True)})
+                                      zip(("router", *SERVICES), children[:3], strict=True)},
+                      stop)
         subs = [session.declare_subscriber(keys.direction_key(ROBOT), bench.inbox.on_direction),
                 session.declare_subscriber(keys.disparity_key(ROBOT), bench.inbox.on_disparity),
                 bench.publisher]
@@ -618,11 +697,6 @@ def _run(args: argparse.Namespace, sizes: list[tuple[int, int]], log_dir: Path,
             "load": args.load,
             "zenoh_one_way": transport,
         }
-        one_way = transport["one_way_ms"]["p50"]
-        for r in runs:
-            overhead = r["nominal"]["overhead_ms"]["p50"]
-            r["nominal"]["overhead_over_one_way"] = (
-                round(overhead / one_way, 2) if overhead is not None and one_way else None)
         print(json.dumps(result, indent=2) if args.json else table(result), flush=True)
         return 0
     finally:

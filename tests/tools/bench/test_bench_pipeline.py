@@ -108,8 +108,42 @@ def test_smoke_run_prints_json_with_every_field():
     probe = result["zenoh_one_way"]  # Zenoh alone between two processes, same run
     assert probe["sent"] == bench_pipeline.PROBE_COUNT and probe["returned"] >= 90
     assert 0 < probe["one_way_ms"]["p50"] < nominal["latency_ms"]["p50"]
+    # each hop against Zenoh alone for that hop's message, measured in the same run
+    hops = run["zenoh_one_way"]
+    assert set(hops) == {"pair", "disparity", "direction"}
+    assert hops["pair"]["payload_bytes"] > 2 * 160 * 120 > hops["disparity"]["payload_bytes"]
+    assert hops["disparity"]["payload_bytes"] > 160 * 120 > 1000 > hops["direction"][
+        "payload_bytes"]
+    for hop, probe in hops.items():
+        assert probe["sent"] == bench_pipeline.HOP_PROBE_COUNT and probe["returned"] >= 50
+        assert nominal["zenoh_one_way_ms"][hop] == probe["one_way_ms"]["p50"] > 0
+        assert nominal["hop_over_one_way"][hop] == pytest.approx(
+            nominal["hop_ms"][hop]["p50"] / probe["one_way_ms"]["p50"], abs=0.01)
+    three = sum(nominal["zenoh_one_way_ms"].values())
+    assert nominal["zenoh_three_hops_ms"] == pytest.approx(three, abs=0.001)
     assert nominal["overhead_over_one_way"] == pytest.approx(
-        nominal["overhead_ms"]["p50"] / probe["one_way_ms"]["p50"], rel=0.02)
+        nominal["overhead_ms"]["p50"] / three, rel=0.02)
+
+
+def test_hop_payloads_are_the_messages_of_the_run_size():
+    frames = scenes.sample_pairs((320, 240))
+    sizes = bench_pipeline.hop_payload_bytes(frames, 64)
+    assert 2 * 320 * 240 < sizes["pair"] < 2 * 320 * 240 + 400
+    assert 320 * 240 < sizes["disparity"] < 320 * 240 + 400
+    assert 100 < sizes["direction"] < 400
+
+
+def test_the_bus_is_judged_against_zenoh_hop_by_hop():
+    nominal = {"hop_ms": {"pair": {"p50": 0.9}, "disparity": {"p50": 0.6},
+                          "direction": {"p50": 0.5}},
+               "overhead_ms": {"p50": 3.0}}
+    probes = {hop: {"one_way_ms": {"p50": v}} for hop, v in
+              (("pair", 0.45), ("disparity", 0.3), ("direction", 0.25))}
+    got = bench_pipeline.bus_against_zenoh(nominal, probes)
+    assert got["hop_over_one_way"] == {"pair": 2.0, "disparity": 2.0, "direction": 2.0}
+    assert got["zenoh_three_hops_ms"] == 1.0 and got["overhead_over_one_way"] == 3.0
+    probes["pair"]["one_way_ms"]["p50"] = None   # no pong came back
+    assert bench_pipeline.bus_against_zenoh(nominal, probes)["overhead_over_one_way"] is None
 
 
 @pytest.mark.slow
