@@ -236,6 +236,7 @@ class DisparityService:
         self.stop = stop
         self.counters = Counters(SERVICE, robot)
         self.compute_ms = RecentTimes()
+        self.publish_ms = RecentTimes()
         self.rejects = RateLimitedLog(log)
         self.shared = ShmPayloads()  # same-host subscribers map the map, no copy
         self.gate = gate
@@ -255,7 +256,8 @@ class DisparityService:
                 self.ros.close()
 
     def _extra(self) -> dict[str, object]:
-        out: dict[str, object] = {"compute_ms": self.compute_ms.summary()}
+        out: dict[str, object] = {"compute_ms": self.compute_ms.summary(),
+                                  "publish_ms": self.publish_ms.summary()}
         if self.ros is not None:
             out["ros2"] = self.ros.describe()
         return out
@@ -295,11 +297,14 @@ class DisparityService:
             # transit: capture stamp -> received here (meaningful with synchronised clocks)
             timings = {"transit": max(0.0, (recv_ns - pair.stamp_ns) / 1e6),
                        "wait": (start_ns - recv_ns) / 1e6, **disp.timings_ms}
+            computed = time.perf_counter()
             out = messages.encode_disparity(replace(disp, timings_ms=timings))
         except MessageError as exc:
             self.counters.reject(exc, "pair", keys.pair_key(robot), self.rejects)
             return
         pubs.put(keys.disparity_key(robot), self.shared.wrap(out))
+        # the map's message made and handed to Zenoh: the service's own part of its hop
+        self.publish_ms.add((time.perf_counter() - computed) * 1e3)
         if self.ros is not None:
             self.ros.publish(disp)
         self.compute_ms.add(disp.timings_ms["total"])

@@ -109,6 +109,8 @@ def test_a_slow_consumer_drops_old_pairs_and_serves_the_newest(cluster):
     seqs = [d.seq for d in out.values()]
     assert seqs == sorted(seqs) and len(seqs) == s["processed"]
     assert s["compute_ms"]["n"] == s["processed"] and s["compute_ms"]["p50"] > 0
+    # each published map's encode + put, apart from the compute (bench --pipeline's hop split)
+    assert s["publish_ms"]["n"] == s["processed"] and s["publish_ms"]["p50"] > 0
 
 
 @pytest.mark.slow

@@ -439,6 +439,7 @@ class Bench:
         cpu1 = {name: proc_counters(pid) for name, pid in self.pids.items()}
         after = {s: self.status(s) for s in SERVICES}
         decide_ms = (after["decide"].get("compute_ms") or {}).get("p50") or 0.0
+        publish_ms = (after["disparity"].get("publish_ms") or {}).get("p50")
         with self.inbox.lock:
             arrivals = {s: self.inbox.arrivals[s] for s in seqs if s in self.inbox.arrivals}
             timings = {s: self.inbox.timings[s] for s in seqs if s in self.inbox.timings}
@@ -482,6 +483,8 @@ class Bench:
             "overhead_to_disparity_ms": _rounded(percentiles(leg1)),
             "overhead_after_disparity_ms": _rounded(percentiles(leg2)),
             "decide_compute_ms": round(decide_ms, 3),
+            # the disparity service's own part of the map's hop: encode + put (its status)
+            "disparity_publish_ms": None if publish_ms is None else round(publish_ms, 3),
             "hop_ms": {"pair": _rounded(percentiles(transit)),
                        "disparity": _rounded(percentiles(hop_disparity)),
                        "direction": _rounded(percentiles(hop_direction))},
@@ -501,12 +504,26 @@ class Bench:
     def run_size(self, size: tuple[int, int]) -> dict[str, Any]:
         frames = scenes.sample_pairs(size)
         self.measure(frames, 5.0, 1.0, 0.5)           # warm-up: allocations at this size
-        # Zenoh alone, for each hop's message at this size, just before the frames
+        # Zenoh alone, for each hop's message at this size: just before the frames (the
+        # pipeline idle), and again while they run (the same contention for the cores)
+        sizes = hop_payload_bytes(frames, self.args.max_disparity)
         probes = {hop: zenoh_one_way(self.session, self.stop, HOP_PROBE_COUNT, self.args.rate,
-                                     n, self.shared)
-                  for hop, n in hop_payload_bytes(frames, self.args.max_disparity).items()}
+                                     n, self.shared) for hop, n in sizes.items()}
+        during: dict[str, dict[str, Any]] = {}
+        per_hop = max(10, int(self.args.seconds * self.args.rate / len(sizes)) - 10)
+
+        def probe_during() -> None:
+            for hop, n in sizes.items():
+                during[hop] = zenoh_one_way(self.session, self.stop, per_hop, self.args.rate,
+                                            n, self.shared)
+
+        prober = threading.Thread(target=probe_during, name="bench-probe", daemon=True)
+        prober.start()
         nominal = self.measure(frames, self.args.rate, self.args.seconds, 1.0)
+        prober.join()
         nominal.update(bus_against_zenoh(nominal, probes))
+        if len(during) == len(sizes):
+            nominal["during_frames"] = bus_against_zenoh(nominal, during)
         compute = nominal["compute_ms"]["p50"]
         sustain = 1000.0 / compute if compute and compute > 0 else self.args.rate
         overload = self.measure(frames, 2.0 * sustain, self.args.seconds,
@@ -520,6 +537,7 @@ class Bench:
         return {"size": f"{size[0]}x{size[1]}", "width": size[0], "height": size[1],
                 "sustainable_hz": round(sustain, 1), "nominal": nominal,
                 "overload": overload, "zenoh_one_way": probes,
+                "zenoh_one_way_during": during,
                 "stages": stage_breakdown(size, frames, self.args.max_disparity)}
 
 
@@ -575,7 +593,8 @@ def table(result: dict[str, Any]) -> str:
 
 
 def bus_table(result: dict[str, Any]) -> list[str]:
-    """Each hop of the paced run against Zenoh alone for the same message, p50 ms."""
+    """Each hop of the paced run against Zenoh alone for the same message, p50 ms: measured
+    just before the frames, and while they ran."""
     lines = ["the bus against Zenoh alone, same messages, same run (p50 ms: pipeline / Zenoh "
              "one way = ratio)"]
     for run in result["runs"]:
@@ -589,6 +608,12 @@ def bus_table(result: dict[str, Any]) -> list[str]:
         lines.append(f"  {'':<8} overhead beyond compute {_fmt(m['overhead_ms']['p50'], '.2f')}"
                      f" / three hops {_fmt(m['zenoh_three_hops_ms'], '.2f')} = "
                      f"{_fmt(m['overhead_over_one_way'], '.2f')} x (target 1.5 x)")
+        d = m.get("during_frames")
+        if d:
+            lines.append(f"  {'':<8} Zenoh alone while the frames ran: " + ", ".join(
+                f"{hop} {_fmt(d['zenoh_one_way_ms'][hop], '.2f')} "
+                f"({_fmt(d['hop_over_one_way'][hop], '.1f')} x)" for hop in own)
+                + f"; overhead / three hops = {_fmt(d['overhead_over_one_way'], '.2f')} x")
     return lines
 
 
@@ -615,6 +640,8 @@ def breakdown_table(run: dict[str, Any]) -> list[str]:
                        ("hop disparity: publish -> decide", "disparity"),
                        ("hop direction: decision -> camera side", "direction")):
         lines.append(f"  {label:<48} {_fmt(hops[key]['p50'], '.2f'):>8} {'':>8}")
+    lines.append(f"  {'map hop, in the service: encode + put':<48} "
+                 f"{_fmt(m.get('disparity_publish_ms'), '.2f'):>8}")
     lines.append(f"  {'disparity service: wait for a core/slot':<48} "
                  f"{_fmt(m['wait_ms']['p50'], '.2f'):>8}")
     lines.append("  whole processes, per frame handled    CPU ms   faults  switches  threads"

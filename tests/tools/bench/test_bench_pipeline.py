@@ -119,6 +119,11 @@ def test_smoke_run_prints_json_with_every_field():
         assert nominal["zenoh_one_way_ms"][hop] == probe["one_way_ms"]["p50"] > 0
         assert nominal["hop_over_one_way"][hop] == pytest.approx(
             nominal["hop_ms"][hop]["p50"] / probe["one_way_ms"]["p50"], abs=0.01)
+    # and again while the frames ran, on the same cores
+    during = run["zenoh_one_way_during"]
+    assert set(during) == set(hops) and all(p["returned"] >= 5 for p in during.values())
+    assert nominal["during_frames"]["zenoh_one_way_ms"] == {
+        hop: p["one_way_ms"]["p50"] for hop, p in during.items()}
     three = sum(nominal["zenoh_one_way_ms"].values())
     assert nominal["zenoh_three_hops_ms"] == pytest.approx(three, abs=0.001)
     assert nominal["overhead_over_one_way"] == pytest.approx(
