@@ -38,7 +38,8 @@ MAX_IMAGE_SIDE = 4096
 def declared_image_size(data: bytes | bytearray | memoryview) -> tuple[int, int] | None:
     """(width, height) an encoded image declares in its header, read without decoding it:
     PNG and JPEG (:func:`stereonav.common.wire.messages.image_size`, what pair payloads are
-    checked with), PNM (P1..P6) and BMP; None for another format or a header cut short.
+    checked with), PNM (P1..P6), PFM, BMP, TIFF and WebP; None for another format or a header
+    cut short.
     What a decoder would allocate, so a 389 KB PNG declaring 20000 x 20000 can be refused
     before it costs 1.2 GB."""
     from stereonav.common.wire.messages import image_size
@@ -48,12 +49,61 @@ def declared_image_size(data: bytes | bytearray | memoryview) -> tuple[int, int]
         return image_size(data, "png")
     if head.startswith(b"\xff\xd8"):
         return image_size(data, "jpeg")
-    if head[:1] == b"P" and head[1:2] in b"123456" and len(head) > 2:
+    if head[:1] == b"P" and head[1:2] in b"123456fF" and len(head) > 2:     # PNM, PFM
         return _pnm_size(bytes(memoryview(data)[:4096]))
     if head.startswith(b"BM") and len(head) >= 26:
         width = int.from_bytes(head[18:22], "little", signed=True)
         height = int.from_bytes(head[22:26], "little", signed=True)
         return abs(width), abs(height)
+    if head[:4] in (b"II*\x00", b"MM\x00*"):
+        return _tiff_size(memoryview(data))
+    if head[:4] == b"RIFF" and head[8:12] == b"WEBP":
+        return _webp_size(head)
+    return None
+
+
+#: the most TIFF directory entries read (a real first directory has a few dozen)
+_TIFF_MAX_ENTRIES = 512
+
+
+def _tiff_size(data: memoryview) -> tuple[int, int] | None:
+    """ImageWidth (tag 256) and ImageLength (257) of a classic TIFF's first directory,
+    SHORT or LONG, either byte order; None if the directory is cut short or lacks them."""
+    order = "little" if data[:2] == b"II" else "big"
+
+    def num(at: int, size: int) -> int | None:
+        return int.from_bytes(data[at:at + size], order) if at + size <= len(data) else None
+
+    ifd = num(4, 4)
+    count = num(ifd, 2) if ifd is not None else None
+    if ifd is None or count is None or count > _TIFF_MAX_ENTRIES:
+        return None
+    found: dict[int, int] = {}
+    for i in range(count):
+        at = ifd + 2 + 12 * i
+        tag, kind = num(at, 2), num(at + 2, 2)
+        if tag in (256, 257) and kind in (3, 4):          # SHORT, LONG
+            value = num(at + 8, 2 if kind == 3 else 4)
+            if value is None:
+                return None
+            found[tag] = value
+    if 256 in found and 257 in found:
+        return found[256], found[257]
+    return None
+
+
+def _webp_size(head: bytes) -> tuple[int, int] | None:
+    """The canvas of a WebP: lossy (VP8), lossless (VP8L) or extended (VP8X)."""
+    chunk = head[12:16]
+    if chunk == b"VP8 " and len(head) >= 30:
+        return (int.from_bytes(head[26:28], "little") & 0x3FFF,
+                int.from_bytes(head[28:30], "little") & 0x3FFF)
+    if chunk == b"VP8L" and len(head) >= 25:
+        bits = int.from_bytes(head[21:25], "little")
+        return (bits & 0x3FFF) + 1, ((bits >> 14) & 0x3FFF) + 1
+    if chunk == b"VP8X" and len(head) >= 30:
+        return (int.from_bytes(head[24:27], "little") + 1,
+                int.from_bytes(head[27:30], "little") + 1)
     return None
 
 

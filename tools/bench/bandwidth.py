@@ -25,6 +25,8 @@ from pathlib import Path
 import numpy as np
 
 from stereonav.common.errors import UsageError
+from stereonav.common.media.errors import SourceError
+from stereonav.common.media.limits import decode_image_file
 from stereonav.common.runtime import process
 from stereonav.common.wire import images, messages
 
@@ -60,14 +62,15 @@ def synthetic_frames(width: int, height: int, count: int = 5
 
 def file_frames(left: str, right: str, width: int, height: int
                 ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """One real pair (any format OpenCV reads), converted to gray, resized (area/cubic)."""
+    """One real pair (PNG, JPEG, PNM, BMP, TIFF or WebP, size checked first), gray, resized (area/cubic)."""
     import cv2
 
     images = []
     for path in (left, right):
-        img = cv2.imread(path, cv2.IMREAD_GRAYSCALE)
-        if img is None:
-            raise BandwidthError(f"cannot read image {path!r}")
+        try:
+            img = decode_image_file(path, cv2.IMREAD_GRAYSCALE)
+        except SourceError as exc:
+            raise BandwidthError(str(exc)) from None
         shrink = img.shape[1] > width
         images.append(cv2.resize(img, (width, height),
                                  interpolation=cv2.INTER_AREA if shrink else cv2.INTER_CUBIC))

@@ -21,6 +21,8 @@ import numpy as np
 
 from stereonav.common.datasets import evaluation
 from stereonav.common.errors import UsageError
+from stereonav.common.media.errors import SourceError
+from stereonav.common.media.limits import decode_image_file
 from stereonav.common.method import stereo
 from stereonav.common.runtime import process
 
@@ -67,10 +69,10 @@ def build_parser() -> argparse.ArgumentParser:
 def _read(path: Path, flags: int, what: str) -> np.ndarray:
     if not path.is_file():
         raise UsageError(f"{what} {path} does not exist")
-    img = cv2.imread(str(path), flags)
-    if img is None:
-        raise UsageError(f"{what} {path} is not an image OpenCV can read")
-    return img
+    try:
+        return decode_image_file(path, flags)
+    except SourceError as exc:
+        raise UsageError(f"{what}: {exc}") from None
 
 
 def opencv_levels(max_disparity: int) -> int:

@@ -19,6 +19,8 @@ import cv2
 import numpy as np
 
 from stereonav.common.datasets import scenes
+from stereonav.common.media.errors import SourceError
+from stereonav.common.media.limits import decode_image_file
 from stereonav.common.runtime import process
 
 log = logging.getLogger(__name__)
@@ -119,8 +121,11 @@ def read_disparity(path: str | Path) -> np.ndarray:
     p = Path(path)
     if p.suffix == ".npy":
         return np.load(p).astype(np.float32)
-    img = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
-    if img is None or img.dtype != np.uint16:
+    try:
+        img = decode_image_file(p)
+    except SourceError as exc:
+        raise scenes.SceneError(str(exc)) from None
+    if img.dtype != np.uint16:
         raise scenes.SceneError(f"{p} is not a 16-bit disparity PNG")
     return img.astype(np.float32) / 256.0
 

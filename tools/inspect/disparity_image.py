@@ -27,6 +27,8 @@ import cv2
 import numpy as np
 
 from stereonav.common.errors import UsageError
+from stereonav.common.media.errors import SourceError
+from stereonav.common.media.limits import decode_image_file
 from stereonav.common.method import fuzzy, stereo, traversability
 from stereonav.common.method.decision import decide_from_map
 from stereonav.common.runtime import process
@@ -85,10 +87,10 @@ def build_parser() -> argparse.ArgumentParser:
 def _read(path: Path, what: str) -> np.ndarray:
     if not path.is_file():
         raise UsageError(f"{what} image {path}: no such file")
-    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    if img is None:
-        raise UsageError(f"{what} image {path}: cannot read it as an image")
-    return img
+    try:
+        return decode_image_file(path, cv2.IMREAD_GRAYSCALE)
+    except SourceError as exc:
+        raise UsageError(f"{what} image: {exc}") from None
 
 
 def _threshold(args: argparse.Namespace) -> float:

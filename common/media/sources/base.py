@@ -16,7 +16,7 @@ import numpy as np
 from stereonav.common.calibration.errors import CalibrationError
 from stereonav.common.calibration.rectification import Rectifier
 from stereonav.common.media.errors import RecordingError, SourceError, SourceReadError
-from stereonav.common.media.limits import read_image_file
+from stereonav.common.media.limits import decode_image_file
 
 __all__ = ["Frame", "FrameSource", "RawPairs", "read_image", "split_side_by_side", "to_uint8"]
 
@@ -67,11 +67,7 @@ def to_uint8(image: np.ndarray, gray: bool = False) -> np.ndarray:
 
 
 def read_image(path: str | Path, gray: bool = False) -> np.ndarray:
-    data = read_image_file(path)           # its declared size checked before decoding
-    img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED) if data else None
-    if img is None:
-        raise SourceError(f"cannot read image {path} (missing, unreadable or not an image)")
-    return to_uint8(img, gray)
+    return to_uint8(decode_image_file(path), gray)      # its declared size checked first
 
 
 def _check_pair(left: np.ndarray, right: np.ndarray, what: str) -> None:

@@ -743,10 +743,15 @@ def test_image_files_declare_their_size_in_every_format_read(tmp_path) -> None:
 
     gray, colour = np.zeros((37, 53), np.uint8), np.zeros((37, 53, 3), np.uint8)
     for ext, img in ((".png", gray), (".jpg", gray), (".pgm", gray), (".ppm", colour),
-                     (".bmp", gray)):
+                     (".bmp", gray), (".tif", gray), (".tif", colour), (".webp", colour),
+                     (".pfm", gray.astype(np.float32))):
         ok, data = cv2.imencode(ext, img)
         assert ok and limits.declared_image_size(data.tobytes()) == (53, 37), ext
+    ok, data = cv2.imencode(".webp", colour, [cv2.IMWRITE_WEBP_QUALITY, 101])   # lossless
+    assert ok and data[12:16].tobytes() == b"VP8L"
+    assert limits.declared_image_size(data.tobytes()) == (53, 37)
     assert limits.declared_image_size(b"GIF89a....") is None
+    assert limits.declared_image_size(b"II*\x00\xff\xff\xff\x7f") is None   # IFD beyond the end
     bomb = png_declaring(tmp_path / "x.png", 20000, 20000).read_bytes()
     assert len(bomb) < 1000 and limits.declared_image_size(bomb) == (20000, 20000)
     assert limits.image_size_problem(20000, 20000) == "20000x20000 exceeds the limit 4096x4096"

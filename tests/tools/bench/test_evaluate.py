@@ -76,7 +76,7 @@ def test_text_output(capsys):
         (lambda a: [*a, "--scale", "-1"], "scale"),
         (lambda a: [*a, "--mask", str(DATA / "venus" / "masks" / "nonocc.png")], "mask"),
         (lambda a: [a[0], str(DATA / "venus" / "im6.ppm"), *a[2:]], "must match"),
-        (lambda a: [a[0], a[1], str(DATA / "CITATION.md"), *a[3:]], "not an image"),
+        (lambda a: [a[0], a[1], str(DATA / "CITATION.md"), *a[3:]], "cannot read image"),
     ],
 )
 def test_bad_input_exits_2_with_one_line(capsys, change, words):

@@ -170,7 +170,7 @@ def test_error_unreadable_file(pair, tmp_path, capsys):
     junk = tmp_path / "junk.png"
     junk.write_bytes(b"this is not an image")
     err = _error(capsys, [str(lp), str(junk)])
-    assert "right image" in err and "cannot read it as an image" in err
+    assert "right image" in err and "cannot read image" in err
 
 
 def test_error_different_sizes(pair, tmp_path, capsys):
