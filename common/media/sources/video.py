@@ -11,6 +11,7 @@ import numpy as np
 
 from stereonav.common.media.errors import SourceError
 from stereonav.common.media.sources.base import FrameSource, split_side_by_side
+from stereonav.common.wire import limits
 
 __all__ = ["VIDEO_EXTENSIONS", "VideoSource"]
 
@@ -33,6 +34,17 @@ class VideoSource(FrameSource):
         cap = cv2.VideoCapture(str(self.path))
         if not cap.isOpened():
             raise SourceError(f"cannot open video {self.path} (unsupported codec or not a video)")
+        # the container's declared frame size, before a frame is decoded: a side-by-side
+        # frame holds two images of at most the side limit each
+        width = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH))
+        height = int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        problem = limits.image_size_problem(width, height, 2 * limits.MAX_IMAGE_SIDE,
+                                            limits.MAX_IMAGE_SIDE)
+        if problem:
+            cap.release()
+            raise SourceError(f"video {self.path} declares frames of {problem} "
+                              f"(side by side: two images of at most "
+                              f"{limits.MAX_IMAGE_SIDE} x {limits.MAX_IMAGE_SIDE}; not decoded)")
         return cap
 
     def _pairs(self, start: int) -> Iterator[tuple[np.ndarray, np.ndarray, int, int | None]]:

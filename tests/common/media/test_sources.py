@@ -202,6 +202,20 @@ def test_side_by_side_video(tmp_path: Path) -> None:
     assert [f.index for f in frames] == [1, 2] and frames[0].left.ndim == 2
 
 
+def test_a_video_declaring_frames_beyond_the_limit_is_refused_before_decoding(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    from stereonav.common.wire import limits
+
+    path = tmp_path / "sbs.avi"
+    _write_video(path, [noise(i, (32, 40, 3)) for i in range(2)], "FFV1")
+    monkeypatch.setattr(limits, "MAX_IMAGE_SIDE", 16)     # 40 x 32 is then two 20 x 32 > 16
+    with pytest.raises(SourceError, match=r"declares frames of 40x32 exceeds the limit 32x16"):
+        open_source(path)
+    monkeypatch.setattr(limits, "MAX_IMAGE_SIDE", 32)
+    with open_source(path) as src:
+        assert src.count == 2
+
+
 def test_odd_width_video_and_bad_file(tmp_path: Path) -> None:
     with pytest.raises(SourceError, match="even width"):
         split_side_by_side(noise(0, (32, 41, 3)))
