@@ -8,7 +8,8 @@ asked for their counters through their status queryables
 (``stereonav/<robot>/status/<service>``). One row per service process (two processes
 serving the same robot and service are told apart as ``service@host:pid``): received, processed,
 dropped (overwritten before being processed: the freshest-frame policy), rejected (bad
-payloads; total and the most frequent reason), fps and the last error.
+payloads; total and the most frequent reason), fps, the safety interventions (decide's
+blind and stale-input stops, drive's monitor stops and slowdowns) and the last error.
 
 Without ``--connect`` it looks for ``stereonav router`` on this machine
 (tcp/127.0.0.1:7447) and says so when none answers there. When no service of the robot
@@ -57,6 +58,9 @@ class Row:
     top_reason: str = ""
     fps: float | None = None
     last_error: str = ""
+    #: the safety interventions the service counts, e.g. ``blind 3 stale 12`` (decide),
+    #: ``monitor stop 4 slow 20`` (drive); empty when it counts none
+    safety: str = ""
     status: dict[str, Any] = field(default_factory=dict)
 
 
@@ -72,6 +76,25 @@ def _split(key: str, kind: str) -> tuple[str, str] | None:
 
 def _int(value: Any) -> int | None:
     return value if isinstance(value, int) and not isinstance(value, bool) else None
+
+
+def _safety(body: dict[str, Any], robot: str) -> str:
+    """What a status says the service did to keep the robot safe, in a few words:
+    decide's stops for a blind view (this robot's) and for stale input, drive's safety
+    monitor interventions (output periods)."""
+    parts: list[str] = []
+    blind = body.get("blind_stops")
+    if isinstance(blind, dict) and _int(blind.get(robot)):
+        parts.append(f"blind {blind[robot]}")
+    if _int(body.get("stops_sent")):
+        parts.append(f"stale {body['stops_sent']}")
+    monitor = body.get("monitor")
+    if isinstance(monitor, dict):
+        counts = [f"{k.replace('_', '-')} {v}" for k, v in sorted(monitor.items())
+                  if isinstance(k, str) and _int(v)]
+        if counts:
+            parts.append("monitor " + " ".join(counts))
+    return " ".join(parts)
 
 
 def rows_from(alive_keys: list[str], statuses: list[tuple[str, Any]]) -> list[Row]:
@@ -116,6 +139,7 @@ def rows_from(alive_keys: list[str], statuses: list[tuple[str, Any]]) -> list[Ro
                 else None
             error = body.get("last_error")
             r.last_error = error if isinstance(error, str) else ""
+            r.safety = _safety(body, robot)
         elif parsed:
             r = row(*parsed)
             r.answered = True
@@ -148,7 +172,7 @@ def _cell(value: Any) -> str:
 
 def format_table(rows: list[Row]) -> str:
     head = ["ROBOT", "SERVICE", "ALIVE", "RECEIVED", "PROCESSED", "DROPPED", "REJECTED",
-            "TOP REASON", "FPS", "LAST ERROR"]
+            "TOP REASON", "FPS", "SAFETY", "LAST ERROR"]
     body = []
     for r in rows:
         error = r.last_error.replace("\n", " ")
@@ -158,7 +182,7 @@ def format_table(rows: list[Row]) -> str:
             error = error or "(no status reply)"
         body.append([r.robot, _label(r, rows), "yes" if r.alive else "no", _cell(r.received),
                      _cell(r.processed), _cell(r.dropped), _cell(r.rejected),
-                     r.top_reason or "-", _cell(r.fps), error or "-"])
+                     r.top_reason or "-", _cell(r.fps), r.safety or "-", error or "-"])
     widths = [max(len(h), *(len(line[i]) for line in body)) if body else len(h)
               for i, h in enumerate(head)]
     numeric = {3, 4, 5, 6, 8}

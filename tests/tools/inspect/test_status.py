@@ -41,6 +41,22 @@ def test_rows_merge_tokens_and_statuses() -> None:
     assert table[3].split()[:9] == ["r1", "disparity", "no", "50", "40", "10", "7",
                                     "too_large", "12.0"]
     assert "(no status reply)" in table[2]
+    assert table[3].split()[9:] == ["-", "payload", "too", "big"]
+
+
+def test_safety_interventions_are_shown_per_row() -> None:
+    rows = status.rows_from(
+        ["stereonav/r1/alive/decide", "stereonav/r1/alive/drive"],
+        [("stereonav/r1/status/decide", {"service": "decide", "robot": "r1", "stops_sent": 12,
+                                         "blind_stops": {"r1": 3, "r2": 40}}),
+         ("stereonav/r1/status/drive", {"service": "drive", "robot": "r1",
+                                        "monitor": {"stop": 4, "slow": 20, "no_scan": 0}}),
+         ("stereonav/r2/status/drive", {"service": "drive", "robot": "r2", "monitor": None,
+                                        "stops_sent": True})])
+    assert [r.safety for r in rows] == ["blind 3 stale 12", "monitor slow 20 stop 4", ""]
+    table = status.format_table(rows).splitlines()
+    assert table[0].split()[-3:] == ["SAFETY", "LAST", "ERROR"]
+    assert "blind 3 stale 12" in table[1] and "monitor slow 20 stop 4" in table[2]
 
 
 def test_two_processes_serving_one_robot_are_two_rows() -> None:
