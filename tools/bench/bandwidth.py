@@ -62,7 +62,8 @@ def synthetic_frames(width: int, height: int, count: int = 5
 
 def file_frames(left: str, right: str, width: int, height: int
                 ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """One real pair (PNG, JPEG, PNM, BMP, TIFF or WebP, size checked first), gray, resized (area/cubic)."""
+    """One real pair (PNG, JPEG, PNM, BMP, TIFF or WebP; size checked first), converted to
+    gray, resized (area/cubic)."""
     import cv2
 
     images = []
