@@ -34,13 +34,16 @@ import numpy as np
 
 from stereonav.common.sim.world import Box, Cylinder, Pose, World
 
-__all__ = ["SKY", "StereoFrame", "StereoRenderer", "render", "texture"]
+__all__ = ["ENGINES", "SKY", "StereoFrame", "StereoRenderer", "render", "texture"]
 
 log = logging.getLogger(__name__)
 
 #: surface ids: 0 sky, 1 ground, 2..5 walls (x_min, x_max, y_min, y_max); obstacle i has
 #: ``OBSTACLE + 4 i + face`` (face 0: box x-side / cylinder side, 1: box y-side, 2: top)
 SKY, GROUND, WALL_X_MIN, WALL_X_MAX, WALL_Y_MIN, WALL_Y_MAX, OBSTACLE = 0, 1, 2, 3, 4, 5, 10
+#: how a frame is computed: ``numba`` (default: one compiled pass per view) or ``numpy``
+#: (the reference); the same pixels and disparities to the bit
+ENGINES = ("numba", "numpy")
 _LIGHT = np.array([0.35, 0.55, 0.76]) / np.linalg.norm([0.35, 0.55, 0.76])
 
 
@@ -112,14 +115,18 @@ def texture(seed: int, s: np.ndarray, t: np.ndarray, footprint: np.ndarray | flo
 class StereoRenderer:
     """Renders one world from any pose (the per-pixel ray directions are computed once)."""
 
-    def __init__(self, world: World) -> None:
+    def __init__(self, world: World, *, engine: str = "numba") -> None:
+        if engine not in ENGINES:
+            raise ValueError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
         self.world = world
+        self.engine = engine
         cam = world.camera
         u = np.arange(cam.width, dtype=np.float64)
         v = np.arange(cam.height, dtype=np.float64)
         self._a = ((u - cam.cx) / cam.focal_px)[None, :]          # along X (right)
         self._b = ((v - cam.cy) / cam.focal_px)[:, None]          # along Y (down)
         self.shape = (cam.height, cam.width)
+        self._kernel_inputs: dict[str, np.ndarray] | None = None
 
     # ------------------------------------------------------------------ geometry
     def _basis(self, pose: Pose) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -267,6 +274,72 @@ class StereoRenderer:
         sign = np.sign(ly)
         return material, lx + 5.0 * sign, pz, (-sn * sign, c * sign, 0.0), base
 
+    # ------------------------------------------------------------------ numba engine
+    def _kernel_obstacles(self) -> dict[str, np.ndarray]:
+        """The world as :func:`_render_kernels.render_view` takes it, with every value the
+        numpy code computes in Python scalars computed here the same way."""
+        if self._kernel_inputs is None:
+            from stereonav.common.sim._render_kernels import KIND_BOX, KIND_CYLINDER
+
+            world = self.world
+            obs = world.obstacles
+            kind = np.array([KIND_CYLINDER if isinstance(ob, Cylinder) else KIND_BOX
+                             for ob in obs], np.int64)
+            geo = np.zeros((len(obs), 8))
+            base = np.zeros(len(obs))
+            for i, ob in enumerate(obs):
+                if isinstance(ob, Cylinder):
+                    geo[i] = (ob.x, ob.y, ob.radius, 0.0, ob.height, 1.0, 0.0, ob.radius)
+                else:
+                    yaw = math.radians(ob.yaw_deg)
+                    geo[i] = (ob.x, ob.y, ob.size_x, ob.size_y, ob.height, math.cos(yaw),
+                              math.sin(yaw), 0.5 * math.hypot(ob.size_x, ob.size_y))
+                base[i] = 100.0 + 70.0 * ((i * 0.618) % 1.0)
+            seed = world.seed * 1009
+            # texture materials: sky, walls, ground, then the obstacles' (100 + i % 32)
+            materials = [3, 1, 2, *(100 + j for j in range(min(len(obs), 32)))]
+            a = world.arena
+            self._kernel_inputs = {
+                "kind": kind, "geo": geo, "base": base,
+                "grids": np.stack([np.stack(_grids(seed + m)) for m in materials]),
+                "cells": np.array([c for c, _ in _OCTAVES], np.float64),
+                "amps": np.array([amp for _, amp in _OCTAVES], np.float32),
+                "arena": np.array([a.x_min, a.x_max, a.y_min, a.y_max, a.wall_height]),
+                "light": np.ascontiguousarray(_LIGHT, np.float64)}
+        return self._kernel_inputs
+
+    def _render_view(self, origin: np.ndarray, mid: np.ndarray,
+                     rays: tuple[np.ndarray, np.ndarray, np.ndarray], view: int, frame: int
+                     ) -> tuple[np.ndarray, np.ndarray]:
+        """The image and the exact disparity of one view by the numba kernels: the numbers
+        of :meth:`cast`, :meth:`_shade` and the noise of :meth:`render` to the bit."""
+        from stereonav.common.sim._render_kernels import finish_view, render_view
+
+        k = self._kernel_obstacles()
+        ox, oy = float(origin[0]), float(origin[1])
+        local_o = np.zeros((len(self.world.obstacles), 2))
+        for i, ob in enumerate(self.world.obstacles):
+            local_o[i] = (ox - ob.x, oy - ob.y) if isinstance(ob, Cylinder) else ob.local(ox, oy)
+        depth = np.empty(self.shape)
+        gray = np.empty(self.shape)
+        render_view(rays[0].reshape(-1), rays[1].reshape(-1), rays[2].reshape(-1),
+                    np.ascontiguousarray(origin, np.float64),
+                    np.ascontiguousarray(mid, np.float64), k["arena"],
+                    bool(self.world.arena.walls), k["kind"], k["geo"], local_o, k["grids"],
+                    k["cells"], k["amps"], np.float32(1.8 / _AMP_SUM),
+                    float(self.world.camera.focal_px), k["light"], k["base"],
+                    depth.reshape(-1), gray.reshape(-1))
+        cam = self.world.camera
+        u3 = None
+        if cam.noise_std > 0:
+            rng = np.random.default_rng([self.world.seed, int(frame), view + 1])
+            u3 = rng.random((3, *self.shape)).reshape(3, -1)
+        image = np.empty(self.shape, np.uint8)
+        disparity = np.empty(self.shape, np.float32)
+        finish_view(gray.reshape(-1), u3, 2.0 * cam.noise_std, depth.reshape(-1),
+                    cam.focal_px * cam.baseline_m, image.reshape(-1), disparity.reshape(-1))
+        return image, disparity
+
     # ------------------------------------------------------------------ the pair
     def render(self, pose: Pose, frame: int = 0) -> StereoFrame:
         cam = self.world.camera
@@ -275,6 +348,11 @@ class StereoRenderer:
         mid = 0.5 * (left_c + right_c)
         images, disps = [], []
         for view, origin in enumerate((left_c, right_c)):
+            if self.engine == "numba":
+                image, disparity = self._render_view(origin, mid, rays, view, frame)
+                images.append(image)
+                disps.append(disparity)
+                continue
             depth, sid = self.cast(origin, rays)
             gray = self._shade(origin, mid, rays, depth, sid)
             if cam.noise_std > 0:

@@ -106,3 +106,48 @@ def test_an_obstacle_with_index_8190_or_more_renders() -> None:
     frame = render(world, Pose(0.0, 0.0, 0.0))
     centre = frame.disparity[CAM.height // 2, CAM.width // 2]
     assert centre == pytest.approx(CAM.focal_px * CAM.baseline_m / (3.0 - 0.3), rel=0.02)
+
+
+def _same_frames(world: World, poses: list[Pose]) -> None:
+    fast, reference = StereoRenderer(world), StereoRenderer(world, engine="numpy")
+    for k, pose in enumerate(poses):
+        a, b = fast.render(pose, frame=k), reference.render(pose, frame=k)
+        for name in ("left", "right", "disparity", "right_disparity"):
+            x, y = getattr(a, name), getattr(b, name)
+            assert x.dtype == y.dtype and np.array_equal(x, y), (name, pose, int((x != y).sum()))
+
+
+@pytest.mark.parametrize("world_set", ["random", "dense", "posts", "corridor", "doorway"])
+def test_the_numba_engine_draws_the_numpy_engines_pixels_to_the_bit(world_set: str) -> None:
+    """The default engine is the reference computed pixel by pixel: every image and exact
+    disparity equal, noise included, from the start and from poses all over the arena
+    (facing walls, beside and against obstacles)."""
+    from stereonav.common.sim.world import world_of_set
+
+    rng = np.random.default_rng(11)
+    for seed in (0, 1):
+        world = world_of_set(world_set, seed)
+        poses = [world.robot.pose] + [
+            Pose(float(rng.uniform(-0.8, 6.8)), float(rng.uniform(-2.8, 2.8)),
+                 float(rng.uniform(-180.0, 180.0))) for _ in range(2)]
+        _same_frames(world, poses)
+
+
+def test_the_engines_agree_on_tops_pitch_rotated_boxes_and_open_arenas() -> None:
+    """A camera above the obstacles (box and cylinder tops), pitched down, boxes turned, no
+    walls (sky) and noise: the cases the random worlds rarely show."""
+    from stereonav.common.sim.world import Cylinder
+
+    cam = CameraRig(width=96, height=72, focal_px=83.0, height_m=1.6, pitch_deg=25.0,
+                    noise_std=3.0)
+    obstacles = (Box(2.0, 0.3, 0.6, 1.0, 0.8, yaw_deg=33.0), Cylinder(2.5, -0.8, 0.3, 1.0),
+                 Box(1.2, -0.2, 0.2, 0.2, 2.4, yaw_deg=-70.0), Cylinder(4.0, 1.0, 0.05, 2.0))
+    for arena in (Arena(-50, 50, -50, 50, walls=False), Arena(-1, 6, -3, 3)):
+        world = _world(camera=cam, obstacles=obstacles, seed=3, arena=arena)
+        _same_frames(world, [Pose(0, 0, 0), Pose(0.5, 0.0, 12.0), Pose(1.6, 0.3, -40.0),
+                             Pose(2.0, -1.6, 90.0), Pose(3.0, 0.0, 180.0)])
+
+
+def test_an_unknown_engine_is_refused() -> None:
+    with pytest.raises(ValueError, match="engine"):
+        StereoRenderer(_world(), engine="opengl")
