@@ -495,6 +495,19 @@ class Launch:
         if wait:
             self.wait_ready([s.service.name for s in self.started])
 
+    def restart(self, name: str, *, wait: bool = True) -> None:
+        """Stop the started service ``name`` and start it afresh (a new process: none of
+        the old one's state), with the same command line; with ``wait``, until it is
+        ready again."""
+        old = [s for s in self.started if s.service.name == name]
+        if not old:
+            raise KeyError(name)
+        old[0].child.stop(self.pipeline.stop_grace_s)
+        self.started.remove(old[0])
+        self.start([name], wait=False, router=False)
+        if wait:
+            self.wait_ready([name])
+
     def child(self, name: str) -> Child:
         if name == "router" and self.router is not None:
             return self.router

@@ -57,6 +57,12 @@ log = logging.getLogger(__name__)
 SERVICES = ("disparity", "decide")
 #: how long the services may take to come up (a first start compiles the stereo kernels)
 STARTUP_TIMEOUT_S = 90.0
+#: lockstep on services sim starts: the pairs and odometry are stamped on the simulated
+#: clock (frame k at k / fps s from 0, the clock of the in-process runs, as a simulator's
+#: /clock starts at 0) and decide takes stamps this far from its own clock (100 years), so
+#: no map or pose is refused for the time the machine took and the planner's memory decays
+#: by simulated time: the wall clock plays no part
+LOCKSTEP_MAX_AGE_MS = 100 * 365.25 * 86_400_000.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -106,8 +112,15 @@ class BusLink:
     over several runs on the same services."""
 
     def __init__(self, session: zenoh.Session, robot: str, world: World,
-                 recorder: Recorder | None = None, base_seq: int = 0) -> None:
+                 recorder: Recorder | None = None, base_seq: int = 0,
+                 sim_clock: tuple[int, float] | None = None, scans: bool = False) -> None:
         self.robot = robot
+        #: (t0_ns, fps): frame seq is stamped t0 + seq / fps (lockstep), None: wall time;
+        #: the commands recorded are stamped t0 + their simulated time
+        self.sim_clock = sim_clock
+        #: decide publishes a scan with each decision: :meth:`wait` waits for both, so the
+        #: monitor judges each frame on its own scan however the two messages race
+        self.scans = scans
         self.camera = camera_block(world)
         self.recorder = recorder
         self._scans: dict[int, Any] = {}
@@ -168,6 +181,7 @@ class BusLink:
             self._scans[scan.seq - self.base_seq] = scan
             while len(self._scans) > 64:
                 del self._scans[min(self._scans)]
+            self._cond.notify_all()
 
     def scan(self, seq: int) -> Any:
         with self._cond:
@@ -181,6 +195,8 @@ class BusLink:
 
     def send(self, seq: int, frame: StereoFrame, stamp_ns: int,
              odom: Pose2D | None = None) -> None:
+        if self.sim_clock is not None:
+            stamp_ns = self.sim_clock[0] + round(seq / self.sim_clock[1] * 1e9)
         if odom is not None:        # first, so decide has it when the frame's map arrives
             odom_payload = messages.encode_odom(messages.Odometry(
                 robot=self.robot, seq=self._odom_seq, stamp_ns=stamp_ns, x_m=odom.x,
@@ -203,8 +219,10 @@ class BusLink:
         it on ``stereonav/<robot>/cmd_vel``: its own ``seq``, stamped when it is applied."""
         if self.recorder is None:
             return
+        stamp_ns = (time.time_ns() if self.sim_clock is None
+                    else self.sim_clock[0] + round(t_s * 1e9))
         self.recorder.write_message(messages.CmdVel(
-            robot=self.robot, seq=self._cmd_seq, stamp_ns=time.time_ns(),
+            robot=self.robot, seq=self._cmd_seq, stamp_ns=stamp_ns,
             linear_x_mps=float(linear_mps), angular_z_radps=float(angular_radps),
             stale=stale, reason=reason))
         self._cmd_seq += 1
@@ -216,6 +234,12 @@ class BusLink:
                 left = deadline - time.monotonic()
                 if left <= 0:
                     return None
+                self._cond.wait(left)
+            while self.scans and seq not in self._scans:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    log.warning("no scan came with the decision on frame %d", seq)
+                    break
                 self._cond.wait(left)
             d = self._answers.pop(seq)
             for old in [s for s in self._answers if s < seq]:
@@ -235,13 +259,21 @@ class BusLink:
 
 class ServiceRig:
     """A session on the services: a router plus disparity and decide as child processes
-    (``connect`` empty), or the running ones at ``connect``."""
+    (``connect`` empty), or the running ones at ``connect``.
+
+    ``lockstep`` (services started here only): the runs' pairs and odometry carry the
+    simulated clock (from 0 at each run's start) and decide gets
+    ``--max-age-ms``/``--max-skew-ms`` of :data:`LOCKSTEP_MAX_AGE_MS`: what decide does,
+    its planner's memory included, then depends on the messages alone, not on how long the
+    machine took (the same run on any machine, at any load)."""
 
     def __init__(self, robot: str, config: Config, log_dir: Path, *,
                  connect: Sequence[str] = (), mode: str | None = None,
-                 config_file: str | None = None, stop: threading.Event | None = None) -> None:
+                 config_file: str | None = None, stop: threading.Event | None = None,
+                 lockstep: bool = False) -> None:
         self.robot = robot
         self.config = config
+        self.sim_clock = lockstep and not connect
         self.log_dir = log_dir
         self.connect = list(connect)
         self.mode = mode
@@ -264,9 +296,13 @@ class ServiceRig:
             conf = zenoh_config(self.mode, self.connect, (), self.config_file)
         else:
             self.log_dir.mkdir(parents=True, exist_ok=True)
+            decide = self.config.decide_flags()
+            if self.sim_clock:
+                decide += ["--max-age-ms", f"{LOCKSTEP_MAX_AGE_MS:.0f}",
+                           "--max-skew-ms", f"{LOCKSTEP_MAX_AGE_MS:.0f}"]
             self.launch = Launch(
                 Pipeline(services=(Service("disparity", args=tuple(self.config.disparity_flags())),
-                                   Service("decide", args=tuple(self.config.decide_flags()))),
+                                   Service("decide", args=tuple(decide))),
                          router=Router(listen=("tcp/127.0.0.1:0",)), robot=self.robot,
                          ready_timeout_s=STARTUP_TIMEOUT_S, name="sim"),
                 watch=lambda endpoints: AliveWatcher.on(self.session), log_dir=self.log_dir,
@@ -298,14 +334,32 @@ class ServiceRig:
             raise SimError(f"services not up after {STARTUP_TIMEOUT_S:g} s: "
                            f"{', '.join(sorted(missing))}{logs}")
 
-    def link(self, world: World, recorder: Recorder | None = None, base_seq: int = 0
-             ) -> BusLink:
+    def link(self, world: World, recorder: Recorder | None = None, base_seq: int = 0,
+             fps: float = 10.0) -> BusLink:
         assert self.session is not None
-        link = BusLink(self.session, self.robot, world, recorder, base_seq)
+        c = self.config
+        link = BusLink(self.session, self.robot, world, recorder, base_seq,
+                       sim_clock=(0, fps) if self.sim_clock else None,
+                       scans=not self.connect and (c.planner == "footprint" or c.publish_scan
+                                                   or c.monitor))
         if not link.wait_ready(self.stop, 10.0):
             link.close()
             raise SimError(f"nothing subscribes to {keys.pair_key(self.robot)}")
         return link
+
+    def fresh_decide(self) -> None:
+        """Restart decide (services started here): a planner with memory
+        (``--planner footprint``) starts the next world knowing nothing of the last one
+        (its grid, the heading it holds). Not possible with ``connect``."""
+        if self.launch is None:
+            raise SimError("the running services (--connect) cannot be restarted")
+        try:
+            self.launch.restart("decide")
+        except LaunchError as exc:
+            raise SimError(str(exc)) from None
+        self.children = [self.launch.child(name) for name in ("router", *SERVICES)]
+        # the disparity service learns of the new subscriber through the router
+        time.sleep(0.3)
 
     def check_children(self) -> None:
         for child in self.children:
@@ -330,7 +384,7 @@ class ServiceRig:
 def run_world(rig: ServiceRig, world: World, params: SimParams, *,
               recorder: Recorder | None = None, base_seq: int = 0) -> RunResult:
     """One run of ``world`` on the rig's services."""
-    link = rig.link(world, recorder, base_seq)
+    link = rig.link(world, recorder, base_seq, fps=params.fps)
     try:
         return run(world, link, params, should_stop=rig.stop.is_set,
                    on_command=None if recorder is None else link.command)
@@ -467,7 +521,8 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
         log_dir.mkdir(parents=True, exist_ok=True)
         try:
             with ServiceRig(robot, config, log_dir, connect=args.connect, mode=args.mode,
-                            config_file=args.config, stop=stop) as rig:
+                            config_file=args.config, stop=stop,
+                            lockstep=args.clock == "lockstep") as rig:
                 result = run_world(rig, world, params, recorder=recorder)
                 rig.check_children()
         finally:

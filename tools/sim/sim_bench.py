@@ -21,10 +21,12 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import signal
 import sys
 import tempfile
-from contextlib import closing
-from dataclasses import replace
+import threading
+import time
+from dataclasses import dataclass, replace
 from pathlib import Path
 from statistics import fmean
 from typing import Any, TextIO
@@ -71,6 +73,8 @@ LOCAL_CONFIGS: dict[str, tuple[str, str, float | None, bool]] = {
     "truth": ("truth", "paper", None, False),
 }
 DEFAULT_LOCAL = "paper,paper+monitor,sides,footprint,footprint+monitor,truth"
+#: at most this many worker processes (each with its own services through the bus)
+MAX_JOBS = 64
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -113,6 +117,11 @@ def build_parser() -> argparse.ArgumentParser:
                         help="robot id on the bus (default %(default)s)")
     parser.add_argument("--json", action="store_true",
                         help="print every result as one JSON object (last line)")
+    parser.add_argument("--jobs", type=int, default=1, metavar="N",
+                        help="run N worlds at a time, each worker process with its own "
+                             "services (router on a free loopback port, disparity, decide) "
+                             "or in process; lockstep results are those of --jobs 1 "
+                             "(default 1)")
     parser.add_argument("--log-dir", metavar="DIR", help="keep the services' logs in DIR")
     parser.add_argument("-v", "--verbose", action="count", default=0)
     return parser
@@ -124,14 +133,22 @@ def succeeded(r: Summary, min_displacement_m: float = 3.0) -> bool:
 
 
 def aggregate(runs: list[Summary], min_displacement_m: float = 3.0) -> dict[str, float]:
+    n = len(runs)
+    free = sum(not r.collided for r in runs)
+    wins = sum(succeeded(r, min_displacement_m) for r in runs)
     return {
-        "runs": len(runs),
-        "collision_free_pct": 100.0 * sum(not r.collided for r in runs) / len(runs),
-        "success_pct": 100.0 * sum(succeeded(r, min_displacement_m) for r in runs) / len(runs),
+        "runs": n,
+        "collision_free": free,
+        "collision_free_pct": 100.0 * free / n,
+        "successes": wins,
+        "success_pct": 100.0 * wins / n,
         "mean_displacement_m": fmean(r.displacement_m for r in runs),
-        "monitor_stops_per_run": fmean(r.monitor_stops for r in runs),
         "mean_distance_m": fmean(r.distance_m for r in runs),
         "mean_min_clearance_m": fmean(max(r.min_clearance_m, 0.0) for r in runs),
+        "worst_min_clearance_m": min(max(r.min_clearance_m, 0.0) for r in runs),
+        "monitor_stops_per_run": fmean(r.monitor_stops for r in runs),
+        "monitor_slows_per_run": fmean(r.monitor_slows for r in runs),
+        "monitor_no_scan_per_run": fmean(r.monitor_no_scan for r in runs),
         "stops_per_run": fmean(r.stops for r in runs),
         "backward_frames_per_run": fmean(r.backward_frames for r in runs),
         "mean_abs_angle_change_deg": fmean(r.mean_abs_angle_change_deg for r in runs),
@@ -141,15 +158,21 @@ def aggregate(runs: list[Summary], min_displacement_m: float = 3.0) -> dict[str,
 
 
 def table(rows: dict[str, dict[str, float]]) -> list[str]:
+    """The Markdown table: per configuration what a robot person asks first (contact,
+    success, how far, how close, how often the monitor stepped in), then the rest."""
     lines = ["| configuration | collision-free | success | mean net displacement | "
-             "mean distance | mean min clearance | "
-             "stops / run | backward frames / run | mean abs angle change |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "min clearance: worst, mean | monitor stops / slows per run | stops / run | "
+             "missed frames | mean distance | mean abs angle change |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for name, a in rows.items():
-        lines.append(f"| {name} | {a['collision_free_pct']:.0f} % ({a['runs']} runs) | "
-                     f"{a['success_pct']:.0f} % | {a['mean_displacement_m']:.2f} m | "
-                     f"{a['mean_distance_m']:.2f} m | {a['mean_min_clearance_m']:.3f} m | "
-                     f"{a['stops_per_run']:.2f} | {a['backward_frames_per_run']:.1f} | "
+        n = a["runs"]
+        lines.append(f"| {name} | {a['collision_free_pct']:.0f} % ({a['collision_free']:.0f} "
+                     f"of {n:.0f}) | {a['success_pct']:.0f} % ({a['successes']:.0f} of "
+                     f"{n:.0f}) | {a['mean_displacement_m']:.2f} m | "
+                     f"{a['worst_min_clearance_m']:.3f} m, {a['mean_min_clearance_m']:.3f} m | "
+                     f"{a['monitor_stops_per_run']:.1f} / {a['monitor_slows_per_run']:.1f} | "
+                     f"{a['stops_per_run']:.2f} | {a['missed_frames']:.0f} | "
+                     f"{a['mean_distance_m']:.2f} m | "
                      f"{a['mean_abs_angle_change_deg']:.2f} deg |")
     return lines
 
@@ -164,6 +187,122 @@ def _start(rig: ServiceRig) -> ServiceRig:
         return rig.__enter__()
 
 
+@dataclass(frozen=True)
+class Bench:
+    """What every run of one sim-bench shares; picklable, so each ``--jobs`` worker
+    process gets a copy and runs any (configuration, world) of it on its own."""
+
+    in_process: bool
+    exact: bool
+    world_set: str
+    seed: int
+    obstacles: int
+    params: SimParams
+    plots: str | None
+    tag: str
+    min_displacement: float
+    robot: str
+    log_dir: str
+    verbose: int = 0
+
+    def world(self, i: int) -> World:
+        if self.world_set == "random":
+            return random_world(self.seed + i, self.obstacles)
+        return world_of_set(self.world_set, self.seed + i)
+
+
+class Runner:
+    """Runs (configuration, world index) tasks of a :class:`Bench` in this process. Through
+    the services it keeps one set (a router on a free loopback port, disparity, decide)
+    per configuration up across worlds, restarting decide between worlds for a planner
+    with memory (footprint), so no world inherits the last one's map or heading."""
+
+    def __init__(self, bench: Bench, stop: threading.Event, log_name: str = "") -> None:
+        self.bench = bench
+        self.stop = stop
+        self.log_name = log_name
+        self._rig: ServiceRig | None = None
+        self._rig_config = ""
+        self._base = 0
+        self._runs_on_rig = 0
+
+    def _rig_for(self, name: str) -> ServiceRig:
+        if self._rig is not None and self._rig_config == name:
+            return self._rig
+        self.close()
+        log_dir = Path(self.bench.log_dir) / name
+        if self.log_name:
+            log_dir = log_dir / self.log_name
+        log_dir.mkdir(parents=True, exist_ok=True)
+        self._rig = _start(ServiceRig(self.bench.robot, CONFIGS[name], log_dir, stop=self.stop,
+                                      lockstep=self.bench.params.mode == "lockstep"))
+        self._rig_config, self._base, self._runs_on_rig = name, 0, 0
+        return self._rig
+
+    def run(self, name: str, i: int) -> Summary:
+        b = self.bench
+        world = b.world(i)
+        if b.in_process:
+            planner, rules, near_m, monitor = LOCAL_CONFIGS[name]
+            params = replace(b.params, monitor=MonitorParams() if monitor else None)
+            local = LocalPlanner(world, planner, fps=b.params.fps, exact=b.exact,
+                                 decide_params=DecideParams(rules=rules, near_m=near_m))
+            result = run(world, InProcessLink(local, odom=True), params,
+                         should_stop=self.stop.is_set)
+        else:
+            config = CONFIGS[name]
+            params = replace(b.params, monitor=MonitorParams() if config.monitor else None)
+            rig = self._rig_for(name)
+            if config.planner == "footprint" and self._runs_on_rig:
+                rig.fresh_decide()
+            result = run_world(rig, world, params, base_seq=self._base)
+            rig.check_children()
+            self._base += result.summary.frames
+            self._runs_on_rig += 1
+        self._picture(name, i, world, result)
+        return result.summary
+
+    def _picture(self, name: str, i: int, world: World, result: RunResult) -> None:
+        b = self.bench
+        if b.plots is None or succeeded(result.summary, b.min_displacement):
+            return
+        import cv2
+
+        folder = Path(b.plots)
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / f"{name}-{b.world_set}-{b.seed + i}{b.tag}.png"
+        if not cv2.imwrite(str(path), plot_run(world, result)):
+            raise SimError(f"cannot write {path}")
+
+    def close(self) -> None:
+        if self._rig is not None:
+            self._rig.close()
+            self._rig = None
+
+
+#: the Runner of a --jobs worker process
+_WORKER: Runner | None = None
+
+
+def _worker_start(bench: Bench) -> None:
+    """A --jobs worker: the parent handles Ctrl-C (it ends the pool); its own services
+    are stopped when it exits, or die with it (their parent-death signal)."""
+    import multiprocessing
+    import multiprocessing.util
+
+    global _WORKER
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    setup_logging(bench.verbose, default=logging.WARNING)
+    name = multiprocessing.current_process().name
+    _WORKER = Runner(bench, threading.Event(), log_name=name)
+    multiprocessing.util.Finalize(None, _WORKER.close, exitpriority=10)
+
+
+def _worker_run(task: tuple[str, int]) -> Summary:
+    assert _WORKER is not None
+    return _WORKER.run(*task)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose, default=logging.WARNING)
@@ -173,6 +312,8 @@ def main(argv: list[str] | None = None) -> int:
 def _main(args: argparse.Namespace, out: TextIO) -> int:
     if not 1 <= args.worlds <= 10000:
         raise UsageError(f"--worlds must be 1..10000, got {args.worlds}")
+    if not 1 <= args.jobs <= MAX_JOBS:
+        raise UsageError(f"--jobs must be 1..{MAX_JOBS}, got {args.jobs}")
     known = LOCAL_CONFIGS if args.in_process else CONFIGS
     default = DEFAULT_LOCAL if args.in_process else DEFAULT_SERVICES
     names = [n.strip() for n in (args.configs or default).split(",") if n.strip()]
@@ -186,28 +327,15 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
     base_params = SimParams(duration_s=args.duration, fps=args.fps,
                             mode="realtime" if args.realtime else "lockstep",
                             odom_noise_m=args.odom_noise, odom_noise_rad=args.odom_noise)
-    if args.world_set == "random":
-        worlds: list[World] = [random_world(args.seed + i, args.obstacles)
-                               for i in range(args.worlds)]
-    else:
-        worlds = [world_of_set(args.world_set, args.seed + i) for i in range(args.worlds)]
     stop = install_stop_handlers()
-    results: dict[str, list[Summary]] = {}
-
-    def picture(name: str, i: int, world: World, result: RunResult) -> None:
-        if args.plots is None or succeeded(result.summary, args.min_displacement):
-            return
-        import cv2
-
-        folder = Path(args.plots)
-        folder.mkdir(parents=True, exist_ok=True)
-        tag = ("-exact" if args.exact else "") + (f"-odom{args.odom_noise:g}"
-                                                  if args.odom_noise else "")
-        path = folder / f"{name}-{args.world_set}-{args.seed + i}{tag}.png"
-        if not cv2.imwrite(str(path), plot_run(world, result)):
-            raise SimError(f"cannot write {path}")
+    tag = ("-exact" if args.exact else "") + (f"-odom{args.odom_noise:g}"
+                                              if args.odom_noise else "")
+    results: dict[str, list[Summary]] = {name: [] for name in names}
+    tasks = [(name, i) for name in names for i in range(args.worlds)]
+    wall0 = time.monotonic()
 
     def report(name: str, i: int, s: Summary) -> None:
+        results[name].append(s)
         print(f"{name:<17} world {args.seed + i:>4}: "
               f"{'COLLIDED ' + str(s.collision_with) if s.collided else 'ok':<24}"
               f" net {s.displacement_m:5.2f} m  {s.distance_m:5.2f} m  clearance "
@@ -215,44 +343,42 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
               + (f"  monitor {s.monitor_stops}/{s.monitor_slows}"
                  if s.monitor_stops or s.monitor_slows else ""), file=out, flush=True)
 
-    if args.in_process:
-        for name in names:
-            planner, rules, near_m, monitor = LOCAL_CONFIGS[name]
-            params = replace(base_params, monitor=MonitorParams() if monitor else None)
-            runs: list[Summary] = []
-            for i, world in enumerate(worlds):
-                if stop.is_set():
-                    return 130
-                local = LocalPlanner(world, planner, fps=args.fps, exact=args.exact,
-                                     decide_params=DecideParams(rules=rules, near_m=near_m))
-                result = run(world, InProcessLink(local, odom=True), params,
-                             should_stop=stop.is_set)
-                runs.append(result.summary)
-                report(name, i, result.summary)
-                picture(name, i, world, result)
-            results[name] = runs
-    else:
-        with tempfile.TemporaryDirectory(prefix="stereonav-sim-bench-") as tmp:
-            for name in names:
-                log_dir = Path(args.log_dir or tmp) / name
-                log_dir.mkdir(parents=True, exist_ok=True)
-                runs = []
-                config = CONFIGS[name]
-                params = replace(base_params,
-                                 monitor=MonitorParams() if config.monitor else None)
-                with closing(_start(ServiceRig(args.robot, config, log_dir,
-                                               stop=stop))) as rig:
-                    base = 0
-                    for i, world in enumerate(worlds):
+    with tempfile.TemporaryDirectory(prefix="stereonav-sim-bench-") as tmp:
+        bench = Bench(in_process=args.in_process, exact=args.exact, world_set=args.world_set,
+                      seed=args.seed, obstacles=args.obstacles, params=base_params,
+                      plots=args.plots, tag=tag, min_displacement=args.min_displacement,
+                      robot=args.robot, log_dir=args.log_dir or tmp, verbose=args.verbose)
+        if args.jobs == 1:
+            runner = Runner(bench, stop)
+            try:
+                for name, i in tasks:
+                    if stop.is_set():
+                        return 130
+                    report(name, i, runner.run(name, i))
+            finally:
+                runner.close()
+        else:
+            import multiprocessing
+
+            # spawn: a fresh interpreter per worker (no forked Zenoh or numba threads)
+            ctx = multiprocessing.get_context("spawn")
+            with ctx.Pool(min(args.jobs, len(tasks)), initializer=_worker_start,
+                          initargs=(bench,)) as pool:
+                answers = pool.imap(_worker_run, tasks, chunksize=1)
+                for name, i in tasks:
+                    while True:
                         if stop.is_set():
+                            pool.terminate()
                             return 130
-                        result = run_world(rig, world, params, base_seq=base)
-                        rig.check_children()
-                        base += result.summary.frames
-                        runs.append(result.summary)
-                        report(name, i, result.summary)
-                        picture(name, i, world, result)
-                results[name] = runs
+                        try:
+                            summary = answers.next(timeout=0.5)
+                        except multiprocessing.TimeoutError:
+                            continue
+                        break
+                    report(name, i, summary)
+                pool.close()
+                pool.join()
+    wall = time.monotonic() - wall0
     rows = {name: aggregate(runs, args.min_displacement) for name, runs in results.items()}
     what = (f"{args.obstacles} obstacles" if args.world_set == "random" else "")
     print(f"\n{args.worlds} {args.world_set} worlds (seeds {args.seed}.."
@@ -261,7 +387,8 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
           f"{', in process' if args.in_process else ', through the services'}"
           f"{', exact disparity' if args.exact else ''}"
           f"{f', odometry drift {args.odom_noise:g}' if args.odom_noise else ''}; success = "
-          f"no collision and net displacement >= {args.min_displacement:g} m", file=out)
+          f"no collision and net displacement >= {args.min_displacement:g} m; "
+          f"{len(tasks)} runs in {wall:.0f} s wall, {args.jobs} job(s)", file=out)
     for line in table(rows):
         print(line, file=out)
     if args.json:
@@ -269,7 +396,8 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
             "worlds": args.worlds, "seed": args.seed, "set": args.world_set,
             "obstacles": args.obstacles, "duration_s": args.duration, "fps": args.fps,
             "in_process": args.in_process, "exact": args.exact, "odom_noise": args.odom_noise,
-            "mode": base_params.mode, "configs": rows,
+            "mode": base_params.mode, "jobs": args.jobs, "wall_s": round(wall, 1),
+            "min_displacement_m": args.min_displacement, "configs": rows,
             "runs": {name: [r.to_json() for r in runs] for name, runs in results.items()}}
         print(json.dumps(doc), file=out, flush=True)
     return 0

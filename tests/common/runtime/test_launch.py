@@ -163,6 +163,25 @@ def test_start_wait_supervise_and_teardown_in_reverse_order(tmp_path: Path) -> N
 
 
 @pytest.mark.slow
+def test_a_restarted_service_is_a_new_process_with_the_same_command(tmp_path: Path) -> None:
+    pipeline = Pipeline(services=(_sleeper("first"), _sleeper("second", ready="alive")),
+                        router=Router(listen=("tcp/127.0.0.1:0",)), robot="r9",
+                        stop_grace_s=3)
+    with Launch(pipeline, watch=lambda endpoints: FakeWatcher(after=1),
+                log_dir=tmp_path) as launch:
+        launch.start()
+        old, first, router = launch.child("second"), launch.child("first"), launch.child("router")
+        launch.restart("second")
+        new = launch.child("second")
+        assert new.pid != old.pid and not old.alive() and new.alive()
+        assert new.argv == old.argv
+        assert launch.child("first") is first and first.alive() and router.alive()
+        with pytest.raises(KeyError):
+            launch.restart("third")
+    assert not new.alive()
+
+
+@pytest.mark.slow
 def test_a_service_that_exits_before_it_is_ready_is_a_launch_error(tmp_path: Path) -> None:
     bad = Service("decide", args=("--stale-ms", "-5"))       # exit 2: bad flag
     pipeline = Pipeline(services=(bad,), router=Router(listen=("tcp/127.0.0.1:0",)))
