@@ -1,19 +1,20 @@
 """``stereonav sim-bench``: how often each configuration gets through the worlds of a set.
 
-The same random worlds (``stereonav sim-world --random SEED + i``) are driven, in lockstep,
-by each configuration of the real services: the paper's rule base or the safer one (plus
-the centre-only rule), each with unmatched pixels as the paper has them (far) or as near
-(``disparity --unknown near``). One set of services per configuration serves all its
-worlds. Prints a Markdown table (collision-free share, mean distance driven, mean of the
-runs' smallest clearance, stops per run, mean |angle change| per frame); ``--json`` prints
-every run's summary too, as one JSON object on the last line of stdout.
+The same worlds (``--set``: random, dense, posts, corridor, doorway; common/sim/world.py;
+seeds SEED .. SEED + N - 1) are driven by each configuration of the real services, in
+lockstep unless ``--realtime``; one set of services per configuration serves all its
+worlds (decide restarted between worlds for the footprint planner, which has memory).
+``--in-process`` runs the services' logic in this process instead (no bus; in lockstep
+the same paths, tested), with ``truth`` (the planner on the true map) and ``--exact``
+(the renderer's exact disparity). ``--jobs N``: N worker processes, each with its own
+services; the same rows as one.
 
-Success is no collision AND a net displacement of at least ``--min-displacement`` (3 m)
-within the run: a robot that sits unhurt does not succeed. ``--set`` picks the worlds
-(random, dense, posts, corridor, doorway; common/sim/world.py). ``--in-process`` runs the
-services' logic in this process (no bus, much faster; the planner configurations
-footprint, footprint+monitor and truth run only there until decide's footprint planner
-has the odometry message on the bus), ``--exact`` feeds it the renderer's exact disparity.
+Prints one line per run, then a Markdown table per configuration: collision-free and
+success shares (success: no collision AND a net displacement of at least
+``--min-displacement``, 3 m: a robot that sits unhurt does not succeed), mean net
+displacement, smallest clearance (worst and mean), the monitor's interventions, stops,
+missed frames, distance, |angle change|; ``--json`` prints settings, rows and every run's
+summary as one JSON object on the last line of stdout.
 """
 
 from __future__ import annotations

@@ -53,3 +53,50 @@ def test_an_in_process_bench_scores_success_and_draws_the_failures(tmp_path: Pat
         assert row["collision_free_pct"] == 100.0 and row["success_pct"] == 0.0
         assert (tmp_path / f"{name}-corridor-3-exact.png").is_file()
         assert doc["runs"][name][0]["displacement_m"] > 0.1
+
+
+def _bench_json(argv: list[str], capsys) -> dict:  # type: ignore[no-untyped-def, type-arg]
+    rc = sim_bench.main([*argv, "--json"])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    return json.loads(out.strip().splitlines()[-1])  # type: ignore[no-any-return]
+
+
+def _digests(doc: dict) -> dict[str, list[str]]:  # type: ignore[type-arg]
+    return {name: [r["path_digest"] for r in runs] for name, runs in doc["runs"].items()}
+
+
+def test_jobs_out_of_range_is_exit_2(capsys) -> None:
+    assert sim_bench.main(["--jobs", "0"]) == 2
+    assert "--jobs must be 1.." in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_two_jobs_give_the_rows_and_paths_of_one(capsys) -> None:
+    argv = ["--in-process", "--exact", "--worlds", "2", "--seed", "1000", "--duration", "3",
+            "--fps", "5", "--configs", "footprint+monitor,paper"]
+    one = _bench_json([*argv, "--jobs", "1"], capsys)
+    two = _bench_json([*argv, "--jobs", "2"], capsys)
+    assert one["configs"] == two["configs"] and two["jobs"] == 2
+    assert _digests(one) == _digests(two)
+    assert all(len(d) == 2 for d in _digests(two).values())
+
+
+@pytest.mark.slow
+def test_through_the_services_lockstep_drives_the_in_process_paths(tmp_path: Path,
+                                                                   capsys) -> None:
+    """The services in lockstep drive exactly the paths of the in-process bench, the
+    footprint planner's memory and the monitor included: stamps on the simulated clock,
+    each decision judged with its own scan, the second world on a fresh decide (one that
+    kept the first world's grid and start heading drove another path); and so do two jobs,
+    each with its own router, disparity and decide."""
+    argv = ["--worlds", "2", "--seed", "1000", "--duration", "3", "--fps", "5"]
+    services = _bench_json([*argv, "--configs", "footprint+monitor,paper+monitor",
+                            "--log-dir", str(tmp_path)], capsys)
+    local = _bench_json([*argv, "--configs", "footprint+monitor,paper+monitor",
+                         "--in-process"], capsys)
+    assert _digests(services) == _digests(local)
+    assert services["configs"] == local["configs"]
+    assert all(r["missed_frames"] == 0 for runs in services["runs"].values() for r in runs)
+    jobs = _bench_json([*argv, "--configs", "footprint+monitor", "--jobs", "2"], capsys)
+    assert _digests(jobs)["footprint+monitor"] == _digests(local)["footprint+monitor"]
