@@ -30,6 +30,7 @@ import numpy as np
 import zenoh
 
 from stereonav.common.bus.config import (
+    DEFAULT_MAX_MESSAGE_BYTES,
     add_zenoh_arguments,
     check_robot,
     zenoh_config,
@@ -335,7 +336,9 @@ def _main(args: argparse.Namespace) -> int:
                                         args.mount_y_m)
             except ValueError as exc:
                 raise Ros2UsageError(f"--height-m/--pitch-deg/--mount-*: {exc}") from None
-    conf = zenoh_config(args.mode, args.connect, args.listen, args.config)
+    conf = zenoh_config(args.mode, args.connect, args.listen, args.config,
+                        max_message_bytes=max(DEFAULT_MAX_MESSAGE_BYTES,
+                                              messages.pair_payload_limit(*max_size)))
     return run_session(
         conf, lambda session, stop: DisparityService(
             session, robot, params, max_size, stop, unknown=args.unknown, scale=args.scale,

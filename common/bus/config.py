@@ -35,6 +35,11 @@ KEEP_ALIVE = 4
 DEFAULT_ROUTER = "tcp/127.0.0.1:7447"
 #: how long such a tool tries the default router before saying that none answers there
 DEFAULT_ROUTER_WAIT_S = 3.0
+#: the largest message a session takes in (``transport/link/rx/max_message_size``) when
+#: the config file leaves it unset: 16 MiB, as the shipped configs (the largest pair the
+#: services accept by default, 1920 x 1200 bgr8, is 13.9 MB); Zenoh's own is 1 GiB, which
+#: it would assemble in memory before any payload check of ours could refuse it
+DEFAULT_MAX_MESSAGE_BYTES = 16 * 1024 * 1024
 
 
 # --------------------------------------------------------------------------- flags
@@ -163,14 +168,17 @@ def _check_tls_files(conf: zenoh.Config, path: str) -> None:
 
 
 def zenoh_config(mode: str | None = None, connect: Sequence[str] = (),
-                 listen: Sequence[str] = (), config_file: str | None = None) -> zenoh.Config:
+                 listen: Sequence[str] = (), config_file: str | None = None, *,
+                 max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES) -> zenoh.Config:
     """A ``zenoh.Config`` from the shared flags' values (``--mode``, ``--connect``,
     ``--listen``, ``--config``): the config file first, the flags over it.
 
     Tuned defaults (each only where the file leaves the key unset, i.e. at Zenoh's
     built-in value): connect retry every <= 250 ms forever (``connect/timeout_ms: -1``,
     ``exit_on_failure: false``), 2 s per attempt, lease 1000 ms with 4 keep-alives per
-    lease (``transport/link/tx/lease``, ``.../keep_alive``), and multicast scouting off
+    lease (``transport/link/tx/lease``, ``.../keep_alive``), messages of at most
+    ``max_message_bytes`` taken in (``transport/link/rx/max_message_size``; a service
+    that accepts larger pairs with ``--max-size`` passes their size), and multicast scouting off
     when there is something to connect to, and for a router that listens on loopback only.
     ``mode`` forces a mode (the router passes ``"router"``). Raises BusConfigError, also for a
     ``--connect`` / ``--listen`` endpoint that is not well formed (:func:`check_endpoint`)
@@ -225,6 +233,8 @@ def zenoh_config(mode: str | None = None, connect: Sequence[str] = (),
         put("transport/link/tx/lease", LEASE_MS)
     if _unset(conf, "transport/link/tx/keep_alive", default):
         put("transport/link/tx/keep_alive", KEEP_ALIVE)
+    if _unset(conf, "transport/link/rx/max_message_size", default):
+        put("transport/link/rx/max_message_size", int(max_message_bytes))
     effective = json.loads(conf.get_json("mode") or "null")
     listening = json.loads(conf.get_json("listen/endpoints") or "[]")
     if isinstance(listening, dict):

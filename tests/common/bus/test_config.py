@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import json
 import re
+import threading
+import time
 
 import pytest
 import zenoh
@@ -217,3 +219,36 @@ def test_a_tool_told_where_goes_there_and_waits_as_before(argv: list[str]) -> No
     assert hint == ""
     assert conf.get_json("connect/endpoints") == _conf(*argv).get_json("connect/endpoints")
     assert _get(conf, "connect/timeout_ms") == -1
+
+
+def test_a_session_takes_in_16_mib_at_most_unless_told_more(tmp_path):
+    from stereonav.common.bus.config import DEFAULT_MAX_MESSAGE_BYTES
+
+    assert DEFAULT_MAX_MESSAGE_BYTES == 16 * 1024 * 1024
+    assert _get(zenoh.Config(), "transport/link/rx/max_message_size") == 1 << 30   # zenoh's
+    for conf in (_conf(), _conf("--connect", "tcp/127.0.0.1:7447"),
+                 _conf("--listen", "tcp/127.0.0.1:7447", mode="router"), tool_config()[0]):
+        assert _get(conf, "transport/link/rx/max_message_size") == DEFAULT_MAX_MESSAGE_BYTES
+    big = zenoh_config("peer", max_message_bytes=100_728_832)    # disparity --max-size 4096x4096
+    assert _get(big, "transport/link/rx/max_message_size") == 100_728_832
+    path = tmp_path / "z.json5"
+    path.write_text("{ transport: { link: { rx: { max_message_size: 4096 } } } }")
+    assert _get(_conf("--config", str(path)), "transport/link/rx/max_message_size") == 4096
+
+
+def test_a_message_above_the_limit_never_reaches_the_subscriber(two_peers):
+    a, b = two_peers                     # b is configured by zenoh_config: 16 MiB at most
+    got: list[int] = []
+    arrived = threading.Event()
+
+    def on(sample: zenoh.Sample) -> None:
+        got.append(len(sample.payload.to_bytes()))
+        arrived.set()
+
+    with b.declare_subscriber("t/big", on):
+        time.sleep(0.3)
+        a.put("t/big", bytes(17 * 1024 * 1024))
+        a.put("t/big", bytes(1024 * 1024))
+        assert arrived.wait(5.0)
+        time.sleep(0.5)
+    assert got == [1024 * 1024]
