@@ -5,6 +5,8 @@ and jpeg pairs). A value outside them is refused naming it (docs/reliability.md)
 
 from __future__ import annotations
 
+from typing import Literal
+
 __all__ = ["BASELINE_RANGE_M", "FOCAL_RANGE_PX", "MAX_IMAGE_SIDE", "baseline_problem",
            "declared_image_size", "focal_problem", "image_size_problem"]
 
@@ -69,7 +71,7 @@ _TIFF_MAX_ENTRIES = 512
 def _tiff_size(data: memoryview) -> tuple[int, int] | None:
     """ImageWidth (tag 256) and ImageLength (257) of a classic TIFF's first directory,
     SHORT or LONG, either byte order; None if the directory is cut short or lacks them."""
-    order = "little" if data[:2] == b"II" else "big"
+    order: Literal["little", "big"] = "little" if bytes(data[:2]) == b"II" else "big"
 
     def num(at: int, size: int) -> int | None:
         return int.from_bytes(data[at:at + size], order) if at + size <= len(data) else None
