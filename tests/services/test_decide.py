@@ -242,7 +242,12 @@ def test_each_bad_payload_is_rejected_counted_and_the_next_good_one_served(clust
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_signals_exit_cleanly_within_2_s_even_while_waiting_for_the_router(cluster, sig):
     waiting = cluster.start("decide")            # no router yet: it waits inside zenoh.open
-    time.sleep(1.5)
+    # until it says so (2 s into the open): a fixed sleep could end while a loaded host
+    # was still importing decide, before its signal handlers existed
+    deadline = time.monotonic() + 30.0
+    while "still trying" not in waiting.log() and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert "still trying" in waiting.log(), waiting.log()
     t0 = time.monotonic()
     waiting.popen.send_signal(sig)
     assert waiting.wait(5) == 0
