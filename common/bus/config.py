@@ -9,6 +9,7 @@ import json
 import logging
 import os
 import re
+import sys
 from collections.abc import Sequence
 from typing import Any
 
@@ -314,3 +315,29 @@ def keep_zenoh_log_off() -> None:
     global _zenoh_log_routed
     if "RUST_LOG" not in os.environ:
         _zenoh_log_routed = True
+
+
+_stdout_kept_for_data = False
+
+
+def zenoh_log_to_stderr() -> None:
+    """For a command whose standard output is data that others parse (``echo``,
+    ``status --json``): Zenoh writes its own log from its threads straight to file
+    descriptor 1, where a line would land between two JSON objects. After this, file
+    descriptor 1 is the standard error (where Zenoh's lines then go) and Python's
+    ``sys.stdout`` writes to where descriptor 1 was. Once per process, and only when
+    ``sys.stdout`` is the process's own (not a test's capture)."""
+    global _stdout_kept_for_data
+    if _stdout_kept_for_data or sys.stdout is not sys.__stdout__:
+        return
+    try:
+        if sys.stdout.fileno() != 1:
+            return
+        sys.stdout.flush()
+        kept = os.dup(1)
+        os.dup2(2, 1)
+    except (OSError, ValueError):
+        return
+    sys.stdout = sys.__stdout__ = os.fdopen(kept, "w", buffering=1, encoding="utf-8",
+                                            errors="backslashreplace")
+    _stdout_kept_for_data = True

@@ -26,7 +26,12 @@ from typing import TextIO
 
 import zenoh
 
-from stereonav.common.bus.config import add_zenoh_arguments, check_robot, tool_config
+from stereonav.common.bus.config import (
+    add_zenoh_arguments,
+    check_robot,
+    tool_config,
+    zenoh_log_to_stderr,
+)
 from stereonav.common.bus.errors import BusError
 from stereonav.common.bus.session import open_session, router_problem, undeclare_all
 from stereonav.common.bus.status import describe_robots, live_robots
@@ -193,6 +198,7 @@ def _main(args: argparse.Namespace) -> int:
     if args.timeout is not None and not args.timeout > 0:
         raise UsageError(f"--timeout must be > 0, got {args.timeout:g}")
     conf, hint = tool_config(args.mode, args.connect, args.listen, args.config)
+    zenoh_log_to_stderr()                 # stdout holds the messages only
     stop = install_stop_handlers()
     session = open_session(conf, stop, what="echo", timeout=args.timeout, hint=hint)
     if session is None:

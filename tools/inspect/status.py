@@ -29,7 +29,13 @@ import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
-from stereonav.common.bus.config import add_zenoh_arguments, check_robot, describe, tool_config
+from stereonav.common.bus.config import (
+    add_zenoh_arguments,
+    check_robot,
+    describe,
+    tool_config,
+    zenoh_log_to_stderr,
+)
 from stereonav.common.bus.session import open_session
 from stereonav.common.bus.status import describe_robots, live_robots
 from stereonav.common.errors import StereonavError, UsageError
@@ -238,6 +244,8 @@ def _main(args: argparse.Namespace) -> int:
         raise UsageError(f"--timeout must be in (0, 600] seconds, got {args.timeout}")
     robot = check_robot(args.robot, allow_wildcard=True)
     conf, hint = tool_config(args.mode, args.connect, args.listen, args.config)
+    if args.json:
+        zenoh_log_to_stderr()             # stdout holds the JSON only
     # a status query must not wait forever for a router that is not there
     conf.insert_json5("connect/timeout_ms", str(int(args.timeout * 1000)))
     conf.insert_json5("connect/exit_on_failure", "true")

@@ -252,3 +252,17 @@ def test_a_message_above_the_limit_never_reaches_the_subscriber(two_peers):
         assert arrived.wait(5.0)
         time.sleep(0.5)
     assert got == [1024 * 1024]
+
+
+def test_zenoh_log_to_stderr_leaves_stdout_to_the_data(tmp_path):
+    """What Zenoh's threads write to descriptor 1 goes to stderr; print() still to stdout."""
+    import subprocess
+    import sys
+
+    code = ("import os; from stereonav.common.bus.config import zenoh_log_to_stderr; "
+            "zenoh_log_to_stderr(); zenoh_log_to_stderr(); "
+            "os.write(1, b'zenoh line\\n'); print('{\"data\": 1}')")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=60, check=True)
+    assert done.stdout == '{"data": 1}\n'
+    assert done.stderr == "zenoh line\n"
