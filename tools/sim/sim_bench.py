@@ -109,6 +109,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "(0.02 = 2 %%; default 0)")
     parser.add_argument("--realtime", action="store_true",
                         help="simulated time is wall time (latency counts); default lockstep")
+    parser.add_argument("--frame-timeout", type=float, default=5.0, metavar="S",
+                        help="lockstep: wall seconds to wait for a decision before the frame "
+                             "counts as missed (default %(default)g; more on a loaded machine)")
     parser.add_argument("--plots", metavar="DIR",
                         help="write the top-down PNG of every run that did not succeed to "
                              "DIR/CONFIG-SET-SEED[-exact][-odomF].png")
@@ -327,6 +330,7 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
         raise UsageError("--exact needs --in-process (the services run the stereo method)")
     base_params = SimParams(duration_s=args.duration, fps=args.fps,
                             mode="realtime" if args.realtime else "lockstep",
+                            frame_timeout_s=args.frame_timeout,
                             odom_noise_m=args.odom_noise, odom_noise_rad=args.odom_noise)
     stop = install_stop_handlers()
     tag = ("-exact" if args.exact else "") + (f"-odom{args.odom_noise:g}"
