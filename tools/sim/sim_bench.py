@@ -357,9 +357,10 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
             runner = Runner(bench, stop)
             try:
                 for name, i in tasks:
-                    if stop.is_set():
-                        return 130
-                    report(name, i, runner.run(name, i))
+                    summary = None if stop.is_set() else runner.run(name, i)
+                    if summary is None or stop.is_set():     # a run cut short: not counted
+                        break
+                    report(name, i, summary)
             finally:
                 runner.close()
         else:
@@ -371,29 +372,37 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
                           initargs=(bench,)) as pool:
                 answers = pool.imap(_worker_run, tasks, chunksize=1)
                 for name, i in tasks:
-                    while True:
-                        if stop.is_set():
-                            pool.terminate()
-                            return 130
+                    got: Summary | None = None
+                    while got is None and not stop.is_set():
                         try:
-                            summary = answers.next(timeout=0.5)
+                            got = answers.next(timeout=0.5)
                         except multiprocessing.TimeoutError:
                             continue
+                    if got is None:
+                        pool.terminate()
                         break
-                    report(name, i, summary)
-                pool.close()
-                pool.join()
+                    report(name, i, got)
+                else:
+                    pool.close()
+                    pool.join()
     wall = time.monotonic() - wall0
+    done = sum(len(runs) for runs in results.values())
+    stopped = done < len(tasks)
+    if not done:
+        return 130
+    # interrupted: the table of the runs that finished (those cut short are not counted)
+    results = {name: runs for name, runs in results.items() if runs}
     rows = {name: aggregate(runs, args.min_displacement) for name, runs in results.items()}
     what = (f"{args.obstacles} obstacles" if args.world_set == "random" else "")
-    print(f"\n{args.worlds} {args.world_set} worlds (seeds {args.seed}.."
+    print(f"\n{'STOPPED: ' if stopped else ''}{args.worlds} {args.world_set} worlds "
+          f"(seeds {args.seed}.."
           f"{args.seed + args.worlds - 1}{', ' + what if what else ''}), {args.duration:g} s "
           f"each at {args.fps:g} fps, {base_params.mode}"
           f"{', in process' if args.in_process else ', through the services'}"
           f"{', exact disparity' if args.exact else ''}"
           f"{f', odometry drift {args.odom_noise:g}' if args.odom_noise else ''}; success = "
           f"no collision and net displacement >= {args.min_displacement:g} m; "
-          f"{len(tasks)} runs in {wall:.0f} s wall, {args.jobs} job(s)", file=out)
+          f"{done} of {len(tasks)} runs in {wall:.0f} s wall, {args.jobs} job(s)", file=out)
     for line in table(rows):
         print(line, file=out)
     if args.json:
@@ -403,9 +412,11 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
             "in_process": args.in_process, "exact": args.exact, "odom_noise": args.odom_noise,
             "mode": base_params.mode, "jobs": args.jobs, "wall_s": round(wall, 1),
             "min_displacement_m": args.min_displacement, "configs": rows,
-            "runs": {name: [r.to_json() for r in runs] for name, runs in results.items()}}
+            "stopped": stopped,
+            "runs": {name: [{"seed": args.seed + i, **r.to_json()} for i, r in enumerate(runs)]
+                     for name, runs in results.items()}}
         print(json.dumps(doc), file=out, flush=True)
-    return 0
+    return 130 if stopped else 0
 
 
 if __name__ == "__main__":

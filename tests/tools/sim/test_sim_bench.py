@@ -100,3 +100,35 @@ def test_through_the_services_lockstep_drives_the_in_process_paths(tmp_path: Pat
     assert all(r["missed_frames"] == 0 for runs in services["runs"].values() for r in runs)
     jobs = _bench_json([*argv, "--configs", "footprint+monitor", "--jobs", "2"], capsys)
     assert _digests(jobs)["footprint+monitor"] == _digests(local)["footprint+monitor"]
+
+
+def test_an_interrupted_bench_prints_the_table_of_the_runs_that_finished(monkeypatch,
+                                                                         capsys) -> None:
+    import threading
+
+    from stereonav.common.sim.run import Summary
+
+    stop = threading.Event()
+    calls: list[tuple[str, int]] = []
+
+    def fake_run(self, name: str, i: int) -> Summary:  # type: ignore[no-untyped-def]
+        calls.append((name, i))
+        if len(calls) == 3:          # Ctrl-C during the third run: it is cut short
+            stop.set()
+        return Summary(collided=i == 1, collision_time_s=None, collision_with=None,
+                       distance_m=3.5, displacement_m=3.2 - i, min_clearance_m=0.1 * (i + 1),
+                       frames=10, decided=10, missed_frames=0, stops=0, backward_frames=0,
+                       mean_abs_angle_change_deg=0.0, max_abs_angle_change_deg=0.0,
+                       sim_time_s=2.0, end_pose={}, mode="lockstep", path_digest="x",
+                       fps=1.0, wall_s=1.0)
+
+    monkeypatch.setattr(sim_bench, "install_stop_handlers", lambda: stop)
+    monkeypatch.setattr(sim_bench.Runner, "run", fake_run)
+    rc = sim_bench.main(["--in-process", "--worlds", "5", "--seed", "7", "--configs", "paper",
+                         "--json"])
+    out = capsys.readouterr().out
+    assert rc == 130
+    assert "STOPPED:" in out and "2 of 5 runs" in out
+    assert "| paper | 50 % (1 of 2) | 50 % (1 of 2) | 2.70 m | 0.100 m, 0.150 m |" in out
+    doc = json.loads(out.strip().splitlines()[-1])
+    assert doc["stopped"] and [r["seed"] for r in doc["runs"]["paper"]] == [7, 8]
