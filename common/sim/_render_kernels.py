@@ -108,7 +108,7 @@ def render_view(dx: np.ndarray, dy: np.ndarray, dz: np.ndarray, origin: np.ndarr
                 kind: np.ndarray, geo: np.ndarray, local_o: np.ndarray,
                 grids: np.ndarray, cells: np.ndarray, amps: np.ndarray,
                 scale: np.float32, focal: float, light: np.ndarray, base: np.ndarray,
-                depth: np.ndarray, gray: np.ndarray) -> None:
+                plain: bool, depth: np.ndarray, gray: np.ndarray) -> None:
     """Cast and shade one view into ``depth`` (inf: sky) and ``gray`` (float64, before
     noise), both flat like the rays ``dx, dy, dz``.
 
@@ -116,7 +116,8 @@ def render_view(dx: np.ndarray, dy: np.ndarray, dz: np.ndarray, origin: np.ndarr
     = x, y, size_x or radius, size_y, height, cos yaw, sin yaw, reach (bounding radius);
     ``local_o[i]`` = the origin in its frame (boxes) or origin - centre (cylinders).
     ``grids[m]``: the octaves of texture material m (0 sky, 1 wall, 2 ground,
-    3 + j obstacle material 100 + j); ``base[i]`` an obstacle's brightness."""
+    3 + j obstacle material 100 + j); ``base[i]`` an obstacle's brightness; ``plain``: walls
+    and obstacles untextured (the world's ``texture: none``; ground and sky keep theirs)."""
     ox, oy, oz = origin[0], origin[1], origin[2]
     n = dx.size
     n_ob = kind.size
@@ -266,7 +267,10 @@ def render_view(dx: np.ndarray, dy: np.ndarray, dz: np.ndarray, origin: np.ndarr
         reach = math.sqrt(vx * vx + vy * vy + vz * vz)
         cos_i = abs(vx * nx + vy * ny + vz * nz) / reach
         footprint = reach / (focal * (cos_i if cos_i > 0.05 else 0.05))
-        tex = texture_at(grids[m], cells, amps, s_c, q_c, footprint, scale)
+        if plain and sid != _GROUND:
+            tex = _F32_HALF            # uniform, shaded per face (255 (tex - 0.5) = 0)
+        else:
+            tex = texture_at(grids[m], cells, amps, s_c, q_c, footprint, scale)
         lit = nx * light[0] + ny * light[1] + nz * light[2]
         shade = 0.75 + 0.25 * (lit if lit > 0.0 else 0.0)
         gray[p] = bright * shade + np.float64(np.float32(255.0) * (tex - _F32_HALF))

@@ -328,6 +328,7 @@ class StereoRenderer:
                     bool(self.world.arena.walls), k["kind"], k["geo"], local_o, k["grids"],
                     k["cells"], k["amps"], np.float32(1.8 / _AMP_SUM),
                     float(self.world.camera.focal_px), k["light"], k["base"],
+                    getattr(self.world, "texture", "default") == "none",
                     depth.reshape(-1), gray.reshape(-1))
         cam = self.world.camera
         u3 = None

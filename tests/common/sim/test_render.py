@@ -151,3 +151,18 @@ def test_the_engines_agree_on_tops_pitch_rotated_boxes_and_open_arenas() -> None
 def test_an_unknown_engine_is_refused() -> None:
     with pytest.raises(ValueError, match="engine"):
         StereoRenderer(_world(), engine="opengl")
+
+
+def test_the_engines_agree_on_untextured_worlds() -> None:
+    """``texture: none`` (walls and obstacles one shade per face) in both engines."""
+    import dataclasses
+
+    from stereonav.common.sim.world import random_world
+
+    if "texture" not in {f.name for f in dataclasses.fields(World)}:
+        pytest.skip("the world's texture field comes with the untextured worlds (branch scan)")
+    world = dataclasses.replace(random_world(2), texture="none")
+    _same_frames(world, [world.robot.pose, Pose(2.0, 1.0, -60.0)])
+    plain = StereoRenderer(world).render(world.robot.pose)
+    textured = StereoRenderer(random_world(2)).render(world.robot.pose)
+    assert not np.array_equal(plain.left, textured.left)
