@@ -1,8 +1,8 @@
 """A small search on a coarse grid: the cost to go to a goal, and the way out of dead ends.
 
-:func:`cost_to_go` is Dijkstra's distance on an 8-connected grid, computed as a
-vectorised wavefront (every cell relaxed against its eight neighbours until nothing
-changes): on 80 x 80 cells it takes a few milliseconds in numpy. Blocked cells are never
+:func:`cost_to_go` is Dijkstra's distance on an 8-connected grid (a numba kernel, about
+a millisecond on 80 x 80 cells; without numba a vectorised numpy wavefront with the same
+numbers). Blocked cells are never
 entered; each cell has its own cost per metre (unknown cells cost more than seen-free
 ones, so a path through the unseen is taken only when no seen one exists). The goal is
 given as the cost of *seed* cells: a point goal seeds its cell with 0, a goal outside the
@@ -12,34 +12,71 @@ grid or a heading seeds the border cells with their distance beyond the grid.
 
 from __future__ import annotations
 
+import logging
 import math
+import os
+import sys
+import threading
+from typing import Any
 
+import cv2
 import numpy as np
 
 __all__ = ["cost_to_go", "dilate", "path_heading"]
 
+log = logging.getLogger(__name__)
+
 _STEPS = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
 
 
+_DISCS: dict[float, np.ndarray] = {}
+
+
+def disc(radius_cells: float) -> np.ndarray:
+    """The disc of cell offsets within ``radius_cells`` (centre to centre) as a uint8
+    structuring element."""
+    kernel = _DISCS.get(radius_cells)
+    if kernel is None:
+        r = max(0, math.floor(radius_cells))
+        d = np.arange(-r, r + 1)
+        kernel = (d[:, None] ** 2 + d[None, :] ** 2 <= radius_cells * radius_cells
+                  ).astype(np.uint8)
+        kernel[r, r] = 1
+        _DISCS[radius_cells] = kernel
+    return kernel
+
+
 def dilate(mask: np.ndarray, radius_cells: float) -> np.ndarray:
-    """``mask`` grown by a disc of ``radius_cells`` (cells within that distance of a True)."""
-    out = mask.copy()
-    r = math.floor(radius_cells)
-    h, w = mask.shape
-    for dr in range(-r, r + 1):
-        for dc in range(-r, r + 1):
-            if (dr or dc) and dr * dr + dc * dc <= radius_cells * radius_cells:
-                out[max(0, dr):h + min(0, dr), max(0, dc):w + min(0, dc)] |= \
-                    mask[max(0, -dr):h - max(0, dr), max(0, -dc):w - max(0, dc)]
-    return out
+    """``mask`` grown by a disc of ``radius_cells`` (cells within that distance of a True);
+    nothing comes in from beyond the edges."""
+    if radius_cells < 1 or not mask.any():
+        return mask.copy()
+    grown = cv2.dilate(mask.view(np.uint8), disc(radius_cells), borderType=cv2.BORDER_CONSTANT,
+                       borderValue=0)
+    return grown.view(bool)
 
 
 def cost_to_go(cost: np.ndarray, seeds: np.ndarray, *, max_iterations: int = 1000
                ) -> np.ndarray:
-    """Least cost (in cells times each cell's cost) from every cell to a seed.
+    """Least cost (in cells times each cell's cost) from every cell to a seed: moving from
+    a cell to one of its 8 neighbours costs the step's length (1 or sqrt 2) times the
+    cell's ``cost`` (inf = blocked, never entered); ``seeds``: the cost already paid at
+    each seed cell (inf elsewhere).
 
-    ``cost``: per-cell cost of entering it (inf = blocked); ``seeds``: the cost already
-    paid at each seed cell (inf elsewhere)."""
+    Dijkstra's algorithm in a numba kernel (about 1 ms on 80 x 80 cells); without numba
+    the numpy wavefront (:func:`wavefront`, the same numbers to the bit, tens of ms)."""
+    dist = np.where(np.isfinite(cost), seeds, np.inf).astype(np.float64)
+    kernels = _kernels()
+    if kernels is None:
+        return wavefront(cost, dist, max_iterations=max_iterations)
+    kernels.dijkstra(np.ascontiguousarray(cost, dtype=np.float64), dist)
+    return dist
+
+
+def wavefront(cost: np.ndarray, seeds: np.ndarray, *, max_iterations: int = 1000
+              ) -> np.ndarray:
+    """:func:`cost_to_go` as a vectorised wavefront: every cell relaxed against its eight
+    neighbours until nothing changes (or ``max_iterations`` rounds)."""
     dist = np.where(np.isfinite(cost), seeds, np.inf).astype(np.float64)
     h, w = cost.shape
     for _ in range(max_iterations):
@@ -77,3 +114,44 @@ def path_heading(dist: np.ndarray, start: tuple[int, int], steps: int
             break
         r, c = nxt
     return r, c
+
+
+_KERNELS: Any = None
+_KERNELS_TRIED = False
+_LOCK = threading.Lock()
+
+
+def _kernels() -> Any:  # the module, or None
+    """The numba kernels, imported (compiled or loaded from cache) on first use; None
+    without numba (the numpy wavefront runs instead)."""
+    global _KERNELS, _KERNELS_TRIED
+    if _KERNELS_TRIED:
+        return _KERNELS
+    with _LOCK:
+        if not _KERNELS_TRIED:
+            _KERNELS = _import_kernels()
+            _KERNELS_TRIED = True
+    return _KERNELS
+
+
+def _import_kernels() -> Any:
+    try:
+        import numba  # noqa: F401  (fails fast when numba is missing)
+    except ImportError as exc:
+        log.warning("numba unavailable (%s): the planner's search uses numpy", exc)
+        return None
+    try:
+        from stereonav.common.planning import _kernels
+    except RuntimeError as exc:  # "cannot cache function ...: no locator available"
+        if "cache" not in str(exc):
+            raise
+        import tempfile
+
+        from numba.core import config
+
+        path = os.path.join(tempfile.gettempdir(), f"stereonav-numba-{os.getuid()}")
+        os.makedirs(path, mode=0o700, exist_ok=True)
+        config.CACHE_DIR = path  # type: ignore[attr-defined]  # numba's config is dynamic
+        sys.modules.pop("stereonav.common.planning._kernels", None)
+        from stereonav.common.planning import _kernels
+    return _kernels

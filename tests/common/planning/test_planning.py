@@ -22,6 +22,7 @@ from stereonav.common.planning import (
     path_heading,
 )
 from stereonav.common.planning.grid import FREE, OCCUPIED, UNKNOWN
+from stereonav.common.planning.search import dilate, wavefront
 
 
 @dataclass(frozen=True)
@@ -160,3 +161,45 @@ def test_bad_parameters_name_themselves() -> None:
         FootprintParams(goal=(math.inf, 0.0))
     with pytest.raises(PlanningError, match="cell_m"):
         GridParams(cell_m=0.0)
+
+
+def _shift_or_dilate(mask: np.ndarray, radius_cells: float) -> np.ndarray:
+    """The definition: every cell within ``radius_cells`` (centre to centre) of a True."""
+    h, w = mask.shape
+    rows, cols = np.nonzero(mask)
+    rr, cc = np.mgrid[0:h, 0:w]
+    out = np.zeros_like(mask)
+    for r, c in zip(rows, cols, strict=True):
+        out |= (rr - r) ** 2 + (cc - c) ** 2 <= radius_cells * radius_cells
+    return out
+
+
+def test_dilate_grows_by_exactly_the_disc_and_nothing_from_beyond_the_edge() -> None:
+    rng = np.random.default_rng(3)
+    for radius in (0.5, 1.0, 2.5, 0.3 / 0.05, 0.25 / 0.05, 6.0):
+        mask = rng.random((40, 37)) < 0.02
+        mask[0, 5] = mask[39, 36] = True            # at the edges
+        assert np.array_equal(dilate(mask, radius), _shift_or_dilate(mask, radius)), radius
+    one = np.zeros((15, 15), bool)
+    one[7, 7] = True
+    # 0.3 / 0.05 is 5.999...: (6, 0) is not within it, (5, 3) is not either (34 > 35.99?)
+    grown = dilate(one, 0.3 / 0.05)
+    assert not grown[7, 13] and grown[7, 12] and grown[12, 10] and not grown[13, 9]
+
+
+def test_the_search_kernel_gives_the_wavefronts_numbers_to_the_bit() -> None:
+    rng = np.random.default_rng(5)
+    for trial in range(40):
+        n = int(rng.integers(10, 81))
+        cost = np.where(rng.random((n, n)) < 0.5, 3.0, 1.0)
+        cost[rng.random((n, n)) < 0.3] = np.inf
+        seeds = np.full((n, n), np.inf)
+        if trial % 2:
+            r, c = int(rng.integers(n)), int(rng.integers(n))
+            seeds[r, c], cost[r, c] = 0.0, 1.0
+        else:
+            seeds[0, :] = rng.random(n) * 20
+            seeds[:, -1] = rng.random(n) * 20
+        fast = cost_to_go(cost, seeds)
+        assert np.array_equal(fast, wavefront(cost, seeds))
+        assert np.isfinite(fast).sum() > n      # the seeds and more were reached
