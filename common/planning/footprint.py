@@ -33,7 +33,7 @@ from stereonav.common.planning.errors import PlanningError
 from stereonav.common.planning.geometry import Pose2D, ScanLike, to_frame, wrap
 from stereonav.common.planning.grid import FREE, OCCUPIED, UNKNOWN, GridParams, OccupancyGrid
 from stereonav.common.planning.monitor import sweep_gap
-from stereonav.common.planning.search import cost_to_go, dilate, path_heading
+from stereonav.common.planning.search import cost_to_go, descend, dilate
 from stereonav.common.planning.vfh import VfhParams, VfhPlus
 
 __all__ = ["Command", "FootprintParams", "FootprintPlanner"]
@@ -52,10 +52,19 @@ class FootprintParams:
     stop_m: float = 0.15
     back_m: float = 0.3
     lookahead_m: float = 0.8
+    path_m: float = 3.0
+    path_hysteresis: float = 0.25
+    path_tolerance_m: float = 0.35
+    blocked_s: float = 1.6
+    stall_s: float = 5.0
+    stall_m: float = 0.1
+    stall_memory_s: float = 8.0
     arc_horizon_s: float = 1.5
     shadow_m: float = 0.25
     sweep_margin_m: float = 0.08
     unknown_cost: float = 3.0
+    near_m: float = 0.15
+    near_cost: float = 2.0
     coarse: int = 2
     goal: tuple[float, float] | None = None
     goal_tolerance_m: float = 0.2
@@ -64,12 +73,14 @@ class FootprintParams:
 
     def __post_init__(self) -> None:
         for name in ("radius_m", "max_linear_mps", "max_angular_radps", "turn_gain",
-                     "slow_m", "lookahead_m", "unknown_cost", "goal_tolerance_m"):
+                     "slow_m", "lookahead_m", "unknown_cost", "goal_tolerance_m",
+                     "blocked_s", "stall_s", "stall_memory_s"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise PlanningError(f"planner {name} must be > 0, got {value}")
         for name in ("margin_m", "backward_mps", "stop_m", "back_m", "shadow_m",
-                     "sweep_margin_m"):
+                     "sweep_margin_m", "near_m", "near_cost", "path_m", "path_hysteresis",
+                     "path_tolerance_m", "stall_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise PlanningError(f"planner {name} must be >= 0, got {value}")
@@ -110,6 +121,16 @@ class FootprintPlanner:
         self.goal_heading: float | None = None
         self.previous_odom: float | None = None
         self.last_target: float | None = None
+        #: the path the target was taken from (odometry-frame points, robot end first):
+        #: kept while it stays open and not clearly dearer than the best one (hysteresis)
+        self.path: np.ndarray | None = None
+        self.path_kept = 0
+        #: where the robot got stuck following its path (odometry x, y, until when):
+        #: the search treats those places as walls for ``stall_memory_s``
+        self.stalls: list[tuple[float, float, float]] = []
+        self._since: tuple[float, float, float] | None = None
+        self._blocked_since: float | None = None
+        self.now_s = 0.0
 
     # ------------------------------------------------------------------ pieces
     def _robot_cell(self, pose: Pose2D) -> tuple[int, int]:
@@ -139,7 +160,7 @@ class FootprintPlanner:
         seeds[border] = (proj.max() - proj)[border]
         return seeds
 
-    def _target(self, pose: Pose2D, state: np.ndarray) -> float:
+    def _target(self, pose: Pose2D, state: np.ndarray, solid: np.ndarray) -> float:
         """The search's direction (robot frame) toward the goal, or straight to it."""
         p = self.params
         g = self.grid.params
@@ -152,7 +173,19 @@ class FootprintPlanner:
         touching_c = np.asarray(touching.reshape(n, k, n, k).any(axis=(1, 3)))
         unknown_c = (state == UNKNOWN).reshape(n, k, n, k).all(axis=(1, 3))
         cost = np.where(unknown_c, p.unknown_cost, 1.0)
+        if p.near_m > 0:
+            # a way closer than the arc check's clearance to an obstacle (or its unseen
+            # flank) is one the robot creeps through or stalls in: dearer
+            close = dilate(solid == OCCUPIED, (p.radius_m + p.margin_m + p.near_m) / g.cell_m)
+            cost = cost + p.near_cost * close.reshape(n, k, n, k).any(axis=(1, 3))
         cost = np.where(blocked_c, np.inf, cost)
+        cell = g.cell_m * k
+        if self.stalls:
+            xs = self.grid.origin[0] + (np.arange(n) + 0.5) * cell
+            ys = self.grid.origin[1] + (np.arange(n) + 0.5) * cell
+            for sx, sy, _ in self.stalls:
+                near_stall = (xs[None, :] - sx) ** 2 + (ys[:, None] - sy) ** 2 < p.radius_m ** 2
+                cost[near_stall] = np.inf
         r0, c0 = self._robot_cell(pose)
         r0, c0 = r0 // k, c0 // k
         # the robot may already be inside the margin: let it leave through cells it fits
@@ -162,13 +195,99 @@ class FootprintPlanner:
         local[~np.isfinite(local) & ~touching_c[rs, cs]] = 4.0
         seeds = self._seeds(pose, (n, n), g.cell_m * k, self.grid.origin)
         dist = cost_to_go(cost, seeds)
-        steps = max(1, round(p.lookahead_m / (g.cell_m * k)))
-        end = path_heading(dist, (r0, c0), steps)
-        if end is None or end == (r0, c0):
+        steps = max(1, round(p.lookahead_m / cell))
+        best = descend(dist, (r0, c0), max(steps, round(p.path_m / cell)))
+        if len(best) < 2:
+            self.path = None
             return self._goal_direction(pose)
-        x = self.grid.origin[0] + (end[1] + 0.5) * g.cell_m * k
-        y = self.grid.origin[1] + (end[0] + 0.5) * g.cell_m * k
-        return float(wrap(math.atan2(y - pose.y, x - pose.x) - pose.yaw))
+        path = self._centres(best, cell)
+        kept = self._kept_path(pose, cost, dist, cell, float(dist[r0, c0]))
+        if kept is not None:
+            path = kept
+            self.path_kept += 1
+        self.path = path
+        end = _along(path, np.array([pose.x, pose.y]), p.lookahead_m)
+        return float(wrap(math.atan2(end[1] - pose.y, end[0] - pose.x) - pose.yaw))
+
+    def _stall_check(self, pose: Pose2D, cmd: Command) -> None:
+        """Stuck where the search sees a way: the arc check or the free distance has held
+        the robot for ``blocked_s`` (every command a blocked one), or it moved less than
+        ``stall_m`` in ``stall_s``. The place half a metre along the path is then a wall
+        to the search for ``stall_memory_s`` and the path is dropped: it takes another."""
+        p = self.params
+        t = self.now_s
+        self.stalls = [s for s in self.stalls if s[2] > t]
+        stuck = False
+        if cmd.reason.startswith(("arc blocked", "blocked ahead", "boxed in")):
+            if self._blocked_since is None:
+                self._blocked_since = t
+            stuck = t - self._blocked_since >= p.blocked_s
+        else:
+            self._blocked_since = None
+        if self._since is None or math.hypot(pose.x - self._since[0],
+                                             pose.y - self._since[1]) > p.stall_m:
+            self._since = (pose.x, pose.y, t)
+        elif t - self._since[2] >= p.stall_s:
+            stuck = True
+        if not stuck or self.path is None:
+            return
+        mark = _along(self.path, np.array([pose.x, pose.y]), 0.5)
+        self.stalls.append((float(mark[0]), float(mark[1]), t + p.stall_memory_s))
+        self.path = None
+        self._since = (pose.x, pose.y, t)
+        self._blocked_since = None
+
+    def _centres(self, cells: list[tuple[int, int]], cell: float) -> np.ndarray:
+        rc = np.array(cells, np.float64)
+        return np.stack([self.grid.origin[0] + (rc[:, 1] + 0.5) * cell,
+                         self.grid.origin[1] + (rc[:, 0] + 0.5) * cell], axis=1)
+
+    def _kept_path(self, pose: Pose2D, cost: np.ndarray, dist: np.ndarray, cell: float,
+                   best_cost: float) -> np.ndarray | None:
+        """The previous path from the point nearest the robot on, extended down the new
+        cost to ``path_m``, if it is still open (no blocked cell on it), the robot is within
+        ``path_tolerance_m`` of it and it costs at most ``path_hysteresis`` more than the
+        best path now: the side of an obstacle the robot committed to is kept until the
+        other is clearly better or this one closes."""
+        p = self.params
+        prev = self.path
+        if prev is None or not math.isfinite(best_cost):
+            return None
+        here = np.array([pose.x, pose.y])
+        gaps = np.hypot(prev[:, 0] - here[0], prev[:, 1] - here[1])
+        near = int(np.argmin(gaps))
+        if gaps[near] > p.path_tolerance_m or near == len(prev) - 1:
+            return None
+        rest = np.vstack([here, prev[near + 1:]])
+        # every stretch of it sampled at half a cell: no blocked cell on the way
+        seg = np.diff(rest, axis=0)
+        length = np.hypot(seg[:, 0], seg[:, 1])
+        counts = np.maximum(1, np.ceil(length / (0.5 * cell))).astype(int)
+        t = np.concatenate([np.arange(m) / m for m in counts])
+        i = np.repeat(np.arange(len(seg)), counts)
+        samples = rest[i] + seg[i] * t[:, None]
+        cols = np.floor((samples[:, 0] - self.grid.origin[0]) / cell).astype(int)
+        rows = np.floor((samples[:, 1] - self.grid.origin[1]) / cell).astype(int)
+        n = cost.shape[0]
+        if np.any((rows < 0) | (rows >= n) | (cols < 0) | (cols >= n)):
+            return None
+        own = cost[rows, cols]
+        if not np.all(np.isfinite(own)):
+            return None
+        end = np.floor((rest[-1] - self.grid.origin) / cell).astype(int)
+        last = (int(end[1]), int(end[0]))
+        if not (0 <= last[0] < n and 0 <= last[1] < n) or not np.isfinite(dist[last]):
+            return None
+        # the cost as the search counts it: length in cells times the cost left behind
+        paid = float(np.sum(own * np.repeat(length / counts, counts)) / cell)
+        if paid + float(dist[last]) > best_cost * (1.0 + p.path_hysteresis):
+            return None
+        more = round(p.path_m / cell) - (len(rest) - 1)
+        if more > 0:
+            tail = descend(dist, last, more)
+            if len(tail) > 1:
+                rest = np.vstack([rest, self._centres(tail[1:], cell)])
+        return rest
 
     def _goal_direction(self, pose: Pose2D) -> float:
         goal = self.params.goal
@@ -229,11 +348,11 @@ class FootprintPlanner:
                         self.grid.origin[1] + (rows + 0.5) * g.cell_m], axis=1)
         return to_frame(pts, pose)
 
-    def solid_state(self) -> np.ndarray:
-        """The grid's state with the unseen cells next to an obstacle counted as obstacle:
-        the camera saw a face, the flank behind it (in its shadow, unknown) is where a
-        passing disc would scrape it."""
-        state = self.grid.state()
+    def solid_state(self, state: np.ndarray | None = None) -> np.ndarray:
+        """The grid's state (or ``state``, not changed) with the unseen cells next to an
+        obstacle counted as obstacle: the camera saw a face, the flank behind it (in its
+        shadow, unknown) is where a passing disc would scrape it."""
+        state = self.grid.state() if state is None else state.copy()
         p = self.params
         occ = state == OCCUPIED
         if p.shadow_m > 0 and occ.any():
@@ -245,6 +364,13 @@ class FootprintPlanner:
     def step(self, scan: ScanLike | None, pose: Pose2D, stamp_s: float, *,
              mount_x_m: float = 0.0, mount_y_m: float = 0.0) -> Command:
         """One frame: take the scan (None: no new one) taken at ``pose``; the command."""
+        self.now_s = stamp_s
+        cmd = self._step(scan, pose, stamp_s, mount_x_m, mount_y_m)
+        self._stall_check(pose, cmd)
+        return cmd
+
+    def _step(self, scan: ScanLike | None, pose: Pose2D, stamp_s: float, mount_x_m: float,
+              mount_y_m: float) -> Command:
         p = self.params
         if self.goal_heading is None:
             self.goal_heading = pose.yaw
@@ -256,10 +382,11 @@ class FootprintPlanner:
                                              p.goal[1] - pose.y) < p.goal_tolerance_m:
             return Command(0.0, 0.0, 0.0, "stop", "goal reached")
         state = self.grid.state()
-        target = self._target(pose, state)
+        solid_state = self.solid_state(state)
+        target = self._target(pose, state, solid_state)
         self.last_target = target
         pts = self._points(state, pose)
-        solid = self._points(self.solid_state(), pose)
+        solid = self._points(solid_state, pose)
         previous = None if self.previous_odom is None else float(wrap(self.previous_odom
                                                                       - pose.yaw))
         heading = self.vfh.choose(pts, target, 0.0, previous)
@@ -296,7 +423,26 @@ class FootprintPlanner:
                 linear * p.arc_horizon_s, 0.1)) < p.radius_m + p.margin_m + extra:
             linear *= 0.5
         if linear <= 0.02:
-            linear = 0.0
+            # the arc ahead does not clear what is beside it: turn (toward the target when
+            # the heading is straight on) rather than sit
+            if abs(heading) < math.radians(5.0):
+                angular = math.copysign(p.max_angular_radps * 0.5, target or 1.0)
+            return Command(0.0, angular, heading, "left" if angular > 0 else "right",
+                           "arc blocked: turning")
         action = ("forward" if abs(heading) < math.radians(8.0)
                   else "left" if heading > 0 else "right")
         return Command(linear, angular, heading, action, "")
+
+
+def _along(path: np.ndarray, start: np.ndarray, length_m: float) -> np.ndarray:
+    """The point ``length_m`` along the polyline ``path`` (its last point if shorter),
+    measured from ``start`` (the robot, near the polyline's first point)."""
+    pts = np.vstack([start, path[1:]]) if len(path) > 1 else path
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    run = np.cumsum(seg)
+    k = int(np.searchsorted(run, length_m))
+    if k >= len(seg):
+        return pts[-1]
+    before = run[k] - seg[k]
+    f = (length_m - before) / seg[k] if seg[k] > 0 else 1.0
+    return pts[k] + f * (pts[k + 1] - pts[k])

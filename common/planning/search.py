@@ -22,7 +22,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-__all__ = ["cost_to_go", "dilate", "path_heading"]
+__all__ = ["cost_to_go", "descend", "dilate", "path_heading", "wavefront"]
 
 log = logging.getLogger(__name__)
 
@@ -94,14 +94,15 @@ def wavefront(cost: np.ndarray, seeds: np.ndarray, *, max_iterations: int = 1000
     return dist
 
 
-def path_heading(dist: np.ndarray, start: tuple[int, int], steps: int
-                 ) -> tuple[int, int] | None:
-    """The cell reached by walking ``steps`` cells down the steepest slope of ``dist``
-    from ``start`` (None when the start cannot reach any seed)."""
+def descend(dist: np.ndarray, start: tuple[int, int], steps: int) -> list[tuple[int, int]]:
+    """The cells visited walking up to ``steps`` cells down the steepest slope of ``dist``
+    from ``start`` (``start`` first; stops early at a seed or a local minimum; empty when
+    the start cannot reach any seed)."""
     h, w = dist.shape
     r, c = start
     if not (0 <= r < h and 0 <= c < w) or not np.isfinite(dist[r, c]):
-        return None
+        return []
+    cells = [(r, c)]
     for _ in range(steps):
         best, nxt = 0.0, None           # the steepest way down: drop per metre of step
         for dr, dc in _STEPS:
@@ -113,7 +114,16 @@ def path_heading(dist: np.ndarray, start: tuple[int, int], steps: int
         if nxt is None:
             break
         r, c = nxt
-    return r, c
+        cells.append(nxt)
+    return cells
+
+
+def path_heading(dist: np.ndarray, start: tuple[int, int], steps: int
+                 ) -> tuple[int, int] | None:
+    """The cell reached by walking ``steps`` cells down the steepest slope of ``dist``
+    from ``start`` (None when the start cannot reach any seed)."""
+    cells = descend(dist, start, steps)
+    return cells[-1] if cells else None
 
 
 _KERNELS: Any = None

@@ -203,3 +203,57 @@ def test_the_search_kernel_gives_the_wavefronts_numbers_to_the_bit() -> None:
         fast = cost_to_go(cost, seeds)
         assert np.array_equal(fast, wavefront(cost, seeds))
         assert np.isfinite(fast).sum() > n      # the seeds and more were reached
+
+
+def _known_map(planner: FootprintPlanner, boxes: list[tuple[float, float, float, float]],
+               unknown: list[tuple[float, float, float, float]]) -> None:
+    """Write a map in: everything seen free, ``boxes`` (x0, x1, y0, y1) occupied, the
+    ``unknown`` ones never seen."""
+    g = planner.grid
+    g.recentre(Pose2D())
+    g.logodds[:] = -g.params.limit
+    for (x0, x1, y0, y1), value in [(b, g.params.limit) for b in boxes] + [
+            (u, 0.0) for u in unknown]:
+        xs, ys = np.meshgrid(np.arange(x0, x1, 0.05), np.arange(y0, y1, 0.05))
+        g.mark(xs.ravel(), ys.ravel(), value)
+
+
+def test_the_search_keeps_the_side_it_chose_until_that_side_closes() -> None:
+    """A box across the heading with two equal ways round; each frame a patch of unseen
+    cells beyond it makes the other way a little dearer. The target must not flip with it
+    (it did: the robot turned back and forth in front of the box), but must change sides
+    when its own side is closed."""
+    planner = FootprintPlanner()
+    box = (1.4, 1.7, -0.6, 0.61)
+    sides = []
+    for k in range(12):
+        side = 1.0 if k % 2 else -1.0
+        y0, y1 = sorted((side * 0.5, side * 1.2))
+        _known_map(planner, [box], [(2.0, 2.3, y0, y1)])
+        planner.step(None, Pose2D(0.02 * k, 0.0, 0.0), 0.2 * k)
+        assert planner.last_target is not None
+        sides.append(math.copysign(1.0, planner.last_target))
+    assert len(set(sides)) == 1 and planner.path_kept >= 10
+    chosen = sides[0]
+    y0, y1 = sorted((chosen * 0.6, chosen * 3.0))
+    _known_map(planner, [box, (1.4, 1.7, y0, y1)], [])      # its side walled off
+    planner.step(None, Pose2D(0.24, 0.0, 0.0), 2.4)
+    assert planner.last_target is not None
+    assert math.copysign(1.0, planner.last_target) == -chosen
+
+
+def test_a_robot_held_where_the_search_sees_a_way_gets_another_way() -> None:
+    """Open ground ahead but the robot does not move (held by the monitor, a wheel, a gap
+    the arc check refuses): after ``stall_s`` the way ahead is a wall to the search for a
+    while, so the target turns away instead of the robot waiting out the run."""
+    planner = FootprintPlanner(FootprintParams(stall_s=3.0, blocked_s=10.0))
+    targets = []
+    for k in range(25):                          # 5 s at 5 fps, never moving
+        _known_map(planner, [(1.4, 1.7, -0.6, 0.61)], [])
+        planner.step(None, Pose2D(), 0.2 * k)
+        assert planner.last_target is not None
+        targets.append(planner.last_target)
+    assert len(planner.stalls) == 1
+    # before: round the box on one side (40 degrees off); after: round the other
+    assert abs(targets[14]) > math.radians(20)
+    assert targets[-1] == pytest.approx(-targets[14], abs=math.radians(6))
