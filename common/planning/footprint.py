@@ -131,6 +131,7 @@ class FootprintPlanner:
         self._since: tuple[float, float, float] | None = None
         self._blocked_since: float | None = None
         self.now_s = 0.0
+        self._vfh_yaw: float | None = None
 
     # ------------------------------------------------------------------ pieces
     def _robot_cell(self, pose: Pose2D) -> tuple[int, int]:
@@ -169,7 +170,10 @@ class FootprintPlanner:
         occ = state == OCCUPIED
         walls = dilate(occ, (p.radius_m + p.margin_m) / g.cell_m)
         touching = dilate(occ, p.radius_m / g.cell_m)
-        blocked_c = walls.reshape(n, k, n, k).any(axis=(1, 3))
+        # a coarse cell is a wall when at least half its fine cells are: its centre is
+        # then within about the radius plus margin of an obstacle (any one of them would
+        # close gaps a coarse cell narrower than the disc fits through)
+        blocked_c = walls.reshape(n, k, n, k).sum(axis=(1, 3)) * 2 >= k * k
         touching_c = np.asarray(touching.reshape(n, k, n, k).any(axis=(1, 3)))
         unknown_c = (state == UNKNOWN).reshape(n, k, n, k).all(axis=(1, 3))
         cost = np.where(unknown_c, p.unknown_cost, 1.0)
@@ -195,6 +199,8 @@ class FootprintPlanner:
         local[~np.isfinite(local) & ~touching_c[rs, cs]] = 4.0
         seeds = self._seeds(pose, (n, n), g.cell_m * k, self.grid.origin)
         dist = cost_to_go(cost, seeds)
+        if 0 <= r0 < n and 0 <= c0 < n and not np.isfinite(dist[r0, c0]):
+            dist = self._enclosed(pose, cost, (r0, c0), cell)
         steps = max(1, round(p.lookahead_m / cell))
         best = descend(dist, (r0, c0), max(steps, round(p.path_m / cell)))
         if len(best) < 2:
@@ -241,6 +247,28 @@ class FootprintPlanner:
         rc = np.array(cells, np.float64)
         return np.stack([self.grid.origin[0] + (rc[:, 1] + 0.5) * cell,
                          self.grid.origin[1] + (rc[:, 0] + 0.5) * cell], axis=1)
+
+    def _enclosed(self, pose: Pose2D, cost: np.ndarray, start: tuple[int, int],
+                  cell: float) -> np.ndarray:
+        """No way to the grid's edge (walls seen all round, a room): the cost to go to the
+        reachable cell nearest the goal, or furthest along the start heading, instead."""
+        n = cost.shape[0]
+        here = np.full(cost.shape, np.inf)
+        here[start] = 0.0
+        reach = np.isfinite(cost_to_go(cost, here))
+        xs = self.grid.origin[0] + (np.arange(n) + 0.5) * cell
+        ys = self.grid.origin[1] + (np.arange(n) + 0.5) * cell
+        gx, gy = np.meshgrid(xs, ys)
+        goal = self.params.goal
+        if goal is not None:
+            score = -np.hypot(gx - goal[0], gy - goal[1])
+        else:
+            heading = self.goal_heading if self.goal_heading is not None else pose.yaw
+            score = gx * math.cos(heading) + gy * math.sin(heading)
+        score = np.where(reach, score, -np.inf)
+        seeds = np.full(cost.shape, np.inf)
+        seeds[np.unravel_index(int(np.argmax(score)), score.shape)] = 0.0
+        return cost_to_go(cost, seeds)
 
     def _kept_path(self, pose: Pose2D, cost: np.ndarray, dist: np.ndarray, cell: float,
                    best_cost: float) -> np.ndarray | None:
@@ -389,7 +417,9 @@ class FootprintPlanner:
         solid = self._points(solid_state, pose)
         previous = None if self.previous_odom is None else float(wrap(self.previous_odom
                                                                       - pose.yaw))
-        heading = self.vfh.choose(pts, target, 0.0, previous)
+        turned = 0.0 if self._vfh_yaw is None else float(wrap(pose.yaw - self._vfh_yaw))
+        self._vfh_yaw = pose.yaw
+        heading = self.vfh.choose(pts, target, 0.0, previous, turned=turned)
         ahead = self.free_distance(pose, state, 0.0, p.slow_m)
         if heading is None:
             self.previous_odom = None

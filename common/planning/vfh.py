@@ -13,7 +13,10 @@ Mobile Robots", ICRA 1998), for a disc robot that can turn in place.
    its middle, a wide one its two sides ``s_max / 2`` in from the edges and the target
    if it lies within.
 5. Cost ``mu_goal * d(c, target) + mu_heading * d(c, heading) + mu_previous *
-   d(c, previous)`` (sector differences), VFH+'s 5 / 2 / 2 for a goal-oriented robot.
+   d(c, previous)`` (sector differences): 5 / 1 / 1, not VFH+'s 5 / 2 / 2: a robot that
+   turns in place pays little to turn, and with 2 / 2 a valley straight on beat one
+   near a target behind it (the robot drove away from its path); the search's path
+   hysteresis keeps the target itself steady.
 """
 
 from __future__ import annotations
@@ -38,8 +41,8 @@ class VfhParams:
     tau_high: float = 1.6
     s_max: int = 16
     mu_goal: float = 5.0
-    mu_heading: float = 2.0
-    mu_previous: float = 2.0
+    mu_heading: float = 1.0
+    mu_previous: float = 1.0
 
     def __post_init__(self) -> None:
         if not 0.5 <= self.sector_deg <= 45 or 360 % self.sector_deg > 1e-9:
@@ -64,6 +67,7 @@ class VfhPlus:
         self.params = params
         self.blocked = np.zeros(params.sectors, bool)
         self.histogram = np.zeros(params.sectors)
+        self._turned = 0.0          # turned since the states were last rolled (< a sector)
 
     def _sector(self, angle: float) -> int:
         n = self.params.sectors
@@ -93,12 +97,20 @@ class VfhPlus:
         return hist
 
     def choose(self, points: np.ndarray, target: float, heading: float = 0.0,
-               previous: float | None = None) -> float | None:
+               previous: float | None = None, *, turned: float = 0.0) -> float | None:
         """The direction (robot frame, radians, CCW) to steer toward ``target`` around the
         points, given the ``previous`` choice (robot frame; the caller turns it with the
-        robot); None when every sector is blocked."""
+        robot); None when every sector is blocked. ``turned``: how far the robot turned
+        (radians, CCW) since the last call; the hysteresis's sector states turn with it
+        (kept in the robot frame of a robot turning in place, a narrow valley's edges
+        would stay where the robot last saw them and close it)."""
         p = self.params
         n = p.sectors
+        self._turned += turned
+        shift = round(self._turned / math.radians(p.sector_deg))
+        if shift:
+            self.blocked = np.roll(self.blocked, -shift)
+            self._turned -= shift * math.radians(p.sector_deg)
         h = self.polar(points)
         self.histogram = h
         self.blocked = np.where(h > p.tau_high, True, np.where(h < p.tau_low, False,

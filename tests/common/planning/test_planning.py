@@ -257,3 +257,22 @@ def test_a_robot_held_where_the_search_sees_a_way_gets_another_way() -> None:
     # before: round the box on one side (40 degrees off); after: round the other
     assert abs(targets[14]) > math.radians(20)
     assert targets[-1] == pytest.approx(-targets[14], abs=math.radians(6))
+
+
+def test_vfh_hysteresis_turns_with_the_robot() -> None:
+    """An obstacle seen strongly 30 degrees left, then, after the robot turned 30 degrees
+    left, weakly (inside the hysteresis band) straight ahead: its sectors must stay
+    blocked. Kept in the robot frame they were the old, free ones, and VFH+ steered
+    straight into it."""
+    def at(angle_deg: float, count: int) -> np.ndarray:
+        a = math.radians(angle_deg)
+        return np.array([[1.5 * math.cos(a), 1.5 * math.sin(a)]] * count)
+
+    vfh = VfhPlus()
+    assert vfh.choose(at(30.0, 5), math.radians(30.0)) is not None
+    assert not vfh.is_free(math.radians(30.0))
+    weak = at(0.0, 3)
+    assert vfh.params.tau_low < vfh.polar(weak)[0] < vfh.params.tau_high
+    heading = vfh.choose(weak, 0.0, turned=math.radians(30.0))
+    assert heading is not None and abs(heading) > math.radians(10.0)
+    assert not vfh.is_free(0.0)
