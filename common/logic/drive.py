@@ -143,6 +143,8 @@ class DriveLoop:
             if self.monitor is not None:
                 verdict = self.monitor.check(linear, angular, wall_ns / 1e9, self._pose())
                 if verdict.action != "pass":
+                    if verdict.linear_mps == 0.0 and linear != 0.0:
+                        self.smoother.held_to(0.0, verdict.angular_radps)
                     linear, angular = verdict.linear_mps, verdict.angular_radps
                     reason = f"monitor {verdict.action}: {verdict.reason}"
                     stale = stale or (linear == 0.0 and angular == 0.0

@@ -204,6 +204,12 @@ class VelocitySmoother:
         """The last command :meth:`step` returned."""
         return self._command
 
+    def held_to(self, linear: float, angular: float) -> None:
+        """The base was sent ``(linear, angular)`` instead of the last :meth:`step`'s
+        command (a safety monitor stopped it): the next step accelerates from there, so a
+        stop released ramps up from zero instead of jumping to the speed it cut."""
+        self._command = (float(linear), float(angular))
+
     def step(self, now_s: float) -> tuple[float, float]:
         """The command for the next output period (1/rate_hz): acceleration-limited
         toward the target, zero target when no update for timeout_s or past the

@@ -1,38 +1,70 @@
 """A safety monitor for any planner, after Nav2's collision_monitor.
 
-It sits between the planner and the base and judges each velocity command on the obstacle
-points it knows: the latest fresh scan plus, with odometry, the points of the scans of
-the last ``memory_s`` seconds (kept in the odometry frame, so an obstacle that left the
-camera's view still counts). The robot's disc is swept along the commanded arc (at least
-``min_sweep_m`` of travel):
+It sits between the planner and the base and judges each velocity command on the obstacles
+it knows. Without odometry that is the latest fresh scan's points. With odometry (the
+normal case: drive integrates its own commands) every scan goes into the monitor's own
+small rolling evidence grid in the odometry frame (``grid_m`` square, ``cell_m`` cells,
+log-odds as the planner's grid: a hit +1.2, seen free -0.4, within +-1.6), judged per cell
+centre against the ray through it:
+
+- a cell nearer than its ray's hit by a centimetre (a ``+inf`` ray: than ``free_range_m``)
+  and at least ``min_free_m`` from the camera is **seen free** (nearer than the stereo's
+  nearest measurable range, ``focal x baseline / max disparity``, an obstacle reads as
+  nothing: seeing "free" there says nothing);
+- a cell up to ``shadow_m`` **behind** a hit the memory holds for an obstacle is
+  **hidden**: the flank or corner behind the face the camera saw.
+
+The judged obstacles are every occupied cell, at the exact point of its latest hit, and
+every hidden cell not seen free since (an obstacle until seen free: the footprint planner's
+rule). Occupied evidence fades with the time constant ``memory_s`` (an obstacle that left
+the view still counts while the robot stands beside it). One ray in a cell seen free
+before (a stereo mismatch) does not count until a second frame confirms it; a ray in
+space never seen counts at once.
+
+The robot's disc is swept along the commanded arc:
 
 - **stop** zone: a point within ``radius_m + stop_m`` of the disc swept for
-  ``stop_horizon_s`` (about one braking distance plus an output period) -> linear speed
-  0 (turning in place is let through: a disc turning on the spot sweeps nothing);
-- **slowdown** zone: a point within ``radius_m + slow_m`` of the disc swept for
-  ``horizon_s`` -> linear speed times ``slow_ratio``;
+  ``stop_horizon_s`` (at least ``min_sweep_m``), among the points the motion approaches
+  -> linear speed 0 (turning in place is let through: a disc turning on the spot sweeps
+  nothing). The stop **holds**: it is released only when the same sweep keeps
+  ``release_m`` more than the stop zone (no creeping on a tick at a time at the zone's
+  edge); drive then ramps up from zero;
+- **slowdown**: the stop zone reached within ``horizon_s`` of travel (Nav2's approach:
+  contact ahead), or the disc's clearance along that arc falling below ``slow_m`` *and*
+  below the clearance it has now by more than ``approach_m`` (the nearest point ahead or
+  beside the disc) -> linear speed times ``slow_ratio``. A wall alongside, parallel to
+  the motion, keeps the clearance the robot has and does not slow it; driving toward an
+  obstacle, or curving toward the wall, does;
 - no scan younger than ``max_age_s`` -> stop (linear and angular 0), as Nav2 does when a
   source times out.
 
-Every intervention is counted (:attr:`SafetyMonitor.counts`).
+Every intervention is counted (:attr:`SafetyMonitor.counts`, output periods).
 """
 
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass
 
 import numpy as np
 
 from stereonav.common.planning.errors import PlanningError
-from stereonav.common.planning.geometry import Pose2D, ScanLike, scan_points, to_frame, to_odom
+from stereonav.common.planning.geometry import (
+    Pose2D,
+    ScanLike,
+    scan_angles,
+    scan_points,
+    to_frame,
+)
 
-__all__ = ["MonitorParams", "SafetyMonitor", "Verdict", "sweep_gap"]
+__all__ = ["MonitorParams", "SafetyMonitor", "Verdict", "approach_clearance", "sweep_gap"]
 
 
 @dataclass(frozen=True)
 class MonitorParams:
+    """Zones in metres around the disc of ``radius_m``, horizons in seconds of travel at
+    the commanded speed, memory in seconds (the occupied evidence's time constant)."""
+
     radius_m: float = 0.25
     stop_m: float = 0.05
     slow_m: float = 0.25
@@ -41,14 +73,23 @@ class MonitorParams:
     stop_horizon_s: float = 0.2
     min_sweep_m: float = 0.1
     max_age_s: float = 0.5
-    memory_s: float = 6.0
+    memory_s: float = 20.0
+    shadow_m: float = 0.25
+    release_m: float = 0.05
+    approach_m: float = 0.03
+    min_free_m: float = 0.55
+    free_range_m: float = 2.0
+    grid_m: float = 4.0
+    cell_m: float = 0.05
 
     def __post_init__(self) -> None:
-        for name in ("radius_m", "horizon_s", "stop_horizon_s", "max_age_s"):
+        for name in ("radius_m", "horizon_s", "stop_horizon_s", "max_age_s", "grid_m",
+                     "cell_m", "free_range_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise PlanningError(f"monitor {name} must be > 0, got {value}")
-        for name in ("stop_m", "slow_m", "min_sweep_m", "memory_s"):
+        for name in ("stop_m", "slow_m", "min_sweep_m", "memory_s", "shadow_m", "release_m",
+                     "approach_m", "min_free_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise PlanningError(f"monitor {name} must be >= 0, got {value}")
@@ -56,6 +97,17 @@ class MonitorParams:
             raise PlanningError("monitor slow_m must be >= stop_m")
         if not 0 <= self.slow_ratio <= 1:
             raise PlanningError(f"monitor slow_ratio must be in 0..1, got {self.slow_ratio}")
+        if not self.grid_m >= 4 * (self.radius_m + self.slow_m) + 1.0:
+            raise PlanningError("monitor grid_m must cover the zones around the robot")
+        if not self.grid_m / self.cell_m <= 400:
+            raise PlanningError("monitor grid: at most 400 x 400 cells")
+
+
+#: the memory's evidence (log-odds per cell, the planner grid's hit and miss): one ray in a
+#: cell seen free before stays free (-1.6 + 1.2), a second makes it occupied (0.8); a cell
+#: never seen is occupied at its first hit; occupied evidence (at most 1.6) fades below
+#: the threshold after memory_s (1.6 e^-1 = 0.59), five free looks clear it
+_HIT, _MISS, _LIMIT, _OCCUPIED = 1.2, 0.4, 1.6, 0.6
 
 
 @dataclass(frozen=True)
@@ -74,30 +126,140 @@ class SafetyMonitor:
         self.params = params
         self._scan_stamp_s: float | None = None
         self._latest = np.zeros((0, 2))          # robot frame of the latest scan's pose
-        self._latest_pose: Pose2D | None = None
-        self._memory: deque[tuple[float, np.ndarray]] = deque()
+        n = round(params.grid_m / params.cell_m)
+        self._n = n
+        self._origin = (-params.grid_m / 2.0, -params.grid_m / 2.0)   # odometry, cell (0, 0)
+        self._stamp_s: float | None = None
+        self._logodds = np.zeros((n, n), np.float32)
+        self._hit_xy = np.full((n, n, 2), np.nan)     # per cell: the odometry xy of its last hit
+        self._seen_s = np.full((n, n), -np.inf)       # per cell: when a scan last saw it free
+        self._hidden_s = np.full((n, n), -np.inf)     # ... last found it behind a face
+        self._obstacles = np.zeros((0, 2))            # odometry frame: what is judged
+        self._held = False                            # a stop holds until the way is clear
         self.counts = {"stop": 0, "slow": 0, "no_scan": 0}
 
+    # ------------------------------------------------------------------ evidence
     def add_scan(self, scan: ScanLike, stamp_s: float, pose: Pose2D | None = None, *,
                  mount_x_m: float = 0.0, mount_y_m: float = 0.0) -> None:
         """A scan taken at ``stamp_s`` (and, with odometry, at ``pose``)."""
-        pts = scan_points(scan, mount_x_m, mount_y_m)
         self._scan_stamp_s = stamp_s
-        self._latest = pts
-        self._latest_pose = pose
-        if pose is not None and self.params.memory_s > 0:
-            self._memory.append((stamp_s, to_odom(pts, pose)))
-            while self._memory and stamp_s - self._memory[0][0] > self.params.memory_s:
-                self._memory.popleft()
+        self._latest = scan_points(scan, mount_x_m, mount_y_m)
+        if pose is None or self.params.memory_s == 0:
+            return
+        self._recentre(pose)
+        self._decay(stamp_s)
+        self._evidence(scan, pose, stamp_s, mount_x_m, mount_y_m)
+        self._obstacles = self._judged(stamp_s)
+
+    def _recentre(self, pose: Pose2D) -> None:
+        """Shift by whole cells so the robot stays within a quarter of the size of the
+        centre (what falls off the edge is forgotten)."""
+        p, n = self.params, self._n
+        cx, cy = self._origin[0] + p.grid_m / 2.0, self._origin[1] + p.grid_m / 2.0
+        if abs(pose.x - cx) < p.grid_m / 4.0 and abs(pose.y - cy) < p.grid_m / 4.0:
+            return
+        dc, dr = round((pose.x - cx) / p.cell_m), round((pose.y - cy) / p.cell_m)
+        rs, re, cs, ce = max(0, dr), min(n, n + dr), max(0, dc), min(n, n + dc)
+
+        def shifted(values: np.ndarray, empty: float) -> np.ndarray:
+            moved = np.full_like(values, empty)
+            if rs < re and cs < ce:
+                moved[rs - dr:re - dr, cs - dc:ce - dc] = values[rs:re, cs:ce]
+            return moved
+
+        self._logodds = shifted(self._logodds, 0.0)
+        self._hit_xy = shifted(self._hit_xy, np.nan)
+        self._seen_s = shifted(self._seen_s, -np.inf)
+        self._hidden_s = shifted(self._hidden_s, -np.inf)
+        self._origin = (self._origin[0] + dc * p.cell_m, self._origin[1] + dr * p.cell_m)
+
+    def _decay(self, stamp_s: float) -> None:
+        if self._stamp_s is not None and stamp_s > self._stamp_s:
+            self._logodds *= np.float32(math.exp(-(stamp_s - self._stamp_s)
+                                                 / self.params.memory_s))
+        if self._stamp_s is None or stamp_s > self._stamp_s:
+            self._stamp_s = stamp_s
+
+    def _evidence(self, scan: ScanLike, pose: Pose2D, stamp_s: float, mount_x_m: float,
+                  mount_y_m: float) -> None:
+        """One scan's evidence, judged per cell centre: a cell in the view nearer than the
+        hit of the ray through it (a ``+inf`` ray: than ``free_range_m``) by a centimetre
+        or more, and at least ``min_free_m`` from the camera, was seen free; a cell up to
+        ``shadow_m`` behind a hit is hidden behind a face; the cells of the hits are
+        occupied evidence, at their exact points."""
+        p, n = self.params, self._n
+        r = np.asarray(scan.ranges_m, dtype=np.float64)
+        if r.size < 2:
+            return
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        ox = pose.x + c * mount_x_m - s * mount_y_m
+        oy = pose.y + s * mount_x_m + c * mount_y_m
+        centres = self._origin[0] + (np.arange(n) + 0.5) * p.cell_m
+        dx = centres[None, :] - ox
+        dy = (self._origin[1] + (np.arange(n) + 0.5) * p.cell_m)[:, None] - oy
+        dist = np.hypot(dx, dy)
+        bearing = np.arctan2(-s * dx + c * dy, c * dx + s * dy)
+        index = np.rint((bearing - scan.angle_min_rad) / scan.angle_increment_rad)
+        inside = (index >= 0) & (index < r.size)
+        ray = r[np.clip(index, 0, r.size - 1).astype(np.int64)]
+        hit = inside & np.isfinite(ray) & (ray >= scan.range_min_m) \
+            & (ray <= scan.range_max_m)
+        reach = np.where(hit, ray, np.where(inside & np.isposinf(ray),
+                                            min(p.free_range_m, scan.range_max_m), 0.0))
+        free = (dist < reach - 0.01) & (dist >= max(p.min_free_m, scan.range_min_m))
+        occupied = np.zeros((n, n), bool)
+        a = scan_angles(scan) + pose.yaw
+        valid = np.isfinite(r) & (r >= scan.range_min_m) & (r <= scan.range_max_m)
+        hx = ox + np.where(valid, r, 0.0) * np.cos(a)
+        hy = oy + np.where(valid, r, 0.0) * np.sin(a)
+        col = np.floor((hx - self._origin[0]) / p.cell_m).astype(np.int64)
+        row = np.floor((hy - self._origin[1]) / p.cell_m).astype(np.int64)
+        valid &= (row >= 0) & (row < n) & (col >= 0) & (col < n)
+        occupied[row[valid], col[valid]] = True
+        self._hit_xy[row[valid], col[valid], 0] = hx[valid]
+        self._hit_xy[row[valid], col[valid], 1] = hy[valid]
+        free &= ~occupied
+        self._logodds[free] -= np.float32(_MISS)
+        self._logodds[occupied] += np.float32(_HIT)
+        np.clip(self._logodds, -_LIMIT, _LIMIT, out=self._logodds)
+        # behind a hit the memory takes for an obstacle (a stray ray in space seen free is
+        # none): hidden
+        confirmed = np.zeros(r.size, bool)
+        confirmed[valid] = self._logodds[row[valid], col[valid]] > _OCCUPIED
+        behind = hit & confirmed[np.clip(index, 0, r.size - 1).astype(np.int64)]
+        hidden = behind & (dist > ray + 0.01) & (dist <= ray + p.shadow_m) & ~free
+        self._seen_s[free] = stamp_s
+        self._hidden_s[hidden] = stamp_s
+
+    def _judged(self, now_s: float) -> np.ndarray:
+        """Odometry-frame points judged: the occupied cells at their last hit; the cells
+        hidden behind a face within ``memory_s`` and not seen free since, at their
+        centres."""
+        p = self.params
+        occ = self._logodds > _OCCUPIED
+        pts = self._hit_xy[occ]
+        missing = np.isnan(pts[:, 0])
+        if missing.any():
+            rows, cols = np.nonzero(occ)
+            pts[missing, 0] = self._origin[0] + (cols[missing] + 0.5) * p.cell_m
+            pts[missing, 1] = self._origin[1] + (rows[missing] + 0.5) * p.cell_m
+        if p.shadow_m > 0:
+            shadow = ((self._hidden_s > self._seen_s) & (self._hidden_s >= now_s - p.memory_s)
+                      & ~occ)
+            rows, cols = np.nonzero(shadow)
+            pts = np.concatenate([pts, np.stack(
+                [self._origin[0] + (cols + 0.5) * p.cell_m,
+                 self._origin[1] + (rows + 0.5) * p.cell_m], axis=1)])
+        return pts
 
     def points(self, pose: Pose2D | None) -> np.ndarray:
-        """The points judged, in the robot frame of ``pose`` (without a pose: the latest
-        scan's own)."""
-        if pose is None or self._latest_pose is None:
+        """The points judged, in the robot frame of ``pose`` (without a pose, or before any
+        scan with one: the latest scan's own)."""
+        if pose is None or self._stamp_s is None:
             return self._latest
-        parts = [to_frame(p, pose) for _, p in self._memory if p.size]
-        return np.concatenate(parts) if parts else np.zeros((0, 2))
+        return to_frame(self._obstacles, pose)
 
+    # ------------------------------------------------------------------ judging
     def check(self, linear_mps: float, angular_radps: float, now_s: float,
               pose: Pose2D | None = None) -> Verdict:
         p = self.params
@@ -109,21 +271,44 @@ class SafetyMonitor:
         if linear_mps == 0.0:
             return Verdict(0.0, angular_radps, "pass")
         pts = self.points(pose)
+        reach = (max(abs(linear_mps) * max(p.horizon_s, p.stop_horizon_s), p.min_sweep_m)
+                 + p.radius_m + p.slow_m + p.release_m + 0.05)
+        if pts.size:
+            pts = pts[np.hypot(pts[:, 0], pts[:, 1]) <= reach]
         if pts.size == 0:
+            self._held = False
             return Verdict(linear_mps, angular_radps, "pass")
         gap = sweep_gap(pts, linear_mps, angular_radps,
                         max(abs(linear_mps) * p.stop_horizon_s, p.min_sweep_m))
-        if gap < p.radius_m + p.stop_m:
+        zone = p.radius_m + p.stop_m + (p.release_m if self._held else 0.0)
+        if gap < zone:
+            self._held = True
             self.counts["stop"] += 1
             return Verdict(0.0, angular_radps, "stop", f"obstacle {gap - p.radius_m:.2f} m "
                                                         "from the footprint")
-        gap = sweep_gap(pts, linear_mps, angular_radps,
-                        max(abs(linear_mps) * p.horizon_s, p.min_sweep_m))
-        if gap < p.radius_m + p.slow_m:
-            self.counts["slow"] += 1
-            return Verdict(linear_mps * p.slow_ratio, angular_radps, "slow",
-                           f"obstacle {gap - p.radius_m:.2f} m from the footprint")
-        return Verdict(linear_mps, angular_radps, "pass")
+        self._held = False
+        length = max(abs(linear_mps) * p.horizon_s, p.min_sweep_m)
+        contact = sweep_gap(pts, linear_mps, angular_radps, length)
+        now, along = approach_clearance(pts, linear_mps, angular_radps, length, p.radius_m)
+        if contact < p.radius_m + p.stop_m:
+            why = f"the stop zone reached within {p.horizon_s:g} s"
+        elif along - p.radius_m < p.slow_m and along < now - p.approach_m:
+            why = f"approaching an obstacle {along - p.radius_m:.2f} m from the footprint"
+        else:
+            return Verdict(linear_mps, angular_radps, "pass")
+        self.counts["slow"] += 1
+        return Verdict(linear_mps * p.slow_ratio, angular_radps, "slow", why)
+
+
+def _arc(v: float, w: float, length_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Centre positions along the arc of (v, w) for ``length_m`` of travel, 2 cm apart
+    (the start included)."""
+    steps = max(2, math.ceil(length_m / 0.02) + 1)
+    s = np.linspace(0.0, length_m, steps) * math.copysign(1.0, v)
+    if abs(w) < 1e-9:
+        return s, np.zeros_like(s)
+    k = w / abs(v)                          # curvature of the path (1/m)
+    return np.sin(k * s) / k, (1.0 - np.cos(k * s)) / k
 
 
 def sweep_gap(pts: np.ndarray, v: float, w: float, length_m: float) -> float:
@@ -133,16 +318,27 @@ def sweep_gap(pts: np.ndarray, v: float, w: float, length_m: float) -> float:
     from); inf when there is none."""
     if pts.size == 0 or v == 0.0:
         return math.inf
-    steps = max(2, math.ceil(length_m / 0.02) + 1)
-    s = np.linspace(0.0, length_m, steps) * math.copysign(1.0, v)
-    if abs(w) < 1e-9:
-        xs, ys = s, np.zeros_like(s)
-    else:
-        k = w / abs(v)                      # curvature of the path (1/m)
-        xs = np.sin(k * s) / k
-        ys = (1.0 - np.cos(k * s)) / k
+    xs, ys = _arc(v, w, length_m)
     d2 = (pts[:, 0:1] - xs[None, 1:]) ** 2 + (pts[:, 1:2] - ys[None, 1:]) ** 2
     d_min = np.sqrt(d2.min(axis=1))
     d_now = np.hypot(pts[:, 0], pts[:, 1])
     closing = d_min < d_now - 1e-3
     return float(d_min[closing].min()) if closing.any() else math.inf
+
+
+def approach_clearance(pts: np.ndarray, v: float, w: float, length_m: float,
+                       beside_m: float = 0.0) -> tuple[float, float]:
+    """(distance now, smallest distance along the arc) from the disc's centre to the
+    nearest robot-frame point not behind it -- ahead, or beside within ``beside_m``
+    behind the centre (the disc's radius: what its flank passes) -- along the arc of
+    (v, w) for ``length_m``: the clearance the robot has, and the one it will have if the
+    command goes on. Equal for a wall parallel to the motion; inf without points."""
+    if pts.size == 0 or v == 0.0:
+        return math.inf, math.inf
+    ahead = pts[pts[:, 0] * math.copysign(1.0, v) >= -beside_m]
+    if ahead.size == 0:
+        return math.inf, math.inf
+    xs, ys = _arc(v, w, length_m)
+    d2 = (ahead[:, 0:1] - xs[None, :]) ** 2 + (ahead[:, 1:2] - ys[None, :]) ** 2
+    per_step = np.sqrt(d2.min(axis=0))
+    return float(per_step[0]), float(per_step.min())

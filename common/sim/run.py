@@ -280,6 +280,8 @@ def run(world: World, link: Link, params: SimParams = SimParams(), *,
         reason = ""
         if monitor is not None:
             verdict = monitor.check(linear, angular, t, odom)
+            if verdict.linear_mps == 0.0 and linear != 0.0:      # as drive: ramp from the stop
+                smoother.held_to(0.0, verdict.angular_radps)
             linear, angular = verdict.linear_mps, verdict.angular_radps
             if verdict.action != "pass":
                 reason = f"monitor {verdict.action}: {verdict.reason}"

@@ -115,14 +115,15 @@ def test_the_monitor_stops_slows_lets_turning_through_and_counts() -> None:
     assert (v.action, v.angular_radps) == ("pass", 1.0)    # turning in place is let through
     v = mon.check(-0.1, 0.0, 1.05, Pose2D())
     assert v.action == "pass"                              # backing away from it
-    mon.add_scan(wall_scan(0.6), 1.1, Pose2D(0.6, 0.0, 0.0))
-    v = mon.check(0.2, 0.0, 1.12, Pose2D(0.6, 0.0, 0.0))
-    # 1 s (0.2 m) toward a wall 0.35 m from the disc leaves 0.15 m: slowed, not stopped
-    # (0.1 m on it is 0.25 m away); the remembered wall at x = 0.38 is behind the robot
-    assert (v.action, v.linear_mps) == ("slow", pytest.approx(0.08))
     v = mon.check(0.3, 0.0, 5.0, Pose2D())
     assert v.action == "no_scan" and v.linear_mps == 0.0
     assert mon.counts["stop"] == 1 and mon.counts["no_scan"] == 1
+    mon = SafetyMonitor(MonitorParams(radius_m=0.25, stop_m=0.05, slow_m=0.25))
+    mon.add_scan(wall_scan(0.6), 1.1, Pose2D(0.6, 0.0, 0.0))
+    v = mon.check(0.2, 0.0, 1.12, Pose2D(0.6, 0.0, 0.0))
+    # 1 s (0.2 m) toward a wall 0.35 m from the disc leaves 0.15 m: slowed, not stopped
+    # (0.1 m on it is 0.25 m away)
+    assert (v.action, v.linear_mps) == ("slow", pytest.approx(0.08))
 
 
 def test_the_monitor_remembers_what_left_the_view() -> None:

@@ -1,0 +1,61 @@
+"""drive --monitor's loop: a stop held on the zone's edge does not creep, a released stop
+ramps up from zero, and the last command is still zero."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from stereonav.common.logic.drive import EXIT_REASON, DriveLoop
+from stereonav.common.logic.velocity import VelocityParams
+from stereonav.common.planning.monitor import MonitorParams
+from stereonav.common.wire.messages import Direction, Scan
+
+NOW = 1_765_630_000_000_000_000          # the drive machine's wall clock, ns
+MS = 1_000_000
+
+
+def forward(seq: int, stamp_ns: int) -> Direction:
+    return Direction(robot="r", seq=seq, stamp_ns=stamp_ns, angle_deg=0.0, backward=0.0,
+                     action="forward", left_pct=0.0, center_pct=0.0, right_pct=0.0,
+                     latency_ms=1.0)
+
+
+def wall_ahead(seq: int, stamp_ns: int, distance_m: float | None) -> Scan:
+    """A 60 degree scan of a wall across the heading at ``distance_m`` (None: open floor)."""
+    n, half = 61, math.radians(30)
+    angles = -half + 2 * half / (n - 1) * np.arange(n)
+    ranges = (np.full(n, np.inf) if distance_m is None
+              else distance_m / np.cos(angles)).astype(np.float32)
+    return Scan(robot="r", seq=seq, stamp_ns=stamp_ns, angle_min_rad=-half,
+                angle_increment_rad=2 * half / (n - 1), range_min_m=0.05, range_max_m=5.0,
+                ranges_m=ranges)
+
+
+def test_a_held_stop_does_not_creep_and_a_released_one_ramps_from_zero() -> None:
+    loop = DriveLoop("r", VelocityParams(), monitor=MonitorParams())
+    wall_x = 0.9                         # odometry x of a wall across the path
+    linear: list[float] = []
+    for tick in range(640):              # 32 s at 20 Hz; a frame every 0.2 s
+        wall_ns = NOW + tick * 50 * MS
+        if tick % 4 == 0:
+            frame = tick // 4
+            loop.on_direction(forward(frame, wall_ns - 40 * MS), tick * 0.05, wall_ns)
+            x = loop.integrator.pose.x_m
+            jitter = 0.004 if frame % 2 else -0.004      # the scan's centimetre noise
+            distance = None if tick >= 160 else wall_x - x + jitter
+            loop.on_scan(wall_ahead(frame, wall_ns - 40 * MS, distance), wall_ns)
+        linear.append(loop.tick(tick * 0.05, wall_ns).linear_x_mps)
+    first_stop = linear.index(0.0)
+    # once stopped at the zone's edge, the jittering wall never lets it creep on
+    assert first_stop < 100 and all(v == 0.0 for v in linear[first_stop:160])
+    assert loop.monitor is not None and loop.monitor.counts["stop"] >= 160 - first_stop - 10
+    # the wall is gone at 8 s; this near the camera (under min_free_m: the stereo cannot
+    # see free space there) only the memory's fading (memory_s) releases the stop, and the
+    # robot goes on ramping up from zero at the smoother's acceleration, not at 0.3 m/s
+    moving = [v for v in linear[160:] if v > 0.0]
+    assert linear[160:400] == [0.0] * 240
+    assert moving and moving[0] <= VelocityParams().max_accel_mps2 / 20 + 1e-9
+    assert loop.final(NOW + 10_000 * MS).reason == EXIT_REASON
+    assert loop.last is not None and loop.last.linear_x_mps == 0.0

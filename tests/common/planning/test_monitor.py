@@ -1,0 +1,136 @@
+"""The safety monitor on scans ray-cast from constructed walls: the unseen flank, the
+corridor that must not slow, the stop that holds, one stray ray against memory."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from stereonav.common.planning import MonitorParams, Pose2D, SafetyMonitor
+from stereonav.common.planning.monitor import approach_clearance
+
+Segment = tuple[tuple[float, float], tuple[float, float]]
+
+
+@dataclass(frozen=True)
+class Scan:
+    angle_min_rad: float
+    angle_increment_rad: float
+    range_min_m: float
+    range_max_m: float
+    ranges_m: np.ndarray
+
+
+def cast(pose: Pose2D, walls: list[Segment], *, fov_deg: float = 60.0, n: int = 121) -> Scan:
+    """A scan from ``pose`` of the segments ``walls`` (odometry frame): the nearest hit per
+    ray, +inf where nothing is within 5 m."""
+    half = math.radians(fov_deg / 2)
+    inc = 2 * half / (n - 1)
+    ranges = np.full(n, np.inf)
+    for i in range(n):
+        a = pose.yaw - half + i * inc
+        dx, dy = math.cos(a), math.sin(a)
+        for (x1, y1), (x2, y2) in walls:
+            ex, ey = x2 - x1, y2 - y1
+            den = dx * ey - dy * ex
+            if abs(den) < 1e-12:
+                continue
+            t = ((x1 - pose.x) * ey - (y1 - pose.y) * ex) / den
+            u = ((x1 - pose.x) * dy - (y1 - pose.y) * dx) / den
+            if t > 0 and 0 <= u <= 1 and t < ranges[i] and t <= 5.0:
+                ranges[i] = t
+    return Scan(-half, inc, 0.05, 5.0, ranges.astype(np.float32))
+
+
+def test_an_unseen_flank_beside_the_path_stops_until_it_is_seen_free() -> None:
+    # a box's face at x = 1.0, y 0.25..0.45, seen from the left of the later path; the
+    # box behind it (toward the path, as a turned box's corner) was never in view
+    face: list[Segment] = [((1.0, 0.25), (1.0, 0.45))]
+    mon = SafetyMonitor()
+    seen_from = Pose2D(0.0, 0.5, 0.0)
+    mon.add_scan(cast(seen_from, face), 0.0, seen_from)
+    here = Pose2D(0.95, -0.06, 0.0)
+    # beside the face now, looking ahead: what lies behind it is out of view
+    mon.add_scan(cast(here, face), 0.2, here)
+    v = mon.check(0.3, 0.0, 0.25, here)
+    # the seen face stays 0.31 m from the centre along the sweep, outside the stop zone
+    # (0.30 m); the cells hidden behind it, 0.29 m away, are not
+    assert v.action == "stop" and v.linear_mps == 0.0
+    # the robot backs off and looks: nothing behind the face, seen free -> released
+    look = Pose2D(0.5, -0.06, math.radians(30))
+    for k in range(3):
+        mon.add_scan(cast(look, face), 0.4 + 0.2 * k, look)
+    mon.add_scan(cast(here, face), 1.2, here)
+    assert mon.check(0.3, 0.0, 1.25, here).action == "pass"
+
+
+def corridor(x0: float, x1: float, half_width: float) -> list[Segment]:
+    return [((x0, half_width), (x1, half_width)), ((x0, -half_width), (x1, -half_width))]
+
+
+def test_a_straight_corridor_with_walls_017_m_off_the_disc_is_driven_at_speed() -> None:
+    walls = corridor(-1.0, 4.0, 0.42)          # disc 0.25 m: 0.17 m each side
+    mon = SafetyMonitor()
+    back = Pose2D(-1.5, 0.0, 0.0)              # the walls seen on the way in
+    mon.add_scan(cast(back, walls), -0.2, back)
+    actions = []
+    for k in range(15):                        # 3 s at 0.3 m/s, a scan every 0.2 s
+        pose = Pose2D(0.06 * k, 0.0, 0.0)
+        mon.add_scan(cast(pose, walls), 0.2 * k, pose)
+        v = mon.check(0.3, 0.0, 0.2 * k + 0.05, pose)
+        actions.append(v.action)
+        assert v.linear_mps == pytest.approx(0.3)
+    assert set(actions) == {"pass"} and mon.counts["slow"] == 0
+    # a wall across the corridor 0.3 m ahead of the disc (its stop zone reached within
+    # 1 s): approached, slowed
+    ahead = [*walls, ((1.75, -0.42), (1.75, 0.42))]
+    pose = Pose2D(1.2, 0.0, 0.0)
+    mon.add_scan(cast(pose, ahead), 3.2, pose)
+    mon.add_scan(cast(pose, ahead), 3.4, pose)     # where it saw free floor: seen twice
+    v = mon.check(0.3, 0.0, 3.45, pose)
+    assert (v.action, v.linear_mps) == ("slow", pytest.approx(0.12))
+    # turning toward a side wall is approaching it too
+    v = mon.check(0.3, 1.0, 3.45, Pose2D(0.9, 0.0, 0.0))
+    assert v.action == "slow"
+
+
+def test_approach_clearance_is_flat_along_a_parallel_wall_and_falls_toward_one() -> None:
+    wall = np.stack([np.linspace(-1, 2, 301), np.full(301, 0.42)], axis=1)
+    now, along = approach_clearance(wall, 0.3, 0.0, 0.3)
+    assert now == pytest.approx(0.42, abs=1e-3) and along == pytest.approx(now, abs=1e-3)
+    now, along = approach_clearance(wall, 0.3, 0.5, 0.3)    # curving left, toward it
+    assert along < now - 0.03
+
+
+def test_a_held_stop_does_not_creep_on_the_zone_edge() -> None:
+    # a wall across the path whose scans jitter by a centimetre around the stop zone's
+    # edge (0.1 m of travel + 0.25 + 0.05 m): stopped once, it stays stopped
+    mon = SafetyMonitor(MonitorParams(memory_s=0.0))      # the latest scan only
+    verdicts = []
+    for k in range(20):
+        d = 0.40 + (0.005 if k % 2 else -0.005)
+        mon.add_scan(cast(Pose2D(), [((d, -1.0), (d, 1.0))]), 0.05 * k, Pose2D())
+        verdicts.append(mon.check(0.3, 0.0, 0.05 * k + 0.01, Pose2D()).action)
+    assert verdicts[0] == "stop" and set(verdicts) == {"stop"}
+    # the wall moves away beyond the release margin: the way is clear
+    mon.add_scan(cast(Pose2D(), [((0.47, -1.0), (0.47, 1.0))]), 1.0, Pose2D())
+    assert mon.check(0.3, 0.0, 1.01, Pose2D()).action != "stop"
+
+
+def test_one_stray_ray_where_memory_saw_free_does_not_stop_a_second_does() -> None:
+    mon = SafetyMonitor()
+    back = Pose2D(-0.6, 0.0, 0.0)
+    for k in range(5):                          # open floor ahead, seen free from 0.6 m back
+        mon.add_scan(cast(back, []), 0.2 * k, back)
+    stray = cast(Pose2D(), [((0.33, -0.02), (0.33, 0.02))])    # a false near ray or two
+    mon.add_scan(stray, 1.0, Pose2D())
+    assert mon.check(0.3, 0.0, 1.05, Pose2D()).action == "pass"
+    mon.add_scan(stray, 1.2, Pose2D())          # seen again: an obstacle
+    assert mon.check(0.3, 0.0, 1.25, Pose2D()).action == "stop"
+    # in space never seen a first ray counts at once
+    fresh = SafetyMonitor()
+    fresh.add_scan(stray, 0.0, Pose2D())
+    assert fresh.check(0.3, 0.0, 0.05, Pose2D()).action == "stop"
