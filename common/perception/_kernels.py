@@ -1,10 +1,9 @@
 """numba kernel behind :mod:`.scan` (imported lazily; the numpy path runs without numba).
 
-One serial pass over the map classifies every pixel and keeps, per ray, the
-``min_support`` nearest obstacle ranges and the count of free points; a second pass over
-the obstacle pixels averages each ray's cluster (from its ``min_support``-th nearest point
-to one pixel of disparity farther). Exact ranges, no histogram. ``cache=True`` as the
-method's kernels (``common/method/_kernels.py``).
+One serial pass over the map classifies every pixel and keeps, per ray, a histogram of
+its obstacle points in bins of ``f B / r`` (count and sum of ranges) and the count of free
+points; a pass over each ray's bins finds its nearest cluster that holds enough points.
+``cache=True`` as the method's kernels (``common/method/_kernels.py``).
 """
 
 from __future__ import annotations
@@ -47,19 +46,25 @@ def left_band(d: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
 def scan(d: np.ndarray, band: np.ndarray, unknown: np.ndarray, use_unknown: bool,
          up: np.ndarray, reach: np.ndarray, ray: np.ndarray, depth: np.ndarray,
          depth_far: np.ndarray, height_m: float, min_h: float, max_h: float,
-         range_min: float, range_max: float, free_reach: float, support: int,
-         free_support: int, bins: int, focal_baseline: float, dominance: int,
+         range_min: float, range_max: float, free_reach: float, need: np.ndarray,
+         columns: np.ndarray, window: int, bins_per_px: int, free_support: int, bins: int,
+         focal_baseline: float, dominance: int,
          unseen_fraction: float) -> np.ndarray:  # pragma: no cover - compiled
-    """float32 ranges per ray: the cluster mean of the ``support``-th nearest obstacle;
-    +inf with ``free_support`` free points, ``dominance`` times more free points than
-    obstacle and below-ground ones (mismatches), and at most ``unseen_fraction`` of the
-    sight lines that meet the ground before ``free_reach`` unmatched; else NaN."""
+    """float32 ranges per ray: the mean range of the nearest cluster (``window`` bins of
+    ``f B / r``, ``bins_per_px`` per pixel) holding ``need[bin]`` obstacle points per
+    column of the ray (``columns[ray]``); +inf
+    with ``free_support`` free points, ``dominance`` times more free points than obstacle
+    and below-ground ones (mismatches), and at most ``unseen_fraction`` of the sight lines
+    that meet the ground before ``free_reach`` unmatched; else NaN."""
     rows, cols = d.shape
-    nearest = np.full((bins, support), np.inf, np.float32)
+    nb = need.size
+    counts = np.zeros((bins, nb), np.int32)
+    sums = np.zeros((bins, nb), np.float64)
     free = np.zeros(bins, np.int32)
     obstacles = np.zeros(bins, np.int32)
     low = np.zeros(bins, np.int32)
     unseen = np.zeros(bins, np.int32)
+    scale = focal_baseline * bins_per_px
     for y in range(rows):
         u = up[y]
         ground_z = height_m / -u if u < 0.0 else np.inf     # depth where it meets the ground
@@ -81,49 +86,51 @@ def scan(d: np.ndarray, band: np.ndarray, unknown: np.ndarray, use_unknown: bool
             above = height_m + depth_far[dv] * u > min_h
             if above and h <= max_h and range_min <= r <= range_max:
                 obstacles[b] += 1
-                row = nearest[b]
-                if r < row[support - 1]:
-                    i = support - 1
-                    while i > 0 and row[i - 1] > r:
-                        row[i] = row[i - 1]
-                        i -= 1
-                    row[i] = r
+                j = min(int(scale / r), nb - 1)
+                counts[b, j] += 1
+                sums[b, j] += r
             elif h < -min_h:
                 obstacles[b] += 1       # below the ground: a mismatch, counted against free
             elif u <= 0.0 and (not above or r > range_max) and r >= free_reach:
                 free[b] += 1            # a line of sight going down, clear that far
     out = np.empty(bins, np.float32)
-    kth = np.empty(bins, np.float32)
-    upper = np.empty(bins, np.float32)
     for b in range(bins):
-        kth[b] = nearest[b, support - 1]
-        # one pixel of disparity farther than the k-th nearest
-        upper[b] = kth[b] * (1.0 + kth[b] / focal_baseline)
         if free[b] >= free_support and free[b] >= dominance * obstacles[b] \
                 and unseen[b] <= unseen_fraction * low[b]:
             out[b] = np.inf
         else:
             out[b] = np.nan
-    total = np.zeros(bins, np.float64)
-    count = np.zeros(bins, np.int32)
-    for y in range(rows):
-        u = up[y]
-        for x in range(cols):
-            dv = d[y, x]
-            b = ray[y, x]
-            if dv == 0 or b < 0 or band[y, x] or (use_unknown and unknown[y, x]):
-                continue
-            if kth[b] == np.inf:
-                continue
-            z = depth[dv]
-            r = z * reach[y, x]
-            if r < kth[b] or r > upper[b]:
-                continue
-            h = height_m + z * u
-            if height_m + depth_far[dv] * u > min_h and h <= max_h and r <= range_max:
-                total[b] += r
-                count[b] += 1
-    for b in range(bins):
-        if count[b] > 0:
-            out[b] = total[b] / count[b]
+        if obstacles[b] == 0:
+            continue
+        # from the nearest bin down: the first window (bins j-window+1 .. j) with enough
+        n_in = 0
+        s_in = 0.0
+        for j in range(nb - 1, -1, -1):
+            n_in += counts[b, j]
+            s_in += sums[b, j]
+            if j + window < nb:
+                n_in -= counts[b, j + window]
+                s_in -= sums[b, j + window]
+            if j + window <= nb and n_in >= need[j + window - 1] * columns[b]:
+                # the mean within one pixel of disparity of the median of the points up
+                # to two windows farther than the window's near end
+                top = j + window - 1
+                lo = max(top - 2 * window + 1, 0)
+                total = 0
+                for k in range(lo, top + 1):
+                    total += counts[b, k]
+                mid = lo
+                run = 0
+                for k in range(lo, top + 1):
+                    run += counts[b, k]
+                    if 2 * run >= total:
+                        mid = k
+                        break
+                n_avg = 0
+                s_avg = 0.0
+                for k in range(max(mid - window // 2, 0), min(mid + window // 2, nb)):
+                    n_avg += counts[b, k]
+                    s_avg += sums[b, k]
+                out[b] = min(max(s_avg / n_avg, range_min), range_max)
+                break
     return out

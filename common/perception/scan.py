@@ -13,10 +13,17 @@ a depth image, with the ground taken out and unknown kept apart from free:
 2. A point more than ``min_height_m`` above the ground and at most ``max_height_m`` up,
    at a horizontal range within ``range_min_m .. range_max_m`` (depthimage_to_laserscan's
    ``use_point`` range check), is an **obstacle** point of the ray its bearing falls in.
-3. A ray's range is that of its ``min_support``-th nearest obstacle point (one stray pixel
-   cannot stop the robot; ``min_support`` agreeing pixels can), averaged with the points
-   up to one pixel of disparity farther (integer disparities make the nearest alone up to
-   half a pixel short wherever the true disparity varies along the ray).
+3. A ray's obstacle is a **cluster**: points within :data:`CLUSTER_PX` pixels of
+   disparity of each other (of their horizontal range's disparity ``f B / r``), at least
+   ``min_support`` of them, and at least as many per column of the ray as the rows a
+   vertical surface ``min_extent_m`` tall shows at that range (``f * min_extent_m / r``:
+   28 rows at 1 m, 55 at 0.5 m for the default 0.1 m; at most the rows that see heights
+   within ``min_height_m .. max_height_m`` there). The ray's range is that of its nearest
+   such cluster: the mean of the points within one pixel of disparity of the cluster's
+   median. A real obstacle's face fills its column with one disparity; the method's
+   mismatches (low texture, occlusions at the image edges: the 19 x 19 window matches
+   something at random) scatter pixels of large and differing disparities over the
+   column, which made rays at 0.3-0.8 m where nothing is (measured below).
 4. A ray with no supported obstacle is ``+inf`` (REP 117: nothing within ``range_max_m``)
    only when at least ``min_free_support`` confident points show free space reaching
    ``free_reach_m`` or farther along lines of sight going down (the ground seen within
@@ -40,9 +47,8 @@ rectified pair, as the simulator renders it).
 
 The per-pixel geometry (height per metre of depth of each row, horizontal range per
 metre and ray of each pixel) is computed once per image size and rig. Each map then
-costs one pass of a numba kernel (:mod:`._kernels`: exact ranges) or, without numba, a
-vectorised numpy path (ranges in log-spaced cells of :data:`RANGE_STEP`, the same
-classification). CPU time per 640 x 480 map, measured on the shared 2-core development
+costs one pass of a numba kernel (:mod:`._kernels`) or, without numba, a vectorised
+numpy path (the same classification and cluster bins). CPU time per 640 x 480 map, measured on the shared 2-core development
 machine under load: 2 to 3.4 ms for a rendered scene, 5.5 ms for a map of random
 disparities (every pixel a point: the worst case); the numpy path 6 and 17 ms.
 """
@@ -76,6 +82,12 @@ FREE_DOMINANCE = 4
 #: before ``free_reach_m`` are unmatched: an obstacle the stereo cannot match (in the band
 #: only the left camera sees) hides there, under sight lines that pass over it
 FREE_UNSEEN_FRACTION = 0.1
+#: a ray's obstacle is a cluster of points within this many pixels of disparity (of their
+#: horizontal range, ``f B / r``) of each other: one surface, not scattered mismatches
+CLUSTER_PX = 2
+#: the cluster histogram's bins per pixel of disparity
+CLUSTER_BINS_PER_PX = 4
+CLUSTER_BINS = CLUSTER_PX * CLUSTER_BINS_PER_PX
 
 
 @dataclass(frozen=True)
@@ -107,6 +119,7 @@ class ScanParams:
     bins: int | None = None
     left_right_tolerance_px: int = 1
     ground_tolerance_px: float = 1.0
+    min_extent_m: float = 0.1
 
     def __post_init__(self) -> None:
         for name in ("min_height_m", "max_height_m", "range_min_m", "range_max_m"):
@@ -136,6 +149,9 @@ class ScanParams:
                                       or not 2 <= self.bins <= messages.MAX_RANGES):
             raise ScanError(f"bins must be None (one per column) or 2 .. "
                             f"{messages.MAX_RANGES}, got {self.bins!r}")
+        ext = self.min_extent_m
+        if isinstance(ext, bool) or not isinstance(ext, int | float) or not 0.0 <= ext <= 1.0:
+            raise ScanError(f"min_extent_m must be within 0 .. 1, got {ext!r}")
         tol = self.ground_tolerance_px
         if isinstance(tol, bool) or not isinstance(tol, int | float) or not 0.0 <= tol <= 16.0:
             raise ScanError(f"ground_tolerance_px must be within 0 .. 16, got {tol!r}")
@@ -205,6 +221,7 @@ class _Geometry:
     up: np.ndarray       # (H, 1) float32: height above the camera per metre of depth
     reach: np.ndarray    # (H, W) float32: horizontal range per metre of depth
     ray: np.ndarray      # (H, W) int32: the ray of each pixel's bearing, -1 outside
+    columns: np.ndarray  # (bins,) int64: columns of each ray at the principal point's row
     column: np.ndarray   # (1, W) uint8-comparable: x, for the band x < d
 
 
@@ -234,8 +251,11 @@ def _geometry(height: int, width: int, focal_px: float, pitch_deg: float,
     ray = np.rint((bearing - angle_min) / increment)
     # behind the camera (a pitch past the vertical field of view) or outside the rays
     ray[(fwd <= 0.0).repeat(width, axis=1) | (ray < 0) | (ray > n - 1)] = -1
+    centre_row = ray[min(height - 1, round(cy))]
+    columns = np.maximum(np.bincount(centre_row[centre_row >= 0].astype(np.int64),
+                                     minlength=n), 1)
     arrays = (up[:, None].astype(np.float32), np.hypot(fwd, left[None, :]).astype(np.float32),
-              ray.astype(np.int32), np.arange(width, dtype=np.int32)[None, :])
+              ray.astype(np.int32), columns, np.arange(width, dtype=np.int32)[None, :])
     for arr in arrays:
         arr.flags.writeable = False
     return _Geometry(angle_min, increment, n, *arrays)
@@ -273,17 +293,48 @@ def _left_band(d: np.ndarray) -> np.ndarray:
     band = np.zeros(d.shape, bool)
     if span <= 1:
         return band
-    # running maximum over the next `span` columns, by doubling shifts (log2(span) steps)
+    # running maximum over the `span` columns x .. x + span - 1, by doubling shifts: the
+    # maximum over the largest power-of-two length within span, then two such windows
     head = d[:, :min(width, 2 * span)].copy()
     step = 1
-    while step < span:
+    while 2 * step <= span:
         shifted = np.zeros_like(head)
         shifted[:, :-step] = head[:, step:]
         np.maximum(head, shifted, out=head)
         step *= 2
+    if step < span:
+        shifted = np.zeros_like(head)
+        shifted[:, :-(span - step)] = head[:, span - step:]
+        np.maximum(head, shifted, out=head)
     columns = np.arange(span, dtype=np.int32)[None, :]
     band[:, :span] = columns < head[:, :span]
     return band
+
+
+@lru_cache(maxsize=16)
+def _need(height: int, focal_px: float, baseline_m: float, height_m: float,
+          pitch_deg: float, params: ScanParams) -> np.ndarray:
+    """Per cluster bin (``j``: horizontal range ``r = f B / ((j + 0.5) / CLUSTER_BINS_PER_PX)``)
+    the points a ray's cluster needs: ``min_support``, or more, the rows a vertical surface
+    ``min_extent_m`` tall shows at ``r`` (``f * min_extent_m / r``), at most the rows that
+    see heights within ``min_height_m .. max_height_m`` at ``r`` at all."""
+    focal_baseline = focal_px * baseline_m
+    bins = math.ceil(focal_baseline / params.range_min_m * CLUSTER_BINS_PER_PX) + 1
+    dh = (np.arange(bins, dtype=np.float64) + 0.5) / CLUSTER_BINS_PER_PX
+    r = focal_baseline / dh
+    cy = (height - 1) / 2.0
+    b = (np.arange(height, dtype=np.float64) - cy) / focal_px
+    pitch = math.radians(pitch_deg)
+    forward = math.cos(pitch) - b * math.sin(pitch)
+    up = -(math.sin(pitch) + b * math.cos(pitch))
+    ahead = forward > 0.0
+    # the height each row sees at horizontal range r (straight ahead)
+    h = height_m + r[:, None] * (up[ahead] / forward[ahead])[None, :]
+    visible = ((h > params.min_height_m) & (h <= params.max_height_m)).sum(axis=1)
+    extent = np.ceil(focal_px * params.min_extent_m / r - 1e-9)
+    need = np.maximum(params.min_support, np.minimum(extent, visible)).astype(np.int64)
+    need.flags.writeable = False
+    return need
 
 
 def _camera_geometry(camera: messages.Camera | None) -> tuple[float, float, float, float]:
@@ -301,9 +352,9 @@ def _camera_geometry(camera: messages.Camera | None) -> tuple[float, float, floa
 
 def _ranges_numpy(d: np.ndarray, band: np.ndarray, geo: _Geometry, depth_of: np.ndarray,
                   depth_far: np.ndarray, height_m: float, focal_baseline: float,
-                  params: ScanParams, unknown: np.ndarray | None) -> np.ndarray:
-    """The ranges without numba: the same classification, vectorised; each ray's obstacle
-    ranges in log-spaced cells of :data:`RANGE_STEP` (an error of at most half a cell)."""
+                  params: ScanParams, unknown: np.ndarray | None,
+                  need: np.ndarray) -> np.ndarray:
+    """The ranges without numba: the same classification and cluster bins, vectorised."""
     z = depth_of[d]
     valid = (d > 0) & ~band & (geo.ray >= 0)
     if unknown is not None:
@@ -337,30 +388,34 @@ def _ranges_numpy(d: np.ndarray, band: np.ndarray, geo: _Geometry, depth_of: np.
     seen_free &= unseen_count <= FREE_UNSEEN_FRACTION * low_count
     ranges = np.where(seen_free, np.float32(np.inf), np.float32(np.nan)).astype(np.float32)
     if obstacle_rays.size >= k:
-        log_step = math.log1p(RANGE_STEP)
-        cells = math.ceil(math.log(params.range_max_m / params.range_min_m) / log_step) + 1
-        cell = (np.log(r[obstacle] * np.float32(1.0 / params.range_min_m))
-                * np.float32(1.0 / log_step)).astype(np.int32)
-        np.clip(cell, 0, cells - 1, out=cell)
-        counts = np.bincount(obstacle_rays * cells + cell, minlength=n * cells).reshape(
-            n, cells)
-        per_ray = counts.cumsum(axis=1, dtype=np.int32)
-        supported = np.flatnonzero(per_ray[:, -1] >= k)
-        per_ray = per_ray[supported]
-        first = np.argmax(per_ray >= k, axis=1)
-        centre = params.range_min_m * np.exp((np.arange(cells) + 0.5) * log_step)
-        # the range is the mean of the cluster from the k-th nearest point to one pixel of
-        # disparity farther: the nearest of integer disparities alone is up to half a
-        # pixel short wherever the true disparity varies along the ray (a tilted camera)
-        d_k = focal_baseline / centre[first]
-        last = np.minimum(first + np.ceil(np.log1p(1.0 / d_k) / log_step).astype(np.int64),
-                          cells - 1)
-        weighted = (counts[supported] * centre).cumsum(axis=1)
-        rows = np.arange(supported.size)
-        before = first - 1
-        n_in = per_ray[rows, last] - np.where(before >= 0, per_ray[rows, before], 0)
-        sum_in = weighted[rows, last] - np.where(before >= 0, weighted[rows, before], 0.0)
-        ranges[supported] = np.clip(sum_in / n_in, params.range_min_m, params.range_max_m)
+        bins_dh = need.size
+        j = np.minimum((focal_baseline * CLUSTER_BINS_PER_PX / r[obstacle].astype(np.float64))
+                       .astype(np.int64), bins_dh - 1)
+        flat = obstacle_rays.astype(np.int64) * bins_dh + j
+        counts = np.bincount(flat, minlength=n * bins_dh).reshape(n, bins_dh)
+        sums = np.bincount(flat, weights=r[obstacle].astype(np.float64),
+                           minlength=n * bins_dh).reshape(n, bins_dh)
+        w = CLUSTER_BINS
+        ccount = np.concatenate([np.zeros((n, w), np.int64), counts.cumsum(axis=1)], axis=1)
+        csum = np.concatenate([np.zeros((n, w)), sums.cumsum(axis=1)], axis=1)
+        # the window of CLUSTER_BINS bins ending at (nearer side) bin j: j-w+1 .. j
+        window = ccount[:, w:] - ccount[:, :-w]
+        ok = window >= need[None, :] * geo.columns[:, None]
+        supported = np.flatnonzero(ok.any(axis=1))
+        top = bins_dh - 1 - np.argmax(ok[supported, ::-1], axis=1)   # the nearest such window
+        # the range: the mean within one pixel of disparity of the median of the points
+        # up to two windows farther (a cluster found by its near tail is not cut there)
+        lo = np.maximum(top - 2 * w + 1, 0)
+        span = lo[:, None] + np.arange(2 * w)[None, :]
+        inside = span <= top[:, None]
+        cum = np.where(inside, counts[supported[:, None], np.minimum(span, bins_dh - 1)],
+                       0).cumsum(axis=1)
+        mid = lo + np.argmax(2 * cum >= cum[:, -1:], axis=1)
+        a = np.maximum(mid - w // 2, 0) - 1 + w             # exclusive lower, padded index
+        b = np.minimum(mid + w // 2 - 1, bins_dh - 1) + w
+        ranges[supported] = np.clip((csum[supported, b] - csum[supported, a])
+                                    / (ccount[supported, b] - ccount[supported, a]),
+                                    params.range_min_m, params.range_max_m)
     return ranges
 
 
@@ -394,6 +449,7 @@ def scan_from_disparity(disparity: np.ndarray, camera: messages.Camera | None,
         farther = np.arange(256, dtype=np.float64) - params.ground_tolerance_px
         depth_far = np.where(farther > 0, focal * baseline / farther, np.inf).astype(
             np.float32)
+    need = _need(d.shape[0], focal, baseline, height_m, pitch, params)
     kernels = _kernels()
     d = np.ascontiguousarray(d)
     if exact:
@@ -407,11 +463,12 @@ def scan_from_disparity(disparity: np.ndarray, camera: messages.Camera | None,
                               geo.up[:, 0], geo.reach, geo.ray, depth_of, depth_far,
                               height_m, params.min_height_m, params.max_height_m,
                               params.range_min_m, params.range_max_m, params.reach_m,
-                              params.min_support, params.free_support, geo.bins,
+                              need, geo.columns, CLUSTER_BINS, CLUSTER_BINS_PER_PX,
+                              params.free_support, geo.bins,
                               focal * baseline, FREE_DOMINANCE, FREE_UNSEEN_FRACTION)
     else:
         ranges = _ranges_numpy(d, band, geo, depth_of, depth_far, height_m,
-                               focal * baseline, params, unknown)
+                               focal * baseline, params, unknown, need)
     return Scan(geo.angle_min, geo.increment, float(params.range_min_m),
                 float(params.range_max_m), ranges)
 

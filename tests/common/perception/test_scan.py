@@ -166,8 +166,12 @@ def test_min_support_ignores_a_few_stray_pixels():
     camera = messages.Camera(277.0, 0.12, height_m=0.6)
     d = np.zeros((240, 320), np.uint8)
     d[100:103, 160] = 30                      # 3 pixels at 1.1 m, 0.6 m up: a speck
-    assert np.isnan(scan_from_disparity(d, camera, ScanParams(min_support=4)).ranges_m).all()
-    scan = scan_from_disparity(d, camera, ScanParams(min_support=3))
+    # min_extent_m=0: min_support alone (by default the speck is also far shorter than
+    # a surface 0.1 m tall at 1.1 m, 26 rows)
+    assert np.isnan(scan_from_disparity(d, camera, ScanParams(min_support=4, min_extent_m=0))
+                    .ranges_m).all()
+    assert np.isnan(scan_from_disparity(d, camera, ScanParams(min_support=3)).ranges_m).all()
+    scan = scan_from_disparity(d, camera, ScanParams(min_support=3, min_extent_m=0))
     (i,) = np.flatnonzero(np.isfinite(scan.ranges_m))
     assert abs(scan.angles_rad()[i]) < 0.01
     z = 277.0 * 0.12 / 30
@@ -191,9 +195,10 @@ def test_heights_outside_the_band_are_not_obstacles():
     d = np.zeros((240, 320), np.uint8)
     # a thing high above: rows far above the horizon at 1.1 m are ~0.6 m over the camera
     d[0:20, 150:170] = 30
-    high = scan_from_disparity(d, camera, ScanParams(max_height_m=1.0))
+    high = scan_from_disparity(d, camera, ScanParams(max_height_m=1.0, min_extent_m=0))
     assert not np.isfinite(high.ranges_m).any()
-    assert np.isfinite(scan_from_disparity(d, camera, ScanParams(max_height_m=2.0)).ranges_m).any()
+    assert np.isfinite(scan_from_disparity(d, camera, ScanParams(max_height_m=2.0,
+                                                                 min_extent_m=0)).ranges_m).any()
 
 
 def test_unknown_mask_leaves_pixels_out():
@@ -297,3 +302,71 @@ def test_on_random_worlds_no_ray_an_obstacle_blocks_reads_free(seed):
                                                                                & np.isposinf(r)])
         both = blocked & np.isfinite(r)
         assert np.median(np.abs(r[both] / truth[both] - 1)) < 0.01
+
+
+def _ahead(world: World, metres: float):
+    from stereonav.common.sim.world import Pose
+
+    yaw = math.radians(world.robot.yaw_deg)
+    return Pose(world.robot.x + metres * math.cos(yaw), world.robot.y + metres * math.sin(yaw),
+                world.robot.yaw_deg)
+
+
+@pytest.mark.parametrize("kind, seed", [("random", 1), ("posts", 1)])
+def test_scattered_mismatches_make_no_near_ray(kind, seed):
+    """The method's mismatches (low texture, occlusions) scatter pixels of large, differing
+    disparities over a column. Before the cluster rule, 0.8 m into these worlds, the stereo
+    scan had 24 (random 1) and 51 (posts 1) rays nearer than 1 m where the exact scan has
+    nothing nearer (each one enough to fill a grid cell); now none."""
+    from stereonav.common.sim.render import StereoRenderer
+    from stereonav.common.sim.world import world_of_set
+
+    world = world_of_set(kind, seed)
+    frame = StereoRenderer(world).render(_ahead(world, 0.8), 1)
+    camera = camera_block(world)
+    exact = np.rint(np.nan_to_num(frame.disparity, posinf=0.0)).clip(0, 63).astype(np.uint8)
+    truth = scan_from_disparity(exact, camera).ranges_m
+    stereo = scan_from_disparity(compute_disparity(frame.left, frame.right, StereoParams()),
+                                 camera).ranges_m
+    near = np.isfinite(stereo) & (stereo < 1.0)
+    phantom = near & ~(truth < stereo + np.maximum(0.25, 0.25 * stereo))
+    assert not phantom.any(), (np.flatnonzero(phantom), stereo[phantom], truth[phantom])
+    # and the old rule (min_support alone) does see them: the test can fail
+    old = scan_from_disparity(compute_disparity(frame.left, frame.right, StereoParams()),
+                              camera, ScanParams(min_extent_m=0)).ranges_m
+    assert (np.isfinite(old) & (old < 1.0) & ~(truth < old + 0.25)).sum() >= 5
+
+
+@pytest.mark.parametrize("radius, distance", [(0.03, 1.0), (0.06, 1.0), (0.03, 2.0),
+                                              (0.03, 0.6)])
+def test_a_thin_post_is_seen_at_its_range(radius, distance):
+    """A post 6 or 12 cm across (the bench's ``posts`` set) straight ahead, 1.5 m tall:
+    every ray through its middle reads its near face within 5 %, none reads free (rays
+    from the left camera, the map's reference: the post stands in front of it)."""
+    from stereonav.common.sim.world import Cylinder
+
+    post = Cylinder(distance + radius, CameraRig().baseline_m / 2.0, radius, 1.5)
+    world = World(Arena(-20.0, 20.0, -20.0, 20.0, walls=False), (post,),
+                  RobotStart(0.0, 0.0, 0.0), CameraRig(), seed=3)
+    frame = render(world)
+    camera = camera_block(world)
+    scan = scan_from_disparity(compute_disparity(frame.left, frame.right, StereoParams()),
+                               camera)
+    half = math.atan2(0.6 * radius, distance)           # the middle 60 % of its width
+    middle = np.abs(scan.angles_rad()) <= half
+    assert middle.sum() >= 2
+    r = scan.ranges_m[middle]
+    assert np.isfinite(r).all(), r
+    assert np.abs(r / distance - 1.0).max() < 0.05, r
+
+
+def test_the_numpy_left_band_is_the_kernels():
+    from stereonav.common.perception import scan as scan_module
+
+    kernels = scan_module._kernels()
+    if kernels is None:
+        pytest.skip("numba is not installed: only the numpy path runs")
+    rng = np.random.default_rng(4)
+    for top in (3, 17, 40, 63):
+        d = rng.integers(0, top + 1, (30, 120)).astype(np.uint8)
+        np.testing.assert_array_equal(scan_module._left_band(d), kernels.left_band(d))
