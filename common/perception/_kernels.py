@@ -47,12 +47,14 @@ def scan(d: np.ndarray, band: np.ndarray, unknown: np.ndarray, use_unknown: bool
          up: np.ndarray, reach: np.ndarray, ray: np.ndarray, depth: np.ndarray,
          depth_far: np.ndarray, height_m: float, min_h: float, max_h: float,
          range_min: float, range_max: float, free_reach: float, need: np.ndarray,
-         columns: np.ndarray, window: int, bins_per_px: int, free_support: int, bins: int,
+         columns: np.ndarray, window: int, bins_per_px: int, scatter: int,
+         free_support: int, bins: int,
          focal_baseline: float, dominance: int,
          unseen_fraction: float) -> np.ndarray:  # pragma: no cover - compiled
     """float32 ranges per ray: the mean range of the nearest cluster (``window`` bins of
     ``f B / r``, ``bins_per_px`` per pixel) holding ``need[bin]`` obstacle points per
-    column of the ray (``columns[ray]``); +inf
+    column of the ray (``columns[ray]``), NaN if more than ``scatter`` times its points
+    lie nearer; +inf
     with ``free_support`` free points, ``dominance`` times more free points than obstacle
     and below-ground ones (mismatches), and at most ``unseen_fraction`` of the sight lines
     that meet the ground before ``free_reach`` unmatched; else NaN."""
@@ -132,5 +134,10 @@ def scan(d: np.ndarray, band: np.ndarray, unknown: np.ndarray, use_unknown: bool
                     n_avg += counts[b, k]
                     s_avg += sums[b, k]
                 out[b] = min(max(s_avg / n_avg, range_min), range_max)
+                nearer = 0
+                for k in range(top + 1, nb):
+                    nearer += counts[b, k]
+                if nearer > scatter * n_in:
+                    out[b] = np.nan     # a mismatched column: its cluster is a random one
                 break
     return out

@@ -48,9 +48,11 @@ rectified pair, as the simulator renders it).
 The per-pixel geometry (height per metre of depth of each row, horizontal range per
 metre and ray of each pixel) is computed once per image size and rig. Each map then
 costs one pass of a numba kernel (:mod:`._kernels`) or, without numba, a vectorised
-numpy path (the same classification and cluster bins). CPU time per 640 x 480 map, measured on the shared 2-core development
-machine under load: 2 to 3.4 ms for a rendered scene, 5.5 ms for a map of random
-disparities (every pixel a point: the worst case); the numpy path 6 and 17 ms.
+numpy path (the same classification and cluster bins). CPU time per 640 x 480 map, measured
+on the shared 2-core development machine under load (before the cluster rule): 2 to 3.4
+ms for a rendered scene, 5.5 ms for a map of random disparities (every pixel a point: the
+worst case); the numpy path 6 and 17 ms. The cluster rule added 0.34 ms per 320 x 240
+stereo map of the simulator (0.63 -> 0.97 ms CPU, 90 maps, the same sitting).
 """
 
 from __future__ import annotations
@@ -88,6 +90,11 @@ CLUSTER_PX = 2
 #: the cluster histogram's bins per pixel of disparity
 CLUSTER_BINS_PER_PX = 4
 CLUSTER_BINS = CLUSTER_PX * CLUSTER_BINS_PER_PX
+#: a ray whose nearest cluster has more than this many times its own points scattered
+#: nearer is unknown (NaN): its column is mismatched (an untextured face, where the method
+#: matches sensor noise), and a cluster among random disparities is as likely behind the
+#: surface as on it
+CLUSTER_SCATTER = 2
 
 
 @dataclass(frozen=True)
@@ -416,6 +423,10 @@ def _ranges_numpy(d: np.ndarray, band: np.ndarray, geo: _Geometry, depth_of: np.
         ranges[supported] = np.clip((csum[supported, b] - csum[supported, a])
                                     / (ccount[supported, b] - ccount[supported, a]),
                                     params.range_min_m, params.range_max_m)
+        # more points scattered in front of the cluster than CLUSTER_SCATTER times its
+        # own: the column is mismatched (a blank face), its cluster one of the random ones
+        nearer = ccount[supported, -1] - ccount[supported, top + w]
+        ranges[supported[nearer > CLUSTER_SCATTER * window[supported, top]]] = np.nan
     return ranges
 
 
@@ -464,6 +475,7 @@ def scan_from_disparity(disparity: np.ndarray, camera: messages.Camera | None,
                               height_m, params.min_height_m, params.max_height_m,
                               params.range_min_m, params.range_max_m, params.reach_m,
                               need, geo.columns, CLUSTER_BINS, CLUSTER_BINS_PER_PX,
+                              CLUSTER_SCATTER,
                               params.free_support, geo.bins,
                               focal * baseline, FREE_DOMINANCE, FREE_UNSEEN_FRACTION)
     else:

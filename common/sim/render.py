@@ -226,11 +226,14 @@ class StereoRenderer:
             py = origin[1] + t * d[1][idx]
             pz = origin[2] + t * d[2][idx]
             material, s, q, normal, base = self._surface(s_id, px, py, pz)
-            vx, vy, vz = px - rig_mid[0], py - rig_mid[1], pz - rig_mid[2]
-            reach = np.sqrt(vx * vx + vy * vy + vz * vz)
-            cos_i = np.abs(vx * normal[0] + vy * normal[1] + vz * normal[2]) / reach
-            footprint = reach / (cam.focal_px * np.maximum(cos_i, 0.05))
-            tex = texture(seed + material, s, q, footprint)
+            if world.texture == "none" and s_id != GROUND:
+                tex = 0.5                   # walls and obstacles: uniform, shaded per face
+            else:
+                vx, vy, vz = px - rig_mid[0], py - rig_mid[1], pz - rig_mid[2]
+                reach = np.sqrt(vx * vx + vy * vy + vz * vz)
+                cos_i = np.abs(vx * normal[0] + vy * normal[1] + vz * normal[2]) / reach
+                footprint = reach / (cam.focal_px * np.maximum(cos_i, 0.05))
+                tex = texture(seed + material, s, q, footprint)
             light = 0.75 + 0.25 * np.maximum(
                 normal[0] * _LIGHT[0] + normal[1] * _LIGHT[1] + normal[2] * _LIGHT[2], 0.0)
             flat_gray[idx] = base * light + 255.0 * (tex - 0.5)

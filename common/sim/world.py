@@ -301,6 +301,12 @@ class CameraRig:
 
 # --------------------------------------------------------------------------- the world
 
+#: the surface textures a world may have: ``default`` (every surface textured), ``none``
+#: (walls and obstacles uniformly shaded, one brightness per face: where stereo fails;
+#: the ground and the sky keep theirs)
+TEXTURES = ("default", "none")
+
+
 @dataclass(frozen=True)
 class World:
     arena: Arena
@@ -308,6 +314,12 @@ class World:
     robot: RobotStart = field(default_factory=RobotStart)
     camera: CameraRig = field(default_factory=CameraRig)
     seed: int = 0
+    texture: str = "default"
+
+    def __post_init__(self) -> None:
+        if self.texture not in TEXTURES:
+            raise WorldError(f"texture: must be one of {', '.join(TEXTURES)}, got "
+                             f"{self.texture!r}")
 
     def clearance(self, x: float, y: float, radius: float) -> tuple[float, int | None]:
         """Gap (m) between a disc at (x, y) and the nearest wall or obstacle (<= 0: they
@@ -320,11 +332,15 @@ class World:
         return best, what
 
     def to_json(self) -> dict[str, Any]:
-        return {"arena": asdict(self.arena), "obstacles": [o.to_json() for o in self.obstacles],
-                "robot": asdict(self.robot), "camera": asdict(self.camera), "seed": self.seed}
+        out: dict[str, Any] = {
+            "arena": asdict(self.arena), "obstacles": [o.to_json() for o in self.obstacles],
+            "robot": asdict(self.robot), "camera": asdict(self.camera), "seed": self.seed}
+        if self.texture != "default":
+            out["texture"] = self.texture
+        return out
 
 
-WORLD_FIELDS = ("arena", "obstacles", "robot", "camera", "seed")
+WORLD_FIELDS = ("arena", "obstacles", "robot", "camera", "seed", "texture")
 
 
 def parse_world(value: Any) -> World:
@@ -353,7 +369,10 @@ def parse_world(value: Any) -> World:
     robot = RobotStart.parse(m.get("robot", {}))
     camera = CameraRig.parse(m.get("camera", {}))
     seed = _integer(m, "seed", "", default=0, minimum=0, maximum=2**32 - 1)
-    world = World(arena, tuple(obstacles), robot, camera, seed)
+    texture = m.get("texture", "default")
+    if not isinstance(texture, str) or texture not in TEXTURES:
+        raise WorldError(f"texture: must be one of {', '.join(TEXTURES)}, got {texture!r}")
+    world = World(arena, tuple(obstacles), robot, camera, seed, texture)
     if arena.walls and arena.wall_distance(robot.x, robot.y) <= robot.radius:
         raise WorldError(f"robot: the start ({robot.x:g}, {robot.y:g}) with radius "
                          f"{robot.radius:g} is not inside the arena's walls")

@@ -48,7 +48,7 @@ from stereonav.common.runtime.process import install_stop_handlers, run_main, se
 from stereonav.common.sim.errors import SimError, WorldError
 from stereonav.common.sim.render import StereoFrame
 from stereonav.common.sim.run import MODES, RunResult, SimParams, camera_block, plot_run, run
-from stereonav.common.sim.world import World, load_world
+from stereonav.common.sim.world import TEXTURES, World, load_world
 from stereonav.common.wire import images, keys, messages
 from stereonav.common.wire.messages import Direction, MessageError
 
@@ -405,6 +405,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "and decide services; print a summary, write a top-down PNG.")
     parser.add_argument("--world", required=True, metavar="W.json",
                         help="the world (docs/sim.md; stereonav sim-world makes random ones)")
+    parser.add_argument("--texture", choices=TEXTURES, default=None,
+                        help="none: render the world's walls and obstacles without texture "
+                             "(uniformly shaded, where the stereo fails; default: the world "
+                             "file's \"texture\", else textured)")
     parser.add_argument("--json", action="store_true",
                         help="print the summary as one JSON object, the last line of stdout")
     parser.add_argument("--plot", metavar="PNG",
@@ -444,6 +448,8 @@ def main(argv: list[str] | None = None) -> int:
 
 def _main(args: argparse.Namespace, out: TextIO) -> int:
     world = load_world(args.world)
+    if args.texture is not None:
+        world = dataclasses.replace(world, texture=args.texture)
     robot = check_robot(args.robot)
     params = SimParams(duration_s=args.duration, fps=args.fps, mode=args.clock,
                        frame_timeout_s=args.frame_timeout,

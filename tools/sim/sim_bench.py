@@ -43,7 +43,7 @@ from stereonav.common.sim.run import (
     plot_run,
     run,
 )
-from stereonav.common.sim.world import WORLD_SETS, World, random_world, world_of_set
+from stereonav.common.sim.world import TEXTURES, WORLD_SETS, World, random_world, world_of_set
 from stereonav.tools.sim.sim import Config, ServiceRig, run_world
 
 log = logging.getLogger(__name__)
@@ -99,6 +99,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="run the services' logic in this process (no bus)")
     parser.add_argument("--exact", action="store_true",
                         help="--in-process: the renderer's exact disparity, not stereo")
+    parser.add_argument("--texture", choices=TEXTURES, default="default",
+                        help="none: walls and obstacles without texture (uniformly shaded; "
+                             "the stereo cannot match them: blind, never free)")
     parser.add_argument("--odom-noise", type=float, default=0.0, metavar="F",
                         help="odometry drift: F per metre driven and per radian turned "
                              "(0.02 = 2 %%; default 0)")
@@ -106,7 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
                         help="simulated time is wall time (latency counts); default lockstep")
     parser.add_argument("--plots", metavar="DIR",
                         help="write the top-down PNG of every run that did not succeed to "
-                             "DIR/CONFIG-SET-SEED[-exact][-odomF].png")
+                             "DIR/CONFIG-SET-SEED[-exact][-odomF][-untextured].png")
     parser.add_argument("--min-displacement", type=float, default=3.0, metavar="M",
                         help="success needs a net displacement of M metres (default 3)")
     parser.add_argument("--robot", default="sim", metavar="ID",
@@ -191,6 +194,8 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
                                for i in range(args.worlds)]
     else:
         worlds = [world_of_set(args.world_set, args.seed + i) for i in range(args.worlds)]
+    if args.texture != "default":
+        worlds = [replace(w, texture=args.texture) for w in worlds]
     stop = install_stop_handlers()
     results: dict[str, list[Summary]] = {}
 
@@ -202,7 +207,8 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
         folder = Path(args.plots)
         folder.mkdir(parents=True, exist_ok=True)
         tag = ("-exact" if args.exact else "") + (f"-odom{args.odom_noise:g}"
-                                                  if args.odom_noise else "")
+                                                  if args.odom_noise else "") \
+            + ("-untextured" if args.texture == "none" else "")
         path = folder / f"{name}-{args.world_set}-{args.seed + i}{tag}.png"
         if not cv2.imwrite(str(path), plot_run(world, result)):
             raise SimError(f"cannot write {path}")
@@ -260,6 +266,7 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
           f"each at {args.fps:g} fps, {base_params.mode}"
           f"{', in process' if args.in_process else ', through the services'}"
           f"{', exact disparity' if args.exact else ''}"
+          f"{f', texture {args.texture}' if args.texture != 'default' else ''}"
           f"{f', odometry drift {args.odom_noise:g}' if args.odom_noise else ''}; success = "
           f"no collision and net displacement >= {args.min_displacement:g} m", file=out)
     for line in table(rows):
@@ -269,6 +276,7 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
             "worlds": args.worlds, "seed": args.seed, "set": args.world_set,
             "obstacles": args.obstacles, "duration_s": args.duration, "fps": args.fps,
             "in_process": args.in_process, "exact": args.exact, "odom_noise": args.odom_noise,
+            "texture": args.texture,
             "mode": base_params.mode, "configs": rows,
             "runs": {name: [r.to_json() for r in runs] for name, runs in results.items()}}
         print(json.dumps(doc), file=out, flush=True)

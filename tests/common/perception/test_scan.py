@@ -91,10 +91,13 @@ def test_the_ground_stays_out_when_the_camera_looks_down():
     assert np.isfinite(scan.ranges_m).sum() == 0
     assert np.isposinf(scan.ranges_m).mean() > 0.9
     assert np.flatnonzero(np.isnan(scan.ranges_m)).min() > 0.85 * scan.ranges_m.size
-    # the same map read as if the camera were level: the ground rises in front of it
+    # the same map read as if the camera were level: the ground rises in front of it, a
+    # ramp: never free (its near part lies in front of any cluster on it, so mostly
+    # unknown rather than blocked: CLUSTER_SCATTER)
     level = messages.Camera(camera.focal_px, camera.baseline_m, height_m=camera.height_m,
                             pitch_deg=0.0)
-    assert np.isfinite(scan_from_disparity(disparity, level).ranges_m).mean() > 0.5
+    ramp = scan_from_disparity(disparity, level).ranges_m
+    assert np.isposinf(ramp).mean() < 0.05
 
 
 def test_a_blank_map_is_unknown_not_free():
@@ -370,3 +373,35 @@ def test_the_numpy_left_band_is_the_kernels():
     for top in (3, 17, 40, 63):
         d = rng.integers(0, top + 1, (30, 120)).astype(np.uint8)
         np.testing.assert_array_equal(scan_module._left_band(d), kernels.left_band(d))
+
+
+@pytest.mark.parametrize("kind, seed", [("random", 0), ("random", 1), ("doorway", 0)])
+def test_untextured_obstacles_are_never_free_nor_seen_behind_themselves(kind, seed):
+    """``texture: none`` with the bench's sensor noise (1.5): the method matches noise on
+    the blank faces, random disparities in patches. Where the exact scan has an obstacle
+    within range_max, the stereo ray is blocked no farther than it (within 25 %) or
+    unknown, never free, never a random cluster behind it (which would clear the grid
+    through the obstacle; without CLUSTER_SCATTER 17 and 29 rays of random 0 and 1 were).
+    Away from the left band: in the leftmost max-disparity (64) columns the method can only
+    return disparities up to the column (not done there). Not covered either: a blank
+    face the method matches *coherently* wrong (random 2: a cylinder at 1.4 m read as one
+    surface at 2.3 m on 6 rays; no rule on the map alone can tell)."""
+    import dataclasses
+
+    from stereonav.common.sim.render import StereoRenderer
+    from stereonav.common.sim.world import world_of_set
+
+    world = dataclasses.replace(world_of_set(kind, seed), texture="none")
+    frame = StereoRenderer(world).render(_ahead(world, 0.8), 1)
+    camera = camera_block(world)
+    exact = np.rint(np.nan_to_num(frame.disparity, posinf=0.0)).clip(0, 63).astype(np.uint8)
+    truth = scan_from_disparity(exact, camera).ranges_m
+    scan = scan_from_disparity(compute_disparity(frame.left, frame.right, StereoParams()),
+                               camera)
+    column = (camera.focal_px * -np.tan(scan.angles_rad()) + (world.camera.width - 1) / 2.0)
+    blocked = np.isfinite(truth) & (column >= 64)
+    assert blocked.sum() > 50
+    r = scan.ranges_m[blocked]
+    assert not np.isposinf(r).any()
+    behind = np.isfinite(r) & (r > truth[blocked] * 1.25 + 0.05)
+    assert not behind.any(), (np.flatnonzero(blocked)[behind], r[behind], truth[blocked][behind])

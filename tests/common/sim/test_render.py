@@ -88,6 +88,28 @@ def test_textures_are_world_anchored_and_frames_reproducible() -> None:
     assert np.abs(other.render(Pose(0, 0, 0), 4).left.astype(int) - a.left).mean() > 10
 
 
+def test_texture_none_shades_walls_and_obstacles_uniformly() -> None:
+    """``texture: none``: a box face and a wall are one gray each (plus sensor noise),
+    the ground keeps its texture; the geometry (exact disparity) is the same."""
+    cam = CameraRig(width=160, height=120, focal_px=138.5, noise_std=1.5)
+    arena = Arena(-5, 6, -5, 5, walls=True)
+    obstacles = (Box(3.0, 0.0, 0.6, 1.2, 1.0),)
+    textured = render(_world(arena=arena, camera=cam, obstacles=obstacles, seed=5))
+    blank = render(_world(arena=arena, camera=cam, obstacles=obstacles, seed=5,
+                          texture="none"))
+    np.testing.assert_array_equal(blank.disparity, textured.disparity)
+    face = np.abs(blank.disparity - cam.focal_px * cam.baseline_m / 2.7) < 1e-4
+    wall = np.abs(blank.disparity - cam.focal_px * cam.baseline_m / 6.0) < 1e-4
+    wall[cam.height // 2:] = False                          # above the horizon only
+    ground = np.zeros_like(face)
+    ground[-20:] = True
+    assert face.sum() > 500 and wall.sum() > 500
+    for region in (face, wall):
+        assert blank.left[region].std() < 2.5               # the sensor noise (1.5) alone
+        assert textured.left[region].std() > 20
+    assert blank.left[ground].std() > 10                    # the ground is still textured
+
+
 def test_surface_ids_see_the_ground_below_the_horizon() -> None:
     r = StereoRenderer(_world())
     left, _ = r.centres(Pose(0, 0, 0))

@@ -56,6 +56,8 @@ def test_the_issue_example_parses() -> None:
     ("camera.pitch_deg", 80, "camera.pitch_deg: must be <= 45"),
     ("robot.radius", 0, "robot.radius: must be > 0"),
     ("seed", -1, "seed: must be in 0..4294967295"),
+    ("texture", "plain", "texture: must be one of default, none"),
+    ("texture", 0, "texture: must be one of default, none"),
     ("speed", 3, "speed: unknown field"),
     ("obstacles.0.x", 0.2, "obstacles[0]: overlaps the robot's start"),
     ("robot.x", 9.9, "robot: the start (9.9, 0)"),
@@ -80,6 +82,11 @@ def test_load_names_the_file_and_round_trips(tmp_path: Path) -> None:
     world = parse_world(EXAMPLE)
     save_world(world, tmp_path / "w.json")
     assert load_world(tmp_path / "w.json") == world
+    assert "texture" not in world.to_json()           # the default: files stay as they were
+    blank = parse_world({**EXAMPLE, "texture": "none"})
+    assert blank.texture == "none" and blank.to_json()["texture"] == "none"
+    save_world(blank, tmp_path / "blank.json")
+    assert load_world(tmp_path / "blank.json") == blank
 
 
 def test_random_worlds_repeat_and_keep_the_start_clear() -> None:
