@@ -53,3 +53,37 @@ def test_an_in_process_bench_scores_success_and_draws_the_failures(tmp_path: Pat
         assert row["collision_free_pct"] == 100.0 and row["success_pct"] == 0.0
         assert (tmp_path / f"{name}-corridor-3-exact.png").is_file()
         assert doc["runs"][name][0]["displacement_m"] > 0.1
+
+
+def test_an_unknown_texture_is_exit_2(capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        sim_bench.main(["--texture", "marble"])
+    assert exc.value.code == 2
+    assert "--texture: invalid choice: 'marble'" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_an_untextured_bench_renders_blank_faces_and_stays_unhurt(tmp_path: Path, capsys,
+                                                                  monkeypatch) -> None:
+    """--texture none reaches the renderer (every world it draws is untextured), and the
+    footprint planner with the monitor, on the stereo of blank faces, touches nothing."""
+    from stereonav.common.sim import render
+
+    seen: list[str] = []
+    original = render.StereoRenderer.__init__
+
+    def spy(self, world):  # type: ignore[no-untyped-def]
+        seen.append(world.texture)
+        original(self, world)
+
+    monkeypatch.setattr(render.StereoRenderer, "__init__", spy)
+    rc = sim_bench.main(["--in-process", "--texture", "none", "--worlds", "1", "--seed", "0",
+                         "--duration", "3", "--fps", "5", "--configs", "footprint+monitor",
+                         "--json", "--plots", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert seen == ["none"]
+    doc = json.loads(out.strip().splitlines()[-1])
+    assert doc["texture"] == "none" and "texture none" in out
+    assert doc["configs"]["footprint+monitor"]["collision_free_pct"] == 100.0
+    assert (tmp_path / "footprint+monitor-random-0-untextured.png").is_file()
