@@ -87,6 +87,10 @@ def build_parser() -> argparse.ArgumentParser:
                        help=f"sigma of the LoG enhancement (default {d.log_sigma})")
     group.add_argument("--no-enhance", action="store_true",
                        help="skip the LoG edge enhancement")
+    group.add_argument("--precision", choices=stereo.PRECISIONS, default=d.precision,
+                       help="'exact': the paper's Gaussian aggregation; 'fast': a triangle "
+                            "of two box filters, about StereoBM's time (docs/method.md; "
+                            f"default {d.precision})")
     group.add_argument("--unknown", choices=UNKNOWN, default="paper",
                        help="pixels the stereo cannot match (left-right check, the left "
                             "band x < d): 'paper' keeps the method's value, 'near' publishes "
@@ -322,7 +326,7 @@ def _main(args: argparse.Namespace) -> int:
         raise UsageError(str(exc)) from None
     params = stereo.StereoParams(max_disparity=args.max_disparity, window=args.window,
                                  truncation=args.truncation, log_sigma=args.log_sigma,
-                                 enhance=not args.no_enhance)
+                                 enhance=not args.no_enhance, precision=args.precision)
     max_size = parse_size(args.max_size)
     robots = parse_robots(args.robots, robot)
     gate = RobotGate(args.max_robots, robots, args.forget_s)

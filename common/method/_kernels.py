@@ -122,7 +122,7 @@ def _enhance_band(
                 e5 * p5 + e6 * p6 + e7 * p7 + e8 * p8)
             ci[x] = (g0 * p0 + g1 * p1 + g2_ * p2 + g3 * p3 + g4 * p4) + (
                 g5 * p5 + g6 * p6 + g7 * p7 + g8 * p8)
-    pos = np.empty((nr, w), np.bool_)
+    pos = np.empty((nr, w), np.uint8)
     for yy in range(nr):
         av = a[yy * s :]  # rows yy .. yy + 16 at av[x + k * s]
         cv = c[yy * s :]
@@ -144,28 +144,32 @@ def _enhance_band(
             rc += e6 * (cv[x + 2 * s] + cv[x + 14 * s])
             rc += e7 * (cv[x + 1 * s] + cv[x + 15 * s])
             rc += e8 * (cv[x] + cv[x + 16 * s])
-            p[x] = ra + rc > 0.0
+            p[x] = np.uint8(ra + rc > 0.0)
     _mark_edges(gray, pos, y0, y1, out)
 
 
 @njit(cache=True, nogil=True)
 def _mark_edges(gray: np.ndarray, pos: np.ndarray, y0: int, y1: int, out: np.ndarray) -> None:
-    """out rows y0..y1-1: 255 where pos differs from its right or lower neighbour."""
+    """out rows y0..y1-1: 255 where pos (0/1, uint8) differs from its right or lower
+    neighbour, else gray. Branch-free (xor, or, max) so that the loops vectorise."""
     h, w = gray.shape
     for yy in range(y1 - y0):
         y = y0 + yy
         p = pos[yy]
+        q = pos[yy + 1]
         src = gray[y]
         dst = out[y]
-        lower = y + 1 < h
-        q = pos[yy + 1]
-        for x in range(w):
-            e = False
-            if x + 1 < w:
-                e = p[x] != p[x + 1]
-            if lower:
-                e = e or (p[x] != q[x])
-            dst[x] = 255 if e else src[x]
+        if y + 1 < h:
+            for x in range(w - 1):
+                e = (p[x] ^ p[x + 1]) | (p[x] ^ q[x])
+                dst[x] = max(src[x], np.uint8(e * 255))
+            e = p[w - 1] ^ q[w - 1]
+            dst[w - 1] = max(src[w - 1], np.uint8(e * 255))
+        else:
+            for x in range(w - 1):
+                e = p[x] ^ p[x + 1]
+                dst[x] = max(src[x], np.uint8(e * 255))
+            dst[w - 1] = src[w - 1]
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
@@ -199,7 +203,7 @@ def _enhance_band_generic(
             for x in range(w):
                 ai[x] += g2k * rv[x]
                 ci[x] += gk * rv[x]
-    pos = np.empty((nr, w), np.bool_)
+    pos = np.empty((nr, w), np.uint8)
     resp = np.zeros(w, np.float32)
     for yy in range(nr):
         resp[:] = 0.0
@@ -212,7 +216,7 @@ def _enhance_band_generic(
                 resp[x] += gk * ak[x] + g2k * ck[x]
         p = pos[yy]
         for x in range(w):
-            p[x] = resp[x] > 0.0
+            p[x] = np.uint8(resp[x] > 0.0)
     _mark_edges(gray, pos, y0, y1, out)
 
 
@@ -722,3 +726,157 @@ def peak_fma_tasks(n: int, m: float, out: np.ndarray, t0: int, t1: int) -> None:
     ``PEAK_CHAINS x PEAK_LANES`` float32 FMAs and stores its sum in ``out[t]``."""
     for t in range(t0, t1):
         out[t] = _fma_chains(n, np.float32(m))  # type: ignore[call-arg]  # numba intrinsic
+
+
+# --------------------------------------------------------------------------- fast path
+
+#: the fast path's costs are this multiple of the truncated absolute difference: whole
+#: numbers (5 x the paper's 10.2 = 51), so every sum below is exact in integers
+FAST_COST_SCALE = 5
+#: the fast path's vertical sums are int16 and its first horizontal box uint16: the
+#: numba kernel takes (top cost) x box^3 up to this (51 x 10^3 for the paper's window)
+FAST_MAX_BOX_SUM = 65535
+#: padding of the right rows where x - d < 0: any left value minus it exceeds every top
+_FAST_PAD = -4000
+
+
+@njit(cache=True, nogil=True)
+def _fast_band(
+    left: np.ndarray, right: np.ndarray, ndisp: int, box: int, top: int, y0: int, y1: int,
+    out: np.ndarray, buf: np.ndarray
+) -> None:
+    """Rows y0..y1-1 of the fast WTA disparity: costs c = min(5 AD, top) (whole numbers;
+    x - d < 0: top) aggregated by a (2 box - 1)^2 triangle, two boxes of ``box`` in each
+    direction, borders reflected (abc|cba), ties to the smaller d.
+
+    Disparity is the innermost, contiguous dimension, in the order k = D-1-d, so the
+    right pixels of one left pixel's D costs are one contiguous run of a right row padded
+    on the left (``_FAST_PAD``: the cost there is top). Down the rows the triangle is the
+    recurrence T(n) = 2 T(n-1) - T(n-2) + c(n) - 2 c(n-box) + c(n-2 box) on int16 lanes
+    (16 per AVX2 vector; the costs of rows n-box and n-2 box are recomputed, cheaper than
+    stored), state W x D per row; along each finished row (its ends reflected into
+    margin columns) two running boxes, the first in uint16 lanes (wrapping: its values
+    are < 2^16), the second in int32 lanes on keys 256 x sum + d, so that the winner of a
+    pixel is the minimum of its D keys (one vectorised min reduction; equal sums: the
+    smaller d). Every operation is exact (integer, modulo 2^16 or 2^32 where the final
+    value fits), so the map equals the model ``stereo._disparity_fast_opencv`` bit for bit.
+    Indices are loop variables plus offsets (no views in the loops: numba's views and
+    negative-index checks cost more than the work at D = 64).
+    ``buf``: :func:`fast_scratch_floats` float32 slots, carved into int16 arrays here.
+    """
+    h, w = left.shape
+    nd = ndisp
+    r = box - 1
+    bh = y1 - y0
+    ext = bh + 2 * r
+    nring = 2 * box + 1  # cost-input rows kept: n, n - box, n - 2 box
+    zs = nring  # an all-zero slot: the rows before the band's first
+    wp = w + 2 * r  # a vertical row with r reflected margin columns each side
+    b16 = buf.view(np.int16)
+    o = 0
+    # the two last vertical rows; column wp stays zero (the columns before the first)
+    st = b16[o : o + 2 * (wp + 1) * nd].reshape((2, wp + 1, nd))
+    o += _round16(2 * (wp + 1) * nd)
+    lrows = b16[o : o + (nring + 1) * w].reshape((nring + 1, w))
+    o += _round16((nring + 1) * w)
+    rw = w + nd - 1
+    rrows = b16[o : o + (nring + 1) * rw].reshape((nring + 1, rw))
+    o += _round16((nring + 1) * rw)
+    pring = b16[o : o + box * nd].reshape((box, nd))  # the first box, last box columns
+    o += _round16(box * nd)
+    run = b16[o : o + nd]
+    o += _round16(nd)
+    keys = b16[o : o + 2 * nd].view(np.int32)
+    st[:] = 0
+    lrows[zs] = 0
+    rrows[zs] = 0
+    scale = np.int16(FAST_COST_SCALE)
+    top16 = np.int16(top)
+    pad = np.int16(_FAST_PAD)
+    for n in range(ext):
+        slot = n % nring
+        ys = _reflect(y0 - r + n, h)
+        for x in range(w):
+            lrows[slot, x] = np.int16(np.int16(left[ys, x]) * scale)
+        for j in range(nd - 1):
+            rrows[slot, j] = pad
+        for x in range(w):
+            rrows[slot, nd - 1 + x] = np.int16(np.int16(right[ys, x]) * scale)
+        s1 = (n - box) % nring if n >= box else zs
+        s2 = (n - 2 * box) % nring if n >= 2 * box else zs
+        cur = n & 1  # holds T(n - 2), becomes T(n)
+        prv = 1 - cur  # T(n - 1)
+        for x in range(w):
+            l0 = lrows[slot, x]
+            l1 = lrows[s1, x]
+            l2 = lrows[s2, x]
+            for k in range(nd):
+                c0 = min(abs(np.int16(l0 - rrows[slot, x + k])), top16)
+                c1 = min(abs(np.int16(l1 - rrows[s1, x + k])), top16)
+                c2 = min(abs(np.int16(l2 - rrows[s2, x + k])), top16)
+                st[cur, x + r, k] = np.int16(2 * st[prv, x + r, k] - st[cur, x + r, k]
+                                             + c0 - 2 * c1 + c2)
+        if n < 2 * r:
+            continue
+        for j in range(r):  # reflect the row's ends into its margins
+            a = r + _reflect(-1 - j, w)
+            b = r + _reflect(w + j, w)
+            for k in range(nd):
+                st[cur, r - 1 - j, k] = st[cur, a, k]
+                st[cur, r + w + j, k] = st[cur, b, k]
+        orow = out[y0 + n - 2 * r]
+        for k in range(nd):
+            keys[k] = nd - 1 - k  # 256 x 0 + d
+            run[k] = 0
+        pring[:] = 0
+        j = 0  # pring[j]: the first box box columns ago, replaced by this one's
+        for m in range(wp):
+            tb = m - box if m >= box else wp
+            best = np.int32(2147483647)
+            for k in range(nd):
+                p = np.int16(run[k] + st[cur, m, k] - st[cur, tb, k])
+                run[k] = p
+                v = np.int32(keys[k] + ((np.int32(np.uint16(p))
+                                         - np.int32(np.uint16(pring[j, k]))) << 8))
+                keys[k] = v
+                pring[j, k] = p
+                best = min(best, v)
+            if m >= 2 * r:
+                orow[m - 2 * r] = np.uint8(best & 255)
+            j += 1
+            if j == box:
+                j = 0
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _round16(n: int) -> int:
+    return (n + 15) // 16 * 16
+
+
+def fast_scratch_floats(width: int, ndisp: int, box: int) -> int:
+    """float32 slots of one thread's ``fast_tasks`` buffer (int16 arrays inside)."""
+    def r16(n: int) -> int:
+        return (n + 15) // 16 * 16
+
+    nring = 2 * box + 1
+    wp = width + 2 * (box - 1)
+    shorts = (r16(2 * (wp + 1) * ndisp) + r16((nring + 1) * width)
+              + r16((nring + 1) * (width + ndisp - 1)) + r16(box * ndisp) + r16(ndisp)
+              + 2 * ndisp)
+    return (shorts + 1) // 2 + 8
+
+
+@njit(cache=True, nogil=True)
+def fast_tasks(
+    left: np.ndarray, right: np.ndarray, ndisp: int, box: int, top: int, nbands: int,
+    out: np.ndarray, buf: np.ndarray, t0: int, t1: int
+) -> None:
+    """Bands t0..t1-1 (of nbands) of the fast WTA disparity (``_fast_band``); ``buf``: the
+    calling thread's buffer (:func:`fast_scratch_floats`), kept from frame to frame."""
+    h = left.shape[0]
+    band = (h + nbands - 1) // nbands
+    for b in range(t0, t1):
+        y0 = b * band
+        y1 = min(h, y0 + band)
+        if y1 > y0:
+            _fast_band(left, right, ndisp, box, top, y0, y1, out, buf)

@@ -37,6 +37,8 @@ log = logging.getLogger(__name__)
 
 #: largest ``max_disparity`` accepted (the output is uint8)
 MAX_DISPARITY_LIMIT = 256
+#: ``StereoParams.precision`` values: the paper's aggregation, or the opt-in fast one
+PRECISIONS = ("exact", "fast")
 
 
 @dataclass(frozen=True)
@@ -48,6 +50,11 @@ class StereoParams:
     truncation: absolute differences are capped at ``truncation * 255``.
     log_sigma: sigma of the Laplacian of Gaussian used for the edge enhancement.
     enhance: superimpose the LoG zero crossings (as 255) before matching.
+    precision: ``"exact"`` (the paper's Gaussian aggregation, equal to the float64
+    reference) or ``"fast"``: the same enhancement and costs aggregated by a
+    ``window x window`` triangle (two boxes of ``(window + 1) / 2`` per direction) in
+    integer arithmetic, a different map at about a third of the exact path's time
+    (docs/method.md section 1, docs/benchmarks.md).
     """
 
     max_disparity: int = 64
@@ -55,6 +62,7 @@ class StereoParams:
     truncation: float = 0.04
     log_sigma: float = 2.0
     enhance: bool = True
+    precision: str = "exact"
 
     def __post_init__(self) -> None:
         validate_params(self)
@@ -78,6 +86,9 @@ def validate_params(params: StereoParams) -> None:
     s = params.log_sigma
     if not isinstance(s, int | float | np.floating) or not float(s) > 0.0 or s != s:
         raise StereoError(f"log_sigma must be > 0, got {s!r}")
+    if not isinstance(params.precision, str) or params.precision not in PRECISIONS:
+        raise StereoError(f"precision must be one of {', '.join(PRECISIONS)}, got "
+                          f"{params.precision!r}")
 
 
 # --------------------------------------------------------------------------- kernels
@@ -403,6 +414,86 @@ def _disparity_numba(
     return out
 
 
+@lru_cache(maxsize=16)
+def triangle_weights(window: int) -> np.ndarray:
+    """The fast path's 1-D aggregation: two boxes of (window + 1) / 2 convolved, the whole
+    numbers 1, 2, .., (window + 1) / 2, .., 2, 1."""
+    box = np.ones((window + 1) // 2)
+    w = np.convolve(box, box)
+    w.flags.writeable = False
+    return w
+
+
+#: the fast path's costs are this multiple of the truncated absolute difference (whole
+#: numbers: 5 x the paper's 10.2 = 51); other truncations round the top to a whole number
+FAST_COST_SCALE = 5
+
+
+def fast_top(params: StereoParams) -> int:
+    """The fast path's largest cost: ``FAST_COST_SCALE x truncation x 255``, rounded (>= 1)."""
+    return max(1, round(FAST_COST_SCALE * params.truncation * 255.0))
+
+
+def _disparity_fast_opencv(left: np.ndarray, right: np.ndarray,
+                           params: StereoParams) -> np.ndarray:
+    """The fast path with OpenCV: its model (whole-number costs and sums, the same borders
+    and ties), used without numba and where the numba kernel's 16-bit sums would not
+    hold (``window`` above 19 or a larger ``truncation``)."""
+    h, w = left.shape
+    top = np.float32(fast_top(params))
+    k = triangle_weights(params.window).astype(np.float32)
+    lf = left.astype(np.float32)
+    rf = right.astype(np.float32)
+    best = np.full((h, w), np.inf, np.float32)
+    arg = np.zeros((h, w), np.uint8)
+    cost = np.empty((h, w), np.float32)
+    for d in range(min(params.max_disparity, w)):
+        cost[:, :d] = top
+        cv2.absdiff(lf[:, d:], rf[:, : w - d], dst=cost[:, d:])
+        cost[:, d:] *= np.float32(FAST_COST_SCALE)
+        np.minimum(cost, top, out=cost)
+        agg = cv2.sepFilter2D(cost, cv2.CV_32F, k, k, borderType=cv2.BORDER_REFLECT)
+        better = agg < best
+        best[better] = agg[better]
+        arg[better] = d
+    return arg
+
+
+#: target rows per band of the fast kernel: each band first runs 2 (box - 1) rows down
+#: its vertical recurrence before its first output row, so bands are taller than the
+#: exact path's
+FAST_BAND_ROWS = 120
+
+
+def _disparity_fast_numba(kernels: ModuleType, left: np.ndarray, right: np.ndarray,
+                          params: StereoParams) -> np.ndarray:
+    box = (params.window + 1) // 2
+    top = fast_top(params)
+    if top * box**3 > kernels.FAST_MAX_BOX_SUM:
+        return _disparity_fast_opencv(left, right, params)
+    h, w = left.shape
+    out = np.empty((h, w), np.uint8)
+    threads = _threads()
+    bands = max(1, min(h, threads * max(1, round(h / (threads * FAST_BAND_ROWS)))))
+    with _LOCK:
+        scratch = _scratch("fast", kernels.fast_scratch_floats(w, params.max_disparity, box))
+        _run_tasks(kernels.fast_tasks, bands, left, right, params.max_disparity, box, top,
+                   bands, out, scratch=scratch)
+    return out
+
+
+def _match(kernels: ModuleType | None, left: np.ndarray, right: np.ndarray,
+           params: StereoParams) -> np.ndarray:
+    """Costs, aggregation and winner of an enhanced gray pair, by ``params.precision``."""
+    if params.precision == "fast":
+        if kernels is None:
+            return _disparity_fast_opencv(left, right, params)
+        return _disparity_fast_numba(kernels, left, right, params)
+    if kernels is None:
+        return _disparity_opencv(left, right, params)
+    return _disparity_numba(kernels, left, right, params)
+
+
 def compute_disparity(
     left: np.ndarray, right: np.ndarray, params: StereoParams = StereoParams()
 ) -> np.ndarray:
@@ -419,12 +510,12 @@ def compute_disparity(
         if params.enhance:
             g, g2 = log_kernels(float(params.log_sigma))
             lg, rg = _enhance_opencv(lg, g, g2), _enhance_opencv(rg, g, g2)
-        return _disparity_opencv(lg, rg, params)
+        return _match(None, lg, rg, params)
     if params.enhance:
         el, er = np.empty_like(lg), np.empty_like(rg)
         _enhance_numba(kernels, lg, rg, float(params.log_sigma), el, er, 2)
         lg, rg = el, er
-    return _disparity_numba(kernels, lg, rg, params)
+    return _match(kernels, lg, rg, params)
 
 
 
@@ -457,8 +548,7 @@ def timed_stages(left: np.ndarray, right: np.ndarray, params: StereoParams = Ste
             _enhance_numba(kernels, lg, rg, float(params.log_sigma), el, er, 2)
             lg, rg = el, er
     t = mark("enhance", t)
-    disp = (_disparity_opencv(lg, rg, params) if kernels is None
-            else _disparity_numba(kernels, lg, rg, params))
+    disp = _match(kernels, lg, rg, params)
     mark("match", t)
     return disp, times
 

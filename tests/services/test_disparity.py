@@ -35,6 +35,8 @@ def test_parser_flags_reach_the_stereo_parameters():
     args = disparity.build_parser().parse_args(
         ["--max-disparity", "32", "--window", "9", "--no-enhance", "--robot", "*"])
     assert (args.max_disparity, args.window, args.no_enhance, args.robot) == (32, 9, True, "*")
+    assert args.precision == "exact"
+    assert disparity.build_parser().parse_args(["--precision", "fast"]).precision == "fast"
 
 
 @pytest.mark.parametrize("argv, words", [
@@ -42,6 +44,7 @@ def test_parser_flags_reach_the_stereo_parameters():
     (["--max-disparity", "0"], "max_disparity must be between"),
     (["--max-size", "huge"], "WIDTHxHEIGHT"),
     (["--scale", "0.3"], "--scale must be one of 1, 0.5, 0.25, got 0.3"),
+    (["--precision", "quick"], "argument --precision: invalid choice: 'quick'"),
     (["--robot", "bad robot"], "bad robot id"),
     (["--connect", "tcp/127.0.0.1:notaport"],      # zenoh would wait for it forever
      "bad endpoint 'tcp/127.0.0.1:notaport': port must be a number 0..65535"),

@@ -37,7 +37,8 @@ DEFAULT_SIZES = ("320x240", "640x480")
 DEFAULT_DISPARITIES = (64, 128)
 BM_BLOCK = 19
 SGBM_BLOCK = 5
-METHODS = ("stereonav", "bm", "sgbm")
+#: stereonav's exact path, its opt-in fast path (``precision="fast"``), OpenCV's two
+METHODS = ("stereonav", "fast", "bm", "sgbm")
 
 
 def parse_sizes(text: str) -> list[tuple[int, int]]:
@@ -62,6 +63,15 @@ def parse_floats(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(f"expected numbers, got {text!r}") from None
 
 
+def parse_precisions(text: str) -> list[str]:
+    values = [part for part in text.split(",") if part]
+    for v in values:
+        if v not in stereo.PRECISIONS:
+            raise argparse.ArgumentTypeError(
+                f"{v!r} is not a precision; choose from {', '.join(stereo.PRECISIONS)}")
+    return values
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="stereonav bench",
@@ -81,7 +91,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--runs", type=int, default=20, metavar="N",
                    help="timed rounds per configuration (default 20; median reported)")
     p.add_argument("--methods", nargs="+", choices=METHODS, default=list(METHODS),
-                   help="methods to time (default all; ratios need bm)")
+                   help="methods to time: stereonav (the exact path), fast (precision "
+                        "fast), bm, sgbm (default all; ratios need bm)")
     p.add_argument("--no-enhance", action="store_true",
                    help="time stereonav without the LoG enhancement")
     p.add_argument("--decisions", action="store_true",
@@ -91,6 +102,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scales", type=parse_floats, default=list(SCALES), metavar="S,...",
                    help="with --decisions: the disparity service's --scale values "
                         f"(default {','.join(f'{v:g}' for v in SCALES)})")
+    p.add_argument("--precisions", type=parse_precisions, default=list(stereo.PRECISIONS),
+                   metavar="P,...",
+                   help="with --decisions: the stereo precisions to compare (default "
+                        f"{','.join(stereo.PRECISIONS)}), each at every --scales entry")
     p.add_argument("--json", action="store_true",
                    help="print one line of JSON: the whole report, the last configuration's "
                         "summary at its top level")
@@ -129,11 +144,13 @@ def textured_pair(width: int, height: int, max_disparity: int,
 def matchers(max_disparity: int, enhance: bool) -> dict[str, Callable[[np.ndarray, np.ndarray],
                                                                    object]]:
     params = stereo.StereoParams(max_disparity=max_disparity, enhance=enhance)
+    fast = stereo.StereoParams(max_disparity=max_disparity, enhance=enhance, precision="fast")
     bm = cv2.StereoBM.create(numDisparities=max_disparity, blockSize=BM_BLOCK)
     sgbm = cv2.StereoSGBM.create(minDisparity=0, numDisparities=max_disparity,
                                  blockSize=SGBM_BLOCK)
     return {
         "stereonav": lambda left, right: stereo.compute_disparity(left, right, params),
+        "fast": lambda left, right: stereo.compute_disparity(left, right, fast),
         "bm": bm.compute,
         "sgbm": sgbm.compute,
     }
@@ -149,6 +166,8 @@ def run(sizes: list[tuple[int, int]], disparities: list[int], runs: int,
     round beside them; returns the raw numbers (JSON-ready)."""
     t0 = time.perf_counter()
     stereo.warm_up(stereo.StereoParams(enhance=enhance))
+    if "fast" in methods:
+        stereo.warm_up(stereo.StereoParams(enhance=enhance, precision="fast"))
     warm_s = time.perf_counter() - t0
     roofline.measure_peak(PEAK_SECONDS)  # compile or load the peak kernel
     results = []
@@ -231,6 +250,7 @@ def configuration(width: int, height: int, ndisp: int, enhance: bool,
     return {
         "width": width, "height": height, "max_disparity": ndisp,
         "stereo_ms": stereo_ms, "stereobm_ms": median("bm"), "sgbm_ms": median("sgbm"),
+        "fast_ms": median("fast"),
         "stereo_cpu_ms": cpu_ms,
         "multiply_adds_per_pixel_disparity":
             roofline.multiply_adds_per_pixel_disparity(params),
@@ -247,15 +267,17 @@ def configuration(width: int, height: int, ndisp: int, enhance: bool,
 
 def decisions(sizes: list[tuple[int, int]], max_disparity: int,
               variants: list[dict]) -> dict:
-    """Per size and variant (``{"scale": s}``): the median CPU ms per frame (this process,
-    every thread) and the share of the sample's frames whose action (the paper's decide:
-    threshold 120, border 20) equals the exact full-resolution path's."""
+    """Per size and variant (``{"scale": s}``, optionally ``"precision": p``): the median CPU
+    ms per frame (this process, every thread) and the share of the sample's frames whose
+    action (the paper's decide: threshold 120, border 20) equals the exact
+    full-resolution path's."""
     rows = []
     for size in sizes:
         pairs = scenes.sample_pairs(size)
         reference: list[str] = []
-        for variant in [{"scale": 1.0}, *variants]:
-            params = stereo.StereoParams(max_disparity=max_disparity)
+        for variant in [{"scale": 1.0, "precision": "exact"}, *variants]:
+            params = stereo.StereoParams(max_disparity=max_disparity,
+                                         precision=variant.get("precision", "exact"))
             downscaled_disparity(*pairs[0], params, variant["scale"])  # buffers, dispatch
             actions, cpu = [], []
             for left, right in pairs:
@@ -280,10 +302,11 @@ def format_decisions(report: dict) -> str:
     lines = [f"bundled sample ({report['sample_frames']} frames): CPU per frame (median, "
              f"this process, {report['numba_threads']} threads) and actions equal to the "
              "exact full-resolution path's", "",
-             f"{'size':>9} {'D':>4} {'scale':>6} {'CPU ms/frame':>12} {'same action':>12}"]
+             f"{'size':>9} {'D':>4} {'precision':>9} {'scale':>6} {'CPU ms/frame':>12} "
+             f"{'same action':>12}"]
     for r in report["rows"]:
         lines.append(f"{r['width']:>4}x{r['height']:<4} {r['max_disparity']:>4} "
-                     f"{r['scale']:>6g} {r['cpu_ms']:12.2f} "
+                     f"{r.get('precision', 'exact'):>9} {r['scale']:>6g} {r['cpu_ms']:12.2f} "
                      + ("   reference" if r["agreement"] is None
                         else f"{100 * r['agreement']:10.1f} %"))
     return "\n".join(lines)
@@ -384,8 +407,11 @@ def _decisions(args: argparse.Namespace, sizes: list[tuple[int, int]], ndisp: in
         if scale not in SCALES:
             raise UsageError(f"--scales: {scale:g} is not one of "
                              f"{', '.join(f'{v:g}' for v in SCALES)}")
-    stereo.warm_up(stereo.StereoParams(max_disparity=ndisp))
-    report = decisions(sizes, ndisp, [{"scale": s} for s in args.scales if s != 1.0])
+    for precision in args.precisions:
+        stereo.warm_up(stereo.StereoParams(max_disparity=ndisp, precision=precision))
+    variants = [{"scale": s, "precision": p} for p in args.precisions for s in args.scales
+                if (s, p) != (1.0, "exact")]
+    report = decisions(sizes, ndisp, variants)
     print(json.dumps(report) if args.json else format_decisions(report))
     return 0
 

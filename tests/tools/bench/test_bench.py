@@ -19,7 +19,7 @@ def test_json_report_structure_and_positive_ratios(capsys):
     report = json.loads(capsys.readouterr().out)
     assert report["runs"] == 1 and report["bm_block"] == 19 and report["sgbm_block"] == 5
     rows = report["results"]
-    assert len(rows) == 2 * 2 * 3  # sizes x disparities x methods
+    assert len(rows) == 2 * 2 * 4  # sizes x disparities x methods
     seen = {(r["width"], r["height"], r["max_disparity"], r["method"]) for r in rows}
     assert (96, 40, 32, "stereonav") in seen and (112, 32, 16, "sgbm") in seen
     for r in rows:
@@ -39,7 +39,7 @@ def test_json_is_one_line_with_the_roofline_of_the_last_configuration(capsys):
     out = capsys.readouterr().out.strip().splitlines()
     last = json.loads(out[-1])
     assert last["width"] == 96 and last["height"] == 40 and last["max_disparity"] == 32
-    for name in ("stereo_ms", "stereobm_ms", "sgbm_ms", "peak_gflops", "stereo_gflops",
+    for name in ("stereo_ms", "fast_ms", "stereobm_ms", "sgbm_ms", "peak_gflops", "stereo_gflops",
                  "roofline_share", "roofline_share_cpu"):
         assert last[name] > 0, name
     work = 96 * 40 * 32 * 38
@@ -53,9 +53,9 @@ def test_text_table(capsys):
     out = capsys.readouterr().out
     assert "median of 2 rounds" in out and "StereoSGBM block 5" in out
     lines = [line for line in out.splitlines() if line.strip().startswith("96x40")]
-    assert [line.split()[2] for line in lines[:3]] == ["stereonav", "bm", "sgbm"]
-    assert all(float(line.split()[3]) > 0 for line in lines[:3])
-    (roof,) = lines[3:]  # the exact path against the machine's peak
+    assert [line.split()[2] for line in lines[:4]] == ["stereonav", "fast", "bm", "sgbm"]
+    assert all(float(line.split()[3]) > 0 for line in lines[:4])
+    (roof,) = lines[4:]  # the exact path against the machine's peak
     peak, gflops, share, peak_cpu, gflops_cpu, share_cpu = map(float, roof.split()[2:])
     assert peak > 0 and gflops > 0 and share == pytest.approx(gflops / peak, abs=0.01)
     assert share_cpu == pytest.approx(gflops_cpu / peak_cpu, abs=0.01)
@@ -122,7 +122,7 @@ def test_sizes_and_disparities_by_commas_as_for_the_pipeline(capsys):
 
 def test_decisions_table_gives_cpu_and_agreement_per_scale(capsys):
     assert bench.main(["--decisions", "--sizes", "160x120", "--disparities", "32",
-                       "--scales", "1,0.5", "--json"]) == 0
+                       "--scales", "1,0.5", "--precisions", "exact", "--json"]) == 0
     report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     full, half = report["rows"]
     assert (full["scale"], half["scale"]) == (1.0, 0.5)
@@ -131,6 +131,25 @@ def test_decisions_table_gives_cpu_and_agreement_per_scale(capsys):
     assert half["agreement"] == pytest.approx(half["same_action"] / 60)
     assert half["agreement"] > 0.5  # a coarser map of the same scenes mostly agrees
     assert full["cpu_ms"] > half["cpu_ms"] > 0
+
+
+def test_decisions_compare_the_fast_precision_with_the_exact_path(capsys):
+    assert bench.main(["--decisions", "--sizes", "160x120", "--disparities", "32",
+                       "--scales", "1", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    exact, fast = report["rows"]
+    assert (exact["precision"], fast["precision"]) == ("exact", "fast")
+    assert exact["agreement"] is None
+    assert fast["agreement"] == pytest.approx(fast["same_action"] / 60)
+    assert fast["agreement"] >= 0.9  # the same scenes, another aggregation
+    assert fast["cpu_ms"] < exact["cpu_ms"]
+
+
+def test_decisions_refuse_a_precision_plainly(capsys):
+    with pytest.raises(SystemExit) as info:
+        bench.main(["--decisions", "--precisions", "exact,quick"])
+    assert info.value.code == 2
+    assert "'quick' is not a precision; choose from exact, fast" in capsys.readouterr().err
 
 
 def test_decisions_refuse_a_scale_the_service_does_not_take(capsys):
