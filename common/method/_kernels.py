@@ -16,6 +16,9 @@ falls back to a per-user temporary directory when nothing else is writable.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 from llvmlite import ir
 from numba import njit, types
@@ -738,6 +741,172 @@ FAST_COST_SCALE = 5
 FAST_MAX_BOX_SUM = 65535
 #: padding of the right rows where x - d < 0: any left value minus it exceeds every top
 _FAST_PAD = -4000
+#: int16 lanes per vector in the fast kernel's loops (one AVX2 register; D is padded up
+#: to a multiple of it, the extra disparities computed and never chosen)
+FAST_LANES = 16
+#: added to the keys of the padding disparities (d >= D) so that they never win
+_FAST_NEVER = 1 << 30
+
+
+def _vector_loop(builder: ir.IRBuilder, count: ir.Value, inits: list[ir.Value],
+                 body: Callable[[ir.Value, list[ir.Value]], list[ir.Value]],
+                 name: str) -> list[ir.Value]:
+    """Emit ``for i in range(count): carried = body(i, carried)``; returns the carried
+    values after the loop (``inits`` when count <= 0)."""
+    i64 = ir.IntType(64)
+    pre = builder.block
+    loop = builder.append_basic_block(f"{name}.loop")
+    done = builder.append_basic_block(f"{name}.done")
+    builder.cbranch(builder.icmp_signed(">", count, ir.Constant(i64, 0)), loop, done)
+    builder.position_at_end(loop)
+    i = builder.phi(i64)
+    carried = [builder.phi(v.type) for v in inits]
+    i.add_incoming(ir.Constant(i64, 0), pre)
+    for phi, init in zip(carried, inits, strict=True):
+        phi.add_incoming(init, pre)
+    new = body(i, list(carried))
+    end = builder.block
+    i1 = builder.add(i, ir.Constant(i64, 1))
+    i.add_incoming(i1, end)
+    for phi, value in zip(carried, new, strict=True):
+        phi.add_incoming(value, end)
+    builder.cbranch(builder.icmp_signed("<", i1, count), loop, done)
+    builder.position_at_end(done)
+    results = []
+    for init, value in zip(inits, new, strict=True):
+        res = builder.phi(init.type)
+        res.add_incoming(init, pre)
+        res.add_incoming(value, end)
+        results.append(res)
+    return results
+
+
+def _splat(builder: ir.IRBuilder, x: ir.Value, n: int) -> ir.Value:
+    vec = ir.VectorType(x.type, n)
+    v = builder.insert_element(ir.Constant(vec, ir.Undefined), x, ir.Constant(ir.IntType(32), 0))
+    return builder.shuffle_vector(v, ir.Constant(vec, ir.Undefined),
+                                  ir.Constant(ir.VectorType(ir.IntType(32), n), [0] * n))
+
+
+def _vec_at(builder: ir.IRBuilder, base: ir.Value, offset: ir.Value, vec: ir.Type) -> ir.Value:
+    """Pointer to a vector at element ``offset`` of ``base`` (unaligned)."""
+    return builder.bitcast(builder.gep(base, [offset]), vec.as_pointer())
+
+
+def _smin(builder: ir.IRBuilder, a: ir.Value, b: ir.Value) -> ir.Value:
+    return builder.select(builder.icmp_signed("<", a, b), a, b)
+
+
+@intrinsic
+def _fast_vertical_row(typingctx: object, buf: object, lo: object, ro: object, tn: object,
+                       tp: object, w: object, ndp: object, top: object) -> object:
+    """One row of the vertical triangle recurrence, for every column x < w and every
+    disparity lane: ``buf[tn + x ndp + k] = 2 buf[tp + x ndp + k] - buf[tn + x ndp + k]
+    + c0 - 2 c1 + c2`` with ``cj = min(|buf[lo[j] + x] - buf[ro[j] + x + k]|, top)``
+    (int16; ``lo``, ``ro``: UniTuples of 3 element offsets into ``buf``, the cost rows n,
+    n - box and n - 2 box). Emitted as explicit 16-lane vector loops: numba's own loops
+    re-check at every x whether the rows overlap, which cost as much as the work."""
+    sig = types.void(buf, lo, ro, types.int64, types.int64, types.int64, types.int64,
+                     types.int16)
+
+    def codegen(context: Any, builder: ir.IRBuilder, signature: Any, args: Any) -> None:
+        b_, lo_, ro_, tn_, tp_, w_, ndp_, top_ = args
+        base = context.make_array(signature.args[0])(context, builder, b_).data
+        i16, i64 = ir.IntType(16), ir.IntType(64)
+        vec = ir.VectorType(i16, FAST_LANES)
+        los = [builder.extract_value(lo_, j) for j in range(3)]
+        ros = [builder.extract_value(ro_, j) for j in range(3)]
+        topv = _splat(builder, top_, FAST_LANES)
+        zero = ir.Constant(vec, None)
+        one = _splat(builder, ir.Constant(i16, 1), FAST_LANES)
+        nvec = builder.sdiv(ndp_, ir.Constant(i64, FAST_LANES))
+
+        def column(x: ir.Value, carried: list[ir.Value]) -> list[ir.Value]:
+            ls = [_splat(builder, builder.load(builder.gep(base, [builder.add(o, x)]),
+                                               align=2), FAST_LANES) for o in los]
+            toff = builder.mul(x, ndp_)
+
+            def lanes(i: ir.Value, c: list[ir.Value]) -> list[ir.Value]:
+                k = builder.mul(i, ir.Constant(i64, FAST_LANES))
+                costs = []
+                for lv, ro in zip(ls, ros, strict=True):
+                    rv = builder.load(_vec_at(builder, base, builder.add(builder.add(ro, x), k),
+                                              vec), align=2)
+                    dv = builder.sub(lv, rv)
+                    av = builder.select(builder.icmp_signed("<", dv, zero),
+                                        builder.sub(zero, dv), dv)
+                    costs.append(_smin(builder, av, topv))
+                off = builder.add(toff, k)
+                pn = _vec_at(builder, base, builder.add(tn_, off), vec)
+                vn = builder.load(pn, align=2)
+                vp = builder.load(_vec_at(builder, base, builder.add(tp_, off), vec), align=2)
+                t = builder.sub(builder.shl(vp, one), vn)
+                t = builder.add(t, builder.sub(costs[0], builder.shl(costs[1], one)))
+                builder.store(builder.add(t, costs[2]), pn, align=2)
+                return c
+
+            _vector_loop(builder, nvec, [], lanes, "fastv.lanes")
+            return carried
+
+        _vector_loop(builder, w_, [], column, "fastv.x")
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def _fast_horizontal_step(typingctx: object, buf: object, keys: object, run: object,
+                          old: object, ta: object, tb: object, ndp: object) -> object:
+    """One column of the horizontal boxes, every disparity lane k < ndp (element offsets
+    into ``buf``, int16; ``keys`` int32): ``P = buf[run + k] + buf[ta + k] - buf[tb + k]``
+    (the first box, uint16 wrapping), ``keys[k] += (P - buf[old + k]) << 8`` (the second
+    box of the P of the last box columns, on the keys 256 x sum + d), ``buf[run + k] =
+    buf[old + k] = P``; returns the minimum key. Explicit 16-lane vectors (see
+    ``_fast_vertical_row``)."""
+    sig = types.int32(buf, keys, types.int64, types.int64, types.int64, types.int64,
+                      types.int64)
+
+    def codegen(context: Any, builder: ir.IRBuilder, signature: Any, args: Any) -> ir.Value:
+        b_, k_, run_, old_, ta_, tb_, ndp_ = args
+        base = context.make_array(signature.args[0])(context, builder, b_).data
+        kbase = context.make_array(signature.args[1])(context, builder, k_).data
+        i16, i32, i64 = ir.IntType(16), ir.IntType(32), ir.IntType(64)
+        vec = ir.VectorType(i16, FAST_LANES)
+        vec32 = ir.VectorType(i32, FAST_LANES)
+        eight = _splat(builder, ir.Constant(i32, 8), FAST_LANES)
+        nvec = builder.sdiv(ndp_, ir.Constant(i64, FAST_LANES))
+        big = _splat(builder, ir.Constant(i32, 2**31 - 1), FAST_LANES)
+
+        def lanes(i: ir.Value, c: list[ir.Value]) -> list[ir.Value]:
+            k = builder.mul(i, ir.Constant(i64, FAST_LANES))
+            prun = _vec_at(builder, base, builder.add(run_, k), vec)
+            pold = _vec_at(builder, base, builder.add(old_, k), vec)
+            va = builder.load(_vec_at(builder, base, builder.add(ta_, k), vec), align=2)
+            vb = builder.load(_vec_at(builder, base, builder.add(tb_, k), vec), align=2)
+            p = builder.sub(builder.add(builder.load(prun, align=2), va), vb)
+            o = builder.load(pold, align=2)
+            builder.store(p, prun, align=2)
+            builder.store(p, pold, align=2)
+            dlt = builder.shl(builder.sub(builder.zext(p, vec32), builder.zext(o, vec32)), eight)
+            pk = _vec_at(builder, kbase, k, vec32)
+            key = builder.add(builder.load(pk, align=4), dlt)
+            builder.store(key, pk, align=4)
+            return [_smin(builder, c[0], key)]
+
+        (acc,) = _vector_loop(builder, nvec, [big], lanes, "fasth.lanes")
+        n = FAST_LANES
+        while n > 1:  # a tree of halves: log2(lanes) shuffles and minima
+            n //= 2
+            half = ir.VectorType(i32, n)
+            lo = builder.shuffle_vector(acc, acc, ir.Constant(ir.VectorType(i32, n),
+                                                              list(range(n))))
+            hi = builder.shuffle_vector(acc, acc, ir.Constant(ir.VectorType(i32, n),
+                                                              list(range(n, 2 * n))))
+            acc = _smin(builder, lo, hi)
+            assert acc.type == half
+        return builder.extract_element(acc, ir.Constant(i32, 0))
+
+    return sig, codegen
 
 
 @njit(cache=True, nogil=True)
@@ -749,98 +918,87 @@ def _fast_band(
     x - d < 0: top) aggregated by a (2 box - 1)^2 triangle, two boxes of ``box`` in each
     direction, borders reflected (abc|cba), ties to the smaller d.
 
-    Disparity is the innermost, contiguous dimension, in the order k = D-1-d, so the
-    right pixels of one left pixel's D costs are one contiguous run of a right row padded
-    on the left (``_FAST_PAD``: the cost there is top). Down the rows the triangle is the
-    recurrence T(n) = 2 T(n-1) - T(n-2) + c(n) - 2 c(n-box) + c(n-2 box) on int16 lanes
-    (16 per AVX2 vector; the costs of rows n-box and n-2 box are recomputed, cheaper than
-    stored), state W x D per row; along each finished row (its ends reflected into
-    margin columns) two running boxes, the first in uint16 lanes (wrapping: its values
-    are < 2^16), the second in int32 lanes on keys 256 x sum + d, so that the winner of a
-    pixel is the minimum of its D keys (one vectorised min reduction; equal sums: the
-    smaller d). Every operation is exact (integer, modulo 2^16 or 2^32 where the final
-    value fits), so the map equals the model ``stereo._disparity_fast_opencv`` bit for bit.
-    Indices are loop variables plus offsets (no views in the loops: numba's views and
-    negative-index checks cost more than the work at D = 64).
-    ``buf``: :func:`fast_scratch_floats` float32 slots, carved into int16 arrays here.
+    Disparity is the innermost, contiguous dimension, padded to Dp (a multiple of
+    ``FAST_LANES``) in the order k = Dp-1-d, so the right pixels of one left pixel's
+    costs are one contiguous run of a right row padded on the left (``_FAST_PAD``: the
+    cost there is top). Down the rows the triangle is the recurrence T(n) = 2 T(n-1) -
+    T(n-2) + c(n) - 2 c(n-box) + c(n-2 box) on int16 lanes (the costs of rows n-box and
+    n-2 box are recomputed, cheaper than stored), state W x Dp per row; along each
+    finished row (its ends reflected into margin columns) two running boxes, the first in
+    uint16 lanes (wrapping: its values are < 2^16), the second in int32 lanes on keys
+    256 x sum + d, so that the winner of a pixel is the minimum of its keys (equal sums:
+    the smaller d). Every operation is exact (integer, modulo 2^16 or 2^32 where the
+    final value fits), so the map equals the model ``stereo._disparity_fast_opencv`` bit
+    for bit. ``buf``: :func:`fast_scratch_floats` float32 slots, carved into int16 here.
     """
     h, w = left.shape
-    nd = ndisp
+    lanes = FAST_LANES
+    ndp = (ndisp + lanes - 1) // lanes * lanes
     r = box - 1
     bh = y1 - y0
     ext = bh + 2 * r
     nring = 2 * box + 1  # cost-input rows kept: n, n - box, n - 2 box
     zs = nring  # an all-zero slot: the rows before the band's first
     wp = w + 2 * r  # a vertical row with r reflected margin columns each side
+    rw = w + ndp - 1
     b16 = buf.view(np.int16)
-    o = 0
-    # the two last vertical rows; column wp stays zero (the columns before the first)
-    st = b16[o : o + 2 * (wp + 1) * nd].reshape((2, wp + 1, nd))
-    o += _round16(2 * (wp + 1) * nd)
-    lrows = b16[o : o + (nring + 1) * w].reshape((nring + 1, w))
-    o += _round16((nring + 1) * w)
-    rw = w + nd - 1
-    rrows = b16[o : o + (nring + 1) * rw].reshape((nring + 1, rw))
-    o += _round16((nring + 1) * rw)
-    pring = b16[o : o + box * nd].reshape((box, nd))  # the first box, last box columns
-    o += _round16(box * nd)
-    run = b16[o : o + nd]
-    o += _round16(nd)
-    keys = b16[o : o + 2 * nd].view(np.int32)
-    st[:] = 0
-    lrows[zs] = 0
-    rrows[zs] = 0
+    # element offsets into b16 of: the two last vertical rows (wp + 1 columns of ndp,
+    # the last column zero: the columns before the first), the scaled left and padded
+    # right rows (nring + 1 slots), the first box's last box columns, its running sum
+    st_o = 0
+    st_n = (wp + 1) * ndp
+    l_o = _round16(st_o + 2 * st_n)
+    r_o = _round16(l_o + (nring + 1) * w)
+    ring_o = _round16(r_o + (nring + 1) * rw)
+    run_o = _round16(ring_o + box * ndp)
+    keys = b16[_round16(run_o + ndp) :].view(np.int32)[:ndp]
+    b16[: 2 * st_n] = 0
+    b16[l_o + zs * w : l_o + (zs + 1) * w] = 0
+    b16[r_o + zs * rw : r_o + (zs + 1) * rw] = 0
     scale = np.int16(FAST_COST_SCALE)
     top16 = np.int16(top)
     pad = np.int16(_FAST_PAD)
     for n in range(ext):
         slot = n % nring
         ys = _reflect(y0 - r + n, h)
+        lr = b16[l_o + slot * w : l_o + (slot + 1) * w]
+        rr = b16[r_o + slot * rw : r_o + (slot + 1) * rw]
+        src = left[ys]
         for x in range(w):
-            lrows[slot, x] = np.int16(np.int16(left[ys, x]) * scale)
-        for j in range(nd - 1):
-            rrows[slot, j] = pad
+            lr[x] = np.int16(np.int16(src[x]) * scale)
+        rp = rr[: ndp - 1]
+        for j in range(ndp - 1):
+            rp[j] = pad
+        rd = rr[ndp - 1 :]
+        src = right[ys]
         for x in range(w):
-            rrows[slot, nd - 1 + x] = np.int16(np.int16(right[ys, x]) * scale)
+            rd[x] = np.int16(np.int16(src[x]) * scale)
         s1 = (n - box) % nring if n >= box else zs
         s2 = (n - 2 * box) % nring if n >= 2 * box else zs
         cur = n & 1  # holds T(n - 2), becomes T(n)
-        prv = 1 - cur  # T(n - 1)
-        for x in range(w):
-            l0 = lrows[slot, x]
-            l1 = lrows[s1, x]
-            l2 = lrows[s2, x]
-            for k in range(nd):
-                c0 = min(abs(np.int16(l0 - rrows[slot, x + k])), top16)
-                c1 = min(abs(np.int16(l1 - rrows[s1, x + k])), top16)
-                c2 = min(abs(np.int16(l2 - rrows[s2, x + k])), top16)
-                st[cur, x + r, k] = np.int16(2 * st[prv, x + r, k] - st[cur, x + r, k]
-                                             + c0 - 2 * c1 + c2)
+        tn = st_o + cur * st_n + r * ndp
+        tp = st_o + (1 - cur) * st_n + r * ndp
+        _fast_vertical_row(b16, (l_o + slot * w, l_o + s1 * w, l_o + s2 * w),
+                           (r_o + slot * rw, r_o + s1 * rw, r_o + s2 * rw), tn, tp, w, ndp,
+                           top16)
         if n < 2 * r:
             continue
+        row = b16[st_o + cur * st_n : st_o + (cur + 1) * st_n].reshape((wp + 1, ndp))
         for j in range(r):  # reflect the row's ends into its margins
-            a = r + _reflect(-1 - j, w)
-            b = r + _reflect(w + j, w)
-            for k in range(nd):
-                st[cur, r - 1 - j, k] = st[cur, a, k]
-                st[cur, r + w + j, k] = st[cur, b, k]
+            row[r - 1 - j] = row[r + _reflect(-1 - j, w)]
+            row[r + w + j] = row[r + _reflect(w + j, w)]
         orow = out[y0 + n - 2 * r]
-        for k in range(nd):
-            keys[k] = nd - 1 - k  # 256 x 0 + d
-            run[k] = 0
-        pring[:] = 0
-        j = 0  # pring[j]: the first box box columns ago, replaced by this one's
+        for k in range(ndp):
+            d = ndp - 1 - k
+            keys[k] = d if d < ndisp else d + _FAST_NEVER  # 256 x 0 + d
+        b16[ring_o : ring_o + box * ndp] = 0
+        b16[run_o : run_o + ndp] = 0
+        j = 0  # ring slot j: the first box box columns ago, replaced by this one's
+        base = st_o + cur * st_n
         for m in range(wp):
-            tb = m - box if m >= box else wp
-            best = np.int32(2147483647)
-            for k in range(nd):
-                p = np.int16(run[k] + st[cur, m, k] - st[cur, tb, k])
-                run[k] = p
-                v = np.int32(keys[k] + ((np.int32(np.uint16(p))
-                                         - np.int32(np.uint16(pring[j, k]))) << 8))
-                keys[k] = v
-                pring[j, k] = p
-                best = min(best, v)
+            ta = base + m * ndp
+            tb = base + ((m - box) if m >= box else wp) * ndp
+            best = _fast_horizontal_step(b16, keys, run_o, ring_o + j * ndp, ta, tb, ndp)
             if m >= 2 * r:
                 orow[m - 2 * r] = np.uint8(best & 255)
             j += 1
@@ -858,11 +1016,11 @@ def fast_scratch_floats(width: int, ndisp: int, box: int) -> int:
     def r16(n: int) -> int:
         return (n + 15) // 16 * 16
 
+    ndp = r16(ndisp)
     nring = 2 * box + 1
     wp = width + 2 * (box - 1)
-    shorts = (r16(2 * (wp + 1) * ndisp) + r16((nring + 1) * width)
-              + r16((nring + 1) * (width + ndisp - 1)) + r16(box * ndisp) + r16(ndisp)
-              + 2 * ndisp)
+    shorts = (r16(2 * (wp + 1) * ndp) + r16((nring + 1) * width)
+              + r16((nring + 1) * (width + ndp - 1)) + r16(box * ndp) + r16(ndp) + 2 * ndp)
     return (shorts + 1) // 2 + 8
 
 
