@@ -798,7 +798,7 @@ def _smin(builder: ir.IRBuilder, a: ir.Value, b: ir.Value) -> ir.Value:
 
 
 @intrinsic
-def _fast_vertical_row(typingctx: object, buf: object, lo: object, ro: object, tn: object,
+def _fast_vertical_row(typingctx: object, buf: Any, lo: Any, ro: Any, tn: object,
                        tp: object, w: object, ndp: object, top: object) -> object:
     """One row of the vertical triangle recurrence, for every column x < w and every
     disparity lane: ``buf[tn + x ndp + k] = 2 buf[tp + x ndp + k] - buf[tn + x ndp + k]
@@ -809,7 +809,7 @@ def _fast_vertical_row(typingctx: object, buf: object, lo: object, ro: object, t
     sig = types.void(buf, lo, ro, types.int64, types.int64, types.int64, types.int64,
                      types.int16)
 
-    def codegen(context: Any, builder: ir.IRBuilder, signature: Any, args: Any) -> None:
+    def codegen(context: Any, builder: ir.IRBuilder, signature: Any, args: Any) -> Any:
         b_, lo_, ro_, tn_, tp_, w_, ndp_, top_ = args
         base = context.make_array(signature.args[0])(context, builder, b_).data
         i16, i64 = ir.IntType(16), ir.IntType(64)
@@ -855,7 +855,7 @@ def _fast_vertical_row(typingctx: object, buf: object, lo: object, ro: object, t
 
 
 @intrinsic
-def _fast_horizontal_step(typingctx: object, buf: object, keys: object, run: object,
+def _fast_horizontal_step(typingctx: object, buf: Any, keys: Any, run: object,
                           old: object, ta: object, tb: object, ndp: object) -> object:
     """One column of the horizontal boxes, every disparity lane k < ndp (element offsets
     into ``buf``, int16; ``keys`` int32): ``P = buf[run + k] + buf[ta + k] - buf[tb + k]``
@@ -980,7 +980,7 @@ def _fast_band(
         tp = st_o + (1 - cur) * st_n + r * ndp
         _fast_vertical_row(b16, (l_o + slot * w, l_o + s1 * w, l_o + s2 * w),
                            (r_o + slot * rw, r_o + s1 * rw, r_o + s2 * rw), tn, tp, w, ndp,
-                           top16)
+                           top16)  # type: ignore[call-arg]  # numba intrinsic
         if n < 2 * r:
             continue
         row = b16[st_o + cur * st_n : st_o + (cur + 1) * st_n].reshape((wp + 1, ndp))
