@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import mmap
 import os
 import subprocess
 import sys
@@ -41,7 +42,9 @@ def test_cpu_ms_counts_this_process_work():
 
 def test_process_counters_count_faults_switches_and_threads():
     before = bench_pipeline.proc_counters(os.getpid())
-    fresh = bytearray(8 << 20)  # 2048 fresh pages, touched
+    # 2048 fresh pages, touched: an anonymous mapping (a bytearray may come from heap
+    # pages an earlier test touched, once bound_heap has raised the mmap threshold)
+    fresh = mmap.mmap(-1, 8 << 20)
     for i in range(0, len(fresh), 4096):
         fresh[i] = 1
     time.sleep(0.01)  # at least one voluntary switch
