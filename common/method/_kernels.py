@@ -16,6 +16,9 @@ falls back to a per-user temporary directory when nothing else is writable.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from typing import Any
+
 import numpy as np
 from llvmlite import ir
 from numba import njit, types
@@ -122,7 +125,7 @@ def _enhance_band(
                 e5 * p5 + e6 * p6 + e7 * p7 + e8 * p8)
             ci[x] = (g0 * p0 + g1 * p1 + g2_ * p2 + g3 * p3 + g4 * p4) + (
                 g5 * p5 + g6 * p6 + g7 * p7 + g8 * p8)
-    pos = np.empty((nr, w), np.bool_)
+    pos = np.empty((nr, w), np.uint8)
     for yy in range(nr):
         av = a[yy * s :]  # rows yy .. yy + 16 at av[x + k * s]
         cv = c[yy * s :]
@@ -144,28 +147,32 @@ def _enhance_band(
             rc += e6 * (cv[x + 2 * s] + cv[x + 14 * s])
             rc += e7 * (cv[x + 1 * s] + cv[x + 15 * s])
             rc += e8 * (cv[x] + cv[x + 16 * s])
-            p[x] = ra + rc > 0.0
+            p[x] = np.uint8(ra + rc > 0.0)
     _mark_edges(gray, pos, y0, y1, out)
 
 
 @njit(cache=True, nogil=True)
 def _mark_edges(gray: np.ndarray, pos: np.ndarray, y0: int, y1: int, out: np.ndarray) -> None:
-    """out rows y0..y1-1: 255 where pos differs from its right or lower neighbour."""
+    """out rows y0..y1-1: 255 where pos (0/1, uint8) differs from its right or lower
+    neighbour, else gray. Branch-free (xor, or, max) so that the loops vectorise."""
     h, w = gray.shape
     for yy in range(y1 - y0):
         y = y0 + yy
         p = pos[yy]
+        q = pos[yy + 1]
         src = gray[y]
         dst = out[y]
-        lower = y + 1 < h
-        q = pos[yy + 1]
-        for x in range(w):
-            e = False
-            if x + 1 < w:
-                e = p[x] != p[x + 1]
-            if lower:
-                e = e or (p[x] != q[x])
-            dst[x] = 255 if e else src[x]
+        if y + 1 < h:
+            for x in range(w - 1):
+                e = (p[x] ^ p[x + 1]) | (p[x] ^ q[x])
+                dst[x] = max(src[x], np.uint8(e * 255))
+            e = p[w - 1] ^ q[w - 1]
+            dst[w - 1] = max(src[w - 1], np.uint8(e * 255))
+        else:
+            for x in range(w - 1):
+                e = p[x] ^ p[x + 1]
+                dst[x] = max(src[x], np.uint8(e * 255))
+            dst[w - 1] = src[w - 1]
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
@@ -199,7 +206,7 @@ def _enhance_band_generic(
             for x in range(w):
                 ai[x] += g2k * rv[x]
                 ci[x] += gk * rv[x]
-    pos = np.empty((nr, w), np.bool_)
+    pos = np.empty((nr, w), np.uint8)
     resp = np.zeros(w, np.float32)
     for yy in range(nr):
         resp[:] = 0.0
@@ -212,7 +219,7 @@ def _enhance_band_generic(
                 resp[x] += gk * ak[x] + g2k * ck[x]
         p = pos[yy]
         for x in range(w):
-            p[x] = resp[x] > 0.0
+            p[x] = np.uint8(resp[x] > 0.0)
     _mark_edges(gray, pos, y0, y1, out)
 
 
@@ -722,3 +729,312 @@ def peak_fma_tasks(n: int, m: float, out: np.ndarray, t0: int, t1: int) -> None:
     ``PEAK_CHAINS x PEAK_LANES`` float32 FMAs and stores its sum in ``out[t]``."""
     for t in range(t0, t1):
         out[t] = _fma_chains(n, np.float32(m))  # type: ignore[call-arg]  # numba intrinsic
+
+
+# --------------------------------------------------------------------------- fast path
+
+#: the fast path's costs are this multiple of the truncated absolute difference: whole
+#: numbers (5 x the paper's 10.2 = 51), so every sum below is exact in integers
+FAST_COST_SCALE = 5
+#: the fast path's vertical sums are int16 and its first horizontal box uint16: the
+#: numba kernel takes (top cost) x box^3 up to this (51 x 10^3 for the paper's window)
+FAST_MAX_BOX_SUM = 65535
+#: padding of the right rows where x - d < 0: any left value minus it exceeds every top
+_FAST_PAD = -4000
+#: int16 lanes per vector in the fast kernel's loops (one AVX2 register; D is padded up
+#: to a multiple of it, the extra disparities computed and never chosen)
+FAST_LANES = 16
+#: added to the keys of the padding disparities (d >= D) so that they never win
+_FAST_NEVER = 1 << 30
+
+
+def _vector_loop(builder: ir.IRBuilder, count: ir.Value, inits: list[ir.Value],
+                 body: Callable[[ir.Value, list[ir.Value]], list[ir.Value]],
+                 name: str) -> list[ir.Value]:
+    """Emit ``for i in range(count): carried = body(i, carried)``; returns the carried
+    values after the loop (``inits`` when count <= 0)."""
+    i64 = ir.IntType(64)
+    pre = builder.block
+    loop = builder.append_basic_block(f"{name}.loop")
+    done = builder.append_basic_block(f"{name}.done")
+    builder.cbranch(builder.icmp_signed(">", count, ir.Constant(i64, 0)), loop, done)
+    builder.position_at_end(loop)
+    i = builder.phi(i64)
+    carried = [builder.phi(v.type) for v in inits]
+    i.add_incoming(ir.Constant(i64, 0), pre)
+    for phi, init in zip(carried, inits, strict=True):
+        phi.add_incoming(init, pre)
+    new = body(i, list(carried))
+    end = builder.block
+    i1 = builder.add(i, ir.Constant(i64, 1))
+    i.add_incoming(i1, end)
+    for phi, value in zip(carried, new, strict=True):
+        phi.add_incoming(value, end)
+    builder.cbranch(builder.icmp_signed("<", i1, count), loop, done)
+    builder.position_at_end(done)
+    results = []
+    for init, value in zip(inits, new, strict=True):
+        res = builder.phi(init.type)
+        res.add_incoming(init, pre)
+        res.add_incoming(value, end)
+        results.append(res)
+    return results
+
+
+def _splat(builder: ir.IRBuilder, x: ir.Value, n: int) -> ir.Value:
+    vec = ir.VectorType(x.type, n)
+    v = builder.insert_element(ir.Constant(vec, ir.Undefined), x, ir.Constant(ir.IntType(32), 0))
+    return builder.shuffle_vector(v, ir.Constant(vec, ir.Undefined),
+                                  ir.Constant(ir.VectorType(ir.IntType(32), n), [0] * n))
+
+
+def _vec_at(builder: ir.IRBuilder, base: ir.Value, offset: ir.Value, vec: ir.Type) -> ir.Value:
+    """Pointer to a vector at element ``offset`` of ``base`` (unaligned)."""
+    return builder.bitcast(builder.gep(base, [offset]), vec.as_pointer())
+
+
+def _smin(builder: ir.IRBuilder, a: ir.Value, b: ir.Value) -> ir.Value:
+    return builder.select(builder.icmp_signed("<", a, b), a, b)
+
+
+@intrinsic
+def _fast_vertical_row(typingctx: object, buf: Any, lo: Any, ro: Any, tn: object,
+                       tp: object, w: object, ndp: object, top: object) -> object:
+    """One row of the vertical triangle recurrence, for every column x < w and every
+    disparity lane: ``buf[tn + x ndp + k] = 2 buf[tp + x ndp + k] - buf[tn + x ndp + k]
+    + c0 - 2 c1 + c2`` with ``cj = min(|buf[lo[j] + x] - buf[ro[j] + x + k]|, top)``
+    (int16; ``lo``, ``ro``: UniTuples of 3 element offsets into ``buf``, the cost rows n,
+    n - box and n - 2 box). Emitted as explicit 16-lane vector loops: numba's own loops
+    re-check at every x whether the rows overlap, which cost as much as the work."""
+    sig = types.void(buf, lo, ro, types.int64, types.int64, types.int64, types.int64,
+                     types.int16)
+
+    def codegen(context: Any, builder: ir.IRBuilder, signature: Any, args: Any) -> Any:
+        b_, lo_, ro_, tn_, tp_, w_, ndp_, top_ = args
+        base = context.make_array(signature.args[0])(context, builder, b_).data
+        i16, i64 = ir.IntType(16), ir.IntType(64)
+        vec = ir.VectorType(i16, FAST_LANES)
+        los = [builder.extract_value(lo_, j) for j in range(3)]
+        ros = [builder.extract_value(ro_, j) for j in range(3)]
+        topv = _splat(builder, top_, FAST_LANES)
+        zero = ir.Constant(vec, None)
+        one = _splat(builder, ir.Constant(i16, 1), FAST_LANES)
+        nvec = builder.sdiv(ndp_, ir.Constant(i64, FAST_LANES))
+
+        def column(x: ir.Value, carried: list[ir.Value]) -> list[ir.Value]:
+            ls = [_splat(builder, builder.load(builder.gep(base, [builder.add(o, x)]),
+                                               align=2), FAST_LANES) for o in los]
+            toff = builder.mul(x, ndp_)
+
+            def lanes(i: ir.Value, c: list[ir.Value]) -> list[ir.Value]:
+                k = builder.mul(i, ir.Constant(i64, FAST_LANES))
+                costs = []
+                for lv, ro in zip(ls, ros, strict=True):
+                    rv = builder.load(_vec_at(builder, base, builder.add(builder.add(ro, x), k),
+                                              vec), align=2)
+                    dv = builder.sub(lv, rv)
+                    av = builder.select(builder.icmp_signed("<", dv, zero),
+                                        builder.sub(zero, dv), dv)
+                    costs.append(_smin(builder, av, topv))
+                off = builder.add(toff, k)
+                pn = _vec_at(builder, base, builder.add(tn_, off), vec)
+                vn = builder.load(pn, align=2)
+                vp = builder.load(_vec_at(builder, base, builder.add(tp_, off), vec), align=2)
+                t = builder.sub(builder.shl(vp, one), vn)
+                t = builder.add(t, builder.sub(costs[0], builder.shl(costs[1], one)))
+                builder.store(builder.add(t, costs[2]), pn, align=2)
+                return c
+
+            _vector_loop(builder, nvec, [], lanes, "fastv.lanes")
+            return carried
+
+        _vector_loop(builder, w_, [], column, "fastv.x")
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def _fast_horizontal_step(typingctx: object, buf: Any, keys: Any, run: object,
+                          old: object, ta: object, tb: object, ndp: object) -> object:
+    """One column of the horizontal boxes, every disparity lane k < ndp (element offsets
+    into ``buf``, int16; ``keys`` int32): ``P = buf[run + k] + buf[ta + k] - buf[tb + k]``
+    (the first box, uint16 wrapping), ``keys[k] += (P - buf[old + k]) << 8`` (the second
+    box of the P of the last box columns, on the keys 256 x sum + d), ``buf[run + k] =
+    buf[old + k] = P``; returns the minimum key. Explicit 16-lane vectors (see
+    ``_fast_vertical_row``)."""
+    sig = types.int32(buf, keys, types.int64, types.int64, types.int64, types.int64,
+                      types.int64)
+
+    def codegen(context: Any, builder: ir.IRBuilder, signature: Any, args: Any) -> ir.Value:
+        b_, k_, run_, old_, ta_, tb_, ndp_ = args
+        base = context.make_array(signature.args[0])(context, builder, b_).data
+        kbase = context.make_array(signature.args[1])(context, builder, k_).data
+        i16, i32, i64 = ir.IntType(16), ir.IntType(32), ir.IntType(64)
+        vec = ir.VectorType(i16, FAST_LANES)
+        vec32 = ir.VectorType(i32, FAST_LANES)
+        eight = _splat(builder, ir.Constant(i32, 8), FAST_LANES)
+        nvec = builder.sdiv(ndp_, ir.Constant(i64, FAST_LANES))
+        big = _splat(builder, ir.Constant(i32, 2**31 - 1), FAST_LANES)
+
+        def lanes(i: ir.Value, c: list[ir.Value]) -> list[ir.Value]:
+            k = builder.mul(i, ir.Constant(i64, FAST_LANES))
+            prun = _vec_at(builder, base, builder.add(run_, k), vec)
+            pold = _vec_at(builder, base, builder.add(old_, k), vec)
+            va = builder.load(_vec_at(builder, base, builder.add(ta_, k), vec), align=2)
+            vb = builder.load(_vec_at(builder, base, builder.add(tb_, k), vec), align=2)
+            p = builder.sub(builder.add(builder.load(prun, align=2), va), vb)
+            o = builder.load(pold, align=2)
+            builder.store(p, prun, align=2)
+            builder.store(p, pold, align=2)
+            dlt = builder.shl(builder.sub(builder.zext(p, vec32), builder.zext(o, vec32)), eight)
+            pk = _vec_at(builder, kbase, k, vec32)
+            key = builder.add(builder.load(pk, align=4), dlt)
+            builder.store(key, pk, align=4)
+            return [_smin(builder, c[0], key)]
+
+        (acc,) = _vector_loop(builder, nvec, [big], lanes, "fasth.lanes")
+        n = FAST_LANES
+        while n > 1:  # a tree of halves: log2(lanes) shuffles and minima
+            n //= 2
+            half = ir.VectorType(i32, n)
+            lo = builder.shuffle_vector(acc, acc, ir.Constant(ir.VectorType(i32, n),
+                                                              list(range(n))))
+            hi = builder.shuffle_vector(acc, acc, ir.Constant(ir.VectorType(i32, n),
+                                                              list(range(n, 2 * n))))
+            acc = _smin(builder, lo, hi)
+            assert acc.type == half
+        return builder.extract_element(acc, ir.Constant(i32, 0))
+
+    return sig, codegen
+
+
+@njit(cache=True, nogil=True)
+def _fast_band(
+    left: np.ndarray, right: np.ndarray, ndisp: int, box: int, top: int, y0: int, y1: int,
+    out: np.ndarray, buf: np.ndarray
+) -> None:
+    """Rows y0..y1-1 of the fast WTA disparity: costs c = min(5 AD, top) (whole numbers;
+    x - d < 0: top) aggregated by a (2 box - 1)^2 triangle, two boxes of ``box`` in each
+    direction, borders reflected (abc|cba), ties to the smaller d.
+
+    Disparity is the innermost, contiguous dimension, padded to Dp (a multiple of
+    ``FAST_LANES``) in the order k = Dp-1-d, so the right pixels of one left pixel's
+    costs are one contiguous run of a right row padded on the left (``_FAST_PAD``: the
+    cost there is top). Down the rows the triangle is the recurrence T(n) = 2 T(n-1) -
+    T(n-2) + c(n) - 2 c(n-box) + c(n-2 box) on int16 lanes (the costs of rows n-box and
+    n-2 box are recomputed, cheaper than stored), state W x Dp per row; along each
+    finished row (its ends reflected into margin columns) two running boxes, the first in
+    uint16 lanes (wrapping: its values are < 2^16), the second in int32 lanes on keys
+    256 x sum + d, so that the winner of a pixel is the minimum of its keys (equal sums:
+    the smaller d). Every operation is exact (integer, modulo 2^16 or 2^32 where the
+    final value fits), so the map equals the model ``stereo._disparity_fast_opencv`` bit
+    for bit. ``buf``: :func:`fast_scratch_floats` float32 slots, carved into int16 here.
+    """
+    h, w = left.shape
+    lanes = FAST_LANES
+    ndp = (ndisp + lanes - 1) // lanes * lanes
+    r = box - 1
+    bh = y1 - y0
+    ext = bh + 2 * r
+    nring = 2 * box + 1  # cost-input rows kept: n, n - box, n - 2 box
+    zs = nring  # an all-zero slot: the rows before the band's first
+    wp = w + 2 * r  # a vertical row with r reflected margin columns each side
+    rw = w + ndp - 1
+    b16 = buf.view(np.int16)
+    # element offsets into b16 of: the two last vertical rows (wp + 1 columns of ndp,
+    # the last column zero: the columns before the first), the scaled left and padded
+    # right rows (nring + 1 slots), the first box's last box columns, its running sum
+    st_o = 0
+    st_n = (wp + 1) * ndp
+    l_o = _round16(st_o + 2 * st_n)
+    r_o = _round16(l_o + (nring + 1) * w)
+    ring_o = _round16(r_o + (nring + 1) * rw)
+    run_o = _round16(ring_o + box * ndp)
+    keys = b16[_round16(run_o + ndp) :].view(np.int32)[:ndp]
+    b16[: 2 * st_n] = 0
+    b16[l_o + zs * w : l_o + (zs + 1) * w] = 0
+    b16[r_o + zs * rw : r_o + (zs + 1) * rw] = 0
+    scale = np.int16(FAST_COST_SCALE)
+    top16 = np.int16(top)
+    pad = np.int16(_FAST_PAD)
+    for n in range(ext):
+        slot = n % nring
+        ys = _reflect(y0 - r + n, h)
+        lr = b16[l_o + slot * w : l_o + (slot + 1) * w]
+        rr = b16[r_o + slot * rw : r_o + (slot + 1) * rw]
+        src = left[ys]
+        for x in range(w):
+            lr[x] = np.int16(np.int16(src[x]) * scale)
+        rp = rr[: ndp - 1]
+        for j in range(ndp - 1):
+            rp[j] = pad
+        rd = rr[ndp - 1 :]
+        src = right[ys]
+        for x in range(w):
+            rd[x] = np.int16(np.int16(src[x]) * scale)
+        s1 = (n - box) % nring if n >= box else zs
+        s2 = (n - 2 * box) % nring if n >= 2 * box else zs
+        cur = n & 1  # holds T(n - 2), becomes T(n)
+        tn = st_o + cur * st_n + r * ndp
+        tp = st_o + (1 - cur) * st_n + r * ndp
+        _fast_vertical_row(b16, (l_o + slot * w, l_o + s1 * w, l_o + s2 * w),
+                           (r_o + slot * rw, r_o + s1 * rw, r_o + s2 * rw), tn, tp, w, ndp,
+                           top16)  # type: ignore[call-arg]  # numba intrinsic
+        if n < 2 * r:
+            continue
+        row = b16[st_o + cur * st_n : st_o + (cur + 1) * st_n].reshape((wp + 1, ndp))
+        for j in range(r):  # reflect the row's ends into its margins
+            row[r - 1 - j] = row[r + _reflect(-1 - j, w)]
+            row[r + w + j] = row[r + _reflect(w + j, w)]
+        orow = out[y0 + n - 2 * r]
+        for k in range(ndp):
+            d = ndp - 1 - k
+            keys[k] = d if d < ndisp else d + _FAST_NEVER  # 256 x 0 + d
+        b16[ring_o : ring_o + box * ndp] = 0
+        b16[run_o : run_o + ndp] = 0
+        j = 0  # ring slot j: the first box box columns ago, replaced by this one's
+        base = st_o + cur * st_n
+        for m in range(wp):
+            ta = base + m * ndp
+            tb = base + ((m - box) if m >= box else wp) * ndp
+            best = _fast_horizontal_step(b16, keys, run_o, ring_o + j * ndp, ta, tb, ndp)
+            if m >= 2 * r:
+                orow[m - 2 * r] = np.uint8(best & 255)
+            j += 1
+            if j == box:
+                j = 0
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _round16(n: int) -> int:
+    return (n + 15) // 16 * 16
+
+
+def fast_scratch_floats(width: int, ndisp: int, box: int) -> int:
+    """float32 slots of one thread's ``fast_tasks`` buffer (int16 arrays inside)."""
+    def r16(n: int) -> int:
+        return (n + 15) // 16 * 16
+
+    ndp = r16(ndisp)
+    nring = 2 * box + 1
+    wp = width + 2 * (box - 1)
+    shorts = (r16(2 * (wp + 1) * ndp) + r16((nring + 1) * width)
+              + r16((nring + 1) * (width + ndp - 1)) + r16(box * ndp) + r16(ndp) + 2 * ndp)
+    return (shorts + 1) // 2 + 8
+
+
+@njit(cache=True, nogil=True)
+def fast_tasks(
+    left: np.ndarray, right: np.ndarray, ndisp: int, box: int, top: int, nbands: int,
+    out: np.ndarray, buf: np.ndarray, t0: int, t1: int
+) -> None:
+    """Bands t0..t1-1 (of nbands) of the fast WTA disparity (``_fast_band``); ``buf``: the
+    calling thread's buffer (:func:`fast_scratch_floats`), kept from frame to frame."""
+    h = left.shape[0]
+    band = (h + nbands - 1) // nbands
+    for b in range(t0, t1):
+        y0 = b * band
+        y1 = min(h, y0 + band)
+        if y1 > y0:
+            _fast_band(left, right, ndisp, box, top, y0, y1, out, buf)
