@@ -57,11 +57,13 @@ def test_process_counters_count_faults_switches_and_threads():
 
 
 def test_busy_load_keeps_cores_busy_and_ends_by_itself():
-    with bench_pipeline.BusyLoad(1, 1.0) as load:
+    with bench_pipeline.BusyLoad(1, 3.0) as load:
         (proc,) = load.procs
         start = bench_pipeline.cpu_ms(proc.pid)
-        time.sleep(0.5)
-        assert bench_pipeline.cpu_ms(proc.pid) - start > 100   # spinning, not sleeping
+        # spinning, not sleeping: CPU time grows while it lives (however loaded the host)
+        while proc.poll() is None and bench_pipeline.cpu_ms(proc.pid) - start < 50:
+            time.sleep(0.05)
+        assert proc.poll() is None, "ended before it had used 50 ms of CPU"
         assert proc.wait(timeout=30) == 0                      # ends at its deadline
     with bench_pipeline.BusyLoad(2, 60.0) as load:
         pass                                                   # leaving the block ends them
