@@ -91,10 +91,13 @@ def test_the_ground_stays_out_when_the_camera_looks_down():
     assert np.isfinite(scan.ranges_m).sum() == 0
     assert np.isposinf(scan.ranges_m).mean() > 0.9
     assert np.flatnonzero(np.isnan(scan.ranges_m)).min() > 0.85 * scan.ranges_m.size
-    # the same map read as if the camera were level: the ground rises in front of it
+    # the same map read as if the camera were level: the ground rises in front of it, a
+    # ramp: never free (its near part lies in front of any cluster on it, so mostly
+    # unknown rather than blocked: CLUSTER_SCATTER)
     level = messages.Camera(camera.focal_px, camera.baseline_m, height_m=camera.height_m,
                             pitch_deg=0.0)
-    assert np.isfinite(scan_from_disparity(disparity, level).ranges_m).mean() > 0.5
+    ramp = scan_from_disparity(disparity, level).ranges_m
+    assert np.isposinf(ramp).mean() < 0.05
 
 
 def test_a_blank_map_is_unknown_not_free():
@@ -166,8 +169,12 @@ def test_min_support_ignores_a_few_stray_pixels():
     camera = messages.Camera(277.0, 0.12, height_m=0.6)
     d = np.zeros((240, 320), np.uint8)
     d[100:103, 160] = 30                      # 3 pixels at 1.1 m, 0.6 m up: a speck
-    assert np.isnan(scan_from_disparity(d, camera, ScanParams(min_support=4)).ranges_m).all()
-    scan = scan_from_disparity(d, camera, ScanParams(min_support=3))
+    # min_extent_m=0: min_support alone (by default the speck is also far shorter than
+    # a surface 0.1 m tall at 1.1 m, 26 rows)
+    assert np.isnan(scan_from_disparity(d, camera, ScanParams(min_support=4, min_extent_m=0))
+                    .ranges_m).all()
+    assert np.isnan(scan_from_disparity(d, camera, ScanParams(min_support=3)).ranges_m).all()
+    scan = scan_from_disparity(d, camera, ScanParams(min_support=3, min_extent_m=0))
     (i,) = np.flatnonzero(np.isfinite(scan.ranges_m))
     assert abs(scan.angles_rad()[i]) < 0.01
     z = 277.0 * 0.12 / 30
@@ -191,9 +198,10 @@ def test_heights_outside_the_band_are_not_obstacles():
     d = np.zeros((240, 320), np.uint8)
     # a thing high above: rows far above the horizon at 1.1 m are ~0.6 m over the camera
     d[0:20, 150:170] = 30
-    high = scan_from_disparity(d, camera, ScanParams(max_height_m=1.0))
+    high = scan_from_disparity(d, camera, ScanParams(max_height_m=1.0, min_extent_m=0))
     assert not np.isfinite(high.ranges_m).any()
-    assert np.isfinite(scan_from_disparity(d, camera, ScanParams(max_height_m=2.0)).ranges_m).any()
+    assert np.isfinite(scan_from_disparity(d, camera, ScanParams(max_height_m=2.0,
+                                                                 min_extent_m=0)).ranges_m).any()
 
 
 def test_unknown_mask_leaves_pixels_out():
@@ -297,3 +305,103 @@ def test_on_random_worlds_no_ray_an_obstacle_blocks_reads_free(seed):
                                                                                & np.isposinf(r)])
         both = blocked & np.isfinite(r)
         assert np.median(np.abs(r[both] / truth[both] - 1)) < 0.01
+
+
+def _ahead(world: World, metres: float):
+    from stereonav.common.sim.world import Pose
+
+    yaw = math.radians(world.robot.yaw_deg)
+    return Pose(world.robot.x + metres * math.cos(yaw), world.robot.y + metres * math.sin(yaw),
+                world.robot.yaw_deg)
+
+
+@pytest.mark.parametrize("kind, seed", [("random", 1), ("posts", 1)])
+def test_scattered_mismatches_make_no_near_ray(kind, seed):
+    """The method's mismatches (low texture, occlusions) scatter pixels of large, differing
+    disparities over a column. Before the cluster rule, 0.8 m into these worlds, the stereo
+    scan had 24 (random 1) and 51 (posts 1) rays nearer than 1 m where the exact scan has
+    nothing nearer (each one enough to fill a grid cell); now none."""
+    from stereonav.common.sim.render import StereoRenderer
+    from stereonav.common.sim.world import world_of_set
+
+    world = world_of_set(kind, seed)
+    frame = StereoRenderer(world).render(_ahead(world, 0.8), 1)
+    camera = camera_block(world)
+    exact = np.rint(np.nan_to_num(frame.disparity, posinf=0.0)).clip(0, 63).astype(np.uint8)
+    truth = scan_from_disparity(exact, camera).ranges_m
+    stereo = scan_from_disparity(compute_disparity(frame.left, frame.right, StereoParams()),
+                                 camera).ranges_m
+    near = np.isfinite(stereo) & (stereo < 1.0)
+    phantom = near & ~(truth < stereo + np.maximum(0.25, 0.25 * stereo))
+    assert not phantom.any(), (np.flatnonzero(phantom), stereo[phantom], truth[phantom])
+    # and the old rule (min_support alone) does see them: the test can fail
+    old = scan_from_disparity(compute_disparity(frame.left, frame.right, StereoParams()),
+                              camera, ScanParams(min_extent_m=0)).ranges_m
+    assert (np.isfinite(old) & (old < 1.0) & ~(truth < old + 0.25)).sum() >= 5
+
+
+@pytest.mark.parametrize("radius, distance", [(0.03, 1.0), (0.06, 1.0), (0.03, 2.0),
+                                              (0.03, 0.6)])
+def test_a_thin_post_is_seen_at_its_range(radius, distance):
+    """A post 6 or 12 cm across (the bench's ``posts`` set) straight ahead, 1.5 m tall:
+    every ray through its middle reads its near face within 5 %, none reads free (rays
+    from the left camera, the map's reference: the post stands in front of it)."""
+    from stereonav.common.sim.world import Cylinder
+
+    post = Cylinder(distance + radius, CameraRig().baseline_m / 2.0, radius, 1.5)
+    world = World(Arena(-20.0, 20.0, -20.0, 20.0, walls=False), (post,),
+                  RobotStart(0.0, 0.0, 0.0), CameraRig(), seed=3)
+    frame = render(world)
+    camera = camera_block(world)
+    scan = scan_from_disparity(compute_disparity(frame.left, frame.right, StereoParams()),
+                               camera)
+    half = math.atan2(0.6 * radius, distance)           # the middle 60 % of its width
+    middle = np.abs(scan.angles_rad()) <= half
+    assert middle.sum() >= 2
+    r = scan.ranges_m[middle]
+    assert np.isfinite(r).all(), r
+    assert np.abs(r / distance - 1.0).max() < 0.05, r
+
+
+def test_the_numpy_left_band_is_the_kernels():
+    from stereonav.common.perception import scan as scan_module
+
+    kernels = scan_module._kernels()
+    if kernels is None:
+        pytest.skip("numba is not installed: only the numpy path runs")
+    rng = np.random.default_rng(4)
+    for top in (3, 17, 40, 63):
+        d = rng.integers(0, top + 1, (30, 120)).astype(np.uint8)
+        np.testing.assert_array_equal(scan_module._left_band(d), kernels.left_band(d))
+
+
+@pytest.mark.parametrize("kind, seed", [("random", 0), ("random", 1), ("doorway", 0)])
+def test_untextured_obstacles_are_never_free_nor_seen_behind_themselves(kind, seed):
+    """``texture: none`` with the bench's sensor noise (1.5): the method matches noise on
+    the blank faces, random disparities in patches. Where the exact scan has an obstacle
+    within range_max, the stereo ray is blocked no farther than it (within 25 %) or
+    unknown, never free, never a random cluster behind it (which would clear the grid
+    through the obstacle; without CLUSTER_SCATTER 17 and 29 rays of random 0 and 1 were).
+    Away from the left band: in the leftmost max-disparity (64) columns the method can only
+    return disparities up to the column (not done there). Not covered either: a blank
+    face the method matches *coherently* wrong (random 2: a cylinder at 1.4 m read as one
+    surface at 2.3 m on 6 rays; no rule on the map alone can tell)."""
+    import dataclasses
+
+    from stereonav.common.sim.render import StereoRenderer
+    from stereonav.common.sim.world import world_of_set
+
+    world = dataclasses.replace(world_of_set(kind, seed), texture="none")
+    frame = StereoRenderer(world).render(_ahead(world, 0.8), 1)
+    camera = camera_block(world)
+    exact = np.rint(np.nan_to_num(frame.disparity, posinf=0.0)).clip(0, 63).astype(np.uint8)
+    truth = scan_from_disparity(exact, camera).ranges_m
+    scan = scan_from_disparity(compute_disparity(frame.left, frame.right, StereoParams()),
+                               camera)
+    column = (camera.focal_px * -np.tan(scan.angles_rad()) + (world.camera.width - 1) / 2.0)
+    blocked = np.isfinite(truth) & (column >= 64)
+    assert blocked.sum() > 50
+    r = scan.ranges_m[blocked]
+    assert not np.isposinf(r).any()
+    behind = np.isfinite(r) & (r > truth[blocked] * 1.25 + 0.05)
+    assert not behind.any(), (np.flatnonzero(blocked)[behind], r[behind], truth[blocked][behind])

@@ -22,6 +22,7 @@ from stereonav.common.planning import (
     path_heading,
 )
 from stereonav.common.planning.grid import FREE, OCCUPIED, UNKNOWN
+from stereonav.common.planning.search import dilate, wavefront
 
 
 @dataclass(frozen=True)
@@ -115,14 +116,15 @@ def test_the_monitor_stops_slows_lets_turning_through_and_counts() -> None:
     assert (v.action, v.angular_radps) == ("pass", 1.0)    # turning in place is let through
     v = mon.check(-0.1, 0.0, 1.05, Pose2D())
     assert v.action == "pass"                              # backing away from it
-    mon.add_scan(wall_scan(0.6), 1.1, Pose2D(0.6, 0.0, 0.0))
-    v = mon.check(0.2, 0.0, 1.12, Pose2D(0.6, 0.0, 0.0))
-    # 1 s (0.2 m) toward a wall 0.35 m from the disc leaves 0.15 m: slowed, not stopped
-    # (0.1 m on it is 0.25 m away); the remembered wall at x = 0.38 is behind the robot
-    assert (v.action, v.linear_mps) == ("slow", pytest.approx(0.08))
     v = mon.check(0.3, 0.0, 5.0, Pose2D())
     assert v.action == "no_scan" and v.linear_mps == 0.0
     assert mon.counts["stop"] == 1 and mon.counts["no_scan"] == 1
+    mon = SafetyMonitor(MonitorParams(radius_m=0.25, stop_m=0.05, slow_m=0.25))
+    mon.add_scan(wall_scan(0.6), 1.1, Pose2D(0.6, 0.0, 0.0))
+    v = mon.check(0.2, 0.0, 1.12, Pose2D(0.6, 0.0, 0.0))
+    # 1 s (0.2 m) toward a wall 0.35 m from the disc leaves 0.15 m: slowed, not stopped
+    # (0.1 m on it is 0.25 m away)
+    assert (v.action, v.linear_mps) == ("slow", pytest.approx(0.08))
 
 
 def test_the_monitor_remembers_what_left_the_view() -> None:
@@ -160,3 +162,118 @@ def test_bad_parameters_name_themselves() -> None:
         FootprintParams(goal=(math.inf, 0.0))
     with pytest.raises(PlanningError, match="cell_m"):
         GridParams(cell_m=0.0)
+
+
+def _shift_or_dilate(mask: np.ndarray, radius_cells: float) -> np.ndarray:
+    """The definition: every cell within ``radius_cells`` (centre to centre) of a True."""
+    h, w = mask.shape
+    rows, cols = np.nonzero(mask)
+    rr, cc = np.mgrid[0:h, 0:w]
+    out = np.zeros_like(mask)
+    for r, c in zip(rows, cols, strict=True):
+        out |= (rr - r) ** 2 + (cc - c) ** 2 <= radius_cells * radius_cells
+    return out
+
+
+def test_dilate_grows_by_exactly_the_disc_and_nothing_from_beyond_the_edge() -> None:
+    rng = np.random.default_rng(3)
+    for radius in (0.5, 1.0, 2.5, 0.3 / 0.05, 0.25 / 0.05, 6.0):
+        mask = rng.random((40, 37)) < 0.02
+        mask[0, 5] = mask[39, 36] = True            # at the edges
+        assert np.array_equal(dilate(mask, radius), _shift_or_dilate(mask, radius)), radius
+    one = np.zeros((15, 15), bool)
+    one[7, 7] = True
+    # 0.3 / 0.05 is 5.999...: (6, 0) is not within it, (5, 3) is not either (34 > 35.99?)
+    grown = dilate(one, 0.3 / 0.05)
+    assert not grown[7, 13] and grown[7, 12] and grown[12, 10] and not grown[13, 9]
+
+
+def test_the_search_kernel_gives_the_wavefronts_numbers_to_the_bit() -> None:
+    rng = np.random.default_rng(5)
+    for trial in range(40):
+        n = int(rng.integers(10, 81))
+        cost = np.where(rng.random((n, n)) < 0.5, 3.0, 1.0)
+        cost[rng.random((n, n)) < 0.3] = np.inf
+        seeds = np.full((n, n), np.inf)
+        if trial % 2:
+            r, c = int(rng.integers(n)), int(rng.integers(n))
+            seeds[r, c], cost[r, c] = 0.0, 1.0
+        else:
+            seeds[0, :] = rng.random(n) * 20
+            seeds[:, -1] = rng.random(n) * 20
+        fast = cost_to_go(cost, seeds)
+        assert np.array_equal(fast, wavefront(cost, seeds))
+        assert np.isfinite(fast).sum() > n      # the seeds and more were reached
+
+
+def _known_map(planner: FootprintPlanner, boxes: list[tuple[float, float, float, float]],
+               unknown: list[tuple[float, float, float, float]]) -> None:
+    """Write a map in: everything seen free, ``boxes`` (x0, x1, y0, y1) occupied, the
+    ``unknown`` ones never seen."""
+    g = planner.grid
+    g.recentre(Pose2D())
+    g.logodds[:] = -g.params.limit
+    for (x0, x1, y0, y1), value in [(b, g.params.limit) for b in boxes] + [
+            (u, 0.0) for u in unknown]:
+        xs, ys = np.meshgrid(np.arange(x0, x1, 0.05), np.arange(y0, y1, 0.05))
+        g.mark(xs.ravel(), ys.ravel(), value)
+
+
+def test_the_search_keeps_the_side_it_chose_until_that_side_closes() -> None:
+    """A box across the heading with two equal ways round; each frame a patch of unseen
+    cells beyond it makes the other way a little dearer. The target must not flip with it
+    (it did: the robot turned back and forth in front of the box), but must change sides
+    when its own side is closed."""
+    planner = FootprintPlanner()
+    box = (1.4, 1.7, -0.6, 0.61)
+    sides = []
+    for k in range(12):
+        side = 1.0 if k % 2 else -1.0
+        y0, y1 = sorted((side * 0.5, side * 1.2))
+        _known_map(planner, [box], [(2.0, 2.3, y0, y1)])
+        planner.step(None, Pose2D(0.02 * k, 0.0, 0.0), 0.2 * k)
+        assert planner.last_target is not None
+        sides.append(math.copysign(1.0, planner.last_target))
+    assert len(set(sides)) == 1 and planner.path_kept >= 10
+    chosen = sides[0]
+    y0, y1 = sorted((chosen * 0.6, chosen * 3.0))
+    _known_map(planner, [box, (1.4, 1.7, y0, y1)], [])      # its side walled off
+    planner.step(None, Pose2D(0.24, 0.0, 0.0), 2.4)
+    assert planner.last_target is not None
+    assert math.copysign(1.0, planner.last_target) == -chosen
+
+
+def test_a_robot_held_where_the_search_sees_a_way_gets_another_way() -> None:
+    """Open ground ahead but the robot does not move (held by the monitor, a wheel, a gap
+    the arc check refuses): after ``stall_s`` the way ahead is a wall to the search for a
+    while, so the target turns away instead of the robot waiting out the run."""
+    planner = FootprintPlanner(FootprintParams(stall_s=3.0, blocked_s=10.0))
+    targets = []
+    for k in range(25):                          # 5 s at 5 fps, never moving
+        _known_map(planner, [(1.4, 1.7, -0.6, 0.61)], [])
+        planner.step(None, Pose2D(), 0.2 * k)
+        assert planner.last_target is not None
+        targets.append(planner.last_target)
+    assert len(planner.stalls) == 1
+    # before: round the box on one side (40 degrees off); after: round the other
+    assert abs(targets[14]) > math.radians(20)
+    assert targets[-1] == pytest.approx(-targets[14], abs=math.radians(6))
+
+
+def test_vfh_hysteresis_turns_with_the_robot() -> None:
+    """An obstacle seen strongly 30 degrees left, then, after the robot turned 30 degrees
+    left, weakly (inside the hysteresis band) straight ahead: its sectors must stay
+    blocked. Kept in the robot frame they were the old, free ones, and VFH+ steered
+    straight into it."""
+    def at(angle_deg: float, count: int) -> np.ndarray:
+        a = math.radians(angle_deg)
+        return np.array([[1.5 * math.cos(a), 1.5 * math.sin(a)]] * count)
+
+    vfh = VfhPlus()
+    assert vfh.choose(at(30.0, 5), math.radians(30.0)) is not None
+    assert not vfh.is_free(math.radians(30.0))
+    weak = at(0.0, 3)
+    assert vfh.params.tau_low < vfh.polar(weak)[0] < vfh.params.tau_high
+    heading = vfh.choose(weak, 0.0, turned=math.radians(30.0))
+    assert heading is not None and abs(heading) > math.radians(10.0)
+    assert not vfh.is_free(0.0)
