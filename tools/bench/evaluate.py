@@ -28,7 +28,8 @@ from stereonav.common.runtime import process
 
 log = logging.getLogger(__name__)
 
-METHODS = ("stereonav", "bm", "sgbm")
+#: stereonav's exact path, its fast path (``precision="fast"``), OpenCV's two
+METHODS = ("stereonav", "fast", "bm", "sgbm")
 #: StereoSGBM block size used here (StereoBM uses the stereonav window, 19 by default)
 SGBM_BLOCK = 5
 
@@ -59,7 +60,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="stereonav window, also the StereoBM block size (default 19)")
     p.add_argument("--no-enhance", action="store_true", help="stereonav without LoG enhancement")
     p.add_argument("--method", choices=METHODS, default="stereonav",
-                   help="stereonav (default), bm (OpenCV StereoBM, block = --window) or "
+                   help="stereonav (default: the exact path), fast (stereonav's "
+                        "precision fast), bm (OpenCV StereoBM, block = --window) or "
                         f"sgbm (OpenCV StereoSGBM, block {SGBM_BLOCK})")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("-v", "--verbose", action="count", default=0, help="more logging")
@@ -83,8 +85,9 @@ def opencv_levels(max_disparity: int) -> int:
 def run_method(method: str, left: np.ndarray, right: np.ndarray, max_disparity: int,
                window: int = 19, enhance: bool = True) -> np.ndarray:
     """Disparity in pixels (float64, NaN = no estimate) of a BGR or gray pair."""
-    if method == "stereonav":
-        params = stereo.StereoParams(max_disparity=max_disparity, window=window, enhance=enhance)
+    if method in ("stereonav", "fast"):
+        params = stereo.StereoParams(max_disparity=max_disparity, window=window, enhance=enhance,
+                                     precision="fast" if method == "fast" else "exact")
         return stereo.compute_disparity(left, right, params).astype(np.float64)
     lg = stereo.to_gray(left, "left")
     rg = stereo.to_gray(right, "right")
@@ -126,9 +129,10 @@ def evaluate_files(args: argparse.Namespace) -> dict:
                          f"{right.shape[1]} x {right.shape[0]}: the pair must match")
     try:
         gt = evaluation.decode_ground_truth(gt_img, args.scale)
-        if args.method == "stereonav":  # compile / load the kernels outside the timing
-            stereo.warm_up(stereo.StereoParams(max_disparity=args.max_disparity,
-                                               window=args.window))
+        if args.method in ("stereonav", "fast"):  # compile / load outside the timing
+            stereo.warm_up(stereo.StereoParams(
+                max_disparity=args.max_disparity, window=args.window,
+                precision="fast" if args.method == "fast" else "exact"))
         t0 = time.perf_counter()
         disp = run_method(args.method, left, right, args.max_disparity, args.window,
                           not args.no_enhance)

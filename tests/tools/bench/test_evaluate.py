@@ -41,6 +41,14 @@ def test_stereonav_scores_on_tsukuba(capsys):
     assert nonocc["pixels"] < allp["pixels"] < 384 * 288
 
 
+def test_fast_method_scores_the_fast_path_within_its_bound_on_tsukuba(capsys):
+    exact = run_json(capsys)
+    fast = run_json(capsys, "--method", "fast")
+    assert fast["method"] == "fast" and fast["nonocc"]["density"] == 100.0
+    assert fast["nonocc"]["bad"]["1"] == pytest.approx(5.74, abs=0.01)  # docs/benchmarks.md
+    assert fast["nonocc"]["bad"]["1"] <= exact["nonocc"]["bad"]["1"] + 0.3
+
+
 @pytest.mark.parametrize("method", ["bm", "sgbm"])
 def test_opencv_methods_count_invalid_pixels_as_bad(capsys, method):
     r = run_json(capsys, "--method", method)
