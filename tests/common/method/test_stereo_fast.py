@@ -112,3 +112,26 @@ def test_middlebury_bad_pixels_within_0_3_points_of_the_exact_path(name, d):
         assert fast.nonocc.bad[t] <= exact.nonocc.bad[t] + BAD_POINTS_MORE, t
         assert fast.all.bad[t] <= exact.all.bad[t] + BAD_POINTS_MORE, t
     assert fast.nonocc.density == 100.0
+
+
+#: issue 22 item 3: the fast path takes the exact path's action on this share of the
+#: bundled sample's frames
+SAME_ACTION = 0.98
+
+
+@pytest.mark.parametrize("size", [
+    (320, 240),  # measured: 60 of 60
+    pytest.param((640, 480), marks=pytest.mark.slow),  # measured: 59 of 60
+])
+def test_fast_takes_the_exact_paths_action_on_98_percent_of_the_sample(size):
+    from stereonav.common.datasets import scenes
+    from stereonav.common.method.decision import decide_from_map
+
+    exact, fast = StereoParams(), FAST
+    same = 0
+    pairs = scenes.sample_pairs(size)
+    for left, right in pairs:
+        a = decide_from_map(compute_disparity(left, right, exact), 64)[1].action
+        b = decide_from_map(compute_disparity(left, right, fast), 64)[1].action
+        same += a == b
+    assert same / len(pairs) >= SAME_ACTION, f"{same} of {len(pairs)}"
