@@ -328,16 +328,18 @@ def zenoh_log_to_stderr() -> None:
     ``sys.stdout`` writes to where descriptor 1 was. Once per process, and only when
     ``sys.stdout`` is the process's own (not a test's capture)."""
     global _stdout_kept_for_data
-    if _stdout_kept_for_data or sys.stdout is not sys.__stdout__:
+    out = sys.stdout
+    if _stdout_kept_for_data or out is not sys.__stdout__:
+        return
+    if out is None:
         return
     try:
-        if sys.stdout.fileno() != 1:
+        if out.fileno() != 1:
             return
-        sys.stdout.flush()
+        out.flush()
         kept = os.dup(1)
         os.dup2(2, 1)
     except (OSError, ValueError):
         return
-    sys.stdout = sys.__stdout__ = os.fdopen(kept, "w", buffering=1, encoding="utf-8",
-                                            errors="backslashreplace")
+    sys.stdout = os.fdopen(kept, "w", buffering=1, encoding="utf-8", errors="backslashreplace")
     _stdout_kept_for_data = True

@@ -234,7 +234,7 @@ class StereoRenderer:
             pz = origin[2] + t * d[2][idx]
             material, s, q, normal, base = self._surface(s_id, px, py, pz)
             if world.texture == "none" and s_id != GROUND:
-                tex = 0.5                   # walls and obstacles: uniform, shaded per face
+                tex = np.full_like(px, 0.5)  # walls and obstacles: uniform, shaded per face
             else:
                 vx, vy, vz = px - rig_mid[0], py - rig_mid[1], pz - rig_mid[2]
                 reach = np.sqrt(vx * vx + vy * vy + vz * vz)

@@ -246,12 +246,13 @@ def test_a_message_above_the_limit_never_reaches_the_subscriber(two_peers):
         arrived.set()
 
     with b.declare_subscriber("t/big", on):
-        time.sleep(0.3)
-        a.put("t/big", bytes(17 * 1024 * 1024))
-        a.put("t/big", bytes(1024 * 1024))
-        assert arrived.wait(5.0)
+        deadline = time.monotonic() + 20.0   # until the subscription has reached a
+        while not arrived.is_set() and time.monotonic() < deadline:
+            a.put("t/big", bytes(17 * 1024 * 1024))
+            a.put("t/big", bytes(1024 * 1024))
+            arrived.wait(0.5)
         time.sleep(0.5)
-    assert got == [1024 * 1024]
+    assert got and set(got) == {1024 * 1024}
 
 
 def test_zenoh_log_to_stderr_leaves_stdout_to_the_data(tmp_path):
