@@ -34,9 +34,28 @@ a depth image, with the ground taken out and unknown kept apart from free:
    (:data:`FREE_UNSEEN_FRACTION`) of its sight lines that meet the ground before
    ``free_reach_m`` matched: a low obstacle the stereo cannot see (in the band only the
    left camera sees) hides under the sight lines that pass over it to the far ground.
-   Otherwise it is **NaN**: unknown, not free. A blank map or an untextured wall (the method matches
-   nothing there: disparity 0; with sensor noise, at random) is NaN or blocked, never
-   free.
+   Otherwise it is **NaN**: unknown, not free. A blank map or an untextured wall (the
+   method matches nothing there: disparity 0; with sensor noise, at random) is NaN or
+   blocked, never free: a ray whose nearest cluster has more than :data:`CLUSTER_SCATTER`
+   times its own points scattered in front of it is NaN too (a mismatched column, whose
+   cluster is as likely a random one behind the surface as the surface).
+
+Measured (2026-12-19, the simulator's 320 x 240 rig with sensor noise 1.5, the method's
+stereo against the scan of the renderer's exact disparity at the same pose): 500 frames,
+every second frame of 10 footprint + monitor runs (random 0-5, posts 0-2, doorway 0;
+driven on exact disparity but for random 2 and 4, so they approach obstacles). Rays
+nearer than 1 m where the exact scan has nothing within max(0.25 m, 25 %) of them: 2734
+with the 6th-nearest rule (5.5 per frame, in 324 of the 500 frames), 83 now (in 28;
+58 of them within 12 rays of a real obstacle, the window's foreground fattening, 18 at
+the right image edge where the right camera sees a near object the left does not). Real
+obstacles within 2.5 m: read free on 1 ray before, 2 now (one box entirely in the left
+band, where only the left camera sees it: no rule on the map alone can see it); read
+farther by 25 % 1 and 2; unknown on 9 and 98 rays (columns the method mismatched in front
+of them, most at the image's right edge). Untextured faces (27 frames of random, posts,
+doorway 0-2 at 0, 0.8 and 1.6 m in, 3588 rays the exact scan blocks): before, 2672 read
+far too near (blocked, uselessly) and 31 behind the surface; now 128 too near, 31 behind
+(400 without the scatter rule), 2616 unknown, 12 free (at the left edge, both rules). The
+closed loop: planner.md section 4.
 
 Rays are uniform in angle between the bearings of the outermost columns at the principal
 point's row (index 0 = ``angle_min_rad`` = the rightmost ray); by default there are as
@@ -69,13 +88,11 @@ from stereonav.common.perception.errors import ScanError
 from stereonav.common.wire import messages
 from stereonav.common.wire.images import disparity_array
 
-__all__ = ["RANGE_STEP", "Scan", "ScanParams", "describe", "scan_from_disparity",
-           "scan_from_pair", "scan_message"]
+__all__ = ["CLUSTER_PX", "CLUSTER_SCATTER", "Scan", "ScanParams", "describe",
+           "scan_from_disparity", "scan_from_pair", "scan_message"]
 
 log = logging.getLogger(__name__)
 
-#: relative width of the range cells (0.4 %: the scan's quantisation, +-0.2 %)
-RANGE_STEP = 0.004
 #: a ray is free only with this many times more free points than (unsupported) obstacle
 #: points and points below the ground: where the stereo matches at random (a blank wall
 #: with sensor noise) all kinds turn up, and that is unknown, not free
@@ -114,6 +131,8 @@ class ScanParams:
     ``ground_tolerance_px``: a point below the camera is an obstacle only if it is above
     the margin even with its disparity this much smaller (farther): the method's 19 x 19
     window overestimates the ground's disparity by a pixel or more where it changes fast.
+    ``min_extent_m``: the smallest vertical extent (metres) of a surface a ray's cluster
+    must show, as rows per column at its range (0: ``min_support`` alone).
     """
 
     min_height_m: float = 0.10

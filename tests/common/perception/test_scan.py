@@ -12,7 +12,6 @@ import pytest
 from stereonav.common.method.stereo import StereoParams, compute_disparity
 from stereonav.common.perception.errors import ScanError
 from stereonav.common.perception.scan import (
-    RANGE_STEP,
     Scan,
     ScanParams,
     describe,
@@ -178,7 +177,7 @@ def test_min_support_ignores_a_few_stray_pixels():
     (i,) = np.flatnonzero(np.isfinite(scan.ranges_m))
     assert abs(scan.angles_rad()[i]) < 0.01
     z = 277.0 * 0.12 / 30
-    assert scan.ranges_m[i] == pytest.approx(z, rel=RANGE_STEP)
+    assert scan.ranges_m[i] == pytest.approx(z, rel=1e-5)
 
 
 def test_the_kth_nearest_point_is_the_range():
@@ -189,7 +188,7 @@ def test_the_kth_nearest_point_is_the_range():
     scan = scan_from_disparity(d, camera, ScanParams(min_support=4))
     finite = scan.ranges_m[np.isfinite(scan.ranges_m)]
     horizontal = 277 * 0.12 / 20 * math.hypot(1.0, (200 - 159.5) / 277)
-    assert finite.size == 1 and finite[0] == pytest.approx(horizontal, rel=RANGE_STEP)
+    assert finite.size == 1 and finite[0] == pytest.approx(horizontal, rel=1e-5)
     assert scan.angles_rad()[np.isfinite(scan.ranges_m)][0] < 0, "right of centre"
 
 
@@ -270,11 +269,9 @@ def test_the_numpy_path_agrees_with_the_numba_kernel(monkeypatch, obstacles, pit
     assert np.array_equal(np.isposinf(fast), np.isposinf(slow))
     both = np.isfinite(fast)
     assert both.sum() > 100
-    # the numpy path bins ranges in cells of RANGE_STEP, so a cluster's edge may move by
-    # a cell (a point more or less in a ray's mean)
+    # the same bins; the ranges differ by float rounding only (float32 vs float64 sums)
     diff = np.abs(slow[both] / fast[both] - 1)
-    assert np.median(diff) < RANGE_STEP and np.quantile(diff, 0.95) < 0.01
-    assert diff.max() < 0.05
+    assert diff.max() < 1e-5
 
 
 @pytest.mark.parametrize("seed", [0, 1, 5])
