@@ -57,6 +57,14 @@ far too near (blocked, uselessly) and 31 behind the surface; now 128 too near, 3
 (400 without the scatter rule), 2616 unknown, 12 free (at the left edge, both rules). The
 closed loop: planner.md section 4.
 
+Not seen: a surface nearer than the method's search range (``f B / (max_disparity - 1)``,
+0.53 m for 64 disparities on this rig) gets scattered garbage disparities, as a
+mismatch does. The 6th-nearest rule read such a wall, box or post at about 0.53 m by the
+same accident that made the phantoms; now its rays are unknown (NaN: the grid keeps what
+it saw from farther), on a few a random farther cluster (a wall at 0.3 m: 14 of 193
+rays; at 0.5 m: 3 of 236), never free. A robot that must see that near needs a larger
+``--max-disparity``.
+
 Rays are uniform in angle between the bearings of the outermost columns at the principal
 point's row (index 0 = ``angle_min_rad`` = the rightmost ray); by default there are as
 many as the image's columns are wide at its centre (``focal_px`` times the field of view:

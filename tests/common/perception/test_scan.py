@@ -402,3 +402,15 @@ def test_untextured_obstacles_are_never_free_nor_seen_behind_themselves(kind, se
     assert not np.isposinf(r).any()
     behind = np.isfinite(r) & (r > truth[blocked] * 1.25 + 0.05)
     assert not behind.any(), (np.flatnonzero(blocked)[behind], r[behind], truth[blocked][behind])
+
+
+@pytest.mark.parametrize("x_wall", [0.3, 0.45])
+def test_a_wall_nearer_than_the_disparity_range_is_never_free(x_wall):
+    """Nearer than f B / 63 = 0.53 m the method returns garbage (the true disparity lies
+    beyond its search range): the rays are unknown or blocked, never free."""
+    world = World(Arena(-20.0, x_wall, -20.0, 20.0), (), RobotStart(0.0, 0.0, 0.0),
+                  CameraRig(noise_std=1.5), seed=3)
+    frame = render(world)
+    disparity = compute_disparity(frame.left, frame.right, StereoParams())
+    scan = scan_from_disparity(disparity, camera_block(world))
+    assert not np.isposinf(scan.ranges_m).any(), describe(scan)
