@@ -21,7 +21,8 @@ With a :class:`~stereonav.common.planning.monitor.SafetyMonitor` (``drive --moni
 command is judged on the latest fresh scan (:meth:`DriveLoop.on_scan`, checked like a
 direction) and the points remembered from recent ones, placed by the loop's own odometry:
 stop and slowdown zones around the footprint, no fresh scan -> zero; every intervention is
-counted. The loop integrates its commands into odometry (:attr:`DriveLoop.odometry`, the
+counted. When the monitor zeroes the speed the smoother is told (``held_to``), so a stop
+released ramps up from zero at the smoother's acceleration. The loop integrates its commands into odometry (:attr:`DriveLoop.odometry`, the
 last Odometry message: what ``drive --publish-odom`` publishes when the base gives nothing
 better).
 """
