@@ -53,3 +53,116 @@ def test_an_in_process_bench_scores_success_and_draws_the_failures(tmp_path: Pat
         assert row["collision_free_pct"] == 100.0 and row["success_pct"] == 0.0
         assert (tmp_path / f"{name}-corridor-3-exact.png").is_file()
         assert doc["runs"][name][0]["displacement_m"] > 0.1
+
+
+def _bench_json(argv: list[str], capsys) -> dict:  # type: ignore[no-untyped-def, type-arg]
+    rc = sim_bench.main([*argv, "--json"])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    return json.loads(out.strip().splitlines()[-1])  # type: ignore[no-any-return]
+
+
+def _digests(doc: dict) -> dict[str, list[str]]:  # type: ignore[type-arg]
+    return {name: [r["path_digest"] for r in runs] for name, runs in doc["runs"].items()}
+
+
+def test_jobs_out_of_range_is_exit_2(capsys) -> None:
+    assert sim_bench.main(["--jobs", "0"]) == 2
+    assert "--jobs must be 1.." in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_two_jobs_give_the_rows_and_paths_of_one(capsys) -> None:
+    argv = ["--in-process", "--exact", "--worlds", "2", "--seed", "1000", "--duration", "3",
+            "--fps", "5", "--configs", "footprint+monitor,paper"]
+    one = _bench_json([*argv, "--jobs", "1"], capsys)
+    two = _bench_json([*argv, "--jobs", "2"], capsys)
+    assert one["configs"] == two["configs"] and two["jobs"] == 2
+    assert _digests(one) == _digests(two)
+    assert all(len(d) == 2 for d in _digests(two).values())
+
+
+@pytest.mark.slow
+def test_through_the_services_lockstep_drives_the_in_process_paths(tmp_path: Path,
+                                                                   capsys) -> None:
+    """The services in lockstep drive exactly the paths of the in-process bench, the
+    footprint planner's memory and the monitor included: stamps on the simulated clock,
+    each decision judged with its own scan, the second world on a fresh decide (one that
+    kept the first world's grid and start heading drove another path); and so do two jobs,
+    each with its own router, disparity and decide."""
+    argv = ["--worlds", "2", "--seed", "1000", "--duration", "3", "--fps", "5"]
+    services = _bench_json([*argv, "--configs", "footprint+monitor,paper+monitor",
+                            "--log-dir", str(tmp_path)], capsys)
+    local = _bench_json([*argv, "--configs", "footprint+monitor,paper+monitor",
+                         "--in-process"], capsys)
+    assert _digests(services) == _digests(local)
+    assert services["configs"] == local["configs"]
+    assert all(r["missed_frames"] == 0 for runs in services["runs"].values() for r in runs)
+    jobs = _bench_json([*argv, "--configs", "footprint+monitor", "--jobs", "2"], capsys)
+    assert _digests(jobs)["footprint+monitor"] == _digests(local)["footprint+monitor"]
+
+
+def test_an_interrupted_bench_prints_the_table_of_the_runs_that_finished(monkeypatch,
+                                                                         capsys) -> None:
+    import threading
+
+    from stereonav.common.sim.run import Summary
+
+    stop = threading.Event()
+    calls: list[tuple[str, int]] = []
+
+    def fake_run(self, name: str, i: int) -> Summary:  # type: ignore[no-untyped-def]
+        calls.append((name, i))
+        if len(calls) == 3:          # Ctrl-C during the third run: it is cut short
+            stop.set()
+        return Summary(collided=i == 1, collision_time_s=None, collision_with=None,
+                       distance_m=3.5, displacement_m=3.2 - i, min_clearance_m=0.1 * (i + 1),
+                       frames=10, decided=10, missed_frames=0, stops=0, backward_frames=0,
+                       mean_abs_angle_change_deg=0.0, max_abs_angle_change_deg=0.0,
+                       sim_time_s=2.0, end_pose={}, mode="lockstep", path_digest="x",
+                       fps=1.0, wall_s=1.0)
+
+    monkeypatch.setattr(sim_bench, "install_stop_handlers", lambda: stop)
+    monkeypatch.setattr(sim_bench.Runner, "run", fake_run)
+    rc = sim_bench.main(["--in-process", "--worlds", "5", "--seed", "7", "--configs", "paper",
+                         "--json"])
+    out = capsys.readouterr().out
+    assert rc == 130
+    assert "STOPPED:" in out and "2 of 5 runs" in out
+    assert "| paper | 50 % (1 of 2) | 50 % (1 of 2) | 2.70 m | 0.100 m, 0.150 m |" in out
+    doc = json.loads(out.strip().splitlines()[-1])
+    assert doc["stopped"] and [r["seed"] for r in doc["runs"]["paper"]] == [7, 8]
+
+
+def test_an_unknown_texture_is_exit_2(capsys) -> None:
+    with pytest.raises(SystemExit) as exc:
+        sim_bench.main(["--texture", "marble"])
+    assert exc.value.code == 2
+    assert "--texture: invalid choice: 'marble'" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_an_untextured_bench_renders_blank_faces_and_stays_unhurt(tmp_path: Path, capsys,
+                                                                  monkeypatch) -> None:
+    """--texture none reaches the renderer (every world it draws is untextured), and the
+    footprint planner with the monitor, on the stereo of blank faces, touches nothing."""
+    from stereonav.common.sim import render
+
+    seen: list[str] = []
+    original = render.StereoRenderer.__init__
+
+    def spy(self, world):  # type: ignore[no-untyped-def]
+        seen.append(world.texture)
+        original(self, world)
+
+    monkeypatch.setattr(render.StereoRenderer, "__init__", spy)
+    rc = sim_bench.main(["--in-process", "--texture", "none", "--worlds", "1", "--seed", "0",
+                         "--duration", "3", "--fps", "5", "--configs", "footprint+monitor",
+                         "--json", "--plots", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert seen == ["none"]
+    doc = json.loads(out.strip().splitlines()[-1])
+    assert doc["texture"] == "none" and "texture none" in out
+    assert doc["configs"]["footprint+monitor"]["collision_free_pct"] == 100.0
+    assert (tmp_path / "footprint+monitor-random-0-untextured.png").is_file()
