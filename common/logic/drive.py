@@ -22,9 +22,9 @@ command is judged on the latest fresh scan (:meth:`DriveLoop.on_scan`, checked l
 direction) and the points remembered from recent ones, placed by the loop's own odometry:
 stop and slowdown zones around the footprint, no fresh scan -> zero; every intervention is
 counted. When the monitor zeroes the speed the smoother is told (``held_to``), so a stop
-released ramps up from zero at the smoother's acceleration. The loop integrates its commands into odometry (:attr:`DriveLoop.odometry`, the
-last Odometry message: what ``drive --publish-odom`` publishes when the base gives nothing
-better).
+released ramps up from zero at the smoother's acceleration. The loop integrates its
+commands into odometry (:attr:`DriveLoop.odometry`, the last Odometry message: what
+``drive --publish-odom`` publishes when the base gives nothing better).
 """
 
 from __future__ import annotations
