@@ -230,6 +230,7 @@ def run(world: World, link: Link, params: SimParams = SimParams(), *,
     wall0 = time.monotonic()
     pending: dict[int, FrameRecord] = {}
     monitor = None if params.monitor is None else SafetyMonitor(params.monitor)
+    mount = camera_block(world)          # where the scans' origin sits on the robot
     odom = Pose2D(start.x, start.y, math.radians(start.yaw_deg))
     signs = np.random.default_rng([world.seed, 0x0D0]).choice([-1.0, 1.0], size=2)
     bias_m, bias_rad = signs[0] * params.odom_noise_m, signs[1] * params.odom_noise_rad
@@ -249,7 +250,7 @@ def run(world: World, link: Link, params: SimParams = SimParams(), *,
                 captured = frames[d.seq].t_s if 0 <= d.seq < len(frames) else t
                 smoother.update(d, t, valid_until_s=captured + MAX_AGE_S)
                 if monitor is not None and rec is not None:
-                    _monitor_scan(monitor, link, d.seq, captured, odom_at.pop(d.seq, None))
+                    _monitor_scan(monitor, link, d.seq, captured, odom_at.pop(d.seq, None), mount)
                 if rec is not None and not d.stale:
                     frames[rec.seq] = _decided(rec, d)
         due = 0
@@ -272,7 +273,7 @@ def run(world: World, link: Link, params: SimParams = SimParams(), *,
                     smoother.update(answer, t, valid_until_s=t + MAX_AGE_S)
                     frames[-1] = _decided(rec, answer)
                 if monitor is not None:
-                    _monitor_scan(monitor, link, sent, t, odom_at.pop(sent, None))
+                    _monitor_scan(monitor, link, sent, t, odom_at.pop(sent, None), mount)
             if on_frame is not None and not realtime:
                 on_frame(frames[-1])
             sent += 1
@@ -335,10 +336,11 @@ def _command(sink: CommandSink, smoother: VelocitySmoother, t_s: float, linear: 
 
 
 def _monitor_scan(monitor: SafetyMonitor, link: Link, seq: int, t_s: float,
-                  odom: Pose2D | None) -> None:
+                  odom: Pose2D | None, camera: Camera) -> None:
     scan = link.scan(seq)
     if scan is not None:
-        monitor.add_scan(scan, t_s, odom)
+        monitor.add_scan(scan, t_s, odom, mount_x_m=camera.mount_x_m or 0.0,
+                         mount_y_m=camera.mount_y_m or 0.0)
 
 
 def _odometry(odom: Pose2D, before: Pose, after: Pose, bias_m: float, bias_rad: float
@@ -504,11 +506,15 @@ def plot_run(world: World, result: RunResult, *, max_side_px: int = 800) -> np.n
 
 def camera_block(world: World) -> Camera:
     """The camera block of the simulated rig's pairs: focal length, baseline and its
-    mounting (height, pitch; the optical centres sit over the robot's centre, so the
-    offsets in base_link are 0)."""
+    mounting (height, pitch, and where the camera sits in base_link). The rig's optical
+    centres straddle the robot's centre, so the left one -- the disparity map's reference
+    view, the scan's origin -- is half a baseline to the left: ``mount_y_m = B / 2``.
+    (Taken as 0, every scan point lands half a baseline, 6 cm, to the right of where it
+    is: the left flank of an obstacle on the right vanishes from the planner's and the
+    monitor's map.)"""
     rig = world.camera
     return Camera(rig.focal_px, rig.baseline_m, height_m=rig.height_m,
-                  pitch_deg=rig.pitch_deg, mount_x_m=0.0, mount_y_m=0.0)
+                  pitch_deg=rig.pitch_deg, mount_x_m=0.0, mount_y_m=0.5 * rig.baseline_m)
 
 
 def local_decider(robot: str = "sim", *, stereo_params: Any = None, decide_params: Any = None,

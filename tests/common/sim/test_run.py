@@ -220,3 +220,24 @@ def test_commands_without_a_direction_are_stale_zeros_saying_why() -> None:
         on_command=lambda *cmd: gone.append(cmd))
     assert [c[0] for c in gone] == pytest.approx([0.0, 0.05, 0.1, 0.15, 0.2])
     assert [c[1:] for c in gone[:4]] == [(0.0, 0.0, True, "no direction yet")] * 4
+
+
+def test_the_scan_is_placed_from_the_left_camera_so_a_post_ahead_lies_on_the_centre_line(
+        ) -> None:
+    """The disparity map is the left view's: the scan's origin is the left optical centre,
+    half a baseline left of the robot's centre (taken as the centre, everything the
+    planner and the monitor see lay 6 cm to the right of where it is)."""
+    from stereonav.common.planning.geometry import scan_points
+    from stereonav.common.sim.render import render
+    from stereonav.common.sim.run import LocalPlanner, camera_block
+    from stereonav.common.sim.world import CameraRig
+
+    world = World(Arena(-1.0, 6.0, -3.0, 3.0, walls=False), (Cylinder(1.5, 0.0, 0.05, 1.0),),
+                  RobotStart(0.0, 0.0, 0.0), CameraRig(), seed=1)
+    camera = camera_block(world)
+    assert camera.mount_y_m == pytest.approx(world.camera.baseline_m / 2)
+    local = LocalPlanner(world, "paper", fps=5, exact=True)
+    local(0, render(world), 0)
+    pts = scan_points(local.scans[0], camera.mount_x_m or 0.0, camera.mount_y_m or 0.0)
+    post = pts[np.hypot(pts[:, 0] - 1.5, pts[:, 1]) < 0.3]
+    assert post.size and abs(float(np.median(post[:, 1]))) < 0.02
