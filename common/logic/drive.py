@@ -46,16 +46,22 @@ DEFAULT_MAX_AGE_MS = DEFAULT_STALE_MS
 class DriveLoop:
     """Thread-safe: :meth:`on_direction` from the subscriber callback, :meth:`tick` from
     the output loop. Clocks are passed in (``now_s`` monotonic seconds, ``wall_ns``).
-    ``max_age_ms`` / ``max_skew_ms``: the freshness limits (UsageError when unusable)."""
+    ``max_age_ms`` / ``max_skew_ms``: the freshness limits (UsageError when unusable).
+    ``scan_mount_m``: (x, y) in base_link of the scans' origin, the camera the disparity
+    map is of (the Scan message does not carry it; the camera block's ``mount_x_m``,
+    ``mount_y_m``)."""
 
     def __init__(self, robot: str, params: VelocityParams, *,
                  max_age_ms: float = DEFAULT_MAX_AGE_MS,
-                 max_skew_ms: float = DEFAULT_MAX_SKEW_MS, monitor: Any = None) -> None:
+                 max_skew_ms: float = DEFAULT_MAX_SKEW_MS, monitor: Any = None,
+                 scan_mount_m: tuple[float, float] = (0.0, 0.0)) -> None:
         from stereonav.common.motion.odometry import OdometryIntegrator
         from stereonav.common.planning.monitor import SafetyMonitor
 
         self.robot = robot
         self.monitor = None if monitor is None else SafetyMonitor(monitor)
+        #: where the scans' origin (the camera the disparity map is of) sits in base_link
+        self.scan_mount_m = (float(scan_mount_m[0]), float(scan_mount_m[1]))
         self.integrator = OdometryIntegrator(robot, source="drive")
         self.odometry: Any = None
         self._odom_ns = 0
@@ -105,7 +111,8 @@ class DriveLoop:
                                       self._scan_last)
             self._scan_last = (scan.seq, scan.stamp_ns)
             pose = self._pose()
-            self.monitor.add_scan(scan, scan.stamp_ns / 1e9, pose)
+            self.monitor.add_scan(scan, scan.stamp_ns / 1e9, pose,
+                                  mount_x_m=self.scan_mount_m[0], mount_y_m=self.scan_mount_m[1])
 
     def _pose(self) -> Any:
         from stereonav.common.planning.geometry import Pose2D
