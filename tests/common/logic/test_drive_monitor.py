@@ -64,7 +64,7 @@ def test_a_held_stop_does_not_creep_and_a_released_one_ramps_from_zero() -> None
 def test_scans_are_placed_from_where_the_camera_sits() -> None:
     # a wall 0.3 m ahead of a camera mounted 0.2 m forward of the centre is 0.5 m from
     # the centre: 0.1 m of travel leaves the disc 0.15 m clear, no stop; taken from the
-    # centre it would be 0.05 m from the disc after 0.1 m: inside the stop zone
+    # centre it is 0.05 m from the disc already: inside the stop zone
     for mount, stopped in (((0.2, 0.0), False), ((0.0, 0.0), True)):
         loop = DriveLoop("r", VelocityParams(), monitor=MonitorParams(), scan_mount_m=mount)
         loop.on_direction(forward(1, NOW - 40 * MS), 0.0, NOW)
