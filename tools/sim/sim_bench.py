@@ -353,6 +353,7 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
                       seed=args.seed, obstacles=args.obstacles, params=base_params,
                       plots=args.plots, tag=tag, min_displacement=args.min_displacement,
                       robot=args.robot, log_dir=args.log_dir or tmp, verbose=args.verbose)
+        failure = None
         if args.jobs == 1:
             runner = Runner(bench, stop)
             try:
@@ -361,6 +362,8 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
                     if summary is None or stop.is_set():     # a run cut short: not counted
                         break
                     report(name, i, summary)
+            except SimError as exc:    # the services failed: keep what was measured
+                failure = exc
             finally:
                 runner.close()
         else:
@@ -373,11 +376,13 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
                 answers = pool.imap(_worker_run, tasks, chunksize=1)
                 for name, i in tasks:
                     got: Summary | None = None
-                    while got is None and not stop.is_set():
+                    while got is None and not stop.is_set() and failure is None:
                         try:
                             got = answers.next(timeout=0.5)
                         except multiprocessing.TimeoutError:
                             continue
+                        except SimError as exc:
+                            failure = exc
                     if got is None:
                         pool.terminate()
                         break
@@ -388,6 +393,11 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
     wall = time.monotonic() - wall0
     done = sum(len(runs) for runs in results.values())
     stopped = done < len(tasks)
+    if failure is not None:
+        print(f"stereonav sim-bench: {failure} (stopped after {done} of {len(tasks)} runs)",
+              file=sys.stderr, flush=True)
+        if not done:
+            raise failure
     if not done:
         return 130
     # interrupted: the table of the runs that finished (those cut short are not counted)
@@ -416,7 +426,7 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
             "runs": {name: [{"seed": args.seed + i, **r.to_json()} for i, r in enumerate(runs)]
                      for name, runs in results.items()}}
         print(json.dumps(doc), file=out, flush=True)
-    return 130 if stopped else 0
+    return 1 if failure is not None else 130 if stopped else 0
 
 
 if __name__ == "__main__":

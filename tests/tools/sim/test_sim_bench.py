@@ -132,3 +132,20 @@ def test_an_interrupted_bench_prints_the_table_of_the_runs_that_finished(monkeyp
     assert "| paper | 50 % (1 of 2) | 50 % (1 of 2) | 2.70 m | 0.100 m, 0.150 m |" in out
     doc = json.loads(out.strip().splitlines()[-1])
     assert doc["stopped"] and [r["seed"] for r in doc["runs"]["paper"]] == [7, 8]
+
+    # the services failing on the third run: the same table, exit 1, the error said
+    from stereonav.common.sim.errors import SimError
+
+    calls.clear()
+    stop.clear()
+
+    def failing_run(self, name: str, i: int) -> Summary:  # type: ignore[no-untyped-def]
+        if i == 2:
+            raise SimError("decide died (exit -9)")
+        return fake_run(self, name, i)
+
+    monkeypatch.setattr(sim_bench.Runner, "run", failing_run)
+    rc = sim_bench.main(["--in-process", "--worlds", "5", "--seed", "7", "--configs", "paper"])
+    captured = capsys.readouterr()
+    assert rc == 1 and "2 of 5 runs" in captured.out and "STOPPED:" in captured.out
+    assert "decide died" in captured.err
