@@ -46,7 +46,7 @@ from stereonav.common.sim.run import (
     plot_run,
     run,
 )
-from stereonav.common.sim.world import WORLD_SETS, World, random_world, world_of_set
+from stereonav.common.sim.world import TEXTURES, WORLD_SETS, World, random_world, world_of_set
 from stereonav.tools.sim.sim import Config, ServiceRig, run_world
 
 log = logging.getLogger(__name__)
@@ -104,6 +104,9 @@ def build_parser() -> argparse.ArgumentParser:
                         help="run the services' logic in this process (no bus)")
     parser.add_argument("--exact", action="store_true",
                         help="--in-process: the renderer's exact disparity, not stereo")
+    parser.add_argument("--texture", choices=TEXTURES, default="default",
+                        help="none: walls and obstacles without texture (uniformly shaded; "
+                             "the stereo cannot match them: blind, never free)")
     parser.add_argument("--odom-noise", type=float, default=0.0, metavar="F",
                         help="odometry drift: F per metre driven and per radian turned "
                              "(0.02 = 2 %%; default 0)")
@@ -114,7 +117,7 @@ def build_parser() -> argparse.ArgumentParser:
                              "counts as missed (default %(default)g; more on a loaded machine)")
     parser.add_argument("--plots", metavar="DIR",
                         help="write the top-down PNG of every run that did not succeed to "
-                             "DIR/CONFIG-SET-SEED[-exact][-odomF].png")
+                             "DIR/CONFIG-SET-SEED[-exact][-odomF][-untextured].png")
     parser.add_argument("--min-displacement", type=float, default=3.0, metavar="M",
                         help="success needs a net displacement of M metres (default 3)")
     parser.add_argument("--robot", default="sim", metavar="ID",
@@ -208,11 +211,14 @@ class Bench:
     robot: str
     log_dir: str
     verbose: int = 0
+    texture: str = "default"
 
     def world(self, i: int) -> World:
         if self.world_set == "random":
-            return random_world(self.seed + i, self.obstacles)
-        return world_of_set(self.world_set, self.seed + i)
+            world = random_world(self.seed + i, self.obstacles)
+        else:
+            world = world_of_set(self.world_set, self.seed + i)
+        return world if self.texture == "default" else replace(world, texture=self.texture)
 
 
 class Runner:
@@ -334,7 +340,8 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
                             odom_noise_m=args.odom_noise, odom_noise_rad=args.odom_noise)
     stop = install_stop_handlers()
     tag = ("-exact" if args.exact else "") + (f"-odom{args.odom_noise:g}"
-                                              if args.odom_noise else "")
+                                              if args.odom_noise else "") \
+        + ("-untextured" if args.texture == "none" else "")
     results: dict[str, list[Summary]] = {name: [] for name in names}
     tasks = [(name, i) for name in names for i in range(args.worlds)]
     wall0 = time.monotonic()
@@ -352,7 +359,8 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
         bench = Bench(in_process=args.in_process, exact=args.exact, world_set=args.world_set,
                       seed=args.seed, obstacles=args.obstacles, params=base_params,
                       plots=args.plots, tag=tag, min_displacement=args.min_displacement,
-                      robot=args.robot, log_dir=args.log_dir or tmp, verbose=args.verbose)
+                      robot=args.robot, log_dir=args.log_dir or tmp, verbose=args.verbose,
+                      texture=args.texture)
         failure = None
         if args.jobs == 1:
             runner = Runner(bench, stop)
@@ -410,6 +418,7 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
           f"each at {args.fps:g} fps, {base_params.mode}"
           f"{', in process' if args.in_process else ', through the services'}"
           f"{', exact disparity' if args.exact else ''}"
+          f"{f', texture {args.texture}' if args.texture != 'default' else ''}"
           f"{f', odometry drift {args.odom_noise:g}' if args.odom_noise else ''}; success = "
           f"no collision and net displacement >= {args.min_displacement:g} m; "
           f"{done} of {len(tasks)} runs in {wall:.0f} s wall, {args.jobs} job(s)", file=out)
@@ -420,6 +429,7 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
             "worlds": args.worlds, "seed": args.seed, "set": args.world_set,
             "obstacles": args.obstacles, "duration_s": args.duration, "fps": args.fps,
             "in_process": args.in_process, "exact": args.exact, "odom_noise": args.odom_noise,
+            "texture": args.texture,
             "mode": base_params.mode, "jobs": args.jobs, "wall_s": round(wall, 1),
             "min_displacement_m": args.min_displacement, "configs": rows,
             "stopped": stopped,
