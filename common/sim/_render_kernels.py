@@ -121,6 +121,15 @@ def render_view(dx: np.ndarray, dy: np.ndarray, dz: np.ndarray, origin: np.ndarr
     ox, oy, oz = origin[0], origin[1], origin[2]
     n = dx.size
     n_ob = kind.size
+    # per obstacle: its centre from the origin, |c|^2, reach^2 + 1e-9 (the cull's margin)
+    cull = np.empty((n_ob, 4))
+    for i in range(n_ob):
+        cx = geo[i, 0] - ox
+        cy = geo[i, 1] - oy
+        cull[i, 0] = cx
+        cull[i, 1] = cy
+        cull[i, 2] = cx * cx + cy * cy
+        cull[i, 3] = geo[i, 7] * geo[i, 7] + 1e-9
     inf = np.inf
     for p in range(n):
         rx, ry, rz = dx[p], dy[p], dz[p]
@@ -157,11 +166,14 @@ def render_view(dx: np.ndarray, dy: np.ndarray, dz: np.ndarray, origin: np.ndarr
         dxy = math.sqrt(dxy2)
         for i in range(n_ob):
             reach = geo[i, 7]
-            cx = geo[i, 0] - ox
-            cy = geo[i, 1] - oy
+            cx = cull[i, 0]
+            cy = cull[i, 1]
             along = rx * cx + ry * cy
-            perp2 = (cx * cx + cy * cy) - along * along / max(dxy2, 1e-300)
-            if not (perp2 <= reach * reach + 1e-9 and along > -reach * dxy):
+            # the numpy code's cull (perp^2 = |c|^2 - along^2 / |d|^2 <= reach^2 + 1e-9)
+            # times |d|^2, without the division: the two differ only for rays passing
+            # 1e-9 m^2 outside the bounding circle, which hit nothing either way
+            if not (cull[i, 2] * dxy2 - along * along <= cull[i, 3] * dxy2
+                    and along > -reach * dxy):
                 continue
             if kind[i] == KIND_BOX:
                 c, s = geo[i, 5], geo[i, 6]
