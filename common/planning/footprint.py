@@ -63,7 +63,7 @@ class FootprintParams:
     shadow_m: float = 0.25
     sweep_margin_m: float = 0.08
     unknown_cost: float = 3.0
-    near_m: float = 0.15
+    near_m: float = 0.2
     near_cost: float = 2.0
     coarse: int = 2
     goal: tuple[float, float] | None = None
