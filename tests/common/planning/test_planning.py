@@ -276,3 +276,19 @@ def test_vfh_hysteresis_turns_with_the_robot() -> None:
     heading = vfh.choose(weak, 0.0, turned=math.radians(30.0))
     assert heading is not None and abs(heading) > math.radians(10.0)
     assert not vfh.is_free(0.0)
+
+
+def test_in_a_room_seen_all_round_the_search_still_finds_the_way_around() -> None:
+    """Walls seen on every side (no way to the grid's edge, where the heading's goal
+    lies): the search goes for the reachable cell furthest along the heading, round the
+    box ahead, instead of giving up and aiming straight at the box."""
+    planner = FootprintPlanner()
+    walls = [(-1.0, 3.0, 1.5, 1.6), (-1.0, 3.0, -1.6, -1.5),    # left and right
+             (-1.1, -1.0, -1.6, 1.6), (3.0, 3.1, -1.6, 1.6),    # behind and ahead
+             (1.0, 1.3, -0.5, 0.51)]                             # the box ahead
+    _known_map(planner, walls, [])
+    cmd = planner.step(None, Pose2D(), 0.0)
+    assert planner.path is not None and planner.last_target is not None
+    assert abs(planner.last_target) > math.radians(15)          # round the box
+    assert planner.path[-1][0] > 2.0                            # to the room's far end
+    assert cmd.heading_rad is not None
