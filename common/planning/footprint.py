@@ -170,10 +170,7 @@ class FootprintPlanner:
         occ = state == OCCUPIED
         walls = dilate(occ, (p.radius_m + p.margin_m) / g.cell_m)
         touching = dilate(occ, p.radius_m / g.cell_m)
-        # a coarse cell is a wall when at least half its fine cells are: its centre is
-        # then within about the radius plus margin of an obstacle (any one of them would
-        # close gaps a coarse cell narrower than the disc fits through)
-        blocked_c = walls.reshape(n, k, n, k).sum(axis=(1, 3)) * 2 >= k * k
+        blocked_c = walls.reshape(n, k, n, k).any(axis=(1, 3))
         touching_c = np.asarray(touching.reshape(n, k, n, k).any(axis=(1, 3)))
         unknown_c = (state == UNKNOWN).reshape(n, k, n, k).all(axis=(1, 3))
         cost = np.where(unknown_c, p.unknown_cost, 1.0)
