@@ -329,7 +329,9 @@ def zenoh_log_to_stderr() -> None:
     ``sys.stdout`` is the process's own (not a test's capture)."""
     global _stdout_kept_for_data
     out = sys.stdout
-    if _stdout_kept_for_data or out is not sys.__stdout__ or out is None:
+    if _stdout_kept_for_data or out is not sys.__stdout__:
+        return
+    if out is None:
         return
     try:
         if out.fileno() != 1:
@@ -339,7 +341,5 @@ def zenoh_log_to_stderr() -> None:
         os.dup2(2, 1)
     except (OSError, ValueError):
         return
-    data = os.fdopen(kept, "w", buffering=1, encoding="utf-8", errors="backslashreplace")
-    sys.stdout = data
-    sys.__stdout__ = data  # type: ignore[misc]  # typeshed's Final; the process's own stdout
+    sys.stdout = os.fdopen(kept, "w", buffering=1, encoding="utf-8", errors="backslashreplace")
     _stdout_kept_for_data = True
