@@ -53,8 +53,11 @@ class FootprintParams:
     back_m: float = 0.3
     lookahead_m: float = 0.8
     path_m: float = 3.0
-    path_hysteresis: float = 0.25
+    path_hysteresis: float = 0.0
     path_tolerance_m: float = 0.35
+    unstick: bool = False
+    enclosed_goal: bool = False
+    arc_turn: bool = False
     blocked_s: float = 1.6
     stall_s: float = 5.0
     stall_m: float = 0.1
@@ -63,7 +66,7 @@ class FootprintParams:
     shadow_m: float = 0.25
     sweep_margin_m: float = 0.08
     unknown_cost: float = 3.0
-    near_m: float = 0.2
+    near_m: float = 0.0
     near_cost: float = 2.0
     coarse: int = 2
     goal: tuple[float, float] | None = None
@@ -196,9 +199,18 @@ class FootprintPlanner:
         local[~np.isfinite(local) & ~touching_c[rs, cs]] = 4.0
         seeds = self._seeds(pose, (n, n), g.cell_m * k, self.grid.origin)
         dist = cost_to_go(cost, seeds)
-        if 0 <= r0 < n and 0 <= c0 < n and not np.isfinite(dist[r0, c0]):
+        if p.enclosed_goal and 0 <= r0 < n and 0 <= c0 < n and not np.isfinite(dist[r0, c0]):
             dist = self._enclosed(pose, cost, (r0, c0), cell)
         steps = max(1, round(p.lookahead_m / cell))
+        if p.path_hysteresis <= 0:
+            # no hysteresis: the target is the cell ``steps`` down the slope, each frame
+            cells = descend(dist, (r0, c0), steps)
+            self.path = self._centres(cells, cell) if len(cells) > 1 else None
+            if len(cells) < 2:
+                return self._goal_direction(pose)
+            x = self.grid.origin[0] + (cells[-1][1] + 0.5) * cell
+            y = self.grid.origin[1] + (cells[-1][0] + 0.5) * cell
+            return float(wrap(math.atan2(y - pose.y, x - pose.x) - pose.yaw))
         best = descend(dist, (r0, c0), max(steps, round(p.path_m / cell)))
         if len(best) < 2:
             self.path = None
@@ -232,7 +244,7 @@ class FootprintPlanner:
             self._since = (pose.x, pose.y, t)
         elif t - self._since[2] >= p.stall_s:
             stuck = True
-        if not stuck or self.path is None:
+        if not stuck or self.path is None or not p.unstick:
             return
         mark = _along(self.path, np.array([pose.x, pose.y]), 0.5)
         self.stalls.append((float(mark[0]), float(mark[1]), t + p.stall_memory_s))
@@ -449,7 +461,9 @@ class FootprintPlanner:
         while linear > 0.02 and sweep_gap(solid, linear, angular, max(
                 linear * p.arc_horizon_s, 0.1)) < p.radius_m + p.margin_m + extra:
             linear *= 0.5
-        if linear <= 0.02:
+        if linear <= 0.02 and not p.arc_turn:
+            linear = 0.0
+        elif linear <= 0.02:
             # the arc ahead does not clear what is beside it: turn (toward the target when
             # the heading is straight on) rather than sit
             if abs(heading) < math.radians(5.0):

@@ -13,10 +13,7 @@ Mobile Robots", ICRA 1998), for a disc robot that can turn in place.
    its middle, a wide one its two sides ``s_max / 2`` in from the edges and the target
    if it lies within.
 5. Cost ``mu_goal * d(c, target) + mu_heading * d(c, heading) + mu_previous *
-   d(c, previous)`` (sector differences): 5 / 1 / 1, not VFH+'s 5 / 2 / 2: a robot that
-   turns in place pays little to turn, and with 2 / 2 a valley straight on beat one
-   near a target behind it (the robot drove away from its path); the search's path
-   hysteresis keeps the target itself steady.
+   d(c, previous)`` (sector differences), VFH+'s 5 / 2 / 2 for a goal-oriented robot.
 """
 
 from __future__ import annotations
@@ -41,8 +38,9 @@ class VfhParams:
     tau_high: float = 1.6
     s_max: int = 16
     mu_goal: float = 5.0
-    mu_heading: float = 1.0
-    mu_previous: float = 1.0
+    mu_heading: float = 2.0
+    mu_previous: float = 2.0
+    turn_states: bool = False
 
     def __post_init__(self) -> None:
         if not 0.5 <= self.sector_deg <= 45 or 360 % self.sector_deg > 1e-9:
@@ -106,7 +104,7 @@ class VfhPlus:
         would stay where the robot last saw them and close it)."""
         p = self.params
         n = p.sectors
-        self._turned += turned
+        self._turned += turned if p.turn_states else 0.0
         shift = round(self._turned / math.radians(p.sector_deg))
         if shift:
             self.blocked = np.roll(self.blocked, -shift)

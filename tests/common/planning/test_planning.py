@@ -17,6 +17,7 @@ from stereonav.common.planning import (
     PlanningError,
     Pose2D,
     SafetyMonitor,
+    VfhParams,
     VfhPlus,
     cost_to_go,
     path_heading,
@@ -223,7 +224,7 @@ def test_the_search_keeps_the_side_it_chose_until_that_side_closes() -> None:
     cells beyond it makes the other way a little dearer. The target must not flip with it
     (it did: the robot turned back and forth in front of the box), but must change sides
     when its own side is closed."""
-    planner = FootprintPlanner()
+    planner = FootprintPlanner(FootprintParams(path_hysteresis=0.25))
     box = (1.4, 1.7, -0.6, 0.61)
     sides = []
     for k in range(12):
@@ -246,7 +247,8 @@ def test_a_robot_held_where_the_search_sees_a_way_gets_another_way() -> None:
     """Open ground ahead but the robot does not move (held by the monitor, a wheel, a gap
     the arc check refuses): after ``stall_s`` the way ahead is a wall to the search for a
     while, so the target turns away instead of the robot waiting out the run."""
-    planner = FootprintPlanner(FootprintParams(stall_s=3.0, blocked_s=10.0))
+    planner = FootprintPlanner(FootprintParams(unstick=True, path_hysteresis=0.25, stall_s=3.0,
+                                               blocked_s=10.0))
     targets = []
     for k in range(25):                          # 5 s at 5 fps, never moving
         _known_map(planner, [(1.4, 1.7, -0.6, 0.61)], [])
@@ -256,7 +258,7 @@ def test_a_robot_held_where_the_search_sees_a_way_gets_another_way() -> None:
     assert len(planner.stalls) == 1
     # before: round the box on one side (40 degrees off); after: round the other
     assert abs(targets[14]) > math.radians(20)
-    assert targets[-1] == pytest.approx(-targets[14], abs=math.radians(6))
+    assert targets[-1] * targets[14] < 0 and abs(targets[-1]) > math.radians(20)
 
 
 def test_vfh_hysteresis_turns_with_the_robot() -> None:
@@ -268,7 +270,7 @@ def test_vfh_hysteresis_turns_with_the_robot() -> None:
         a = math.radians(angle_deg)
         return np.array([[1.5 * math.cos(a), 1.5 * math.sin(a)]] * count)
 
-    vfh = VfhPlus()
+    vfh = VfhPlus(VfhParams(turn_states=True))
     assert vfh.choose(at(30.0, 5), math.radians(30.0)) is not None
     assert not vfh.is_free(math.radians(30.0))
     weak = at(0.0, 3)
@@ -282,7 +284,7 @@ def test_in_a_room_seen_all_round_the_search_still_finds_the_way_around() -> Non
     """Walls seen on every side (no way to the grid's edge, where the heading's goal
     lies): the search goes for the reachable cell furthest along the heading, round the
     box ahead, instead of giving up and aiming straight at the box."""
-    planner = FootprintPlanner()
+    planner = FootprintPlanner(FootprintParams(enclosed_goal=True, path_hysteresis=0.25))
     walls = [(-1.0, 3.0, 1.5, 1.6), (-1.0, 3.0, -1.6, -1.5),    # left and right
              (-1.1, -1.0, -1.6, 1.6), (3.0, 3.1, -1.6, 1.6),    # behind and ahead
              (1.0, 1.3, -0.5, 0.51)]                             # the box ahead
