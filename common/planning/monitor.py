@@ -67,7 +67,7 @@ class MonitorParams:
 
     radius_m: float = 0.25
     stop_m: float = 0.05
-    slow_m: float = 0.25
+    slow_m: float = 0.12
     slow_ratio: float = 0.4
     horizon_s: float = 1.0
     stop_horizon_s: float = 0.2

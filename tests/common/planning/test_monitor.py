@@ -134,3 +134,17 @@ def test_one_stray_ray_where_memory_saw_free_does_not_stop_a_second_does() -> No
     fresh = SafetyMonitor()
     fresh.add_scan(stray, 0.0, Pose2D())
     assert fresh.check(0.3, 0.0, 0.05, Pose2D()).action == "stop"
+
+
+def test_a_door_017_m_wider_than_the_disc_each_side_is_entered_at_speed() -> None:
+    # a wall across at x = 1.0 with a 0.84 m door: heading straight through, the jambs come
+    # no nearer than 0.17 m to the disc; that is no obstacle being approached
+    door: list[Segment] = [((1.0, 0.42), (1.0, 2.0)), ((1.0, -0.42), (1.0, -2.0))]
+    mon = SafetyMonitor()
+    for k in range(13):                        # up to 0.66 m: the disc 0.09 m short of the door
+        pose = Pose2D(0.055 * k, 0.0, 0.0)
+        mon.add_scan(cast(pose, door), 0.2 * k, pose)
+        assert mon.check(0.3, 0.0, 0.2 * k + 0.05, pose).action == "pass", k
+    # curving toward a jamb is approaching it
+    pose = Pose2D(0.66, 0.0, 0.0)
+    assert mon.check(0.3, 0.8, 2.45, pose).action in ("slow", "stop")
