@@ -44,6 +44,7 @@ from stereonav.common.bus.config import (
 )
 from stereonav.common.bus.session import run_session, undeclare_all
 from stereonav.common.bus.status import declare_alive, declare_status
+from stereonav.common.calibration.calibrate import check_mounting
 from stereonav.common.logic.counters import Counters
 from stereonav.common.logic.disparity import check_key_robot
 from stereonav.common.logic.drive import DEFAULT_MAX_AGE_MS, DriveLoop
@@ -122,6 +123,13 @@ def build_parser() -> argparse.ArgumentParser:
                        help="slow down within M (default %(default)g)")
     group.add_argument("--slow-ratio", type=float, default=mdef.slow_ratio, metavar="F",
                        help="speed factor in the slowdown zone (default %(default)g)")
+    group.add_argument("--mount-x-m", type=float, default=0.0, metavar="X",
+                       help="where the camera the scans are of sits in base_link, forward "
+                            "(metres; the camera's --mount-x-m; default 0): the monitor "
+                            "places each scan from there")
+    group.add_argument("--mount-y-m", type=float, default=0.0, metavar="Y",
+                       help="the same, left (the left camera's: a rig centred on the robot "
+                            "is at half its baseline; default 0)")
     group.add_argument("--publish-odom", action="store_true",
                        help="publish the odometry integrated from the commands sent on "
                             "stereonav/<robot>/odom (when the base gives nothing better)")
@@ -173,7 +181,8 @@ class DriveService:
         self.session, self.robot, self.params, self.args, self.stop = (
             session, robot, params, args, stop)
         self.loop = DriveLoop(robot, params, max_age_ms=args.max_age_ms,
-                              max_skew_ms=args.max_skew_ms, monitor=monitor_params(args))
+                              max_skew_ms=args.max_skew_ms, monitor=monitor_params(args),
+                              scan_mount_m=scan_mount(args))
         self.counters = Counters(SERVICE, robot)
         self.rejects = RateLimitedLog(log)
         self.ros: ros2_node.Ros2Publisher | None = None
@@ -185,6 +194,7 @@ class DriveService:
                                               "max_age_ms": args.max_age_ms,
                                               "max_skew_ms": args.max_skew_ms,
                                               "monitor": args.monitor,
+                                              "scan_mount_m": list(scan_mount(args)),
                                               "publish_odom": args.publish_odom}
 
     def _extra(self) -> dict[str, Any]:
@@ -326,6 +336,14 @@ def monitor_params(args: argparse.Namespace) -> MonitorParams | None:
         raise PlanningError(text) from None
 
 
+def scan_mount(args: argparse.Namespace) -> tuple[float, float]:
+    """(x, y) of the scans' camera in base_link from the flags, within the mounting bounds
+    a calibration file's are held to (CalibrationError naming the flag)."""
+    checked = check_mounting({"mount_x_m": args.mount_x_m, "mount_y_m": args.mount_y_m},
+                             "--mount-x-m/--mount-y-m")
+    return checked["mount_x_m"], checked["mount_y_m"]
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     setup_logging(args.verbose)
@@ -336,6 +354,7 @@ def _main(args: argparse.Namespace) -> int:
     robot = check_robot(args.robot)
     params = velocity_params(args)
     monitor_params(args)                                # the zones' checks, before Zenoh
+    scan_mount(args)
     Freshness(args.max_age_ms, args.max_skew_ms)       # the flags' checks, before Zenoh
     rz.domain_id(args.domain)
     rz.Qos(args.reliability, args.depth)

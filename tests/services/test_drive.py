@@ -122,6 +122,7 @@ def twists(items: list[Any]) -> list[tuple[float, float]]:
      "--max-linear must be at most 10 m/s"),
     (["--max-accel", "1000"], "--max-accel must be at most 50 m/s^2"),
     (["--rate", "1e6"], "--rate must be at most 1000 Hz"),
+    (["--monitor", "--mount-y-m", "nan"], "--mount-x-m/--mount-y-m: mount_y_m = nan is outside"),
 ])
 def test_bad_flags_are_exit_2(argv: list[str], words: str) -> None:
     out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "drive", *argv],
@@ -361,3 +362,12 @@ def test_an_exception_in_the_output_loop_still_ends_on_zero() -> None:
     assert max(c.linear_x_mps for c in sent[:6]) > 0.0       # it was driving
     assert len(sent) == 7
     assert sent[-1].linear_x_mps == 0.0 and sent[-1].angular_z_radps == 0.0 and sent[-1].stale
+
+
+def test_the_scan_mount_flags_reach_the_monitor() -> None:
+    from stereonav.services import drive
+
+    args = drive.build_parser().parse_args(["--monitor", "--mount-x-m", "0.1",
+                                            "--mount-y-m", "0.06"])
+    assert drive.scan_mount(args) == (0.1, 0.06)
+    assert drive.scan_mount(drive.build_parser().parse_args([])) == (0.0, 0.0)
