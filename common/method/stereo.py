@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import logging
 import os
-import sys
 import threading
 import time
 from collections.abc import Callable
@@ -32,6 +31,7 @@ import cv2
 import numpy as np
 
 from stereonav.common.method.errors import StereoError as StereoError
+from stereonav.common.method.numba_import import import_kernels
 
 log = logging.getLogger(__name__)
 
@@ -209,31 +209,8 @@ def _kernels() -> Any:  # the module, or None
 
 
 def _import_kernels() -> Any:  # the module, or None
-    try:
-        import numba  # noqa: F401  (fails fast when numba is missing)
-    except ImportError as exc:
-        log.warning("numba unavailable (%s): using the slower OpenCV stereo path", exc)
-        return None
-    try:
-        from stereonav.common.method import _kernels
-    except RuntimeError as exc:  # "cannot cache function ...: no locator available"
-        if "cache" not in str(exc):
-            raise
-        _use_temporary_numba_cache()
-        sys.modules.pop("stereonav.common.method._kernels", None)
-        from stereonav.common.method import _kernels
-    return _kernels
-
-
-def _use_temporary_numba_cache() -> None:
-    import tempfile
-
-    from numba.core import config
-
-    path = os.path.join(tempfile.gettempdir(), f"stereonav-numba-{os.getuid()}")
-    os.makedirs(path, mode=0o700, exist_ok=True)
-    config.CACHE_DIR = path  # type: ignore[attr-defined]  # numba's config is dynamic
-    log.info("numba cache: package and user cache dirs not writable, using %s", path)
+    return import_kernels("stereonav.common.method._kernels",
+                          "using the slower OpenCV stereo path")
 
 
 def _threads() -> int:

@@ -12,19 +12,16 @@ grid or a heading seeds the border cells with their distance beyond the grid.
 
 from __future__ import annotations
 
-import logging
 import math
-import os
-import sys
 import threading
 from typing import Any
 
 import cv2
 import numpy as np
 
-__all__ = ["cost_to_go", "descend", "dilate", "path_heading", "wavefront"]
+from stereonav.common.method.numba_import import import_kernels
 
-log = logging.getLogger(__name__)
+__all__ = ["cost_to_go", "descend", "dilate", "path_heading", "wavefront"]
 
 _STEPS = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
 
@@ -145,23 +142,5 @@ def _kernels() -> Any:  # the module, or None
 
 
 def _import_kernels() -> Any:
-    try:
-        import numba  # noqa: F401  (fails fast when numba is missing)
-    except ImportError as exc:
-        log.warning("numba unavailable (%s): the planner's search uses numpy", exc)
-        return None
-    try:
-        from stereonav.common.planning import _kernels
-    except RuntimeError as exc:  # "cannot cache function ...: no locator available"
-        if "cache" not in str(exc):
-            raise
-        import tempfile
-
-        from numba.core import config
-
-        path = os.path.join(tempfile.gettempdir(), f"stereonav-numba-{os.getuid()}")
-        os.makedirs(path, mode=0o700, exist_ok=True)
-        config.CACHE_DIR = path  # type: ignore[attr-defined]  # numba's config is dynamic
-        sys.modules.pop("stereonav.common.planning._kernels", None)
-        from stereonav.common.planning import _kernels
-    return _kernels
+    return import_kernels("stereonav.common.planning._kernels",
+                          "the planner's search uses numpy")
