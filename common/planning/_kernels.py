@@ -16,6 +16,21 @@ _DR = np.array([-1, -1, -1, 0, 0, 1, 1, 1], np.int64)
 _DC = np.array([-1, 0, 1, -1, 1, -1, 0, 1], np.int64)
 
 
+@njit(cache=True, nogil=True, inline="always")
+def _push(heap_d: np.ndarray, heap_i: np.ndarray, size: int, d: float, i: int) -> int:
+    """Push (d, i) onto the binary min-heap of ``size`` entries; the new size."""
+    k = size
+    heap_d[k], heap_i[k] = d, i
+    while k > 0:
+        parent = (k - 1) // 2
+        if heap_d[parent] <= heap_d[k]:
+            break
+        heap_d[parent], heap_d[k] = heap_d[k], heap_d[parent]
+        heap_i[parent], heap_i[k] = heap_i[k], heap_i[parent]
+        k = parent
+    return size + 1
+
+
 @njit(cache=True, nogil=True)
 def dijkstra(cost: np.ndarray, dist: np.ndarray) -> None:
     """Least cost to a seed, in place: ``dist`` holds the seeds' costs (inf elsewhere and
@@ -34,17 +49,7 @@ def dijkstra(cost: np.ndarray, dist: np.ndarray) -> None:
     flat = dist.reshape(n)
     for i in range(n):
         if flat[i] < np.inf:
-            # push
-            k = size
-            size += 1
-            heap_d[k], heap_i[k] = flat[i], i
-            while k > 0:
-                parent = (k - 1) // 2
-                if heap_d[parent] <= heap_d[k]:
-                    break
-                heap_d[parent], heap_d[k] = heap_d[k], heap_d[parent]
-                heap_i[parent], heap_i[k] = heap_i[k], heap_i[parent]
-                k = parent
+            size = _push(heap_d, heap_i, size, flat[i], i)
     while size > 0:
         d, u = heap_d[0], heap_i[0]
         size -= 1
@@ -80,13 +85,4 @@ def dijkstra(cost: np.ndarray, dist: np.ndarray) -> None:
             nd = d + step * own
             if nd < flat[v]:
                 flat[v] = nd
-                k = size
-                size += 1
-                heap_d[k], heap_i[k] = nd, v
-                while k > 0:
-                    parent = (k - 1) // 2
-                    if heap_d[parent] <= heap_d[k]:
-                        break
-                    heap_d[parent], heap_d[k] = heap_d[k], heap_d[parent]
-                    heap_i[parent], heap_i[k] = heap_i[k], heap_i[parent]
-                    k = parent
+                size = _push(heap_d, heap_i, size, nd, v)
