@@ -66,6 +66,10 @@ class FootprintParams:
     shadow_m: float = 0.25
     sweep_margin_m: float = 0.08
     unknown_cost: float = 3.0
+    follow_path: bool = False
+    turn_cost: float = 0.0
+    ring_deg: float = 5.0
+    ring_vfh: bool = True
     near_m: float = 0.0
     near_cost: float = 2.0
     coarse: int = 2
@@ -135,6 +139,10 @@ class FootprintPlanner:
         self._blocked_since: float | None = None
         self.now_s = 0.0
         self._vfh_yaw: float | None = None
+        #: the search's target point (odometry x, y), None when there is no path
+        self.target_point: tuple[float, float] | None = None
+        self.ring_used = False
+        self._solid_pts = np.zeros((0, 2))
 
     # ------------------------------------------------------------------ pieces
     def _robot_cell(self, pose: Pose2D) -> tuple[int, int]:
@@ -202,6 +210,10 @@ class FootprintPlanner:
         if p.enclosed_goal and 0 <= r0 < n and 0 <= c0 < n and not np.isfinite(dist[r0, c0]):
             dist = self._enclosed(pose, cost, (r0, c0), cell)
         steps = max(1, round(p.lookahead_m / cell))
+        if p.turn_cost > 0 and 0 <= r0 < n and 0 <= c0 < n:
+            ring = self._ring_target(pose, cost, dist, cell)
+            if ring is not None:
+                return ring
         if p.path_hysteresis <= 0:
             # no hysteresis: the target is the cell ``steps`` down the slope, each frame
             cells = descend(dist, (r0, c0), steps)
@@ -210,6 +222,7 @@ class FootprintPlanner:
                 return self._goal_direction(pose)
             x = self.grid.origin[0] + (cells[-1][1] + 0.5) * cell
             y = self.grid.origin[1] + (cells[-1][0] + 0.5) * cell
+            self.target_point = (float(x), float(y))
             return float(wrap(math.atan2(y - pose.y, x - pose.x) - pose.yaw))
         best = descend(dist, (r0, c0), max(steps, round(p.path_m / cell)))
         if len(best) < 2:
@@ -222,7 +235,53 @@ class FootprintPlanner:
             self.path_kept += 1
         self.path = path
         end = _along(path, np.array([pose.x, pose.y]), p.lookahead_m)
+        self.target_point = (float(end[0]), float(end[1]))
         return float(wrap(math.atan2(end[1] - pose.y, end[0] - pose.x) - pose.yaw))
+
+    def _ring_target(self, pose: Pose2D, cost: np.ndarray, dist: np.ndarray,
+                     cell: float) -> float | None:
+        """The direction (robot frame) to the point ``lookahead_m`` away, on a straight line
+        the search's walls leave open, that minimises the cost of the straight stretch plus
+        the cost to go from its end plus ``turn_cost`` cells per radian of turn from the
+        current heading (turning in place costs time as driving does: the way round an
+        obstacle the robot already faces wins unless the other is clearly cheaper); None
+        when no such line exists."""
+        p = self.params
+        n = cost.shape[0]
+        angles = np.radians(np.arange(-180.0, 180.0, p.ring_deg))
+        m = max(2, math.ceil(p.lookahead_m / (0.5 * cell)))
+        t = (np.arange(1, m + 1) / m) * p.lookahead_m
+        world = pose.yaw + angles
+        xs = pose.x + np.cos(world)[:, None] * t[None, :]
+        ys = pose.y + np.sin(world)[:, None] * t[None, :]
+        cols = np.floor((xs - self.grid.origin[0]) / cell).astype(np.int64)
+        rows = np.floor((ys - self.grid.origin[1]) / cell).astype(np.int64)
+        inside = ((rows >= 0) & (rows < n) & (cols >= 0) & (cols < n)).all(axis=1)
+        rows = np.clip(rows, 0, n - 1)
+        cols = np.clip(cols, 0, n - 1)
+        own = cost[rows, cols]
+        step_cells = p.lookahead_m / m / cell
+        stretch = own.sum(axis=1) * step_cells
+        end = dist[rows[:, -1], cols[:, -1]]
+        score = stretch + end + p.turn_cost * np.abs(angles)
+        ok = inside & np.isfinite(score)
+        clear = p.radius_m + p.margin_m
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        for k in np.argsort(np.where(ok, score, np.inf), kind="stable"):
+            if not ok[k]:
+                return None
+            dx, dy = xs[k, -1] - pose.x, ys[k, -1] - pose.y
+            end = np.array([c * dx + s * dy, -s * dx + c * dy])
+            # the straight drive keeps the disc plus margin off what was seen and off its
+            # unseen flank (the walls near the robot are relaxed so it can leave them)
+            if _segment_gap(self._solid_pts, end) >= clear:
+                break
+        else:
+            return None
+        k = int(k)
+        self.target_point = (float(xs[k, -1]), float(ys[k, -1]))
+        self.ring_used = True
+        return float(angles[k])
 
     def _stall_check(self, pose: Pose2D, cmd: Command) -> None:
         """Stuck where the search sees a way: the arc check or the free distance has held
@@ -420,15 +479,24 @@ class FootprintPlanner:
             return Command(0.0, 0.0, 0.0, "stop", "goal reached")
         state = self.grid.state()
         solid_state = self.solid_state(state)
-        target = self._target(pose, state, solid_state)
-        self.last_target = target
+        self.target_point = None
+        self.ring_used = False
         pts = self._points(state, pose)
         solid = self._points(solid_state, pose)
+        self._solid_pts = solid
+        target = self._target(pose, state, solid_state)
+        self.last_target = target
         previous = None if self.previous_odom is None else float(wrap(self.previous_odom
                                                                       - pose.yaw))
         turned = 0.0 if self._vfh_yaw is None else float(wrap(pose.yaw - self._vfh_yaw))
         self._vfh_yaw = pose.yaw
         heading = self.vfh.choose(pts, target, 0.0, previous, turned=turned)
+        if self.ring_used and (not p.ring_vfh or self.vfh.is_free(target)):
+            heading = target
+        elif p.follow_path and self.target_point is not None:
+            tp = to_frame(np.array([self.target_point]), pose)[0]
+            if _segment_gap(pts, tp) >= p.radius_m + p.margin_m:
+                heading = target
         ahead = self.free_distance(pose, state, 0.0, p.slow_m)
         if heading is None:
             self.previous_odom = None
@@ -487,3 +555,18 @@ def _along(path: np.ndarray, start: np.ndarray, length_m: float) -> np.ndarray:
     before = run[k] - seg[k]
     f = (length_m - before) / seg[k] if seg[k] > 0 else 1.0
     return pts[k] + f * (pts[k + 1] - pts[k])
+
+
+def _segment_gap(pts: np.ndarray, end: np.ndarray) -> float:
+    """Smallest distance from the robot-frame points the straight drive from the origin to
+    ``end`` approaches (as :func:`sweep_gap`: what it moves away from does not count) to
+    that segment; inf when there is none."""
+    if pts.size == 0:
+        return math.inf
+    length2 = float(end @ end)
+    if length2 <= 0.0:
+        return math.inf
+    t = np.clip(pts @ end / length2, 0.0, 1.0)
+    d = np.hypot(pts[:, 0] - t * end[0], pts[:, 1] - t * end[1])
+    closing = d < np.hypot(pts[:, 0], pts[:, 1]) - 1e-3
+    return float(d[closing].min()) if closing.any() else math.inf
