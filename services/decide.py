@@ -395,7 +395,8 @@ class DecideService:
             scan_payload = None
             scan_msg = None
             if self.footprint is not None and self.odometry is not None:
-                direction = self.footprint.decide(disp, self.odometry.pose(time.time_ns()))
+                direction = self.footprint.decide(disp, self.odometry.pose(time.time_ns()),
+                                                  odom_frame=self.odometry.frame)
                 scan = self.footprint.last_scan
             else:
                 direction = decide_from_disparity(disp, self.params, system=self.system)

@@ -270,10 +270,25 @@ class FootprintDecider:
         self.params = params
         self.system = params.system()
         self.last_scan: Any = None
+        #: the odometry frame the planner's grid is kept in (:attr:`OdometryInput.frame`)
+        self.odom_frame: int | None = None
+        #: how often the planner started afresh because the odometry frame changed
+        self.resets = 0
 
-    def decide(self, disp: Disparity, odom: Any, *, now_ns: int | None = None) -> Direction:
+    def decide(self, disp: Disparity, odom: Any, *, now_ns: int | None = None,
+               odom_frame: int | None = None) -> Direction:
         """``odom``: the robot's pose (``Pose2D``, odometry frame) at the map's capture, or
-        None when there is no fresh odometry."""
+        None when there is no fresh odometry. ``odom_frame``: which odometry frame that pose
+        is in (:attr:`OdometryInput.frame`); when it changes (the odometry restarted: its
+        seq went back or another source took over) the planner starts afresh, as its grid,
+        start heading and path are in the frame that is gone."""
+        if odom_frame is not None and odom_frame != self.odom_frame:
+            from stereonav.common.planning.footprint import FootprintPlanner
+
+            if self.odom_frame is not None:
+                self.planner = FootprintPlanner(self.planner.params)
+                self.resets += 1
+            self.odom_frame = odom_frame
         base = decide_from_disparity(disp, self.params, system=self.system, now_ns=now_ns)
         scan = scan_of(disp, self.settings, self.params)
         self.last_scan = scan
@@ -295,7 +310,11 @@ class FootprintDecider:
 class OdometryInput:
     """The latest Odometry of one robot, checked like every input: the key's robot, a
     stamp not older than ``max_age_ms`` nor in the future beyond ``max_skew_ms``, a rising
-    seq. :meth:`pose` is None when there is none fresh (the footprint planner then stops)."""
+    seq. :meth:`pose` is None when there is none fresh (the footprint planner then stops).
+    :attr:`frame` counts the odometry frames seen: it goes up when the odometry restarts
+    (a seq not above the last one's with a later stamp: the publisher restarted and
+    integrates from its origin again) or its ``source`` changes (another integrator, its
+    own origin): poses of different frames must not be mixed."""
 
     def __init__(self, robot: str, max_age_ms: float, max_skew_ms: float) -> None:
         from stereonav.common.logic.freshness import Freshness
@@ -304,6 +323,7 @@ class OdometryInput:
         self.freshness = Freshness(max_age_ms, max_skew_ms, what="odometry")
         self.latest: Any = None
         self._last: tuple[int, int] | None = None
+        self.frame = 0
 
     def take(self, payload: bytes, now_ns: int) -> None:
         """Decode and check one payload (MessageError when refused)."""
@@ -313,6 +333,9 @@ class OdometryInput:
         odom = decode_odom(payload)
         check_key_robot("odometry", odom.robot, self.robot)
         self.freshness.check(self.robot, odom.seq, odom.stamp_ns, now_ns, self._last)
+        if self.latest is not None and self._last is not None and (
+                odom.seq <= self._last[0] or odom.source != self.latest.source):
+            self.frame += 1
         self._last = (odom.seq, odom.stamp_ns)
         self.latest = odom
 

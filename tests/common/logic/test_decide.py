@@ -150,3 +150,65 @@ def test_a_map_without_view_measures_is_decided_as_the_paper_does():
                                  ).action == "forward"
     with pytest.raises(PipelineError, match=r"--blind-correlation must be in 0\.\.1"):
         DecideParams(blind_correlation=2.0)
+
+
+# --------------------------------------------------------------------------- odometry restarts
+
+def _odom_payload(seq: int, stamp_ns: int, yaw: float, source: str = "drive") -> bytes:
+    return messages.encode_odom(messages.Odometry("r1", seq, stamp_ns, 0.0, 0.0, yaw, 0.0,
+                                                  0.0, source))
+
+
+def test_odometry_input_counts_a_new_frame_when_the_odometry_restarts_or_changes_source():
+    from stereonav.common.logic.decide import OdometryInput
+
+    odom = OdometryInput("r1", 500.0, 100.0)
+    t = 1_000_000_000
+    for seq in (5, 6, 7):                       # rising: one frame
+        odom.take(_odom_payload(seq, t + seq, 0.0), t + seq)
+    assert odom.frame == 0
+    odom.take(_odom_payload(0, t + 100, 0.0), t + 100)     # restarted: seq 0, later stamp
+    assert odom.frame == 1
+    odom.take(_odom_payload(1, t + 200, 0.0), t + 200)
+    assert odom.frame == 1
+    odom.take(_odom_payload(2, t + 300, 0.0, source="ros2"), t + 300)  # another integrator
+    assert odom.frame == 2
+    with pytest.raises(MessageError):            # a replay is still refused, no new frame
+        odom.take(_odom_payload(2, t + 300, 0.0, source="ros2"), t + 400)
+    assert odom.frame == 2
+
+
+def test_the_footprint_planner_starts_afresh_when_the_odometry_frame_changes():
+    from stereonav.common.logic.decide import FootprintDecider, OdometryInput
+    from stereonav.common.sim.render import StereoRenderer
+    from stereonav.common.sim.run import camera_block
+    from stereonav.common.sim.world import random_world
+
+    world = random_world(3)
+    camera = camera_block(world)
+    frame = StereoRenderer(world).render(world.robot.pose, 0)
+    d = np.clip(np.rint(frame.disparity), 0, 63).astype(np.uint8)
+    odom = OdometryInput("r1", 500.0, 100.0)
+    decider = FootprintDecider()
+    t0 = 1_000_000_000
+
+    def step(k: int, odom_seq: int, yaw: float) -> None:
+        stamp = t0 + k * 200_000_000
+        odom.take(_odom_payload(odom_seq, stamp, yaw), stamp)
+        disp = images.disparity_from_array(d, robot="r1", seq=k, stamp_ns=stamp,
+                                           max_disparity=64, camera=camera)
+        decider.decide(disp, odom.pose(stamp), now_ns=stamp, odom_frame=odom.frame)
+
+    for k in range(3):
+        step(k, 10 + k, 0.0)
+    first = decider.planner
+    assert first.grid.updates == 3 and first.goal_heading == 0.0
+    assert first.grid.occupied_points().size > 0      # the obstacles ahead, in frame 0
+    # drive restarted: its odometry starts from its origin again, the robot now reading
+    # yaw 1.0 there; the old grid and start heading belong to a frame that is gone
+    step(3, 0, 1.0)
+    assert decider.resets == 1 and decider.planner is not first
+    assert decider.planner.grid.updates == 1
+    assert decider.planner.goal_heading == pytest.approx(1.0)
+    step(4, 1, 1.0)                                   # same frame: kept
+    assert decider.resets == 1 and decider.planner.grid.updates == 2
