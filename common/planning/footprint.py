@@ -66,10 +66,8 @@ class FootprintParams:
     shadow_m: float = 0.25
     sweep_margin_m: float = 0.08
     unknown_cost: float = 3.0
-    follow_path: bool = False
     turn_cost: float = 0.0
     ring_deg: float = 5.0
-    ring_vfh: bool = True
     near_m: float = 0.0
     near_cost: float = 2.0
     coarse: int = 2
@@ -491,12 +489,10 @@ class FootprintPlanner:
         turned = 0.0 if self._vfh_yaw is None else float(wrap(pose.yaw - self._vfh_yaw))
         self._vfh_yaw = pose.yaw
         heading = self.vfh.choose(pts, target, 0.0, previous, turned=turned)
-        if self.ring_used and (not p.ring_vfh or self.vfh.is_free(target)):
+        if self.ring_used:
+            # the ring's line is open in the search's walls and clear of the seen points
+            # and their flanks: steer along it (VFH+'s 2 m valleys close in clutter)
             heading = target
-        elif p.follow_path and self.target_point is not None:
-            tp = to_frame(np.array([self.target_point]), pose)[0]
-            if _segment_gap(pts, tp) >= p.radius_m + p.margin_m:
-                heading = target
         ahead = self.free_distance(pose, state, 0.0, p.slow_m)
         if heading is None:
             self.previous_odom = None
