@@ -295,3 +295,25 @@ def test_in_a_room_seen_all_round_the_search_still_finds_the_way_around() -> Non
     assert abs(planner.last_target) > math.radians(15)          # round the box
     assert planner.path[-1][0] > 2.0                            # to the room's far end
     assert cmd.heading_rad is not None
+
+
+def test_a_turn_cost_keeps_the_way_round_the_robot_already_faces() -> None:
+    """A box across the heading, a little longer on the right: the search alone sends a
+    robot facing 14 degrees right of the heading round the left (a turn of 50+ degrees in
+    place); with ``turn_cost`` the target is a straight line on the side it faces, open in
+    the walls and clear of the box, unless the other side is clearly cheaper."""
+    box = (1.4, 1.7, -0.75, 0.7)
+    targets = {}
+    for turn_cost in (0.0, 10.0):
+        for yaw in (0.25, -0.25):
+            planner = FootprintPlanner(FootprintParams(turn_cost=turn_cost))
+            _known_map(planner, [box], [])
+            planner.goal_heading = 0.0
+            cmd = planner.step(None, Pose2D(0.0, 0.0, yaw), 0.0)
+            assert planner.last_target is not None and cmd.heading_rad is not None
+            targets[turn_cost, yaw] = planner.last_target + yaw       # odometry frame
+            assert planner.ring_used == (turn_cost > 0)
+    assert targets[0.0, 0.25] > 0 and targets[0.0, -0.25] > 0        # both round the left
+    assert targets[10.0, 0.25] > 0 > targets[10.0, -0.25]            # each its own side
+    for yaw in (0.25, -0.25):
+        assert abs(targets[10.0, yaw] - yaw) < math.radians(15)       # little to turn
