@@ -264,6 +264,8 @@ class DecideService:
             max_robots, robots, forget_s + stale_ms / 1e3, keep=watched)
         self._housekept = time.monotonic()
         self.compute_ms = RecentTimes()
+        #: received (Zenoh's callback) -> handled here: the hand-over to the service loop
+        self.wait_ms = RecentTimes()
         self.rejects = RateLimitedLog(log)
         self.stops_sent = 0
         #: robot -> stops sent in its current stale episode (the first one is logged)
@@ -280,7 +282,8 @@ class DecideService:
             "publish_scan": self.publish_scan}
 
     def _extra(self) -> dict[str, object]:
-        return {"compute_ms": self.compute_ms.summary(), "stale": self.failsafe.stale_robots(),
+        return {"compute_ms": self.compute_ms.summary(), "wait_ms": self.wait_ms.summary(),
+                "stale": self.failsafe.stale_robots(),
                 "stops_sent": self.stops_sent, "blind": sorted(self.blind_now),
                 "blind_stops": dict(self.blind_stops)}
 
@@ -387,6 +390,8 @@ class DecideService:
     def handle(self, pubs: Publishers, robot: str, payload: bytes,
                received_ns: int | None = None) -> None:
         t0 = time.perf_counter()
+        if received_ns is not None:
+            self.wait_ms.add((time.time_ns() - received_ns) / 1e6)
         try:
             disp = messages.decode_disparity(payload, max_width=self.max_size[0],
                                              max_height=self.max_size[1])

@@ -242,6 +242,9 @@ class DisparityService:
         self.counters = Counters(SERVICE, robot)
         self.compute_ms = RecentTimes()
         self.publish_ms = RecentTimes()
+        #: received (Zenoh's callback) -> handled here: the hand-over to the service loop,
+        #: and the wait for the previous pair's stereo when pairs come faster than it
+        self.wait_ms = RecentTimes()
         self.rejects = RateLimitedLog(log)
         self.shared = ShmPayloads()  # same-host subscribers map the map, no copy
         self.gate = gate
@@ -262,7 +265,8 @@ class DisparityService:
 
     def _extra(self) -> dict[str, object]:
         out: dict[str, object] = {"compute_ms": self.compute_ms.summary(),
-                                  "publish_ms": self.publish_ms.summary()}
+                                  "publish_ms": self.publish_ms.summary(),
+                                  "wait_ms": self.wait_ms.summary()}
         if self.ros is not None:
             out["ros2"] = self.ros.describe()
         return out
@@ -293,6 +297,7 @@ class DisparityService:
 
     def handle(self, pubs: Publishers, robot: str, payload: bytes, recv_ns: int) -> None:
         start_ns = time.time_ns()
+        self.wait_ms.add((start_ns - recv_ns) / 1e6)
         try:
             pair = messages.decode_pair(payload, max_width=self.max_size[0],
                                         max_height=self.max_size[1])

@@ -128,6 +128,10 @@ def test_decisions_carry_seq_stamp_and_latency(cluster):
     assert [d.stamp_ns for d in got] == sent
     assert all(0 < d.latency_ms < 1000 for d in got)
     assert got[1].left_pct == 100.0 and got[1].right_pct == 0.0
+    # each map's hand-over from Zenoh's callback to the loop, apart from its compute
+    status = cluster.status(ROBOT, "decide")
+    assert status["wait_ms"]["n"] == status["compute_ms"]["n"] == 3
+    assert 0 <= status["wait_ms"]["p50"] < min(d.latency_ms for d in got)
 
 
 @pytest.mark.slow

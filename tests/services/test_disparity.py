@@ -114,6 +114,8 @@ def test_a_slow_consumer_drops_old_pairs_and_serves_the_newest(cluster):
     assert s["compute_ms"]["n"] == s["processed"] and s["compute_ms"]["p50"] > 0
     # each published map's encode + put, apart from the compute (bench --pipeline's hop split)
     assert s["publish_ms"]["n"] == s["processed"] and s["publish_ms"]["p50"] > 0
+    # from arrival to handling: a pair of the burst waits for the stereo before it
+    assert s["wait_ms"]["n"] == s["processed"] and s["wait_ms"]["max"] > 0
 
 
 @pytest.mark.slow

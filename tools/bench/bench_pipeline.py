@@ -250,7 +250,27 @@ def zenoh_one_way(session: zenoh.Session, stop: threading.Event, count: int, rat
     with lock:
         one_way = [(got[i] - sent[i]) / 2e6 for i in sent if i >= 5 and i in got]
     return {"payload_bytes": payload_bytes, "rate_hz": rate, "sent": max(0, len(sent) - 5),
-            "returned": len(one_way), "one_way_ms": _rounded(percentiles(one_way))}
+            "returned": len(one_way), "one_way_ms": _rounded(percentiles(one_way)),
+            "mean_ms": round(float(np.mean(one_way)), 3) if one_way else None,
+            # every ping: the three hops' distributions are combined (chain_p50_ms)
+            "samples_ms": [round(v, 4) for v in one_way]}
+
+
+def chain_p50_ms(samples: list[list[float]]) -> float | None:
+    """The median of a message's latency through the hops in sequence, Zenoh alone: the
+    p50 of ``a + b + c`` over every combination of one measured one-way latency per hop
+    (independent hops). A frame crosses the three hops one after the other, so its
+    overhead is a sum; on a shared host each hop's latency is skewed (a few wake-ups wait
+    for a core), and the median of a sum of skewed latencies is above the sum of their
+    medians: this is the figure a frame's overhead p50 can be held to, hop for hop."""
+    if not samples or any(not s for s in samples):
+        return None
+    total = np.zeros(1)
+    for s in samples:
+        total = np.add.outer(total, np.asarray(s, np.float64)).ravel()
+        if total.size > 2_000_000:  # bound the work: a random subset is as good a median
+            total = np.random.default_rng(0).choice(total, 1_000_000, replace=False)
+    return float(np.median(total))
 
 
 #: pings per message size of each run's probe (:func:`hop_payload_bytes`)
@@ -285,6 +305,8 @@ def bus_against_zenoh(nominal: dict[str, Any], probes: dict[str, dict[str, Any]]
     hops = {hop: nominal["hop_ms"][hop]["p50"] for hop in own}
     overhead = nominal["overhead_ms"]["p50"]
     total = sum(v for v in own.values() if v is not None) if all(own.values()) else None
+    chain = chain_p50_ms([probes[hop].get("samples_ms") or [] for hop in own])
+    means = {hop: probes[hop].get("mean_ms") for hop in own}
     return {
         "zenoh_one_way_ms": own,
         "hop_over_one_way": {hop: (round(hops[hop] / own[hop], 2)
@@ -293,6 +315,15 @@ def bus_against_zenoh(nominal: dict[str, Any], probes: dict[str, dict[str, Any]]
         "zenoh_three_hops_ms": None if total is None else round(total, 3),
         "overhead_over_one_way": (round(overhead / total, 2)
                                   if overhead is not None and total else None),
+        # the three hops as a frame crosses them: p50 of their sum (chain_p50_ms)
+        "zenoh_chain_p50_ms": None if chain is None else round(chain, 3),
+        "overhead_over_chain": (round(overhead / chain, 2)
+                                if overhead is not None and chain else None),
+        "overhead_beyond_wait_over_chain": (
+            round(nominal["overhead_beyond_wait_ms"]["p50"] / chain, 2)
+            if nominal.get("overhead_beyond_wait_ms", {}).get("p50") is not None and chain
+            else None),
+        "zenoh_one_way_mean_ms": means,
     }
 
 
@@ -440,12 +471,14 @@ class Bench:
         after = {s: self.status(s) for s in SERVICES}
         decide_ms = (after["decide"].get("compute_ms") or {}).get("p50") or 0.0
         publish_ms = (after["disparity"].get("publish_ms") or {}).get("p50")
+        decide_wait_ms = (after["decide"].get("wait_ms") or {}).get("p50")
         with self.inbox.lock:
             arrivals = {s: self.inbox.arrivals[s] for s in seqs if s in self.inbox.arrivals}
             timings = {s: self.inbox.timings[s] for s in seqs if s in self.inbox.timings}
         latency, compute, overhead, wait, leg1, leg2 = [], [], [], [], [], []
         transit: list[float] = []
         hop_disparity, at_decide, hop_direction = [], [], []
+        parts: list[tuple[float, float, float, float, float]] = []
         for seq, (recv_ns, stamp_ns, decided_ms) in arrivals.items():
             lat = (recv_ns - stamp_ns) / 1e6
             latency.append(lat)
@@ -463,6 +496,9 @@ class Bench:
                 hop_disparity.append(t["_arrival_ms"] - t.get("transit", 0.0)
                                      - t.get("wait", 0.0) - t.get("total", 0.0))
                 at_decide.append(decided_ms - t["_arrival_ms"])
+                # the overhead's parts, which add up to it frame by frame
+                parts.append((t.get("transit", 0.0), t.get("wait", 0.0), hop_disparity[-1],
+                              at_decide[-1] - decide_ms, lat - decided_ms))
             hop_direction.append(lat - decided_ms)
 
         def delta(service: str, name: str) -> int:
@@ -483,12 +519,26 @@ class Bench:
             "overhead_to_disparity_ms": _rounded(percentiles(leg1)),
             "overhead_after_disparity_ms": _rounded(percentiles(leg2)),
             "decide_compute_ms": round(decide_ms, 3),
+            # decide's hand-over from Zenoh's callback to its loop (its status, recent frames)
+            "decide_wait_ms": None if decide_wait_ms is None else round(decide_wait_ms, 3),
+            # the overhead less the disparity service's wait (for the previous pair's
+            # stereo, when pairs come faster than it, and its hand-over): the bus's part
+            "overhead_beyond_wait_ms": _rounded(percentiles(
+                [sum(p) - p[1] for p in parts])),
             # the disparity service's own part of the map's hop: encode + put (its status)
             "disparity_publish_ms": None if publish_ms is None else round(publish_ms, 3),
             "hop_ms": {"pair": _rounded(percentiles(transit)),
                        "disparity": _rounded(percentiles(hop_disparity)),
                        "direction": _rounded(percentiles(hop_direction))},
             "decide_wait_and_compute_ms": _rounded(percentiles(at_decide)),
+            # means add up where medians do not: overhead = pair hop + wait + map hop
+            # (decode, encode, put, Zenoh) + decide beyond its median compute + direction hop
+            "overhead_mean_ms": round(float(np.mean([sum(p) for p in parts])), 3)
+            if parts else None,
+            "overhead_parts_mean_ms": dict(zip(
+                ("pair", "wait", "disparity", "decide", "direction"),
+                (round(float(v), 3) for v in np.mean(parts, axis=0)), strict=True))
+            if parts else None,
             "cpu_ms_per_frame": {name: round((cpu1[name]["cpu_ms"] - cpu0[name]["cpu_ms"])
                                              / len(arrivals), 2)
                                  if arrivals else None for name in self.pids},
@@ -607,13 +657,27 @@ def bus_table(result: dict[str, Any]) -> list[str]:
         lines.append(f"  {run['size']:<8} {hops}")
         lines.append(f"  {'':<8} overhead beyond compute {_fmt(m['overhead_ms']['p50'], '.2f')}"
                      f" / three hops {_fmt(m['zenoh_three_hops_ms'], '.2f')} = "
-                     f"{_fmt(m['overhead_over_one_way'], '.2f')} x (target 1.5 x)")
+                     f"{_fmt(m['overhead_over_one_way'], '.2f')} x (target 1.5 x); / the "
+                     f"three hops in sequence (p50 of their sum) "
+                     f"{_fmt(m.get('zenoh_chain_p50_ms'), '.2f')} = "
+                     f"{_fmt(m.get('overhead_over_chain'), '.2f')} x")
         d = m.get("during_frames")
         if d:
             lines.append(f"  {'':<8} Zenoh alone while the frames ran: " + ", ".join(
                 f"{hop} {_fmt(d['zenoh_one_way_ms'][hop], '.2f')} "
                 f"({_fmt(d['hop_over_one_way'][hop], '.1f')} x)" for hop in own)
-                + f"; overhead / three hops = {_fmt(d['overhead_over_one_way'], '.2f')} x")
+                + f"; overhead / three hops = {_fmt(d['overhead_over_one_way'], '.2f')} x, "
+                f"/ in sequence {_fmt(d.get('overhead_over_chain'), '.2f')} x")
+        parts = m.get("overhead_parts_mean_ms")
+        if parts:
+            lines.append(f"  {'':<8} overhead mean {_fmt(m['overhead_mean_ms'], '.2f')} = "
+                         + " + ".join(f"{name} {_fmt(v, '.2f')}" for name, v in parts.items())
+                         + f"; less the disparity wait, p50 "
+                         f"{_fmt(m['overhead_beyond_wait_ms']['p50'], '.2f')} = "
+                         f"{_fmt(m.get('overhead_beyond_wait_over_chain'), '.2f')} x in sequence"
+                         + "; Zenoh alone, mean: " + ", ".join(
+                             f"{hop} {_fmt(v, '.2f')}"
+                             for hop, v in m["zenoh_one_way_mean_ms"].items()))
     return lines
 
 

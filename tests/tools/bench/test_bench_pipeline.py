@@ -133,6 +133,16 @@ def test_smoke_run_prints_json_with_every_field():
     assert nominal["zenoh_three_hops_ms"] == pytest.approx(three, abs=0.001)
     assert nominal["overhead_over_one_way"] == pytest.approx(
         nominal["overhead_ms"]["p50"] / three, rel=0.02)
+    # the three hops in sequence: at least the sum of the fastest, at most of the slowest
+    chain = nominal["zenoh_chain_p50_ms"]
+    assert sum(min(p["samples_ms"]) for p in hops.values()) <= chain <= sum(
+        max(p["samples_ms"]) for p in hops.values())
+    # the overhead's parts add up to it (means), each frame's wait included once
+    parts = nominal["overhead_parts_mean_ms"]
+    assert set(parts) == {"pair", "wait", "disparity", "decide", "direction"}
+    assert sum(parts.values()) == pytest.approx(nominal["overhead_mean_ms"], abs=0.01)
+    assert nominal["overhead_beyond_wait_ms"]["p50"] <= nominal["overhead_ms"]["p99"]
+    assert nominal["decide_wait_ms"] >= 0
 
 
 def test_hop_payloads_are_the_messages_of_the_run_size():
@@ -154,6 +164,24 @@ def test_the_bus_is_judged_against_zenoh_hop_by_hop():
     assert got["zenoh_three_hops_ms"] == 1.0 and got["overhead_over_one_way"] == 3.0
     probes["pair"]["one_way_ms"]["p50"] = None   # no pong came back
     assert bench_pipeline.bus_against_zenoh(nominal, probes)["overhead_over_one_way"] is None
+
+
+def test_three_hops_in_sequence_are_the_median_of_their_sum():
+    # one slow wake-up in four on each hop: each hop's median is 1 ms, but a frame
+    # crossing three such hops meets a slow one more often than not
+    hop = [1.0, 1.0, 1.0, 5.0]
+    assert bench_pipeline.chain_p50_ms([hop, hop, hop]) == 7.0  # not 3 x 1.0
+    assert bench_pipeline.chain_p50_ms([[1.0], [2.0], [3.0]]) == 6.0
+    assert bench_pipeline.chain_p50_ms([[1.0], [], [3.0]]) is None
+    nominal = {"hop_ms": {h: {"p50": 1.0} for h in ("pair", "disparity", "direction")},
+               "overhead_ms": {"p50": 14.0}, "overhead_beyond_wait_ms": {"p50": 10.5}}
+    probes = {h: {"one_way_ms": {"p50": 1.0}, "samples_ms": hop, "mean_ms": 2.0}
+              for h in ("pair", "disparity", "direction")}
+    got = bench_pipeline.bus_against_zenoh(nominal, probes)
+    assert got["zenoh_three_hops_ms"] == 3.0 and got["overhead_over_one_way"] == 4.67
+    assert got["zenoh_chain_p50_ms"] == 7.0 and got["overhead_over_chain"] == 2.0
+    assert got["overhead_beyond_wait_over_chain"] == 1.5
+    assert got["zenoh_one_way_mean_ms"] == {"pair": 2.0, "disparity": 2.0, "direction": 2.0}
 
 
 @pytest.mark.slow
