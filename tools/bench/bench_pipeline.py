@@ -163,8 +163,9 @@ def proc_counters(pid: int) -> dict[str, float]:
         out["threads"] = float(fields[17])
     except OSError:
         return {**out, "minflt": float("nan"), "ctxsw": float("nan"),
-                "threads": float("nan")}
+                "threads": float("nan"), "runq_wait_ms": float("nan")}
     switches = 0
+    waited_ns = 0
     try:
         tasks = os.listdir(f"/proc/{pid}/task")
     except OSError:
@@ -172,12 +173,17 @@ def proc_counters(pid: int) -> dict[str, float]:
     for tid in tasks:
         try:
             text = Path(f"/proc/{pid}/task/{tid}/status").read_text()
+            sched = Path(f"/proc/{pid}/task/{tid}/schedstat").read_text().split()
         except OSError:  # the thread ended meanwhile
             continue
         for line in text.splitlines():
             if "ctxt_switches:" in line:
                 switches += int(line.split()[-1])
+        if len(sched) >= 2:
+            waited_ns += int(sched[1])
     out["ctxsw"] = float(switches)
+    # time its threads were runnable but waited for a core (the scheduler's run queue)
+    out["runq_wait_ms"] = waited_ns / 1e6 if tasks else float("nan")
     return out
 
 
@@ -440,6 +446,7 @@ class Bench:
         self.publisher = session.declare_publisher(
             keys.pair_key(ROBOT), encoding=zenoh_encoding(messages.PAIR), express=True)
         self.shared = ShmPayloads()  # as the camera publishes
+        self.put_ms: dict[int, float] = {}
 
     def status(self, service: str) -> dict[str, Any]:
         found = query_status(self.session, ROBOT, service, timeout=3.0)
@@ -454,9 +461,12 @@ class Bench:
         while time.monotonic() < end:
             pacer.wait()
             left, right = frames[i % len(frames)]
+            stamp_ns = time.time_ns()
             pair = images.pair_from_images(left, right, robot=ROBOT, seq=self.seq,
-                                             stamp_ns=time.time_ns())
+                                             stamp_ns=stamp_ns)
             self.publisher.put(self.shared.wrap(messages.encode_pair(pair)))
+            # the camera's own part of the pair's hop: message made, copied, handed to Zenoh
+            self.put_ms[self.seq] = (time.time_ns() - stamp_ns) / 1e6
             self.seq += 1
             i += 1
         return range(first, self.seq)
@@ -519,6 +529,8 @@ class Bench:
             "overhead_to_disparity_ms": _rounded(percentiles(leg1)),
             "overhead_after_disparity_ms": _rounded(percentiles(leg2)),
             "decide_compute_ms": round(decide_ms, 3),
+            "camera_publish_ms": _rounded(percentiles(
+                [self.put_ms[s] for s in seqs if s in self.put_ms])),
             # decide's hand-over from Zenoh's callback to its loop (its status, recent frames)
             "decide_wait_ms": None if decide_wait_ms is None else round(decide_wait_ms, 3),
             # the overhead less the disparity service's wait (for the previous pair's
@@ -547,7 +559,7 @@ class Bench:
             **{f"{what}_per_handled": {
                 name: round((cpu1[name][what] - cpu0[name][what]) / handled[name], 2)
                 if handled[name] else None for name in self.pids}
-               for what in ("cpu_ms", "minflt", "ctxsw")},
+               for what in ("cpu_ms", "minflt", "ctxsw", "runq_wait_ms")},
             "threads": {name: cpu1[name]["threads"] for name in self.pids},
         }
 
@@ -704,18 +716,23 @@ def breakdown_table(run: dict[str, Any]) -> list[str]:
                        ("hop disparity: publish -> decide", "disparity"),
                        ("hop direction: decision -> camera side", "direction")):
         lines.append(f"  {label:<48} {_fmt(hops[key]['p50'], '.2f'):>8} {'':>8}")
+    lines.append(f"  {'pair hop, in the camera: encode + copy + put':<48} "
+                 f"{_fmt(m.get('camera_publish_ms', {}).get('p50'), '.2f'):>8}")
     lines.append(f"  {'map hop, in the service: encode + put':<48} "
                  f"{_fmt(m.get('disparity_publish_ms'), '.2f'):>8}")
     lines.append(f"  {'disparity service: wait for a core/slot':<48} "
                  f"{_fmt(m['wait_ms']['p50'], '.2f'):>8}")
+    lines.append(f"  {'decide: hand-over to its loop':<48} "
+                 f"{_fmt(m.get('decide_wait_ms'), '.2f'):>8}")
     lines.append("  whole processes, per frame handled    CPU ms   faults  switches  threads"
-                 "   CPU ms per decided frame")
+                 "   CPU ms per decided frame   waited for a core ms")
     for name in ("camera", "router", *SERVICES):
         lines.append(f"    {name:<34} {_fmt(m['cpu_ms_per_handled'].get(name), '.1f'):>7} "
                      f"{_fmt(m['minflt_per_handled'].get(name), '.0f'):>8} "
                      f"{_fmt(m['ctxsw_per_handled'].get(name), '.0f'):>9} "
                      f"{_fmt(m['threads'].get(name), '.0f'):>8} "
-                     f"{_fmt(m['cpu_ms_per_frame'].get(name), '.1f'):>10}")
+                     f"{_fmt(m['cpu_ms_per_frame'].get(name), '.1f'):>10} "
+                     f"{_fmt(m['runq_wait_ms_per_handled'].get(name), '.2f'):>22}")
     return lines
 
 

@@ -56,6 +56,18 @@ def test_process_counters_count_faults_switches_and_threads():
     assert all(v != v for v in gone.values())  # nan for a process that does not exist
 
 
+def test_process_counters_count_the_wait_for_a_core():
+    # one busy process per core beside this thread's own busy loop: more runnable threads
+    # than cores, so this process waits in the run queue
+    before = bench_pipeline.proc_counters(os.getpid())
+    with bench_pipeline.BusyLoad(os.cpu_count() or 1, 5.0):
+        end = time.perf_counter() + 0.3
+        while time.perf_counter() < end:
+            pass
+    after = bench_pipeline.proc_counters(os.getpid())
+    assert after["runq_wait_ms"] - before["runq_wait_ms"] > 1.0
+
+
 def test_busy_load_keeps_cores_busy_and_ends_by_itself():
     with bench_pipeline.BusyLoad(1, 3.0) as load:
         (proc,) = load.procs
@@ -104,7 +116,7 @@ def test_smoke_run_prints_json_with_every_field():
     assert nominal["hop_ms"]["pair"]["p50"] > 0
     assert nominal["cpu_ms_per_frame"]["disparity"] > 0
     assert set(nominal["cpu_ms_per_frame"]) == {"camera", "router", "disparity", "decide"}
-    for what in ("cpu_ms", "minflt", "ctxsw"):
+    for what in ("cpu_ms", "minflt", "ctxsw", "runq_wait_ms"):
         assert set(nominal[f"{what}_per_handled"]) == set(nominal["cpu_ms_per_frame"])
     assert nominal["ctxsw_per_handled"]["disparity"] > 0
     assert nominal["threads"]["disparity"] >= 2
@@ -143,6 +155,8 @@ def test_smoke_run_prints_json_with_every_field():
     assert sum(parts.values()) == pytest.approx(nominal["overhead_mean_ms"], abs=0.01)
     assert nominal["overhead_beyond_wait_ms"]["p50"] <= nominal["overhead_ms"]["p99"]
     assert nominal["decide_wait_ms"] >= 0
+    assert 0 < nominal["camera_publish_ms"]["p50"] < nominal["hop_ms"]["pair"]["p99"]
+    assert all(v >= 0 for v in nominal["runq_wait_ms_per_handled"].values())
 
 
 def test_hop_payloads_are_the_messages_of_the_run_size():
