@@ -17,8 +17,11 @@ and the resident memory of each service (VmRSS, and its peak VmHWM, from /proc).
 With each measurement: the CPU time each process spent per decided frame (router, disparity,
 decide, and this process as the camera, from /proc), the wall time of each hop (pair:
 publish -> disparity service; disparity: publish -> arrival here, as at decide; direction:
-decision -> arrival here), and, in this process without Zenoh, each stage's wall and CPU
-time per frame (read, encode, decode, enhancement, matching, traversability + fuzzy).
+decision -> arrival here), the time each process's threads waited for a core (schedstat),
+Zenoh alone for each hop's message (one way, and the three hops in sequence) against the
+overhead and the overhead less the disparity service's wait, and, in this process without
+Zenoh, each stage's wall and CPU time per frame (read, encode, decode, enhancement,
+matching, traversability + fuzzy).
 ``--load N`` runs N busy processes (one busy core each, ending by themselves after the
 run's expected time) beside the pipeline: what stays when the robot's other work takes a
 core. A table, or ``--json``. Timings are noisy on a shared machine: compare within one run.
