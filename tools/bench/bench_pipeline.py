@@ -154,11 +154,37 @@ def cpu_ms(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) * 1e3 / os.sysconf("SC_CLK_TCK")
 
 
-def proc_counters(pid: int) -> dict[str, float]:
-    """A process's counters so far, summed over its threads: ``cpu_ms`` (user + system),
-    ``minflt`` (minor page faults: fresh memory mapped), ``ctxsw`` (voluntary + involuntary
-    context switches: thread wake-ups and preemptions) and ``threads`` (now). Unlike wall
-    times, fault and switch counts do not grow when the machine is busy."""
+def thread_counters(pid: int) -> dict[str, tuple[float, float]]:
+    """Per live thread of a process: (context switches, ms it was runnable but waited for
+    a core: the scheduler's run-queue time from ``schedstat``), so far."""
+    out: dict[str, tuple[float, float]] = {}
+    try:
+        tasks = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return out
+    for tid in tasks:
+        try:
+            text = Path(f"/proc/{pid}/task/{tid}/status").read_text()
+            sched = Path(f"/proc/{pid}/task/{tid}/schedstat").read_text().split()
+        except OSError:  # the thread ended meanwhile
+            continue
+        switches = sum(int(line.split()[-1]) for line in text.splitlines()
+                       if "ctxt_switches:" in line)
+        out[tid] = (float(switches), int(sched[1]) / 1e6 if len(sched) >= 2 else 0.0)
+    return out
+
+
+def proc_counters(pid: int, since: dict[str, float] | None = None) -> dict[str, float]:
+    """A process's counters: ``cpu_ms`` (user + system, every thread), ``minflt`` (minor
+    page faults: fresh memory mapped), ``ctxsw`` (voluntary + involuntary context
+    switches: thread wake-ups and preemptions), ``runq_wait_ms`` (time its threads were
+    runnable but waited for a core) and ``threads`` (now). Unlike wall times, fault and
+    switch counts do not grow when the machine is busy.
+
+    So far; or, given an earlier reading as ``since``, the change since it: switches and
+    run-queue time thread by thread (a thread that ended meanwhile takes its counts with
+    it, so they are not summed over the threads now alive), a thread started since counted
+    whole."""
     out: dict[str, float] = {"cpu_ms": cpu_ms(pid)}
     try:
         fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
@@ -167,26 +193,20 @@ def proc_counters(pid: int) -> dict[str, float]:
     except OSError:
         return {**out, "minflt": float("nan"), "ctxsw": float("nan"),
                 "threads": float("nan"), "runq_wait_ms": float("nan")}
-    switches = 0
-    waited_ns = 0
-    try:
-        tasks = os.listdir(f"/proc/{pid}/task")
-    except OSError:
-        tasks = []
-    for tid in tasks:
-        try:
-            text = Path(f"/proc/{pid}/task/{tid}/status").read_text()
-            sched = Path(f"/proc/{pid}/task/{tid}/schedstat").read_text().split()
-        except OSError:  # the thread ended meanwhile
-            continue
-        for line in text.splitlines():
-            if "ctxt_switches:" in line:
-                switches += int(line.split()[-1])
-        if len(sched) >= 2:
-            waited_ns += int(sched[1])
-    out["ctxsw"] = float(switches)
-    # time its threads were runnable but waited for a core (the scheduler's run queue)
-    out["runq_wait_ms"] = waited_ns / 1e6 if tasks else float("nan")
+    tasks = thread_counters(pid)
+    out["ctxsw"] = sum(c for c, _ in tasks.values())
+    out["runq_wait_ms"] = sum(w for _, w in tasks.values()) if tasks else float("nan")
+    if since is not None:
+        before = {tid: (since.get(f"ctxsw:{tid}", 0.0), since.get(f"runq:{tid}", 0.0))
+                  for tid in tasks}
+        out["cpu_ms"] -= since["cpu_ms"]
+        out["minflt"] -= since["minflt"]
+        out["ctxsw"] = sum(c - before[tid][0] for tid, (c, _) in tasks.items())
+        out["runq_wait_ms"] = sum(w - before[tid][1] for tid, (_, w) in tasks.items())
+        return out
+    for tid, (c, w) in tasks.items():  # for a later reading's ``since``
+        out[f"ctxsw:{tid}"] = c
+        out[f"runq:{tid}"] = w
     return out
 
 
@@ -480,7 +500,7 @@ class Bench:
         cpu0 = {name: proc_counters(pid) for name, pid in self.pids.items()}
         seqs = self.publish(frames, rate, seconds)
         time.sleep(settle)
-        cpu1 = {name: proc_counters(pid) for name, pid in self.pids.items()}
+        cpu1 = {name: proc_counters(pid, since=cpu0[name]) for name, pid in self.pids.items()}
         after = {s: self.status(s) for s in SERVICES}
         decide_ms = (after["decide"].get("compute_ms") or {}).get("p50") or 0.0
         publish_ms = (after["disparity"].get("publish_ms") or {}).get("p50")
@@ -554,13 +574,12 @@ class Bench:
                 ("pair", "wait", "disparity", "decide", "direction"),
                 (round(float(v), 3) for v in np.mean(parts, axis=0)), strict=True))
             if parts else None,
-            "cpu_ms_per_frame": {name: round((cpu1[name]["cpu_ms"] - cpu0[name]["cpu_ms"])
-                                             / len(arrivals), 2)
+            "cpu_ms_per_frame": {name: round(cpu1[name]["cpu_ms"] / len(arrivals), 2)
                                  if arrivals else None for name in self.pids},
             # per frame each process handled: the camera side and the router carry every
             # frame sent, the services every frame they processed (drops cost little)
             **{f"{what}_per_handled": {
-                name: round((cpu1[name][what] - cpu0[name][what]) / handled[name], 2)
+                name: round(cpu1[name][what] / handled[name], 2)
                 if handled[name] else None for name in self.pids}
                for what in ("cpu_ms", "minflt", "ctxsw", "runq_wait_ms")},
             "threads": {name: cpu1[name]["threads"] for name in self.pids},

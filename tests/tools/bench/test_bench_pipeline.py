@@ -7,6 +7,7 @@ import mmap
 import os
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -64,8 +65,32 @@ def test_process_counters_count_the_wait_for_a_core():
         end = time.perf_counter() + 0.3
         while time.perf_counter() < end:
             pass
-    after = bench_pipeline.proc_counters(os.getpid())
-    assert after["runq_wait_ms"] - before["runq_wait_ms"] > 1.0
+    after = bench_pipeline.proc_counters(os.getpid(), since=before)
+    assert after["runq_wait_ms"] > 1.0 and after["cpu_ms"] >= 0
+
+
+def test_counters_since_a_reading_go_thread_by_thread():
+    # a thread with 100 switches of its own ends between the readings: summed over the
+    # live threads, the process would seem to have switched fewer times than before
+    done = threading.Event()
+
+    def switching() -> None:
+        for _ in range(100):
+            time.sleep(0.0005)
+        done.wait()
+
+    thread = threading.Thread(target=switching)
+    thread.start()
+    time.sleep(0.3)
+    before = bench_pipeline.proc_counters(os.getpid())
+    done.set()
+    thread.join()
+    time.sleep(0.01)  # this thread: a switch or two
+    after = bench_pipeline.proc_counters(os.getpid(), since=before)
+    assert 1 <= after["ctxsw"] < 50
+    assert after["runq_wait_ms"] >= 0 and after["cpu_ms"] >= 0
+    totals = bench_pipeline.proc_counters(os.getpid())
+    assert totals["ctxsw"] < before["ctxsw"]  # what the live threads' sum alone would say
 
 
 def test_busy_load_keeps_cores_busy_and_ends_by_itself():
