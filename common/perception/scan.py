@@ -92,6 +92,7 @@ from typing import Any
 
 import numpy as np
 
+from stereonav.common.method.numba_import import import_kernels
 from stereonav.common.perception.errors import ScanError
 from stereonav.common.wire import messages
 from stereonav.common.wire.images import disparity_array
@@ -300,20 +301,14 @@ _KERNELS_TRIED = False
 
 
 def _kernels() -> Any:  # the module, or None
-    """The numba kernel (compiled, or loaded from numba's cache, on first use); None
-    without numba or a writable cache: the numpy path runs instead."""
+    """The numba kernel (compiled, or loaded from numba's cache, on first use; an
+    unwritable cache moves to a per-user temporary directory, as the stereo's); None
+    without numba: the numpy path runs instead."""
     global _KERNELS, _KERNELS_TRIED
     if not _KERNELS_TRIED:
         _KERNELS_TRIED = True
-        try:
-            from stereonav.common.perception import _kernels as kernels
-        except ImportError as exc:
-            log.warning("numba unavailable (%s): scans take the numpy path", exc)
-        except RuntimeError as exc:   # "cannot cache function ...: no locator available"
-            log.warning("numba cannot cache the scan kernel (%s): scans take the numpy "
-                        "path", exc)
-        else:
-            _KERNELS = kernels
+        _KERNELS = import_kernels("stereonav.common.perception._kernels",
+                                  "scans take the numpy path")
     return _KERNELS
 
 
