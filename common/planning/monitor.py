@@ -66,7 +66,7 @@ class MonitorParams:
     the commanded speed, memory in seconds (the occupied evidence's time constant)."""
 
     radius_m: float = 0.25
-    stop_m: float = 0.05
+    stop_m: float = 0.03
     slow_m: float = 0.12
     slow_ratio: float = 0.4
     horizon_s: float = 1.0

@@ -49,18 +49,18 @@ def test_an_unseen_flank_beside_the_path_stops_until_it_is_seen_free() -> None:
     # a box's face at x = 1.0, y 0.25..0.45, seen from the left of the later path; the
     # box behind it (toward the path, as a turned box's corner) was never in view
     face: list[Segment] = [((1.0, 0.25), (1.0, 0.45))]
-    mon = SafetyMonitor()
+    mon = SafetyMonitor(MonitorParams(stop_m=0.03))
     seen_from = Pose2D(0.0, 0.5, 0.0)
     mon.add_scan(cast(seen_from, face), 0.0, seen_from)
-    here = Pose2D(0.95, -0.06, 0.0)
+    here = Pose2D(0.95, -0.04, 0.0)
     # beside the face now, looking ahead: what lies behind it is out of view
     mon.add_scan(cast(here, face), 0.2, here)
     v = mon.check(0.3, 0.0, 0.25, here)
-    # the seen face stays 0.31 m from the centre along the sweep, outside the stop zone
-    # (0.30 m); the cells hidden behind it, 0.29 m away, are not
+    # the seen face stays 0.29 m from the centre along the sweep, outside the stop zone
+    # (0.25 + 0.03 m); the cells hidden behind it, nearer, are not
     assert v.action == "stop" and v.linear_mps == 0.0
     # the robot backs off and looks: nothing behind the face, seen free -> released
-    look = Pose2D(0.5, -0.06, math.radians(30))
+    look = Pose2D(0.5, -0.04, math.radians(30))
     for k in range(3):
         mon.add_scan(cast(look, face), 0.4 + 0.2 * k, look)
     mon.add_scan(cast(here, face), 1.2, here)
@@ -107,11 +107,11 @@ def test_approach_clearance_is_flat_along_a_parallel_wall_and_falls_toward_one()
 
 def test_a_held_stop_does_not_creep_on_the_zone_edge() -> None:
     # a wall across the path whose scans jitter by a centimetre around the stop zone's
-    # edge (0.1 m of travel + 0.25 + 0.05 m): stopped once, it stays stopped
-    mon = SafetyMonitor(MonitorParams(memory_s=0.0))      # the latest scan only
+    # edge (0.1 m of travel + 0.25 + 0.03 m): stopped once, it stays stopped
+    mon = SafetyMonitor(MonitorParams(stop_m=0.03, memory_s=0.0))   # the latest scan only
     verdicts = []
     for k in range(20):
-        d = 0.40 + (0.005 if k % 2 else -0.005)
+        d = 0.38 + (0.005 if k % 2 else -0.005)
         mon.add_scan(cast(Pose2D(), [((d, -1.0), (d, 1.0))]), 0.05 * k, Pose2D())
         verdicts.append(mon.check(0.3, 0.0, 0.05 * k + 0.01, Pose2D()).action)
     assert verdicts[0] == "stop" and set(verdicts) == {"stop"}
