@@ -78,18 +78,22 @@ class MonitorParams:
     release_m: float = 0.05
     approach_m: float = 0.03
     min_free_m: float = 0.55
+    focal_px: float = 277.0
+    max_disparity_px: float = 64.0
+    window_px: float = 9.0
     free_range_m: float = 2.0
-    grid_m: float = 4.0
+    grid_m: float = 8.0
     cell_m: float = 0.05
+    recentre_m: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ("radius_m", "horizon_s", "stop_horizon_s", "max_age_s", "grid_m",
-                     "cell_m", "free_range_m"):
+                     "cell_m", "free_range_m", "max_disparity_px"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise PlanningError(f"monitor {name} must be > 0, got {value}")
         for name in ("stop_m", "slow_m", "min_sweep_m", "memory_s", "shadow_m", "release_m",
-                     "approach_m", "min_free_m"):
+                     "approach_m", "min_free_m", "recentre_m", "focal_px", "window_px"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise PlanningError(f"monitor {name} must be >= 0, got {value}")
@@ -99,6 +103,8 @@ class MonitorParams:
             raise PlanningError(f"monitor slow_ratio must be in 0..1, got {self.slow_ratio}")
         if not self.grid_m >= 4 * (self.radius_m + self.slow_m) + 1.0:
             raise PlanningError("monitor grid_m must cover the zones around the robot")
+        if not self.recentre_m <= self.grid_m / 4.0:
+            raise PlanningError("monitor recentre_m must be at most a quarter of grid_m")
         if not self.grid_m / self.cell_m <= 400:
             raise PlanningError("monitor grid: at most 400 x 400 cells")
 
@@ -152,11 +158,16 @@ class SafetyMonitor:
         self._obstacles = self._judged(stamp_s)
 
     def _recentre(self, pose: Pose2D) -> None:
-        """Shift by whole cells so the robot stays within a quarter of the size of the
-        centre (what falls off the edge is forgotten)."""
+        """Shift by whole cells so the robot stays within ``recentre_m`` of the centre
+        (what falls off the edge is forgotten): the grid reaches ``grid_m / 2 -
+        recentre_m`` from the robot every way, as far as the scan sees (3.5 m by default,
+        against the scan's 3 m), so an obstacle is held from the first frame that sees it.
+        (It reached only 1 m ahead before a recentring: a cylinder seen 2 m ahead in world
+        522 kept its near half and lost the flank the robot later turned into, out of
+        the view by then.)"""
         p, n = self.params, self._n
         cx, cy = self._origin[0] + p.grid_m / 2.0, self._origin[1] + p.grid_m / 2.0
-        if abs(pose.x - cx) < p.grid_m / 4.0 and abs(pose.y - cy) < p.grid_m / 4.0:
+        if abs(pose.x - cx) <= p.recentre_m and abs(pose.y - cy) <= p.recentre_m:
             return
         dc, dr = round((pose.x - cx) / p.cell_m), round((pose.y - cy) / p.cell_m)
         rs, re, cs, ce = max(0, dr), min(n, n + dr), max(0, dc), min(n, n + dc)
@@ -186,7 +197,8 @@ class SafetyMonitor:
         hit of the ray through it (a ``+inf`` ray: than ``free_range_m``) by a centimetre
         or more, and at least ``min_free_m`` from the camera, was seen free; a cell up to
         ``shadow_m`` behind a hit is hidden behind a face; the cells of the hits are
-        occupied evidence, at their exact points."""
+        occupied evidence, at their exact points. Only the window of cells the scan can
+        reach is computed."""
         p, n = self.params, self._n
         r = np.asarray(scan.ranges_m, dtype=np.float64)
         if r.size < 2:
@@ -194,42 +206,53 @@ class SafetyMonitor:
         c, s = math.cos(pose.yaw), math.sin(pose.yaw)
         ox = pose.x + c * mount_x_m - s * mount_y_m
         oy = pose.y + s * mount_x_m + c * mount_y_m
-        centres = self._origin[0] + (np.arange(n) + 0.5) * p.cell_m
-        dx = centres[None, :] - ox
-        dy = (self._origin[1] + (np.arange(n) + 0.5) * p.cell_m)[:, None] - oy
-        dist = np.hypot(dx, dy)
-        bearing = np.arctan2(-s * dx + c * dy, c * dx + s * dy)
-        index = np.rint((bearing - scan.angle_min_rad) / scan.angle_increment_rad)
-        inside = (index >= 0) & (index < r.size)
-        ray = r[np.clip(index, 0, r.size - 1).astype(np.int64)]
-        hit = inside & np.isfinite(ray) & (ray >= scan.range_min_m) \
-            & (ray <= scan.range_max_m)
-        reach = np.where(hit, ray, np.where(inside & np.isposinf(ray),
-                                            min(p.free_range_m, scan.range_max_m), 0.0))
-        free = (dist < reach - 0.01) & (dist >= max(p.min_free_m, scan.range_min_m))
-        occupied = np.zeros((n, n), bool)
-        a = scan_angles(scan) + pose.yaw
         valid = np.isfinite(r) & (r >= scan.range_min_m) & (r <= scan.range_max_m)
+        reach_m = max(float(r[valid].max()) if valid.any() else 0.0,
+                      min(p.free_range_m, scan.range_max_m)) + p.shadow_m + p.cell_m
+        c0 = max(0, math.floor((ox - reach_m - self._origin[0]) / p.cell_m))
+        c1 = min(n, math.ceil((ox + reach_m - self._origin[0]) / p.cell_m))
+        r0 = max(0, math.floor((oy - reach_m - self._origin[1]) / p.cell_m))
+        r1 = min(n, math.ceil((oy + reach_m - self._origin[1]) / p.cell_m))
+        a = scan_angles(scan) + pose.yaw
         hx = ox + np.where(valid, r, 0.0) * np.cos(a)
         hy = oy + np.where(valid, r, 0.0) * np.sin(a)
         col = np.floor((hx - self._origin[0]) / p.cell_m).astype(np.int64)
         row = np.floor((hy - self._origin[1]) / p.cell_m).astype(np.int64)
-        valid &= (row >= 0) & (row < n) & (col >= 0) & (col < n)
-        occupied[row[valid], col[valid]] = True
+        valid &= (row >= r0) & (row < r1) & (col >= c0) & (col < c1)
+        if r0 >= r1 or c0 >= c1:
+            return
+        logodds = self._logodds[r0:r1, c0:c1]           # views: written in place
+        seen_s, hidden_s = self._seen_s[r0:r1, c0:c1], self._hidden_s[r0:r1, c0:c1]
+        dx = (self._origin[0] + (np.arange(c0, c1) + 0.5) * p.cell_m)[None, :] - ox
+        dy = (self._origin[1] + (np.arange(r0, r1) + 0.5) * p.cell_m)[:, None] - oy
+        dist = np.hypot(dx, dy)
+        bearing = np.arctan2(-s * dx + c * dy, c * dx + s * dy)
+        index = np.rint((bearing - scan.angle_min_rad) / scan.angle_increment_rad)
+        inside = (index >= 0) & (index < r.size)
+        ray_index = np.clip(index, 0, r.size - 1).astype(np.int64)
+        ray = r[ray_index]
+        hit = inside & np.isfinite(ray) & (ray >= scan.range_min_m) \
+            & (ray <= scan.range_max_m)
+        reach = np.where(hit, ray, np.where(inside & np.isposinf(ray),
+                                            min(p.free_range_m, scan.range_max_m), 0.0))
+        near = _nearest_free(scan, p)
+        free = (dist < reach - 0.01) & (dist >= np.maximum(near[ray_index], scan.range_min_m))
+        occupied = np.zeros(logodds.shape, bool)
+        occupied[row[valid] - r0, col[valid] - c0] = True
         self._hit_xy[row[valid], col[valid], 0] = hx[valid]
         self._hit_xy[row[valid], col[valid], 1] = hy[valid]
         free &= ~occupied
-        self._logodds[free] -= np.float32(_MISS)
-        self._logodds[occupied] += np.float32(_HIT)
-        np.clip(self._logodds, -_LIMIT, _LIMIT, out=self._logodds)
+        logodds[free] -= np.float32(_MISS)
+        logodds[occupied] += np.float32(_HIT)
+        np.clip(logodds, -_LIMIT, _LIMIT, out=logodds)
         # behind a hit the memory takes for an obstacle (a stray ray in space seen free is
         # none): hidden
         confirmed = np.zeros(r.size, bool)
-        confirmed[valid] = self._logodds[row[valid], col[valid]] > _OCCUPIED
-        behind = hit & confirmed[np.clip(index, 0, r.size - 1).astype(np.int64)]
+        confirmed[valid] = logodds[row[valid] - r0, col[valid] - c0] > _OCCUPIED
+        behind = hit & confirmed[ray_index]
         hidden = behind & (dist > ray + 0.01) & (dist <= ray + p.shadow_m) & ~free
-        self._seen_s[free] = stamp_s
-        self._hidden_s[hidden] = stamp_s
+        seen_s[free] = stamp_s
+        hidden_s[hidden] = stamp_s
 
     def _judged(self, now_s: float) -> np.ndarray:
         """Odometry-frame points judged: the occupied cells at their last hit; the cells
@@ -298,6 +321,29 @@ class SafetyMonitor:
             return Verdict(linear_mps, angular_radps, "pass")
         self.counts["slow"] += 1
         return Verdict(linear_mps * p.slow_ratio, angular_radps, "slow", why)
+
+
+def _nearest_free(scan: ScanLike, p: MonitorParams) -> np.ndarray:
+    """Per ray, the nearest range at which it can say "free": ``min_free_m`` (the
+    stereo's nearest measurable depth, focal x baseline / max disparity), farther in the
+    left band. A match for disparity ``d`` at column ``x`` of the left image lies at
+    ``x - d`` in the right one, and the method's window needs ``window_px`` more columns
+    there: at ``x`` (counted from the left edge, the scan's ``angle_max``, at ``focal_px``
+    per unit of tangent) only ``d <= x - window_px`` can be matched, depths from
+    ``focal x baseline / (x - window_px)`` out, so the nearest measurable range grows as
+    the left edge nears, to nothing at the edge. A nearer obstacle there reads as the
+    background behind it (world 522: a cylinder 1.6 m away at 26 degrees left, column
+    22, read 2.86 m, and those rays cleared its flank, which the robot later drove into
+    out of the view). ``focal_px`` 0: no band."""
+    angles = scan_angles(scan)
+    near = np.full(angles.size, float(p.min_free_m))
+    if p.focal_px == 0.0:
+        return near
+    edge = math.tan(scan.angle_min_rad + (angles.size - 1) * scan.angle_increment_rad)
+    matchable = p.focal_px * (edge - np.tan(angles)) - p.window_px   # largest d there
+    inside = matchable < p.max_disparity_px
+    near[inside] = p.min_free_m * p.max_disparity_px / np.maximum(matchable[inside], 1e-3)
+    return near
 
 
 def _arc(v: float, w: float, length_m: float) -> tuple[np.ndarray, np.ndarray]:

@@ -3,6 +3,7 @@ corridor that must not slow, the stop that holds, one stray ray against memory."
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -148,3 +149,60 @@ def test_a_door_017_m_wider_than_the_disc_each_side_is_entered_at_speed() -> Non
     # curving toward a jamb is approaching it
     pose = Pose2D(0.66, 0.0, 0.0)
     assert mon.check(0.3, 0.8, 2.45, pose).action in ("slow", "stop")
+
+
+def circle(cx: float, cy: float, r: float, n: int = 72) -> list[Segment]:
+    pts = [(cx + r * math.cos(2 * math.pi * k / n), cy + r * math.sin(2 * math.pi * k / n))
+           for k in range(n + 1)]
+    return list(itertools.pairwise(pts))
+
+
+def flank_points(mon: SafetyMonitor, cx: float, cy: float, r: float, a0: float,
+                 a1: float) -> int:
+    """How many judged points lie on the circle's arc between normals a0..a1 (deg)."""
+    pts = mon.points(Pose2D())               # odometry frame at the origin pose
+    d = np.hypot(pts[:, 0] - cx, pts[:, 1] - cy)
+    a = np.degrees(np.arctan2(pts[:, 1] - cy, pts[:, 0] - cx))
+    return int(((d < r + 0.05) & (a > a0) & (a < a1)).sum())
+
+
+def test_an_obstacle_first_seen_2_m_ahead_is_remembered_whole() -> None:
+    # world 522's cylinder 4 (1.97, 0.68, r 0.26) seen from the start: its near face and
+    # the flank behind it (normals -80..-30 deg, the side the robot later turned into,
+    # out of the view) lie 2.0-2.2 m ahead; the grid held only 1 m ahead of a robot that
+    # had not yet recentred it, and lost them
+    obstacle = circle(1.97, 0.68, 0.26)
+    mon = SafetyMonitor()
+    for k in range(3):
+        pose = Pose2D(0.05 * k, 0.0, 0.0)
+        mon.add_scan(cast(pose, obstacle, n=290), 0.2 * k, pose)
+    assert flank_points(mon, 1.97, 0.68, 0.26, -80.0, -30.0) >= 2
+    assert flank_points(mon, 1.97, 0.68, 0.26, -180.0, -100.0) >= 5    # the face
+
+
+def test_a_ray_in_the_left_band_reading_the_background_clears_nothing_near() -> None:
+    # the left camera's leftmost columns cannot match a near surface (its match would lie
+    # left of the right image): the stereo reads the background behind it there. Such a
+    # ray says nothing of the cells nearer than the band allows
+    mon = SafetyMonitor()
+    pose = Pose2D()
+    face = [((1.5, 0.55), (1.5, 0.95))]              # 1.5 m ahead, 20-32 deg left
+    mon.add_scan(cast(pose, face, n=290), 0.0, pose)
+    held = flank_points(mon, 1.5, 0.75, 0.3, -180.0, 180.0)
+    assert held >= 5
+    # the same face read as a wall 2.9 m away on the rays left of 25 degrees
+    blind = cast(pose, [((2.9, -2.0), (2.9, 3.0))], n=290)
+    angles = blind.angle_min_rad + blind.angle_increment_rad * np.arange(290)
+    near_rays = np.asarray(cast(pose, face, n=290).ranges_m)
+    ranges = np.where(angles > math.radians(25.0), np.asarray(blind.ranges_m), near_rays)
+    stray = Scan(blind.angle_min_rad, blind.angle_increment_rad, 0.05, 5.0,
+                 ranges.astype(np.float32))
+    for k in range(5):
+        mon.add_scan(stray, 0.2 + 0.2 * k, pose)
+    assert flank_points(mon, 1.5, 0.75, 0.3, -180.0, 180.0) == held
+    # without the band rule the same rays clear it
+    plain = SafetyMonitor(MonitorParams(focal_px=0.0))
+    plain.add_scan(cast(pose, face, n=290), 0.0, pose)
+    for k in range(5):
+        plain.add_scan(stray, 0.2 + 0.2 * k, pose)
+    assert flank_points(plain, 1.5, 0.75, 0.3, -180.0, 180.0) < held
