@@ -21,15 +21,21 @@ With a :class:`~stereonav.common.planning.monitor.SafetyMonitor` (``drive --moni
 command is judged on the latest fresh scan (:meth:`DriveLoop.on_scan`, checked like a
 direction) and the points remembered from recent ones, placed by the loop's own odometry:
 stop and slowdown zones around the footprint, no fresh scan -> zero; every intervention is
-counted. When the monitor zeroes the speed the smoother is told (``held_to``), so a stop
-released ramps up from zero at the smoother's acceleration. The loop integrates its
-commands into odometry (:attr:`DriveLoop.odometry`, the last Odometry message: what
-``drive --publish-odom`` publishes when the base gives nothing better).
+counted. A scan is placed at the pose the loop had when it was captured (its ``stamp_ns``,
+interpolated in the poses of the last output periods), not at the pose when it arrives: a
+scan 150 ms old taken while turning at 1 rad/s would otherwise put everything 8.6 degrees
+off, 15 cm at a metre. When the monitor zeroes the speed the smoother is told
+(``held_to``), so a stop released ramps up from zero at the smoother's acceleration. The
+loop integrates its commands into odometry (:attr:`DriveLoop.odometry`, the last Odometry
+message: what ``drive --publish-odom`` publishes when the base gives nothing better).
 """
 
 from __future__ import annotations
 
+import bisect
+import math
 import threading
+from collections import deque
 from typing import Any
 
 from stereonav.common.logic.failsafe import DEFAULT_STALE_MS
@@ -65,6 +71,8 @@ class DriveLoop:
         self.integrator = OdometryIntegrator(robot, source="drive")
         self.odometry: Any = None
         self._odom_ns = 0
+        #: (wall ns, x, y, yaw) after each output period: where a scan was captured
+        self._poses: deque[tuple[int, float, float, float]] = deque()
         self.scan_freshness = Freshness(max_age_ms, max_skew_ms, what="scan")
         self._scan_last: tuple[int, int] | None = None
         self.params = params
@@ -110,7 +118,7 @@ class DriveLoop:
             self.scan_freshness.check(self.robot, scan.seq, scan.stamp_ns, wall_ns,
                                       self._scan_last)
             self._scan_last = (scan.seq, scan.stamp_ns)
-            pose = self._pose()
+            pose = self._pose_at(scan.stamp_ns)
             self.monitor.add_scan(scan, scan.stamp_ns / 1e9, pose,
                                   mount_x_m=self.scan_mount_m[0], mount_y_m=self.scan_mount_m[1])
 
@@ -119,6 +127,22 @@ class DriveLoop:
 
         p = self.integrator.pose
         return Pose2D(p.x_m, p.y_m, p.yaw_rad)
+
+    def _pose_at(self, stamp_ns: int) -> Any:
+        """The integrated pose at ``stamp_ns``: interpolated between the output periods
+        around it, the oldest kept before them, the latest after."""
+        from stereonav.common.planning.geometry import Pose2D
+
+        poses = self._poses
+        if not poses or stamp_ns >= poses[-1][0]:
+            return self._pose()
+        if stamp_ns <= poses[0][0]:
+            return Pose2D(*poses[0][1:])
+        k = bisect.bisect_right([p[0] for p in poses], stamp_ns)
+        (t0, x0, y0, a0), (t1, x1, y1, a1) = poses[k - 1], poses[k]
+        f = (stamp_ns - t0) / (t1 - t0) if t1 > t0 else 1.0
+        turn = math.remainder(a1 - a0, math.tau)
+        return Pose2D(x0 + f * (x1 - x0), y0 + f * (y1 - y0), a0 + f * turn)
 
     def _why_halt(self, now_s: float) -> str:
         last = self.smoother.last_direction
@@ -160,6 +184,12 @@ class DriveLoop:
             # a wall clock stepped back (NTP) integrates nothing rather than failing
             self._odom_ns = max(self._odom_ns, wall_ns)
             self.odometry = self.integrator.update(linear, angular, self._odom_ns)
+            if self.monitor is not None:
+                p = self.integrator.pose
+                self._poses.append((self._odom_ns, p.x_m, p.y_m, p.yaw_rad))
+                keep_ns = self._odom_ns - 2 * self.scan_freshness.max_age_ns
+                while len(self._poses) > 2 and self._poses[0][0] < keep_ns:
+                    self._poses.popleft()
             return self._emit(linear, angular, stale, reason, wall_ns)
 
     def final(self, wall_ns: int) -> CmdVel:

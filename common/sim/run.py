@@ -249,10 +249,17 @@ def run(world: World, link: Link, params: SimParams = SimParams(), *,
                 # as the drive service: it steers until it is max-age old by its capture
                 captured = frames[d.seq].t_s if 0 <= d.seq < len(frames) else t
                 smoother.update(d, t, valid_until_s=captured + MAX_AGE_S)
-                if monitor is not None and rec is not None:
-                    _monitor_scan(monitor, link, d.seq, captured, odom_at.pop(d.seq, None), mount)
                 if rec is not None and not d.stale:
                     frames[rec.seq] = _decided(rec, d)
+            if monitor is not None:
+                # as drive's own scan subscriber: each scan when it arrives, whether its
+                # direction came before it, after it or not at all, placed at its capture
+                for seq in sorted(odom_at):
+                    if frames[seq].t_s < t - MAX_AGE_S:       # too old to be taken
+                        del odom_at[seq]
+                    elif _monitor_scan(monitor, link, seq, frames[seq].t_s, odom_at[seq],
+                                       mount):
+                        del odom_at[seq]
         due = 0
         while next_frame * vel.rate_hz <= tick * params.fps + 1e-9:
             next_frame += 1
@@ -262,7 +269,8 @@ def run(world: World, link: Link, params: SimParams = SimParams(), *,
                 log.debug("%d frame(s) skipped: the loop is behind", due - 1)
             frame = renderer.render(pose, sent)
             link.send(sent, frame, time.time_ns(), odom=odom)
-            odom_at[sent] = odom
+            if monitor is not None:
+                odom_at[sent] = odom
             rec = FrameRecord(sent, t, pose, None, None, None)
             frames.append(rec)
             if realtime:
@@ -336,11 +344,13 @@ def _command(sink: CommandSink, smoother: VelocitySmoother, t_s: float, linear: 
 
 
 def _monitor_scan(monitor: SafetyMonitor, link: Link, seq: int, t_s: float,
-                  odom: Pose2D | None, camera: Camera) -> None:
+                  odom: Pose2D | None, camera: Camera) -> bool:
+    """Give the monitor the scan of frame ``seq`` if it has come (True)."""
     scan = link.scan(seq)
     if scan is not None:
         monitor.add_scan(scan, t_s, odom, mount_x_m=camera.mount_x_m or 0.0,
                          mount_y_m=camera.mount_y_m or 0.0)
+    return scan is not None
 
 
 def _odometry(odom: Pose2D, before: Pose, after: Pose, bias_m: float, bias_rad: float

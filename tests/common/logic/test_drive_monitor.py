@@ -3,9 +3,11 @@ ramps up from zero, and the last command is still zero."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
+import pytest
 
 from stereonav.common.logic.drive import EXIT_REASON, DriveLoop
 from stereonav.common.logic.velocity import VelocityParams
@@ -71,3 +73,32 @@ def test_scans_are_placed_from_where_the_camera_sits() -> None:
         loop.on_scan(wall_ahead(1, NOW - 40 * MS, 0.3), NOW)
         cmd = loop.tick(0.0, NOW)
         assert (cmd.linear_x_mps == 0.0) == stopped, mount
+
+
+def test_a_late_scan_is_placed_where_it_was_captured_not_where_it_arrives() -> None:
+    # turning on the spot at 1 rad/s; a scan captured 200 ms before it arrives sees a wall
+    # 1 m straight ahead of the heading of then: it lies 0.2 rad (11.5 deg) to the right of
+    # the heading it arrives at (placed at the arrival pose it would be dead ahead)
+    loop = DriveLoop("r", VelocityParams(), monitor=MonitorParams())
+    turn = Direction(robot="r", seq=1, stamp_ns=NOW, angle_deg=30.0, backward=0.0,
+                     action="left", left_pct=0.0, center_pct=0.0, right_pct=0.0,
+                     latency_ms=1.0, linear_mps=0.0, angular_radps=1.0)
+    yaw_at: dict[int, float] = {}
+    for tick in range(40):                       # 2 s at 20 Hz
+        wall_ns = NOW + tick * 50 * MS
+        if tick % 4 == 0:
+            loop.on_direction(dataclasses.replace(turn, seq=tick, stamp_ns=wall_ns),
+                              tick * 0.05, wall_ns)
+            if tick < 32:                        # open floor: the monitor lets it turn
+                loop.on_scan(wall_ahead(tick, wall_ns, None), wall_ns)
+        loop.tick(tick * 0.05, wall_ns)
+        yaw_at[wall_ns] = loop.integrator.pose.yaw_rad
+    captured = NOW + 35 * 50 * MS                # four periods before the last one
+    arrived = NOW + 39 * 50 * MS
+    turned = yaw_at[arrived] - yaw_at[captured]
+    assert turned == pytest.approx(0.2, abs=0.02)
+    loop.on_scan(wall_ahead(35, captured, 1.0), arrived)
+    assert loop.monitor is not None
+    pts = loop.monitor.points(loop._pose())       # the robot frame now
+    nearest = pts[np.argmin(np.hypot(pts[:, 0], pts[:, 1]))]    # the wall's foot
+    assert math.atan2(nearest[1], nearest[0]) == pytest.approx(-turned, abs=0.03)

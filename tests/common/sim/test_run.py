@@ -241,3 +241,42 @@ def test_the_scan_is_placed_from_the_left_camera_so_a_post_ahead_lies_on_the_cen
     pts = scan_points(local.scans[0], camera.mount_x_m or 0.0, camera.mount_y_m or 0.0)
     post = pts[np.hypot(pts[:, 0] - 1.5, pts[:, 1]) < 0.3]
     assert post.size and abs(float(np.median(post[:, 1]))) < 0.02
+
+
+class _ScanAfterDirection:
+    """Realtime over a bus: each frame's direction arrives first, its scan a moment
+    later (decide publishes them one after the other); here at the next poll."""
+
+    def __init__(self) -> None:
+        self._sent: list[tuple[int, int]] = []
+        self._asked: set[int] = set()
+
+    def send(self, seq: int, frame: object, stamp_ns: int, odom: object = None) -> None:
+        self._sent.append((seq, stamp_ns))
+
+    def wait(self, seq: int, timeout_s: float) -> Direction | None:
+        return None
+
+    def poll(self) -> list[Direction]:
+        out = [_fixed("forward")(seq, None, stamp) for seq, stamp in self._sent]
+        self._sent.clear()
+        return out
+
+    def scan(self, seq: int) -> object:
+        from stereonav.common.perception.scan import Scan
+
+        if seq not in self._asked:           # not here yet when its direction is
+            self._asked.add(seq)
+            return None
+        half = math.radians(30)
+        return Scan(-half, 2 * half / 60, 0.2, 3.0, np.full(61, np.inf, np.float32))
+
+
+def test_realtime_the_monitor_takes_a_scan_that_arrives_after_its_direction() -> None:
+    from stereonav.common.planning.monitor import MonitorParams
+
+    world = World(Arena(-5, 5, -5, 5), camera=SMALL.camera)
+    s = run(world, _ScanAfterDirection(), SimParams(duration_s=1.0, fps=10, mode="realtime",
+                                                    monitor=MonitorParams())).summary
+    # every scan reached the monitor: it never lacked a fresh one after the first
+    assert s.monitor_no_scan <= 3 and s.distance_m > 0.15
