@@ -109,11 +109,18 @@ class MonitorParams:
             raise PlanningError("monitor grid: at most 400 x 400 cells")
 
 
-#: the memory's evidence (log-odds per cell, the planner grid's hit and miss): one ray in a
-#: cell seen free before stays free (-1.6 + 1.2), a second makes it occupied (0.8); a cell
-#: never seen is occupied at its first hit; occupied evidence (at most 1.6) fades below
-#: the threshold after memory_s (1.6 e^-1 = 0.59), five free looks clear it
-_HIT, _MISS, _LIMIT, _OCCUPIED = 1.2, 0.4, 1.6, 0.6
+#: the memory's evidence (log-odds per cell, the planner grid's hit and miss): a cell never
+#: seen is occupied at its first hit; occupied evidence (at most 1.6) fades below the
+#: threshold after memory_s (1.6 e^-1 = 0.59), three free looks clear it. Free evidence
+#: goes deeper (to -3.2, eight looks): a cell seen free that often needs four hits to be
+#: remembered as an obstacle (-3.2 + 4 x 1.2), so three frames of stray rays where the
+#: stereo saw free floor are not kept once out of the latest scans (doorway 524: the robot
+#: held 10 s, 0.42 m from anything, by such a cell within 0.55 m of the camera, where
+#: nothing can be seen free); while in the latest scan a hit counts from its second frame
+#: in a row (:data:`_CONFIRM_S`), as before
+_HIT, _MISS, _LIMIT, _FREE_LIMIT, _OCCUPIED = 1.2, 0.4, 1.6, 3.2, 0.6
+#: a hit in the latest scan counts when the cell was hit by a scan this much older too
+_CONFIRM_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -138,6 +145,8 @@ class SafetyMonitor:
         self._stamp_s: float | None = None
         self._logodds = np.zeros((n, n), np.float32)
         self._hit_xy = np.full((n, n, 2), np.nan)     # per cell: the odometry xy of its last hit
+        self._hit_s = np.full((n, n), -np.inf)        # ... when it was hit last
+        self._prev_hit_s = np.full((n, n), -np.inf)   # ... the time before
         self._seen_s = np.full((n, n), -np.inf)       # per cell: when a scan last saw it free
         self._hidden_s = np.full((n, n), -np.inf)     # ... last found it behind a face
         self._obstacles = np.zeros((0, 2))            # odometry frame: what is judged
@@ -180,6 +189,8 @@ class SafetyMonitor:
 
         self._logodds = shifted(self._logodds, 0.0)
         self._hit_xy = shifted(self._hit_xy, np.nan)
+        self._hit_s = shifted(self._hit_s, -np.inf)
+        self._prev_hit_s = shifted(self._prev_hit_s, -np.inf)
         self._seen_s = shifted(self._seen_s, -np.inf)
         self._hidden_s = shifted(self._hidden_s, -np.inf)
         self._origin = (self._origin[0] + dc * p.cell_m, self._origin[1] + dr * p.cell_m)
@@ -244,22 +255,33 @@ class SafetyMonitor:
         free &= ~occupied
         logodds[free] -= np.float32(_MISS)
         logodds[occupied] += np.float32(_HIT)
-        np.clip(logodds, -_LIMIT, _LIMIT, out=logodds)
+        np.clip(logodds, -_FREE_LIMIT, _LIMIT, out=logodds)
+        hit_s, prev_s = self._hit_s[r0:r1, c0:c1], self._prev_hit_s[r0:r1, c0:c1]
+        prev_s[occupied] = hit_s[occupied]
+        hit_s[occupied] = stamp_s
         # behind a hit the memory takes for an obstacle (a stray ray in space seen free is
         # none): hidden
+        judged = self._occupied(logodds, hit_s, prev_s, stamp_s)
         confirmed = np.zeros(r.size, bool)
-        confirmed[valid] = logodds[row[valid] - r0, col[valid] - c0] > _OCCUPIED
+        confirmed[valid] = judged[row[valid] - r0, col[valid] - c0]
         behind = hit & confirmed[ray_index]
         hidden = behind & (dist > ray + 0.01) & (dist <= ray + p.shadow_m) & ~free
         seen_s[free] = stamp_s
         hidden_s[hidden] = stamp_s
+
+    @staticmethod
+    def _occupied(logodds: np.ndarray, hit_s: np.ndarray, prev_s: np.ndarray,
+                  now_s: float) -> np.ndarray:
+        """Cells held for obstacles: remembered (log-odds over the threshold), or hit by
+        the scan of ``now_s`` and by one within :data:`_CONFIRM_S` before it."""
+        return (logodds > _OCCUPIED) | ((hit_s == now_s) & (prev_s >= now_s - _CONFIRM_S))
 
     def _judged(self, now_s: float) -> np.ndarray:
         """Odometry-frame points judged: the occupied cells at their last hit; the cells
         hidden behind a face within ``memory_s`` and not seen free since, at their
         centres."""
         p = self.params
-        occ = self._logodds > _OCCUPIED
+        occ = self._occupied(self._logodds, self._hit_s, self._prev_hit_s, now_s)
         pts = self._hit_xy[occ]
         missing = np.isnan(pts[:, 0])
         if missing.any():

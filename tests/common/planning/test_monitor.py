@@ -206,3 +206,26 @@ def test_a_ray_in_the_left_band_reading_the_background_clears_nothing_near() -> 
     for k in range(5):
         plain.add_scan(stray, 0.2 + 0.2 * k, pose)
     assert flank_points(plain, 1.5, 0.75, 0.3, -180.0, 180.0) < held
+
+
+def test_three_frames_of_stray_rays_on_floor_seen_free_are_not_remembered() -> None:
+    # doorway 524: floor seen free on the way in (eight looks from 1.0-1.6 m), then three
+    # frames in a row of false near rays there at the image's edge; once they are out of
+    # the latest scans the memory must not hold the robot on them (within 0.55 m of the
+    # camera nothing is ever seen free again: it held the robot 10 s, 0.42 m from anything)
+    stray: list[Segment] = [((1.0, -0.52), (1.0, -0.48))]
+    mon = SafetyMonitor()
+    for k in range(10):
+        back = Pose2D(-0.6 + 0.01 * k, 0.0, 0.0)
+        mon.add_scan(cast(back, [], n=290), 0.2 * k, back)
+    here = Pose2D(0.3, -0.1, 0.0)
+    for k in range(3):
+        mon.add_scan(cast(here, stray, n=290), 2.0 + 0.2 * k, here)
+        # while in the latest scan, from its second frame: an obstacle
+        assert (flank_points(mon, 1.0, -0.5, 0.02, -180, 180) > 0) == (k > 0)
+    mon.add_scan(cast(here, [], fov_deg=20.0, n=97), 2.6, here)   # out of view now
+    assert flank_points(mon, 1.0, -0.5, 0.02, -180, 180) == 0
+    # a fourth frame: seen as often as it had been seen free lately, it is remembered
+    mon.add_scan(cast(here, stray, n=290), 2.8, here)
+    mon.add_scan(cast(here, [], fov_deg=20.0, n=97), 3.0, here)
+    assert flank_points(mon, 1.0, -0.5, 0.02, -180, 180) > 0
