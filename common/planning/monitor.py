@@ -220,11 +220,19 @@ class SafetyMonitor:
         valid = np.isfinite(r) & (r >= scan.range_min_m) & (r <= scan.range_max_m)
         reach_m = max(float(r[valid].max()) if valid.any() else 0.0,
                       min(p.free_range_m, scan.range_max_m)) + p.shadow_m + p.cell_m
-        c0 = max(0, math.floor((ox - reach_m - self._origin[0]) / p.cell_m))
-        c1 = min(n, math.ceil((ox + reach_m - self._origin[0]) / p.cell_m))
-        r0 = max(0, math.floor((oy - reach_m - self._origin[1]) / p.cell_m))
-        r1 = min(n, math.ceil((oy + reach_m - self._origin[1]) / p.cell_m))
         a = scan_angles(scan) + pose.yaw
+        # the bounding box of the view's wedge out to reach_m (its two edges, and every
+        # axis direction between them)
+        lo, hi = float(a[0]), float(a[-1])
+        axes = [k * math.pi / 2 for k in range(math.ceil(lo / (math.pi / 2)),
+                                               math.floor(hi / (math.pi / 2)) + 1)]
+        ends = [lo, hi, *axes]
+        xs = [ox, *(ox + reach_m * math.cos(e) for e in ends)]
+        ys = [oy, *(oy + reach_m * math.sin(e) for e in ends)]
+        c0 = max(0, math.floor((min(xs) - p.cell_m - self._origin[0]) / p.cell_m))
+        c1 = min(n, math.ceil((max(xs) + p.cell_m - self._origin[0]) / p.cell_m))
+        r0 = max(0, math.floor((min(ys) - p.cell_m - self._origin[1]) / p.cell_m))
+        r1 = min(n, math.ceil((max(ys) + p.cell_m - self._origin[1]) / p.cell_m))
         hx = ox + np.where(valid, r, 0.0) * np.cos(a)
         hy = oy + np.where(valid, r, 0.0) * np.sin(a)
         col = np.floor((hx - self._origin[0]) / p.cell_m).astype(np.int64)
