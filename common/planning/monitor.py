@@ -119,6 +119,10 @@ class MonitorParams:
 #: nothing can be seen free); while in the latest scan a hit counts from its second frame
 #: in a row (:data:`_CONFIRM_S`), as before
 _HIT, _MISS, _LIMIT, _FREE_LIMIT, _OCCUPIED = 1.2, 0.4, 1.6, 3.2, 0.6
+#: a hidden cell whose free evidence is below -this (seen free twice over) is no obstacle
+#: (doorway 507: a cell seen free from 1-1.5 m, then hidden behind the door's jamb from
+#: the mouth, held the robot 9 s 0.21 m from the jamb)
+_SEEN_FREE = 0.6
 #: a hit in the latest scan counts when the cell was hit by a scan this much older too
 _CONFIRM_S = 0.5
 
@@ -297,8 +301,10 @@ class SafetyMonitor:
             pts[missing, 0] = self._origin[0] + (cols[missing] + 0.5) * p.cell_m
             pts[missing, 1] = self._origin[1] + (rows[missing] + 0.5) * p.cell_m
         if p.shadow_m > 0:
+            # hidden since last seen free, and not seen free twice over: a cell the camera
+            # saw free is not an obstacle because a face hides it from a new viewpoint
             shadow = ((self._hidden_s > self._seen_s) & (self._hidden_s >= now_s - p.memory_s)
-                      & ~occ)
+                      & ~occ & (self._logodds > -_SEEN_FREE))
             rows, cols = np.nonzero(shadow)
             pts = np.concatenate([pts, np.stack(
                 [self._origin[0] + (cols + 0.5) * p.cell_m,

@@ -229,3 +229,25 @@ def test_three_frames_of_stray_rays_on_floor_seen_free_are_not_remembered() -> N
     mon.add_scan(cast(here, stray, n=290), 2.8, here)
     mon.add_scan(cast(here, [], fov_deg=20.0, n=97), 3.0, here)
     assert flank_points(mon, 1.0, -0.5, 0.02, -180, 180) > 0
+
+
+def test_floor_seen_free_is_no_obstacle_when_a_face_hides_it_from_a_new_viewpoint() -> None:
+    # doorway 507: floor beside a jamb seen free from 1-1.5 m straight on, then, from the
+    # door's mouth off to the side, behind the jamb's face: it was seen, it is no flank
+    jamb: list[Segment] = [((1.0, 0.3), (1.0, 0.5))]
+    floor = (1.12, 0.45)                     # 12 cm behind the jamb's face, seen free first
+
+    def held(mon: SafetyMonitor) -> bool:
+        pts = mon.points(Pose2D())
+        return bool((np.hypot(pts[:, 0] - floor[0], pts[:, 1] - floor[1]) < 0.04).any())
+
+    for looks in (3, 1):
+        mon = SafetyMonitor()
+        for k in range(looks):               # beside the jamb, seeing the floor behind it
+            pose = Pose2D(0.0, 1.2, math.radians(-20.0))
+            mon.add_scan(cast(pose, jamb, n=290), 0.2 * k, pose)
+        assert not held(mon)
+        mouth = Pose2D(0.2, 0.2, math.radians(15.0))     # the floor now behind the face
+        mon.add_scan(cast(mouth, jamb, n=290), 1.0, mouth)
+        mon.add_scan(cast(mouth, jamb, n=290), 1.2, mouth)
+        assert held(mon) == (looks == 1), looks
