@@ -33,7 +33,14 @@ from stereonav.common.planning.errors import PlanningError
 from stereonav.common.planning.geometry import Pose2D, ScanLike, to_frame, wrap
 from stereonav.common.planning.grid import FREE, OCCUPIED, UNKNOWN, GridParams, OccupancyGrid
 from stereonav.common.planning.monitor import sweep_gap
-from stereonav.common.planning.search import cost_to_go, descend, dilate
+from stereonav.common.planning.search import (
+    coarse_walls,
+    cost_to_go,
+    descend,
+    dilate,
+    farthest_in_sight,
+    inflation,
+)
 from stereonav.common.planning.vfh import VfhParams, VfhPlus
 
 __all__ = ["Command", "FootprintParams", "FootprintPlanner"]
@@ -54,6 +61,8 @@ class FootprintParams:
     lookahead_m: float = 0.8
     path_m: float = 3.0
     path_hysteresis: float = 0.0
+    centre_walls: bool = False
+    sight_target: bool = False
     path_tolerance_m: float = 0.35
     unstick: bool = False
     enclosed_goal: bool = False
@@ -68,6 +77,8 @@ class FootprintParams:
     unknown_cost: float = 3.0
     near_m: float = 0.0
     near_cost: float = 2.0
+    inflation_m: float = 0.6
+    inflation_cost: float = 0.0
     coarse: int = 2
     goal: tuple[float, float] | None = None
     goal_tolerance_m: float = 0.2
@@ -82,7 +93,8 @@ class FootprintParams:
             if not (math.isfinite(value) and value > 0):
                 raise PlanningError(f"planner {name} must be > 0, got {value}")
         for name in ("margin_m", "backward_mps", "stop_m", "back_m", "shadow_m",
-                     "sweep_margin_m", "near_m", "near_cost", "path_m", "path_hysteresis",
+                     "sweep_margin_m", "near_m", "near_cost", "inflation_m", "inflation_cost",
+                     "path_m", "path_hysteresis",
                      "path_tolerance_m", "stall_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
@@ -124,6 +136,9 @@ class FootprintPlanner:
         self.goal_heading: float | None = None
         self.previous_odom: float | None = None
         self.last_target: float | None = None
+        #: the target is a point of the search's way a straight line reaches with the
+        #: disc plus margin clear (``sight_target``): then it is the heading, not VFH+'s
+        self.in_sight = False
         #: the path the target was taken from (odometry-frame points, robot end first):
         #: kept while it stays open and not clearly dearer than the best one (hysteresis)
         self.path: np.ndarray | None = None
@@ -167,16 +182,28 @@ class FootprintPlanner:
     def _target(self, pose: Pose2D, state: np.ndarray, solid: np.ndarray) -> float:
         """The search's direction (robot frame) toward the goal, or straight to it."""
         p = self.params
+        self.in_sight = False
         g = self.grid.params
         k = p.coarse
         n = g.cells // k
         occ = state == OCCUPIED
-        walls = dilate(occ, (p.radius_m + p.margin_m) / g.cell_m)
-        touching = dilate(occ, p.radius_m / g.cell_m)
-        blocked_c = walls.reshape(n, k, n, k).any(axis=(1, 3))
-        touching_c = np.asarray(touching.reshape(n, k, n, k).any(axis=(1, 3)))
+        # a coarse cell is a wall when the disc plus margin centred on it (where the path
+        # puts the robot) reaches an occupied cell: narrow doors stay open
+        if p.centre_walls:
+            blocked_c = coarse_walls(occ, (p.radius_m + p.margin_m) / g.cell_m, k)
+            touching_c = coarse_walls(occ, p.radius_m / g.cell_m, k)
+        else:
+            walls = dilate(occ, (p.radius_m + p.margin_m) / g.cell_m)
+            touching = dilate(occ, p.radius_m / g.cell_m)
+            blocked_c = walls.reshape(n, k, n, k).any(axis=(1, 3))
+            touching_c = np.asarray(touching.reshape(n, k, n, k).any(axis=(1, 3)))
         unknown_c = (state == UNKNOWN).reshape(n, k, n, k).all(axis=(1, 3))
         cost = np.where(unknown_c, p.unknown_cost, 1.0)
+        if p.inflation_cost > 0 and p.inflation_m > p.radius_m + p.margin_m:
+            # dearer near obstacles, falling to nothing at ``inflation_m``: the way
+            # keeps off corners and goes through the middle of a door
+            cost = cost + p.inflation_cost * inflation(
+                occ, k, (p.radius_m + p.margin_m) / g.cell_m, p.inflation_m / g.cell_m)
         if p.near_m > 0:
             # a way closer than the arc check's clearance to an obstacle (or its unseen
             # flank) is one the robot creeps through or stalls in: dearer
@@ -203,11 +230,27 @@ class FootprintPlanner:
             dist = self._enclosed(pose, cost, (r0, c0), cell)
         steps = max(1, round(p.lookahead_m / cell))
         if p.path_hysteresis <= 0:
-            # no hysteresis: the target is the cell ``steps`` down the slope, each frame
-            cells = descend(dist, (r0, c0), steps)
-            self.path = self._centres(cells, cell) if len(cells) > 1 else None
-            if len(cells) < 2:
-                return self._goal_direction(pose)
+            if not p.sight_target:
+                # the target is the cell ``steps`` down the slope, each frame
+                cells = descend(dist, (r0, c0), steps)
+                self.path = self._centres(cells, cell) if len(cells) > 1 else None
+                if len(cells) < 2:
+                    return self._goal_direction(pose)
+            else:
+                # the farthest cell of the way down the slope (up to ``path_m``) that a
+                # straight line reaches with the disc plus margin clear
+                # (search.farthest_in_sight); none in sight: the cell ``steps`` on
+                cells = descend(dist, (r0, c0), max(steps, round(p.path_m / cell)))
+                if len(cells) < 2:
+                    self.path = None
+                    return self._goal_direction(pose)
+                here = ((pose.y - self.grid.origin[1]) / cell,
+                        (pose.x - self.grid.origin[0]) / cell)
+                fine = dilate(occ, (p.radius_m + p.margin_m) / g.cell_m)
+                seen = farthest_in_sight(cost, dist, here, cells, walls=fine, k=k)
+                self.in_sight = seen > 0
+                cells = cells[:seen + 1] if seen else cells[:steps + 1]
+                self.path = self._centres(cells, cell)
             x = self.grid.origin[0] + (cells[-1][1] + 0.5) * cell
             y = self.grid.origin[1] + (cells[-1][0] + 0.5) * cell
             return float(wrap(math.atan2(y - pose.y, x - pose.x) - pose.yaw))
@@ -429,6 +472,11 @@ class FootprintPlanner:
         turned = 0.0 if self._vfh_yaw is None else float(wrap(pose.yaw - self._vfh_yaw))
         self._vfh_yaw = pose.yaw
         heading = self.vfh.choose(pts, target, 0.0, previous, turned=turned)
+        if self.in_sight:
+            # the search's way is in a straight line's sight with the disc plus margin
+            # clear: head there. VFH+'s sectors close a 0.8 m door from 1 m off (a jamb
+            # cell's enlargement, or what lies within 2 m beyond the door, blocks them)
+            heading = target
         ahead = self.free_distance(pose, state, 0.0, p.slow_m)
         if heading is None:
             self.previous_odom = None

@@ -40,6 +40,7 @@ class GridParams:
     occupied_above: float = 0.6
     free_below: float = -0.3
     free_range_m: float = 2.0
+    confirm_beyond_m: float = math.inf
 
     def __post_init__(self) -> None:
         for name in ("size_m", "cell_m", "decay_s", "occupied_decay_s", "hit", "miss",
@@ -47,6 +48,8 @@ class GridParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise PlanningError(f"grid {name} must be > 0, got {value}")
+        if not self.confirm_beyond_m > 0:       # inf: every hit counts in full
+            raise PlanningError(f"grid confirm_beyond_m must be > 0, got {self.confirm_beyond_m}")
         if not -self.limit < self.free_below < 0:
             raise PlanningError(f"grid free_below must be in (-limit, 0), got {self.free_below}")
         if self.size_m / self.cell_m > 1000:
@@ -145,13 +148,20 @@ class OccupancyGrid:
         else:
             free = np.zeros(n * n, bool)
         occ = np.zeros(n * n, bool)
+        far = np.zeros(n * n, bool)
         if hit.any():
             hr, hc = self.cell_of(ox + r[hit] * np.cos(a[hit]), oy + r[hit] * np.sin(a[hit]))
             inside = (hr >= 0) & (hr < n) & (hc >= 0) & (hc < n)
-            occ[hr[inside] * n + hc[inside]] = True
+            near = inside & (r[hit] <= p.confirm_beyond_m)
+            occ[hr[near] * n + hc[near]] = True
+            far[hr[inside & ~near] * n + hc[inside & ~near]] = True
+            far &= ~occ
         flat = self.logodds.reshape(-1)
-        flat[free & ~occ] -= np.float32(p.miss)
+        flat[free & ~occ & ~far] -= np.float32(p.miss)
         flat[occ] += np.float32(p.hit)
+        # beyond ``confirm_beyond_m`` a hit is half the evidence: a second frame makes
+        # it occupied (a stereo mismatch through a door 2.8 m off closed it for 20 s)
+        flat[far] += np.float32(0.5 * p.hit)
         np.clip(self.logodds, -p.limit, p.limit, out=self.logodds)
         self.updates += 1
 

@@ -21,7 +21,8 @@ import numpy as np
 
 from stereonav.common.method.numba_import import import_kernels
 
-__all__ = ["cost_to_go", "descend", "dilate", "path_heading", "wavefront"]
+__all__ = ["coarse_walls", "cost_to_go", "descend", "dilate", "farthest_in_sight", "inflation",
+           "path_heading", "wavefront"]
 
 _STEPS = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
 
@@ -51,6 +52,74 @@ def dilate(mask: np.ndarray, radius_cells: float) -> np.ndarray:
     grown = cv2.dilate(mask.view(np.uint8), disc(radius_cells), borderType=cv2.BORDER_CONSTANT,
                        borderValue=0)
     return grown.view(bool)
+
+
+_CORNER_DISCS: dict[float, np.ndarray] = {}
+
+
+def corner_disc(radius_cells: float) -> np.ndarray:
+    """The cells whose centres lie within ``radius_cells`` of a cell *corner* (the one
+    between the element's middle four cells) as an even-sized uint8 structuring element:
+    with anchor ``(m, m)`` (``m`` = half its side), ``cv2.dilate`` gives at cell (r, c)
+    whether any masked cell centre lies within the radius of cell (r, c)'s top-left
+    corner."""
+    kernel = _CORNER_DISCS.get(radius_cells)
+    if kernel is None:
+        m = max(1, math.ceil(radius_cells + 0.5))
+        d = np.arange(2 * m) - m + 0.5
+        kernel = (d[:, None] ** 2 + d[None, :] ** 2 <= radius_cells * radius_cells
+                  ).astype(np.uint8)
+        _CORNER_DISCS[radius_cells] = kernel
+    return kernel
+
+
+def coarse_walls(mask: np.ndarray, radius_cells: float, k: int) -> np.ndarray:
+    """The cells of the grid ``k`` times coarser than ``mask`` (its shape divided by ``k``)
+    whose *centre* lies within ``radius_cells`` (fine cells) of a True cell's centre: where
+    a disc of that radius centred on the coarse cell touches the mask.
+
+    The coarse cell's centre is where the search puts the robot. Counting a coarse cell
+    blocked when *any* of its fine cells is (the dilated mask reduced by ``any``) grows
+    every obstacle by up to another half coarse cell on each side: a 0.8 m door for a
+    disc of 0.25 m plus 0.05 m leaves two or three 5 cm cells open, and when they
+    straddle a 10 cm cell boundary the coarse copy had none (the door closed for the
+    search, half the time, by where the jambs fell on the grid)."""
+    h, w = mask.shape
+    if h % k or w % k:
+        raise ValueError(f"coarse_walls: {k} must divide the mask's shape {mask.shape}")
+    if not mask.any():
+        return np.zeros((h // k, w // k), bool)
+    if k % 2:                       # odd: the coarse centre is a fine cell's centre
+        grown = dilate(mask, radius_cells) if radius_cells >= 1 else mask
+        return np.ascontiguousarray(grown[k // 2::k, k // 2::k])
+    kernel = corner_disc(radius_cells)
+    if not kernel.any():            # no cell centre that near a corner
+        return np.zeros((h // k, w // k), bool)
+    m = kernel.shape[0] // 2
+    grown = cv2.dilate(mask.view(np.uint8), kernel, anchor=(m, m),
+                       borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    # coarse cell (i, j)'s centre is the top-left corner of fine cell (i k + k/2, j k + k/2)
+    return np.ascontiguousarray(grown[k // 2::k, k // 2::k]).view(bool)
+
+
+def inflation(mask: np.ndarray, k: int, inner_cells: float, outer_cells: float
+              ) -> np.ndarray:
+    """Per cell of the grid ``k`` times coarser than ``mask``: 1 where its centre is
+    within ``inner_cells`` (fine cells) of a True cell's centre, falling linearly to 0 at
+    ``outer_cells`` and beyond (Nav2's inflation, linear): what a cell costs extra for
+    being near an obstacle, so a way keeps off corners it could graze and goes through
+    the middle of a door, not along a jamb."""
+    h, w = mask.shape
+    n, m = h // k, w // k
+    if not mask.any() or outer_cells <= inner_cells:
+        return np.zeros((n, m))
+    # distance from every fine cell centre to the nearest True centre (exact Euclidean)
+    d = cv2.distanceTransform((~mask).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    # a coarse centre: the mean of its middle fine cells' distances (k even: four cells
+    # half a cell off; k odd: its own)
+    lo, hi = (k - 1) // 2, k // 2 + 1
+    near = d.reshape(n, k, m, k)[:, lo:hi, :, lo:hi].mean(axis=(1, 3))
+    return np.clip((outer_cells - near) / (outer_cells - inner_cells), 0.0, 1.0)
 
 
 def cost_to_go(cost: np.ndarray, seeds: np.ndarray, *, max_iterations: int = 1000
@@ -113,6 +182,48 @@ def descend(dist: np.ndarray, start: tuple[int, int], steps: int) -> list[tuple[
         r, c = nxt
         cells.append(nxt)
     return cells
+
+
+def farthest_in_sight(cost: np.ndarray, dist: np.ndarray, start: tuple[float, float],
+                      cells: list[tuple[int, int]], *, walls: np.ndarray | None = None,
+                      k: int = 1) -> int:
+    """The index of the farthest of ``cells`` (a way down ``dist`` from the cell holding
+    ``start``) that the straight line from ``start`` (row, column in cells, fractional:
+    the robot's own position) reaches through unblocked cells for no more than the way
+    costs (``dist`` of the first cell minus ``dist`` of that one): where to head, the way
+    a string pulled tight along the path would go. ``walls``: a mask ``k`` times finer
+    than ``cost`` the line must not cross either (the disc plus margin grown on the fine
+    grid: a line through unblocked coarse cells can pass half a coarse cell nearer an
+    obstacle than their centres). 0 when no cell beyond the first is in sight.
+
+    An 8-neighbour path runs straight and then at 45 degrees (or the other way round:
+    they cost the same); read 0.8 m down it, its direction toward a door 1.5 m to the
+    side and 2 m ahead pointed at the wall beside the door, and a robot that had turned
+    toward the door was turned back. Through unknown cells (dearer) the line is taken
+    only where it costs no more than the way round."""
+    if len(cells) < 2:
+        return 0
+    h, w = cost.shape
+    sr, sc = start
+    ends = np.array(cells[1:], np.float64) + 0.5             # cell centres (row, col)
+    length = np.hypot(ends[:, 0] - sr, ends[:, 1] - sc)
+    budget = float(dist[cells[0]]) - dist[tuple(np.array(cells[1:]).T)]
+    samples = max(2, math.ceil(float(length.max()) * 4 * k))  # a quarter of a fine cell
+    t = (np.arange(samples) + 0.5) / samples
+    fr = sr + t[None, :] * (ends[:, :1] - sr)
+    fc = sc + t[None, :] * (ends[:, 1:] - sc)
+    rows, cols = np.floor(fr).astype(np.int64), np.floor(fc).astype(np.int64)
+    inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+    own = np.where(inside, cost[np.clip(rows, 0, h - 1), np.clip(cols, 0, w - 1)], np.inf)
+    paid = own.mean(axis=1) * length                         # the line's cost, in cells
+    ok = np.isfinite(paid) & (paid <= budget * (1.0 + 1e-9) + 1e-9)
+    if walls is not None:
+        wr, wc = np.floor(fr * k).astype(np.int64), np.floor(fc * k).astype(np.int64)
+        wh, ww = walls.shape
+        hit = walls[np.clip(wr, 0, wh - 1), np.clip(wc, 0, ww - 1)] & inside
+        ok &= ~hit.any(axis=1)
+    seen = np.nonzero(ok)[0]
+    return int(seen[-1]) + 1 if seen.size else 0
 
 
 def path_heading(dist: np.ndarray, start: tuple[int, int], steps: int

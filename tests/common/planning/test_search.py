@@ -1,0 +1,172 @@
+"""The search's coarse grid and narrow passages: a 0.8 m door for the 0.25 m disc plus its
+0.05 m margin leaves 0.2 m for the disc's centre, two to four 5 cm cells; the search runs
+on 10 cm cells, and must see the door wherever its jambs fall on the grid."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from stereonav.common.planning import (
+    FootprintParams,
+    FootprintPlanner,
+    GridParams,
+    OccupancyGrid,
+    PlanningError,
+    Pose2D,
+)
+from stereonav.common.planning.grid import OCCUPIED, UNKNOWN
+from stereonav.common.planning.search import coarse_walls, cost_to_go, descend
+
+
+@dataclass(frozen=True)
+class FakeScan:
+    angle_min_rad: float
+    angle_increment_rad: float
+    range_min_m: float
+    range_max_m: float
+    ranges_m: np.ndarray
+
+
+def door_scan(pose: Pose2D, wall_x: float, door_y: float, width: float, *,
+              thick: float = 0.2, rays: int = 320, range_max_m: float = 3.0) -> FakeScan:
+    """A 60 degree scan (one ray per column of a 320 px camera) from ``pose`` of a wall
+    across x = ``wall_x`` (``thick`` deep) with a door ``width`` wide centred on
+    ``door_y``: the rays hit the wall's face or a jamb's side, or pass through the door
+    (+inf)."""
+    half = math.radians(30.0)
+    inc = 2 * half / (rays - 1)
+    ranges = np.full(rays, np.inf)
+    lo, hi = door_y - width / 2, door_y + width / 2
+    for i in range(rays):
+        a = pose.yaw - half + inc * i
+        c, s = math.cos(a), math.sin(a)
+        best = math.inf
+        if c > 1e-9:
+            t = (wall_x - pose.x) / c
+            if t > 0 and not lo < pose.y + t * s < hi:
+                best = t
+        if abs(s) > 1e-9:
+            for jamb in (lo, hi):
+                t = (jamb - pose.y) / s
+                if t > 0 and wall_x <= pose.x + t * c <= wall_x + thick:
+                    best = min(best, t)
+        if best <= range_max_m:
+            ranges[i] = best
+    return FakeScan(-half, inc, 0.2, range_max_m, ranges.astype(np.float32))
+
+
+#: the narrow-passage options (section 1 of docs/planner.md)
+NARROW = FootprintParams(centre_walls=True, sight_target=True, inflation_cost=2.0)
+
+
+def looked_around(wall_x: float, door_y: float, width: float = 0.8,
+                  params: FootprintParams = NARROW) -> FootprintPlanner:
+    """A planner at the origin that turned its head from -60 to +60 degrees in front of
+    the wall (13 scans), then looked ahead again."""
+    planner = FootprintPlanner(params)
+    for k, deg in enumerate([*range(-60, 61, 10), 0]):
+        pose = Pose2D(0.0, 0.0, math.radians(deg))
+        planner.grid.update(door_scan(pose, wall_x, door_y, width), pose, 0.2 * k)
+    return planner
+
+
+def _brute(mask: np.ndarray, radius: float, k: int) -> np.ndarray:
+    rows, cols = np.nonzero(mask)
+    n, m = mask.shape[0] // k, mask.shape[1] // k
+    out = np.zeros((n, m), bool)
+    for i in range(n):
+        for j in range(m):
+            y, x = (i + 0.5) * k, (j + 0.5) * k        # the coarse centre, in fine cells
+            out[i, j] = bool(rows.size) and bool(
+                np.min((rows + 0.5 - y) ** 2 + (cols + 0.5 - x) ** 2) <= radius * radius)
+    return out
+
+
+def test_coarse_walls_are_the_coarse_centres_within_the_radius_of_an_occupied_centre() -> None:
+    rng = np.random.default_rng(11)
+    for trial in range(120):
+        k = int(rng.integers(1, 5))
+        mask = rng.random((10 * k, 12 * k)) < 0.03
+        mask[0, 0] = True                                   # at the edge
+        radius = float(rng.choice([1.0, 2.5, 0.3 / 0.05, 0.25 / 0.05, 6.0, 4.2]))
+        assert np.array_equal(coarse_walls(mask, radius, k), _brute(mask, radius, k)), (
+            trial, k, radius)
+    assert not coarse_walls(np.zeros((8, 8), bool), 3.0, 2).any()
+    with pytest.raises(ValueError):
+        coarse_walls(np.zeros((9, 8), bool), 3.0, 2)
+
+
+def _search_path(planner: FootprintPlanner) -> np.ndarray:
+    """The search's way from the robot toward +x (the planner's walls and costs: the
+    disc plus margin, unknown 3 times dearer), as odometry points."""
+    p, g = planner.params, planner.grid
+    k = p.coarse
+    n = g.params.cells // k
+    state = g.state()
+    blocked = coarse_walls(state == OCCUPIED, (p.radius_m + p.margin_m) / g.params.cell_m, k)
+    unknown = (state == UNKNOWN).reshape(n, k, n, k).all(axis=(1, 3))
+    cost = np.where(blocked, np.inf, np.where(unknown, p.unknown_cost, 1.0))
+    seeds = np.full((n, n), np.inf)
+    seeds[:, -1] = 0.0                                      # the border ahead
+    row, col = g.cell_of(0.0, 0.0)
+    cells = descend(cost_to_go(cost, seeds), (int(row) // k, int(col) // k), 4 * n)
+    cell = g.params.cell_m * k
+    return np.array([(g.origin[0] + (c + 0.5) * cell, g.origin[1] + (r + 0.5) * cell)
+                     for r, c in cells])
+
+
+@pytest.mark.parametrize("wall_x", [1.5, 2.0, 2.5])
+@pytest.mark.parametrize("door_y", [0.0, 0.5, 1.0, -1.5])
+def test_the_search_goes_through_a_door_0_8_m_wide_wherever_its_jambs_fall(
+        wall_x: float, door_y: float) -> None:
+    """Shifted by 0-4 cm (every place the jambs can fall on the 5 cm grid), the door is a
+    way for the search, and the best one: the path crosses the wall in the door, between
+    the jambs with the disc's radius to spare."""
+    for shift in (0.0, 0.01, 0.02, 0.03, 0.04):
+        y = door_y + shift
+        path = _search_path(looked_around(wall_x, y))
+        assert len(path) > 1, shift
+        beyond = np.nonzero(path[:, 0] > wall_x + 0.1)[0]
+        assert beyond.size, shift                           # it got past the wall
+        crossing = path[beyond[0]]
+        assert abs(crossing[1] - y) <= 0.4 - 0.25 + 0.05, (shift, crossing)
+
+
+@pytest.mark.parametrize("wall_x", [1.5, 2.0, 2.5])
+def test_the_planner_heads_for_a_door_to_the_side(wall_x: float) -> None:
+    """A door 0.5-1.5 m to the left or right of the way ahead: the planner's target points
+    at the door's approach (0.5 m before the wall, within 0.3 m of the door's axis: the
+    way then goes through it square), whatever the grid phase. Read 0.8 m down the
+    8-neighbour path the target pointed up to 28 degrees off, at the wall beside it."""
+    for door_y in (0.5, 1.0, 1.5, -1.0, -1.5):
+        for shift in (0.0, 0.01, 0.02, 0.03, 0.04):
+            y = door_y + shift
+            planner = looked_around(wall_x, y)
+            planner.step(None, Pose2D(), 3.0)
+            assert planner.last_target is not None
+            at = (wall_x - 0.5) * math.tan(planner.last_target)
+            assert abs(at - y) < 0.3, (door_y, shift, math.degrees(planner.last_target))
+
+
+def test_a_far_hit_needs_a_second_frame_with_confirm_beyond() -> None:
+    """``GridParams(confirm_beyond_m=2)``: a ray's hit beyond 2 m adds half the evidence
+    (one stereo mismatch seen through a door does not close it for 20 s), a second frame
+    makes it occupied; nearer, one frame does, as without the option."""
+    grid = OccupancyGrid(GridParams(confirm_beyond_m=2.0))
+    ranges = np.array([1.5, 2.8], np.float32)
+    scan = FakeScan(0.0, math.radians(20.0), 0.2, 3.0, ranges)
+    grid.update(scan, Pose2D(), 0.0)
+    near = grid.cell_of(1.5, 0.0)
+    far = grid.cell_of(2.8 * math.cos(math.radians(20.0)), 2.8 * math.sin(math.radians(20.0)))
+    assert grid.state()[near] == OCCUPIED and grid.state()[far] == UNKNOWN
+    grid.update(scan, Pose2D(), 0.2)
+    assert grid.state()[far] == OCCUPIED
+    plain = OccupancyGrid(GridParams())
+    plain.update(scan, Pose2D(), 0.0)
+    assert plain.state()[far] == OCCUPIED
+    with pytest.raises(PlanningError):
+        GridParams(confirm_beyond_m=0.0)
