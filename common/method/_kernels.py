@@ -277,18 +277,24 @@ def _wta_band(
     ``wts``: 19 symmetric float32 weights (only wts[9:] are read). Per disparity d: the
     cost rows of the band plus 9 margin rows on each side (one more below when the band
     has an odd row count), then per pair of output rows a 19-tap vertical pass computing
-    both rows from 20 loads, and per row a 19-tap horizontal pass on the reflected-padded
-    row with the running min/argmin (strict <: ties keep the smaller d), the argmin kept
-    in ``out`` itself (uint8: D <= 256).
+    both rows from 20 loads (both sums are stored after all loads: a store between them
+    would make the compiler load the shared rows again, as it cannot rule out that the
+    store hits them), and per row a 19-tap horizontal pass on the reflected-padded row
+    with the running min/argmin (strict <: ties keep the smaller d). The running minimum
+    and its disparity (as a float) are updated by unconditional loads and stores of
+    selected values: written as ``best = a if a < best else best`` the compiler turns the
+    update into masked vector stores (or scalar code for the uint8 argmin), 2.5 x slower
+    on this Zen 3 than the whole 19-tap sum; the ``+ 0.0`` (exact for these non-negative
+    sums) keeps it from recognising the unchanged value. The disparities go to ``out``
+    (uint8: D <= 256) at the end of the band.
 
-    Work whose result is known is skipped, without changing any output:
-    - columns x < d hold only truncated costs, so their vertical sum is one constant, and
-      where the whole window is truncated (x < d - 9) d cannot beat a smaller disparity
-      (every float operation here is monotonic, so an all-truncated window never sums
-      below any other window);
-    - the horizontal sum is computed as its 7 central taps plus the rest, all terms >= 0;
-      where the central part alone is already >= the best so far for 16 columns in a
-      row, the rest cannot make d win there and is not computed.
+    Work whose result is known is skipped, without changing any output: columns x < d
+    hold only truncated costs, so their vertical sum is one constant, and where the whole
+    window is truncated (x < d - 9) d cannot beat a smaller disparity (every float
+    operation here is monotonic, so an all-truncated window never sums below any other
+    window). Every output's operations and their order (and so each float rounding) are
+    those of the kernel before (the sums' trees, the fused multiply-adds the compiler
+    forms from them): the same maps bit for bit.
     Loops start on columns that are multiples of 16 (aligned loads).
     """
     h, w = left.shape
@@ -311,12 +317,9 @@ def _wta_band(
     vrow = buf[ext * s : (ext + 2) * s]
     lpad, rpad = _pad_indices(r, w)
     best = buf[(ext + 2) * s : (ext + 2) * s + bh * w].reshape((bh, w))
-    arg = out[y0:y1]  # the running argmin, in place
-    arg[:] = 0
+    argf = buf[(ext + 2) * s + bh * w : (ext + 2) * s + 2 * bh * w].reshape((bh, w))
+    argf[:] = 0.0  # the running argmin, as floats
     best[:] = np.inf
-    part = np.empty(w, np.float32)  # the central 7 taps of the horizontal sum
-    flag = np.zeros(16 * ((w + 15) // 16), np.bool_)  # part < best, 16 at a time
-    f64 = flag.view(np.uint64)
     # the vertical pass on a column of truncated costs, with the pass's own operations
     t = trunc
     sa = w0 * t + w2 * (t + t)
@@ -329,7 +332,7 @@ def _wta_band(
     sb += w9 * (t + t)
     vt = sa + sb
     for d in range(min(ndisp, w)):
-        dd = np.uint8(d)
+        df = np.float32(d)
         n = w - d
         xv = d - d % 16  # first column of the vertical pass
         nv = w - xv
@@ -337,7 +340,6 @@ def _wta_band(
         hx -= hx % 16  # first column where d can win
         fx = max(0, hx - r)  # first column the horizontal pass reads
         m = w - hx
-        nch = (m + 15) // 16
         for i in range(ext):
             ys = _reflect(y0 - r + i, h)
             ct = cost[i * s + xv : i * s + d]
@@ -364,7 +366,6 @@ def _wta_band(
                 sb += w7 * (c[x + 2 * s] + c[x + 16 * s])
                 sa += w8 * (c[x + 1 * s] + c[x + 17 * s])
                 sb += w9 * (c[x] + c[x + 18 * s])
-                va[x] = sa + sb
                 ta = w0 * q + w2 * (c[x + 8 * s] + c[x + 12 * s])
                 tb = w1 * (c[x + 9 * s] + c[x + 11 * s]) + w3 * (c[x + 7 * s] + c[x + 13 * s])
                 ta += w4 * (c[x + 6 * s] + c[x + 14 * s])
@@ -373,6 +374,7 @@ def _wta_band(
                 tb += w7 * (c[x + 3 * s] + c[x + 17 * s])
                 ta += w8 * (c[x + 2 * s] + c[x + 18 * s])
                 tb += w9 * (c[x + 1 * s] + c[x + 19 * s])
+                va[x] = sa + sb
                 vb[x] = ta + tb
             for k in range(min(2, bh - yy)):
                 v = vrow[k * s :]
@@ -384,41 +386,29 @@ def _wta_band(
                     v[r + w + j] = v[r + rpad[j]]
                 v = v[hx:]
                 bst = best[yy + k, hx:]
-                ag = arg[yy + k, hx:]
+                af = argf[yy + k, hx:]
                 for x in range(m):
                     pa = w0 * v[x + 9] + w1 * (v[x + 8] + v[x + 10])
                     pa += w2 * (v[x + 7] + v[x + 11])
                     pa += w3 * (v[x + 6] + v[x + 12])
-                    part[x] = pa
-                    flag[x] = pa < bst[x]
-                for x in range(m, 16 * nch):
-                    flag[x] = False
-                ch = 0
-                while ch < nch:  # runs of 16-column chunks where d may win
-                    if f64[2 * ch] | f64[2 * ch + 1] == 0:
-                        ch += 1
-                        continue
-                    ch1 = ch + 1
-                    while ch1 < nch and f64[2 * ch1] | f64[2 * ch1 + 1] != 0:
-                        ch1 += 1
-                    xa = 16 * ch
-                    xb = min(m, 16 * ch1)
-                    ch = ch1
-                    vc = v[xa:]
-                    pc = part[xa:xb]
-                    bc = bst[xa:xb]
-                    gc = ag[xa:xb]
-                    for x in range(xb - xa):
-                        rb = w4 * (vc[x + 5] + vc[x + 13])
-                        rb += w5 * (vc[x + 4] + vc[x + 14])
-                        rb += w6 * (vc[x + 3] + vc[x + 15])
-                        rb += w7 * (vc[x + 2] + vc[x + 16])
-                        rb += w8 * (vc[x + 1] + vc[x + 17])
-                        rb += w9 * (vc[x] + vc[x + 18])
-                        a = pc[x] + rb
-                        lt = a < bc[x]
-                        bc[x] = a if lt else bc[x]
-                        gc[x] = dd if lt else gc[x]
+                    rb = w4 * (v[x + 5] + v[x + 13])
+                    rb += w5 * (v[x + 4] + v[x + 14])
+                    rb += w6 * (v[x + 3] + v[x + 15])
+                    rb += w7 * (v[x + 2] + v[x + 16])
+                    rb += w8 * (v[x + 1] + v[x + 17])
+                    rb += w9 * (v[x] + v[x + 18])
+                    a = pa + rb
+                    b = bst[x]
+                    o = af[x]
+                    lt = a < b
+                    bst[x] = (a if lt else b) + np.float32(0.0)
+                    af[x] = (df if lt else o) + np.float32(0.0)
+    for yy in range(bh):
+        src = argf[yy]
+        dst = out[y0 + yy]
+        for x in range(w):
+            dst[x] = np.uint8(src[x])
+
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
@@ -446,12 +436,9 @@ def _wta_band_r4(
     vrow = buf[ext * s : (ext + 2) * s]
     lpad, rpad = _pad_indices(r, w)
     best = buf[(ext + 2) * s : (ext + 2) * s + bh * w].reshape((bh, w))
-    arg = out[y0:y1]  # the running argmin, in place
-    arg[:] = 0
+    argf = buf[(ext + 2) * s + bh * w : (ext + 2) * s + 2 * bh * w].reshape((bh, w))
+    argf[:] = 0.0  # the running argmin, as floats
     best[:] = np.inf
-    part = np.empty(w, np.float32)  # the central 7 taps of the horizontal sum
-    flag = np.zeros(16 * ((w + 15) // 16), np.bool_)  # part < best, 16 at a time
-    f64 = flag.view(np.uint64)
     # the vertical pass on a column of truncated costs, with the pass's own operations
     t = trunc
     sa = w0 * t + w2 * (t + t)
@@ -459,7 +446,7 @@ def _wta_band_r4(
     sa += w4 * (t + t)
     vt = sa + sb
     for d in range(min(ndisp, w)):
-        dd = np.uint8(d)
+        df = np.float32(d)
         n = w - d
         xv = d - d % 16  # first column of the vertical pass
         nv = w - xv
@@ -467,7 +454,6 @@ def _wta_band_r4(
         hx -= hx % 16  # first column where d can win
         fx = max(0, hx - r)  # first column the horizontal pass reads
         m = w - hx
-        nch = (m + 15) // 16
         for i in range(ext):
             ys = _reflect(y0 - r + i, h)
             ct = cost[i * s + xv : i * s + d]
@@ -489,10 +475,10 @@ def _wta_band_r4(
                 sa = w0 * c[x + 9 * s] + w2 * (c[x + 7 * s] + c[x + 11 * s])
                 sb = w1 * (c[x + 8 * s] + q) + w3 * (c[x + 6 * s] + c[x + 12 * s])
                 sa += w4 * (c[x + 5 * s] + c[x + 13 * s])
-                va[x] = sa + sb
                 ta = w0 * q + w2 * (c[x + 8 * s] + c[x + 12 * s])
                 tb = w1 * (c[x + 9 * s] + c[x + 11 * s]) + w3 * (c[x + 7 * s] + c[x + 13 * s])
                 ta += w4 * (c[x + 6 * s] + c[x + 14 * s])
+                va[x] = sa + sb
                 vb[x] = ta + tb
             for k in range(min(2, bh - yy)):
                 v = vrow[k * s :]
@@ -504,38 +490,23 @@ def _wta_band_r4(
                     v[r + w + j] = v[r + rpad[j]]
                 v = v[hx:]
                 bst = best[yy + k, hx:]
-                ag = arg[yy + k, hx:]
+                af = argf[yy + k, hx:]
                 for x in range(m):
                     pa = w0 * v[x + 9] + w1 * (v[x + 8] + v[x + 10])
                     pa += w2 * (v[x + 7] + v[x + 11])
                     pa += w3 * (v[x + 6] + v[x + 12])
-                    part[x] = pa
-                    flag[x] = pa < bst[x]
-                for x in range(m, 16 * nch):
-                    flag[x] = False
-                ch = 0
-                while ch < nch:  # runs of 16-column chunks where d may win
-                    if f64[2 * ch] | f64[2 * ch + 1] == 0:
-                        ch += 1
-                        continue
-                    ch1 = ch + 1
-                    while ch1 < nch and f64[2 * ch1] | f64[2 * ch1 + 1] != 0:
-                        ch1 += 1
-                    xa = 16 * ch
-                    xb = min(m, 16 * ch1)
-                    ch = ch1
-                    vc = v[xa:]
-                    pc = part[xa:xb]
-                    bc = bst[xa:xb]
-                    gc = ag[xa:xb]
-                    for x in range(xb - xa):
-                        rb = w4 * (vc[x + 5] + vc[x + 13])
-                        a = pc[x] + rb
-                        lt = a < bc[x]
-                        bc[x] = a if lt else bc[x]
-                        gc[x] = dd if lt else gc[x]
-
-
+                    rb = w4 * (v[x + 5] + v[x + 13])
+                    a = pa + rb
+                    b = bst[x]
+                    o = af[x]
+                    lt = a < b
+                    bst[x] = (a if lt else b) + np.float32(0.0)
+                    af[x] = (df if lt else o) + np.float32(0.0)
+    for yy in range(bh):
+        src = argf[yy]
+        dst = out[y0 + yy]
+        for x in range(w):
+            dst[x] = np.uint8(src[x])
 
 
 @njit(cache=True, nogil=True)
@@ -554,9 +525,10 @@ def wta_r4_tasks(
 
 
 def wta_scratch_floats(band_rows: int, width: int) -> int:
-    """Floats of one band's ``wta_tasks`` scratch buffer."""
+    """Floats of one band's ``wta_tasks`` scratch buffer (cost rows, two vertical rows,
+    the running minimum and its disparity)."""
     ext = 2 * ((band_rows + 1) // 2) + 2 * UNROLLED_RADIUS
-    return (ext + 2) * COST_STRIDE + band_rows * width
+    return (ext + 2) * COST_STRIDE + 2 * band_rows * width
 
 
 def enhance_scratch_floats(band_rows: int) -> int:
