@@ -314,10 +314,12 @@ def _wta_band(
     npairs = (bh + 1) // 2
     ext = 2 * npairs + 2 * r
     cost = buf[: ext * s]
-    vrow = buf[ext * s : (ext + 2) * s]
+    # two vertical rows, padded by r on each side: shifted so that their columns start
+    # on a multiple of 16 floats, as the cost rows do (aligned stores)
+    vrow = buf[ext * s + 16 - r : (ext + 2) * s + 16 - r]
     lpad, rpad = _pad_indices(r, w)
-    best = buf[(ext + 2) * s : (ext + 2) * s + bh * w].reshape((bh, w))
-    argf = buf[(ext + 2) * s + bh * w : (ext + 2) * s + 2 * bh * w].reshape((bh, w))
+    best = buf[(ext + 3) * s : (ext + 3) * s + bh * w].reshape((bh, w))
+    argf = buf[(ext + 3) * s + bh * w : (ext + 3) * s + 2 * bh * w].reshape((bh, w))
     argf[:] = 0.0  # the running argmin, as floats
     best[:] = np.inf
     # the vertical pass on a column of truncated costs, with the pass's own operations
@@ -433,10 +435,12 @@ def _wta_band_r4(
     npairs = (bh + 1) // 2
     ext = 2 * npairs + 2 * r
     cost = buf[: ext * s]
-    vrow = buf[ext * s : (ext + 2) * s]
+    # two vertical rows, padded by r on each side: shifted so that their columns start
+    # on a multiple of 16 floats, as the cost rows do (aligned stores)
+    vrow = buf[ext * s + 16 - r : (ext + 2) * s + 16 - r]
     lpad, rpad = _pad_indices(r, w)
-    best = buf[(ext + 2) * s : (ext + 2) * s + bh * w].reshape((bh, w))
-    argf = buf[(ext + 2) * s + bh * w : (ext + 2) * s + 2 * bh * w].reshape((bh, w))
+    best = buf[(ext + 3) * s : (ext + 3) * s + bh * w].reshape((bh, w))
+    argf = buf[(ext + 3) * s + bh * w : (ext + 3) * s + 2 * bh * w].reshape((bh, w))
     argf[:] = 0.0  # the running argmin, as floats
     best[:] = np.inf
     # the vertical pass on a column of truncated costs, with the pass's own operations
@@ -528,7 +532,7 @@ def wta_scratch_floats(band_rows: int, width: int) -> int:
     """Floats of one band's ``wta_tasks`` scratch buffer (cost rows, two vertical rows,
     the running minimum and its disparity)."""
     ext = 2 * ((band_rows + 1) // 2) + 2 * UNROLLED_RADIUS
-    return (ext + 2) * COST_STRIDE + 2 * band_rows * width
+    return (ext + 3) * COST_STRIDE + 2 * band_rows * width
 
 
 def enhance_scratch_floats(band_rows: int) -> int:

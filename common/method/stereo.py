@@ -276,13 +276,25 @@ BAND_ROWS = 64
 _SCRATCH: dict[tuple[str, int, int], np.ndarray] = {}
 
 
+#: alignment (bytes) of every thread's scratch buffer: one cache line, so that the
+#: kernels' 32-byte loads at multiples of 8 floats never straddle two lines (numpy's
+#: allocations are only 16-byte aligned: the exact path's vertical pass then took 1.5 x
+#: as long on this Zen 3)
+SCRATCH_ALIGN = 64
+
+
 def _scratch(kind: str, floats: int) -> np.ndarray:
-    """One float32 buffer of ``floats`` per kernel thread for ``kind``; the last two sizes
-    of each kind are kept. Call with ``_LOCK`` held."""
+    """One float32 buffer of at least ``floats`` per kernel thread for ``kind``, each
+    starting on a ``SCRATCH_ALIGN`` boundary; the last two sizes of each kind are kept.
+    Call with ``_LOCK`` held."""
     key = (kind, _threads(), floats)
     buf = _SCRATCH.pop(key, None)
     if buf is None:
-        buf = np.empty((key[1], floats), np.float32)
+        per = SCRATCH_ALIGN // 4
+        row = -(-floats // per) * per
+        raw = np.empty(key[1] * row + per, np.float32)
+        off = (-raw.ctypes.data % SCRATCH_ALIGN) // 4
+        buf = raw[off : off + key[1] * row].reshape((key[1], row))
         same = [k for k in _SCRATCH if k[0] == kind]
         for old in same[:-1]:
             del _SCRATCH[old]
