@@ -220,10 +220,11 @@ def _threads() -> int:
     return max(1, int(config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
 
 
-def _bands(height: int) -> int:
-    """Row bands for the kernels: a multiple of the thread count, ~64 rows each."""
+def _bands(height: int, rows: int | None = None) -> int:
+    """Row bands for the kernels: a multiple of the thread count, about ``rows`` rows
+    each (default ``BAND_ROWS``)."""
     threads = _threads()
-    per_thread = max(1, round(height / (threads * BAND_ROWS)))
+    per_thread = max(1, round(height / (threads * (rows or BAND_ROWS))))
     return max(1, min(height, threads * per_thread))
 
 
@@ -268,8 +269,13 @@ def _run_tasks(kernel: Callable[..., None], ntasks: int, *args: object,
             future.result()
 
 
-#: target rows per band in the matching kernel (per-band buffers stay in L2)
+#: target rows per band of the enhancement kernel
 BAND_ROWS = 64
+#: target rows per band of the exact matching kernel: its per-band buffers (cost rows with
+#: 18 margin rows, the running minimum and its disparity) stay well inside a 512 kB L2;
+#: at 640 x 480 this was 3-6 % less CPU time than bands of 60 rows, the margin rows'
+#: extra cost rows included (2026-12-20, Zen 3)
+WTA_BAND_ROWS = 32
 
 #: the kernels' per-thread buffers, kept from frame to frame: allocating them per frame
 #: maps fresh memory each time (thousands of page faults, milliseconds per frame)
@@ -384,7 +390,7 @@ def _disparity_numba(
     trunc = np.float32(params.truncation * 255.0)
     weights = aggregation_weights(params.window).astype(np.float32)
     r = params.window // 2
-    bands = _bands(left.shape[0])
+    bands = _bands(left.shape[0], WTA_BAND_ROWS)
     if r <= kernels.UNROLLED_RADIUS and left.shape[1] <= kernels.UNROLLED_MAX_WIDTH:
         # zero-padded to the unrolled kernel's 19 taps
         padded = np.zeros(2 * kernels.UNROLLED_RADIUS + 1, np.float32)
