@@ -316,6 +316,18 @@ def test_warm_up_runs_for_several_params():
     warm_up(StereoParams(max_disparity=16, window=5, enhance=False))
 
 
+@pytest.mark.parametrize("floats", [1, 1001, 4096])
+def test_kernel_scratch_rows_start_on_a_cache_line(floats):
+    # the exact kernel's 32-byte loads straddle two cache lines when its buffer is only
+    # numpy's 16-byte aligned (1.5 x the vertical pass's time on Zen 3)
+    with stereo._LOCK:
+        buf = stereo._scratch("alignment-test", floats)
+        stereo._SCRATCH.pop(("alignment-test", stereo._threads(), floats))
+    assert buf.dtype == np.float32 and buf.shape[0] == stereo._threads()
+    assert buf.shape[1] >= floats
+    assert all(row.ctypes.data % stereo.SCRATCH_ALIGN == 0 for row in buf)
+
+
 @pytest.mark.slow
 def test_peak_memory_of_one_640x480_pair_at_d128_in_a_fresh_process():
     code = textwrap.dedent(
