@@ -7,7 +7,7 @@ The left image is the reference: left pixel (x, y) matches right pixel (x - d, y
 The work runs in numba kernels (``common/method/_kernels.py``): float32, row bands
 spread over ``NUMBA_NUM_THREADS`` threads (default one per core; the kernels release the
 GIL), one band's cost rows for one disparity at a time (never a cost volume), the running
-min/argmin updated in place.
+min/argmin updated per band by branch-free vector selects.
 It equals the float64 reference of docs/method.md except at floating-point near-ties. The
 first call in a process compiles the kernels (~7 s on two cores) or loads them from
 numba's cache (well under 1 s); services call ``warm_up`` before subscribing. Without numba an
