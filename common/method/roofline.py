@@ -7,7 +7,7 @@ along each row, 2 x 19 = 38 for the paper's window. The kernels
 mirror pairs per pass, 20 floating-point instructions, about one FMA slot each), and add
 5 for the cost (convert, subtract, absolute value, truncate) and 2 for the winner (compare,
 select) that are not counted: the count is the aggregation's, what any exact
-implementation must do. The skipped work (columns x < d, horizontal sums that cannot win)
+implementation must do. The skipped work (columns x < d, windows where d cannot win)
 is counted as done, so a share can exceed what the instructions alone would give.
 
 The machine's limit is measured, not taken from a data sheet: :func:`peak_multiply_adds`
