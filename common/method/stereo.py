@@ -273,7 +273,7 @@ def _run_tasks(kernel: Callable[..., None], ntasks: int, *args: object,
 BAND_ROWS = 64
 #: target rows per band of the exact matching kernel: its per-band buffers (cost rows with
 #: 18 margin rows, the running minimum and its disparity) stay well inside a 512 kB L2;
-#: at 640 x 480 this was 3-6 % less CPU time than bands of 60 rows, the margin rows'
+#: at 640 x 480 this was 2-6 % less CPU time than bands of 60 rows, the margin rows'
 #: extra cost rows included (2026-12-20, Zen 3)
 WTA_BAND_ROWS = 32
 
