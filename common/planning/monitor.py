@@ -66,7 +66,7 @@ class MonitorParams:
     the commanded speed, memory in seconds (the occupied evidence's time constant)."""
 
     radius_m: float = 0.25
-    stop_m: float = 0.05
+    stop_m: float = 0.03
     slow_m: float = 0.12
     slow_ratio: float = 0.4
     horizon_s: float = 1.0
@@ -78,18 +78,22 @@ class MonitorParams:
     release_m: float = 0.05
     approach_m: float = 0.03
     min_free_m: float = 0.55
+    focal_px: float = 277.0
+    max_disparity_px: float = 64.0
+    window_px: float = 9.0
     free_range_m: float = 2.0
-    grid_m: float = 4.0
+    grid_m: float = 8.0
     cell_m: float = 0.05
+    recentre_m: float = 0.5
 
     def __post_init__(self) -> None:
         for name in ("radius_m", "horizon_s", "stop_horizon_s", "max_age_s", "grid_m",
-                     "cell_m", "free_range_m"):
+                     "cell_m", "free_range_m", "max_disparity_px"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise PlanningError(f"monitor {name} must be > 0, got {value}")
         for name in ("stop_m", "slow_m", "min_sweep_m", "memory_s", "shadow_m", "release_m",
-                     "approach_m", "min_free_m"):
+                     "approach_m", "min_free_m", "recentre_m", "focal_px", "window_px"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise PlanningError(f"monitor {name} must be >= 0, got {value}")
@@ -99,15 +103,28 @@ class MonitorParams:
             raise PlanningError(f"monitor slow_ratio must be in 0..1, got {self.slow_ratio}")
         if not self.grid_m >= 4 * (self.radius_m + self.slow_m) + 1.0:
             raise PlanningError("monitor grid_m must cover the zones around the robot")
+        if not self.recentre_m <= self.grid_m / 4.0:
+            raise PlanningError("monitor recentre_m must be at most a quarter of grid_m")
         if not self.grid_m / self.cell_m <= 400:
             raise PlanningError("monitor grid: at most 400 x 400 cells")
 
 
-#: the memory's evidence (log-odds per cell, the planner grid's hit and miss): one ray in a
-#: cell seen free before stays free (-1.6 + 1.2), a second makes it occupied (0.8); a cell
-#: never seen is occupied at its first hit; occupied evidence (at most 1.6) fades below
-#: the threshold after memory_s (1.6 e^-1 = 0.59), five free looks clear it
-_HIT, _MISS, _LIMIT, _OCCUPIED = 1.2, 0.4, 1.6, 0.6
+#: the memory's evidence (log-odds per cell, the planner grid's hit and miss): a cell never
+#: seen is occupied at its first hit; occupied evidence (at most 1.6) fades below the
+#: threshold after memory_s (1.6 e^-1 = 0.59), three free looks clear it. Free evidence
+#: goes deeper (to -3.2, eight looks): a cell seen free that often needs four hits to be
+#: remembered as an obstacle (-3.2 + 4 x 1.2), so three frames of stray rays where the
+#: stereo saw free floor are not kept once out of the latest scans (doorway 524: the robot
+#: held 10 s, 0.42 m from anything, by such a cell within 0.55 m of the camera, where
+#: nothing can be seen free); while in the latest scan a hit counts from its second frame
+#: in a row (:data:`_CONFIRM_S`), as before
+_HIT, _MISS, _LIMIT, _FREE_LIMIT, _OCCUPIED = 1.2, 0.4, 1.6, 3.2, 0.6
+#: a hidden cell whose free evidence is below -this (seen free twice over) is no obstacle
+#: (doorway 507: a cell seen free from 1-1.5 m, then hidden behind the door's jamb from
+#: the mouth, held the robot 9 s 0.21 m from the jamb)
+_SEEN_FREE = 0.6
+#: a hit in the latest scan counts when the cell was hit by a scan this much older too
+_CONFIRM_S = 0.5
 
 
 @dataclass(frozen=True)
@@ -132,6 +149,8 @@ class SafetyMonitor:
         self._stamp_s: float | None = None
         self._logodds = np.zeros((n, n), np.float32)
         self._hit_xy = np.full((n, n, 2), np.nan)     # per cell: the odometry xy of its last hit
+        self._hit_s = np.full((n, n), -np.inf)        # ... when it was hit last
+        self._prev_hit_s = np.full((n, n), -np.inf)   # ... the time before
         self._seen_s = np.full((n, n), -np.inf)       # per cell: when a scan last saw it free
         self._hidden_s = np.full((n, n), -np.inf)     # ... last found it behind a face
         self._obstacles = np.zeros((0, 2))            # odometry frame: what is judged
@@ -152,11 +171,16 @@ class SafetyMonitor:
         self._obstacles = self._judged(stamp_s)
 
     def _recentre(self, pose: Pose2D) -> None:
-        """Shift by whole cells so the robot stays within a quarter of the size of the
-        centre (what falls off the edge is forgotten)."""
+        """Shift by whole cells so the robot stays within ``recentre_m`` of the centre
+        (what falls off the edge is forgotten): the grid reaches ``grid_m / 2 -
+        recentre_m`` from the robot every way, as far as the scan sees (3.5 m by default,
+        against the scan's 3 m), so an obstacle is held from the first frame that sees it.
+        (It reached only 1 m ahead before a recentring: a cylinder seen 2 m ahead in world
+        522 kept its near half and lost the flank the robot later turned into, out of
+        the view by then.)"""
         p, n = self.params, self._n
         cx, cy = self._origin[0] + p.grid_m / 2.0, self._origin[1] + p.grid_m / 2.0
-        if abs(pose.x - cx) < p.grid_m / 4.0 and abs(pose.y - cy) < p.grid_m / 4.0:
+        if abs(pose.x - cx) <= p.recentre_m and abs(pose.y - cy) <= p.recentre_m:
             return
         dc, dr = round((pose.x - cx) / p.cell_m), round((pose.y - cy) / p.cell_m)
         rs, re, cs, ce = max(0, dr), min(n, n + dr), max(0, dc), min(n, n + dc)
@@ -169,6 +193,8 @@ class SafetyMonitor:
 
         self._logodds = shifted(self._logodds, 0.0)
         self._hit_xy = shifted(self._hit_xy, np.nan)
+        self._hit_s = shifted(self._hit_s, -np.inf)
+        self._prev_hit_s = shifted(self._prev_hit_s, -np.inf)
         self._seen_s = shifted(self._seen_s, -np.inf)
         self._hidden_s = shifted(self._hidden_s, -np.inf)
         self._origin = (self._origin[0] + dc * p.cell_m, self._origin[1] + dr * p.cell_m)
@@ -186,7 +212,8 @@ class SafetyMonitor:
         hit of the ray through it (a ``+inf`` ray: than ``free_range_m``) by a centimetre
         or more, and at least ``min_free_m`` from the camera, was seen free; a cell up to
         ``shadow_m`` behind a hit is hidden behind a face; the cells of the hits are
-        occupied evidence, at their exact points."""
+        occupied evidence, at their exact points. Only the window of cells the scan can
+        reach is computed."""
         p, n = self.params, self._n
         r = np.asarray(scan.ranges_m, dtype=np.float64)
         if r.size < 2:
@@ -194,49 +221,79 @@ class SafetyMonitor:
         c, s = math.cos(pose.yaw), math.sin(pose.yaw)
         ox = pose.x + c * mount_x_m - s * mount_y_m
         oy = pose.y + s * mount_x_m + c * mount_y_m
-        centres = self._origin[0] + (np.arange(n) + 0.5) * p.cell_m
-        dx = centres[None, :] - ox
-        dy = (self._origin[1] + (np.arange(n) + 0.5) * p.cell_m)[:, None] - oy
-        dist = np.hypot(dx, dy)
-        bearing = np.arctan2(-s * dx + c * dy, c * dx + s * dy)
-        index = np.rint((bearing - scan.angle_min_rad) / scan.angle_increment_rad)
-        inside = (index >= 0) & (index < r.size)
-        ray = r[np.clip(index, 0, r.size - 1).astype(np.int64)]
-        hit = inside & np.isfinite(ray) & (ray >= scan.range_min_m) \
-            & (ray <= scan.range_max_m)
-        reach = np.where(hit, ray, np.where(inside & np.isposinf(ray),
-                                            min(p.free_range_m, scan.range_max_m), 0.0))
-        free = (dist < reach - 0.01) & (dist >= max(p.min_free_m, scan.range_min_m))
-        occupied = np.zeros((n, n), bool)
-        a = scan_angles(scan) + pose.yaw
         valid = np.isfinite(r) & (r >= scan.range_min_m) & (r <= scan.range_max_m)
+        reach_m = max(float(r[valid].max()) if valid.any() else 0.0,
+                      min(p.free_range_m, scan.range_max_m)) + p.shadow_m + p.cell_m
+        a = scan_angles(scan) + pose.yaw
+        # the bounding box of the view's wedge out to reach_m (its two edges, and every
+        # axis direction between them)
+        lo, hi = float(a[0]), float(a[-1])
+        axes = [k * math.pi / 2 for k in range(math.ceil(lo / (math.pi / 2)),
+                                               math.floor(hi / (math.pi / 2)) + 1)]
+        ends = [lo, hi, *axes]
+        xs = [ox, *(ox + reach_m * math.cos(e) for e in ends)]
+        ys = [oy, *(oy + reach_m * math.sin(e) for e in ends)]
+        c0 = max(0, math.floor((min(xs) - p.cell_m - self._origin[0]) / p.cell_m))
+        c1 = min(n, math.ceil((max(xs) + p.cell_m - self._origin[0]) / p.cell_m))
+        r0 = max(0, math.floor((min(ys) - p.cell_m - self._origin[1]) / p.cell_m))
+        r1 = min(n, math.ceil((max(ys) + p.cell_m - self._origin[1]) / p.cell_m))
         hx = ox + np.where(valid, r, 0.0) * np.cos(a)
         hy = oy + np.where(valid, r, 0.0) * np.sin(a)
         col = np.floor((hx - self._origin[0]) / p.cell_m).astype(np.int64)
         row = np.floor((hy - self._origin[1]) / p.cell_m).astype(np.int64)
-        valid &= (row >= 0) & (row < n) & (col >= 0) & (col < n)
-        occupied[row[valid], col[valid]] = True
+        valid &= (row >= r0) & (row < r1) & (col >= c0) & (col < c1)
+        if r0 >= r1 or c0 >= c1:
+            return
+        logodds = self._logodds[r0:r1, c0:c1]           # views: written in place
+        seen_s, hidden_s = self._seen_s[r0:r1, c0:c1], self._hidden_s[r0:r1, c0:c1]
+        dx = (self._origin[0] + (np.arange(c0, c1) + 0.5) * p.cell_m)[None, :] - ox
+        dy = (self._origin[1] + (np.arange(r0, r1) + 0.5) * p.cell_m)[:, None] - oy
+        dist = np.hypot(dx, dy)
+        bearing = np.arctan2(-s * dx + c * dy, c * dx + s * dy)
+        index = np.rint((bearing - scan.angle_min_rad) / scan.angle_increment_rad)
+        inside = (index >= 0) & (index < r.size)
+        ray_index = np.clip(index, 0, r.size - 1).astype(np.int64)
+        ray = r[ray_index]
+        hit = inside & np.isfinite(ray) & (ray >= scan.range_min_m) \
+            & (ray <= scan.range_max_m)
+        reach = np.where(hit, ray, np.where(inside & np.isposinf(ray),
+                                            min(p.free_range_m, scan.range_max_m), 0.0))
+        near = _nearest_free(scan, p)
+        free = (dist < reach - 0.01) & (dist >= np.maximum(near[ray_index], scan.range_min_m))
+        occupied = np.zeros(logodds.shape, bool)
+        occupied[row[valid] - r0, col[valid] - c0] = True
         self._hit_xy[row[valid], col[valid], 0] = hx[valid]
         self._hit_xy[row[valid], col[valid], 1] = hy[valid]
         free &= ~occupied
-        self._logodds[free] -= np.float32(_MISS)
-        self._logodds[occupied] += np.float32(_HIT)
-        np.clip(self._logodds, -_LIMIT, _LIMIT, out=self._logodds)
+        logodds[free] -= np.float32(_MISS)
+        logodds[occupied] += np.float32(_HIT)
+        np.clip(logodds, -_FREE_LIMIT, _LIMIT, out=logodds)
+        hit_s, prev_s = self._hit_s[r0:r1, c0:c1], self._prev_hit_s[r0:r1, c0:c1]
+        prev_s[occupied] = hit_s[occupied]
+        hit_s[occupied] = stamp_s
         # behind a hit the memory takes for an obstacle (a stray ray in space seen free is
         # none): hidden
+        judged = self._occupied(logodds, hit_s, prev_s, stamp_s)
         confirmed = np.zeros(r.size, bool)
-        confirmed[valid] = self._logodds[row[valid], col[valid]] > _OCCUPIED
-        behind = hit & confirmed[np.clip(index, 0, r.size - 1).astype(np.int64)]
+        confirmed[valid] = judged[row[valid] - r0, col[valid] - c0]
+        behind = hit & confirmed[ray_index]
         hidden = behind & (dist > ray + 0.01) & (dist <= ray + p.shadow_m) & ~free
-        self._seen_s[free] = stamp_s
-        self._hidden_s[hidden] = stamp_s
+        seen_s[free] = stamp_s
+        hidden_s[hidden] = stamp_s
+
+    @staticmethod
+    def _occupied(logodds: np.ndarray, hit_s: np.ndarray, prev_s: np.ndarray,
+                  now_s: float) -> np.ndarray:
+        """Cells held for obstacles: remembered (log-odds over the threshold), or hit by
+        the scan of ``now_s`` and by one within :data:`_CONFIRM_S` before it."""
+        return (logodds > _OCCUPIED) | ((hit_s == now_s) & (prev_s >= now_s - _CONFIRM_S))
 
     def _judged(self, now_s: float) -> np.ndarray:
         """Odometry-frame points judged: the occupied cells at their last hit; the cells
         hidden behind a face within ``memory_s`` and not seen free since, at their
         centres."""
         p = self.params
-        occ = self._logodds > _OCCUPIED
+        occ = self._occupied(self._logodds, self._hit_s, self._prev_hit_s, now_s)
         pts = self._hit_xy[occ]
         missing = np.isnan(pts[:, 0])
         if missing.any():
@@ -244,8 +301,10 @@ class SafetyMonitor:
             pts[missing, 0] = self._origin[0] + (cols[missing] + 0.5) * p.cell_m
             pts[missing, 1] = self._origin[1] + (rows[missing] + 0.5) * p.cell_m
         if p.shadow_m > 0:
+            # hidden since last seen free, and not seen free twice over: a cell the camera
+            # saw free is not an obstacle because a face hides it from a new viewpoint
             shadow = ((self._hidden_s > self._seen_s) & (self._hidden_s >= now_s - p.memory_s)
-                      & ~occ)
+                      & ~occ & (self._logodds > -_SEEN_FREE))
             rows, cols = np.nonzero(shadow)
             pts = np.concatenate([pts, np.stack(
                 [self._origin[0] + (cols + 0.5) * p.cell_m,
@@ -298,6 +357,29 @@ class SafetyMonitor:
             return Verdict(linear_mps, angular_radps, "pass")
         self.counts["slow"] += 1
         return Verdict(linear_mps * p.slow_ratio, angular_radps, "slow", why)
+
+
+def _nearest_free(scan: ScanLike, p: MonitorParams) -> np.ndarray:
+    """Per ray, the nearest range at which it can say "free": ``min_free_m`` (the
+    stereo's nearest measurable depth, focal x baseline / max disparity), farther in the
+    left band. A match for disparity ``d`` at column ``x`` of the left image lies at
+    ``x - d`` in the right one, and the method's window needs ``window_px`` more columns
+    there: at ``x`` (counted from the left edge, the scan's ``angle_max``, at ``focal_px``
+    per unit of tangent) only ``d <= x - window_px`` can be matched, depths from
+    ``focal x baseline / (x - window_px)`` out, so the nearest measurable range grows as
+    the left edge nears, to nothing at the edge. A nearer obstacle there reads as the
+    background behind it (world 522: a cylinder 1.6 m away at 26 degrees left, column
+    22, read 2.86 m, and those rays cleared its flank, which the robot later drove into
+    out of the view). ``focal_px`` 0: no band."""
+    angles = scan_angles(scan)
+    near = np.full(angles.size, float(p.min_free_m))
+    if p.focal_px == 0.0:
+        return near
+    edge = math.tan(scan.angle_min_rad + (angles.size - 1) * scan.angle_increment_rad)
+    matchable = p.focal_px * (edge - np.tan(angles)) - p.window_px   # largest d there
+    inside = matchable < p.max_disparity_px
+    near[inside] = p.min_free_m * p.max_disparity_px / np.maximum(matchable[inside], 1e-3)
+    return near
 
 
 def _arc(v: float, w: float, length_m: float) -> tuple[np.ndarray, np.ndarray]:
