@@ -17,8 +17,11 @@ and the resident memory of each service (VmRSS, and its peak VmHWM, from /proc).
 With each measurement: the CPU time each process spent per decided frame (router, disparity,
 decide, and this process as the camera, from /proc), the wall time of each hop (pair:
 publish -> disparity service; disparity: publish -> arrival here, as at decide; direction:
-decision -> arrival here), and, in this process without Zenoh, each stage's wall and CPU
-time per frame (read, encode, decode, enhancement, matching, traversability + fuzzy).
+decision -> arrival here), the time each process's threads waited for a core (schedstat),
+Zenoh alone for each hop's message (one way, and the three hops in sequence) against the
+overhead and the overhead less the disparity service's wait, and, in this process without
+Zenoh, each stage's wall and CPU time per frame (read, encode, decode, enhancement,
+matching, traversability + fuzzy).
 ``--load N`` runs N busy processes (one busy core each, ending by themselves after the
 run's expected time) beside the pipeline: what stays when the robot's other work takes a
 core. A table, or ``--json``. Timings are noisy on a shared machine: compare within one run.
@@ -151,11 +154,37 @@ def cpu_ms(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) * 1e3 / os.sysconf("SC_CLK_TCK")
 
 
-def proc_counters(pid: int) -> dict[str, float]:
-    """A process's counters so far, summed over its threads: ``cpu_ms`` (user + system),
-    ``minflt`` (minor page faults: fresh memory mapped), ``ctxsw`` (voluntary + involuntary
-    context switches: thread wake-ups and preemptions) and ``threads`` (now). Unlike wall
-    times, fault and switch counts do not grow when the machine is busy."""
+def thread_counters(pid: int) -> dict[str, tuple[float, float]]:
+    """Per live thread of a process: (context switches, ms it was runnable but waited for
+    a core: the scheduler's run-queue time from ``schedstat``), so far."""
+    out: dict[str, tuple[float, float]] = {}
+    try:
+        tasks = os.listdir(f"/proc/{pid}/task")
+    except OSError:
+        return out
+    for tid in tasks:
+        try:
+            text = Path(f"/proc/{pid}/task/{tid}/status").read_text()
+            sched = Path(f"/proc/{pid}/task/{tid}/schedstat").read_text().split()
+        except OSError:  # the thread ended meanwhile
+            continue
+        switches = sum(int(line.split()[-1]) for line in text.splitlines()
+                       if "ctxt_switches:" in line)
+        out[tid] = (float(switches), int(sched[1]) / 1e6 if len(sched) >= 2 else 0.0)
+    return out
+
+
+def proc_counters(pid: int, since: dict[str, float] | None = None) -> dict[str, float]:
+    """A process's counters: ``cpu_ms`` (user + system, every thread), ``minflt`` (minor
+    page faults: fresh memory mapped), ``ctxsw`` (voluntary + involuntary context
+    switches: thread wake-ups and preemptions), ``runq_wait_ms`` (time its threads were
+    runnable but waited for a core) and ``threads`` (now). Unlike wall times, fault and
+    switch counts do not grow when the machine is busy.
+
+    So far; or, given an earlier reading as ``since``, the change since it: switches and
+    run-queue time thread by thread (a thread that ended meanwhile takes its counts with
+    it, so they are not summed over the threads now alive), a thread started since counted
+    whole."""
     out: dict[str, float] = {"cpu_ms": cpu_ms(pid)}
     try:
         fields = Path(f"/proc/{pid}/stat").read_text().rpartition(")")[2].split()
@@ -163,21 +192,21 @@ def proc_counters(pid: int) -> dict[str, float]:
         out["threads"] = float(fields[17])
     except OSError:
         return {**out, "minflt": float("nan"), "ctxsw": float("nan"),
-                "threads": float("nan")}
-    switches = 0
-    try:
-        tasks = os.listdir(f"/proc/{pid}/task")
-    except OSError:
-        tasks = []
-    for tid in tasks:
-        try:
-            text = Path(f"/proc/{pid}/task/{tid}/status").read_text()
-        except OSError:  # the thread ended meanwhile
-            continue
-        for line in text.splitlines():
-            if "ctxt_switches:" in line:
-                switches += int(line.split()[-1])
-    out["ctxsw"] = float(switches)
+                "threads": float("nan"), "runq_wait_ms": float("nan")}
+    tasks = thread_counters(pid)
+    out["ctxsw"] = sum(c for c, _ in tasks.values())
+    out["runq_wait_ms"] = sum(w for _, w in tasks.values()) if tasks else float("nan")
+    if since is not None:
+        before = {tid: (since.get(f"ctxsw:{tid}", 0.0), since.get(f"runq:{tid}", 0.0))
+                  for tid in tasks}
+        out["cpu_ms"] -= since["cpu_ms"]
+        out["minflt"] -= since["minflt"]
+        out["ctxsw"] = sum(c - before[tid][0] for tid, (c, _) in tasks.items())
+        out["runq_wait_ms"] = sum(w - before[tid][1] for tid, (_, w) in tasks.items())
+        return out
+    for tid, (c, w) in tasks.items():  # for a later reading's ``since``
+        out[f"ctxsw:{tid}"] = c
+        out[f"runq:{tid}"] = w
     return out
 
 
@@ -250,7 +279,27 @@ def zenoh_one_way(session: zenoh.Session, stop: threading.Event, count: int, rat
     with lock:
         one_way = [(got[i] - sent[i]) / 2e6 for i in sent if i >= 5 and i in got]
     return {"payload_bytes": payload_bytes, "rate_hz": rate, "sent": max(0, len(sent) - 5),
-            "returned": len(one_way), "one_way_ms": _rounded(percentiles(one_way))}
+            "returned": len(one_way), "one_way_ms": _rounded(percentiles(one_way)),
+            "mean_ms": round(float(np.mean(one_way)), 3) if one_way else None,
+            # every ping: the three hops' distributions are combined (chain_p50_ms)
+            "samples_ms": [round(v, 4) for v in one_way]}
+
+
+def chain_p50_ms(samples: list[list[float]]) -> float | None:
+    """The median of a message's latency through the hops in sequence, Zenoh alone: the
+    p50 of ``a + b + c`` over every combination of one measured one-way latency per hop
+    (independent hops). A frame crosses the three hops one after the other, so its
+    overhead is a sum; on a shared host each hop's latency is skewed (a few wake-ups wait
+    for a core), and the median of a sum of skewed latencies is above the sum of their
+    medians: this is the figure a frame's overhead p50 can be held to, hop for hop."""
+    if not samples or any(not s for s in samples):
+        return None
+    total = np.zeros(1)
+    for s in samples:
+        total = np.add.outer(total, np.asarray(s, np.float64)).ravel()
+        if total.size > 2_000_000:  # bound the work: a random subset is as good a median
+            total = np.random.default_rng(0).choice(total, 1_000_000, replace=False)
+    return float(np.median(total))
 
 
 #: pings per message size of each run's probe (:func:`hop_payload_bytes`)
@@ -285,6 +334,8 @@ def bus_against_zenoh(nominal: dict[str, Any], probes: dict[str, dict[str, Any]]
     hops = {hop: nominal["hop_ms"][hop]["p50"] for hop in own}
     overhead = nominal["overhead_ms"]["p50"]
     total = sum(v for v in own.values() if v is not None) if all(own.values()) else None
+    chain = chain_p50_ms([probes[hop].get("samples_ms") or [] for hop in own])
+    means = {hop: probes[hop].get("mean_ms") for hop in own}
     return {
         "zenoh_one_way_ms": own,
         "hop_over_one_way": {hop: (round(hops[hop] / own[hop], 2)
@@ -293,6 +344,15 @@ def bus_against_zenoh(nominal: dict[str, Any], probes: dict[str, dict[str, Any]]
         "zenoh_three_hops_ms": None if total is None else round(total, 3),
         "overhead_over_one_way": (round(overhead / total, 2)
                                   if overhead is not None and total else None),
+        # the three hops as a frame crosses them: p50 of their sum (chain_p50_ms)
+        "zenoh_chain_p50_ms": None if chain is None else round(chain, 3),
+        "overhead_over_chain": (round(overhead / chain, 2)
+                                if overhead is not None and chain else None),
+        "overhead_beyond_wait_over_chain": (
+            round(nominal["overhead_beyond_wait_ms"]["p50"] / chain, 2)
+            if nominal.get("overhead_beyond_wait_ms", {}).get("p50") is not None and chain
+            else None),
+        "zenoh_one_way_mean_ms": means,
     }
 
 
@@ -409,6 +469,7 @@ class Bench:
         self.publisher = session.declare_publisher(
             keys.pair_key(ROBOT), encoding=zenoh_encoding(messages.PAIR), express=True)
         self.shared = ShmPayloads()  # as the camera publishes
+        self.put_ms: dict[int, float] = {}
 
     def status(self, service: str) -> dict[str, Any]:
         found = query_status(self.session, ROBOT, service, timeout=3.0)
@@ -423,9 +484,12 @@ class Bench:
         while time.monotonic() < end:
             pacer.wait()
             left, right = frames[i % len(frames)]
+            stamp_ns = time.time_ns()
             pair = images.pair_from_images(left, right, robot=ROBOT, seq=self.seq,
-                                             stamp_ns=time.time_ns())
+                                             stamp_ns=stamp_ns)
             self.publisher.put(self.shared.wrap(messages.encode_pair(pair)))
+            # the camera's own part of the pair's hop: message made, copied, handed to Zenoh
+            self.put_ms[self.seq] = (time.time_ns() - stamp_ns) / 1e6
             self.seq += 1
             i += 1
         return range(first, self.seq)
@@ -436,16 +500,18 @@ class Bench:
         cpu0 = {name: proc_counters(pid) for name, pid in self.pids.items()}
         seqs = self.publish(frames, rate, seconds)
         time.sleep(settle)
-        cpu1 = {name: proc_counters(pid) for name, pid in self.pids.items()}
+        cpu1 = {name: proc_counters(pid, since=cpu0[name]) for name, pid in self.pids.items()}
         after = {s: self.status(s) for s in SERVICES}
         decide_ms = (after["decide"].get("compute_ms") or {}).get("p50") or 0.0
         publish_ms = (after["disparity"].get("publish_ms") or {}).get("p50")
+        decide_wait_ms = (after["decide"].get("wait_ms") or {}).get("p50")
         with self.inbox.lock:
             arrivals = {s: self.inbox.arrivals[s] for s in seqs if s in self.inbox.arrivals}
             timings = {s: self.inbox.timings[s] for s in seqs if s in self.inbox.timings}
         latency, compute, overhead, wait, leg1, leg2 = [], [], [], [], [], []
         transit: list[float] = []
         hop_disparity, at_decide, hop_direction = [], [], []
+        parts: list[tuple[float, float, float, float, float]] = []
         for seq, (recv_ns, stamp_ns, decided_ms) in arrivals.items():
             lat = (recv_ns - stamp_ns) / 1e6
             latency.append(lat)
@@ -463,6 +529,9 @@ class Bench:
                 hop_disparity.append(t["_arrival_ms"] - t.get("transit", 0.0)
                                      - t.get("wait", 0.0) - t.get("total", 0.0))
                 at_decide.append(decided_ms - t["_arrival_ms"])
+                # the overhead's parts, which add up to it frame by frame
+                parts.append((t.get("transit", 0.0), t.get("wait", 0.0), hop_disparity[-1],
+                              at_decide[-1] - decide_ms, lat - decided_ms))
             hop_direction.append(lat - decided_ms)
 
         def delta(service: str, name: str) -> int:
@@ -483,21 +552,36 @@ class Bench:
             "overhead_to_disparity_ms": _rounded(percentiles(leg1)),
             "overhead_after_disparity_ms": _rounded(percentiles(leg2)),
             "decide_compute_ms": round(decide_ms, 3),
+            "camera_publish_ms": _rounded(percentiles(
+                [self.put_ms[s] for s in seqs if s in self.put_ms])),
+            # decide's hand-over from Zenoh's callback to its loop (its status, recent frames)
+            "decide_wait_ms": None if decide_wait_ms is None else round(decide_wait_ms, 3),
+            # the overhead less the disparity service's wait (for the previous pair's
+            # stereo, when pairs come faster than it, and its hand-over): the bus's part
+            "overhead_beyond_wait_ms": _rounded(percentiles(
+                [sum(p) - p[1] for p in parts])),
             # the disparity service's own part of the map's hop: encode + put (its status)
             "disparity_publish_ms": None if publish_ms is None else round(publish_ms, 3),
             "hop_ms": {"pair": _rounded(percentiles(transit)),
                        "disparity": _rounded(percentiles(hop_disparity)),
                        "direction": _rounded(percentiles(hop_direction))},
             "decide_wait_and_compute_ms": _rounded(percentiles(at_decide)),
-            "cpu_ms_per_frame": {name: round((cpu1[name]["cpu_ms"] - cpu0[name]["cpu_ms"])
-                                             / len(arrivals), 2)
+            # means add up where medians do not: overhead = pair hop + wait + map hop
+            # (decode, encode, put, Zenoh) + decide beyond its median compute + direction hop
+            "overhead_mean_ms": round(float(np.mean([sum(p) for p in parts])), 3)
+            if parts else None,
+            "overhead_parts_mean_ms": dict(zip(
+                ("pair", "wait", "disparity", "decide", "direction"),
+                (round(float(v), 3) for v in np.mean(parts, axis=0)), strict=True))
+            if parts else None,
+            "cpu_ms_per_frame": {name: round(cpu1[name]["cpu_ms"] / len(arrivals), 2)
                                  if arrivals else None for name in self.pids},
             # per frame each process handled: the camera side and the router carry every
             # frame sent, the services every frame they processed (drops cost little)
             **{f"{what}_per_handled": {
-                name: round((cpu1[name][what] - cpu0[name][what]) / handled[name], 2)
+                name: round(cpu1[name][what] / handled[name], 2)
                 if handled[name] else None for name in self.pids}
-               for what in ("cpu_ms", "minflt", "ctxsw")},
+               for what in ("cpu_ms", "minflt", "ctxsw", "runq_wait_ms")},
             "threads": {name: cpu1[name]["threads"] for name in self.pids},
         }
 
@@ -607,13 +691,27 @@ def bus_table(result: dict[str, Any]) -> list[str]:
         lines.append(f"  {run['size']:<8} {hops}")
         lines.append(f"  {'':<8} overhead beyond compute {_fmt(m['overhead_ms']['p50'], '.2f')}"
                      f" / three hops {_fmt(m['zenoh_three_hops_ms'], '.2f')} = "
-                     f"{_fmt(m['overhead_over_one_way'], '.2f')} x (target 1.5 x)")
+                     f"{_fmt(m['overhead_over_one_way'], '.2f')} x (target 1.5 x); / the "
+                     f"three hops in sequence (p50 of their sum) "
+                     f"{_fmt(m.get('zenoh_chain_p50_ms'), '.2f')} = "
+                     f"{_fmt(m.get('overhead_over_chain'), '.2f')} x")
         d = m.get("during_frames")
         if d:
             lines.append(f"  {'':<8} Zenoh alone while the frames ran: " + ", ".join(
                 f"{hop} {_fmt(d['zenoh_one_way_ms'][hop], '.2f')} "
                 f"({_fmt(d['hop_over_one_way'][hop], '.1f')} x)" for hop in own)
-                + f"; overhead / three hops = {_fmt(d['overhead_over_one_way'], '.2f')} x")
+                + f"; overhead / three hops = {_fmt(d['overhead_over_one_way'], '.2f')} x, "
+                f"/ in sequence {_fmt(d.get('overhead_over_chain'), '.2f')} x")
+        parts = m.get("overhead_parts_mean_ms")
+        if parts:
+            lines.append(f"  {'':<8} overhead mean {_fmt(m['overhead_mean_ms'], '.2f')} = "
+                         + " + ".join(f"{name} {_fmt(v, '.2f')}" for name, v in parts.items())
+                         + f"; less the disparity wait, p50 "
+                         f"{_fmt(m['overhead_beyond_wait_ms']['p50'], '.2f')} = "
+                         f"{_fmt(m.get('overhead_beyond_wait_over_chain'), '.2f')} x in sequence"
+                         + "; Zenoh alone, mean: " + ", ".join(
+                             f"{hop} {_fmt(v, '.2f')}"
+                             for hop, v in m["zenoh_one_way_mean_ms"].items()))
     return lines
 
 
@@ -640,18 +738,23 @@ def breakdown_table(run: dict[str, Any]) -> list[str]:
                        ("hop disparity: publish -> decide", "disparity"),
                        ("hop direction: decision -> camera side", "direction")):
         lines.append(f"  {label:<48} {_fmt(hops[key]['p50'], '.2f'):>8} {'':>8}")
+    lines.append(f"  {'pair hop, in the camera: encode + copy + put':<48} "
+                 f"{_fmt(m.get('camera_publish_ms', {}).get('p50'), '.2f'):>8}")
     lines.append(f"  {'map hop, in the service: encode + put':<48} "
                  f"{_fmt(m.get('disparity_publish_ms'), '.2f'):>8}")
     lines.append(f"  {'disparity service: wait for a core/slot':<48} "
                  f"{_fmt(m['wait_ms']['p50'], '.2f'):>8}")
+    lines.append(f"  {'decide: hand-over to its loop':<48} "
+                 f"{_fmt(m.get('decide_wait_ms'), '.2f'):>8}")
     lines.append("  whole processes, per frame handled    CPU ms   faults  switches  threads"
-                 "   CPU ms per decided frame")
+                 "   CPU ms per decided frame   waited for a core ms")
     for name in ("camera", "router", *SERVICES):
         lines.append(f"    {name:<34} {_fmt(m['cpu_ms_per_handled'].get(name), '.1f'):>7} "
                      f"{_fmt(m['minflt_per_handled'].get(name), '.0f'):>8} "
                      f"{_fmt(m['ctxsw_per_handled'].get(name), '.0f'):>9} "
                      f"{_fmt(m['threads'].get(name), '.0f'):>8} "
-                     f"{_fmt(m['cpu_ms_per_frame'].get(name), '.1f'):>10}")
+                     f"{_fmt(m['cpu_ms_per_frame'].get(name), '.1f'):>10} "
+                     f"{_fmt(m['runq_wait_ms_per_handled'].get(name), '.2f'):>22}")
     return lines
 
 

@@ -7,6 +7,7 @@ import mmap
 import os
 import subprocess
 import sys
+import threading
 import time
 
 import pytest
@@ -54,6 +55,42 @@ def test_process_counters_count_faults_switches_and_threads():
     assert after["threads"] >= 1 and after["cpu_ms"] >= before["cpu_ms"]
     gone = bench_pipeline.proc_counters(2**22 + 12345)
     assert all(v != v for v in gone.values())  # nan for a process that does not exist
+
+
+def test_process_counters_count_the_wait_for_a_core():
+    # one busy process per core beside this thread's own busy loop: more runnable threads
+    # than cores, so this process waits in the run queue
+    before = bench_pipeline.proc_counters(os.getpid())
+    with bench_pipeline.BusyLoad(os.cpu_count() or 1, 5.0):
+        end = time.perf_counter() + 0.3
+        while time.perf_counter() < end:
+            pass
+    after = bench_pipeline.proc_counters(os.getpid(), since=before)
+    assert after["runq_wait_ms"] > 1.0 and after["cpu_ms"] >= 0
+
+
+def test_counters_since_a_reading_go_thread_by_thread():
+    # a thread with 100 switches of its own ends between the readings: summed over the
+    # live threads, the process would seem to have switched fewer times than before
+    done = threading.Event()
+
+    def switching() -> None:
+        for _ in range(100):
+            time.sleep(0.0005)
+        done.wait()
+
+    thread = threading.Thread(target=switching)
+    thread.start()
+    time.sleep(0.3)
+    before = bench_pipeline.proc_counters(os.getpid())
+    done.set()
+    thread.join()
+    time.sleep(0.01)  # this thread: a switch or two
+    after = bench_pipeline.proc_counters(os.getpid(), since=before)
+    assert 1 <= after["ctxsw"] < 50
+    assert after["runq_wait_ms"] >= 0 and after["cpu_ms"] >= 0
+    totals = bench_pipeline.proc_counters(os.getpid())
+    assert totals["ctxsw"] < before["ctxsw"]  # what the live threads' sum alone would say
 
 
 def test_busy_load_keeps_cores_busy_and_ends_by_itself():
@@ -104,7 +141,7 @@ def test_smoke_run_prints_json_with_every_field():
     assert nominal["hop_ms"]["pair"]["p50"] > 0
     assert nominal["cpu_ms_per_frame"]["disparity"] > 0
     assert set(nominal["cpu_ms_per_frame"]) == {"camera", "router", "disparity", "decide"}
-    for what in ("cpu_ms", "minflt", "ctxsw"):
+    for what in ("cpu_ms", "minflt", "ctxsw", "runq_wait_ms"):
         assert set(nominal[f"{what}_per_handled"]) == set(nominal["cpu_ms_per_frame"])
     assert nominal["ctxsw_per_handled"]["disparity"] > 0
     assert nominal["threads"]["disparity"] >= 2
@@ -133,6 +170,18 @@ def test_smoke_run_prints_json_with_every_field():
     assert nominal["zenoh_three_hops_ms"] == pytest.approx(three, abs=0.001)
     assert nominal["overhead_over_one_way"] == pytest.approx(
         nominal["overhead_ms"]["p50"] / three, rel=0.02)
+    # the three hops in sequence: at least the sum of the fastest, at most of the slowest
+    chain = nominal["zenoh_chain_p50_ms"]
+    assert sum(min(p["samples_ms"]) for p in hops.values()) <= chain <= sum(
+        max(p["samples_ms"]) for p in hops.values())
+    # the overhead's parts add up to it (means), each frame's wait included once
+    parts = nominal["overhead_parts_mean_ms"]
+    assert set(parts) == {"pair", "wait", "disparity", "decide", "direction"}
+    assert sum(parts.values()) == pytest.approx(nominal["overhead_mean_ms"], abs=0.01)
+    assert nominal["overhead_beyond_wait_ms"]["p50"] <= nominal["overhead_ms"]["p99"]
+    assert nominal["decide_wait_ms"] >= 0
+    assert 0 < nominal["camera_publish_ms"]["p50"] < nominal["hop_ms"]["pair"]["p99"]
+    assert all(v >= 0 for v in nominal["runq_wait_ms_per_handled"].values())
 
 
 def test_hop_payloads_are_the_messages_of_the_run_size():
@@ -154,6 +203,24 @@ def test_the_bus_is_judged_against_zenoh_hop_by_hop():
     assert got["zenoh_three_hops_ms"] == 1.0 and got["overhead_over_one_way"] == 3.0
     probes["pair"]["one_way_ms"]["p50"] = None   # no pong came back
     assert bench_pipeline.bus_against_zenoh(nominal, probes)["overhead_over_one_way"] is None
+
+
+def test_three_hops_in_sequence_are_the_median_of_their_sum():
+    # one slow wake-up in four on each hop: each hop's median is 1 ms, but a frame
+    # crossing three such hops meets a slow one more often than not
+    hop = [1.0, 1.0, 1.0, 5.0]
+    assert bench_pipeline.chain_p50_ms([hop, hop, hop]) == 7.0  # not 3 x 1.0
+    assert bench_pipeline.chain_p50_ms([[1.0], [2.0], [3.0]]) == 6.0
+    assert bench_pipeline.chain_p50_ms([[1.0], [], [3.0]]) is None
+    nominal = {"hop_ms": {h: {"p50": 1.0} for h in ("pair", "disparity", "direction")},
+               "overhead_ms": {"p50": 14.0}, "overhead_beyond_wait_ms": {"p50": 10.5}}
+    probes = {h: {"one_way_ms": {"p50": 1.0}, "samples_ms": hop, "mean_ms": 2.0}
+              for h in ("pair", "disparity", "direction")}
+    got = bench_pipeline.bus_against_zenoh(nominal, probes)
+    assert got["zenoh_three_hops_ms"] == 3.0 and got["overhead_over_one_way"] == 4.67
+    assert got["zenoh_chain_p50_ms"] == 7.0 and got["overhead_over_chain"] == 2.0
+    assert got["overhead_beyond_wait_over_chain"] == 1.5
+    assert got["zenoh_one_way_mean_ms"] == {"pair": 2.0, "disparity": 2.0, "direction": 2.0}
 
 
 @pytest.mark.slow
