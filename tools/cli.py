@@ -36,6 +36,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "sim-world": ("tools.sim.sim_world", "write a random (or the example) simulator world"),
     "sim-render": ("tools.sim.sim_render", "render the stereo pair and exact disparity at a pose"),
     "sim-bench": ("tools.sim.sim_bench", "collision-free share of rule bases over random worlds"),
+    "sim-table": ("tools.sim.sim_table",
+                  "run every row of the benchmark table; write its Markdown and JSON"),
     "record": ("tools.record.record", "record the bus into an MCAP file (Foxglove-ready)"),
     "replay": ("tools.record.replay", "republish every recorded topic of an MCAP file"),
     "export-ros2": ("tools.record.export_ros2",

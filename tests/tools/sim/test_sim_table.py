@@ -1,0 +1,105 @@
+"""stereonav sim-table: every row of the benchmark table from one command."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from stereonav.tools.sim import sim_table
+
+
+def test_an_unknown_row_is_exit_2(capsys, tmp_path: Path) -> None:
+    assert sim_table.main(["--out", str(tmp_path), "--rows", "random,bogus"]) == 2
+    assert "--rows: unknown bogus" in capsys.readouterr().err
+
+
+def test_the_dry_run_lists_each_rows_sim_bench_realtime_first(capsys, tmp_path: Path) -> None:
+    assert sim_table.main(["--out", str(tmp_path), "--dry-run"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [ln.split(":")[0] for ln in lines] == list(sim_table.BY_KEY)
+    assert lines[0].startswith("realtime: stereonav sim-bench --configs footprint+monitor "
+                               "--set random --seed 600 --worlds 50 --duration 20 --fps 5 "
+                               "--jobs 2")
+    assert lines[0].endswith("--realtime")
+    drift = next(ln for ln in lines if ln.startswith("drift:"))
+    assert "--odom-noise 0.02" in drift and "--realtime" not in drift
+    truth = next(ln for ln in lines if ln.startswith("truth:"))
+    assert "--in-process --exact" in truth
+    assert not list(tmp_path.iterdir())         # a dry run writes nothing
+
+
+def _run(seed: int, collided: bool, net: float) -> dict:  # type: ignore[type-arg]
+    return {"seed": seed, "collided": collided, "collision_with": "obstacles[2]"
+            if collided else None, "collision_time_s": 7.5 if collided else None,
+            "displacement_m": net, "distance_m": net + 0.5, "min_clearance_m":
+            0.0 if collided else 0.1, "monitor_stops": 3, "monitor_slows": 4,
+            "missed_frames": 0, "wall_s": 6.0}
+
+
+def _doc(config: str, world_set: str, runs: list[dict]) -> dict:  # type: ignore[type-arg]
+    from stereonav.common.sim.run import Summary
+    from stereonav.tools.sim.sim_bench import aggregate
+
+    fields = {f: 0 for f in Summary.__dataclass_fields__}
+    summaries = [Summary(**{**fields, "collided": r["collided"], "displacement_m":
+                            r["displacement_m"], "distance_m": r["distance_m"],
+                            "min_clearance_m": r["min_clearance_m"],
+                            "monitor_stops": 3, "monitor_slows": 4}) for r in runs]
+    return {"seed": 600, "worlds": len(runs), "set": world_set, "duration_s": 20.0,
+            "jobs": 2, "stopped": False, "min_displacement_m": 3.0,
+            "configs": {config: aggregate(summaries)}, "runs": {config: runs},
+            "table_row": {"started_utc": "2026-12-20 03:21:00",
+                          "ended_utc": "2026-12-20 03:30:00", "wall_s": 540.0,
+                          "load_1min": {"min": 1.5, "mean": 2.1, "max": 2.8}}}
+
+
+def test_the_report_scores_the_targets_and_lists_every_failed_run(tmp_path: Path) -> None:
+    # random: 19 of 20 succeed (95 %, met); dense: one contact, 10 of 20 (not met)
+    random = [_run(600 + i, False, 3.5 if i else 2.1) for i in range(20)]
+    dense = [_run(600 + i, i == 4, 3.2 if i % 2 else 1.0) for i in range(20)]
+    (tmp_path / "random.json").write_text(json.dumps(_doc("footprint+monitor", "random",
+                                                          random)))
+    (tmp_path / "dense.json").write_text(json.dumps(_doc("footprint+monitor", "dense", dense)))
+    report = sim_table.write_report(tmp_path, 600, 20)
+    text = (tmp_path / "table.md").read_text()
+    assert "| **footprint + monitor** | stereo, services, lockstep | random 600-619 | 20 | " \
+           "100 % (20 of 20) | 95 % (19 of 20) | 3.43 m |" in text
+    assert "| dense: 100 % collision-free | 95 % (19 of 20) | **no** |" in text
+    assert "| dense: >= 80 % success | 50 % (10 of 20) | **no** |" in text
+    assert "| the same: >= 95 % success (lockstep) | 95 % (19 of 20) | yes |" in text
+    assert "| doorway: >= 90 % success | not run | not measured |" in text
+    assert "footprint without the monitor" not in text      # optional row, not run
+    assert "- 600: unhurt; net 2.10 m" in text
+    assert "- 604: COLLIDED with obstacles[2] at 7.5 s; net 1.00 m" in text
+    assert text.count("\n- 6") == 1 + 10
+    assert "| random | 2026-12-20 03:21:00 - 03:30:00 | 540 s | 1.5, 2.1, 2.8 | 2 |" in text
+    assert "realtime" in report["missing"] and "random" not in report["missing"]
+    saved = json.loads((tmp_path / "table.json").read_text())
+    assert saved["rows"]["dense"]["configs"]["footprint+monitor"]["successes"] == 10
+
+
+def test_rows_of_other_seeds_are_left_out_of_the_report(tmp_path: Path) -> None:
+    doc = _doc("footprint+monitor", "random", [_run(600, False, 3.5)])
+    (tmp_path / "random.json").write_text(json.dumps(doc))
+    report = sim_table.write_report(tmp_path, 500, 1)
+    assert report["rows"] == {} and "random" in report["missing"]
+
+
+@pytest.mark.slow
+def test_a_tiny_table_runs_its_row_once_and_resumes(tmp_path: Path, capsys) -> None:
+    argv = ["--out", str(tmp_path), "--rows", "truth", "--seed", "3", "--worlds", "1",
+            "--duration", "2", "--jobs", "1"]
+    assert sim_table.main(argv) == 0
+    doc = json.loads((tmp_path / "truth.json").read_text())
+    assert doc["seed"] == 3 and doc["exact"] and doc["in_process"]
+    assert doc["table_row"]["command"].startswith("stereonav sim-bench --configs truth")
+    text = (tmp_path / "table.md").read_text()
+    # 2 s at 0.3 m/s cannot make 3 m: unhurt, no success, its picture written
+    assert "| truth (planner on the true map: upper bound) | true map, in process | " \
+           "random 3-3 | 1 | 100 % (1 of 1) | 0 % (0 of 1) |" in text
+    assert (tmp_path / "plots" / "truth-random-3-exact.png").is_file()
+    capsys.readouterr()
+    assert sim_table.main(argv) == 0                 # already there: not run again
+    assert "truth: already measured" in capsys.readouterr().out
