@@ -78,23 +78,24 @@ class Row:
 
 
 FM = "footprint + monitor"
-#: every row, in the default order: the realtime row first (the one the load matters to)
+#: every row, in the default order: the realtime row first (the one the load matters to),
+#: then the rows of the issue's targets, then the rest
 ROWS: tuple[Row, ...] = (
     Row("realtime", "footprint+monitor", FM, realtime=True),
     Row("random", "footprint+monitor", f"**{FM}**"),
     Row("dense", "footprint+monitor", FM, world_set="dense"),
     Row("corridor", "footprint+monitor", FM, world_set="corridor"),
     Row("doorway", "footprint+monitor", FM, world_set="doorway"),
-    Row("posts", "footprint+monitor", FM, world_set="posts"),
     Row("drift", "footprint+monitor", f"{FM}, odometry drift 2 %/m and 2 %/rad",
         odom_noise=0.02),
-    Row("untextured", "footprint+monitor", f"{FM}, `--texture none`", texture="none"),
     Row("paper-monitor", "paper+monitor", "paper + monitor"),
-    Row("paper", "paper", "paper"),
+    Row("posts", "footprint+monitor", FM, world_set="posts"),
     # the planner given the true map: its path does not depend on the disparity (it only
     # fills the decision's window shares), so the exact disparity is used, for speed
     Row("truth", "truth", "truth (planner on the true map: upper bound)", in_process=True,
         exact=True),
+    Row("paper", "paper", "paper"),
+    Row("untextured", "footprint+monitor", f"{FM}, `--texture none`", texture="none"),
     Row("footprint", "footprint", "footprint (no monitor)"),
     Row("realtime-doorway", "footprint+monitor", FM, world_set="doorway", realtime=True),
     Row("truth-dense", "truth", "truth (upper bound)", world_set="dense", in_process=True,
@@ -154,7 +155,11 @@ def build_parser() -> argparse.ArgumentParser:
                         help="simulated seconds per run (default %(default)g: the issue's "
                              "score; other values for a quick look)")
     parser.add_argument("--jobs", type=int, default=2, metavar="N",
-                        help="sim-bench --jobs (default %(default)s)")
+                        help="sim-bench --jobs of the lockstep rows (their results do not "
+                             "depend on it; default %(default)s)")
+    parser.add_argument("--realtime-jobs", type=int, default=None, metavar="N",
+                        help="sim-bench --jobs of the realtime rows, whose runs share the "
+                             "CPU (default: --jobs)")
     parser.add_argument("--rows", metavar="A,B",
                         help=f"rows to run, in this order (default: all: "
                              f"{', '.join(BY_KEY)})")
@@ -187,7 +192,13 @@ def _rows(spec: str | None) -> list[Row]:
 
 def _command(row: Row, args: argparse.Namespace, out: Path) -> list[str]:
     return [sys.executable, "-m", "stereonav.tools.cli", "sim-bench",
-            *row.argv(args.seed, args.worlds, args.jobs, out / "plots", args.duration)]
+            *row.argv(args.seed, args.worlds, _jobs(row, args), out / "plots", args.duration)]
+
+
+def _jobs(row: Row, args: argparse.Namespace) -> int:
+    if row.realtime and args.realtime_jobs is not None:
+        return int(args.realtime_jobs)
+    return int(args.jobs)
 
 
 def _main(args: argparse.Namespace) -> int:

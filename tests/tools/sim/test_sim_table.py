@@ -30,6 +30,13 @@ def test_the_dry_run_lists_each_rows_sim_bench_realtime_first(capsys, tmp_path: 
     assert not list(tmp_path.iterdir())         # a dry run writes nothing
 
 
+def test_the_realtime_rows_can_run_with_their_own_jobs(capsys, tmp_path: Path) -> None:
+    assert sim_table.main(["--out", str(tmp_path), "--dry-run", "--jobs", "3",
+                           "--realtime-jobs", "2", "--rows", "realtime,random"]) == 0
+    realtime, random = capsys.readouterr().out.splitlines()
+    assert "--jobs 2 " in realtime and "--jobs 3 " in random
+
+
 def _run(seed: int, collided: bool, net: float) -> dict:  # type: ignore[type-arg]
     return {"seed": seed, "collided": collided, "collision_with": "obstacles[2]"
             if collided else None, "collision_time_s": 7.5 if collided else None,
