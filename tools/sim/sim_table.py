@@ -66,6 +66,9 @@ class Row:
                 "--jobs", str(jobs), "--plots", str(plots), "--json"]
         if self.realtime:
             args.append("--realtime")
+        elif not self.in_process:
+            # lockstep: a frame missed because the machine was slow would change the path
+            args += ["--frame-timeout", f"{LOCKSTEP_FRAME_TIMEOUT_S:g}"]
         if self.odom_noise:
             args += ["--odom-noise", f"{self.odom_noise:g}"]
         if self.texture != "default":
@@ -77,6 +80,9 @@ class Row:
         return args
 
 
+#: lockstep rows wait this long (wall s) for each decision: longer than sim-bench's 5 s,
+#: so a loaded machine slows the row down instead of changing its paths
+LOCKSTEP_FRAME_TIMEOUT_S = 30.0
 FM = "footprint + monitor"
 #: every row, in the default order: the realtime row first (the one the load matters to),
 #: then the rows of the issue's targets, then the rest
@@ -408,8 +414,10 @@ def write_report(out: Path, seed: int, worlds: int) -> dict[str, Any]:
         row = BY_KEY[k]
         fails = failures(row, d, d.get("min_displacement_m", 3.0))
         a = d["configs"][row.config]
-        lines += ["", f"**{row.label}, {d['set']}{' ' + row.how()} ({len(fails)} of "
-                      f"{a['runs']:.0f} failed):**", *fails]
+        label = row.label.replace("**", "")
+        how = row.how().replace("**", "")
+        lines += ["", f"**{label}, {d['set']} ({how}): {len(fails)} of {a['runs']:.0f} "
+                      f"failed**", *fails]
     (out / "table.md").write_text("\n".join(lines) + "\n")
     report = {"seed": seed, "worlds": worlds, "commit": commit, "missing": missing,
               "rows": {k: {"row": BY_KEY[k].__dict__, **d} for k, d in docs.items()},

@@ -25,8 +25,9 @@ def test_the_dry_run_lists_each_rows_sim_bench_realtime_first(capsys, tmp_path: 
     assert lines[0].endswith("--realtime")
     drift = next(ln for ln in lines if ln.startswith("drift:"))
     assert "--odom-noise 0.02" in drift and "--realtime" not in drift
+    assert "--frame-timeout 30" in drift and "--frame-timeout" not in lines[0]
     truth = next(ln for ln in lines if ln.startswith("truth:"))
-    assert "--in-process --exact" in truth
+    assert "--in-process --exact" in truth and "--frame-timeout" not in truth
     assert not list(tmp_path.iterdir())         # a dry run writes nothing
 
 
@@ -81,6 +82,7 @@ def test_the_report_scores_the_targets_and_lists_every_failed_run(tmp_path: Path
     assert "- 600: unhurt; net 2.10 m" in text
     assert "- 604: COLLIDED with obstacles[2] at 7.5 s; net 1.00 m" in text
     assert text.count("\n- 6") == 1 + 10
+    assert "**footprint + monitor, dense (stereo, services, lockstep): 10 of 20 failed**" in text
     assert "| random | 2026-12-20 03:21:00 - 03:30:00 | 540 s | 1.5, 2.1, 2.8 | 2 |" in text
     assert "realtime" in report["missing"] and "random" not in report["missing"]
     saved = json.loads((tmp_path / "table.json").read_text())
