@@ -33,7 +33,14 @@ from stereonav.common.planning.errors import PlanningError
 from stereonav.common.planning.geometry import Pose2D, ScanLike, to_frame, wrap
 from stereonav.common.planning.grid import FREE, OCCUPIED, UNKNOWN, GridParams, OccupancyGrid
 from stereonav.common.planning.monitor import sweep_gap
-from stereonav.common.planning.search import cost_to_go, descend, dilate
+from stereonav.common.planning.search import (
+    coarse_walls,
+    cost_to_go,
+    descend,
+    dilate,
+    farthest_in_sight,
+    inflation,
+)
 from stereonav.common.planning.vfh import VfhParams, VfhPlus
 
 __all__ = ["Command", "FootprintParams", "FootprintPlanner"]
@@ -54,6 +61,8 @@ class FootprintParams:
     lookahead_m: float = 0.8
     path_m: float = 3.0
     path_hysteresis: float = 0.0
+    centre_walls: bool = False
+    sight_target: bool = False
     path_tolerance_m: float = 0.35
     unstick: bool = False
     enclosed_goal: bool = False
@@ -66,8 +75,14 @@ class FootprintParams:
     shadow_m: float = 0.25
     sweep_margin_m: float = 0.08
     unknown_cost: float = 3.0
+    follow_path: bool = False
+    turn_cost: float = 0.0
+    ring_deg: float = 5.0
+    ring_vfh: bool = True
     near_m: float = 0.0
     near_cost: float = 2.0
+    inflation_m: float = 0.6
+    inflation_cost: float = 0.0
     coarse: int = 2
     goal: tuple[float, float] | None = None
     goal_tolerance_m: float = 0.2
@@ -82,7 +97,8 @@ class FootprintParams:
             if not (math.isfinite(value) and value > 0):
                 raise PlanningError(f"planner {name} must be > 0, got {value}")
         for name in ("margin_m", "backward_mps", "stop_m", "back_m", "shadow_m",
-                     "sweep_margin_m", "near_m", "near_cost", "path_m", "path_hysteresis",
+                     "sweep_margin_m", "near_m", "near_cost", "inflation_m", "inflation_cost",
+                     "path_m", "path_hysteresis",
                      "path_tolerance_m", "stall_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
@@ -124,6 +140,9 @@ class FootprintPlanner:
         self.goal_heading: float | None = None
         self.previous_odom: float | None = None
         self.last_target: float | None = None
+        #: the target is a point of the search's way a straight line reaches with the
+        #: disc plus margin clear (``sight_target``): then it is the heading, not VFH+'s
+        self.in_sight = False
         #: the path the target was taken from (odometry-frame points, robot end first):
         #: kept while it stays open and not clearly dearer than the best one (hysteresis)
         self.path: np.ndarray | None = None
@@ -135,6 +154,10 @@ class FootprintPlanner:
         self._blocked_since: float | None = None
         self.now_s = 0.0
         self._vfh_yaw: float | None = None
+        #: the search's target point (odometry x, y), None when there is no path
+        self.target_point: tuple[float, float] | None = None
+        self.ring_used = False
+        self._solid_pts = np.zeros((0, 2))
 
     # ------------------------------------------------------------------ pieces
     def _robot_cell(self, pose: Pose2D) -> tuple[int, int]:
@@ -167,16 +190,28 @@ class FootprintPlanner:
     def _target(self, pose: Pose2D, state: np.ndarray, solid: np.ndarray) -> float:
         """The search's direction (robot frame) toward the goal, or straight to it."""
         p = self.params
+        self.in_sight = False
         g = self.grid.params
         k = p.coarse
         n = g.cells // k
         occ = state == OCCUPIED
-        walls = dilate(occ, (p.radius_m + p.margin_m) / g.cell_m)
-        touching = dilate(occ, p.radius_m / g.cell_m)
-        blocked_c = walls.reshape(n, k, n, k).any(axis=(1, 3))
-        touching_c = np.asarray(touching.reshape(n, k, n, k).any(axis=(1, 3)))
+        # a coarse cell is a wall when the disc plus margin centred on it (where the path
+        # puts the robot) reaches an occupied cell: narrow doors stay open
+        if p.centre_walls:
+            blocked_c = coarse_walls(occ, (p.radius_m + p.margin_m) / g.cell_m, k)
+            touching_c = coarse_walls(occ, p.radius_m / g.cell_m, k)
+        else:
+            walls = dilate(occ, (p.radius_m + p.margin_m) / g.cell_m)
+            touching = dilate(occ, p.radius_m / g.cell_m)
+            blocked_c = walls.reshape(n, k, n, k).any(axis=(1, 3))
+            touching_c = np.asarray(touching.reshape(n, k, n, k).any(axis=(1, 3)))
         unknown_c = (state == UNKNOWN).reshape(n, k, n, k).all(axis=(1, 3))
         cost = np.where(unknown_c, p.unknown_cost, 1.0)
+        if p.inflation_cost > 0 and p.inflation_m > p.radius_m + p.margin_m:
+            # dearer near obstacles, falling to nothing at ``inflation_m``: the way
+            # keeps off corners and goes through the middle of a door
+            cost = cost + p.inflation_cost * inflation(
+                occ, k, (p.radius_m + p.margin_m) / g.cell_m, p.inflation_m / g.cell_m)
         if p.near_m > 0:
             # a way closer than the arc check's clearance to an obstacle (or its unseen
             # flank) is one the robot creeps through or stalls in: dearer
@@ -202,14 +237,35 @@ class FootprintPlanner:
         if p.enclosed_goal and 0 <= r0 < n and 0 <= c0 < n and not np.isfinite(dist[r0, c0]):
             dist = self._enclosed(pose, cost, (r0, c0), cell)
         steps = max(1, round(p.lookahead_m / cell))
+        if p.turn_cost > 0 and 0 <= r0 < n and 0 <= c0 < n:
+            ring = self._ring_target(pose, cost, dist, cell)
+            if ring is not None:
+                return ring
         if p.path_hysteresis <= 0:
-            # no hysteresis: the target is the cell ``steps`` down the slope, each frame
-            cells = descend(dist, (r0, c0), steps)
-            self.path = self._centres(cells, cell) if len(cells) > 1 else None
-            if len(cells) < 2:
-                return self._goal_direction(pose)
+            if not p.sight_target:
+                # the target is the cell ``steps`` down the slope, each frame
+                cells = descend(dist, (r0, c0), steps)
+                self.path = self._centres(cells, cell) if len(cells) > 1 else None
+                if len(cells) < 2:
+                    return self._goal_direction(pose)
+            else:
+                # the farthest cell of the way down the slope (up to ``path_m``) that a
+                # straight line reaches with the disc plus margin clear
+                # (search.farthest_in_sight); none in sight: the cell ``steps`` on
+                cells = descend(dist, (r0, c0), max(steps, round(p.path_m / cell)))
+                if len(cells) < 2:
+                    self.path = None
+                    return self._goal_direction(pose)
+                here = ((pose.y - self.grid.origin[1]) / cell,
+                        (pose.x - self.grid.origin[0]) / cell)
+                fine = dilate(occ, (p.radius_m + p.margin_m) / g.cell_m)
+                seen = farthest_in_sight(cost, dist, here, cells, walls=fine, k=k)
+                self.in_sight = seen > 0
+                cells = cells[:seen + 1] if seen else cells[:steps + 1]
+                self.path = self._centres(cells, cell)
             x = self.grid.origin[0] + (cells[-1][1] + 0.5) * cell
             y = self.grid.origin[1] + (cells[-1][0] + 0.5) * cell
+            self.target_point = (float(x), float(y))
             return float(wrap(math.atan2(y - pose.y, x - pose.x) - pose.yaw))
         best = descend(dist, (r0, c0), max(steps, round(p.path_m / cell)))
         if len(best) < 2:
@@ -222,7 +278,53 @@ class FootprintPlanner:
             self.path_kept += 1
         self.path = path
         end = _along(path, np.array([pose.x, pose.y]), p.lookahead_m)
+        self.target_point = (float(end[0]), float(end[1]))
         return float(wrap(math.atan2(end[1] - pose.y, end[0] - pose.x) - pose.yaw))
+
+    def _ring_target(self, pose: Pose2D, cost: np.ndarray, dist: np.ndarray,
+                     cell: float) -> float | None:
+        """The direction (robot frame) to the point ``lookahead_m`` away, on a straight line
+        the search's walls leave open, that minimises the cost of the straight stretch plus
+        the cost to go from its end plus ``turn_cost`` cells per radian of turn from the
+        current heading (turning in place costs time as driving does: the way round an
+        obstacle the robot already faces wins unless the other is clearly cheaper); None
+        when no such line exists."""
+        p = self.params
+        n = cost.shape[0]
+        angles = np.radians(np.arange(-180.0, 180.0, p.ring_deg))
+        m = max(2, math.ceil(p.lookahead_m / (0.5 * cell)))
+        t = (np.arange(1, m + 1) / m) * p.lookahead_m
+        world = pose.yaw + angles
+        xs = pose.x + np.cos(world)[:, None] * t[None, :]
+        ys = pose.y + np.sin(world)[:, None] * t[None, :]
+        cols = np.floor((xs - self.grid.origin[0]) / cell).astype(np.int64)
+        rows = np.floor((ys - self.grid.origin[1]) / cell).astype(np.int64)
+        inside = ((rows >= 0) & (rows < n) & (cols >= 0) & (cols < n)).all(axis=1)
+        rows = np.clip(rows, 0, n - 1)
+        cols = np.clip(cols, 0, n - 1)
+        own = cost[rows, cols]
+        step_cells = p.lookahead_m / m / cell
+        stretch = own.sum(axis=1) * step_cells
+        end = dist[rows[:, -1], cols[:, -1]]
+        score = stretch + end + p.turn_cost * np.abs(angles)
+        ok = inside & np.isfinite(score)
+        clear = p.radius_m + p.margin_m
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        for k in np.argsort(np.where(ok, score, np.inf), kind="stable"):
+            if not ok[k]:
+                return None
+            dx, dy = xs[k, -1] - pose.x, ys[k, -1] - pose.y
+            end = np.array([c * dx + s * dy, -s * dx + c * dy])
+            # the straight drive keeps the disc plus margin off what was seen and off its
+            # unseen flank (the walls near the robot are relaxed so it can leave them)
+            if _segment_gap(self._solid_pts, end) >= clear:
+                break
+        else:
+            return None
+        k = int(k)
+        self.target_point = (float(xs[k, -1]), float(ys[k, -1]))
+        self.ring_used = True
+        return float(angles[k])
 
     def _stall_check(self, pose: Pose2D, cmd: Command) -> None:
         """Stuck where the search sees a way: the arc check or the free distance has held
@@ -420,15 +522,29 @@ class FootprintPlanner:
             return Command(0.0, 0.0, 0.0, "stop", "goal reached")
         state = self.grid.state()
         solid_state = self.solid_state(state)
-        target = self._target(pose, state, solid_state)
-        self.last_target = target
+        self.target_point = None
+        self.ring_used = False
         pts = self._points(state, pose)
         solid = self._points(solid_state, pose)
+        self._solid_pts = solid
+        target = self._target(pose, state, solid_state)
+        self.last_target = target
         previous = None if self.previous_odom is None else float(wrap(self.previous_odom
                                                                       - pose.yaw))
         turned = 0.0 if self._vfh_yaw is None else float(wrap(pose.yaw - self._vfh_yaw))
         self._vfh_yaw = pose.yaw
         heading = self.vfh.choose(pts, target, 0.0, previous, turned=turned)
+        if self.ring_used and (not p.ring_vfh or self.vfh.is_free(target)):
+            heading = target
+        elif p.follow_path and self.target_point is not None:
+            tp = to_frame(np.array([self.target_point]), pose)[0]
+            if _segment_gap(pts, tp) >= p.radius_m + p.margin_m:
+                heading = target
+        elif self.in_sight:
+            # the search's way is in a straight line's sight with the disc plus margin
+            # clear: head there. VFH+'s sectors close a 0.8 m door from 1 m off (a jamb
+            # cell's enlargement, or what lies within 2 m beyond the door, blocks them)
+            heading = target
         ahead = self.free_distance(pose, state, 0.0, p.slow_m)
         if heading is None:
             self.previous_odom = None
@@ -487,3 +603,18 @@ def _along(path: np.ndarray, start: np.ndarray, length_m: float) -> np.ndarray:
     before = run[k] - seg[k]
     f = (length_m - before) / seg[k] if seg[k] > 0 else 1.0
     return pts[k] + f * (pts[k + 1] - pts[k])
+
+
+def _segment_gap(pts: np.ndarray, end: np.ndarray) -> float:
+    """Smallest distance from the robot-frame points the straight drive from the origin to
+    ``end`` approaches (as :func:`sweep_gap`: what it moves away from does not count) to
+    that segment; inf when there is none."""
+    if pts.size == 0:
+        return math.inf
+    length2 = float(end @ end)
+    if length2 <= 0.0:
+        return math.inf
+    t = np.clip(pts @ end / length2, 0.0, 1.0)
+    d = np.hypot(pts[:, 0] - t * end[0], pts[:, 1] - t * end[1])
+    closing = d < np.hypot(pts[:, 0], pts[:, 1]) - 1e-3
+    return float(d[closing].min()) if closing.any() else math.inf
