@@ -8,7 +8,7 @@ Runs every row of the table (docs/planner.md section 4, "The table at scale") as
 - ``ROW.json``: the sim-bench JSON of the row (settings, the row's numbers, every run),
   with ``table_row``: when it ran (UTC), its wall time and the one-minute load average
   sampled while it ran;
-- ``plots/``: the top-down picture of every run that did not succeed (``--plots``);
+- ``plots/ROW/``: the top-down picture of every run that did not succeed (``--plots``);
 - ``table.md``: the docs' table (one Markdown row per row run), the issue's targets
   (met / not met / not run), and every failed run listed for reading;
 - ``table.json``: all of it, with the commit measured.
@@ -198,7 +198,8 @@ def _rows(spec: str | None) -> list[Row]:
 
 def _command(row: Row, args: argparse.Namespace, out: Path) -> list[str]:
     return [sys.executable, "-m", "stereonav.tools.cli", "sim-bench",
-            *row.argv(args.seed, args.worlds, _jobs(row, args), out / "plots", args.duration)]
+            *row.argv(args.seed, args.worlds, _jobs(row, args), out / "plots" / row.key,
+                      args.duration)]
 
 
 def _jobs(row: Row, args: argparse.Namespace) -> int:
@@ -409,7 +410,7 @@ def write_report(out: Path, seed: int, worlds: int) -> dict[str, Any]:
     missing = [row.key for row in ROWS if row.key not in docs]
     if missing:
         lines += ["", f"Rows not run: {', '.join(missing)}."]
-    lines += ["", "Failed runs (read each plot in plots/CONFIG-SET-SEED*.png):"]
+    lines += ["", "Failed runs (read each plot in plots/ROW/CONFIG-SET-SEED*.png):"]
     for k, d in docs.items():
         row = BY_KEY[k]
         fails = failures(row, d, d.get("min_displacement_m", 3.0))

@@ -22,7 +22,7 @@ def test_the_dry_run_lists_each_rows_sim_bench_realtime_first(capsys, tmp_path: 
     assert lines[0].startswith("realtime: stereonav sim-bench --configs footprint+monitor "
                                "--set random --seed 600 --worlds 50 --duration 20 --fps 5 "
                                "--jobs 2")
-    assert lines[0].endswith("--realtime")
+    assert lines[0].endswith(f"--plots {tmp_path}/plots/realtime --json --realtime")
     drift = next(ln for ln in lines if ln.startswith("drift:"))
     assert "--odom-noise 0.02" in drift and "--realtime" not in drift
     assert "--frame-timeout 30" in drift and "--frame-timeout" not in lines[0]
@@ -108,7 +108,7 @@ def test_a_tiny_table_runs_its_row_once_and_resumes(tmp_path: Path, capsys) -> N
     # 2 s at 0.3 m/s cannot make 3 m: unhurt, no success, its picture written
     assert "| truth (planner on the true map: upper bound) | true map, in process | " \
            "random 3-3 | 1 | 100 % (1 of 1) | 0 % (0 of 1) |" in text
-    assert (tmp_path / "plots" / "truth-random-3-exact.png").is_file()
+    assert (tmp_path / "plots" / "truth" / "truth-random-3-exact.png").is_file()
     capsys.readouterr()
     assert sim_table.main(argv) == 0                 # already there: not run again
     assert "truth: already measured" in capsys.readouterr().out
