@@ -4,11 +4,15 @@
    that decays; unknown is not free).
 2. A search on a coarse copy of the grid (:func:`~stereonav.common.planning.search.
    cost_to_go`; occupied cells grown by the robot's radius plus ``margin_m`` are walls,
-   unknown cells cost ``unknown_cost`` times a seen-free one) gives the cost to go to the
-   goal -- a point (``goal``, odometry frame) or, without one, the start heading -- and the
-   path's direction ``lookahead_m`` ahead: the way out of a dead end.
-3. VFH+ (:class:`~stereonav.common.planning.vfh.VfhPlus`) picks the heading nearest that
-   direction among the free valleys of the remembered obstacle points.
+   unknown cells cost ``unknown_cost`` times a seen-free one, cells near obstacles up to
+   ``inflation_cost`` more) gives the cost to go to the goal -- a point (``goal``,
+   odometry frame) or, without one, the start heading -- and the direction to the
+   farthest point of the way a straight line reaches with the disc plus margin clear
+   (``sight_target``; else, or none in sight, the way's direction ``lookahead_m`` ahead):
+   the way out of a dead end, and through a door.
+3. In sight, that direction is the heading; otherwise VFH+
+   (:class:`~stereonav.common.planning.vfh.VfhPlus`) picks the heading nearest it among
+   the free valleys of the remembered obstacle points.
 4. The command: turn in place while the heading is more than ``turn_in_place_deg`` off;
    otherwise drive at up to ``max_linear_mps``, slowed as the seen-free distance ahead
    (disc plus margin clear of occupied cells, centre line through seen-free cells) falls
@@ -61,8 +65,8 @@ class FootprintParams:
     lookahead_m: float = 0.8
     path_m: float = 3.0
     path_hysteresis: float = 0.0
-    centre_walls: bool = False
-    sight_target: bool = False
+    centre_walls: bool = True
+    sight_target: bool = True
     path_tolerance_m: float = 0.35
     unstick: bool = False
     enclosed_goal: bool = False
@@ -78,7 +82,7 @@ class FootprintParams:
     near_m: float = 0.0
     near_cost: float = 2.0
     inflation_m: float = 0.6
-    inflation_cost: float = 0.0
+    inflation_cost: float = 2.0
     coarse: int = 2
     goal: tuple[float, float] | None = None
     goal_tolerance_m: float = 0.2
