@@ -3,6 +3,7 @@ corridor that must not slow, the stop that holds, one stray ray against memory."
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -49,18 +50,18 @@ def test_an_unseen_flank_beside_the_path_stops_until_it_is_seen_free() -> None:
     # a box's face at x = 1.0, y 0.25..0.45, seen from the left of the later path; the
     # box behind it (toward the path, as a turned box's corner) was never in view
     face: list[Segment] = [((1.0, 0.25), (1.0, 0.45))]
-    mon = SafetyMonitor()
+    mon = SafetyMonitor(MonitorParams(stop_m=0.03))
     seen_from = Pose2D(0.0, 0.5, 0.0)
     mon.add_scan(cast(seen_from, face), 0.0, seen_from)
-    here = Pose2D(0.95, -0.06, 0.0)
+    here = Pose2D(0.95, -0.04, 0.0)
     # beside the face now, looking ahead: what lies behind it is out of view
     mon.add_scan(cast(here, face), 0.2, here)
     v = mon.check(0.3, 0.0, 0.25, here)
-    # the seen face stays 0.31 m from the centre along the sweep, outside the stop zone
-    # (0.30 m); the cells hidden behind it, 0.29 m away, are not
+    # the seen face stays 0.29 m from the centre along the sweep, outside the stop zone
+    # (0.25 + 0.03 m); the cells hidden behind it, nearer, are not
     assert v.action == "stop" and v.linear_mps == 0.0
     # the robot backs off and looks: nothing behind the face, seen free -> released
-    look = Pose2D(0.5, -0.06, math.radians(30))
+    look = Pose2D(0.5, -0.04, math.radians(30))
     for k in range(3):
         mon.add_scan(cast(look, face), 0.4 + 0.2 * k, look)
     mon.add_scan(cast(here, face), 1.2, here)
@@ -107,11 +108,11 @@ def test_approach_clearance_is_flat_along_a_parallel_wall_and_falls_toward_one()
 
 def test_a_held_stop_does_not_creep_on_the_zone_edge() -> None:
     # a wall across the path whose scans jitter by a centimetre around the stop zone's
-    # edge (0.1 m of travel + 0.25 + 0.05 m): stopped once, it stays stopped
-    mon = SafetyMonitor(MonitorParams(memory_s=0.0))      # the latest scan only
+    # edge (0.1 m of travel + 0.25 + 0.03 m): stopped once, it stays stopped
+    mon = SafetyMonitor(MonitorParams(stop_m=0.03, memory_s=0.0))   # the latest scan only
     verdicts = []
     for k in range(20):
-        d = 0.40 + (0.005 if k % 2 else -0.005)
+        d = 0.38 + (0.005 if k % 2 else -0.005)
         mon.add_scan(cast(Pose2D(), [((d, -1.0), (d, 1.0))]), 0.05 * k, Pose2D())
         verdicts.append(mon.check(0.3, 0.0, 0.05 * k + 0.01, Pose2D()).action)
     assert verdicts[0] == "stop" and set(verdicts) == {"stop"}
@@ -148,3 +149,105 @@ def test_a_door_017_m_wider_than_the_disc_each_side_is_entered_at_speed() -> Non
     # curving toward a jamb is approaching it
     pose = Pose2D(0.66, 0.0, 0.0)
     assert mon.check(0.3, 0.8, 2.45, pose).action in ("slow", "stop")
+
+
+def circle(cx: float, cy: float, r: float, n: int = 72) -> list[Segment]:
+    pts = [(cx + r * math.cos(2 * math.pi * k / n), cy + r * math.sin(2 * math.pi * k / n))
+           for k in range(n + 1)]
+    return list(itertools.pairwise(pts))
+
+
+def flank_points(mon: SafetyMonitor, cx: float, cy: float, r: float, a0: float,
+                 a1: float) -> int:
+    """How many judged points lie on the circle's arc between normals a0..a1 (deg)."""
+    pts = mon.points(Pose2D())               # odometry frame at the origin pose
+    d = np.hypot(pts[:, 0] - cx, pts[:, 1] - cy)
+    a = np.degrees(np.arctan2(pts[:, 1] - cy, pts[:, 0] - cx))
+    return int(((d < r + 0.05) & (a > a0) & (a < a1)).sum())
+
+
+def test_an_obstacle_first_seen_2_m_ahead_is_remembered_whole() -> None:
+    # world 522's cylinder 4 (1.97, 0.68, r 0.26) seen from the start: its near face and
+    # the flank behind it (normals -80..-30 deg, the side the robot later turned into,
+    # out of the view) lie 2.0-2.2 m ahead; the grid held only 1 m ahead of a robot that
+    # had not yet recentred it, and lost them
+    obstacle = circle(1.97, 0.68, 0.26)
+    mon = SafetyMonitor()
+    for k in range(3):
+        pose = Pose2D(0.05 * k, 0.0, 0.0)
+        mon.add_scan(cast(pose, obstacle, n=290), 0.2 * k, pose)
+    assert flank_points(mon, 1.97, 0.68, 0.26, -80.0, -30.0) >= 2
+    assert flank_points(mon, 1.97, 0.68, 0.26, -180.0, -100.0) >= 5    # the face
+
+
+def test_a_ray_in_the_left_band_reading_the_background_clears_nothing_near() -> None:
+    # the left camera's leftmost columns cannot match a near surface (its match would lie
+    # left of the right image): the stereo reads the background behind it there. Such a
+    # ray says nothing of the cells nearer than the band allows
+    mon = SafetyMonitor()
+    pose = Pose2D()
+    face = [((1.5, 0.55), (1.5, 0.95))]              # 1.5 m ahead, 20-32 deg left
+    mon.add_scan(cast(pose, face, n=290), 0.0, pose)
+    held = flank_points(mon, 1.5, 0.75, 0.3, -180.0, 180.0)
+    assert held >= 5
+    # the same face read as a wall 2.9 m away on the rays left of 25 degrees
+    blind = cast(pose, [((2.9, -2.0), (2.9, 3.0))], n=290)
+    angles = blind.angle_min_rad + blind.angle_increment_rad * np.arange(290)
+    near_rays = np.asarray(cast(pose, face, n=290).ranges_m)
+    ranges = np.where(angles > math.radians(25.0), np.asarray(blind.ranges_m), near_rays)
+    stray = Scan(blind.angle_min_rad, blind.angle_increment_rad, 0.05, 5.0,
+                 ranges.astype(np.float32))
+    for k in range(5):
+        mon.add_scan(stray, 0.2 + 0.2 * k, pose)
+    assert flank_points(mon, 1.5, 0.75, 0.3, -180.0, 180.0) == held
+    # without the band rule the same rays clear it
+    plain = SafetyMonitor(MonitorParams(focal_px=0.0))
+    plain.add_scan(cast(pose, face, n=290), 0.0, pose)
+    for k in range(5):
+        plain.add_scan(stray, 0.2 + 0.2 * k, pose)
+    assert flank_points(plain, 1.5, 0.75, 0.3, -180.0, 180.0) < held
+
+
+def test_three_frames_of_stray_rays_on_floor_seen_free_are_not_remembered() -> None:
+    # doorway 524: floor seen free on the way in (eight looks from 1.0-1.6 m), then three
+    # frames in a row of false near rays there at the image's edge; once they are out of
+    # the latest scans the memory must not hold the robot on them (within 0.55 m of the
+    # camera nothing is ever seen free again: it held the robot 10 s, 0.42 m from anything)
+    stray: list[Segment] = [((1.0, -0.52), (1.0, -0.48))]
+    mon = SafetyMonitor()
+    for k in range(10):
+        back = Pose2D(-0.6 + 0.01 * k, 0.0, 0.0)
+        mon.add_scan(cast(back, [], n=290), 0.2 * k, back)
+    here = Pose2D(0.3, -0.1, 0.0)
+    for k in range(3):
+        mon.add_scan(cast(here, stray, n=290), 2.0 + 0.2 * k, here)
+        # while in the latest scan, from its second frame: an obstacle
+        assert (flank_points(mon, 1.0, -0.5, 0.02, -180, 180) > 0) == (k > 0)
+    mon.add_scan(cast(here, [], fov_deg=20.0, n=97), 2.6, here)   # out of view now
+    assert flank_points(mon, 1.0, -0.5, 0.02, -180, 180) == 0
+    # a fourth frame: seen as often as it had been seen free lately, it is remembered
+    mon.add_scan(cast(here, stray, n=290), 2.8, here)
+    mon.add_scan(cast(here, [], fov_deg=20.0, n=97), 3.0, here)
+    assert flank_points(mon, 1.0, -0.5, 0.02, -180, 180) > 0
+
+
+def test_floor_seen_free_is_no_obstacle_when_a_face_hides_it_from_a_new_viewpoint() -> None:
+    # doorway 507: floor beside a jamb seen free from 1-1.5 m straight on, then, from the
+    # door's mouth off to the side, behind the jamb's face: it was seen, it is no flank
+    jamb: list[Segment] = [((1.0, 0.3), (1.0, 0.5))]
+    floor = (1.12, 0.45)                     # 12 cm behind the jamb's face, seen free first
+
+    def held(mon: SafetyMonitor) -> bool:
+        pts = mon.points(Pose2D())
+        return bool((np.hypot(pts[:, 0] - floor[0], pts[:, 1] - floor[1]) < 0.04).any())
+
+    for looks in (3, 1):
+        mon = SafetyMonitor()
+        for k in range(looks):               # beside the jamb, seeing the floor behind it
+            pose = Pose2D(0.0, 1.2, math.radians(-20.0))
+            mon.add_scan(cast(pose, jamb, n=290), 0.2 * k, pose)
+        assert not held(mon)
+        mouth = Pose2D(0.2, 0.2, math.radians(15.0))     # the floor now behind the face
+        mon.add_scan(cast(mouth, jamb, n=290), 1.0, mouth)
+        mon.add_scan(cast(mouth, jamb, n=290), 1.2, mouth)
+        assert held(mon) == (looks == 1), looks
