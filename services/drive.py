@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import sys
 import threading
 import time
@@ -52,7 +53,7 @@ from stereonav.common.logic.freshness import DEFAULT_MAX_SKEW_MS, Freshness
 from stereonav.common.logic.stats import RateLimitedLog
 from stereonav.common.logic.velocity import VelocityError, VelocityParams
 from stereonav.common.planning.errors import PlanningError
-from stereonav.common.planning.monitor import MonitorParams
+from stereonav.common.planning.monitor import RIG_BASELINE_M, MonitorParams, nearest_free_m
 from stereonav.common.ros2 import cdr
 from stereonav.common.ros2 import node as ros2_node
 from stereonav.common.ros2 import rmw_zenoh as rz
@@ -130,6 +131,17 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--mount-y-m", type=float, default=0.0, metavar="Y",
                        help="the same, left (the left camera's: a rig centred on the robot "
                             "is at half its baseline; default 0)")
+    group.add_argument("--focal-px", type=float, default=mdef.focal_px, metavar="PX",
+                       help="the scans' stereo rig: focal length of the left camera (the "
+                            "camera block's focal_px; default %(default)g, the simulator's)")
+    group.add_argument("--baseline-m", type=float, default=RIG_BASELINE_M, metavar="M",
+                       help="... its baseline (default %(default)g)")
+    group.add_argument("--max-disparity", type=float, default=mdef.max_disparity_px,
+                       metavar="D",
+                       help="... the disparity service's --max-disparity (default "
+                            "%(default)g): with the two above, where the stereo can see "
+                            "free space (from 1.06 focal x baseline / D out, farther in the "
+                            "left band: docs/planner.md section 2)")
     group.add_argument("--publish-odom", action="store_true",
                        help="publish the odometry integrated from the commands sent on "
                             "stereonav/<robot>/odom (when the base gives nothing better)")
@@ -325,9 +337,16 @@ def monitor_params(args: argparse.Namespace) -> MonitorParams | None:
     if not args.monitor:
         return None
     try:
+        for value, flag in ((args.focal_px, "--focal-px"), (args.baseline_m, "--baseline-m"),
+                            (args.max_disparity, "--max-disparity")):
+            if not (math.isfinite(value) and value > 0):
+                raise PlanningError(f"{flag} must be > 0, got {value:g}")
         return MonitorParams(radius_m=args.radius, stop_m=args.stop_zone,
                              slow_m=args.slow_zone, slow_ratio=args.slow_ratio,
-                             max_age_s=args.max_age_ms / 1e3)
+                             max_age_s=args.max_age_ms / 1e3, focal_px=args.focal_px,
+                             max_disparity_px=args.max_disparity,
+                             min_free_m=nearest_free_m(args.focal_px, args.baseline_m,
+                                                       args.max_disparity))
     except PlanningError as exc:
         text = str(exc)
         for name, flag in (("radius_m", "--radius"), ("stop_m", "--stop-zone"),

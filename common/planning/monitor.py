@@ -57,7 +57,19 @@ from stereonav.common.planning.geometry import (
     to_frame,
 )
 
-__all__ = ["MonitorParams", "SafetyMonitor", "Verdict", "approach_clearance", "sweep_gap"]
+__all__ = ["RIG_BASELINE_M", "MonitorParams", "SafetyMonitor", "Verdict", "approach_clearance",
+           "nearest_free_m", "sweep_gap"]
+
+#: the simulator's rig, whose numbers are the defaults: focal_px 277, this baseline, the
+#: disparity service's max disparity 64
+RIG_BASELINE_M = 0.12
+
+
+def nearest_free_m(focal_px: float, baseline_m: float, max_disparity_px: float) -> float:
+    """The nearest range a stereo rig can see free space at (``min_free_m``): its nearest
+    measurable depth, focal x baseline / max disparity, plus 6 %, to the centimetre (0.55
+    m for the simulator's rig)."""
+    return round(1.06 * focal_px * baseline_m / max_disparity_px, 2)
 
 
 @dataclass(frozen=True)

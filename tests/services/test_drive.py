@@ -123,6 +123,8 @@ def twists(items: list[Any]) -> list[tuple[float, float]]:
     (["--max-accel", "1000"], "--max-accel must be at most 50 m/s^2"),
     (["--rate", "1e6"], "--rate must be at most 1000 Hz"),
     (["--monitor", "--mount-y-m", "nan"], "--mount-x-m/--mount-y-m: mount_y_m = nan is outside"),
+    (["--monitor", "--max-disparity", "0"], "--max-disparity must be > 0"),
+    (["--monitor", "--focal-px", "nan"], "--focal-px must be > 0"),
 ])
 def test_bad_flags_are_exit_2(argv: list[str], words: str) -> None:
     out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "drive", *argv],
@@ -371,3 +373,15 @@ def test_the_scan_mount_flags_reach_the_monitor() -> None:
                                             "--mount-y-m", "0.06"])
     assert drive.scan_mount(args) == (0.1, 0.06)
     assert drive.scan_mount(drive.build_parser().parse_args([])) == (0.0, 0.0)
+
+
+def test_the_monitors_rig_flags_set_where_the_stereo_sees_free() -> None:
+    from stereonav.services.drive import build_parser, monitor_params
+
+    default = monitor_params(build_parser().parse_args(["--monitor"]))
+    assert default is not None and (default.focal_px, default.min_free_m) == (277.0, 0.55)
+    # a 640 px rig (focal 554) with a 0.12 m baseline and 128 disparities
+    wide = monitor_params(build_parser().parse_args(
+        ["--monitor", "--focal-px", "554", "--baseline-m", "0.12", "--max-disparity", "128"]))
+    assert wide is not None and (wide.focal_px, wide.max_disparity_px) == (554.0, 128.0)
+    assert wide.min_free_m == pytest.approx(0.55)
