@@ -7,7 +7,7 @@ The left image is the reference: left pixel (x, y) matches right pixel (x - d, y
 The work runs in numba kernels (``common/method/_kernels.py``): float32, row bands
 spread over ``NUMBA_NUM_THREADS`` threads (default one per core; the kernels release the
 GIL), one band's cost rows for one disparity at a time (never a cost volume), the running
-min/argmin updated in place.
+min/argmin updated per band by branch-free vector selects.
 It equals the float64 reference of docs/method.md except at floating-point near-ties. The
 first call in a process compiles the kernels (~7 s on two cores) or loads them from
 numba's cache (well under 1 s); services call ``warm_up`` before subscribing. Without numba an
@@ -220,10 +220,11 @@ def _threads() -> int:
     return max(1, int(config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
 
 
-def _bands(height: int) -> int:
-    """Row bands for the kernels: a multiple of the thread count, ~64 rows each."""
+def _bands(height: int, rows: int | None = None) -> int:
+    """Row bands for the kernels: a multiple of the thread count, about ``rows`` rows
+    each (default ``BAND_ROWS``)."""
     threads = _threads()
-    per_thread = max(1, round(height / (threads * BAND_ROWS)))
+    per_thread = max(1, round(height / (threads * (rows or BAND_ROWS))))
     return max(1, min(height, threads * per_thread))
 
 
@@ -268,21 +269,38 @@ def _run_tasks(kernel: Callable[..., None], ntasks: int, *args: object,
             future.result()
 
 
-#: target rows per band in the matching kernel (per-band buffers stay in L2)
+#: target rows per band of the enhancement kernel
 BAND_ROWS = 64
+#: target rows per band of the exact matching kernel: its per-band buffers (cost rows with
+#: 18 margin rows, the running minimum and its disparity) stay well inside a 512 kB L2;
+#: at 640 x 480 this was 2-6 % less CPU time than bands of 60 rows, the margin rows'
+#: extra cost rows included (2026-12-20, Zen 3)
+WTA_BAND_ROWS = 32
 
 #: the kernels' per-thread buffers, kept from frame to frame: allocating them per frame
 #: maps fresh memory each time (thousands of page faults, milliseconds per frame)
 _SCRATCH: dict[tuple[str, int, int], np.ndarray] = {}
 
 
+#: alignment (bytes) of every thread's scratch buffer: one cache line, so that the
+#: kernels' 32-byte loads at multiples of 8 floats never straddle two lines (numpy's
+#: allocations are only 16-byte aligned: the exact path's vertical pass then took 1.5 x
+#: as long on this Zen 3)
+SCRATCH_ALIGN = 64
+
+
 def _scratch(kind: str, floats: int) -> np.ndarray:
-    """One float32 buffer of ``floats`` per kernel thread for ``kind``; the last two sizes
-    of each kind are kept. Call with ``_LOCK`` held."""
+    """One float32 buffer of at least ``floats`` per kernel thread for ``kind``, each
+    starting on a ``SCRATCH_ALIGN`` boundary; the last two sizes of each kind are kept.
+    Call with ``_LOCK`` held."""
     key = (kind, _threads(), floats)
     buf = _SCRATCH.pop(key, None)
     if buf is None:
-        buf = np.empty((key[1], floats), np.float32)
+        per = SCRATCH_ALIGN // 4
+        row = -(-floats // per) * per
+        raw = np.empty(key[1] * row + per, np.float32)
+        off = (-raw.ctypes.data % SCRATCH_ALIGN) // 4
+        buf = raw[off : off + key[1] * row].reshape((key[1], row))
         same = [k for k in _SCRATCH if k[0] == kind]
         for old in same[:-1]:
             del _SCRATCH[old]
@@ -372,7 +390,7 @@ def _disparity_numba(
     trunc = np.float32(params.truncation * 255.0)
     weights = aggregation_weights(params.window).astype(np.float32)
     r = params.window // 2
-    bands = _bands(left.shape[0])
+    bands = _bands(left.shape[0], WTA_BAND_ROWS)
     if r <= kernels.UNROLLED_RADIUS and left.shape[1] <= kernels.UNROLLED_MAX_WIDTH:
         # zero-padded to the unrolled kernel's 19 taps
         padded = np.zeros(2 * kernels.UNROLLED_RADIUS + 1, np.float32)
