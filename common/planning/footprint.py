@@ -205,7 +205,7 @@ class FootprintPlanner:
         else:
             walls = dilate(occ, (p.radius_m + p.margin_m) / g.cell_m)
             touching = dilate(occ, p.radius_m / g.cell_m)
-            blocked_c = walls.reshape(n, k, n, k).any(axis=(1, 3))
+            blocked_c = np.asarray(walls.reshape(n, k, n, k).any(axis=(1, 3)))
             touching_c = np.asarray(touching.reshape(n, k, n, k).any(axis=(1, 3)))
         unknown_c = (state == UNKNOWN).reshape(n, k, n, k).all(axis=(1, 3))
         cost = np.where(unknown_c, p.unknown_cost, 1.0)
