@@ -58,6 +58,7 @@ from stereonav.common.logic.decide import (
     decide_from_disparity,
     is_blind,
     parse_goal,
+    scan_message,
     scan_of,
     stop_direction,
 )
@@ -310,7 +311,7 @@ class DecideService:
         except MessageError as exc:
             self.rejects.warning("ros2_scan", "no /scan for this map: %s", exc)
             return None
-        return scan.to_message(robot, disp.seq, disp.stamp_ns)
+        return scan_message(scan, disp, self.scan_settings, self.params)
 
     def run(self) -> None:
         # decisions (and stops) are small and urgent: ahead of the image traffic
@@ -408,7 +409,7 @@ class DecideService:
                 scan = scan_of(disp, self.scan_settings, self.params) if self.publish_scan \
                     else None
             if scan is not None:
-                scan_msg = scan.to_message(robot, disp.seq, disp.stamp_ns)
+                scan_msg = scan_message(scan, disp, self.scan_settings, self.params)
                 scan_payload = messages.encode_scan(scan_msg)
             out = messages.encode_direction(direction)
         except MessageError as exc:

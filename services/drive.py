@@ -124,24 +124,26 @@ def build_parser() -> argparse.ArgumentParser:
                        help="slow down within M (default %(default)g)")
     group.add_argument("--slow-ratio", type=float, default=mdef.slow_ratio, metavar="F",
                        help="speed factor in the slowdown zone (default %(default)g)")
-    group.add_argument("--mount-x-m", type=float, default=0.0, metavar="X",
+    group.add_argument("--mount-x-m", type=float, default=None, metavar="X",
                        help="where the camera the scans are of sits in base_link, forward "
-                            "(metres; the camera's --mount-x-m; default 0): the monitor "
-                            "places each scan from there")
-    group.add_argument("--mount-y-m", type=float, default=0.0, metavar="Y",
+                            "(metres): the monitor places each scan from there (default: "
+                            "each scan's camera block, as the camera's --mount-x-m or "
+                            "calibration gave it; 0 when a scan has none)")
+    group.add_argument("--mount-y-m", type=float, default=None, metavar="Y",
                        help="the same, left (the left camera's: a rig centred on the robot "
-                            "is at half its baseline; default 0)")
-    group.add_argument("--focal-px", type=float, default=mdef.focal_px, metavar="PX",
-                       help="the scans' stereo rig: focal length of the left camera (the "
-                            "camera block's focal_px; default %(default)g, the simulator's)")
-    group.add_argument("--baseline-m", type=float, default=RIG_BASELINE_M, metavar="M",
-                       help="... its baseline (default %(default)g)")
-    group.add_argument("--max-disparity", type=float, default=mdef.max_disparity_px,
-                       metavar="D",
-                       help="... the disparity service's --max-disparity (default "
-                            "%(default)g): with the two above, where the stereo can see "
-                            "free space (from 1.06 focal x baseline / D out, farther in the "
-                            "left band: docs/planner.md section 2)")
+                            "is at half its baseline)")
+    group.add_argument("--focal-px", type=float, default=None, metavar="PX",
+                       help="the scans' stereo rig: focal length of the left camera (default: "
+                            "each scan's camera block; for scans without one, "
+                            f"{mdef.focal_px:g}, the simulator's)")
+    group.add_argument("--baseline-m", type=float, default=None, metavar="M",
+                       help=f"... its baseline (default: the scans'; else {RIG_BASELINE_M:g})")
+    group.add_argument("--max-disparity", type=float, default=None, metavar="D",
+                       help="... the disparity service's --max-disparity (default: the "
+                            f"scans'; else {mdef.max_disparity_px:g}): with the two above, "
+                            "where the stereo can see free space (from 1.06 focal x baseline "
+                            "/ D out, farther in the left band: docs/planner.md section 2). "
+                            "Give all three or none")
     group.add_argument("--publish-odom", action="store_true",
                        help="publish the odometry integrated from the commands sent on "
                             "stereonav/<robot>/odom (when the base gives nothing better)")
@@ -194,7 +196,8 @@ class DriveService:
             session, robot, params, args, stop)
         self.loop = DriveLoop(robot, params, max_age_ms=args.max_age_ms,
                               max_skew_ms=args.max_skew_ms, monitor=monitor_params(args),
-                              scan_mount_m=scan_mount(args))
+                              scan_mount_m=scan_mount(args),
+                              scan_rig=not rig_from_flags(args))
         self.counters = Counters(SERVICE, robot)
         self.rejects = RateLimitedLog(log)
         self.ros: ros2_node.Ros2Publisher | None = None
@@ -206,7 +209,9 @@ class DriveService:
                                               "max_age_ms": args.max_age_ms,
                                               "max_skew_ms": args.max_skew_ms,
                                               "monitor": args.monitor,
-                                              "scan_mount_m": list(scan_mount(args)),
+                                              "scan_mount_m": _listed(scan_mount(args)),
+                                              "scan_rig": "flags" if rig_from_flags(args)
+                                              else "scans",
                                               "publish_odom": args.publish_odom}
 
     def _extra(self) -> dict[str, Any]:
@@ -215,6 +220,7 @@ class DriveService:
                 "zeros_sent": self.loop.zeros, "late_ticks": self.late,
                 "monitor": (None if self.loop.monitor is None
                             else dict(self.loop.monitor.counts)),
+                "scans_without_rig": self.loop.scans_without_rig,
                 "ros2": None if self.ros is None else self.ros.describe()}
 
     def on_sample(self, sample: zenoh.Sample) -> None:
@@ -232,7 +238,13 @@ class DriveService:
         try:
             scan = messages.decode_scan(sample.payload.to_bytes())
             check_key_robot("scan", scan.robot, self.robot)
+            before = self.loop.scans_without_rig
             self.loop.on_scan(scan, time.time_ns())
+            if before == 0 and self.loop.scans_without_rig:
+                log.warning("the scans carry no camera block (an older decide?): the monitor "
+                            "places them at 0, 0 and assumes the simulator's rig unless "
+                            "--mount-x-m/--mount-y-m and --focal-px/--baseline-m/"
+                            "--max-disparity say yours")
         except MessageError as exc:
             self.counters.reject(exc, "scan", str(sample.key_expr), self.rejects)
 
@@ -337,16 +349,22 @@ def monitor_params(args: argparse.Namespace) -> MonitorParams | None:
     if not args.monitor:
         return None
     try:
-        for value, flag in ((args.focal_px, "--focal-px"), (args.baseline_m, "--baseline-m"),
-                            (args.max_disparity, "--max-disparity")):
-            if not (math.isfinite(value) and value > 0):
+        rig = (args.focal_px, args.baseline_m, args.max_disparity)
+        flags = ("--focal-px", "--baseline-m", "--max-disparity")
+        if any(v is not None for v in rig) and any(v is None for v in rig):
+            raise PlanningError("give --focal-px, --baseline-m and --max-disparity together "
+                                "(or none: each scan's own rig)")
+        for value, flag in zip(rig, flags, strict=True):
+            if value is not None and not (math.isfinite(value) and value > 0):
                 raise PlanningError(f"{flag} must be > 0, got {value:g}")
+        defaults = MonitorParams()
+        focal, baseline, max_disparity = (rig if rig_from_flags(args) else (
+            defaults.focal_px, RIG_BASELINE_M, defaults.max_disparity_px))
         return MonitorParams(radius_m=args.radius, stop_m=args.stop_zone,
                              slow_m=args.slow_zone, slow_ratio=args.slow_ratio,
-                             max_age_s=args.max_age_ms / 1e3, focal_px=args.focal_px,
-                             max_disparity_px=args.max_disparity,
-                             min_free_m=nearest_free_m(args.focal_px, args.baseline_m,
-                                                       args.max_disparity))
+                             max_age_s=args.max_age_ms / 1e3, focal_px=focal,
+                             max_disparity_px=max_disparity,
+                             min_free_m=nearest_free_m(focal, baseline, max_disparity))
     except PlanningError as exc:
         text = str(exc)
         for name, flag in (("radius_m", "--radius"), ("stop_m", "--stop-zone"),
@@ -355,11 +373,24 @@ def monitor_params(args: argparse.Namespace) -> MonitorParams | None:
         raise PlanningError(text) from None
 
 
-def scan_mount(args: argparse.Namespace) -> tuple[float, float]:
+def _listed(mount: tuple[float, float] | None) -> list[float] | str:
+    return "scans" if mount is None else list(mount)
+
+
+def rig_from_flags(args: argparse.Namespace) -> bool:
+    """True when --focal-px/--baseline-m/--max-disparity say the scans' stereo rig (else
+    each scan's camera block and max disparity do)."""
+    return args.focal_px is not None
+
+
+def scan_mount(args: argparse.Namespace) -> tuple[float, float] | None:
     """(x, y) of the scans' camera in base_link from the flags, within the mounting bounds
-    a calibration file's are held to (CalibrationError naming the flag)."""
-    checked = check_mounting({"mount_x_m": args.mount_x_m, "mount_y_m": args.mount_y_m},
-                             "--mount-x-m/--mount-y-m")
+    a calibration file's are held to (CalibrationError naming the flag); None without
+    either flag: each scan's camera block says."""
+    if args.mount_x_m is None and args.mount_y_m is None:
+        return None
+    checked = check_mounting({"mount_x_m": args.mount_x_m or 0.0,
+                              "mount_y_m": args.mount_y_m or 0.0}, "--mount-x-m/--mount-y-m")
     return checked["mount_x_m"], checked["mount_y_m"]
 
 

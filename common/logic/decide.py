@@ -243,6 +243,17 @@ def scan_of(disp: Disparity, settings: ScanSettings, params: DecideParams) -> An
         raise MessageError("bad_field", f"no scan from this map: {exc}") from None
 
 
+def scan_message(scan: Any, disp: Disparity, settings: ScanSettings,
+                 params: DecideParams) -> Any:
+    """The Scan message of ``scan`` (computed from ``disp`` by :func:`scan_of`): the map's
+    robot, seq and stamp, with the camera block the scan was computed with (its mounting
+    places the scan in ``base_link``) and the map's max disparity (with the focal length
+    and baseline: the rig's nearest measurable range), for the safety monitor."""
+    return scan.to_message(disp.robot, disp.seq, disp.stamp_ns,
+                           camera=settings.camera(disp, params),
+                           max_disparity=disp.max_disparity)
+
+
 def parse_goal(text: str | None) -> tuple[float, float] | None:
     """``--goal X,Y`` (metres) -> (x, y); None stays None."""
     if text is None:

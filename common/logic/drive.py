@@ -54,20 +54,29 @@ class DriveLoop:
     the output loop. Clocks are passed in (``now_s`` monotonic seconds, ``wall_ns``).
     ``max_age_ms`` / ``max_skew_ms``: the freshness limits (UsageError when unusable).
     ``scan_mount_m``: (x, y) in base_link of the scans' origin, the camera the disparity
-    map is of (the Scan message does not carry it; the camera block's ``mount_x_m``,
-    ``mount_y_m``)."""
+    map is of; None: each scan's own camera block says (its ``mount_x_m``, ``mount_y_m``;
+    0 when not given). ``scan_rig``: each scan carrying its camera block and max disparity
+    sets the monitor's stereo geometry (``focal_px``, ``max_disparity_px``, ``min_free_m``:
+    where the rig can see free space); False: the ``monitor`` parameters' stand."""
 
     def __init__(self, robot: str, params: VelocityParams, *,
                  max_age_ms: float = DEFAULT_MAX_AGE_MS,
                  max_skew_ms: float = DEFAULT_MAX_SKEW_MS, monitor: Any = None,
-                 scan_mount_m: tuple[float, float] = (0.0, 0.0)) -> None:
+                 scan_mount_m: tuple[float, float] | None = (0.0, 0.0),
+                 scan_rig: bool = False) -> None:
         from stereonav.common.motion.odometry import OdometryIntegrator
         from stereonav.common.planning.monitor import SafetyMonitor
 
         self.robot = robot
         self.monitor = None if monitor is None else SafetyMonitor(monitor)
         #: where the scans' origin (the camera the disparity map is of) sits in base_link
-        self.scan_mount_m = (float(scan_mount_m[0]), float(scan_mount_m[1]))
+        #: (None: from each scan's camera block)
+        self.scan_mount_m = None if scan_mount_m is None else (float(scan_mount_m[0]),
+                                                               float(scan_mount_m[1]))
+        self.scan_rig = scan_rig
+        #: scans that carried no camera block where one was wanted (the mounting or the
+        #: rig from the scans): the flags' or the simulator's rig was assumed for them
+        self.scans_without_rig = 0
         self.integrator = OdometryIntegrator(robot, source="drive")
         self.odometry: Any = None
         self._odom_ns = 0
@@ -119,8 +128,35 @@ class DriveLoop:
                                       self._scan_last)
             self._scan_last = (scan.seq, scan.stamp_ns)
             pose = self._pose_at(scan.stamp_ns)
+            mount_x, mount_y = self._rig_of(scan)
             self.monitor.add_scan(scan, scan.stamp_ns / 1e9, pose,
-                                  mount_x_m=self.scan_mount_m[0], mount_y_m=self.scan_mount_m[1])
+                                  mount_x_m=mount_x, mount_y_m=mount_y)
+
+    def _rig_of(self, scan: Any) -> tuple[float, float]:
+        """The scan's origin in base_link, and (``scan_rig``) the monitor's stereo geometry
+        set from the scan's camera block and max disparity when it carries them."""
+        from dataclasses import replace
+
+        from stereonav.common.planning.monitor import nearest_free_m
+
+        assert self.monitor is not None
+        camera = getattr(scan, "camera", None)
+        max_disparity = getattr(scan, "max_disparity", None)
+        wanted = self.scan_mount_m is None or self.scan_rig
+        if wanted and (camera is None or (self.scan_rig and max_disparity is None)):
+            self.scans_without_rig += 1
+        if self.scan_rig and camera is not None and max_disparity is not None:
+            p = self.monitor.params
+            rig = (float(camera.focal_px), float(max_disparity),
+                   nearest_free_m(camera.focal_px, camera.baseline_m, max_disparity))
+            if rig != (p.focal_px, p.max_disparity_px, p.min_free_m):
+                self.monitor.params = replace(p, focal_px=rig[0], max_disparity_px=rig[1],
+                                              min_free_m=rig[2])
+        if self.scan_mount_m is not None:
+            return self.scan_mount_m
+        if camera is None:
+            return 0.0, 0.0
+        return (float(camera.mount_x_m or 0.0), float(camera.mount_y_m or 0.0))
 
     def _pose(self) -> Any:
         from stereonav.common.planning.geometry import Pose2D

@@ -232,13 +232,17 @@ class Scan:
         """The angle of every ray (float64)."""
         return self.angle_min_rad + self.angle_increment_rad * np.arange(self.ranges_m.size)
 
-    def to_message(self, robot: str, seq: int, stamp_ns: int) -> messages.Scan:
-        """The wire message (frame ``stereonav_scan``) of this scan."""
+    def to_message(self, robot: str, seq: int, stamp_ns: int, *,
+                   camera: messages.Camera | None = None,
+                   max_disparity: int | None = None) -> messages.Scan:
+        """The wire message (frame ``stereonav_scan``) of this scan; ``camera`` and
+        ``max_disparity``: the rig it was measured with (optional fields)."""
         return messages.Scan(robot=robot, seq=seq, stamp_ns=stamp_ns,
                              angle_min_rad=self.angle_min_rad,
                              angle_increment_rad=self.angle_increment_rad,
                              range_min_m=self.range_min_m, range_max_m=self.range_max_m,
-                             ranges_m=self.ranges_m)
+                             ranges_m=self.ranges_m, camera=camera,
+                             max_disparity=max_disparity)
 
     @classmethod
     def from_message(cls, msg: messages.Scan) -> Scan:
@@ -512,9 +516,10 @@ def scan_message(disparity: messages.Disparity, params: ScanParams | None = None
                  unknown: np.ndarray | None = None) -> messages.Scan:
     """The Scan message of a Disparity message (its robot, seq and stamp_ns), with the
     map's own camera block unless ``camera`` is given."""
-    scan = scan_from_disparity(disparity_array(disparity), camera or disparity.camera, params,
-                               unknown=unknown)
-    return scan.to_message(disparity.robot, disparity.seq, disparity.stamp_ns)
+    camera = camera or disparity.camera
+    scan = scan_from_disparity(disparity_array(disparity), camera, params, unknown=unknown)
+    return scan.to_message(disparity.robot, disparity.seq, disparity.stamp_ns, camera=camera,
+                           max_disparity=disparity.max_disparity)
 
 
 def scan_from_pair(left: np.ndarray, right: np.ndarray, disparity: np.ndarray,

@@ -205,7 +205,11 @@ class Scan:
     103: index 0 is the rightmost ray), ``ranges_m[i]`` is the horizontal range of the
     nearest obstacle on it, ``+inf`` seen free to ``range_max_m``, NaN unknown. ``seq`` and
     ``stamp_ns`` are the map's (the pair's capture time). ``ranges_m`` is a float32 array
-    (read-only, a view of the payload, when decoded)."""
+    (read-only, a view of the payload, when decoded). Optional (None: not sent, as by
+    older publishers): ``camera``, the map's camera block (focal length, baseline, the
+    mounting: where in ``base_link`` the scan's origin is), and ``max_disparity``, the
+    map's; with both a receiver knows the rig's nearest measurable range and its blind
+    left band (the safety monitor takes them from here)."""
 
     robot: str
     seq: int
@@ -216,15 +220,18 @@ class Scan:
     range_max_m: float
     ranges_m: np.ndarray
     frame_id: str = SCAN_FRAME
+    camera: Camera | None = None
+    max_disparity: int | None = None
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Scan):
             return NotImplemented
         return (self.robot, self.seq, self.stamp_ns, self.angle_min_rad,
                 self.angle_increment_rad, self.range_min_m, self.range_max_m,
-                self.frame_id) == (other.robot, other.seq, other.stamp_ns,
-                                   other.angle_min_rad, other.angle_increment_rad,
-                                   other.range_min_m, other.range_max_m, other.frame_id) \
+                self.frame_id, self.camera, self.max_disparity) == (
+                    other.robot, other.seq, other.stamp_ns, other.angle_min_rad,
+                    other.angle_increment_rad, other.range_min_m, other.range_max_m,
+                    other.frame_id, other.camera, other.max_disparity) \
             and np.array_equal(self.ranges_m, other.ranges_m, equal_nan=True)
 
     __hash__ = None  # type: ignore[assignment]
@@ -547,7 +554,8 @@ _FIELDS: dict[str, dict[str, frozenset[str] | None]] = {
     CMD_VEL: {**_HEADER, "linear_x_mps": None, "angular_z_radps": None, "stale": None,
               "reason": None},
     SCAN: {**_HEADER, "angle_min_rad": None, "angle_increment_rad": None,
-           "range_min_m": None, "range_max_m": None, "ranges_m": None, "frame_id": None},
+           "range_min_m": None, "range_max_m": None, "ranges_m": None, "frame_id": None,
+           "camera": _CAMERA, "max_disparity": None},
     ODOM: {**_HEADER, "x_m": None, "y_m": None, "yaw_rad": None, "linear_mps": None,
            "angular_radps": None, "source": None},
 }
@@ -1023,6 +1031,8 @@ def _parse_scan(m: Any) -> Scan:
     range_max = _float(m, "range_max_m", 0.0, MAX_RANGE_M, lo_open=True)
     data = _bytes(m, "ranges_m")
     frame_id = _str(m, "frame_id", required=False, max_length=MAX_LABEL_LENGTH)
+    camera = _camera(m)
+    max_disparity = _int(m, "max_disparity", 1, MAX_DISPARITY_LIMIT, required=False)
     if not range_max > range_min:  # type: ignore[operator]
         raise _fail("bad_field", f"range_max_m = {range_max} is not above range_min_m = "
                                  f"{range_min}")
@@ -1034,7 +1044,8 @@ def _parse_scan(m: Any) -> Scan:
     return Scan(robot=robot, seq=seq, stamp_ns=stamp_ns, angle_min_rad=angle_min,  # type: ignore[arg-type]
                 angle_increment_rad=increment, range_min_m=range_min,  # type: ignore[arg-type]
                 range_max_m=range_max, ranges_m=ranges,  # type: ignore[arg-type]
-                frame_id=SCAN_FRAME if frame_id is None else frame_id)
+                frame_id=SCAN_FRAME if frame_id is None else frame_id, camera=camera,
+                max_disparity=max_disparity)
 
 
 def _scan_map(s: Scan) -> dict[str, Any]:
@@ -1044,7 +1055,7 @@ def _scan_map(s: Scan) -> dict[str, Any]:
     if ranges.ndim != 1 or ranges.dtype.kind != "f":
         raise _fail("bad_field", f"ranges_m must be a 1-D float array, got {ranges.dtype} "
                                  f"of shape {ranges.shape}")
-    return {
+    m = {
         "v": VERSION, "robot": s.robot, "seq": _index(s.seq, "seq"),
         "stamp_ns": _index(s.stamp_ns, "stamp_ns"),
         "angle_min_rad": _number(s.angle_min_rad, "angle_min_rad"),
@@ -1054,6 +1065,12 @@ def _scan_map(s: Scan) -> dict[str, Any]:
         "ranges_m": ranges.astype("<f4").tobytes(),
         "frame_id": s.frame_id,
     }
+    camera = _camera_map(s.camera)        # the optional fields are omitted when not given
+    if camera is not None:
+        m["camera"] = camera
+    if s.max_disparity is not None:
+        m["max_disparity"] = _index(s.max_disparity, "max_disparity")
+    return m
 
 
 def encode_scan(s: Scan) -> bytes:

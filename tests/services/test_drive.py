@@ -123,8 +123,11 @@ def twists(items: list[Any]) -> list[tuple[float, float]]:
     (["--max-accel", "1000"], "--max-accel must be at most 50 m/s^2"),
     (["--rate", "1e6"], "--rate must be at most 1000 Hz"),
     (["--monitor", "--mount-y-m", "nan"], "--mount-x-m/--mount-y-m: mount_y_m = nan is outside"),
-    (["--monitor", "--max-disparity", "0"], "--max-disparity must be > 0"),
-    (["--monitor", "--focal-px", "nan"], "--focal-px must be > 0"),
+    (["--monitor", "--focal-px", "277", "--baseline-m", "0.12", "--max-disparity", "0"],
+     "--max-disparity must be > 0"),
+    (["--monitor", "--focal-px", "nan", "--baseline-m", "0.12", "--max-disparity", "64"],
+     "--focal-px must be > 0"),
+    (["--monitor", "--focal-px", "554"], "give --focal-px, --baseline-m and --max-disparity"),
 ])
 def test_bad_flags_are_exit_2(argv: list[str], words: str) -> None:
     out = subprocess.run([sys.executable, "-m", "stereonav.tools.cli", "drive", *argv],
@@ -372,12 +375,16 @@ def test_the_scan_mount_flags_reach_the_monitor() -> None:
     args = drive.build_parser().parse_args(["--monitor", "--mount-x-m", "0.1",
                                             "--mount-y-m", "0.06"])
     assert drive.scan_mount(args) == (0.1, 0.06)
-    assert drive.scan_mount(drive.build_parser().parse_args([])) == (0.0, 0.0)
+    only_x = drive.build_parser().parse_args(["--monitor", "--mount-x-m", "0.1"])
+    assert drive.scan_mount(only_x) == (0.1, 0.0)
+    # without either flag each scan's camera block places it
+    assert drive.scan_mount(drive.build_parser().parse_args([])) is None
 
 
 def test_the_monitors_rig_flags_set_where_the_stereo_sees_free() -> None:
     from stereonav.services.drive import build_parser, monitor_params
 
+    # without the flags: the simulator's rig, for scans that carry none of their own
     default = monitor_params(build_parser().parse_args(["--monitor"]))
     assert default is not None and (default.focal_px, default.min_free_m) == (277.0, 0.55)
     # a 640 px rig (focal 554) with a 0.12 m baseline and 128 disparities

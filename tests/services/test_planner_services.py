@@ -59,6 +59,8 @@ def test_footprint_decide_publishes_scans_and_velocities_and_stops_without_odome
     # open ground: every ray seen free (+inf) or unknown at the image's edge, none an obstacle
     assert not np.isfinite(scan.ranges_m).any()
     assert np.isinf(scan.ranges_m).sum() > 0.8 * scan.ranges_m.size
+    # and it says which rig measured it, for drive's monitor
+    assert scan.camera == CAMERA and scan.max_disparity == 64
 
 
 def _scan_of_wall(seq: int, distance_m: float) -> bytes:

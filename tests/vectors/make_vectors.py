@@ -200,6 +200,21 @@ def vectors() -> list[dict[str, Any]]:
                       angle_increment_rad=1 / 6, range_min_m=0.25, range_max_m=3.0,
                       ranges_m=np.array(ranges, np.float32)))
 
+    rig = {**CAMERA, "height_m": 0.3, "pitch_deg": 0.0, "mount_x_m": 0.15,
+           "mount_y_m": 0.06}
+    add("scan_with_rig", "scan",
+        "the same scan with the optional camera block and max_disparity of the map it came "
+        "from (the mounting places it in base_link; with the focal length and baseline the "
+        "rig's nearest measurable range): fields a receiver that predates them ignores",
+        {"v": 1, "robot": "robot1", "seq": 1234, "stamp_ns": STAMP, "angle_min_rad": -0.5,
+         "angle_increment_rad": 1 / 6, "range_min_m": 0.25, "range_max_m": 3.0,
+         "ranges_m": ranges_bytes, "frame_id": "stereonav_scan", "camera": dict(rig),
+         "max_disparity": 64},
+        messages.Scan(robot="robot1", seq=1234, stamp_ns=STAMP, angle_min_rad=-0.5,
+                      angle_increment_rad=1 / 6, range_min_m=0.25, range_max_m=3.0,
+                      ranges_m=np.array(ranges, np.float32), camera=messages.Camera(**rig),
+                      max_disparity=64))
+
     add("odom", "odom",
         "odometry integrated by drive from its commands: pose, yaw counter-clockwise, "
         "velocities",

@@ -212,3 +212,20 @@ def test_the_footprint_planner_starts_afresh_when_the_odometry_frame_changes():
     assert decider.planner.goal_heading == pytest.approx(1.0)
     step(4, 1, 1.0)                                   # same frame: kept
     assert decider.resets == 1 and decider.planner.grid.updates == 2
+
+
+def test_the_scan_message_carries_the_rig_it_was_measured_with() -> None:
+    from stereonav.common.logic.decide import ScanSettings, scan_message, scan_of
+
+    ground = np.clip(np.rint(0.12 * (np.arange(240.0)[:, None] - 119.5) / 0.6
+                             * np.ones((1, 320))), 0, 63).astype(np.uint8)
+    bare = messages.Camera(277.0, 0.12)           # no mounting: decide's flags give it
+    disp = images.disparity_from_array(ground, robot="r", seq=5, stamp_ns=10**18,
+                                       max_disparity=64, camera=bare)
+    settings = ScanSettings(height_m=0.6, pitch_deg=0.0, mount_x_m=0.1, mount_y_m=0.06)
+    params = DecideParams()
+    msg = scan_message(scan_of(disp, settings, params), disp, settings, params)
+    assert (msg.robot, msg.seq, msg.stamp_ns, msg.max_disparity) == ("r", 5, 10**18, 64)
+    assert msg.camera == messages.Camera(277.0, 0.12, height_m=0.6, pitch_deg=0.0,
+                                         mount_x_m=0.1, mount_y_m=0.06)
+    assert messages.decode_scan(messages.encode_scan(msg)) == msg

@@ -12,7 +12,7 @@ import pytest
 from stereonav.common.logic.drive import EXIT_REASON, DriveLoop
 from stereonav.common.logic.velocity import VelocityParams
 from stereonav.common.planning.monitor import MonitorParams
-from stereonav.common.wire.messages import Direction, Scan
+from stereonav.common.wire.messages import Camera, Direction, Scan
 
 NOW = 1_765_630_000_000_000_000          # the drive machine's wall clock, ns
 MS = 1_000_000
@@ -73,6 +73,40 @@ def test_scans_are_placed_from_where_the_camera_sits() -> None:
         loop.on_scan(wall_ahead(1, NOW - 40 * MS, 0.3), NOW)
         cmd = loop.tick(0.0, NOW)
         assert (cmd.linear_x_mps == 0.0) == stopped, mount
+
+
+def test_a_scans_own_camera_block_places_it_when_drive_is_not_told() -> None:
+    # the same wall as above, 0.3 m ahead of the camera: the scan's block says the camera
+    # sits 0.2 m forward, so no stop; drive's own flags (scan_mount_m) win over the block
+    cam = Camera(277.0, 0.12, height_m=0.3, mount_x_m=0.2, mount_y_m=0.0)
+    for mount, stopped in ((None, False), ((0.0, 0.0), True)):
+        loop = DriveLoop("r", VelocityParams(), monitor=MonitorParams(), scan_mount_m=mount)
+        loop.on_direction(forward(1, NOW - 40 * MS), 0.0, NOW)
+        scan = dataclasses.replace(wall_ahead(1, NOW - 40 * MS, 0.3), camera=cam,
+                                   max_disparity=64)
+        loop.on_scan(scan, NOW)
+        assert (loop.tick(0.0, NOW).linear_x_mps == 0.0) == stopped, mount
+        assert loop.scans_without_rig == 0
+
+
+def test_a_scans_rig_sets_where_the_monitor_may_see_free_space() -> None:
+    # a 640 px rig (focal 554, baseline 0.12 m) at 32 disparities sees nothing nearer than
+    # 1.06 x 554 x 0.12 / 32 = 2.2 m: its scans must not clear the floor nearer than that
+    loop = DriveLoop("r", VelocityParams(), monitor=MonitorParams(), scan_mount_m=None,
+                     scan_rig=True)
+    scan = dataclasses.replace(wall_ahead(1, NOW - 40 * MS, None),
+                               camera=Camera(554.0, 0.12, height_m=0.3), max_disparity=32)
+    loop.on_scan(scan, NOW)
+    assert loop.monitor is not None
+    p = loop.monitor.params
+    assert (p.focal_px, p.max_disparity_px, p.min_free_m) == (554.0, 32.0, 2.2)
+    # a scan without a block keeps the last rig, and is counted
+    loop.on_scan(wall_ahead(2, NOW - 20 * MS, None), NOW)
+    assert loop.monitor.params.min_free_m == 2.2 and loop.scans_without_rig == 1
+    # told by drive's flags (scan_rig False), the scans' rig is not taken
+    told = DriveLoop("r", VelocityParams(), monitor=MonitorParams(), scan_rig=False)
+    told.on_scan(scan, NOW)
+    assert told.monitor is not None and told.monitor.params.min_free_m == 0.55
 
 
 def test_a_late_scan_is_placed_where_it_was_captured_not_where_it_arrives() -> None:
