@@ -70,6 +70,7 @@ class FootprintParams:
     path_tolerance_m: float = 0.35
     unstick: bool = False
     enclosed_goal: bool = False
+    ahead_goal: bool = False
     arc_turn: bool = False
     blocked_s: float = 1.6
     stall_s: float = 5.0
@@ -186,6 +187,11 @@ class FootprintPlanner:
             return seeds
         heading = self.goal_heading if self.goal_heading is not None else pose.yaw
         proj = (gx * math.cos(heading) + gy * math.sin(heading)) / cell
+        if self.params.ahead_goal:
+            # only the border ahead of the robot along the heading: with the way ahead
+            # walled (a room's far wall seen), the border behind would lead it home
+            here = (pose.x * math.cos(heading) + pose.y * math.sin(heading)) / cell
+            border &= proj >= here
         seeds[border] = (proj.max() - proj)[border]
         return seeds
 
@@ -236,7 +242,8 @@ class FootprintPlanner:
         local[~np.isfinite(local) & ~touching_c[rs, cs]] = 4.0
         seeds = self._seeds(pose, (n, n), g.cell_m * k, self.grid.origin)
         dist = cost_to_go(cost, seeds)
-        if p.enclosed_goal and 0 <= r0 < n and 0 <= c0 < n and not np.isfinite(dist[r0, c0]):
+        if (p.enclosed_goal or p.ahead_goal) and 0 <= r0 < n and 0 <= c0 < n \
+                and not np.isfinite(dist[r0, c0]):
             dist = self._enclosed(pose, cost, (r0, c0), cell)
         steps = max(1, round(p.lookahead_m / cell))
         if p.turn_cost > 0 and 0 <= r0 < n and 0 <= c0 < n:
@@ -377,7 +384,10 @@ class FootprintPlanner:
             score = -np.hypot(gx - goal[0], gy - goal[1])
         else:
             heading = self.goal_heading if self.goal_heading is not None else pose.yaw
-            score = gx * math.cos(heading) + gy * math.sin(heading)
+            # farthest along the heading; of cells as far, the nearest to the robot (not
+            # the first in the raster: a wall's face ahead is reached straight on)
+            score = gx * math.cos(heading) + gy * math.sin(heading) \
+                - 1e-3 * np.hypot(gx - pose.x, gy - pose.y)
         score = np.where(reach, score, -np.inf)
         seeds = np.full(cost.shape, np.inf)
         seeds[np.unravel_index(int(np.argmax(score)), score.shape)] = 0.0

@@ -317,3 +317,23 @@ def test_a_turn_cost_keeps_the_way_round_the_robot_already_faces() -> None:
     assert targets[10.0, 0.25] > 0 > targets[10.0, -0.25]            # each its own side
     for yaw in (0.25, -0.25):
         assert abs(targets[10.0, yaw] - yaw) < math.radians(15)       # little to turn
+
+
+def test_with_the_way_ahead_walled_the_ahead_goal_does_not_lead_home() -> None:
+    """Past a door: the room's far wall seen 1.2 m ahead and its side walls 1.5 m either
+    side, open behind, everything seen free: the only border cells the search can reach are
+    behind, so the plain search turns the robot round toward home (the U-turn after a
+    door, truth doorway 538); with ``ahead_goal`` it seeds the border ahead only, finds
+    none reachable and heads for the reachable cell farthest along the heading, nearest
+    the robot: the wall's face straight ahead."""
+    walls = [(1.2, 1.5, -1.6, 1.6), (-4.5, 1.5, 1.5, 1.6), (-4.5, 1.5, -1.6, -1.5)]
+    targets = {}
+    for ahead in (False, True):
+        planner = FootprintPlanner(FootprintParams(ahead_goal=ahead))
+        _known_map(planner, walls, [])
+        planner.goal_heading = 0.0
+        planner.step(None, Pose2D(), 0.0)
+        assert planner.last_target is not None
+        targets[ahead] = planner.last_target
+    assert abs(targets[False]) > math.radians(120)     # back toward the start's border
+    assert abs(targets[True]) < math.radians(45)       # on toward the wall ahead
