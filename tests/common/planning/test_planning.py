@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
+from stereonav.common.perception.scan import Scan
 from stereonav.common.planning import (
     FootprintParams,
     FootprintPlanner,
@@ -26,21 +26,12 @@ from stereonav.common.planning.grid import FREE, OCCUPIED, UNKNOWN
 from stereonav.common.planning.search import dilate, wavefront
 
 
-@dataclass(frozen=True)
-class FakeScan:
-    angle_min_rad: float
-    angle_increment_rad: float
-    range_min_m: float
-    range_max_m: float
-    ranges_m: np.ndarray
-
-
-def wall_scan(distance_m: float, n: int = 61, fov_deg: float = 60.0) -> FakeScan:
+def wall_scan(distance_m: float, n: int = 61, fov_deg: float = 60.0) -> Scan:
     """A 60 degree scan of a wall across the heading at ``distance_m``."""
     half = math.radians(fov_deg / 2)
     inc = 2 * half / (n - 1)
     angles = -half + inc * np.arange(n)
-    return FakeScan(-half, inc, 0.05, 5.0, (distance_m / np.cos(angles)).astype(np.float32))
+    return Scan(-half, inc, 0.05, 5.0, (distance_m / np.cos(angles)).astype(np.float32))
 
 
 def test_a_scan_marks_free_up_to_the_hit_occupied_at_it_and_leaves_the_rest_unknown() -> None:
@@ -61,7 +52,7 @@ def test_memory_decays_to_unknown_never_to_free() -> None:
         grid.update(wall_scan(2.0), Pose2D(), 0.1 * k)
     r, c = grid.cell_of(2.0, 0.0)
     assert grid.state()[r, c] == OCCUPIED
-    nan = FakeScan(-0.5, 0.1, 0.05, 5.0, np.full(11, np.nan, np.float32))
+    nan = Scan(-0.5, 0.1, 0.05, 5.0, np.full(11, np.nan, np.float32))
     grid.update(nan, Pose2D(), 3.0)              # 2.8 s later, seeing nothing: remembered
     assert grid.state()[r, c] == OCCUPIED
     grid.update(nan, Pose2D(), 20.0)
@@ -133,7 +124,7 @@ def test_the_monitor_remembers_what_left_the_view() -> None:
     mon.add_scan(wall_scan(0.3), 0.0, Pose2D())
     # the robot turned 90 degrees left: the wall is now on its right, out of a new
     # empty scan's view; driving right (turning) into it is stopped by memory
-    empty = FakeScan(-0.5, 0.1, 0.05, 5.0, np.full(11, np.inf, np.float32))
+    empty = Scan(-0.5, 0.1, 0.05, 5.0, np.full(11, np.inf, np.float32))
     mon.add_scan(empty, 0.2, Pose2D(0.0, 0.0, math.pi / 2))
     v = mon.check(0.3, -1.5, 0.25, Pose2D(0.0, 0.0, math.pi / 2))
     assert v.action == "stop"
@@ -150,7 +141,7 @@ def test_the_planner_turns_in_place_toward_a_goal_behind_and_stops_before_a_wall
         speeds.append(cmd.linear_mps)
     assert max(speeds) == 0.0                    # 0.25 m gap: never forward into it
     far = FootprintPlanner()
-    open_view = FakeScan(-0.5, 0.01, 0.05, 5.0, np.full(101, np.inf, np.float32))
+    open_view = Scan(-0.5, 0.01, 0.05, 5.0, np.full(101, np.inf, np.float32))
     for k in range(3):
         cmd = far.step(open_view, Pose2D(), 0.2 * k)
     assert cmd.linear_mps == pytest.approx(0.3, abs=0.01) and cmd.action == "forward"

@@ -5,11 +5,11 @@ on 10 cm cells, and must see the door wherever its jambs fall on the grid."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
 
+from stereonav.common.perception.scan import Scan
 from stereonav.common.planning import (
     FootprintParams,
     FootprintPlanner,
@@ -22,17 +22,8 @@ from stereonav.common.planning.grid import OCCUPIED, UNKNOWN
 from stereonav.common.planning.search import coarse_walls, cost_to_go, descend
 
 
-@dataclass(frozen=True)
-class FakeScan:
-    angle_min_rad: float
-    angle_increment_rad: float
-    range_min_m: float
-    range_max_m: float
-    ranges_m: np.ndarray
-
-
 def door_scan(pose: Pose2D, wall_x: float, door_y: float, width: float, *,
-              thick: float = 0.2, rays: int = 320, range_max_m: float = 3.0) -> FakeScan:
+              thick: float = 0.2, rays: int = 320, range_max_m: float = 3.0) -> Scan:
     """A 60 degree scan (one ray per column of a 320 px camera) from ``pose`` of a wall
     across x = ``wall_x`` (``thick`` deep) with a door ``width`` wide centred on
     ``door_y``: the rays hit the wall's face or a jamb's side, or pass through the door
@@ -56,7 +47,7 @@ def door_scan(pose: Pose2D, wall_x: float, door_y: float, width: float, *,
                     best = min(best, t)
         if best <= range_max_m:
             ranges[i] = best
-    return FakeScan(-half, inc, 0.2, range_max_m, ranges.astype(np.float32))
+    return Scan(-half, inc, 0.2, range_max_m, ranges.astype(np.float32))
 
 
 #: the narrow-passage options (section 1 of docs/planner.md)
@@ -158,7 +149,7 @@ def test_a_far_hit_needs_a_second_frame_with_confirm_beyond() -> None:
     makes it occupied; nearer, one frame does, as without the option."""
     grid = OccupancyGrid(GridParams(confirm_beyond_m=2.0))
     ranges = np.array([1.5, 2.8], np.float32)
-    scan = FakeScan(0.0, math.radians(20.0), 0.2, 3.0, ranges)
+    scan = Scan(0.0, math.radians(20.0), 0.2, 3.0, ranges)
     grid.update(scan, Pose2D(), 0.0)
     near = grid.cell_of(1.5, 0.0)
     far = grid.cell_of(2.8 * math.cos(math.radians(20.0)), 2.8 * math.sin(math.radians(20.0)))
