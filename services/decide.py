@@ -58,8 +58,8 @@ from stereonav.common.logic.decide import (
     decide_from_disparity,
     is_blind,
     parse_goal,
-    scan_message,
     scan_of,
+    scan_to_message,
     stop_direction,
 )
 from stereonav.common.logic.disparity import check_key_robot
@@ -303,7 +303,7 @@ class DecideService:
         except MessageError as exc:
             self.counters.reject(exc, "odometry", self.ros2_args.odom_topic, self.rejects)
 
-    def _ros_scan(self, disp: messages.Disparity, robot: str) -> messages.Scan | None:
+    def _ros_scan(self, disp: messages.Disparity) -> messages.Scan | None:
         """The paper planner's map as a scan for ROS 2 only: a map that gives none (no
         mounting) still gets its decision, and is logged once a second."""
         try:
@@ -311,7 +311,7 @@ class DecideService:
         except MessageError as exc:
             self.rejects.warning("ros2_scan", "no /scan for this map: %s", exc)
             return None
-        return scan_message(scan, disp, self.scan_settings, self.params)
+        return scan_to_message(scan, disp, self.scan_settings, self.params)
 
     def run(self) -> None:
         # decisions (and stops) are small and urgent: ahead of the image traffic
@@ -409,7 +409,7 @@ class DecideService:
                 scan = scan_of(disp, self.scan_settings, self.params) if self.publish_scan \
                     else None
             if scan is not None:
-                scan_msg = scan_message(scan, disp, self.scan_settings, self.params)
+                scan_msg = scan_to_message(scan, disp, self.scan_settings, self.params)
                 scan_payload = messages.encode_scan(scan_msg)
             out = messages.encode_direction(direction)
         except MessageError as exc:
@@ -422,7 +422,7 @@ class DecideService:
             self.scan_pub.put(scan_payload)
         if self.ros is not None:
             if scan_msg is None and self.footprint is None:
-                scan_msg = self._ros_scan(disp, robot)
+                scan_msg = self._ros_scan(disp)
             self.ros.publish(scan_msg, disp.camera)
         self.compute_ms.add((time.perf_counter() - t0) * 1e3)
         self.counters.on_published()

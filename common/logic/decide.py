@@ -243,8 +243,8 @@ def scan_of(disp: Disparity, settings: ScanSettings, params: DecideParams) -> An
         raise MessageError("bad_field", f"no scan from this map: {exc}") from None
 
 
-def scan_message(scan: Any, disp: Disparity, settings: ScanSettings,
-                 params: DecideParams) -> Any:
+def scan_to_message(scan: Any, disp: Disparity, settings: ScanSettings,
+                    params: DecideParams) -> Any:
     """The Scan message of ``scan`` (computed from ``disp`` by :func:`scan_of`): the map's
     robot, seq and stamp, with the camera block the scan was computed with (its mounting
     places the scan in ``base_link``) and the map's max disparity (with the focal length

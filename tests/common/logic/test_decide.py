@@ -215,7 +215,7 @@ def test_the_footprint_planner_starts_afresh_when_the_odometry_frame_changes():
 
 
 def test_the_scan_message_carries_the_rig_it_was_measured_with() -> None:
-    from stereonav.common.logic.decide import ScanSettings, scan_message, scan_of
+    from stereonav.common.logic.decide import ScanSettings, scan_of, scan_to_message
 
     ground = np.clip(np.rint(0.12 * (np.arange(240.0)[:, None] - 119.5) / 0.6
                              * np.ones((1, 320))), 0, 63).astype(np.uint8)
@@ -224,7 +224,7 @@ def test_the_scan_message_carries_the_rig_it_was_measured_with() -> None:
                                        max_disparity=64, camera=bare)
     settings = ScanSettings(height_m=0.6, pitch_deg=0.0, mount_x_m=0.1, mount_y_m=0.06)
     params = DecideParams()
-    msg = scan_message(scan_of(disp, settings, params), disp, settings, params)
+    msg = scan_to_message(scan_of(disp, settings, params), disp, settings, params)
     assert (msg.robot, msg.seq, msg.stamp_ns, msg.max_disparity) == ("r", 5, 10**18, 64)
     assert msg.camera == messages.Camera(277.0, 0.12, height_m=0.6, pitch_deg=0.0,
                                          mount_x_m=0.1, mount_y_m=0.06)
