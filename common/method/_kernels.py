@@ -264,153 +264,441 @@ def log_enhance_generic_tasks(
                 _enhance_band_generic(right, g, g2, y0, y1, out_right)
 
 
+# --------------------------------------------------------------------------- helpers
+
+
+@njit(cache=True, nogil=True, inline="always")
+def _round16(n: int) -> int:
+    return (n + 15) // 16 * 16
+
+
+def _vector_loop(builder: ir.IRBuilder, count: ir.Value, inits: list[ir.Value],
+                 body: Callable[[ir.Value, list[ir.Value]], list[ir.Value]],
+                 name: str) -> list[ir.Value]:
+    """Emit ``for i in range(count): carried = body(i, carried)``; returns the carried
+    values after the loop (``inits`` when count <= 0)."""
+    i64 = ir.IntType(64)
+    pre = builder.block
+    loop = builder.append_basic_block(f"{name}.loop")
+    done = builder.append_basic_block(f"{name}.done")
+    builder.cbranch(builder.icmp_signed(">", count, ir.Constant(i64, 0)), loop, done)
+    builder.position_at_end(loop)
+    i = builder.phi(i64)
+    carried = [builder.phi(v.type) for v in inits]
+    i.add_incoming(ir.Constant(i64, 0), pre)
+    for phi, init in zip(carried, inits, strict=True):
+        phi.add_incoming(init, pre)
+    new = body(i, list(carried))
+    end = builder.block
+    i1 = builder.add(i, ir.Constant(i64, 1))
+    i.add_incoming(i1, end)
+    for phi, value in zip(carried, new, strict=True):
+        phi.add_incoming(value, end)
+    builder.cbranch(builder.icmp_signed("<", i1, count), loop, done)
+    builder.position_at_end(done)
+    results = []
+    for init, value in zip(inits, new, strict=True):
+        res = builder.phi(init.type)
+        res.add_incoming(init, pre)
+        res.add_incoming(value, end)
+        results.append(res)
+    return results
+
+
+def _splat(builder: ir.IRBuilder, x: ir.Value, n: int) -> ir.Value:
+    vec = ir.VectorType(x.type, n)
+    v = builder.insert_element(ir.Constant(vec, ir.Undefined), x, ir.Constant(ir.IntType(32), 0))
+    return builder.shuffle_vector(v, ir.Constant(vec, ir.Undefined),
+                                  ir.Constant(ir.VectorType(ir.IntType(32), n), [0] * n))
+
+
+def _vec_at(builder: ir.IRBuilder, base: ir.Value, offset: ir.Value, vec: ir.Type) -> ir.Value:
+    """Pointer to a vector at element ``offset`` of ``base`` (unaligned)."""
+    return builder.bitcast(builder.gep(base, [offset]), vec.as_pointer())
+
+
+def _smin(builder: ir.IRBuilder, a: ir.Value, b: ir.Value) -> ir.Value:
+    return builder.select(builder.icmp_signed("<", a, b), a, b)
+
+
 # --------------------------------------------------------------------------- matching
 
+#: disparities per vector of the exact matching kernel (one AVX2 register of float32)
+WTA_LANES = 8
+#: pixels per column chunk of the exact matching kernel: a chunk's cost rows (the band's
+#: rows plus 18 margin rows, ``WTA_LANES`` disparities per pixel) stay in L1 while the
+#: vertical pass reads them (16: 0.93 x the CPU time of 32-pixel chunks, 0.85 x of 64, on
+#: this Zen 3); at least 9, as a chunk's horizontal pass reads the next chunk's first 9
+WTA_CHUNK = 16
 
-@njit(cache=True, nogil=True, fastmath={"contract"})
+
+def _vec_ptr(b: ir.IRBuilder, base: ir.Value, off: ir.Value) -> ir.Value:
+    return b.bitcast(b.gep(base, [off]), ir.VectorType(ir.FloatType(), WTA_LANES).as_pointer())
+
+
+def _vload(b: ir.IRBuilder, base: ir.Value, off: ir.Value, align: int = 4) -> ir.Value:
+    """The ``WTA_LANES`` floats at element ``off`` of ``base`` (no alignment assumed: the
+    buffers are aligned for speed, not for correctness)."""
+    return b.load(_vec_ptr(b, base, off), align=align)
+
+
+def _vstore(b: ir.IRBuilder, v: ir.Value, base: ir.Value, off: ir.Value) -> None:
+    b.store(v, _vec_ptr(b, base, off), align=4)
+
+
+def _i64(n: int) -> ir.Constant:
+    return ir.Constant(ir.IntType(64), n)
+
+
+def _vfn(module: ir.Module, name: str, nargs: int) -> ir.Function:
+    vec = ir.VectorType(ir.FloatType(), WTA_LANES)
+    fn = module.globals.get(name)
+    if fn is None:
+        fn = ir.Function(module, ir.FunctionType(vec, [vec] * nargs), name)
+    return fn
+
+
+def _wta_weights(b: ir.IRBuilder, context: Any, arr_type: Any, arr: ir.Value) -> list[ir.Value]:
+    """wts[9:19] (the symmetric 19-tap weights' centre and right half) splatted."""
+    base = context.make_array(arr_type)(context, b, arr).data
+    return [_splat(b, b.load(b.gep(base, [_i64(9 + k)]), align=4), WTA_LANES)
+            for k in range(10)]
+
+
+class _Taps:
+    """Loads of taps 0..19 of two neighbouring outputs (A: taps 0..18, B: 1..19), each
+    loaded once, and the weighted sums in exactly the float operations of the kernel
+    before the disparity-lane layout (``fma(wa, xa, wb * xb)`` where that kernel's source
+    read ``wa * xa + wb * xb``, as LLVM contracted it; checked in its assembly)."""
+
+    def __init__(self, b: ir.IRBuilder, w: list[ir.Value],
+                 load: Callable[[int], ir.Value]) -> None:
+        self.b, self.w, self.load = b, w, load
+        self.fma = _vfn(b.module, f"llvm.fma.v{WTA_LANES}f32", 3)
+        self.taps: dict[int, ir.Value] = {}
+
+    def t(self, k: int) -> ir.Value:
+        if k not in self.taps:
+            self.taps[k] = self.load(k)
+        return self.taps[k]
+
+    def pair(self, i: int, j: int) -> ir.Value:
+        return self.b.fadd(self.t(i), self.t(j))
+
+    def first(self, wa: int, xa: ir.Value, wb: int, xb: ir.Value) -> ir.Value:
+        """``w[wa] * xa + w[wb] * xb``: the first product fused, the second rounded."""
+        return self.b.call(self.fma, [self.w[wa], xa, self.b.fmul(self.w[wb], xb)])
+
+    def then(self, wk: int, x: ir.Value, acc: ir.Value) -> ir.Value:
+        """``acc += w[wk] * x``."""
+        return self.b.call(self.fma, [self.w[wk], x, acc])
+
+    def vertical(self) -> tuple[ir.Value, ir.Value]:
+        """Both outputs of the vertical pass: s = w0 c9 + w2 (c7 + c11), += w4 (c5 + c13),
+        w6, w8; t = w1 (c8 + c10) + w3 (c6 + c12), += w5, w7, w9; s + t (taps of A; B's are
+        one further). Emitted along the chains that share loads (each tap used by both
+        outputs right after its load), so that no register spills."""
+        t, p, f, n = self.t, self.pair, self.first, self.then
+        b_t = self.pair(9, 11)
+        a_s = f(0, t(9), 2, p(7, 11))
+        b_t = f(1, b_t, 3, p(7, 13))
+        a_s = n(4, p(5, 13), a_s)
+        b_t = n(5, p(5, 15), b_t)
+        a_s = n(6, p(3, 15), a_s)
+        b_t = n(7, p(3, 17), b_t)
+        a_s = n(8, p(1, 17), a_s)
+        b_t = n(9, p(1, 19), b_t)
+        a_t = self.pair(8, 10)
+        b_s = f(0, t(10), 2, p(8, 12))
+        a_t = f(1, a_t, 3, p(6, 12))
+        b_s = n(4, p(6, 14), b_s)
+        a_t = n(5, p(4, 14), a_t)
+        b_s = n(6, p(4, 16), b_s)
+        a_t = n(7, p(2, 16), a_t)
+        b_s = n(8, p(2, 18), b_s)
+        a_t = n(9, p(0, 18), a_t)
+        return self.b.fadd(a_s, a_t), self.b.fadd(b_s, b_t)
+
+    def horizontal(self) -> tuple[ir.Value, ir.Value]:
+        """Both outputs of the horizontal pass: p = w0 v9 + w1 (v8 + v10), += w2 (v7 + v11),
+        w3 (v6 + v12); r = w4 (v5 + v13) + w5 (v4 + v14), += w6 .. w9; p + r."""
+        t, p, f, n = self.t, self.pair, self.first, self.then
+        a_p = f(0, t(9), 1, p(8, 10))
+        b_p = f(0, t(10), 1, p(9, 11))
+        a_p = n(2, p(7, 11), a_p)
+        b_p = n(2, p(8, 12), b_p)
+        a_p = n(3, p(6, 12), a_p)
+        b_p = n(3, p(7, 13), b_p)
+        a_r = f(4, p(5, 13), 5, p(4, 14))
+        b_r = f(4, p(6, 14), 5, p(5, 15))
+        b_r = n(6, p(4, 16), b_r)
+        a_r = n(6, p(3, 15), a_r)
+        b_r = n(7, p(3, 17), b_r)
+        a_r = n(7, p(2, 16), a_r)
+        b_r = n(8, p(2, 18), b_r)
+        a_r = n(8, p(1, 17), a_r)
+        b_r = n(9, p(1, 19), b_r)
+        a_r = n(9, p(0, 18), a_r)
+        return self.b.fadd(a_p, a_r), self.b.fadd(b_p, b_r)
+
+
+@intrinsic
+def _wta_costs(typingctx: object, buf: Any, lf: object, rr: object, co: object, nrows: object,
+               lstride: object, rstride: object, x0: object, trunc: object) -> object:
+    """Cost rows of one chunk: for rows i < nrows and chunk pixels j < ``WTA_CHUNK``,
+    ``buf[co + (i WTA_CHUNK + j) WTA_LANES + k] = min(|L - R|, trunc)`` with L =
+    ``buf[lf + i lstride + x0 + j]`` and R = ``buf[rr + i rstride - x0 - j + k]`` (the
+    right row reversed, so that the lanes' right pixels x - d are one contiguous run)."""
+    sig = types.void(buf, types.int64, types.int64, types.int64, types.int64, types.int64,
+                     types.int64, types.int64, types.float32)
+
+    def codegen(context: Any, b: ir.IRBuilder, signature: Any, args: Any) -> Any:
+        buf_, lf_, rr_, co_, nrows_, ls_, rs_, x0_, t_ = args
+        base = context.make_array(signature.args[0])(context, b, buf_).data
+        fabs = _vfn(b.module, f"llvm.fabs.v{WTA_LANES}f32", 1)
+        tv = _splat(b, t_, WTA_LANES)
+
+        def row(i: ir.Value, carried: list[ir.Value]) -> list[ir.Value]:
+            lrow = b.add(b.add(lf_, b.mul(i, ls_)), x0_)
+            rrow = b.sub(b.add(rr_, b.mul(i, rs_)), x0_)
+            crow = b.add(co_, b.mul(i, _i64(WTA_CHUNK * WTA_LANES)))
+            for j in range(WTA_CHUNK):
+                lv = _splat(b, b.load(b.gep(base, [b.add(lrow, _i64(j))]), align=4), WTA_LANES)
+                e = b.call(fabs, [b.fsub(lv, _vload(b, base, b.sub(rrow, _i64(j))))])
+                _vstore(b, b.select(b.fcmp_ordered("<", e, tv), e, tv), base,
+                        b.add(crow, _i64(j * WTA_LANES)))
+            return carried
+
+        _vector_loop(b, nrows_, [], row, "wtac.row")
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@intrinsic
+def _wta_vertical(typingctx: object, buf: Any, wts: Any, co: object, vo: object,
+                  vstride: object, npairs: object, xo: object) -> object:
+    """The vertical pass of one chunk, two output rows per pass (``_Taps.vertical``): rows
+    2p and 2p + 1 of the chunk's cost rows (``_wta_costs``) to element ``xo`` of the
+    vertical rows ``buf[vo + (2p) vstride ..]`` and ``buf[vo + (2p + 1) vstride ..]``."""
+    sig = types.void(buf, wts, types.int64, types.int64, types.int64, types.int64, types.int64)
+
+    def codegen(context: Any, b: ir.IRBuilder, signature: Any, args: Any) -> Any:
+        buf_, wts_, co_, vo_, vs_, np_, xo_ = args
+        base = context.make_array(signature.args[0])(context, b, buf_).data
+        w = _wta_weights(b, context, signature.args[1], wts_)
+        rs = WTA_CHUNK * WTA_LANES
+
+        def pair(p: ir.Value, carried: list[ir.Value]) -> list[ir.Value]:
+            cbase = b.add(co_, b.mul(p, _i64(2 * rs)))
+            vrow = b.add(b.add(vo_, b.mul(b.mul(p, _i64(2)), vs_)), xo_)
+
+            def col(j: ir.Value, cc: list[ir.Value]) -> list[ir.Value]:
+                cj = b.add(cbase, b.mul(j, _i64(WTA_LANES)))
+                va, vb = _Taps(b, w, lambda k: _vload(b, base, b.add(cj, _i64(k * rs)))
+                               ).vertical()
+                vj = b.add(vrow, b.mul(j, _i64(WTA_LANES)))
+                _vstore(b, va, base, vj)
+                _vstore(b, vb, base, b.add(vj, vs_))
+                return cc
+
+            _vector_loop(b, _i64(WTA_CHUNK), [], col, "wtav.col")
+            return carried
+
+        _vector_loop(b, np_, [], pair, "wtav.pair")
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+def _transpose8(b: ir.IRBuilder, rows: list[ir.Value]) -> list[ir.Value]:
+    """The 8 x 8 transpose of 8 vectors of 8 floats (unpack, shuffle, 128-bit permute)."""
+    def shuf(x: ir.Value, y: ir.Value, mask: list[int]) -> ir.Value:
+        return b.shuffle_vector(x, y, ir.Constant(ir.VectorType(ir.IntType(32), 8), mask))
+
+    t = []
+    for k in range(4):
+        t += [shuf(rows[2 * k], rows[2 * k + 1], [0, 8, 1, 9, 4, 12, 5, 13]),
+              shuf(rows[2 * k], rows[2 * k + 1], [2, 10, 3, 11, 6, 14, 7, 15])]
+    m0, m1 = [0, 1, 8, 9, 4, 5, 12, 13], [2, 3, 10, 11, 6, 7, 14, 15]
+    s = [[shuf(t[4 * h], t[4 * h + 2], m0), shuf(t[4 * h], t[4 * h + 2], m1),
+          shuf(t[4 * h + 1], t[4 * h + 3], m0), shuf(t[4 * h + 1], t[4 * h + 3], m1)]
+         for h in range(2)]
+    lo, hi = [0, 1, 2, 3, 8, 9, 10, 11], [4, 5, 6, 7, 12, 13, 14, 15]
+    return ([shuf(s[0][k], s[1][k], lo) for k in range(4)]
+            + [shuf(s[0][k], s[1][k], hi) for k in range(4)])
+
+
+@intrinsic
+def _wta_horizontal(typingctx: object, buf: Any, wts: Any, vo: object, vstride: object,
+                    bo: object, ao: object, bstride: object, nrows: object, x0: object,
+                    ngroups: object, dt: object, nvalid: object, ho: object) -> object:
+    """The horizontal pass and the winner update of pixels x0 .. x0 + 8 ngroups - 1 of
+    rows 0 .. nrows - 1: per row, every pixel's ``WTA_LANES`` sums (``_Taps.horizontal``,
+    two pixels per pass, taps at the vertical row's elements (x + t) ``WTA_LANES``) to the
+    row buffer at ``ho``, then per 8 pixels an 8 x 8 transpose (disparities to pixels) and
+    for each of the first ``nvalid`` disparities k: where its sum < the running minimum
+    ``buf[bo + ..]`` (strict: ties keep the smaller d), the minimum and its disparity
+    ``buf[ao + ..]`` (a float, from the table ``buf[dt + k WTA_LANES ..]``) are replaced."""
+    sig = types.void(buf, wts, *([types.int64] * 11))
+
+    def codegen(context: Any, b: ir.IRBuilder, signature: Any, args: Any) -> Any:
+        buf_, wts_, vo_, vs_, bo_, ao_, bs_, nr_, x0_, ng_, dt_, nv_, ho_ = args
+        base = context.make_array(signature.args[0])(context, b, buf_).data
+        w = _wta_weights(b, context, signature.args[1], wts_)
+        valid = [b.icmp_signed(">", nv_, _i64(k)) for k in range(WTA_LANES)]
+        lanes = _i64(WTA_LANES)
+
+        def row(y: ir.Value, carried: list[ir.Value]) -> list[ir.Value]:
+            vx = b.add(b.add(vo_, b.mul(y, vs_)), b.mul(x0_, lanes))
+            brow = b.add(bo_, b.mul(y, bs_))
+            arow = b.add(ao_, b.mul(y, bs_))
+
+            def two(j: ir.Value, cc: list[ir.Value]) -> list[ir.Value]:
+                vj = b.add(vx, b.mul(j, _i64(2 * WTA_LANES)))
+                oa, ob = _Taps(b, w, lambda t: _vload(b, base, b.add(vj, _i64(t * WTA_LANES)))
+                               ).horizontal()
+                hj = b.add(ho_, b.mul(j, _i64(2 * WTA_LANES)))
+                _vstore(b, oa, base, hj)
+                _vstore(b, ob, base, b.add(hj, lanes))
+                return cc
+
+            _vector_loop(b, b.mul(ng_, _i64(4)), [], two, "wtah.px")
+
+            def group(g: ir.Value, cc: list[ir.Value]) -> list[ir.Value]:
+                xg = b.add(x0_, b.mul(g, _i64(8)))
+                hg = b.add(ho_, b.mul(g, _i64(8 * WTA_LANES)))
+                cols = _transpose8(b, [_vload(b, base, b.add(hg, _i64(j * WTA_LANES)))
+                                       for j in range(8)])
+                pb, pa = b.add(brow, xg), b.add(arow, xg)
+                best, arg = _vload(b, base, pb), _vload(b, base, pa)
+                for k in range(WTA_LANES):
+                    lt = b.fcmp_ordered("<", cols[k], best)
+                    nb = b.select(lt, cols[k], best)
+                    na = b.select(lt, _vload(b, base, b.add(dt_, _i64(k * WTA_LANES))), arg)
+                    best = b.select(valid[k], nb, best)
+                    arg = b.select(valid[k], na, arg)
+                _vstore(b, best, base, pb)
+                _vstore(b, arg, base, pa)
+                return cc
+
+            _vector_loop(b, ng_, [], group, "wtah.group")
+            return carried
+
+        _vector_loop(b, nr_, [], row, "wtah.row")
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@njit(cache=True, nogil=True)
+def _wta_layout(bh: int, w: int, ndisp: int) -> tuple[int, ...]:
+    """Strides and element offsets of ``_wta_band``'s buffer for a band of bh rows."""
+    npairs = (bh + 1) // 2
+    ext = 2 * npairs + 2 * UNROLLED_RADIUS
+    nch = (w + WTA_CHUNK - 1) // WTA_CHUNK
+    wc = nch * WTA_CHUNK
+    lstride = _round16(wc)
+    rstride = _round16(WTA_CHUNK + w + ndisp + WTA_LANES)
+    vstride = _round16((wc + 2 * UNROLLED_RADIUS + 1) * WTA_LANES)
+    bstride = _round16(w)
+    vo = _round16(ext * WTA_CHUNK * WTA_LANES)  # the chunk's cost rows start at 0
+    lf = _round16(vo + 2 * npairs * vstride)
+    rr = _round16(lf + ext * lstride)
+    bo = _round16(rr + ext * rstride)
+    ao = _round16(bo + bh * bstride)
+    ho = _round16(ao + bh * bstride)
+    dt = ho + WTA_CHUNK * WTA_LANES
+    end = dt + WTA_LANES * WTA_LANES
+    return (npairs, ext, nch, lstride, rstride, vstride, bstride, vo, lf, rr, bo, ao, ho, dt,
+            end)
+
+
+@njit(cache=True, nogil=True)
+def _reflect_ends(buf: np.ndarray, vo: int, vstride: int, nrows: int, w: int, first: int,
+                  step: int) -> None:
+    """Pixels first, first + step, .. (9 of them, outside 0..w-1) of the vertical rows at
+    ``buf[vo + y vstride ..]`` (pixel x at element (x + 9) ``WTA_LANES``), copied from
+    the pixels they reflect (abc|cba)."""
+    r = UNROLLED_RADIUS
+    lanes = WTA_LANES
+    for y in range(nrows):
+        v = buf[vo + y * vstride : vo + (y + 1) * vstride]
+        for j in range(r):
+            x = first + step * j
+            s = (r + _reflect(x, w)) * lanes
+            v[(r + x) * lanes : (r + x + 1) * lanes] = v[s : s + lanes]
+
+
+@njit(cache=True, nogil=True)
 def _wta_band(
     left: np.ndarray, right: np.ndarray, ndisp: int, wts: np.ndarray, trunc: float, y0: int,
     y1: int, out: np.ndarray, buf: np.ndarray
 ) -> None:
     """Rows y0..y1-1 of the WTA disparity, window radius <= 9 (weights zero-padded to 19).
 
-    ``wts``: 19 symmetric float32 weights (only wts[9:] are read). Per disparity d: the
-    cost rows of the band plus 9 margin rows on each side (one more below when the band
-    has an odd row count), then per pair of output rows a 19-tap vertical pass computing
-    both rows from 20 loads (both sums are stored after all loads: a store between them
-    would make the compiler load the shared rows again, as it cannot rule out that the
-    store hits them), and per row a 19-tap horizontal pass on the reflected-padded row
-    with the running min/argmin (strict <: ties keep the smaller d). The running minimum
-    and its disparity (as a float) are updated by unconditional loads and stores of
-    selected values: written as ``best = a if a < best else best`` the compiler turns the
-    update into masked vector stores (or scalar code for the uint8 argmin), 2.5 x slower
-    on this Zen 3 than the whole 19-tap sum; the ``+ 0.0`` (exact for these non-negative
-    sums) keeps it from recognising the unchanged value. The disparities go to ``out``
-    (uint8: D <= 256) at the end of the band.
+    ``wts``: 19 symmetric float32 weights (only wts[9:] are read). Disparities in the
+    vector lanes: per block of ``WTA_LANES`` disparities d0 .. d0 + 7 and per chunk of
+    ``WTA_CHUNK`` pixels, the chunk's costs (the band's rows plus 9 margin rows on each
+    side, one more below for an odd row count; ``_wta_costs``), the vertical pass
+    (``_wta_vertical``) into vertical rows of the whole band width, reflected at the row
+    ends (abc|cba), and the previous chunk's horizontal pass with the winner update
+    (``_wta_horizontal``: strict <, ties keep the smaller d; d0 in ascending order). Every
+    tap is an aligned load of 8 disparities of one pixel, each loaded once for two outputs.
 
-    Work whose result is known is skipped, without changing any output: columns x < d
-    hold only truncated costs, so their vertical sum is one constant, and where the whole
-    window is truncated (x < d - 9) d cannot beat a smaller disparity (every float
-    operation here is monotonic, so an all-truncated window never sums below any other
-    window). Every output's operations and their order (and so each float rounding) are
-    those of the kernel before (the sums' trees, the fused multiply-adds the compiler
-    forms from them): the same maps bit for bit.
-    Loops start on columns that are multiples of 16 (aligned loads).
+    The operations and their order for every output are those of the kernel before this
+    layout (its source's sums as LLVM contracted them: ``_Taps``), so the map and every
+    pixel's winning sum are the same, bit for bit. Unlike that kernel this one computes
+    the windows of columns x < d - 9 too: they hold only truncated costs, whose sum (every
+    float operation here is monotonic) is never below another window's, so they never
+    win. The disparities go to ``out`` (uint8: D <= 256) at the end of the band.
     """
     h, w = left.shape
-    r = 9
-    s = COST_STRIDE
-    w0 = wts[9]
-    w1 = wts[10]
-    w2 = wts[11]
-    w3 = wts[12]
-    w4 = wts[13]
-    w5 = wts[14]
-    w6 = wts[15]
-    w7 = wts[16]
-    w8 = wts[17]
-    w9 = wts[18]
+    r = UNROLLED_RADIUS
+    lanes = WTA_LANES
+    chunk = WTA_CHUNK
     bh = y1 - y0
-    npairs = (bh + 1) // 2
-    ext = 2 * npairs + 2 * r
-    cost = buf[: ext * s]
-    # two vertical rows, padded by r on each side: shifted so that their columns start
-    # on a multiple of 16 floats, as the cost rows do (aligned stores)
-    vrow = buf[ext * s + 16 - r : (ext + 2) * s + 16 - r]
-    lpad, rpad = _pad_indices(r, w)
-    best = buf[(ext + 3) * s : (ext + 3) * s + bh * w].reshape((bh, w))
-    argf = buf[(ext + 3) * s + bh * w : (ext + 3) * s + 2 * bh * w].reshape((bh, w))
-    argf[:] = 0.0  # the running argmin, as floats
-    best[:] = np.inf
-    # the vertical pass on a column of truncated costs, with the pass's own operations
-    t = trunc
-    sa = w0 * t + w2 * (t + t)
-    sb = w1 * (t + t) + w3 * (t + t)
-    sa += w4 * (t + t)
-    sb += w5 * (t + t)
-    sa += w6 * (t + t)
-    sb += w7 * (t + t)
-    sa += w8 * (t + t)
-    sb += w9 * (t + t)
-    vt = sa + sb
-    for d in range(min(ndisp, w)):
-        df = np.float32(d)
-        n = w - d
-        xv = d - d % 16  # first column of the vertical pass
-        nv = w - xv
-        hx = max(0, d - r)
-        hx -= hx % 16  # first column where d can win
-        fx = max(0, hx - r)  # first column the horizontal pass reads
-        m = w - hx
-        for i in range(ext):
-            ys = _reflect(y0 - r + i, h)
-            ct = cost[i * s + xv : i * s + d]
-            for x in range(ct.size):
-                ct[x] = trunc
-            cd = cost[i * s + d : i * s + w]
-            ld = left[ys, d:]
-            rd = right[ys, :n]
-            for x in range(n):
-                e = abs(np.float32(ld[x]) - np.float32(rd[x]))
-                cd[x] = min(e, trunc)
-        for p in range(npairs):
-            yy = 2 * p
-            c = cost[yy * s + xv :]  # rows yy .. yy + 19 at c[x + k * s]
-            va = vrow[r + xv : r + w]
-            vb = vrow[s + r + xv : s + r + w]
-            for x in range(nv):
-                q = c[x + 10 * s]
-                sa = w0 * c[x + 9 * s] + w2 * (c[x + 7 * s] + c[x + 11 * s])
-                sb = w1 * (c[x + 8 * s] + q) + w3 * (c[x + 6 * s] + c[x + 12 * s])
-                sa += w4 * (c[x + 5 * s] + c[x + 13 * s])
-                sb += w5 * (c[x + 4 * s] + c[x + 14 * s])
-                sa += w6 * (c[x + 3 * s] + c[x + 15 * s])
-                sb += w7 * (c[x + 2 * s] + c[x + 16 * s])
-                sa += w8 * (c[x + 1 * s] + c[x + 17 * s])
-                sb += w9 * (c[x] + c[x + 18 * s])
-                ta = w0 * q + w2 * (c[x + 8 * s] + c[x + 12 * s])
-                tb = w1 * (c[x + 9 * s] + c[x + 11 * s]) + w3 * (c[x + 7 * s] + c[x + 13 * s])
-                ta += w4 * (c[x + 6 * s] + c[x + 14 * s])
-                tb += w5 * (c[x + 5 * s] + c[x + 15 * s])
-                ta += w6 * (c[x + 4 * s] + c[x + 16 * s])
-                tb += w7 * (c[x + 3 * s] + c[x + 17 * s])
-                ta += w8 * (c[x + 2 * s] + c[x + 18 * s])
-                tb += w9 * (c[x + 1 * s] + c[x + 19 * s])
-                va[x] = sa + sb
-                vb[x] = ta + tb
-            for k in range(min(2, bh - yy)):
-                v = vrow[k * s :]
-                vtr = v[r + fx : r + xv]
-                for x in range(vtr.size):
-                    vtr[x] = vt
-                for j in range(r):
-                    v[r - 1 - j] = v[r + lpad[j]]
-                    v[r + w + j] = v[r + rpad[j]]
-                v = v[hx:]
-                bst = best[yy + k, hx:]
-                af = argf[yy + k, hx:]
-                for x in range(m):
-                    pa = w0 * v[x + 9] + w1 * (v[x + 8] + v[x + 10])
-                    pa += w2 * (v[x + 7] + v[x + 11])
-                    pa += w3 * (v[x + 6] + v[x + 12])
-                    rb = w4 * (v[x + 5] + v[x + 13])
-                    rb += w5 * (v[x + 4] + v[x + 14])
-                    rb += w6 * (v[x + 3] + v[x + 15])
-                    rb += w7 * (v[x + 2] + v[x + 16])
-                    rb += w8 * (v[x + 1] + v[x + 17])
-                    rb += w9 * (v[x] + v[x + 18])
-                    a = pa + rb
-                    b = bst[x]
-                    o = af[x]
-                    lt = a < b
-                    bst[x] = (a if lt else b) + np.float32(0.0)
-                    af[x] = (df if lt else o) + np.float32(0.0)
+    (npairs, ext, nch, lstride, rstride, vstride, bstride, vo, lf, rr, bo, ao, ho, dt,
+     _) = _wta_layout(bh, w, ndisp)
+    for i in range(ext):  # float rows: left as is, right reversed (x - d < 0: huge)
+        ys = _reflect(y0 - r + i, h)
+        lrow = buf[lf + i * lstride : lf + (i + 1) * lstride]
+        src = left[ys]
+        for x in range(w):
+            lrow[x] = np.float32(src[x])
+        lrow[w:] = 0.0
+        rrow = buf[rr + i * rstride : rr + (i + 1) * rstride]
+        src = right[ys]
+        rrow[:chunk] = 0.0
+        for x in range(w):
+            rrow[chunk + x] = np.float32(src[w - 1 - x])
+        rrow[chunk + w :] = np.float32(1e30)
+    buf[bo : bo + bh * bstride] = np.inf
+    buf[ao : ao + bh * bstride] = 0.0
+    for d0 in range(0, ndisp, lanes):
+        nvalid = min(lanes, ndisp - d0)
+        for k in range(lanes):
+            buf[dt + k * lanes : dt + (k + 1) * lanes] = np.float32(d0 + k)
+        rbase = rr + chunk + w - 1 + d0
+        for c in range(nch):
+            x0 = c * chunk
+            _wta_costs(buf, lf, rbase, 0, ext, lstride, rstride, x0, trunc)  # type: ignore[call-arg]  # numba intrinsic
+            _wta_vertical(buf, wts, 0, vo, vstride, npairs, (x0 + r) * lanes)
+            if c == 0:  # pixels -1 .. -9 of every vertical row, reflected (abc|cba)
+                _reflect_ends(buf, vo, vstride, bh, w, -1, -1)
+            if c == nch - 1:  # pixels w .. w + 8 (before the last but one chunk's pass)
+                _reflect_ends(buf, vo, vstride, bh, w, w, 1)
+            if c > 0:
+                _wta_horizontal(buf, wts, vo, vstride, bo, ao, bstride, bh, x0 - chunk,
+                                chunk // 8, dt, nvalid, ho)
+        xl = (nch - 1) * chunk
+        _wta_horizontal(buf, wts, vo, vstride, bo, ao, bstride, bh, xl, (w - xl + 7) // 8,  # type: ignore[call-arg]  # numba intrinsic
+                        dt, nvalid, ho)
     for yy in range(bh):
-        src = argf[yy]
+        arg = buf[ao + yy * bstride : ao + yy * bstride + w]
         dst = out[y0 + yy]
         for x in range(w):
-            dst[x] = np.uint8(src[x])
-
+            dst[x] = np.uint8(arg[x])
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
@@ -418,10 +706,19 @@ def _wta_band_r4(
     left: np.ndarray, right: np.ndarray, ndisp: int, wts: np.ndarray, trunc: float, y0: int,
     y1: int, out: np.ndarray, buf: np.ndarray
 ) -> None:
-    """``_wta_band`` for window radius <= 4 (``wts`` zero-padded to 19 as there, so
-    wts[14:] are 0): the same operations in the same order without the terms of the zero
-    weights (each of which adds an exact 0.0), so the same map with about half the
-    arithmetic; the geometry (margins, skips) is ``_wta_band``'s.
+    """``_wta_band``'s map for window radius <= 4 (``wts`` zero-padded to 19 as there,
+    so wts[14:] are 0): the same operations in the same order without the terms of the
+    zero weights (each of which adds an exact 0.0), so the same map with about half the
+    arithmetic, in the layout before ``_wta_band``'s (pixels in the vector lanes, one
+    disparity at a time: per disparity the band's cost rows with 9 margin rows on each
+    side, a vertical pass computing two output rows from 10 loads, and a horizontal pass
+    with the running min/argmin on the reflected-padded row). The running minimum and its
+    disparity (as a float) are updated by unconditional loads and stores of selected
+    values (``best = a if a < best else best`` compiles to masked stores, much slower);
+    the ``+ 0.0`` (exact for these non-negative sums) keeps the compiler from recognising
+    the unchanged value. Columns x < d hold only truncated costs, so their vertical sum is
+    one constant, and the windows of columns x < d - 9 (all truncated) are skipped, as
+    they cannot win. Loops start on columns that are multiples of 16 (aligned loads).
     """
     h, w = left.shape
     r = 9
@@ -528,11 +825,12 @@ def wta_r4_tasks(
             _wta_band_r4(left, right, ndisp, wts, trunc, y0, y1, out, buf)
 
 
-def wta_scratch_floats(band_rows: int, width: int) -> int:
-    """Floats of one band's ``wta_tasks`` scratch buffer (cost rows, two vertical rows,
-    the running minimum and its disparity)."""
+def wta_scratch_floats(band_rows: int, width: int, ndisp: int) -> int:
+    """Floats of one band's ``wta_tasks`` or ``wta_r4_tasks`` scratch buffer (cost rows,
+    vertical rows, the float rows of the pair, the running minimum and its disparity)."""
     ext = 2 * ((band_rows + 1) // 2) + 2 * UNROLLED_RADIUS
-    return (ext + 3) * COST_STRIDE + 2 * band_rows * width
+    r4 = (ext + 3) * COST_STRIDE + 2 * band_rows * width
+    return max(r4, int(_wta_layout(band_rows, width, ndisp)[-1]))
 
 
 def enhance_scratch_floats(band_rows: int) -> int:
@@ -546,9 +844,10 @@ def wta_tasks(
     out: np.ndarray, buf: np.ndarray, t0: int, t1: int
 ) -> None:
     """Bands t0..t1-1 (of nbands) of the WTA disparity map, radius <= 9, width <=
-    ``UNROLLED_MAX_WIDTH`` (``_wta_band``). ``buf``: the calling thread's buffer (cost rows,
-    two vertical rows, the running minimum: :func:`wta_scratch_floats`), kept by the caller
-    from frame to frame, so that no frame maps fresh memory (page faults)."""
+    ``UNROLLED_MAX_WIDTH`` (``_wta_band``). ``buf``: the calling thread's buffer
+    (:func:`wta_scratch_floats`, 64-byte aligned: every vector load of the kernel is
+    aligned), kept by the caller from frame to frame, so that no frame maps fresh memory
+    (page faults)."""
     h = left.shape[0]
     band = (h + nbands - 1) // nbands
     for b in range(t0, t1):
@@ -722,55 +1021,6 @@ _FAST_PAD = -4000
 FAST_LANES = 16
 #: added to the keys of the padding disparities (d >= D) so that they never win
 _FAST_NEVER = 1 << 30
-
-
-def _vector_loop(builder: ir.IRBuilder, count: ir.Value, inits: list[ir.Value],
-                 body: Callable[[ir.Value, list[ir.Value]], list[ir.Value]],
-                 name: str) -> list[ir.Value]:
-    """Emit ``for i in range(count): carried = body(i, carried)``; returns the carried
-    values after the loop (``inits`` when count <= 0)."""
-    i64 = ir.IntType(64)
-    pre = builder.block
-    loop = builder.append_basic_block(f"{name}.loop")
-    done = builder.append_basic_block(f"{name}.done")
-    builder.cbranch(builder.icmp_signed(">", count, ir.Constant(i64, 0)), loop, done)
-    builder.position_at_end(loop)
-    i = builder.phi(i64)
-    carried = [builder.phi(v.type) for v in inits]
-    i.add_incoming(ir.Constant(i64, 0), pre)
-    for phi, init in zip(carried, inits, strict=True):
-        phi.add_incoming(init, pre)
-    new = body(i, list(carried))
-    end = builder.block
-    i1 = builder.add(i, ir.Constant(i64, 1))
-    i.add_incoming(i1, end)
-    for phi, value in zip(carried, new, strict=True):
-        phi.add_incoming(value, end)
-    builder.cbranch(builder.icmp_signed("<", i1, count), loop, done)
-    builder.position_at_end(done)
-    results = []
-    for init, value in zip(inits, new, strict=True):
-        res = builder.phi(init.type)
-        res.add_incoming(init, pre)
-        res.add_incoming(value, end)
-        results.append(res)
-    return results
-
-
-def _splat(builder: ir.IRBuilder, x: ir.Value, n: int) -> ir.Value:
-    vec = ir.VectorType(x.type, n)
-    v = builder.insert_element(ir.Constant(vec, ir.Undefined), x, ir.Constant(ir.IntType(32), 0))
-    return builder.shuffle_vector(v, ir.Constant(vec, ir.Undefined),
-                                  ir.Constant(ir.VectorType(ir.IntType(32), n), [0] * n))
-
-
-def _vec_at(builder: ir.IRBuilder, base: ir.Value, offset: ir.Value, vec: ir.Type) -> ir.Value:
-    """Pointer to a vector at element ``offset`` of ``base`` (unaligned)."""
-    return builder.bitcast(builder.gep(base, [offset]), vec.as_pointer())
-
-
-def _smin(builder: ir.IRBuilder, a: ir.Value, b: ir.Value) -> ir.Value:
-    return builder.select(builder.icmp_signed("<", a, b), a, b)
 
 
 @intrinsic
@@ -980,11 +1230,6 @@ def _fast_band(
             j += 1
             if j == box:
                 j = 0
-
-
-@njit(cache=True, nogil=True, inline="always")
-def _round16(n: int) -> int:
-    return (n + 15) // 16 * 16
 
 
 def fast_scratch_floats(width: int, ndisp: int, box: int) -> int:

@@ -398,7 +398,8 @@ def _disparity_numba(
         padded[off : off + weights.size] = weights
         with _LOCK:
             band = -(-left.shape[0] // bands)
-            scratch = _scratch("wta", kernels.wta_scratch_floats(band, left.shape[1]))
+            scratch = _scratch("wta", kernels.wta_scratch_floats(band, left.shape[1],
+                                                                  params.max_disparity))
             task = kernels.wta_r4_tasks if r <= kernels.SHORT_RADIUS else kernels.wta_tasks
             _run_tasks(task, bands, left, right, params.max_disparity, padded,
                        trunc, bands, out, scratch=scratch)

@@ -510,7 +510,7 @@ def test_short_window_kernel_gives_the_19_tap_kernels_map_bit_for_bit(window):
     off = kernels.UNROLLED_RADIUS - window // 2
     padded[off : off + weights.size] = weights
     bands = -(-left.shape[0] // 64)
-    buf = np.empty(kernels.wta_scratch_floats(64, left.shape[1]), np.float32)
+    buf = np.empty(kernels.wta_scratch_floats(64, left.shape[1], 64), np.float32)
     maps = []
     for task in (kernels.wta_tasks, kernels.wta_r4_tasks):
         out = np.empty(left.shape, np.uint8)
