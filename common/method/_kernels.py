@@ -565,7 +565,7 @@ def _wta_horizontal(typingctx: object, buf: Any, wts: Any, vo: object, vstride: 
 
             _vector_loop(b, b.mul(ng_, _i64(4)), [], two, "wtah.px")
 
-            def group(g: ir.Value, cc: list[ir.Value]) -> list[ir.Value]:
+            def group(g: ir.Value, full: bool) -> None:
                 xg = b.add(x0_, b.mul(g, _i64(8)))
                 hg = b.add(ho_, b.mul(g, _i64(8 * WTA_LANES)))
                 cols = _transpose8(b, [_vload(b, base, b.add(hg, _i64(j * WTA_LANES)))
@@ -576,13 +576,16 @@ def _wta_horizontal(typingctx: object, buf: Any, wts: Any, vo: object, vstride: 
                     lt = b.fcmp_ordered("<", cols[k], best)
                     nb = b.select(lt, cols[k], best)
                     na = b.select(lt, _vload(b, base, b.add(dt_, _i64(k * WTA_LANES))), arg)
-                    best = b.select(valid[k], nb, best)
-                    arg = b.select(valid[k], na, arg)
+                    best = nb if full else b.select(valid[k], nb, best)
+                    arg = na if full else b.select(valid[k], na, arg)
                 _vstore(b, best, base, pb)
                 _vstore(b, arg, base, pa)
-                return cc
 
-            _vector_loop(b, ng_, [], group, "wtah.group")
+            with b.if_else(b.icmp_signed("==", nv_, lanes)) as (every, some):
+                with every:
+                    _vector_loop(b, ng_, [], lambda g, c: group(g, True) or c, "wtah.all")
+                with some:
+                    _vector_loop(b, ng_, [], lambda g, c: group(g, False) or c, "wtah.some")
             return carried
 
         _vector_loop(b, nr_, [], row, "wtah.row")
