@@ -651,10 +651,11 @@ def _wta_band(
 
     The operations and their order for every output are those of the kernel before this
     layout (its source's sums as LLVM contracted them: ``_Taps``), so the map and every
-    pixel's winning sum are the same, bit for bit. Unlike that kernel this one computes
-    the windows of columns x < d - 9 too: they hold only truncated costs, whose sum (every
-    float operation here is monotonic) is never below another window's, so they never
-    win. The disparities go to ``out`` (uint8: D <= 256) at the end of the band.
+    pixel's winning sum are the same, bit for bit. Work whose result is known is skipped
+    as there: the chunks whose every window, for every disparity of the block, holds only
+    truncated costs (x + 9 < d0) cannot win (every float operation here is monotonic, so
+    such a sum is never below another window's). The disparities go to ``out`` (uint8:
+    D <= 256) at the end of the band.
     """
     h, w = left.shape
     r = UNROLLED_RADIUS
@@ -683,7 +684,11 @@ def _wta_band(
         for k in range(lanes):
             buf[dt + k * lanes : dt + (k + 1) * lanes] = np.float32(d0 + k)
         rbase = rr + chunk + w - 1 + d0
-        for c in range(nch):
+        # chunks before hc hold only windows of truncated costs for every lane (x + 9 <
+        # d0): no disparity of the block can win there, so their horizontal pass is
+        # skipped, and their vertical pass too where no later chunk's horizontal reads it
+        hc = max(0, d0 - r) // chunk
+        for c in range(max(0, hc - 1), nch):
             x0 = c * chunk
             _wta_costs(buf, lf, rbase, 0, ext, lstride, rstride, x0, trunc)  # type: ignore[call-arg]  # numba intrinsic
             _wta_vertical(buf, wts, 0, vo, vstride, npairs, (x0 + r) * lanes)
@@ -691,7 +696,7 @@ def _wta_band(
                 _reflect_ends(buf, vo, vstride, bh, w, -1, -1)
             if c == nch - 1:  # pixels w .. w + 8 (before the last but one chunk's pass)
                 _reflect_ends(buf, vo, vstride, bh, w, w, 1)
-            if c > 0:
+            if c > hc:
                 _wta_horizontal(buf, wts, vo, vstride, bo, ao, bstride, bh, x0 - chunk,
                                 chunk // 8, dt, nvalid, ho)
         xl = (nch - 1) * chunk
