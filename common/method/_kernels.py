@@ -534,9 +534,10 @@ def _wta_horizontal(typingctx: object, buf: Any, wts: Any, vo: object, vstride: 
                     bo: object, ao: object, bstride: object, nrows: object, x0: object,
                     ngroups: object, dt: object, nvalid: object, ho: object) -> object:
     """The horizontal pass and the winner update of pixels x0 .. x0 + 8 ngroups - 1 of
-    rows 0 .. nrows - 1: per row, every pixel's ``WTA_LANES`` sums (``_Taps.horizontal``,
-    two pixels per pass, taps at the vertical row's elements (x + t) ``WTA_LANES``) to the
-    row buffer at ``ho``, then per 8 pixels an 8 x 8 transpose (disparities to pixels) and
+    rows 0 .. nrows - 1: every pixel's ``WTA_LANES`` sums (``_Taps.horizontal``, two
+    pixels per pass, taps at the vertical row's elements (x + t) ``WTA_LANES``) to the rows
+    of ``WTA_CHUNK`` pixels at ``ho``, then per 8 pixels an 8 x 8 transpose (disparities
+    to pixels) and
     for each of the first ``nvalid`` disparities k: where its sum < the running minimum
     ``buf[bo + ..]`` (strict: ties keep the smaller d), the minimum and its disparity
     ``buf[ao + ..]`` (a float, from the table ``buf[dt + k WTA_LANES ..]``) are replaced."""
@@ -549,25 +550,36 @@ def _wta_horizontal(typingctx: object, buf: Any, wts: Any, vo: object, vstride: 
         valid = [b.icmp_signed(">", nv_, _i64(k)) for k in range(WTA_LANES)]
         lanes = _i64(WTA_LANES)
 
-        def row(y: ir.Value, carried: list[ir.Value]) -> list[ir.Value]:
+        hs = _i64(WTA_CHUNK * WTA_LANES)
+
+        def sums(y: ir.Value, carried: list[ir.Value]) -> list[ir.Value]:
             vx = b.add(b.add(vo_, b.mul(y, vs_)), b.mul(x0_, lanes))
-            brow = b.add(bo_, b.mul(y, bs_))
-            arow = b.add(ao_, b.mul(y, bs_))
+            hy = b.add(ho_, b.mul(y, hs))
 
             def two(j: ir.Value, cc: list[ir.Value]) -> list[ir.Value]:
                 vj = b.add(vx, b.mul(j, _i64(2 * WTA_LANES)))
                 oa, ob = _Taps(b, w, lambda t: _vload(b, base, b.add(vj, _i64(t * WTA_LANES)))
                                ).horizontal()
-                hj = b.add(ho_, b.mul(j, _i64(2 * WTA_LANES)))
+                hj = b.add(hy, b.mul(j, _i64(2 * WTA_LANES)))
                 _vstore(b, oa, base, hj)
                 _vstore(b, ob, base, b.add(hj, lanes))
                 return cc
 
             _vector_loop(b, b.mul(ng_, _i64(4)), [], two, "wtah.px")
+            return carried
+
+        # all rows' sums first, then all rows' winner updates: in one loop the weights
+        # stayed live through the updates and were spilled and reloaded in the sums
+        _vector_loop(b, nr_, [], sums, "wtah.sums")
+
+        def winners(y: ir.Value, carried: list[ir.Value]) -> list[ir.Value]:
+            brow = b.add(bo_, b.mul(y, bs_))
+            arow = b.add(ao_, b.mul(y, bs_))
+            hy = b.add(ho_, b.mul(y, hs))
 
             def group(g: ir.Value, full: bool) -> None:
                 xg = b.add(x0_, b.mul(g, _i64(8)))
-                hg = b.add(ho_, b.mul(g, _i64(8 * WTA_LANES)))
+                hg = b.add(hy, b.mul(g, _i64(8 * WTA_LANES)))
                 cols = _transpose8(b, [_vload(b, base, b.add(hg, _i64(j * WTA_LANES)))
                                        for j in range(8)])
                 pb, pa = b.add(brow, xg), b.add(arow, xg)
@@ -588,7 +600,7 @@ def _wta_horizontal(typingctx: object, buf: Any, wts: Any, vo: object, vstride: 
                     _vector_loop(b, ng_, [], lambda g, c: group(g, False) or c, "wtah.some")
             return carried
 
-        _vector_loop(b, nr_, [], row, "wtah.row")
+        _vector_loop(b, nr_, [], winners, "wtah.rows")
         return context.get_dummy_value()
 
     return sig, codegen
@@ -611,7 +623,7 @@ def _wta_layout(bh: int, w: int, ndisp: int) -> tuple[int, ...]:
     bo = _round16(rr + ext * rstride)
     ao = _round16(bo + bh * bstride)
     ho = _round16(ao + bh * bstride)
-    dt = ho + WTA_CHUNK * WTA_LANES
+    dt = ho + bh * WTA_CHUNK * WTA_LANES
     end = dt + WTA_LANES * WTA_LANES
     return (npairs, ext, nch, lstride, rstride, vstride, bstride, vo, lf, rr, bo, ao, ho, dt,
             end)
