@@ -638,11 +638,13 @@ def _reflect_ends(buf: np.ndarray, vo: int, vstride: int, nrows: int, w: int, fi
     r = UNROLLED_RADIUS
     lanes = WTA_LANES
     for y in range(nrows):
-        v = buf[vo + y * vstride : vo + (y + 1) * vstride]
-        for j in range(r):
+        row = vo + y * vstride
+        for j in range(r):  # element by element: a slice copy per pixel cost more
             x = first + step * j
-            s = (r + _reflect(x, w)) * lanes
-            v[(r + x) * lanes : (r + x + 1) * lanes] = v[s : s + lanes]
+            dst = row + (r + x) * lanes
+            src = row + (r + _reflect(x, w)) * lanes
+            for k in range(lanes):
+                buf[dst + k] = buf[src + k]
 
 
 @njit(cache=True, nogil=True)
