@@ -3,10 +3,10 @@
 Every kernel is serial and ``nogil``: it processes tasks ``t0 .. t1 - 1`` (horizontal
 bands of rows) of a frame, and :mod:`.stereo` spreads the tasks over its own threads
 (numba's ``parallel=True`` would add ~2.5 s of compile time per kernel). Per-band buffers
-stay small (one band's cost rows for one disparity at a time, never a cost volume);
-float32, taps unrolled with mirror taps summed first, inner loops over x so that LLVM
-vectorises them. Borders are reflected with the edge pixel repeated (abc|cba), as
-``cv2.BORDER_REFLECT``.
+stay small (never a cost volume); float32, taps unrolled with mirror taps summed first.
+The exact matching kernel is explicit LLVM vector code (8 disparities of one pixel per
+vector, ``_wta_band``), the others numba loops over x that LLVM vectorises. Borders are
+reflected with the edge pixel repeated (abc|cba), as ``cv2.BORDER_REFLECT``.
 
 ``cache=True``: the compiled code is stored beside this file (``__pycache__``), or, when
 that directory is not writable (a read-only site-packages), in numba's user-wide cache

@@ -6,8 +6,9 @@ The left image is the reference: left pixel (x, y) matches right pixel (x - d, y
 
 The work runs in numba kernels (``common/method/_kernels.py``): float32, row bands
 spread over ``NUMBA_NUM_THREADS`` threads (default one per core; the kernels release the
-GIL), one band's cost rows for one disparity at a time (never a cost volume), the running
-min/argmin updated per band by branch-free vector selects.
+GIL); per band and block of 8 disparities, the costs, vertical and horizontal sums of
+one 16-pixel column chunk at a time (never a cost volume), with the disparities in the
+vector lanes, and the running min/argmin updated by branch-free vector selects.
 It equals the float64 reference of docs/method.md except at floating-point near-ties. The
 first call in a process compiles the kernels (~7 s on two cores) or loads them from
 numba's cache (well under 1 s); services call ``warm_up`` before subscribing. Without numba an
@@ -271,10 +272,9 @@ def _run_tasks(kernel: Callable[..., None], ntasks: int, *args: object,
 
 #: target rows per band of the enhancement kernel
 BAND_ROWS = 64
-#: target rows per band of the exact matching kernel: its per-band buffers (cost rows with
-#: 18 margin rows, the running minimum and its disparity) stay well inside a 512 kB L2;
-#: at 640 x 480 this was 2-6 % less CPU time than bands of 60 rows, the margin rows'
-#: extra cost rows included (2026-12-20, Zen 3)
+#: target rows per band of the exact matching kernel (each band also computes the costs of
+#: 18 margin rows): at 640 x 480 bands of 16-96 rows took the same CPU time within 3 %
+#: (2026-12-20, Zen 3, the disparity-lane kernel)
 WTA_BAND_ROWS = 32
 
 #: the kernels' per-thread buffers, kept from frame to frame: allocating them per frame
