@@ -327,8 +327,8 @@ def _smin(builder: ir.IRBuilder, a: ir.Value, b: ir.Value) -> ir.Value:
 WTA_LANES = 8
 #: pixels per column chunk of the exact matching kernel: a chunk's cost rows (the band's
 #: rows plus 18 margin rows, ``WTA_LANES`` disparities per pixel) stay in L1 while the
-#: vertical pass reads them (16: 0.93 x the CPU time of 32-pixel chunks, 0.85 x of 64, on
-#: this Zen 3); at least 9, as a chunk's horizontal pass reads the next chunk's first 9
+#: vertical pass reads them (16: 0.95-0.98 x the CPU time of 32-pixel chunks, 0.85 x of 64,
+#: on this Zen 3); at least 9, as a chunk's horizontal pass reads the next chunk's first 9
 WTA_CHUNK = 16
 
 
