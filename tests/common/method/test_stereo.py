@@ -520,3 +520,50 @@ def test_short_window_kernel_gives_the_19_tap_kernels_map_bit_for_bit(window):
     assert np.array_equal(*maps)
     assert np.array_equal(compute_disparity(left, right, dataclasses.replace(
         params, enhance=False)), maps[0])
+
+
+#: (rows, width, D, window, seed, band rows) -> sha256[:16] of the map and of every
+#: pixel's winning sum (float32), recorded from the exact kernel before the disparity-lane
+#: layout (main 4cfda4e, pixels in the vector lanes, one disparity at a time)
+KERNEL_DIGESTS = {
+    (40, 101, 13, 19, 1, 40): ("43844a124b958284", "96230b3b1c458e24"),
+    (33, 129, 100, 19, 2, 16): ("dc9d0d1d217cd27f", "e761b3165188843a"),
+    (25, 90, 24, 11, 3, 25): ("30d6deca0ffe00ef", "5e3993b55dfc3902"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(KERNEL_DIGESTS))
+def test_the_exact_kernel_keeps_the_maps_and_sums_of_the_kernel_before_bit_for_bit(case):
+    """The disparity-lane kernel reproduces the old kernel's float operations exactly: not
+    only the maps (D not a multiple of 8, widths whose last column chunk is short, bands
+    of 16, 25 and 40 rows) but every pixel's winning sum, bit for bit."""
+    import hashlib
+
+    kernels = stereo._kernels()
+    if kernels is None:
+        pytest.skip("numba not installed")
+    h, w, d, window, seed, band = case
+    rng = np.random.default_rng(seed)
+    base = rng.integers(0, 256, (h, w + d // 3), dtype=np.uint8)
+    left = enhance(base[:, d // 3 :].copy())
+    right = enhance(np.clip(base[:, :w].astype(int) + rng.integers(-3, 4, (h, w)), 0,
+                            255).astype(np.uint8))
+    weights = stereo.aggregation_weights(window).astype(np.float32)
+    padded = np.zeros(2 * kernels.UNROLLED_RADIUS + 1, np.float32)
+    off = kernels.UNROLLED_RADIUS - window // 2
+    padded[off : off + weights.size] = weights
+    bands = -(-h // band)
+    rows = -(-h // bands)
+    buf = np.empty(kernels.wta_scratch_floats(rows, w, d), np.float32)
+    out = np.empty((h, w), np.uint8)
+    best = np.empty((h, w), np.float32)
+    for b in range(bands):
+        kernels.wta_tasks(left, right, d, padded, np.float32(0.04 * 255.0), bands, out, buf,
+                          b, b + 1)
+        y0, y1 = b * rows, min(h, (b + 1) * rows)
+        layout = kernels._wta_layout(y1 - y0, w, d)
+        start, stride = layout[10], layout[6]  # the running minimum's offset and row stride
+        best[y0:y1] = buf[start : start + (y1 - y0) * stride].reshape(y1 - y0, stride)[:, :w]
+    got = (hashlib.sha256(out.tobytes()).hexdigest()[:16],
+           hashlib.sha256(best.tobytes()).hexdigest()[:16])
+    assert got == KERNEL_DIGESTS[case]
