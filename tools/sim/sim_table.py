@@ -84,8 +84,11 @@ class Row:
 #: so a loaded machine slows the row down instead of changing its paths
 LOCKSTEP_FRAME_TIMEOUT_S = 30.0
 FM = "footprint + monitor"
-#: every row, in the default order: the realtime row first (the one the load matters to),
-#: then the rows of the issue's targets, then the rest
+#: every row, in the default order: first the rows of the issue's targets (TARGETS), the
+#: realtime row at their head (the only one whose result depends on the load: it should
+#: have the machine to itself, before anything else has run), then the upper bounds (the
+#: planner on the true map), then the extras, untextured, realtime on doorway and the
+#: other sets' upper bounds last (a table cut short by the clock loses only those)
 ROWS: tuple[Row, ...] = (
     Row("realtime", "footprint+monitor", FM, realtime=True),
     Row("random", "footprint+monitor", f"**{FM}**"),
@@ -95,17 +98,17 @@ ROWS: tuple[Row, ...] = (
     Row("drift", "footprint+monitor", f"{FM}, odometry drift 2 %/m and 2 %/rad",
         odom_noise=0.02),
     Row("paper-monitor", "paper+monitor", "paper + monitor"),
-    Row("posts", "footprint+monitor", FM, world_set="posts"),
     # the planner given the true map: its path does not depend on the disparity (it only
     # fills the decision's window shares), so the exact disparity is used, for speed
     Row("truth", "truth", "truth (planner on the true map: upper bound)", in_process=True,
         exact=True),
-    Row("paper", "paper", "paper"),
-    Row("untextured", "footprint+monitor", f"{FM}, `--texture none`", texture="none"),
-    Row("footprint", "footprint", "footprint (no monitor)"),
-    Row("realtime-doorway", "footprint+monitor", FM, world_set="doorway", realtime=True),
     Row("truth-dense", "truth", "truth (upper bound)", world_set="dense", in_process=True,
         exact=True),
+    Row("posts", "footprint+monitor", FM, world_set="posts"),
+    Row("footprint", "footprint", "footprint (no monitor)"),
+    Row("paper", "paper", "paper"),
+    Row("untextured", "footprint+monitor", f"{FM}, `--texture none`", texture="none"),
+    Row("realtime-doorway", "footprint+monitor", FM, world_set="doorway", realtime=True),
     Row("truth-corridor", "truth", "truth (upper bound)", world_set="corridor",
         in_process=True, exact=True),
     Row("truth-doorway", "truth", "truth (upper bound)", world_set="doorway",

@@ -31,6 +31,20 @@ def test_the_dry_run_lists_each_rows_sim_bench_realtime_first(capsys, tmp_path: 
     assert not list(tmp_path.iterdir())         # a dry run writes nothing
 
 
+def test_the_targets_rows_come_first_then_the_upper_bounds_all_on_the_same_seeds(
+        capsys, tmp_path: Path) -> None:
+    assert sim_table.main(["--out", str(tmp_path), "--dry-run", "--seed", "700"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    keys = [ln.split(":")[0] for ln in lines]
+    targets = {t.row for t in sim_table.TARGETS} - {"footprint"}    # footprint: optional
+    truths = [k for k in keys if k.startswith("truth")]
+    assert keys[0] == "realtime"
+    assert set(keys[:len(targets)]) == targets
+    assert keys[len(targets):len(targets) + 2] == ["truth", "truth-dense"]
+    assert keys[-4:] == ["realtime-doorway", *truths[2:]]
+    assert all(" --seed 700 --worlds 50 --duration 20 --fps 5 " in ln for ln in lines)
+
+
 def test_the_realtime_rows_can_run_with_their_own_jobs(capsys, tmp_path: Path) -> None:
     assert sim_table.main(["--out", str(tmp_path), "--dry-run", "--jobs", "3",
                            "--realtime-jobs", "2", "--rows", "realtime,random"]) == 0
