@@ -14,7 +14,10 @@ success shares (success: no collision AND a net displacement of at least
 ``--min-displacement``, 3 m: a robot that sits unhurt does not succeed), mean net
 displacement, smallest clearance (worst and mean), the monitor's interventions, stops,
 missed frames, distance, |angle change|; ``--json`` prints settings, rows and every run's
-summary as one JSON object on the last line of stdout.
+summary as one JSON object on the last line of stdout, each run with the ``trace`` of its
+path (tools/sim/failures.py: how far and when, standing or moving at the end, what was
+nearest) and, when it failed, its ``kind`` (U-turn, turned back, held by the monitor, ...)
+and its ``plot``.
 """
 
 from __future__ import annotations
@@ -47,6 +50,7 @@ from stereonav.common.sim.run import (
     run,
 )
 from stereonav.common.sim.world import TEXTURES, WORLD_SETS, World, random_world, world_of_set
+from stereonav.tools.sim import failures
 from stereonav.tools.sim.sim import Config, ServiceRig, run_world
 
 log = logging.getLogger(__name__)
@@ -194,6 +198,10 @@ def _start(rig: ServiceRig) -> ServiceRig:
         return rig.__enter__()
 
 
+#: what a run gives: its summary, and its trace (+ kind and plot when it failed)
+Outcome = tuple[Summary, dict[str, Any]]
+
+
 @dataclass(frozen=True)
 class Bench:
     """What every run of one sim-bench shares; picklable, so each ``--jobs`` worker
@@ -249,7 +257,7 @@ class Runner:
         self._rig_config, self._base, self._runs_on_rig = name, 0, 0
         return self._rig
 
-    def run(self, name: str, i: int) -> Summary:
+    def run(self, name: str, i: int) -> Outcome:
         b = self.bench
         world = b.world(i)
         if b.in_process:
@@ -269,20 +277,40 @@ class Runner:
             rig.check_children()
             self._base += result.summary.frames
             self._runs_on_rig += 1
-        self._picture(name, i, world, result)
-        return result.summary
+        s = result.summary
+        radius = world.robot.radius
+        t = failures.trace([(x, y) for x, y, _ in result.path],
+                           1.0 / b.params.velocity.rate_hz,
+                           clearance=lambda x, y: world.clearance(x, y, radius),
+                           end_yaw_deg=s.end_pose["yaw_deg"])
+        extra: dict[str, Any] = {"trace": t}
+        if not succeeded(s, b.min_displacement):
+            extra["kind"] = failures.kind(
+                collided=s.collided, net_m=s.displacement_m, driven_m=s.distance_m,
+                peak_net_m=t["peak_net_m"], still_s=t["still_s"],
+                moved_last_m=t["moved_last_m"], monitor_stops=s.monitor_stops)
+            extra["plot"] = self._picture(name, i, world, result, extra["kind"])
+        return s, extra
 
-    def _picture(self, name: str, i: int, world: World, result: RunResult) -> None:
+    def _picture(self, name: str, i: int, world: World, result: RunResult,
+                 kind: str) -> str | None:
+        """The failed run's top-down PNG (its kind written under it); its file name."""
         b = self.bench
-        if b.plots is None or succeeded(result.summary, b.min_displacement):
-            return
+        if b.plots is None:
+            return None
         import cv2
+        import numpy as np
 
         folder = Path(b.plots)
         folder.mkdir(parents=True, exist_ok=True)
-        path = folder / f"{name}-{b.world_set}-{b.seed + i}{b.tag}.png"
-        if not cv2.imwrite(str(path), plot_run(world, result)):
+        path = folder / failures.plot_name(name, b.world_set, b.seed + i, b.tag)
+        image = plot_run(world, result)
+        strip = np.full((28, image.shape[1], 3), 255, np.uint8)
+        cv2.putText(strip, f"{b.seed + i}: {kind}", (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.6,
+                    (0, 0, 200), 1, cv2.LINE_AA)
+        if not cv2.imwrite(str(path), np.vstack([image, strip])):
             raise SimError(f"cannot write {path}")
+        return path.name
 
     def close(self) -> None:
         if self._rig is not None:
@@ -308,7 +336,7 @@ def _worker_start(bench: Bench) -> None:
     multiprocessing.util.Finalize(None, _WORKER.close, exitpriority=10)
 
 
-def _worker_run(task: tuple[str, int]) -> Summary:
+def _worker_run(task: tuple[str, int]) -> Outcome:
     assert _WORKER is not None
     return _WORKER.run(*task)
 
@@ -343,17 +371,21 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
                                               if args.odom_noise else "") \
         + ("-untextured" if args.texture == "none" else "")
     results: dict[str, list[Summary]] = {name: [] for name in names}
+    extras: dict[str, list[dict[str, Any]]] = {name: [] for name in names}
     tasks = [(name, i) for name in names for i in range(args.worlds)]
     wall0 = time.monotonic()
 
-    def report(name: str, i: int, s: Summary) -> None:
+    def report(name: str, i: int, outcome: Outcome) -> None:
+        s, extra = outcome
         results[name].append(s)
+        extras[name].append(extra)
         print(f"{name:<17} world {args.seed + i:>4}: "
               f"{'COLLIDED ' + str(s.collision_with) if s.collided else 'ok':<24}"
               f" net {s.displacement_m:5.2f} m  {s.distance_m:5.2f} m  clearance "
               f"{s.min_clearance_m:6.3f} m  stops {s.stops}"
               + (f"  monitor {s.monitor_stops}/{s.monitor_slows}"
-                 if s.monitor_stops or s.monitor_slows else ""), file=out, flush=True)
+                 if s.monitor_stops or s.monitor_slows else "")
+              + (f"  [{extra['kind']}]" if "kind" in extra else ""), file=out, flush=True)
 
     with tempfile.TemporaryDirectory(prefix="stereonav-sim-bench-") as tmp:
         bench = Bench(in_process=args.in_process, exact=args.exact, world_set=args.world_set,
@@ -366,10 +398,10 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
             runner = Runner(bench, stop)
             try:
                 for name, i in tasks:
-                    summary = None if stop.is_set() else runner.run(name, i)
-                    if summary is None or stop.is_set():     # a run cut short: not counted
+                    outcome = None if stop.is_set() else runner.run(name, i)
+                    if outcome is None or stop.is_set():     # a run cut short: not counted
                         break
-                    report(name, i, summary)
+                    report(name, i, outcome)
             except SimError as exc:    # the services failed: keep what was measured
                 failure = exc
             finally:
@@ -383,7 +415,7 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
                           initargs=(bench,)) as pool:
                 answers = pool.imap(_worker_run, tasks, chunksize=1)
                 for name, i in tasks:
-                    got: Summary | None = None
+                    got: Outcome | None = None
                     while got is None and not stop.is_set() and failure is None:
                         try:
                             got = answers.next(timeout=0.5)
@@ -433,7 +465,8 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
             "mode": base_params.mode, "jobs": args.jobs, "wall_s": round(wall, 1),
             "min_displacement_m": args.min_displacement, "configs": rows,
             "stopped": stopped,
-            "runs": {name: [{"seed": args.seed + i, **r.to_json()} for i, r in enumerate(runs)]
+            "runs": {name: [{"seed": args.seed + i, **r.to_json(), **extras[name][i]}
+                            for i, r in enumerate(runs)]
                      for name, runs in results.items()}}
         print(json.dumps(doc), file=out, flush=True)
     return 1 if failure is not None else 130 if stopped else 0

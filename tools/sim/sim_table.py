@@ -36,6 +36,7 @@ from typing import Any
 
 from stereonav.common.errors import UsageError
 from stereonav.common.runtime.process import run_main, setup_logging
+from stereonav.tools.sim.failures import KINDS, kind_of_run, plot_name
 
 
 @dataclass(frozen=True)
@@ -356,18 +357,60 @@ def target_line(target: Target, docs: dict[str, dict[str, Any]]) -> str | None:
 
 
 def failures(row: Row, doc: dict[str, Any], min_displacement: float) -> list[str]:
-    """One line per run that did not succeed: what to read its plot for."""
+    """One line per run that did not succeed, with its kind (tools/sim/failures.py) and
+    what to read its plot (``plots/ROW/FILE``) for."""
     lines = []
     for r in doc["runs"][row.config]:
         if not r["collided"] and r["displacement_m"] >= min_displacement:
             continue
         what = (f"COLLIDED with {r['collision_with']} at {r['collision_time_s']:.1f} s"
                 if r["collided"] else "unhurt")
-        lines.append(f"- {r['seed']}: {what}; net {r['displacement_m']:.2f} m, driven "
-                     f"{r['distance_m']:.2f} m, min clearance {r['min_clearance_m']:.3f} m, "
-                     f"monitor stopped / slowed {r['monitor_stops']} / {r['monitor_slows']}, "
-                     f"missed frames {r['missed_frames']}")
+        found = r.get("kind") or kind_of_run(r)
+        t = r.get("trace") or {}
+        peak = (f" (peak {t['peak_net_m']:.2f} m at {t['peak_t_s']:.1f} s)"
+                if "peak_net_m" in t else "")
+        closest = t.get("closest")
+        near = (f" ({closest['name']} at {closest['t_s']:.1f} s)" if closest else "")
+        line = (f"- {r['seed']}{f' [{found}]' if found else ''}: {what}; net "
+                f"{r['displacement_m']:.2f} m{peak}, driven {r['distance_m']:.2f} m, min "
+                f"clearance {r['min_clearance_m']:.3f} m{near}, monitor stopped / slowed "
+                f"{r['monitor_stops']} / {r['monitor_slows']}, missed frames "
+                f"{r['missed_frames']}")
+        if "end" in t:
+            end = t["end"]
+            facing = f" facing {end[2]:.0f} deg" if len(end) > 2 else ""
+            nearest = (f", {t['end_clearance_m']:.2f} m from {t['end_nearest']}"
+                       if "end_nearest" in t else "")
+            line += (f"; ends at ({end[0]:.2f}, {end[1]:.2f}){facing}{nearest}, "
+                     f"{t['moved_last_m']:.2f} m in the last 2 s, still {t['still_s']:.1f} s")
+        plot = r.get("plot") or plot_name(row.config, doc["set"], int(r["seed"]), _tag(doc))
+        lines.append(f"{line}; plot {row.key}/{plot}")
     return lines
+
+
+def kinds_line(row: Row, doc: dict[str, Any], min_displacement: float) -> str | None:
+    """``kinds: 3 U-turn, 2 stood, ...`` of a row's failed runs (most first); None when
+    none failed or the runs carry no trace."""
+    counts: dict[str, int] = {}
+    for r in doc["runs"][row.config]:
+        if not r["collided"] and r["displacement_m"] >= min_displacement:
+            continue
+        found = r.get("kind") or kind_of_run(r)
+        if found is None:
+            return None
+        counts[found] = counts.get(found, 0) + 1
+    if not counts:
+        return None
+    order = list(KINDS)
+    ranked = sorted(counts.items(), key=lambda kv: (-kv[1], order.index(kv[0])))
+    return "kinds: " + ", ".join(f"{n} {k}" for k, n in ranked)
+
+
+def _tag(doc: dict[str, Any]) -> str:
+    """sim-bench's plot-name suffix of a row's settings."""
+    return (("-exact" if doc.get("exact") else "")
+            + (f"-odom{doc['odom_noise']:g}" if doc.get("odom_noise") else "")
+            + ("-untextured" if doc.get("texture") == "none" else ""))
 
 
 def _commit() -> str | None:
@@ -413,15 +456,18 @@ def write_report(out: Path, seed: int, worlds: int) -> dict[str, Any]:
     missing = [row.key for row in ROWS if row.key not in docs]
     if missing:
         lines += ["", f"Rows not run: {', '.join(missing)}."]
-    lines += ["", "Failed runs (read each plot in plots/ROW/CONFIG-SET-SEED*.png):"]
+    lines += ["", "Failed runs, each with its kind (the first rule that holds, "
+                  "tools/sim/failures.py), and its plot in plots/ (read it):", "",
+              *[f"- {k}: {v}" for k, v in KINDS.items()]]
     for k, d in docs.items():
         row = BY_KEY[k]
         fails = failures(row, d, d.get("min_displacement_m", 3.0))
         a = d["configs"][row.config]
         label = row.label.replace("**", "")
         how = row.how().replace("**", "")
+        tally = kinds_line(row, d, d.get("min_displacement_m", 3.0))
         lines += ["", f"**{label}, {d['set']} ({how}): {len(fails)} of {a['runs']:.0f} "
-                      f"failed**", *fails]
+                      f"failed**{'; ' + tally if tally else ''}", *fails]
     (out / "table.md").write_text("\n".join(lines) + "\n")
     report = {"seed": seed, "worlds": worlds, "commit": commit, "missing": missing,
               "rows": {k: {"row": BY_KEY[k].__dict__, **d} for k, d in docs.items()},

@@ -52,7 +52,13 @@ def test_an_in_process_bench_scores_success_and_draws_the_failures(tmp_path: Pat
         # 2 s at 0.3 m/s cannot make 3 m: unhurt but no success, and its picture written
         assert row["collision_free_pct"] == 100.0 and row["success_pct"] == 0.0
         assert (tmp_path / f"{name}-corridor-3-exact.png").is_file()
-        assert doc["runs"][name][0]["displacement_m"] > 0.1
+        run = doc["runs"][name][0]
+        assert run["displacement_m"] > 0.1
+        # every run's trace; a failed one's kind (2 s: under 2.8 m driven) and plot
+        assert run["trace"]["net_m"] == pytest.approx(run["displacement_m"], abs=1e-3)
+        assert run["trace"]["duration_s"] == 2.0 and "closest" in run["trace"]
+        assert run["kind"] == "crawled" and run["plot"] == f"{name}-corridor-3-exact.png"
+    assert "[crawled]" in out
 
 
 def _bench_json(argv: list[str], capsys) -> dict:  # type: ignore[no-untyped-def, type-arg]

@@ -103,6 +103,43 @@ def test_the_report_scores_the_targets_and_lists_every_failed_run(tmp_path: Path
     assert saved["rows"]["dense"]["configs"]["footprint+monitor"]["successes"] == 10
 
 
+def test_the_report_gives_each_failure_its_kind_numbers_and_plot(tmp_path: Path) -> None:
+    from stereonav.tools.sim import failures
+
+    runs = [_run(600 + i, False, 3.5) for i in range(4)]
+    # 601: the U-turn (4.05 m out at 13.5 s, back to 2.96 m); 602 an old run, no trace
+    path = [(0.015 * k, 0.0) for k in range(271)] + \
+        [(4.05 - 0.015 * k, 0.0) for k in range(1, 74)]
+    path += [path[-1]] * (401 - len(path))
+    trace = failures.trace(path, 0.05, end_yaw_deg=180.0,
+                           clearance=lambda x, y: (abs(3.0 - y) - 0.25, None))
+    runs[1] = {**_run(601, False, trace["net_m"]), "distance_m": trace["driven_m"],
+               "trace": trace, "kind": "U-turn",
+               "plot": "footprint+monitor-random-601.png"}
+    runs[2] = _run(602, False, 2.5)
+    (tmp_path / "random.json").write_text(json.dumps(_doc("footprint+monitor", "random",
+                                                          runs)))
+    sim_table.write_report(tmp_path, 600, 4)
+    text = (tmp_path / "table.md").read_text()
+    # a row with a run of an older sim-bench (no trace) gets no tally of kinds
+    assert "**footprint + monitor, random (stereo, services, lockstep): 2 of 4 failed**\n" \
+        in text
+    line = next(ln for ln in text.splitlines() if ln.startswith("- 601"))
+    assert line.startswith("- 601 [U-turn]: unhurt; net 2.96 m (peak 4.05 m at 13.5 s), "
+                           "driven 5.14 m, min clearance 0.100 m (a wall at 0.0 s)")
+    assert line.endswith("; ends at (2.96, 0.00) facing 180 deg, 2.75 m from a wall, "
+                         "0.00 m in the last 2 s, still 3.0 s; "
+                         "plot random/footprint+monitor-random-601.png")
+    assert "- 602: unhurt; net 2.50 m" in text            # no trace: no kind
+    assert "plot random/footprint+monitor-random-602.png" in text
+    assert "- U-turn: got 2.5 m or more out, then came back 0.5 m or more" in text
+    del runs[2]
+    (tmp_path / "random.json").write_text(json.dumps(_doc("footprint+monitor", "random",
+                                                          runs)))
+    sim_table.write_report(tmp_path, 600, 3)
+    assert "lockstep): 1 of 3 failed**; kinds: 1 U-turn\n" in (tmp_path / "table.md").read_text()
+
+
 def test_rows_of_other_seeds_are_left_out_of_the_report(tmp_path: Path) -> None:
     doc = _doc("footprint+monitor", "random", [_run(600, False, 3.5)])
     (tmp_path / "random.json").write_text(json.dumps(doc))
