@@ -18,8 +18,8 @@ order; thresholds below):
    displacement and at least ``BACK_RATIO`` times it: the way chosen was given up.
 6. ``crawled``: it drove less than ``CRAWL_DRIVEN_M`` in the whole run (0.14 m/s over
    20 s, half the speed limit): slowness is the story, whatever the way.
-7. ``out of time on a detour``: still moving at the end (at least ``MOVING_M`` in the
-   last ``MOVING_S``) and at least ``DETOUR_NET_M`` out: on its way, 20 s too short.
+7. ``out of time on a detour``: at least ``DETOUR_NET_M`` out and still under way at the
+   end (moving or turning: it did not stand, rule 4): 20 s too short for its way.
 8. ``fell short``: none of the above (moving, not far enough, no pattern).
 
 The rules are deliberately coarse: a kind says which plot to read for what; the reading
@@ -41,7 +41,7 @@ KINDS: dict[str, str] = {
     "stood": "stood (still or turning in place) for the last 5 s, not held by the monitor",
     "turned back / dithered": "drove 1.5 m and 1.5 times more than its net displacement",
     "crawled": "drove under 2.8 m in the run",
-    "out of time on a detour": "still moving at the end, 2 m or more out",
+    "out of time on a detour": "2 m or more out, still moving or turning at the end",
     "fell short": "none of the above",
 }
 HELD_STOPS = 40
@@ -51,8 +51,8 @@ STOOD_S = 5.0
 STILL_M = 0.05
 BACK_EXTRA_M = 1.5
 BACK_RATIO = 1.5
+#: the trace's "moved in the last" window (for the reader; no rule uses it)
 MOVING_S = 2.0
-MOVING_M = 0.1
 DETOUR_NET_M = 2.0
 CRAWL_DRIVEN_M = 2.8
 
@@ -108,7 +108,7 @@ def _name(what: int | None) -> str:
 
 
 def kind(*, collided: bool, net_m: float, driven_m: float, peak_net_m: float,
-         still_s: float, moved_last_m: float, monitor_stops: int = 0) -> str:
+         still_s: float, monitor_stops: int = 0) -> str:
     """The failure's kind (a key of ``KINDS``) by the module's rules, in their order."""
     if collided:
         return "touched"
@@ -122,7 +122,7 @@ def kind(*, collided: bool, net_m: float, driven_m: float, peak_net_m: float,
         return "turned back / dithered"
     if driven_m < CRAWL_DRIVEN_M:
         return "crawled"
-    if moved_last_m >= MOVING_M and net_m >= DETOUR_NET_M:
+    if net_m >= DETOUR_NET_M:
         return "out of time on a detour"
     return "fell short"
 
@@ -136,4 +136,4 @@ def kind_of_run(run: dict[str, Any]) -> str | None:
     return kind(collided=bool(run["collided"]), net_m=t["net_m"],
                 driven_m=float(run.get("distance_m", t["driven_m"])),
                 peak_net_m=t["peak_net_m"], still_s=t["still_s"],
-                moved_last_m=t["moved_last_m"], monitor_stops=int(run.get("monitor_stops", 0)))
+                monitor_stops=int(run.get("monitor_stops", 0)))

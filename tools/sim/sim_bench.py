@@ -288,7 +288,7 @@ class Runner:
             extra["kind"] = failures.kind(
                 collided=s.collided, net_m=s.displacement_m, driven_m=s.distance_m,
                 peak_net_m=t["peak_net_m"], still_s=t["still_s"],
-                moved_last_m=t["moved_last_m"], monitor_stops=s.monitor_stops)
+                monitor_stops=s.monitor_stops)
             extra["plot"] = self._picture(name, i, world, result, extra["kind"])
         return s, extra
 

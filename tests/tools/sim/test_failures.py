@@ -32,7 +32,7 @@ def _kind(path: list[tuple[float, float]], *, collided: bool = False,
     t = failures.trace(path, DT)
     return failures.kind(collided=collided, net_m=t["net_m"], driven_m=t["driven_m"],
                          peak_net_m=t["peak_net_m"], still_s=t["still_s"],
-                         moved_last_m=t["moved_last_m"], monitor_stops=monitor_stops)
+                         monitor_stops=monitor_stops)
 
 
 def test_the_trace_says_how_far_when_and_how_it_ended() -> None:
@@ -90,6 +90,9 @@ def test_the_trace_names_what_was_nearest_at_the_end_and_at_the_closest_approach
      "out of time on a detour"),
     ("1.8 m out on a 3 m way, moving", _legs((0, 0.15, 6), (110, 0.15, 8), (0, 0.15, 6)),
      {}, "fell short"),
+    # random 605: 2.68 m out, turning in front of a wall for the last 2 s (5 cm moved)
+    ("2.7 m out, then turning in place for 4 s", _legs((-30, 0.178, 16)), {},
+     "out of time on a detour"),
 ])
 def test_each_kind_by_the_first_rule_that_holds(what: str, path: list[tuple[float, float]],
                                                 extra: dict, expected: str) -> None:  # type: ignore[type-arg]
