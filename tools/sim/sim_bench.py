@@ -289,12 +289,17 @@ class Runner:
                 collided=s.collided, net_m=s.displacement_m, driven_m=s.distance_m,
                 peak_net_m=t["peak_net_m"], still_s=t["still_s"],
                 monitor_stops=s.monitor_stops)
-            extra["plot"] = self._picture(name, i, world, result, extra["kind"])
+            caption = (f"{b.seed + i}: {extra['kind']}; net {s.displacement_m:.2f} m (peak "
+                       f"{t['peak_net_m']:.2f} m at {t['peak_t_s']:.1f} s), driven "
+                       f"{s.distance_m:.2f} m, still {t['still_s']:.1f} s at the end, monitor "
+                       f"stopped / slowed {s.monitor_stops} / {s.monitor_slows}")
+            extra["plot"] = self._picture(name, i, world, result, caption)
         return s, extra
 
     def _picture(self, name: str, i: int, world: World, result: RunResult,
-                 kind: str) -> str | None:
-        """The failed run's top-down PNG (its kind written under it); its file name."""
+                 caption: str) -> str | None:
+        """The failed run's top-down PNG (its kind and numbers written under it); its file
+        name."""
         b = self.bench
         if b.plots is None:
             return None
@@ -306,8 +311,8 @@ class Runner:
         path = folder / failures.plot_name(name, b.world_set, b.seed + i, b.tag)
         image = plot_run(world, result)
         strip = np.full((28, image.shape[1], 3), 255, np.uint8)
-        cv2.putText(strip, f"{b.seed + i}: {kind}", (8, 20), cv2.FONT_HERSHEY_SIMPLEX, 0.6,
-                    (0, 0, 200), 1, cv2.LINE_AA)
+        cv2.putText(strip, caption, (8, 19), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 200), 1,
+                    cv2.LINE_AA)
         if not cv2.imwrite(str(path), np.vstack([image, strip])):
             raise SimError(f"cannot write {path}")
         return path.name
