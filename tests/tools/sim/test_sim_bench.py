@@ -117,7 +117,7 @@ def test_an_interrupted_bench_prints_the_table_of_the_runs_that_finished(monkeyp
     stop = threading.Event()
     calls: list[tuple[str, int]] = []
 
-    def fake_run(self, name: str, i: int) -> Summary:  # type: ignore[no-untyped-def]
+    def fake_run(self, name: str, i: int) -> tuple[Summary, dict[str, object]]:  # type: ignore[no-untyped-def]
         calls.append((name, i))
         if len(calls) == 3:          # Ctrl-C during the third run: it is cut short
             stop.set()
@@ -126,7 +126,7 @@ def test_an_interrupted_bench_prints_the_table_of_the_runs_that_finished(monkeyp
                        frames=10, decided=10, missed_frames=0, stops=0, backward_frames=0,
                        mean_abs_angle_change_deg=0.0, max_abs_angle_change_deg=0.0,
                        sim_time_s=2.0, end_pose={}, mode="lockstep", path_digest="x",
-                       fps=1.0, wall_s=1.0)
+                       fps=1.0, wall_s=1.0), {}
 
     monkeypatch.setattr(sim_bench, "install_stop_handlers", lambda: stop)
     monkeypatch.setattr(sim_bench.Runner, "run", fake_run)
