@@ -70,7 +70,7 @@ class FootprintParams:
     path_tolerance_m: float = 0.35
     unstick: bool = False
     enclosed_goal: bool = False
-    ahead_goal: bool = False
+    ahead_goal: bool = True
     arc_turn: bool = False
     blocked_s: float = 1.6
     stall_s: float = 5.0
