@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from stereonav.common.planning.errors import PlanningError
+from stereonav.common.planning.follow import FollowParams, PathFollower
 from stereonav.common.planning.geometry import Pose2D, ScanLike, to_frame, wrap
 from stereonav.common.planning.grid import FREE, OCCUPIED, UNKNOWN, GridParams, OccupancyGrid
 from stereonav.common.planning.monitor import sweep_gap
@@ -91,6 +92,8 @@ class FootprintParams:
     goal_tolerance_m: float = 0.2
     grid: GridParams = field(default_factory=GridParams)
     vfh: VfhParams = field(default_factory=VfhParams)
+    #: opt-in: follow the search's path (pure pursuit, commitment, the far goal; follow.py)
+    follow: FollowParams | None = None
 
     def __post_init__(self) -> None:
         for name in ("radius_m", "max_linear_mps", "max_angular_radps", "turn_gain",
@@ -161,6 +164,7 @@ class FootprintPlanner:
         self.target_point: tuple[float, float] | None = None
         self.ring_used = False
         self._solid_pts = np.zeros((0, 2))
+        self.follower = None if params.follow is None else PathFollower(params.follow)
 
     # ------------------------------------------------------------------ pieces
     def _robot_cell(self, pose: Pose2D) -> tuple[int, int]:
@@ -240,8 +244,15 @@ class FootprintPlanner:
         rs, cs = slice(max(0, r0 - near), r0 + near + 1), slice(max(0, c0 - near), c0 + near + 1)
         local = cost[rs, cs]
         local[~np.isfinite(local) & ~touching_c[rs, cs]] = 4.0
-        seeds = self._seeds(pose, (n, n), g.cell_m * k, self.grid.origin)
+        if self.follower is not None:
+            seeds = self.follower.seeds(pose, (n, n), cell, self.grid.origin,
+                                        self.goal_heading)
+        else:
+            seeds = self._seeds(pose, (n, n), g.cell_m * k, self.grid.origin)
         dist = cost_to_go(cost, seeds)
+        if self.follower is not None:
+            self.path = self.follower.choose(pose, cost, dist, cell, self.grid.origin)
+            return self._goal_direction(pose) if self.path is None else 0.0
         if (p.enclosed_goal or p.ahead_goal) and 0 <= r0 < n and 0 <= c0 < n \
                 and not np.isfinite(dist[r0, c0]):
             dist = self._enclosed(pose, cost, (r0, c0), cell)
@@ -541,6 +552,16 @@ class FootprintPlanner:
         self._solid_pts = solid
         target = self._target(pose, state, solid_state)
         self.last_target = target
+        if self.follower is not None and self.path is not None:
+            s = self.follower.command(
+                pose, self.path, solid, state, self.grid.origin, self.grid.params.cell_m,
+                radius_m=p.radius_m, clear_m=p.radius_m + p.margin_m,
+                sweep_margin_m=p.sweep_margin_m, max_linear_mps=p.max_linear_mps,
+                max_angular_radps=p.max_angular_radps)
+            self.last_target = s.heading_rad
+            action = ("forward" if s.linear_mps > 0 and abs(s.angular_radps) < 0.15
+                      else "left" if s.angular_radps > 0 else "right")
+            return Command(s.linear_mps, s.angular_radps, s.heading_rad, action, s.reason)
         previous = None if self.previous_odom is None else float(wrap(self.previous_odom
                                                                       - pose.yaw))
         turned = 0.0 if self._vfh_yaw is None else float(wrap(pose.yaw - self._vfh_yaw))

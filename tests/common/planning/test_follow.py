@@ -1,0 +1,194 @@
+"""The path follower (planning/follow.py) on constructed maps: the far goal, commitment to
+a way round, pure pursuit and the look before the flank passes unseen ground."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from stereonav.common.perception.scan import Scan
+from stereonav.common.planning import FootprintParams, FootprintPlanner, PlanningError, Pose2D
+from stereonav.common.planning.follow import FollowParams, PathFollower, Steer
+from stereonav.common.planning.grid import FREE, UNKNOWN
+from stereonav.common.planning.search import cost_to_go
+
+CELL = 0.1
+ORIGIN = (-4.0, -4.0)
+
+
+def centre(row: int, col: int) -> tuple[float, float]:
+    return ORIGIN[0] + (col + 0.5) * CELL, ORIGIN[1] + (row + 0.5) * CELL
+
+
+def test_the_goal_is_every_cell_far_enough_from_the_start_the_way_ahead_cheapest() -> None:
+    f = PathFollower(FollowParams(goal_m=3.5, side_cost=10.0))
+    seeds = f.seeds(Pose2D(0.0, 0.0, 0.0), (80, 80), CELL, ORIGIN)
+    ahead = seeds[40, 40 + 36]          # 3.65 m along +x
+    behind = seeds[40, 40 - 37]         # 3.65 m along -x
+    left = seeds[40 + 36, 40]           # 3.65 m along +y
+    near = seeds[40, 40 + 30]           # 3.05 m: not a goal
+    assert ahead == pytest.approx(0.0, abs=0.05)
+    assert left == pytest.approx(10.0, abs=0.2)
+    assert behind == pytest.approx(20.0, abs=0.05)
+    assert math.isinf(near)
+
+
+def test_the_ring_stays_put_until_the_robot_nears_it_then_moves_beyond_it() -> None:
+    f = PathFollower(FollowParams(goal_m=3.5, beyond_m=2.0))
+    f.seeds(Pose2D(0.0, 0.0, 0.0), (80, 80), CELL, ORIGIN)
+    at_2m = f.seeds(Pose2D(2.0, 0.0, 0.0), (80, 80), CELL, ORIGIN)
+    assert np.isfinite(at_2m[40, 40 + 36]) and math.isinf(at_2m[40, 40 + 34])
+    at_3m = f.seeds(Pose2D(3.2, 0.0, 0.0), (80, 80), CELL, ORIGIN)
+    # 3.2 m out: the ring is 2 m beyond the robot, 5.2 m from the start
+    assert math.isinf(at_3m[40, 40 + 36]) and math.isinf(at_3m[40, 79])       # 3.95 m
+    assert np.isfinite(at_3m[40 + 39, 40 + 35])       # (3.55, 3.95): 5.3 m out
+
+
+def two_ways(left_extra: float) -> tuple[np.ndarray, np.ndarray]:
+    """An 80 x 80 cost grid (10 cm) with a wall block 1-2 m ahead of the robot at the
+    centre, the goal the column 3 m ahead; ``left_extra`` added to the cells left of it."""
+    cost = np.ones((80, 80))
+    cost[34:47, 50:60] = np.inf                  # the block: y -0.6..0.7 m, x 1..2 m
+    cost[47:, 45:65] += left_extra               # the way round on the left (y > 0.7)
+    seeds = np.full(cost.shape, np.inf)
+    seeds[:, 70] = 0.0
+    return cost, cost_to_go(cost, seeds)
+
+
+def test_the_way_round_is_kept_until_the_other_is_clearly_cheaper() -> None:
+    f = PathFollower(FollowParams(switch_margin=0.3))
+    pose = Pose2D(0.0, 0.05, 0.0)
+    cost, dist = two_ways(0.0)
+    first = f.choose(pose, cost, dist, CELL, ORIGIN)
+    assert first is not None
+    side = np.sign(first[np.argmin(np.abs(first[:, 0] - 1.5)), 1])
+    # the side first taken becomes a little dearer: kept
+    if side > 0:
+        cost2, dist2 = two_ways(0.3)
+    else:
+        cost2 = np.ones((80, 80))
+        cost2[34:47, 50:60] = np.inf
+        cost2[:34, 45:65] += 0.3
+        seeds = np.full(cost2.shape, np.inf)
+        seeds[:, 70] = 0.0
+        dist2 = cost_to_go(cost2, seeds)
+    again = f.choose(pose, cost2, dist2, CELL, ORIGIN)
+    assert again is not None and f.kept == 1
+    assert np.sign(again[np.argmin(np.abs(again[:, 0] - 1.5)), 1]) == side
+    # much dearer (3 x on the 2 m beside the block): the other way
+    if side > 0:
+        cost3, dist3 = two_ways(2.0)
+    else:
+        cost3 = np.ones((80, 80))
+        cost3[34:47, 50:60] = np.inf
+        cost3[:34, 45:65] += 2.0
+        seeds = np.full(cost3.shape, np.inf)
+        seeds[:, 70] = 0.0
+        dist3 = cost_to_go(cost3, seeds)
+    other = f.choose(pose, cost3, dist3, CELL, ORIGIN)
+    assert other is not None and f.switched == 1
+    assert np.sign(other[np.argmin(np.abs(other[:, 0] - 1.5)), 1]) == -side
+
+
+def test_a_closed_way_is_dropped_at_once() -> None:
+    f = PathFollower(FollowParams(switch_margin=10.0))
+    pose = Pose2D(0.0, 0.05, 0.0)
+    cost, dist = two_ways(0.0)
+    first = f.choose(pose, cost, dist, CELL, ORIGIN)
+    assert first is not None
+    side = np.sign(first[np.argmin(np.abs(first[:, 0] - 1.5)), 1])
+    closed = cost.copy()
+    if side > 0:
+        closed[47:, 50:60] = np.inf
+    else:
+        closed[:34, 50:60] = np.inf
+    seeds = np.full(cost.shape, np.inf)
+    seeds[:, 70] = 0.0
+    dist2 = cost_to_go(closed, seeds)
+    again = f.choose(pose, closed, dist2, CELL, ORIGIN)
+    assert again is not None and f.switched == 1
+    assert np.sign(again[np.argmin(np.abs(again[:, 0] - 1.5)), 1]) == -side
+
+
+def straight_path(heading: float = 0.0, length: float = 3.0) -> np.ndarray:
+    s = np.arange(0.0, length, 0.1)
+    return np.stack([s * math.cos(heading), s * math.sin(heading)], axis=1)
+
+
+def command(f: PathFollower, path: np.ndarray, solid: np.ndarray,
+            state: np.ndarray | None = None) -> Steer:
+    grid = np.full((160, 160), FREE, np.int8) if state is None else state
+    return f.command(Pose2D(), path, solid, grid, (-4.0, -4.0), 0.05, radius_m=0.25,
+                     clear_m=0.30, sweep_margin_m=0.08, max_linear_mps=0.3,
+                     max_angular_radps=1.0)
+
+
+def test_a_clear_straight_path_is_driven_at_full_speed() -> None:
+    s = command(PathFollower(), straight_path(), np.zeros((0, 2)))
+    assert s.linear_mps == pytest.approx(0.3)
+    assert s.angular_radps == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_path_to_the_side_is_turned_to_in_place_and_a_gentle_curve_driven() -> None:
+    f = PathFollower(FollowParams(turn_in_place_deg=60.0))
+    s = command(f, straight_path(math.radians(90.0)), np.zeros((0, 2)))
+    assert s.linear_mps == 0.0 and s.angular_radps == pytest.approx(1.0)
+    s = command(f, straight_path(math.radians(-30.0)), np.zeros((0, 2)))
+    # pure pursuit: curvature 2 sin(alpha) / L, capped turn rate
+    assert 0.1 < s.linear_mps <= 0.3
+    assert s.angular_radps == pytest.approx(s.linear_mps * 2 * math.sin(math.radians(-30))
+                                            / 0.6, rel=1e-6)
+
+
+def test_an_obstacle_beside_the_arc_slows_it_and_one_on_it_stops_it() -> None:
+    f = PathFollower()
+    # a post 0.295 m to the left, 0.4 m ahead: full speed's clearance (0.30 m) not
+    # kept over the arc, a slow pass's (0.28 m) is
+    post = np.array([[0.4, 0.295]])
+    s = command(f, straight_path(), post)
+    assert 0.02 < s.linear_mps < 0.3
+    on = np.array([[0.3, 0.0]])
+    s = command(f, straight_path(), on)
+    assert s.linear_mps == 0.0
+
+
+def test_the_robot_looks_before_its_flank_passes_unseen_ground() -> None:
+    f = PathFollower()
+    state = np.full((160, 160), FREE, np.int8)
+    # unknown ground beside the left flank 0.3 m ahead (outside the 28 degree half view)
+    # row = (y + 4) / 0.05, col = (x + 4) / 0.05: y 0.2..0.3 m, x 0.25..0.4 m
+    state[84:86, 85:88] = UNKNOWN
+    s = command(f, straight_path(), np.zeros((0, 2)), state)
+    assert s.linear_mps == 0.0 and s.angular_radps > 0
+    assert s.reason.startswith("looking")
+    # the same unknown cells 1.5 m ahead lie in the view: not a reason to stop
+    state = np.full((160, 160), FREE, np.int8)
+    state[84:86, 110:113] = UNKNOWN
+    s = command(f, straight_path(), np.zeros((0, 2)), state)
+    assert s.linear_mps == pytest.approx(0.3)
+
+
+def test_follow_params_are_checked() -> None:
+    with pytest.raises(PlanningError):
+        FollowParams(lookahead_m=0.0)
+    with pytest.raises(PlanningError):
+        FollowParams(switch_margin=-1.0)
+
+
+def test_the_footprint_planner_with_follow_drives_round_a_wall_it_sees() -> None:
+    n = 61
+    half = math.radians(30.0)
+    inc = 2 * half / (n - 1)
+    angles = -half + inc * np.arange(n)
+    # a 1 m wide wall 1.2 m ahead, right of the heading; open on the left
+    ranges = np.where(angles < math.radians(5.0), 1.2 / np.cos(angles), np.inf)
+    scan = Scan(-half, inc, 0.05, 5.0, ranges.astype(np.float32))
+    planner = FootprintPlanner(FootprintParams(follow=FollowParams()))
+    cmd = None
+    for k in range(5):
+        cmd = planner.step(scan, Pose2D(), 0.2 * k)
+    assert cmd is not None and planner.follower is not None
+    assert planner.follower.path is not None
+    assert cmd.angular_radps > 0                     # round the wall's open (left) end
