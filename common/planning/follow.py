@@ -53,7 +53,7 @@ class FollowParams:
     costs in cells of seen-free ground)."""
 
     goal_m: float = 3.5
-    beyond_m: float = 2.0
+    beyond_m: float = 0.5
     side_cost: float = 10.0
     switch_margin: float = 0.3
     lookahead_m: float = 0.6
@@ -125,8 +125,9 @@ class PathFollower:
         far = np.hypot(gx - sx, gy - sy)
         # a fixed ring until the robot is near it (a ring moving with the robot moved
         # the cheapest way round from frame to frame), then ``beyond_m`` past the robot
+        # (continuous: a ring jumping out turned a robot 3 m out back)
         out = math.hypot(pose.x - sx, pose.y - sy)
-        reach = p.goal_m if out < p.goal_m - 0.5 else out + p.beyond_m
+        reach = max(p.goal_m, out + p.beyond_m)
         goal = far >= reach
         if not goal.any():                      # the grid is smaller than the ring
             goal = far >= far.max() - cell
@@ -151,8 +152,12 @@ class PathFollower:
             return None
         here = np.array([[pose.x, pose.y]])
         best = _centres(cells[1:], cell, origin)        # the robot's own cell left out
-        best_cost = float(dist[r0, c0])
+        best_cost = _paid(np.vstack([here, best]), cost, dist, cell, origin)
+        if best_cost is None:
+            best_cost = float(dist[r0, c0])
         kept = self._kept(pose, cost, dist, cell, origin, n)
+        #: (the committed path's cost or None when closed or left, the best one's)
+        self.costs = (None if kept is None else kept[1], best_cost)
         if kept is not None:
             path, paid = kept
             if paid <= best_cost * (1.0 + p.switch_margin) + 1e-9:
@@ -187,28 +192,11 @@ class PathFollower:
             return None
         first = 0 if near == 0 and t[0] <= 0.0 else near + 1
         rest = np.vstack([here, prev[first:]])
-        seg = np.diff(rest, axis=0)
-        length = np.hypot(seg[:, 0], seg[:, 1])
-        counts = np.maximum(1, np.ceil(length / (0.5 * cell))).astype(int)
-        t = np.concatenate([np.arange(m) / m for m in counts])
-        i = np.repeat(np.arange(len(seg)), counts)
-        samples = rest[i] + seg[i] * t[:, None]
-        cols = np.floor((samples[:, 0] - origin[0]) / cell).astype(int)
-        rows = np.floor((samples[:, 1] - origin[1]) / cell).astype(int)
-        if np.any((rows < 0) | (rows >= n) | (cols < 0) | (cols >= n)):
+        paid = _paid(rest, cost, dist, cell, origin)
+        if paid is None:
             return None
-        own = cost[rows, cols]
-        # the robot may stand inside the margin (walls where it is): judge from a cell on
-        walk = np.hypot(samples[:, 0] - here[0], samples[:, 1] - here[1]) > cell
-        if not np.all(np.isfinite(own[walk])):
-            return None
-        own = np.where(np.isfinite(own), own, 4.0)
         er = math.floor((rest[-1, 1] - origin[1]) / cell)
         ec = math.floor((rest[-1, 0] - origin[0]) / cell)
-        if not (0 <= er < n and 0 <= ec < n) or not math.isfinite(float(dist[er, ec])):
-            return None
-        paid = float(np.sum(own * np.repeat(length / counts, counts)) / cell) \
-            + float(dist[er, ec])
         more = round(p.path_m / cell) - (len(rest) - 1)
         if more > 0:
             tail = descend(dist, (er, ec), more)
@@ -336,6 +324,38 @@ class PathFollower:
             return None
         b = bearing[cand][unknown]
         return float(math.atan2(np.sin(b).mean(), np.cos(b).mean()))
+
+
+def _paid(rest: np.ndarray, cost: np.ndarray, dist: np.ndarray, cell: float,
+          origin: tuple[float, float]) -> float | None:
+    """What the polyline ``rest`` (odometry frame, the robot's position first) costs as
+    the search counts (its length in cells times the cost of the cells it crosses,
+    sampled every half cell, plus the cost to go from its end); None when it crosses a
+    wall beyond the robot's own cell or leaves the grid. The committed path and the best
+    one are both judged so: the same sampling, no bias for the one or the other."""
+    n = cost.shape[0]
+    here = rest[0]
+    seg = np.diff(rest, axis=0)
+    length = np.hypot(seg[:, 0], seg[:, 1])
+    counts = np.maximum(1, np.ceil(length / (0.5 * cell))).astype(int)
+    t = np.concatenate([(np.arange(m) + 0.5) / m for m in counts])
+    i = np.repeat(np.arange(len(seg)), counts)
+    samples = rest[i] + seg[i] * t[:, None]
+    cols = np.floor((samples[:, 0] - origin[0]) / cell).astype(int)
+    rows = np.floor((samples[:, 1] - origin[1]) / cell).astype(int)
+    if np.any((rows < 0) | (rows >= n) | (cols < 0) | (cols >= n)):
+        return None
+    own = cost[rows, cols]
+    # the robot may stand inside the margin (walls where it is): judge from a cell on
+    walk = np.hypot(samples[:, 0] - here[0], samples[:, 1] - here[1]) > cell
+    if not np.all(np.isfinite(own[walk])):
+        return None
+    own = np.where(np.isfinite(own), own, 4.0)
+    er = math.floor((rest[-1, 1] - origin[1]) / cell)
+    ec = math.floor((rest[-1, 0] - origin[0]) / cell)
+    if not (0 <= er < n and 0 <= ec < n) or not math.isfinite(float(dist[er, ec])):
+        return None
+    return float(np.sum(own * np.repeat(length / counts, counts)) / cell) + float(dist[er, ec])
 
 
 def _centres(cells: list[tuple[int, int]], cell: float, origin: tuple[float, float]
