@@ -35,15 +35,15 @@ def test_the_goal_is_every_cell_far_enough_from_the_start_the_way_ahead_cheapest
     assert math.isinf(near)
 
 
-def test_the_ring_stays_put_until_the_robot_nears_it_then_moves_beyond_it() -> None:
-    f = PathFollower(FollowParams(goal_m=3.5, beyond_m=2.0))
+def test_the_ring_stays_put_until_the_robot_nears_it_then_keeps_beyond_it() -> None:
+    f = PathFollower(FollowParams(goal_m=3.5, beyond_m=0.5))
     f.seeds(Pose2D(0.0, 0.0, 0.0), (80, 80), CELL, ORIGIN)
     at_2m = f.seeds(Pose2D(2.0, 0.0, 0.0), (80, 80), CELL, ORIGIN)
     assert np.isfinite(at_2m[40, 40 + 36]) and math.isinf(at_2m[40, 40 + 34])
+    # 3.2 m out: the ring is 0.5 m beyond the robot, 3.7 m from the start
     at_3m = f.seeds(Pose2D(3.2, 0.0, 0.0), (80, 80), CELL, ORIGIN)
-    # 3.2 m out: the ring is 2 m beyond the robot, 5.2 m from the start
-    assert math.isinf(at_3m[40, 40 + 36]) and math.isinf(at_3m[40, 79])       # 3.95 m
-    assert np.isfinite(at_3m[40 + 39, 40 + 35])       # (3.55, 3.95): 5.3 m out
+    assert math.isinf(at_3m[40, 40 + 36])              # x 3.65 m
+    assert at_3m[40, 40 + 37] == pytest.approx(0.0, abs=0.05)   # x 3.75 m
 
 
 def two_ways(left_extra: float) -> tuple[np.ndarray, np.ndarray]:
