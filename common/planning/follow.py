@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stereonav.common.planning.errors import PlanningError
-from stereonav.common.planning.geometry import Pose2D, to_frame
+from stereonav.common.planning.geometry import Pose2D, ScanLike, to_frame
 from stereonav.common.planning.grid import UNKNOWN
 from stereonav.common.planning.monitor import sweep_gap
 from stereonav.common.planning.search import descend
@@ -208,10 +208,11 @@ class PathFollower:
     def command(self, pose: Pose2D, path: np.ndarray, solid: np.ndarray, state: np.ndarray,
                 origin: tuple[float, float], cell_m: float, *, radius_m: float,
                 clear_m: float, sweep_margin_m: float, max_linear_mps: float,
-                max_angular_radps: float) -> Steer:
+                max_angular_radps: float, scan: ScanLike | None = None) -> Steer:
         """Pure pursuit of ``path`` (odometry frame): ``solid`` the robot-frame points to
         keep ``clear_m`` (disc plus margin) from, ``state`` the fine grid (origin, cell)
-        for the look-before-the-flank rule."""
+        for the look-before-the-flank rule, ``scan`` this frame's (what the view covers
+        now; None: the ``view_half_deg`` cone)."""
         p = self.params
         here = np.array([pose.x, pose.y])
         end = _along(path, here, p.lookahead_m)
@@ -251,7 +252,7 @@ class PathFollower:
         angular = max(-max_angular_radps, min(max_angular_radps, linear * curvature))
         if p.look:
             unseen = self.unseen_bearing(pose, state, origin, cell_m, linear, angular,
-                                         radius_m)
+                                         radius_m, scan)
             if unseen is not None:
                 return Steer(0.0, math.copysign(max_angular_radps, unseen), alpha,
                              "looking before the flank passes")
@@ -281,12 +282,13 @@ class PathFollower:
         return best
 
     def unseen_bearing(self, pose: Pose2D, state: np.ndarray, origin: tuple[float, float],
-                       cell_m: float, linear: float, angular: float, radius_m: float
-                       ) -> float | None:
+                       cell_m: float, linear: float, angular: float, radius_m: float,
+                       scan: ScanLike | None = None) -> float | None:
         """The mean bearing (robot frame) of the unknown cells the disc would cover
         driving (linear, angular) for ``look_m`` that lie outside the camera's view now
-        (``view_half_deg`` either side, within ``view_range_m``) and outside the disc
-        where it stands; None when there are none."""
+        (``view_half_deg`` either side, within ``view_range_m``, and with ``scan`` on one
+        of its rays that saw something at or beyond the cell) and outside the disc where
+        it stands; None when there are none."""
         p = self.params
         n = state.shape[0]
         steps = max(2, math.ceil(p.look_m / 0.05) + 1)
@@ -310,6 +312,14 @@ class PathFollower:
         bearing = np.arctan2(gy, gx)
         rng = np.hypot(gx, gy)
         in_view = (np.abs(bearing) <= math.radians(p.view_half_deg)) & (rng <= p.view_range_m)
+        if scan is not None and len(scan.ranges_m) > 1:
+            # in view: on a ray of this frame's scan that saw something (not NaN: the
+            # stereo's blind left border, a textureless face) at or beyond the cell
+            r = np.asarray(scan.ranges_m, dtype=np.float64)
+            i = np.rint((bearing - scan.angle_min_rad) / scan.angle_increment_rad)
+            ok = (i >= 0) & (i < len(r))
+            ray = r[np.clip(i, 0, len(r) - 1).astype(np.int64)]
+            in_view &= ok & ~np.isnan(ray) & (ray >= rng - cell_m)
         cand = swept & ~own & ~in_view
         if not cand.any():
             return None

@@ -557,7 +557,7 @@ class FootprintPlanner:
                 pose, self.path, solid, state, self.grid.origin, self.grid.params.cell_m,
                 radius_m=p.radius_m, clear_m=p.radius_m + p.margin_m,
                 sweep_margin_m=p.sweep_margin_m, max_linear_mps=p.max_linear_mps,
-                max_angular_radps=p.max_angular_radps)
+                max_angular_radps=p.max_angular_radps, scan=scan)
             self.last_target = s.heading_rad
             action = ("forward" if s.linear_mps > 0 and abs(s.angular_radps) < 0.15
                       else "left" if s.angular_radps > 0 else "right")

@@ -192,3 +192,27 @@ def test_the_footprint_planner_with_follow_drives_round_a_wall_it_sees() -> None
     assert cmd is not None and planner.follower is not None
     assert planner.follower.path is not None
     assert cmd.angular_radps > 0                     # round the wall's open (left) end
+
+
+def test_unknown_ground_on_a_blind_ray_is_looked_at_first() -> None:
+    """The stereo's left border (or a textureless face) gives NaN rays: the cone alone
+    would count unknown cells there as in view; the scan says they were not seen."""
+    f = PathFollower()
+    state = np.full((160, 160), FREE, np.int8)
+    # unknown ground 0.6 m ahead, 0.2-0.3 m left: 18-27 degrees, inside the 28 degree cone
+    state[84:86, 91:93] = UNKNOWN
+    path = straight_path()
+    n = 61
+    half = math.radians(30.0)
+    inc = 2 * half / (n - 1)
+    angles = -half + inc * np.arange(n)
+    seeing = Scan(-half, inc, 0.05, 5.0, np.full(n, np.inf, np.float32))
+    blind = Scan(-half, inc, 0.05, 5.0,
+                 np.where(angles > math.radians(15.0), np.nan, np.inf).astype(np.float32))
+    grid = (-4.0, -4.0)
+    kw = dict(radius_m=0.25, clear_m=0.30, sweep_margin_m=0.08, max_linear_mps=0.3,
+              max_angular_radps=1.0)
+    s = f.command(Pose2D(), path, np.zeros((0, 2)), state, grid, 0.05, scan=seeing, **kw)
+    assert s.linear_mps == pytest.approx(0.3)
+    s = f.command(Pose2D(), path, np.zeros((0, 2)), state, grid, 0.05, scan=blind, **kw)
+    assert s.linear_mps == 0.0 and s.angular_radps > 0
