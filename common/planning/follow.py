@@ -242,8 +242,18 @@ class PathFollower:
                 break
             linear *= 0.5
         if linear <= 0.02:
-            # the pursuit's arc does not clear what is beside it: the slow arc that
-            # does and ends nearest the lookahead point; none: turn toward the way
+            # the pursuit's arc does not clear what is beside it. When what is near is
+            # only the unseen flank of a seen face (unknown cells counted as obstacle)
+            # out of the view, turn to look at it: seen free, the gap opens (dense 115,
+            # the gap between two boxes closed by the shadow of one seen obliquely)
+            if p.look:
+                shadow = self._shadow_bearing(pose, solid, state, origin, cell_m,
+                                              least + 0.05, scan)
+                if shadow is not None:
+                    return Steer(0.0, math.copysign(max_angular_radps, shadow), alpha,
+                                 "looking at an unseen flank")
+            # the slow arc that does clear and ends nearest the lookahead point; none:
+            # turn toward the way
             arc = self._slow_arc(solid, local, least, now, max_angular_radps)
             if arc is None:
                 return Steer(0.0, math.copysign(0.5 * max_angular_radps, alpha or 1.0),
@@ -257,6 +267,42 @@ class PathFollower:
                 return Steer(0.0, math.copysign(max_angular_radps, unseen), alpha,
                              "looking before the flank passes")
         return Steer(float(linear), float(angular), alpha, "")
+
+    def _shadow_bearing(self, pose: Pose2D, solid: np.ndarray, state: np.ndarray,
+                        origin: tuple[float, float], cell_m: float, within_m: float,
+                        scan: ScanLike | None) -> float | None:
+        """The mean bearing (robot frame) of the points of ``solid`` within ``within_m``
+        that are unknown cells (a seen face's unseen flank, not a seen point) outside
+        the view (the ``view_half_deg`` cone; with ``scan``, not on a ray that saw
+        something); None when there are none."""
+        p = self.params
+        if solid.size == 0:
+            return None
+        d = np.hypot(solid[:, 0], solid[:, 1])
+        near = solid[d <= within_m]
+        if near.size == 0:
+            return None
+        c, si = math.cos(pose.yaw), math.sin(pose.yaw)
+        wx = pose.x + c * near[:, 0] - si * near[:, 1]
+        wy = pose.y + si * near[:, 0] + c * near[:, 1]
+        n = state.shape[0]
+        col = np.floor((wx - origin[0]) / cell_m).astype(np.int64)
+        row = np.floor((wy - origin[1]) / cell_m).astype(np.int64)
+        inside = (row >= 0) & (row < n) & (col >= 0) & (col < n)
+        unknown = np.zeros(len(near), bool)
+        unknown[inside] = state[row[inside], col[inside]] == UNKNOWN
+        bearing = np.arctan2(near[:, 1], near[:, 0])
+        out = np.abs(bearing) > math.radians(p.view_half_deg)
+        if scan is not None and len(scan.ranges_m) > 1:
+            r = np.asarray(scan.ranges_m, dtype=np.float64)
+            i = np.rint((bearing - scan.angle_min_rad) / scan.angle_increment_rad)
+            ok = (i >= 0) & (i < len(r))
+            out |= ~ok | np.isnan(r[np.clip(i, 0, len(r) - 1).astype(np.int64)])
+        pick = unknown & out
+        if not pick.any():
+            return None
+        b = bearing[pick]
+        return float(math.atan2(np.sin(b).mean(), np.cos(b).mean()))
 
     def _slow_arc(self, solid: np.ndarray, local: np.ndarray, least: float, now: float,
                   max_angular_radps: float) -> tuple[float, float] | None:

@@ -216,3 +216,21 @@ def test_unknown_ground_on_a_blind_ray_is_looked_at_first() -> None:
     assert s.linear_mps == pytest.approx(0.3)
     s = f.command(Pose2D(), path, np.zeros((0, 2)), state, grid, 0.05, scan=blind, **kw)
     assert s.linear_mps == 0.0 and s.angular_radps > 0
+
+
+def test_a_gap_closed_only_by_an_unseen_flank_is_looked_at_not_crept_through() -> None:
+    """Solid points beside the disc that are unknown cells (the shadow behind a face seen
+    obliquely) and outside the view: the robot turns toward them to see them; the same
+    points seen (occupied) leave it to the slow arc or the turn toward the way."""
+    f = PathFollower()
+    # points 0.27 m either side along the first 0.3 m: no arc keeps 0.28 m
+    solid = np.array([[x, 0.27] for x in (0.0, 0.1, 0.2, 0.3)]
+                     + [[x, -0.27] for x in (0.0, 0.1, 0.2, 0.3)])
+    state = np.full((160, 160), FREE, np.int8)
+    # row = (y + 4) / 0.05, col = (x + 4) / 0.05: the left points' cells unknown
+    for x in (0.0, 0.1, 0.2, 0.3):
+        state[int((0.27 + 4) / 0.05), int((x + 4) / 0.05)] = UNKNOWN
+    s = command(f, straight_path(), solid, state)
+    assert s.reason == "looking at an unseen flank" and s.angular_radps > 0
+    s = command(f, straight_path(), solid, np.full((160, 160), FREE, np.int8))
+    assert s.reason.startswith("arc blocked")
