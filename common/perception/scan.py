@@ -84,6 +84,7 @@ stereo map of the simulator (0.63 -> 0.97 ms CPU, 90 maps, the same sitting).
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
 from dataclasses import dataclass
@@ -121,6 +122,8 @@ CLUSTER_BINS = CLUSTER_PX * CLUSTER_BINS_PER_PX
 #: matches sensor noise), and a cluster among random disparities is as likely behind the
 #: surface as on it
 CLUSTER_SCATTER = 2
+#: :func:`erode_edges` looks across up to this many unknown rays for the far side of an edge
+EDGE_GAP_RAYS = 20
 
 
 @dataclass(frozen=True)
@@ -155,6 +158,9 @@ class ScanParams:
     left_right_tolerance_px: int = 1
     ground_tolerance_px: float = 1.0
     min_extent_m: float = 0.1
+    edge_left_rays: int = 3
+    edge_right_rays: int = 1
+    edge_jump_m: float = 0.3
 
     def __post_init__(self) -> None:
         for name in ("min_height_m", "max_height_m", "range_min_m", "range_max_m"):
@@ -175,7 +181,8 @@ class ScanParams:
                 or not isinstance(self.min_free_support, int) or self.min_free_support < 1):
             raise ScanError(f"min_free_support must be None or an integer >= 1, got "
                             f"{self.min_free_support!r}")
-        for name, lo in (("min_support", 1), ("left_right_tolerance_px", 0)):
+        for name, lo in (("min_support", 1), ("left_right_tolerance_px", 0),
+                         ("edge_left_rays", 0), ("edge_right_rays", 0)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < lo:
                 raise ScanError(f"{name} must be an integer >= {lo}, got {value!r}")
@@ -190,6 +197,9 @@ class ScanParams:
         tol = self.ground_tolerance_px
         if isinstance(tol, bool) or not isinstance(tol, int | float) or not 0.0 <= tol <= 16.0:
             raise ScanError(f"ground_tolerance_px must be within 0 .. 16, got {tol!r}")
+        jump = self.edge_jump_m
+        if isinstance(jump, bool) or not isinstance(jump, int | float) or not 0.0 < jump <= 10.0:
+            raise ScanError(f"edge_jump_m must be within 0 .. 10 (exclusive of 0), got {jump!r}")
         reach = self.free_reach_m
         if reach is not None and not (isinstance(reach, int | float) and not isinstance(
                 reach, bool) and self.range_min_m <= reach <= self.range_max_m):
@@ -507,8 +517,53 @@ def scan_from_disparity(disparity: np.ndarray, camera: messages.Camera | None,
     else:
         ranges = _ranges_numpy(d, band, geo, depth_of, depth_far, height_m,
                                focal * baseline, params, unknown, need)
+    if not exact and (params.edge_left_rays or params.edge_right_rays):
+        ranges = erode_edges(ranges, params.edge_left_rays, params.edge_right_rays,
+                             params.edge_jump_m)
     return Scan(geo.angle_min, geo.increment, float(params.range_min_m),
                 float(params.range_max_m), ranges)
+
+
+def erode_edges(ranges: np.ndarray, left: int, right: int, jump_m: float,
+                gap: int = EDGE_GAP_RAYS) -> np.ndarray:
+    """``ranges`` with the rays at the edges of near surfaces made unknown (NaN): the last
+    ``left`` finite rays before a jump, to the left (higher index), to a ray farther by
+    more than ``jump_m`` (or ``+inf``), across up to ``gap`` unknown rays between them;
+    ``right`` the same to the right. The stereo's window carries a near surface's
+    disparity past its edge, most on its left side in the image (where the left camera
+    sees background the right one does not; unknown rays often follow): a jamb read that
+    way made a door narrower than it is (planner.md section 4)."""
+    r = np.asarray(ranges, np.float64)
+    edge = _edge_rays(r, left, jump_m, gap)
+    if right:
+        edge |= _edge_rays(r[::-1], right, jump_m, gap)[::-1]
+    out = r.copy()
+    out[edge] = np.nan
+    return out.astype(np.asarray(ranges).dtype, copy=False)
+
+
+def _edge_rays(r: np.ndarray, count: int, jump_m: float, gap: int) -> np.ndarray:
+    """The last ``count`` finite rays before each jump toward higher indices (see
+    :func:`erode_edges`)."""
+    n = r.size
+    edge = np.zeros(n, bool)
+    if count <= 0:
+        return edge
+    known = np.nonzero(~np.isnan(r))[0]
+    for a, b in itertools.pairwise(known):
+        # a: a known ray, b the next known one to its left, NaN between
+        if b - a - 1 > gap or not math.isfinite(r[a]) or not r[b] > r[a] + jump_m:
+            continue
+        near = r[a]
+        k, i = 0, a
+        while i >= 0 and k < count:
+            if math.isfinite(r[i]) and abs(r[i] - near) <= jump_m:
+                edge[i] = True
+                k += 1
+            elif not math.isnan(r[i]):
+                break
+            i -= 1
+    return edge
 
 
 def scan_message(disparity: messages.Disparity, params: ScanParams | None = None, *,

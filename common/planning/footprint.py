@@ -38,6 +38,7 @@ from stereonav.common.planning.geometry import Pose2D, ScanLike, to_frame, wrap
 from stereonav.common.planning.grid import FREE, OCCUPIED, UNKNOWN, GridParams, OccupancyGrid
 from stereonav.common.planning.monitor import sweep_gap
 from stereonav.common.planning.search import (
+    clearance,
     coarse_walls,
     cost_to_go,
     descend,
@@ -67,6 +68,8 @@ class FootprintParams:
     path_hysteresis: float = 0.0
     centre_walls: bool = True
     sight_target: bool = True
+    sight_clear_m: float = 0.05
+    sight_along: bool = True
     path_tolerance_m: float = 0.35
     unstick: bool = False
     enclosed_goal: bool = False
@@ -101,7 +104,7 @@ class FootprintParams:
                 raise PlanningError(f"planner {name} must be > 0, got {value}")
         for name in ("margin_m", "backward_mps", "stop_m", "back_m", "shadow_m",
                      "sweep_margin_m", "near_m", "near_cost", "inflation_m", "inflation_cost",
-                     "path_m", "path_hysteresis",
+                     "path_m", "path_hysteresis", "sight_clear_m",
                      "path_tolerance_m", "stall_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
@@ -268,7 +271,10 @@ class FootprintPlanner:
                 here = ((pose.y - self.grid.origin[1]) / cell,
                         (pose.x - self.grid.origin[0]) / cell)
                 fine = dilate(occ, (p.radius_m + p.margin_m) / g.cell_m)
-                seen = farthest_in_sight(cost, dist, here, cells, walls=fine, k=k)
+                seen = farthest_in_sight(cost, dist, here, cells, walls=fine, k=k,
+                                         along=p.sight_along)
+                if p.sight_clear_m > 0 and seen:
+                    seen = self._clear_sight(pose, occ, cost, dist, here, cells, fine, seen)
                 self.in_sight = seen > 0
                 cells = cells[:seen + 1] if seen else cells[:steps + 1]
                 self.path = self._centres(cells, cell)
@@ -289,6 +295,36 @@ class FootprintPlanner:
         end = _along(path, np.array([pose.x, pose.y]), p.lookahead_m)
         self.target_point = (float(end[0]), float(end[1]))
         return float(wrap(math.atan2(end[1] - pose.y, end[0] - pose.x) - pose.yaw))
+
+    def _clear_sight(self, pose: Pose2D, occ: np.ndarray, cost: np.ndarray, dist: np.ndarray,
+                     here: tuple[float, float], cells: list[tuple[int, int]],
+                     fine: np.ndarray, seen: int) -> int:
+        """The farthest cell of the way in a straight line's sight that keeps
+        ``sight_clear_m`` more than the disc plus margin from every obstacle (or, inside
+        that already, the robot's own clearance: the line may not close in), when it lies
+        at least ``lookahead_m`` away; else ``seen`` (the plain line of sight). A line
+        grazing a jamb corner at the bare margin led the robot into a door's mouth off its
+        axis, where the arc check (up to ``sweep_margin_m`` more) refused the entry."""
+        p = self.params
+        g = self.grid.params
+        k = p.coarse
+        rows, cols = np.nonzero(occ)
+        if rows.size == 0:
+            return seen
+        ox = self.grid.origin[0] + (cols + 0.5) * g.cell_m
+        oy = self.grid.origin[1] + (rows + 0.5) * g.cell_m
+        own = float(np.min(np.hypot(ox - pose.x, oy - pose.y))) / g.cell_m
+        plain = (p.radius_m + p.margin_m) / g.cell_m
+        need = min(plain + p.sight_clear_m / g.cell_m, max(plain, own))
+        strict = farthest_in_sight(cost, dist, here, cells, walls=fine, k=k,
+                                   clear=clearance(occ), need=need, along=p.sight_along)
+        if not strict:
+            return seen
+        cell = g.cell_m * k
+        r, c = cells[strict]
+        x = self.grid.origin[0] + (c + 0.5) * cell
+        y = self.grid.origin[1] + (r + 0.5) * cell
+        return strict if math.hypot(x - pose.x, y - pose.y) >= p.lookahead_m else seen
 
     def _ring_target(self, pose: Pose2D, cost: np.ndarray, dist: np.ndarray,
                      cell: float) -> float | None:

@@ -21,8 +21,8 @@ import numpy as np
 
 from stereonav.common.method.numba_import import import_kernels
 
-__all__ = ["coarse_walls", "cost_to_go", "descend", "dilate", "farthest_in_sight", "inflation",
-           "path_heading", "wavefront"]
+__all__ = ["clearance", "coarse_walls", "cost_to_go", "descend", "dilate", "farthest_in_sight",
+           "inflation", "path_heading", "wavefront"]
 
 _STEPS = ((-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
 
@@ -100,6 +100,14 @@ def coarse_walls(mask: np.ndarray, radius_cells: float, k: int) -> np.ndarray:
                        borderType=cv2.BORDER_CONSTANT, borderValue=0)
     # coarse cell (i, j)'s centre is the top-left corner of fine cell (i k + k/2, j k + k/2)
     return np.ascontiguousarray(grown[k // 2::k, k // 2::k]).view(bool)
+
+
+def clearance(mask: np.ndarray) -> np.ndarray:
+    """Per cell: the distance (in cells, exact Euclidean) from its centre to the nearest
+    True cell's centre (0 on one; large everywhere when none is True)."""
+    if not mask.any():
+        return np.full(mask.shape, 1e6, np.float32)
+    return cv2.distanceTransform((~mask).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
 
 
 def inflation(mask: np.ndarray, k: int, inner_cells: float, outer_cells: float
@@ -186,15 +194,23 @@ def descend(dist: np.ndarray, start: tuple[int, int], steps: int) -> list[tuple[
 
 def farthest_in_sight(cost: np.ndarray, dist: np.ndarray, start: tuple[float, float],
                       cells: list[tuple[int, int]], *, walls: np.ndarray | None = None,
-                      k: int = 1) -> int:
+                      k: int = 1, clear: np.ndarray | None = None, need: float = 0.0,
+                      along: bool = False) -> int:
     """The index of the farthest of ``cells`` (a way down ``dist`` from the cell holding
     ``start``) that the straight line from ``start`` (row, column in cells, fractional:
     the robot's own position) reaches through unblocked cells for no more than the way
-    costs (``dist`` of the first cell minus ``dist`` of that one): where to head, the way
+    costs (from ``start`` straight to the first cell's centre at that cell's cost, then
+    ``dist`` of the first cell minus ``dist`` of that one): where to head, the way
     a string pulled tight along the path would go. ``walls``: a mask ``k`` times finer
     than ``cost`` the line must not cross either (the disc plus margin grown on the fine
     grid: a line through unblocked coarse cells can pass half a coarse cell nearer an
-    obstacle than their centres). 0 when no cell beyond the first is in sight.
+    obstacle than their centres). ``clear`` (on that fine grid, :func:`clearance` of the
+    obstacles) and ``need``: the line must also keep ``need`` fine cells from every
+    obstacle. ``along``: the way's cost is measured as the line's is, sampled along the
+    polyline from ``start`` through the cells' centres (``dist`` charges a step the cost
+    of the cell it leaves, the sampled line half of the cell it ends in: toward a door,
+    where the inflation rises, a line straight down the way cost more than the way and
+    nothing was in sight). 0 when no cell beyond the first is in sight.
 
     An 8-neighbour path runs straight and then at 45 degrees (or the other way round:
     they cost the same); read 0.8 m down it, its direction toward a door 1.5 m to the
@@ -207,7 +223,17 @@ def farthest_in_sight(cost: np.ndarray, dist: np.ndarray, start: tuple[float, fl
     sr, sc = start
     ends = np.array(cells[1:], np.float64) + 0.5             # cell centres (row, col)
     length = np.hypot(ends[:, 0] - sr, ends[:, 1] - sc)
-    budget = float(dist[cells[0]]) - dist[tuple(np.array(cells[1:]).T)]
+    # the way from the robot: to its own cell's centre, then down the path. The line
+    # starts at the robot, not the centre: without that stretch a robot half a cell
+    # behind its cell's centre saw nothing straight ahead (the line is longer than the
+    # way counted from the centre) and VFH+ steered it away from a door it faced
+    first = np.array(cells[0], np.float64) + 0.5
+    lead = float(np.hypot(first[0] - sr, first[1] - sc))
+    if 0 <= cells[0][0] < h and 0 <= cells[0][1] < w and np.isfinite(cost[cells[0]]):
+        lead *= float(cost[cells[0]])
+    budget = lead + float(dist[cells[0]]) - dist[tuple(np.array(cells[1:]).T)]
+    if along:
+        budget = np.cumsum(_polyline_cost(cost, np.vstack([[sr, sc], first, ends]), 4 * k))[1:]
     samples = max(2, math.ceil(float(length.max()) * 4 * k))  # a quarter of a fine cell
     t = (np.arange(samples) + 0.5) / samples
     fr = sr + t[None, :] * (ends[:, :1] - sr)
@@ -222,8 +248,30 @@ def farthest_in_sight(cost: np.ndarray, dist: np.ndarray, start: tuple[float, fl
         wh, ww = walls.shape
         hit = walls[np.clip(wr, 0, wh - 1), np.clip(wc, 0, ww - 1)] & inside
         ok &= ~hit.any(axis=1)
+    if clear is not None and need > 0:
+        wr, wc = np.floor(fr * k).astype(np.int64), np.floor(fc * k).astype(np.int64)
+        wh, ww = clear.shape
+        near = (clear[np.clip(wr, 0, wh - 1), np.clip(wc, 0, ww - 1)] < need) & inside
+        ok &= ~near.any(axis=1)
     seen = np.nonzero(ok)[0]
     return int(seen[-1]) + 1 if seen.size else 0
+
+
+def _polyline_cost(cost: np.ndarray, pts: np.ndarray, per_cell: int) -> np.ndarray:
+    """The cost of each stretch of the polyline ``pts`` (row, column, fractional), as
+    :func:`farthest_in_sight` charges a line: the mean cost of ``per_cell`` samples per
+    cell of length (at least 2) times the length; inf outside the grid."""
+    h, w = cost.shape
+    seg = np.diff(pts, axis=0)
+    length = np.hypot(seg[:, 0], seg[:, 1])
+    n = max(2, math.ceil(float(length.max(initial=0.0)) * per_cell))
+    t = (np.arange(n) + 0.5) / n
+    fr = pts[:-1, :1] + t[None, :] * seg[:, :1]
+    fc = pts[:-1, 1:] + t[None, :] * seg[:, 1:]
+    rows, cols = np.floor(fr).astype(np.int64), np.floor(fc).astype(np.int64)
+    inside = (rows >= 0) & (rows < h) & (cols >= 0) & (cols < w)
+    own = np.where(inside, cost[np.clip(rows, 0, h - 1), np.clip(cols, 0, w - 1)], np.inf)
+    return np.asarray(own.mean(axis=1) * length)
 
 
 def path_heading(dist: np.ndarray, start: tuple[int, int], steps: int

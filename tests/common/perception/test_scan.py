@@ -238,6 +238,7 @@ def test_a_camera_without_mounting_is_a_clear_error(camera, words):
     {"min_height_m": -0.1}, {"max_height_m": 0.05}, {"range_min_m": 0.0},
     {"range_max_m": 0.1}, {"min_support": 0}, {"bins": 1}, {"bins": 5000},
     {"free_reach_m": 10.0}, {"ground_tolerance_px": -1}, {"range_max_m": float("nan")},
+    {"edge_left_rays": -1}, {"edge_right_rays": 1.5}, {"edge_jump_m": 0.0},
 ])
 def test_bad_params_are_rejected(kwargs):
     with pytest.raises(ScanError):
@@ -414,3 +415,47 @@ def test_a_wall_nearer_than_the_disparity_range_is_never_free(x_wall):
     disparity = compute_disparity(frame.left, frame.right, StereoParams())
     scan = scan_from_disparity(disparity, camera_block(world))
     assert not np.isposinf(scan.ranges_m).any(), describe(scan)
+
+
+def test_erode_edges_takes_the_last_rays_before_a_jump_across_unknown_rays():
+    from stereonav.common.perception.scan import erode_edges
+
+    nan, inf = float("nan"), float("inf")
+    r = np.array([2.0, 1.0, 1.0, 1.0, 1.0, 1.1, nan, nan, inf, 1.0, 1.0, 1.2, 2.5],
+                 np.float32)
+    out = erode_edges(r, 3, 1, 0.3)
+    # left of the first surface (index 6 on): two unknown rays, then free: its last three
+    # rays go; to its right (index 0) a farther ray: its first one goes
+    assert np.isnan(out[[1, 3, 4, 5]]).all() and np.isfinite(out[2])
+    # the second surface: free to its right, 2.5 m to its left
+    assert np.isnan(out[[9, 10, 11]]).all()
+    assert out[0] == 2.0 and out[12] == 2.5 and out[8] == inf
+    # a surface next to a nearer one is not an edge; unknown is never the far side
+    flat = np.array([1.0, 1.0, 1.05, 1.1, nan, nan, nan], np.float32)
+    assert np.array_equal(erode_edges(flat, 3, 1, 0.3), flat, equal_nan=True)
+    assert np.array_equal(erode_edges(r, 0, 0, 0.3), r, equal_nan=True)
+
+
+@pytest.mark.parametrize("x, y_edge", [(1.5, 0.2), (2.0, 0.3), (2.5, 0.1)])
+def test_a_jambs_range_is_not_carried_past_its_left_edge(x, y_edge):
+    """A jamb (a box whose left edge is at ``y_edge``, nothing behind it within 3 m): the
+    stereo's window carries its range 4-5 rays (2-4 cm at these ranges) past its edge,
+    into the door; eroded, at most 2, and every ray of its face well inside the edge
+    still reads it."""
+    jamb = Box(x + 0.1, y_edge - 1.0, 0.2, 2.0, 1.0, 0.0)
+    world = World(Arena(-20.0, 6.0, -20.0, 20.0, walls=True), (jamb,),
+                  RobotStart(0.0, 0.0, 0.0), CameraRig(), seed=3)
+    frame = render(world)
+    camera = camera_block(world)
+    disparity = compute_disparity(frame.left, frame.right, StereoParams())
+    edge = math.atan2(y_edge - CameraRig().baseline_m / 2.0, x)   # from the left camera
+    counts = []
+    for params in (ScanParams(edge_left_rays=0, edge_right_rays=0),
+                   ScanParams(edge_left_rays=3, edge_right_rays=1)):
+        scan = scan_from_disparity(disparity, camera, params)
+        a, r = scan.angles_rad(), scan.ranges_m
+        past = (a > edge) & np.isfinite(r) & (np.abs(r - x / np.cos(a)) < 0.1 * x)
+        face = (a < edge - 0.02) & (a > edge - 0.3)
+        assert np.isfinite(r[face]).mean() > 0.95
+        counts.append(int(past.sum()))
+    assert counts[0] >= 4 and counts[1] <= 2, counts

@@ -19,7 +19,13 @@ from stereonav.common.planning import (
     Pose2D,
 )
 from stereonav.common.planning.grid import OCCUPIED, UNKNOWN
-from stereonav.common.planning.search import coarse_walls, cost_to_go, descend
+from stereonav.common.planning.search import (
+    clearance,
+    coarse_walls,
+    cost_to_go,
+    descend,
+    farthest_in_sight,
+)
 
 
 def door_scan(pose: Pose2D, wall_x: float, door_y: float, width: float, *,
@@ -161,3 +167,70 @@ def test_a_far_hit_needs_a_second_frame_with_confirm_beyond() -> None:
     assert plain.state()[far] == OCCUPIED
     with pytest.raises(PlanningError):
         GridParams(confirm_beyond_m=0.0)
+
+
+def _row_way(cost: np.ndarray, row: int, first: int, last: int) -> tuple[np.ndarray, list]:
+    """The cost to go to column ``last`` along ``row`` and the way down it from ``first``."""
+    seeds = np.full(cost.shape, np.inf)
+    seeds[row, last] = 0.0
+    dist = cost_to_go(cost, seeds)
+    cells = descend(dist, (row, first), last - first)
+    assert cells == [(row, c) for c in range(first, last + 1)]
+    return dist, cells
+
+
+def test_the_line_of_sight_starts_at_the_robot_not_its_cell_centre() -> None:
+    """A robot 0.4 cells behind its cell's centre on a straight way sees down it: the
+    line from the robot is longer than the way counted from the centre, by the stretch
+    robot -> centre, which the budget now includes (without it nothing was in sight and
+    VFH+ turned the robot from a door it faced: doorway 109, 122)."""
+    cost = np.ones((11, 20))
+    dist, cells = _row_way(cost, 5, 2, 15)
+    assert farthest_in_sight(cost, dist, (5.5, 2.1), cells) == len(cells) - 1
+    # a way that bends is still not cut through a wall
+    cost[4:7, 9] = np.inf
+    cost[5, 9] = 1.0
+    cost[5, 10] = np.inf
+    seeds = np.full(cost.shape, np.inf)
+    seeds[5, 15] = 0.0
+    dist = cost_to_go(cost, seeds)
+    cells = descend(dist, (5, 2), 30)
+    seen = farthest_in_sight(cost, dist, (5.5, 2.1), cells)
+    assert cells[seen][1] <= 9
+
+
+def test_along_the_way_a_rising_cost_does_not_hide_the_way_ahead() -> None:
+    """Toward a door the inflation rises cell by cell; ``dist`` charges each step the
+    cell it leaves, the sampled line half of the one it ends in, so the straight line
+    down a straight way cost more than the way and nothing was in sight. ``along``
+    measures the way as the line is measured."""
+    cost = np.ones((11, 20)) + 0.15 * np.arange(20)[None, :]
+    dist, cells = _row_way(cost, 5, 2, 15)
+    assert farthest_in_sight(cost, dist, (5.5, 2.5), cells) == 0
+    assert farthest_in_sight(cost, dist, (5.5, 2.5), cells, along=True) == len(cells) - 1
+    # a dear stretch (unknown) the line would cross to cut a corner is still refused
+    cost = np.ones((11, 20))
+    cost[3:5, 3:12] = 3.0
+    seeds = np.full(cost.shape, np.inf)
+    seeds[2, 12] = 0.0
+    dist = cost_to_go(cost, seeds)
+    cells = descend(dist, (5, 2), 30)
+    seen = farthest_in_sight(cost, dist, (5.5, 2.5), cells, along=True)
+    assert cells[seen] != (2, 12)
+
+
+def test_the_clear_line_of_sight_keeps_its_clearance() -> None:
+    """``clear``/``need``: a line passing within ``need`` cells of an obstacle is not in
+    sight, a parallel one farther out is."""
+    cost = np.ones((11, 20))
+    dist, cells = _row_way(cost, 5, 2, 15)
+    occ = np.zeros((22, 40), bool)                         # the fine grid, k = 2
+    occ[16, 20] = True                                     # 2.5 fine cells beside the way
+    clear = clearance(occ)
+    assert clear[11, 20] == pytest.approx(5.0)
+    plain = farthest_in_sight(cost, dist, (5.5, 2.5), cells, k=2)
+    assert plain == len(cells) - 1
+    assert farthest_in_sight(cost, dist, (5.5, 2.5), cells, k=2, clear=clear,
+                             need=5.0) == len(cells) - 1
+    held = farthest_in_sight(cost, dist, (5.5, 2.5), cells, k=2, clear=clear, need=6.0)
+    assert cells[held][1] < 10
