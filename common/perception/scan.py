@@ -39,6 +39,12 @@ a depth image, with the ground taken out and unknown kept apart from free:
    blocked, never free: a ray whose nearest cluster has more than :data:`CLUSTER_SCATTER`
    times its own points scattered in front of it is NaN too (a mismatched column, whose
    cluster is as likely a random one behind the surface as the surface).
+5. **Edges** (:func:`erode_edges`): the last ``edge_left_rays`` finite rays before a jump
+   of more than ``edge_jump_m`` to a farther (or free) ray on their left, across up to
+   :data:`EDGE_GAP_RAYS` unknown rays, and ``edge_right_rays`` on their right, are NaN:
+   the window carries a near surface's range 2-6 rays past its left edge (median 3,
+   measured against the exact scan on doorway frames; docs/planner.md section 4,
+   "Doorways"), 0-1 past its right one. Not for ``exact`` maps.
 
 Measured (2026-12-19, the simulator's 320 x 240 rig with sensor noise 1.5, the method's
 stereo against the scan of the renderer's exact disparity at the same pose): 500 frames,
