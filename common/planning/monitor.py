@@ -20,6 +20,9 @@ rule). Occupied evidence fades with the time constant ``memory_s`` (an obstacle 
 the view still counts while the robot stands beside it). One ray in a cell seen free
 before (a stereo mismatch) does not count until a second frame confirms it; a ray in
 space never seen counts at once.
+A cell seen free from ``through_m`` nearer than the range it was last hit from loses its
+occupied evidence at once: stereo's depth error grows with the square of the range, so
+the nearer look that saw through it is the better one.
 
 The robot's disc is swept along the commanded arc:
 
@@ -27,8 +30,8 @@ The robot's disc is swept along the commanded arc:
   ``stop_horizon_s`` (at least ``min_sweep_m``), among the points the motion approaches
   -> linear speed 0 (turning in place is let through: a disc turning on the spot sweeps
   nothing). The stop **holds**: it is released only when the same sweep keeps
-  ``release_m`` more than the stop zone (no creeping on a tick at a time at the zone's
-  edge); drive then ramps up from zero;
+  ``release_m`` more than the stop zone (no creeping on the scan's centimetre of jitter
+  at the zone's edge); drive then ramps up from zero;
 - **slowdown**: the stop zone reached within ``horizon_s`` of travel (Nav2's approach:
   contact ahead), or the disc's clearance along that arc falling below ``slow_m`` *and*
   below the clearance it has now by more than ``approach_m`` (the nearest point ahead or
@@ -87,7 +90,7 @@ class MonitorParams:
     max_age_s: float = 0.5
     memory_s: float = 20.0
     shadow_m: float = 0.25
-    release_m: float = 0.05
+    release_m: float = 0.01
     approach_m: float = 0.03
     min_free_m: float = 0.55
     focal_px: float = 277.0
@@ -97,6 +100,7 @@ class MonitorParams:
     grid_m: float = 8.0
     cell_m: float = 0.05
     recentre_m: float = 0.5
+    through_m: float = 0.02
 
     def __post_init__(self) -> None:
         for name in ("radius_m", "horizon_s", "stop_horizon_s", "max_age_s", "grid_m",
@@ -105,7 +109,8 @@ class MonitorParams:
             if not (math.isfinite(value) and value > 0):
                 raise PlanningError(f"monitor {name} must be > 0, got {value}")
         for name in ("stop_m", "slow_m", "min_sweep_m", "memory_s", "shadow_m", "release_m",
-                     "approach_m", "min_free_m", "recentre_m", "focal_px", "window_px"):
+                     "approach_m", "min_free_m", "recentre_m", "focal_px", "window_px",
+                     "through_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise PlanningError(f"monitor {name} must be >= 0, got {value}")
@@ -163,6 +168,7 @@ class SafetyMonitor:
         self._hit_xy = np.full((n, n, 2), np.nan)     # per cell: the odometry xy of its last hit
         self._hit_s = np.full((n, n), -np.inf)        # ... when it was hit last
         self._prev_hit_s = np.full((n, n), -np.inf)   # ... the time before
+        self._hit_r = np.full((n, n), np.inf)         # ... from how far (the camera's range)
         self._seen_s = np.full((n, n), -np.inf)       # per cell: when a scan last saw it free
         self._hidden_s = np.full((n, n), -np.inf)     # ... last found it behind a face
         self._obstacles = np.zeros((0, 2))            # odometry frame: what is judged
@@ -207,6 +213,7 @@ class SafetyMonitor:
         self._hit_xy = shifted(self._hit_xy, np.nan)
         self._hit_s = shifted(self._hit_s, -np.inf)
         self._prev_hit_s = shifted(self._prev_hit_s, -np.inf)
+        self._hit_r = shifted(self._hit_r, np.inf)
         self._seen_s = shifted(self._seen_s, -np.inf)
         self._hidden_s = shifted(self._hidden_s, -np.inf)
         self._origin = (self._origin[0] + dc * p.cell_m, self._origin[1] + dr * p.cell_m)
@@ -276,8 +283,15 @@ class SafetyMonitor:
         occupied[row[valid] - r0, col[valid] - c0] = True
         self._hit_xy[row[valid], col[valid], 0] = hx[valid]
         self._hit_xy[row[valid], col[valid], 1] = hy[valid]
+        self._hit_r[row[valid], col[valid]] = r[valid]
         free &= ~occupied
         logodds[free] -= np.float32(_MISS)
+        if p.through_m > 0:
+            # seen through from nearer than it was hit from: the nearer look is the better
+            # one (stereo's depth error grows with the square of the range), so its
+            # occupied evidence goes
+            through = free & (dist < self._hit_r[r0:r1, c0:c1] - p.through_m)
+            np.minimum(logodds, np.float32(0.0), out=logodds, where=through)
         logodds[occupied] += np.float32(_HIT)
         np.clip(logodds, -_FREE_LIMIT, _LIMIT, out=logodds)
         hit_s, prev_s = self._hit_s[r0:r1, c0:c1], self._prev_hit_s[r0:r1, c0:c1]

@@ -251,3 +251,45 @@ def test_floor_seen_free_is_no_obstacle_when_a_face_hides_it_from_a_new_viewpoin
         mon.add_scan(cast(mouth, jamb, n=290), 1.0, mouth)
         mon.add_scan(cast(mouth, jamb, n=290), 1.2, mouth)
         assert held(mon) == (looks == 1), looks
+
+
+def test_what_was_hit_from_afar_and_seen_through_from_nearer_is_forgotten() -> None:
+    # dense 608: two frames (0.85 and 0.70 m away) put a false face 0.15 m in front of a
+    # real one; from 0.63 m the camera saw through it to the real face; then it lay beside
+    # the path, within 0.55 m of the camera, where nothing is ever seen
+    # free: it held the robot 10 s. The nearer look is the better one (stereo's depth
+    # error grows as the range squared): what it saw through is no obstacle.
+    false_face: list[Segment] = [((1.0, -0.22), (1.0, -0.12))]
+    real_face: list[Segment] = [((1.15, -0.5), (1.15, 0.1))]
+    here = Pose2D(0.72, -0.05, 0.0)      # the false face 0.3 m off, under min_free_m
+    for through_m, stopped in ((0.0, True), (0.02, False)):
+        mon = SafetyMonitor(MonitorParams(through_m=through_m))
+        for k, x in enumerate((0.15, 0.3)):
+            pose = Pose2D(x, 0.0, 0.0)
+            mon.add_scan(cast(pose, false_face + real_face, n=290), 0.2 * k, pose)
+        near = Pose2D(0.4, 0.0, 0.0)                     # 0.63 m from it: seen through
+        mon.add_scan(cast(near, real_face, n=290), 0.4, near)
+        mon.add_scan(cast(here, real_face, n=290), 0.6, here)
+        assert (mon.check(0.3, 0.0, 0.65, here).action == "stop") == stopped, through_m
+    # a face hit from nearer than it was seen through from stays an obstacle
+    mon = SafetyMonitor(MonitorParams(through_m=0.02))
+    far = Pose2D(-0.2, 0.0, 0.0)
+    mon.add_scan(cast(far, real_face, n=290), 0.0, far)
+    for k, x in enumerate((0.15, 0.3)):
+        pose = Pose2D(x, 0.0, 0.0)
+        mon.add_scan(cast(pose, false_face + real_face, n=290), 0.2 + 0.2 * k, pose)
+    mon.add_scan(cast(here, real_face, n=290), 0.6, here)
+    assert mon.check(0.3, 0.0, 0.65, here).action == "stop"
+
+
+def test_a_stop_on_a_point_beside_the_way_releases_for_an_arc_that_passes_it() -> None:
+    # corridor 622: stopped turning right toward a point ahead-right of the disc; the
+    # planner's next command, straight on, passes it 4 cm from the disc (outside the 3 cm
+    # zone): the hold lets it go (its margin is the scan's centimetre of jitter; at 5 cm it
+    # held the robot there for good)
+    point: list[Segment] = [((0.24, -0.265), (0.24, -0.255))]
+    for release_m, held in ((0.01, False), (0.05, True)):
+        mon = SafetyMonitor(MonitorParams(memory_s=0.0, release_m=release_m))
+        mon.add_scan(cast(Pose2D(), point, fov_deg=120.0, n=481), 0.0, Pose2D())
+        assert mon.check(0.25, -0.8, 0.01, Pose2D()).action == "stop"
+        assert (mon.check(0.125, 0.0, 0.06, Pose2D()).action == "stop") == held, release_m
