@@ -31,6 +31,20 @@ def test_the_dry_run_lists_each_rows_sim_bench_realtime_first(capsys, tmp_path: 
     assert not list(tmp_path.iterdir())         # a dry run writes nothing
 
 
+def test_the_targets_rows_come_first_then_the_upper_bounds_all_on_the_same_seeds(
+        capsys, tmp_path: Path) -> None:
+    assert sim_table.main(["--out", str(tmp_path), "--dry-run", "--seed", "700"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    keys = [ln.split(":")[0] for ln in lines]
+    targets = {t.row for t in sim_table.TARGETS} - {"footprint"}    # footprint: optional
+    truths = [k for k in keys if k.startswith("truth")]
+    assert keys[0] == "realtime"
+    assert set(keys[:len(targets)]) == targets
+    assert keys[len(targets):len(targets) + 2] == ["truth", "truth-dense"]
+    assert keys[-4:] == ["realtime-doorway", *truths[2:]]
+    assert all(" --seed 700 --worlds 50 --duration 20 --fps 5 " in ln for ln in lines)
+
+
 def test_the_realtime_rows_can_run_with_their_own_jobs(capsys, tmp_path: Path) -> None:
     assert sim_table.main(["--out", str(tmp_path), "--dry-run", "--jobs", "3",
                            "--realtime-jobs", "2", "--rows", "realtime,random"]) == 0
@@ -87,6 +101,43 @@ def test_the_report_scores_the_targets_and_lists_every_failed_run(tmp_path: Path
     assert "realtime" in report["missing"] and "random" not in report["missing"]
     saved = json.loads((tmp_path / "table.json").read_text())
     assert saved["rows"]["dense"]["configs"]["footprint+monitor"]["successes"] == 10
+
+
+def test_the_report_gives_each_failure_its_kind_numbers_and_plot(tmp_path: Path) -> None:
+    from stereonav.tools.sim import failures
+
+    runs = [_run(600 + i, False, 3.5) for i in range(4)]
+    # 601: the U-turn (4.05 m out at 13.5 s, back to 2.96 m); 602 an old run, no trace
+    path = [(0.015 * k, 0.0) for k in range(271)] + \
+        [(4.05 - 0.015 * k, 0.0) for k in range(1, 74)]
+    path += [path[-1]] * (401 - len(path))
+    trace = failures.trace(path, 0.05, end_yaw_deg=180.0,
+                           clearance=lambda x, y: (abs(3.0 - y) - 0.25, None))
+    runs[1] = {**_run(601, False, trace["net_m"]), "distance_m": trace["driven_m"],
+               "trace": trace, "kind": "U-turn",
+               "plot": "footprint+monitor-random-601.png"}
+    runs[2] = _run(602, False, 2.5)
+    (tmp_path / "random.json").write_text(json.dumps(_doc("footprint+monitor", "random",
+                                                          runs)))
+    sim_table.write_report(tmp_path, 600, 4)
+    text = (tmp_path / "table.md").read_text()
+    # a row with a run of an older sim-bench (no trace) gets no tally of kinds
+    assert "**footprint + monitor, random (stereo, services, lockstep): 2 of 4 failed**\n" \
+        in text
+    line = next(ln for ln in text.splitlines() if ln.startswith("- 601"))
+    assert line.startswith("- 601 [U-turn]: unhurt; net 2.96 m (peak 4.05 m at 13.5 s), "
+                           "driven 5.14 m, min clearance 0.100 m (a wall at 0.0 s)")
+    assert line.endswith("; ends at (2.96, 0.00) facing 180 deg, 2.75 m from a wall, "
+                         "0.00 m in the last 2 s, still 3.0 s; "
+                         "plot random/footprint+monitor-random-601.png")
+    assert "- 602: unhurt; net 2.50 m" in text            # no trace: no kind
+    assert "plot random/footprint+monitor-random-602.png" in text
+    assert "- U-turn: got 2.5 m or more out, then came back 0.5 m or more" in text
+    del runs[2]
+    (tmp_path / "random.json").write_text(json.dumps(_doc("footprint+monitor", "random",
+                                                          runs)))
+    sim_table.write_report(tmp_path, 600, 3)
+    assert "lockstep): 1 of 3 failed**; kinds: 1 U-turn\n" in (tmp_path / "table.md").read_text()
 
 
 def test_rows_of_other_seeds_are_left_out_of_the_report(tmp_path: Path) -> None:
