@@ -34,10 +34,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from stereonav.common.planning.errors import PlanningError
+from stereonav.common.planning.follow import FollowParams, PathFollower
 from stereonav.common.planning.geometry import Pose2D, ScanLike, to_frame, wrap
 from stereonav.common.planning.grid import FREE, OCCUPIED, UNKNOWN, GridParams, OccupancyGrid
 from stereonav.common.planning.monitor import sweep_gap
 from stereonav.common.planning.search import (
+    clearance,
     coarse_walls,
     cost_to_go,
     descend,
@@ -67,10 +69,12 @@ class FootprintParams:
     path_hysteresis: float = 0.0
     centre_walls: bool = True
     sight_target: bool = True
+    sight_clear_m: float = 0.05
+    sight_along: bool = True
     path_tolerance_m: float = 0.35
     unstick: bool = False
     enclosed_goal: bool = False
-    ahead_goal: bool = False
+    ahead_goal: bool = True
     arc_turn: bool = False
     blocked_s: float = 1.6
     stall_s: float = 5.0
@@ -91,6 +95,8 @@ class FootprintParams:
     goal_tolerance_m: float = 0.2
     grid: GridParams = field(default_factory=GridParams)
     vfh: VfhParams = field(default_factory=VfhParams)
+    #: opt-in: follow the search's path (pure pursuit, commitment, the far goal; follow.py)
+    follow: FollowParams | None = None
 
     def __post_init__(self) -> None:
         for name in ("radius_m", "max_linear_mps", "max_angular_radps", "turn_gain",
@@ -101,7 +107,7 @@ class FootprintParams:
                 raise PlanningError(f"planner {name} must be > 0, got {value}")
         for name in ("margin_m", "backward_mps", "stop_m", "back_m", "shadow_m",
                      "sweep_margin_m", "near_m", "near_cost", "inflation_m", "inflation_cost",
-                     "path_m", "path_hysteresis",
+                     "path_m", "path_hysteresis", "sight_clear_m",
                      "path_tolerance_m", "stall_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
@@ -161,6 +167,7 @@ class FootprintPlanner:
         self.target_point: tuple[float, float] | None = None
         self.ring_used = False
         self._solid_pts = np.zeros((0, 2))
+        self.follower = None if params.follow is None else PathFollower(params.follow)
 
     # ------------------------------------------------------------------ pieces
     def _robot_cell(self, pose: Pose2D) -> tuple[int, int]:
@@ -240,8 +247,15 @@ class FootprintPlanner:
         rs, cs = slice(max(0, r0 - near), r0 + near + 1), slice(max(0, c0 - near), c0 + near + 1)
         local = cost[rs, cs]
         local[~np.isfinite(local) & ~touching_c[rs, cs]] = 4.0
-        seeds = self._seeds(pose, (n, n), g.cell_m * k, self.grid.origin)
+        if self.follower is not None:
+            seeds = self.follower.seeds(pose, (n, n), cell, self.grid.origin,
+                                        self.goal_heading)
+        else:
+            seeds = self._seeds(pose, (n, n), g.cell_m * k, self.grid.origin)
         dist = cost_to_go(cost, seeds)
+        if self.follower is not None:
+            self.path = self.follower.choose(pose, cost, dist, cell, self.grid.origin)
+            return self._goal_direction(pose) if self.path is None else 0.0
         if (p.enclosed_goal or p.ahead_goal) and 0 <= r0 < n and 0 <= c0 < n \
                 and not np.isfinite(dist[r0, c0]):
             dist = self._enclosed(pose, cost, (r0, c0), cell)
@@ -268,7 +282,10 @@ class FootprintPlanner:
                 here = ((pose.y - self.grid.origin[1]) / cell,
                         (pose.x - self.grid.origin[0]) / cell)
                 fine = dilate(occ, (p.radius_m + p.margin_m) / g.cell_m)
-                seen = farthest_in_sight(cost, dist, here, cells, walls=fine, k=k)
+                seen = farthest_in_sight(cost, dist, here, cells, walls=fine, k=k,
+                                         along=p.sight_along)
+                if p.sight_clear_m > 0 and seen:
+                    seen = self._clear_sight(pose, occ, cost, dist, here, cells, fine, seen)
                 self.in_sight = seen > 0
                 cells = cells[:seen + 1] if seen else cells[:steps + 1]
                 self.path = self._centres(cells, cell)
@@ -289,6 +306,36 @@ class FootprintPlanner:
         end = _along(path, np.array([pose.x, pose.y]), p.lookahead_m)
         self.target_point = (float(end[0]), float(end[1]))
         return float(wrap(math.atan2(end[1] - pose.y, end[0] - pose.x) - pose.yaw))
+
+    def _clear_sight(self, pose: Pose2D, occ: np.ndarray, cost: np.ndarray, dist: np.ndarray,
+                     here: tuple[float, float], cells: list[tuple[int, int]],
+                     fine: np.ndarray, seen: int) -> int:
+        """The farthest cell of the way in a straight line's sight that keeps
+        ``sight_clear_m`` more than the disc plus margin from every obstacle (or, inside
+        that already, the robot's own clearance: the line may not close in), when it lies
+        at least ``lookahead_m`` away; else ``seen`` (the plain line of sight). A line
+        grazing a jamb corner at the bare margin led the robot into a door's mouth off its
+        axis, where the arc check (up to ``sweep_margin_m`` more) refused the entry."""
+        p = self.params
+        g = self.grid.params
+        k = p.coarse
+        rows, cols = np.nonzero(occ)
+        if rows.size == 0:
+            return seen
+        ox = self.grid.origin[0] + (cols + 0.5) * g.cell_m
+        oy = self.grid.origin[1] + (rows + 0.5) * g.cell_m
+        own = float(np.min(np.hypot(ox - pose.x, oy - pose.y))) / g.cell_m
+        plain = (p.radius_m + p.margin_m) / g.cell_m
+        need = min(plain + p.sight_clear_m / g.cell_m, max(plain, own))
+        strict = farthest_in_sight(cost, dist, here, cells, walls=fine, k=k,
+                                   clear=clearance(occ), need=need, along=p.sight_along)
+        if not strict:
+            return seen
+        cell = g.cell_m * k
+        r, c = cells[strict]
+        x = self.grid.origin[0] + (c + 0.5) * cell
+        y = self.grid.origin[1] + (r + 0.5) * cell
+        return strict if math.hypot(x - pose.x, y - pose.y) >= p.lookahead_m else seen
 
     def _ring_target(self, pose: Pose2D, cost: np.ndarray, dist: np.ndarray,
                      cell: float) -> float | None:
@@ -541,6 +588,16 @@ class FootprintPlanner:
         self._solid_pts = solid
         target = self._target(pose, state, solid_state)
         self.last_target = target
+        if self.follower is not None and self.path is not None:
+            s = self.follower.command(
+                pose, self.path, solid, state, self.grid.origin, self.grid.params.cell_m,
+                radius_m=p.radius_m, clear_m=p.radius_m + p.margin_m,
+                sweep_margin_m=p.sweep_margin_m, max_linear_mps=p.max_linear_mps,
+                max_angular_radps=p.max_angular_radps, scan=scan)
+            self.last_target = s.heading_rad
+            action = ("forward" if s.linear_mps > 0 and abs(s.angular_radps) < 0.15
+                      else "left" if s.angular_radps > 0 else "right")
+            return Command(s.linear_mps, s.angular_radps, s.heading_rad, action, s.reason)
         previous = None if self.previous_odom is None else float(wrap(self.previous_odom
                                                                       - pose.yaw))
         turned = 0.0 if self._vfh_yaw is None else float(wrap(pose.yaw - self._vfh_yaw))
