@@ -593,11 +593,19 @@ def _wta_horizontal(typingctx: object, buf: Any, wts: Any, vo: object, vstride: 
                 _vstore(b, best, base, pb)
                 _vstore(b, arg, base, pa)
 
+            def every_lane(g: ir.Value, cc: list[ir.Value]) -> list[ir.Value]:
+                group(g, True)
+                return cc
+
+            def valid_lanes(g: ir.Value, cc: list[ir.Value]) -> list[ir.Value]:
+                group(g, False)
+                return cc
+
             with b.if_else(b.icmp_signed("==", nv_, lanes)) as (every, some):
                 with every:
-                    _vector_loop(b, ng_, [], lambda g, c: group(g, True) or c, "wtah.all")
+                    _vector_loop(b, ng_, [], every_lane, "wtah.all")
                 with some:
-                    _vector_loop(b, ng_, [], lambda g, c: group(g, False) or c, "wtah.some")
+                    _vector_loop(b, ng_, [], valid_lanes, "wtah.some")
             return carried
 
         _vector_loop(b, nr_, [], winners, "wtah.rows")
