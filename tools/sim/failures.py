@@ -134,6 +134,6 @@ def kind_of_run(run: dict[str, Any]) -> str | None:
     if not isinstance(t, dict):
         return None
     return kind(collided=bool(run["collided"]), net_m=t["net_m"],
-                driven_m=float(run.get("distance_m", t["driven_m"])),
+                driven_m=float(run["distance_m"] if "distance_m" in run else t["driven_m"]),
                 peak_net_m=t["peak_net_m"], still_s=t["still_s"],
                 monitor_stops=int(run.get("monitor_stops", 0)))
