@@ -72,6 +72,7 @@ class FootprintParams:
     enclosed_goal: bool = False
     ahead_goal: bool = True
     arc_turn: bool = False
+    vfh_max_deg: float = 180.0
     blocked_s: float = 1.6
     stall_s: float = 5.0
     stall_m: float = 0.1
@@ -110,6 +111,8 @@ class FootprintParams:
             raise PlanningError("planner: stop_m must be below slow_m")
         if not 0 < self.turn_in_place_deg <= 180:
             raise PlanningError("planner turn_in_place_deg must be in (0, 180]")
+        if not 0 < self.vfh_max_deg <= 180:
+            raise PlanningError("planner vfh_max_deg must be in (0, 180]")
         if self.coarse < 1 or self.grid.cells % self.coarse:
             raise PlanningError("planner coarse must divide the grid's cells")
         if self.goal is not None and not all(math.isfinite(v) for v in self.goal):
@@ -550,10 +553,13 @@ class FootprintPlanner:
             # the ring's line is open in the search's walls and clear of the seen points
             # and their flanks: steer along it (VFH+'s 2 m valleys close in clutter)
             heading = target
-        elif self.in_sight:
+        elif self.in_sight or (heading is not None and self.target_point is not None
+                               and abs(wrap(heading - target)) > math.radians(p.vfh_max_deg)):
             # the search's way is in a straight line's sight with the disc plus margin
-            # clear: head there. VFH+'s sectors close a 0.8 m door from 1 m off (a jamb
-            # cell's enlargement, or what lies within 2 m beyond the door, blocks them)
+            # clear, or VFH+'s valley lies more than ``vfh_max_deg`` off it (turning there,
+            # the robot turned back as soon as the way came back in sight): head there.
+            # VFH+'s sectors close a 0.8 m door from 1 m off (a jamb cell's enlargement,
+            # or what lies within 2 m beyond the door, blocks them)
             heading = target
         ahead = self.free_distance(pose, state, 0.0, p.slow_m)
         if heading is None:

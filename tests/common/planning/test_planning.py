@@ -328,3 +328,23 @@ def test_with_the_way_ahead_walled_the_ahead_goal_does_not_lead_home() -> None:
         targets[ahead] = planner.last_target
     assert abs(targets[False]) > math.radians(120)     # back toward the start's border
     assert abs(targets[True]) < math.radians(45)       # on toward the wall ahead
+
+
+def test_a_valley_far_from_the_search_s_way_gives_way_to_it_with_vfh_max_deg() -> None:
+    """The search's way is not in a straight line's sight and VFH+ offers only a valley
+    far from it (random 605: the way along a wall, VFH+'s 2 m sectors closed toward it,
+    the valley 105 degrees off; the robot turned there, the way came back in sight, it
+    turned back: 10 s spent turning in place). With ``vfh_max_deg`` the search's
+    direction is the heading whenever VFH+'s choice is further off than that."""
+    headings = {}
+    for limit in (180.0, 90.0):
+        planner = FootprintPlanner(FootprintParams(vfh_max_deg=limit, sight_target=False))
+        _known_map(planner, [(1.2, 1.5, -0.4, 0.41)], [])
+        planner.goal_heading = 0.0
+        planner.vfh.choose = lambda *a, **k: -1.5         # type: ignore[method-assign]
+        cmd = planner.step(None, Pose2D(), 0.0)
+        assert planner.last_target is not None and not planner.in_sight
+        assert abs(planner.last_target) < math.radians(60)
+        headings[limit] = (cmd.heading_rad, planner.last_target)
+    assert headings[180.0][0] == -1.5                         # VFH+'s valley, plainly
+    assert headings[90.0][0] == headings[90.0][1]             # the search's direction
