@@ -123,6 +123,10 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--goal", metavar="X,Y",
                        help="footprint: drive to this point of the odometry frame (metres); "
                             "default: keep the heading the robot started with")
+    group.add_argument("--follow", action="store_true",
+                       help="footprint: follow the search's path (pure pursuit, commitment "
+                            "to a way round, the goal any way 3.5 m from the start; "
+                            "planning/follow.py) instead of steering by VFH+ (opt-in)")
     group.add_argument("--publish-scan", action="store_true",
                        help="paper: also publish the scan of each map on "
                             "stereonav/<robot>/scan (for drive --monitor); footprint always does")
@@ -231,7 +235,8 @@ class DecideService:
                  max_age_ms: float | None = None, max_skew_ms: float = DEFAULT_MAX_SKEW_MS,
                  max_robots: int = DEFAULT_MAX_ROBOTS, robots: frozenset[str] | None = None,
                  forget_s: float = DEFAULT_FORGET_S, planner: str = "paper",
-                 goal: tuple[float, float] | None = None, publish_scan: bool = False,
+                 goal: tuple[float, float] | None = None, follow: bool = False,
+                 publish_scan: bool = False,
                  scan_settings: ScanSettings | None = None,
                  ros2: argparse.Namespace | None = None) -> None:
         self.session = session
@@ -243,9 +248,12 @@ class DecideService:
         self.footprint: FootprintDecider | None = None
         self.odometry: OdometryInput | None = None
         if planner == "footprint":
+            from stereonav.common.planning.follow import FollowParams
             from stereonav.common.planning.footprint import FootprintParams
 
-            self.footprint = FootprintDecider(FootprintParams(goal=goal), scan_settings, params)
+            self.footprint = FootprintDecider(
+                FootprintParams(goal=goal, follow=FollowParams() if follow else None),
+                scan_settings, params)
             self.odometry = OdometryInput(robot, stale_ms if max_age_ms is None else max_age_ms,
                                           max_skew_ms)
         self.scan_pub: zenoh.Publisher | None = None
@@ -471,6 +479,8 @@ def _main(args: argparse.Namespace) -> int:
                             "--robot ID")
     if args.goal is not None and args.planner != "footprint":
         raise PipelineError("--goal needs --planner footprint")
+    if args.follow and args.planner != "footprint":
+        raise PipelineError("--follow needs --planner footprint")
     if args.ros2 is not None:
         if robot == keys.WILDCARD:
             raise PipelineError("--ros2 serves one robot: give --robot ID")
@@ -484,7 +494,7 @@ def _main(args: argparse.Namespace) -> int:
         conf, lambda session, stop: DecideService(
             session, robot, params, args.stale_ms, max_size, stop, max_age_ms=args.max_age_ms,
             max_skew_ms=args.max_skew_ms, max_robots=args.max_robots, robots=robots,
-            forget_s=args.forget_s, planner=args.planner, goal=goal,
+            forget_s=args.forget_s, planner=args.planner, goal=goal, follow=args.follow,
             publish_scan=args.publish_scan, scan_settings=settings, ros2=args).run(),
         what=SERVICE, before_open=lambda: warm_up(params))
 
