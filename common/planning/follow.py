@@ -54,7 +54,7 @@ class FollowParams:
 
     goal_m: float = 3.5
     beyond_m: float = 0.5
-    side_cost: float = 10.0
+    side_cost: float = 30.0
     switch_margin: float = 0.3
     lookahead_m: float = 0.6
     path_m: float = 3.0
