@@ -70,7 +70,7 @@ class FootprintParams:
     centre_walls: bool = True
     sight_target: bool = True
     sight_clear_m: float = 0.05
-    sight_along: bool = True
+    sight_along: bool = False
     path_tolerance_m: float = 0.35
     unstick: bool = False
     enclosed_goal: bool = False
