@@ -250,7 +250,9 @@ class FootprintPlanner:
         rs, cs = slice(max(0, r0 - near), r0 + near + 1), slice(max(0, c0 - near), c0 + near + 1)
         local = cost[rs, cs]
         local[~np.isfinite(local) & ~touching_c[rs, cs]] = 4.0
-        if self.follower is not None:
+        if self.follower is not None and p.goal is None:
+            # the follower's own goal (any way goal_m from the start); a --goal is the
+            # search's, as without the follower
             seeds = self.follower.seeds(pose, (n, n), cell, self.grid.origin,
                                         self.goal_heading)
         else:

@@ -194,6 +194,25 @@ def test_the_footprint_planner_with_follow_drives_round_a_wall_it_sees() -> None
     assert cmd.angular_radps > 0                     # round the wall's open (left) end
 
 
+def test_with_a_goal_the_follower_heads_for_it_not_for_its_own_ring() -> None:
+    """--goal X,Y is the search's goal with the follower too: a goal 3 m to the left makes
+    the robot's path end at it and the robot turn left in place, where the ring's path (any
+    way 3.5 m out, the start heading cheapest) runs straight on."""
+    n = 61
+    half = math.radians(30.0)
+    inc = 2 * half / (n - 1)
+    open_view = Scan(-half, inc, 0.05, 5.0, np.full(n, np.inf, np.float32))
+    ring = FootprintPlanner(FootprintParams(follow=FollowParams()))
+    to_goal = FootprintPlanner(FootprintParams(follow=FollowParams(), goal=(0.0, 3.0)))
+    for k in range(3):
+        ring.step(open_view, Pose2D(), 0.2 * k)
+        left = to_goal.step(open_view, Pose2D(), 0.2 * k)
+    assert ring.path is not None and ring.path[-1][0] > 3.0 and abs(ring.path[-1][1]) < 0.5
+    assert to_goal.path is not None and to_goal.path[-1][1] > 2.5
+    assert abs(to_goal.path[-1][0]) < 0.5
+    assert left.linear_mps == 0.0 and left.angular_radps > 0.5
+
+
 def test_unknown_ground_on_a_blind_ray_is_looked_at_first() -> None:
     """The stereo's left border (or a textureless face) gives NaN rays: the cone alone
     would count unknown cells there as in view; the scan says they were not seen."""
