@@ -81,6 +81,8 @@ class Config:
     near_m: float | None = None
     #: the simulator applies drive's safety monitor (sim-bench; implies publish_scan)
     monitor: bool = False
+    #: footprint: decide --follow (the path follower, planning/follow.py)
+    follow: bool = False
 
     @property
     def name(self) -> str:
@@ -99,6 +101,8 @@ class Config:
             flags += ["--near-m", f"{self.near_m:g}"]
         if self.planner != "paper":
             flags += ["--planner", self.planner]
+        if self.follow:
+            flags += ["--follow"]
         if self.goal is not None:
             flags += ["--goal", f"{self.goal[0]:g},{self.goal[1]:g}"]
         if (self.publish_scan or self.monitor) and self.planner == "paper":

@@ -65,6 +65,7 @@ CONFIGS: dict[str, Config] = {
     "sides": Config("sides", "paper", near_m=1.5),
     "footprint": Config(planner="footprint"),
     "footprint+monitor": Config(planner="footprint", monitor=True),
+    "follow+monitor": Config(planner="footprint", monitor=True, follow=True),
 }
 #: the configurations through the services compared by default (today's table)
 DEFAULT_SERVICES = "paper,paper+near,safer,safer+near"

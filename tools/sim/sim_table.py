@@ -85,6 +85,7 @@ class Row:
 #: so a loaded machine slows the row down instead of changing its paths
 LOCKSTEP_FRAME_TIMEOUT_S = 30.0
 FM = "footprint + monitor"
+FOLLOW = "footprint + monitor, `decide --follow`"
 #: every row, in the default order: first the rows of the issue's targets (TARGETS), the
 #: realtime row at their head (the only one whose result depends on the load: it should
 #: have the machine to itself, before anything else has run), then the upper bounds (the
@@ -105,10 +106,17 @@ ROWS: tuple[Row, ...] = (
         exact=True),
     Row("truth-dense", "truth", "truth (upper bound)", world_set="dense", in_process=True,
         exact=True),
+    # the path follower (opt-in, decide --follow) on the sets it was built for and the one
+    # it lost on the tuning seeds
+    Row("follow-random", "follow+monitor", FOLLOW),
+    Row("follow-dense", "follow+monitor", FOLLOW, world_set="dense"),
+    Row("follow-doorway", "follow+monitor", FOLLOW, world_set="doorway"),
     Row("posts", "footprint+monitor", FM, world_set="posts"),
     Row("footprint", "footprint", "footprint (no monitor)"),
     Row("paper", "paper", "paper"),
     Row("untextured", "footprint+monitor", f"{FM}, `--texture none`", texture="none"),
+    Row("follow-corridor", "follow+monitor", FOLLOW, world_set="corridor"),
+    Row("follow-realtime", "follow+monitor", FOLLOW, realtime=True),
     Row("realtime-doorway", "footprint+monitor", FM, world_set="doorway", realtime=True),
     Row("truth-corridor", "truth", "truth (upper bound)", world_set="corridor",
         in_process=True, exact=True),

@@ -32,6 +32,13 @@ def test_a_tiny_bench_drives_the_same_worlds_per_configuration(tmp_path: Path,
     assert 0 <= doc["configs"]["paper"]["collision_free_pct"] <= 100
 
 
+def test_the_follow_configuration_starts_decide_with_the_path_follower() -> None:
+    flags = sim_bench.CONFIGS["follow+monitor"].decide_flags()
+    assert flags[flags.index("--planner") + 1] == "footprint" and "--follow" in flags
+    assert sim_bench.CONFIGS["follow+monitor"].monitor
+    assert "--follow" not in sim_bench.CONFIGS["footprint+monitor"].decide_flags()
+
+
 def test_exact_disparity_needs_the_in_process_bench(capsys) -> None:
     assert sim_bench.main(["--exact", "--configs", "paper"]) == 2
     assert "--exact needs --in-process" in capsys.readouterr().err
