@@ -75,7 +75,6 @@ class FootprintParams:
     unstick: bool = False
     enclosed_goal: bool = False
     ahead_goal: bool = True
-    arc_turn: bool = False
     vfh_max_deg: float = 180.0
     blocked_s: float = 1.6
     stall_s: float = 5.0
@@ -87,8 +86,6 @@ class FootprintParams:
     unknown_cost: float = 3.0
     turn_cost: float = 0.0
     ring_deg: float = 5.0
-    near_m: float = 0.0
-    near_cost: float = 2.0
     inflation_m: float = 0.6
     inflation_cost: float = 2.0
     coarse: int = 2
@@ -107,7 +104,7 @@ class FootprintParams:
             if not (math.isfinite(value) and value > 0):
                 raise PlanningError(f"planner {name} must be > 0, got {value}")
         for name in ("margin_m", "backward_mps", "stop_m", "back_m", "shadow_m",
-                     "sweep_margin_m", "near_m", "near_cost", "inflation_m", "inflation_cost",
+                     "sweep_margin_m", "inflation_m", "inflation_cost",
                      "path_m", "path_hysteresis", "sight_clear_m",
                      "path_tolerance_m", "stall_m"):
             value = getattr(self, name)
@@ -205,7 +202,7 @@ class FootprintPlanner:
         seeds[border] = (proj.max() - proj)[border]
         return seeds
 
-    def _target(self, pose: Pose2D, state: np.ndarray, solid: np.ndarray) -> float:
+    def _target(self, pose: Pose2D, state: np.ndarray) -> float:
         """The search's direction (robot frame) toward the goal, or straight to it."""
         p = self.params
         self.in_sight = False
@@ -230,11 +227,6 @@ class FootprintPlanner:
             # keeps off corners and goes through the middle of a door
             cost = cost + p.inflation_cost * inflation(
                 occ, k, (p.radius_m + p.margin_m) / g.cell_m, p.inflation_m / g.cell_m)
-        if p.near_m > 0:
-            # a way closer than the arc check's clearance to an obstacle (or its unseen
-            # flank) is one the robot creeps through or stalls in: dearer
-            close = dilate(solid == OCCUPIED, (p.radius_m + p.margin_m + p.near_m) / g.cell_m)
-            cost = cost + p.near_cost * close.reshape(n, k, n, k).any(axis=(1, 3))
         cost = np.where(blocked_c, np.inf, cost)
         cell = g.cell_m * k
         if self.stalls:
@@ -591,7 +583,7 @@ class FootprintPlanner:
         pts = self._points(state, pose)
         solid = self._points(solid_state, pose)
         self._solid_pts = solid
-        target = self._target(pose, state, solid_state)
+        target = self._target(pose, state)
         self.last_target = target
         if self.follower is not None and self.path is not None:
             s = self.follower.command(
@@ -652,15 +644,8 @@ class FootprintPlanner:
         while linear > 0.02 and sweep_gap(solid, linear, angular, max(
                 linear * p.arc_horizon_s, 0.1)) < p.radius_m + p.margin_m + extra:
             linear *= 0.5
-        if linear <= 0.02 and not p.arc_turn:
+        if linear <= 0.02:
             linear = 0.0
-        elif linear <= 0.02:
-            # the arc ahead does not clear what is beside it: turn (toward the target when
-            # the heading is straight on) rather than sit
-            if abs(heading) < math.radians(5.0):
-                angular = math.copysign(p.max_angular_radps * 0.5, target or 1.0)
-            return Command(0.0, angular, heading, "left" if angular > 0 else "right",
-                           "arc blocked: turning")
         action = ("forward" if abs(heading) < math.radians(8.0)
                   else "left" if heading > 0 else "right")
         return Command(linear, angular, heading, action, "")
