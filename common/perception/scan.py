@@ -44,7 +44,11 @@ a depth image, with the ground taken out and unknown kept apart from free:
    :data:`EDGE_GAP_RAYS` unknown rays, and ``edge_right_rays`` on their right, are NaN:
    the window carries a near surface's range 2-6 rays past its left edge (median 3,
    measured against the exact scan on doorway frames; docs/planner.md section 4,
-   "Doorways"), 0-1 past its right one. Not for ``exact`` maps.
+   "Doorways"), 0-1 past its right one. Not for ``exact`` maps. **Off by default**
+   (0, 0; opt-in ``edge_left_rays=3, edge_right_rays=1``): eroding an edge takes a real
+   corner out of the scan too, and the planner and the monitor then swept the robot's
+   flank over it (random 727 of the 700-749 table touched box 3's corner; with the edges
+   kept it passes 0.089 m from it).
 
 Measured (2026-12-19, the simulator's 320 x 240 rig with sensor noise 1.5, the method's
 stereo against the scan of the renderer's exact disparity at the same pose): 500 frames,
@@ -164,8 +168,8 @@ class ScanParams:
     left_right_tolerance_px: int = 1
     ground_tolerance_px: float = 1.0
     min_extent_m: float = 0.1
-    edge_left_rays: int = 3
-    edge_right_rays: int = 1
+    edge_left_rays: int = 0
+    edge_right_rays: int = 0
     edge_jump_m: float = 0.3
 
     def __post_init__(self) -> None:

@@ -280,3 +280,22 @@ def test_realtime_the_monitor_takes_a_scan_that_arrives_after_its_direction() ->
                                                     monitor=MonitorParams())).summary
     # every scan reached the monitor: it never lacked a fresh one after the first
     assert s.monitor_no_scan <= 3 and s.distance_m > 0.15
+
+
+@pytest.mark.slow
+def test_the_footprint_planner_and_monitor_keep_the_flank_off_a_corner_seen_at_its_edge() -> None:
+    """Random world 727 (the 700-749 table): the robot curves left between boxes 3 and 2
+    at 18 s, box 3's lower corner beside its left flank. With the scan's edge erosion on
+    (``ScanParams(edge_left_rays=3, edge_right_rays=1)``, the default for an hour) the
+    corner's rays were unknown and the flank touched it (-0.002 m); the scan keeps its
+    edges by default, and the run passes 0.089 m from it (stereo, lockstep)."""
+    from stereonav.common.planning.monitor import MonitorParams
+    from stereonav.common.sim.run import LocalPlanner
+
+    world = random_world(727)
+    local = LocalPlanner(world, "footprint", fps=5)
+    result = run(world, InProcessLink(local, odom=True),
+                 SimParams(duration_s=20.0, fps=5, monitor=MonitorParams()))
+    s = result.summary
+    assert not s.collided and s.min_clearance_m > 0.05
+    assert s.displacement_m > 3.0
