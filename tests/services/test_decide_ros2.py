@@ -57,15 +57,23 @@ def test_footprint_decide_speaks_scan_tf_and_odometry_over_rmw_zenoh(cluster: ob
     try:
         time.sleep(0.5)
         odom_key = f"0/base/odom/{P.ODOMETRY.dds_name}/{P.ODOMETRY.type_hash}"
-        for seq in range(1, 12):            # a ROS base's odometry, then a map
+        def moving(v: list[messages.Direction]) -> bool:
+            return any(d.linear_mps is not None and d.linear_mps > 0.1 for d in v)
+
+        # a ROS base's odometry, then a map, until decide has moved and sent three scans:
+        # under load the first map's kernels compile for seconds, and the maps sent
+        # meanwhile are dropped for the freshest (a fixed count of maps was flaky)
+        deadline = time.monotonic() + 30.0
+        seq = 0
+        while time.monotonic() < deadline and not (
+                directions.wait_for(moving, 0.0) and len(scans.items) >= 3):
+            seq += 1
             s.put(odom_key, P.encode_odometry(0.0, 0.0, 0.0, 0.0, 0.0, time.time_ns()))
             time.sleep(0.05)
             c.put(keys.disparity_key(ROBOT), _map(seq))  # type: ignore[attr-defined]
             time.sleep(0.1)
         # odometry from ROS is fresh odometry: the footprint planner moves
-        assert directions.wait_for(
-            lambda v: any(d.linear_mps is not None and d.linear_mps > 0.1 for d in v), 10), \
-            c.logs()  # type: ignore[attr-defined]
+        assert directions.wait_for(moving, 5), c.logs()  # type: ignore[attr-defined]
         got = scans.wait(lambda items: len(items) >= 3)
         tokens = {str(r.ok.key_expr) for r in s.liveliness().get("@ros2_lv/0/**", timeout=3)
                   if r.ok is not None}
