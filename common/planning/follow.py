@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stereonav.common.planning.errors import PlanningError
-from stereonav.common.planning.geometry import Pose2D, ScanLike, to_frame
+from stereonav.common.planning.geometry import Pose2D, ScanLike, point_along, to_frame
 from stereonav.common.planning.grid import UNKNOWN
 from stereonav.common.planning.monitor import sweep_gap
 from stereonav.common.planning.search import descend
@@ -215,7 +215,7 @@ class PathFollower:
         now; None: the ``view_half_deg`` cone)."""
         p = self.params
         here = np.array([pose.x, pose.y])
-        end = _along(path, here, p.lookahead_m)
+        end = point_along(path, here, p.lookahead_m)
         local = to_frame(end[None, :], pose)[0]
         dist = float(math.hypot(local[0], local[1]))
         alpha = math.atan2(local[1], local[0]) if dist > 1e-6 else 0.0
@@ -420,16 +420,3 @@ def _centres(cells: list[tuple[int, int]], cell: float, origin: tuple[float, flo
     return np.stack([origin[0] + (rc[:, 1] + 0.5) * cell,
                      origin[1] + (rc[:, 0] + 0.5) * cell], axis=1)
 
-
-def _along(path: np.ndarray, start: np.ndarray, length_m: float) -> np.ndarray:
-    """The point ``length_m`` along the polyline ``path`` measured from ``start`` (the
-    robot, near its first point); its last point when shorter."""
-    pts = np.vstack([start, path[1:]]) if len(path) > 1 else path
-    seg = np.hypot(*np.diff(pts, axis=0).T)
-    run = np.cumsum(seg)
-    k = int(np.searchsorted(run, length_m))
-    if k >= len(seg):
-        return pts[-1]
-    before = run[k] - seg[k]
-    f = (length_m - before) / seg[k] if seg[k] > 0 else 1.0
-    return pts[k] + f * (pts[k + 1] - pts[k])

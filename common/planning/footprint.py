@@ -35,7 +35,13 @@ import numpy as np
 
 from stereonav.common.planning.errors import PlanningError
 from stereonav.common.planning.follow import FollowParams, PathFollower
-from stereonav.common.planning.geometry import Pose2D, ScanLike, to_frame, wrap
+from stereonav.common.planning.geometry import (
+    Pose2D,
+    ScanLike,
+    point_along,
+    to_frame,
+    wrap,
+)
 from stereonav.common.planning.grid import FREE, OCCUPIED, UNKNOWN, GridParams, OccupancyGrid
 from stereonav.common.planning.monitor import sweep_gap
 from stereonav.common.planning.search import (
@@ -300,7 +306,7 @@ class FootprintPlanner:
             path = kept
             self.path_kept += 1
         self.path = path
-        end = _along(path, np.array([pose.x, pose.y]), p.lookahead_m)
+        end = point_along(path, np.array([pose.x, pose.y]), p.lookahead_m)
         self.target_point = (float(end[0]), float(end[1]))
         return float(wrap(math.atan2(end[1] - pose.y, end[0] - pose.x) - pose.yaw))
 
@@ -401,7 +407,7 @@ class FootprintPlanner:
             stuck = True
         if not stuck or self.path is None or not p.unstick:
             return
-        mark = _along(self.path, np.array([pose.x, pose.y]), 0.5)
+        mark = point_along(self.path, np.array([pose.x, pose.y]), 0.5)
         self.stalls.append((float(mark[0]), float(mark[1]), t + p.stall_memory_s))
         self.path = None
         self._since = (pose.x, pose.y, t)
@@ -650,19 +656,6 @@ class FootprintPlanner:
                   else "left" if heading > 0 else "right")
         return Command(linear, angular, heading, action, "")
 
-
-def _along(path: np.ndarray, start: np.ndarray, length_m: float) -> np.ndarray:
-    """The point ``length_m`` along the polyline ``path`` (its last point if shorter),
-    measured from ``start`` (the robot, near the polyline's first point)."""
-    pts = np.vstack([start, path[1:]]) if len(path) > 1 else path
-    seg = np.hypot(*np.diff(pts, axis=0).T)
-    run = np.cumsum(seg)
-    k = int(np.searchsorted(run, length_m))
-    if k >= len(seg):
-        return pts[-1]
-    before = run[k] - seg[k]
-    f = (length_m - before) / seg[k] if seg[k] > 0 else 1.0
-    return pts[k] + f * (pts[k + 1] - pts[k])
 
 
 def _segment_gap(pts: np.ndarray, end: np.ndarray) -> float:

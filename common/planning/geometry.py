@@ -76,3 +76,17 @@ def to_odom(points_robot: np.ndarray, pose: Pose2D) -> np.ndarray:
     c, s = math.cos(pose.yaw), math.sin(pose.yaw)
     x, y = points_robot[:, 0], points_robot[:, 1]
     return np.stack([pose.x + c * x - s * y, pose.y + s * x + c * y], axis=1)
+
+
+def point_along(path: np.ndarray, start: np.ndarray, length_m: float) -> np.ndarray:
+    """The point ``length_m`` along the polyline ``path`` (its last point if shorter),
+    measured from ``start`` (the robot, near the polyline's first point)."""
+    pts = np.vstack([start, path[1:]]) if len(path) > 1 else path
+    seg = np.hypot(*np.diff(pts, axis=0).T)
+    run = np.cumsum(seg)
+    k = int(np.searchsorted(run, length_m))
+    if k >= len(seg):
+        return pts[-1]
+    before = run[k] - seg[k]
+    f = (length_m - before) / seg[k] if seg[k] > 0 else 1.0
+    return pts[k] + f * (pts[k + 1] - pts[k])
