@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+import zenoh
 
 from stereonav.common.datasets import scenes
 from stereonav.common.media.sources import read_image
@@ -39,8 +40,12 @@ class RosCamera:
     def put(self, topic: str, rtype: cdr.RosType, payload: bytes) -> None:
         self.seq += 1
         att = rz.encode_attachment(rz.Attachment(self.seq, time.time_ns(), self.gid))
+        # blocking, as a reliable ROS 2 publisher: under CI load the router dropped one small
+        # bad payload queued behind image fragments (congestion control ``drop``), and the
+        # exact rejection counts below then read 1 where 2 were sent
         self.cluster.session.put(rz.data_key(0, topic, rtype.dds_name, rtype.type_hash),
-                                 payload, attachment=att)
+                                 payload, attachment=att,
+                                 congestion_control=zenoh.CongestionControl.BLOCK)
 
     def frame(self, index: int, stamp_ns: int) -> None:
         for side, topic in (("left", LEFT), ("right", RIGHT)):
@@ -90,19 +95,23 @@ def test_ros2_images_feed_the_pipeline(cluster: Any) -> None:
     assert first.camera.baseline_m == pytest.approx(BASELINE)
     assert (first.width, first.height, first.encoding) == (320, 240, "mono8")
 
-    # bad input: rejected and counted by reason, and the camera carries on
+    # bad input: rejected and counted by reason, and the camera carries on; one at a time,
+    # each counted before the next is sent, so a count reads what was sent
     img = np.zeros((240, 320), np.uint8)
     good = cdr.encode_image(img, T0)
-    driver.put(LEFT, cdr.IMAGE, good[:100])                                  # truncated
-    driver.put(LEFT, cdr.IMAGE, b"\x00\x01\x00\x00" + b"\xff" * 64)           # garbage
-    driver.put(RIGHT, cdr.IMAGE, cdr.encode_image(img, T0, encoding="yuv422"))
     short = cdr.typestore().deserialize_cdr(good, cdr.IMAGE.ros_name)
     short.data = short.data[:-7]
-    driver.put(RIGHT, cdr.IMAGE, bytes(cdr.typestore().serialize_cdr(short, cdr.IMAGE.ros_name)))
-    status = cluster.wait_status(ROBOT, "camera", lambda st: {
-        "bad_cdr", "bad_encoding", "size_mismatch"} <= set(st["rejected"]))
-    assert status["rejected"]["bad_cdr"] == 2, status
-    assert status["rejected"]["bad_encoding"] == 1 and status["rejected"]["size_mismatch"] == 1
+    bad = ((LEFT, good[:100], "bad_cdr", 1),                                   # truncated
+           (LEFT, b"\x00\x01\x00\x00" + b"\xff" * 64, "bad_cdr", 2),            # garbage
+           (RIGHT, cdr.encode_image(img, T0, encoding="yuv422"), "bad_encoding", 1),
+           (RIGHT, bytes(cdr.typestore().serialize_cdr(short, cdr.IMAGE.ros_name)),
+            "size_mismatch", 1))
+    for topic, payload, reason, count in bad:
+        driver.put(topic, cdr.IMAGE, payload)
+        status = cluster.wait_status(ROBOT, "camera", lambda st, r=reason, n=count:
+                                     st["rejected"].get(r, 0) >= n)
+    assert {r: status["rejected"].get(r, 0) for r in ("bad_cdr", "bad_encoding",
+            "size_mismatch")} == {"bad_cdr": 2, "bad_encoding": 1, "size_mismatch": 1}, status
     before = len(decided())
     for index in range(12, 20):
         driver.frame(index, T0 + index * 100_000_000)
