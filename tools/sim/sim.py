@@ -65,6 +65,18 @@ STARTUP_TIMEOUT_S = 90.0
 LOCKSTEP_MAX_AGE_MS = 100 * 365.25 * 86_400_000.0
 
 
+#: decide's flag that turns the path follower off when it is the default
+FOLLOW_OFF_FLAG = "--no-follow"
+
+
+def follower_default() -> bool:
+    """Whether the footprint planner follows the search's path by default (decide with no
+    ``--follow`` flag; ``FootprintParams.follow``), rather than steering by VFH+."""
+    from stereonav.common.planning.footprint import FootprintParams
+
+    return FootprintParams().follow is not None
+
+
 @dataclasses.dataclass(frozen=True)
 class Config:
     """What the services are started with: the sim-bench configurations vary these."""
@@ -81,8 +93,9 @@ class Config:
     near_m: float | None = None
     #: the simulator applies drive's safety monitor (sim-bench; implies publish_scan)
     monitor: bool = False
-    #: footprint: decide --follow (the path follower, planning/follow.py)
-    follow: bool = False
+    #: footprint: the path follower (planning/follow.py) on (True), off (False: VFH+
+    #: mode) or decide's default (None: whatever ``FootprintParams.follow`` defaults to)
+    follow: bool | None = None
 
     @property
     def name(self) -> str:
@@ -101,8 +114,9 @@ class Config:
             flags += ["--near-m", f"{self.near_m:g}"]
         if self.planner != "paper":
             flags += ["--planner", self.planner]
-        if self.follow:
-            flags += ["--follow"]
+        if self.planner == "footprint" and self.follow is not None \
+                and self.follow != follower_default():
+            flags += ["--follow"] if self.follow else [FOLLOW_OFF_FLAG]
         if self.goal is not None:
             flags += ["--goal", f"{self.goal[0]:g},{self.goal[1]:g}"]
         if (self.publish_scan or self.monitor) and self.planner == "paper":
@@ -458,7 +472,8 @@ def config_from(args: argparse.Namespace) -> Config:
     return Config(rules=args.rules or base.rules, unknown=args.unknown or base.unknown,
                   threshold=args.threshold, backward_threshold=args.backward_threshold,
                   max_disparity=args.max_disparity or base.max_disparity,
-                  planner=planner, goal=goal, publish_scan=args.monitor, follow=args.follow)
+                  planner=planner, goal=goal, publish_scan=args.monitor,
+                  follow=True if args.follow else None)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -562,7 +577,8 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
     return 0
 
 
-__all__ = ["MODES", "BusLink", "Config", "ServiceRig", "build_parser", "main", "run_world"]
+__all__ = ["FOLLOW_OFF_FLAG", "MODES", "BusLink", "Config", "ServiceRig", "build_parser",
+           "follower_default", "main", "run_world"]
 
 
 if __name__ == "__main__":

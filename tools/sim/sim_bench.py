@@ -37,6 +37,8 @@ from typing import Any, TextIO
 
 from stereonav.common.errors import UsageError
 from stereonav.common.logic.decide import DecideParams
+from stereonav.common.planning.follow import FollowParams
+from stereonav.common.planning.footprint import FootprintParams
 from stereonav.common.planning.monitor import MonitorParams
 from stereonav.common.runtime.process import install_stop_handlers, run_main, setup_logging
 from stereonav.common.sim.errors import SimError
@@ -63,22 +65,38 @@ CONFIGS: dict[str, Config] = {
     "safer+near": Config("safer", "near"),
     "paper+monitor": Config("paper", "paper", monitor=True),
     "sides": Config("sides", "paper", near_m=1.5),
+    # the footprint planner as decide has it by default (today VFH+ mode, or the path
+    # follower once that is the default), and each of its two modes whatever the default
     "footprint": Config(planner="footprint"),
     "footprint+monitor": Config(planner="footprint", monitor=True),
     "follow+monitor": Config(planner="footprint", monitor=True, follow=True),
+    "vfh+monitor": Config(planner="footprint", monitor=True, follow=False),
 }
 #: the configurations through the services compared by default (today's table)
 DEFAULT_SERVICES = "paper,paper+near,safer,safer+near"
-#: the configurations in process: (planner, rules, near_m, monitor)
-LOCAL_CONFIGS: dict[str, tuple[str, str, float | None, bool]] = {
-    "paper": ("paper", "paper", None, False),
-    "paper+monitor": ("paper", "paper", None, True),
-    "sides": ("paper", "sides", 1.5, False),
-    "footprint": ("footprint", "paper", None, False),
-    "footprint+monitor": ("footprint", "paper", None, True),
-    "truth": ("truth", "paper", None, False),
+#: the configurations in process: (planner, rules, near_m, monitor, follow); follow as
+#: :attr:`Config.follow` (None: the footprint planner's default mode)
+LOCAL_CONFIGS: dict[str, tuple[str, str, float | None, bool, bool | None]] = {
+    "paper": ("paper", "paper", None, False, None),
+    "paper+monitor": ("paper", "paper", None, True, None),
+    "sides": ("paper", "sides", 1.5, False, None),
+    "footprint": ("footprint", "paper", None, False, None),
+    "footprint+monitor": ("footprint", "paper", None, True, None),
+    "follow+monitor": ("footprint", "paper", None, True, True),
+    "vfh+monitor": ("footprint", "paper", None, True, False),
+    "truth": ("truth", "paper", None, False, None),
 }
 DEFAULT_LOCAL = "paper,paper+monitor,sides,footprint,footprint+monitor,truth"
+
+
+def footprint_params(follow: bool | None) -> FootprintParams | None:
+    """The planner parameters decide starts with for ``Config.follow`` (None: its
+    defaults), as ``decide --planner footprint`` builds them."""
+    if follow is None:
+        return None
+    return FootprintParams(follow=FollowParams() if follow else None)
+
+
 #: at most this many worker processes (each with its own services through the bus)
 MAX_JOBS = 64
 
@@ -262,9 +280,10 @@ class Runner:
         b = self.bench
         world = b.world(i)
         if b.in_process:
-            planner, rules, near_m, monitor = LOCAL_CONFIGS[name]
+            planner, rules, near_m, monitor, follow = LOCAL_CONFIGS[name]
             params = replace(b.params, monitor=MonitorParams() if monitor else None)
             local = LocalPlanner(world, planner, fps=b.params.fps, exact=b.exact,
+                                 planner_params=footprint_params(follow),
                                  decide_params=DecideParams(rules=rules, near_m=near_m))
             result = run(world, InProcessLink(local, odom=True), params,
                          should_stop=self.stop.is_set)

@@ -37,6 +37,7 @@ from typing import Any
 from stereonav.common.errors import UsageError
 from stereonav.common.runtime.process import run_main, setup_logging
 from stereonav.tools.sim.failures import KINDS, kind_of_run, plot_name
+from stereonav.tools.sim.sim import follower_default
 
 
 @dataclass(frozen=True)
@@ -84,47 +85,62 @@ class Row:
 #: lockstep rows wait this long (wall s) for each decision: longer than sim-bench's 5 s,
 #: so a loaded machine slows the row down instead of changing its paths
 LOCKSTEP_FRAME_TIMEOUT_S = 30.0
-FM = "footprint + monitor"
-FOLLOW = "footprint + monitor, `decide --follow`"
-#: every row, in the default order: first the rows of the issue's targets (TARGETS), the
-#: realtime row at their head (the only one whose result depends on the load: it should
-#: have the machine to itself, before anything else has run), then the upper bounds (the
-#: planner on the true map), then the extras, untextured, realtime on doorway and the
-#: other sets' upper bounds last (a table cut short by the clock loses only those)
-ROWS: tuple[Row, ...] = (
-    Row("realtime", "footprint+monitor", FM, realtime=True),
-    Row("random", "footprint+monitor", f"**{FM}**"),
-    Row("dense", "footprint+monitor", FM, world_set="dense"),
-    Row("corridor", "footprint+monitor", FM, world_set="corridor"),
-    Row("doorway", "footprint+monitor", FM, world_set="doorway"),
-    Row("drift", "footprint+monitor", f"{FM}, odometry drift 2 %/m and 2 %/rad",
-        odom_noise=0.02),
-    Row("paper-monitor", "paper+monitor", "paper + monitor"),
-    # the planner given the true map: its path does not depend on the disparity (it only
-    # fills the decision's window shares), so the exact disparity is used, for speed
-    Row("truth", "truth", "truth (planner on the true map: upper bound)", in_process=True,
-        exact=True),
-    Row("truth-dense", "truth", "truth (upper bound)", world_set="dense", in_process=True,
-        exact=True),
-    # the path follower (opt-in, decide --follow) on the sets it was built for and the one
-    # it lost on the tuning seeds
-    Row("follow-random", "follow+monitor", FOLLOW),
-    Row("follow-dense", "follow+monitor", FOLLOW, world_set="dense"),
-    Row("follow-doorway", "follow+monitor", FOLLOW, world_set="doorway"),
-    Row("posts", "footprint+monitor", FM, world_set="posts"),
-    Row("footprint", "footprint", "footprint (no monitor)"),
-    Row("paper", "paper", "paper"),
-    Row("untextured", "footprint+monitor", f"{FM}, `--texture none`", texture="none"),
-    Row("follow-corridor", "follow+monitor", FOLLOW, world_set="corridor"),
-    Row("follow-realtime", "follow+monitor", FOLLOW, realtime=True),
-    Row("realtime-doorway", "footprint+monitor", FM, world_set="doorway", realtime=True),
-    Row("truth-corridor", "truth", "truth (upper bound)", world_set="corridor",
-        in_process=True, exact=True),
-    Row("truth-doorway", "truth", "truth (upper bound)", world_set="doorway",
-        in_process=True, exact=True),
-    Row("truth-posts", "truth", "truth (upper bound)", world_set="posts", in_process=True,
-        exact=True),
-)
+
+
+def table_rows(follower: bool) -> tuple[Row, ...]:
+    """Every row, in the default order, for a footprint planner whose default mode is the
+    path follower (``follower``) or VFH+ steering: the rows of the issue's targets
+    (TARGETS) run the default (``footprint+monitor``), the realtime row at their head (the
+    only one whose result depends on the load: it should have the machine to itself,
+    before anything else has run); then the upper bounds (the planner on the true map);
+    then the extras: the other mode on every set (``vfh-*`` or ``follow-*``) and its drift
+    row, posts, no monitor, the paper's rules, untextured, the other mode in real time,
+    realtime on doorway and the other sets' upper bounds last (a table cut short by the
+    clock loses only those)."""
+    fm = f"footprint + monitor ({'path follower' if follower else 'VFH+ mode'}, the default)"
+    other, config = ("vfh", "vfh+monitor") if follower else ("follow", "follow+monitor")
+    om = ("footprint + monitor, VFH+ mode (`decide --no-follow`)" if follower
+          else "footprint + monitor, path follower (`decide --follow`)")
+    return (
+        Row("realtime", "footprint+monitor", fm, realtime=True),
+        Row("random", "footprint+monitor", f"**{fm}**"),
+        Row("dense", "footprint+monitor", fm, world_set="dense"),
+        Row("corridor", "footprint+monitor", fm, world_set="corridor"),
+        Row("doorway", "footprint+monitor", fm, world_set="doorway"),
+        Row("drift", "footprint+monitor", f"{fm}, odometry drift 2 %/m and 2 %/rad",
+            odom_noise=0.02),
+        Row("paper-monitor", "paper+monitor", "paper + monitor"),
+        # the planner given the true map: its path does not depend on the disparity (it
+        # only fills the decision's window shares), so the exact disparity is used
+        Row("truth", "truth", "truth (planner on the true map: upper bound)",
+            in_process=True, exact=True),
+        Row("truth-dense", "truth", "truth (upper bound)", world_set="dense",
+            in_process=True, exact=True),
+        # the footprint planner's other mode, beside the default on every set
+        Row(f"{other}-random", config, om),
+        Row(f"{other}-dense", config, om, world_set="dense"),
+        Row(f"{other}-corridor", config, om, world_set="corridor"),
+        Row(f"{other}-doorway", config, om, world_set="doorway"),
+        Row(f"{other}-drift", config, f"{om}, odometry drift 2 %/m and 2 %/rad",
+            odom_noise=0.02),
+        Row("posts", "footprint+monitor", fm, world_set="posts"),
+        Row("footprint", "footprint", "footprint (no monitor)"),
+        Row("paper", "paper", "paper"),
+        Row("untextured", "footprint+monitor", f"{fm}, `--texture none`", texture="none"),
+        Row(f"{other}-realtime", config, om, realtime=True),
+        Row("realtime-doorway", "footprint+monitor", fm, world_set="doorway", realtime=True),
+        Row("truth-corridor", "truth", "truth (upper bound)", world_set="corridor",
+            in_process=True, exact=True),
+        Row("truth-doorway", "truth", "truth (upper bound)", world_set="doorway",
+            in_process=True, exact=True),
+        Row("truth-posts", "truth", "truth (upper bound)", world_set="posts",
+            in_process=True, exact=True),
+    )
+
+
+#: whether the rows' default planner is the path follower (decide's default)
+FOLLOWER_DEFAULT = follower_default()
+ROWS: tuple[Row, ...] = table_rows(FOLLOWER_DEFAULT)
 BY_KEY = {row.key: row for row in ROWS}
 
 
@@ -447,7 +463,9 @@ def write_report(out: Path, seed: int, worlds: int) -> dict[str, Any]:
     lines = [f"Seeds {seed}-{seed + worlds - 1}, {worlds} worlds per row, "
              f"{'/'.join(durations) or '?'} s per run at 5 fps; "
              f"commit {commit or 'unknown'}; rows run "
-             f"{min(starts) if starts else '?'} to {max(ends) if ends else '?'} UTC.", "",
+             f"{min(starts) if starts else '?'} to {max(ends) if ends else '?'} UTC; the "
+             f"footprint planner's default mode: "
+             f"{'the path follower' if FOLLOWER_DEFAULT else 'VFH+ steering'}.", "",
              HEADER]
     lines += [markdown_row(BY_KEY[k], d) for k, d in docs.items()]
     lines += ["", "| row | ran (UTC) | wall | load average (1 min): min, mean, max | jobs |",
@@ -478,6 +496,7 @@ def write_report(out: Path, seed: int, worlds: int) -> dict[str, Any]:
                       f"failed**{'; ' + tally if tally else ''}", *fails]
     (out / "table.md").write_text("\n".join(lines) + "\n")
     report = {"seed": seed, "worlds": worlds, "commit": commit, "missing": missing,
+              "follower_default": FOLLOWER_DEFAULT,
               "rows": {k: {"row": BY_KEY[k].__dict__, **d} for k, d in docs.items()},
               "targets": [{"text": t.text, "row": t.row, "measure": t.measure,
                            "min_pct": t.min_pct,

@@ -51,9 +51,11 @@ def test_service_flags_with_connect_are_exit_2(tmp_path: Path, capsys) -> None:
 
 def test_follow_starts_decide_with_the_path_follower_and_needs_the_footprint_planner(
         tmp_path: Path, capsys) -> None:
+    from stereonav.services import decide
+
     config = sim.config_from(sim.build_parser().parse_args(
         ["--world", "w.json", "--planner", "footprint", "--follow"]))
-    assert "--follow" in config.decide_flags()
+    assert decide.build_parser().parse_args(config.decide_flags()).follow
     save_world(parse_world(CENTRE_ONLY), tmp_path / "w.json")
     assert sim.main(["--world", str(tmp_path / "w.json"), "--follow"]) == 2
     assert "--follow needs --planner footprint" in capsys.readouterr().err

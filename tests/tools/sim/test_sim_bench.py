@@ -32,11 +32,65 @@ def test_a_tiny_bench_drives_the_same_worlds_per_configuration(tmp_path: Path,
     assert 0 <= doc["configs"]["paper"]["collision_free_pct"] <= 100
 
 
-def test_the_follow_configuration_starts_decide_with_the_path_follower() -> None:
-    flags = sim_bench.CONFIGS["follow+monitor"].decide_flags()
-    assert flags[flags.index("--planner") + 1] == "footprint" and "--follow" in flags
-    assert sim_bench.CONFIGS["follow+monitor"].monitor
-    assert "--follow" not in sim_bench.CONFIGS["footprint+monitor"].decide_flags()
+def _decide_follows(flags: list[str]) -> bool:
+    """Whether decide started with these flags follows the search's path."""
+    from stereonav.services import decide
+
+    return bool(decide.build_parser().parse_args(flags).follow)
+
+
+def test_each_footprint_configuration_starts_decide_in_its_mode() -> None:
+    from stereonav.tools.sim.sim import follower_default
+
+    configs = sim_bench.CONFIGS
+    flags = configs["follow+monitor"].decide_flags()
+    assert flags[flags.index("--planner") + 1] == "footprint"
+    assert _decide_follows(flags)
+    assert not _decide_follows(configs["vfh+monitor"].decide_flags())
+    # footprint+monitor is decide's default mode, whichever that is
+    assert _decide_follows([]) == follower_default()
+    assert _decide_follows(configs["footprint+monitor"].decide_flags()) == follower_default()
+    assert all(configs[n].monitor for n in ("follow+monitor", "vfh+monitor",
+                                            "footprint+monitor"))
+
+
+def test_once_the_follower_is_the_default_vfh_mode_asks_for_it_off(monkeypatch) -> None:
+    from stereonav.tools.sim import sim
+
+    monkeypatch.setattr(sim, "follower_default", lambda: True)
+    assert sim.FOLLOW_OFF_FLAG in sim_bench.CONFIGS["vfh+monitor"].decide_flags()
+    for name in ("follow+monitor", "footprint+monitor"):
+        flags = sim_bench.CONFIGS[name].decide_flags()
+        assert "--follow" not in flags and sim.FOLLOW_OFF_FLAG not in flags
+    monkeypatch.setattr(sim, "follower_default", lambda: False)
+    assert sim.FOLLOW_OFF_FLAG not in sim_bench.CONFIGS["vfh+monitor"].decide_flags()
+    assert "--follow" in sim_bench.CONFIGS["follow+monitor"].decide_flags()
+
+
+def test_in_process_the_footprint_configurations_get_decides_planner_params(
+        monkeypatch, capsys) -> None:
+    """In process, each mode is built as decide builds it (``--follow``: FollowParams(),
+    VFH+: none), the default one with the planner's own defaults."""
+    from stereonav.common.planning.follow import FollowParams
+    from stereonav.common.planning.footprint import FootprintParams
+
+    assert sim_bench.footprint_params(None) is None
+    assert sim_bench.footprint_params(True) == FootprintParams(follow=FollowParams())
+    assert sim_bench.footprint_params(False) == FootprintParams(follow=None)
+    got: list[object] = []
+    real = sim_bench.LocalPlanner
+
+    def spy(*args: object, **kwargs: object) -> object:
+        got.append(kwargs.get("planner_params"))
+        return real(*args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(sim_bench, "LocalPlanner", spy)
+    assert sim_bench.main(["--in-process", "--exact", "--worlds", "1", "--seed", "3",
+                           "--duration", "0.4", "--fps", "5", "--configs",
+                           "follow+monitor,vfh+monitor,footprint+monitor"]) == 0
+    assert got == [FootprintParams(follow=FollowParams()), FootprintParams(follow=None),
+                   None]
+    assert "| vfh+monitor | " in capsys.readouterr().out
 
 
 def test_exact_disparity_needs_the_in_process_bench(capsys) -> None:

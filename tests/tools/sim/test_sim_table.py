@@ -45,6 +45,41 @@ def test_the_targets_rows_come_first_then_the_upper_bounds_all_on_the_same_seeds
     assert all(" --seed 700 --worlds 50 --duration 20 --fps 5 " in ln for ln in lines)
 
 
+@pytest.mark.parametrize("follower", [False, True])
+def test_the_targets_run_the_default_planner_and_the_other_mode_is_an_extra(
+        follower: bool) -> None:
+    """Whichever mode is the footprint planner's default, the target rows run it
+    (``footprint+monitor``, decide without a mode flag) and the other mode's rows, its
+    drift row among them, come after the upper bounds, on every set."""
+    rows = sim_table.table_rows(follower)
+    keys = [r.key for r in rows]
+    assert len(set(keys)) == len(keys)
+    by_key = {r.key: r for r in rows}
+    assert all(by_key[t.row].config in ("footprint+monitor", "paper+monitor", "footprint")
+               for t in sim_table.TARGETS)
+    other, config = ("vfh", "vfh+monitor") if follower else ("follow", "follow+monitor")
+    extras = [r for r in rows if r.config == config]
+    assert [r.key for r in extras] == [f"{other}-{k}" for k in (
+        "random", "dense", "corridor", "doorway", "drift", "realtime")]
+    assert {r.world_set for r in extras} == {"random", "dense", "corridor", "doorway"}
+    assert by_key[f"{other}-drift"].odom_noise == 0.02
+    assert by_key[f"{other}-realtime"].realtime
+    assert keys.index(f"{other}-random") > keys.index("truth-dense")
+    assert ("path follower" in by_key["random"].label) == follower
+    assert "VFH+" in (by_key["random"] if not follower else extras[0]).label
+
+
+def test_the_dry_run_gives_every_row_the_same_seeds_and_the_other_modes_config(
+        capsys, tmp_path: Path) -> None:
+    assert sim_table.main(["--out", str(tmp_path), "--dry-run", "--seed", "800"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == len(sim_table.ROWS)
+    assert all(" --seed 800 --worlds 50 --duration 20 --fps 5 " in ln for ln in lines)
+    other = "vfh" if sim_table.FOLLOWER_DEFAULT else "follow"
+    drift = next(ln for ln in lines if ln.startswith(f"{other}-drift:"))
+    assert f"--configs {other}+monitor " in drift and "--odom-noise 0.02" in drift
+
+
 def test_the_realtime_rows_can_run_with_their_own_jobs(capsys, tmp_path: Path) -> None:
     assert sim_table.main(["--out", str(tmp_path), "--dry-run", "--jobs", "3",
                            "--realtime-jobs", "2", "--rows", "realtime,random"]) == 0
@@ -86,7 +121,8 @@ def test_the_report_scores_the_targets_and_lists_every_failed_run(tmp_path: Path
     (tmp_path / "dense.json").write_text(json.dumps(_doc("footprint+monitor", "dense", dense)))
     report = sim_table.write_report(tmp_path, 600, 20)
     text = (tmp_path / "table.md").read_text()
-    assert "| **footprint + monitor** | stereo, services, lockstep | random 600-619 | 20 | " \
+    fm = sim_table.BY_KEY["dense"].label        # footprint + monitor (its default mode)
+    assert f"| **{fm}** | stereo, services, lockstep | random 600-619 | 20 | " \
            "100 % (20 of 20) | 95 % (19 of 20) | 3.43 m |" in text
     assert "| dense: 100 % collision-free | 95 % (19 of 20) | **no** |" in text
     assert "| dense: >= 80 % success | 50 % (10 of 20) | **no** |" in text
@@ -96,7 +132,7 @@ def test_the_report_scores_the_targets_and_lists_every_failed_run(tmp_path: Path
     assert "- 600: unhurt; net 2.10 m" in text
     assert "- 604: COLLIDED with obstacles[2] at 7.5 s; net 1.00 m" in text
     assert text.count("\n- 6") == 1 + 10
-    assert "**footprint + monitor, dense (stereo, services, lockstep): 10 of 20 failed**" in text
+    assert f"**{fm}, dense (stereo, services, lockstep): 10 of 20 failed**" in text
     assert "| random | 2026-12-20 03:21:00 - 03:30:00 | 540 s | 1.5, 2.1, 2.8 | 2 |" in text
     assert "realtime" in report["missing"] and "random" not in report["missing"]
     saved = json.loads((tmp_path / "table.json").read_text())
@@ -122,7 +158,8 @@ def test_the_report_gives_each_failure_its_kind_numbers_and_plot(tmp_path: Path)
     sim_table.write_report(tmp_path, 600, 4)
     text = (tmp_path / "table.md").read_text()
     # a row with a run of an older sim-bench (no trace) gets no tally of kinds
-    assert "**footprint + monitor, random (stereo, services, lockstep): 2 of 4 failed**\n" \
+    fm = sim_table.BY_KEY["dense"].label
+    assert f"**{fm}, random (stereo, services, lockstep): 2 of 4 failed**\n" \
         in text
     line = next(ln for ln in text.splitlines() if ln.startswith("- 601"))
     assert line.startswith("- 601 [U-turn]: unhurt; net 2.96 m (peak 4.05 m at 13.5 s), "
