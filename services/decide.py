@@ -345,6 +345,8 @@ class DecideService:
                 self.ros = shell.own(ros2_node.DecideRos2(
                     self.session, self.ros2_args, self.robot,
                     take_odometry=self.take_ros_odometry if self.odometry else None))
+            if self.footprint is not None:    # ready means warm: the first map on time
+                self.footprint.warm_up()
             shell.ready()
             log.info("decide ready: %s -> %s (stale after %g ms)",
                      keys.disparity_key(self.robot), keys.direction_key(self.robot),

@@ -286,6 +286,33 @@ class FootprintDecider:
         #: how often the planner started afresh because the odometry frame changed
         self.resets = 0
 
+    def warm_up(self, width: int = 320, height: int = 240) -> None:
+        """Decide two made-up maps (the ground and a wall 1.5 m ahead, seen by a level
+        camera 0.6 m up) on a spare planner with the same parameters, so this process's
+        first real map does not pay for loading the scan's and the planner's compiled code
+        (0.2 s on a loaded machine: a frame at 5 fps). This decider's state is untouched."""
+        import numpy as np
+
+        from stereonav.common.planning.geometry import Pose2D
+
+        spare = FootprintDecider(self.planner.params, self.settings, self.params)
+        camera = Camera(277.0, 0.12, height_m=0.6, pitch_deg=0.0, mount_x_m=0.0,
+                        mount_y_m=0.06)
+        rows = np.arange(height, dtype=np.float64)[:, None] - (height - 1) / 2.0
+        ground = np.broadcast_to(camera.baseline_m * rows / camera.height_m, (height, width))
+        wall = np.zeros((height, width))
+        wall[:, width // 3:2 * width // 3] = camera.focal_px * camera.baseline_m / 1.5
+        d = np.clip(np.rint(np.maximum(ground, wall)), 0, 63).astype(np.uint8)
+        for k in range(2):
+            disp = images.disparity_from_array(d, robot="warmup", seq=k,
+                                               stamp_ns=k * 200_000_000, max_disparity=64,
+                                               camera=camera)
+            try:
+                spare.decide(disp, Pose2D(0.05 * k, 0.0, 0.0))
+            except MessageError as exc:     # a setting real maps may satisfy
+                log.debug("footprint warm-up skipped: %s", exc)
+                return
+
     def decide(self, disp: Disparity, odom: Any, *, now_ns: int | None = None,
                odom_frame: int | None = None) -> Direction:
         """``odom``: the robot's pose (``Pose2D``, odometry frame) at the map's capture, or

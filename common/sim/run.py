@@ -235,6 +235,16 @@ def run(world: World, link: Link, params: SimParams = SimParams(), *,
     signs = np.random.default_rng([world.seed, 0x0D0]).choice([-1.0, 1.0], size=2)
     bias_m, bias_rad = signs[0] * params.odom_noise_m, signs[1] * params.odom_noise_rad
     odom_at: dict[int, Pose2D] = {}
+    if realtime:
+        # the clock starts when this process is warm: a process's first render compiles
+        # (or loads from numba's cache) the render kernels, seconds on a loaded machine,
+        # which would make the run's first frames late (skipped, and then sent faster than
+        # the services can take them); the link's own warm-up, if it has one, after it
+        renderer.render(pose, 0)
+        warm_up = getattr(link, "warm_up", None)
+        if warm_up is not None:
+            warm_up()
+        wall0 = time.monotonic()
     tick = 0
     for tick in range(ticks):
         if should_stop is not None and should_stop():

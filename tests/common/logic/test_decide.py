@@ -214,6 +214,34 @@ def test_the_footprint_planner_starts_afresh_when_the_odometry_frame_changes():
     assert decider.resets == 1 and decider.planner.grid.updates == 2
 
 
+def test_the_footprint_warm_up_runs_the_planner_on_a_spare_and_leaves_its_own_alone(
+        monkeypatch) -> None:
+    """decide --planner footprint warms up before it says it is ready: two made-up maps
+    through the scan and the planner's search on a planner of its own parameters, so the
+    first real map does not load compiled code; the decider's own planner sees nothing."""
+    from stereonav.common.logic.decide import FootprintDecider
+    from stereonav.common.planning import footprint
+    from stereonav.common.planning.follow import FollowParams
+
+    steps: list[tuple[int, float]] = []
+    real = footprint.FootprintPlanner.step
+
+    def counted(self, scan, odom, *args, **kwargs):  # type: ignore[no-untyped-def]
+        cmd = real(self, scan, odom, *args, **kwargs)
+        steps.append((id(self), float(np.isfinite(scan.ranges_m).sum())))
+        return cmd
+
+    monkeypatch.setattr(footprint.FootprintPlanner, "step", counted)
+    params = footprint.FootprintParams(follow=FollowParams())
+    decider = FootprintDecider(params)
+    own = decider.planner
+    decider.warm_up()
+    assert len(steps) == 2 and all(who != id(own) for who, _ in steps)
+    assert all(hits > 20 for _, hits in steps)        # the wall was in the scan
+    assert decider.planner is own and own.grid.updates == 0 and decider.last_scan is None
+    assert own.params == params
+
+
 def test_the_scan_message_carries_the_rig_it_was_measured_with() -> None:
     from stereonav.common.logic.decide import ScanSettings, scan_of, scan_to_message
 

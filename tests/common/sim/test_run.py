@@ -117,6 +117,48 @@ def test_realtime_mode_paces_by_the_clock() -> None:
     assert s.wall_s >= 0.45 and s.frames == 5 and s.decided == 5 and s.mode == "realtime"
 
 
+def test_a_realtime_run_starts_its_clock_when_the_renderer_is_warm() -> None:
+    """A process's first render loads the render kernels (seconds under load). Counted in
+    the run, the frames due meanwhile went out in a burst once it ended (on the bus: faster
+    than the services take them, so decisions were missed); done before the clock starts,
+    the frames go out a frame period apart. The link's warm-up (if it has one) runs before
+    the clock too."""
+    import time
+
+    from stereonav.common.sim.render import StereoRenderer
+
+    world = World(Arena(-5, 5, -5, 5), camera=SMALL.camera)
+
+    class Cold(StereoRenderer):
+        renders = 0
+
+        def render(self, pose, frame=0):  # type: ignore[no-untyped-def]
+            Cold.renders += 1
+            if Cold.renders == 1:
+                time.sleep(1.0)            # five frame periods at 5 fps
+            return super().render(pose, frame)
+
+    sent: list[float] = []
+
+    class Timed(InProcessLink):
+        warmed = 0
+
+        def warm_up(self) -> None:
+            Timed.warmed += 1
+
+        def send(self, seq, frame, stamp_ns, odom=None):  # type: ignore[no-untyped-def]
+            sent.append(time.monotonic())
+            super().send(seq, frame, stamp_ns, odom)
+
+    s = run(world, Timed(_fixed("forward")), SimParams(duration_s=1.0, fps=5,
+                                                       mode="realtime"),
+            renderer=Cold(world)).summary
+    assert s.frames == 5 and s.decided == 5 and s.missed_frames == 0
+    assert sent[4] - sent[1] >= 0.4         # 0.6 s apart, not a burst
+    assert Timed.warmed == 1 and Cold.renders == 6
+    assert s.wall_s < 1.5                                # the warm-up is not the run's
+
+
 def test_bad_run_parameters_say_what_to_change() -> None:
     with pytest.raises(WorldError, match="--fps must be in"):
         SimParams(fps=50)
