@@ -169,6 +169,23 @@ def test_through_the_services_lockstep_drives_the_in_process_paths(tmp_path: Pat
     assert _digests(jobs)["footprint+monitor"] == _digests(local)["footprint+monitor"]
 
 
+@pytest.mark.slow
+def test_a_whole_monitor_heavy_dense_run_is_the_same_through_the_services(
+        tmp_path: Path, capsys) -> None:
+    """Dense 620, 20 s, where the monitor slows and stops the robot often (81 and 20
+    output periods on df89fa4), so every scan and odometry pose must pair with its own
+    frame through the bus. In the table of 6c64a43 it drove another path through the
+    services than in process (2.76 against 2.81 m)."""
+    argv = ["--worlds", "1", "--seed", "620", "--set", "dense", "--duration", "20",
+            "--fps", "5", "--configs", "footprint+monitor"]
+    services = _bench_json([*argv, "--frame-timeout", "30", "--log-dir", str(tmp_path)],
+                           capsys)
+    local = _bench_json([*argv, "--in-process"], capsys)
+    assert _digests(services) == _digests(local)
+    run = services["runs"]["footprint+monitor"][0]
+    assert run["missed_frames"] == 0 and run["monitor_slows"] + run["monitor_stops"] > 0
+
+
 def test_an_interrupted_bench_prints_the_table_of_the_runs_that_finished(monkeypatch,
                                                                          capsys) -> None:
     import threading
