@@ -296,12 +296,13 @@ class FootprintDecider:
         from stereonav.common.planning.geometry import Pose2D
 
         spare = FootprintDecider(self.planner.params, self.settings, self.params)
-        camera = Camera(277.0, 0.12, height_m=0.6, pitch_deg=0.0, mount_x_m=0.0,
-                        mount_y_m=0.06)
+        focal_px, baseline_m, height_m = 277.0, 0.12, 0.6
+        camera = Camera(focal_px, baseline_m, height_m=height_m, pitch_deg=0.0,
+                        mount_x_m=0.0, mount_y_m=baseline_m / 2)
         rows = np.arange(height, dtype=np.float64)[:, None] - (height - 1) / 2.0
-        ground = np.broadcast_to(camera.baseline_m * rows / camera.height_m, (height, width))
+        ground = np.broadcast_to(baseline_m * rows / height_m, (height, width))
         wall = np.zeros((height, width))
-        wall[:, width // 3:2 * width // 3] = camera.focal_px * camera.baseline_m / 1.5
+        wall[:, width // 3:2 * width // 3] = focal_px * baseline_m / 1.5
         d = np.clip(np.rint(np.maximum(ground, wall)), 0, 63).astype(np.uint8)
         for k in range(2):
             disp = images.disparity_from_array(d, robot="warmup", seq=k,
