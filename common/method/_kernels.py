@@ -637,6 +637,21 @@ def _wta_layout(bh: int, w: int, ndisp: int) -> tuple[int, ...]:
             end)
 
 
+@intrinsic
+def _copy_lanes(typingctx: object, buf: Any, dst: object, src: object) -> object:
+    """``buf[dst : dst + WTA_LANES] = buf[src : src + WTA_LANES]`` as one vector load and
+    store (numba's element loop here did not vectorise)."""
+    sig = types.void(buf, types.int64, types.int64)
+
+    def codegen(context: Any, b: ir.IRBuilder, signature: Any, args: Any) -> Any:
+        buf_, dst_, src_ = args
+        base = context.make_array(signature.args[0])(context, b, buf_).data
+        _vstore(b, _vload(b, base, src_), base, dst_)
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
 @njit(cache=True, nogil=True)
 def _reflect_ends(buf: np.ndarray, vo: int, vstride: int, nrows: int, w: int, first: int,
                   step: int) -> None:
@@ -645,14 +660,12 @@ def _reflect_ends(buf: np.ndarray, vo: int, vstride: int, nrows: int, w: int, fi
     the pixels they reflect (abc|cba)."""
     r = UNROLLED_RADIUS
     lanes = WTA_LANES
-    for y in range(nrows):
-        row = vo + y * vstride
-        for j in range(r):  # element by element: a slice copy per pixel cost more
-            x = first + step * j
-            dst = row + (r + x) * lanes
-            src = row + (r + _reflect(x, w)) * lanes
-            for k in range(lanes):
-                buf[dst + k] = buf[src + k]
+    for j in range(r):
+        x = first + step * j
+        dst = vo + (r + x) * lanes
+        src = vo + (r + _reflect(x, w)) * lanes  # once per pixel: an integer division
+        for y in range(nrows):
+            _copy_lanes(buf, dst + y * vstride, src + y * vstride)  # type: ignore[call-arg]  # numba intrinsic
 
 
 @njit(cache=True, nogil=True)
