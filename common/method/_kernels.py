@@ -325,6 +325,14 @@ def _smin(builder: ir.IRBuilder, a: ir.Value, b: ir.Value) -> ir.Value:
 
 #: disparities per vector of the exact matching kernel (one AVX2 register of float32)
 WTA_LANES = 8
+#: stages of the exact matching kernel (``_wta_band``'s ``stages`` mask): the pair's float
+#: rows, the costs, the vertical pass, the horizontal pass with the winner update, the
+#: map's uint8 output
+STAGE_ROWS, STAGE_COSTS, STAGE_VERTICAL, STAGE_HORIZONTAL, STAGE_OUTPUT = 1, 2, 4, 8, 16
+STAGE_ALL = 31
+#: with the stages: every column chunk's work done on the same columns, so that its data
+#: stays in the caches (each stage's rate without the traffic between stages; no map)
+STAGE_IN_L1 = 32
 #: pixels per column chunk of the exact matching kernel: a chunk's cost rows (the band's
 #: rows plus 18 margin rows, ``WTA_LANES`` disparities per pixel) stay in L1 while the
 #: vertical pass reads them (16: 0.95-0.98 x the CPU time of 32-pixel chunks, 0.85 x of 64,
@@ -671,7 +679,7 @@ def _reflect_ends(buf: np.ndarray, vo: int, vstride: int, nrows: int, w: int, fi
 @njit(cache=True, nogil=True)
 def _wta_band(
     left: np.ndarray, right: np.ndarray, ndisp: int, wts: np.ndarray, trunc: float, y0: int,
-    y1: int, out: np.ndarray, buf: np.ndarray
+    y1: int, out: np.ndarray, buf: np.ndarray, stages: int
 ) -> None:
     """Rows y0..y1-1 of the WTA disparity, window radius <= 9 (weights zero-padded to 19).
 
@@ -691,6 +699,9 @@ def _wta_band(
     truncated costs (x + 9 < d0) cannot win (every float operation here is monotonic, so
     such a sum is never below another window's). The disparities go to ``out`` (uint8:
     D <= 256) at the end of the band.
+
+    ``stages``: ``STAGE_ALL`` for the map; other masks run only some stages (``STAGE_*``),
+    for timing each one (``roofline.stage_profile``); the map is then meaningless.
     """
     h, w = left.shape
     r = UNROLLED_RADIUS
@@ -699,7 +710,9 @@ def _wta_band(
     bh = y1 - y0
     (npairs, ext, nch, lstride, rstride, vstride, bstride, vo, lf, rr, bo, ao, ho, dt,
      _) = _wta_layout(bh, w, ndisp)
-    for i in range(ext):  # float rows: left as is, right reversed (x - d < 0: huge)
+    fixed = (stages & STAGE_IN_L1) != 0  # every chunk on the same columns (profiling)
+    for i in range(ext if stages & STAGE_ROWS else 0):  # float rows: left as is, right
+        # reversed (x - d < 0: huge)
         ys = _reflect(y0 - r + i, h)
         lrow = buf[lf + i * lstride : lf + (i + 1) * lstride]
         src = left[ys]
@@ -724,20 +737,23 @@ def _wta_band(
         # skipped, and their vertical pass too where no later chunk's horizontal reads it
         hc = max(0, d0 - r) // chunk
         for c in range(max(0, hc - 1), nch):
-            x0 = c * chunk
-            _wta_costs(buf, lf, rbase, 0, ext, lstride, rstride, x0, trunc)  # type: ignore[call-arg]  # numba intrinsic
-            _wta_vertical(buf, wts, 0, vo, vstride, npairs, (x0 + r) * lanes)
-            if c == 0:  # pixels -1 .. -9 of every vertical row, reflected (abc|cba)
-                _reflect_ends(buf, vo, vstride, bh, w, -1, -1)
-            if c == nch - 1:  # pixels w .. w + 8 (before the last but one chunk's pass)
-                _reflect_ends(buf, vo, vstride, bh, w, w, 1)
-            if c > hc:
-                _wta_horizontal(buf, wts, vo, vstride, bo, ao, bstride, bh, x0 - chunk,
-                                chunk // 8, dt, nvalid, ho)
-        xl = (nch - 1) * chunk
-        _wta_horizontal(buf, wts, vo, vstride, bo, ao, bstride, bh, xl, (w - xl + 7) // 8,  # type: ignore[call-arg]  # numba intrinsic
-                        dt, nvalid, ho)
-    for yy in range(bh):
+            x0 = chunk if fixed else c * chunk
+            if stages & STAGE_COSTS:
+                _wta_costs(buf, lf, rbase, 0, ext, lstride, rstride, x0, trunc)  # type: ignore[call-arg]  # numba intrinsic
+            if stages & STAGE_VERTICAL:
+                _wta_vertical(buf, wts, 0, vo, vstride, npairs, (x0 + r) * lanes)
+                if c == 0:  # pixels -1 .. -9 of every vertical row, reflected (abc|cba)
+                    _reflect_ends(buf, vo, vstride, bh, w, -1, -1)
+                if c == nch - 1:  # pixels w .. w + 8 (before the last but one chunk's pass)
+                    _reflect_ends(buf, vo, vstride, bh, w, w, 1)
+            if c > hc and stages & STAGE_HORIZONTAL:
+                _wta_horizontal(buf, wts, vo, vstride, bo, ao, bstride, bh, x0 if fixed
+                                else x0 - chunk, chunk // 8, dt, nvalid, ho)
+        xl = chunk if fixed else (nch - 1) * chunk
+        if stages & STAGE_HORIZONTAL:
+            _wta_horizontal(buf, wts, vo, vstride, bo, ao, bstride, bh, xl,  # type: ignore[call-arg]  # numba intrinsic
+                            (w - (nch - 1) * chunk + 7) // 8, dt, nvalid, ho)
+    for yy in range(bh if stages & STAGE_OUTPUT else 0):
         arg = buf[ao + yy * bstride : ao + yy * bstride + w]
         dst = out[y0 + yy]
         for x in range(w):
@@ -897,7 +913,23 @@ def wta_tasks(
         y0 = b * band
         y1 = min(h, y0 + band)
         if y1 > y0:
-            _wta_band(left, right, ndisp, wts, trunc, y0, y1, out, buf)
+            _wta_band(left, right, ndisp, wts, trunc, y0, y1, out, buf, STAGE_ALL)
+
+
+@njit(cache=True, nogil=True)
+def wta_stage_tasks(
+    left: np.ndarray, right: np.ndarray, ndisp: int, wts: np.ndarray, trunc: float, nbands: int,
+    out: np.ndarray, stages: int, buf: np.ndarray, t0: int, t1: int
+) -> None:
+    """``wta_tasks`` running only the ``stages`` (``STAGE_*``) of every band, for timing
+    them: ``stages = STAGE_ALL`` gives the map, any other mask a meaningless one."""
+    h = left.shape[0]
+    band = (h + nbands - 1) // nbands
+    for b in range(t0, t1):
+        y0 = b * band
+        y1 = min(h, y0 + band)
+        if y1 > y0:
+            _wta_band(left, right, ndisp, wts, trunc, y0, y1, out, buf, stages)
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})

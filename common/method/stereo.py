@@ -384,14 +384,21 @@ def _disparity_opencv(left: np.ndarray, right: np.ndarray, params: StereoParams)
 
 
 def _disparity_numba(
-    kernels: ModuleType, left: np.ndarray, right: np.ndarray, params: StereoParams
+    kernels: ModuleType, left: np.ndarray, right: np.ndarray, params: StereoParams,
+    stages: int | None = None
 ) -> np.ndarray:
+    """The exact map; with ``stages`` (a ``_kernels.STAGE_*`` mask, window 11-19 only),
+    only those stages of the 19-tap kernel run, for timing them (a meaningless map)."""
     out = np.empty(left.shape, np.uint8)
     trunc = np.float32(params.truncation * 255.0)
     weights = aggregation_weights(params.window).astype(np.float32)
     r = params.window // 2
     bands = _bands(left.shape[0], WTA_BAND_ROWS)
-    if r <= kernels.UNROLLED_RADIUS and left.shape[1] <= kernels.UNROLLED_MAX_WIDTH:
+    unrolled = r <= kernels.UNROLLED_RADIUS and left.shape[1] <= kernels.UNROLLED_MAX_WIDTH
+    if stages is not None and (not unrolled or r <= kernels.SHORT_RADIUS):
+        raise StereoError("stages are timed for the 19-tap kernel only (window 11 to 19, "
+                          f"width <= {kernels.UNROLLED_MAX_WIDTH})")
+    if unrolled:
         # zero-padded to the unrolled kernel's 19 taps
         padded = np.zeros(2 * kernels.UNROLLED_RADIUS + 1, np.float32)
         off = kernels.UNROLLED_RADIUS - r
@@ -400,9 +407,13 @@ def _disparity_numba(
             band = -(-left.shape[0] // bands)
             scratch = _scratch("wta", kernels.wta_scratch_floats(band, left.shape[1],
                                                                   params.max_disparity))
+            args: tuple[object, ...] = (left, right, params.max_disparity, padded, trunc,
+                                        bands, out)
+            if stages is not None:
+                _run_tasks(kernels.wta_stage_tasks, bands, *args, stages, scratch=scratch)
+                return out
             task = kernels.wta_r4_tasks if r <= kernels.SHORT_RADIUS else kernels.wta_tasks
-            _run_tasks(task, bands, left, right, params.max_disparity, padded,
-                       trunc, bands, out, scratch=scratch)
+            _run_tasks(task, bands, *args, scratch=scratch)
         return out
     with _LOCK:
         _run_tasks(kernels.wta_generic_tasks, bands, left, right, params.max_disparity,

@@ -106,6 +106,11 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar="P,...",
                    help="with --decisions: the stereo precisions to compare (default "
                         f"{','.join(stereo.PRECISIONS)}), each at every --scales entry")
+    p.add_argument("--stages", action="store_true",
+                   help="instead: where the exact path's CPU time goes (enhancement, float "
+                        "rows, costs, vertical, horizontal + winner, output), each matching "
+                        "stage also alone on cached data, against the machine's peak "
+                        "(sizes default 640x480)")
     p.add_argument("--json", action="store_true",
                    help="print one line of JSON: the whole report, the last configuration's "
                         "summary at its top level")
@@ -383,6 +388,8 @@ def _main(args: argparse.Namespace) -> int:
     if args.decisions:
         return _decisions(args, sizes if args.sizes else [(320, 240), (640, 480)],
                           disparities[0] if args.disparities else 64)
+    if args.stages:
+        return _stages(args, sizes if args.sizes else [(640, 480)], disparities)
     for d in disparities:
         if d < 16 or d % 16 or d > stereo.MAX_DISPARITY_LIMIT:
             raise UsageError(f"--disparities: {d} is not a multiple of 16 in 16..256 "
@@ -399,6 +406,76 @@ def _main(args: argparse.Namespace) -> int:
         print(json.dumps(report))
     else:
         print(format_table(report))
+    return 0
+
+
+def stages(sizes: list[tuple[int, int]], disparities: list[int], runs: int) -> dict:
+    """Per size and D, :func:`roofline.stage_profile` on the benchmark's pair (JSON-ready):
+    CPU ms and peak multiply-add slots per pixel and disparity of every stage."""
+    stereo.warm_up()
+    rows = []
+    for width, height in sizes:
+        for ndisp in disparities:
+            left, right = textured_pair(width, height, ndisp)
+            prof = roofline.stage_profile(left, right, stereo.StereoParams(max_disparity=ndisp),
+                                          runs)
+            rows.append({
+                "width": width, "height": height, "max_disparity": ndisp,
+                "useful_multiply_adds": prof.useful, "frame_cpu_ms": prof.frame_cpu_s * 1e3,
+                "frame_slots": prof.slots(prof.frame_cpu_s),
+                "peak_gflops_per_cpu_s": 2 * prof.peak_per_cpu_s / 1e9,
+                "roofline_share_cpu": prof.share, "ceiling_share": prof.ceiling,
+                "aggregation_share": prof.aggregation_ceiling,
+                "stages": {k: {"cpu_ms": v * 1e3, "slots": prof.slots(v)}
+                           for k, v in prof.stages_cpu_s.items()},
+                "cached": {k: {"cpu_ms": v * 1e3, "slots": prof.slots(v)}
+                           for k, v in prof.cached_cpu_s.items()},
+            })
+    return {"runs": runs, "numba_threads": stereo._threads(), "rows": rows}
+
+
+def format_stages(report: dict) -> str:
+    useful = report["rows"][0]["useful_multiply_adds"] if report["rows"] else 38
+    lines = [f"the exact path's stages: CPU time per frame (this process, "
+             f"{report['numba_threads']} threads, median of {report['runs']} rounds) and in "
+             "multiply-adds at the machine's peak rate per pixel and disparity ('slots'; the "
+             f"useful work is {useful} of them, the Gaussian's)", ""]
+    for r in report["rows"]:
+        lines.append(f"{r['width']}x{r['height']}, D = {r['max_disparity']}: frame "
+                     f"{r['frame_cpu_ms']:.2f} ms CPU = {r['frame_slots']:.1f} slots, share "
+                     f"{r['roofline_share_cpu']:.2f} of the peak "
+                     f"({r['peak_gflops_per_cpu_s']:.1f} GFLOPS per CPU second)")
+        lines.append(f"  {'stage':<11} {'CPU ms':>7} {'slots':>6}   {'alone, cached':>13} "
+                     f"{'slots':>6}")
+        for name, v in r["stages"].items():
+            c = r["cached"].get(name)
+            alone = f"{c['cpu_ms']:13.2f} {c['slots']:6.1f}" if c else ""
+            lines.append(f"  {name:<11} {v['cpu_ms']:7.2f} {v['slots']:6.1f}   {alone}")
+        agg = r["cached"]["aggregation"]
+        lines.append(f"  vertical + horizontal alone, cached: {agg['cpu_ms']:.2f} ms, "
+                     f"{agg['slots']:.1f} slots: share {r['aggregation_share']:.2f}; with "
+                     f"the enhancement, rows, cached costs and output: ceiling "
+                     f"{r['ceiling_share']:.2f}")
+        lines.append("")
+    lines.append("matching stages: increments (the kernel up to this stage less the kernel "
+                 "before it); cached: the stage alone with every column chunk on the same "
+                 "columns (its data stays in the caches), the float rows' time subtracted; "
+                 "other: the rest of compute_disparity (checks, copies, threads)")
+    return "\n".join(lines)
+
+
+def _stages(args: argparse.Namespace, sizes: list[tuple[int, int]],
+            disparities: list[int]) -> int:
+    for w, h in sizes:
+        for d in disparities:
+            if w < d + stereo.StereoParams().window or h < 1:
+                raise UsageError(f"--sizes: {w}x{h} is too narrow for D = {d}")
+            if d > stereo.MAX_DISPARITY_LIMIT:
+                raise UsageError(f"--disparities: {d} is above {stereo.MAX_DISPARITY_LIMIT}")
+    if stereo._kernels() is None:
+        raise UsageError("--stages times the numba kernels: install numba")
+    report = stages(sizes, disparities, args.runs)
+    print(json.dumps(report) if args.json else format_stages(report))
     return 0
 
 

@@ -27,3 +27,66 @@ def test_a_peak_sample_counts_its_work_by_wall_and_cpu_time():
     assert sample.multiply_adds > 0 and sample.wall_s > 0 and sample.cpu_s > 0
     assert sample.per_s == pytest.approx(sample.multiply_adds / sample.wall_s)
     assert sample.per_cpu_s == pytest.approx(sample.multiply_adds / sample.cpu_s)
+
+
+def _pair(h: int, w: int, d: int) -> tuple:
+    import numpy as np
+
+    rng = np.random.default_rng(3)
+    base = rng.integers(0, 256, (h, w + d), dtype=np.uint8)
+    return base[:, d // 2 : d // 2 + w].copy(), base[:, :w].copy()
+
+
+def test_the_staged_kernel_with_every_stage_is_the_exact_kernel_and_a_missing_stage_skips():
+    import numpy as np
+
+    kernels = stereo._kernels()
+    if kernels is None:
+        pytest.skip("numba not installed")
+    left, right = _pair(45, 150, 40)
+    params = stereo.StereoParams(max_disparity=40)
+    el, er = stereo.enhance(left), stereo.enhance(right)
+    full = stereo._disparity_numba(kernels, el, er, params)
+    assert np.array_equal(stereo._disparity_numba(kernels, el, er, params, kernels.STAGE_ALL),
+                          full)
+    assert np.array_equal(stereo.compute_disparity(left, right, params), full)
+    weights = np.zeros(19, np.float32)
+    weights[:] = stereo.aggregation_weights(19)
+    buf = np.zeros(kernels.wta_scratch_floats(45, 150, 40), np.float32)
+    for mask in (kernels.STAGE_ALL & ~kernels.STAGE_OUTPUT,
+                 (kernels.STAGE_ALL | kernels.STAGE_IN_L1) & ~kernels.STAGE_OUTPUT):
+        out = np.full((45, 150), 200, np.uint8)  # no output stage: untouched
+        kernels.wta_stage_tasks(el, er, 40, weights, np.float32(10.2), 1, out, mask, buf, 0, 1)
+        assert (out == 200).all()
+    out = np.full((45, 150), 200, np.uint8)  # every stage of one band: the map
+    kernels.wta_stage_tasks(el, er, 40, weights, np.float32(10.2), 1, out, kernels.STAGE_ALL,
+                            buf, 0, 1)
+    assert np.array_equal(out, full)
+
+
+def test_a_stage_profile_splits_the_frame_and_counts_in_peak_slots():
+    if stereo._kernels() is None:
+        pytest.skip("numba not installed")
+    left, right = _pair(40, 120, 32)
+    prof = roofline.stage_profile(left, right, stereo.StereoParams(max_disparity=32), runs=2)
+    assert set(prof.stages_cpu_s) == set(roofline.STAGES)
+    assert set(prof.cached_cpu_s) == {"costs", "vertical", "horizontal", "aggregation"}
+    assert all(v >= 0 for v in [*prof.stages_cpu_s.values(), *prof.cached_cpu_s.values()])
+    assert prof.frame_cpu_s > 0 and prof.peak_per_cpu_s > 1e8 and prof.runs == 2
+    assert prof.useful == 38 and (prof.width, prof.height, prof.max_disparity) == (120, 40, 32)
+    # a slot is one multiply-add at the peak rate per pixel and disparity
+    assert prof.slots(1.0) == pytest.approx(prof.peak_per_cpu_s / (120 * 40 * 32))
+    assert prof.share == pytest.approx(38 / prof.slots(prof.frame_cpu_s))
+    assert prof.ceiling > 0 and prof.aggregation_ceiling > 0
+
+
+@pytest.mark.parametrize(("params", "words"), [
+    (stereo.StereoParams(max_disparity=32, window=9), "19-tap kernel only"),
+    (stereo.StereoParams(max_disparity=32, precision="fast"), "precision must be exact"),
+])
+def test_a_stage_profile_of_another_kernel_is_refused_plainly(params, words):
+    if stereo._kernels() is None:
+        pytest.skip("numba not installed")
+    left, right = _pair(30, 100, 32)
+    with pytest.raises(stereo.StereoError, match=words):
+        roofline.stage_profile(left, right, params, runs=1)

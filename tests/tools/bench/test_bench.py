@@ -155,3 +155,20 @@ def test_decisions_refuse_a_precision_plainly(capsys):
 def test_decisions_refuse_a_scale_the_service_does_not_take(capsys):
     assert bench.main(["--decisions", "--scales", "0.3"]) == 2
     assert "0.3 is not one of 1, 0.5, 0.25" in capsys.readouterr().err
+
+
+def test_stages_report_every_stage_of_the_exact_path(capsys):
+    assert bench.main(["--stages", "--sizes", "96x40", "--disparities", "16,32", "--runs", "1",
+                       "--json"]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert report["runs"] == 1 and [r["max_disparity"] for r in report["rows"]] == [16, 32]
+    row = report["rows"][0]
+    assert list(row["stages"]) == ["enhance", "rows", "costs", "vertical", "horizontal",
+                                   "output", "other"]
+    assert set(row["cached"]) == {"costs", "vertical", "horizontal", "aggregation"}
+    assert row["roofline_share_cpu"] == pytest.approx(38 / row["frame_slots"])
+    assert row["frame_cpu_ms"] > 0 and row["ceiling_share"] > 0
+    assert bench.main(["--stages", "--sizes", "96x40", "--disparities", "16", "--runs",
+                       "1"]) == 0
+    out = capsys.readouterr().out
+    assert "96x40, D = 16: frame" in out and "vertical + horizontal alone, cached" in out
