@@ -96,11 +96,14 @@ def _enhance_band(
     e7 = g2[15]
     e8 = g2[16]
     nr = y1 - y0 + 1  # one more row for the lower neighbour
-    ext = nr + 2 * rk
+    nr2 = nr + (nr & 1)  # the vertical pass makes two rows at a time
+    ext = nr2 + 2 * rk
     row = np.empty(w + 2 * rk, np.float32)
     lpad, rpad = _pad_indices(rk, w)
     a = buf[: ext * s]  # g2 along x, row i at a[i * s]
     c = buf[ext * s : 2 * ext * s]  # g along x
+    ta = buf[2 * ext * s : 2 * ext * s + w]  # two rows of the first vertical sums
+    tb = buf[(2 * ext + 1) * s : (2 * ext + 1) * s + w]
     for i in range(ext):
         ys = _reflect(y0 - rk + i, h)
         src = gray[ys]
@@ -125,11 +128,12 @@ def _enhance_band(
                 e5 * p5 + e6 * p6 + e7 * p7 + e8 * p8)
             ci[x] = (g0 * p0 + g1 * p1 + g2_ * p2 + g3 * p3 + g4 * p4) + (
                 g5 * p5 + g6 * p6 + g7 * p7 + g8 * p8)
-    pos = np.empty((nr, w), np.uint8)
-    for yy in range(nr):
-        av = a[yy * s :]  # rows yy .. yy + 16 at av[x + k * s]
-        cv = c[yy * s :]
-        p = pos[yy]
+    # the vertical pass, two output rows at a time (18 + 18 loads for two outputs instead
+    # of 34 + 34), its two sums in two loops so that each loop's 9 weights stay in
+    # registers; each sum's operations are those of the one-row loop before (same bits)
+    pos = np.empty((nr2, w), np.uint8)
+    for yy in range(0, nr2, 2):
+        av = a[yy * s :]  # rows yy .. yy + 17 at av[x + k * s]
         for x in range(w):
             ra = g0 * av[x + 8 * s] + g1 * (av[x + 7 * s] + av[x + 9 * s])
             ra += g2_ * (av[x + 6 * s] + av[x + 10 * s])
@@ -139,6 +143,20 @@ def _enhance_band(
             ra += g6 * (av[x + 2 * s] + av[x + 14 * s])
             ra += g7 * (av[x + 1 * s] + av[x + 15 * s])
             ra += g8 * (av[x] + av[x + 16 * s])
+            sa = g0 * av[x + 9 * s] + g1 * (av[x + 8 * s] + av[x + 10 * s])
+            sa += g2_ * (av[x + 7 * s] + av[x + 11 * s])
+            sa += g3 * (av[x + 6 * s] + av[x + 12 * s])
+            sa += g4 * (av[x + 5 * s] + av[x + 13 * s])
+            sa += g5 * (av[x + 4 * s] + av[x + 14 * s])
+            sa += g6 * (av[x + 3 * s] + av[x + 15 * s])
+            sa += g7 * (av[x + 2 * s] + av[x + 16 * s])
+            sa += g8 * (av[x + 1 * s] + av[x + 17 * s])
+            ta[x] = ra
+            tb[x] = sa
+        cv = c[yy * s :]
+        p = pos[yy]
+        q = pos[yy + 1]
+        for x in range(w):
             rc = e0 * cv[x + 8 * s] + e1 * (cv[x + 7 * s] + cv[x + 9 * s])
             rc += e2 * (cv[x + 6 * s] + cv[x + 10 * s])
             rc += e3 * (cv[x + 5 * s] + cv[x + 11 * s])
@@ -147,7 +165,16 @@ def _enhance_band(
             rc += e6 * (cv[x + 2 * s] + cv[x + 14 * s])
             rc += e7 * (cv[x + 1 * s] + cv[x + 15 * s])
             rc += e8 * (cv[x] + cv[x + 16 * s])
-            p[x] = np.uint8(ra + rc > 0.0)
+            sc = e0 * cv[x + 9 * s] + e1 * (cv[x + 8 * s] + cv[x + 10 * s])
+            sc += e2 * (cv[x + 7 * s] + cv[x + 11 * s])
+            sc += e3 * (cv[x + 6 * s] + cv[x + 12 * s])
+            sc += e4 * (cv[x + 5 * s] + cv[x + 13 * s])
+            sc += e5 * (cv[x + 4 * s] + cv[x + 14 * s])
+            sc += e6 * (cv[x + 3 * s] + cv[x + 15 * s])
+            sc += e7 * (cv[x + 2 * s] + cv[x + 16 * s])
+            sc += e8 * (cv[x + 1 * s] + cv[x + 17 * s])
+            p[x] = np.uint8(ta[x] + rc > 0.0)
+            q[x] = np.uint8(tb[x] + sc > 0.0)
     _mark_edges(gray, pos, y0, y1, out)
 
 
@@ -894,7 +921,7 @@ def wta_scratch_floats(band_rows: int, width: int, ndisp: int) -> int:
 
 def enhance_scratch_floats(band_rows: int) -> int:
     """Floats of one task's ``log_enhance_tasks`` scratch buffer."""
-    return 2 * (band_rows + 1 + 2 * ENHANCE_RADIUS) * COST_STRIDE
+    return (2 * (band_rows + 2 + 2 * ENHANCE_RADIUS) + 2) * COST_STRIDE
 
 
 @njit(cache=True, nogil=True)
