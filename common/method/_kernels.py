@@ -673,15 +673,22 @@ def _wta_layout(bh: int, w: int, ndisp: int) -> tuple[int, ...]:
 
 
 @intrinsic
-def _copy_lanes(typingctx: object, buf: Any, dst: object, src: object) -> object:
-    """``buf[dst : dst + WTA_LANES] = buf[src : src + WTA_LANES]`` as one vector load and
-    store (numba's element loop here did not vectorise)."""
-    sig = types.void(buf, types.int64, types.int64)
+def _copy_column(typingctx: object, buf: Any, dst: object, src: object, stride: object,
+                 nrows: object) -> object:
+    """``buf[dst + y stride ..][:WTA_LANES] = buf[src + y stride ..][:WTA_LANES]`` for
+    y < nrows, one vector load and store each (numba's element loop did not vectorise)."""
+    sig = types.void(buf, types.int64, types.int64, types.int64, types.int64)
 
     def codegen(context: Any, b: ir.IRBuilder, signature: Any, args: Any) -> Any:
-        buf_, dst_, src_ = args
+        buf_, dst_, src_, stride_, nrows_ = args
         base = context.make_array(signature.args[0])(context, b, buf_).data
-        _vstore(b, _vload(b, base, src_), base, dst_)
+
+        def row(y: ir.Value, carried: list[ir.Value]) -> list[ir.Value]:
+            off = b.mul(y, stride_)
+            _vstore(b, _vload(b, base, b.add(src_, off)), base, b.add(dst_, off))
+            return carried
+
+        _vector_loop(b, nrows_, [], row, "copycol")
         return context.get_dummy_value()
 
     return sig, codegen
@@ -697,10 +704,8 @@ def _reflect_ends(buf: np.ndarray, vo: int, vstride: int, nrows: int, w: int, fi
     lanes = WTA_LANES
     for j in range(r):
         x = first + step * j
-        dst = vo + (r + x) * lanes
-        src = vo + (r + _reflect(x, w)) * lanes  # once per pixel: an integer division
-        for y in range(nrows):
-            _copy_lanes(buf, dst + y * vstride, src + y * vstride)  # type: ignore[call-arg]  # numba intrinsic
+        _copy_column(buf, vo + (r + x) * lanes, vo + (r + _reflect(x, w)) * lanes, vstride,  # type: ignore[call-arg]  # numba intrinsic
+                     nrows)
 
 
 @njit(cache=True, nogil=True)
