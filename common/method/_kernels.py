@@ -96,11 +96,14 @@ def _enhance_band(
     e7 = g2[15]
     e8 = g2[16]
     nr = y1 - y0 + 1  # one more row for the lower neighbour
-    ext = nr + 2 * rk
+    nr2 = nr + (nr & 1)  # the vertical pass makes two rows at a time
+    ext = nr2 + 2 * rk
     row = np.empty(w + 2 * rk, np.float32)
     lpad, rpad = _pad_indices(rk, w)
     a = buf[: ext * s]  # g2 along x, row i at a[i * s]
     c = buf[ext * s : 2 * ext * s]  # g along x
+    ta = buf[2 * ext * s : 2 * ext * s + w]  # two rows of the first vertical sums
+    tb = buf[(2 * ext + 1) * s : (2 * ext + 1) * s + w]
     for i in range(ext):
         ys = _reflect(y0 - rk + i, h)
         src = gray[ys]
@@ -125,11 +128,12 @@ def _enhance_band(
                 e5 * p5 + e6 * p6 + e7 * p7 + e8 * p8)
             ci[x] = (g0 * p0 + g1 * p1 + g2_ * p2 + g3 * p3 + g4 * p4) + (
                 g5 * p5 + g6 * p6 + g7 * p7 + g8 * p8)
-    pos = np.empty((nr, w), np.uint8)
-    for yy in range(nr):
-        av = a[yy * s :]  # rows yy .. yy + 16 at av[x + k * s]
-        cv = c[yy * s :]
-        p = pos[yy]
+    # the vertical pass, two output rows at a time (18 + 18 loads for two outputs instead
+    # of 34 + 34), its two sums in two loops so that each loop's 9 weights stay in
+    # registers; each sum's operations are those of the one-row loop before (same bits)
+    pos = np.empty((nr2, w), np.uint8)
+    for yy in range(0, nr2, 2):
+        av = a[yy * s :]  # rows yy .. yy + 17 at av[x + k * s]
         for x in range(w):
             ra = g0 * av[x + 8 * s] + g1 * (av[x + 7 * s] + av[x + 9 * s])
             ra += g2_ * (av[x + 6 * s] + av[x + 10 * s])
@@ -139,6 +143,20 @@ def _enhance_band(
             ra += g6 * (av[x + 2 * s] + av[x + 14 * s])
             ra += g7 * (av[x + 1 * s] + av[x + 15 * s])
             ra += g8 * (av[x] + av[x + 16 * s])
+            sa = g0 * av[x + 9 * s] + g1 * (av[x + 8 * s] + av[x + 10 * s])
+            sa += g2_ * (av[x + 7 * s] + av[x + 11 * s])
+            sa += g3 * (av[x + 6 * s] + av[x + 12 * s])
+            sa += g4 * (av[x + 5 * s] + av[x + 13 * s])
+            sa += g5 * (av[x + 4 * s] + av[x + 14 * s])
+            sa += g6 * (av[x + 3 * s] + av[x + 15 * s])
+            sa += g7 * (av[x + 2 * s] + av[x + 16 * s])
+            sa += g8 * (av[x + 1 * s] + av[x + 17 * s])
+            ta[x] = ra
+            tb[x] = sa
+        cv = c[yy * s :]
+        p = pos[yy]
+        q = pos[yy + 1]
+        for x in range(w):
             rc = e0 * cv[x + 8 * s] + e1 * (cv[x + 7 * s] + cv[x + 9 * s])
             rc += e2 * (cv[x + 6 * s] + cv[x + 10 * s])
             rc += e3 * (cv[x + 5 * s] + cv[x + 11 * s])
@@ -147,7 +165,16 @@ def _enhance_band(
             rc += e6 * (cv[x + 2 * s] + cv[x + 14 * s])
             rc += e7 * (cv[x + 1 * s] + cv[x + 15 * s])
             rc += e8 * (cv[x] + cv[x + 16 * s])
-            p[x] = np.uint8(ra + rc > 0.0)
+            sc = e0 * cv[x + 9 * s] + e1 * (cv[x + 8 * s] + cv[x + 10 * s])
+            sc += e2 * (cv[x + 7 * s] + cv[x + 11 * s])
+            sc += e3 * (cv[x + 6 * s] + cv[x + 12 * s])
+            sc += e4 * (cv[x + 5 * s] + cv[x + 13 * s])
+            sc += e5 * (cv[x + 4 * s] + cv[x + 14 * s])
+            sc += e6 * (cv[x + 3 * s] + cv[x + 15 * s])
+            sc += e7 * (cv[x + 2 * s] + cv[x + 16 * s])
+            sc += e8 * (cv[x + 1 * s] + cv[x + 17 * s])
+            p[x] = np.uint8(ta[x] + rc > 0.0)
+            q[x] = np.uint8(tb[x] + sc > 0.0)
     _mark_edges(gray, pos, y0, y1, out)
 
 
@@ -325,6 +352,14 @@ def _smin(builder: ir.IRBuilder, a: ir.Value, b: ir.Value) -> ir.Value:
 
 #: disparities per vector of the exact matching kernel (one AVX2 register of float32)
 WTA_LANES = 8
+#: stages of the exact matching kernel (``_wta_band``'s ``stages`` mask): the pair's float
+#: rows, the costs, the vertical pass, the horizontal pass with the winner update, the
+#: map's uint8 output
+STAGE_ROWS, STAGE_COSTS, STAGE_VERTICAL, STAGE_HORIZONTAL, STAGE_OUTPUT = 1, 2, 4, 8, 16
+STAGE_ALL = 31
+#: with the stages: every column chunk's work done on the same columns, so that its data
+#: stays in the caches (each stage's rate without the traffic between stages; no map)
+STAGE_IN_L1 = 32
 #: pixels per column chunk of the exact matching kernel: a chunk's cost rows (the band's
 #: rows plus 18 margin rows, ``WTA_LANES`` disparities per pixel) stay in L1 while the
 #: vertical pass reads them (16: 0.95-0.98 x the CPU time of 32-pixel chunks, 0.85 x of 64,
@@ -637,6 +672,28 @@ def _wta_layout(bh: int, w: int, ndisp: int) -> tuple[int, ...]:
             end)
 
 
+@intrinsic
+def _copy_column(typingctx: object, buf: Any, dst: object, src: object, stride: object,
+                 nrows: object) -> object:
+    """``buf[dst + y stride ..][:WTA_LANES] = buf[src + y stride ..][:WTA_LANES]`` for
+    y < nrows, one vector load and store each (numba's element loop did not vectorise)."""
+    sig = types.void(buf, types.int64, types.int64, types.int64, types.int64)
+
+    def codegen(context: Any, b: ir.IRBuilder, signature: Any, args: Any) -> Any:
+        buf_, dst_, src_, stride_, nrows_ = args
+        base = context.make_array(signature.args[0])(context, b, buf_).data
+
+        def row(y: ir.Value, carried: list[ir.Value]) -> list[ir.Value]:
+            off = b.mul(y, stride_)
+            _vstore(b, _vload(b, base, b.add(src_, off)), base, b.add(dst_, off))
+            return carried
+
+        _vector_loop(b, nrows_, [], row, "copycol")
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
 @njit(cache=True, nogil=True)
 def _reflect_ends(buf: np.ndarray, vo: int, vstride: int, nrows: int, w: int, first: int,
                   step: int) -> None:
@@ -645,20 +702,16 @@ def _reflect_ends(buf: np.ndarray, vo: int, vstride: int, nrows: int, w: int, fi
     the pixels they reflect (abc|cba)."""
     r = UNROLLED_RADIUS
     lanes = WTA_LANES
-    for y in range(nrows):
-        row = vo + y * vstride
-        for j in range(r):  # element by element: a slice copy per pixel cost more
-            x = first + step * j
-            dst = row + (r + x) * lanes
-            src = row + (r + _reflect(x, w)) * lanes
-            for k in range(lanes):
-                buf[dst + k] = buf[src + k]
+    for j in range(r):
+        x = first + step * j
+        _copy_column(buf, vo + (r + x) * lanes, vo + (r + _reflect(x, w)) * lanes, vstride,  # type: ignore[call-arg]  # numba intrinsic
+                     nrows)
 
 
 @njit(cache=True, nogil=True)
 def _wta_band(
     left: np.ndarray, right: np.ndarray, ndisp: int, wts: np.ndarray, trunc: float, y0: int,
-    y1: int, out: np.ndarray, buf: np.ndarray
+    y1: int, out: np.ndarray, buf: np.ndarray, stages: int
 ) -> None:
     """Rows y0..y1-1 of the WTA disparity, window radius <= 9 (weights zero-padded to 19).
 
@@ -678,6 +731,9 @@ def _wta_band(
     truncated costs (x + 9 < d0) cannot win (every float operation here is monotonic, so
     such a sum is never below another window's). The disparities go to ``out`` (uint8:
     D <= 256) at the end of the band.
+
+    ``stages``: ``STAGE_ALL`` for the map; other masks run only some stages (``STAGE_*``),
+    for timing each one (``roofline.stage_profile``); the map is then meaningless.
     """
     h, w = left.shape
     r = UNROLLED_RADIUS
@@ -686,7 +742,9 @@ def _wta_band(
     bh = y1 - y0
     (npairs, ext, nch, lstride, rstride, vstride, bstride, vo, lf, rr, bo, ao, ho, dt,
      _) = _wta_layout(bh, w, ndisp)
-    for i in range(ext):  # float rows: left as is, right reversed (x - d < 0: huge)
+    fixed = (stages & STAGE_IN_L1) != 0  # every chunk on the same columns (profiling)
+    for i in range(ext if stages & STAGE_ROWS else 0):  # float rows: left as is, right
+        # reversed (x - d < 0: huge)
         ys = _reflect(y0 - r + i, h)
         lrow = buf[lf + i * lstride : lf + (i + 1) * lstride]
         src = left[ys]
@@ -711,20 +769,23 @@ def _wta_band(
         # skipped, and their vertical pass too where no later chunk's horizontal reads it
         hc = max(0, d0 - r) // chunk
         for c in range(max(0, hc - 1), nch):
-            x0 = c * chunk
-            _wta_costs(buf, lf, rbase, 0, ext, lstride, rstride, x0, trunc)  # type: ignore[call-arg]  # numba intrinsic
-            _wta_vertical(buf, wts, 0, vo, vstride, npairs, (x0 + r) * lanes)
-            if c == 0:  # pixels -1 .. -9 of every vertical row, reflected (abc|cba)
-                _reflect_ends(buf, vo, vstride, bh, w, -1, -1)
-            if c == nch - 1:  # pixels w .. w + 8 (before the last but one chunk's pass)
-                _reflect_ends(buf, vo, vstride, bh, w, w, 1)
-            if c > hc:
-                _wta_horizontal(buf, wts, vo, vstride, bo, ao, bstride, bh, x0 - chunk,
-                                chunk // 8, dt, nvalid, ho)
-        xl = (nch - 1) * chunk
-        _wta_horizontal(buf, wts, vo, vstride, bo, ao, bstride, bh, xl, (w - xl + 7) // 8,  # type: ignore[call-arg]  # numba intrinsic
-                        dt, nvalid, ho)
-    for yy in range(bh):
+            x0 = chunk if fixed else c * chunk
+            if stages & STAGE_COSTS:
+                _wta_costs(buf, lf, rbase, 0, ext, lstride, rstride, x0, trunc)  # type: ignore[call-arg]  # numba intrinsic
+            if stages & STAGE_VERTICAL:
+                _wta_vertical(buf, wts, 0, vo, vstride, npairs, (x0 + r) * lanes)
+                if c == 0:  # pixels -1 .. -9 of every vertical row, reflected (abc|cba)
+                    _reflect_ends(buf, vo, vstride, bh, w, -1, -1)
+                if c == nch - 1:  # pixels w .. w + 8 (before the last but one chunk's pass)
+                    _reflect_ends(buf, vo, vstride, bh, w, w, 1)
+            if c > hc and stages & STAGE_HORIZONTAL:
+                _wta_horizontal(buf, wts, vo, vstride, bo, ao, bstride, bh, x0 if fixed
+                                else x0 - chunk, chunk // 8, dt, nvalid, ho)
+        xl = chunk if fixed else (nch - 1) * chunk
+        if stages & STAGE_HORIZONTAL:
+            _wta_horizontal(buf, wts, vo, vstride, bo, ao, bstride, bh, xl,  # type: ignore[call-arg]  # numba intrinsic
+                            (w - (nch - 1) * chunk + 7) // 8, dt, nvalid, ho)
+    for yy in range(bh if stages & STAGE_OUTPUT else 0):
         arg = buf[ao + yy * bstride : ao + yy * bstride + w]
         dst = out[y0 + yy]
         for x in range(w):
@@ -865,7 +926,7 @@ def wta_scratch_floats(band_rows: int, width: int, ndisp: int) -> int:
 
 def enhance_scratch_floats(band_rows: int) -> int:
     """Floats of one task's ``log_enhance_tasks`` scratch buffer."""
-    return 2 * (band_rows + 1 + 2 * ENHANCE_RADIUS) * COST_STRIDE
+    return (2 * (band_rows + 2 + 2 * ENHANCE_RADIUS) + 2) * COST_STRIDE
 
 
 @njit(cache=True, nogil=True)
@@ -884,7 +945,23 @@ def wta_tasks(
         y0 = b * band
         y1 = min(h, y0 + band)
         if y1 > y0:
-            _wta_band(left, right, ndisp, wts, trunc, y0, y1, out, buf)
+            _wta_band(left, right, ndisp, wts, trunc, y0, y1, out, buf, STAGE_ALL)
+
+
+@njit(cache=True, nogil=True)
+def wta_stage_tasks(
+    left: np.ndarray, right: np.ndarray, ndisp: int, wts: np.ndarray, trunc: float, nbands: int,
+    out: np.ndarray, stages: int, buf: np.ndarray, t0: int, t1: int
+) -> None:
+    """``wta_tasks`` running only the ``stages`` (``STAGE_*``) of every band, for timing
+    them: ``stages = STAGE_ALL`` gives the map, any other mask a meaningless one."""
+    h = left.shape[0]
+    band = (h + nbands - 1) // nbands
+    for b in range(t0, t1):
+        y0 = b * band
+        y1 = min(h, y0 + band)
+        if y1 > y0:
+            _wta_band(left, right, ndisp, wts, trunc, y0, y1, out, buf, stages)
 
 
 @njit(cache=True, nogil=True, fastmath={"contract"})
