@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stereonav.common.planning.errors import PlanningError
-from stereonav.common.planning.geometry import Pose2D, ScanLike, point_along, to_frame
+from stereonav.common.planning.geometry import Pose2D, ScanLike, point_along, to_frame, wrap
 from stereonav.common.planning.grid import UNKNOWN
 from stereonav.common.planning.monitor import sweep_gap
 from stereonav.common.planning.search import descend
@@ -67,13 +67,15 @@ class FollowParams:
     slow_mps: float = 0.08
     look: bool = True
     look_m: float = 0.6
+    look_max_deg: float = 360.0
+    look_again_m: float = 0.1
     view_half_deg: float = 28.0
     view_range_m: float = 2.0
 
     def __post_init__(self) -> None:
         for name in ("goal_m", "lookahead_m", "path_m", "max_curve_radps", "horizon_s",
                      "min_check_m", "touch_m", "slow_mps", "look_m", "view_half_deg",
-                     "view_range_m"):
+                     "view_range_m", "look_max_deg", "look_again_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise PlanningError(f"follow {name} must be > 0, got {value}")
@@ -106,6 +108,15 @@ class PathFollower:
         self.path: np.ndarray | None = None
         self.kept = 0
         self.switched = 0
+        #: the side the robot is turning to look (+1 left, -1 right; 0: not looking),
+        #: how far it has turned looking (radians) and its yaw at the last look
+        self.look_side = 0
+        self.look_turned = 0.0
+        self._look_yaw: float | None = None
+        #: where a look gave up (odometry x, y): no look until the robot is
+        #: ``look_again_m`` from there
+        self.look_gave_up: tuple[float, float] | None = None
+        self.looks_given_up = 0
 
     # ---------------------------------------------------------------- the goal
     def seeds(self, pose: Pose2D, shape: tuple[int, int], cell: float,
@@ -246,32 +257,80 @@ class PathFollower:
             # only the unseen flank of a seen face (unknown cells counted as obstacle)
             # out of the view, turn to look at it: seen free, the gap opens (dense 115,
             # the gap between two boxes closed by the shadow of one seen obliquely)
-            if p.look:
-                shadow = self._shadow_bearing(pose, solid, state, origin, cell_m,
-                                              least + 0.05, scan)
-                if shadow is not None:
-                    return Steer(0.0, math.copysign(max_angular_radps, shadow), alpha,
-                                 "looking at an unseen flank")
+            if self._may_look(pose):
+                shadow = self._shadow_bearings(pose, solid, state, origin, cell_m,
+                                               least + 0.05, scan)
+                look = self._look(pose, shadow, alpha, max_angular_radps,
+                                  "looking at an unseen flank")
+                if look is not None:
+                    return look
             # the slow arc that does clear and ends nearest the lookahead point; none:
             # turn toward the way
+            self._stop_looking()
             arc = self._slow_arc(solid, local, least, now, max_angular_radps)
             if arc is None:
                 return Steer(0.0, math.copysign(0.5 * max_angular_radps, alpha or 1.0),
                              alpha, "arc blocked: turning")
             return Steer(arc[0], arc[1], alpha, "arc blocked: slow arc")
         angular = max(-max_angular_radps, min(max_angular_radps, linear * curvature))
-        if p.look:
-            unseen = self.unseen_bearing(pose, state, origin, cell_m, linear, angular,
-                                         radius_m, scan)
-            if unseen is not None:
-                return Steer(0.0, math.copysign(max_angular_radps, unseen), alpha,
-                             "looking before the flank passes")
+        if self._may_look(pose):
+            unseen = self._unseen_bearings(pose, state, origin, cell_m, linear, angular,
+                                           radius_m, scan)
+            look = self._look(pose, unseen, alpha, max_angular_radps,
+                              "looking before the flank passes")
+            if look is not None:
+                return look
+        self._stop_looking()
         return Steer(float(linear), float(angular), alpha, "")
 
-    def _shadow_bearing(self, pose: Pose2D, solid: np.ndarray, state: np.ndarray,
-                        origin: tuple[float, float], cell_m: float, within_m: float,
-                        scan: ScanLike | None) -> float | None:
-        """The mean bearing (robot frame) of the points of ``solid`` within ``within_m``
+    # ---------------------------------------------------------------- the look
+    def _may_look(self, pose: Pose2D) -> bool:
+        """Whether the look rules apply: on, and not within ``look_again_m`` of where a
+        look gave up."""
+        if not self.params.look:
+            return False
+        if self.look_gave_up is not None:
+            if math.hypot(pose.x - self.look_gave_up[0],
+                          pose.y - self.look_gave_up[1]) < self.params.look_again_m:
+                return False
+            self.look_gave_up = None
+        return True
+
+    def _stop_looking(self) -> None:
+        self.look_side = 0
+        self.look_turned = 0.0
+        self._look_yaw = None
+
+    def _look(self, pose: Pose2D, bearings: np.ndarray | None, alpha: float,
+              max_angular_radps: float, reason: str) -> Steer | None:
+        """The turn in place toward the unseen cells at ``bearings`` (robot frame), or
+        None (none; or the look gave up). The side is kept while any of them lies on it:
+        turning toward the mean bearing of cells on both flanks (the ground beside a robot
+        that has not moved yet) flipped its sign with every few degrees turned, and the
+        robot shook on the spot for 20 s (corridor 709, doorway 701). A look that has
+        turned ``look_max_deg`` without seeing them gives up until the robot has moved
+        ``look_again_m``: what that does not show, looking does not."""
+        if bearings is None or bearings.size == 0:
+            self._stop_looking()
+            return None
+        p = self.params
+        if self._look_yaw is not None:
+            self.look_turned += abs(float(wrap(pose.yaw - self._look_yaw)))
+        self._look_yaw = pose.yaw
+        if self.look_turned > math.radians(p.look_max_deg):
+            self._stop_looking()
+            self.look_gave_up = (pose.x, pose.y)
+            self.looks_given_up += 1
+            return None
+        if self.look_side == 0 or not np.any(np.sign(bearings) == self.look_side):
+            mean = math.atan2(float(np.sin(bearings).mean()), float(np.cos(bearings).mean()))
+            self.look_side = 1 if mean >= 0 else -1
+        return Steer(0.0, self.look_side * max_angular_radps, alpha, reason)
+
+    def _shadow_bearings(self, pose: Pose2D, solid: np.ndarray, state: np.ndarray,
+                         origin: tuple[float, float], cell_m: float, within_m: float,
+                         scan: ScanLike | None) -> np.ndarray | None:
+        """The bearings (robot frame) of the points of ``solid`` within ``within_m``
         that are unknown cells (a seen face's unseen flank, not a seen point) outside
         the view (the ``view_half_deg`` cone; with ``scan``, not on a ray that saw
         something); None when there are none."""
@@ -301,8 +360,7 @@ class PathFollower:
         pick = unknown & out
         if not pick.any():
             return None
-        b = bearing[pick]
-        return float(math.atan2(np.sin(b).mean(), np.cos(b).mean()))
+        return bearing[pick]
 
     def _slow_arc(self, solid: np.ndarray, local: np.ndarray, least: float, now: float,
                   max_angular_radps: float) -> tuple[float, float] | None:
@@ -335,6 +393,16 @@ class PathFollower:
         (``view_half_deg`` either side, within ``view_range_m``, and with ``scan`` on one
         of its rays that saw something at or beyond the cell) and outside the disc where
         it stands; None when there are none."""
+        b = self._unseen_bearings(pose, state, origin, cell_m, linear, angular, radius_m,
+                                  scan)
+        if b is None:
+            return None
+        return float(math.atan2(np.sin(b).mean(), np.cos(b).mean()))
+
+    def _unseen_bearings(self, pose: Pose2D, state: np.ndarray, origin: tuple[float, float],
+                         cell_m: float, linear: float, angular: float, radius_m: float,
+                         scan: ScanLike | None = None) -> np.ndarray | None:
+        """The bearings of the cells :meth:`unseen_bearing` averages; None: none."""
         p = self.params
         n = state.shape[0]
         steps = max(2, math.ceil(p.look_m / 0.05) + 1)
@@ -378,8 +446,7 @@ class PathFollower:
         unknown[inside] = state[row[inside], col[inside]] == UNKNOWN
         if not unknown.any():
             return None
-        b = bearing[cand][unknown]
-        return float(math.atan2(np.sin(b).mean(), np.cos(b).mean()))
+        return bearing[cand][unknown]
 
 
 def _paid(rest: np.ndarray, cost: np.ndarray, dist: np.ndarray, cell: float,

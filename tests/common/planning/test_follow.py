@@ -253,3 +253,68 @@ def test_a_gap_closed_only_by_an_unseen_flank_is_looked_at_not_crept_through() -
     assert s.reason == "looking at an unseen flank" and s.angular_radps > 0
     s = command(f, straight_path(), solid, np.full((160, 160), FREE, np.int8))
     assert s.reason.startswith("arc blocked")
+
+
+def unknown_at(points: list[tuple[float, float]], yaw: float = 0.0,
+               at: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """A seen-free 8 m grid (5 cm cells, origin -4, -4) with the cells holding the
+    robot-frame ``points`` (the robot at ``at``, heading ``yaw``) unknown."""
+    state = np.full((160, 160), FREE, np.int8)
+    c, s = math.cos(yaw), math.sin(yaw)
+    for x, y in points:
+        wx, wy = at[0] + c * x - s * y, at[1] + s * x + c * y
+        state[int((wy + 4) / 0.05), int((wx + 4) / 0.05)] = UNKNOWN
+    return state
+
+
+def look(f: PathFollower, state: np.ndarray, yaw: float = 0.0,
+         at: tuple[float, float] = (0.0, 0.0)) -> Steer:
+    """One command of ``f`` at ``at`` heading ``yaw``, the path straight on along it, a
+    blind scan (every ray NaN: nothing counts as in view)."""
+    n = 61
+    half = math.radians(30.0)
+    blind = Scan(-half, 2 * half / (n - 1), 0.05, 5.0, np.full(n, np.nan, np.float32))
+    path = straight_path(yaw) + np.array(at)
+    return f.command(Pose2D(at[0], at[1], yaw), path, np.zeros((0, 2)), state, (-4.0, -4.0),
+                     0.05, radius_m=0.25, clear_m=0.30, sweep_margin_m=0.08,
+                     max_linear_mps=0.3, max_angular_radps=1.0, scan=blind)
+
+
+# unknown ground beside the flanks, 0.33-0.42 m from the centre: swept in the first 0.2 m
+LEFT = [(0.25, 0.22), (0.3, 0.22), (0.35, 0.22)]
+RIGHT = [(0.25, -0.22), (0.3, -0.22), (0.35, -0.22)]
+
+
+def test_a_look_keeps_its_side_until_that_side_is_seen() -> None:
+    """Unknown ground on both flanks of a robot that has not moved: turning toward their
+    mean bearing flipped the side every few degrees and the robot shook on the spot for
+    20 s (corridor 709, doorway 701 of the 700-749 table). The side is kept while any
+    unknown cell is on it."""
+    f = PathFollower()
+    s = look(f, unknown_at(RIGHT + LEFT[:1]))          # more on the right: look right
+    assert s.linear_mps == 0.0 and s.angular_radps == pytest.approx(-1.0)
+    s = look(f, unknown_at(RIGHT[:1] + LEFT), -0.1)     # now more on the left: still right
+    assert s.linear_mps == 0.0 and s.angular_radps == pytest.approx(-1.0)
+    assert f.look_side == -1
+    s = look(f, unknown_at(LEFT, -0.2), -0.2)           # the right seen: the left now
+    assert s.linear_mps == 0.0 and s.angular_radps == pytest.approx(1.0)
+    s = look(f, unknown_at([], -0.2), -0.2)             # both seen: drive
+    assert s.linear_mps == pytest.approx(0.3) and f.look_side == 0
+    # without the kept side the second frame would have turned left
+    assert PathFollower().unseen_bearing(
+        Pose2D(0.0, 0.0, -0.1), unknown_at(RIGHT[:1] + LEFT), (-4.0, -4.0), 0.05,
+        0.3, 0.0, 0.25) > 0
+
+
+def test_a_look_that_turned_look_max_deg_gives_up_until_the_robot_has_moved() -> None:
+    f = PathFollower(FollowParams(look_max_deg=30.0, look_again_m=0.1))
+    yaws = [0.0, 0.2, 0.4]                    # 0.4 rad = 23 degrees turned: still looking
+    for yaw in yaws:
+        s = look(f, unknown_at(LEFT, yaw), yaw)
+        assert s.linear_mps == 0.0 and s.angular_radps > 0
+    s = look(f, unknown_at(LEFT, 0.6), 0.6)    # 34 degrees: given up, it drives
+    assert s.linear_mps == pytest.approx(0.3) and f.looks_given_up == 1
+    s = look(f, unknown_at(LEFT, 0.6, (0.05, 0.0)), 0.6, at=(0.05, 0.0))   # 5 cm on: not yet
+    assert s.linear_mps == pytest.approx(0.3)
+    s = look(f, unknown_at(LEFT, 0.6, (0.12, 0.0)), 0.6, at=(0.12, 0.0))   # 12 cm: again
+    assert s.linear_mps == 0.0 and s.angular_radps > 0
