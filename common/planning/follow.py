@@ -40,7 +40,7 @@ import numpy as np
 
 from stereonav.common.planning.errors import PlanningError
 from stereonav.common.planning.geometry import Pose2D, ScanLike, point_along, to_frame, wrap
-from stereonav.common.planning.grid import UNKNOWN
+from stereonav.common.planning.grid import OCCUPIED, UNKNOWN
 from stereonav.common.planning.monitor import sweep_gap
 from stereonav.common.planning.search import descend
 
@@ -69,6 +69,7 @@ class FollowParams:
     look_m: float = 0.6
     look_max_deg: float = 360.0
     look_again_m: float = 0.1
+    look_near_m: float = 0.0
     view_half_deg: float = 28.0
     view_range_m: float = 2.0
 
@@ -79,7 +80,7 @@ class FollowParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0):
                 raise PlanningError(f"follow {name} must be > 0, got {value}")
-        for name in ("beyond_m", "side_cost", "switch_margin", "tolerance_m"):
+        for name in ("beyond_m", "side_cost", "switch_margin", "tolerance_m", "look_near_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise PlanningError(f"follow {name} must be >= 0, got {value}")
@@ -144,6 +145,32 @@ class PathFollower:
             goal = far >= far.max() - cell
         side = 1.0 - np.cos(np.arctan2(gy - sy, gx - sx) - yaw)
         return np.where(goal, p.side_cost * side, np.inf)
+
+    def nearest_seeds(self, pose: Pose2D, reach: np.ndarray, cell: float,
+                      origin: tuple[float, float]) -> np.ndarray:
+        """No goal cell reachable (the ways out seen closed, often by a few false
+        points far off): the goal is the one cell of ``reach`` (the cells the robot can
+        reach) that is most like one, short of the ring by the least (in cells) plus the
+        side cost, of those the nearest to the robot. Driving there it sees the closure
+        from nearer; without it the follower left the search to VFH+."""
+        p = self.params
+        if self.start is None:
+            self.start = (pose.x, pose.y, pose.yaw)
+        sx, sy, yaw = self.start
+        h, w = reach.shape
+        xs = origin[0] + (np.arange(w) + 0.5) * cell
+        ys = origin[1] + (np.arange(h) + 0.5) * cell
+        gx, gy = np.meshgrid(xs, ys)
+        far = np.hypot(gx - sx, gy - sy)
+        out = math.hypot(pose.x - sx, pose.y - sy)
+        short = np.maximum(0.0, max(p.goal_m, out + p.beyond_m) - far) / cell
+        score = short + p.side_cost * (1.0 - np.cos(np.arctan2(gy - sy, gx - sx) - yaw)) \
+            + 1e-3 * np.hypot(gx - pose.x, gy - pose.y) / cell
+        score = np.where(reach, score, np.inf)
+        seeds = np.full(reach.shape, np.inf)
+        if np.isfinite(score).any():
+            seeds[np.unravel_index(int(np.argmin(score)), score.shape)] = 0.0
+        return seeds
 
     # ---------------------------------------------------------------- the path
     def choose(self, pose: Pose2D, cost: np.ndarray, dist: np.ndarray, cell: float,
@@ -444,6 +471,18 @@ class PathFollower:
         inside = (row >= 0) & (row < n) & (col >= 0) & (col < n)
         unknown = np.zeros(row.shape, bool)
         unknown[inside] = state[row[inside], col[inside]] == UNKNOWN
+        if unknown.any() and p.look_near_m > 0:
+            # only unknown ground near a seen obstacle (the unseen flank of a face)
+            orow, ocol = np.nonzero(state == OCCUPIED)
+            if orow.size == 0:
+                return None
+            ox = origin[0] + (ocol + 0.5) * cell_m
+            oy = origin[1] + (orow + 0.5) * cell_m
+            ux, uy = wx[unknown], wy[unknown]
+            d2 = (ux[:, None] - ox[None, :]) ** 2 + (uy[:, None] - oy[None, :]) ** 2
+            near = np.zeros_like(unknown)
+            near[np.flatnonzero(unknown)] = d2.min(axis=1) <= p.look_near_m ** 2
+            unknown &= near
         if not unknown.any():
             return None
         return bearing[cand][unknown]

@@ -257,6 +257,17 @@ class FootprintPlanner:
             seeds = self._seeds(pose, (n, n), g.cell_m * k, self.grid.origin)
         dist = cost_to_go(cost, seeds)
         if self.follower is not None:
+            if 0 <= r0 < n and 0 <= c0 < n and not np.isfinite(dist[r0, c0]):
+                # no goal reachable: the reachable cell nearest to one (with --goal, the
+                # nearest to it), so the robot drives on and sees the closure from nearer
+                if p.goal is None:
+                    here = np.full(cost.shape, np.inf)
+                    here[r0, c0] = 0.0
+                    reach = np.isfinite(cost_to_go(cost, here))
+                    dist = cost_to_go(cost, self.follower.nearest_seeds(
+                        pose, reach, cell, self.grid.origin))
+                else:
+                    dist = self._enclosed(pose, cost, (r0, c0), cell)
             self.path = self.follower.choose(pose, cost, dist, cell, self.grid.origin)
             return self._goal_direction(pose) if self.path is None else 0.0
         if (p.enclosed_goal or p.ahead_goal) and 0 <= r0 < n and 0 <= c0 < n \

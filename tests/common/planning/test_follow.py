@@ -11,7 +11,7 @@ import pytest
 from stereonav.common.perception.scan import Scan
 from stereonav.common.planning import FootprintParams, FootprintPlanner, PlanningError, Pose2D
 from stereonav.common.planning.follow import FollowParams, PathFollower, Steer
-from stereonav.common.planning.grid import FREE, UNKNOWN
+from stereonav.common.planning.grid import FREE, OCCUPIED, UNKNOWN
 from stereonav.common.planning.search import cost_to_go
 
 CELL = 0.1
@@ -318,3 +318,53 @@ def test_a_look_that_turned_look_max_deg_gives_up_until_the_robot_has_moved() ->
     assert s.linear_mps == pytest.approx(0.3)
     s = look(f, unknown_at(LEFT, 0.6, (0.12, 0.0)), 0.6, at=(0.12, 0.0))   # 12 cm: again
     assert s.linear_mps == 0.0 and s.angular_radps > 0
+
+
+def test_walled_in_the_follower_heads_for_the_reachable_cell_nearest_its_goal() -> None:
+    """No goal cell reachable (the ways out seen closed, in the 700-749 table's corridors by
+    one false point in the mouth): the path leads to the reachable cell nearest the ring
+    along the start heading, so the robot drives on and sees the closure from nearer;
+    before, there was no path and VFH+ steered."""
+    planner = FootprintPlanner(FootprintParams(follow=FollowParams()))
+    g = planner.grid
+    g.recentre(Pose2D())
+    cell = g.params.cell_m
+    xs = g.origin[0] + (np.arange(g.params.cells) + 0.5) * cell
+    gx, gy = np.meshgrid(xs, xs)
+    r = np.hypot(gx, gy)
+    g.mark(gx[r < 1.45], gy[r < 1.45], -g.params.limit)                 # seen free inside
+    ring = (r >= 1.45) & (r < 1.6)
+    g.mark(gx[ring], gy[ring], g.params.limit)                           # walled all round
+    planner.step(None, Pose2D(0.0, 0.3, math.radians(30.0)), 0.0)
+    assert planner.follower is not None and planner.path is not None
+    end = planner.path[-1]
+    # the cell nearest the ring, along the start heading (30 degrees left), at the wall
+    assert math.hypot(end[0], end[1]) > 0.9
+    assert abs(math.degrees(math.atan2(end[1], end[0])) - 30.0) < 15.0
+    f = PathFollower()
+    reach = np.zeros((80, 80), bool)
+    reach[30:50, 30:50] = True                                            # 2 m square
+    seeds = f.nearest_seeds(Pose2D(), reach, CELL, ORIGIN)
+    rows, cols = np.nonzero(np.isfinite(seeds))
+    assert len(rows) == 1 and cols[0] == 49 and rows[0] in (39, 40)       # ahead, centred
+
+
+def test_with_look_near_m_only_unknown_ground_near_a_seen_obstacle_is_looked_at() -> None:
+    """Unknown ground beside the flank in the open (the crescent beside a robot that has
+    just started or turned in place, never in the 60 degree view) is not looked at with
+    ``look_near_m``; the same ground within ``look_near_m`` of a seen obstacle (the unseen
+    flank of a face: a box corner) is. Looking at open ground turned the robot from side
+    to side before every corridor mouth of the 700-749 table it missed."""
+    f = PathFollower(FollowParams(look_near_m=0.5))
+    open_ground = unknown_at(LEFT)
+    s = look(f, open_ground)
+    assert s.linear_mps == pytest.approx(0.3) and s.reason == ""
+    beside_a_box = open_ground.copy()
+    beside_a_box[int((0.6 + 4) / 0.05), int((0.3 + 4) / 0.05)] = OCCUPIED   # 0.38 m off
+    s = look(f, beside_a_box)
+    assert s.linear_mps == 0.0 and s.angular_radps > 0
+    far_box = open_ground.copy()
+    far_box[int((1.0 + 4) / 0.05), int((0.3 + 4) / 0.05)] = OCCUPIED       # 0.78 m off
+    assert look(PathFollower(FollowParams(look_near_m=0.5)), far_box).linear_mps > 0
+    # without it (0) every unknown cell swept counts
+    assert look(PathFollower(FollowParams(look_near_m=0.0)), open_ground).linear_mps == 0.0
