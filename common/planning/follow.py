@@ -69,7 +69,7 @@ class FollowParams:
     look_m: float = 0.6
     look_max_deg: float = 360.0
     look_again_m: float = 0.1
-    look_near_m: float = 0.0
+    look_near_m: float = 0.5
     view_half_deg: float = 28.0
     view_range_m: float = 2.0
 

@@ -160,6 +160,7 @@ def test_the_robot_looks_before_its_flank_passes_unseen_ground() -> None:
     # unknown ground beside the left flank 0.3 m ahead (outside the 28 degree half view)
     # row = (y + 4) / 0.05, col = (x + 4) / 0.05: y 0.2..0.3 m, x 0.25..0.4 m
     state[84:86, 85:88] = UNKNOWN
+    state[89, 87] = OCCUPIED            # a seen obstacle 0.2 m beyond them (look_near_m)
     s = command(f, straight_path(), np.zeros((0, 2)), state)
     assert s.linear_mps == 0.0 and s.angular_radps > 0
     assert s.reason.startswith("looking")
@@ -220,6 +221,7 @@ def test_unknown_ground_on_a_blind_ray_is_looked_at_first() -> None:
     state = np.full((160, 160), FREE, np.int8)
     # unknown ground 0.6 m ahead, 0.2-0.3 m left: 18-27 degrees, inside the 28 degree cone
     state[84:86, 91:93] = UNKNOWN
+    state[90, 92] = OCCUPIED            # a seen obstacle 0.2 m beyond them (look_near_m)
     path = straight_path()
     n = 61
     half = math.radians(30.0)
@@ -289,8 +291,8 @@ def test_a_look_keeps_its_side_until_that_side_is_seen() -> None:
     """Unknown ground on both flanks of a robot that has not moved: turning toward their
     mean bearing flipped the side every few degrees and the robot shook on the spot for
     20 s (corridor 709, doorway 701 of the 700-749 table). The side is kept while any
-    unknown cell is on it."""
-    f = PathFollower()
+    unknown cell is on it (open ground counts here: ``look_near_m`` 0)."""
+    f = PathFollower(FollowParams(look_near_m=0.0))
     s = look(f, unknown_at(RIGHT + LEFT[:1]))          # more on the right: look right
     assert s.linear_mps == 0.0 and s.angular_radps == pytest.approx(-1.0)
     s = look(f, unknown_at(RIGHT[:1] + LEFT), -0.1)     # now more on the left: still right
@@ -301,13 +303,13 @@ def test_a_look_keeps_its_side_until_that_side_is_seen() -> None:
     s = look(f, unknown_at([], -0.2), -0.2)             # both seen: drive
     assert s.linear_mps == pytest.approx(0.3) and f.look_side == 0
     # without the kept side the second frame would have turned left
-    assert PathFollower().unseen_bearing(
+    assert PathFollower(FollowParams(look_near_m=0.0)).unseen_bearing(
         Pose2D(0.0, 0.0, -0.1), unknown_at(RIGHT[:1] + LEFT), (-4.0, -4.0), 0.05,
         0.3, 0.0, 0.25) > 0
 
 
 def test_a_look_that_turned_look_max_deg_gives_up_until_the_robot_has_moved() -> None:
-    f = PathFollower(FollowParams(look_max_deg=30.0, look_again_m=0.1))
+    f = PathFollower(FollowParams(look_max_deg=30.0, look_again_m=0.1, look_near_m=0.0))
     yaws = [0.0, 0.2, 0.4]                    # 0.4 rad = 23 degrees turned: still looking
     for yaw in yaws:
         s = look(f, unknown_at(LEFT, yaw), yaw)
