@@ -11,7 +11,7 @@ import pytest
 from stereonav.common.perception.scan import Scan
 from stereonav.common.planning import FootprintParams, FootprintPlanner, PlanningError, Pose2D
 from stereonav.common.planning.follow import FollowParams, PathFollower, Steer
-from stereonav.common.planning.grid import FREE, UNKNOWN
+from stereonav.common.planning.grid import FREE, OCCUPIED, UNKNOWN
 from stereonav.common.planning.search import cost_to_go
 
 CELL = 0.1
@@ -160,6 +160,7 @@ def test_the_robot_looks_before_its_flank_passes_unseen_ground() -> None:
     # unknown ground beside the left flank 0.3 m ahead (outside the 28 degree half view)
     # row = (y + 4) / 0.05, col = (x + 4) / 0.05: y 0.2..0.3 m, x 0.25..0.4 m
     state[84:86, 85:88] = UNKNOWN
+    state[89, 87] = OCCUPIED            # a seen obstacle 0.2 m beyond them (look_near_m)
     s = command(f, straight_path(), np.zeros((0, 2)), state)
     assert s.linear_mps == 0.0 and s.angular_radps > 0
     assert s.reason.startswith("looking")
@@ -220,6 +221,7 @@ def test_unknown_ground_on_a_blind_ray_is_looked_at_first() -> None:
     state = np.full((160, 160), FREE, np.int8)
     # unknown ground 0.6 m ahead, 0.2-0.3 m left: 18-27 degrees, inside the 28 degree cone
     state[84:86, 91:93] = UNKNOWN
+    state[90, 92] = OCCUPIED            # a seen obstacle 0.2 m beyond them (look_near_m)
     path = straight_path()
     n = 61
     half = math.radians(30.0)
@@ -253,3 +255,118 @@ def test_a_gap_closed_only_by_an_unseen_flank_is_looked_at_not_crept_through() -
     assert s.reason == "looking at an unseen flank" and s.angular_radps > 0
     s = command(f, straight_path(), solid, np.full((160, 160), FREE, np.int8))
     assert s.reason.startswith("arc blocked")
+
+
+def unknown_at(points: list[tuple[float, float]], yaw: float = 0.0,
+               at: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """A seen-free 8 m grid (5 cm cells, origin -4, -4) with the cells holding the
+    robot-frame ``points`` (the robot at ``at``, heading ``yaw``) unknown."""
+    state = np.full((160, 160), FREE, np.int8)
+    c, s = math.cos(yaw), math.sin(yaw)
+    for x, y in points:
+        wx, wy = at[0] + c * x - s * y, at[1] + s * x + c * y
+        state[int((wy + 4) / 0.05), int((wx + 4) / 0.05)] = UNKNOWN
+    return state
+
+
+def look(f: PathFollower, state: np.ndarray, yaw: float = 0.0,
+         at: tuple[float, float] = (0.0, 0.0)) -> Steer:
+    """One command of ``f`` at ``at`` heading ``yaw``, the path straight on along it, a
+    blind scan (every ray NaN: nothing counts as in view)."""
+    n = 61
+    half = math.radians(30.0)
+    blind = Scan(-half, 2 * half / (n - 1), 0.05, 5.0, np.full(n, np.nan, np.float32))
+    path = straight_path(yaw) + np.array(at)
+    return f.command(Pose2D(at[0], at[1], yaw), path, np.zeros((0, 2)), state, (-4.0, -4.0),
+                     0.05, radius_m=0.25, clear_m=0.30, sweep_margin_m=0.08,
+                     max_linear_mps=0.3, max_angular_radps=1.0, scan=blind)
+
+
+# unknown ground beside the flanks, 0.33-0.42 m from the centre: swept in the first 0.2 m
+LEFT = [(0.25, 0.22), (0.3, 0.22), (0.35, 0.22)]
+RIGHT = [(0.25, -0.22), (0.3, -0.22), (0.35, -0.22)]
+
+
+def test_a_look_keeps_its_side_until_that_side_is_seen() -> None:
+    """Unknown ground on both flanks of a robot that has not moved: turning toward their
+    mean bearing flipped the side every few degrees and the robot shook on the spot for
+    20 s (corridor 709, doorway 701 of the 700-749 table). The side is kept while any
+    unknown cell is on it (open ground counts here: ``look_near_m`` 0)."""
+    f = PathFollower(FollowParams(look_near_m=0.0))
+    s = look(f, unknown_at(RIGHT + LEFT[:1]))          # more on the right: look right
+    assert s.linear_mps == 0.0 and s.angular_radps == pytest.approx(-1.0)
+    s = look(f, unknown_at(RIGHT[:1] + LEFT), -0.1)     # now more on the left: still right
+    assert s.linear_mps == 0.0 and s.angular_radps == pytest.approx(-1.0)
+    assert f.look_side == -1
+    s = look(f, unknown_at(LEFT, -0.2), -0.2)           # the right seen: the left now
+    assert s.linear_mps == 0.0 and s.angular_radps == pytest.approx(1.0)
+    s = look(f, unknown_at([], -0.2), -0.2)             # both seen: drive
+    assert s.linear_mps == pytest.approx(0.3) and f.look_side == 0
+    # without the kept side the second frame would have turned left
+    assert PathFollower(FollowParams(look_near_m=0.0)).unseen_bearing(
+        Pose2D(0.0, 0.0, -0.1), unknown_at(RIGHT[:1] + LEFT), (-4.0, -4.0), 0.05,
+        0.3, 0.0, 0.25) > 0
+
+
+def test_a_look_that_turned_look_max_deg_gives_up_until_the_robot_has_moved() -> None:
+    f = PathFollower(FollowParams(look_max_deg=30.0, look_again_m=0.1, look_near_m=0.0))
+    yaws = [0.0, 0.2, 0.4]                    # 0.4 rad = 23 degrees turned: still looking
+    for yaw in yaws:
+        s = look(f, unknown_at(LEFT, yaw), yaw)
+        assert s.linear_mps == 0.0 and s.angular_radps > 0
+    s = look(f, unknown_at(LEFT, 0.6), 0.6)    # 34 degrees: given up, it drives
+    assert s.linear_mps == pytest.approx(0.3) and f.looks_given_up == 1
+    s = look(f, unknown_at(LEFT, 0.6, (0.05, 0.0)), 0.6, at=(0.05, 0.0))   # 5 cm on: not yet
+    assert s.linear_mps == pytest.approx(0.3)
+    s = look(f, unknown_at(LEFT, 0.6, (0.12, 0.0)), 0.6, at=(0.12, 0.0))   # 12 cm: again
+    assert s.linear_mps == 0.0 and s.angular_radps > 0
+
+
+def test_walled_in_the_follower_heads_for_the_reachable_cell_nearest_its_goal() -> None:
+    """No goal cell reachable (the ways out seen closed, in the 700-749 table's corridors by
+    one false point in the mouth): the path leads to the reachable cell nearest the ring
+    along the start heading, so the robot drives on and sees the closure from nearer;
+    before, there was no path and VFH+ steered."""
+    planner = FootprintPlanner(FootprintParams(follow=FollowParams()))
+    g = planner.grid
+    g.recentre(Pose2D())
+    cell = g.params.cell_m
+    xs = g.origin[0] + (np.arange(g.params.cells) + 0.5) * cell
+    gx, gy = np.meshgrid(xs, xs)
+    r = np.hypot(gx, gy)
+    g.mark(gx[r < 1.45], gy[r < 1.45], -g.params.limit)                 # seen free inside
+    ring = (r >= 1.45) & (r < 1.6)
+    g.mark(gx[ring], gy[ring], g.params.limit)                           # walled all round
+    planner.step(None, Pose2D(0.0, 0.3, math.radians(30.0)), 0.0)
+    assert planner.follower is not None and planner.path is not None
+    end = planner.path[-1]
+    # the cell nearest the ring, along the start heading (30 degrees left), at the wall
+    assert math.hypot(end[0], end[1]) > 0.9
+    assert abs(math.degrees(math.atan2(end[1], end[0])) - 30.0) < 15.0
+    f = PathFollower()
+    reach = np.zeros((80, 80), bool)
+    reach[30:50, 30:50] = True                                            # 2 m square
+    seeds = f.nearest_seeds(Pose2D(), reach, CELL, ORIGIN)
+    rows, cols = np.nonzero(np.isfinite(seeds))
+    assert len(rows) == 1 and cols[0] == 49 and rows[0] in (39, 40)       # ahead, centred
+
+
+def test_with_look_near_m_only_unknown_ground_near_a_seen_obstacle_is_looked_at() -> None:
+    """Unknown ground beside the flank in the open (the crescent beside a robot that has
+    just started or turned in place, never in the 60 degree view) is not looked at with
+    ``look_near_m``; the same ground within ``look_near_m`` of a seen obstacle (the unseen
+    flank of a face: a box corner) is. Looking at open ground turned the robot from side
+    to side before every corridor mouth of the 700-749 table it missed."""
+    f = PathFollower(FollowParams(look_near_m=0.5))
+    open_ground = unknown_at(LEFT)
+    s = look(f, open_ground)
+    assert s.linear_mps == pytest.approx(0.3) and s.reason == ""
+    beside_a_box = open_ground.copy()
+    beside_a_box[int((0.6 + 4) / 0.05), int((0.3 + 4) / 0.05)] = OCCUPIED   # 0.38 m off
+    s = look(f, beside_a_box)
+    assert s.linear_mps == 0.0 and s.angular_radps > 0
+    far_box = open_ground.copy()
+    far_box[int((1.0 + 4) / 0.05), int((0.3 + 4) / 0.05)] = OCCUPIED       # 0.78 m off
+    assert look(PathFollower(FollowParams(look_near_m=0.5)), far_box).linear_mps > 0
+    # without it (0) every unknown cell swept counts
+    assert look(PathFollower(FollowParams(look_near_m=0.0)), open_ground).linear_mps == 0.0
