@@ -77,6 +77,9 @@ class FootprintParams:
     sight_target: bool = True
     sight_clear_m: float = 0.05
     sight_along: bool = False
+    sight_solid: bool = True
+    margin_cost: float = math.inf
+    beyond_unknown: bool = False
     path_tolerance_m: float = 0.35
     unstick: bool = False
     enclosed_goal: bool = False
@@ -116,6 +119,8 @@ class FootprintParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise PlanningError(f"planner {name} must be >= 0, got {value}")
+        if not self.margin_cost > 0:        # inf: the margin is a wall (the default)
+            raise PlanningError(f"planner margin_cost must be > 0, got {self.margin_cost}")
         if not self.stop_m < self.slow_m:
             raise PlanningError("planner: stop_m must be below slow_m")
         if not 0 < self.turn_in_place_deg <= 180:
@@ -205,7 +210,13 @@ class FootprintPlanner:
             # walled (a room's far wall seen), the border behind would lead it home
             here = (pose.x * math.cos(heading) + pose.y * math.sin(heading)) / cell
             border &= proj >= here
-        seeds[border] = (proj.max() - proj)[border]
+        beyond = proj.max() - proj
+        if self.params.beyond_unknown:
+            # the rest of the way, beyond the grid, is ground never seen: charged as
+            # unknown cells are, or a way out to the grid's side through the unseen
+            # (beyond a room's side walls) cost no more than one through a door ahead
+            beyond = beyond * self.params.unknown_cost
+        seeds[border] = beyond[border]
         return seeds
 
     def _target(self, pose: Pose2D, state: np.ndarray) -> float:
@@ -233,7 +244,12 @@ class FootprintPlanner:
             # keeps off corners and goes through the middle of a door
             cost = cost + p.inflation_cost * inflation(
                 occ, k, (p.radius_m + p.margin_m) / g.cell_m, p.inflation_m / g.cell_m)
-        cost = np.where(blocked_c, np.inf, cost)
+        if math.isfinite(p.margin_cost):
+            # within the margin but clear of the disc: dear, not a wall (a jamb's edge
+            # spread by the stereo into a door closed it for the search)
+            cost = np.where(touching_c, np.inf, np.where(blocked_c, cost + p.margin_cost, cost))
+        else:
+            cost = np.where(blocked_c, np.inf, cost)
         cell = g.cell_m * k
         if self.stalls:
             xs = self.grid.origin[0] + (np.arange(n) + 0.5) * cell
@@ -284,7 +300,12 @@ class FootprintPlanner:
                     return self._goal_direction(pose)
                 here = ((pose.y - self.grid.origin[1]) / cell,
                         (pose.x - self.grid.origin[0]) / cell)
-                fine = dilate(occ, (p.radius_m + p.margin_m) / g.cell_m)
+                # the line must clear what the arc check will judge the drive by: the
+                # seen points and their unseen flanks (``solid_state``), or the robot
+                # heads where it then may not drive (in a door's exit, beside the far
+                # side of a jamb it never saw)
+                sight_occ = self.solid_state(state) == OCCUPIED if p.sight_solid else occ
+                fine = dilate(sight_occ, (p.radius_m + p.margin_m) / g.cell_m)
                 seen = farthest_in_sight(cost, dist, here, cells, walls=fine, k=k,
                                          along=p.sight_along)
                 if p.sight_clear_m > 0 and seen:

@@ -234,3 +234,41 @@ def test_the_clear_line_of_sight_keeps_its_clearance() -> None:
                              need=5.0) == len(cells) - 1
     held = farthest_in_sight(cost, dist, (5.5, 2.5), cells, k=2, clear=clear, need=6.0)
     assert cells[held][1] < 10
+
+
+def _walled(planner: FootprintPlanner, boxes: list[tuple[float, float, float, float]],
+            unknown: list[tuple[float, float, float, float]]) -> None:
+    """Everything seen free but ``boxes`` (x0, x1, y0, y1: occupied) and ``unknown``."""
+    g = planner.grid
+    g.recentre(Pose2D())
+    g.logodds[:] = -g.params.limit
+    for (x0, x1, y0, y1), value in [(b, g.params.limit) for b in boxes] + [
+            (u, 0.0) for u in unknown]:
+        xs, ys = np.meshgrid(np.arange(x0, x1, 0.05), np.arange(y0, y1, 0.05))
+        g.mark(xs.ravel(), ys.ravel(), value)
+
+
+def test_leaving_a_door_the_line_of_sight_keeps_off_the_jamb_s_unseen_side() -> None:
+    """Just through a door (its wall 0.2 m deep, the robot's centre 6 cm past it, 0.37 m
+    above the lower jamb, facing 24 degrees down toward a goal down-right), the lower
+    jamb's far side never seen: the straight line to the goal passes the seen jamb with
+    the disc plus margin clear, but not its unseen flank, which the arc check counts as
+    obstacle (doorway 716: the robot stood there for the last 6 s, heading 0, the arc
+    refused). The line of sight judges the same obstacles as the arc check
+    (``sight_solid``): the target is a point out of the door first, and the robot drives
+    at full speed instead of standing or crawling."""
+    jambs = [(-0.2, 0.0, -3.0, -0.4), (-0.2, 0.0, 0.43, 3.0)]
+    unseen = [(0.0, 0.6, -1.5, -0.4)]
+    pose = Pose2D(0.06, -0.03, math.radians(-24.0))
+    runs = {}
+    for solid in (False, True):
+        planner = FootprintPlanner(FootprintParams(sight_solid=solid, goal=(2.0, -1.2)))
+        _walled(planner, jambs, unseen)
+        cmd = planner.step(None, pose, 0.0)
+        assert planner.in_sight and planner.target_point is not None
+        runs[solid] = (cmd, planner.target_point)
+    (plain, plain_at), (solid_cmd, solid_at) = runs[False], runs[True]
+    assert plain_at[0] > 1.5 and plain_at[1] < -1.0           # straight at the goal
+    assert plain.linear_mps < 0.1                              # the arc check holds it back
+    assert solid_at[0] < 1.0 and solid_at[1] > -0.4            # out of the door first
+    assert solid_cmd.linear_mps > 0.25
