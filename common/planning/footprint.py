@@ -300,12 +300,15 @@ class FootprintPlanner:
                     return self._goal_direction(pose)
                 here = ((pose.y - self.grid.origin[1]) / cell,
                         (pose.x - self.grid.origin[0]) / cell)
-                # the line must clear what the arc check will judge the drive by: the
-                # seen points and their unseen flanks (``solid_state``), or the robot
-                # heads where it then may not drive (in a door's exit, beside the far
-                # side of a jamb it never saw)
-                sight_occ = self.solid_state(state) == OCCUPIED if p.sight_solid else occ
-                fine = dilate(sight_occ, (p.radius_m + p.margin_m) / g.cell_m)
+                fine = dilate(occ, (p.radius_m + p.margin_m) / g.cell_m)
+                if p.sight_solid:
+                    # as far as the arc check looks ahead (the top speed for
+                    # ``arc_horizon_s``), the line must clear what it judges the drive by:
+                    # the seen points and their unseen flanks (``solid_state``), or the
+                    # robot heads where it then may not drive (leaving a door, beside the
+                    # far side of a jamb it never saw). Farther on, the plain points: the
+                    # unseen cells inside a door ahead are not yet a flank to pass
+                    fine = fine | self._near_flanks(pose, state)
                 seen = farthest_in_sight(cost, dist, here, cells, walls=fine, k=k,
                                          along=p.sight_along)
                 if p.sight_clear_m > 0 and seen:
@@ -330,6 +333,23 @@ class FootprintPlanner:
         end = point_along(path, np.array([pose.x, pose.y]), p.lookahead_m)
         self.target_point = (float(end[0]), float(end[1]))
         return float(wrap(math.atan2(end[1] - pose.y, end[0] - pose.x) - pose.yaw))
+
+    def _near_flanks(self, pose: Pose2D, state: np.ndarray) -> np.ndarray:
+        """The fine cells within the disc plus margin (and half a cell) of a seen point or
+        its unseen flank (``solid_state``), kept only within the arc check's reach of the robot (the top
+        speed times ``arc_horizon_s``, plus the disc plus margin)."""
+        p = self.params
+        g = self.grid.params
+        # half a cell more: the mask is judged at cell centres, the arc at the points
+        # themselves (a line 0.28 m off a point passed the 0.30 m mask, the arc refused)
+        solid = dilate(self.solid_state(state) == OCCUPIED,
+                       (p.radius_m + p.margin_m) / g.cell_m + 0.5)
+        reach = p.max_linear_mps * p.arc_horizon_s + p.radius_m + p.margin_m
+        n = g.cells
+        xs = self.grid.origin[0] + (np.arange(n) + 0.5) * g.cell_m
+        ys = self.grid.origin[1] + (np.arange(n) + 0.5) * g.cell_m
+        near = (xs[None, :] - pose.x) ** 2 + (ys[:, None] - pose.y) ** 2 <= reach * reach
+        return solid & near
 
     def _clear_sight(self, pose: Pose2D, occ: np.ndarray, cost: np.ndarray, dist: np.ndarray,
                      here: tuple[float, float], cells: list[tuple[int, int]],
