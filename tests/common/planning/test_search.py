@@ -255,8 +255,9 @@ def test_leaving_a_door_the_line_of_sight_keeps_off_the_jamb_s_unseen_side() -> 
     the disc plus margin clear, but not its unseen flank, which the arc check counts as
     obstacle (doorway 716: the robot stood there for the last 6 s, heading 0, the arc
     refused). The line of sight judges the same obstacles as the arc check
-    (``sight_solid``): the target is a point out of the door first, and the robot drives
-    at full speed instead of standing or crawling."""
+    as far as the arc check looks ahead (``sight_solid``): the target is a point out of
+    the door first, and the robot drives twice as fast (the arc halved once for the turn,
+    not twice)."""
     jambs = [(-0.2, 0.0, -3.0, -0.4), (-0.2, 0.0, 0.43, 3.0)]
     unseen = [(0.0, 0.6, -1.5, -0.4)]
     pose = Pose2D(0.06, -0.03, math.radians(-24.0))
@@ -271,4 +272,4 @@ def test_leaving_a_door_the_line_of_sight_keeps_off_the_jamb_s_unseen_side() -> 
     assert plain_at[0] > 1.5 and plain_at[1] < -1.0           # straight at the goal
     assert plain.linear_mps < 0.1                              # the arc check holds it back
     assert solid_at[0] < 1.0 and solid_at[1] > -0.4            # out of the door first
-    assert solid_cmd.linear_mps > 0.25
+    assert solid_cmd.linear_mps > 0.14 and solid_cmd.linear_mps > 1.9 * plain.linear_mps
