@@ -273,3 +273,71 @@ def test_leaving_a_door_the_line_of_sight_keeps_off_the_jamb_s_unseen_side() -> 
     assert plain.linear_mps < 0.1                              # the arc check holds it back
     assert solid_at[0] < 1.0 and solid_at[1] > -0.4            # out of the door first
     assert solid_cmd.linear_mps > 0.14 and solid_cmd.linear_mps > 1.9 * plain.linear_mps
+
+
+def _crossing(monkeypatch: pytest.MonkeyPatch, params: FootprintParams, wall_x: float,
+              door_y: float, width: float) -> float:
+    """Where (y) the search's way from the origin crosses a wall 0.2 m deep at
+    ``wall_x`` (seen from y -2.5 to 2.5, the robot's side of it seen free from -2 to 2,
+    everything else never seen) with a door ``width`` wide at ``door_y``."""
+    import stereonav.common.planning.footprint as footprint
+
+    kept: dict[str, np.ndarray] = {}
+    plain = footprint.cost_to_go
+
+    def keep(cost: np.ndarray, seeds: np.ndarray, **kw: int) -> np.ndarray:
+        kept["dist"] = plain(cost, seeds, **kw)
+        return kept["dist"]
+
+    monkeypatch.setattr(footprint, "cost_to_go", keep)
+    planner = FootprintPlanner(params)
+    g = planner.grid
+    g.recentre(Pose2D())
+    g.logodds[:] = 0.0
+    boxes = [(wall_x, wall_x + 0.2, -2.5, door_y - width / 2),
+             (wall_x, wall_x + 0.2, door_y + width / 2, 2.5)]
+    for (x0, x1, y0, y1), value in [((-0.5, wall_x, -2.0, 2.0), -g.params.limit)] + [
+            (b, g.params.limit) for b in boxes]:
+        xs, ys = np.meshgrid(np.arange(x0, x1, 0.05), np.arange(y0, y1, 0.05))
+        g.mark(xs.ravel(), ys.ravel(), value)
+    planner.goal_heading = 0.0
+    planner.step(None, Pose2D(), 0.0)
+    k = params.coarse
+    cell = g.params.cell_m * k
+    row, col = g.cell_of(0.0, 0.0)
+    for r, c in descend(kept["dist"], (int(row) // k, int(col) // k), 400):
+        if abs(g.origin[0] + (c + 0.5) * cell - (wall_x + 0.1)) < cell / 2:
+            return float(g.origin[1] + (r + 0.5) * cell)
+    return math.nan
+
+
+def test_the_heading_s_border_beyond_the_grid_is_charged_as_unseen_ground(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A wall 1 m ahead, its door 0.8 m wide 1.5 m to the left, the wall seen 2.5 m either
+    side: the border ahead seeds the cost to go with the distance still to go along the
+    heading, at the seen-free rate, so a way out to the grid's side through the unseen,
+    round the wall's end, cost no more than the door (doorway 740, 748: the robot
+    turned from the door toward the arena's side walls it had not seen). Charged as
+    unknown ground (``beyond_unknown``), the rest of the way makes the door the way."""
+    plain = _crossing(monkeypatch, FootprintParams(), 1.0, 1.5, 0.8)
+    charged = _crossing(monkeypatch, FootprintParams(beyond_unknown=True), 1.0, 1.5, 0.8)
+    assert abs(plain - 1.5) > 1.0                       # round the wall's end
+    assert abs(charged - 1.5) < 0.15                    # through the door
+
+
+def test_with_a_margin_cost_a_door_narrowed_by_a_jamb_s_edge_stays_a_way(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A door that reads 0.55 m (0.8 m, one jamb's edge carried 0.25 m into it by the
+    stereo): within the disc plus margin everywhere, it is a wall to the plain search;
+    with ``margin_cost`` the cells clear of the disc itself are dear, not walls, and the
+    way goes through it; a door narrower than the disc stays shut."""
+    plain = _crossing(monkeypatch, FootprintParams(beyond_unknown=True), 1.5, 0.5, 0.55)
+    dear = _crossing(monkeypatch, FootprintParams(beyond_unknown=True, margin_cost=5.0),
+                     1.5, 0.5, 0.55)
+    shut = _crossing(monkeypatch, FootprintParams(beyond_unknown=True, margin_cost=5.0),
+                     1.5, 0.5, 0.45)
+    assert abs(plain - 0.5) > 1.0
+    assert abs(dear - 0.5) < 0.1
+    assert abs(shut - 0.5) > 1.0
+    with pytest.raises(PlanningError):
+        FootprintParams(margin_cost=0.0)
