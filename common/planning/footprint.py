@@ -336,8 +336,8 @@ class FootprintPlanner:
 
     def _near_flanks(self, pose: Pose2D, state: np.ndarray) -> np.ndarray:
         """The fine cells within the disc plus margin (and half a cell) of a seen point or
-        its unseen flank (``solid_state``), kept only within the arc check's reach of the robot (the top
-        speed times ``arc_horizon_s``, plus the disc plus margin)."""
+        its unseen flank (``solid_state``), kept only within the arc check's reach of the
+        robot (the top speed times ``arc_horizon_s``, plus the disc plus margin)."""
         p = self.params
         g = self.grid.params
         # half a cell more: the mask is judged at cell centres, the arc at the points
