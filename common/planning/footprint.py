@@ -78,7 +78,7 @@ class FootprintParams:
     sight_clear_m: float = 0.05
     sight_along: bool = False
     sight_solid: bool = True
-    margin_cost: float = math.inf
+    margin_cost: float = 10.0
     beyond_unknown: bool = False
     path_tolerance_m: float = 0.35
     unstick: bool = False

@@ -319,7 +319,7 @@ def test_the_heading_s_border_beyond_the_grid_is_charged_as_unseen_ground(
     round the wall's end, cost no more than the door (doorway 740, 748: the robot
     turned from the door toward the arena's side walls it had not seen). Charged as
     unknown ground (``beyond_unknown``), the rest of the way makes the door the way."""
-    plain = _crossing(monkeypatch, FootprintParams(), 1.0, 1.5, 0.8)
+    plain = _crossing(monkeypatch, FootprintParams(), 1.0, 1.5, 0.8)      # the default
     charged = _crossing(monkeypatch, FootprintParams(beyond_unknown=True), 1.0, 1.5, 0.8)
     assert abs(plain - 1.5) > 1.0                       # round the wall's end
     assert abs(charged - 1.5) < 0.15                    # through the door
@@ -331,11 +331,12 @@ def test_with_a_margin_cost_a_door_narrowed_by_a_jamb_s_edge_stays_a_way(
     stereo): within the disc plus margin everywhere, it is a wall to the plain search;
     with ``margin_cost`` the cells clear of the disc itself are dear, not walls, and the
     way goes through it; a door narrower than the disc stays shut."""
-    plain = _crossing(monkeypatch, FootprintParams(beyond_unknown=True), 1.5, 0.5, 0.55)
-    dear = _crossing(monkeypatch, FootprintParams(beyond_unknown=True, margin_cost=5.0),
-                     1.5, 0.5, 0.55)
-    shut = _crossing(monkeypatch, FootprintParams(beyond_unknown=True, margin_cost=5.0),
-                     1.5, 0.5, 0.45)
+    def params(cost: float) -> FootprintParams:       # the wall's ends not cheaper anyway
+        return FootprintParams(margin_cost=cost, beyond_unknown=True)
+
+    plain = _crossing(monkeypatch, params(math.inf), 1.5, 0.5, 0.55)
+    dear = _crossing(monkeypatch, params(5.0), 1.5, 0.5, 0.55)
+    shut = _crossing(monkeypatch, params(5.0), 1.5, 0.5, 0.45)
     assert abs(plain - 0.5) > 1.0
     assert abs(dear - 0.5) < 0.1
     assert abs(shut - 0.5) > 1.0
