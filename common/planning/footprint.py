@@ -79,6 +79,7 @@ class FootprintParams:
     sight_along: bool = False
     sight_solid: bool = True
     margin_cost: float = 10.0
+    follow_margin_cost: float = math.inf
     beyond_unknown: bool = False
     path_tolerance_m: float = 0.35
     unstick: bool = False
@@ -119,8 +120,9 @@ class FootprintParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise PlanningError(f"planner {name} must be >= 0, got {value}")
-        if not self.margin_cost > 0:        # inf: the margin is a wall (the default)
-            raise PlanningError(f"planner margin_cost must be > 0, got {self.margin_cost}")
+        for name in ("margin_cost", "follow_margin_cost"):     # inf: the margin is a wall
+            if not getattr(self, name) > 0:
+                raise PlanningError(f"planner {name} must be > 0, got {getattr(self, name)}")
         if not self.stop_m < self.slow_m:
             raise PlanningError("planner: stop_m must be below slow_m")
         if not 0 < self.turn_in_place_deg <= 180:
@@ -244,10 +246,13 @@ class FootprintPlanner:
             # keeps off corners and goes through the middle of a door
             cost = cost + p.inflation_cost * inflation(
                 occ, k, (p.radius_m + p.margin_m) / g.cell_m, p.inflation_m / g.cell_m)
-        if math.isfinite(p.margin_cost):
+        band = p.margin_cost if self.follower is None else p.follow_margin_cost
+        if math.isfinite(band):
             # within the margin but clear of the disc: dear, not a wall (a jamb's edge
-            # spread by the stereo into a door closed it for the search)
-            cost = np.where(touching_c, np.inf, np.where(blocked_c, cost + p.margin_cost, cost))
+            # spread by the stereo into a door closed it for the search). Not for the
+            # follower by default: its pursuit passes 3 cm from what it sees, and through
+            # the gaps the band opened the monitor held it (random 101)
+            cost = np.where(touching_c, np.inf, np.where(blocked_c, cost + band, cost))
         else:
             cost = np.where(blocked_c, np.inf, cost)
         cell = g.cell_m * k

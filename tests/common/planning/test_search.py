@@ -340,5 +340,6 @@ def test_with_a_margin_cost_a_door_narrowed_by_a_jamb_s_edge_stays_a_way(
     assert abs(plain - 0.5) > 1.0
     assert abs(dear - 0.5) < 0.1
     assert abs(shut - 0.5) > 1.0
-    with pytest.raises(PlanningError):
-        FootprintParams(margin_cost=0.0)
+    for name in ("margin_cost", "follow_margin_cost"):
+        with pytest.raises(PlanningError, match=name):
+            FootprintParams(**{name: 0.0})
