@@ -77,6 +77,10 @@ class FootprintParams:
     sight_target: bool = True
     sight_clear_m: float = 0.05
     sight_along: bool = False
+    sight_solid: bool = True
+    margin_cost: float = 10.0
+    follow_margin_cost: float = math.inf
+    beyond_unknown: bool = False
     path_tolerance_m: float = 0.35
     unstick: bool = False
     enclosed_goal: bool = False
@@ -116,6 +120,9 @@ class FootprintParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise PlanningError(f"planner {name} must be >= 0, got {value}")
+        for name in ("margin_cost", "follow_margin_cost"):     # inf: the margin is a wall
+            if not getattr(self, name) > 0:
+                raise PlanningError(f"planner {name} must be > 0, got {getattr(self, name)}")
         if not self.stop_m < self.slow_m:
             raise PlanningError("planner: stop_m must be below slow_m")
         if not 0 < self.turn_in_place_deg <= 180:
@@ -205,7 +212,13 @@ class FootprintPlanner:
             # walled (a room's far wall seen), the border behind would lead it home
             here = (pose.x * math.cos(heading) + pose.y * math.sin(heading)) / cell
             border &= proj >= here
-        seeds[border] = (proj.max() - proj)[border]
+        beyond = proj.max() - proj
+        if self.params.beyond_unknown:
+            # the rest of the way, beyond the grid, is ground never seen: charged as
+            # unknown cells are, or a way out to the grid's side through the unseen
+            # (beyond a room's side walls) cost no more than one through a door ahead
+            beyond = beyond * self.params.unknown_cost
+        seeds[border] = beyond[border]
         return seeds
 
     def _target(self, pose: Pose2D, state: np.ndarray) -> float:
@@ -233,7 +246,15 @@ class FootprintPlanner:
             # keeps off corners and goes through the middle of a door
             cost = cost + p.inflation_cost * inflation(
                 occ, k, (p.radius_m + p.margin_m) / g.cell_m, p.inflation_m / g.cell_m)
-        cost = np.where(blocked_c, np.inf, cost)
+        band = p.margin_cost if self.follower is None else p.follow_margin_cost
+        if math.isfinite(band):
+            # within the margin but clear of the disc: dear, not a wall (a jamb's edge
+            # spread by the stereo into a door closed it for the search). Not for the
+            # follower by default: its pursuit passes 3 cm from what it sees, and through
+            # the gaps the band opened the monitor held it (random 101)
+            cost = np.where(touching_c, np.inf, np.where(blocked_c, cost + band, cost))
+        else:
+            cost = np.where(blocked_c, np.inf, cost)
         cell = g.cell_m * k
         if self.stalls:
             xs = self.grid.origin[0] + (np.arange(n) + 0.5) * cell
@@ -296,6 +317,14 @@ class FootprintPlanner:
                 here = ((pose.y - self.grid.origin[1]) / cell,
                         (pose.x - self.grid.origin[0]) / cell)
                 fine = dilate(occ, (p.radius_m + p.margin_m) / g.cell_m)
+                if p.sight_solid:
+                    # as far as the arc check looks ahead (the top speed for
+                    # ``arc_horizon_s``), the line must clear what it judges the drive by:
+                    # the seen points and their unseen flanks (``solid_state``), or the
+                    # robot heads where it then may not drive (leaving a door, beside the
+                    # far side of a jamb it never saw). Farther on, the plain points: the
+                    # unseen cells inside a door ahead are not yet a flank to pass
+                    fine = fine | self._near_flanks(pose, state)
                 seen = farthest_in_sight(cost, dist, here, cells, walls=fine, k=k,
                                          along=p.sight_along)
                 if p.sight_clear_m > 0 and seen:
@@ -320,6 +349,23 @@ class FootprintPlanner:
         end = point_along(path, np.array([pose.x, pose.y]), p.lookahead_m)
         self.target_point = (float(end[0]), float(end[1]))
         return float(wrap(math.atan2(end[1] - pose.y, end[0] - pose.x) - pose.yaw))
+
+    def _near_flanks(self, pose: Pose2D, state: np.ndarray) -> np.ndarray:
+        """The fine cells within the disc plus margin (and half a cell) of a seen point or
+        its unseen flank (``solid_state``), kept only within the arc check's reach of the
+        robot (the top speed times ``arc_horizon_s``, plus the disc plus margin)."""
+        p = self.params
+        g = self.grid.params
+        # half a cell more: the mask is judged at cell centres, the arc at the points
+        # themselves (a line 0.28 m off a point passed the 0.30 m mask, the arc refused)
+        solid = dilate(self.solid_state(state) == OCCUPIED,
+                       (p.radius_m + p.margin_m) / g.cell_m + 0.5)
+        reach = p.max_linear_mps * p.arc_horizon_s + p.radius_m + p.margin_m
+        n = g.cells
+        xs = self.grid.origin[0] + (np.arange(n) + 0.5) * g.cell_m
+        ys = self.grid.origin[1] + (np.arange(n) + 0.5) * g.cell_m
+        near = (xs[None, :] - pose.x) ** 2 + (ys[:, None] - pose.y) ** 2 <= reach * reach
+        return solid & near
 
     def _clear_sight(self, pose: Pose2D, occ: np.ndarray, cost: np.ndarray, dist: np.ndarray,
                      here: tuple[float, float], cells: list[tuple[int, int]],

@@ -234,3 +234,112 @@ def test_the_clear_line_of_sight_keeps_its_clearance() -> None:
                              need=5.0) == len(cells) - 1
     held = farthest_in_sight(cost, dist, (5.5, 2.5), cells, k=2, clear=clear, need=6.0)
     assert cells[held][1] < 10
+
+
+def _walled(planner: FootprintPlanner, boxes: list[tuple[float, float, float, float]],
+            unknown: list[tuple[float, float, float, float]]) -> None:
+    """Everything seen free but ``boxes`` (x0, x1, y0, y1: occupied) and ``unknown``."""
+    g = planner.grid
+    g.recentre(Pose2D())
+    g.logodds[:] = -g.params.limit
+    for (x0, x1, y0, y1), value in [(b, g.params.limit) for b in boxes] + [
+            (u, 0.0) for u in unknown]:
+        xs, ys = np.meshgrid(np.arange(x0, x1, 0.05), np.arange(y0, y1, 0.05))
+        g.mark(xs.ravel(), ys.ravel(), value)
+
+
+def test_leaving_a_door_the_line_of_sight_keeps_off_the_jamb_s_unseen_side() -> None:
+    """Just through a door (its wall 0.2 m deep, the robot's centre 6 cm past it, 0.37 m
+    above the lower jamb, facing 24 degrees down toward a goal down-right), the lower
+    jamb's far side never seen: the straight line to the goal passes the seen jamb with
+    the disc plus margin clear, but not its unseen flank, which the arc check counts as
+    obstacle (doorway 716: the robot stood there for the last 6 s, heading 0, the arc
+    refused). The line of sight judges the same obstacles as the arc check
+    as far as the arc check looks ahead (``sight_solid``): the target is a point out of
+    the door first, and the robot drives twice as fast (the arc halved once for the turn,
+    not twice)."""
+    jambs = [(-0.2, 0.0, -3.0, -0.4), (-0.2, 0.0, 0.43, 3.0)]
+    unseen = [(0.0, 0.6, -1.5, -0.4)]
+    pose = Pose2D(0.06, -0.03, math.radians(-24.0))
+    runs = {}
+    for solid in (False, True):
+        planner = FootprintPlanner(FootprintParams(sight_solid=solid, goal=(2.0, -1.2)))
+        _walled(planner, jambs, unseen)
+        cmd = planner.step(None, pose, 0.0)
+        assert planner.in_sight and planner.target_point is not None
+        runs[solid] = (cmd, planner.target_point)
+    (plain, plain_at), (solid_cmd, solid_at) = runs[False], runs[True]
+    assert plain_at[0] > 1.5 and plain_at[1] < -1.0           # straight at the goal
+    assert plain.linear_mps < 0.1                              # the arc check holds it back
+    assert solid_at[0] < 1.0 and solid_at[1] > -0.4            # out of the door first
+    assert solid_cmd.linear_mps > 0.14 and solid_cmd.linear_mps > 1.9 * plain.linear_mps
+
+
+def _crossing(monkeypatch: pytest.MonkeyPatch, params: FootprintParams, wall_x: float,
+              door_y: float, width: float) -> float:
+    """Where (y) the search's way from the origin crosses a wall 0.2 m deep at
+    ``wall_x`` (seen from y -2.5 to 2.5, the robot's side of it seen free from -2 to 2,
+    everything else never seen) with a door ``width`` wide at ``door_y``."""
+    import stereonav.common.planning.footprint as footprint
+
+    kept: dict[str, np.ndarray] = {}
+    plain = footprint.cost_to_go
+
+    def keep(cost: np.ndarray, seeds: np.ndarray, **kw: int) -> np.ndarray:
+        kept["dist"] = plain(cost, seeds, **kw)
+        return kept["dist"]
+
+    monkeypatch.setattr(footprint, "cost_to_go", keep)
+    planner = FootprintPlanner(params)
+    g = planner.grid
+    g.recentre(Pose2D())
+    g.logodds[:] = 0.0
+    boxes = [(wall_x, wall_x + 0.2, -2.5, door_y - width / 2),
+             (wall_x, wall_x + 0.2, door_y + width / 2, 2.5)]
+    for (x0, x1, y0, y1), value in [((-0.5, wall_x, -2.0, 2.0), -g.params.limit)] + [
+            (b, g.params.limit) for b in boxes]:
+        xs, ys = np.meshgrid(np.arange(x0, x1, 0.05), np.arange(y0, y1, 0.05))
+        g.mark(xs.ravel(), ys.ravel(), value)
+    planner.goal_heading = 0.0
+    planner.step(None, Pose2D(), 0.0)
+    k = params.coarse
+    cell = g.params.cell_m * k
+    row, col = g.cell_of(0.0, 0.0)
+    for r, c in descend(kept["dist"], (int(row) // k, int(col) // k), 400):
+        if abs(g.origin[0] + (c + 0.5) * cell - (wall_x + 0.1)) < cell / 2:
+            return float(g.origin[1] + (r + 0.5) * cell)
+    return math.nan
+
+
+def test_the_heading_s_border_beyond_the_grid_is_charged_as_unseen_ground(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A wall 1 m ahead, its door 0.8 m wide 1.5 m to the left, the wall seen 2.5 m either
+    side: the border ahead seeds the cost to go with the distance still to go along the
+    heading, at the seen-free rate, so a way out to the grid's side through the unseen,
+    round the wall's end, cost no more than the door (doorway 740, 748: the robot
+    turned from the door toward the arena's side walls it had not seen). Charged as
+    unknown ground (``beyond_unknown``), the rest of the way makes the door the way."""
+    plain = _crossing(monkeypatch, FootprintParams(), 1.0, 1.5, 0.8)      # the default
+    charged = _crossing(monkeypatch, FootprintParams(beyond_unknown=True), 1.0, 1.5, 0.8)
+    assert abs(plain - 1.5) > 1.0                       # round the wall's end
+    assert abs(charged - 1.5) < 0.15                    # through the door
+
+
+def test_with_a_margin_cost_a_door_narrowed_by_a_jamb_s_edge_stays_a_way(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """A door that reads 0.55 m (0.8 m, one jamb's edge carried 0.25 m into it by the
+    stereo): within the disc plus margin everywhere, it is a wall to the plain search;
+    with ``margin_cost`` the cells clear of the disc itself are dear, not walls, and the
+    way goes through it; a door narrower than the disc stays shut."""
+    def params(cost: float) -> FootprintParams:       # the wall's ends not cheaper anyway
+        return FootprintParams(margin_cost=cost, beyond_unknown=True)
+
+    plain = _crossing(monkeypatch, params(math.inf), 1.5, 0.5, 0.55)
+    dear = _crossing(monkeypatch, params(5.0), 1.5, 0.5, 0.55)
+    shut = _crossing(monkeypatch, params(5.0), 1.5, 0.5, 0.45)
+    assert abs(plain - 0.5) > 1.0
+    assert abs(dear - 0.5) < 0.1
+    assert abs(shut - 0.5) > 1.0
+    for name in ("margin_cost", "follow_margin_cost"):
+        with pytest.raises(PlanningError, match=name):
+            FootprintParams(**{name: 0.0})
