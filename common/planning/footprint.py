@@ -101,6 +101,8 @@ class FootprintParams:
     vfh: VfhParams = field(default_factory=VfhParams)
     #: opt-in: follow the search's path (pure pursuit, commitment, the far goal; follow.py)
     follow: FollowParams | None = None
+    #: VFH+ mode: look before the flank passes (the follower's rule, its parameters)
+    look: bool = True
 
     def __post_init__(self) -> None:
         for name in ("radius_m", "max_linear_mps", "max_angular_radps", "turn_gain",
@@ -174,6 +176,7 @@ class FootprintPlanner:
         self.ring_used = False
         self._solid_pts = np.zeros((0, 2))
         self.follower = None if params.follow is None else PathFollower(params.follow)
+        self._looker = PathFollower(params.follow or FollowParams())
 
     # ------------------------------------------------------------------ pieces
     def _robot_cell(self, pose: Pose2D) -> tuple[int, int]:
@@ -549,6 +552,43 @@ class FootprintPlanner:
                         self.grid.origin[1] + (rows + 0.5) * g.cell_m], axis=1)
         return to_frame(pts, pose)
 
+    def _drift_of(self, solid: np.ndarray, pose: Pose2D, state: np.ndarray,
+                  within_m: float = 1.5) -> np.ndarray:
+        """Per robot-frame point of ``solid`` within ``within_m`` (what the arc check can
+        reach; ``state`` the grid's), the odometry's expected error since it was seen
+        (:meth:`OccupancyGrid.drift_m`): an occupied cell's own; an unseen flank's, that
+        of the nearest occupied cell. Farther points: 0."""
+        grow = np.zeros(len(solid))
+        g = self.grid
+        if solid.size == 0 or g.params.drift_m_per_m == 0:
+            return grow
+        near = np.nonzero(np.hypot(solid[:, 0], solid[:, 1]) <= within_m)[0]
+        if near.size == 0:
+            return grow
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        wx = pose.x + c * solid[near, 0] - s * solid[near, 1]
+        wy = pose.y + s * solid[near, 0] + c * solid[near, 1]
+        rows, cols = g.cell_of(wx, wy)
+        drift = g.drift_m()
+        occ = state == OCCUPIED
+        own = occ[rows, cols]
+        grow[near[own]] = drift[rows[own], cols[own]]
+        if (~own).any():
+            # the flank behind a seen face drifts with the face: the nearest occupied
+            # cell's (within the shadow's reach of the flank's cell)
+            orows, ocols = np.nonzero(occ)
+            reach = self.params.shadow_m + g.params.cell_m
+            pick = (np.abs(orows[:, None] - rows[None, ~own]) * g.params.cell_m <= reach) \
+                & (np.abs(ocols[:, None] - cols[None, ~own]) * g.params.cell_m <= reach)
+            keep = pick.any(axis=1)
+            if keep.any():
+                orows, ocols = orows[keep], ocols[keep]
+                d2 = (orows[:, None] - rows[None, ~own]) ** 2 \
+                    + (ocols[:, None] - cols[None, ~own]) ** 2
+                nearest = np.argmin(d2, axis=0)
+                grow[near[~own]] = drift[orows[nearest], ocols[nearest]]
+        return grow
+
     def solid_state(self, state: np.ndarray | None = None) -> np.ndarray:
         """The grid's state (or ``state``, not changed) with the unseen cells next to an
         obstacle counted as obstacle: the camera saw a face, the flank behind it (in its
@@ -589,6 +629,7 @@ class FootprintPlanner:
         pts = self._points(state, pose)
         solid = self._points(solid_state, pose)
         self._solid_pts = solid
+        grow = self._drift_of(solid, pose, state)
         target = self._target(pose, state)
         self.last_target = target
         if self.follower is not None and self.path is not None:
@@ -648,10 +689,18 @@ class FootprintPlanner:
         # keeps the plain margin, a turn toward an obstacle's flank the full extra
         extra = p.sweep_margin_m * min(1.0, abs(angular) / 0.5)
         while linear > 0.02 and sweep_gap(solid, linear, angular, max(
-                linear * p.arc_horizon_s, 0.1)) < p.radius_m + p.margin_m + extra:
+                linear * p.arc_horizon_s, 0.1), grow) < p.radius_m + p.margin_m + extra:
             linear *= 0.5
         if linear <= 0.02:
             linear = 0.0
+        if p.look and linear > 0:
+            unseen = self._looker.unseen_bearing(pose, state, self.grid.origin,
+                                                 self.grid.params.cell_m, linear, angular,
+                                                 p.radius_m, scan)
+            if unseen is not None:
+                turn = math.copysign(p.max_angular_radps, unseen)
+                return Command(0.0, turn, heading, "left" if turn > 0 else "right",
+                               "looking before the flank passes")
         action = ("forward" if abs(heading) < math.radians(8.0)
                   else "left" if heading > 0 else "right")
         return Command(linear, angular, heading, action, "")

@@ -9,6 +9,13 @@ with ``occupied_decay_s`` (longer: an obstacle beside the robot, out of the came
 must outlast the pass), so what left the view is remembered and then forgotten -- never
 turned into free. The grid keeps
 the robot near its centre by shifting whole cells (what falls off the edge is forgotten).
+
+Odometry drifts: a point remembered out of the view sits where it was seen *in the
+odometry frame*, and the robot's own pose in that frame has drifted since. The grid keeps,
+per cell, the distance the robot had driven when the cell was last hit
+(:attr:`OccupancyGrid.odometer_m`, summed from the poses of the updates), and
+:meth:`OccupancyGrid.drift_m` gives each cell's expected error: ``drift_m_per_m`` times
+the distance driven since. The planner grows what it keeps clear of by it.
 """
 
 from __future__ import annotations
@@ -41,6 +48,9 @@ class GridParams:
     free_below: float = -0.3
     free_range_m: float = 2.0
     confirm_beyond_m: float = math.inf
+    #: the odometry's expected error per metre driven (a fraction: 0.02 is 2 cm per
+    #: metre, a wheel odometry's usual 1-2 %); 0: remembered points are taken as exact
+    drift_m_per_m: float = 0.02
 
     def __post_init__(self) -> None:
         for name in ("size_m", "cell_m", "decay_s", "occupied_decay_s", "hit", "miss",
@@ -50,6 +60,8 @@ class GridParams:
                 raise PlanningError(f"grid {name} must be > 0, got {value}")
         if not self.confirm_beyond_m > 0:       # inf: every hit counts in full
             raise PlanningError(f"grid confirm_beyond_m must be > 0, got {self.confirm_beyond_m}")
+        if not (math.isfinite(self.drift_m_per_m) and 0 <= self.drift_m_per_m <= 0.5):
+            raise PlanningError(f"grid drift_m_per_m must be in 0..0.5, got {self.drift_m_per_m}")
         if not -self.limit < self.free_below < 0:
             raise PlanningError(f"grid free_below must be in (-limit, 0), got {self.free_below}")
         if self.size_m / self.cell_m > 1000:
@@ -72,6 +84,11 @@ class OccupancyGrid:
         self.origin = (-params.size_m / 2.0, -params.size_m / 2.0)
         self.stamp_s: float | None = None
         self.updates = 0
+        #: the distance driven (m, the sum of the update poses' steps)
+        self.odometer_m = 0.0
+        #: per cell: :attr:`odometer_m` when it was last hit
+        self.hit_odometer_m = np.zeros((n, n), np.float64)
+        self._last_xy: tuple[float, float] | None = None
 
     # ------------------------------------------------------------------ frames
     def cell_of(self, x: np.ndarray | float, y: np.ndarray | float
@@ -98,12 +115,17 @@ class OccupancyGrid:
         dc = round((pose.x - cx) / p.cell_m)
         dr = round((pose.y - cy) / p.cell_m)
         n = p.cells
-        moved = np.zeros_like(self.logodds)
         rs, re = max(0, dr), min(n, n + dr)
         cs, ce = max(0, dc), min(n, n + dc)
-        if rs < re and cs < ce:
-            moved[rs - dr:re - dr, cs - dc:ce - dc] = self.logodds[rs:re, cs:ce]
-        self.logodds = moved
+
+        def shifted(values: np.ndarray, empty: float) -> np.ndarray:
+            moved = np.full_like(values, empty)
+            if rs < re and cs < ce:
+                moved[rs - dr:re - dr, cs - dc:ce - dc] = values[rs:re, cs:ce]
+            return moved
+
+        self.logodds = shifted(self.logodds, 0.0)
+        self.hit_odometer_m = shifted(self.hit_odometer_m, self.odometer_m)
         self.origin = (self.origin[0] + dc * p.cell_m, self.origin[1] + dr * p.cell_m)
 
     # ------------------------------------------------------------------ evidence
@@ -121,6 +143,9 @@ class OccupancyGrid:
                mount_x_m: float = 0.0, mount_y_m: float = 0.0) -> None:
         """Add one scan taken at ``pose`` (the robot's, in the odometry frame)."""
         p = self.params
+        if self._last_xy is not None:
+            self.odometer_m += math.hypot(pose.x - self._last_xy[0], pose.y - self._last_xy[1])
+        self._last_xy = (pose.x, pose.y)
         self.recentre(pose)
         self.decay(stamp_s)
         n = p.cells
@@ -162,6 +187,7 @@ class OccupancyGrid:
         # beyond ``confirm_beyond_m`` a hit is half the evidence: a second frame makes
         # it occupied (a stereo mismatch through a door 2.8 m off closed it for 20 s)
         flat[far] += np.float32(0.5 * p.hit)
+        self.hit_odometer_m.reshape(-1)[occ | far] = self.odometer_m
         np.clip(self.logodds, -p.limit, p.limit, out=self.logodds)
         self.updates += 1
 
@@ -181,6 +207,12 @@ class OccupancyGrid:
         out[self.logodds > p.occupied_above] = OCCUPIED
         out[self.logodds < p.free_below] = FREE
         return out
+
+    def drift_m(self) -> np.ndarray:
+        """Per cell, the odometry's expected error (m) in where it was last hit:
+        ``drift_m_per_m`` times the distance driven since (0 for a cell hit this update;
+        meaningful for occupied cells)."""
+        return self.params.drift_m_per_m * (self.odometer_m - self.hit_odometer_m)
 
     def occupied_points(self) -> np.ndarray:
         """Odometry-frame centres of the occupied cells (N x 2)."""

@@ -23,6 +23,9 @@ space never seen counts at once.
 A cell seen free from ``through_m`` nearer than the range it was last hit from loses its
 occupied evidence at once: stereo's depth error grows with the square of the range, so
 the nearer look that saw through it is the better one.
+A remembered point is where it was seen in the odometry frame, and the robot's pose in
+that frame has drifted since: each judged point counts ``drift_m_per_m`` times the
+distance driven since it was last hit (or found hidden) nearer than it is.
 
 The robot's disc is swept along the commanded arc:
 
@@ -101,6 +104,9 @@ class MonitorParams:
     cell_m: float = 0.05
     recentre_m: float = 0.5
     through_m: float = 0.02
+    #: the odometry's expected error per metre driven (0.02: 2 cm per metre): a point
+    #: remembered since the robot drove s metres counts ``drift_m_per_m * s`` nearer
+    drift_m_per_m: float = 0.02
 
     def __post_init__(self) -> None:
         for name in ("radius_m", "horizon_s", "stop_horizon_s", "max_age_s", "grid_m",
@@ -110,7 +116,7 @@ class MonitorParams:
                 raise PlanningError(f"monitor {name} must be > 0, got {value}")
         for name in ("stop_m", "slow_m", "min_sweep_m", "memory_s", "shadow_m", "release_m",
                      "approach_m", "min_free_m", "recentre_m", "focal_px", "window_px",
-                     "through_m"):
+                     "through_m", "drift_m_per_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise PlanningError(f"monitor {name} must be >= 0, got {value}")
@@ -171,7 +177,12 @@ class SafetyMonitor:
         self._hit_r = np.full((n, n), np.inf)         # ... from how far (the camera's range)
         self._seen_s = np.full((n, n), -np.inf)       # per cell: when a scan last saw it free
         self._hidden_s = np.full((n, n), -np.inf)     # ... last found it behind a face
+        self._hit_odo = np.zeros((n, n))              # ... the odometer at its last hit
+        self._hidden_odo = np.zeros((n, n))           # ... when last found hidden
+        self._odometer_m = 0.0                        # distance driven (scan poses' steps)
+        self._last_xy: tuple[float, float] | None = None
         self._obstacles = np.zeros((0, 2))            # odometry frame: what is judged
+        self._grow = np.zeros(0)                      # ... and its drift (m) per point
         self._held = False                            # a stop holds until the way is clear
         self.counts = {"stop": 0, "slow": 0, "no_scan": 0}
 
@@ -183,10 +194,14 @@ class SafetyMonitor:
         self._latest = scan_points(scan, mount_x_m, mount_y_m)
         if pose is None or self.params.memory_s == 0:
             return
+        if self._last_xy is not None:
+            self._odometer_m += math.hypot(pose.x - self._last_xy[0],
+                                           pose.y - self._last_xy[1])
+        self._last_xy = (pose.x, pose.y)
         self._recentre(pose)
         self._decay(stamp_s)
         self._evidence(scan, pose, stamp_s, mount_x_m, mount_y_m)
-        self._obstacles = self._judged(stamp_s)
+        self._obstacles, self._grow = self._judged(stamp_s)
 
     def _recentre(self, pose: Pose2D) -> None:
         """Shift by whole cells so the robot stays within ``recentre_m`` of the centre
@@ -216,6 +231,8 @@ class SafetyMonitor:
         self._hit_r = shifted(self._hit_r, np.inf)
         self._seen_s = shifted(self._seen_s, -np.inf)
         self._hidden_s = shifted(self._hidden_s, -np.inf)
+        self._hit_odo = shifted(self._hit_odo, self._odometer_m)
+        self._hidden_odo = shifted(self._hidden_odo, self._odometer_m)
         self._origin = (self._origin[0] + dc * p.cell_m, self._origin[1] + dr * p.cell_m)
 
     def _decay(self, stamp_s: float) -> None:
@@ -284,6 +301,7 @@ class SafetyMonitor:
         self._hit_xy[row[valid], col[valid], 0] = hx[valid]
         self._hit_xy[row[valid], col[valid], 1] = hy[valid]
         self._hit_r[row[valid], col[valid]] = r[valid]
+        self._hit_odo[row[valid], col[valid]] = self._odometer_m
         free &= ~occupied
         logodds[free] -= np.float32(_MISS)
         if p.through_m > 0:
@@ -306,6 +324,7 @@ class SafetyMonitor:
         hidden = behind & (dist > ray + 0.01) & (dist <= ray + p.shadow_m) & ~free
         seen_s[free] = stamp_s
         hidden_s[hidden] = stamp_s
+        self._hidden_odo[r0:r1, c0:c1][hidden] = self._odometer_m
 
     @staticmethod
     def _occupied(logodds: np.ndarray, hit_s: np.ndarray, prev_s: np.ndarray,
@@ -314,13 +333,15 @@ class SafetyMonitor:
         the scan of ``now_s`` and by one within :data:`_CONFIRM_S` before it."""
         return (logodds > _OCCUPIED) | ((hit_s == now_s) & (prev_s >= now_s - _CONFIRM_S))
 
-    def _judged(self, now_s: float) -> np.ndarray:
+    def _judged(self, now_s: float) -> tuple[np.ndarray, np.ndarray]:
         """Odometry-frame points judged: the occupied cells at their last hit; the cells
         hidden behind a face within ``memory_s`` and not seen free since, at their
-        centres."""
+        centres. And per point, the odometry's drift since it was hit or found hidden
+        (``drift_m_per_m`` times the distance driven since)."""
         p = self.params
         occ = self._occupied(self._logodds, self._hit_s, self._prev_hit_s, now_s)
         pts = self._hit_xy[occ]
+        since = [self._odometer_m - self._hit_odo[occ]]
         missing = np.isnan(pts[:, 0])
         if missing.any():
             rows, cols = np.nonzero(occ)
@@ -335,7 +356,8 @@ class SafetyMonitor:
             pts = np.concatenate([pts, np.stack(
                 [self._origin[0] + (cols + 0.5) * p.cell_m,
                  self._origin[1] + (rows + 0.5) * p.cell_m], axis=1)])
-        return pts
+            since.append(self._odometer_m - self._hidden_odo[shadow])
+        return pts, p.drift_m_per_m * np.concatenate(since)
 
     def points(self, pose: Pose2D | None) -> np.ndarray:
         """The points judged, in the robot frame of ``pose`` (without a pose, or before any
@@ -356,15 +378,18 @@ class SafetyMonitor:
         if linear_mps == 0.0:
             return Verdict(0.0, angular_radps, "pass")
         pts = self.points(pose)
+        remembered = pose is not None and self._stamp_s is not None
+        grow = self._grow if remembered else np.zeros(len(pts))
         reach = (max(abs(linear_mps) * max(p.horizon_s, p.stop_horizon_s), p.min_sweep_m)
                  + p.radius_m + p.slow_m + p.release_m + 0.05)
         if pts.size:
-            pts = pts[np.hypot(pts[:, 0], pts[:, 1]) <= reach]
+            near = np.hypot(pts[:, 0], pts[:, 1]) <= reach + grow
+            pts, grow = pts[near], grow[near]
         if pts.size == 0:
             self._held = False
             return Verdict(linear_mps, angular_radps, "pass")
         gap = sweep_gap(pts, linear_mps, angular_radps,
-                        max(abs(linear_mps) * p.stop_horizon_s, p.min_sweep_m))
+                        max(abs(linear_mps) * p.stop_horizon_s, p.min_sweep_m), grow)
         zone = p.radius_m + p.stop_m + (p.release_m if self._held else 0.0)
         if gap < zone:
             self._held = True
@@ -373,8 +398,9 @@ class SafetyMonitor:
                                                         "from the footprint")
         self._held = False
         length = max(abs(linear_mps) * p.horizon_s, p.min_sweep_m)
-        contact = sweep_gap(pts, linear_mps, angular_radps, length)
-        now, along = approach_clearance(pts, linear_mps, angular_radps, length, p.radius_m)
+        contact = sweep_gap(pts, linear_mps, angular_radps, length, grow)
+        now, along = approach_clearance(pts, linear_mps, angular_radps, length, p.radius_m,
+                                        grow)
         if contact < p.radius_m + p.stop_m:
             why = f"the stop zone reached within {p.horizon_s:g} s"
         elif along - p.radius_m < p.slow_m and along < now - p.approach_m:
@@ -419,11 +445,13 @@ def _arc(v: float, w: float, length_m: float) -> tuple[np.ndarray, np.ndarray]:
     return np.sin(k * s) / k, (1.0 - np.cos(k * s)) / k
 
 
-def sweep_gap(pts: np.ndarray, v: float, w: float, length_m: float) -> float:
+def sweep_gap(pts: np.ndarray, v: float, w: float, length_m: float,
+              grow_m: np.ndarray | None = None) -> float:
     """Smallest distance from a robot-frame point to the disc's centre along the arc of
     (v, w) for ``length_m`` of travel, among the points the motion approaches (a wall
     alongside does not stop a robot driving parallel to it, nor does what it drives away
-    from); inf when there is none."""
+    from); inf when there is none. ``grow_m`` (one per point): each point's distance less
+    that much (how far off odometry drift may have put a remembered point)."""
     if pts.size == 0 or v == 0.0:
         return math.inf
     xs, ys = _arc(v, w, length_m)
@@ -431,22 +459,29 @@ def sweep_gap(pts: np.ndarray, v: float, w: float, length_m: float) -> float:
     d_min = np.sqrt(d2.min(axis=1))
     d_now = np.hypot(pts[:, 0], pts[:, 1])
     closing = d_min < d_now - 1e-3
+    if grow_m is not None:
+        d_min = d_min - grow_m
     return float(d_min[closing].min()) if closing.any() else math.inf
 
 
 def approach_clearance(pts: np.ndarray, v: float, w: float, length_m: float,
-                       beside_m: float = 0.0) -> tuple[float, float]:
+                       beside_m: float = 0.0, grow_m: np.ndarray | None = None
+                       ) -> tuple[float, float]:
     """(distance now, smallest distance along the arc) from the disc's centre to the
     nearest robot-frame point not behind it -- ahead, or beside within ``beside_m``
     behind the centre (the disc's radius: what its flank passes) -- along the arc of
     (v, w) for ``length_m``: the clearance the robot has, and the one it will have if the
-    command goes on. Equal for a wall parallel to the motion; inf without points."""
+    command goes on. Equal for a wall parallel to the motion; inf without points.
+    ``grow_m``: as :func:`sweep_gap`'s."""
     if pts.size == 0 or v == 0.0:
         return math.inf, math.inf
-    ahead = pts[pts[:, 0] * math.copysign(1.0, v) >= -beside_m]
+    keep = pts[:, 0] * math.copysign(1.0, v) >= -beside_m
+    ahead = pts[keep]
     if ahead.size == 0:
         return math.inf, math.inf
     xs, ys = _arc(v, w, length_m)
-    d2 = (ahead[:, 0:1] - xs[None, :]) ** 2 + (ahead[:, 1:2] - ys[None, :]) ** 2
-    per_step = np.sqrt(d2.min(axis=0))
+    d = np.sqrt((ahead[:, 0:1] - xs[None, :]) ** 2 + (ahead[:, 1:2] - ys[None, :]) ** 2)
+    if grow_m is not None:
+        d = d - grow_m[keep][:, None]
+    per_step = d.min(axis=0)
     return float(per_step[0]), float(per_step.min())

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from stereonav.common.planning import MonitorParams, Pose2D, SafetyMonitor
-from stereonav.common.planning.monitor import approach_clearance
+from stereonav.common.planning.monitor import approach_clearance, sweep_gap
 
 Segment = tuple[tuple[float, float], tuple[float, float]]
 
@@ -293,3 +293,37 @@ def test_a_stop_on_a_point_beside_the_way_releases_for_an_arc_that_passes_it() -
         mon.add_scan(cast(Pose2D(), point, fov_deg=120.0, n=481), 0.0, Pose2D())
         assert mon.check(0.25, -0.8, 0.01, Pose2D()).action == "stop"
         assert (mon.check(0.125, 0.0, 0.06, Pose2D()).action == "stop") == held, release_m
+
+
+def test_a_point_remembered_over_metres_of_drift_counts_nearer() -> None:
+    """A box's side along the path, 0.301 m left of it (x 2.0..2.3), seen once from the
+    start; then 1.9 m driven blind. Passing it keeps 0.051 m from the disc, outside the
+    0.03 m stop zone; but 1.9 m of 2 % odometry drift may have put it 0.038 m nearer,
+    inside: a stop. With ``drift_m_per_m=0`` (exact odometry) it passes; seen again from
+    where the robot is, it passes too."""
+    side: list[Segment] = [((2.0, 0.301), (2.3, 0.301))]
+    blind = Scan(-math.radians(30), math.radians(0.5), 0.05, 5.0,
+                 np.full(121, np.nan, np.float32))
+
+    def passing(params: MonitorParams, look_again: bool = False) -> str:
+        mon = SafetyMonitor(params)
+        mon.add_scan(cast(Pose2D(), side), 0.0, Pose2D())
+        for k in range(1, 20):
+            mon.add_scan(blind, 0.1 * k, Pose2D(0.1 * k, 0.0, 0.0))
+        here = Pose2D(1.9, 0.0, 0.0)
+        if look_again:
+            look = Pose2D(1.9, 0.0, math.radians(45))       # turned 45 degrees left
+            mon.add_scan(cast(look, side), 2.0, look)
+        return mon.check(0.3, 0.0, 2.05, here).action
+
+    assert passing(MonitorParams(drift_m_per_m=0.0)) == "pass"
+    assert passing(MonitorParams(drift_m_per_m=0.02)) == "stop"
+    assert passing(MonitorParams(drift_m_per_m=0.02), look_again=True) == "pass"
+
+
+def test_sweep_gap_and_approach_clearance_count_a_point_s_drift() -> None:
+    pts = np.array([[0.5, 0.3], [0.6, -0.4]])
+    assert sweep_gap(pts, 0.3, 0.0, 1.0) == pytest.approx(0.3, abs=1e-9)
+    assert sweep_gap(pts, 0.3, 0.0, 1.0, np.array([0.05, 0.2])) == pytest.approx(0.2)
+    now, along = approach_clearance(pts, 0.3, 0.0, 1.0, 0.25, np.array([0.05, 0.0]))
+    assert along == pytest.approx(0.25) and now == pytest.approx(math.hypot(0.5, 0.3) - 0.05)

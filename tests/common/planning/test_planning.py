@@ -9,6 +9,7 @@ import pytest
 
 from stereonav.common.perception.scan import Scan
 from stereonav.common.planning import (
+    Command,
     FootprintParams,
     FootprintPlanner,
     GridParams,
@@ -140,7 +141,9 @@ def test_the_planner_turns_in_place_toward_a_goal_behind_and_stops_before_a_wall
         cmd = planner.step(wall_scan(0.5), Pose2D(), 0.2 * k)
         speeds.append(cmd.linear_mps)
     assert max(speeds) == 0.0                    # 0.25 m gap: never forward into it
-    far = FootprintPlanner()
+    # (a robot that never turns never sees its flanks: without the look before the flank
+    # passes, test_the_vfh_planner_looks_before_its_flank_passes_ground_never_seen)
+    far = FootprintPlanner(FootprintParams(look=False))
     open_view = Scan(-0.5, 0.01, 0.05, 5.0, np.full(101, np.inf, np.float32))
     for k in range(3):
         cmd = far.step(open_view, Pose2D(), 0.2 * k)
@@ -348,3 +351,65 @@ def test_a_valley_far_from_the_search_s_way_gives_way_to_it_with_vfh_max_deg() -
         headings[limit] = (cmd.heading_rad, planner.last_target)
     assert headings[180.0][0] == -1.5                         # VFH+'s valley, plainly
     assert headings[90.0][0] == headings[90.0][1]             # the search's direction
+
+
+def test_the_grid_knows_how_far_the_robot_drove_since_each_cell_was_hit() -> None:
+    """A wall seen 2 m ahead, then 1.5 m driven blind (NaN rays: nothing seen): its cells'
+    expected odometry error is 2 % of 1.5 m; hit again, none."""
+    grid = OccupancyGrid(GridParams(drift_m_per_m=0.02))
+    grid.update(wall_scan(2.0), Pose2D(), 0.0)
+    nan = Scan(-0.5, 0.1, 0.05, 5.0, np.full(11, np.nan, np.float32))
+    for k in range(1, 4):
+        grid.update(nan, Pose2D(0.5 * k, 0.0, 0.0), 0.1 * k)
+    r, c = grid.cell_of(2.0, 0.0)
+    assert grid.state()[r, c] == OCCUPIED
+    assert grid.drift_m()[r, c] == pytest.approx(0.03)
+    grid.update(wall_scan(0.5), Pose2D(1.5, 0.0, 0.0), 0.4)
+    assert grid.drift_m()[r, c] == pytest.approx(0.0)
+    # rolled with the robot, the count stays with the cell
+    grid.update(nan, Pose2D(3.0, 0.0, 0.0), 0.5)
+    r, c = grid.cell_of(2.0, 0.0)
+    assert grid.drift_m()[r, c] == pytest.approx(0.03)
+    with pytest.raises(PlanningError, match="drift_m_per_m"):
+        GridParams(drift_m_per_m=-0.01)
+
+
+def _drive(planner: FootprintPlanner, scan: Scan | None, pose: Pose2D, t: float
+           ) -> tuple[Command, Pose2D]:
+    cmd = planner.step(scan, pose, t)
+    yaw = pose.yaw + cmd.angular_radps * 0.2
+    return cmd, Pose2D(pose.x + cmd.linear_mps * 0.2 * math.cos(yaw),
+                       pose.y + cmd.linear_mps * 0.2 * math.sin(yaw), yaw)
+
+
+def test_the_vfh_planner_looks_before_its_flank_passes_ground_never_seen() -> None:
+    """Everything seen free but a patch 0.25-0.4 m ahead, 0.2-0.3 m left: under the left
+    flank of a straight drive and outside the 60 degree view (random 727: a box corner
+    never in view, touched by the flank of a robot curving round it). The planner turns
+    left to look first; the same patch 1.5 m ahead (in view), or beside the disc's path,
+    is no reason to; with ``look=False`` it drives."""
+    def first(params: FootprintParams, patch: tuple[float, float, float, float]) -> Command:
+        planner = FootprintPlanner(params)
+        _known_map(planner, [], [patch])
+        return planner.step(None, Pose2D(), 0.0)
+
+    cmd = first(FootprintParams(), (0.25, 0.4, 0.2, 0.3))
+    assert cmd.linear_mps == 0.0 and cmd.angular_radps == pytest.approx(1.0)
+    assert cmd.reason == "looking before the flank passes"
+    assert first(FootprintParams(look=False), (0.25, 0.4, 0.2, 0.3)).linear_mps > 0.2
+    assert first(FootprintParams(), (1.5, 1.65, 0.2, 0.3)).linear_mps > 0.2
+    assert first(FootprintParams(), (0.25, 0.4, 0.35, 0.5)).linear_mps > 0.2
+
+
+def test_the_look_does_not_hold_the_start_of_an_open_field() -> None:
+    """At the start nothing beside the robot was ever seen: it looks to either side and
+    drives, within a second (the rule the last attempts froze robots with)."""
+    planner = FootprintPlanner()
+    open_view = Scan(-math.radians(30), math.radians(1), 0.05, 5.0,
+                     np.full(61, np.inf, np.float32))
+    pose, speeds = Pose2D(), []
+    for k in range(20):
+        cmd, pose = _drive(planner, open_view, pose, 0.2 * k)
+        speeds.append(cmd.linear_mps)
+    assert speeds[0] == 0.0 and min(speeds[5:]) > 0.25
+    assert pose.x > 0.9 and abs(pose.y) < 0.1
