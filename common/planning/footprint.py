@@ -103,6 +103,9 @@ class FootprintParams:
     follow: FollowParams | None = None
     #: VFH+ mode: look before the flank passes (the follower's rule, its parameters)
     look: bool = True
+    #: ... counting only unknown cells within this of an occupied one (the unseen flank
+    #: or corner of an obstacle whose face was seen); inf: every unknown cell
+    look_near_m: float = 0.6
 
     def __post_init__(self) -> None:
         for name in ("radius_m", "max_linear_mps", "max_angular_radps", "turn_gain",
@@ -118,6 +121,8 @@ class FootprintParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise PlanningError(f"planner {name} must be >= 0, got {value}")
+        if not self.look_near_m > 0:            # inf: every unknown cell
+            raise PlanningError(f"planner look_near_m must be > 0, got {self.look_near_m}")
         if not self.stop_m < self.slow_m:
             raise PlanningError("planner: stop_m must be below slow_m")
         if not 0 < self.turn_in_place_deg <= 180:
@@ -694,7 +699,11 @@ class FootprintPlanner:
         if linear <= 0.02:
             linear = 0.0
         if p.look and linear > 0:
-            unseen = self._looker.unseen_bearing(pose, state, self.grid.origin,
+            look_state = state
+            if math.isfinite(p.look_near_m):
+                near = dilate(state == OCCUPIED, p.look_near_m / self.grid.params.cell_m)
+                look_state = np.where((state == UNKNOWN) & ~near, FREE, state).astype(np.int8)
+            unseen = self._looker.unseen_bearing(pose, look_state, self.grid.origin,
                                                  self.grid.params.cell_m, linear, angular,
                                                  p.radius_m, scan)
             if unseen is not None:
