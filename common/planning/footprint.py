@@ -581,15 +581,14 @@ class FootprintPlanner:
         if (~own).any():
             # the flank behind a seen face drifts with the face: the nearest occupied
             # cell's (within the shadow's reach of the flank's cell)
-            orows, ocols = np.nonzero(occ)
-            reach = self.params.shadow_m + g.params.cell_m
-            pick = (np.abs(orows[:, None] - rows[None, ~own]) * g.params.cell_m <= reach) \
-                & (np.abs(ocols[:, None] - cols[None, ~own]) * g.params.cell_m <= reach)
-            keep = pick.any(axis=1)
-            if keep.any():
-                orows, ocols = orows[keep], ocols[keep]
-                d2 = (orows[:, None] - rows[None, ~own]) ** 2 \
-                    + (ocols[:, None] - cols[None, ~own]) ** 2
+            fr, fc = rows[~own], cols[~own]
+            reach = math.ceil(self.params.shadow_m / g.params.cell_m) + 1
+            r0, c0 = max(0, int(fr.min()) - reach), max(0, int(fc.min()) - reach)
+            box = occ[r0:int(fr.max()) + reach + 1, c0:int(fc.max()) + reach + 1]
+            orows, ocols = np.nonzero(box)
+            if orows.size:
+                orows, ocols = orows + r0, ocols + c0
+                d2 = (orows[:, None] - fr[None, :]) ** 2 + (ocols[:, None] - fc[None, :]) ** 2
                 nearest = np.argmin(d2, axis=0)
                 grow[near[~own]] = drift[orows[nearest], ocols[nearest]]
         return grow
