@@ -29,7 +29,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -108,7 +108,8 @@ class FootprintParams:
     #: VFH+ mode: look before the flank passes (the follower's rule, its parameters)
     look: bool = True
     #: ... counting only unknown cells within this of an occupied one (the unseen flank
-    #: or corner of an obstacle whose face was seen); inf: every unknown cell
+    #: or corner of an obstacle whose face was seen); 0: every unknown cell. The rest of
+    #: the look's numbers are FollowParams' (look_m, view_half_deg, view_range_m)
     look_near_m: float = 0.6
 
     def __post_init__(self) -> None:
@@ -119,13 +120,13 @@ class FootprintParams:
             if not (math.isfinite(value) and value > 0):
                 raise PlanningError(f"planner {name} must be > 0, got {value}")
         for name in ("margin_m", "backward_mps", "stop_m", "back_m", "shadow_m",
-                     "sweep_margin_m", "inflation_m", "inflation_cost",
+                     "sweep_margin_m", "inflation_m", "inflation_cost", "look_near_m",
                      "path_m", "path_hysteresis", "sight_clear_m",
                      "path_tolerance_m", "stall_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise PlanningError(f"planner {name} must be >= 0, got {value}")
-        for name in ("margin_cost", "follow_margin_cost", "look_near_m"):   # inf allowed
+        for name in ("margin_cost", "follow_margin_cost"):   # inf allowed
             if not getattr(self, name) > 0:
                 raise PlanningError(f"planner {name} must be > 0, got {getattr(self, name)}")
         if not self.stop_m < self.slow_m:
@@ -186,7 +187,9 @@ class FootprintPlanner:
         self.ring_used = False
         self._solid_pts = np.zeros((0, 2))
         self.follower = None if params.follow is None else PathFollower(params.follow)
-        self._looker = PathFollower(params.follow or FollowParams())
+        # VFH+ mode's look before the flank passes: the follower's rule
+        self._looker = PathFollower(replace(params.follow or FollowParams(),
+                                            look_near_m=params.look_near_m))
 
     # ------------------------------------------------------------------ pieces
     def _robot_cell(self, pose: Pose2D) -> tuple[int, int]:
@@ -753,11 +756,7 @@ class FootprintPlanner:
         if linear <= 0.02:
             linear = 0.0
         if p.look and linear > 0:
-            look_state = state
-            if math.isfinite(p.look_near_m):
-                near = dilate(state == OCCUPIED, p.look_near_m / self.grid.params.cell_m)
-                look_state = np.where((state == UNKNOWN) & ~near, FREE, state).astype(np.int8)
-            unseen = self._looker.unseen_bearing(pose, look_state, self.grid.origin,
+            unseen = self._looker.unseen_bearing(pose, state, self.grid.origin,
                                                  self.grid.params.cell_m, linear, angular,
                                                  p.radius_m, scan)
             if unseen is not None:

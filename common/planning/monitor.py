@@ -104,9 +104,11 @@ class MonitorParams:
     cell_m: float = 0.05
     recentre_m: float = 0.5
     through_m: float = 0.02
-    #: the odometry's expected error per metre driven (0.02: 2 cm per metre): a point
-    #: remembered since the robot drove s metres counts ``drift_m_per_m * s`` nearer
-    drift_m_per_m: float = 0.02
+    #: the odometry's expected error per metre driven (0.01: 1 cm per metre, half the
+    #: planner's GridParams.drift_m_per_m: a stop here holds the robot, and the planner's
+    #: arc check already keeps its margin grown by 2 %): a point remembered since the
+    #: robot drove s metres counts ``drift_m_per_m * s`` nearer
+    drift_m_per_m: float = 0.01
 
     def __post_init__(self) -> None:
         for name in ("radius_m", "horizon_s", "stop_horizon_s", "max_age_s", "grid_m",

@@ -388,8 +388,8 @@ def test_the_vfh_planner_looks_before_its_flank_passes_ground_never_seen() -> No
     the 60 degree view, 0.3 m from the box (random 727: a box corner never in view,
     touched by the flank of a robot curving round it). The planner turns left to look
     first. The same patch 1.5 m ahead (in view), beside the disc's path, or with no
-    obstacle within ``look_near_m`` (0.6 m) is no reason to; with ``look=False`` it
-    drives."""
+    obstacle within ``look_near_m`` (0.6 m) is no reason to (``look_near_m=0``: every
+    unknown cell is); with ``look=False`` it drives."""
     box = (0.3, 0.5, 0.6, 0.75)
 
     def first(params: FootprintParams, patch: tuple[float, float, float, float],
@@ -403,7 +403,7 @@ def test_the_vfh_planner_looks_before_its_flank_passes_ground_never_seen() -> No
     assert cmd.reason == "looking before the flank passes"
     assert first(FootprintParams(look=False), (0.25, 0.4, 0.2, 0.3)).linear_mps > 0.2
     assert first(FootprintParams(), (0.25, 0.4, 0.2, 0.3), ()).linear_mps > 0.2
-    assert first(FootprintParams(look_near_m=math.inf), (0.25, 0.4, 0.2, 0.3),
+    assert first(FootprintParams(look_near_m=0), (0.25, 0.4, 0.2, 0.3),
                  ()).linear_mps == 0.0
     far_box = (1.5, 1.7, 0.6, 0.75)
     assert first(FootprintParams(), (1.5, 1.65, 0.2, 0.3), (far_box,)).linear_mps > 0.2
@@ -413,12 +413,12 @@ def test_the_vfh_planner_looks_before_its_flank_passes_ground_never_seen() -> No
 def test_the_look_does_not_hold_the_start_of_an_open_field() -> None:
     """At the start nothing beside the robot was ever seen. Near no seen obstacle that is
     no reason to look: it drives at once; counting every unknown cell
-    (``look_near_m=inf``) it looks to either side and drives within a second (the rule
+    (``look_near_m=0``) it looks to either side and drives within a second (the rule
     the last attempts froze robots with)."""
     open_view = Scan(-math.radians(30), math.radians(1), 0.05, 5.0,
                      np.full(61, np.inf, np.float32))
     for params, first_speed in [(FootprintParams(), 0.3),
-                                (FootprintParams(look_near_m=math.inf), 0.0)]:
+                                (FootprintParams(look_near_m=0), 0.0)]:
         planner = FootprintPlanner(params)
         pose, speeds = Pose2D(), []
         for k in range(20):
