@@ -51,6 +51,11 @@ class GridParams:
     #: the odometry's expected error per metre driven (a fraction: 0.02 is 2 cm per
     #: metre, a wheel odometry's usual 1-2 %); 0: remembered points are taken as exact
     drift_m_per_m: float = 0.02
+    #: opt-in: free evidence only from this range on: nearer, a stereo rig measures
+    #: nothing (its nearest depth, focal x baseline / max disparity: 0.52 m for the
+    #: simulator's rig), so a ray reading past a near obstacle says nothing about it
+    #: (0.55 passed random 727 under drift, not yet measured beyond). 0: from the sensor
+    min_free_m: float = 0.0
 
     def __post_init__(self) -> None:
         for name in ("size_m", "cell_m", "decay_s", "occupied_decay_s", "hit", "miss",
@@ -60,6 +65,8 @@ class GridParams:
                 raise PlanningError(f"grid {name} must be > 0, got {value}")
         if not self.confirm_beyond_m > 0:       # inf: every hit counts in full
             raise PlanningError(f"grid confirm_beyond_m must be > 0, got {self.confirm_beyond_m}")
+        if not (math.isfinite(self.min_free_m) and self.min_free_m >= 0):
+            raise PlanningError(f"grid min_free_m must be >= 0, got {self.min_free_m}")
         if not (math.isfinite(self.drift_m_per_m) and 0 <= self.drift_m_per_m <= 0.5):
             raise PlanningError(f"grid drift_m_per_m must be in 0..0.5, got {self.drift_m_per_m}")
         if not -self.limit < self.free_below < 0:
@@ -163,7 +170,7 @@ class OccupancyGrid:
         steps = np.arange(0.0, float(reach.max(initial=0.0)), step)
         if steps.size:
             dist = steps[None, :]
-            keep = dist < (reach[:, None] - p.cell_m)
+            keep = (dist < (reach[:, None] - p.cell_m)) & (dist >= p.min_free_m)
             fx = (ox + dist * np.cos(a)[:, None])[keep]
             fy = (oy + dist * np.sin(a)[:, None])[keep]
             fr, fc = self.cell_of(fx, fy)

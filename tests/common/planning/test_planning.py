@@ -412,9 +412,8 @@ def test_the_vfh_planner_looks_before_its_flank_passes_ground_never_seen() -> No
 
 def test_the_look_does_not_hold_the_start_of_an_open_field() -> None:
     """At the start nothing beside the robot was ever seen. Near no seen obstacle that is
-    no reason to look: it drives at once; counting every unknown cell
-    (``look_near_m=0``) it looks to either side and drives within a second (the rule
-    the last attempts froze robots with)."""
+    no reason to look: it drives at once. Counting every unknown cell (``look_near_m=0``)
+    it looks to either side and drives within a second."""
     open_view = Scan(-math.radians(30), math.radians(1), 0.05, 5.0,
                      np.full(61, np.inf, np.float32))
     for params, first_speed in [(FootprintParams(), 0.3),
@@ -427,3 +426,24 @@ def test_the_look_does_not_hold_the_start_of_an_open_field() -> None:
         assert speeds[0] == pytest.approx(first_speed, abs=0.01)
         assert min(speeds[5:]) > 0.25
         assert pose.x > 0.9 and abs(pose.y) < 0.1
+
+
+def test_rays_past_an_obstacle_nearer_than_the_stereo_sees_do_not_clear_it() -> None:
+    """A box remembered 0.4 m ahead, then a scan reading nothing (+inf) through it, as
+    a stereo rig does for a face nearer than its nearest depth (0.52 m for the
+    simulator's): the box stays occupied with the opt-in ``min_free_m`` 0.55; from the
+    sensor on (``min_free_m=0``, the default) it is cleared in seven frames (random 727
+    under drift: the robot turned to look at box 3's corner from 0.3 m, saw through it
+    and drove in)."""
+    for min_free, kept in [(0.55, True), (0.0, False)]:
+        grid = OccupancyGrid(GridParams(min_free_m=min_free))
+        for k in range(3):
+            grid.update(wall_scan(0.4), Pose2D(), 0.1 * k)
+        open_view = Scan(-math.radians(30), math.radians(1), 0.05, 5.0,
+                         np.full(61, np.inf, np.float32))
+        for k in range(3, 12):
+            grid.update(open_view, Pose2D(), 0.1 * k)
+        r, c = grid.cell_of(0.4, 0.0)
+        assert (grid.state()[r, c] == OCCUPIED) == kept
+        r, c = grid.cell_of(1.0, 0.0)
+        assert grid.state()[r, c] == FREE             # farther: seen free either way

@@ -341,3 +341,34 @@ def test_the_footprint_planner_and_monitor_keep_the_flank_off_a_corner_seen_at_i
     s = result.summary
     assert not s.collided and s.min_clearance_m > 0.05
     assert s.displacement_m > 3.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("monitor", "drift"), [
+    (False, 0.0),
+    # open: on merged main (2026-12-20 09:00) the look turns the robot to box 3's corner
+    # from 0.3 m under drift, nearer than the stereo sees: the +inf rays clear the box
+    # from the planner's grid and it drives in (18.9 s). GridParams(min_free_m=0.55)
+    # passes both (opt-in, not yet measured beyond 727)
+    pytest.param(True, 0.02, marks=pytest.mark.xfail(strict=True, reason="727 under drift")),
+    pytest.param(False, 0.02, marks=pytest.mark.xfail(strict=True, reason="727 under drift")),
+])
+def test_vfh_mode_keeps_the_flank_off_727s_unseen_corner_with_drift_and_without_the_monitor(
+        monitor: bool, drift: float) -> None:
+    """Random world 727 again, in the two runs of the 700-749 table that touched box 3's
+    lower corner (never in the view) and one more: without the monitor (touched at 14.7
+    s), with it under 2 % odometry drift (17.4 s), and without it under drift. VFH+ mode
+    now looks before its flank passes ground never seen near a seen obstacle, and the
+    remembered points count the drift since they were seen: without drift it passes
+    with a margin; under drift not yet (the marks)."""
+    from stereonav.common.planning.monitor import MonitorParams
+    from stereonav.common.sim.run import LocalPlanner
+
+    world = random_world(727)
+    local = LocalPlanner(world, "footprint", fps=5)
+    result = run(world, InProcessLink(local, odom=True),
+                 SimParams(duration_s=20.0, fps=5, monitor=MonitorParams() if monitor else None,
+                           odom_noise_m=drift, odom_noise_rad=drift))
+    s = result.summary
+    assert not s.collided and s.min_clearance_m > 0.05
+    assert s.displacement_m > 3.0
