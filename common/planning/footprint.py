@@ -80,7 +80,7 @@ class FootprintParams:
     sight_solid: bool = True
     margin_cost: float = 10.0
     follow_margin_cost: float = math.inf
-    beyond_unknown: bool = False
+    beyond_unknown: bool = True
     path_tolerance_m: float = 0.35
     unstick: bool = False
     enclosed_goal: bool = False

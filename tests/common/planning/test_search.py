@@ -319,8 +319,8 @@ def test_the_heading_s_border_beyond_the_grid_is_charged_as_unseen_ground(
     round the wall's end, cost no more than the door (doorway 740, 748: the robot
     turned from the door toward the arena's side walls it had not seen). Charged as
     unknown ground (``beyond_unknown``), the rest of the way makes the door the way."""
-    plain = _crossing(monkeypatch, FootprintParams(), 1.0, 1.5, 0.8)      # the default
-    charged = _crossing(monkeypatch, FootprintParams(beyond_unknown=True), 1.0, 1.5, 0.8)
+    plain = _crossing(monkeypatch, FootprintParams(beyond_unknown=False), 1.0, 1.5, 0.8)
+    charged = _crossing(monkeypatch, FootprintParams(), 1.0, 1.5, 0.8)    # the default
     assert abs(plain - 1.5) > 1.0                       # round the wall's end
     assert abs(charged - 1.5) < 0.15                    # through the door
 
