@@ -29,7 +29,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -186,7 +186,10 @@ class FootprintPlanner:
         self.ring_used = False
         self._solid_pts = np.zeros((0, 2))
         self.follower = None if params.follow is None else PathFollower(params.follow)
-        self._looker = PathFollower(params.follow or FollowParams())
+        # VFH+ mode's look before the flank passes: the follower's rule, with this mode's
+        # reach round seen obstacles (inf here is the follower's 0: every unknown cell)
+        near = 0.0 if math.isinf(params.look_near_m) else params.look_near_m
+        self._looker = PathFollower(replace(params.follow or FollowParams(), look_near_m=near))
 
     # ------------------------------------------------------------------ pieces
     def _robot_cell(self, pose: Pose2D) -> tuple[int, int]:
@@ -288,9 +291,9 @@ class FootprintPlanner:
                 # no goal reachable: the reachable cell nearest to one (with --goal, the
                 # nearest to it), so the robot drives on and sees the closure from nearer
                 if p.goal is None:
-                    here = np.full(cost.shape, np.inf)
-                    here[r0, c0] = 0.0
-                    reach = np.isfinite(cost_to_go(cost, here))
+                    start = np.full(cost.shape, np.inf)
+                    start[r0, c0] = 0.0
+                    reach = np.isfinite(cost_to_go(cost, start))
                     dist = cost_to_go(cost, self.follower.nearest_seeds(
                         pose, reach, cell, self.grid.origin))
                 else:
@@ -753,11 +756,7 @@ class FootprintPlanner:
         if linear <= 0.02:
             linear = 0.0
         if p.look and linear > 0:
-            look_state = state
-            if math.isfinite(p.look_near_m):
-                near = dilate(state == OCCUPIED, p.look_near_m / self.grid.params.cell_m)
-                look_state = np.where((state == UNKNOWN) & ~near, FREE, state).astype(np.int8)
-            unseen = self._looker.unseen_bearing(pose, look_state, self.grid.origin,
+            unseen = self._looker.unseen_bearing(pose, state, self.grid.origin,
                                                  self.grid.params.cell_m, linear, angular,
                                                  p.radius_m, scan)
             if unseen is not None:
