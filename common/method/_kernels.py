@@ -695,15 +695,19 @@ def _copy_column(typingctx: object, buf: Any, dst: object, src: object, stride: 
 
 
 @njit(cache=True, nogil=True)
-def _reflect_ends(buf: np.ndarray, vo: int, vstride: int, nrows: int, w: int, first: int,
-                  step: int) -> None:
-    """Pixels first, first + step, .. (9 of them, outside 0..w-1) of the vertical rows at
+def _reflect_ends(buf: np.ndarray, vo: int, vstride: int, nrows: int, w: int, left: bool,
+                  right: bool) -> None:
+    """Pixels -1 .. -9 (``left``) and w .. w + 8 (``right``) of the vertical rows at
     ``buf[vo + y vstride ..]`` (pixel x at element (x + 9) ``WTA_LANES``), copied from
     the pixels they reflect (abc|cba)."""
     r = UNROLLED_RADIUS
     lanes = WTA_LANES
-    for j in range(r):
-        x = first + step * j
+    # one call site in _wta_band for both ends: with two, LLVM inlined two copies of the
+    # vector loop and _wta_band's compile took twice as long
+    for j in range(2 * r):
+        if (j < r and not left) or (j >= r and not right):
+            continue
+        x = -1 - j if j < r else w + j - r
         _copy_column(buf, vo + (r + x) * lanes, vo + (r + _reflect(x, w)) * lanes, vstride,  # type: ignore[call-arg]  # numba intrinsic
                      nrows)
 
@@ -774,10 +778,9 @@ def _wta_band(
                 _wta_costs(buf, lf, rbase, 0, ext, lstride, rstride, x0, trunc)  # type: ignore[call-arg]  # numba intrinsic
             if stages & STAGE_VERTICAL:
                 _wta_vertical(buf, wts, 0, vo, vstride, npairs, (x0 + r) * lanes)
-                if c == 0:  # pixels -1 .. -9 of every vertical row, reflected (abc|cba)
-                    _reflect_ends(buf, vo, vstride, bh, w, -1, -1)
-                if c == nch - 1:  # pixels w .. w + 8 (before the last but one chunk's pass)
-                    _reflect_ends(buf, vo, vstride, bh, w, w, 1)
+                if c == 0 or c == nch - 1:  # pixels -1 .. -9 and w .. w + 8 of every
+                    # vertical row, reflected (abc|cba), before any pass reads them
+                    _reflect_ends(buf, vo, vstride, bh, w, c == 0, c == nch - 1)
             if c > hc and stages & STAGE_HORIZONTAL:
                 _wta_horizontal(buf, wts, vo, vstride, bo, ao, bstride, bh, x0 if fixed
                                 else x0 - chunk, chunk // 8, dt, nvalid, ho)

@@ -10,7 +10,7 @@ GIL); per band and block of 8 disparities, the costs, vertical and horizontal su
 one 16-pixel column chunk at a time (never a cost volume), with the disparities in the
 vector lanes, and the running min/argmin updated by branch-free vector selects.
 It equals the float64 reference of docs/method.md except at floating-point near-ties. The
-first call in a process compiles the kernels (about 11 s of CPU) or loads them from
+first call in a process compiles the kernels (7-12 s of CPU) or loads them from
 numba's cache (well under 1 s); services call ``warm_up`` before subscribing. Without numba an
 OpenCV per-disparity loop gives the same maps, several times slower.
 """
