@@ -409,7 +409,8 @@ def _main(args: argparse.Namespace) -> int:
     return 0
 
 
-def stages(sizes: list[tuple[int, int]], disparities: list[int], runs: int) -> dict:
+def stages(sizes: list[tuple[int, int]], disparities: list[int], runs: int,
+           enhance: bool = True) -> dict:
     """Per size and D, :func:`roofline.stage_profile` on the benchmark's pair (JSON-ready):
     CPU ms and peak multiply-add slots per pixel and disparity of every stage."""
     stereo.warm_up()
@@ -417,8 +418,8 @@ def stages(sizes: list[tuple[int, int]], disparities: list[int], runs: int) -> d
     for width, height in sizes:
         for ndisp in disparities:
             left, right = textured_pair(width, height, ndisp)
-            prof = roofline.stage_profile(left, right, stereo.StereoParams(max_disparity=ndisp),
-                                          runs)
+            prof = roofline.stage_profile(
+                left, right, stereo.StereoParams(max_disparity=ndisp, enhance=enhance), runs)
             rows.append({
                 "width": width, "height": height, "max_disparity": ndisp,
                 "useful_multiply_adds": prof.useful, "frame_cpu_ms": prof.frame_cpu_s * 1e3,
@@ -431,7 +432,7 @@ def stages(sizes: list[tuple[int, int]], disparities: list[int], runs: int) -> d
                 "cached": {k: {"cpu_ms": v * 1e3, "slots": prof.slots(v)}
                            for k, v in prof.cached_cpu_s.items()},
             })
-    return {"runs": runs, "numba_threads": stereo._threads(), "rows": rows}
+    return {"runs": runs, "enhance": enhance, "numba_threads": stereo._threads(), "rows": rows}
 
 
 def format_stages(report: dict) -> str:
@@ -474,7 +475,7 @@ def _stages(args: argparse.Namespace, sizes: list[tuple[int, int]],
                 raise UsageError(f"--disparities: {d} is above {stereo.MAX_DISPARITY_LIMIT}")
     if stereo._kernels() is None:
         raise UsageError("--stages times the numba kernels: install numba")
-    report = stages(sizes, disparities, args.runs)
+    report = stages(sizes, disparities, args.runs, enhance=not args.no_enhance)
     print(json.dumps(report) if args.json else format_stages(report))
     return 0
 

@@ -172,3 +172,11 @@ def test_stages_report_every_stage_of_the_exact_path(capsys):
                        "1"]) == 0
     out = capsys.readouterr().out
     assert "96x40, D = 16: frame" in out and "vertical + horizontal alone, cached" in out
+
+
+def test_stages_without_the_enhancement_give_it_no_time(capsys):
+    assert bench.main(["--stages", "--no-enhance", "--sizes", "96x40", "--disparities", "16",
+                       "--runs", "1", "--json"]) == 0
+    report = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert report["enhance"] is False
+    assert report["rows"][0]["stages"]["enhance"]["cpu_ms"] == 0.0
