@@ -777,12 +777,12 @@ def _wta_band(
             if stages & STAGE_COSTS:
                 _wta_costs(buf, lf, rbase, 0, ext, lstride, rstride, x0, trunc)  # type: ignore[call-arg]  # numba intrinsic
             if stages & STAGE_VERTICAL:
-                _wta_vertical(buf, wts, 0, vo, vstride, npairs, (x0 + r) * lanes)
+                _wta_vertical(buf, wts, 0, vo, vstride, npairs, (x0 + r) * lanes)  # type: ignore[call-arg]  # numba intrinsic
                 if c == 0 or c == nch - 1:  # pixels -1 .. -9 and w .. w + 8 of every
                     # vertical row, reflected (abc|cba), before any pass reads them
                     _reflect_ends(buf, vo, vstride, bh, w, c == 0, c == nch - 1)
             if c > hc and stages & STAGE_HORIZONTAL:
-                _wta_horizontal(buf, wts, vo, vstride, bo, ao, bstride, bh, x0 if fixed
+                _wta_horizontal(buf, wts, vo, vstride, bo, ao, bstride, bh, x0 if fixed  # type: ignore[call-arg]  # numba intrinsic
                                 else x0 - chunk, chunk // 8, dt, nvalid, ho)
         xl = chunk if fixed else (nch - 1) * chunk
         if stages & STAGE_HORIZONTAL:
