@@ -77,6 +77,10 @@ class FootprintParams:
     sight_target: bool = True
     sight_clear_m: float = 0.05
     sight_along: bool = False
+    sight_solid: bool = True
+    margin_cost: float = 10.0
+    follow_margin_cost: float = math.inf
+    beyond_unknown: bool = False
     path_tolerance_m: float = 0.35
     unstick: bool = False
     enclosed_goal: bool = False
@@ -101,6 +105,11 @@ class FootprintParams:
     vfh: VfhParams = field(default_factory=VfhParams)
     #: opt-in: follow the search's path (pure pursuit, commitment, the far goal; follow.py)
     follow: FollowParams | None = None
+    #: VFH+ mode: look before the flank passes (the follower's rule, its parameters)
+    look: bool = True
+    #: ... counting only unknown cells within this of an occupied one (the unseen flank
+    #: or corner of an obstacle whose face was seen); inf: every unknown cell
+    look_near_m: float = 0.6
 
     def __post_init__(self) -> None:
         for name in ("radius_m", "max_linear_mps", "max_angular_radps", "turn_gain",
@@ -116,6 +125,9 @@ class FootprintParams:
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise PlanningError(f"planner {name} must be >= 0, got {value}")
+        for name in ("margin_cost", "follow_margin_cost", "look_near_m"):   # inf allowed
+            if not getattr(self, name) > 0:
+                raise PlanningError(f"planner {name} must be > 0, got {getattr(self, name)}")
         if not self.stop_m < self.slow_m:
             raise PlanningError("planner: stop_m must be below slow_m")
         if not 0 < self.turn_in_place_deg <= 180:
@@ -174,6 +186,7 @@ class FootprintPlanner:
         self.ring_used = False
         self._solid_pts = np.zeros((0, 2))
         self.follower = None if params.follow is None else PathFollower(params.follow)
+        self._looker = PathFollower(params.follow or FollowParams())
 
     # ------------------------------------------------------------------ pieces
     def _robot_cell(self, pose: Pose2D) -> tuple[int, int]:
@@ -205,7 +218,13 @@ class FootprintPlanner:
             # walled (a room's far wall seen), the border behind would lead it home
             here = (pose.x * math.cos(heading) + pose.y * math.sin(heading)) / cell
             border &= proj >= here
-        seeds[border] = (proj.max() - proj)[border]
+        beyond = proj.max() - proj
+        if self.params.beyond_unknown:
+            # the rest of the way, beyond the grid, is ground never seen: charged as
+            # unknown cells are, or a way out to the grid's side through the unseen
+            # (beyond a room's side walls) cost no more than one through a door ahead
+            beyond = beyond * self.params.unknown_cost
+        seeds[border] = beyond[border]
         return seeds
 
     def _target(self, pose: Pose2D, state: np.ndarray) -> float:
@@ -233,7 +252,15 @@ class FootprintPlanner:
             # keeps off corners and goes through the middle of a door
             cost = cost + p.inflation_cost * inflation(
                 occ, k, (p.radius_m + p.margin_m) / g.cell_m, p.inflation_m / g.cell_m)
-        cost = np.where(blocked_c, np.inf, cost)
+        band = p.margin_cost if self.follower is None else p.follow_margin_cost
+        if math.isfinite(band):
+            # within the margin but clear of the disc: dear, not a wall (a jamb's edge
+            # spread by the stereo into a door closed it for the search). Not for the
+            # follower by default: its pursuit passes 3 cm from what it sees, and through
+            # the gaps the band opened the monitor held it (random 101)
+            cost = np.where(touching_c, np.inf, np.where(blocked_c, cost + band, cost))
+        else:
+            cost = np.where(blocked_c, np.inf, cost)
         cell = g.cell_m * k
         if self.stalls:
             xs = self.grid.origin[0] + (np.arange(n) + 0.5) * cell
@@ -257,6 +284,17 @@ class FootprintPlanner:
             seeds = self._seeds(pose, (n, n), g.cell_m * k, self.grid.origin)
         dist = cost_to_go(cost, seeds)
         if self.follower is not None:
+            if 0 <= r0 < n and 0 <= c0 < n and not np.isfinite(dist[r0, c0]):
+                # no goal reachable: the reachable cell nearest to one (with --goal, the
+                # nearest to it), so the robot drives on and sees the closure from nearer
+                if p.goal is None:
+                    here = np.full(cost.shape, np.inf)
+                    here[r0, c0] = 0.0
+                    reach = np.isfinite(cost_to_go(cost, here))
+                    dist = cost_to_go(cost, self.follower.nearest_seeds(
+                        pose, reach, cell, self.grid.origin))
+                else:
+                    dist = self._enclosed(pose, cost, (r0, c0), cell)
             self.path = self.follower.choose(pose, cost, dist, cell, self.grid.origin)
             return self._goal_direction(pose) if self.path is None else 0.0
         if (p.enclosed_goal or p.ahead_goal) and 0 <= r0 < n and 0 <= c0 < n \
@@ -285,6 +323,14 @@ class FootprintPlanner:
                 here = ((pose.y - self.grid.origin[1]) / cell,
                         (pose.x - self.grid.origin[0]) / cell)
                 fine = dilate(occ, (p.radius_m + p.margin_m) / g.cell_m)
+                if p.sight_solid:
+                    # as far as the arc check looks ahead (the top speed for
+                    # ``arc_horizon_s``), the line must clear what it judges the drive by:
+                    # the seen points and their unseen flanks (``solid_state``), or the
+                    # robot heads where it then may not drive (leaving a door, beside the
+                    # far side of a jamb it never saw). Farther on, the plain points: the
+                    # unseen cells inside a door ahead are not yet a flank to pass
+                    fine = fine | self._near_flanks(pose, state)
                 seen = farthest_in_sight(cost, dist, here, cells, walls=fine, k=k,
                                          along=p.sight_along)
                 if p.sight_clear_m > 0 and seen:
@@ -309,6 +355,23 @@ class FootprintPlanner:
         end = point_along(path, np.array([pose.x, pose.y]), p.lookahead_m)
         self.target_point = (float(end[0]), float(end[1]))
         return float(wrap(math.atan2(end[1] - pose.y, end[0] - pose.x) - pose.yaw))
+
+    def _near_flanks(self, pose: Pose2D, state: np.ndarray) -> np.ndarray:
+        """The fine cells within the disc plus margin (and half a cell) of a seen point or
+        its unseen flank (``solid_state``), kept only within the arc check's reach of the
+        robot (the top speed times ``arc_horizon_s``, plus the disc plus margin)."""
+        p = self.params
+        g = self.grid.params
+        # half a cell more: the mask is judged at cell centres, the arc at the points
+        # themselves (a line 0.28 m off a point passed the 0.30 m mask, the arc refused)
+        solid = dilate(self.solid_state(state) == OCCUPIED,
+                       (p.radius_m + p.margin_m) / g.cell_m + 0.5)
+        reach = p.max_linear_mps * p.arc_horizon_s + p.radius_m + p.margin_m
+        n = g.cells
+        xs = self.grid.origin[0] + (np.arange(n) + 0.5) * g.cell_m
+        ys = self.grid.origin[1] + (np.arange(n) + 0.5) * g.cell_m
+        near = (xs[None, :] - pose.x) ** 2 + (ys[:, None] - pose.y) ** 2 <= reach * reach
+        return solid & near
 
     def _clear_sight(self, pose: Pose2D, occ: np.ndarray, cost: np.ndarray, dist: np.ndarray,
                      here: tuple[float, float], cells: list[tuple[int, int]],
@@ -549,6 +612,42 @@ class FootprintPlanner:
                         self.grid.origin[1] + (rows + 0.5) * g.cell_m], axis=1)
         return to_frame(pts, pose)
 
+    def _drift_of(self, solid: np.ndarray, pose: Pose2D, state: np.ndarray,
+                  within_m: float = 1.5) -> np.ndarray:
+        """Per robot-frame point of ``solid`` within ``within_m`` (what the arc check can
+        reach; ``state`` the grid's), the odometry's expected error since it was seen
+        (:meth:`OccupancyGrid.drift_m`): an occupied cell's own; an unseen flank's, that
+        of the nearest occupied cell. Farther points: 0."""
+        grow = np.zeros(len(solid))
+        g = self.grid
+        if solid.size == 0 or g.params.drift_m_per_m == 0:
+            return grow
+        near = np.nonzero(np.hypot(solid[:, 0], solid[:, 1]) <= within_m)[0]
+        if near.size == 0:
+            return grow
+        c, s = math.cos(pose.yaw), math.sin(pose.yaw)
+        wx = pose.x + c * solid[near, 0] - s * solid[near, 1]
+        wy = pose.y + s * solid[near, 0] + c * solid[near, 1]
+        rows, cols = g.cell_of(wx, wy)
+        drift = g.drift_m()
+        occ = state == OCCUPIED
+        own = occ[rows, cols]
+        grow[near[own]] = drift[rows[own], cols[own]]
+        if (~own).any():
+            # the flank behind a seen face drifts with the face: the nearest occupied
+            # cell's (within the shadow's reach of the flank's cell)
+            fr, fc = rows[~own], cols[~own]
+            reach = math.ceil(self.params.shadow_m / g.params.cell_m) + 1
+            r0, c0 = max(0, int(fr.min()) - reach), max(0, int(fc.min()) - reach)
+            box = occ[r0:int(fr.max()) + reach + 1, c0:int(fc.max()) + reach + 1]
+            orows, ocols = np.nonzero(box)
+            if orows.size:
+                orows, ocols = orows + r0, ocols + c0
+                d2 = (orows[:, None] - fr[None, :]) ** 2 + (ocols[:, None] - fc[None, :]) ** 2
+                nearest = np.argmin(d2, axis=0)
+                grow[near[~own]] = drift[orows[nearest], ocols[nearest]]
+        return grow
+
     def solid_state(self, state: np.ndarray | None = None) -> np.ndarray:
         """The grid's state (or ``state``, not changed) with the unseen cells next to an
         obstacle counted as obstacle: the camera saw a face, the flank behind it (in its
@@ -589,6 +688,7 @@ class FootprintPlanner:
         pts = self._points(state, pose)
         solid = self._points(solid_state, pose)
         self._solid_pts = solid
+        grow = self._drift_of(solid, pose, state)
         target = self._target(pose, state)
         self.last_target = target
         if self.follower is not None and self.path is not None:
@@ -648,10 +748,22 @@ class FootprintPlanner:
         # keeps the plain margin, a turn toward an obstacle's flank the full extra
         extra = p.sweep_margin_m * min(1.0, abs(angular) / 0.5)
         while linear > 0.02 and sweep_gap(solid, linear, angular, max(
-                linear * p.arc_horizon_s, 0.1)) < p.radius_m + p.margin_m + extra:
+                linear * p.arc_horizon_s, 0.1), grow) < p.radius_m + p.margin_m + extra:
             linear *= 0.5
         if linear <= 0.02:
             linear = 0.0
+        if p.look and linear > 0:
+            look_state = state
+            if math.isfinite(p.look_near_m):
+                near = dilate(state == OCCUPIED, p.look_near_m / self.grid.params.cell_m)
+                look_state = np.where((state == UNKNOWN) & ~near, FREE, state).astype(np.int8)
+            unseen = self._looker.unseen_bearing(pose, look_state, self.grid.origin,
+                                                 self.grid.params.cell_m, linear, angular,
+                                                 p.radius_m, scan)
+            if unseen is not None:
+                turn = math.copysign(p.max_angular_radps, unseen)
+                return Command(0.0, turn, heading, "left" if turn > 0 else "right",
+                               "looking before the flank passes")
         action = ("forward" if abs(heading) < math.radians(8.0)
                   else "left" if heading > 0 else "right")
         return Command(linear, angular, heading, action, "")
