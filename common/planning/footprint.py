@@ -29,7 +29,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -186,7 +186,9 @@ class FootprintPlanner:
         self.ring_used = False
         self._solid_pts = np.zeros((0, 2))
         self.follower = None if params.follow is None else PathFollower(params.follow)
-        self._looker = PathFollower(params.follow or FollowParams())
+        # VFH+ mode's look counts unknown cells within its own ``look_near_m`` (the
+        # state it passes); the follower's own filter off here
+        self._looker = PathFollower(replace(params.follow or FollowParams(), look_near_m=0.0))
 
     # ------------------------------------------------------------------ pieces
     def _robot_cell(self, pose: Pose2D) -> tuple[int, int]:
