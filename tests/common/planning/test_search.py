@@ -263,8 +263,7 @@ def test_leaving_a_door_the_line_of_sight_keeps_off_the_jamb_s_unseen_side() -> 
     pose = Pose2D(0.06, -0.03, math.radians(-24.0))
     runs = {}
     for solid in (False, True):
-        planner = FootprintPlanner(FootprintParams(follow=None, sight_solid=solid,
-                                                   goal=(2.0, -1.2)))
+        planner = FootprintPlanner(FootprintParams(follow=None, sight_solid=solid, goal=(2.0, -1.2)))
         _walled(planner, jambs, unseen)
         cmd = planner.step(None, pose, 0.0)
         assert planner.in_sight and planner.target_point is not None
@@ -321,8 +320,7 @@ def test_the_heading_s_border_beyond_the_grid_is_charged_as_unseen_ground(
     turned from the door toward the arena's side walls it had not seen). Charged as
     unknown ground (``beyond_unknown``), the rest of the way makes the door the way."""
     plain = _crossing(monkeypatch, FootprintParams(follow=None), 1.0, 1.5, 0.8)      # the default
-    charged = _crossing(monkeypatch, FootprintParams(follow=None, beyond_unknown=True),
-                        1.0, 1.5, 0.8)
+    charged = _crossing(monkeypatch, FootprintParams(follow=None, beyond_unknown=True), 1.0, 1.5, 0.8)
     assert abs(plain - 1.5) > 1.0                       # round the wall's end
     assert abs(charged - 1.5) < 0.15                    # through the door
 
