@@ -123,11 +123,10 @@ def build_parser() -> argparse.ArgumentParser:
     group.add_argument("--goal", metavar="X,Y",
                        help="footprint: drive to this point of the odometry frame (metres); "
                             "default: keep the heading the robot started with")
-    group.add_argument("--follow", action=argparse.BooleanOptionalAction, default=None,
+    group.add_argument("--follow", action="store_true",
                        help="footprint: follow the search's path (pure pursuit, commitment "
                             "to a way round, the goal any way 3.5 m from the start; "
-                            "planning/follow.py; the default); --no-follow: steer by VFH+ "
-                            "toward the search's way instead (before 2026-12-20)")
+                            "planning/follow.py) instead of steering by VFH+ (opt-in)")
     group.add_argument("--publish-scan", action="store_true",
                        help="paper: also publish the scan of each map on "
                             "stereonav/<robot>/scan (for drive --monitor); footprint always does")
@@ -236,7 +235,7 @@ class DecideService:
                  max_age_ms: float | None = None, max_skew_ms: float = DEFAULT_MAX_SKEW_MS,
                  max_robots: int = DEFAULT_MAX_ROBOTS, robots: frozenset[str] | None = None,
                  forget_s: float = DEFAULT_FORGET_S, planner: str = "paper",
-                 goal: tuple[float, float] | None = None, follow: bool = True,
+                 goal: tuple[float, float] | None = None, follow: bool = False,
                  publish_scan: bool = False,
                  scan_settings: ScanSettings | None = None,
                  ros2: argparse.Namespace | None = None) -> None:
@@ -482,8 +481,8 @@ def _main(args: argparse.Namespace) -> int:
                             "--robot ID")
     if args.goal is not None and args.planner != "footprint":
         raise PipelineError("--goal needs --planner footprint")
-    if args.follow is not None and args.planner != "footprint":
-        raise PipelineError("--follow / --no-follow need --planner footprint")
+    if args.follow and args.planner != "footprint":
+        raise PipelineError("--follow needs --planner footprint")
     if args.ros2 is not None:
         if robot == keys.WILDCARD:
             raise PipelineError("--ros2 serves one robot: give --robot ID")
@@ -497,8 +496,7 @@ def _main(args: argparse.Namespace) -> int:
         conf, lambda session, stop: DecideService(
             session, robot, params, args.stale_ms, max_size, stop, max_age_ms=args.max_age_ms,
             max_skew_ms=args.max_skew_ms, max_robots=args.max_robots, robots=robots,
-            forget_s=args.forget_s, planner=args.planner, goal=goal,
-            follow=args.follow is not False,
+            forget_s=args.forget_s, planner=args.planner, goal=goal, follow=args.follow,
             publish_scan=args.publish_scan, scan_settings=settings, ros2=args).run(),
         what=SERVICE, before_open=lambda: warm_up(params))
 

@@ -103,9 +103,8 @@ class FootprintParams:
     goal_tolerance_m: float = 0.2
     grid: GridParams = field(default_factory=GridParams)
     vfh: VfhParams = field(default_factory=VfhParams)
-    #: follow the search's path (pure pursuit, commitment, the far goal; follow.py): the
-    #: default since 2026-12-20 (docs/planner.md section 4); None: steer by VFH+ as before
-    follow: FollowParams | None = field(default_factory=FollowParams)
+    #: opt-in: follow the search's path (pure pursuit, commitment, the far goal; follow.py)
+    follow: FollowParams | None = None
     #: VFH+ mode: look before the flank passes (the follower's rule, its parameters)
     look: bool = True
     #: ... counting only unknown cells within this of an occupied one (the unseen flank

@@ -62,8 +62,7 @@ class Feeder:
     (["--backward-threshold", "3"], "0..1"),
     (["--planner", "footprint", "--goal", "1"], "--goal must be X,Y"),
     (["--goal", "1,2"], "--goal needs --planner footprint"),
-    (["--follow"], "--follow / --no-follow need --planner footprint"),
-    (["--no-follow"], "--follow / --no-follow need --planner footprint"),
+    (["--follow"], "--follow needs --planner footprint"),
     (["--planner", "footprint", "--robot", "*"], "serve one robot"),
     (["--camera-height-m", "-1"], "--camera-height-m must be > 0"),
 ])
@@ -76,17 +75,16 @@ def test_bad_flags_are_exit_2(argv, words):
 def test_parser_defaults():
     args = decide.build_parser().parse_args([])
     assert args.stale_ms == 500 and args.border == 20 and args.backward_threshold == 0.65
-    assert args.follow is None                      # the planner's default: follow
-    assert decide.build_parser().parse_args(["--no-follow"]).follow is False
+    assert args.follow is False
 
 
-def test_the_footprint_planner_follows_its_path_unless_told_no_follow():
+def test_follow_gives_the_footprint_planner_a_path_follower():
+    plain = decide.DecideService(None, ROBOT, DecideParams(), 300, (4096, 4096),
+                                 threading.Event(), planner="footprint")
+    assert plain.footprint is not None and plain.footprint.planner.follower is None
     svc = decide.DecideService(None, ROBOT, DecideParams(), 300, (4096, 4096),
-                               threading.Event(), planner="footprint")
+                               threading.Event(), planner="footprint", follow=True)
     assert svc.footprint is not None and svc.footprint.planner.follower is not None
-    vfh = decide.DecideService(None, ROBOT, DecideParams(), 300, (4096, 4096),
-                               threading.Event(), planner="footprint", follow=False)
-    assert vfh.footprint is not None and vfh.footprint.planner.follower is None
 
 
 class _Pubs:

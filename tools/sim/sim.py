@@ -429,9 +429,9 @@ def add_config_arguments(parser: argparse.ArgumentParser) -> None:
                             "unchanged; footprint: scan, odometry, grid memory, VFH+, search)")
     group.add_argument("--goal", metavar="X,Y",
                        help="footprint: drive to this point (world = odometry frame, metres)")
-    group.add_argument("--follow", action=argparse.BooleanOptionalAction, default=None,
-                       help="footprint: decide --follow (follow the search's path: the "
-                            "default) or --no-follow (steer by VFH+ instead)")
+    group.add_argument("--follow", action="store_true",
+                       help="footprint: decide --follow (follow the search's path instead "
+                            "of steering by VFH+; opt-in)")
     group = parser.add_argument_group("the drive policy the simulator applies")
     group.add_argument("--monitor", action="store_true",
                        help="the safety monitor of drive --monitor on every command (any "
@@ -467,13 +467,13 @@ def config_from(args: argparse.Namespace) -> Config:
     planner = args.planner or base.planner
     if goal is not None and planner != "footprint":
         raise WorldError("--goal needs --planner footprint")
-    if args.follow is not None and planner != "footprint":
-        raise WorldError("--follow / --no-follow need --planner footprint")
+    if args.follow and planner != "footprint":
+        raise WorldError("--follow needs --planner footprint")
     return Config(rules=args.rules or base.rules, unknown=args.unknown or base.unknown,
                   threshold=args.threshold, backward_threshold=args.backward_threshold,
                   max_disparity=args.max_disparity or base.max_disparity,
                   planner=planner, goal=goal, publish_scan=args.monitor,
-                  follow=args.follow)
+                  follow=True if args.follow else None)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -535,8 +535,7 @@ def _main(args: argparse.Namespace, out: TextIO) -> int:
                        else None, odom_noise_m=args.odom_noise, odom_noise_rad=args.odom_noise)
     given = [f"--{n.replace('_', '-')}" for n in ("rules", "threshold", "backward_threshold",
                                                   "unknown", "max_disparity", "planner", "goal")
-             if getattr(args, n) is not None] \
-        + ([] if args.follow is None else ["--follow" if args.follow else FOLLOW_OFF_FLAG])
+             if getattr(args, n) is not None] + (["--follow"] if args.follow else [])
     if args.connect and given:
         raise WorldError(f"{', '.join(given)}: the running services' own settings apply "
                          f"with --connect; start them with these flags instead")

@@ -132,10 +132,10 @@ def test_the_monitor_remembers_what_left_the_view() -> None:
 
 
 def test_the_planner_turns_in_place_toward_a_goal_behind_and_stops_before_a_wall() -> None:
-    planner = FootprintPlanner(FootprintParams(follow=None, goal=(-3.0, 0.0)))
+    planner = FootprintPlanner(FootprintParams(goal=(-3.0, 0.0)))
     cmd = planner.step(wall_scan(3.0), Pose2D(), 0.0)
     assert cmd.linear_mps == 0.0 and abs(cmd.angular_radps) > 0.5
-    planner = FootprintPlanner(FootprintParams(follow=None))
+    planner = FootprintPlanner()
     speeds = []
     for k in range(5):
         cmd = planner.step(wall_scan(0.5), Pose2D(), 0.2 * k)
@@ -143,7 +143,7 @@ def test_the_planner_turns_in_place_toward_a_goal_behind_and_stops_before_a_wall
     assert max(speeds) == 0.0                    # 0.25 m gap: never forward into it
     # (a robot that never turns never sees its flanks: without the look before the flank
     # passes, test_the_vfh_planner_looks_before_its_flank_passes_ground_never_seen)
-    far = FootprintPlanner(FootprintParams(follow=None, look=False))
+    far = FootprintPlanner(FootprintParams(look=False))
     open_view = Scan(-0.5, 0.01, 0.05, 5.0, np.full(101, np.inf, np.float32))
     for k in range(3):
         cmd = far.step(open_view, Pose2D(), 0.2 * k)
@@ -154,7 +154,7 @@ def test_bad_parameters_name_themselves() -> None:
     with pytest.raises(PlanningError, match="slow_ratio"):
         MonitorParams(slow_ratio=2.0)
     with pytest.raises(PlanningError, match="goal"):
-        FootprintParams(follow=None, goal=(math.inf, 0.0))
+        FootprintParams(goal=(math.inf, 0.0))
     with pytest.raises(PlanningError, match="cell_m"):
         GridParams(cell_m=0.0)
 
@@ -219,7 +219,7 @@ def test_the_search_keeps_the_side_it_chose_until_that_side_closes() -> None:
     cells beyond it makes the other way a little dearer. The target must not flip with it
     (it did: the robot turned back and forth in front of the box), but must change sides
     when its own side is closed."""
-    planner = FootprintPlanner(FootprintParams(follow=None, path_hysteresis=0.25))
+    planner = FootprintPlanner(FootprintParams(path_hysteresis=0.25))
     box = (1.4, 1.7, -0.6, 0.61)
     sides = []
     for k in range(12):
@@ -242,8 +242,8 @@ def test_a_robot_held_where_the_search_sees_a_way_gets_another_way() -> None:
     """Open ground ahead but the robot does not move (held by the monitor, a wheel, a gap
     the arc check refuses): after ``stall_s`` the way ahead is a wall to the search for a
     while, so the target turns away instead of the robot waiting out the run."""
-    planner = FootprintPlanner(FootprintParams(follow=None, unstick=True, path_hysteresis=0.25,
-                                               stall_s=3.0, blocked_s=10.0))
+    planner = FootprintPlanner(FootprintParams(unstick=True, path_hysteresis=0.25, stall_s=3.0,
+                                               blocked_s=10.0))
     targets = []
     for k in range(25):                          # 5 s at 5 fps, never moving
         _known_map(planner, [(1.4, 1.7, -0.6, 0.61)], [])
@@ -279,8 +279,7 @@ def test_in_a_room_seen_all_round_the_search_still_finds_the_way_around() -> Non
     """Walls seen on every side (no way to the grid's edge, where the heading's goal
     lies): the search goes for the reachable cell furthest along the heading, round the
     box ahead, instead of giving up and aiming straight at the box."""
-    planner = FootprintPlanner(FootprintParams(follow=None, enclosed_goal=True,
-                                               path_hysteresis=0.25))
+    planner = FootprintPlanner(FootprintParams(enclosed_goal=True, path_hysteresis=0.25))
     walls = [(-1.0, 3.0, 1.5, 1.6), (-1.0, 3.0, -1.6, -1.5),    # left and right
              (-1.1, -1.0, -1.6, 1.6), (3.0, 3.1, -1.6, 1.6),    # behind and ahead
              (1.0, 1.3, -0.5, 0.51)]                             # the box ahead
@@ -301,7 +300,7 @@ def test_a_turn_cost_keeps_the_way_round_the_robot_already_faces() -> None:
     targets = {}
     for turn_cost in (0.0, 10.0):
         for yaw in (0.25, -0.25):
-            planner = FootprintPlanner(FootprintParams(follow=None, turn_cost=turn_cost))
+            planner = FootprintPlanner(FootprintParams(turn_cost=turn_cost))
             _known_map(planner, [box], [])
             planner.goal_heading = 0.0
             cmd = planner.step(None, Pose2D(0.0, 0.0, yaw), 0.0)
@@ -324,7 +323,7 @@ def test_with_the_way_ahead_walled_the_ahead_goal_does_not_lead_home() -> None:
     walls = [(1.2, 1.5, -1.6, 1.6), (-4.5, 1.5, 1.5, 1.6), (-4.5, 1.5, -1.6, -1.5)]
     targets = {}
     for ahead in (False, True):
-        planner = FootprintPlanner(FootprintParams(follow=None, ahead_goal=ahead))
+        planner = FootprintPlanner(FootprintParams(ahead_goal=ahead))
         _known_map(planner, walls, [])
         planner.goal_heading = 0.0
         planner.step(None, Pose2D(), 0.0)
@@ -342,8 +341,7 @@ def test_a_valley_far_from_the_search_s_way_gives_way_to_it_with_vfh_max_deg() -
     direction is the heading whenever VFH+'s choice is further off than that."""
     headings = {}
     for limit in (180.0, 90.0):
-        planner = FootprintPlanner(FootprintParams(follow=None, vfh_max_deg=limit,
-                                                   sight_target=False))
+        planner = FootprintPlanner(FootprintParams(vfh_max_deg=limit, sight_target=False))
         _known_map(planner, [(1.2, 1.5, -0.4, 0.41)], [])
         planner.goal_heading = 0.0
         planner.vfh.choose = lambda *a, **k: -1.5         # type: ignore[method-assign]
@@ -400,18 +398,16 @@ def test_the_vfh_planner_looks_before_its_flank_passes_ground_never_seen() -> No
         _known_map(planner, list(boxes), [patch])
         return planner.step(None, Pose2D(), 0.0)
 
-    cmd = first(FootprintParams(follow=None), (0.25, 0.4, 0.2, 0.3))
+    cmd = first(FootprintParams(), (0.25, 0.4, 0.2, 0.3))
     assert cmd.linear_mps == 0.0 and cmd.angular_radps == pytest.approx(1.0)
     assert cmd.reason == "looking before the flank passes"
-    assert first(FootprintParams(follow=None, look=False),
-                 (0.25, 0.4, 0.2, 0.3)).linear_mps > 0.2
-    assert first(FootprintParams(follow=None), (0.25, 0.4, 0.2, 0.3), ()).linear_mps > 0.2
-    assert first(FootprintParams(follow=None, look_near_m=math.inf), (0.25, 0.4, 0.2, 0.3),
+    assert first(FootprintParams(look=False), (0.25, 0.4, 0.2, 0.3)).linear_mps > 0.2
+    assert first(FootprintParams(), (0.25, 0.4, 0.2, 0.3), ()).linear_mps > 0.2
+    assert first(FootprintParams(look_near_m=math.inf), (0.25, 0.4, 0.2, 0.3),
                  ()).linear_mps == 0.0
     far_box = (1.5, 1.7, 0.6, 0.75)
-    assert first(FootprintParams(follow=None), (1.5, 1.65, 0.2, 0.3),
-                 (far_box,)).linear_mps > 0.2
-    assert first(FootprintParams(follow=None), (0.25, 0.4, 0.3, 0.35)).linear_mps > 0.2
+    assert first(FootprintParams(), (1.5, 1.65, 0.2, 0.3), (far_box,)).linear_mps > 0.2
+    assert first(FootprintParams(), (0.25, 0.4, 0.3, 0.35)).linear_mps > 0.2
 
 
 def test_the_look_does_not_hold_the_start_of_an_open_field() -> None:
@@ -421,8 +417,8 @@ def test_the_look_does_not_hold_the_start_of_an_open_field() -> None:
     the last attempts froze robots with)."""
     open_view = Scan(-math.radians(30), math.radians(1), 0.05, 5.0,
                      np.full(61, np.inf, np.float32))
-    for params, first_speed in [(FootprintParams(follow=None), 0.3),
-                                (FootprintParams(follow=None, look_near_m=math.inf), 0.0)]:
+    for params, first_speed in [(FootprintParams(), 0.3),
+                                (FootprintParams(look_near_m=math.inf), 0.0)]:
         planner = FootprintPlanner(params)
         pose, speeds = Pose2D(), []
         for k in range(20):

@@ -57,7 +57,7 @@ def door_scan(pose: Pose2D, wall_x: float, door_y: float, width: float, *,
 
 
 #: the narrow-passage options (section 1 of docs/planner.md)
-NARROW = FootprintParams(follow=None, centre_walls=True, sight_target=True, inflation_cost=2.0)
+NARROW = FootprintParams(centre_walls=True, sight_target=True, inflation_cost=2.0)
 
 
 def looked_around(wall_x: float, door_y: float, width: float = 0.8,
@@ -263,7 +263,7 @@ def test_leaving_a_door_the_line_of_sight_keeps_off_the_jamb_s_unseen_side() -> 
     pose = Pose2D(0.06, -0.03, math.radians(-24.0))
     runs = {}
     for solid in (False, True):
-        planner = FootprintPlanner(FootprintParams(follow=None, sight_solid=solid, goal=(2.0, -1.2)))
+        planner = FootprintPlanner(FootprintParams(sight_solid=solid, goal=(2.0, -1.2)))
         _walled(planner, jambs, unseen)
         cmd = planner.step(None, pose, 0.0)
         assert planner.in_sight and planner.target_point is not None
@@ -319,8 +319,8 @@ def test_the_heading_s_border_beyond_the_grid_is_charged_as_unseen_ground(
     round the wall's end, cost no more than the door (doorway 740, 748: the robot
     turned from the door toward the arena's side walls it had not seen). Charged as
     unknown ground (``beyond_unknown``), the rest of the way makes the door the way."""
-    plain = _crossing(monkeypatch, FootprintParams(follow=None), 1.0, 1.5, 0.8)      # the default
-    charged = _crossing(monkeypatch, FootprintParams(follow=None, beyond_unknown=True), 1.0, 1.5, 0.8)
+    plain = _crossing(monkeypatch, FootprintParams(), 1.0, 1.5, 0.8)      # the default
+    charged = _crossing(monkeypatch, FootprintParams(beyond_unknown=True), 1.0, 1.5, 0.8)
     assert abs(plain - 1.5) > 1.0                       # round the wall's end
     assert abs(charged - 1.5) < 0.15                    # through the door
 
@@ -332,7 +332,7 @@ def test_with_a_margin_cost_a_door_narrowed_by_a_jamb_s_edge_stays_a_way(
     with ``margin_cost`` the cells clear of the disc itself are dear, not walls, and the
     way goes through it; a door narrower than the disc stays shut."""
     def params(cost: float) -> FootprintParams:       # the wall's ends not cheaper anyway
-        return FootprintParams(follow=None, margin_cost=cost, beyond_unknown=True)
+        return FootprintParams(margin_cost=cost, beyond_unknown=True)
 
     plain = _crossing(monkeypatch, params(math.inf), 1.5, 0.5, 0.55)
     dear = _crossing(monkeypatch, params(5.0), 1.5, 0.5, 0.55)
@@ -342,4 +342,4 @@ def test_with_a_margin_cost_a_door_narrowed_by_a_jamb_s_edge_stays_a_way(
     assert abs(shut - 0.5) > 1.0
     for name in ("margin_cost", "follow_margin_cost"):
         with pytest.raises(PlanningError, match=name):
-            FootprintParams(follow=None, **{name: 0.0})
+            FootprintParams(**{name: 0.0})

@@ -331,14 +331,11 @@ def test_the_footprint_planner_and_monitor_keep_the_flank_off_a_corner_seen_at_i
     (``ScanParams(edge_left_rays=3, edge_right_rays=1)``, the default for an hour) the
     corner's rays were unknown and the flank touched it (-0.002 m); the scan keeps its
     edges by default, and the run passes 0.089 m from it (stereo, lockstep)."""
-    from stereonav.common.planning.footprint import FootprintParams
     from stereonav.common.planning.monitor import MonitorParams
     from stereonav.common.sim.run import LocalPlanner
 
     world = random_world(727)
-    # VFH+ steering (the default until the follower, which passes 727 0.2 m off)
-    local = LocalPlanner(world, "footprint", fps=5,
-                         planner_params=FootprintParams(follow=None))
+    local = LocalPlanner(world, "footprint", fps=5)
     result = run(world, InProcessLink(local, odom=True),
                  SimParams(duration_s=20.0, fps=5, monitor=MonitorParams()))
     s = result.summary

@@ -53,16 +53,12 @@ def test_follow_starts_decide_with_the_path_follower_and_needs_the_footprint_pla
         tmp_path: Path, capsys) -> None:
     from stereonav.services import decide
 
-    def follows(*flag: str) -> bool:
-        config = sim.config_from(sim.build_parser().parse_args(
-            ["--world", "w.json", "--planner", "footprint", *flag]))
-        # decide's own reading of the flags sim starts it with (None: its default, follow)
-        return decide.build_parser().parse_args(config.decide_flags()).follow is not False
-
-    assert follows("--follow") and follows() and not follows("--no-follow")
+    config = sim.config_from(sim.build_parser().parse_args(
+        ["--world", "w.json", "--planner", "footprint", "--follow"]))
+    assert decide.build_parser().parse_args(config.decide_flags()).follow
     save_world(parse_world(CENTRE_ONLY), tmp_path / "w.json")
     assert sim.main(["--world", str(tmp_path / "w.json"), "--follow"]) == 2
-    assert "--follow / --no-follow need --planner footprint" in capsys.readouterr().err
+    assert "--follow needs --planner footprint" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -35,10 +35,8 @@ def test_a_tiny_bench_drives_the_same_worlds_per_configuration(tmp_path: Path,
 def _decide_follows(flags: list[str]) -> bool:
     """Whether decide started with these flags follows the search's path."""
     from stereonav.services import decide
-    from stereonav.tools.sim.sim import follower_default
 
-    follow = decide.build_parser().parse_args(flags).follow   # None: the planner's default
-    return follower_default() if follow is None else bool(follow)
+    return bool(decide.build_parser().parse_args(flags).follow)
 
 
 def test_each_footprint_configuration_starts_decide_in_its_mode() -> None:
