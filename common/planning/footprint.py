@@ -108,7 +108,8 @@ class FootprintParams:
     #: VFH+ mode: look before the flank passes (the follower's rule, its parameters)
     look: bool = True
     #: ... counting only unknown cells within this of an occupied one (the unseen flank
-    #: or corner of an obstacle whose face was seen); inf: every unknown cell
+    #: or corner of an obstacle whose face was seen); 0: every unknown cell. The rest of
+    #: the look's numbers are FollowParams' (look_m, view_half_deg, view_range_m)
     look_near_m: float = 0.6
 
     def __post_init__(self) -> None:
@@ -119,13 +120,13 @@ class FootprintParams:
             if not (math.isfinite(value) and value > 0):
                 raise PlanningError(f"planner {name} must be > 0, got {value}")
         for name in ("margin_m", "backward_mps", "stop_m", "back_m", "shadow_m",
-                     "sweep_margin_m", "inflation_m", "inflation_cost",
+                     "sweep_margin_m", "inflation_m", "inflation_cost", "look_near_m",
                      "path_m", "path_hysteresis", "sight_clear_m",
                      "path_tolerance_m", "stall_m"):
             value = getattr(self, name)
             if not (math.isfinite(value) and value >= 0):
                 raise PlanningError(f"planner {name} must be >= 0, got {value}")
-        for name in ("margin_cost", "follow_margin_cost", "look_near_m"):   # inf allowed
+        for name in ("margin_cost", "follow_margin_cost"):   # inf allowed
             if not getattr(self, name) > 0:
                 raise PlanningError(f"planner {name} must be > 0, got {getattr(self, name)}")
         if not self.stop_m < self.slow_m:
@@ -186,10 +187,9 @@ class FootprintPlanner:
         self.ring_used = False
         self._solid_pts = np.zeros((0, 2))
         self.follower = None if params.follow is None else PathFollower(params.follow)
-        # VFH+ mode's look before the flank passes: the follower's rule, with this mode's
-        # reach round seen obstacles (inf here is the follower's 0: every unknown cell)
-        near = 0.0 if math.isinf(params.look_near_m) else params.look_near_m
-        self._looker = PathFollower(replace(params.follow or FollowParams(), look_near_m=near))
+        # VFH+ mode's look before the flank passes: the follower's rule
+        self._looker = PathFollower(replace(params.follow or FollowParams(),
+                                            look_near_m=params.look_near_m))
 
     # ------------------------------------------------------------------ pieces
     def _robot_cell(self, pose: Pose2D) -> tuple[int, int]:
