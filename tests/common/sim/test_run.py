@@ -346,12 +346,11 @@ def test_the_footprint_planner_and_monitor_keep_the_flank_off_a_corner_seen_at_i
 @pytest.mark.slow
 @pytest.mark.parametrize(("monitor", "drift"), [
     (False, 0.0),
-    # open: on merged main (2026-12-20 09:00) the look turns the robot to box 3's corner
-    # from 0.3 m under drift, nearer than the stereo sees: the +inf rays clear the box
-    # from the planner's grid and it drives in (18.9 s). GridParams(min_free_m=0.55)
-    # passes both (opt-in, not yet measured beyond 727)
-    pytest.param(True, 0.02, marks=pytest.mark.xfail(strict=True, reason="727 under drift")),
-    pytest.param(False, 0.02, marks=pytest.mark.xfail(strict=True, reason="727 under drift")),
+    # touched on the branch's merged main (09:00: the look turned the robot to the corner
+    # from 0.3 m, nearer than the stereo sees, and the +inf rays cleared the box); with
+    # doorway's beyond_unknown on (the freeze, 09:10) 0.168 m and 0.099 m
+    (True, 0.02),
+    (False, 0.02),
 ])
 def test_vfh_mode_keeps_the_flank_off_727s_unseen_corner_with_drift_and_without_the_monitor(
         monitor: bool, drift: float) -> None:
@@ -360,7 +359,7 @@ def test_vfh_mode_keeps_the_flank_off_727s_unseen_corner_with_drift_and_without_
     s), with it under 2 % odometry drift (17.4 s), and without it under drift. VFH+ mode
     now looks before its flank passes ground never seen near a seen obstacle, and the
     remembered points count the drift since they were seen: without drift it passes
-    with a margin; under drift not yet (the marks)."""
+    with a margin, and under drift on the frozen code (2026-12-20 09:10)."""
     from stereonav.common.planning.monitor import MonitorParams
     from stereonav.common.sim.run import LocalPlanner
 
