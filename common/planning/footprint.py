@@ -80,7 +80,7 @@ class FootprintParams:
     sight_solid: bool = True
     margin_cost: float = 10.0
     follow_margin_cost: float = math.inf
-    beyond_unknown: bool = False
+    beyond_unknown: bool = True
     path_tolerance_m: float = 0.35
     unstick: bool = False
     enclosed_goal: bool = False
@@ -291,9 +291,9 @@ class FootprintPlanner:
                 # no goal reachable: the reachable cell nearest to one (with --goal, the
                 # nearest to it), so the robot drives on and sees the closure from nearer
                 if p.goal is None:
-                    here = np.full(cost.shape, np.inf)
-                    here[r0, c0] = 0.0
-                    reach = np.isfinite(cost_to_go(cost, here))
+                    start = np.full(cost.shape, np.inf)
+                    start[r0, c0] = 0.0
+                    reach = np.isfinite(cost_to_go(cost, start))
                     dist = cost_to_go(cost, self.follower.nearest_seeds(
                         pose, reach, cell, self.grid.origin))
                 else:
