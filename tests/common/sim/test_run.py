@@ -341,3 +341,33 @@ def test_the_footprint_planner_and_monitor_keep_the_flank_off_a_corner_seen_at_i
     s = result.summary
     assert not s.collided and s.min_clearance_m > 0.05
     assert s.displacement_m > 3.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("monitor", "drift"), [
+    (False, 0.0),
+    # touched on the branch's merged main (09:00: the look turned the robot to the corner
+    # from 0.3 m, nearer than the stereo sees, and the +inf rays cleared the box); with
+    # doorway's beyond_unknown on (the freeze, 09:10) 0.168 m and 0.099 m
+    (True, 0.02),
+    (False, 0.02),
+])
+def test_vfh_mode_keeps_the_flank_off_727s_unseen_corner_with_drift_and_without_the_monitor(
+        monitor: bool, drift: float) -> None:
+    """Random world 727 again, in the two runs of the 700-749 table that touched box 3's
+    lower corner (never in the view) and one more: without the monitor (touched at 14.7
+    s), with it under 2 % odometry drift (17.4 s), and without it under drift. VFH+ mode
+    now looks before its flank passes ground never seen near a seen obstacle, and the
+    remembered points count the drift since they were seen: without drift it passes
+    with a margin, and under drift on the frozen code (2026-12-20 09:10)."""
+    from stereonav.common.planning.monitor import MonitorParams
+    from stereonav.common.sim.run import LocalPlanner
+
+    world = random_world(727)
+    local = LocalPlanner(world, "footprint", fps=5)
+    result = run(world, InProcessLink(local, odom=True),
+                 SimParams(duration_s=20.0, fps=5, monitor=MonitorParams() if monitor else None,
+                           odom_noise_m=drift, odom_noise_rad=drift))
+    s = result.summary
+    assert not s.collided and s.min_clearance_m > 0.05
+    assert s.displacement_m > 3.0
