@@ -90,3 +90,15 @@ def point_along(path: np.ndarray, start: np.ndarray, length_m: float) -> np.ndar
     before = run[k] - seg[k]
     f = (length_m - before) / seg[k] if seg[k] > 0 else 1.0
     return pts[k] + f * (pts[k + 1] - pts[k])
+
+
+def shift_cells(values: np.ndarray, dr: int, dc: int, empty: float) -> np.ndarray:
+    """``values`` (a square rolling grid's layer) moved by ``dr`` rows and ``dc`` columns
+    as the grid recentres: cell (r, c) of the result is cell (r + dr, c + dc) of
+    ``values``; cells that come in from outside hold ``empty``."""
+    n_r, n_c = values.shape[:2]
+    rs, re, cs, ce = max(0, dr), min(n_r, n_r + dr), max(0, dc), min(n_c, n_c + dc)
+    moved = np.full_like(values, empty)
+    if rs < re and cs < ce:
+        moved[rs - dr:re - dr, cs - dc:ce - dc] = values[rs:re, cs:ce]
+    return moved

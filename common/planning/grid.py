@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from stereonav.common.planning.errors import PlanningError
-from stereonav.common.planning.geometry import Pose2D, ScanLike, scan_angles
+from stereonav.common.planning.geometry import Pose2D, ScanLike, scan_angles, shift_cells
 
 __all__ = ["FREE", "OCCUPIED", "UNKNOWN", "GridParams", "OccupancyGrid"]
 
@@ -121,18 +121,8 @@ class OccupancyGrid:
             return
         dc = round((pose.x - cx) / p.cell_m)
         dr = round((pose.y - cy) / p.cell_m)
-        n = p.cells
-        rs, re = max(0, dr), min(n, n + dr)
-        cs, ce = max(0, dc), min(n, n + dc)
-
-        def shifted(values: np.ndarray, empty: float) -> np.ndarray:
-            moved = np.full_like(values, empty)
-            if rs < re and cs < ce:
-                moved[rs - dr:re - dr, cs - dc:ce - dc] = values[rs:re, cs:ce]
-            return moved
-
-        self.logodds = shifted(self.logodds, 0.0)
-        self.hit_odometer_m = shifted(self.hit_odometer_m, self.odometer_m)
+        self.logodds = shift_cells(self.logodds, dr, dc, 0.0)
+        self.hit_odometer_m = shift_cells(self.hit_odometer_m, dr, dc, self.odometer_m)
         self.origin = (self.origin[0] + dc * p.cell_m, self.origin[1] + dr * p.cell_m)
 
     # ------------------------------------------------------------------ evidence

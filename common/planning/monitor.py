@@ -60,6 +60,7 @@ from stereonav.common.planning.geometry import (
     ScanLike,
     scan_angles,
     scan_points,
+    shift_cells,
     to_frame,
 )
 
@@ -213,18 +214,14 @@ class SafetyMonitor:
         (It reached only 1 m ahead before a recentring: a cylinder seen 2 m ahead in world
         522 kept its near half and lost the flank the robot later turned into, out of
         the view by then.)"""
-        p, n = self.params, self._n
+        p = self.params
         cx, cy = self._origin[0] + p.grid_m / 2.0, self._origin[1] + p.grid_m / 2.0
         if abs(pose.x - cx) <= p.recentre_m and abs(pose.y - cy) <= p.recentre_m:
             return
         dc, dr = round((pose.x - cx) / p.cell_m), round((pose.y - cy) / p.cell_m)
-        rs, re, cs, ce = max(0, dr), min(n, n + dr), max(0, dc), min(n, n + dc)
 
         def shifted(values: np.ndarray, empty: float) -> np.ndarray:
-            moved = np.full_like(values, empty)
-            if rs < re and cs < ce:
-                moved[rs - dr:re - dr, cs - dc:ce - dc] = values[rs:re, cs:ce]
-            return moved
+            return shift_cells(values, dr, dc, empty)
 
         self._logodds = shifted(self._logodds, 0.0)
         self._hit_xy = shifted(self._hit_xy, np.nan)
