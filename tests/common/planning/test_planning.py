@@ -25,6 +25,7 @@ from stereonav.common.planning import (
 )
 from stereonav.common.planning.grid import FREE, OCCUPIED, UNKNOWN
 from stereonav.common.planning.search import dilate, wavefront
+from tests.support.maps import known_map
 
 
 def wall_scan(distance_m: float, n: int = 61, fov_deg: float = 60.0) -> Scan:
@@ -201,19 +202,6 @@ def test_the_search_kernel_gives_the_wavefronts_numbers_to_the_bit() -> None:
         assert np.isfinite(fast).sum() > n      # the seeds and more were reached
 
 
-def _known_map(planner: FootprintPlanner, boxes: list[tuple[float, float, float, float]],
-               unknown: list[tuple[float, float, float, float]]) -> None:
-    """Write a map in: everything seen free, ``boxes`` (x0, x1, y0, y1) occupied, the
-    ``unknown`` ones never seen."""
-    g = planner.grid
-    g.recentre(Pose2D())
-    g.logodds[:] = -g.params.limit
-    for (x0, x1, y0, y1), value in [(b, g.params.limit) for b in boxes] + [
-            (u, 0.0) for u in unknown]:
-        xs, ys = np.meshgrid(np.arange(x0, x1, 0.05), np.arange(y0, y1, 0.05))
-        g.mark(xs.ravel(), ys.ravel(), value)
-
-
 def test_the_search_keeps_the_side_it_chose_until_that_side_closes() -> None:
     """A box across the heading with two equal ways round; each frame a patch of unseen
     cells beyond it makes the other way a little dearer. The target must not flip with it
@@ -225,14 +213,14 @@ def test_the_search_keeps_the_side_it_chose_until_that_side_closes() -> None:
     for k in range(12):
         side = 1.0 if k % 2 else -1.0
         y0, y1 = sorted((side * 0.5, side * 1.2))
-        _known_map(planner, [box], [(2.0, 2.3, y0, y1)])
+        known_map(planner, [box], [(2.0, 2.3, y0, y1)])
         planner.step(None, Pose2D(0.02 * k, 0.0, 0.0), 0.2 * k)
         assert planner.last_target is not None
         sides.append(math.copysign(1.0, planner.last_target))
     assert len(set(sides)) == 1 and planner.path_kept >= 10
     chosen = sides[0]
     y0, y1 = sorted((chosen * 0.6, chosen * 3.0))
-    _known_map(planner, [box, (1.4, 1.7, y0, y1)], [])      # its side walled off
+    known_map(planner, [box, (1.4, 1.7, y0, y1)], [])      # its side walled off
     planner.step(None, Pose2D(0.24, 0.0, 0.0), 2.4)
     assert planner.last_target is not None
     assert math.copysign(1.0, planner.last_target) == -chosen
@@ -246,7 +234,7 @@ def test_a_robot_held_where_the_search_sees_a_way_gets_another_way() -> None:
                                                blocked_s=10.0))
     targets = []
     for k in range(25):                          # 5 s at 5 fps, never moving
-        _known_map(planner, [(1.4, 1.7, -0.6, 0.61)], [])
+        known_map(planner, [(1.4, 1.7, -0.6, 0.61)], [])
         planner.step(None, Pose2D(), 0.2 * k)
         assert planner.last_target is not None
         targets.append(planner.last_target)
@@ -283,7 +271,7 @@ def test_in_a_room_seen_all_round_the_search_still_finds_the_way_around() -> Non
     walls = [(-1.0, 3.0, 1.5, 1.6), (-1.0, 3.0, -1.6, -1.5),    # left and right
              (-1.1, -1.0, -1.6, 1.6), (3.0, 3.1, -1.6, 1.6),    # behind and ahead
              (1.0, 1.3, -0.5, 0.51)]                             # the box ahead
-    _known_map(planner, walls, [])
+    known_map(planner, walls, [])
     cmd = planner.step(None, Pose2D(), 0.0)
     assert planner.path is not None and planner.last_target is not None
     assert abs(planner.last_target) > math.radians(15)          # round the box
@@ -301,7 +289,7 @@ def test_a_turn_cost_keeps_the_way_round_the_robot_already_faces() -> None:
     for turn_cost in (0.0, 10.0):
         for yaw in (0.25, -0.25):
             planner = FootprintPlanner(FootprintParams(turn_cost=turn_cost))
-            _known_map(planner, [box], [])
+            known_map(planner, [box], [])
             planner.goal_heading = 0.0
             cmd = planner.step(None, Pose2D(0.0, 0.0, yaw), 0.0)
             assert planner.last_target is not None and cmd.heading_rad is not None
@@ -324,7 +312,7 @@ def test_with_the_way_ahead_walled_the_ahead_goal_does_not_lead_home() -> None:
     targets = {}
     for ahead in (False, True):
         planner = FootprintPlanner(FootprintParams(ahead_goal=ahead))
-        _known_map(planner, walls, [])
+        known_map(planner, walls, [])
         planner.goal_heading = 0.0
         planner.step(None, Pose2D(), 0.0)
         assert planner.last_target is not None
@@ -342,7 +330,7 @@ def test_a_valley_far_from_the_search_s_way_gives_way_to_it_with_vfh_max_deg() -
     headings = {}
     for limit in (180.0, 90.0):
         planner = FootprintPlanner(FootprintParams(vfh_max_deg=limit, sight_target=False))
-        _known_map(planner, [(1.2, 1.5, -0.4, 0.41)], [])
+        known_map(planner, [(1.2, 1.5, -0.4, 0.41)], [])
         planner.goal_heading = 0.0
         planner.vfh.choose = lambda *a, **k: -1.5         # type: ignore[method-assign]
         cmd = planner.step(None, Pose2D(), 0.0)
@@ -395,7 +383,7 @@ def test_the_vfh_planner_looks_before_its_flank_passes_ground_never_seen() -> No
     def first(params: FootprintParams, patch: tuple[float, float, float, float],
               boxes: tuple[tuple[float, float, float, float], ...] = (box,)) -> Command:
         planner = FootprintPlanner(params)
-        _known_map(planner, list(boxes), [patch])
+        known_map(planner, list(boxes), [patch])
         return planner.step(None, Pose2D(), 0.0)
 
     cmd = first(FootprintParams(), (0.25, 0.4, 0.2, 0.3))

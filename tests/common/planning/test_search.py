@@ -26,6 +26,7 @@ from stereonav.common.planning.search import (
     descend,
     farthest_in_sight,
 )
+from tests.support.maps import known_map
 
 
 def door_scan(pose: Pose2D, wall_x: float, door_y: float, width: float, *,
@@ -236,18 +237,6 @@ def test_the_clear_line_of_sight_keeps_its_clearance() -> None:
     assert cells[held][1] < 10
 
 
-def _walled(planner: FootprintPlanner, boxes: list[tuple[float, float, float, float]],
-            unknown: list[tuple[float, float, float, float]]) -> None:
-    """Everything seen free but ``boxes`` (x0, x1, y0, y1: occupied) and ``unknown``."""
-    g = planner.grid
-    g.recentre(Pose2D())
-    g.logodds[:] = -g.params.limit
-    for (x0, x1, y0, y1), value in [(b, g.params.limit) for b in boxes] + [
-            (u, 0.0) for u in unknown]:
-        xs, ys = np.meshgrid(np.arange(x0, x1, 0.05), np.arange(y0, y1, 0.05))
-        g.mark(xs.ravel(), ys.ravel(), value)
-
-
 def test_leaving_a_door_the_line_of_sight_keeps_off_the_jamb_s_unseen_side() -> None:
     """Just through a door (its wall 0.2 m deep, the robot's centre 6 cm past it, 0.37 m
     above the lower jamb, facing 24 degrees down toward a goal down-right), the lower
@@ -264,7 +253,7 @@ def test_leaving_a_door_the_line_of_sight_keeps_off_the_jamb_s_unseen_side() -> 
     runs = {}
     for solid in (False, True):
         planner = FootprintPlanner(FootprintParams(sight_solid=solid, goal=(2.0, -1.2)))
-        _walled(planner, jambs, unseen)
+        known_map(planner, jambs, unseen)
         cmd = planner.step(None, pose, 0.0)
         assert planner.in_sight and planner.target_point is not None
         runs[solid] = (cmd, planner.target_point)
